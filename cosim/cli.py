@@ -1,0 +1,64 @@
+"""The ``sightline`` command line (typer).
+
+Commands live in ``cosim/cli_*.py`` modules, each with ``register(app, bench)``; this module wires them
+together and turns user-input errors into one line on stderr and exit code 2, with no traceback.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import click
+import typer
+from pydantic import ValidationError
+
+from cosim import cli_models, cli_nets, cli_sensors, cli_sim
+from cosim.errors import SightlineError
+from models.errors import ModelsError
+from sensors.errors import SensorsError
+
+app = typer.Typer(
+    name="sightline",
+    help="Collision-risk studies on SUMO: simulate, sense, train, score, report.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+bench = typer.Typer(help="Benchmarks that print figures (never asserted).", no_args_is_help=True)
+app.add_typer(bench, name="bench")
+
+for _module in (cli_nets, cli_sim, cli_sensors, cli_models):
+    _module.register(app, bench)
+
+USER_ERRORS = (SightlineError, SensorsError, ModelsError)
+
+
+def _one_line(message: str) -> str:
+    return " ".join(str(message).split())
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the console script; returns the process exit code."""
+    try:
+        result = app(args=argv, standalone_mode=False)
+    except click.exceptions.Exit as exc:
+        return int(exc.exit_code)
+    except click.exceptions.Abort:
+        print("error: aborted", file=sys.stderr)
+        return 130
+    except click.exceptions.ClickException as exc:
+        print(f"error: {_one_line(exc.format_message())}", file=sys.stderr)
+        return 2
+    except USER_ERRORS as exc:
+        print(f"error: {_one_line(str(exc))}", file=sys.stderr)
+        return 2
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        loc = ".".join(str(p) for p in first["loc"])
+        print(f"error: {loc}: {_one_line(first['msg'])}", file=sys.stderr)
+        return 2
+    return int(result) if isinstance(result, int) else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,11 @@
+"""Exceptions raised by the model package for bad user input (the CLI exits 2 on these)."""
+
+from __future__ import annotations
+
+
+class ModelsError(Exception):
+    """Base class for model-side input errors: bad training options, datasets or model folders."""
+
+
+class ArtifactError(ModelsError):
+    """A trained-model folder is missing a file or holds a wrong one; the message names the file."""

@@ -1,0 +1,216 @@
+"""Small geometry types for sensing: building footprints, vehicle boxes and ego-frame transforms.
+
+Conventions used everywhere in Sightline:
+    * world frame: SUMO's network coordinates (after netconvert's offset), metres, +x east, +y north;
+    * headings: radians, counter-clockwise from +x, wrapped to (-pi, pi];
+    * ego body frame (eqs. 5-6): b_x forward, b_y to the left;
+    * bearing theta (eq. 7): ``atan2(-b_y, b_x)``, zero straight ahead, **positive to the ego's right**.
+
+shapely stays behind this module: callers see numpy arrays and :class:`Footprints`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+
+def wrap_angle(angle_rad: FloatArray | float) -> FloatArray:
+    """Wrap angles to (-pi, pi]."""
+    a = np.asarray(angle_rad, dtype=np.float64)
+    out = np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+    return np.asarray(out, dtype=np.float64)
+
+
+def world_to_ego(
+    ego_x_m: FloatArray | float,
+    ego_y_m: FloatArray | float,
+    ego_heading_rad: FloatArray | float,
+    x_m: FloatArray | float,
+    y_m: FloatArray | float,
+) -> tuple[FloatArray, FloatArray]:
+    """Eqs. (5)-(6): world point(s) to the ego body frame (b_x forward, b_y left), metres."""
+    c, s = np.cos(ego_heading_rad), np.sin(ego_heading_rad)
+    dx = np.asarray(x_m, dtype=np.float64) - ego_x_m
+    dy = np.asarray(y_m, dtype=np.float64) - ego_y_m
+    return c * dx + s * dy, -s * dx + c * dy
+
+
+def ego_to_world(
+    ego_x_m: FloatArray | float,
+    ego_y_m: FloatArray | float,
+    ego_heading_rad: FloatArray | float,
+    bx_m: FloatArray | float,
+    by_m: FloatArray | float,
+) -> tuple[FloatArray, FloatArray]:
+    """Inverse of :func:`world_to_ego`."""
+    c, s = np.cos(ego_heading_rad), np.sin(ego_heading_rad)
+    bx = np.asarray(bx_m, dtype=np.float64)
+    by = np.asarray(by_m, dtype=np.float64)
+    return ego_x_m + c * bx - s * by, ego_y_m + s * bx + c * by
+
+
+def range_bearing(bx_m: FloatArray | float, by_m: FloatArray | float) -> tuple[FloatArray, FloatArray]:
+    """Eq. (7): distance (m) and bearing (rad, positive to the ego's right) of a body-frame point."""
+    bx = np.asarray(bx_m, dtype=np.float64)
+    by = np.asarray(by_m, dtype=np.float64)
+    return np.hypot(bx, by), np.arctan2(-by, bx)
+
+
+def box_corners(
+    x_m: FloatArray | float,
+    y_m: FloatArray | float,
+    heading_rad: FloatArray | float,
+    length_m: FloatArray | float,
+    width_m: FloatArray | float,
+) -> FloatArray:
+    """Corners of oriented rectangles centred at (x, y), shape (N, 4, 2), counter-clockwise.
+
+    Order: rear-right, front-right, front-left, rear-left.
+    """
+    x, y, h, ln, w = np.broadcast_arrays(
+        *(np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in (x_m, y_m, heading_rad, length_m, width_m))
+    )
+    local = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
+    lx = local[None, :, 0] * ln[:, None]
+    ly = local[None, :, 1] * w[:, None]
+    c, s = np.cos(h)[:, None], np.sin(h)[:, None]
+    return np.stack([x[:, None] + c * lx - s * ly, y[:, None] + s * lx + c * ly], axis=-1)
+
+
+def boxes_overlap(corners_a: FloatArray, corners_b: FloatArray) -> bool:
+    """True when two (4, 2) rectangles share area or touch (shapely polygon intersection)."""
+    return bool(shapely.intersects(shapely.Polygon(corners_a), shapely.Polygon(corners_b)))
+
+
+def boxes_distance(corners_a: FloatArray, corners_b: FloatArray) -> float:
+    """Smallest distance between two (4, 2) rectangles, metres (0 when they overlap)."""
+    return float(shapely.distance(shapely.Polygon(corners_a), shapely.Polygon(corners_b)))
+
+
+def _segment_hits(
+    p0: FloatArray, p1: FloatArray, e0: FloatArray, e1: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Intersections of M segments p0->p1 with E segments e0->e1.
+
+    Returns ``(t, u)``, each (M, E): the parameter along the sight segment and along the edge; a hit has
+    both in [0, 1]. Parallel pairs get ``t = inf``.
+    """
+    d = p1 - p0
+    f = e1 - e0
+    denom = d[:, None, 0] * f[None, :, 1] - d[:, None, 1] * f[None, :, 0]
+    w = e0[None, :, :] - p0[:, None, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (w[..., 0] * f[None, :, 1] - w[..., 1] * f[None, :, 0]) / denom
+        u = (w[..., 0] * d[:, None, 1] - w[..., 1] * d[:, None, 0]) / denom
+    parallel = np.abs(denom) < 1e-12
+    t = np.where(parallel, np.inf, t)
+    u = np.where(parallel, np.inf, u)
+    return t, u
+
+
+@dataclass(frozen=True)
+class Footprints:
+    """Building footprints: a fixed set of simple polygons in world coordinates (metres).
+
+    Attributes:
+        polygons: tuple of (K_i, 2) vertex arrays, not closed (the last vertex is not the first).
+        ids: one id per polygon (SUMO polygon ids when loaded from a ``.poly.xml``).
+    """
+
+    polygons: tuple[FloatArray, ...] = ()
+    ids: tuple[str, ...] = ()
+    _edges: FloatArray = field(init=False, repr=False, compare=False)
+    _shapes: tuple[object, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        polys = tuple(np.array(p, dtype=np.float64).reshape(-1, 2) for p in self.polygons)
+        for p in polys:
+            p.setflags(write=False)
+        ids = self.ids or tuple(f"building{i}" for i in range(len(polys)))
+        if len(ids) != len(polys):
+            raise ValueError(f"Footprints: {len(ids)} ids for {len(polys)} polygons")
+        object.__setattr__(self, "polygons", polys)
+        object.__setattr__(self, "ids", tuple(ids))
+        edges = [np.stack([p, np.roll(p, -1, axis=0)], axis=1) for p in polys if len(p) >= 3]
+        all_edges = np.concatenate(edges, axis=0) if edges else np.zeros((0, 2, 2))
+        all_edges.setflags(write=False)
+        object.__setattr__(self, "_edges", all_edges)
+        object.__setattr__(self, "_shapes", tuple(shapely.Polygon(p) for p in polys))
+
+    @staticmethod
+    def from_polygons(polygons: Sequence[object], ids: Sequence[str] = ()) -> Footprints:
+        """Build from any sequence of (K, 2) array-likes."""
+        return Footprints(tuple(np.asarray(p, dtype=np.float64) for p in polygons), tuple(ids))
+
+    def __len__(self) -> int:
+        return len(self.polygons)
+
+    @property
+    def edges(self) -> FloatArray:
+        """All polygon edges, shape (E, 2, 2): edge index, endpoint, xy."""
+        return self._edges
+
+    def translated(self, dx_m: float, dy_m: float) -> Footprints:
+        """The same buildings shifted by (dx, dy) metres."""
+        return Footprints(tuple(p + np.array([dx_m, dy_m]) for p in self.polygons), self.ids)
+
+    def blocked(self, p0: FloatArray, p1: FloatArray) -> BoolArray:
+        """For M sight lines p0[m] -> p1[m] (each (M, 2)), whether any building edge crosses them."""
+        p0 = np.atleast_2d(np.asarray(p0, dtype=np.float64))
+        p1 = np.atleast_2d(np.asarray(p1, dtype=np.float64))
+        if len(self._edges) == 0:
+            return np.zeros(len(p0), dtype=bool)
+        t, u = _segment_hits(p0, p1, self._edges[:, 0], self._edges[:, 1])
+        hit = (t >= 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)
+        return np.asarray(hit.any(axis=1))
+
+    def ray_ranges(self, origin: FloatArray, directions_rad: FloatArray, max_range_m: float) -> FloatArray:
+        """Distance from ``origin`` (2,) along each world direction to the first building edge.
+
+        Returns (R,) metres; ``inf`` where no edge lies within ``max_range_m``.
+        """
+        o = np.asarray(origin, dtype=np.float64).reshape(2)
+        dirs = np.asarray(directions_rad, dtype=np.float64)
+        ends = o + max_range_m * np.stack([np.cos(dirs), np.sin(dirs)], axis=-1)
+        if len(self._edges) == 0:
+            return np.full(len(dirs), np.inf)
+        starts = np.broadcast_to(o, ends.shape)
+        t, u = _segment_hits(starts, ends, self._edges[:, 0], self._edges[:, 1])
+        valid = (t >= 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)
+        t = np.where(valid, t, np.inf)
+        return np.asarray(t.min(axis=1) * max_range_m)
+
+    def crossings(self, p0: FloatArray, p1: FloatArray) -> tuple[NDArray[np.int64], FloatArray]:
+        """Walls crossed and metres travelled inside buildings along each of M segments p0 -> p1.
+
+        Used by the Veins-style obstacle shadowing model. Returns ``(n_walls (M,), inside_m (M,))``.
+        """
+        p0 = np.atleast_2d(np.asarray(p0, dtype=np.float64))
+        p1 = np.atleast_2d(np.asarray(p1, dtype=np.float64))
+        n = np.zeros(len(p0), dtype=np.int64)
+        inside = np.zeros(len(p0), dtype=np.float64)
+        if len(self._edges) == 0:
+            return n, inside
+        t, u = _segment_hits(p0, p1, self._edges[:, 0], self._edges[:, 1])
+        hit = (t >= 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)
+        n = hit.sum(axis=1).astype(np.int64)
+        lines = shapely.linestrings(np.stack([p0, p1], axis=1))
+        for shape in self._shapes:
+            inside += shapely.length(shapely.intersection(lines, shape))
+        return n, inside
+
+    def contains(self, x_m: FloatArray, y_m: FloatArray) -> BoolArray:
+        """Whether points lie inside (or on) any building, (M,) bools."""
+        pts = shapely.points(np.asarray(x_m, dtype=np.float64), np.asarray(y_m, dtype=np.float64))
+        out = np.zeros(np.shape(pts), dtype=bool)
+        for shape in self._shapes:
+            out |= shapely.covers(shape, pts)
+        return out

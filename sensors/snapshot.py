@@ -1,0 +1,83 @@
+"""Immutable per-step snapshot of every vehicle, the only thing that crosses from ``cosim`` to sensors."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+def _frozen(values: object) -> FloatArray:
+    arr = np.array(values, dtype=np.float64)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """State of all N vehicles at one simulation step, in world coordinates.
+
+    Attributes:
+        time_s: simulation time of the step.
+        ids: vehicle ids, length N; arrays below are indexed like ``ids``.
+        x_m, y_m: body-centre position (N,), metres (SUMO reports the front bumper; converted).
+        heading_rad: (N,) radians counter-clockwise from +x (SUMO reports degrees clockwise from north).
+        speed_mps: (N,) longitudinal speed, m/s.
+        length_m, width_m, height_m: (N,) vehicle box dimensions, metres.
+    """
+
+    time_s: float
+    ids: tuple[str, ...]
+    x_m: FloatArray
+    y_m: FloatArray
+    heading_rad: FloatArray
+    speed_mps: FloatArray
+    length_m: FloatArray
+    width_m: FloatArray
+    height_m: FloatArray
+
+    @staticmethod
+    def build(
+        time_s: float,
+        ids: tuple[str, ...] | list[str],
+        x_m: object,
+        y_m: object,
+        heading_rad: object,
+        speed_mps: object,
+        length_m: object,
+        width_m: object,
+        height_m: object,
+    ) -> Snapshot:
+        """Create a snapshot from array-likes, copying them into read-only float64 arrays."""
+        snap = Snapshot(
+            time_s=float(time_s),
+            ids=tuple(ids),
+            x_m=_frozen(x_m),
+            y_m=_frozen(y_m),
+            heading_rad=_frozen(heading_rad),
+            speed_mps=_frozen(speed_mps),
+            length_m=_frozen(length_m),
+            width_m=_frozen(width_m),
+            height_m=_frozen(height_m),
+        )
+        n = len(snap.ids)
+        for name in ("x_m", "y_m", "heading_rad", "speed_mps", "length_m", "width_m", "height_m"):
+            if getattr(snap, name).shape != (n,):
+                raise ValueError(f"Snapshot.{name}: expected shape ({n},), got {getattr(snap, name).shape}")
+        return snap
+
+    def index(self, vehicle_id: str) -> int:
+        """Position of ``vehicle_id`` in the arrays; ``KeyError`` if absent."""
+        try:
+            return self.ids.index(vehicle_id)
+        except ValueError:
+            raise KeyError(vehicle_id) from None
+
+    def corners(self) -> FloatArray:
+        """Footprint rectangles of all vehicles, shape (N, 4, 2), metres, counter-clockwise."""
+        from sensors.geometry import box_corners
+
+        return box_corners(self.x_m, self.y_m, self.heading_rad, self.length_m, self.width_m)
