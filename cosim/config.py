@@ -1,0 +1,224 @@
+"""Typed, frozen configuration of a ``simulate`` call, validated on load.
+
+Sections: ``sim`` (time base), ``scenario`` (sampler and driver distributions), ``occlusion``
+(buildings for sensing), ``sensors`` and ``v2v`` (from :mod:`sensors.config`). Any value can be set
+from a YAML file (``--config``) and overridden with ``--set dotted.key=value`` (value parsed as YAML).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from cosim.errors import ConfigError
+from sensors.config import SensorsConfig, V2VConfig
+
+
+class FrozenModel(BaseModel):
+    """Base for every config section: immutable, unknown keys rejected."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class TruncNormal(FrozenModel):
+    """Normal(mean, std²) truncated to [low, high] by rejection (std 0 gives the mean)."""
+
+    mean: float
+    std: float = Field(ge=0)
+    low: float
+    high: float
+
+    @model_validator(mode="after")
+    def _bounds(self) -> TruncNormal:
+        if not self.low <= self.mean <= self.high:
+            raise ValueError(f"need low <= mean <= high, got {self.low}, {self.mean}, {self.high}")
+        return self
+
+    def sample(self, rng: np.random.Generator) -> float:
+        """One draw; rejection sampling keeps the draws inside [low, high]."""
+        if self.std == 0:
+            return self.mean
+        for _ in range(1000):
+            x = float(rng.normal(self.mean, self.std))
+            if self.low <= x <= self.high:
+                return x
+        return float(np.clip(self.mean, self.low, self.high))
+
+
+class Uniform(FrozenModel):
+    """Uniform on [low, high]."""
+
+    low: float
+    high: float
+
+    @model_validator(mode="after")
+    def _bounds(self) -> Uniform:
+        if self.high < self.low:
+            raise ValueError(f"need low <= high, got {self.low} > {self.high}")
+        return self
+
+    def sample(self, rng: np.random.Generator) -> float:
+        return float(rng.uniform(self.low, self.high))
+
+
+class SimConfig(FrozenModel):
+    """Time base: the sensor frame rate and the number of SUMO steps per frame."""
+
+    sensor_rate_hz: float = Field(default=7.4, gt=0, description="Sensor frame rate (paper: 7.4 Hz).")
+    substeps: int = Field(default=5, ge=1, le=100, description="SUMO steps per sensor frame (k).")
+    max_duration_s: float = Field(default=15.0, gt=0, description="A run stops after this much time.")
+
+    @property
+    def frame_dt_s(self) -> float:
+        return 1.0 / self.sensor_rate_hz
+
+    @property
+    def dt_s(self) -> float:
+        """SUMO step length: sensor period / k."""
+        return 1.0 / (self.sensor_rate_hz * self.substeps)
+
+
+class VehicleConfig(FrozenModel):
+    """Vehicle box (Quanser QCar: 0.425 x 0.192 x 0.182 m)."""
+
+    length_m: float = Field(default=0.425, gt=0)
+    width_m: float = Field(default=0.192, gt=0)
+    height_m: float = Field(default=0.182, gt=0)
+
+
+class ScenarioConfig(FrozenModel):
+    """Scenario sampler and driver-model distributions (paper section III-A, eq. 1)."""
+
+    collision_share: float = Field(default=0.40, ge=0, le=1, description="Planned share of collision runs.")
+    near_miss_share: float = Field(
+        default=0.20, ge=0, le=1, description="Planned share of near misses (one vehicle brakes and yields)."
+    )
+    near_miss_gap_m: float = Field(
+        default=0.40,
+        gt=0,
+        description="A non-collision run whose boxes came closer than this is a near miss.",
+    )
+    encounters: tuple[Literal["crossing", "merging", "following"], ...] = Field(
+        default=("crossing", "merging", "following"), min_length=1, description="Path-pair kinds to sample."
+    )
+    v_max_mps: TruncNormal = Field(
+        default=TruncNormal(mean=3.75, std=1.318, low=1.0, high=7.0), description="Per-vehicle top speed."
+    )
+    a_mu_mps2: TruncNormal = Field(
+        default=TruncNormal(mean=0.25, std=0.05, low=0.02, high=0.6), description="Mean acceleration."
+    )
+    sigma_a_mps2: TruncNormal = Field(
+        default=TruncNormal(mean=0.08, std=0.02, low=0.0, high=0.3), description="Per-frame accel. std."
+    )
+    v_init_fraction: Uniform = Field(
+        default=Uniform(low=0.4, high=0.9),
+        description="Initial speed as a fraction of the vehicle's v_max (default U(0.4, 0.9)).",
+    )
+    approach_min_s: float = Field(
+        default=2.0, ge=0, description="Both vehicles need at least this long to reach the conflict zone."
+    )
+    brake_decel_mps2: Uniform = Field(
+        default=Uniform(low=1.5, high=3.0), description="Deceleration of the yielding vehicle (near misses)."
+    )
+    brake_pause_s: Uniform = Field(
+        default=Uniform(low=0.5, high=1.5), description="Standstill before the yielding vehicle drives on."
+    )
+    vehicle: VehicleConfig = VehicleConfig()
+
+    @model_validator(mode="after")
+    def _shares(self) -> ScenarioConfig:
+        if self.collision_share + self.near_miss_share > 1.0 + 1e-9:
+            total = self.collision_share + self.near_miss_share
+            raise ValueError(f"collision_share + near_miss_share must be <= 1, got {total}")
+        return self
+
+
+class OcclusionConfig(FrozenModel):
+    """Buildings used for sensing (trajectories never depend on them)."""
+
+    enabled: bool = Field(default=True, description="False removes every building for sensing (twin runs).")
+
+
+class SimulateConfig(FrozenModel):
+    """Everything a ``simulate`` call needs besides the network, run count and seed."""
+
+    sim: SimConfig = SimConfig()
+    scenario: ScenarioConfig = ScenarioConfig()
+    occlusion: OcclusionConfig = OcclusionConfig()
+    sensors: SensorsConfig = SensorsConfig()
+    v2v: V2VConfig = V2VConfig()
+
+
+def format_validation_error(exc: ValidationError, source: str = "") -> str:
+    """First pydantic error as ``[source: ]path.to.field: what was expected, got X``."""
+    err = exc.errors()[0]
+    loc = ".".join(str(p) for p in err["loc"]) or "(root)"
+    got = err.get("input")
+    got_text = "" if isinstance(got, dict) else f", got {got!r}"
+    prefix = f"{source}: " if source else ""
+    return f"{prefix}{loc}: {err['msg']}{got_text}"
+
+
+def parse_set(items: Sequence[str]) -> list[tuple[list[str], Any]]:
+    """Parse ``dotted.key=value`` strings; the value is YAML (``0.3``, ``false``, ``[1, 2]``)."""
+    out: list[tuple[list[str], Any]] = []
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip() or any(not part for part in key.strip().split(".")):
+            raise ConfigError(f"--set {item!r}: expected dotted.key=value")
+        try:
+            value = yaml.safe_load(raw)
+        except yaml.YAMLError:
+            value = raw
+        out.append((key.strip().split("."), value))
+    return out
+
+
+def apply_overrides(data: Mapping[str, Any], items: Sequence[str]) -> dict[str, Any]:
+    """Return a copy of ``data`` with each ``--set`` override applied (nested dicts created as needed)."""
+    result: dict[str, Any] = _deep_copy(data)
+    for path, value in parse_set(items):
+        node = result
+        for part in path[:-1]:
+            child = node.get(part)
+            if not isinstance(child, dict):
+                child = {}
+                node[part] = child
+            node = child
+        node[path[-1]] = value
+    return result
+
+
+def _deep_copy(data: Mapping[str, Any]) -> dict[str, Any]:
+    return {k: _deep_copy(v) if isinstance(v, Mapping) else v for k, v in data.items()}
+
+
+def read_yaml_mapping(path: Path) -> dict[str, Any]:
+    """Read a YAML file that must hold a mapping; errors name the file."""
+    if not path.is_file():
+        raise ConfigError(f"{path}: config file not found")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: invalid YAML ({' '.join(str(exc).split())})") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping of config sections, got {type(data).__name__}")
+    return data
+
+
+def load_simulate_config(config_file: Path | None = None, sets: Sequence[str] = ()) -> SimulateConfig:
+    """Defaults, then the YAML file, then ``--set`` overrides; validated into a :class:`SimulateConfig`."""
+    data = read_yaml_mapping(config_file) if config_file is not None else {}
+    data = apply_overrides(data, sets)
+    try:
+        return SimulateConfig.model_validate(data)
+    except ValidationError as exc:
+        source = str(config_file) if config_file is not None and not sets else ""
+        raise ConfigError(format_validation_error(exc, source)) from None

@@ -1,0 +1,318 @@
+"""Network folders: discovery, validation, reproducible cached ``netconvert`` builds and geometry.
+
+A network is a folder holding plain SUMO sources (``*.nod.xml``, ``*.edg.xml``, optional ``*.con.xml``),
+building footprints as a SUMO polygon file (``*.poly.xml``) and an optional ``network.yaml``
+(name, description, scale, extra netconvert options). Shipped networks live in ``sumo_nets/``; any
+other folder with the same files can be named by path.
+
+netconvert runs with ``--offset.disable-normalization`` so the built network keeps the source
+coordinates and the polygon file needs no offset.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+import subprocess
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from cosim.errors import NetworkError
+from sensors.geometry import Footprints
+
+FloatArray = NDArray[np.float64]
+
+NETS_ROOT = Path(__file__).resolve().parents[1] / "sumo_nets"
+BASE_NETCONVERT_OPTIONS: tuple[str, ...] = (
+    "--offset.disable-normalization",
+    "true",
+    "--no-turnarounds",
+    "true",
+    "--default.junctions.radius",
+    "0.6",
+    "--junctions.corner-detail",
+    "5",
+    "--default.lanewidth",
+    "0.35",
+    "--no-warnings",
+    "true",
+)
+
+
+class NetworkMeta(BaseModel):
+    """Contents of ``network.yaml``."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    name: str = Field(description="Network name used on the command line.")
+    description: str = Field(default="", description="One paragraph for `sightline nets list`.")
+    scale: float = Field(default=0.1, gt=0, description="Model scale (0.1 = QCar, 1/10).")
+    netconvert_options: tuple[str, ...] = Field(
+        default=(), description="Extra netconvert arguments appended to the defaults."
+    )
+
+
+@dataclass(frozen=True)
+class NetworkSource:
+    """A validated network folder (sources only; nothing built yet)."""
+
+    folder: Path
+    meta: NetworkMeta
+    nodes: tuple[Path, ...]
+    edges: tuple[Path, ...]
+    connections: tuple[Path, ...]
+    polygons: tuple[Path, ...]
+
+    @property
+    def name(self) -> str:
+        return self.meta.name
+
+    def source_files(self) -> tuple[Path, ...]:
+        return self.nodes + self.edges + self.connections + self.polygons
+
+
+def sumo_binary(name: str) -> str:
+    """Path of a SUMO executable (``sumo``, ``netconvert``) from the eclipse-sumo wheel or PATH."""
+    try:
+        import sumo
+
+        candidate = Path(sumo.SUMO_HOME) / "bin" / name
+        if candidate.exists():
+            return str(candidate)
+    except ImportError:
+        pass
+    found = shutil.which(name)
+    if found is None:
+        raise NetworkError(f"{name}: SUMO executable not found (install eclipse-sumo)")
+    return found
+
+
+def available_networks(root: Path = NETS_ROOT) -> list[str]:
+    """Names of the network folders under ``root`` (folders holding a ``*.nod.xml``)."""
+    if not root.is_dir():
+        return []
+    return sorted(p.name for p in root.iterdir() if p.is_dir() and any(p.glob("*.nod.xml")))
+
+
+def _check_xml(path: Path, root_tag: str) -> None:
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise NetworkError(f"{path}: broken XML ({exc})") from None
+    if root.tag != root_tag:
+        raise NetworkError(f"{path}: expected a <{root_tag}> root element, got <{root.tag}>")
+
+
+def resolve_network(name_or_path: str | Path, root: Path = NETS_ROOT) -> NetworkSource:
+    """Find and validate a network by name (folder under ``root``) or by folder path.
+
+    Raises:
+        NetworkError: unknown name (listing the available ones), missing sources, broken XML or a bad
+            ``network.yaml``.
+    """
+    text = str(name_or_path)
+    candidate = Path(text)
+    if (root / text).is_dir() and "/" not in text:
+        folder = root / text
+    elif candidate.is_dir():
+        folder = candidate
+    else:
+        names = ", ".join(available_networks(root)) or "none"
+        raise NetworkError(f"unknown network '{text}': not a folder; available networks: {names}")
+    folder = folder.resolve()
+    nodes = tuple(sorted(folder.glob("*.nod.xml")))
+    edges = tuple(sorted(folder.glob("*.edg.xml")))
+    if not nodes or not edges:
+        raise NetworkError(
+            f"{folder}: network folder needs SUMO sources (*.nod.xml and *.edg.xml), found none"
+        )
+    connections = tuple(sorted(folder.glob("*.con.xml")))
+    polygons = tuple(sorted(folder.glob("*.poly.xml")))
+    for path in nodes:
+        _check_xml(path, "nodes")
+    for path in edges:
+        _check_xml(path, "edges")
+    for path in connections:
+        _check_xml(path, "connections")
+    for path in polygons:
+        _check_xml(path, "additional")
+    meta_file = folder / "network.yaml"
+    raw: object = {"name": folder.name}
+    if meta_file.exists():
+        try:
+            raw = yaml.safe_load(meta_file.read_text()) or {}
+        except yaml.YAMLError as exc:
+            raise NetworkError(f"{meta_file}: broken YAML ({' '.join(str(exc).split())})") from None
+        if not isinstance(raw, dict):
+            raise NetworkError(f"{meta_file}: expected a mapping with name, description, scale")
+        raw.setdefault("name", folder.name)
+    try:
+        meta = NetworkMeta.model_validate(raw)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        loc = ".".join(str(p) for p in err["loc"])
+        raise NetworkError(f"{meta_file}: {loc}: {err['msg']}") from None
+    return NetworkSource(folder, meta, nodes, edges, connections, polygons)
+
+
+def _build_key(src: NetworkSource, options: tuple[str, ...], netconvert: str) -> str:
+    version = subprocess.run([netconvert, "--version"], capture_output=True, text=True, check=False).stdout
+    digest = hashlib.sha256()
+    digest.update(version.splitlines()[0].encode() if version else b"")
+    digest.update("\0".join(options).encode())
+    for path in src.nodes + src.edges + src.connections:
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def _strip_header(net_file: Path) -> None:
+    """Drop netconvert's generated-on comment (date, paths) so builds are byte-reproducible."""
+    text = net_file.read_text()
+    start = text.find("<!-- generated on")
+    if start >= 0:
+        end = text.find("-->", start)
+        text = text[:start] + text[end + 3 :].lstrip("\n")
+    net_file.write_text(text)
+
+
+def build_network(src: NetworkSource, force: bool = False) -> Path:
+    """Build ``<folder>/.build/<name>.net.xml`` with netconvert; reused while the sources are unchanged."""
+    netconvert = sumo_binary("netconvert")
+    options = BASE_NETCONVERT_OPTIONS + src.meta.netconvert_options
+    key = _build_key(src, options, netconvert)
+    out_dir = src.folder / ".build"
+    net_file = out_dir / f"{src.name}.net.xml"
+    stamp = out_dir / "build.key"
+    if not force and net_file.exists() and stamp.exists() and stamp.read_text().strip() == key:
+        return net_file
+    out_dir.mkdir(exist_ok=True)
+    tmp = out_dir / f".{src.name}.{key}.net.xml"
+    cmd = [netconvert]
+    for flag, files in (("-n", src.nodes), ("-e", src.edges), ("-x", src.connections)):
+        for path in files:
+            cmd += [flag, str(path)]
+    cmd += ["-o", str(tmp), *options]
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if proc.returncode != 0 or not tmp.exists():
+        detail = " ".join((proc.stderr or proc.stdout).split())[:300]
+        tmp.unlink(missing_ok=True)
+        raise NetworkError(f"{src.folder}: netconvert failed: {detail}")
+    _strip_header(tmp)
+    tmp.replace(net_file)
+    stamp.write_text(key + "\n")
+    return net_file
+
+
+def load_footprints(paths: tuple[Path, ...]) -> Footprints:
+    """Building polygons from SUMO polygon files: every ``<poly>`` whose type is ``building`` (or untyped)."""
+    polygons: list[FloatArray] = []
+    ids: list[str] = []
+    for path in paths:
+        for poly in ET.parse(path).getroot().iter("poly"):
+            if poly.get("type", "building") != "building":
+                continue
+            try:
+                pts = [tuple(float(c) for c in pair.split(",")) for pair in poly.get("shape", "").split()]
+                arr = np.array(pts, dtype=np.float64).reshape(-1, 2)
+            except ValueError:
+                raise NetworkError(f"{path}: poly '{poly.get('id')}': shape must be 'x,y x,y ...'") from None
+            if len(arr) >= 2 and np.allclose(arr[0], arr[-1]):
+                arr = arr[:-1]
+            if len(arr) < 3:
+                raise NetworkError(f"{path}: poly '{poly.get('id')}': a building needs at least 3 points")
+            polygons.append(arr)
+            ids.append(poly.get("id", f"building{len(ids)}"))
+    return Footprints.from_polygons(polygons, ids)
+
+
+@dataclass(frozen=True)
+class Lane:
+    """One lane (internal lanes included) of a built network."""
+
+    id: str
+    edge_id: str
+    index: int
+    length_m: float
+    width_m: float
+    shape: FloatArray
+    internal: bool
+    outgoing: tuple[tuple[str, str], ...]
+    """(next lane id, via internal lane id or "") for each connection leaving the lane."""
+
+
+@dataclass(frozen=True)
+class Network:
+    """A built network: the ``.net.xml`` path, its lanes and the building footprints."""
+
+    source: NetworkSource
+    net_file: Path
+    lanes: dict[str, Lane]
+    footprints: Footprints
+
+    @property
+    def name(self) -> str:
+        return self.source.name
+
+    @cached_property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """(xmin, ymin, xmax, ymax) of lanes and buildings, metres."""
+        pts = [lane.shape for lane in self.lanes.values()] + list(self.footprints.polygons)
+        allpts = np.concatenate(pts, axis=0)
+        lo, hi = allpts.min(axis=0), allpts.max(axis=0)
+        return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
+    def lane_polylines(self, internal: bool = True) -> list[tuple[FloatArray, float]]:
+        """(shape (K, 2), width m) of every lane, for drawing."""
+        return [(lane.shape, lane.width_m) for lane in self.lanes.values() if internal or not lane.internal]
+
+
+def load_network(src: NetworkSource, force_build: bool = False) -> Network:
+    """Build (cached) and read a network with its lanes and building footprints."""
+    net_file = build_network(src, force=force_build)
+    lanes: dict[str, Lane] = {}
+    root = ET.parse(net_file).getroot()
+    for edge in root.iter("edge"):
+        internal = edge.get("function") == "internal"
+        for lane in edge.iter("lane"):
+            shape = np.array(
+                [[float(c) for c in pt.split(",")[:2]] for pt in lane.get("shape", "").split()],
+                dtype=np.float64,
+            )
+            lid = lane.get("id", "")
+            lanes[lid] = Lane(
+                id=lid,
+                edge_id=edge.get("id", ""),
+                index=int(lane.get("index", "0")),
+                length_m=float(lane.get("length", "0")),
+                width_m=float(lane.get("width", "3.2")),
+                shape=shape,
+                internal=internal,
+                outgoing=(),
+            )
+    outgoing: dict[str, list[tuple[str, str]]] = {}
+    for con in root.iter("connection"):
+        from_lane = f"{con.get('from')}_{con.get('fromLane')}"
+        to_lane = f"{con.get('to')}_{con.get('toLane')}"
+        if from_lane in lanes and to_lane in lanes:
+            outgoing.setdefault(from_lane, []).append((to_lane, con.get("via", "")))
+    for lid, outs in outgoing.items():
+        lane = lanes[lid]
+        lanes[lid] = Lane(
+            lane.id,
+            lane.edge_id,
+            lane.index,
+            lane.length_m,
+            lane.width_m,
+            lane.shape,
+            lane.internal,
+            tuple(outs),
+        )
+    return Network(src, net_file, lanes, load_footprints(src.polygons))

@@ -1,0 +1,192 @@
+"""Lane paths through a network and the conflicting path pairs, derived from geometry alone.
+
+A *path* is the lane sequence a vehicle follows from a fringe lane to a sink lane (internal junction
+lanes included). Its arc coordinate ``s`` is SUMO's: the sum of lane lengths, so ``s`` equals the
+vehicle's departure position plus ``vehicle.getDistance``. Two paths *conflict* where their centre
+lines come closer than the sum of the vehicles' half widths: crossing, merging, or shared lanes
+(following / rear-end). Nothing here is specific to one network.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from cosim.errors import NetworkError
+from cosim.networks import Network
+
+FloatArray = NDArray[np.float64]
+
+SAMPLE_STEP_M = 0.02
+
+
+@dataclass(frozen=True)
+class LanePath:
+    """One drivable lane sequence.
+
+    Attributes:
+        id: stable id ``<first lane>-><last lane>``.
+        lanes: lane ids in driving order, internal lanes included.
+        edges: the non-internal edge ids (a SUMO route).
+        depart_lane: lane index on the first edge.
+        s_m: (K,) arc samples every ~2 cm from 0 to ``length_m``, in SUMO lane positions.
+        xy_m: (K, 2) centre-line points at ``s_m``.
+        heading_rad: (K,) driving direction at ``s_m`` (counter-clockwise from +x).
+        first_lane_length_m: length of the first lane (departure positions must lie on it).
+    """
+
+    id: str
+    lanes: tuple[str, ...]
+    edges: tuple[str, ...]
+    depart_lane: int
+    s_m: FloatArray = field(repr=False)
+    xy_m: FloatArray = field(repr=False)
+    heading_rad: FloatArray = field(repr=False)
+    first_lane_length_m: float
+
+    @property
+    def length_m(self) -> float:
+        return float(self.s_m[-1])
+
+    def locate(self, s_m: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Centre-line x, y and heading at arc positions ``s_m`` (any shape), clamped to the path."""
+        s = np.clip(s_m, 0.0, self.length_m)
+        idx = np.clip(np.searchsorted(self.s_m, s, side="right") - 1, 0, len(self.s_m) - 2)
+        s0, s1 = self.s_m[idx], self.s_m[idx + 1]
+        w = np.where(s1 > s0, (s - s0) / np.where(s1 > s0, s1 - s0, 1.0), 0.0)
+        x = self.xy_m[idx, 0] + w * (self.xy_m[idx + 1, 0] - self.xy_m[idx, 0])
+        y = self.xy_m[idx, 1] + w * (self.xy_m[idx + 1, 1] - self.xy_m[idx, 1])
+        return x, y, self.heading_rad[idx]
+
+
+@dataclass(frozen=True)
+class PathPair:
+    """Two paths whose corridors meet.
+
+    Attributes:
+        kind: ``crossing``, ``merging`` or ``following`` (shared first lane).
+        conflict_m: for each path, (first, last) arc position where it is within contact distance of the
+            other path; a run is over once both vehicles' rear ends are past ``last``.
+    """
+
+    a: LanePath
+    b: LanePath
+    kind: str
+    conflict_m: tuple[tuple[float, float], tuple[float, float]]
+
+    @property
+    def id(self) -> str:
+        return f"{self.a.id}|{self.b.id}"
+
+
+def _lane_chain(net: Network, lane_id: str, to_lane: str, via: str) -> list[str]:
+    chain: list[str] = []
+    cur = via
+    seen: set[str] = set()
+    while cur and cur not in seen:
+        seen.add(cur)
+        chain.append(cur)
+        nxt = [v for (t, v) in net.lanes[cur].outgoing if t == to_lane] if cur in net.lanes else []
+        cur = nxt[0] if nxt else ""
+    return [*chain, to_lane]
+
+
+def _sample_path(net: Network, lanes: list[str]) -> tuple[FloatArray, FloatArray]:
+    """Dense (s, xy) samples of a lane sequence; s in SUMO lane positions."""
+    s_parts: list[FloatArray] = []
+    xy_parts: list[FloatArray] = []
+    offset = 0.0
+    for lid in lanes:
+        lane = net.lanes[lid]
+        seg = np.diff(lane.shape, axis=0)
+        cum = np.concatenate([[0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))])
+        geom = cum[-1]
+        n = max(2, int(np.ceil(lane.length_m / SAMPLE_STEP_M)) + 1)
+        t = np.linspace(0.0, lane.length_m, n)
+        g = t * (geom / lane.length_m) if lane.length_m > 0 else t * 0.0
+        x = np.interp(g, cum, lane.shape[:, 0])
+        y = np.interp(g, cum, lane.shape[:, 1])
+        start = 1 if s_parts else 0
+        s_parts.append(offset + t[start:])
+        xy_parts.append(np.stack([x, y], axis=1)[start:])
+        offset += lane.length_m
+    return np.concatenate(s_parts), np.concatenate(xy_parts, axis=0)
+
+
+def enumerate_paths(net: Network) -> list[LanePath]:
+    """Every lane path from a fringe lane (no incoming connection) to a sink lane (no outgoing one)."""
+    normal = {lid: lane for lid, lane in net.lanes.items() if not lane.internal}
+    has_incoming = {t for lane in normal.values() for (t, _) in lane.outgoing}
+    sources = sorted(lid for lid in normal if lid not in has_incoming)
+    paths: list[LanePath] = []
+
+    def walk(seq: list[str]) -> None:
+        last = normal[seq[-1]]
+        if not last.outgoing:
+            lanes = list(seq)
+            s, xy = _sample_path(net, lanes)
+            d = np.diff(xy, axis=0)
+            heading = np.arctan2(d[:, 1], d[:, 0])
+            heading = np.concatenate([heading, heading[-1:]])
+            edges = tuple(
+                dict.fromkeys(net.lanes[lid].edge_id for lid in lanes if not net.lanes[lid].internal)
+            )
+            first = net.lanes[lanes[0]]
+            paths.append(
+                LanePath(
+                    id=f"{lanes[0]}->{lanes[-1]}",
+                    lanes=tuple(lanes),
+                    edges=edges,
+                    depart_lane=first.index,
+                    s_m=s,
+                    xy_m=xy,
+                    heading_rad=heading,
+                    first_lane_length_m=first.length_m,
+                )
+            )
+            return
+        for to_lane, via in last.outgoing:
+            if to_lane in seq:
+                continue
+            chain = _lane_chain(net, last.id, to_lane, via)
+            walk(seq + chain)
+
+    for src in sources:
+        walk([src])
+    if not paths:
+        raise NetworkError(f"{net.source.folder}: no drivable lane path from a fringe lane to a sink lane")
+    return paths
+
+
+def conflicting_pairs(paths: list[LanePath], contact_m: float) -> list[PathPair]:
+    """All unordered path pairs (a path with itself included) whose centre lines come within ``contact_m``."""
+    pairs: list[PathPair] = []
+    trees = [cKDTree(p.xy_m) for p in paths]
+    for i, j in itertools.combinations_with_replacement(range(len(paths)), 2):
+        a, b = paths[i], paths[j]
+        if i == j:
+            kind = "following"
+            conflict = ((0.0, a.length_m), (0.0, b.length_m))
+        else:
+            dist_a, _ = trees[j].query(a.xy_m, distance_upper_bound=contact_m)
+            dist_b, _ = trees[i].query(b.xy_m, distance_upper_bound=contact_m)
+            near_a = np.flatnonzero(np.isfinite(dist_a))
+            near_b = np.flatnonzero(np.isfinite(dist_b))
+            if len(near_a) == 0 or len(near_b) == 0:
+                continue
+            if a.lanes[0] == b.lanes[0]:
+                kind = "following"
+            elif a.lanes[-1] == b.lanes[-1]:
+                kind = "merging"
+            else:
+                kind = "crossing"
+            conflict = (
+                (float(a.s_m[near_a[0]]), float(a.s_m[near_a[-1]])),
+                (float(b.s_m[near_b[0]]), float(b.s_m[near_b[-1]])),
+            )
+        pairs.append(PathPair(a, b, kind, conflict))
+    return pairs

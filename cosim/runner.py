@@ -1,0 +1,333 @@
+"""The co-simulation loop: plan a run, drive it in SUMO, check collisions twice, record sensor frames.
+
+``simulate`` runs many runs, in this process (``workers=1``) or in a pool of worker processes (one
+libsumo simulation each). Run ``i`` draws only from ``SeedSequence(seed, spawn_key=(i,))``, so the
+tables do not depend on the worker count.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing as mp
+import traceback
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from cosim.config import SimulateConfig
+from cosim.errors import SimulationError
+from cosim.networks import Network, NetworkSource, load_network
+from cosim.paths import PathPair, conflicting_pairs, enumerate_paths
+from cosim.scenario import RunPlan, sample_run
+from cosim.session import StepState, SumoSession, VehicleSpec
+from sensors.geometry import (
+    Footprints,
+    box_corners,
+    boxes_distance,
+    boxes_overlap,
+    range_bearing,
+    world_to_ego,
+)
+from sensors.snapshot import Snapshot
+
+log = logging.getLogger(__name__)
+
+STREAMS = ("scenario", "driver", "sensors", "v2v")
+
+
+def run_generators(seed: int, run_id: int) -> dict[str, np.random.Generator]:
+    """The independent generators of run ``run_id``: ``SeedSequence(seed, spawn_key=(run_id,))`` children."""
+    children = np.random.SeedSequence(seed, spawn_key=(run_id,)).spawn(len(STREAMS))
+    return {
+        name: np.random.Generator(np.random.PCG64(ss)) for name, ss in zip(STREAMS, children, strict=True)
+    }
+
+
+def sumo_step_s(config: SimulateConfig) -> float:
+    """SUMO counts time in whole milliseconds: the sensor period / k rounded to 1 ms (7.4 Hz, k=5: 27 ms)."""
+    return max(0.001, round(config.sim.dt_s, 3))
+
+
+@dataclass
+class RunResult:
+    """One run's row for ``runs.parquet`` and its frame rows for ``frames.parquet``."""
+
+    run: dict[str, Any]
+    frames: list[dict[str, Any]] = field(default_factory=list)
+
+
+@dataclass
+class SimContext:
+    """What every run of a ``simulate`` call shares: network, path pairs, config."""
+
+    network: Network
+    pairs: list[PathPair]
+    config: SimulateConfig
+    seed: int
+    sensing: bool = True
+
+    @staticmethod
+    def create(src: NetworkSource, config: SimulateConfig, seed: int, sensing: bool = True) -> SimContext:
+        network = load_network(src)
+        pairs = conflicting_pairs(enumerate_paths(network), contact_m=config.scenario.vehicle.width_m)
+        return SimContext(network, pairs, config, seed, sensing)
+
+    def session(self) -> SumoSession:
+        v = self.config.scenario.vehicle
+        return SumoSession(self.network.net_file, sumo_step_s(self.config), v.length_m, v.width_m, v.height_m)
+
+
+def _plan_row(plan: RunPlan) -> dict[str, Any]:
+    row: dict[str, Any] = {
+        "planned_kind": plan.planned_kind,
+        "route_pair": plan.pair.id,
+        "encounter": plan.pair.kind,
+    }
+    for veh in plan.vehicles:
+        p = veh.params
+        row.update(
+            {
+                f"{veh.id}_route": veh.path.id,
+                f"{veh.id}_depart_pos_m": veh.depart_pos_m,
+                f"{veh.id}_v_init_mps": p.v_init_mps,
+                f"{veh.id}_v_max_mps": p.v_max_mps,
+                f"{veh.id}_a_mu_mps2": p.a_mu_mps2,
+                f"{veh.id}_sigma_a_mps2": p.sigma_a_mps2,
+                f"{veh.id}_brake_time_s": veh.brake.start_s if veh.brake else float("nan"),
+                f"{veh.id}_brake_decel_mps2": veh.brake.decel_mps2 if veh.brake else float("nan"),
+            }
+        )
+    return row
+
+
+def _gt_frame_rows(snap: Snapshot, frame: int) -> list[dict[str, Any]]:
+    rows: list[dict[str, Any]] = []
+    n = len(snap.ids)
+    for e in range(n):
+        bx, by = world_to_ego(snap.x_m[e], snap.y_m[e], snap.heading_rad[e], snap.x_m, snap.y_m)
+        d, theta = range_bearing(bx, by)
+        for t in range(n):
+            if t == e:
+                continue
+            rows.append(
+                {
+                    "frame": frame,
+                    "time_s": snap.time_s,
+                    "ego_id": snap.ids[e],
+                    "target_id": snap.ids[t],
+                    "ego_x_m": snap.x_m[e],
+                    "ego_y_m": snap.y_m[e],
+                    "ego_heading_rad": snap.heading_rad[e],
+                    "ego_speed_mps": snap.speed_mps[e],
+                    "tgt_x_m": snap.x_m[t],
+                    "tgt_y_m": snap.y_m[t],
+                    "tgt_heading_rad": snap.heading_rad[t],
+                    "tgt_speed_mps": snap.speed_mps[t],
+                    "gt_d_m": float(d[t]),
+                    "gt_theta_rad": float(theta[t]),
+                }
+            )
+    return rows
+
+
+def simulate_run(ctx: SimContext, session: SumoSession, run_id: int) -> RunResult:
+    """Plan and drive one run in an open session; errors are recorded in ``status``, not raised."""
+    cfg = ctx.config
+    rngs = run_generators(ctx.seed, run_id)
+    dt = sumo_step_s(cfg)
+    k = cfg.sim.substeps
+    base = {"run_id": run_id, "seed": ctx.seed, "network": ctx.network.name}
+    try:
+        plan = sample_run(ctx.pairs, cfg.scenario, cfg.sim, dt, rngs["scenario"], rngs["driver"])
+    except ValueError as exc:
+        return RunResult({**base, **_empty_outcome(), "status": f"error: planning failed: {exc}"})
+    row = {**base, **_plan_row(plan)}
+    pipeline = None
+    if ctx.sensing:
+        from sensors.pipeline import SensorPipeline
+
+        footprints = ctx.network.footprints if cfg.occlusion.enabled else Footprints()
+        pipeline = SensorPipeline(
+            cfg.sensors, cfg.v2v, footprints, [v.id for v in plan.vehicles], rngs["sensors"], rngs["v2v"]
+        )
+        row["occlusion_enabled"] = cfg.occlusion.enabled
+        for vid, eq in pipeline.equipped.items():
+            row[f"{vid}_v2v_equipped"] = eq
+    try:
+        outcome, frames = _drive(ctx, session, plan, pipeline, dt, k)
+    except Exception as exc:
+        log.warning("run %d failed: %s", run_id, exc)
+        detail = " ".join(f"{type(exc).__name__}: {exc}".split())[:300]
+        return RunResult({**row, **_empty_outcome(), "status": f"error: {detail}"})
+    for fr in frames:
+        fr["run_id"] = run_id
+    return RunResult({**row, **outcome, "status": "ok"}, frames)
+
+
+def _empty_outcome() -> dict[str, Any]:
+    return {
+        "kind": "",
+        "collision": False,
+        "collision_time_s": float("nan"),
+        "collision_frame": -1,
+        "n_frames": 0,
+        "sumo_collision": False,
+        "geom_collision": False,
+        "min_gap_m": float("nan"),
+    }
+
+
+def _drive(
+    ctx: SimContext, session: SumoSession, plan: RunPlan, pipeline: Any, dt: float, k: int
+) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    cfg = ctx.config
+    session.reset()
+    session.insert(
+        [VehicleSpec(v.id, v.path.edges, v.path.depart_lane, v.depart_pos_m) for v in plan.vehicles]
+    )
+    state = session.step()
+    if len(state.snapshot.ids) != 2:
+        raise SimulationError(f"insertion failed, vehicles present: {state.snapshot.ids}")
+    t0 = state.snapshot.time_s
+    length = cfg.scenario.vehicle.length_m
+    last = {v.id: v.clear_after_m for v in plan.vehicles}
+    departs = {v.id: v.depart_pos_m for v in plan.vehicles}
+    n_max = min(len(plan.vehicles[0].speeds_mps), round(cfg.sim.max_duration_s / dt))
+    frames: list[dict[str, Any]] = []
+    sumo_hit_step = -1
+    geom_hit_step = -1
+    min_gap = float("inf")
+    n = 0
+    for n in range(n_max):
+        session.set_speeds(
+            {v.id: float(v.speeds_mps[n]) for v in plan.vehicles if v.id in state.snapshot.ids}
+        )
+        state = session.step()
+        snap = state.snapshot
+        if len(snap.ids) == 2:
+            gap, overlap = _geometry(snap)
+            min_gap = min(min_gap, gap)
+            if overlap and geom_hit_step < 0:
+                geom_hit_step = n
+        if state.sumo_collisions and sumo_hit_step < 0:
+            sumo_hit_step = n
+        if pipeline is not None:
+            pipeline.on_sim_step(snap)
+        if n % k == 0:
+            frame = n // k
+            if pipeline is not None and len(snap.ids) == 2:
+                extra = pipeline.on_frame(snap, frame)
+                base_rows = _gt_frame_rows(snap, frame)
+                frames.extend({**b, **e} for b, e in zip(base_rows, extra, strict=True))
+            elif len(snap.ids) == 2:
+                frames.extend(_gt_frame_rows(snap, frame))
+            if sumo_hit_step >= 0 or _cleared(state, departs, last, length) or len(snap.ids) < 2:
+                break
+    collided = sumo_hit_step >= 0
+    kind = "collision" if collided else ("near_miss" if min_gap < cfg.scenario.near_miss_gap_m else "safe")
+    n_frames = len({f["frame"] for f in frames})
+    outcome = {
+        "kind": kind,
+        "collision": collided,
+        "collision_time_s": (sumo_hit_step + 1) * dt + t0 - dt if collided else float("nan"),
+        "collision_frame": (sumo_hit_step + k - 1) // k if collided else -1,
+        "n_frames": n_frames,
+        "sumo_collision": collided,
+        "geom_collision": geom_hit_step >= 0,
+        "min_gap_m": 0.0 if geom_hit_step >= 0 else min_gap,
+        "duration_s": (n + 1) * dt,
+    }
+    return outcome, frames
+
+
+def _geometry(snap: Snapshot) -> tuple[float, bool]:
+    """Shapely check of the two boxes: (distance m, overlap)."""
+    corners = box_corners(snap.x_m, snap.y_m, snap.heading_rad, snap.length_m, snap.width_m)
+    overlap = boxes_overlap(corners[0], corners[1])
+    return (0.0 if overlap else boxes_distance(corners[0], corners[1])), overlap
+
+
+def _cleared(state: StepState, departs: dict[str, float], last: dict[str, float], length: float) -> bool:
+    """Both rear ends past the last point of their conflict zone (or the vehicle has left)."""
+    for vid, s_last in last.items():
+        if vid in state.arrived or vid not in state.distance_m:
+            continue
+        if departs[vid] + state.distance_m[vid] - length <= s_last:
+            return False
+    return True
+
+
+# ---------------------------------------------------------------- batches of runs
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _worker_init(src: NetworkSource, config: SimulateConfig, seed: int, sensing: bool) -> None:
+    ctx = SimContext.create(src, config, seed, sensing)
+    session = ctx.session()
+    session.__enter__()
+    _WORKER["ctx"] = ctx
+    _WORKER["session"] = session
+
+
+def _worker_runs(run_ids: Sequence[int]) -> list[RunResult]:
+    ctx, session = _WORKER["ctx"], _WORKER["session"]
+    try:
+        return [simulate_run(ctx, session, i) for i in run_ids]
+    except Exception:
+        raise RuntimeError(traceback.format_exc()) from None
+
+
+def iter_runs(
+    src: NetworkSource,
+    config: SimulateConfig,
+    seed: int,
+    run_ids: Sequence[int],
+    workers: int = 1,
+    sensing: bool = True,
+    chunk: int = 4,
+) -> Iterator[RunResult]:
+    """Yield the results of ``run_ids`` (in completion order for ``workers > 1``)."""
+    if workers <= 1:
+        ctx = SimContext.create(src, config, seed, sensing)
+        with ctx.session() as session:
+            for i in run_ids:
+                yield simulate_run(ctx, session, i)
+        return
+    chunks = [list(run_ids[i : i + chunk]) for i in range(0, len(run_ids), chunk)]
+    with ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=mp.get_context("spawn"),
+        initializer=_worker_init,
+        initargs=(src, config, seed, sensing),
+    ) as pool:
+        for results in pool.map(_worker_runs, chunks):
+            yield from results
+
+
+def simulate(
+    src: NetworkSource,
+    config: SimulateConfig,
+    n_runs: int,
+    seed: int,
+    workers: int = 1,
+    sensing: bool = True,
+    progress: Callable[[int], None] | None = None,
+    first_run_id: int = 0,
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Simulate runs ``first_run_id .. first_run_id + n_runs - 1``; returns (run rows, frame rows), sorted."""
+    runs: list[dict[str, Any]] = []
+    frames: list[dict[str, Any]] = []
+    ids = list(range(first_run_id, first_run_id + n_runs))
+    for result in iter_runs(src, config, seed, ids, workers, sensing):
+        runs.append(result.run)
+        frames.extend(result.frames)
+        if progress is not None:
+            progress(1)
+    runs.sort(key=lambda r: r["run_id"])
+    frames.sort(key=lambda f: (f["run_id"], f["frame"], f["ego_id"], f["target_id"]))
+    return runs, frames

@@ -1,0 +1,291 @@
+"""Scenario sampler: picks a conflicting path pair and plans a two-vehicle encounter of a chosen kind.
+
+For each run (all draws from the run's own generators):
+    1. the planned kind is drawn: collision with probability ``collision_share``, near miss with
+       ``near_miss_share``, safe otherwise;
+    2. a conflicting path pair is drawn uniformly (this sets both approach directions, i.e. the
+       orientations), and which vehicle takes which path;
+    3. each vehicle's eq. (1) parameters and per-frame accelerations are drawn, giving its exact speed
+       profile (see :mod:`cosim.driver`);
+    4. vehicle 0's start is uniform along its first lane; vehicle 1's start is uniform among the
+       positions on its first lane for which the predicted encounter (oriented boxes moved along the
+       lane centre lines with those profiles) has the planned kind: boxes overlapping by >= 4 cm for a
+       collision, staying > ``near_miss_gap_m`` apart for a safe run. A near miss starts from a
+       collision geometry and makes one vehicle brake and yield, with the brake onset drawn uniformly
+       among those that leave a gap in (5 cm, ``near_miss_gap_m``).
+The label is whatever SUMO then reports; the plan only steers the mix of kinds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cosim.config import ScenarioConfig, SimConfig
+from cosim.driver import BrakePlan, DriverParams, distance_travelled, draw_frame_accelerations, speed_profile
+from cosim.paths import LanePath, PathPair
+
+FloatArray = NDArray[np.float64]
+
+KINDS = ("safe", "near_miss", "collision")
+N_CANDIDATES = 160
+COLLISION_MARGIN_M = 0.04
+END_MARGIN_M = 0.5
+MAX_TRIES = 60
+
+
+@dataclass(frozen=True)
+class VehiclePlan:
+    """One vehicle of a planned run."""
+
+    id: str
+    path: LanePath
+    depart_pos_m: float
+    params: DriverParams
+    speeds_mps: FloatArray
+    brake: BrakePlan | None
+    clear_after_m: float
+    """Arc position the rear end must pass to be clear of the conflict zone."""
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """A planned run: the pair, the planned kind and both vehicles (speeds per SUMO step)."""
+
+    pair: PathPair
+    planned_kind: str
+    vehicles: tuple[VehiclePlan, VehiclePlan]
+    predicted_gap_m: float
+
+
+def _centres(
+    path: LanePath, s_front: FloatArray, length_m: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Body centres as SUMO reports them: heading along the chord from the rear to the front bumper."""
+    xf, yf, _ = path.locate(s_front)
+    xr, yr, _ = path.locate(np.asarray(s_front) - length_m)
+    h = np.arctan2(yf - yr, xf - xr)
+    return xf - 0.5 * length_m * np.cos(h), yf - 0.5 * length_m * np.sin(h), h
+
+
+def box_separation(
+    xa: FloatArray,
+    ya: FloatArray,
+    ha: FloatArray,
+    xb: FloatArray,
+    yb: FloatArray,
+    hb: FloatArray,
+    length_m: float,
+    width_m: float,
+) -> FloatArray:
+    """Separating-axis separation of two equal oriented boxes (broadcast arrays), metres.
+
+    Negative means overlap (its magnitude is the penetration depth along the best axis); positive
+    values are a lower bound on the distance between the boxes (exact when they face each other).
+    """
+    dx, dy = xb - xa, yb - ya
+    best = np.full(np.broadcast(dx, ha, hb).shape, -np.inf)
+    half_l, half_w = 0.5 * length_m, 0.5 * width_m
+    for h_axis in (ha, ha + np.pi / 2, hb, hb + np.pi / 2):
+        ux, uy = np.cos(h_axis), np.sin(h_axis)
+        dist = np.abs(dx * ux + dy * uy)
+        ra = half_l * np.abs(np.cos(ha) * ux + np.sin(ha) * uy) + half_w * np.abs(
+            -np.sin(ha) * ux + np.cos(ha) * uy
+        )
+        rb = half_l * np.abs(np.cos(hb) * ux + np.sin(hb) * uy) + half_w * np.abs(
+            -np.sin(hb) * ux + np.cos(hb) * uy
+        )
+        best = np.maximum(best, dist - ra - rb)
+    return best
+
+
+@dataclass(frozen=True)
+class _Prediction:
+    gap_m: FloatArray
+    """(C,) smallest separation until the predicted end of each candidate run."""
+    t_closest_s: FloatArray
+    """(C,) time of that smallest separation."""
+
+
+def _predict(
+    pair: PathPair,
+    s_a: FloatArray,
+    s_b: FloatArray,
+    paths: tuple[LanePath, LanePath],
+    cfg: ScenarioConfig,
+    dt_s: float,
+) -> _Prediction:
+    """Predicted encounter for trajectories ``s_a`` (C, N) or (N,) and ``s_b`` (C, N) of front positions."""
+    length, width = cfg.vehicle.length_m, cfg.vehicle.width_m
+    xa, ya, ha = _centres(paths[0], s_a, length)
+    xb, yb, hb = _centres(paths[1], s_b, length)
+    sep = np.atleast_2d(box_separation(xa, ya, ha, xb, yb, hb, length, width))
+    last_a, last_b = zone_ends(pair, paths)
+    sa2, sb2 = np.atleast_2d(s_a), np.atleast_2d(s_b)
+    gone = (sa2 >= paths[0].length_m - END_MARGIN_M) | (sb2 >= paths[1].length_m - END_MARGIN_M)
+    cleared = ((sa2 - length > last_a - 1e-6) & (sb2 - length > last_b - 1e-6)) | gone
+    hit = (sep < 0) & ~gone
+    # a run stops at the first contact or once both have cleared the conflict zone
+    stop = np.where((hit | cleared).any(axis=1), np.argmax(hit | cleared, axis=1), sep.shape[1] - 1)
+    steps = np.arange(sep.shape[1])[None, :]
+    masked = np.where(steps <= stop[:, None], sep, np.inf)
+    idx = np.argmin(masked, axis=1)
+    return _Prediction(masked[np.arange(len(idx)), idx], idx * dt_s)
+
+
+def zone_ends(pair: PathPair, paths: tuple[LanePath, LanePath]) -> tuple[float, float]:
+    """Last arc position of the conflict zone on each of ``paths`` (the pair's paths, in either order)."""
+    if paths[0] is pair.a:
+        return pair.conflict_m[0][1], pair.conflict_m[1][1]
+    return pair.conflict_m[1][1], pair.conflict_m[0][1]
+
+
+def _draw_params(cfg: ScenarioConfig, rng: np.random.Generator) -> DriverParams:
+    v_max = cfg.v_max_mps.sample(rng)
+    return DriverParams(
+        v_max_mps=v_max,
+        a_mu_mps2=cfg.a_mu_mps2.sample(rng),
+        sigma_a_mps2=cfg.sigma_a_mps2.sample(rng),
+        v_init_mps=cfg.v_init_fraction.sample(rng) * v_max,
+    )
+
+
+def _start_range(path: LanePath, length_m: float) -> tuple[float, float]:
+    return length_m + 0.05, path.first_lane_length_m - 0.05
+
+
+def sample_run(
+    pairs: list[PathPair],
+    scenario: ScenarioConfig,
+    sim: SimConfig,
+    dt_s: float,
+    scenario_rng: np.random.Generator,
+    driver_rng: np.random.Generator,
+) -> RunPlan:
+    """Plan one run (see the module docstring). ``dt_s`` is the SUMO step actually used."""
+    usable = [p for p in pairs if p.kind in scenario.encounters]
+    if not usable:
+        raise ValueError(f"no conflicting path pair of kinds {scenario.encounters}")
+    u = scenario_rng.random()
+    planned = (
+        "collision"
+        if u < scenario.collision_share
+        else ("near_miss" if u < scenario.collision_share + scenario.near_miss_share else "safe")
+    )
+    n_steps = int(np.ceil(sim.max_duration_s / dt_s)) + 1
+    n_frames = n_steps // sim.substeps + 2
+    length = scenario.vehicle.length_m
+    fallback: RunPlan | None = None
+    for _ in range(MAX_TRIES):
+        pair = usable[int(scenario_rng.integers(len(usable)))]
+        paths = (pair.a, pair.b) if scenario_rng.random() < 0.5 else (pair.b, pair.a)
+        params = (_draw_params(scenario, driver_rng), _draw_params(scenario, driver_rng))
+        eps = tuple(draw_frame_accelerations(p, n_frames, driver_rng) for p in params)
+        speeds = [speed_profile(p, e, n_steps, dt_s, sim.substeps) for p, e in zip(params, eps, strict=True)]
+        travel = [distance_travelled(v, dt_s) for v in speeds]
+        lo0, hi0 = _start_range(paths[0], length)
+        lo1, hi1 = _start_range(paths[1], length)
+        if hi0 <= lo0 or hi1 <= lo1:
+            continue
+        s0 = float(scenario_rng.uniform(lo0, hi0))
+        cand = np.linspace(lo1, hi1, N_CANDIDATES)
+        s_a = s0 + travel[0]
+        s_b = cand[:, None] + travel[1][None, :]
+        pred = _predict(pair, s_a, s_b, paths, scenario, dt_s)
+        start_ok = _predict(pair, s_a[:1], s_b[:, :1], paths, scenario, dt_s).gap_m > 0.1
+        timely = pred.t_closest_s >= scenario.approach_min_s
+        collide = start_ok & timely & (pred.gap_m < -COLLISION_MARGIN_M)
+        safe = start_ok & (pred.gap_m > scenario.near_miss_gap_m + 0.05)
+        brake: BrakePlan | None = None
+        yielding = -1
+        ok = np.flatnonzero(safe if planned == "safe" else collide)
+        if len(ok) == 0:
+            if fallback is None and np.any(safe):
+                pick = int(scenario_rng.choice(np.flatnonzero(safe)))
+                fallback = _plan(
+                    pair,
+                    "safe",
+                    paths,
+                    (s0, float(cand[pick])),
+                    params,
+                    speeds,
+                    None,
+                    -1,
+                    float(pred.gap_m[pick]),
+                )
+            continue
+        pick = int(scenario_rng.choice(ok))
+        starts = (s0, float(cand[pick]))
+        gap = float(pred.gap_m[pick])
+        if planned == "near_miss":
+            yielding = int(scenario_rng.integers(2))
+            found = _plan_brake(
+                pair, paths, starts, params, eps, travel, yielding, scenario, sim, dt_s, n_steps, scenario_rng
+            )
+            if found is None:
+                continue
+            brake, speeds[yielding], gap = found
+        return _plan(pair, planned, paths, starts, params, speeds, brake, yielding, gap)
+    if fallback is not None:
+        return fallback
+    raise ValueError("could not plan an encounter on this network: no path pair gives a valid start")
+
+
+def _plan_brake(
+    pair: PathPair,
+    paths: tuple[LanePath, LanePath],
+    starts: tuple[float, float],
+    params: tuple[DriverParams, DriverParams],
+    eps: tuple[FloatArray, ...],
+    travel: list[FloatArray],
+    yielding: int,
+    cfg: ScenarioConfig,
+    sim: SimConfig,
+    dt_s: float,
+    n_steps: int,
+    rng: np.random.Generator,
+) -> tuple[BrakePlan, FloatArray, float] | None:
+    """A brake onset for vehicle ``yielding`` leaving a gap in (5 cm, near_miss_gap_m), or None."""
+    decel = cfg.brake_decel_mps2.sample(rng)
+    pause = cfg.brake_pause_s.sample(rng)
+    onsets = np.arange(0.0, sim.max_duration_s, 2 * dt_s)
+    profiles = [
+        speed_profile(
+            params[yielding], eps[yielding], n_steps, dt_s, sim.substeps, BrakePlan(t, decel, pause)
+        )
+        for t in onsets
+    ]
+    moved = np.stack([distance_travelled(v, dt_s) for v in profiles])
+    other = 1 - yielding
+    s_y = starts[yielding] + moved
+    s_o = np.broadcast_to(starts[other] + travel[other], s_y.shape)
+    s_a, s_b = (s_y, s_o) if yielding == 0 else (s_o, s_y)
+    pred = _predict(pair, s_a, s_b, paths, cfg, dt_s)
+    ok = np.flatnonzero((pred.gap_m > 0.05) & (pred.gap_m < cfg.near_miss_gap_m - 0.03))
+    if len(ok) == 0:
+        return None
+    pick = int(rng.choice(ok))
+    return BrakePlan(float(onsets[pick]), decel, pause), profiles[pick], float(pred.gap_m[pick])
+
+
+def _plan(
+    pair: PathPair,
+    planned: str,
+    paths: tuple[LanePath, LanePath],
+    starts: tuple[float, float],
+    params: tuple[DriverParams, DriverParams],
+    speeds: list[FloatArray],
+    brake: BrakePlan | None,
+    yielding: int,
+    gap: float,
+) -> RunPlan:
+    ends = zone_ends(pair, paths)
+    vehicles = tuple(
+        VehiclePlan(
+            f"v{i}", paths[i], starts[i], params[i], speeds[i], brake if i == yielding else None, ends[i]
+        )
+        for i in range(2)
+    )
+    return RunPlan(pair, planned, (vehicles[0], vehicles[1]), gap)

@@ -1,0 +1,235 @@
+"""``SumoSession``: the one owner of the in-process SUMO simulation (libsumo).
+
+This is the only module that imports libsumo and the only caller of ``simulationStep()``. libsumo
+allows one simulation per process, so parallel runs use separate processes (see ``cosim.runner``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import numpy as np
+
+from cosim.errors import SimulationError
+from cosim.networks import sumo_binary
+from sensors.snapshot import Snapshot
+
+SPEED_MODE_ALL_CHECKS_OFF = 32
+LANE_CHANGE_MODE_OFF = 0
+
+
+@dataclass(frozen=True)
+class VehicleSpec:
+    """A vehicle to insert: route edges, departure lane index and front-bumper position (m)."""
+
+    id: str
+    edges: tuple[str, ...]
+    depart_lane: int
+    depart_pos_m: float
+
+
+@dataclass(frozen=True)
+class StepState:
+    """What one step reports besides the snapshot: SUMO's collisions and each vehicle's path arc."""
+
+    snapshot: Snapshot
+    sumo_collisions: tuple[tuple[str, str], ...]
+    distance_m: dict[str, float]
+    arrived: tuple[str, ...]
+
+
+def _libsumo() -> Any:
+    import libsumo
+
+    return libsumo
+
+
+def sumo_version() -> str:
+    """Version string of the SUMO build behind libsumo (e.g. ``SUMO 1.28.0``)."""
+    return str(_libsumo().getVersion()[1])
+
+
+class SumoSession:
+    """Context manager around one libsumo simulation.
+
+    ``with SumoSession(net_file, dt_s) as sim:`` starts SUMO with collision detection on junctions and a
+    mingap factor of 0 (vehicles collide only when their boxes touch), teleports off, and the collision
+    action ``warn`` so both vehicles stay where they hit. :meth:`reset` reloads the network for the next
+    run so runs never depend on each other.
+    """
+
+    def __init__(
+        self,
+        net_file: Path,
+        dt_s: float,
+        vehicle_length_m: float = 0.425,
+        vehicle_width_m: float = 0.192,
+        vehicle_height_m: float = 0.182,
+        extra_args: Sequence[str] = (),
+    ) -> None:
+        self.net_file = Path(net_file)
+        self.dt_s = float(dt_s)
+        self.length_m = vehicle_length_m
+        self.width_m = vehicle_width_m
+        self.height_m = vehicle_height_m
+        self._extra = tuple(extra_args)
+        self._ts: Any = None
+        self._ids: tuple[str, ...] = ()
+        self._type_id = "qcar"
+
+    def _args(self) -> list[str]:
+        return [
+            "-n",
+            str(self.net_file),
+            "--step-length",
+            repr(self.dt_s),
+            "--collision.check-junctions",
+            "true",
+            "--collision.mingap-factor",
+            "0",
+            "--collision.action",
+            "warn",
+            "--time-to-teleport",
+            "-1",
+            "--no-step-log",
+            "true",
+            "--no-warnings",
+            "true",
+            "--duration-log.disable",
+            "true",
+            "--seed",
+            "0",
+            *self._extra,
+        ]
+
+    def __enter__(self) -> SumoSession:
+        ts = _libsumo()
+        try:
+            ts.start([sumo_binary("sumo"), *self._args()])
+        except Exception as exc:
+            raise SimulationError(f"SUMO failed to start on {self.net_file}: {exc}") from exc
+        self._ts = ts
+        self._define_type()
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        if self._ts is not None:
+            self._ts.close()
+            self._ts = None
+
+    @property
+    def ts(self) -> Any:
+        if self._ts is None:
+            raise SimulationError("SumoSession used outside its 'with' block")
+        return self._ts
+
+    def _define_type(self) -> None:
+        vt = self.ts.vehicletype
+        vt.copy("DEFAULT_VEHTYPE", self._type_id)
+        vt.setLength(self._type_id, self.length_m)
+        vt.setWidth(self._type_id, self.width_m)
+        vt.setHeight(self._type_id, self.height_m)
+        vt.setMinGap(self._type_id, 0.05)
+        vt.setMaxSpeed(self._type_id, 20.0)
+        vt.setAccel(self._type_id, 20.0)
+        vt.setDecel(self._type_id, 20.0)
+        vt.setEmergencyDecel(self._type_id, 20.0)
+        vt.setImperfection(self._type_id, 0.0)
+        vt.setSpeedFactor(self._type_id, 1.0)
+        vt.setSpeedDeviation(self._type_id, 0.0)
+
+    def reset(self) -> None:
+        """Reload the network: time back to 0, no vehicles."""
+        self.ts.load(self._args())
+        self._define_type()
+        self._ids = ()
+
+    def insert(self, vehicles: Sequence[VehicleSpec]) -> None:
+        """Add vehicles at speed 0 (avoids insertion failures near junctions), all checks off."""
+        ts = self.ts
+        for spec in vehicles:
+            route_id = f"route_{spec.id}"
+            ts.route.add(route_id, list(spec.edges))
+            ts.vehicle.add(
+                spec.id,
+                route_id,
+                typeID=self._type_id,
+                depart="now",
+                departLane=str(spec.depart_lane),
+                departPos=repr(float(spec.depart_pos_m)),
+                departSpeed="0",
+            )
+            ts.vehicle.setSpeedMode(spec.id, SPEED_MODE_ALL_CHECKS_OFF)
+            ts.vehicle.setLaneChangeMode(spec.id, LANE_CHANGE_MODE_OFF)
+        self._ids = tuple(spec.id for spec in vehicles)
+
+    def set_speeds(self, speeds_mps: dict[str, float]) -> None:
+        """Command each vehicle's speed for the next step (the driver model, eq. 1)."""
+        vehicle = self.ts.vehicle
+        for vid, v in speeds_mps.items():
+            vehicle.setSpeed(vid, float(v))
+
+    def step(self) -> StepState:
+        """Advance one step and read every tracked vehicle (body centre, heading CCW from +x)."""
+        ts = self.ts
+        ts.simulationStep()
+        collisions = tuple((c.collider, c.victim) for c in ts.simulation.getCollisions())
+        arrived = tuple(ts.simulation.getArrivedIDList())
+        present = [vid for vid in self._ids if vid not in arrived]
+        vehicle = ts.vehicle
+        n = len(present)
+        front = np.empty((n, 2))
+        angle = np.empty(n)
+        speed = np.empty(n)
+        distance: dict[str, float] = {}
+        for i, vid in enumerate(present):
+            front[i] = vehicle.getPosition(vid)
+            angle[i] = vehicle.getAngle(vid)
+            speed[i] = vehicle.getSpeed(vid)
+            distance[vid] = vehicle.getDistance(vid)
+        heading = sumo_angle_to_heading_rad(angle)
+        cx, cy = front_to_centre(front[:, 0], front[:, 1], heading, self.length_m)
+        snap = Snapshot.build(
+            ts.simulation.getTime(),
+            present,
+            cx,
+            cy,
+            heading,
+            speed,
+            np.full(n, self.length_m),
+            np.full(n, self.width_m),
+            np.full(n, self.height_m),
+        )
+        self._ids = tuple(present)
+        return StepState(snap, collisions, distance, arrived)
+
+
+def sumo_angle_to_heading_rad(angle_deg: float | np.ndarray) -> np.ndarray:
+    """SUMO angle (degrees clockwise from north) to heading (radians CCW from +x, in (-pi, pi])."""
+    h = np.pi / 2.0 - np.deg2rad(angle_deg)
+    return np.asarray(np.pi - np.mod(np.pi - h, 2.0 * np.pi))
+
+
+def heading_rad_to_sumo_angle(heading_rad: float | np.ndarray) -> np.ndarray:
+    """Inverse of :func:`sumo_angle_to_heading_rad`, degrees in [0, 360)."""
+    return np.asarray(np.mod(90.0 - np.rad2deg(heading_rad), 360.0))
+
+
+def front_to_centre(
+    front_x_m: np.ndarray | float,
+    front_y_m: np.ndarray | float,
+    heading_rad: np.ndarray | float,
+    length_m: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Body centre from SUMO's front-bumper position: move back half a length along the heading."""
+    h = np.asarray(heading_rad, dtype=np.float64)
+    return (
+        np.asarray(front_x_m) - 0.5 * length_m * np.cos(h),
+        np.asarray(front_y_m) - 0.5 * length_m * np.sin(h),
+    )
