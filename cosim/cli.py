@@ -12,7 +12,7 @@ import click
 import typer
 from pydantic import ValidationError
 
-from cosim import cli_models, cli_nets, cli_sensors, cli_sim
+from cosim import cli_models, cli_nets, cli_sensors, cli_sim, cli_study
 from cosim.errors import SightlineError
 from models.errors import ModelsError
 from sensors.errors import SensorsError
@@ -27,7 +27,7 @@ app = typer.Typer(
 bench = typer.Typer(help="Benchmarks that print figures (never asserted).", no_args_is_help=True)
 app.add_typer(bench, name="bench")
 
-for _module in (cli_nets, cli_sim, cli_sensors, cli_models):
+for _module in (cli_nets, cli_sim, cli_sensors, cli_models, cli_study):
     _module.register(app, bench)
 
 USER_ERRORS = (SightlineError, SensorsError, ModelsError)

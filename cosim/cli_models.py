@@ -1,9 +1,174 @@
-"""`sightline` commands: models (registered by :mod:`cosim.cli`)."""
+"""`sightline` commands: models (registered by :mod:`cosim.cli`).
+
+``train`` (k-fold table, then the final model folder), ``evaluate``, ``score`` and ``bench scoring``;
+thin wrappers over :mod:`models`. Heavy imports (torch, sklearn) happen inside the commands.
+"""
 
 from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
 
 import typer
 
 
+def _fmt(value: Any) -> str:
+    if isinstance(value, float):
+        return "-" if math.isnan(value) else f"{value:.3f}"
+    return str(value)
+
+
+def _print_table(title: str, frame: Any) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=title)
+    for col in frame.columns:
+        table.add_column(str(col), justify="left" if col == "metric" else "right")
+    for row in frame.itertuples(index=False):
+        table.add_row(*(_fmt(v) for v in row))
+    Console().print(table)
+
+
+def _write_json(path: Path, data: Any) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(
+        json.dumps(data, indent=2, default=lambda v: v.item() if hasattr(v, "item") else str(v)) + "\n"
+    )
+
+
+def train(
+    data: Path = typer.Option(..., "--data", help="Data folder with runs.parquet and frames.parquet."),
+    model: str = typer.Option("lstm", "--model", help="lstm | gru | tcn | ttc"),
+    folds: int = typer.Option(5, "--folds", help="Cross-validation folds (StratifiedGroupKFold by run)."),
+    out: Path = typer.Option(..., "--out", help="Model folder to write."),
+    sets: list[str] = typer.Option([], "--set", help="Override a training config key: a.b=value (YAML)."),
+    label_flip: float | None = typer.Option(
+        None, "--label-flip", help="Fraction of collision training sequences relabelled."
+    ),
+    seed: int | None = typer.Option(None, "--seed", help="Seed for folds, init and shuffling."),
+) -> None:
+    """Cross-validate a model (prints the fold table like the paper's Table I), then train it on all
+    data and save the model folder (with cv_table.csv, cv_folds.csv, cv.json)."""
+    from models.artifact import save_model
+    from models.config import build_config
+    from models.evaluation import cross_validate
+    from models.tables import load_data_folder, sumo_version
+    from models.training import train_model
+
+    base: dict[str, Any] = {"model": {"name": model}, "eval": {"folds": folds}}
+    if label_flip is not None:
+        base["train"] = {"label_flip": label_flip}
+    if seed is not None:
+        base.setdefault("train", {})["seed"] = seed
+    cfg = build_config(base, sets)
+    folder = load_data_folder(data)
+    typer.echo(f"{cfg.model.name}: {len(folder.runs)} runs, {int(folder.runs['collision'].sum())} collisions")
+    cv = cross_validate(folder, config=cfg, progress=typer.echo)
+    _print_table(f"{cfg.eval.folds}-fold validation: {cfg.model.name}", cv.table)
+    out.mkdir(parents=True, exist_ok=True)
+    cv.table.to_csv(out / "cv_table.csv", index=False)
+    cv.folds.to_csv(out / "cv_folds.csv", index=False)
+    cv.per_run.to_csv(out / "cv_per_run.csv", index=False)
+    _write_json(out / "cv.json", cv.to_json())
+    final = train_model(folder, config=cfg)
+    final.metrics = cv.to_json()
+    final.versions["sumo"] = sumo_version(folder)
+    save_model(final, out)
+    typer.echo(f"model saved to {out}")
+
+
+def evaluate(
+    model: Path = typer.Option(..., "--model", help="Model folder from `sightline train`."),
+    data: Path = typer.Option(..., "--data", help="Data folder to evaluate on (e.g. occluded runs)."),
+    reference: Path | None = typer.Option(None, "--reference", help="Twin data folder without buildings."),
+    v2v: Path | None = typer.Option(None, "--v2v", help="Twin data folder: occluded with V2V."),
+    json_out: Path | None = typer.Option(None, "--json", help="Also write the figures to this JSON file."),
+) -> None:
+    """Prefix- and run-level metrics of a trained model; with --reference the warning time lost
+    (WTL = TTA(reference) - TTA(data)), with --v2v also the time recovered by V2V."""
+    import pandas as pd
+
+    from models.artifact import load_model
+    from models.evaluation import evaluate_model
+    from models.tables import load_data_folder
+
+    tm = load_model(model)
+    ref = load_data_folder(reference) if reference is not None else None
+    vv = load_data_folder(v2v) if v2v is not None else None
+    if vv is not None and ref is None:
+        from models.errors import ModelsError
+
+        raise ModelsError("--v2v needs --reference (the twin runs without buildings)")
+    result = evaluate_model(tm, load_data_folder(data), ref, vv)
+    metrics = result["metrics"]
+    _print_table(
+        f"evaluation: {data}", pd.DataFrame({"metric": list(metrics), "value": list(metrics.values())})
+    )
+    if result["wtl"] is not None:
+        s = result["wtl_summary"]
+        _print_table("warning time lost (s)", pd.DataFrame({"metric": list(s), "value": list(s.values())}))
+    if json_out is not None:
+        _write_json(json_out, {"metrics": metrics, "wtl": result["wtl_summary"]})
+
+
+def score(
+    model: Path = typer.Option(..., "--model", help="Model folder from `sightline train`."),
+    data: Path = typer.Option(..., "--data", help="Data folder to score."),
+    out: Path = typer.Option(..., "--out", help="Output scores.parquet."),
+) -> None:
+    """Collision probability at every frame of every (run, ego, target) track: writes
+    run_id, frame, ego_id, target_id, probability, mode."""
+    from models.artifact import load_model
+    from models.scoring import score_frames
+    from models.tables import load_data_folder
+
+    scores = score_frames(load_model(model), load_data_folder(data))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    scores.to_parquet(out, index=False)
+    typer.echo(f"{len(scores)} scores written to {out}")
+
+
+def bench_scoring_cmd(
+    model: str = typer.Option("lstm", "--model", help="lstm | gru | tcn | ttc (untrained weights)."),
+    tracks: int = typer.Option(1024, "--tracks", help="Live tracks for the pair-steps figure."),
+    frames: int = typer.Option(100, "--frames", help="Frames per track (T)."),
+    prefix_tracks: int = typer.Option(64, "--prefix-tracks", help="Tracks for streaming vs re-run."),
+    threads: int = typer.Option(1, "--threads", help="torch CPU threads."),
+    json_out: Path | None = typer.Option(None, "--json", help="Save the figures to this JSON file."),
+) -> None:
+    """Streaming scorer vs re-running every prefix at T frames, and pair-steps per second (printed)."""
+    import torch
+
+    from models.bench import bench_scoring
+
+    previous = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        r = bench_scoring(model, n_tracks=tracks, n_frames=frames, prefix_tracks=prefix_tracks)
+    finally:
+        torch.set_num_threads(previous)
+    typer.echo(f"model {r['model']}, torch threads {r['torch_threads']}, T = {frames} frames")
+    typer.echo(f"streaming, {prefix_tracks} tracks:            {r['streaming_s'] * 1e3:9.1f} ms")
+    typer.echo(f"re-run every prefix (net only):     {r['rerun_s'] * 1e3:9.1f} ms")
+    typer.echo(f"re-run every prefix (full scorer):  {r['rerun_scorer_s'] * 1e3:9.1f} ms")
+    typer.echo(f"max |streaming - re-run|:           {r['max_abs_diff']:.2e}")
+    typer.echo(
+        f"batched over {tracks} tracks:          {r['pair_steps_per_s']:,.0f} pair-steps/s (target 1e6)"
+    )
+    typer.echo(
+        f"ratio: streaming is {r['speedup']:.1f}x faster than re-running the net on every prefix, "
+        f"{r['speedup_scorer']:.1f}x than re-running the full scorer (target 50x)"
+    )
+    if json_out is not None:
+        _write_json(json_out, r)
+
+
 def register(app: typer.Typer, bench: typer.Typer) -> None:
     """Add this module's commands to the main app and the `bench` group."""
+    app.command("train")(train)
+    app.command("evaluate")(evaluate)
+    app.command("score")(score)
+    bench.command("scoring")(bench_scoring_cmd)

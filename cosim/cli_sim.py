@@ -1,9 +1,101 @@
-"""`sightline` commands: sim (registered by :mod:`cosim.cli`)."""
+"""`sightline simulate`, `sightline export-sumo` and `sightline bench simulate|sensors`."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+from typing import Annotated
+
 import typer
+
+NetworkOpt = Annotated[str, typer.Option("--network", "-n", help="Network name (sumo_nets/) or folder path.")]
+ConfigOpt = Annotated[Path | None, typer.Option("--config", help="YAML file with config sections.")]
+SetOpt = Annotated[
+    list[str] | None, typer.Option("--set", help="Override any config value: dotted.key=value (YAML value).")
+]
+
+
+def simulate_cmd(
+    network: NetworkOpt,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Output folder (runs.parquet, frames.parquet).")],
+    runs: Annotated[int, typer.Option("--runs", min=1, help="Number of runs.")] = 10,
+    seed: Annotated[
+        int, typer.Option("--seed", min=0, help="Seed; run i uses SeedSequence(seed, (i,)).")
+    ] = 0,
+    workers: Annotated[int, typer.Option("--workers", min=1, help="Worker processes (one SUMO each).")] = 1,
+    config: ConfigOpt = None,
+    set_: SetOpt = None,
+    sensors: Annotated[
+        bool, typer.Option(help="Synthesize camera/LiDAR/V2V (off: ground truth only).")
+    ] = True,
+) -> None:
+    """Simulate stochastic two-vehicle encounters in SUMO and write runs.parquet and frames.parquet."""
+    from cosim.simulate_job import run_simulate_job
+
+    run_simulate_job(network, out, runs, seed, workers, config, set_ or [], sensors)
+
+
+def export_sumo_cmd(
+    data: Annotated[Path, typer.Argument(help="Folder written by `sightline simulate`.")],
+    run_id: Annotated[int, typer.Option("--run-id", help="Run to export.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for the SUMO scenario.")],
+) -> None:
+    """Write a .sumocfg, .rou.xml, polygons and the run's FCD trajectories, openable in sumo-gui."""
+    from cosim.export import export_run
+
+    cfg = export_run(data, run_id, out)
+    typer.echo(f"wrote {cfg} (open with: sumo-gui -c {cfg})")
+
+
+def _bench(
+    network: str, runs: int, seed: int, sensing: bool, json_file: Path | None, sets: list[str]
+) -> None:
+    from cosim.bench import bench_simulate
+    from cosim.config import load_simulate_config
+    from cosim.networks import resolve_network
+
+    cfg = load_simulate_config(None, sets)
+    result = bench_simulate(resolve_network(network), cfg, runs, seed, sensing)
+    label = "with sensors" if sensing else "ground truth only"
+    typer.echo(f"network {result.network}, {result.runs} runs, {result.sim_steps} SUMO steps, {label}")
+    typer.echo(f"simulate:       {result.simulate_runs_per_s:8.2f} runs/s ({result.simulate_s:.2f} s)")
+    typer.echo(f"bare libsumo:   {result.reference_runs_per_s:8.2f} runs/s ({result.reference_s:.2f} s)")
+    if sensing:
+        frames = result.sim_steps / max(1, cfg.sim.substeps)
+        extra = max(0.0, result.simulate_s - result.reference_s)
+        typer.echo(
+            f"sensor frames:  {frames:.0f}; overhead beyond the bare loop {1e3 * extra / frames:.3f} ms/frame"
+        )
+    typer.echo(f"ratio simulate/bare: {result.ratio:.3f}")
+    if json_file is not None:
+        json_file.write_text(json.dumps(result.as_dict(), indent=2) + "\n")
+
+
+def bench_simulate_cmd(
+    network: Annotated[str, typer.Option("--network", "-n")] = "cross4",
+    runs: Annotated[int, typer.Option("--runs", min=1)] = 40,
+    seed: Annotated[int, typer.Option("--seed", min=0)] = 0,
+    json_file: Annotated[Path | None, typer.Option("--json", help="Save the figures as JSON.")] = None,
+    set_: SetOpt = None,
+) -> None:
+    """simulate (ground truth only) runs/s beside a bare libsumo loop; the ratio is the last line."""
+    _bench(network, runs, seed, False, json_file, set_ or [])
+
+
+def bench_sensors_cmd(
+    network: Annotated[str, typer.Option("--network", "-n")] = "cross4",
+    runs: Annotated[int, typer.Option("--runs", min=1)] = 40,
+    seed: Annotated[int, typer.Option("--seed", min=0)] = 0,
+    json_file: Annotated[Path | None, typer.Option("--json", help="Save the figures as JSON.")] = None,
+    set_: SetOpt = None,
+) -> None:
+    """simulate with sensors runs/s beside the bare libsumo loop, and the sensor cost per frame."""
+    _bench(network, runs, seed, True, json_file, set_ or [])
 
 
 def register(app: typer.Typer, bench: typer.Typer) -> None:
-    """Add this module's commands to the main app and the `bench` group."""
+    """Add simulate, export-sumo and the simulate/sensors benchmarks."""
+    app.command("simulate")(simulate_cmd)
+    app.command("export-sumo")(export_sumo_cmd)
+    bench.command("simulate")(bench_simulate_cmd)
+    bench.command("sensors")(bench_sensors_cmd)

@@ -191,7 +191,6 @@ def _drive(
     state = session.step()
     if len(state.snapshot.ids) != 2:
         raise SimulationError(f"insertion failed, vehicles present: {state.snapshot.ids}")
-    t0 = state.snapshot.time_s
     length = cfg.scenario.vehicle.length_m
     last = {v.id: v.clear_after_m for v in plan.vehicles}
     departs = {v.id: v.depart_pos_m for v in plan.vehicles}
@@ -200,6 +199,7 @@ def _drive(
     sumo_hit_step = -1
     geom_hit_step = -1
     min_gap = float("inf")
+    hit_time_s = float("nan")
     n = 0
     for n in range(n_max):
         session.set_speeds(
@@ -214,6 +214,7 @@ def _drive(
                 geom_hit_step = n
         if state.sumo_collisions and sumo_hit_step < 0:
             sumo_hit_step = n
+            hit_time_s = snap.time_s
         if pipeline is not None:
             pipeline.on_sim_step(snap)
         if n % k == 0:
@@ -232,7 +233,7 @@ def _drive(
     outcome = {
         "kind": kind,
         "collision": collided,
-        "collision_time_s": (sumo_hit_step + 1) * dt + t0 - dt if collided else float("nan"),
+        "collision_time_s": hit_time_s,
         "collision_frame": (sumo_hit_step + k - 1) // k if collided else -1,
         "n_frames": n_frames,
         "sumo_collision": collided,

@@ -175,6 +175,20 @@ class SumoSession:
         for vid, v in speeds_mps.items():
             vehicle.setSpeed(vid, float(v))
 
+    def run_bare(self, vehicles: Sequence[VehicleSpec], speeds_mps: dict[str, float], n_steps: int) -> None:
+        """Benchmark reference: reload, insert, then ``n_steps`` bare steps reading positions."""
+        self.reset()
+        self.insert(vehicles)
+        ts = self.ts
+        ts.simulationStep()
+        self.set_speeds(speeds_mps)
+        get_position = ts.vehicle.getPosition
+        get_ids = ts.vehicle.getIDList
+        for _ in range(n_steps):
+            ts.simulationStep()
+            for vid in get_ids():
+                get_position(vid)
+
     def step(self) -> StepState:
         """Advance one step and read every tracked vehicle (body centre, heading CCW from +x)."""
         ts = self.ts

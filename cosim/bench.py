@@ -1,0 +1,83 @@
+"""Benchmarks of the co-simulation (printed figures, never asserted in tests).
+
+The reference is a bare libsumo loop over the same runs: reload the network, insert the same two
+vehicles, step as many times as the real run took, read their positions. Both are measured in the
+same process, one after the other, so the ratio compares like with like.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+from cosim.config import SimulateConfig
+from cosim.networks import NetworkSource
+from cosim.runner import SimContext, run_generators, simulate_run, sumo_step_s
+from cosim.scenario import sample_run
+from cosim.session import VehicleSpec
+
+
+@dataclass(frozen=True)
+class SimBench:
+    """Figures of one simulate benchmark."""
+
+    network: str
+    runs: int
+    sensing: bool
+    sim_steps: int
+    simulate_s: float
+    reference_s: float
+
+    @property
+    def simulate_runs_per_s(self) -> float:
+        return self.runs / self.simulate_s
+
+    @property
+    def reference_runs_per_s(self) -> float:
+        return self.runs / self.reference_s
+
+    @property
+    def ratio(self) -> float:
+        """simulate runs/s divided by bare-reference runs/s (1.0 = no overhead)."""
+        return self.simulate_runs_per_s / self.reference_runs_per_s
+
+    def as_dict(self) -> dict[str, float | int | str | bool]:
+        return {
+            "network": self.network,
+            "runs": self.runs,
+            "sensing": self.sensing,
+            "sim_steps": self.sim_steps,
+            "simulate_s": self.simulate_s,
+            "reference_s": self.reference_s,
+            "simulate_runs_per_s": self.simulate_runs_per_s,
+            "reference_runs_per_s": self.reference_runs_per_s,
+            "ratio": self.ratio,
+        }
+
+
+def bench_simulate(
+    src: NetworkSource, config: SimulateConfig, runs: int, seed: int, sensing: bool
+) -> SimBench:
+    """Time ``runs`` simulate runs (planning, driving, checks, frames, sensors if asked) vs the bare loop."""
+    ctx = SimContext.create(src, config, seed, sensing)
+    dt = sumo_step_s(config)
+    with ctx.session() as session:
+        simulate_run(ctx, session, 0)  # warm-up: imports and first load
+        t0 = time.perf_counter()
+        results = [simulate_run(ctx, session, i) for i in range(runs)]
+        simulate_s = time.perf_counter() - t0
+        steps = [max(1, round(r.run.get("duration_s", 0.0) / dt)) for r in results]
+        plans = []
+        for i in range(runs):
+            rngs = run_generators(seed, i)
+            plans.append(
+                sample_run(ctx.pairs, config.scenario, config.sim, dt, rngs["scenario"], rngs["driver"])
+            )
+        t0 = time.perf_counter()
+        for plan, n in zip(plans, steps, strict=True):
+            specs = [
+                VehicleSpec(v.id, v.path.edges, v.path.depart_lane, v.depart_pos_m) for v in plan.vehicles
+            ]
+            session.run_bare(specs, {v.id: float(v.speeds_mps[0]) for v in plan.vehicles}, n)
+        reference_s = time.perf_counter() - t0
+    return SimBench(src.name, runs, sensing, sum(steps), simulate_s, reference_s)

@@ -1,0 +1,91 @@
+"""The ``simulate`` job: resolve inputs, run the batch with a progress bar, write the data folder."""
+
+from __future__ import annotations
+
+import importlib.metadata
+import logging
+import platform
+from pathlib import Path
+from typing import Any
+
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+from cosim.config import SimulateConfig, load_simulate_config
+from cosim.networks import NetworkSource, resolve_network
+from cosim.runner import simulate, sumo_step_s
+from cosim.storage import frames_frame, runs_frame, write_json, write_parquet
+
+log = logging.getLogger(__name__)
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of the packages that shape results (SUMO included)."""
+    out = {"python": platform.python_version()}
+    for name in ("sightline", "eclipse-sumo", "libsumo", "numpy", "shapely", "torch", "pandas", "pyarrow"):
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            continue
+    return out
+
+
+def data_meta(
+    src: NetworkSource, config: SimulateConfig, runs: int, seed: int, sensing: bool
+) -> dict[str, Any]:
+    """Self-description of a data folder (``meta.json``)."""
+    return {
+        "network": src.name,
+        "network_folder": str(src.folder),
+        "runs": runs,
+        "seed": seed,
+        "sensing": sensing,
+        "sumo_step_s": sumo_step_s(config),
+        "frame_dt_s": sumo_step_s(config) * config.sim.substeps,
+        "config": config.model_dump(mode="json"),
+        "versions": package_versions(),
+    }
+
+
+def run_simulate_job(
+    network: str,
+    out: Path,
+    runs: int,
+    seed: int,
+    workers: int,
+    config_file: Path | None,
+    sets: list[str],
+    sensing: bool = True,
+) -> tuple[int, int]:
+    """Validate everything first (so bad input writes nothing), then simulate and write the tables."""
+    src = resolve_network(network)
+    config = load_simulate_config(config_file, sets)
+    with Progress(
+        TextColumn("[bold]simulate[/bold] " + src.name),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        transient=True,
+    ) as bar:
+        task = bar.add_task("runs", total=runs)
+        run_rows, frame_rows = simulate(
+            src, config, runs, seed, workers, sensing, progress=lambda n: bar.advance(task, n)
+        )
+    runs_df = runs_frame(run_rows)
+    frames_df = frames_frame(frame_rows)
+    out.mkdir(parents=True, exist_ok=True)
+    write_parquet(runs_df, out / "runs.parquet")
+    write_parquet(frames_df, out / "frames.parquet")
+    write_json(data_meta(src, config, runs, seed, sensing), out / "meta.json")
+    ok = runs_df[runs_df["status"] == "ok"]
+    disagree = ok[ok["sumo_collision"] != ok["geom_collision"]] if len(ok) else ok
+    for rid in disagree["run_id"].tolist():
+        log.warning("run %d: SUMO and geometric collision checks disagree", rid)
+    counts = ok["kind"].value_counts().to_dict() if len(ok) else {}
+    share = float(ok["collision"].mean()) if len(ok) else float("nan")
+    print(
+        f"{len(runs_df)} runs on {src.name} -> {out}: "
+        + ", ".join(f"{k} {counts.get(k, 0)}" for k in ("collision", "near_miss", "safe"))
+        + f"; collision share {share:.3f}; {len(runs_df) - len(ok)} failed; "
+        + f"SUMO/geometry agree on {len(ok) - len(disagree)}/{len(ok)} runs; {len(frames_df)} frame rows"
+    )
+    return len(runs_df), len(frames_df)
