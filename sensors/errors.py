@@ -5,3 +5,18 @@ from __future__ import annotations
 
 class SensorsError(Exception):
     """Base class for sensor-layer input errors (bad config values, bad geometry)."""
+
+
+class UnknownNameError(SensorsError):
+    """A registry lookup (sensor, delivery curve, extrapolation, output format, ...) got an unknown name.
+
+    The message lists the valid names.
+    """
+
+
+class GeometryError(SensorsError):
+    """Input geometry is unusable: wrong array shape, vehicle id absent from a snapshot, empty lane list."""
+
+
+class RenderError(SensorsError):
+    """A frame sequence cannot be written (unknown suffix, no frames, writer failed to open)."""

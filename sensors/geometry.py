@@ -214,3 +214,89 @@ class Footprints:
         for shape in self._shapes:
             out |= shapely.covers(shape, pts)
         return out
+
+
+def box_edges(corners: FloatArray) -> FloatArray:
+    """Edges of N rectangles (N, 4, 2) as segments, shape (N * 4, 2, 2); edge k of box n is row 4n + k."""
+    c = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
+    return np.stack([c, np.roll(c, -1, axis=1)], axis=2).reshape(-1, 2, 2)
+
+
+def segment_point_distance(edges: FloatArray, point: FloatArray) -> FloatArray:
+    """Distance (m) from one point (2,) to each of E segments (E, 2, 2), shape (E,)."""
+    e = np.asarray(edges, dtype=np.float64).reshape(-1, 2, 2)
+    p = np.asarray(point, dtype=np.float64).reshape(2)
+    a, b = e[:, 0], e[:, 1]
+    ab = b - a
+    denom = np.einsum("ij,ij->i", ab, ab)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.clip(np.einsum("ij,ij->i", p - a, ab) / denom, 0.0, 1.0)
+    s = np.where(denom > 0, s, 0.0)
+    closest = a + s[:, None] * ab
+    return np.asarray(np.hypot(*(closest - p).T))
+
+
+def segments_blocked(p0: FloatArray, p1: FloatArray, edges: FloatArray) -> BoolArray:
+    """For M sight lines p0[m] -> p1[m] ((M, 2) each), whether any of the E segments (E, 2, 2) crosses them.
+
+    Touching at the sight line's end points counts as blocked only strictly inside (0, 1) along it, so
+    a sample point lying on an occluder's own outline is not blocked by that outline.
+    """
+    a = np.atleast_2d(np.asarray(p0, dtype=np.float64))
+    b = np.atleast_2d(np.asarray(p1, dtype=np.float64))
+    e = np.asarray(edges, dtype=np.float64).reshape(-1, 2, 2)
+    if len(e) == 0:
+        return np.zeros(len(a), dtype=bool)
+    t, u = _segment_hits(a, b, e[:, 0], e[:, 1])
+    eps = 1e-9
+    hit = (t > eps) & (t < 1.0 - eps) & (u >= 0.0) & (u <= 1.0)
+    return np.asarray(hit.any(axis=1))
+
+
+def cast_rays(
+    origin: FloatArray, directions_rad: FloatArray, edges: FloatArray, max_range_m: float
+) -> tuple[FloatArray, NDArray[np.int64]]:
+    """Exact 2D ray casting from ``origin`` (2,) along R world directions against E segments (E, 2, 2).
+
+    Returns ``(ranges (R,), edge_index (R,))``: distance to the nearest crossed segment (``inf`` when
+    none lies within ``max_range_m``) and which segment it is (-1 when none). One (R, E) broadcast, no
+    Python loop over rays.
+    """
+    o = np.asarray(origin, dtype=np.float64).reshape(2)
+    dirs = np.asarray(directions_rad, dtype=np.float64).reshape(-1)
+    e = np.asarray(edges, dtype=np.float64).reshape(-1, 2, 2)
+    if len(e) == 0 or len(dirs) == 0:
+        return np.full(len(dirs), np.inf), np.full(len(dirs), -1, dtype=np.int64)
+    dx, dy = np.cos(dirs)[:, None], np.sin(dirs)[:, None]
+    a = e[None, :, 0, :] - o
+    f = e[:, 1, :] - e[:, 0, :]
+    fx, fy = f[None, :, 0], f[None, :, 1]
+    denom = dx * fy - dy * fx
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / denom
+        t = (a[..., 0] * fy - a[..., 1] * fx) * inv
+        u = (a[..., 0] * dy - a[..., 1] * dx) * inv
+    valid = (t >= 0.0) & (t <= max_range_m) & (u >= 0.0) & (u <= 1.0)
+    t = np.where(valid, t, np.inf)
+    idx = np.argmin(t, axis=1)
+    r = t[np.arange(len(dirs)), idx]
+    return np.asarray(r), np.where(np.isfinite(r), idx, -1).astype(np.int64)
+
+
+def mount_to_ego(
+    forward_m: float, lateral_m: float, yaw_rad: float, x_m: FloatArray | float, y_m: FloatArray | float
+) -> tuple[FloatArray, FloatArray]:
+    """Points in a sensor frame (x along the sensor's axis, y left) mounted at (forward, lateral, yaw)
+    on the ego to the ego body frame, metres."""
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    x = np.asarray(x_m, dtype=np.float64)
+    y = np.asarray(y_m, dtype=np.float64)
+    return forward_m + c * x - s * y, lateral_m + s * x + c * y
+
+
+def mount_pose_world(
+    ego_x_m: float, ego_y_m: float, ego_heading_rad: float, forward_m: float, lateral_m: float, yaw_rad: float
+) -> tuple[float, float, float]:
+    """World position (m) and heading (rad) of a sensor mounted at (forward, lateral, yaw) on the ego."""
+    x, y = ego_to_world(ego_x_m, ego_y_m, ego_heading_rad, forward_m, lateral_m)
+    return float(x), float(y), float(wrap_angle(ego_heading_rad + yaw_rad))

@@ -1,0 +1,92 @@
+"""Camera detection <-> LiDAR cluster association (section III-C) and cluster -> body-centre features.
+
+Each LiDAR cluster narrow enough to be a vehicle is fitted with the known box (:mod:`sensors.boxfit`)
+and its centre moved from the LiDAR mount to the ego body frame, so its (d, theta) are body centre to
+body centre like the ground truth. Camera detections (eq. 2-3 ranges and bearings) are gated against
+those candidates and assigned optimally (``scipy.optimize.linear_sum_assignment``) on the cost
+``(delta_d / gate_d)^2 + (delta_theta / gate_theta)^2``; pairs outside either gate are never matched.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from sensors.boxfit import fit_box
+from sensors.config import AssociationConfig, LidarConfig
+from sensors.geometry import FloatArray, range_bearing, wrap_angle
+from sensors.lidar import Cluster, Scan, cluster_to_ego, neighbour_rays
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A vehicle-sized LiDAR cluster with its fitted centre.
+
+    Attributes:
+        cluster: the cluster.
+        centre_ego: (2,) fitted box centre in the ego body frame, metres.
+        d_m, theta_rad: eq. (7) range and bearing of ``centre_ego`` from the ego body centre.
+    """
+
+    cluster: Cluster
+    centre_ego: FloatArray
+    d_m: float
+    theta_rad: float
+
+
+def candidates(
+    scan: Scan,
+    clusters: Sequence[Cluster],
+    lidar: LidarConfig,
+    cfg: AssociationConfig,
+    length_m: float,
+    width_m: float,
+    noise: bool,
+) -> list[Candidate]:
+    """Fit a ``length_m`` x ``width_m`` box to every cluster no wider than ``max_cluster_extent_m``."""
+    tol = cfg.line_tolerance_m if noise else 1e-3
+    out = []
+    for c in clusters:
+        if c.extent_m > cfg.max_cluster_extent_m:
+            continue
+        r = float(np.mean(np.hypot(c.points[:, 0], c.points[:, 1])))
+        fit = fit_box(
+            c.points,
+            length_m,
+            width_m,
+            tol,
+            r * lidar.angular_resolution_rad,
+            c.start_truncated,
+            c.end_truncated,
+            neighbour_rays(scan, c),
+        )
+        bx, by = cluster_to_ego(lidar, fit.centre[0], fit.centre[1])
+        d, th = range_bearing(bx, by)
+        out.append(Candidate(c, np.array([float(bx), float(by)]), float(d), float(th)))
+    return out
+
+
+def associate(
+    detections: Sequence[tuple[float, float]], cands: Sequence[Candidate], cfg: AssociationConfig
+) -> list[int | None]:
+    """Match camera detections ``(d_m, theta_rad)`` to candidates; returns one candidate index (or None)
+    per detection. Optimal over all detections jointly, each candidate used at most once."""
+    if not detections or not cands:
+        return [None] * len(detections)
+    det = np.asarray(detections, dtype=np.float64).reshape(-1, 2)
+    cd = np.array([c.d_m for c in cands])
+    ct = np.array([c.theta_rad for c in cands])
+    gate_d = cfg.gate_distance_m + cfg.gate_distance_frac * cd[None, :]
+    dd = np.abs(det[:, :1] - cd[None, :])
+    dt = np.abs(wrap_angle(det[:, 1:2] - ct[None, :]))
+    ok = (dd <= gate_d) & (dt <= cfg.gate_bearing_rad)
+    cost = np.where(ok, (dd / gate_d) ** 2 + (dt / cfg.gate_bearing_rad) ** 2, 1e6)
+    rows, cols = linear_sum_assignment(cost)
+    out: list[int | None] = [None] * len(detections)
+    for r, c in zip(rows, cols, strict=True):
+        if ok[r, c]:
+            out[int(r)] = int(c)
+    return out

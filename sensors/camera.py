@@ -1,0 +1,264 @@
+"""Monocular pinhole camera: 3D box projection (OpenCV), occlusion-aware visibility, detection, eqs. (2)-(3).
+
+Camera optical frame (OpenCV): x right, y down, z along the optical axis. The camera sits on the ego at
+``(forward_m, lateral_m, height_m)`` in the ego body frame, looking along ``yaw_rad`` (level, no roll).
+
+Visibility is decided in the ground plane: buildings are taken as infinitely tall and vehicles as
+occluding footprints, so a sample point on the target is hidden when the 2D sight line from the camera
+to it crosses a building edge or another vehicle's outline. The sample points lie on the sides of the
+target footprint that face the camera (``samples_per_face`` per side, ends included); the visible
+fraction counts those also inside the horizontal field of view and within ``max_range_m``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from sensors.config import CameraConfig
+from sensors.geometry import (
+    FloatArray,
+    box_corners,
+    mount_pose_world,
+    mount_to_ego,
+    range_bearing,
+    segments_blocked,
+    world_to_ego,
+)
+from sensors.registry import register_sensor
+
+_NEAR_M = 0.01
+_BOX_EDGES = np.array(
+    [[0, 1], [1, 2], [2, 3], [3, 0], [4, 5], [5, 6], [6, 7], [7, 4], [0, 4], [1, 5], [2, 6], [3, 7]]
+)
+
+
+@dataclass(frozen=True)
+class CameraDetection:
+    """What the camera reports for one target in one frame.
+
+    Attributes:
+        visible_fraction: share of the target's camera-facing sample points seen, in [0, 1].
+        bbox_true_px: noise-free projected box (x1, y1, x2, y2) clipped to the image, or None when the
+            box projects outside the image or lies behind the camera.
+        detected: whether the detector reports the target this frame.
+        bbox_px: reported box (jittered when noise is on), (x1, y1, x2, y2); NaNs when not detected.
+        d_m, theta_rad: eqs. (2)-(3) from ``bbox_px``, referred to the ego body centre (the camera
+            mount offset added); NaN when not detected. Eq. 2 sees the near face, not the centre.
+    """
+
+    visible_fraction: float
+    bbox_true_px: tuple[float, float, float, float] | None
+    detected: bool
+    bbox_px: tuple[float, float, float, float]
+    d_m: float
+    theta_rad: float
+
+
+_NAN_BOX = (math.nan, math.nan, math.nan, math.nan)
+
+
+def eq2_distance(fy_px: float, height_real_m: float, bbox_height_px: float) -> float:
+    """Eq. (2): distance (m) from bounding-box height, d = f_y H_real / h."""
+    return fy_px * height_real_m / bbox_height_px if bbox_height_px > 0 else math.nan
+
+
+def eq3_bearing(fx_px: float, cx_px: float, bbox_centre_x_px: float) -> float:
+    """Eq. (3): bearing (rad) of the box centre column from the optical axis, positive to the right."""
+    return math.atan((bbox_centre_x_px - cx_px) / fx_px)
+
+
+def camera_matrix(cfg: CameraConfig) -> FloatArray:
+    """The 3x3 intrinsic matrix K."""
+    return np.array([[cfg.fx_px, 0.0, cfg.cx_px], [0.0, cfg.fy_px, cfg.cy_px], [0.0, 0.0, 1.0]])
+
+
+def ego_to_camera(cfg: CameraConfig, bx_m: FloatArray, by_m: FloatArray, z_m: FloatArray) -> FloatArray:
+    """Ego body-frame points (forward, left, up) to the OpenCV camera frame, shape (M, 3)."""
+    dx = np.asarray(bx_m, dtype=np.float64) - cfg.forward_m
+    dy = np.asarray(by_m, dtype=np.float64) - cfg.lateral_m
+    c, s = math.cos(cfg.yaw_rad), math.sin(cfg.yaw_rad)
+    fwd = c * dx + s * dy
+    left = -s * dx + c * dy
+    up = np.asarray(z_m, dtype=np.float64) - cfg.height_m
+    return np.stack([-left, -up, fwd], axis=-1).reshape(-1, 3)
+
+
+def box_points_3d(
+    x_m: float, y_m: float, heading_rad: float, length_m: float, width_m: float, height_m: float
+) -> FloatArray:
+    """The 8 corners (8, 3) of a vehicle box standing on the ground: bottom 4 then top 4 (world, metres)."""
+    c = box_corners(x_m, y_m, heading_rad, length_m, width_m)[0]
+    bottom = np.column_stack([c, np.zeros(4)])
+    top = np.column_stack([c, np.full(4, height_m)])
+    return np.vstack([bottom, top])
+
+
+def project_box(
+    cfg: CameraConfig, ego_pose: tuple[float, float, float], corners_world_3d: FloatArray
+) -> tuple[float, float, float, float] | None:
+    """Pixel bounding box of a 3D box (8, 3 world) with ``cv2.projectPoints``, clipped to the image.
+
+    The box is first clipped against a near plane 1 cm in front of the camera (edges crossing it are cut)
+    so partly-behind boxes project correctly. Returns None when nothing lies in front of the camera or the
+    projection misses the image.
+    """
+    ex, ey, eh = ego_pose
+    p = np.asarray(corners_world_3d, dtype=np.float64)
+    bx, by = world_to_ego(ex, ey, eh, p[:, 0], p[:, 1])
+    pc = ego_to_camera(cfg, bx, by, p[:, 2])
+    z = pc[:, 2]
+    front = z > _NEAR_M
+    if not front.any():
+        return None
+    pts = pc[front]
+    if not front.all():
+        a, b = _BOX_EDGES[:, 0], _BOX_EDGES[:, 1]
+        cross = front[a] != front[b]
+        za, zb = z[a[cross]], z[b[cross]]
+        s = (_NEAR_M - za) / (zb - za)
+        cut = pc[a[cross]] + s[:, None] * (pc[b[cross]] - pc[a[cross]])
+        pts = np.vstack([pts, cut])
+    img, _ = cv2.projectPoints(
+        pts.reshape(-1, 1, 3),
+        np.zeros(3),
+        np.zeros(3),
+        camera_matrix(cfg),
+        np.asarray(cfg.distortion, dtype=np.float64),
+    )
+    uv = img.reshape(-1, 2)
+    x1, y1 = uv.min(axis=0)
+    x2, y2 = uv.max(axis=0)
+    x1, x2 = max(float(x1), 0.0), min(float(x2), float(cfg.width_px))
+    y1, y2 = max(float(y1), 0.0), min(float(y2), float(cfg.height_px))
+    if x2 <= x1 or y2 <= y1:
+        return None
+    return (x1, y1, x2, y2)
+
+
+def facing_samples(corners: FloatArray, viewpoint: FloatArray, per_face: int) -> FloatArray:
+    """Sample points (M, 2) on the sides of a footprint rectangle (4, 2, counter-clockwise) that face
+    ``viewpoint`` (2,): ``per_face`` evenly spaced points per facing side, ends included. Empty (0, 2)
+    when the viewpoint is inside the rectangle."""
+    c = np.asarray(corners, dtype=np.float64).reshape(4, 2)
+    a, b = c, np.roll(c, -1, axis=0)
+    edge = b - a
+    outward = np.column_stack([edge[:, 1], -edge[:, 0]])
+    facing = np.einsum("ij,ij->i", outward, np.asarray(viewpoint, dtype=np.float64) - a) > 1e-12
+    if not facing.any():
+        return np.zeros((0, 2))
+    s = np.linspace(0.0, 1.0, per_face)
+    pts = a[facing, None, :] + s[None, :, None] * edge[facing, None, :]
+    return pts.reshape(-1, 2)
+
+
+def visible_fraction(
+    cfg: CameraConfig,
+    ego_pose: tuple[float, float, float],
+    target_corners: FloatArray,
+    occluder_edges: FloatArray,
+) -> float:
+    """Share of the target's camera-facing sample points that lie in the horizontal FOV, within range,
+    and whose ground-plane sight line from the camera crosses no occluder edge (E, 2, 2)."""
+    cam_x, cam_y, cam_h = mount_pose_world(*ego_pose, cfg.forward_m, cfg.lateral_m, cfg.yaw_rad)
+    cam = np.array([cam_x, cam_y])
+    pts = facing_samples(target_corners, cam, cfg.samples_per_face)
+    if len(pts) == 0:
+        return 0.0
+    fx_, fy_ = world_to_ego(cam_x, cam_y, cam_h, pts[:, 0], pts[:, 1])
+    d, bearing = range_bearing(fx_, fy_)
+    half_left = math.atan(cfg.cx_px / cfg.fx_px)
+    half_right = math.atan((cfg.width_px - cfg.cx_px) / cfg.fx_px)
+    ok = (fx_ > _NEAR_M) & (bearing <= half_right) & (bearing >= -half_left) & (d <= cfg.max_range_m)
+    if ok.any():
+        ok[ok] = ~segments_blocked(np.broadcast_to(cam, (int(ok.sum()), 2)), pts[ok], occluder_edges)
+    return float(ok.mean())
+
+
+def fov_polygon(cfg: CameraConfig, ego_pose: tuple[float, float, float]) -> FloatArray:
+    """World polygon (K, 2) of the camera's horizontal field of view out to ``max_range_m`` (for drawing)."""
+    cam_x, cam_y, cam_h = mount_pose_world(*ego_pose, cfg.forward_m, cfg.lateral_m, cfg.yaw_rad)
+    half_left = math.atan(cfg.cx_px / cfg.fx_px)
+    half_right = math.atan((cfg.width_px - cfg.cx_px) / cfg.fx_px)
+    a = cam_h + np.linspace(half_left, -half_right, 24)
+    arc = np.column_stack([cam_x + cfg.max_range_m * np.cos(a), cam_y + cfg.max_range_m * np.sin(a)])
+    return np.vstack([[cam_x, cam_y], arc])
+
+
+def detection_probability(cfg: CameraConfig, fraction: float, bbox_height_px: float) -> float:
+    """Noisy-detector probability: ``max_detection_probability`` x a logistic step in visible fraction
+    around ``min_visible_fraction`` x a saturating rise with box height above ``min_bbox_height_px``."""
+    if fraction <= 0.0 or bbox_height_px <= cfg.min_bbox_height_px:
+        return 0.0
+    s_vis = 1.0 / (1.0 + math.exp(-(fraction - cfg.min_visible_fraction) / cfg.visible_fraction_slope))
+    s_size = 1.0 - math.exp(-(bbox_height_px - cfg.min_bbox_height_px) / cfg.bbox_height_scale_px)
+    return cfg.max_detection_probability * s_vis * s_size
+
+
+def bbox_features(cfg: CameraConfig, bbox_px: tuple[float, float, float, float]) -> tuple[float, float]:
+    """Eqs. (2)-(3) on a box, then referred to the ego body centre: (d_m, theta_rad)."""
+    x1, y1, x2, y2 = bbox_px
+    d_cam = eq2_distance(cfg.fy_px, cfg.target_height_m, y2 - y1)
+    th_cam = eq3_bearing(cfg.fx_px, cfg.cx_px, 0.5 * (x1 + x2))
+    if not math.isfinite(d_cam):
+        return math.nan, math.nan
+    bx, by = mount_to_ego(
+        cfg.forward_m, cfg.lateral_m, cfg.yaw_rad, d_cam * math.cos(th_cam), -d_cam * math.sin(th_cam)
+    )
+    d, th = range_bearing(bx, by)
+    return float(d), float(th)
+
+
+class Camera:
+    """The camera sensor: ``observe`` one target from one ego in one frame."""
+
+    def __init__(self, cfg: CameraConfig) -> None:
+        self.cfg = cfg
+
+    def observe(
+        self,
+        ego_pose: tuple[float, float, float],
+        target_box_3d: FloatArray,
+        target_corners: FloatArray,
+        occluder_edges: FloatArray,
+        rng: np.random.Generator,
+        noise: bool,
+    ) -> CameraDetection:
+        """Detect one target.
+
+        Args:
+            ego_pose: ego body centre (x_m, y_m, heading_rad), world.
+            target_box_3d: (8, 3) world corners of the target box (:func:`box_points_3d`).
+            target_corners: (4, 2) footprint of the target.
+            occluder_edges: (E, 2, 2) building edges and other vehicles' outlines (not ego's, not target's).
+            rng: the sensor generator (draws only when ``noise``: one uniform, then 4 normals if detected).
+            noise: False: detected iff visible fraction >= ``min_visible_fraction``, box exact.
+        """
+        cfg = self.cfg
+        bbox = project_box(cfg, ego_pose, target_box_3d)
+        frac = visible_fraction(cfg, ego_pose, target_corners, occluder_edges) if bbox is not None else 0.0
+        if bbox is None or frac <= 0.0:
+            return CameraDetection(frac, bbox, False, _NAN_BOX, math.nan, math.nan)
+        if noise:
+            p = detection_probability(cfg, frac, bbox[3] - bbox[1])
+            detected = bool(rng.random() < p)
+        else:
+            detected = frac >= cfg.min_visible_fraction
+        if not detected:
+            return CameraDetection(frac, bbox, False, _NAN_BOX, math.nan, math.nan)
+        meas = bbox
+        if noise and cfg.bbox_noise_px > 0:
+            j = rng.normal(0.0, cfg.bbox_noise_px, 4)
+            x1, x2 = sorted((bbox[0] + j[0], bbox[2] + j[2]))
+            y1, y2 = sorted((bbox[1] + j[1], bbox[3] + j[3]))
+            x1, x2 = max(x1, 0.0), min(x2, float(cfg.width_px))
+            y1, y2 = max(y1, 0.0), min(y2, float(cfg.height_px))
+            meas = (x1, y1, max(x2, x1 + 1.0), max(y2, y1 + 1.0))
+        d, th = bbox_features(cfg, meas)
+        return CameraDetection(frac, bbox, True, meas, d, th)
+
+
+register_sensor("camera", lambda cfg: Camera(cfg.camera))

@@ -1,0 +1,266 @@
+"""Typed configuration of the sensor layer: ``SensorsConfig`` (camera, LiDAR, association, fusion) and
+``V2VConfig`` (equipment, broadcast rate, channel).
+
+The simulate config (owned by ``cosim``) embeds these as its ``sensors`` and ``v2v`` sections, so every
+field can be set with ``--set sensors.camera.bbox_noise_px=3`` or ``--set v2v.channel.loss=0.1``.
+All models are frozen and reject unknown keys. Units are in the field names; angles are radians.
+
+Where the defaults come from:
+    * camera: Intel RealSense D435 RGB stream at 640x480 as mounted on the Quanser QCar (intrinsics
+      fx = fy ~ 615 px, principal point at the image centre, negligible distortion);
+    * LiDAR: Slamtec RPLIDAR A2 datasheet (0.45 deg resolution at 10 Hz, 0.15-12 m, ~1 % range accuracy);
+    * V2V channel: IEEE 802.11p at 5.9 GHz (free-space reference loss at 1 m, 20 dBm transmit power,
+      -89 dBm sensitivity as in Veins' defaults), Veins' SimpleObstacleShadowing (9 dB per wall,
+      0.4 dB per metre inside a building);
+    * QCar geometry: 0.425 x 0.192 x 0.182 m body, 0.256 m wheelbase (Quanser QCar user manual).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+_FROZEN = ConfigDict(frozen=True, extra="forbid", use_attribute_docstrings=True)
+
+
+class CameraConfig(BaseModel):
+    """Pinhole camera on the ego (OpenCV model, optical axis along the mount yaw, level)."""
+
+    model_config = _FROZEN
+
+    forward_m: float = 0.2
+    """Mount position ahead of the ego body centre; the QCar's RealSense sits at the front bumper
+    (half the 0.425 m body length, rounded)."""
+    lateral_m: float = 0.0
+    """Mount position to the left of the body centre (the QCar camera is on the centreline)."""
+    height_m: float = 0.15
+    """Optical centre above the ground, estimated from the QCar's front camera bracket."""
+    yaw_rad: float = 0.0
+    """Optical axis relative to the ego heading, counter-clockwise positive (0 = looking forward)."""
+    fx_px: float = Field(615.0, gt=0)
+    """Horizontal focal length: RealSense D435 RGB at 640x480 (factory intrinsics ~615 px)."""
+    fy_px: float = Field(615.0, gt=0)
+    """Vertical focal length (eq. 2's f_y); as fx_px."""
+    cx_px: float = 320.0
+    """Principal point column (eq. 3's c_ix): image centre of the 640 px wide stream."""
+    cy_px: float = 240.0
+    """Principal point row: image centre of the 480 px high stream."""
+    width_px: int = Field(640, gt=0)
+    """Image width."""
+    height_px: int = Field(480, gt=0)
+    """Image height."""
+    distortion: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)
+    """OpenCV distortion coefficients (k1, k2, p1, p2[, k3[, k4, k5, k6]]); the D435 colour stream
+    reports a Brown-Conrady model with all-zero coefficients."""
+    max_range_m: float = Field(10.0, gt=0)
+    """Detector range: beyond it the 0.182 m tall QCar is under ~11 px tall, where a YOLO detector on
+    640x480 images stops finding it."""
+    target_height_m: float = Field(0.182, gt=0)
+    """Eq. (2)'s H_real: the QCar's height from the manufacturer."""
+    samples_per_face: int = Field(5, ge=2)
+    """Sample points along each camera-facing side of the target footprint (ends included) whose
+    sight lines decide the visible fraction."""
+    min_visible_fraction: float = Field(0.5, ge=0, le=1)
+    """Visible fraction at which detection becomes likely; with noise off, detected iff reached."""
+    visible_fraction_slope: float = Field(0.1, gt=0)
+    """Width of the logistic step of detection probability around ``min_visible_fraction``."""
+    min_bbox_height_px: float = Field(6.0, ge=0)
+    """Boxes shorter than this are never detected with noise on (YOLO's smallest anchors)."""
+    bbox_height_scale_px: float = Field(6.0, gt=0)
+    """Detection probability rises as 1 - exp(-(h - min_bbox_height_px) / scale) with box height h."""
+    max_detection_probability: float = Field(0.98, ge=0, le=1)
+    """Detection probability of a fully visible, large target (2 % missed detections)."""
+    bbox_noise_px: float = Field(2.0, ge=0)
+    """Standard deviation of the Gaussian jitter on each bbox edge (typical YOLO localisation error)."""
+
+    @field_validator("distortion")
+    @classmethod
+    def _distortion_len(cls, v: tuple[float, ...]) -> tuple[float, ...]:
+        if len(v) not in (4, 5, 8):
+            raise ValueError(f"needs 4, 5 or 8 OpenCV coefficients, got {len(v)}")
+        return v
+
+    @property
+    def horizontal_fov_rad(self) -> float:
+        """Full horizontal field of view of the undistorted pinhole (2 atan(w / 2 fx)); ~55 deg."""
+        left = math.atan(self.cx_px / self.fx_px)
+        right = math.atan((self.width_px - self.cx_px) / self.fx_px)
+        return left + right
+
+
+class LidarConfig(BaseModel):
+    """360 deg planar scanner on the ego; the scan plane is assumed to cut every vehicle box."""
+
+    model_config = _FROZEN
+
+    forward_m: float = 0.0
+    """Mount position ahead of the body centre (the QCar's RPLIDAR sits on the roof, centred)."""
+    lateral_m: float = 0.0
+    """Mount position to the left of the body centre."""
+    yaw_rad: float = 0.0
+    """Angle of the scanner's zero ray relative to the ego heading, counter-clockwise."""
+    angular_resolution_rad: float = Field(math.radians(0.45), gt=0)
+    """Ray spacing: RPLIDAR A2 at 10 Hz, 0.45 deg (800 rays per scan)."""
+    min_range_m: float = Field(0.15, ge=0)
+    """Blind zone of the RPLIDAR A2."""
+    max_range_m: float = Field(12.0, gt=0)
+    """RPLIDAR A2M8 maximum range."""
+    rate_hz: float = Field(10.0, gt=0)
+    """Scan rate (informational: one complete scan is taken at every sensor frame, no rotation skew)."""
+    range_noise_frac: float = Field(0.01, ge=0)
+    """Range noise standard deviation as a fraction of range (datasheet: 1 % accuracy)."""
+    range_noise_floor_m: float = Field(0.002, ge=0)
+    """Range-independent noise standard deviation, combined in quadrature with the fractional term."""
+    dropout: float = Field(0.01, ge=0, le=1)
+    """Probability that a ray returns no echo."""
+    cluster_gap_m: float = Field(0.15, ge=0)
+    """Fixed part of the Euclidean break distance between consecutive returns."""
+    cluster_gap_factor: float = Field(3.0, ge=0)
+    """Adaptive part of the break distance, times range x ray spacing (Borges-Aldon style)."""
+    max_missing_rays: int = Field(2, ge=0)
+    """Consecutive no-return rays tolerated inside one cluster (dropouts)."""
+    orphan_gap_m: float = Field(0.45, ge=0)
+    """A lone return on the ray next to a cluster's end joins it when this close (a box side seen at
+    grazing incidence); about one QCar length."""
+    min_cluster_points: int = Field(2, ge=1)
+    """Smaller clusters are discarded."""
+
+    @property
+    def n_rays(self) -> int:
+        """Rays per scan, round(2 pi / resolution)."""
+        return round(2.0 * math.pi / self.angular_resolution_rad)
+
+
+class AssociationConfig(BaseModel):
+    """Camera detection <-> LiDAR cluster gating and rectangle fitting."""
+
+    model_config = _FROZEN
+
+    gate_distance_m: float = Field(0.6, gt=0)
+    """Fixed distance gate; covers eq. 2 measuring the near face (up to half a length from the centre)."""
+    gate_distance_frac: float = Field(0.25, ge=0)
+    """Extra distance gate as a fraction of the LiDAR distance (eq. 2's error grows with range)."""
+    gate_bearing_rad: float = Field(0.12, gt=0)
+    """Bearing gate (~7 deg): camera bearing is to the box centre in the image."""
+    max_cluster_extent_m: float = Field(0.7, gt=0)
+    """Clusters wider than this (walls) are not vehicle candidates; QCar diagonal is 0.47 m."""
+    line_tolerance_m: float = Field(0.01, gt=0)
+    """Point-to-face distance counted as on a face when fitting the rectangle (noise off: 1 mm used)."""
+
+
+class FusionConfig(BaseModel):
+    """Eq. (11) mode selection."""
+
+    model_config = _FROZEN
+
+    max_age_s: float = Field(0.5, ge=0)
+    """A V2V message older than this no longer supports ``coop`` mode (5 missed 10 Hz broadcasts)."""
+
+
+class SensorsConfig(BaseModel):
+    """The ``sensors`` section of the simulate config."""
+
+    model_config = _FROZEN
+
+    camera: CameraConfig = CameraConfig()
+    """Camera mount, intrinsics, detection model."""
+    lidar: LidarConfig = LidarConfig()
+    """2D LiDAR mount, scan and segmentation."""
+    association: AssociationConfig = AssociationConfig()
+    """Camera-LiDAR association gates and rectangle fit."""
+    fusion: FusionConfig = FusionConfig()
+    """Mode selection."""
+    noise: bool = True
+    """False: no camera jitter or misses (detected iff visible fraction >= threshold), no LiDAR noise or
+    dropout, and the V2V channel treated as ideal (every message delivered at once)."""
+
+
+class PathLossConfig(BaseModel):
+    """Log-distance path loss and the margin -> delivery-probability curve."""
+
+    model_config = _FROZEN
+
+    enabled: bool = True
+    """Switch the path-loss part of the realistic channel."""
+    tx_power_dbm: float = 20.0
+    """Transmit power: 100 mW, typical 802.11p OBU."""
+    reference_loss_db: float = 47.86
+    """Loss at 1 m: free space at 5.9 GHz, 20 log10(4 pi / lambda)."""
+    exponent: float = Field(2.0, gt=0)
+    """Path-loss exponent (2 = free space, as Veins' SimplePathlossModel default)."""
+    sensitivity_dbm: float = -89.0
+    """Receiver sensitivity (Veins' 802.11p default minimum power level)."""
+    curve: Literal["logistic", "q", "step"] = "logistic"
+    """Margin -> delivery probability: logistic 1/(1+exp(-m/s)), Gaussian-fading Q-function Phi(m/s),
+    or a hard step at 0 dB margin."""
+    curve_scale_db: float = Field(3.0, gt=0)
+    """s above: logistic width, or the log-normal fading standard deviation for ``q``."""
+    distance_scale: float = Field(1.0, gt=0)
+    """Multiplies geometric distances before the path loss and in-building metres (10 models a
+    1/10-scale QCar world at full-size radio ranges)."""
+
+
+class ShadowingConfig(BaseModel):
+    """Veins' SimpleObstacleShadowing from the building footprints."""
+
+    model_config = _FROZEN
+
+    enabled: bool = True
+    """Switch building shadowing."""
+    per_wall_db: float = Field(9.0, ge=0)
+    """Attenuation per building wall crossed by the line of sight (Veins default beta = 9 dB)."""
+    per_m_db: float = Field(0.4, ge=0)
+    """Attenuation per metre travelled inside buildings (Veins default gamma = 0.4 dB/m)."""
+
+
+class LatencyConfig(BaseModel):
+    """Delivery delay = fixed + uniform(0, jitter)."""
+
+    model_config = _FROZEN
+
+    enabled: bool = True
+    """Switch latency (off: delivered at generation time)."""
+    fixed_s: float = Field(0.002, ge=0)
+    """Fixed part: 802.11p channel access plus stack processing, ~2 ms."""
+    jitter_s: float = Field(0.002, ge=0)
+    """Width of the uniform random part (contention/back-off)."""
+
+
+class ChannelConfig(BaseModel):
+    """V2V channel: ``ideal`` (the paper: every message delivered at once) or ``realistic``."""
+
+    model_config = _FROZEN
+
+    model: Literal["ideal", "realistic"] = "ideal"
+    """``ideal`` ignores every part below; ``realistic`` applies the enabled ones."""
+    path_loss: PathLossConfig = PathLossConfig()
+    """Log-distance path loss with a sensitivity threshold."""
+    shadowing: ShadowingConfig = ShadowingConfig()
+    """Building obstacle shadowing."""
+    latency: LatencyConfig = LatencyConfig()
+    """Delivery delay."""
+    loss: float = Field(0.0, ge=0, le=1)
+    """Extra independent random loss probability per message (0: losses come from the link budget)."""
+
+
+class V2VConfig(BaseModel):
+    """The ``v2v`` section of the simulate config."""
+
+    model_config = _FROZEN
+
+    penetration: float = Field(1.0, ge=0, le=1)
+    """Probability that a vehicle is equipped, drawn once per run per vehicle (1 = the paper)."""
+    rate_hz: float = Field(10.0, gt=0)
+    """Broadcast rate of each equipped vehicle (ETSI CAM / SAE BSM nominal 10 Hz)."""
+    rear_axle_offset_m: float = Field(0.128, ge=0)
+    """Broadcast position is the rear axle, this far behind the body centre: half the QCar's 0.256 m
+    wheelbase, with the axles symmetric about the centre."""
+    receiver_must_be_equipped: bool = True
+    """An unequipped ego cannot receive (both ends need an OBU); False: only the sender's equipment counts."""
+    extrapolation: Literal["cv", "ctrv", "hold"] = "cv"
+    """How the latest message is carried to the frame time: constant velocity along the broadcast
+    heading (default), constant turn rate from the last two messages' unwrapped headings, or none."""
+    channel: ChannelConfig = ChannelConfig()
+    """Delivery model."""

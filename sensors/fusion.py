@@ -1,0 +1,96 @@
+"""Eq. (11) fusion: per (ego, target) track, pick the feature source and derive relative motion.
+
+Mode per frame: ``ego`` when the camera detected the target and the detection is associated with a
+LiDAR cluster (features = the cluster's fitted centre); else ``coop`` when a V2V message no older than
+``max_age_s`` is held (features = eqs. 5-7 of the extrapolated message); else ``none`` (NaN features).
+
+Relative motion, one meaning for every source (ARCHITECTURE.md): with b(t) the target body centre in
+the ego body frame of frame t, Δb = b(t) - b(t-1), ``v = |Δb| / Δt`` and ``psi = atan2(-Δb_y, Δb_x)``
+(direction the target moves as seen from the ego, positive to the ego's right like theta). This fixes
+the paper's eq. 4 / eq. 8 argument swap. psi is the direction of a displacement, always in (-pi, pi].
+Fused psi/v are NaN on a track's first frame and on the first frame after a ``none`` gap; the difference
+may span a change of source (ego <-> coop). ``coop_psi/v`` difference consecutive cooperative positions
+only; ground truth uses true centres on consecutive frames of the pair.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+def relative_motion(
+    prev_b: tuple[float, float] | None, b: tuple[float, float] | None, dt_s: float
+) -> tuple[float, float]:
+    """(psi_rad, v_mps) from two ego-frame centres ``dt_s`` apart; NaNs when either is missing."""
+    if prev_b is None or b is None or not dt_s > 0 or not all(map(math.isfinite, (*prev_b, *b))):
+        return math.nan, math.nan
+    dx, dy = b[0] - prev_b[0], b[1] - prev_b[1]
+    return math.atan2(-dy, dx), math.hypot(dx, dy) / dt_s
+
+
+def polar_to_b(d_m: float, theta_rad: float) -> tuple[float, float]:
+    """Inverse of eq. (7): (d, theta) -> (b_x, b_y) with theta positive to the right."""
+    return d_m * math.cos(theta_rad), -d_m * math.sin(theta_rad)
+
+
+@dataclass
+class PairTrack:
+    """Previous-frame state of one (ego, target) pair."""
+
+    time_s: float = math.nan
+    fused_b: tuple[float, float] | None = None
+    coop_b: tuple[float, float] | None = None
+    gt_b: tuple[float, float] | None = None
+
+
+@dataclass(frozen=True)
+class Fused:
+    """Fused output of one pair-frame (see the module docstring)."""
+
+    mode: str
+    d_m: float
+    theta_rad: float
+    psi_rad: float
+    v_mps: float
+    coop_psi_rad: float
+    coop_v_mps: float
+    gt_psi_rad: float
+    gt_v_mps: float
+
+
+class Fusion:
+    """Holds one :class:`PairTrack` per ordered pair and fuses each new frame."""
+
+    def __init__(self) -> None:
+        self.tracks: dict[tuple[str, str], PairTrack] = {}
+
+    def reset(self, ego_id: str, target_id: str) -> None:
+        """Forget a pair (e.g. one vehicle left the simulation)."""
+        self.tracks.pop((ego_id, target_id), None)
+
+    def update(
+        self,
+        ego_id: str,
+        target_id: str,
+        time_s: float,
+        ego_b: tuple[float, float] | None,
+        coop_b: tuple[float, float] | None,
+        gt_b: tuple[float, float],
+    ) -> Fused:
+        """Fuse one frame: ``ego_b`` is the associated LiDAR centre (None unless ``ego`` is possible),
+        ``coop_b`` the fresh cooperative centre (None unless ``coop`` is possible), ``gt_b`` the truth."""
+        tr = self.tracks.setdefault((ego_id, target_id), PairTrack())
+        dt = time_s - tr.time_s if math.isfinite(tr.time_s) else math.nan
+        if ego_b is not None:
+            mode, b = "ego", ego_b
+        elif coop_b is not None:
+            mode, b = "coop", coop_b
+        else:
+            mode, b = "none", None
+        psi, v = relative_motion(tr.fused_b, b, dt)
+        cpsi, cv = relative_motion(tr.coop_b, coop_b, dt)
+        gpsi, gv = relative_motion(tr.gt_b, gt_b, dt)
+        d, th = (math.hypot(*b), math.atan2(-b[1], b[0])) if b is not None else (math.nan, math.nan)
+        tr.time_s, tr.fused_b, tr.coop_b, tr.gt_b = time_s, b, coop_b, gt_b
+        return Fused(mode, d, th, psi, v, cpsi, cv, gpsi, gv)

@@ -1,0 +1,245 @@
+"""2D planar LiDAR: exact vectorized ray casting against buildings and vehicles, noise, segmentation.
+
+Ray k of a scan points at ``yaw_rad + k * angular_resolution_rad`` in the ego body frame (counter-
+clockwise). The whole scan is taken at the frame time (no rotation skew). Ranges are NaN where a ray
+has no return (nothing within range, inside the blind zone, or a dropout).
+
+Segmentation walks the returns in angle order and breaks a cluster where consecutive returns are farther
+apart than ``cluster_gap_m + cluster_gap_factor * r * resolution`` (adaptive breakpoint), or where more
+than ``max_missing_rays`` rays in a row returned nothing. The scan is circular: a cluster straddling
+ray 0 is joined. Each cluster records whether its ends are *truncated*: the ray just outside the end
+hit something nearer, so the object may continue behind an occluder.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sensors.config import LidarConfig
+from sensors.geometry import FloatArray, cast_rays, ego_to_world, mount_pose_world, mount_to_ego
+from sensors.registry import register_sensor
+
+OWNER_NONE = -1
+"""``Scan.owner`` for rays without a return."""
+OWNER_BUILDING = -2
+"""``Scan.owner`` for returns from a building."""
+
+
+@dataclass(frozen=True)
+class Scan:
+    """One 360 deg scan.
+
+    Attributes:
+        angles_rad: (R,) ray angles in the LiDAR frame (0 along the mount axis, counter-clockwise).
+        ranges_m: (R,) measured range, NaN without return.
+        owner: (R,) what each ray hit: a vehicle's index in the snapshot, :data:`OWNER_BUILDING`, or
+            :data:`OWNER_NONE` (simulation labels, for rendering and diagnostics only).
+        pose: LiDAR (x_m, y_m, heading_rad) in the world.
+    """
+
+    angles_rad: FloatArray
+    ranges_m: FloatArray
+    owner: NDArray[np.int64]
+    pose: tuple[float, float, float]
+
+    def points_local(self) -> FloatArray:
+        """(R, 2) return points in the LiDAR frame (x along the mount axis, y left); NaN without return."""
+        return np.column_stack(
+            [self.ranges_m * np.cos(self.angles_rad), self.ranges_m * np.sin(self.angles_rad)]
+        )
+
+    def points_world(self) -> FloatArray:
+        """(K, 2) world coordinates of the valid returns only."""
+        ok = np.isfinite(self.ranges_m)
+        x, y, h = self.pose
+        a = self.angles_rad[ok] + h
+        r = self.ranges_m[ok]
+        return np.column_stack([x + r * np.cos(a), y + r * np.sin(a)])
+
+
+@dataclass(frozen=True)
+class Cluster:
+    """A run of neighbouring returns.
+
+    Attributes:
+        rays: (K,) ray indices in scan order (may wrap past the last ray).
+        points: (K, 2) points in the LiDAR frame, metres.
+        start_truncated, end_truncated: the ray before the first / after the last hit something nearer.
+    """
+
+    rays: NDArray[np.int64]
+    points: FloatArray
+    start_truncated: bool
+    end_truncated: bool
+
+    @property
+    def extent_m(self) -> float:
+        """Largest distance between two points of the cluster, metres (size proxy for gating)."""
+        d = self.points[:, None, :] - self.points[None, :, :]
+        return float(np.sqrt(np.max(np.einsum("ijk,ijk->ij", d, d))))
+
+
+def neighbour_rays(scan: Scan, cluster: Cluster) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(angle_rad, range_m) of the rays just before and after ``cluster`` (range ``inf`` without return)."""
+    n = len(scan.ranges_m)
+    out = []
+    for k in ((int(cluster.rays[0]) - 1) % n, (int(cluster.rays[-1]) + 1) % n):
+        r = float(scan.ranges_m[k])
+        out.append((float(scan.angles_rad[k]), r if math.isfinite(r) else math.inf))
+    return out[0], out[1]
+
+
+def ray_angles(cfg: LidarConfig) -> FloatArray:
+    """(R,) ray angles in the LiDAR frame, radians, starting at 0."""
+    return np.arange(cfg.n_rays, dtype=np.float64) * (2.0 * math.pi / cfg.n_rays)
+
+
+def lidar_pose(cfg: LidarConfig, ego_pose: tuple[float, float, float]) -> tuple[float, float, float]:
+    """World (x_m, y_m, heading_rad) of the scanner on an ego at ``ego_pose``."""
+    return mount_pose_world(*ego_pose, cfg.forward_m, cfg.lateral_m, cfg.yaw_rad)
+
+
+def cast_scan(
+    cfg: LidarConfig,
+    ego_pose: tuple[float, float, float],
+    edges: FloatArray,
+    edge_owner: NDArray[np.int64],
+    rng: np.random.Generator | None,
+    noise: bool,
+) -> Scan:
+    """Cast one scan from the LiDAR on an ego at ``ego_pose`` against world segments.
+
+    Args:
+        edges: (E, 2, 2) world segments (building edges and other vehicles' outlines, not the ego's).
+        edge_owner: (E,) owner label per segment (vehicle index or :data:`OWNER_BUILDING`).
+        rng: sensor generator; used only when ``noise`` (R normals then R uniforms, always both).
+        noise: add range noise and dropouts.
+    """
+    pose = lidar_pose(cfg, ego_pose)
+    ang = ray_angles(cfg)
+    r, idx = cast_rays(np.array(pose[:2]), ang + pose[2], edges, cfg.max_range_m)
+    owner = np.where(idx >= 0, np.asarray(edge_owner, dtype=np.int64)[np.maximum(idx, 0)], OWNER_NONE)
+    if noise and rng is not None:
+        sigma = np.hypot(cfg.range_noise_floor_m, cfg.range_noise_frac * np.where(np.isfinite(r), r, 0.0))
+        r = r + sigma * rng.standard_normal(len(r))
+        drop = rng.random(len(r)) < cfg.dropout
+        r = np.where(drop, np.inf, r)
+    bad = ~np.isfinite(r) | (r < cfg.min_range_m) | (r > cfg.max_range_m)
+    r = np.where(bad, np.nan, r)
+    owner = np.where(bad, OWNER_NONE, owner)
+    return Scan(ang, r, owner.astype(np.int64), pose)
+
+
+def segment(scan: Scan, cfg: LidarConfig) -> list[Cluster]:
+    """Split a scan into clusters (see the module docstring), dropping those under ``min_cluster_points``."""
+    r = scan.ranges_m
+    n = len(r)
+    valid = np.flatnonzero(np.isfinite(r))
+    if len(valid) == 0:
+        return []
+    pts_all = scan.points_local()
+    p = pts_all[valid]
+    step = 2.0 * math.pi / n
+    nxt = np.roll(np.arange(len(valid)), -1)
+    gap = np.hypot(*(p[nxt] - p).T)
+    ray_gap = (valid[nxt] - valid) % n
+    thresh = cfg.cluster_gap_m + cfg.cluster_gap_factor * np.minimum(r[valid], r[valid[nxt]]) * step * ray_gap
+    brk = (gap > thresh) | (ray_gap > cfg.max_missing_rays + 1)
+    if len(valid) == 1:
+        brk[:] = True
+    if not brk.any():
+        groups = [np.arange(len(valid))]
+    else:
+        start = int(np.flatnonzero(brk)[-1] + 1) % len(valid)
+        order = np.roll(np.arange(len(valid)), -start)
+        cuts = np.flatnonzero(brk[order][:-1]) + 1
+        groups = _adopt_orphans(np.split(order, cuts), valid, p, n, cfg.orphan_gap_m)
+    out: list[Cluster] = []
+    for g in groups:
+        if len(g) < cfg.min_cluster_points:
+            continue
+        rays = valid[g]
+        first, last = int(rays[0]), int(rays[-1])
+        before, after = r[(first - 1) % n], r[(last + 1) % n]
+        out.append(
+            Cluster(
+                rays=rays.astype(np.int64),
+                points=p[g],
+                start_truncated=bool(np.isfinite(before) and before < r[first] - cfg.cluster_gap_m),
+                end_truncated=bool(np.isfinite(after) and after < r[last] - cfg.cluster_gap_m),
+            )
+        )
+    return out
+
+
+def _adopt_orphans(
+    groups: list[NDArray[np.intp]], valid: NDArray[np.intp], p: FloatArray, n: int, max_gap_m: float
+) -> list[NDArray[np.intp]]:
+    """Join single-return groups to the cluster on the directly adjacent ray when within ``max_gap_m``.
+
+    A box side seen at grazing incidence returns sparse points far apart (the last one often alone);
+    without it the rectangle fit would not know the side is there.
+    """
+    if len(groups) < 2:
+        return groups
+    out = list(groups)
+    for i, g in enumerate(groups):
+        if len(g) != 1 or (len(groups[i - 1]) < 2 and len(groups[(i + 1) % len(groups)]) < 2):
+            continue
+        ray = int(valid[g[0]])
+        for j, at_end in ((i - 1, True), ((i + 1) % len(groups), False)):
+            h = out[j]
+            if len(h) < 2:
+                continue
+            nb = h[-1] if at_end else h[0]
+            if (ray - int(valid[nb])) % n in (1, n - 1) and np.hypot(*(p[nb] - p[g[0]])) <= max_gap_m:
+                out[j] = np.concatenate([h, g]) if at_end else np.concatenate([g, h])
+                out[i] = g[:0]
+                break
+    return [g for g in out if len(g)]
+
+
+def cluster_to_ego(cfg: LidarConfig, x_m: FloatArray, y_m: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """LiDAR-frame points to the ego body frame."""
+    return mount_to_ego(cfg.forward_m, cfg.lateral_m, cfg.yaw_rad, x_m, y_m)
+
+
+def lidar_points_world(scan: Scan) -> FloatArray:
+    """(K, 2) world hit points of a scan (alias of :meth:`Scan.points_world`, for the renderer)."""
+    return scan.points_world()
+
+
+def local_to_world(scan: Scan, pts: FloatArray) -> FloatArray:
+    """LiDAR-frame points (K, 2) of ``scan`` to world coordinates."""
+    x, y, h = scan.pose
+    wx, wy = ego_to_world(x, y, h, pts[:, 0], pts[:, 1])
+    return np.column_stack([wx, wy])
+
+
+class Lidar:
+    """The LiDAR sensor: :func:`cast_scan` then :func:`segment` with one config."""
+
+    def __init__(self, cfg: LidarConfig) -> None:
+        self.cfg = cfg
+
+    def scan(
+        self,
+        ego_pose: tuple[float, float, float],
+        edges: FloatArray,
+        edge_owner: NDArray[np.int64],
+        rng: np.random.Generator | None,
+        noise: bool,
+    ) -> Scan:
+        """One scan (see :func:`cast_scan`)."""
+        return cast_scan(self.cfg, ego_pose, edges, edge_owner, rng, noise)
+
+    def clusters(self, scan: Scan) -> list[Cluster]:
+        """Segment a scan (see :func:`segment`)."""
+        return segment(scan, self.cfg)
+
+
+register_sensor("lidar", lambda cfg: Lidar(cfg.lidar))

@@ -1,0 +1,245 @@
+"""The object ``cosim`` drives: V2V every sim step, camera + LiDAR + association + fusion every frame.
+
+Per frame and ego, the work is shared by all its targets: building edges near the ego are selected
+once, one LiDAR scan is cast against them and every other vehicle's outline, segmented, and every
+vehicle-sized cluster is box-fitted; each target then gets a camera observation (occluded by buildings
+and vehicles other than ego and target) and all detections are associated jointly.
+
+Randomness: ``sensor_rng`` feeds camera and LiDAR noise (nothing is drawn when ``sensors.noise`` is
+False), ``v2v_rng`` the equipment draw, broadcast phases and channel (see :class:`~sensors.v2v.V2VNetwork`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from sensors.association import Candidate, associate, candidates
+from sensors.camera import Camera, CameraDetection, box_points_3d, fov_polygon
+from sensors.config import SensorsConfig, V2VConfig
+from sensors.errors import GeometryError
+from sensors.fusion import Fusion, polar_to_b
+from sensors.geometry import (
+    FloatArray,
+    Footprints,
+    box_edges,
+    range_bearing,
+    segment_point_distance,
+    world_to_ego,
+)
+from sensors.lidar import OWNER_BUILDING, Lidar, Scan
+from sensors.registry import build_sensor
+from sensors.snapshot import Snapshot
+from sensors.v2v import V2VNetwork
+
+ROW_KEYS: tuple[str, ...] = (
+    "ego_id",
+    "target_id",
+    "cam_detected",
+    "cam_x1_px",
+    "cam_y1_px",
+    "cam_x2_px",
+    "cam_y2_px",
+    "cam_d_m",
+    "cam_theta_rad",
+    "lidar_points",
+    "lidar_d_m",
+    "lidar_theta_rad",
+    "associated",
+    "v2v_equipped",
+    "v2v_received",
+    "v2v_age_s",
+    "coop_d_m",
+    "coop_theta_rad",
+    "coop_psi_rad",
+    "coop_v_mps",
+    "mode",
+    "d_m",
+    "theta_rad",
+    "psi_rad",
+    "v_mps",
+    "gt_d_m",
+    "gt_theta_rad",
+    "gt_psi_rad",
+    "gt_v_mps",
+)
+"""Keys of every :meth:`SensorPipeline.on_frame` row, in column order."""
+
+
+def ego_pose(snap: Snapshot, k: int) -> tuple[float, float, float]:
+    """(x_m, y_m, heading_rad) of vehicle index ``k``."""
+    return float(snap.x_m[k]), float(snap.y_m[k]), float(snap.heading_rad[k])
+
+
+def nearby_building_edges(footprints: Footprints, point: FloatArray, radius_m: float) -> FloatArray:
+    """Building edges (E', 2, 2) within ``radius_m`` of ``point``: the only ones a sensor can hit."""
+    e = footprints.edges
+    if len(e) == 0:
+        return np.zeros((0, 2, 2))
+    return e[segment_point_distance(e, point) <= radius_m]
+
+
+def world_edges(
+    snap: Snapshot, footprints: Footprints, ego: int, radius_m: float
+) -> tuple[FloatArray, np.ndarray, FloatArray]:
+    """Occluders around vehicle ``ego``: (edges (E, 2, 2), owner (E,), vehicle corners (N, 4, 2)).
+
+    Edges are nearby building edges (owner ``OWNER_BUILDING``) then the outlines of every vehicle but
+    ``ego`` (owner = vehicle index). Vehicle outlines are not range-culled (few).
+    """
+    corners = snap.corners()
+    b = nearby_building_edges(footprints, np.array([snap.x_m[ego], snap.y_m[ego]]), radius_m)
+    others = [k for k in range(len(snap.ids)) if k != ego]
+    v = box_edges(corners[others]) if others else np.zeros((0, 2, 2))
+    owner = np.concatenate(
+        [np.full(len(b), OWNER_BUILDING), np.repeat(np.asarray(others, dtype=np.int64), 4)]
+    )
+    return np.concatenate([b, v]), owner.astype(np.int64), corners
+
+
+def scan_world(
+    sensors: SensorsConfig, snap: Snapshot, ego_id: str, footprints: Footprints
+) -> tuple[FloatArray, np.ndarray]:
+    """Noise-free LiDAR hit points of ``ego_id`` in world coordinates (K, 2) and their owners (K,) (for the
+    renderer: vehicle index or ``OWNER_BUILDING``)."""
+    k = snap.index(ego_id)
+    edges, owner, _ = world_edges(snap, footprints, k, sensors.lidar.max_range_m + 1.0)
+    scan = Lidar(sensors.lidar).scan(ego_pose(snap, k), edges, owner, None, False)
+    ok = np.isfinite(scan.ranges_m)
+    return scan.points_world(), scan.owner[ok]
+
+
+def camera_fov(sensors: SensorsConfig, snap: Snapshot, ego_id: str) -> FloatArray:
+    """World polygon (K, 2) of ``ego_id``'s camera field of view (for the renderer)."""
+    return fov_polygon(sensors.camera, ego_pose(snap, snap.index(ego_id)))
+
+
+class SensorPipeline:
+    """Synthetic sensing for one run. Call :meth:`on_sim_step` every sim step and :meth:`on_frame` every
+    sensor frame (after that step's ``on_sim_step``; ``on_frame`` also advances V2V itself if it was not
+    called for this time, so calling both is safe and idempotent)."""
+
+    def __init__(
+        self,
+        sensors: SensorsConfig,
+        v2v: V2VConfig,
+        footprints: Footprints,
+        vehicle_ids: Sequence[str],
+        sensor_rng: np.random.Generator,
+        v2v_rng: np.random.Generator,
+    ) -> None:
+        self.sensors = sensors
+        self.v2v_cfg = v2v
+        self.footprints = footprints
+        self.vehicle_ids = tuple(vehicle_ids)
+        self.sensor_rng = sensor_rng
+        self.camera: Camera = build_sensor("camera", sensors)
+        self.lidar: Lidar = build_sensor("lidar", sensors)
+        self.network = V2VNetwork(v2v, footprints, self.vehicle_ids, v2v_rng, ideal=not sensors.noise)
+        self.fusion = Fusion()
+        self._radius_m = max(sensors.camera.max_range_m, sensors.lidar.max_range_m) + 1.0
+        self.last_scans: dict[str, Scan] = {}
+
+    @property
+    def equipped(self) -> dict[str, bool]:
+        """V2V equipment per vehicle id, drawn once in ``__init__`` from ``v2v_rng``."""
+        return dict(self.network.equipped)
+
+    def on_sim_step(self, snap: Snapshot) -> None:
+        """V2V broadcast schedule, channel and deliveries up to ``snap.time_s``."""
+        self.network.step(snap)
+
+    def on_frame(self, snap: Snapshot, frame: int) -> list[dict[str, object]]:
+        """One row per ordered (ego, target) pair of distinct vehicles present in ``snap`` (keys
+        :data:`ROW_KEYS`; floats NaN when missing). ``frame`` is the frame index (only used in errors)."""
+        self.network.step(snap)
+        ids = snap.ids
+        if len(set(ids)) != len(ids):
+            raise GeometryError(f"frame {frame}: duplicate vehicle ids in snapshot {ids}")
+        cfg = self.sensors
+        noise = cfg.noise
+        rows: list[dict[str, object]] = []
+        present = set(ids)
+        for key in list(self.fusion.tracks):
+            if key[0] not in present or key[1] not in present:
+                self.fusion.reset(*key)
+        fit_len = float(np.median(snap.length_m)) if len(ids) else 0.0
+        fit_wid = float(np.median(snap.width_m)) if len(ids) else 0.0
+        for i, ego_id in enumerate(ids):
+            targets = [j for j in range(len(ids)) if j != i]
+            if not targets:
+                continue
+            pose = ego_pose(snap, i)
+            edges, owner, corners = world_edges(snap, self.footprints, i, self._radius_m)
+            scan = self.lidar.scan(pose, edges, owner, self.sensor_rng, noise)
+            self.last_scans[ego_id] = scan
+            cands = candidates(
+                scan, self.lidar.clusters(scan), cfg.lidar, cfg.association, fit_len, fit_wid, noise
+            )
+            dets = []
+            for j in targets:
+                occ = owner != j
+                box3d = box_points_3d(*ego_pose(snap, j), snap.length_m[j], snap.width_m[j], snap.height_m[j])
+                dets.append(self.camera.observe(pose, box3d, corners[j], edges[occ], self.sensor_rng, noise))
+            detected = [n for n, d in enumerate(dets) if d.detected]
+            match = associate([(dets[n].d_m, dets[n].theta_rad) for n in detected], cands, cfg.association)
+            assoc: dict[int, int] = {n: m for n, m in zip(detected, match, strict=True) if m is not None}
+            for n, j in enumerate(targets):
+                rows.append(self._row(snap, i, j, dets[n], cands[assoc[n]] if n in assoc else None))
+        return rows
+
+    def _row(
+        self, snap: Snapshot, i: int, j: int, det: CameraDetection, cand: Candidate | None
+    ) -> dict[str, object]:
+        ego_id, tgt_id = snap.ids[i], snap.ids[j]
+        pose = ego_pose(snap, i)
+        coop = (
+            self.network.observe(snap, ego_id, tgt_id, self.sensors.fusion.max_age_s)
+            if self.network.can_receive(ego_id)
+            else None
+        )
+        coop_b = coop.centre_ego if coop is not None and math.isfinite(coop.d_m) else None
+        ego_b = (float(cand.centre_ego[0]), float(cand.centre_ego[1])) if cand is not None else None
+        gbx, gby = world_to_ego(*pose, float(snap.x_m[j]), float(snap.y_m[j]))
+        gt_b = (float(gbx), float(gby))
+        gd, gth = range_bearing(gbx, gby)
+        fused = self.fusion.update(ego_id, tgt_id, snap.time_s, ego_b, coop_b, gt_b)
+        x1, y1, x2, y2 = det.bbox_px
+        assoc = cand is not None
+        nan = math.nan
+        return {
+            "ego_id": ego_id,
+            "target_id": tgt_id,
+            "cam_detected": det.detected,
+            "cam_x1_px": x1,
+            "cam_y1_px": y1,
+            "cam_x2_px": x2,
+            "cam_y2_px": y2,
+            "cam_d_m": det.d_m,
+            "cam_theta_rad": det.theta_rad,
+            "lidar_points": len(cand.cluster.rays) if cand is not None else 0,
+            "lidar_d_m": cand.d_m if cand is not None else nan,
+            "lidar_theta_rad": cand.theta_rad if cand is not None else nan,
+            "associated": assoc,
+            "v2v_equipped": bool(self.network.equipped.get(tgt_id, False)),
+            "v2v_received": bool(coop.received_new) if coop is not None else False,
+            "v2v_age_s": coop.age_s if coop is not None else nan,
+            "coop_d_m": coop.d_m if coop is not None else nan,
+            "coop_theta_rad": coop.theta_rad if coop is not None else nan,
+            "coop_psi_rad": fused.coop_psi_rad,
+            "coop_v_mps": fused.coop_v_mps,
+            "mode": fused.mode,
+            "d_m": fused.d_m,
+            "theta_rad": fused.theta_rad,
+            "psi_rad": fused.psi_rad,
+            "v_mps": fused.v_mps,
+            "gt_d_m": float(gd),
+            "gt_theta_rad": float(gth),
+            "gt_psi_rad": fused.gt_psi_rad,
+            "gt_v_mps": fused.gt_v_mps,
+        }
+
+
+__all__ = ["ROW_KEYS", "SensorPipeline", "camera_fov", "polar_to_b", "scan_world"]

@@ -1,0 +1,73 @@
+"""Name -> object registries, so configs select implementations by name instead of if-chains.
+
+Every pluggable piece of the sensor layer (sensor models, V2V delivery curves, V2V extrapolation,
+render output formats) lives in one :class:`Registry`; an unknown name raises
+:class:`~sensors.errors.UnknownNameError` listing the valid ones, and config validators call
+:meth:`Registry.check` so pydantic reports the offending field.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, Generic, TypeVar
+
+from sensors.errors import UnknownNameError
+
+T = TypeVar("T")
+
+
+class Registry(Generic[T]):
+    """A named collection of implementations of one kind (``kind`` names it in error messages)."""
+
+    def __init__(self, kind: str) -> None:
+        self.kind = kind
+        self._items: dict[str, T] = {}
+
+    def register(self, name: str, item: T) -> T:
+        """Add ``item`` under ``name`` (re-registering a name replaces it) and return it."""
+        self._items[name] = item
+        return item
+
+    def decorator(self, name: str) -> Callable[[T], T]:
+        """``@registry.decorator("name")`` form of :meth:`register`."""
+
+        def wrap(item: T) -> T:
+            return self.register(name, item)
+
+        return wrap
+
+    def names(self) -> tuple[str, ...]:
+        """Registered names, sorted."""
+        return tuple(sorted(self._items))
+
+    def check(self, name: str) -> str:
+        """``name`` if registered, else ``ValueError`` listing the valid names (for validators)."""
+        if name not in self._items:
+            raise ValueError(f"unknown {self.kind} {name!r}; valid: {', '.join(self.names())}")
+        return name
+
+    def get(self, name: str) -> T:
+        """The item registered as ``name``; :class:`UnknownNameError` (listing valid names) otherwise."""
+        try:
+            return self._items[name]
+        except KeyError:
+            raise UnknownNameError(
+                f"unknown {self.kind} {name!r}; valid: {', '.join(self.names())}"
+            ) from None
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._items
+
+
+SENSORS: Registry[Callable[[Any], Any]] = Registry("sensor")
+"""Sensor factories: ``SensorsConfig -> sensor object``; ``camera`` and ``lidar`` register on import."""
+
+
+def register_sensor(name: str, factory: Callable[[Any], Any]) -> None:
+    """Register a sensor factory taking the whole :class:`~sensors.config.SensorsConfig`."""
+    SENSORS.register(name, factory)
+
+
+def build_sensor(name: str, cfg: Any) -> Any:
+    """Instantiate the sensor registered as ``name`` (:class:`UnknownNameError` lists the valid ones)."""
+    return SENSORS.get(name)(cfg)

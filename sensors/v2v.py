@@ -1,0 +1,300 @@
+"""V2V: per-run equipment, periodic kinematic broadcasts, the channel, and cooperative features (eqs. 5-8).
+
+Broadcast content (id, generation time, rear-axle position, heading, speed): the QCar's wheelbase is
+0.256 m with the axles symmetric about the body centre, so the rear axle is 0.128 m behind it along the
+heading. The receiver converts back to the body centre with the broadcast heading.
+
+Schedule: each equipped vehicle broadcasts every ``1 / rate_hz`` s on its own grid, with a phase drawn
+once per run; a message is generated at the first sim step at or after each grid time and carries that
+step's state. Messages reach each receiver per the channel (:class:`Channel`); the receiver keeps the
+newest one per sender (by generation time).
+
+Cooperative features at a frame time t: the latest message is carried to t by the configured
+extrapolation (default constant velocity along the broadcast heading at the broadcast speed; with an
+ideal channel this recovers the sender's true state at t on straight segments, i.e. the paper's
+"received reliably within the temporal resolution" assumption), converted to the body centre, then to
+the ego body frame with eqs. (5)-(6) and to range/bearing with eq. (7). ``ctrv`` also uses the yaw rate
+from the last two messages; their heading difference is wrapped to (-pi, pi] first (angle unwrapping),
+so a heading crossing +-pi does not fake a full turn.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from sensors.config import ChannelConfig, V2VConfig
+from sensors.geometry import Footprints, range_bearing, world_to_ego, wrap_angle
+from sensors.registry import Registry
+from sensors.snapshot import Snapshot
+
+_EPS_S = 1e-9
+
+
+@dataclass(frozen=True)
+class V2VMessage:
+    """One broadcast as received.
+
+    Attributes:
+        sender_id: broadcasting vehicle.
+        gen_time_s: generation time (sim time of the step whose state it carries).
+        x_m, y_m: rear-axle position, world.
+        heading_rad, speed_mps: sender state at generation.
+        arrival_time_s: when the receiver got it.
+    """
+
+    sender_id: str
+    gen_time_s: float
+    x_m: float
+    y_m: float
+    heading_rad: float
+    speed_mps: float
+    arrival_time_s: float
+
+
+def draw_equipment(
+    vehicle_ids: Sequence[str], penetration: float, rng: np.random.Generator
+) -> dict[str, bool]:
+    """Each vehicle equipped independently with probability ``penetration`` (one uniform per vehicle)."""
+    u = rng.random(len(vehicle_ids))
+    return {vid: bool(u[k] < penetration) for k, vid in enumerate(vehicle_ids)}
+
+
+def rear_axle_position(x_m: float, y_m: float, heading_rad: float, offset_m: float) -> tuple[float, float]:
+    """Body centre -> rear axle, ``offset_m`` behind along the heading."""
+    return x_m - offset_m * math.cos(heading_rad), y_m - offset_m * math.sin(heading_rad)
+
+
+def body_centre_from_rear_axle(
+    x_m: float, y_m: float, heading_rad: float, offset_m: float
+) -> tuple[float, float]:
+    """Rear axle -> body centre (inverse of :func:`rear_axle_position`)."""
+    return x_m + offset_m * math.cos(heading_rad), y_m + offset_m * math.sin(heading_rad)
+
+
+DELIVERY_CURVES: Registry[Callable[[float, float], float]] = Registry("delivery curve")
+"""Link margin (dB), scale (dB) -> delivery probability."""
+DELIVERY_CURVES.register("logistic", lambda m, s: 1.0 / (1.0 + math.exp(-max(min(m / s, 700.0), -700.0))))
+DELIVERY_CURVES.register("q", lambda m, s: 0.5 * math.erfc(-m / (s * math.sqrt(2.0))))
+DELIVERY_CURVES.register("step", lambda m, s: 1.0 if m >= 0.0 else 0.0)
+
+
+@dataclass(frozen=True)
+class LinkBudget:
+    """Realistic-channel link budget between two points (all dB quantities 0 when a part is disabled).
+
+    Attributes:
+        distance_m: geometric distance.
+        path_loss_db: log-distance loss, PL0 + 10 n log10(max(d * scale, 1 m) / 1 m).
+        walls: building walls crossed by the line of sight.
+        inside_m: metres of the line of sight inside buildings.
+        shadowing_db: per_wall_db * walls + per_m_db * inside_m * scale.
+        margin_db: tx power - path loss - shadowing - sensitivity (disabled parts count 0 dB).
+        delivery_probability: delivery curve at the margin, times (1 - loss).
+    """
+
+    distance_m: float
+    path_loss_db: float
+    walls: int
+    inside_m: float
+    shadowing_db: float
+    margin_db: float
+    delivery_probability: float
+
+
+class Channel:
+    """Delivery model between a sender and a receiver position; ``ideal`` delivers everything at once."""
+
+    def __init__(self, cfg: ChannelConfig, footprints: Footprints, ideal: bool) -> None:
+        self.cfg = cfg
+        self.footprints = footprints
+        self.ideal = ideal or cfg.model == "ideal"
+        self._curve = DELIVERY_CURVES.get(cfg.path_loss.curve)
+
+    def link_budget(self, tx: Sequence[float], rx: Sequence[float]) -> LinkBudget:
+        """Budget of the realistic model between world points ``tx`` and ``rx`` (ignores ``ideal``)."""
+        pl_cfg, sh_cfg = self.cfg.path_loss, self.cfg.shadowing
+        d = math.hypot(rx[0] - tx[0], rx[1] - tx[1])
+        pl = 0.0
+        if pl_cfg.enabled:
+            pl = pl_cfg.reference_loss_db + 10.0 * pl_cfg.exponent * math.log10(
+                max(d * pl_cfg.distance_scale, 1.0)
+            )
+        walls, inside, sh = 0, 0.0, 0.0
+        if sh_cfg.enabled and len(self.footprints):
+            n, ins = self.footprints.crossings(np.array([tx], dtype=float), np.array([rx], dtype=float))
+            walls, inside = int(n[0]), float(ins[0])
+            sh = sh_cfg.per_wall_db * walls + sh_cfg.per_m_db * inside * pl_cfg.distance_scale
+        margin = pl_cfg.tx_power_dbm - pl - sh - pl_cfg.sensitivity_dbm
+        p = self._curve(margin, pl_cfg.curve_scale_db)
+        return LinkBudget(d, pl, walls, inside, sh, margin, p * (1.0 - self.cfg.loss))
+
+    def transmit(
+        self, gen_time_s: float, tx: Sequence[float], rx: Sequence[float], rng: np.random.Generator
+    ) -> float | None:
+        """Arrival time of one message, or None if lost. Realistic: draws two uniforms (delivery, jitter)."""
+        if self.ideal:
+            return gen_time_s
+        u = rng.random(2)
+        if u[0] >= self.link_budget(tx, rx).delivery_probability:
+            return None
+        lat = self.cfg.latency
+        delay = lat.fixed_s + lat.jitter_s * float(u[1]) if lat.enabled else 0.0
+        return gen_time_s + delay
+
+
+Extrapolator = Callable[[V2VMessage, "V2VMessage | None", float, float], tuple[float, float]]
+EXTRAPOLATIONS: Registry[Extrapolator] = Registry("V2V extrapolation")
+"""(latest message, previous message from the same sender or None, time, rear-axle offset) -> the
+sender's body centre (world) at that time."""
+
+
+def _hold(msg: V2VMessage, prev: V2VMessage | None, t: float, off: float) -> tuple[float, float]:
+    return body_centre_from_rear_axle(msg.x_m, msg.y_m, msg.heading_rad, off)
+
+
+def _cv(msg: V2VMessage, prev: V2VMessage | None, t: float, off: float) -> tuple[float, float]:
+    tau = t - msg.gen_time_s
+    x = msg.x_m + msg.speed_mps * tau * math.cos(msg.heading_rad)
+    y = msg.y_m + msg.speed_mps * tau * math.sin(msg.heading_rad)
+    return body_centre_from_rear_axle(x, y, msg.heading_rad, off)
+
+
+def _ctrv(msg: V2VMessage, prev: V2VMessage | None, t: float, off: float) -> tuple[float, float]:
+    if prev is None or msg.gen_time_s - prev.gen_time_s <= _EPS_S:
+        return _cv(msg, prev, t, off)
+    omega = float(wrap_angle(msg.heading_rad - prev.heading_rad)) / (msg.gen_time_s - prev.gen_time_s)
+    tau = t - msg.gen_time_s
+    if abs(omega * tau) < 1e-6:
+        return _cv(msg, prev, t, off)
+    h0, h1 = msg.heading_rad, msg.heading_rad + omega * tau
+    rad = msg.speed_mps / omega
+    x = msg.x_m + rad * (math.sin(h1) - math.sin(h0))
+    y = msg.y_m - rad * (math.cos(h1) - math.cos(h0))
+    return body_centre_from_rear_axle(x, y, h1, off)
+
+
+EXTRAPOLATIONS.register("hold", _hold)
+EXTRAPOLATIONS.register("cv", _cv)
+EXTRAPOLATIONS.register("ctrv", _ctrv)
+
+
+@dataclass(frozen=True)
+class CoopObservation:
+    """Cooperative view of one target from one ego at one frame.
+
+    Attributes:
+        received_new: a message from the target arrived since the previous frame.
+        age_s: frame time - generation time of the latest held message (NaN if none held).
+        centre_ego: (bx, by) of the extrapolated target body centre (NaN if none held or too old).
+        d_m, theta_rad: eq. (7) of ``centre_ego``.
+    """
+
+    received_new: bool
+    age_s: float
+    centre_ego: tuple[float, float]
+    d_m: float
+    theta_rad: float
+
+
+class V2VNetwork:
+    """All vehicles' radios in one run: equipment, schedules, in-flight messages, receiver inboxes."""
+
+    def __init__(
+        self,
+        cfg: V2VConfig,
+        footprints: Footprints,
+        vehicle_ids: Sequence[str],
+        rng: np.random.Generator,
+        ideal: bool,
+    ) -> None:
+        """Draws, from ``rng`` in this order: equipment (one uniform per vehicle), broadcast phases (one
+        uniform per vehicle); later, the channel's draws per transmitted message."""
+        self.cfg = cfg
+        self.ids = tuple(vehicle_ids)
+        self.rng = rng
+        self.channel = Channel(cfg.channel, footprints, ideal)
+        self.extrapolate = EXTRAPOLATIONS.get(cfg.extrapolation)
+        self.equipped = draw_equipment(self.ids, cfg.penetration, rng)
+        self._phase = dict(zip(self.ids, rng.random(len(self.ids)).tolist(), strict=True))
+        self._period = 1.0 / cfg.rate_hz
+        self._next_tx: dict[str, float] = {}
+        self._pending: list[tuple[float, str, V2VMessage]] = []
+        self._latest: dict[tuple[str, str], V2VMessage] = {}
+        self._previous: dict[tuple[str, str], V2VMessage] = {}
+        self._new: set[tuple[str, str]] = set()
+        self._last_time = -math.inf
+
+    def can_receive(self, receiver: str) -> bool:
+        """Whether ``receiver`` has a radio (always True when receivers need no equipment)."""
+        return self.equipped.get(receiver, False) or not self.cfg.receiver_must_be_equipped
+
+    def step(self, snap: Snapshot) -> None:
+        """Advance to ``snap.time_s``: generate due broadcasts, push them through the channel, deliver
+        arrivals. Idempotent for a time already processed."""
+        t = snap.time_s
+        if t <= self._last_time + _EPS_S:
+            return
+        self._last_time = t
+        present = {vid: k for k, vid in enumerate(snap.ids)}
+        for sender in self.ids:
+            if not self.equipped[sender] or sender not in present:
+                continue
+            nxt = self._next_tx.setdefault(sender, t + self._phase[sender] * self._period)
+            if nxt > t + _EPS_S:
+                continue
+            self._next_tx[sender] = nxt + self._period * (math.floor((t - nxt) / self._period + _EPS_S) + 1)
+            k = present[sender]
+            h = float(snap.heading_rad[k])
+            xr, yr = rear_axle_position(
+                float(snap.x_m[k]), float(snap.y_m[k]), h, self.cfg.rear_axle_offset_m
+            )
+            for receiver in self.ids:
+                if receiver == sender or receiver not in present or not self.can_receive(receiver):
+                    continue
+                j = present[receiver]
+                rx = (float(snap.x_m[j]), float(snap.y_m[j]))
+                arrival = self.channel.transmit(t, (float(snap.x_m[k]), float(snap.y_m[k])), rx, self.rng)
+                if arrival is not None:
+                    msg = V2VMessage(sender, t, xr, yr, h, float(snap.speed_mps[k]), arrival)
+                    self._pending.append((arrival, receiver, msg))
+        keep = []
+        for arrival, receiver, msg in self._pending:
+            if arrival > t + _EPS_S:
+                keep.append((arrival, receiver, msg))
+                continue
+            key = (receiver, msg.sender_id)
+            cur = self._latest.get(key)
+            if cur is None or msg.gen_time_s > cur.gen_time_s:
+                if cur is not None:
+                    self._previous[key] = cur
+                self._latest[key] = msg
+                self._new.add(key)
+        self._pending = keep
+
+    def latest(self, receiver: str, sender: str) -> V2VMessage | None:
+        """Newest message from ``sender`` held by ``receiver``."""
+        return self._latest.get((receiver, sender))
+
+    def observe(self, snap: Snapshot, receiver: str, sender: str, max_age_s: float) -> CoopObservation:
+        """Cooperative features of ``sender`` as seen by ``receiver`` at ``snap.time_s`` (clears the
+        "new message" flag of the pair)."""
+        key = (receiver, sender)
+        new = key in self._new
+        self._new.discard(key)
+        msg = self._latest.get(key)
+        nan2 = (math.nan, math.nan)
+        if msg is None:
+            return CoopObservation(new, math.nan, nan2, math.nan, math.nan)
+        t = snap.time_s
+        age = t - msg.gen_time_s
+        if age > max_age_s + _EPS_S:
+            return CoopObservation(new, age, nan2, math.nan, math.nan)
+        cx, cy = self.extrapolate(msg, self._previous.get(key), t, self.cfg.rear_axle_offset_m)
+        e = snap.index(receiver)
+        bx, by = world_to_ego(float(snap.x_m[e]), float(snap.y_m[e]), float(snap.heading_rad[e]), cx, cy)
+        d, th = range_bearing(bx, by)
+        return CoopObservation(new, age, (float(bx), float(by)), float(d), float(th))
