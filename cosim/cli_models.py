@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import typer
 
@@ -40,15 +40,18 @@ def _write_json(path: Path, data: Any) -> None:
 
 
 def train(
-    data: Path = typer.Option(..., "--data", help="Data folder with runs.parquet and frames.parquet."),
-    model: str = typer.Option("lstm", "--model", help="lstm | gru | tcn | ttc"),
-    folds: int = typer.Option(5, "--folds", help="Cross-validation folds (StratifiedGroupKFold by run)."),
-    out: Path = typer.Option(..., "--out", help="Model folder to write."),
-    sets: list[str] = typer.Option([], "--set", help="Override a training config key: a.b=value (YAML)."),
-    label_flip: float | None = typer.Option(
-        None, "--label-flip", help="Fraction of collision training sequences relabelled."
-    ),
-    seed: int | None = typer.Option(None, "--seed", help="Seed for folds, init and shuffling."),
+    data: Annotated[Path, typer.Option("--data", help="Data folder with runs.parquet and frames.parquet.")],
+    out: Annotated[Path, typer.Option("--out", help="Model folder to write.")],
+    model: Annotated[str, typer.Option("--model", help="lstm | gru | tcn | ttc")] = "lstm",
+    folds: Annotated[int, typer.Option("--folds", help="Cross-validation folds (grouped by run).")] = 5,
+    sets: Annotated[
+        list[str] | None, typer.Option("--set", help="Override a config key: a.b=value (YAML).")
+    ] = None,
+    label_flip: Annotated[
+        float | None,
+        typer.Option("--label-flip", help="Fraction of collision training sequences relabelled."),
+    ] = None,
+    seed: Annotated[int | None, typer.Option("--seed", help="Seed for folds, init and shuffling.")] = None,
 ) -> None:
     """Cross-validate a model (prints the fold table like the paper's Table I), then train it on all
     data and save the model folder (with cv_table.csv, cv_folds.csv, cv.json)."""
@@ -81,11 +84,15 @@ def train(
 
 
 def evaluate(
-    model: Path = typer.Option(..., "--model", help="Model folder from `sightline train`."),
-    data: Path = typer.Option(..., "--data", help="Data folder to evaluate on (e.g. occluded runs)."),
-    reference: Path | None = typer.Option(None, "--reference", help="Twin data folder without buildings."),
-    v2v: Path | None = typer.Option(None, "--v2v", help="Twin data folder: occluded with V2V."),
-    json_out: Path | None = typer.Option(None, "--json", help="Also write the figures to this JSON file."),
+    model: Annotated[Path, typer.Option("--model", help="Model folder from `sightline train`.")],
+    data: Annotated[Path, typer.Option("--data", help="Data folder to evaluate on (e.g. occluded runs).")],
+    reference: Annotated[
+        Path | None, typer.Option("--reference", help="Twin data folder without buildings.")
+    ] = None,
+    v2v: Annotated[Path | None, typer.Option("--v2v", help="Twin data folder: occluded with V2V.")] = None,
+    json_out: Annotated[
+        Path | None, typer.Option("--json", help="Also write the figures to this JSON file.")
+    ] = None,
 ) -> None:
     """Prefix- and run-level metrics of a trained model; with --reference the warning time lost
     (WTL = TTA(reference) - TTA(data)), with --v2v also the time recovered by V2V."""
@@ -115,9 +122,9 @@ def evaluate(
 
 
 def score(
-    model: Path = typer.Option(..., "--model", help="Model folder from `sightline train`."),
-    data: Path = typer.Option(..., "--data", help="Data folder to score."),
-    out: Path = typer.Option(..., "--out", help="Output scores.parquet."),
+    model: Annotated[Path, typer.Option("--model", help="Model folder from `sightline train`.")],
+    data: Annotated[Path, typer.Option("--data", help="Data folder to score.")],
+    out: Annotated[Path, typer.Option("--out", help="Output scores.parquet.")],
 ) -> None:
     """Collision probability at every frame of every (run, ego, target) track: writes
     run_id, frame, ego_id, target_id, probability, mode."""
@@ -132,12 +139,18 @@ def score(
 
 
 def bench_scoring_cmd(
-    model: str = typer.Option("lstm", "--model", help="lstm | gru | tcn | ttc (untrained weights)."),
-    tracks: int = typer.Option(1024, "--tracks", help="Live tracks for the pair-steps figure."),
-    frames: int = typer.Option(100, "--frames", help="Frames per track (T)."),
-    prefix_tracks: int = typer.Option(64, "--prefix-tracks", help="Tracks for streaming vs re-run."),
-    threads: int = typer.Option(1, "--threads", help="torch CPU threads."),
-    json_out: Path | None = typer.Option(None, "--json", help="Save the figures to this JSON file."),
+    model: Annotated[
+        str, typer.Option("--model", help="lstm | gru | tcn | ttc (untrained weights).")
+    ] = "lstm",
+    tracks: Annotated[int, typer.Option("--tracks", help="Live tracks for the pair-steps figure.")] = 1024,
+    frames: Annotated[int, typer.Option("--frames", help="Frames per track (T).")] = 100,
+    prefix_tracks: Annotated[
+        int, typer.Option("--prefix-tracks", help="Tracks for streaming vs re-run.")
+    ] = 64,
+    threads: Annotated[int, typer.Option("--threads", help="torch CPU threads.")] = 1,
+    json_out: Annotated[
+        Path | None, typer.Option("--json", help="Save the figures to this JSON file.")
+    ] = None,
 ) -> None:
     """Streaming scorer vs re-running every prefix at T frames, and pair-steps per second (printed)."""
     import torch

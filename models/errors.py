@@ -9,3 +9,11 @@ class ModelsError(Exception):
 
 class ArtifactError(ModelsError):
     """A trained-model folder is missing a file or holds a wrong one; the message names the file."""
+
+
+class DataTableError(ModelsError):
+    """A data folder, ``runs.parquet`` / ``frames.parquet`` or one of their columns is missing or bad."""
+
+
+class TrainConfigError(ModelsError):
+    """A training option (config key, ``--set`` override, model name) is unknown or has a wrong type."""

@@ -1,0 +1,190 @@
+"""Typed configuration of the model package (pydantic v2, frozen, no extra keys).
+
+:class:`TrainConfig` has four sections: ``data`` (dataset building), ``model`` (network), ``train``
+(optimisation) and ``eval`` (cross-validation). :func:`build_config` applies dotted ``key=value``
+overrides (values parsed as YAML) to the default dict before validation, so every field can be set
+from the command line and mistakes are reported by key.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from models.errors import TrainConfigError
+
+SENSOR_RATE_HZ = 7.4
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class WindowConfig(_Frozen):
+    """Which frames of a track form one training/evaluation sequence.
+
+    ``anchor="event"``: collision runs use the ``length`` frames ending at the collision frame,
+    non-collision runs the ``length`` frames ending at the closest approach (min ``gt_d_m``), so both
+    classes end at a close encounter and the window end is no cue. ``"end"``: the last ``length``
+    frames of the track. ``"full"``: the whole track (``length`` ignored; collision tracks cut at the
+    collision frame).
+
+    ``warmup="track"``: the model reads the track from its first frame and only the window's frames are
+    supervised and evaluated, so the recurrent state matches scoring whole runs; ``"none"``: the
+    sequence starts at the window (the paper's isolated 15-frame scenarios).
+    """
+
+    length: int = Field(15, ge=2)
+    anchor: Literal["event", "end", "full"] = "event"
+    warmup: Literal["track", "none"] = "track"
+
+
+class LabelConfig(_Frozen):
+    """Per-frame label: ``"run"`` = the run's collision flag on every frame (paper); ``"horizon"`` =
+    1 on frames of a collision run at most ``horizon_s`` seconds before the collision frame."""
+
+    kind: Literal["run", "horizon"] = "run"
+    horizon_s: float = Field(2.0, gt=0)
+
+
+class DataConfig(_Frozen):
+    """Dataset options: features, missing-frame handling, windows, labels.
+
+    Features per frame are eq. (11) ``[d_m, theta_rad, psi_rad, v_mps]``; ``angles="sincos"`` replaces
+    each angle by its sine and cosine. ``mode_onehot`` adds three channels (ego, coop, none),
+    ``message_age`` adds ``v2v_age_s`` (0 when absent). Frames with mode none (and the NaN psi/v of a
+    track's first frame) hold the last observed value of the track; before any observation the
+    normalised value is 0 (the training mean).
+    """
+
+    fps_hz: float = Field(SENSOR_RATE_HZ, gt=0)
+    angles: Literal["raw", "sincos"] = "raw"
+    mode_onehot: bool = False
+    message_age: bool = False
+    window: WindowConfig = WindowConfig()
+    label: LabelConfig = LabelConfig()
+    min_prefix: int = Field(2, ge=1)
+
+
+class ModelConfig(_Frozen):
+    """Network options. ``name`` is a key of :data:`models.nets.REGISTRY` (lstm, gru, tcn, ttc)."""
+
+    name: str = "lstm"
+    hidden: int = Field(64, ge=1)
+    layers: int = Field(1, ge=1)
+    dropout: float = Field(0.0, ge=0, lt=1)
+    kernel_size: int = Field(3, ge=2)
+    channels: int = Field(32, ge=1)
+    levels: int = Field(3, ge=1)
+
+    @field_validator("name")
+    @classmethod
+    def _known(cls, value: str) -> str:
+        from models.nets import REGISTRY
+
+        if value not in REGISTRY:
+            raise ValueError(f"unknown model {value!r}; valid: {', '.join(sorted(REGISTRY))}")
+        return value
+
+
+class OptimConfig(_Frozen):
+    """Optimisation. ``earliness_tau_s``: weight collision frames by ``exp(-max(0, t_c - t) / tau)``
+    (accident-anticipation exponential loss); ``None`` = uniform. ``label_flip``: fraction of collision
+    training sequences relabelled as non-collision (test data stays clean)."""
+
+    epochs: int = Field(40, ge=1)
+    batch_size: int = Field(64, ge=1)
+    lr: float = Field(3e-3, gt=0)
+    weight_decay: float = Field(0.0, ge=0)
+    grad_clip: float | None = Field(1.0, gt=0)
+    earliness_tau_s: float | None = Field(None, gt=0)
+    pos_weight: float | None = Field(None, gt=0)
+    label_flip: float = Field(0.0, ge=0, le=1)
+    seed: int = 0
+    num_threads: int = Field(1, ge=1)
+
+
+class EvalConfig(_Frozen):
+    """Cross-validation: ``folds``-fold StratifiedGroupKFold by run; decisions at ``threshold``."""
+
+    folds: int = Field(5, ge=2)
+    threshold: float = Field(0.5, gt=0, lt=1)
+
+
+class TrainConfig(_Frozen):
+    """Everything a training run needs; saved as ``config.json`` in the model folder."""
+
+    data: DataConfig = DataConfig()
+    model: ModelConfig = ModelConfig()
+    train: OptimConfig = OptimConfig()
+    eval: EvalConfig = EvalConfig()
+
+
+def parse_set(item: str) -> tuple[list[str], Any]:
+    """Split ``"a.b.c=value"`` into the key path and the YAML-parsed value."""
+    if "=" not in item:
+        raise TrainConfigError(f"--set {item!r}: expected key=value")
+    key, raw = item.split("=", 1)
+    path = key.strip().split(".")
+    if not key.strip() or any(not p for p in path):
+        raise TrainConfigError(f"--set {item!r}: empty key")
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError as exc:
+        raise TrainConfigError(f"--set {key}: value is not valid YAML ({exc})") from exc
+    return path, value
+
+
+def apply_override(data: dict[str, Any], path: list[str], value: Any) -> None:
+    """Set ``data[path[0]]...[path[-1]] = value``, creating nothing but the last key."""
+    node: Any = data
+    for i, part in enumerate(path[:-1]):
+        child = node.get(part) if isinstance(node, dict) else None
+        if not isinstance(child, dict):
+            raise TrainConfigError(f"--set {'.'.join(path)}: unknown key {'.'.join(path[: i + 1])!r}")
+        node = child
+    if not isinstance(node, dict) or path[-1] not in node:
+        raise TrainConfigError(f"--set {'.'.join(path)}: unknown key")
+    node[path[-1]] = value
+
+
+def build_config(
+    base: dict[str, Any] | TrainConfig | None = None, sets: list[str] | None = None
+) -> TrainConfig:
+    """Validate ``base`` (default config if ``None``) with ``--set`` overrides applied in order.
+
+    Raises :class:`TrainConfigError` naming the first bad key.
+    """
+    if isinstance(base, TrainConfig):
+        data = base.model_dump()
+    else:
+        data = TrainConfig().model_dump()
+        if base:
+            for key, value in _flatten(base):
+                apply_override(data, key, value)
+    for item in sets or []:
+        path, value = parse_set(item)
+        apply_override(data, path, value)
+    return validate_config(data)
+
+
+def validate_config(data: dict[str, Any]) -> TrainConfig:
+    """``TrainConfig.model_validate`` with errors turned into a one-line :class:`TrainConfigError`."""
+    try:
+        return TrainConfig.model_validate(data)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        loc = ".".join(str(p) for p in first["loc"])
+        raise TrainConfigError(f"config {loc}: {first['msg']}") from exc
+
+
+def _flatten(tree: dict[str, Any], prefix: tuple[str, ...] = ()) -> list[tuple[list[str], Any]]:
+    out: list[tuple[list[str], Any]] = []
+    for key, value in tree.items():
+        if isinstance(value, dict) and value:
+            out.extend(_flatten(value, (*prefix, key)))
+        else:
+            out.append(([*prefix, key], value))
+    return out

@@ -1,0 +1,324 @@
+"""Per-track feature sequences, training windows and padded batches.
+
+One **track** is the frame-ordered rows of one (run, ego, target) pair. Its per-frame input is eq. (11)
+``[d_m, theta_rad, psi_rad, v_mps]`` (optionally angles as sin/cos, the mode one-hot and the V2V
+message age). Missing values (mode ``none``, and psi/v on a track's first frame) are handled by
+**holding** the track's last observed value per channel; a channel not yet observed is 0 after
+normalisation (the training mean). With ``mode_onehot`` the model also sees that the frame is unobserved.
+
+Training and prefix-level evaluation use one **window** per track (see
+:class:`models.config.WindowConfig`); run-level metrics and scoring apply the model to whole tracks.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import torch
+
+from models.config import DataConfig
+from models.errors import DataTableError, ModelsError
+from models.tables import MODES, DataFolder
+
+MODE_CODES = {m: i for i, m in enumerate(MODES)}
+
+
+def channel_names(cfg: DataConfig) -> list[str]:
+    """Names of the model's input channels, in order."""
+    names = ["d_m", "theta_rad", "psi_rad", "v_mps"]
+    if cfg.angles == "sincos":
+        names = ["d_m", "sin_theta", "cos_theta", "sin_psi", "cos_psi", "v_mps"]
+    if cfg.mode_onehot:
+        names += [f"mode_{m}" for m in MODES]
+    if cfg.message_age:
+        names.append("v2v_age_s")
+    return names
+
+
+def n_channels(cfg: DataConfig) -> int:
+    """Number of model input channels for ``cfg``."""
+    return len(channel_names(cfg))
+
+
+def n_held(cfg: DataConfig) -> int:
+    """Number of leading channels that are held through missing frames (the kinematic features)."""
+    return 6 if cfg.angles == "sincos" else 4
+
+
+def raw_channels(
+    d: np.ndarray,
+    theta: np.ndarray,
+    psi: np.ndarray,
+    v: np.ndarray,
+    mode: np.ndarray,
+    age: np.ndarray,
+    cfg: DataConfig,
+) -> np.ndarray:
+    """Unfilled channels, shape (n, C): kinematic ones NaN where not observed, extras always finite.
+
+    ``mode``: int codes (0 ego, 1 coop, 2 none); ``age``: message age in s (NaN → 0).
+    """
+    none = mode == MODE_CODES["none"]
+    d, theta, psi, v = (np.where(none, np.nan, a.astype(np.float64)) for a in (d, theta, psi, v))
+    cols: list[np.ndarray]
+    if cfg.angles == "sincos":
+        cols = [d, np.sin(theta), np.cos(theta), np.sin(psi), np.cos(psi), v]
+    else:
+        cols = [d, theta, psi, v]
+    if cfg.mode_onehot:
+        cols += [(mode == i).astype(np.float64) for i in range(len(MODES))]
+    if cfg.message_age:
+        cols.append(np.nan_to_num(age.astype(np.float64), nan=0.0))
+    return np.stack(cols, axis=1)
+
+
+@dataclass(frozen=True)
+class Normalizer:
+    """Per-channel ``(x - mean) / std``; NaN (never observed) becomes 0. Fitted on training rows only."""
+
+    mean: np.ndarray
+    std: np.ndarray
+
+    @classmethod
+    def fit(cls, x: np.ndarray) -> Normalizer:
+        """Fit on held (but not zero-filled) rows ``x`` of shape (n, C); NaN ignored."""
+        with np.errstate(all="ignore"):
+            mean = np.nanmean(x, axis=0) if len(x) else np.zeros(x.shape[1])
+            std = np.nanstd(x, axis=0) if len(x) else np.ones(x.shape[1])
+        mean = np.nan_to_num(mean, nan=0.0)
+        std = np.where(~np.isfinite(std) | (std < 1e-6), 1.0, std)
+        return cls(mean=mean.astype(np.float64), std=std.astype(np.float64))
+
+    def apply(self, x: np.ndarray) -> np.ndarray:
+        """Normalised float32 copy of ``x`` (n, C) with NaN → 0."""
+        return np.nan_to_num((x - self.mean) / self.std, nan=0.0).astype(np.float32)
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-able dict (``mean``, ``std`` lists)."""
+        return {"mean": self.mean.tolist(), "std": self.std.tolist()}
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any], n: int) -> Normalizer:
+        """Inverse of :meth:`to_json`; raises ``ValueError`` unless both lists have length ``n``."""
+        mean = np.asarray(data["mean"], dtype=np.float64)
+        std = np.asarray(data["std"], dtype=np.float64)
+        if mean.shape != (n,) or std.shape != (n,) or not np.all(np.isfinite(mean)) or np.any(std <= 0):
+            raise ValueError(f"expected {n} finite means and positive stds")
+        return cls(mean=mean, std=std)
+
+    def dumps(self) -> str:
+        """JSON text of :meth:`to_json`."""
+        return json.dumps(self.to_json())
+
+
+@dataclass(frozen=True)
+class TrackSet:
+    """All tracks of a data folder, rows concatenated in (run, ego, target, frame) order.
+
+    ``keys``: one row per track (run_id, ego_id, target_id, collision, collision_frame); ``offsets``
+    (n_tracks + 1,) row bounds; ``held`` (n_rows, C) channels after holding (NaN before the first
+    observation); ``frame``, ``mode`` (codes), ``gt_d_m`` per row; ``time_to_collision_s`` per row (NaN
+    on non-collision runs); ``label`` per row (0/1 by :class:`models.config.LabelConfig`).
+    """
+
+    keys: pd.DataFrame
+    offsets: np.ndarray
+    held: np.ndarray
+    frame: np.ndarray
+    mode: np.ndarray
+    gt_d_m: np.ndarray
+    time_to_collision_s: np.ndarray
+    label: np.ndarray
+    cfg: DataConfig
+
+    @property
+    def n_tracks(self) -> int:
+        """Number of tracks."""
+        return len(self.keys)
+
+
+def hold_forward(raw: np.ndarray, track: np.ndarray, n_hold: int) -> np.ndarray:
+    """Forward-fill NaN in the first ``n_hold`` channels of ``raw`` (n, C) within each ``track`` id."""
+    out = raw.copy()
+    if n_hold and len(raw):
+        filled = pd.DataFrame(raw[:, :n_hold]).groupby(track, sort=False).ffill().to_numpy()
+        out[:, :n_hold] = filled
+    return out
+
+
+def build_tracks(data: DataFolder, cfg: DataConfig) -> TrackSet:
+    """Split the folder's frames into tracks and compute held channels, labels and times to collision."""
+    frames = data.frames
+    if cfg.message_age and "v2v_age_s" not in frames.columns:
+        raise DataTableError("frames.parquet: missing column 'v2v_age_s' (needed by data.message_age)")
+    runs = data.runs.set_index("run_id")
+    frames = frames[frames["run_id"].isin(runs.index)]
+    track = frames.groupby(["run_id", "ego_id", "target_id"], sort=False).ngroup().to_numpy()
+    if len(track) and np.any(np.diff(track) < 0):
+        raise ModelsError("frames must be sorted by (run_id, ego_id, target_id, frame)")
+    starts = np.flatnonzero(np.r_[True, np.diff(track) != 0]) if len(track) else np.zeros(0, dtype=np.int64)
+    offsets = np.r_[starts, len(track)].astype(np.int64)
+    keys = frames.iloc[starts][["run_id", "ego_id", "target_id"]].reset_index(drop=True)
+    keys["collision"] = runs.loc[keys["run_id"], "collision"].to_numpy(dtype=bool)
+    keys["collision_frame"] = runs.loc[keys["run_id"], "collision_frame"].to_numpy(dtype=np.int64)
+    mode = frames["mode"].map(MODE_CODES).to_numpy(dtype=np.int8)
+    age = frames["v2v_age_s"].to_numpy() if "v2v_age_s" in frames.columns else np.zeros(len(frames))
+    raw = raw_channels(
+        frames["d_m"].to_numpy(),
+        frames["theta_rad"].to_numpy(),
+        frames["psi_rad"].to_numpy(),
+        frames["v_mps"].to_numpy(),
+        mode,
+        age,
+        cfg,
+    )
+    held = hold_forward(raw, track, n_held(cfg))
+    frame = frames["frame"].to_numpy(dtype=np.int64)
+    row_collision = keys["collision"].to_numpy()[track] if len(track) else np.zeros(0, dtype=bool)
+    row_cf = keys["collision_frame"].to_numpy()[track] if len(track) else np.zeros(0, dtype=np.int64)
+    ttc = np.where(row_collision & (row_cf >= 0), (row_cf - frame) / cfg.fps_hz, np.nan)
+    if cfg.label.kind == "run":
+        label = row_collision.astype(np.float32)
+    else:
+        label = (row_collision & (ttc >= 0) & (ttc <= cfg.label.horizon_s)).astype(np.float32)
+    return TrackSet(
+        keys=keys,
+        offsets=offsets,
+        held=held,
+        frame=frame,
+        mode=mode,
+        gt_d_m=frames["gt_d_m"].to_numpy(dtype=np.float64),
+        time_to_collision_s=ttc,
+        label=label,
+        cfg=cfg,
+    )
+
+
+def track_stop(tracks: TrackSet, i: int) -> int:
+    """Exclusive row bound of track ``i`` for evaluation: collision tracks end at the collision frame."""
+    lo, hi = int(tracks.offsets[i]), int(tracks.offsets[i + 1])
+    cf = int(tracks.keys["collision_frame"].iat[i])
+    if bool(tracks.keys["collision"].iat[i]) and cf >= 0:
+        hi = lo + int(np.searchsorted(tracks.frame[lo:hi], cf, side="right"))
+    return hi
+
+
+def make_windows(tracks: TrackSet, track_ids: np.ndarray | None = None) -> pd.DataFrame:
+    """One window per track: columns ``track, first, start, stop`` (global rows: the sequence fed to
+    the model is ``[first, stop)``, the supervised window ``[start, stop)``), ``run_id``, ``collision``.
+    Tracks with fewer than ``min_prefix`` frames in their sequence are dropped."""
+    cfg = tracks.cfg
+    ids = np.arange(tracks.n_tracks) if track_ids is None else np.asarray(track_ids)
+    rows: list[tuple[int, int, int, int]] = []
+    for i in (int(v) for v in ids):
+        lo = int(tracks.offsets[i])
+        stop = track_stop(tracks, i)
+        if stop <= lo:
+            continue
+        if cfg.window.anchor == "full":
+            start = lo
+        else:
+            end = stop - 1
+            if cfg.window.anchor == "event" and not bool(tracks.keys["collision"].iat[i]):
+                gd = tracks.gt_d_m[lo:stop]
+                if np.any(np.isfinite(gd)):
+                    end = lo + int(np.nanargmin(gd))
+            stop = end + 1
+            start = max(lo, stop - cfg.window.length)
+        first = lo if cfg.window.warmup == "track" else start
+        if stop - first >= cfg.min_prefix:
+            rows.append((i, first, start, stop))
+    out = pd.DataFrame(rows, columns=["track", "first", "start", "stop"], dtype=np.int64)
+    out["run_id"] = tracks.keys["run_id"].to_numpy()[out["track"].to_numpy()]
+    out["collision"] = tracks.keys["collision"].to_numpy()[out["track"].to_numpy()]
+    return out
+
+
+def window_rows(windows: pd.DataFrame) -> np.ndarray:
+    """All global row indices of the sequences of ``windows`` (``first`` to ``stop``)."""
+    if len(windows) == 0:
+        return np.zeros(0, dtype=np.int64)
+    return np.concatenate([np.arange(a, b) for a, b in zip(windows["first"], windows["stop"], strict=True)])
+
+
+@dataclass(frozen=True)
+class Batch:
+    """Padded batch. ``x`` (B, T, C) float32 normalised; ``y`` (B, T) labels; ``mask`` (B, T) 1 on
+    supervised steps (valid and prefix length >= ``min_prefix``); ``valid`` (B, T) 1 on real steps;
+    ``tta_s`` (B, T) seconds to the collision (NaN if none); ``lengths`` (B,)."""
+
+    x: torch.Tensor
+    y: torch.Tensor
+    mask: torch.Tensor
+    valid: torch.Tensor
+    tta_s: torch.Tensor
+    lengths: torch.Tensor
+
+
+def make_batch(
+    tracks: TrackSet,
+    starts: np.ndarray,
+    stops: np.ndarray,
+    normalizer: Normalizer,
+    flipped: np.ndarray | None = None,
+    supervise_from: np.ndarray | None = None,
+) -> Batch:
+    """Pad the row ranges ``[starts[b], stops[b])`` into a :class:`Batch`.
+
+    ``flipped`` (B,) bool: sequences whose labels are all set to 0 (label flipping).
+    ``supervise_from`` (B,) global rows: steps before it are fed but not supervised (warm-up).
+    """
+    lengths = (np.asarray(stops) - np.asarray(starts)).astype(np.int64)
+    B, T, C = len(lengths), int(lengths.max()) if len(lengths) else 0, tracks.held.shape[1]
+    x = np.zeros((B, T, C), dtype=np.float32)
+    y = np.zeros((B, T), dtype=np.float32)
+    valid = np.zeros((B, T), dtype=np.float32)
+    tta = np.full((B, T), np.nan, dtype=np.float32)
+    for b, (a, e) in enumerate(zip(starts, stops, strict=True)):
+        n = int(e - a)
+        x[b, :n] = normalizer.apply(tracks.held[a:e])
+        y[b, :n] = 0.0 if flipped is not None and flipped[b] else tracks.label[a:e]
+        valid[b, :n] = 1.0
+        tta[b, :n] = tracks.time_to_collision_s[a:e]
+    mask = valid.copy()
+    mask[:, : tracks.cfg.min_prefix - 1] = 0.0
+    if supervise_from is not None:
+        offset = (np.asarray(supervise_from) - np.asarray(starts))[:, None]
+        mask[np.arange(T)[None, :] < offset] = 0.0
+    return Batch(
+        x=torch.from_numpy(x),
+        y=torch.from_numpy(y),
+        mask=torch.from_numpy(mask),
+        valid=torch.from_numpy(valid),
+        tta_s=torch.from_numpy(tta),
+        lengths=torch.from_numpy(lengths),
+    )
+
+
+def flip_labels(windows: pd.DataFrame, fraction: float, rng: np.random.Generator) -> np.ndarray:
+    """Bool (n_windows,): a random ``round(fraction * n_collision)`` of the collision windows, to be
+    relabelled as non-collision."""
+    flipped = np.zeros(len(windows), dtype=bool)
+    pos = np.flatnonzero(windows["collision"].to_numpy())
+    n_flip = round(fraction * len(pos))
+    if n_flip:
+        flipped[rng.choice(pos, size=n_flip, replace=False)] = True
+    return flipped
+
+
+def window_batch(
+    tracks: TrackSet, windows: pd.DataFrame, normalizer: Normalizer, flipped: np.ndarray | None = None
+) -> Batch:
+    """:func:`make_batch` of the sequences of ``windows``, supervised on the window frames."""
+    return make_batch(
+        tracks,
+        windows["first"].to_numpy(),
+        windows["stop"].to_numpy(),
+        normalizer,
+        flipped=flipped,
+        supervise_from=windows["start"].to_numpy(),
+    )

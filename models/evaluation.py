@@ -1,0 +1,204 @@
+"""K-fold cross-validation (grouped by run, stratified by collision) and evaluation of a trained model.
+
+Per fold: the normaliser and model are fitted on the training runs only; prefix-level metrics use the
+test runs' windows (every prefix t >= min_prefix, as in Table I), run-level metrics use the test runs'
+whole tracks scored from their first frame (see :mod:`models.metrics`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from models.config import TrainConfig
+from models.dataset import TrackSet, build_tracks, make_windows
+from models.errors import ModelsError
+from models.metrics import mean_ci, prefix_metrics, run_curves, run_level, run_summary, warning_time_lost
+from models.nets import CausalNet
+from models.scoring import predict_windows, score_tracks
+from models.tables import DataFolder, validate_tables
+from models.training import TrainedModel, fit_on_tracks
+
+METRICS = (
+    ("precision", "Precision"),
+    ("recall", "Recall"),
+    ("f1", "F1-Score"),
+    ("auc", "AUC"),
+    ("tta_mean_s", "TTA (s)"),
+    ("detection_rate", "Detection rate"),
+    ("false_alarm_rate", "False-alarm rate"),
+    ("stabilization_mean_s", "Stabilization (s)"),
+)
+
+
+def split_folds(windows: pd.DataFrame, n_folds: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``StratifiedGroupKFold`` over sequences (``windows`` rows), groups = run_id, y = collision.
+    Returns (train_index, test_index) pairs into ``windows``."""
+    from sklearn.model_selection import StratifiedGroupKFold
+
+    per_run = windows.groupby("run_id")["collision"].first()
+    counts = per_run.value_counts()
+    if len(counts) < 2 or int(counts.min()) < n_folds:
+        raise ModelsError(
+            f"eval.folds={n_folds} needs at least {n_folds} collision and {n_folds} non-collision runs "
+            f"(have {int(counts.get(True, 0))} and {int(counts.get(False, 0))})"
+        )
+    sgkf = StratifiedGroupKFold(n_splits=n_folds, shuffle=True, random_state=seed)
+    y = windows["collision"].to_numpy().astype(int)
+    groups = windows["run_id"].to_numpy()
+    return [(tr, te) for tr, te in sgkf.split(np.zeros(len(y)), y, groups)]
+
+
+def evaluate_net(
+    net: CausalNet,
+    normalizer: Any,
+    tracks: TrackSet,
+    windows: pd.DataFrame,
+    runs: pd.DataFrame,
+    cfg: TrainConfig,
+) -> tuple[dict[str, float], pd.DataFrame]:
+    """Prefix-level metrics on ``windows`` plus run-level summary on the runs of those windows.
+    Returns (metrics, per-run table)."""
+    y, p = predict_windows(net, tracks, windows, normalizer)
+    metrics = prefix_metrics(y, p, cfg.eval.threshold)
+    per_run = run_table(net, normalizer, tracks, runs, cfg, windows["run_id"].unique())
+    metrics.update(run_summary(per_run))
+    metrics["n_runs"] = float(len(per_run))
+    return metrics, per_run
+
+
+def run_table(
+    net: CausalNet,
+    normalizer: Any,
+    tracks: TrackSet,
+    runs: pd.DataFrame,
+    cfg: TrainConfig,
+    run_ids: np.ndarray,
+) -> pd.DataFrame:
+    """Per-run TTA, alarm and stabilization for ``run_ids`` (whole tracks, see ``metrics.run_level``)."""
+    ids = np.flatnonzero(tracks.keys["run_id"].isin(run_ids).to_numpy())
+    scores = score_tracks(net, tracks, normalizer, ids)
+    curves = run_curves(scores, runs, cfg.data.min_prefix)
+    return run_level(curves, runs, cfg.data.fps_hz, cfg.eval.threshold)
+
+
+@dataclass(frozen=True)
+class CVResult:
+    """``folds``: one row per fold (``fold``, counts, every metric of :data:`METRICS`); ``summary``:
+    ``metric, mean, ci_low, ci_high`` (95% Student-t over folds); ``per_run``: run-level rows with
+    ``fold``; ``table``: Table I layout (rows metrics, columns ``fold 1..k``, ``mean``, ``95% CI``)."""
+
+    folds: pd.DataFrame
+    summary: pd.DataFrame
+    per_run: pd.DataFrame
+    table: pd.DataFrame
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-able dict with the fold rows and the summary."""
+        return {
+            "folds": self.folds.to_dict(orient="records"),
+            "summary": {
+                r["metric"]: [r["mean"], r["ci_low"], r["ci_high"]] for r in self.summary.to_dict("records")
+            },
+        }
+
+
+def fold_table(folds: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(summary, Table-I-style table) from per-fold metric rows."""
+    summary_rows = []
+    table_rows = []
+    for key, label in METRICS:
+        values = folds[key].to_numpy(dtype=np.float64)
+        m, lo, hi = mean_ci(values)
+        summary_rows.append({"metric": key, "mean": m, "ci_low": lo, "ci_high": hi})
+        row: dict[str, Any] = {"metric": label}
+        for i, v in enumerate(values):
+            row[f"fold {i + 1}"] = v
+        row["mean"] = m
+        row["95% CI"] = f"[{lo:.3f}-{hi:.3f}]"
+        table_rows.append(row)
+    return pd.DataFrame(summary_rows), pd.DataFrame(table_rows)
+
+
+def cross_validate(
+    frames: pd.DataFrame | DataFolder,
+    runs: pd.DataFrame | None = None,
+    config: TrainConfig | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> CVResult:
+    """``config.eval.folds``-fold CV of ``config.model`` on the tables (or a :class:`DataFolder`).
+
+    Folds come from :func:`split_folds` with ``config.train.seed``; label flipping applies to training
+    folds only. Returns a :class:`CVResult`.
+    """
+    cfg = config or TrainConfig()
+    data = frames if isinstance(frames, DataFolder) else validate_tables(_need(runs), frames)
+    tracks = build_tracks(data, cfg.data)
+    windows = make_windows(tracks)
+    rows = []
+    per_runs = []
+    for k, (tr, te) in enumerate(split_folds(windows, cfg.eval.folds, cfg.train.seed)):
+        net, normalizer, _, _ = fit_on_tracks(tracks, windows.iloc[tr].reset_index(drop=True), cfg)
+        test = windows.iloc[te].reset_index(drop=True)
+        metrics, per_run = evaluate_net(net, normalizer, tracks, test, data.runs, cfg)
+        rows.append(
+            {
+                "fold": k + 1,
+                "n_train_runs": int(windows.iloc[tr]["run_id"].nunique()),
+                "n_test_runs": int(test["run_id"].nunique()),
+                **metrics,
+            }
+        )
+        per_runs.append(per_run.assign(fold=k + 1))
+        if progress is not None:
+            progress(f"fold {k + 1}/{cfg.eval.folds}: F1 {metrics['f1']:.3f} AUC {metrics['auc']:.3f}")
+    folds = pd.DataFrame(rows)
+    summary, table = fold_table(folds)
+    return CVResult(folds=folds, summary=summary, per_run=pd.concat(per_runs, ignore_index=True), table=table)
+
+
+def evaluate_model(
+    model: TrainedModel,
+    data: DataFolder,
+    reference: DataFolder | None = None,
+    v2v: DataFolder | None = None,
+) -> dict[str, Any]:
+    """Metrics of a trained model on ``data`` (prefix-level on windows, run-level on whole tracks).
+
+    With ``reference`` (the same runs without buildings) adds the warning time lost per collision run
+    present in both; with ``v2v`` (the same occluded runs with V2V) also the time recovered. Returns
+    ``{"metrics": {...}, "per_run": DataFrame, "wtl": DataFrame | None, "wtl_summary": {...}}``.
+    """
+    cfg = model.config
+    tracks = build_tracks(data, cfg.data)
+    windows = make_windows(tracks)
+    metrics, per_run = evaluate_net(model.net, model.normalizer, tracks, windows, data.runs, cfg)
+    out: dict[str, Any] = {"metrics": metrics, "per_run": per_run, "wtl": None, "wtl_summary": {}}
+    if reference is None:
+        return out
+
+    def per_run_of(folder: DataFolder) -> pd.DataFrame:
+        t = build_tracks(folder, cfg.data)
+        return run_table(model.net, model.normalizer, t, folder.runs, cfg, folder.runs["run_id"].to_numpy())
+
+    ref_runs = per_run_of(reference)
+    v2v_runs = per_run_of(v2v) if v2v is not None else None
+    wtl = warning_time_lost(ref_runs, per_run, v2v_runs)
+    summary: dict[str, float] = {"n_twins": float(len(wtl))}
+    for col in ("tta_ref_s", "tta_occ_s", "wtl_s", "tta_v2v_s", "wtl_v2v_s", "recovered_s"):
+        if col in wtl.columns:
+            m, lo, hi = mean_ci(wtl[col].to_numpy())
+            summary[f"{col}_mean"], summary[f"{col}_ci_low"], summary[f"{col}_ci_high"] = m, lo, hi
+    out["wtl"] = wtl
+    out["wtl_summary"] = summary
+    return out
+
+
+def _need(runs: pd.DataFrame | None) -> pd.DataFrame:
+    if runs is None:
+        raise ModelsError("cross_validate needs the runs table with the frames table")
+    return runs

@@ -1,0 +1,164 @@
+"""Prefix-level and run-level metrics: precision/recall/F1/AUC, TTA (eq. 15), false alarms,
+stabilization time, warning time lost, and fold confidence intervals.
+
+Run-level quantities use the **run curve**: at each frame, the maximum probability over the run's
+(ego, target) tracks, counting only prefixes of length >= ``min_prefix``. On collision runs the curve
+stops at the collision frame. Decisions are ``probability >= threshold``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+
+def prefix_metrics(y_true: np.ndarray, prob: np.ndarray, threshold: float = 0.5) -> dict[str, float]:
+    """Precision, recall, F1 (positive class = collision) at ``threshold`` and ROC-AUC over prefix
+    samples. ``y_true`` (n,) 0/1, ``prob`` (n,) in [0, 1]. AUC is NaN when only one class is present;
+    precision is 0 when nothing is predicted positive (sklearn's ``zero_division=0``)."""
+    from sklearn.metrics import precision_recall_fscore_support, roc_auc_score
+
+    y = np.asarray(y_true).astype(int)
+    pred = (np.asarray(prob) >= threshold).astype(int)
+    p, r, f, _ = precision_recall_fscore_support(y, pred, average="binary", zero_division=0)
+    auc = float(roc_auc_score(y, prob)) if len(np.unique(y)) == 2 else float("nan")
+    return {
+        "precision": float(p),
+        "recall": float(r),
+        "f1": float(f),
+        "auc": auc,
+        "n_prefixes": float(len(y)),
+    }
+
+
+def first_crossing(frames: np.ndarray, prob: np.ndarray, threshold: float = 0.5) -> int | None:
+    """First frame with ``prob >= threshold`` (frames ascending), or ``None``."""
+    hits = np.flatnonzero(np.asarray(prob) >= threshold)
+    return int(frames[hits[0]]) if len(hits) else None
+
+
+def time_to_accident(
+    frames: np.ndarray, prob: np.ndarray, collision_frame: int, fps_hz: float, threshold: float = 0.5
+) -> float:
+    """Eq. (15): ``(f_collision - f_first) / fps`` in seconds over frames <= the collision frame; NaN
+    when the threshold is never reached (missed collision)."""
+    keep = np.asarray(frames) <= collision_frame
+    f_first = first_crossing(np.asarray(frames)[keep], np.asarray(prob)[keep], threshold)
+    return float("nan") if f_first is None else (collision_frame - f_first) / fps_hz
+
+
+def stabilization_frame(frames: np.ndarray, prob: np.ndarray, threshold: float = 0.5) -> int:
+    """First frame after which the thresholded decision never changes (frames ascending, non-empty)."""
+    d = np.asarray(prob) >= threshold
+    changes = np.flatnonzero(d[1:] != d[:-1])
+    return int(frames[0] if len(changes) == 0 else frames[changes[-1] + 1])
+
+
+def run_curves(scores: pd.DataFrame, runs: pd.DataFrame, min_prefix: int = 2) -> pd.DataFrame:
+    """Run curves from per-frame track scores.
+
+    ``scores``: columns ``run_id, frame, probability`` and ``step`` (1-based prefix length of the track);
+    ``runs``: ``run_id, collision, collision_frame``. Returns ``run_id, frame, probability`` (max over
+    tracks), sorted, with collision runs cut at their collision frame.
+    """
+    s = scores[scores["step"] >= min_prefix]
+    curve = s.groupby(["run_id", "frame"], as_index=False)["probability"].max()
+    info = runs.set_index("run_id")[["collision", "collision_frame"]]
+    cf = info.reindex(curve["run_id"])
+    keep = ~(cf["collision"].to_numpy(dtype=bool) & (cf["collision_frame"].to_numpy() >= 0)) | (
+        curve["frame"].to_numpy() <= cf["collision_frame"].to_numpy()
+    )
+    return curve[keep].sort_values(["run_id", "frame"]).reset_index(drop=True)
+
+
+def run_level(
+    curves: pd.DataFrame, runs: pd.DataFrame, fps_hz: float, threshold: float = 0.5
+) -> pd.DataFrame:
+    """Per run: ``run_id, collision, f_first, tta_s`` (NaN if missed or non-collision), ``alarm`` (any
+    decision positive), ``stable_frame``, ``stabilization_s`` (from the curve's first frame),
+    ``final_decision``."""
+    collision_of = dict(zip(runs["run_id"], runs["collision"].astype(bool), strict=True))
+    cf_of = dict(zip(runs["run_id"], runs["collision_frame"].astype(np.int64), strict=True))
+    rows = []
+    for run_id, g in curves.groupby("run_id", sort=True):
+        frames = g["frame"].to_numpy()
+        prob = g["probability"].to_numpy()
+        collision = bool(collision_of[run_id])
+        cf = int(cf_of[run_id])
+        f_first = first_crossing(frames, prob, threshold)
+        tta = time_to_accident(frames, prob, cf, fps_hz, threshold) if collision and cf >= 0 else float("nan")
+        stable = stabilization_frame(frames, prob, threshold)
+        rows.append(
+            {
+                "run_id": run_id,
+                "collision": collision,
+                "f_first": -1 if f_first is None else f_first,
+                "tta_s": tta,
+                "alarm": f_first is not None,
+                "stable_frame": stable,
+                "stabilization_s": (stable - int(frames[0])) / fps_hz,
+                "final_decision": bool(prob[-1] >= threshold),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def run_summary(per_run: pd.DataFrame) -> dict[str, float]:
+    """``tta_mean_s`` (over detected collision runs), ``detection_rate`` (collision runs warned),
+    ``false_alarm_rate`` (non-collision runs with any alarm), ``stabilization_mean_s``."""
+    if len(per_run) == 0:
+        nan = float("nan")
+        return {
+            "tta_mean_s": nan,
+            "detection_rate": nan,
+            "false_alarm_rate": nan,
+            "stabilization_mean_s": nan,
+        }
+    col = per_run[per_run["collision"]]
+    neg = per_run[~per_run["collision"]]
+    tta = col["tta_s"].dropna()
+    return {
+        "tta_mean_s": float(tta.mean()) if len(tta) else float("nan"),
+        "detection_rate": float(col["alarm"].mean()) if len(col) else float("nan"),
+        "false_alarm_rate": float(neg["alarm"].mean()) if len(neg) else float("nan"),
+        "stabilization_mean_s": float(per_run["stabilization_s"].mean()),
+    }
+
+
+def warning_time_lost(
+    reference: pd.DataFrame, occluded: pd.DataFrame, v2v: pd.DataFrame | None = None
+) -> pd.DataFrame:
+    """Per collision run present in both tables (``run_id, tta_s`` per-run outputs of :func:`run_level`):
+    ``tta_ref_s, tta_occ_s``, ``wtl_s = tta_ref - tta_occ``; with ``v2v`` also ``tta_v2v_s``,
+    ``wtl_v2v_s = tta_ref - tta_v2v`` and ``recovered_s = tta_v2v - tta_occ``. A missed collision counts
+    as 0 s of warning."""
+
+    def col(t: pd.DataFrame, name: str) -> pd.DataFrame:
+        sub = t[t["collision"]] if "collision" in t.columns else t
+        return sub[["run_id", "tta_s"]].rename(columns={"tta_s": name}).fillna({name: 0.0})
+
+    out = col(reference, "tta_ref_s").merge(col(occluded, "tta_occ_s"), on="run_id", how="inner")
+    out["wtl_s"] = out["tta_ref_s"] - out["tta_occ_s"]
+    if v2v is not None:
+        out = out.merge(col(v2v, "tta_v2v_s"), on="run_id", how="inner")
+        out["wtl_v2v_s"] = out["tta_ref_s"] - out["tta_v2v_s"]
+        out["recovered_s"] = out["tta_v2v_s"] - out["tta_occ_s"]
+    return out.sort_values("run_id").reset_index(drop=True)
+
+
+def mean_ci(values: np.ndarray | list[float], level: float = 0.95) -> tuple[float, float, float]:
+    """Mean and Student-t confidence interval ``mean ± t_{(1+level)/2, n-1} s / sqrt(n)`` of the finite
+    values; the interval collapses to the mean for one value, all NaN for none."""
+    from scipy import stats
+
+    v = np.asarray(values, dtype=np.float64)
+    v = v[np.isfinite(v)]
+    if len(v) == 0:
+        return (math.nan, math.nan, math.nan)
+    m = float(v.mean())
+    if len(v) == 1:
+        return (m, m, m)
+    half = float(stats.t.ppf((1 + level) / 2, len(v) - 1) * v.std(ddof=1) / math.sqrt(len(v)))
+    return (m, m - half, m + half)

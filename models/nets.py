@@ -1,0 +1,244 @@
+"""Causal sequence models behind one registry: ``lstm``, ``gru``, ``tcn`` and the physics ``ttc`` baseline.
+
+Every net maps normalised inputs ``x`` (B, T, C) to logits (B, T) where output t depends only on
+x_1..x_t (so right-padding never changes real steps), and can advance one frame at a time with
+:meth:`CausalNet.step` on a per-track state whose tensors all have the track as dim 0.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import cast
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+from torch.nn import functional as fn
+
+from models.config import DataConfig, ModelConfig
+from models.errors import TrainConfigError
+
+State = list[Tensor]
+
+
+class CausalNet(nn.Module):
+    """Base class. ``trainable``: fitted by gradient descent (``False`` for the TTC baseline)."""
+
+    trainable: bool = True
+
+    def forward(self, x: Tensor) -> Tensor:
+        """Logits (B, T) for inputs (B, T, C)."""
+        raise NotImplementedError
+
+    def init_state(self, n: int) -> State:
+        """Zero state for ``n`` new tracks."""
+        raise NotImplementedError
+
+    def step(self, x: Tensor, state: State) -> tuple[Tensor, State]:
+        """Advance ``n`` tracks by one frame: ``x`` (n, C) → logits (n,), new state."""
+        raise NotImplementedError
+
+
+class RNNNet(CausalNet):
+    """Unidirectional LSTM or GRU (``layers`` stacked, ``hidden`` units) and a linear head per step."""
+
+    def __init__(self, kind: str, in_ch: int, hidden: int, layers: int, dropout: float) -> None:
+        super().__init__()
+        self.kind = kind
+        self.layers = layers
+        self.hidden = hidden
+        cls = nn.LSTM if kind == "lstm" else nn.GRU
+        self.rnn = cls(in_ch, hidden, layers, batch_first=True, dropout=dropout if layers > 1 else 0.0)
+        self.head = nn.Linear(hidden, 1)
+
+    def forward(self, x: Tensor) -> Tensor:
+        out, _ = self.rnn(x)
+        return self.head(out).squeeze(-1)
+
+    def init_state(self, n: int) -> State:
+        per_layer = 2 if self.kind == "lstm" else 1
+        return [torch.zeros(n, self.hidden) for _ in range(per_layer * self.layers)]
+
+    def step(self, x: Tensor, state: State) -> tuple[Tensor, State]:
+        """One frame with the fused cell kernels on the same weights as the sequence ``forward``;
+        state = ``[h_0, c_0, h_1, c_1, ...]`` (LSTM) or ``[h_0, h_1, ...]`` (GRU), each (n, hidden)."""
+        new: State = []
+        inp = x
+        for k in range(self.layers):
+            w = [getattr(self.rnn, f"{n}_l{k}") for n in ("weight_ih", "weight_hh", "bias_ih", "bias_hh")]
+            if self.kind == "lstm":
+                h, c = torch.lstm_cell(inp, (state[2 * k], state[2 * k + 1]), *w)
+                new += [h, c]
+            else:
+                h = torch.gru_cell(inp, state[k], *w)
+                new.append(h)
+            inp = h
+        return self.head(inp).squeeze(-1), new
+
+
+class CausalConv1d(nn.Module):
+    """Conv1d with ``(kernel - 1) * dilation`` zeros padded on the left only: (B, C, T) → (B, C', T)."""
+
+    def __init__(self, in_ch: int, out_ch: int, kernel: int, dilation: int) -> None:
+        super().__init__()
+        self.pad = (kernel - 1) * dilation
+        self.conv = nn.Conv1d(in_ch, out_ch, kernel, dilation=dilation)
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.conv(fn.pad(x, (self.pad, 0)))
+
+    def init_state(self, n: int) -> Tensor:
+        """Ring of the last ``pad + 1`` inputs, (n, C, pad + 1), zeros = the left padding."""
+        return torch.zeros(n, self.conv.in_channels, self.pad + 1)
+
+    def step(self, x: Tensor, buf: Tensor) -> tuple[Tensor, Tensor]:
+        """``x`` (n, C) → output (n, C'), updated buffer."""
+        buf = torch.cat([buf[:, :, 1:], x[:, :, None]], dim=2)
+        return self.conv(buf)[:, :, 0], buf
+
+
+class TCNBlock(nn.Module):
+    """Two dilated causal convs with ReLU, dropout and a residual connection (1x1 conv if needed)."""
+
+    def __init__(self, in_ch: int, out_ch: int, kernel: int, dilation: int, dropout: float) -> None:
+        super().__init__()
+        self.conv1 = CausalConv1d(in_ch, out_ch, kernel, dilation)
+        self.conv2 = CausalConv1d(out_ch, out_ch, kernel, dilation)
+        self.drop = nn.Dropout(dropout)
+        self.skip = nn.Conv1d(in_ch, out_ch, 1) if in_ch != out_ch else None
+
+    def forward(self, x: Tensor) -> Tensor:
+        h = self.drop(torch.relu(self.conv1(x)))
+        h = self.drop(torch.relu(self.conv2(h)))
+        res = x if self.skip is None else self.skip(x)
+        return torch.relu(h + res)
+
+    def step(self, x: Tensor, bufs: State) -> tuple[Tensor, State]:
+        """One frame, ``x`` (n, C); ``bufs`` = the two convs' buffers."""
+        h, b1 = self.conv1.step(x, bufs[0])
+        h, b2 = self.conv2.step(torch.relu(h), bufs[1])
+        res = x if self.skip is None else self.skip(x[:, :, None])[:, :, 0]
+        return torch.relu(torch.relu(h) + res), [b1, b2]
+
+
+class TCNNet(CausalNet):
+    """Temporal convolutional network: ``levels`` blocks with dilations 1, 2, 4, ... and a linear head.
+
+    Receptive field ``1 + 2 (kernel - 1) (2**levels - 1)`` frames; streaming keeps per-conv rings of it.
+    """
+
+    def __init__(self, in_ch: int, channels: int, levels: int, kernel: int, dropout: float) -> None:
+        super().__init__()
+        self.blocks = nn.ModuleList(
+            TCNBlock(in_ch if i == 0 else channels, channels, kernel, 2**i, dropout) for i in range(levels)
+        )
+        self.head = nn.Linear(channels, 1)
+        self.receptive_field = 1 + 2 * (kernel - 1) * (2**levels - 1)
+
+    def forward(self, x: Tensor) -> Tensor:
+        h = x.transpose(1, 2)
+        for block in self.blocks:
+            h = block(h)
+        return self.head(h.transpose(1, 2)).squeeze(-1)
+
+    def init_state(self, n: int) -> State:
+        state: State = []
+        for block in self._blocks():
+            state += [block.conv1.init_state(n), block.conv2.init_state(n)]
+        return state
+
+    def _blocks(self) -> list[TCNBlock]:
+        return [cast(TCNBlock, b) for b in self.blocks]
+
+    def step(self, x: Tensor, state: State) -> tuple[Tensor, State]:
+        new: State = []
+        h = x
+        for i, block in enumerate(self._blocks()):
+            h, bufs = block.step(h, state[2 * i : 2 * i + 2])
+            new += bufs
+        return self.head(h).squeeze(-1), new
+
+
+TTC_CAP_S = 10.0
+
+
+class TTCNet(CausalNet):
+    """Physics baseline: risk from the time to closest approach under constant relative velocity.
+
+    From the (de-normalised) features, relative position ``p = d (cos θ, -sin θ)`` and velocity
+    ``u = v (cos ψ, -sin ψ)`` in the ego frame (θ, ψ positive to the right); ``t* = -p·u / |u|²``,
+    ``d* = |p + u t*|``. ``q = t*`` if ``t* > 0`` and ``d* <= radius_m``, else ``TTC_CAP_S`` (no
+    conflict), clipped to ``[0, TTC_CAP_S]``; ``logit = coef * q + intercept``. ``radius_m``, ``coef``,
+    ``intercept`` are fitted on training data by :func:`models.training.fit_ttc`. Memoryless per frame.
+    """
+
+    trainable = False
+    mean: Tensor
+    std: Tensor
+    radius_m: Tensor
+    coef: Tensor
+    intercept: Tensor
+
+    def __init__(self, in_ch: int, sincos: bool) -> None:
+        super().__init__()
+        self.sincos = sincos
+        self.register_buffer("mean", torch.zeros(in_ch))
+        self.register_buffer("std", torch.ones(in_ch))
+        self.register_buffer("radius_m", torch.tensor(2.0))
+        self.register_buffer("coef", torch.tensor(-1.0))
+        self.register_buffer("intercept", torch.tensor(2.0))
+
+    def time_to_conflict(self, x: Tensor) -> Tensor:
+        """``q`` in seconds, shape x.shape[:-1], from normalised inputs ``x`` (..., C)."""
+        raw = x * self.std + self.mean
+        if self.sincos:
+            d, st, ct, sp, cp, v = (raw[..., i] for i in range(6))
+        else:
+            d, th, ps, v = (raw[..., i] for i in range(4))
+            st, ct, sp, cp = torch.sin(th), torch.cos(th), torch.sin(ps), torch.cos(ps)
+        px, py = d * ct, -d * st
+        ux, uy = v * cp, -v * sp
+        uu = (ux * ux + uy * uy).clamp_min(1e-9)
+        t_star = -(px * ux + py * uy) / uu
+        dx, dy = px + ux * t_star, py + uy * t_star
+        d_star = torch.sqrt(dx * dx + dy * dy)
+        conflict = (t_star > 0) & (d_star <= self.radius_m)
+        return torch.where(conflict, t_star, torch.full_like(t_star, TTC_CAP_S)).clamp(0.0, TTC_CAP_S)
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.coef * self.time_to_conflict(x) + self.intercept
+
+    def init_state(self, n: int) -> State:
+        return []
+
+    def step(self, x: Tensor, state: State) -> tuple[Tensor, State]:
+        return self.forward(x), state
+
+
+Builder = Callable[[ModelConfig, DataConfig], CausalNet]
+
+
+def _n_in(data: DataConfig) -> int:
+    from models.dataset import n_channels
+
+    return n_channels(data)
+
+
+REGISTRY: dict[str, Builder] = {
+    "lstm": lambda m, d: RNNNet("lstm", _n_in(d), m.hidden, m.layers, m.dropout),
+    "gru": lambda m, d: RNNNet("gru", _n_in(d), m.hidden, m.layers, m.dropout),
+    "tcn": lambda m, d: TCNNet(_n_in(d), m.channels, m.levels, m.kernel_size, m.dropout),
+    "ttc": lambda m, d: TTCNet(_n_in(d), d.angles == "sincos"),
+}
+
+
+def build_net(model: ModelConfig, data: DataConfig) -> CausalNet:
+    """Instantiate ``model.name`` from :data:`REGISTRY`; unknown names list the valid ones."""
+    if model.name not in REGISTRY:
+        raise TrainConfigError(f"unknown model {model.name!r}; valid: {', '.join(sorted(REGISTRY))}")
+    return REGISTRY[model.name](model, data)
+
+
+def count_parameters(net: nn.Module) -> int:
+    """Number of trainable parameters."""
+    return int(np.sum([p.numel() for p in net.parameters() if p.requires_grad]))

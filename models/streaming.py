@@ -1,0 +1,133 @@
+"""Online scoring: one frame at a time for many live (ego, target) tracks, O(1) work per frame.
+
+:class:`StreamingScorer` keeps, per track, the last observed value of each held channel and the net's
+state (LSTM/GRU hidden state, TCN per-conv input rings); a step is one batched call over the tracks
+that received a frame. Outputs equal :func:`models.scoring.score_tracks` within float tolerance.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Hashable, Sequence
+
+import numpy as np
+import torch
+
+from models.dataset import MODE_CODES, n_held, raw_channels
+from models.nets import State
+from models.training import TrainedModel
+
+
+class StreamingScorer:
+    """Batched per-frame scorer over live tracks.
+
+    ``step(keys, d_m, theta_rad, psi_rad, v_mps, mode)`` takes one frame for each listed track (new
+    keys open a track) and returns their probabilities (n,); ``end(keys)`` frees finished tracks.
+    """
+
+    def __init__(self, model: TrainedModel, capacity: int = 1024) -> None:
+        self.model = model
+        self.net = model.net.eval()
+        self.cfg = model.config.data
+        self.n_hold = n_held(self.cfg)
+        self.mean = model.normalizer.mean
+        self.std = model.normalizer.std
+        self.slots: dict[Hashable, int] = {}
+        self.free: list[int] = []
+        self.capacity = 0
+        self.held = np.zeros((0, self.n_hold))
+        self._arange = np.zeros(0, dtype=np.int64)
+        self.state: State = []
+        self._grow(max(1, capacity))
+
+    def _grow(self, capacity: int) -> None:
+        extra = capacity - self.capacity
+        self.held = np.concatenate([self.held, np.full((extra, self.n_hold), np.nan)])
+        fresh = self.net.init_state(extra)
+        self.state = (
+            fresh if not self.state else [torch.cat([s, f]) for s, f in zip(self.state, fresh, strict=True)]
+        )
+        self.free.extend(range(capacity - 1, self.capacity - 1, -1))
+        self.capacity = capacity
+        self._arange = np.arange(capacity)
+
+    def _reset_slots(self, slots: list[int]) -> None:
+        idx = torch.tensor(slots, dtype=torch.long)
+        with torch.no_grad():
+            self._zero(idx)
+        self.held[slots] = np.nan
+
+    def _zero(self, idx: torch.Tensor) -> None:
+        for s, z in zip(self.state, self.net.init_state(len(idx)), strict=True):
+            s.index_copy_(0, idx, z)
+
+    def open(self, keys: Sequence[Hashable]) -> np.ndarray:
+        """Slots of ``keys``, opening fresh tracks for unknown keys."""
+        new = [k for k in keys if k not in self.slots]
+        if len(new) > len(self.free):
+            self._grow(max(2 * self.capacity, self.capacity + len(new) - len(self.free)))
+        fresh: list[int] = []
+        for k in new:
+            slot = self.free.pop()
+            self.slots[k] = slot
+            fresh.append(slot)
+        if fresh:
+            self._reset_slots(fresh)
+        return np.fromiter((self.slots[k] for k in keys), dtype=np.int64, count=len(keys))
+
+    def end(self, keys: Sequence[Hashable]) -> None:
+        """Close tracks; their slots are reused."""
+        for k in keys:
+            slot = self.slots.pop(k, None)
+            if slot is not None:
+                self.free.append(slot)
+
+    def step(
+        self,
+        keys: Sequence[Hashable],
+        d_m: np.ndarray,
+        theta_rad: np.ndarray,
+        psi_rad: np.ndarray,
+        v_mps: np.ndarray,
+        mode: Sequence[str] | np.ndarray,
+        v2v_age_s: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """One frame for each of ``keys`` (distinct); arrays (n,), ``mode`` strings or codes. Returns (n,)."""
+        slots = self.open(keys)
+        codes = np.asarray(mode)
+        if codes.dtype.kind in "UO":
+            codes = np.fromiter((MODE_CODES[str(m)] for m in codes), dtype=np.int8, count=len(codes))
+        age = np.zeros(len(slots)) if v2v_age_s is None else np.asarray(v2v_age_s)
+        raw = raw_channels(
+            np.asarray(d_m),
+            np.asarray(theta_rad),
+            np.asarray(psi_rad),
+            np.asarray(v_mps),
+            codes,
+            age,
+            self.cfg,
+        )
+        return self.step_slots(slots, raw)
+
+    def step_slots(self, slots: np.ndarray, raw: np.ndarray) -> np.ndarray:
+        """Fast path: ``slots`` (n,) from :meth:`open`, ``raw`` (n, C) unfilled channels
+        (:func:`models.dataset.raw_channels`). Returns probabilities (n,)."""
+        h = self.n_hold
+        held = self.held[slots]
+        kin = raw[:, :h]
+        seen = np.isfinite(kin)
+        held = np.where(seen, kin, held)
+        self.held[slots] = held
+        x = raw.copy()
+        x[:, :h] = held
+        xn = np.nan_to_num((x - self.mean) / self.std, nan=0.0).astype(np.float32)
+        whole = len(slots) == self.capacity and bool(np.all(slots == self._arange))
+        with torch.no_grad():
+            if whole:
+                logits, self.state = self.net.step(torch.from_numpy(xn), self.state)
+            else:
+                idx = torch.from_numpy(slots)
+                state = [s.index_select(0, idx) for s in self.state]
+                logits, new = self.net.step(torch.from_numpy(xn), state)
+                for s, n in zip(self.state, new, strict=True):
+                    s.index_copy_(0, idx, n)
+            return torch.sigmoid(logits).numpy().astype(np.float64)

@@ -1,0 +1,218 @@
+"""Training: per-step masked BCE over padded prefixes, the TTC fit, and :func:`train_model`."""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import torch
+from torch import Tensor
+from torch.nn import functional as fn
+
+from models.config import TrainConfig
+from models.dataset import (
+    Batch,
+    Normalizer,
+    TrackSet,
+    build_tracks,
+    flip_labels,
+    make_windows,
+    window_batch,
+    window_rows,
+)
+from models.errors import ModelsError
+from models.nets import CausalNet, TTCNet, build_net
+from models.tables import DataFolder, fingerprint, validate_tables
+
+TTC_RADII_M = (1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)
+
+
+@contextlib.contextmanager
+def seeded(seed: int, num_threads: int = 1) -> Iterator[None]:
+    """Seed torch, force deterministic algorithms and ``num_threads`` CPU threads; restore after."""
+    threads = torch.get_num_threads()
+    deterministic = torch.are_deterministic_algorithms_enabled()
+    torch.manual_seed(seed)
+    torch.set_num_threads(num_threads)
+    torch.use_deterministic_algorithms(True)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+        torch.use_deterministic_algorithms(deterministic)
+
+
+def step_weights(batch: Batch, earliness_tau_s: float | None) -> Tensor:
+    """Loss weight per step (B, T): the supervision mask, times ``exp(-max(0, t_c - t) / tau)`` on
+    positive steps when ``earliness_tau_s`` is set."""
+    w = batch.mask
+    if earliness_tau_s is not None:
+        tta = torch.nan_to_num(batch.tta_s, nan=0.0).clamp_min(0.0)
+        early = torch.where(batch.y > 0.5, torch.exp(-tta / earliness_tau_s), torch.ones_like(tta))
+        w = w * early
+    return w
+
+
+def prefix_loss(
+    logits: Tensor, batch: Batch, earliness_tau_s: float | None = None, pos_weight: float | None = None
+) -> Tensor:
+    """Weighted mean BCE over all supervised steps: equals the mean over the separate prefixes
+    ``X_1:t`` (t >= min_prefix) of ``BCE(f(X_1:t), y_t)`` because the nets are causal."""
+    pw = None if pos_weight is None else torch.tensor(pos_weight)
+    loss = fn.binary_cross_entropy_with_logits(logits, batch.y, reduction="none", pos_weight=pw)
+    w = step_weights(batch, earliness_tau_s)
+    return (loss * w).sum() / w.sum().clamp_min(1e-12)
+
+
+def _subset(batch: Batch, idx: np.ndarray) -> Batch:
+    t = torch.from_numpy(idx)
+    n = int(batch.lengths[t].max())
+    return Batch(
+        x=batch.x[t, :n],
+        y=batch.y[t, :n],
+        mask=batch.mask[t, :n],
+        valid=batch.valid[t, :n],
+        tta_s=batch.tta_s[t, :n],
+        lengths=batch.lengths[t],
+    )
+
+
+def fit_net(
+    net: CausalNet,
+    batch: Batch,
+    cfg: TrainConfig,
+    progress: Callable[[int, float], None] | None = None,
+) -> list[float]:
+    """Adam on :func:`prefix_loss` over shuffled minibatches of ``batch``; returns the mean loss per
+    epoch. Call inside :func:`seeded` for reproducibility."""
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.train.lr, weight_decay=cfg.train.weight_decay)
+    rng = np.random.default_rng(cfg.train.seed)
+    n = int(batch.x.shape[0])
+    history: list[float] = []
+    net.train()
+    for epoch in range(cfg.train.epochs):
+        order = rng.permutation(n)
+        total, count = 0.0, 0
+        for lo in range(0, n, cfg.train.batch_size):
+            sub = _subset(batch, order[lo : lo + cfg.train.batch_size])
+            opt.zero_grad()
+            loss = prefix_loss(net(sub.x), sub, cfg.train.earliness_tau_s, cfg.train.pos_weight)
+            loss.backward()
+            if cfg.train.grad_clip is not None:
+                torch.nn.utils.clip_grad_norm_(net.parameters(), cfg.train.grad_clip)
+            opt.step()
+            total += loss.item() * len(sub.lengths)
+            count += len(sub.lengths)
+        history.append(total / max(count, 1))
+        if progress is not None:
+            progress(epoch, history[-1])
+    net.eval()
+    return history
+
+
+def fit_ttc(net: TTCNet, batch: Batch, normalizer: Normalizer) -> dict[str, float]:
+    """Fit the TTC baseline on the supervised steps of ``batch``: for each radius in
+    :data:`TTC_RADII_M` a 1-D logistic regression of the label on ``q``; keep the lowest log-loss.
+
+    Returns ``radius_m``, ``coef``, ``intercept``, ``threshold_s`` (q at probability 0.5).
+    """
+    from sklearn.linear_model import LogisticRegression
+    from sklearn.metrics import log_loss
+
+    net.mean.copy_(torch.from_numpy(normalizer.mean).float())
+    net.std.copy_(torch.from_numpy(normalizer.std).float())
+    m = batch.mask > 0
+    y = batch.y[m].numpy().astype(int)
+    if len(np.unique(y)) < 2:
+        raise ModelsError("ttc: training data needs both collision and non-collision sequences")
+    best: tuple[float, float, float, float] | None = None
+    for radius in TTC_RADII_M:
+        net.radius_m.fill_(radius)
+        with torch.no_grad():
+            q = net.time_to_conflict(batch.x)[m].numpy().astype(np.float64)[:, None]
+        lr = LogisticRegression(C=1e4, max_iter=1000).fit(q, y)
+        loss = float(log_loss(y, lr.predict_proba(q)[:, 1], labels=[0, 1]))
+        if best is None or loss < best[0]:
+            best = (loss, radius, float(lr.coef_[0, 0]), float(lr.intercept_[0]))
+    assert best is not None
+    _, radius, coef, intercept = best
+    net.radius_m.fill_(radius)
+    net.coef.fill_(coef)
+    net.intercept.fill_(intercept)
+    threshold = -intercept / coef if coef != 0 else float("nan")
+    return {"radius_m": radius, "coef": coef, "intercept": intercept, "threshold_s": threshold}
+
+
+@dataclass
+class TrainedModel:
+    """A fitted model in memory (what a model folder stores)."""
+
+    config: TrainConfig
+    net: CausalNet
+    normalizer: Normalizer
+    fingerprint: str
+    history: list[float] = field(default_factory=list)
+    fit_info: dict[str, Any] = field(default_factory=dict)
+    metrics: dict[str, Any] = field(default_factory=dict)
+    versions: dict[str, str | None] = field(default_factory=dict)
+
+
+def fit_on_tracks(
+    tracks: TrackSet,
+    windows: pd.DataFrame,
+    cfg: TrainConfig,
+    progress: Callable[[int, float], None] | None = None,
+) -> tuple[CausalNet, Normalizer, list[float], dict[str, Any]]:
+    """Fit normaliser and net on ``windows`` of ``tracks`` (training data only), with label flipping."""
+    if len(windows) == 0:
+        raise ModelsError("no training sequences (every track is shorter than data.min_prefix)")
+    normalizer = Normalizer.fit(tracks.held[window_rows(windows)])
+    flipped = flip_labels(windows, cfg.train.label_flip, np.random.default_rng([cfg.train.seed, 1]))
+    batch = window_batch(tracks, windows, normalizer, flipped)
+    with seeded(cfg.train.seed, cfg.train.num_threads):
+        net = build_net(cfg.model, cfg.data)
+        info: dict[str, Any] = {"n_sequences": len(windows), "n_flipped": int(flipped.sum())}
+        if isinstance(net, TTCNet):
+            info.update(fit_ttc(net, batch, normalizer))
+            history: list[float] = []
+        else:
+            history = fit_net(net, batch, cfg, progress)
+    net.eval()
+    return net, normalizer, history, info
+
+
+def train_model(
+    frames: pd.DataFrame | DataFolder,
+    runs: pd.DataFrame | None = None,
+    config: TrainConfig | None = None,
+    progress: Callable[[int, float], None] | None = None,
+) -> TrainedModel:
+    """Train ``config.model.name`` on all ok runs of the tables (or a loaded :class:`DataFolder`).
+
+    ``frames``/``runs``: the ``frames.parquet`` / ``runs.parquet`` tables. Returns a
+    :class:`TrainedModel` (save it with :func:`models.artifact.save_model`).
+    """
+    cfg = config or TrainConfig()
+    data = frames if isinstance(frames, DataFolder) else _validate(frames, runs)
+    tracks = build_tracks(data, cfg.data)
+    windows = make_windows(tracks)
+    net, normalizer, history, info = fit_on_tracks(tracks, windows, cfg, progress)
+    return TrainedModel(
+        config=cfg,
+        net=net,
+        normalizer=normalizer,
+        fingerprint=fingerprint(data.runs, data.frames),
+        history=history,
+        fit_info=info,
+        versions={"torch": torch.__version__},
+    )
+
+
+def _validate(frames: pd.DataFrame, runs: pd.DataFrame | None) -> DataFolder:
+    if runs is None:
+        raise ModelsError("train_model needs the runs table with the frames table")
+    return validate_tables(runs, frames)

@@ -1,0 +1,142 @@
+"""Model folders and the train / evaluate / score commands (models.artifact, cosim.cli_models)."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from cosim.cli import main
+from models.artifact import load_model, save_model
+from models.config import build_config
+from models.errors import ArtifactError
+from models.scoring import score_frames
+from models.synthetic import synthetic_tables, write_synthetic_folder
+from models.training import train_model
+
+FAST = ["--set", "model.hidden=8", "--set", "train.epochs=2"]
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, pd.DataFrame, pd.DataFrame]:
+    runs, frames = synthetic_tables(20, seed=4, n_frames=25)
+    tm = train_model(frames, runs, build_config(sets=["model.name=gru", "model.hidden=8", "train.epochs=2"]))
+    folder = save_model(tm, tmp_path_factory.mktemp("m") / "gru")
+    return folder, runs, frames
+
+
+def test_round_trip(trained) -> None:  # type: ignore[no-untyped-def]
+    folder, runs, frames = trained
+    loaded = load_model(folder)
+    assert loaded.config.model.name == "gru"
+    assert len(loaded.fingerprint) == 64
+    assert loaded.versions["torch"] == torch.__version__
+    a = score_frames(loaded, frames, runs)
+    assert list(a.columns) == ["run_id", "frame", "ego_id", "target_id", "probability", "mode"]
+    assert len(a) == len(frames)
+    b = score_frames(load_model(folder), frames, runs)
+    np.testing.assert_array_equal(a["probability"], b["probability"])
+
+
+@pytest.mark.parametrize("name", ["model.pt", "config.json", "normalization.json", "meta.json"])
+def test_missing_or_corrupt_file_names_it(trained, tmp_path: Path, name: str) -> None:  # type: ignore[no-untyped-def]
+    import shutil
+
+    folder, _, _ = trained
+    copy = tmp_path / "m"
+    shutil.copytree(folder, copy)
+    (copy / name).unlink()
+    with pytest.raises(ArtifactError, match=re.escape(name)):
+        load_model(copy)
+    (copy / name).write_bytes(b"\x00garbage{")
+    with pytest.raises(ArtifactError, match=re.escape(name)):
+        load_model(copy)
+
+
+def test_weights_not_matching_config(trained, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    import shutil
+
+    folder, _, _ = trained
+    copy = tmp_path / "m"
+    shutil.copytree(folder, copy)
+    cfg = json.loads((copy / "config.json").read_text())
+    cfg["model"]["hidden"] = 9
+    (copy / "config.json").write_text(json.dumps(cfg))
+    with pytest.raises(ArtifactError, match=r"model\.pt"):
+        load_model(copy)
+
+
+def test_cli_train_score_evaluate(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    data = write_synthetic_folder(tmp_path / "data", n_runs=20, seed=6, n_frames=25, occlusion=True)
+    ref = write_synthetic_folder(tmp_path / "ref", n_runs=20, seed=6, n_frames=25)
+    v2v = write_synthetic_folder(tmp_path / "v2v", n_runs=20, seed=6, n_frames=25, occlusion=True, v2v=True)
+    out = tmp_path / "model"
+    code = main(
+        [
+            "train",
+            "--data",
+            str(data),
+            "--model",
+            "lstm",
+            "--folds",
+            "3",
+            "--out",
+            str(out),
+            *FAST,
+            "--seed",
+            "3",
+        ]
+    )
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "F1-Score" in printed and "AUC" in printed
+    table = pd.read_csv(out / "cv_table.csv")
+    assert list(table.columns[:4]) == ["metric", "fold 1", "fold 2", "fold 3"]
+    assert json.loads((out / "metrics.json").read_text())["summary"]["f1"]
+    assert load_model(out).config.train.seed == 3
+    scores = tmp_path / "scores.parquet"
+    assert main(["score", "--model", str(out), "--data", str(data), "--out", str(scores)]) == 0
+    s = pd.read_parquet(scores)
+    assert s["probability"].between(0, 1).all() and set(s["mode"]) <= {"ego", "coop", "none"}
+    report = tmp_path / "eval.json"
+    code = main(
+        [
+            "evaluate",
+            "--model",
+            str(out),
+            "--data",
+            str(data),
+            "--reference",
+            str(ref),
+            "--v2v",
+            str(v2v),
+            "--json",
+            str(report),
+        ]
+    )
+    assert code == 0
+    wtl = json.loads(report.read_text())["wtl"]
+    assert wtl["n_twins"] > 0 and "recovered_s_mean" in wtl
+
+
+def test_cli_user_errors_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    data = write_synthetic_folder(tmp_path / "data", n_runs=10, seed=1, n_frames=20)
+    out = str(tmp_path / "m")
+    assert main(["train", "--data", str(data), "--out", out, "--set", "model.hiden=3"]) == 2
+    err = capsys.readouterr().err
+    assert "model.hiden" in err and len(err.strip().splitlines()) == 1
+    assert main(["train", "--data", str(data), "--out", out, "--set", "train.lr=fast"]) == 2
+    assert "train.lr" in capsys.readouterr().err
+    assert main(["train", "--data", str(tmp_path / "nope"), "--out", out]) == 2
+    assert "data folder not found" in capsys.readouterr().err
+    frames = pd.read_parquet(data / "frames.parquet").drop(columns=["psi_rad"])
+    frames.to_parquet(data / "frames.parquet")
+    assert main(["train", "--data", str(data), "--out", out]) == 2
+    err = capsys.readouterr().err
+    assert "frames.parquet" in err and "psi_rad" in err
+    assert main(["score", "--model", str(tmp_path / "none"), "--data", str(data), "--out", out]) == 2

@@ -1,0 +1,111 @@
+"""Dataset windows, folds, determinism, label flipping, cross-validation (models.evaluation)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from models.config import build_config
+from models.dataset import build_tracks, make_windows
+from models.errors import DataTableError, ModelsError, TrainConfigError
+from models.evaluation import cross_validate, split_folds
+from models.synthetic import synthetic_tables
+from models.tables import validate_tables
+from models.training import train_model
+
+FAST = ["model.hidden=8", "model.channels=8", "model.levels=2", "train.epochs=2"]
+
+
+@pytest.fixture(scope="module")
+def tables():  # type: ignore[no-untyped-def]
+    return synthetic_tables(40, seed=2, n_frames=30, error_runs=2)
+
+
+def test_error_runs_skipped_and_windows_anchored(tables) -> None:  # type: ignore[no-untyped-def]
+    runs, frames = tables
+    data = validate_tables(runs, frames)
+    assert len(data.runs) == 40
+    cfg = build_config(sets=["data.window.length=6"])
+    tracks = build_tracks(data, cfg.data)
+    w = make_windows(tracks)
+    assert len(w) == 80
+    assert ((w["stop"] - w["start"]) <= 6).all()
+    assert (w["first"] == tracks.offsets[w["track"]]).all()
+    for row in w.itertuples():
+        last = int(tracks.frame[row.stop - 1])
+        cf = int(tracks.keys["collision_frame"].iat[row.track])
+        lo, hi = tracks.offsets[row.track], tracks.offsets[row.track + 1]
+        if row.collision:
+            assert last == cf
+        else:
+            assert last == tracks.frame[lo + int(np.nanargmin(tracks.gt_d_m[lo:hi]))]
+
+
+def test_hold_value_for_missing_frames() -> None:
+    runs, frames = synthetic_tables(3, seed=1, dropout=0.3, n_frames=20)
+    tracks = build_tracks(validate_tables(runs, frames), build_config().data)
+    rows = np.flatnonzero(tracks.mode == 2)
+    rows = rows[np.isin(rows - 1, np.flatnonzero(np.isfinite(tracks.held[:, 0])))]
+    rows = rows[~np.isin(rows, tracks.offsets)]
+    assert len(rows)
+    np.testing.assert_array_equal(tracks.held[rows, 0], tracks.held[rows - 1, 0])
+
+
+def test_folds_grouped_and_stratified(tables) -> None:  # type: ignore[no-untyped-def]
+    runs, frames = tables
+    tracks = build_tracks(validate_tables(runs, frames), build_config().data)
+    w = make_windows(tracks)
+    folds = split_folds(w, 5, seed=0)
+    seen: set[int] = set()
+    overall = w.groupby("run_id")["collision"].first().mean()
+    for tr, te in folds:
+        test_runs = set(w.iloc[te]["run_id"])
+        assert not test_runs & set(w.iloc[tr]["run_id"])
+        assert not test_runs & seen
+        seen |= test_runs
+        frac = w.iloc[te].groupby("run_id")["collision"].first().mean()
+        assert abs(frac - overall) < 0.15
+    assert seen == set(w["run_id"])
+    with pytest.raises(ModelsError, match=r"eval\.folds=50"):
+        split_folds(w, 50, seed=0)
+
+
+def test_training_is_deterministic(tables) -> None:  # type: ignore[no-untyped-def]
+    runs, frames = tables
+    cfg = build_config(sets=[*FAST, "train.seed=7"])
+    a = train_model(frames, runs, cfg)
+    b = train_model(frames, runs, cfg)
+    for (k, va), vb in zip(a.net.state_dict().items(), b.net.state_dict().values(), strict=True):
+        assert torch.equal(va, vb), k
+    assert a.history == b.history
+    c = train_model(frames, runs, build_config(sets=[*FAST, "train.seed=8"]))
+    assert not torch.equal(next(iter(a.net.parameters())), next(iter(c.net.parameters())))
+
+
+def test_label_flip_counts(tables) -> None:  # type: ignore[no-untyped-def]
+    runs, frames = tables
+    tm = train_model(frames, runs, build_config(sets=[*FAST, "train.label_flip=0.5", "train.epochs=1"]))
+    n_pos = int(runs.loc[runs["status"] == "ok", "collision"].sum()) * 2
+    assert tm.fit_info["n_flipped"] == round(0.5 * n_pos)
+
+
+@pytest.mark.parametrize("name", ["lstm", "ttc"])
+def test_cross_validate_table(tables, name: str) -> None:  # type: ignore[no-untyped-def]
+    runs, frames = tables
+    cv = cross_validate(frames, runs, build_config(sets=[*FAST, f"model.name={name}", "eval.folds=3"]))
+    assert list(cv.folds["fold"]) == [1, 2, 3]
+    assert cv.folds["n_test_runs"].sum() == 40
+    assert {"Precision", "Recall", "F1-Score", "AUC", "TTA (s)"} <= set(cv.table["metric"])
+    assert ((cv.folds["auc"] >= 0) & (cv.folds["auc"] <= 1)).all()
+    assert cv.per_run["run_id"].nunique() == 40
+
+
+def test_bad_inputs_are_models_errors(tables) -> None:  # type: ignore[no-untyped-def]
+    runs, frames = tables
+    with pytest.raises(DataTableError, match="'d_m'"):
+        validate_tables(runs, frames.drop(columns=["d_m"]))
+    with pytest.raises(TrainConfigError, match=r"model\.hiddn"):
+        build_config(sets=["model.hiddn=3"])
+    with pytest.raises(TrainConfigError, match=r"train\.epochs"):
+        build_config(sets=["train.epochs=many"])

@@ -1,0 +1,109 @@
+"""Metrics against hand-computed examples (models.metrics)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from models.metrics import (
+    mean_ci,
+    prefix_metrics,
+    run_curves,
+    run_level,
+    run_summary,
+    stabilization_frame,
+    time_to_accident,
+    warning_time_lost,
+)
+
+
+def test_prefix_metrics_hand_computed() -> None:
+    y = np.array([1, 1, 1, 0, 0, 0, 0, 1])
+    p = np.array([0.9, 0.6, 0.4, 0.7, 0.2, 0.1, 0.3, 0.8])
+    m = prefix_metrics(y, p, 0.5)
+    assert m["precision"] == pytest.approx(3 / 4)
+    assert m["recall"] == pytest.approx(3 / 4)
+    assert m["f1"] == pytest.approx(3 / 4)
+    # positives 0.9 0.6 0.4 0.8 vs negatives 0.7 0.2 0.1 0.3: 14 of 16 pairs ranked right
+    assert m["auc"] == pytest.approx(14 / 16)
+    assert math.isnan(prefix_metrics(np.ones(3), np.ones(3))["auc"])
+
+
+def test_tta_eq15() -> None:
+    frames = np.arange(10, 30)
+    prob = np.where(frames >= 17, 0.9, 0.1)
+    assert time_to_accident(frames, prob, 27, 7.4) == pytest.approx(10 / 7.4)
+    assert math.isnan(time_to_accident(frames, np.zeros(20), 27, 7.4))
+    late = np.where(frames >= 28, 0.9, 0.1)
+    assert math.isnan(time_to_accident(frames, late, 27, 7.4))
+
+
+def test_stabilization_frame() -> None:
+    frames = np.arange(5, 15)
+    prob = np.array([0.1, 0.6, 0.2, 0.7, 0.8, 0.4, 0.9, 0.9, 0.95, 0.99])
+    assert stabilization_frame(frames, prob) == 11
+    assert stabilization_frame(frames, np.full(10, 0.2)) == 5
+    assert stabilization_frame(frames, np.r_[np.full(9, 0.2), 0.7]) == 14
+
+
+def test_run_level_and_summary() -> None:
+    runs = pd.DataFrame({"run_id": [1, 2], "collision": [True, False], "collision_frame": [8, -1]})
+    rows = []
+    for ego, tgt, shift in (("a", "b", 0.0), ("b", "a", 0.3)):
+        for f in range(12):
+            p1 = 0.9 if f >= 5 else 0.1
+            rows.append(
+                {
+                    "run_id": 1,
+                    "frame": f,
+                    "ego_id": ego,
+                    "target_id": tgt,
+                    "step": f + 1,
+                    "probability": min(p1 + (shift if f == 3 else 0.0), 1.0),
+                }
+            )
+            p2 = 0.6 if f in (0, 7) else 0.1
+            rows.append(
+                {"run_id": 2, "frame": f, "ego_id": ego, "target_id": tgt, "step": f + 1, "probability": p2}
+            )
+    curves = run_curves(pd.DataFrame(rows), runs, min_prefix=2)
+    assert curves[curves["run_id"] == 1]["frame"].tolist() == list(range(1, 9))
+    per_run = run_level(curves, runs, fps_hz=2.0).set_index("run_id")
+    # run 1: frame 3 crosses via track b->a (0.1 + 0.3 < 0.5, no), so first crossing is frame 5
+    assert per_run.at[1, "f_first"] == 5
+    assert per_run.at[1, "tta_s"] == pytest.approx((8 - 5) / 2.0)
+    assert per_run.at[1, "stable_frame"] == 5
+    assert per_run.at[1, "stabilization_s"] == pytest.approx((5 - 1) / 2.0)
+    # run 2: frame 0 is a 1-frame prefix (ignored); frame 7 alarms, decision flips back at 8
+    assert bool(per_run.at[2, "alarm"])
+    assert per_run.at[2, "stable_frame"] == 8
+    s = run_summary(per_run.reset_index())
+    assert s["false_alarm_rate"] == 1.0
+    assert s["detection_rate"] == 1.0
+    assert s["tta_mean_s"] == pytest.approx(1.5)
+
+
+def test_warning_time_lost() -> None:
+    ref = pd.DataFrame({"run_id": [1, 2, 3], "collision": [True, True, False], "tta_s": [2.0, 1.5, np.nan]})
+    occ = pd.DataFrame(
+        {"run_id": [1, 2, 3], "collision": [True, True, False], "tta_s": [0.5, np.nan, np.nan]}
+    )
+    v2v = pd.DataFrame({"run_id": [1, 2, 3], "collision": [True, True, False], "tta_s": [1.9, 1.0, np.nan]})
+    w = warning_time_lost(ref, occ, v2v).set_index("run_id")
+    assert list(w.index) == [1, 2]
+    assert w.at[1, "wtl_s"] == pytest.approx(1.5)
+    assert w.at[2, "wtl_s"] == pytest.approx(1.5)
+    assert w.at[1, "recovered_s"] == pytest.approx(1.4)
+    assert w.at[2, "wtl_v2v_s"] == pytest.approx(0.5)
+
+
+def test_mean_ci_student_t() -> None:
+    m, lo, hi = mean_ci([0.97, 0.94, 0.95, 0.91, 0.98])
+    assert m == pytest.approx(0.95)
+    half = 2.7764451 * np.std([0.97, 0.94, 0.95, 0.91, 0.98], ddof=1) / math.sqrt(5)
+    assert (lo, hi) == pytest.approx((0.95 - half, 0.95 + half))
+    assert mean_ci([0.5]) == (0.5, 0.5, 0.5)
+    assert all(math.isnan(v) for v in mean_ci([]))

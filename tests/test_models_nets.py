@@ -1,0 +1,153 @@
+"""Causality, streaming equivalence, per-step vs prefix training, overfitting (models.nets)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from models.config import build_config
+from models.dataset import Batch, Normalizer, build_tracks, make_batch
+from models.nets import REGISTRY, build_net
+from models.scoring import score_tracks
+from models.streaming import StreamingScorer
+from models.synthetic import synthetic_tables
+from models.tables import validate_tables
+from models.training import TrainedModel, prefix_loss, seeded
+
+NETS = ("lstm", "gru", "tcn")
+SMALL = ["model.hidden=8", "model.channels=8", "model.levels=2", "model.layers=2"]
+
+
+def _net(name: str, seed: int = 0, extra: list[str] | None = None) -> tuple[torch.nn.Module, object]:
+    cfg = build_config(sets=[f"model.name={name}", *SMALL, *(extra or [])])
+    with seeded(seed):
+        return build_net(cfg.model, cfg.data).eval(), cfg
+
+
+@pytest.mark.parametrize("name", [*NETS, "ttc"])
+def test_output_at_t_ignores_the_future(name: str) -> None:
+    net, _ = _net(name)
+    x = torch.randn(3, 12, 4, generator=torch.Generator().manual_seed(1))
+    with torch.no_grad():
+        base = net(x)
+        for t in range(11):
+            y = x.clone()
+            y[:, t + 1 :] += 5.0 * torch.randn(3, 11 - t, 4)
+            out = net(y)
+            assert torch.allclose(out[:, : t + 1], base[:, : t + 1], atol=1e-6)
+            if name != "ttc":
+                assert not torch.allclose(out[:, t + 1 :], base[:, t + 1 :])
+
+
+def test_registry_lists_valid_names() -> None:
+    from models.errors import TrainConfigError
+
+    assert set(NETS) | {"ttc"} <= set(REGISTRY)
+    with pytest.raises(TrainConfigError, match="valid: gru, lstm, tcn, ttc"):
+        build_config(sets=["model.name=transformer"])
+
+
+@pytest.mark.parametrize("name", [*NETS, "ttc"])
+@pytest.mark.parametrize("extra", [[], ["data.mode_onehot=true", "data.angles=sincos"]])
+def test_streaming_equals_full_sequence(name: str, extra: list[str]) -> None:
+    runs, frames = synthetic_tables(6, seed=3, occlusion=True, dropout=0.2, n_frames=25)
+    net, cfg = _net(name, extra=extra)
+    data = validate_tables(runs, frames)
+    tracks = build_tracks(data, cfg.data)  # type: ignore[attr-defined]
+    rng = np.random.default_rng(0)
+    norm = Normalizer(
+        mean=rng.normal(size=tracks.held.shape[1]), std=rng.uniform(0.5, 2, tracks.held.shape[1])
+    )
+    tm = TrainedModel(config=cfg, net=net, normalizer=norm, fingerprint="x")  # type: ignore[arg-type]
+    full = score_tracks(net, tracks, norm)  # type: ignore[arg-type]
+    scorer = StreamingScorer(tm, capacity=2)
+    got = np.full(len(full), np.nan)
+    frames = frames.sort_values(["run_id", "ego_id", "target_id", "frame"]).reset_index(drop=True)
+    key = list(zip(full["run_id"], full["ego_id"], full["target_id"], strict=True))
+    pos = {(k, f): i for i, (k, f) in enumerate(zip(key, full["frame"], strict=True))}
+    for (_run, _frame), g in frames.groupby(["run_id", "frame"], sort=True):
+        keys = list(zip(g["run_id"], g["ego_id"], g["target_id"], strict=True))
+        p = scorer.step(
+            keys, g["d_m"], g["theta_rad"], g["psi_rad"], g["v_mps"], g["mode"].to_numpy(), g["v2v_age_s"]
+        )
+        for k, f, v in zip(keys, g["frame"], p, strict=True):
+            got[pos[(k, f)]] = v
+        last = g["frame"].max() == frames.loc[frames["run_id"] == _run, "frame"].max()
+        if last:
+            scorer.end(keys)
+    np.testing.assert_allclose(got, full["probability"].to_numpy(), atol=1e-5)
+
+
+def _prefix_batch(batch: Batch, b: int, t: int) -> Batch:
+    sl = slice(b, b + 1)
+    return Batch(
+        x=batch.x[sl, : t + 1],
+        y=batch.y[sl, : t + 1],
+        mask=torch.zeros(1, t + 1).index_fill_(1, torch.tensor([t]), 1.0),
+        valid=batch.valid[sl, : t + 1],
+        tta_s=batch.tta_s[sl, : t + 1],
+        lengths=torch.tensor([t + 1]),
+    )
+
+
+@pytest.mark.parametrize("name", NETS)
+@pytest.mark.parametrize("tau", [None, 1.0])
+def test_per_step_training_equals_prefix_training(name: str, tau: float | None) -> None:
+    runs, frames = synthetic_tables(4, seed=5, n_frames=12)
+    net, cfg = _net(name)
+    tracks = build_tracks(validate_tables(runs, frames), cfg.data)  # type: ignore[attr-defined]
+    norm = Normalizer.fit(tracks.held)
+    batch = make_batch(tracks, tracks.offsets[:-1], tracks.offsets[1:], norm)
+    loss = prefix_loss(net(batch.x), batch, tau)
+    grads = torch.autograd.grad(loss, list(net.parameters()))
+    total = torch.zeros(())
+    weight = torch.zeros(())
+    from models.training import step_weights
+
+    w_all = step_weights(batch, tau)
+    for b in range(batch.x.shape[0]):
+        for t in range(int(batch.lengths[b])):
+            if batch.mask[b, t] == 0:
+                continue
+            pb = _prefix_batch(batch, b, t)
+            out = net(pb.x)[0, -1]
+            w = w_all[b, t]
+            total = total + w * torch.nn.functional.binary_cross_entropy_with_logits(out, pb.y[0, -1])
+            weight = weight + w
+    ref = total / weight
+    ref_grads = torch.autograd.grad(ref, list(net.parameters()))
+    assert torch.allclose(loss, ref, atol=1e-6)
+    for g, r in zip(grads, ref_grads, strict=True):
+        assert torch.allclose(g, r, atol=1e-5)
+
+
+@pytest.mark.parametrize("name", NETS)
+def test_overfits_one_small_batch(name: str) -> None:
+    net, _ = _net(name, extra=["model.hidden=16", "model.channels=16"])
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(8, 10, 4, generator=g)
+    y = (torch.arange(8) % 2).float()[:, None].expand(8, 10).contiguous()
+    mask = torch.ones(8, 10)
+    mask[:, 0] = 0
+    batch = Batch(
+        x=x,
+        y=y,
+        mask=mask,
+        valid=torch.ones(8, 10),
+        tta_s=torch.full((8, 10), float("nan")),
+        lengths=torch.full((8,), 10),
+    )
+    with seeded(0):
+        net.train()
+        opt = torch.optim.Adam(net.parameters(), lr=1e-2)
+        for _ in range(300):
+            opt.zero_grad()
+            loss = prefix_loss(net(batch.x), batch)
+            loss.backward()
+            opt.step()
+    net.eval()
+    with torch.no_grad():
+        prob = torch.sigmoid(net(x))[:, 3:]
+    assert loss.item() < 0.05
+    assert bool(((prob > 0.5).float() == y[:, 3:]).all())
