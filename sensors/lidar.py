@@ -78,9 +78,12 @@ class Cluster:
 
     @property
     def extent_m(self) -> float:
-        """Largest distance between two points of the cluster, metres (size proxy for gating)."""
-        d = self.points[:, None, :] - self.points[None, :, :]
-        return float(np.sqrt(np.max(np.einsum("ijk,ijk->ij", d, d))))
+        """Size proxy for gating, metres: the largest distance from either end point to any point (equals
+        the true extent for a box seen from outside, O(K))."""
+        p = self.points
+        d0 = np.hypot(p[:, 0] - p[0, 0], p[:, 1] - p[0, 1]).max()
+        d1 = np.hypot(p[:, 0] - p[-1, 0], p[:, 1] - p[-1, 1]).max()
+        return float(max(d0, d1))
 
 
 def neighbour_rays(scan: Scan, cluster: Cluster) -> tuple[tuple[float, float], tuple[float, float]]:

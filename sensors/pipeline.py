@@ -82,14 +82,15 @@ def nearby_building_edges(footprints: Footprints, point: FloatArray, radius_m: f
 
 
 def world_edges(
-    snap: Snapshot, footprints: Footprints, ego: int, radius_m: float
+    snap: Snapshot, footprints: Footprints, ego: int, radius_m: float, corners: FloatArray | None = None
 ) -> tuple[FloatArray, np.ndarray, FloatArray]:
     """Occluders around vehicle ``ego``: (edges (E, 2, 2), owner (E,), vehicle corners (N, 4, 2)).
 
     Edges are nearby building edges (owner ``OWNER_BUILDING``) then the outlines of every vehicle but
-    ``ego`` (owner = vehicle index). Vehicle outlines are not range-culled (few).
+    ``ego`` (owner = vehicle index). Vehicle outlines are not range-culled (few). ``corners``: the
+    snapshot's :meth:`~sensors.snapshot.Snapshot.corners` if already computed.
     """
-    corners = snap.corners()
+    corners = snap.corners() if corners is None else corners
     b = nearby_building_edges(footprints, np.array([snap.x_m[ego], snap.y_m[ego]]), radius_m)
     others = [k for k in range(len(snap.ids)) if k != ego]
     v = box_edges(corners[others]) if others else np.zeros((0, 2, 2))
@@ -165,6 +166,7 @@ class SensorPipeline:
         for key in list(self.fusion.tracks):
             if key[0] not in present or key[1] not in present:
                 self.fusion.reset(*key)
+        all_corners = snap.corners()
         fit_len = float(np.median(snap.length_m)) if len(ids) else 0.0
         fit_wid = float(np.median(snap.width_m)) if len(ids) else 0.0
         for i, ego_id in enumerate(ids):
@@ -172,7 +174,7 @@ class SensorPipeline:
             if not targets:
                 continue
             pose = ego_pose(snap, i)
-            edges, owner, corners = world_edges(snap, self.footprints, i, self._radius_m)
+            edges, owner, corners = world_edges(snap, self.footprints, i, self._radius_m, all_corners)
             scan = self.lidar.scan(pose, edges, owner, self.sensor_rng, noise)
             self.last_scans[ego_id] = scan
             cands = candidates(

@@ -1,0 +1,88 @@
+"""Geometry transforms and the 2D LiDAR against hand-built boxes and walls (analytic answers)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sensors.boxfit import fit_box
+from sensors.config import LidarConfig
+from sensors.geometry import box_corners, box_edges, cast_rays, ego_to_world, range_bearing, world_to_ego
+from sensors.lidar import OWNER_NONE, cast_scan, neighbour_rays, segment
+
+
+def test_world_ego_world_round_trip() -> None:
+    rng = np.random.default_rng(1)
+    x, y = rng.uniform(-50, 50, 100), rng.uniform(-50, 50, 100)
+    for ex, ey, eh in [(0.0, 0.0, 0.0), (3.0, -2.0, 2.5), (-10.0, 7.0, -3.1)]:
+        bx, by = world_to_ego(ex, ey, eh, x, y)
+        wx, wy = ego_to_world(ex, ey, eh, bx, by)
+        np.testing.assert_allclose(wx, x, atol=1e-12)
+        np.testing.assert_allclose(wy, y, atol=1e-12)
+
+
+def test_bearing_positive_to_the_right() -> None:
+    bx, by = world_to_ego(0.0, 0.0, math.pi / 2, 1.0, 1.0)
+    d, th = range_bearing(bx, by)
+    assert d == pytest.approx(math.sqrt(2))
+    assert th == pytest.approx(math.pi / 4)
+
+
+def test_box_at_known_range_gives_exact_lidar_range() -> None:
+    cfg = LidarConfig()
+    edges = box_edges(box_corners(5.0, 0.0, 0.0, 0.425, 0.192))
+    scan = cast_scan(cfg, (0.0, 0.0, 0.0), edges, np.zeros(len(edges), dtype=np.int64), None, False)
+    assert scan.ranges_m[0] == pytest.approx(5.0 - 0.2125, abs=1e-12)
+    k = 2
+    assert scan.ranges_m[k] == pytest.approx((5.0 - 0.2125) / math.cos(k * cfg.angular_resolution_rad))
+    assert np.isnan(scan.ranges_m[len(scan.ranges_m) // 2])
+    assert scan.owner[len(scan.ranges_m) // 2] == OWNER_NONE
+
+
+def test_cast_rays_nearest_of_several_edges() -> None:
+    edges = np.array([[[2.0, -1.0], [2.0, 1.0]], [[1.0, -1.0], [1.0, 1.0]]])
+    r, idx = cast_rays(np.zeros(2), np.array([0.0, math.pi]), edges, 10.0)
+    assert r[0] == pytest.approx(1.0) and idx[0] == 1
+    assert math.isinf(r[1]) and idx[1] == -1
+
+
+def test_range_limits_and_noise() -> None:
+    cfg = LidarConfig()
+    far = box_edges(box_corners(13.0, 0.0, 0.0, 0.425, 0.192))
+    scan = cast_scan(cfg, (0.0, 0.0, 0.0), far, np.zeros(4, dtype=np.int64), None, False)
+    assert np.isnan(scan.ranges_m).all()
+    near = box_edges(box_corners(5.0, 0.0, 0.0, 0.425, 0.192))
+    noisy = cast_scan(cfg, (0.0, 0.0, 0.0), near, np.zeros(4, dtype=np.int64), np.random.default_rng(0), True)
+    hit = np.isfinite(noisy.ranges_m)
+    assert 0 < hit.sum() <= 6
+    assert np.nanmax(np.abs(noisy.ranges_m[hit] - 4.7875 / np.cos(noisy.angles_rad[hit]))) < 0.25
+
+
+def test_segmentation_separates_vehicle_from_wall() -> None:
+    cfg = LidarConfig()
+    wall = np.array([[[4.0, -3.0], [4.0, 3.0]]])
+    car = box_edges(box_corners(2.0, 0.5, 0.3, 0.425, 0.192))
+    edges = np.concatenate([wall, car])
+    owner = np.array([-2, 1, 1, 1, 1], dtype=np.int64)
+    scan = cast_scan(cfg, (0.0, 0.0, 0.0), edges, owner, None, False)
+    clusters = segment(scan, cfg)
+    kinds = sorted({int(o) for o in scan.owner[c.rays]}.pop() for c in clusters)
+    assert kinds.count(1) == 1
+    car_cluster = next(c for c in clusters if scan.owner[c.rays[0]] == 1)
+    assert car_cluster.extent_m < 0.5
+
+
+@pytest.mark.parametrize("heading", [0.0, 0.4, 1.2, 2.0, -2.7])
+@pytest.mark.parametrize("centre", [(3.0, 1.0), (-2.0, 4.0), (6.0, -5.0)])
+def test_box_fit_recovers_centre(centre: tuple[float, float], heading: float) -> None:
+    cfg = LidarConfig()
+    edges = box_edges(box_corners(*centre, heading, 0.425, 0.192))
+    scan = cast_scan(cfg, (0.0, 0.0, 0.0), edges, np.zeros(4, dtype=np.int64), None, False)
+    (c,) = segment(scan, cfg)
+    r = math.hypot(*centre)
+    fit = fit_box(
+        c.points, 0.425, 0.192, 1e-3, r * cfg.angular_resolution_rad, False, False, neighbour_rays(scan, c)
+    )
+    assert math.hypot(*(fit.centre - np.array(centre))) < 0.03

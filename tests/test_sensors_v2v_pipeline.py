@@ -1,0 +1,158 @@
+"""V2V channel and equipment, and the whole pipeline on a hand-built crossing with a building corner."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from sensors.config import ChannelConfig, PathLossConfig, SensorsConfig, V2VConfig
+from sensors.errors import UnknownNameError
+from sensors.geometry import Footprints
+from sensors.pipeline import ROW_KEYS, SensorPipeline
+from sensors.registry import build_sensor
+from sensors.snapshot import Snapshot
+from sensors.v2v import Channel, body_centre_from_rear_axle, draw_equipment, rear_axle_position
+
+L, W, H = 0.425, 0.192, 0.182
+REALISTIC = ChannelConfig(model="realistic")
+
+
+def test_one_wall_costs_9_db() -> None:
+    fp = Footprints.from_polygons([[(5.0, -1.0), (7.0, -1.0), (7.0, 1.0), (5.0, 1.0)]])
+    ch, free = Channel(REALISTIC, fp, ideal=False), Channel(REALISTIC, Footprints(), ideal=False)
+    inside = ch.link_budget((0.0, 0.0), (6.0, 0.0))
+    assert inside.walls == 1
+    assert inside.shadowing_db == pytest.approx(9.0 + 0.4 * 1.0)
+    assert free.link_budget((0.0, 0.0), (6.0, 0.0)).margin_db - inside.margin_db == pytest.approx(9.4)
+    through = ch.link_budget((0.0, 0.0), (10.0, 0.0))
+    assert through.walls == 2 and through.shadowing_db == pytest.approx(18.0 + 0.8)
+
+
+def test_delivery_falls_with_distance() -> None:
+    cfg = ChannelConfig(model="realistic", path_loss=PathLossConfig(tx_power_dbm=-20.0))
+    ch = Channel(cfg, Footprints(), ideal=False)
+    p = [
+        ch.link_budget((0.0, 0.0), (d, 0.0)).delivery_probability for d in (1.0, 5.0, 10.0, 20.0, 40.0, 80.0)
+    ]
+    assert (np.diff(p) < 0).all()
+    assert p[0] > 0.99 and p[-1] < 0.01
+    rng = np.random.default_rng(0)
+    near = sum(ch.transmit(0.0, (0.0, 0.0), (5.0, 0.0), rng) is not None for _ in range(200))
+    far = sum(ch.transmit(0.0, (0.0, 0.0), (40.0, 0.0), rng) is not None for _ in range(200))
+    assert near > far
+
+
+def test_ideal_channel_delivers_instantly() -> None:
+    ch = Channel(REALISTIC, Footprints(), ideal=True)
+    assert ch.transmit(1.25, (0.0, 0.0), (1e6, 0.0), np.random.default_rng(0)) == 1.25
+
+
+@pytest.mark.parametrize("p", [0.0, 0.3, 0.7, 1.0])
+def test_penetration_share(p: float) -> None:
+    rng = np.random.default_rng(42)
+    share = np.mean([draw_equipment(["a"], p, rng)["a"] for _ in range(400)])
+    assert abs(share - p) <= 0.05
+
+
+def test_rear_axle_round_trip() -> None:
+    xr, yr = rear_axle_position(1.0, 2.0, 0.7, 0.128)
+    assert math.hypot(xr - 1.0, yr - 2.0) == pytest.approx(0.128)
+    assert body_centre_from_rear_axle(xr, yr, 0.7, 0.128) == pytest.approx((1.0, 2.0))
+
+
+def test_config_rejects_unknown_and_bad_values() -> None:
+    with pytest.raises(ValidationError):
+        SensorsConfig.model_validate({"camera": {"bbox_noise": 1.0}})
+    with pytest.raises(ValidationError):
+        V2VConfig.model_validate({"penetration": 1.5})
+    with pytest.raises(ValidationError, match="ideal"):
+        V2VConfig.model_validate({"channel": {"model": "magic"}})
+    with pytest.raises(UnknownNameError, match="camera, lidar"):
+        build_sensor("radar", SensorsConfig())
+    cfg = SensorsConfig.model_validate({"camera": {"bbox_noise_px": 3}, "noise": False})
+    assert cfg.camera.bbox_noise_px == 3.0 and not cfg.noise
+    assert V2VConfig.model_validate({"channel": {"loss": 0.1}}).channel.loss == 0.1
+
+
+BUILDING = Footprints.from_polygons([[(-4.0, -4.0), (-0.6, -4.0), (-0.6, -0.6), (-4.0, -0.6)]])
+
+
+def _crossing(
+    sensors: SensorsConfig, v2v: V2VConfig, seed: int = 0, seconds: float = 7.0
+) -> tuple[list[dict[str, object]], dict[str, bool]]:
+    """Ego drives east along y = 0 from x = -6 at 1 m/s, target north along x = 0 from y = -7 at 0.8 m/s;
+    the building's corner at (-0.6, -0.6) hides each from the other until late. 37 Hz steps, every 5th
+    a frame."""
+    ss = np.random.SeedSequence(seed).spawn(2)
+    pipe = SensorPipeline(
+        sensors, v2v, BUILDING, ["ego", "tgt"], np.random.default_rng(ss[0]), np.random.default_rng(ss[1])
+    )
+    dt = 1.0 / 37.0
+    rows: list[dict[str, object]] = []
+    for step in range(int(seconds / dt)):
+        t = step * dt
+        snap = Snapshot.build(
+            t,
+            ["ego", "tgt"],
+            [-6.0 + 1.0 * t, 0.0],
+            [0.0, -7.0 + 0.8 * t],
+            [0.0, math.pi / 2],
+            [1.0, 0.8],
+            [L, L],
+            [W, W],
+            [H, H],
+        )
+        pipe.on_sim_step(snap)
+        if step % 5 == 0:
+            rows += pipe.on_frame(snap, step // 5)
+    return rows, pipe.equipped
+
+
+def _angle_err_deg(a: object, b: object) -> float:
+    return abs(math.degrees(math.remainder(float(a) - float(b), 2 * math.pi)))  # type: ignore[arg-type]
+
+
+def test_noise_off_fused_features_match_ground_truth() -> None:
+    rows, _ = _crossing(SensorsConfig(noise=False), V2VConfig())
+    assert set(rows[0]) == set(ROW_KEYS)
+    modes = {r["mode"] for r in rows}
+    assert {"ego", "coop"} <= modes
+    checked = {"ego": 0, "coop": 0}
+    for r in rows:
+        if r["mode"] == "none":
+            continue
+        checked[str(r["mode"])] += 1
+        assert abs(float(r["d_m"]) - float(r["gt_d_m"])) < 0.03, r  # type: ignore[arg-type]
+        assert _angle_err_deg(r["theta_rad"], r["gt_theta_rad"]) < 1.0, r
+        gv = float(r["gt_v_mps"])  # type: ignore[arg-type]
+        if math.isfinite(float(r["psi_rad"])) and gv > 0.3:  # type: ignore[arg-type]
+            assert _angle_err_deg(r["psi_rad"], r["gt_psi_rad"]) < 5.0, r
+            assert abs(float(r["v_mps"]) - gv) / gv < 0.05, r  # type: ignore[arg-type]
+    assert checked["ego"] >= 3 and checked["coop"] >= 10
+    coop_rows = [r for r in rows if r["mode"] == "coop"]
+    assert all(float(r["v2v_age_s"]) <= 0.1 + 1e-9 for r in coop_rows)  # type: ignore[arg-type]
+
+
+def test_penetration_zero_never_coop() -> None:
+    rows, equipped = _crossing(SensorsConfig(noise=False), V2VConfig(penetration=0.0))
+    assert not any(equipped.values())
+    assert all(r["mode"] != "coop" and not r["v2v_equipped"] for r in rows)
+    assert {r["mode"] for r in rows} >= {"none"}
+
+
+def test_same_seed_same_observations_and_noise_changes_them() -> None:
+    sensors, v2v = SensorsConfig(), V2VConfig(channel=REALISTIC, penetration=0.5)
+    a, ea = _crossing(sensors, v2v, seed=3, seconds=3.0)
+    b, eb = _crossing(sensors, v2v, seed=3, seconds=3.0)
+    c, _ = _crossing(SensorsConfig(noise=False), v2v, seed=3, seconds=3.0)
+    assert ea == eb
+    key = [k for k in ROW_KEYS if k not in ("ego_id", "target_id", "mode")]
+    for ra, rb in zip(a, b, strict=True):
+        assert ra["mode"] == rb["mode"]
+        np.testing.assert_array_equal(
+            np.array([ra[k] for k in key], dtype=float), np.array([rb[k] for k in key], dtype=float)
+        )
+    assert len(a) == len(c)
