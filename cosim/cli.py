@@ -33,6 +33,21 @@ for _module in (cli_nets, cli_sim, cli_sensors, cli_models, cli_study):
 USER_ERRORS = (SightlineError, SensorsError, ModelsError)
 
 
+def _click_exception_types() -> tuple[type[Exception], ...]:
+    """ClickException classes: click's own and, for typer >= 0.25, typer's vendored copy."""
+    types: list[type[Exception]] = [click.exceptions.ClickException]
+    try:
+        from typer._click.exceptions import ClickException as VendoredClickException
+
+        types.append(VendoredClickException)
+    except ImportError:
+        pass
+    return tuple(types)
+
+
+CLICK_ERRORS = _click_exception_types()
+
+
 def _one_line(message: str) -> str:
     return " ".join(str(message).split())
 
@@ -41,13 +56,15 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the process exit code."""
     try:
         result = app(args=argv, standalone_mode=False)
-    except click.exceptions.Exit as exc:
-        return int(exc.exit_code)
-    except click.exceptions.Abort:
+    except (click.exceptions.Exit, typer.Exit) as exc:
+        return int(getattr(exc, "exit_code", 0))
+    except (click.exceptions.Abort, typer.Abort):
         print("error: aborted", file=sys.stderr)
         return 130
-    except click.exceptions.ClickException as exc:
-        print(f"error: {_one_line(exc.format_message())}", file=sys.stderr)
+    except CLICK_ERRORS as exc:
+        message = _one_line(exc.format_message())  # type: ignore[attr-defined]
+        if message:
+            print(f"error: {message}", file=sys.stderr)
         return 2
     except USER_ERRORS as exc:
         print(f"error: {_one_line(str(exc))}", file=sys.stderr)

@@ -1,0 +1,220 @@
+"""Real-SUMO tests of the co-simulation core on the shipped tiny networks."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cosim.cli import main
+from cosim.config import SimulateConfig
+from cosim.driver import DriverParams, speed_profile
+from cosim.networks import build_network, load_network, resolve_network
+from cosim.paths import conflicting_pairs, enumerate_paths
+from cosim.session import SumoSession, VehicleSpec
+
+pytestmark = pytest.mark.sumo
+
+Rows = tuple[list[dict[str, Any]], list[dict[str, Any]]]
+
+
+def test_collision_share_within_five_points(cross4_gt_200: Rows) -> None:
+    runs, _ = cross4_gt_200
+    ok = [r for r in runs if r["status"] == "ok"]
+    assert len(ok) == 200
+    share = np.mean([r["collision"] for r in ok])
+    assert abs(share - 0.40) <= 0.05
+
+
+def test_all_kinds_present(cross4_gt_200: Rows) -> None:
+    runs, _ = cross4_gt_200
+    kinds = {r["kind"] for r in runs}
+    assert kinds == {"safe", "near_miss", "collision"}
+    near = [r for r in runs if r["kind"] == "near_miss"]
+    assert all(0.0 < r["min_gap_m"] < 0.40 for r in near)
+    assert any(r["planned_kind"] == "near_miss" and not np.isnan(r["v0_brake_time_s"]) for r in near) or any(
+        not np.isnan(r["v1_brake_time_s"]) for r in near
+    )
+
+
+def test_sumo_and_geometry_agree(cross4_gt_200: Rows) -> None:
+    runs, _ = cross4_gt_200
+    agree = np.mean([r["sumo_collision"] == r["geom_collision"] for r in runs])
+    assert agree >= 0.99
+
+
+def test_frames_end_at_collision_frame(cross4_gt_200: Rows) -> None:
+    runs, frames = cross4_gt_200
+    df = pd.DataFrame(frames)
+    for r in runs[:40]:
+        last = df[df["run_id"] == r["run_id"]]["frame"].max()
+        if r["collision"]:
+            assert last == r["collision_frame"]
+        assert r["n_frames"] == last + 1
+
+
+def test_gt_relative_geometry(cross4_gt_200: Rows) -> None:
+    _, frames = cross4_gt_200
+    df = pd.DataFrame(frames[:2000])
+    d = np.hypot(df["tgt_x_m"] - df["ego_x_m"], df["tgt_y_m"] - df["ego_y_m"])
+    assert np.allclose(d, df["gt_d_m"])
+    # two rows per frame, mirror images: same distance from both sides
+    pair = df.groupby(["run_id", "frame"])["gt_d_m"].agg(["min", "max"])
+    assert np.allclose(pair["min"], pair["max"])
+
+
+def test_sumo_follows_eq1_analytic_speed() -> None:
+    """A lone vehicle driven by eq. (1) with sigma_a = 0 follows the closed-form speed and position."""
+    net = load_network(resolve_network("straight"))
+    dt = 0.027
+    params = DriverParams(v_max_mps=3.75, a_mu_mps2=0.25, sigma_a_mps2=0.0, v_init_mps=1.0)
+    n = 300
+    v = speed_profile(params, np.full(n, 0.25), n, dt, 5)
+    t = np.arange(n) * dt
+    with SumoSession(net.net_file, dt) as sim:
+        sim.insert([VehicleSpec("v0", ("A2B",), 0, 1.0)])
+        sim.step()
+        speeds, dist = [], []
+        for i in range(n):
+            sim.set_speeds({"v0": float(v[i])})
+            st = sim.step()
+            speeds.append(st.snapshot.speed_mps[0])
+            dist.append(st.distance_m["v0"])
+    exact_v = 3.75 - (3.75 - 1.0) * np.exp(-0.25 * t / 3.75)
+    exact_s = 3.75 * (t + dt) - (3.75 - 1.0) * 3.75 / 0.25 * (1 - np.exp(-0.25 * (t + dt) / 3.75))
+    assert np.max(np.abs(np.array(speeds) - exact_v)) < 2e-3
+    assert np.allclose(dist, np.cumsum(v) * dt, atol=1e-9)  # SUMO moves v * dt per step
+    assert np.max(np.abs(np.array(dist) - exact_s)) < 0.015  # Euler error over 13 m, O(dt)
+
+
+def test_paths_and_conflicts_from_geometry() -> None:
+    net = load_network(resolve_network("cross4"))
+    paths = enumerate_paths(net)
+    assert len(paths) == 12  # 4 approaches x 3 exits, no U-turns
+    pairs = conflicting_pairs(paths, 0.192)
+    kinds = {p.kind for p in pairs}
+    assert kinds == {"crossing", "merging", "following"}
+    straight = enumerate_paths(load_network(resolve_network("straight")))
+    # parallel lanes 0.35 m apart never conflict: only each lane with itself
+    assert [p.kind for p in conflicting_pairs(straight, 0.192)] == ["following", "following"]
+
+
+def test_determinism_across_workers(tmp_path: Path) -> None:
+    args = ["simulate", "--network", "tjunction", "--runs", "6", "--seed", "11", "--no-sensors"]
+    assert main([*args, "--out", str(tmp_path / "a")]) == 0
+    assert main([*args, "--out", str(tmp_path / "b"), "--workers", "2"]) == 0
+    for table in ("runs", "frames"):
+        a = pd.read_parquet(tmp_path / "a" / f"{table}.parquet")
+        b = pd.read_parquet(tmp_path / "b" / f"{table}.parquet")
+        pd.testing.assert_frame_equal(a, b)
+
+
+def test_set_overrides_reach_the_config(tmp_path: Path) -> None:
+    out = tmp_path / "o"
+    code = main(
+        ["simulate", "-n", "straight", "--runs", "3", "--out", str(out), "--no-sensors",
+         "--set", "scenario.collision_share=1.0", "--set", "scenario.near_miss_share=0"]
+    )  # fmt: skip
+    assert code == 0
+    runs = pd.read_parquet(out / "runs.parquet")
+    assert set(runs["planned_kind"]) == {"collision"}
+
+
+def test_build_is_cached_and_reproducible(net_copy: Path) -> None:
+    src = resolve_network(str(net_copy))
+    first = build_network(src)
+    data = first.read_bytes()
+    stamp = first.stat().st_mtime_ns
+    assert build_network(src).stat().st_mtime_ns == stamp
+    assert build_network(src, force=True).read_bytes() == data
+
+
+def test_user_network_folder_by_path(net_copy: Path, tmp_path: Path) -> None:
+    code = main(
+        ["simulate", "-n", str(net_copy), "--runs", "2", "--out", str(tmp_path / "o"), "--no-sensors"]
+    )
+    assert code == 0
+    assert len(pd.read_parquet(tmp_path / "o" / "runs.parquet")) == 2
+
+
+def test_export_sumo_round_trip(tmp_path: Path) -> None:
+    import sumolib
+
+    data = tmp_path / "d"
+    assert main(["simulate", "-n", "cross4", "--runs", "2", "--out", str(data), "--no-sensors"]) == 0
+    assert main(["export-sumo", str(data), "--run-id", "1", "--out", str(tmp_path / "x")]) == 0
+    frames = pd.read_parquet(data / "frames.parquet")
+    steps = list(sumolib.xml.parse(str(tmp_path / "x" / "run1.fcd.xml"), "timestep"))
+    assert len(steps) == frames[frames["run_id"] == 1]["frame"].nunique()
+    assert (tmp_path / "x" / "run1.sumocfg").exists()
+
+
+def _one_error_line(capsys: pytest.CaptureFixture[str]) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert "Traceback" not in err[0]
+    return err[0]
+
+
+def test_unknown_network_lists_available(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["simulate", "-n", "nope", "--runs", "1", "--out", str(tmp_path / "o")]) == 2
+    line = _one_error_line(capsys)
+    assert "nope" in line and "cross4" in line and "tjunction" in line and "straight" in line
+    assert not (tmp_path / "o").exists()
+
+
+def test_folder_without_sources(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "empty").mkdir()
+    assert main(["simulate", "-n", str(tmp_path / "empty"), "--runs", "1", "--out", str(tmp_path / "o")]) == 2
+    assert "nod.xml" in _one_error_line(capsys)
+
+
+def test_broken_xml(net_copy: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (net_copy / "tjunction.edg.xml").write_text("<edges><edge id='x'</edges>")
+    assert main(["simulate", "-n", str(net_copy), "--runs", "1", "--out", str(tmp_path / "o")]) == 2
+    line = _one_error_line(capsys)
+    assert "tjunction.edg.xml" in line and "broken XML" in line
+
+
+@pytest.mark.parametrize(
+    ("setting", "expected"),
+    [
+        ("scenario.nope=1", "scenario.nope"),
+        ("scenario.collision_share=lots", "scenario.collision_share"),
+        ("sim.substeps=0", "sim.substeps"),
+        ("notasection=3", "notasection"),
+        ("noequals", "noequals"),
+    ],
+)
+def test_bad_set_values(
+    setting: str, expected: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "runs.parquet").write_bytes(b"keep me")
+    assert main(["simulate", "-n", "cross4", "--runs", "1", "--out", str(out), "--set", setting]) == 2
+    assert expected in _one_error_line(capsys)
+    assert (out / "runs.parquet").read_bytes() == b"keep me"
+
+
+def test_bad_config_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("scenario: [1, 2\n")
+    assert (
+        main(["simulate", "-n", "cross4", "--runs", "1", "--out", str(tmp_path / "o"), "--config", str(cfg)])
+        == 2
+    )
+    assert "c.yaml" in _one_error_line(capsys)
+
+
+def test_bad_cli_argument(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["simulate", "-n", "cross4", "--runs", "-3", "--out", str(tmp_path / "o")]) == 2
+    assert "--runs" in _one_error_line(capsys)
+
+
+def test_default_config_round_trips() -> None:
+    cfg = SimulateConfig()
+    assert SimulateConfig.model_validate(cfg.model_dump()) == cfg
