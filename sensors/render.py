@@ -1,0 +1,205 @@
+"""Bird's-eye rendering with OpenCV: roads, buildings, vehicles, camera FOV, LiDAR hits, V2V link, mode.
+
+Pure drawing: :func:`draw_frame` returns a BGR ``uint8`` image (H, W, 3) for one frame; :func:`write_frames`
+writes a sequence to ``.mp4`` (``cv2.VideoWriter``, mp4v), ``.gif`` (Pillow) or ``.png`` (one frame, or a
+contact sheet of several). The view is a fixed world window (:class:`View`) so frames line up in a video.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from sensors.camera import fov_polygon
+from sensors.config import CameraConfig
+from sensors.errors import RenderError
+from sensors.geometry import FloatArray, Footprints
+from sensors.registry import Registry
+from sensors.snapshot import Snapshot
+
+Image = NDArray[np.uint8]
+
+MODE_COLOURS: dict[str, tuple[int, int, int]] = {
+    "ego": (60, 180, 60),
+    "coop": (0, 165, 255),
+    "none": (80, 80, 200),
+}
+"""BGR colour of each fusion mode's label and link line."""
+_VEHICLE_COLOURS = [(200, 120, 40), (40, 40, 220), (160, 60, 160), (40, 160, 160)]
+
+
+@dataclass(frozen=True)
+class View:
+    """World window mapped onto the image: ``x0_m, y0_m`` bottom-left corner, ``px_per_m`` scale."""
+
+    x0_m: float
+    y0_m: float
+    px_per_m: float
+    width_px: int
+    height_px: int
+
+    @staticmethod
+    def fit(points: FloatArray, width_px: int = 800, margin_m: float = 1.0) -> View:
+        """A view covering all ``points`` (K, 2) with a margin, ``width_px`` wide, aspect kept."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        lo, hi = p.min(axis=0) - margin_m, p.max(axis=0) + margin_m
+        span = np.maximum(hi - lo, 1e-3)
+        scale = width_px / span[0]
+        height = max(math.ceil(span[1] * scale), 64)
+        return View(float(lo[0]), float(lo[1]), float(scale), int(width_px), int(height))
+
+    def to_px(self, pts: FloatArray) -> NDArray[np.int32]:
+        """World (K, 2) -> integer pixel (K, 2), +y up on screen."""
+        p = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
+        u = (p[:, 0] - self.x0_m) * self.px_per_m
+        v = self.height_px - (p[:, 1] - self.y0_m) * self.px_per_m
+        return np.round(np.column_stack([u, v])).astype(np.int32)
+
+
+@dataclass(frozen=True)
+class LinkState:
+    """V2V link to draw for one (ego, target): ``received`` a fresh message, ``equipped`` target."""
+
+    ego_id: str
+    target_id: str
+    equipped: bool
+    received: bool
+
+
+def draw_frame(
+    view: View,
+    lanes: Sequence[tuple[FloatArray, float]],
+    footprints: Footprints,
+    snap: Snapshot,
+    camera: CameraConfig | None = None,
+    ego_id: str | None = None,
+    lidar_points: FloatArray | None = None,
+    links: Sequence[LinkState] = (),
+    mode: str | None = None,
+    title: str = "",
+) -> Image:
+    """One bird's-eye frame.
+
+    Args:
+        lanes: (polyline (K, 2) world metres, lane width m) per lane.
+        camera, ego_id: draw this vehicle's camera FOV wedge (both needed).
+        lidar_points: (M, 2) world LiDAR hits of the ego.
+        links: V2V links (line from target to ego: solid = fresh message, dashed-grey = equipped only).
+        mode: the ego's fusion mode for the target (label colour per :data:`MODE_COLOURS`).
+    """
+    img = np.full((view.height_px, view.width_px, 3), 235, dtype=np.uint8)
+    for line, width in lanes:
+        pts = view.to_px(line)
+        if len(pts) >= 2:
+            thick = max(round(width * view.px_per_m), 1)
+            cv2.polylines(img, [pts], False, (150, 150, 150), thick, cv2.LINE_AA)
+            cv2.polylines(img, [pts], False, (255, 255, 255), 1, cv2.LINE_AA)
+    for poly in footprints.polygons:
+        cv2.fillPoly(img, [view.to_px(poly)], (120, 110, 100), cv2.LINE_AA)
+    if camera is not None and ego_id is not None and ego_id in snap.ids:
+        k = snap.index(ego_id)
+        wedge = view.to_px(
+            fov_polygon(camera, (float(snap.x_m[k]), float(snap.y_m[k]), float(snap.heading_rad[k])))
+        )
+        overlay = img.copy()
+        cv2.fillPoly(overlay, [wedge], (120, 220, 250), cv2.LINE_AA)
+        img = np.asarray(cv2.addWeighted(overlay, 0.35, img, 0.65, 0.0), dtype=np.uint8)
+    corners = snap.corners()
+    for n, vid in enumerate(snap.ids):
+        colour = _VEHICLE_COLOURS[n % len(_VEHICLE_COLOURS)]
+        cv2.fillPoly(img, [view.to_px(corners[n])], colour, cv2.LINE_AA)
+        tip = view.to_px(np.array([[snap.x_m[n], snap.y_m[n]]]))[0]
+        cv2.putText(img, vid, (int(tip[0]) + 6, int(tip[1]) - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.4, colour, 1)
+    if lidar_points is not None and len(lidar_points):
+        for p in view.to_px(lidar_points):
+            cv2.circle(img, (int(p[0]), int(p[1])), 1, (30, 30, 230), -1)
+    for link in links:
+        if link.ego_id not in snap.ids or link.target_id not in snap.ids:
+            continue
+        a = view.to_px(
+            np.array([[snap.x_m[snap.index(link.target_id)], snap.y_m[snap.index(link.target_id)]]])
+        )[0]
+        b = view.to_px(np.array([[snap.x_m[snap.index(link.ego_id)], snap.y_m[snap.index(link.ego_id)]]]))[0]
+        if link.received:
+            cv2.line(img, tuple(map(int, a)), tuple(map(int, b)), MODE_COLOURS["coop"], 2, cv2.LINE_AA)
+        elif link.equipped:
+            _dashed(img, a, b, (130, 130, 130))
+    text = title + (f"  mode: {mode}" if mode else "")
+    if text:
+        cv2.putText(
+            img, text, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, MODE_COLOURS.get(mode or "", (0, 0, 0)), 2
+        )
+    return img
+
+
+def _dashed(img: Image, a: NDArray[np.int32], b: NDArray[np.int32], colour: tuple[int, int, int]) -> None:
+    n = max(int(np.hypot(*(b - a)) // 8), 1)
+    for k in range(0, n, 2):
+        p = a + (b - a) * k / n
+        q = a + (b - a) * min(k + 1, n) / n
+        cv2.line(img, (int(p[0]), int(p[1])), (int(q[0]), int(q[1])), colour, 1, cv2.LINE_AA)
+
+
+def contact_sheet(frames: Sequence[Image], columns: int = 4) -> Image:
+    """Tile frames (same shape) row-major into one image, padding with white."""
+    if not frames:
+        raise RenderError("no frames to tile")
+    h, w = frames[0].shape[:2]
+    rows = math.ceil(len(frames) / columns)
+    sheet = np.full((rows * h, min(columns, len(frames)) * w, 3), 255, dtype=np.uint8)
+    for n, f in enumerate(frames):
+        r, c = divmod(n, columns)
+        sheet[r * h : (r + 1) * h, c * w : (c + 1) * w] = f
+    return sheet
+
+
+def _write_mp4(path: Path, frames: Sequence[Image], fps: float) -> None:
+    h, w = frames[0].shape[:2]
+    out = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"mp4v"), fps, (w, h))
+    if not out.isOpened():
+        raise RenderError(f"{path}: OpenCV could not open an mp4v writer")
+    try:
+        for f in frames:
+            out.write(np.ascontiguousarray(f))
+    finally:
+        out.release()
+
+
+def _write_gif(path: Path, frames: Sequence[Image], fps: float) -> None:
+    from PIL import Image as PilImage
+
+    imgs = [PilImage.fromarray(cv2.cvtColor(f, cv2.COLOR_BGR2RGB)) for f in frames]
+    imgs[0].save(path, save_all=True, append_images=imgs[1:], duration=round(1000.0 / fps), loop=0)
+
+
+def _write_png(path: Path, frames: Sequence[Image], fps: float) -> None:
+    img = frames[0] if len(frames) == 1 else contact_sheet(frames)
+    if not cv2.imwrite(str(path), img):
+        raise RenderError(f"{path}: OpenCV could not write the PNG")
+
+
+WRITERS: Registry[Callable[[Path, Sequence[Image], float], None]] = Registry("output format")
+"""File suffix -> writer."""
+WRITERS.register(".mp4", _write_mp4)
+WRITERS.register(".gif", _write_gif)
+WRITERS.register(".png", _write_png)
+
+
+def write_frames(path: str | Path, frames: Sequence[Image], fps: float = 7.4) -> Path:
+    """Write frames to ``path``; the suffix picks the format (``.mp4``, ``.gif``, ``.png``)."""
+    p = Path(path)
+    if not frames:
+        raise RenderError(f"{p}: no frames to write")
+    try:
+        writer = WRITERS.get(p.suffix.lower())
+    except Exception as exc:
+        raise RenderError(f"{p}: {exc}") from None
+    p.parent.mkdir(parents=True, exist_ok=True)
+    writer(p, frames, fps)
+    return p
