@@ -9,6 +9,7 @@ those candidates and assigned optimally (``scipy.optimize.linear_sum_assignment`
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -45,11 +46,27 @@ def candidates(
     length_m: float,
     width_m: float,
     noise: bool,
+    near: Sequence[tuple[float, float]] | None = None,
 ) -> list[Candidate]:
-    """Fit a ``length_m`` x ``width_m`` box to every cluster no wider than ``max_cluster_extent_m``."""
+    """Fit a ``length_m`` x ``width_m`` box to every cluster no wider than ``max_cluster_extent_m``.
+
+    ``near``: camera detections (d_m, theta_rad); when given, only clusters whose first point could pass
+    the gates of one of them (gates widened by the box diagonal) are fitted, which saves the fits of
+    building fragments (the result of :func:`associate` is unchanged).
+    """
     tol = cfg.line_tolerance_m if noise else 1e-3
+    diag = math.hypot(length_m, width_m)
     out = []
     for c in clusters:
+        if near is not None:
+            bx, by = cluster_to_ego(lidar, c.points[0, 0], c.points[0, 1])
+            d0, t0 = (float(v) for v in range_bearing(bx, by))
+            if not any(
+                abs(d0 - d) <= cfg.gate_distance_m + cfg.gate_distance_frac * d0 + diag
+                and abs(float(wrap_angle(t0 - t))) <= cfg.gate_bearing_rad + math.atan2(diag, max(d0, 1e-6))
+                for d, t in near
+            ):
+                continue
         if c.extent_m > cfg.max_cluster_extent_m:
             continue
         r = float(np.mean(np.hypot(c.points[:, 0], c.points[:, 1])))

@@ -177,15 +177,15 @@ class SensorPipeline:
             edges, owner, corners = world_edges(snap, self.footprints, i, self._radius_m, all_corners)
             scan = self.lidar.scan(pose, edges, owner, self.sensor_rng, noise)
             self.last_scans[ego_id] = scan
-            cands = candidates(
-                scan, self.lidar.clusters(scan), cfg.lidar, cfg.association, fit_len, fit_wid, noise
-            )
             dets = []
             for j in targets:
                 occ = owner != j
                 box3d = box_points_3d(*ego_pose(snap, j), snap.length_m[j], snap.width_m[j], snap.height_m[j])
                 dets.append(self.camera.observe(pose, box3d, corners[j], edges[occ], self.sensor_rng, noise))
             detected = [n for n, d in enumerate(dets) if d.detected]
+            near = [(dets[n].d_m, dets[n].theta_rad) for n in detected]
+            clusters = self.lidar.clusters(scan) if near else []
+            cands = candidates(scan, clusters, cfg.lidar, cfg.association, fit_len, fit_wid, noise, near=near)
             match = associate([(dets[n].d_m, dets[n].theta_rad) for n in detected], cands, cfg.association)
             assoc: dict[int, int] = {n: m for n, m in zip(detected, match, strict=True) if m is not None}
             for n, j in enumerate(targets):
