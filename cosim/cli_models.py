@@ -29,7 +29,7 @@ def _print_table(title: str, frame: Any) -> None:
         table.add_column(str(col), justify="left" if col == "metric" else "right")
     for row in frame.itertuples(index=False):
         table.add_row(*(_fmt(v) for v in row))
-    Console().print(table)
+    Console(width=max(120, 16 * len(frame.columns))).print(table)
 
 
 def _write_json(path: Path, data: Any) -> None:

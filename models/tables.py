@@ -102,7 +102,7 @@ def load_data_folder(path: str | Path) -> DataFolder:
     """Read and validate ``path/runs.parquet`` and ``path/frames.parquet``.
 
     Raises :class:`DataTableError` naming the folder, file or column at fault. ``metadata`` is the
-    content of ``path/metadata.json`` when present (e.g. the SUMO version), else ``{}``.
+    content of ``path/meta.json`` (or ``metadata.json``) when present (e.g. the SUMO version), else ``{}``.
     """
     folder = Path(path)
     if not folder.is_dir():
@@ -111,14 +111,16 @@ def load_data_folder(path: str | Path) -> DataFolder:
     frames = _read(folder / FRAMES_FILE, FRAMES_REQUIRED, FRAMES_OPTIONAL)
     data = validate_tables(runs, frames, where=str(folder))
     metadata: dict[str, object] = {}
-    meta_path = folder / "metadata.json"
-    if meta_path.is_file():
-        try:
-            loaded = json.loads(meta_path.read_text())
+    for name in ("meta.json", "metadata.json"):
+        meta_path = folder / name
+        if meta_path.is_file():
+            try:
+                loaded = json.loads(meta_path.read_text())
+            except (OSError, json.JSONDecodeError):
+                continue
             if isinstance(loaded, dict):
                 metadata = loaded
-        except (OSError, json.JSONDecodeError):
-            metadata = {}
+                break
     return DataFolder(path=folder, runs=data.runs, frames=data.frames, metadata=metadata)
 
 
@@ -139,6 +141,11 @@ def sumo_version(data: DataFolder) -> str | None:
         value = data.metadata.get(key)
         if isinstance(value, str):
             return value
+    versions = data.metadata.get("versions")
+    if isinstance(versions, dict):
+        for key in ("eclipse-sumo", "libsumo", "sumo"):
+            if isinstance(versions.get(key), str):
+                return str(versions[key])
     if "sumo_version" in data.runs.columns and len(data.runs):
         return str(data.runs["sumo_version"].iloc[0])
     return None
