@@ -58,23 +58,26 @@ def speed_profile(
     brake: BrakePlan | None = None,
 ) -> FloatArray:
     """Speeds commanded in steps 0..n_steps-1, shape (n_steps,), m/s; ``v[0] = v_init``."""
-    v = np.empty(n_steps, dtype=np.float64)
     if n_steps == 0:
-        return v
-    v[0] = params.v_init_mps
+        return np.empty(0, dtype=np.float64)
+    eps = [float(e) for e in eps_mps2]
+    last_frame = len(eps) - 1
+    v_max = params.v_max_mps
+    v = [0.0] * n_steps
+    cur = params.v_init_mps
+    v[0] = cur
     stopped_at = -1.0
     for n in range(n_steps - 1):
         t = n * dt_s
-        cur = v[n]
         if brake is not None and t >= brake.start_s and (stopped_at < 0 or t < stopped_at + brake.pause_s):
-            nxt = max(0.0, cur - brake.decel_mps2 * dt_s)
-            if nxt == 0.0 and stopped_at < 0:
+            cur = max(0.0, cur - brake.decel_mps2 * dt_s)
+            if cur == 0.0 and stopped_at < 0:
                 stopped_at = t
         else:
-            eps = eps_mps2[min(n // substeps, len(eps_mps2) - 1)]
-            nxt = max(0.0, cur + eps * (1.0 - cur / params.v_max_mps) * dt_s)
-        v[n + 1] = nxt
-    return v
+            e = eps[min(n // substeps, last_frame)]
+            cur = max(0.0, cur + e * (1.0 - cur / v_max) * dt_s)
+        v[n + 1] = cur
+    return np.array(v, dtype=np.float64)
 
 
 def distance_travelled(speeds_mps: FloatArray, dt_s: float) -> FloatArray:

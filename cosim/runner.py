@@ -208,7 +208,7 @@ def _drive(
         state = session.step()
         snap = state.snapshot
         if len(snap.ids) == 2:
-            gap, overlap = _geometry(snap)
+            gap, overlap = _geometry(snap, cfg.scenario.near_miss_gap_m)
             min_gap = min(min_gap, gap)
             if overlap and geom_hit_step < 0:
                 geom_hit_step = n
@@ -244,8 +244,18 @@ def _drive(
     return outcome, frames
 
 
-def _geometry(snap: Snapshot) -> tuple[float, bool]:
-    """Shapely check of the two boxes: (distance m, overlap)."""
+def _geometry(snap: Snapshot, near_m: float) -> tuple[float, bool]:
+    """Shapely check of the two boxes: (distance m, overlap).
+
+    Boxes whose centres are farther apart than a diagonal plus ``near_m`` can neither touch nor be a near
+    miss; for them the centre distance minus the diagonal (a lower bound) is returned without shapely.
+    """
+    diag = (
+        float(np.hypot(snap.length_m[0], snap.width_m[0]) + np.hypot(snap.length_m[1], snap.width_m[1])) / 2
+    )
+    centre = float(np.hypot(snap.x_m[1] - snap.x_m[0], snap.y_m[1] - snap.y_m[0]))
+    if centre > diag + near_m:
+        return centre - diag, False
     corners = box_corners(snap.x_m, snap.y_m, snap.heading_rad, snap.length_m, snap.width_m)
     overlap = boxes_overlap(corners[0], corners[1])
     return (0.0 if overlap else boxes_distance(corners[0], corners[1])), overlap

@@ -30,7 +30,7 @@ from cosim.paths import LanePath, PathPair
 FloatArray = NDArray[np.float64]
 
 KINDS = ("safe", "near_miss", "collision")
-N_CANDIDATES = 160
+N_CANDIDATES = 80
 COLLISION_MARGIN_M = 0.04
 END_MARGIN_M = 0.5
 MAX_TRIES = 60
@@ -85,20 +85,26 @@ def box_separation(
     Negative means overlap (its magnitude is the penetration depth along the best axis); positive
     values are a lower bound on the distance between the boxes (exact when they face each other).
     """
-    dx, dy = xb - xa, yb - ya
-    best = np.full(np.broadcast(dx, ha, hb).shape, -np.inf)
+    dx, dy = np.broadcast_arrays(xb - xa, yb - ya)
+    ha, hb = np.broadcast_arrays(ha, hb, dx)[:2]
+    diag = float(np.hypot(length_m, width_m))
+    centre = np.hypot(dx, dy)
+    # boxes whose centres are farther apart than a diagonal cannot overlap: the lower bound suffices there
+    out = centre - diag
+    near = centre < diag + 1.0
+    if not near.any():
+        return out
+    dxn, dyn, han, hbn = dx[near], dy[near], ha[near], hb[near]
+    best = np.full(dxn.shape, -np.inf)
     half_l, half_w = 0.5 * length_m, 0.5 * width_m
-    for h_axis in (ha, ha + np.pi / 2, hb, hb + np.pi / 2):
-        ux, uy = np.cos(h_axis), np.sin(h_axis)
-        dist = np.abs(dx * ux + dy * uy)
-        ra = half_l * np.abs(np.cos(ha) * ux + np.sin(ha) * uy) + half_w * np.abs(
-            -np.sin(ha) * ux + np.cos(ha) * uy
-        )
-        rb = half_l * np.abs(np.cos(hb) * ux + np.sin(hb) * uy) + half_w * np.abs(
-            -np.sin(hb) * ux + np.cos(hb) * uy
-        )
+    ca, sa, cb, sb = np.cos(han), np.sin(han), np.cos(hbn), np.sin(hbn)
+    for ux, uy in ((ca, sa), (-sa, ca), (cb, sb), (-sb, cb)):
+        dist = np.abs(dxn * ux + dyn * uy)
+        ra = half_l * np.abs(ca * ux + sa * uy) + half_w * np.abs(-sa * ux + ca * uy)
+        rb = half_l * np.abs(cb * ux + sb * uy) + half_w * np.abs(-sb * ux + cb * uy)
         best = np.maximum(best, dist - ra - rb)
-    return best
+    out[near] = np.maximum(best, out[near])
+    return out
 
 
 @dataclass(frozen=True)
@@ -221,8 +227,21 @@ def sample_run(
         gap = float(pred.gap_m[pick])
         if planned == "near_miss":
             yielding = int(scenario_rng.integers(2))
+            horizon = float(pred.t_closest_s[pick])
             found = _plan_brake(
-                pair, paths, starts, params, eps, travel, yielding, scenario, sim, dt_s, n_steps, scenario_rng
+                pair,
+                paths,
+                starts,
+                params,
+                eps,
+                travel,
+                yielding,
+                horizon,
+                scenario,
+                sim,
+                dt_s,
+                n_steps,
+                scenario_rng,
             )
             if found is None:
                 continue
@@ -241,6 +260,7 @@ def _plan_brake(
     eps: tuple[FloatArray, ...],
     travel: list[FloatArray],
     yielding: int,
+    horizon_s: float,
     cfg: ScenarioConfig,
     sim: SimConfig,
     dt_s: float,
@@ -250,7 +270,7 @@ def _plan_brake(
     """A brake onset for vehicle ``yielding`` leaving a gap in (5 cm, near_miss_gap_m), or None."""
     decel = cfg.brake_decel_mps2.sample(rng)
     pause = cfg.brake_pause_s.sample(rng)
-    onsets = np.arange(0.0, sim.max_duration_s, 2 * dt_s)
+    onsets = np.arange(0.0, horizon_s, 3 * dt_s)
     profiles = [
         speed_profile(
             params[yielding], eps[yielding], n_steps, dt_s, sim.substeps, BrakePlan(t, decel, pause)
