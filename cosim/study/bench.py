@@ -1,0 +1,81 @@
+"""``sightline bench study``: one cell simulated and stream-scored with 1 and 2 local workers.
+
+Both timings run the same tasks (chunks of runs) through :class:`~cosim.study.executors.LocalExecutor`;
+the 2-worker pool is started (and its workers warmed by one task each) before timing so the figure
+compares steady-state throughput. Scoring uses a 1-epoch LSTM trained on the cell's first runs
+(training is not timed): the streaming scorer runs once in this process and is added to both totals.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+
+def _frames(results: list[Any]) -> tuple[Any, Any]:
+    from cosim.storage import frames_frame, runs_frame
+
+    runs, frames = [], []
+    for res in results:
+        r, f = res["main"]
+        runs.extend(r)
+        frames.extend(f)
+    return runs_frame(runs), frames_frame(frames)
+
+
+def bench_cell(network: str, runs: int, seed: int, chunk: int, perception: str) -> dict[str, Any]:
+    """Timings (s) of simulating ``runs`` runs with 1 and 2 workers, scoring time, and the ratio."""
+    from cosim.study.evaluate import stream_scores
+    from cosim.study.executors import LocalExecutor, SimTask
+    from cosim.study.perception import resolve_perception
+    from cosim.study.schema import CellConfig
+    from models.config import build_config
+    from models.tables import validate_tables
+    from models.training import train_model
+
+    cfg = CellConfig()
+    kind = resolve_perception(perception)
+    ids = list(range(runs))
+    tasks = [
+        SimTask("bench", k, network, cfg, seed, tuple(ids[lo : lo + chunk]), ("main",), kind)
+        for k, lo in enumerate(range(0, runs, chunk))
+    ]
+    out: dict[str, Any] = {"perception": kind}
+    tables = {}
+    for workers in (1, 2):
+        ex = LocalExecutor(workers)
+        warm = [SimTask("warm", i, network, cfg, seed, (runs + i,), ("main",), kind) for i in range(workers)]
+        list(ex.map(warm))
+        t0 = time.perf_counter()
+        results = [r for _, r in sorted(ex.map(tasks), key=lambda tr: tr[0].chunk)]
+        out[f"sim_{workers}_s"] = time.perf_counter() - t0
+        ex.close()
+        tables[workers] = _frames(results)
+    runs_df, frames_df = tables[1]
+    out["identical"] = bool(
+        runs_df.drop(columns=["duration_s"], errors="ignore").equals(
+            tables[2][0].drop(columns=["duration_s"], errors="ignore")
+        )
+    )
+    data = validate_tables(runs_df, frames_df)
+    model = train_model(data, config=build_config({"train": {"epochs": 1}}))
+    t0 = time.perf_counter()
+    stream_scores(model, data.frames)
+    out["score_s"] = time.perf_counter() - t0
+    for w in (1, 2):
+        out[f"total_{w}_s"] = out[f"sim_{w}_s"] + out["score_s"]
+    out["ratio"] = out["total_1_s"] / out["total_2_s"]
+    return out
+
+
+def bench_study_file(path: Path) -> float:
+    """Wall time (s) of running a study end to end in a temporary folder."""
+    import tempfile
+
+    from cosim.study.runner import run_study
+
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        run_study(path, Path(tmp) / "study", show_progress=False)
+        return time.perf_counter() - t0

@@ -1,0 +1,181 @@
+"""Streaming scoring of every frame and the per-cell statistics of a study.
+
+Scoring feeds every frame of every run, in time order, to :class:`models.streaming.StreamingScorer`
+(the online scorer a vehicle would run; equal to whole-track scoring within float tolerance).
+Per cell, from those scores: prefix-level precision/recall/F1/AUC over the supervised window frames
+(the Table I definition with ``data.window.warmup = track``, the default), run-level TTA (eq. 15),
+detection and false-alarm rates, and, with twins, the warning time lost (WTL) and the time V2V
+recovers. 95% CIs: run-level bootstrap for P/R/F1/AUC and the median TTA, Student-t for means, Wilson
+for rates. Paired cell-to-cell differences use the run ids both cells share (same seed and run ids).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+SCORE_KEYS = ["run_id", "ego_id", "target_id", "frame"]
+
+
+def stream_scores(model: Any, frames: pd.DataFrame) -> pd.DataFrame:
+    """``run_id, frame, ego_id, target_id, probability, mode, step`` for every row of ``frames``
+    (validated frames of ok runs), scored frame by frame with one batched scorer step per frame index
+    across all runs. Rows keep the order of ``frames``; ``step`` is the 1-based prefix length."""
+    from models.streaming import StreamingScorer
+
+    n = len(frames)
+    prob = np.full(n, np.nan)
+    if n:
+        scorer = StreamingScorer(model, capacity=max(16, 2 * frames["run_id"].nunique()))
+        keys = list(zip(frames["run_id"], frames["ego_id"], frames["target_id"], strict=True))
+        d = frames["d_m"].to_numpy(dtype=np.float64)
+        th = frames["theta_rad"].to_numpy(dtype=np.float64)
+        psi = frames["psi_rad"].to_numpy(dtype=np.float64)
+        v = frames["v_mps"].to_numpy(dtype=np.float64)
+        mode = frames["mode"].astype(str).to_numpy()
+        age = (
+            frames["v2v_age_s"].fillna(0.0).to_numpy(dtype=np.float64)
+            if "v2v_age_s" in frames.columns
+            else np.zeros(n)
+        )
+        fr = frames["frame"].to_numpy()
+        order = np.argsort(fr, kind="stable")
+        bounds = np.flatnonzero(np.r_[True, np.diff(fr[order]) != 0, True])
+        for a, b in itertools.pairwise(bounds):
+            idx = order[a:b]
+            prob[idx] = scorer.step(
+                [keys[i] for i in idx], d[idx], th[idx], psi[idx], v[idx], mode[idx], age[idx]
+            )
+    out = frames[["run_id", "frame", "ego_id", "target_id", "mode"]].copy()
+    out["probability"] = prob
+    out["step"] = frames.groupby(["run_id", "ego_id", "target_id"], sort=False).cumcount().to_numpy() + 1
+    return out[["run_id", "frame", "ego_id", "target_id", "probability", "mode", "step"]]
+
+
+def wilson(k: float, n: float, z: float = 1.959964) -> tuple[float, float, float]:
+    """Share k/n and its Wilson 95% interval; NaN for n = 0."""
+    if n <= 0:
+        return (math.nan, math.nan, math.nan)
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (p, centre - half, centre + half)
+
+
+def prefix_samples(data: Any, scores: pd.DataFrame, cfg: Any) -> pd.DataFrame:
+    """``run_id, y, p``: one row per supervised prefix (window frames with prefix >= min_prefix)."""
+    from models.dataset import build_tracks, make_windows
+
+    tracks = build_tracks(data, cfg.data)
+    windows = make_windows(tracks)
+    prob = scores["probability"].to_numpy()
+    rows: list[np.ndarray] = []
+    for first, start, stop in zip(windows["first"], windows["start"], windows["stop"], strict=True):
+        lo = max(int(start), int(first) + cfg.data.min_prefix - 1)
+        if lo < stop:
+            rows.append(np.arange(lo, int(stop)))
+    idx = np.concatenate(rows) if rows else np.zeros(0, dtype=np.int64)
+    run_of_row = np.repeat(tracks.keys["run_id"].to_numpy(), np.diff(tracks.offsets))
+    return pd.DataFrame({"run_id": run_of_row[idx], "y": tracks.label[idx], "p": prob[idx]})
+
+
+def _bootstrap(
+    groups: list[np.ndarray], stat: Any, n_boot: int, rng: np.random.Generator
+) -> tuple[float, float]:
+    vals = []
+    for _ in range(n_boot):
+        pick = rng.integers(0, len(groups), len(groups))
+        sample = np.concatenate([groups[i] for i in pick]) if len(pick) else np.zeros(0, dtype=np.int64)
+        v = stat(sample)
+        if np.isfinite(v):
+            vals.append(v)
+    if len(vals) < 2:
+        return (math.nan, math.nan)
+    return (float(np.percentile(vals, 2.5)), float(np.percentile(vals, 97.5)))
+
+
+def run_table(data: Any, scores: pd.DataFrame, cfg: Any, threshold: float) -> pd.DataFrame:
+    """Per-run ``tta_s``, ``alarm``, ... (:func:`models.metrics.run_level`) from the streamed scores."""
+    from models.metrics import run_curves, run_level
+
+    curves = run_curves(scores, data.runs, cfg.data.min_prefix)
+    if len(curves) == 0:
+        return pd.DataFrame(columns=["run_id", "collision", "tta_s", "alarm"])
+    return run_level(curves, data.runs, cfg.data.fps_hz, threshold)
+
+
+def cell_metrics(
+    data: Any, scores: pd.DataFrame, cfg: Any, threshold: float, n_boot: int, seed: int
+) -> tuple[dict[str, float], pd.DataFrame]:
+    """(metrics with ``_lo``/``_hi`` 95% bounds, per-run table) of one model on one cell."""
+    from models.metrics import mean_ci, prefix_metrics
+
+    rng = np.random.default_rng([seed, 7])
+    out: dict[str, float] = {}
+    samples = prefix_samples(data, scores, cfg)
+    y, p = samples["y"].to_numpy(), samples["p"].to_numpy()
+    groups = [np.asarray(g) for g in samples.groupby("run_id").indices.values()] if len(samples) else []
+    point = prefix_metrics(y, p, threshold) if len(y) else {}
+    for key in ("precision", "recall", "f1", "auc"):
+        out[key] = float(point.get(key, math.nan))
+
+        def stat(sample: np.ndarray, key: str = key) -> float:
+            ys = y[sample]
+            if key == "auc" and len(np.unique(ys)) < 2:
+                return math.nan
+            return float(prefix_metrics(ys, p[sample], threshold)[key]) if len(sample) else math.nan
+
+        out[f"{key}_lo"], out[f"{key}_hi"] = (
+            _bootstrap(groups, stat, n_boot, rng) if groups else (math.nan,) * 2
+        )
+    per_run = run_table(data, scores, cfg, threshold)
+    col = per_run[per_run["collision"].astype(bool)] if len(per_run) else per_run
+    neg = per_run[~per_run["collision"].astype(bool)] if len(per_run) else per_run
+    tta = col["tta_s"].dropna().to_numpy(dtype=np.float64) if len(col) else np.zeros(0)
+    out["tta_mean_s"], out["tta_mean_s_lo"], out["tta_mean_s_hi"] = mean_ci(tta)
+    out["tta_median_s"] = float(np.median(tta)) if len(tta) else math.nan
+    tgroups = [np.array([i]) for i in range(len(tta))]
+    lo, hi = _bootstrap(tgroups, lambda s: float(np.median(tta[s])) if len(s) else math.nan, n_boot, rng)
+    out["tta_median_s_lo"], out["tta_median_s_hi"] = lo, hi
+    out["detection_rate"], out["detection_rate_lo"], out["detection_rate_hi"] = wilson(
+        float(col["alarm"].sum()) if len(col) else 0.0, float(len(col))
+    )
+    out["false_alarm_rate"], out["false_alarm_rate_lo"], out["false_alarm_rate_hi"] = wilson(
+        float(neg["alarm"].sum()) if len(neg) else 0.0, float(len(neg))
+    )
+    out["n_prefixes"] = float(len(y))
+    return out, per_run
+
+
+def wtl_metrics(
+    reference: pd.DataFrame, occluded: pd.DataFrame, v2v: pd.DataFrame | None
+) -> tuple[dict[str, float], pd.DataFrame]:
+    """WTL (reference TTA - occluded ego-only TTA) and, with ``v2v``, the time recovered, mean and 95%
+    CI over the collision runs present in the twins (a missed collision counts as 0 s of warning)."""
+    from models.metrics import mean_ci, warning_time_lost
+
+    if len(reference) == 0 or len(occluded) == 0:
+        return {}, pd.DataFrame()
+    table = warning_time_lost(reference, occluded, v2v)
+    out: dict[str, float] = {"n_twins": float(len(table))}
+    for col in ("wtl_s", "wtl_v2v_s", "recovered_s"):
+        if col in table.columns:
+            m, lo, hi = mean_ci(table[col].to_numpy(dtype=np.float64))
+            out[col], out[f"{col}_lo"], out[f"{col}_hi"] = m, lo, hi
+    return out, table
+
+
+def paired_difference(a: pd.DataFrame, b: pd.DataFrame, column: str) -> dict[str, float]:
+    """Mean and 95% CI of ``b[column] - a[column]`` over the run ids both per-run tables hold."""
+    from models.metrics import mean_ci
+
+    if column not in a.columns or column not in b.columns:
+        return {}
+    merged = a[["run_id", column]].merge(b[["run_id", column]], on="run_id", suffixes=("_a", "_b"))
+    diff = (merged[f"{column}_b"] - merged[f"{column}_a"]).to_numpy(dtype=np.float64)
+    m, lo, hi = mean_ci(diff)
+    return {"mean": m, "lo": lo, "hi": hi, "n": float(np.isfinite(diff).sum())}

@@ -1,0 +1,233 @@
+"""Where simulation tasks run: a local process pool (default) or Ray (local instance or cluster).
+
+A :class:`SimTask` is one chunk of runs of one dataset (a cell or a training set) for one or more
+perception variants. :func:`execute_task` is the same code on every executor: the process keeps ONE
+libsumo session (libsumo allows one simulation per process), reopened only when the network or step
+changes, and per-run results depend only on (seed, run id), never on the worker or the order.
+
+Executors are registered in :data:`EXECUTORS`; an unknown name lists the valid ones.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing as mp
+import traceback
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from cosim.errors import ConfigError
+
+VARIANTS: dict[str, dict[str, Any]] = {
+    "main": {},
+    "reference": {"occlusion.enabled": False, "v2v.penetration": 0.0},
+    "ego_only": {"v2v.penetration": 0.0},
+}
+"""Perception twins of a run: the cell itself, without buildings (and V2V), and without V2V. The
+trajectories are the same (they draw only from the scenario and driver streams)."""
+
+
+@dataclass(frozen=True)
+class SimTask:
+    """Runs ``run_ids`` of dataset ``dataset`` (config ``config``, a CellConfig) for ``variants``."""
+
+    dataset: str
+    chunk: int
+    network: str
+    config: Any
+    seed: int
+    run_ids: tuple[int, ...]
+    variants: tuple[str, ...]
+    perception: str
+
+
+TaskResult = dict[str, tuple[list[dict[str, Any]], list[dict[str, Any]]]]
+"""variant -> (run rows, frame rows)."""
+
+_STATE: dict[str, Any] = {}
+
+
+def variant_config(config: Any, variant: str) -> Any:
+    """The CellConfig of a perception variant."""
+    from cosim.config import apply_overrides
+    from cosim.study.schema import CellConfig
+
+    sets = [f"{k}={str(v).lower() if isinstance(v, bool) else v}" for k, v in VARIANTS[variant].items()]
+    return CellConfig.model_validate(apply_overrides(config.model_dump(mode="json"), sets))
+
+
+def _session(ctx: Any) -> Any:
+    key = (str(ctx.network.net_file), ctx.session().dt_s, ctx.config.scenario.vehicle)
+    if _STATE.get("session_key") != key:
+        old = _STATE.pop("session", None)
+        if old is not None:
+            old.__exit__(None, None, None)
+        session = ctx.session()
+        session.__enter__()
+        _STATE["session"], _STATE["session_key"] = session, key
+    return _STATE["session"]
+
+
+def _context(network: str, config: Any, seed: int, sensing: bool) -> tuple[Any, Any]:
+    """(SimContext with the cell's buildings, footprints), cached per process."""
+    from cosim.config import SimulateConfig
+    from cosim.networks import resolve_network
+    from cosim.runner import SimContext
+    from cosim.study.geometry import study_footprints
+
+    key = (network, config.model_dump_json(), seed, sensing)
+    cache: dict[Any, Any] = _STATE.setdefault("contexts", {})
+    if key not in cache:
+        if len(cache) > 32:
+            cache.clear()
+        sim_cfg = SimulateConfig.model_validate(config.simulate_dict())
+        ctx = SimContext.create(resolve_network(network), sim_cfg, seed, sensing)
+        occ = config.occlusion
+        footprints = study_footprints(ctx.network, occ.buildings, occ.setback_m, occ.size_m)
+        ctx.network = dataclasses.replace(ctx.network, footprints=footprints)
+        cache[key] = (ctx, footprints)
+    result: tuple[Any, Any] = cache[key]
+    return result
+
+
+def execute_task(task: SimTask) -> TaskResult:
+    """Simulate (and perceive) one chunk; a failing run is recorded in its ``status``, never raised."""
+    from cosim.runner import run_generators, simulate_run
+    from cosim.study.perception import perceive_los
+
+    out: TaskResult = {}
+    if task.perception == "los":
+        ctx, _ = _context(task.network, task.config, task.seed, False)
+        session = _session(ctx)
+        results = [simulate_run(ctx, session, i) for i in task.run_ids]
+        for variant in task.variants:
+            cfg = variant_config(task.config, variant)
+            _, footprints = _context(task.network, cfg, task.seed, False)
+            runs, frames = [], []
+            for res in results:
+                run = {**res.run, "occlusion_enabled": cfg.occlusion.enabled}
+                rows = [] if run["status"] != "ok" else [dict(f) for f in res.frames]
+                try:
+                    rng = run_generators(task.seed, int(run["run_id"]))["v2v"]
+                    perceived = perceive_los(rows, cfg, footprints, rng)
+                except Exception as exc:  # recorded like a simulation failure
+                    run["status"] = f"error: perception failed: {type(exc).__name__}: {exc}"[:300]
+                    perceived = []
+                for vid in ("v0", "v1"):
+                    eq = [r["v2v_equipped_ego"] for r in perceived if r["ego_id"] == vid]
+                    run[f"{vid}_v2v_equipped"] = bool(eq[0]) if eq else False
+                for r in perceived:
+                    r.pop("v2v_equipped_ego", None)
+                runs.append(run)
+                frames.extend(perceived)
+            out[variant] = (runs, frames)
+        return out
+    for variant in task.variants:
+        cfg = variant_config(task.config, variant)
+        ctx, _ = _context(task.network, cfg, task.seed, True)
+        session = _session(ctx)
+        runs, frames = [], []
+        for i in task.run_ids:
+            res = simulate_run(ctx, session, i)
+            runs.append(res.run)
+            frames.extend(res.frames)
+        out[variant] = (runs, frames)
+    return out
+
+
+def _guarded(task: SimTask) -> TaskResult:
+    try:
+        return execute_task(task)
+    except Exception:
+        raise RuntimeError(traceback.format_exc()) from None
+
+
+class Executor(Protocol):
+    """Runs tasks and yields ``(task, result)`` in completion order."""
+
+    def map(self, tasks: Sequence[SimTask]) -> Iterator[tuple[SimTask, TaskResult]]: ...
+
+    def close(self) -> None: ...
+
+
+class LocalExecutor:
+    """``workers`` spawned processes (``workers == 1``: in this process, no pool)."""
+
+    def __init__(self, workers: int, address: str | None = None, retries: int = 0) -> None:
+        if address is not None:
+            raise ConfigError("--address is only used with --executor ray")
+        self.workers = workers
+        self.pool: ProcessPoolExecutor | None = None
+
+    def map(self, tasks: Sequence[SimTask]) -> Iterator[tuple[SimTask, TaskResult]]:
+        if self.workers <= 1:
+            for task in tasks:
+                yield task, execute_task(task)
+            return
+        if self.pool is None:
+            self.pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=mp.get_context("spawn"))
+        pending: dict[Future[TaskResult], SimTask] = {}
+        queue = list(tasks)
+        while queue or pending:
+            while queue and len(pending) < 2 * self.workers:
+                task = queue.pop(0)
+                pending[self.pool.submit(_guarded, task)] = task
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                yield pending.pop(fut), fut.result()
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(cancel_futures=True)
+            self.pool = None
+
+
+class RayExecutor:
+    """Ray tasks (``max_retries=retries``): a local Ray with ``workers`` CPUs when ``address`` is None,
+    else the cluster at ``address`` (``auto`` or ``HOST:PORT``)."""
+
+    def __init__(self, workers: int, address: str | None = None, retries: int = 2) -> None:
+        try:
+            import ray
+        except ImportError:
+            raise ConfigError("--executor ray needs the 'ray' package (pip install 'ray[default]')") from None
+        self.ray = ray
+        self.started = False
+        if not ray.is_initialized():
+            kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+            if address is None:
+                kwargs["num_cpus"] = workers
+            else:
+                kwargs["address"] = address
+            try:
+                ray.init(**kwargs)
+            except ConnectionError as exc:
+                raise ConfigError(f"--address {address}: cannot connect to a Ray cluster ({exc})") from None
+            self.started = True
+        self.remote = ray.remote(num_cpus=1, max_retries=retries, retry_exceptions=False)(execute_task)
+
+    def map(self, tasks: Sequence[SimTask]) -> Iterator[tuple[SimTask, TaskResult]]:
+        refs = {self.remote.remote(t): t for t in tasks}
+        remaining = list(refs)
+        while remaining:
+            done, remaining = self.ray.wait(remaining, num_returns=1)
+            for ref in done:
+                yield refs[ref], self.ray.get(ref)
+
+    def close(self) -> None:
+        if self.started:
+            self.ray.shutdown()
+
+
+EXECUTORS: dict[str, Callable[..., Executor]] = {"local": LocalExecutor, "ray": RayExecutor}
+"""Executor name -> factory(workers, address, retries)."""
+
+
+def make_executor(name: str, workers: int, address: str | None, retries: int) -> Executor:
+    """Build a registered executor; an unknown name is a :class:`ConfigError` listing the valid ones."""
+    factory = EXECUTORS.get(name)
+    if factory is None:
+        raise ConfigError(f"--executor {name!r}: unknown executor; valid: {', '.join(sorted(EXECUTORS))}")
+    return factory(workers, address, retries)

@@ -1,0 +1,397 @@
+"""``sightline study run``: expand the sweep, simulate every chunk on an executor, train (cached),
+stream-score every frame, evaluate each cell, write ``summary.csv`` and the report.
+
+Phases: (1) every chunk of every dataset (cells and training sets) that is not on disk yet goes to the
+executor; each finished chunk is written at once (frames, then runs). (2) Chunks are consolidated per
+dataset and variant. (3) Models are trained as ``model.retrain`` says, cached in ``DIR/models`` by
+the training data's fingerprint and the training config. (4) Each cell not yet evaluated is scored
+and evaluated; ``cell.json`` marks it done. ``--resume`` skips whatever is already on disk.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import hashlib
+import json
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from cosim.study.executors import SimTask, make_executor
+from cosim.study.schema import TRAIN_RUN_ID_BASE, CellConfig, Study, load_study
+from cosim.study.storage import StudyDir
+from cosim.study.sweep import Cell, base_config, expand_cells
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """A set of runs to simulate: an evaluation cell or a training set."""
+
+    id: str
+    network: str
+    config: CellConfig
+    run_ids: tuple[int, ...]
+    variants: tuple[str, ...]
+    perception: str
+
+
+def cell_variants(study: Study, cfg: CellConfig) -> tuple[str, ...]:
+    """``main`` plus the twins the evaluation needs (reference without buildings; ego only with V2V)."""
+    out = ["main"]
+    if study.evaluation.twins and cfg.occlusion.enabled:
+        out.append("reference")
+        if cfg.v2v.penetration > 0:
+            out.append("ego_only")
+    return tuple(out)
+
+
+def plan_datasets(study: Study, cells: list[Cell]) -> tuple[list[Dataset], dict[str, str]]:
+    """(datasets to simulate, cell id -> training dataset id or "" for a loaded model)."""
+    from cosim.study.perception import resolve_perception
+
+    datasets: list[Dataset] = []
+    train_of: dict[str, str] = {}
+    train_ids = tuple(TRAIN_RUN_ID_BASE + j for j in range(base_config(study).model.train_runs))
+    for cell in cells:
+        cfg = cell.config
+        datasets.append(
+            Dataset(
+                cell.id,
+                cell.network,
+                cfg,
+                tuple(range(study.runs)),
+                cell_variants(study, cfg),
+                resolve_perception(cfg.perception),
+            )
+        )
+        retrain = cfg.model.retrain
+        if retrain == "none":
+            train_of[cell.id] = ""
+            continue
+        if retrain == "per_network":
+            base = base_config(study)
+            tid = f"train_{cell.network}"
+            if all(d.id != tid for d in datasets):
+                datasets.append(
+                    Dataset(
+                        tid, cell.network, base, train_ids, ("main",), resolve_perception(base.perception)
+                    )
+                )
+        else:
+            tid = f"train_{cell.id}"
+            ids = tuple(TRAIN_RUN_ID_BASE + j for j in range(cfg.model.train_runs))
+            datasets.append(
+                Dataset(tid, cell.network, cfg, ids, ("main",), resolve_perception(cfg.perception))
+            )
+        train_of[cell.id] = tid
+    return datasets, train_of
+
+
+def chunk_tasks(study: Study, ds: Dataset, chunk_runs: int) -> list[SimTask]:
+    ids = ds.run_ids
+    return [
+        SimTask(
+            ds.id, k, ds.network, ds.config, study.seed, ids[lo : lo + chunk_runs], ds.variants, ds.perception
+        )
+        for k, lo in enumerate(range(0, len(ids), chunk_runs))
+    ]
+
+
+def build_manifest(
+    study: Study, cells: list[Cell], datasets: list[Dataset], chunk_runs: int
+) -> dict[str, Any]:
+    """Resolved study, cells, seeds/run ids, perception, versions (SUMO included) and git revision."""
+    from cosim.session import sumo_version
+    from cosim.simulate_job import package_versions
+    from cosim.study.storage import git_revision
+
+    versions: dict[str, Any] = dict(package_versions())
+    try:
+        versions["sumo"] = sumo_version()
+    except Exception as exc:  # version lookup only; the study itself will report SUMO problems
+        versions["sumo"] = f"unknown ({type(exc).__name__})"
+    return {
+        "study": study.model_dump(mode="json"),
+        "study_digest": hashlib.sha256((study.digest() + f"/chunk{chunk_runs}").encode()).hexdigest(),
+        "chunk_runs": chunk_runs,
+        "seed": study.seed,
+        "cells": [{"id": c.id, "index": c.index, "network": c.network, "values": c.values} for c in cells],
+        "sweep_keys": study.sweep.keys,
+        "datasets": [
+            {
+                "id": d.id,
+                "network": d.network,
+                "runs": len(d.run_ids),
+                "first_run_id": d.run_ids[0] if d.run_ids else 0,
+                "variants": list(d.variants),
+                "perception": d.perception,
+            }
+            for d in datasets
+        ],
+        "versions": versions,
+        "git_revision": git_revision(),
+        "started_utc": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+    }
+
+
+def simulate_all(
+    store: StudyDir,
+    tasks: list[SimTask],
+    executor_name: str,
+    workers: int,
+    address: str | None,
+    retries: int,
+    n_cells: int,
+    total_runs: int,
+    show_progress: bool = True,
+) -> None:
+    """Run the tasks not on disk yet, writing each chunk as it finishes; a rich bar shows cells, runs, ETA."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    todo = [t for t in tasks if not store.chunk_done(t.dataset, t.variants, t.chunk)]
+    left: dict[str, int] = {}
+    for t in todo:
+        left[t.dataset] = left.get(t.dataset, 0) + 1
+    cell_ids = {t.dataset for t in tasks if not t.dataset.startswith("train_")}
+    done_runs = total_runs - sum(len(t.run_ids) for t in todo)
+    with Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        disable=not show_progress,
+        transient=False,
+    ) as bar:
+        cells_bar = bar.add_task("cells", total=n_cells, completed=len(cell_ids - set(left)))
+        runs_bar = bar.add_task("runs ", total=total_runs, completed=done_runs)
+        if not todo:
+            return
+        executor = make_executor(executor_name, workers, address, retries)
+        try:
+            for task, result in executor.map(todo):
+                for variant, (runs, frames) in result.items():
+                    store.write_chunk(task.dataset, variant, task.chunk, runs, frames)
+                bar.advance(runs_bar, len(task.run_ids))
+                left[task.dataset] -= 1
+                if left[task.dataset] == 0 and task.dataset in cell_ids:
+                    bar.advance(cells_bar, 1)
+        finally:
+            executor.close()
+
+
+def _validated(runs: pd.DataFrame, frames: pd.DataFrame, where: str) -> Any:
+    from models.tables import validate_tables
+
+    return validate_tables(runs, frames, where=where)
+
+
+def train_cached(store: StudyDir, kind: str, section: Any, data: Any, dataset_id: str) -> tuple[Any, Path]:
+    """Train ``kind`` on ``data`` or load it from ``DIR/models`` when the same data and config were
+    trained before (key: :func:`models.tables.fingerprint` + the training config)."""
+    from models.artifact import load_model, save_model
+    from models.evaluation import cross_validate
+    from models.tables import fingerprint
+    from models.training import train_model
+
+    cfg = section.train_config(kind)
+    fp = fingerprint(data.runs, data.frames)
+    key = hashlib.sha256((fp + cfg.model_dump_json()).encode()).hexdigest()[:16]
+    folder = store.root / "models" / f"{kind}-{key}"
+    if (folder / "meta.json").is_file():
+        return load_model(folder), folder
+    model = train_model(data, config=cfg)
+    if section.cv_folds > 0:
+        cv_cfg = cfg.model_copy(update={"eval": cfg.eval.model_copy(update={"folds": section.cv_folds})})
+        cv = cross_validate(data, config=cv_cfg)
+        model.metrics = cv.to_json()
+        folder.mkdir(parents=True, exist_ok=True)
+        cv.table.to_csv(folder / "cv_table.csv", index=False)
+        cv.folds.to_csv(folder / "cv_folds.csv", index=False)
+    model.metrics["trained_on"] = dataset_id
+    tmp = folder.with_name(folder.name + ".partial")
+    save_model(model, tmp)
+    for extra in ("cv_table.csv", "cv_folds.csv"):
+        if (folder / extra).is_file():
+            (folder / extra).replace(tmp / extra)
+    if folder.exists():
+        for f in folder.iterdir():
+            f.unlink()
+        folder.rmdir()
+    tmp.replace(folder)
+    return model, folder
+
+
+def evaluate_cell(
+    store: StudyDir, study: Study, cell: Cell, ds: Dataset, models: dict[str, tuple[Any, Path]]
+) -> dict[str, Any]:
+    """Score every variant with every model (streaming), compute the cell's metrics, write cell.json."""
+    from cosim.study.evaluate import cell_metrics, run_table, stream_scores, wtl_metrics
+
+    n_chunks = len(range(0, len(ds.run_ids), study.execution.chunk_runs))
+    result: dict[str, Any] = {"id": cell.id, "network": cell.network, "values": cell.values, "models": {}}
+    tables = {v: store.consolidate(cell.id, v, n_chunks) for v in ds.variants}
+    runs_main = tables["main"][0]
+    ok = runs_main[runs_main["status"] == "ok"]
+    result["runs"] = len(runs_main)
+    result["runs_ok"] = len(ok)
+    result["runs_failed"] = int(len(runs_main) - len(ok))
+    result["collision_share"] = float(ok["collision"].mean()) if len(ok) else float("nan")
+    result["kinds"] = {k: int(v) for k, v in ok["kind"].value_counts().items()} if len(ok) else {}
+    for kind, (model, folder) in models.items():
+        cfg = model.config
+        thr = study.evaluation.threshold or cfg.eval.threshold
+        per_variant: dict[str, pd.DataFrame] = {}
+        for variant in ds.variants:
+            runs, frames = tables[variant]
+            data = _validated(runs, frames, str(store.variant_dir(cell.id, variant)))
+            scores = stream_scores(model, data.frames)
+            scores.insert(0, "model", kind)
+            path = store.variant_dir(cell.id, variant) / "scores.parquet"
+            _append_scores(path, scores, kind)
+            if variant == "main":
+                metrics, per_run = cell_metrics(
+                    data, scores, cfg, thr, study.evaluation.bootstrap, study.seed
+                )
+                per_variant["main"] = per_run
+                result["models"][kind] = {
+                    "metrics": metrics,
+                    "model_folder": str(folder.relative_to(store.root)),
+                }
+            else:
+                per_variant[variant] = run_table(data, scores, cfg, thr)
+        for variant, per_run in per_variant.items():
+            from cosim.storage import write_parquet
+
+            write_parquet(
+                per_run.assign(model=kind), store.variant_dir(cell.id, variant) / f"per_run_{kind}.parquet"
+            )
+        if "reference" in per_variant:
+            occluded = per_variant.get("ego_only", per_variant["main"])
+            v2v = per_variant["main"] if "ego_only" in per_variant else None
+            wtl, _ = wtl_metrics(per_variant["reference"], occluded, v2v)
+            result["models"][kind]["wtl"] = wtl
+    store.write_cell(cell.id, result)
+    return result
+
+
+def _append_scores(path: Path, scores: pd.DataFrame, kind: str) -> None:
+    """Keep one ``scores.parquet`` per variant holding every model's rows (``model`` column)."""
+    from cosim.storage import write_parquet
+
+    if path.is_file():
+        old = pd.read_parquet(path)
+        scores = pd.concat([old[old["model"] != kind], scores], ignore_index=True)
+    write_parquet(scores, path)
+
+
+def summary_frame(study: Study, results: list[dict[str, Any]], kinds: tuple[str, ...]) -> pd.DataFrame:
+    """One row per cell: sweep values, counts, collision share, primary-model metrics with CI bounds,
+    WTL; other models' metrics prefixed by their kind."""
+    rows = []
+    for res in results:
+        row: dict[str, Any] = {"cell": res["id"], "network": res["network"]}
+        row.update(res["values"])
+        row.update(
+            {
+                "runs": res["runs"],
+                "runs_ok": res["runs_ok"],
+                "runs_failed": res["runs_failed"],
+                "collision_share": res["collision_share"],
+            }
+        )
+        for i, kind in enumerate(kinds):
+            m = res["models"].get(kind, {})
+            prefix = "" if i == 0 else f"{kind}_"
+            for key, value in {**m.get("metrics", {}), **m.get("wtl", {})}.items():
+                row[prefix + key] = value
+        row["model"] = kinds[0]
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def run_study(
+    study_file: Path,
+    out: Path | None = None,
+    executor: str | None = None,
+    workers: int | None = None,
+    address: str | None = None,
+    resume: bool = False,
+    report: bool = True,
+    show_progress: bool = True,
+) -> Path:
+    """Run a study end to end; returns the study folder. Command-line values override ``execution``."""
+    study = load_study(study_file)
+    ex = study.execution
+    executor = executor or ex.executor
+    workers = workers or ex.workers
+    address = address if address is not None else ex.address
+    root = out or Path("studies_out") / study.name
+    store = StudyDir(root)
+    cells = expand_cells(study)
+    datasets, train_of = plan_datasets(study, cells)
+    from cosim.study.executors import EXECUTORS
+
+    if executor not in EXECUTORS:
+        from cosim.errors import ConfigError
+
+        raise ConfigError(f"--executor {executor!r}: unknown executor; valid: {', '.join(sorted(EXECUTORS))}")
+    store.prepare(build_manifest(study, cells, datasets, ex.chunk_runs), resume)
+    t0 = time.perf_counter()
+    pending = [d for d in datasets if not (d.id in train_of and store.cell_done(d.id))]
+    needed_train = {train_of[c.id] for c in cells if not store.cell_done(c.id)}
+    pending = [d for d in pending if not d.id.startswith("train_") or d.id in needed_train]
+    tasks = [t for d in pending for t in chunk_tasks(study, d, ex.chunk_runs)]
+    total_runs = sum(len(t.run_ids) for t in tasks)
+    simulate_all(store, tasks, executor, workers, address, ex.retries, len(cells), total_runs, show_progress)
+    by_id = {d.id: d for d in datasets}
+    trained: dict[str, dict[str, tuple[Any, Path]]] = {}
+    results = []
+    for cell in cells:
+        if store.cell_done(cell.id):
+            results.append(store.read_cell(cell.id))
+            continue
+        tid = train_of[cell.id]
+        key = f"{tid}/{cell.config.model.model_dump_json()}"
+        if key not in trained:
+            trained[key] = _models_for(store, study, cell, by_id.get(tid), ex.chunk_runs)
+        results.append(evaluate_cell(store, study, cell, by_id[cell.id], trained[key]))
+    kinds = base_config(study).model.kinds
+    store.write_summary(summary_frame(study, results, kinds))
+    manifest = store.read_manifest()
+    manifest["finished_utc"] = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
+    manifest["wall_s_last_session"] = round(time.perf_counter() - t0, 2)
+    from cosim.storage import write_json
+
+    write_json(manifest, store.manifest_path)
+    if report:
+        from cosim.study.report import write_report
+
+        write_report(root)
+    return root
+
+
+def _models_for(
+    store: StudyDir, study: Study, cell: Cell, ds: Dataset | None, chunk_runs: int
+) -> dict[str, tuple[Any, Path]]:
+    section = cell.config.model
+    if ds is None:
+        from models.artifact import load_model
+
+        assert section.path is not None  # guaranteed by the schema (retrain: none needs a path)
+        return {section.kinds[0]: (load_model(section.path), section.path)}
+    n_chunks = len(range(0, len(ds.run_ids), chunk_runs))
+    runs, frames = store.consolidate(ds.id, "main", n_chunks)
+    data = _validated(runs, frames, str(store.dataset_dir(ds.id)))
+    return {kind: train_cached(store, kind, section, data, ds.id) for kind in section.kinds}
+
+
+def study_json(root: Path) -> dict[str, Any]:
+    """The manifest of a study folder (for reports and tests)."""
+    result: dict[str, Any] = json.loads((Path(root) / "manifest.json").read_text())
+    return result

@@ -1,0 +1,326 @@
+"""The study file: a pydantic schema (frozen, unknown keys rejected) and its loader.
+
+A study names the networks, the runs per cell, the simulate-config sections (``sim``, ``scenario``,
+``sensors``, ``v2v``), a parametric ``occlusion`` section, the ``model`` to train or load, the
+``evaluation`` options, the ``execution`` defaults and a ``sweep`` (``grid`` and ``zip`` over dotted
+keys of the cell config). Every problem is reported as ``path.to.field: what was expected, got X``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from cosim.config import ScenarioConfig, SimConfig, apply_overrides
+from cosim.errors import ConfigError
+from sensors.config import SensorsConfig, V2VConfig
+
+TRAIN_RUN_ID_BASE = 10_000_000
+"""Training runs use run ids from here on, so run ``i`` of a cell and training run ``j`` never share a
+random stream (``SeedSequence(seed, spawn_key=(id,))``)."""
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class StudyOcclusion(_Frozen):
+    """Buildings used for sensing (trajectories never depend on them).
+
+    ``buildings="network"`` uses the network's own ``*.poly.xml``; ``"generated"`` builds one corner
+    building per pair of adjacent junction arms (:mod:`cosim.study.geometry`), ``setback_m`` from the
+    road edge, a square of side ``size_m`` (a ``size_m`` x ``depth`` block across a T junction's stem).
+    """
+
+    enabled: bool = Field(default=True, description="False removes every building (twin reference runs).")
+    buildings: Literal["network", "generated"] = "network"
+    setback_m: float = Field(default=0.75, ge=0, description="Gap between road edge and building, m.")
+    size_m: float = Field(default=4.0, gt=0, description="Side of the corner building, m.")
+
+
+class ModelSection(_Frozen):
+    """Which model(s) to train and how.
+
+    ``kinds``: keys of :data:`models.nets.REGISTRY` (lstm, gru, tcn, ttc); the first one is the primary
+    model (its scores go to ``scores.parquet``'s main rows and the figures). ``retrain``: one model per
+    network (trained on ``train_runs`` runs of the base config), per cell (``train_runs`` runs of the
+    cell's own config) or ``none`` (load ``path``). ``config``: a :class:`models.config.TrainConfig`
+    dict (``data``, ``model``, ``train``, ``eval``) without ``model.name``. ``cv_folds`` > 0 also runs
+    k-fold cross-validation on each training set (the paper's Table I).
+    """
+
+    kinds: tuple[str, ...] = Field(default=("lstm",), min_length=1)
+    retrain: Literal["per_network", "per_cell", "none"] = "per_network"
+    path: Path | None = None
+    train_runs: int = Field(default=100, ge=4)
+    cv_folds: int = Field(default=0, ge=0)
+    config: dict[str, Any] = Field(default_factory=dict)
+
+    @field_validator("kinds")
+    @classmethod
+    def _known(cls, value: tuple[str, ...]) -> tuple[str, ...]:
+        from models.nets import REGISTRY
+
+        for kind in value:
+            if kind not in REGISTRY:
+                raise ValueError(f"unknown model {kind!r}; valid: {', '.join(sorted(REGISTRY))}")
+        if len(set(value)) != len(value):
+            raise ValueError("model kinds must be distinct")
+        return value
+
+    @field_validator("config")
+    @classmethod
+    def _train_config(cls, value: dict[str, Any]) -> dict[str, Any]:
+        from models.config import TrainConfig
+
+        if "name" in (value.get("model") or {}):
+            raise ValueError("set the model kind in model.kinds, not model.config.model.name")
+        try:
+            TrainConfig.model_validate(value)
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            loc = ".".join(str(p) for p in err["loc"])
+            raise ValueError(f"{loc}: {err['msg']}") from None
+        return value
+
+    @field_validator("path")
+    @classmethod
+    def _path(cls, value: Path | None) -> Path | None:
+        if value is not None and not (value / "model.pt").is_file():
+            raise ValueError(f"{value}: not a model folder (no model.pt)")
+        return value
+
+    @model_validator(mode="after")
+    def _consistent(self) -> ModelSection:
+        if self.retrain == "none" and self.path is None:
+            raise ValueError("retrain: none needs model.path (a trained model folder)")
+        if self.retrain != "none" and self.path is not None:
+            raise ValueError("model.path is only used with retrain: none")
+        if self.retrain == "none" and len(self.kinds) > 1:
+            raise ValueError("retrain: none loads one model; give a single kind")
+        return self
+
+    def train_config(self, kind: str) -> Any:
+        """The validated :class:`models.config.TrainConfig` for ``kind``."""
+        from models.config import TrainConfig
+
+        data = json.loads(json.dumps(self.config))
+        data.setdefault("model", {})["name"] = kind
+        return TrainConfig.model_validate(data)
+
+
+class Evaluation(_Frozen):
+    """Per-cell evaluation options.
+
+    ``twins``: also perceive every run without buildings (reference) and, where V2V is on, with
+    buildings but without V2V (ego only), for the warning time lost (WTL) and the time V2V recovers.
+    ``bootstrap``: resamples of runs for the 95% CIs of P/R/F1/AUC and the median TTA.
+    """
+
+    twins: bool = True
+    bootstrap: int = Field(default=200, ge=0, le=10_000)
+    threshold: float | None = Field(default=None, gt=0, lt=1, description="Default: model eval.threshold.")
+
+
+class Execution(_Frozen):
+    """Defaults for ``study run`` (the command-line options override them)."""
+
+    executor: str = "local"
+    workers: int = Field(default=2, ge=1)
+    chunk_runs: int = Field(default=8, ge=1, le=1000, description="Runs per task and per stored chunk.")
+    retries: int = Field(default=2, ge=0, le=20, description="Ray task retries after a worker dies.")
+    address: str | None = None
+
+    @field_validator("executor")
+    @classmethod
+    def _executor(cls, value: str) -> str:
+        from cosim.study.executors import EXECUTORS
+
+        if value not in EXECUTORS:
+            raise ValueError(f"unknown executor {value!r}; valid: {', '.join(sorted(EXECUTORS))}")
+        return value
+
+
+class Sweep(_Frozen):
+    """``grid``: every combination of the listed values; ``zip``: lists of one length, taken row by
+    row; the cells are grid points x zip rows (x networks). Keys are dotted keys of the cell config."""
+
+    grid: dict[str, list[Any]] = Field(default_factory=dict)
+    zip: dict[str, list[Any]] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _shape(self) -> Sweep:
+        for part in ("grid", "zip"):
+            for key, values in getattr(self, part).items():
+                if not values:
+                    raise ValueError(f"{part}.{key}: a sweep needs at least one value, got []")
+        both = set(self.grid) & set(self.zip)
+        if both:
+            raise ValueError(f"key {sorted(both)[0]!r} is in both grid and zip")
+        lengths = {len(v) for v in self.zip.values()}
+        if len(lengths) > 1:
+            raise ValueError(f"zip lists must have one length, got lengths {sorted(lengths)}")
+        return self
+
+    @property
+    def keys(self) -> list[str]:
+        return list(self.grid) + list(self.zip)
+
+
+class CellConfig(_Frozen):
+    """Everything that may differ between cells: the sweepable part of a study."""
+
+    sim: SimConfig = SimConfig()
+    scenario: ScenarioConfig = ScenarioConfig()
+    occlusion: StudyOcclusion = StudyOcclusion()
+    sensors: SensorsConfig = SensorsConfig()
+    v2v: V2VConfig = V2VConfig()
+    model: ModelSection = ModelSection()
+    perception: Literal["auto", "pipeline", "los"] = Field(
+        default="auto",
+        description="pipeline: sensors.pipeline (camera/LiDAR/V2V); los: ground truth with line-of-sight "
+        "occlusion and Bernoulli V2V; auto: pipeline when installed.",
+    )
+
+    def simulate_dict(self) -> dict[str, Any]:
+        """The :class:`cosim.config.SimulateConfig` dict of this cell (occlusion reduced to ``enabled``)."""
+        data = self.model_dump(mode="json", include={"sim", "scenario", "sensors", "v2v"})
+        data["occlusion"] = {"enabled": self.occlusion.enabled}
+        return data
+
+
+class Study(_Frozen):
+    """A study file."""
+
+    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")
+    description: str = ""
+    seed: int = Field(default=0, ge=0)
+    networks: tuple[str, ...] = Field(min_length=1)
+    runs: int = Field(ge=1, description="Evaluation runs per cell.")
+    perception: Literal["auto", "pipeline", "los"] = "auto"
+    sim: dict[str, Any] = Field(default_factory=dict)
+    scenario: dict[str, Any] = Field(default_factory=dict)
+    occlusion: dict[str, Any] = Field(default_factory=dict)
+    sensors: dict[str, Any] = Field(default_factory=dict)
+    v2v: dict[str, Any] = Field(default_factory=dict)
+    model: dict[str, Any] = Field(default_factory=dict)
+    evaluation: Evaluation = Evaluation()
+    execution: Execution = Execution()
+    sweep: Sweep = Sweep()
+
+    @field_validator("networks")
+    @classmethod
+    def _networks(cls, value: tuple[str, ...]) -> tuple[str, ...]:
+        from cosim.errors import NetworkError
+        from cosim.networks import resolve_network
+
+        for name in value:
+            try:
+                resolve_network(name)
+            except NetworkError as exc:
+                raise ValueError(str(exc)) from None
+        if len(set(value)) != len(value):
+            raise ValueError("networks must be distinct")
+        return value
+
+    def base_cell_dict(self) -> dict[str, Any]:
+        return {
+            "sim": self.sim,
+            "scenario": self.scenario,
+            "occlusion": self.occlusion,
+            "sensors": self.sensors,
+            "v2v": self.v2v,
+            "model": self.model,
+            "perception": self.perception,
+        }
+
+    def digest(self) -> str:
+        """SHA-256 of the resolved study (what ``--resume`` checks against the manifest)."""
+        text = json.dumps(self.model_dump(mode="json"), sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _got(value: Any) -> str:
+    if isinstance(value, dict | list) and len(json.dumps(value, default=str)) > 60:
+        return f", got a {type(value).__name__}"
+    return f", got {value!r}"
+
+
+def format_errors(exc: ValidationError, prefix: str = "") -> list[str]:
+    """Every pydantic error as ``path.to.field: message, got X`` (``prefix`` joined before the path)."""
+    lines = []
+    for err in exc.errors():
+        loc = ".".join(str(p) for p in err["loc"])
+        path = ".".join(p for p in (prefix, loc) if p) or "(root)"
+        msg = " ".join(str(err["msg"]).split()).removeprefix("Value error, ")
+        got = "" if err["type"] == "missing" else _got(err.get("input"))
+        lines.append(f"{path}: {msg}{got}")
+    return lines
+
+
+def _sweep_problems(study: Study) -> list[str]:
+    """Check every sweep value by applying it to the base cell dict and validating a CellConfig."""
+    problems: list[str] = []
+    base = study.base_cell_dict()
+    for part in ("grid", "zip"):
+        for key, values in getattr(study.sweep, part).items():
+            root = key.split(".")[0]
+            if root not in CellConfig.model_fields:
+                valid = ", ".join(CellConfig.model_fields)
+                problems.append(f"sweep.{part}.{key}: expected a key under one of {valid}, got {root!r}")
+                continue
+            for i, value in enumerate(values):
+                data = apply_overrides(base, [f"{key}={json.dumps(value)}"])
+                try:
+                    CellConfig.model_validate(data)
+                except ValidationError as exc:
+                    for line in format_errors(exc):
+                        problems.append(f"sweep.{part}.{key}[{i}]: {line}")
+    return problems
+
+
+def study_problems(data: Any) -> tuple[Study | None, list[str]]:
+    """Validate a parsed study mapping: (the study or None, every problem as one line)."""
+    if not isinstance(data, dict):
+        return None, [f"(root): expected a mapping of study fields, got {type(data).__name__}"]
+    try:
+        study = Study.model_validate(data)
+    except ValidationError as exc:
+        return None, format_errors(exc)
+    try:
+        CellConfig.model_validate(study.base_cell_dict())
+    except ValidationError as exc:
+        return None, format_errors(exc)
+    problems = _sweep_problems(study)
+    return (study if not problems else None), problems
+
+
+def read_study_yaml(path: Path) -> Any:
+    """Parse the YAML of a study file; a missing file or bad syntax is a :class:`ConfigError`."""
+    if not path.is_file():
+        raise ConfigError(f"{path}: study file not found")
+    try:
+        return yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or "syntax error"
+        raise ConfigError(f"{path}: invalid YAML{where}: {problem}") from None
+
+
+def load_study(path: Path) -> Study:
+    """Read and validate a study file; raises :class:`ConfigError` with the first problem."""
+    study, problems = study_problems(read_study_yaml(path))
+    if study is None:
+        more = (
+            f" (and {len(problems) - 1} more: run `sightline study validate {path}`)"
+            if len(problems) > 1
+            else ""
+        )
+        raise ConfigError(f"{path}: {problems[0]}{more}")
+    return study

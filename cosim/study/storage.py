@@ -1,0 +1,152 @@
+"""The study folder, written atomically so a killed study can ``--resume``.
+
+Layout::
+
+    DIR/manifest.json                       resolved study, cells, seeds, versions, git revision
+    DIR/cells/<cell>/chunks/<variant>-<k>.{frames,runs}.parquet   one chunk of runs (frames first)
+    DIR/cells/<cell>/{runs,frames,scores}.parquet                  consolidated main variant
+    DIR/cells/<cell>/twins/<variant>/{runs,frames,scores}.parquet  reference / ego-only twins
+    DIR/cells/<cell>/cell.json              the cell's evaluation (written last: the cell is done)
+    DIR/train/<dataset>/...                 training runs, same layout
+    DIR/models/<kind>-<fingerprint>/        trained model folders (cache key: data + config)
+    DIR/summary.csv                         one row per cell
+
+A chunk counts as done when its ``runs`` file exists; the frames file is written before it, so a kill
+-9 loses at most the chunks in flight and never duplicates a run (chunk ``k`` always holds run ids
+``k*chunk_runs ..``).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from cosim.errors import ConfigError, DataError
+from cosim.storage import frames_frame, runs_frame, write_json, write_parquet
+
+
+def git_revision() -> str | None:
+    """``git rev-parse HEAD`` of the source tree (with ``+dirty``), or None outside a checkout."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        rev = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return rev + ("+dirty" if dirty else "")
+
+
+class StudyDir:
+    """Paths and atomic reads/writes of one study folder."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = Path(root)
+
+    @property
+    def manifest_path(self) -> Path:
+        return self.root / "manifest.json"
+
+    def dataset_dir(self, dataset: str) -> Path:
+        """``cells/<id>`` for cells, ``train/<id>`` for training sets (ids starting with ``train_``)."""
+        return self.root / ("train" if dataset.startswith("train_") else "cells") / dataset
+
+    def variant_dir(self, dataset: str, variant: str) -> Path:
+        base = self.dataset_dir(dataset)
+        return base if variant == "main" else base / "twins" / variant
+
+    def chunk_paths(self, dataset: str, variant: str, chunk: int) -> tuple[Path, Path]:
+        folder = self.dataset_dir(dataset) / "chunks"
+        return (
+            folder / f"{variant}-{chunk:05d}.frames.parquet",
+            folder / f"{variant}-{chunk:05d}.runs.parquet",
+        )
+
+    def chunk_done(self, dataset: str, variants: tuple[str, ...], chunk: int) -> bool:
+        return all(self.chunk_paths(dataset, v, chunk)[1].is_file() for v in variants)
+
+    def write_chunk(
+        self, dataset: str, variant: str, chunk: int, runs: list[dict[str, Any]], frames: list[dict[str, Any]]
+    ) -> None:
+        """Frames first, then runs (the commit marker)."""
+        fpath, rpath = self.chunk_paths(dataset, variant, chunk)
+        write_parquet(frames_frame(frames), fpath)
+        write_parquet(runs_frame(runs), rpath)
+
+    def consolidate(self, dataset: str, variant: str, n_chunks: int) -> tuple[pd.DataFrame, pd.DataFrame]:
+        """Concatenate the chunks into ``runs.parquet`` / ``frames.parquet`` of the variant folder."""
+        runs, frames = [], []
+        for k in range(n_chunks):
+            fpath, rpath = self.chunk_paths(dataset, variant, k)
+            if not rpath.is_file():
+                raise DataError(f"{rpath}: chunk missing (the study did not finish; use --resume)")
+            runs.append(pd.read_parquet(rpath))
+            frames.append(pd.read_parquet(fpath))
+        runs_df = (
+            pd.concat(runs, ignore_index=True).sort_values("run_id", kind="stable").reset_index(drop=True)
+        )
+        frames_df = pd.concat([f for f in frames if len(f)] or frames[:1], ignore_index=True)
+        if len(frames_df):
+            frames_df = frames_df.sort_values(["run_id", "frame", "ego_id", "target_id"], kind="stable")
+            frames_df = frames_df.reset_index(drop=True)
+        if runs_df["run_id"].duplicated().any():
+            raise DataError(f"{self.dataset_dir(dataset)}: duplicated run ids across chunks")
+        out = self.variant_dir(dataset, variant)
+        write_parquet(runs_df, out / "runs.parquet")
+        write_parquet(frames_df, out / "frames.parquet")
+        return runs_df, frames_df
+
+    def cell_done(self, cell_id: str) -> bool:
+        return (self.dataset_dir(cell_id) / "cell.json").is_file()
+
+    def read_cell(self, cell_id: str) -> dict[str, Any]:
+        result: dict[str, Any] = json.loads((self.dataset_dir(cell_id) / "cell.json").read_text())
+        return result
+
+    def write_cell(self, cell_id: str, result: dict[str, Any]) -> None:
+        write_json(result, self.dataset_dir(cell_id) / "cell.json")
+
+    def prepare(self, manifest: dict[str, Any], resume: bool) -> None:
+        """Create the folder or check that ``--resume`` continues the same study."""
+        if self.manifest_path.is_file():
+            old = json.loads(self.manifest_path.read_text())
+            if not resume:
+                raise ConfigError(
+                    f"{self.root}: already holds a study; pass --resume or choose another --out"
+                )
+            if old.get("study_digest") != manifest["study_digest"]:
+                raise ConfigError(
+                    f"{self.root}: holds a different study ({old.get('study', {}).get('name')!r} with other "
+                    "settings); --resume needs the same study file"
+                )
+            manifest = {**manifest, "started_utc": old.get("started_utc", manifest.get("started_utc"))}
+        elif self.root.exists() and any(self.root.iterdir()):
+            raise ConfigError(f"{self.root}: folder is not empty and holds no manifest.json")
+        self.root.mkdir(parents=True, exist_ok=True)
+        write_json(manifest, self.manifest_path)
+
+    def read_manifest(self) -> dict[str, Any]:
+        if not self.manifest_path.is_file():
+            raise DataError(
+                f"{self.manifest_path}: not found (expected a folder written by `sightline study run`)"
+            )
+        result: dict[str, Any] = json.loads(self.manifest_path.read_text())
+        return result
+
+    def write_summary(self, df: pd.DataFrame) -> Path:
+        path = self.root / "summary.csv"
+        from cosim.storage import atomic_write_bytes
+
+        atomic_write_bytes(path, df.to_csv(index=False).encode())
+        return path

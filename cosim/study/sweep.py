@@ -1,0 +1,71 @@
+"""Expand a study's sweep into cells: networks x grid points x zip rows, in a fixed order.
+
+A cell's id is stable (index, network, swept values), so ``--resume`` finds its folder again; every
+cell uses the study seed and run ids ``0 .. runs-1``, so cells are paired run by run (same
+trajectories wherever the sweep does not touch ``scenario``/``sim``).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import re
+from dataclasses import dataclass, field
+from typing import Any
+
+from cosim.config import apply_overrides
+from cosim.study.schema import CellConfig, Study
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One point of the sweep on one network."""
+
+    index: int
+    id: str
+    network: str
+    values: dict[str, Any] = field(default_factory=dict)
+    config: CellConfig = field(default_factory=CellConfig)
+
+
+def _slug(value: Any) -> str:
+    text = value if isinstance(value, str) else json.dumps(value)
+    return re.sub(r"[^A-Za-z0-9.]+", "_", text).strip("_")[:24] or "x"
+
+
+def cell_id(index: int, network: str, values: dict[str, Any]) -> str:
+    """``c003_cross4_setback_m-0.3_penetration-0.5``: index, network, last key part and value."""
+    parts = [f"c{index:03d}", _slug(network)]
+    parts += [f"{key.split('.')[-1]}-{_slug(v)}" for key, v in values.items()]
+    return "_".join(parts)
+
+
+def sweep_points(study: Study) -> list[dict[str, Any]]:
+    """The sweep's value dicts (grid product, then zip rows); ``[{}]`` when nothing is swept."""
+    grid_keys = list(study.sweep.grid)
+    grid = list(itertools.product(*(study.sweep.grid[k] for k in grid_keys))) or [()]
+    zip_keys = list(study.sweep.zip)
+    rows = list(zip(*(study.sweep.zip[k] for k in zip_keys), strict=True)) if zip_keys else [()]
+    points = []
+    for g in grid:
+        for z in rows:
+            points.append({**dict(zip(grid_keys, g, strict=True)), **dict(zip(zip_keys, z, strict=True))})
+    return points
+
+
+def expand_cells(study: Study) -> list[Cell]:
+    """All cells of a validated study, networks outermost."""
+    cells: list[Cell] = []
+    base = study.base_cell_dict()
+    for network in study.networks:
+        for values in sweep_points(study):
+            sets = [f"{k}={json.dumps(v)}" for k, v in values.items()]
+            config = CellConfig.model_validate(apply_overrides(base, sets))
+            index = len(cells)
+            cells.append(Cell(index, cell_id(index, network, values), network, values, config))
+    return cells
+
+
+def base_config(study: Study) -> CellConfig:
+    """The unswept cell config (what per-network training uses)."""
+    return CellConfig.model_validate(study.base_cell_dict())
