@@ -77,6 +77,8 @@ class PathPair:
     b: LanePath
     kind: str
     conflict_m: tuple[tuple[float, float], tuple[float, float]]
+    near_m: tuple[tuple[float, float], tuple[float, float]]
+    """Like ``conflict_m`` but within ``contact_m + near_extra_m``: outside it the boxes are far apart."""
 
     @property
     def id(self) -> str:
@@ -162,31 +164,39 @@ def enumerate_paths(net: Network) -> list[LanePath]:
     return paths
 
 
-def conflicting_pairs(paths: list[LanePath], contact_m: float) -> list[PathPair]:
-    """All unordered path pairs (a path with itself included) whose centre lines come within ``contact_m``."""
+def _extent(path: LanePath, tree: cKDTree, radius_m: float) -> tuple[float, float] | None:
+    dist, _ = tree.query(path.xy_m, distance_upper_bound=radius_m)
+    near = np.flatnonzero(np.isfinite(dist))
+    if len(near) == 0:
+        return None
+    return float(path.s_m[near[0]]), float(path.s_m[near[-1]])
+
+
+def conflicting_pairs(paths: list[LanePath], contact_m: float, near_extra_m: float = 0.8) -> list[PathPair]:
+    """All unordered path pairs (a path with itself included) whose centre lines come within ``contact_m``.
+
+    ``near_extra_m`` widens the zone used to decide where the boxes can come close at all: outside
+    ``near_m`` two boxes of width ``contact_m`` are more than ``near_extra_m`` apart.
+    """
     pairs: list[PathPair] = []
     trees = [cKDTree(p.xy_m) for p in paths]
     for i, j in itertools.combinations_with_replacement(range(len(paths)), 2):
         a, b = paths[i], paths[j]
         if i == j:
             kind = "following"
-            conflict = ((0.0, a.length_m), (0.0, b.length_m))
+            whole = ((0.0, a.length_m), (0.0, b.length_m))
+            pairs.append(PathPair(a, b, kind, whole, whole))
+            continue
+        za, zb = _extent(a, trees[j], contact_m), _extent(b, trees[i], contact_m)
+        if za is None or zb is None:
+            continue
+        if a.lanes[0] == b.lanes[0]:
+            kind = "following"
+        elif a.lanes[-1] == b.lanes[-1]:
+            kind = "merging"
         else:
-            dist_a, _ = trees[j].query(a.xy_m, distance_upper_bound=contact_m)
-            dist_b, _ = trees[i].query(b.xy_m, distance_upper_bound=contact_m)
-            near_a = np.flatnonzero(np.isfinite(dist_a))
-            near_b = np.flatnonzero(np.isfinite(dist_b))
-            if len(near_a) == 0 or len(near_b) == 0:
-                continue
-            if a.lanes[0] == b.lanes[0]:
-                kind = "following"
-            elif a.lanes[-1] == b.lanes[-1]:
-                kind = "merging"
-            else:
-                kind = "crossing"
-            conflict = (
-                (float(a.s_m[near_a[0]]), float(a.s_m[near_a[-1]])),
-                (float(b.s_m[near_b[0]]), float(b.s_m[near_b[-1]])),
-            )
-        pairs.append(PathPair(a, b, kind, conflict))
+            kind = "crossing"
+        na = _extent(a, trees[j], contact_m + near_extra_m) or za
+        nb = _extent(b, trees[i], contact_m + near_extra_m) or zb
+        pairs.append(PathPair(a, b, kind, (za, zb), (na, nb)))
     return pairs

@@ -125,11 +125,19 @@ def _predict(
 ) -> _Prediction:
     """Predicted encounter for trajectories ``s_a`` (C, N) or (N,) and ``s_b`` (C, N) of front positions."""
     length, width = cfg.vehicle.length_m, cfg.vehicle.width_m
-    xa, ya, ha = _centres(paths[0], s_a, length)
-    xb, yb, hb = _centres(paths[1], s_b, length)
-    sep = np.atleast_2d(box_separation(xa, ya, ha, xb, yb, hb, length, width))
     last_a, last_b = zone_ends(pair, paths)
     sa2, sb2 = np.atleast_2d(s_a), np.atleast_2d(s_b)
+    shape = np.broadcast_shapes(sa2.shape, sb2.shape)
+    # only steps where vehicle a's box overlaps its near zone can bring the boxes close
+    (near_lo, near_hi), _ = _ordered(pair.near_m, pair, paths)
+    cols = np.flatnonzero(((sa2 >= near_lo) & (sa2 - length <= near_hi)).any(axis=0))
+    sep = np.full(shape, np.inf)
+    if len(cols):
+        ca = np.broadcast_to(sa2, shape)[:, cols]
+        cb = np.broadcast_to(sb2, shape)[:, cols]
+        xa, ya, ha = _centres(paths[0], ca, length)
+        xb, yb, hb = _centres(paths[1], cb, length)
+        sep[:, cols] = box_separation(xa, ya, ha, xb, yb, hb, length, width)
     gone = (sa2 >= paths[0].length_m - END_MARGIN_M) | (sb2 >= paths[1].length_m - END_MARGIN_M)
     cleared = ((sa2 - length > last_a - 1e-6) & (sb2 - length > last_b - 1e-6)) | gone
     hit = (sep < 0) & ~gone
@@ -141,11 +149,17 @@ def _predict(
     return _Prediction(masked[np.arange(len(idx)), idx], idx * dt_s)
 
 
+def _ordered(
+    zones: tuple[tuple[float, float], tuple[float, float]], pair: PathPair, paths: tuple[LanePath, LanePath]
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """A pair's per-path zones in the order of ``paths`` (the pair's paths, in either order)."""
+    return zones if paths[0] is pair.a else (zones[1], zones[0])
+
+
 def zone_ends(pair: PathPair, paths: tuple[LanePath, LanePath]) -> tuple[float, float]:
-    """Last arc position of the conflict zone on each of ``paths`` (the pair's paths, in either order)."""
-    if paths[0] is pair.a:
-        return pair.conflict_m[0][1], pair.conflict_m[1][1]
-    return pair.conflict_m[1][1], pair.conflict_m[0][1]
+    """Last arc position of the conflict zone on each of ``paths``."""
+    za, zb = _ordered(pair.conflict_m, pair, paths)
+    return za[1], zb[1]
 
 
 def _draw_params(cfg: ScenarioConfig, rng: np.random.Generator) -> DriverParams:
