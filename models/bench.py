@@ -17,7 +17,7 @@ from models.training import TrainedModel, seeded
 
 
 def _model(name: str, seed: int) -> TrainedModel:
-    cfg = build_config(sets=[f"model.name={name}"])
+    cfg = build_config(sets=[f"model.name={name}", "data.angles=raw"])
     c = n_channels(cfg.data)
     with seeded(seed):
         net = build_net(cfg.model, cfg.data).eval()

@@ -16,7 +16,7 @@ from models.tables import validate_tables
 from models.training import TrainedModel, prefix_loss, seeded
 
 NETS = ("lstm", "gru", "tcn")
-SMALL = ["model.hidden=8", "model.channels=8", "model.levels=2", "model.layers=2"]
+SMALL = ["data.angles=raw", "model.hidden=8", "model.channels=8", "model.levels=2", "model.layers=2"]
 
 
 def _net(name: str, seed: int = 0, extra: list[str] | None = None) -> tuple[torch.nn.Module, object]:
