@@ -85,15 +85,18 @@ def box_separation(
     Negative means overlap (its magnitude is the penetration depth along the best axis); positive
     values are a lower bound on the distance between the boxes (exact when they face each other).
     """
-    dx, dy = np.broadcast_arrays(xb - xa, yb - ya)
-    ha, hb = np.broadcast_arrays(ha, hb, dx)[:2]
+    shape = np.broadcast_shapes(*(np.shape(v) for v in (xa, ya, ha, xb, yb, hb)))
+    dx, dy, ha, hb = (
+        np.array(np.broadcast_to(v, shape), dtype=np.float64).reshape(-1)
+        for v in (np.subtract(xb, xa), np.subtract(yb, ya), ha, hb)
+    )
     diag = float(np.hypot(length_m, width_m))
     centre = np.hypot(dx, dy)
     # boxes whose centres are farther apart than a diagonal cannot overlap: the lower bound suffices there
     out = centre - diag
     near = centre < diag + 1.0
     if not near.any():
-        return out
+        return out.reshape(shape)
     dxn, dyn, han, hbn = dx[near], dy[near], ha[near], hb[near]
     best = np.full(dxn.shape, -np.inf)
     half_l, half_w = 0.5 * length_m, 0.5 * width_m
@@ -104,13 +107,15 @@ def box_separation(
         rb = half_l * np.abs(cb * ux + sb * uy) + half_w * np.abs(-sb * ux + cb * uy)
         best = np.maximum(best, dist - ra - rb)
     out[near] = np.maximum(best, out[near])
-    return out
+    return out.reshape(shape)
 
 
 @dataclass(frozen=True)
 class _Prediction:
     gap_m: FloatArray
-    """(C,) smallest separation until the predicted end of each candidate run."""
+    """(C,) smallest separation until the predicted end of each candidate run (a vehicle really leaving)."""
+    robust_gap_m: FloatArray
+    """(C,) the same, but contact near a path end (where SUMO may remove the vehicle first) is ignored."""
     t_closest_s: FloatArray
     """(C,) time of that smallest separation."""
 
@@ -138,15 +143,27 @@ def _predict(
         xa, ya, ha = _centres(paths[0], ca, length)
         xb, yb, hb = _centres(paths[1], cb, length)
         sep[:, cols] = box_separation(xa, ya, ha, xb, yb, hb, length, width)
-    gone = (sa2 >= paths[0].length_m - END_MARGIN_M) | (sb2 >= paths[1].length_m - END_MARGIN_M)
-    cleared = ((sa2 - length > last_a - 1e-6) & (sb2 - length > last_b - 1e-6)) | gone
-    hit = (sep < 0) & ~gone
-    # a run stops at the first contact or once both have cleared the conflict zone
-    stop = np.where((hit | cleared).any(axis=1), np.argmax(hit | cleared, axis=1), sep.shape[1] - 1)
+    arrived = (sa2 >= paths[0].length_m) | (sb2 >= paths[1].length_m)
+    leaving = (sa2 >= paths[0].length_m - END_MARGIN_M) | (sb2 >= paths[1].length_m - END_MARGIN_M)
+    both_clear = (sa2 - length > last_a - 1e-6) & (sb2 - length > last_b - 1e-6)
+    # contact counts for a planned collision only before either vehicle nears its path end (robust);
+    # the closest approach of a planned safe run counts until a vehicle really leaves (conservative)
+    hit_gap, _ = _min_until_stop(sep, (sep < 0) & ~leaving, both_clear | leaving)
+    gap, t_idx = _min_until_stop(sep, sep < 0, both_clear | arrived)
+    return _Prediction(np.minimum(gap, np.where(hit_gap < 0, hit_gap, gap)), hit_gap, t_idx * dt_s)
+
+
+def _min_until_stop(
+    sep: FloatArray, hit: NDArray[np.bool_], ended: NDArray[np.bool_]
+) -> tuple[FloatArray, NDArray[np.int64]]:
+    """Smallest separation per row up to the first contact or end, and the step where it occurs."""
+    ended = np.broadcast_to(ended, sep.shape)
+    stop_mask = hit | ended
+    stop = np.where(stop_mask.any(axis=1), np.argmax(stop_mask, axis=1), sep.shape[1] - 1)
     steps = np.arange(sep.shape[1])[None, :]
     masked = np.where(steps <= stop[:, None], sep, np.inf)
     idx = np.argmin(masked, axis=1)
-    return _Prediction(masked[np.arange(len(idx)), idx], idx * dt_s)
+    return masked[np.arange(len(idx)), idx], idx
 
 
 def _ordered(
@@ -216,7 +233,7 @@ def sample_run(
         pred = _predict(pair, s_a, s_b, paths, scenario, dt_s)
         start_ok = _predict(pair, s_a[:1], s_b[:, :1], paths, scenario, dt_s).gap_m > 0.1
         timely = pred.t_closest_s >= scenario.approach_min_s
-        collide = start_ok & timely & (pred.gap_m < -COLLISION_MARGIN_M)
+        collide = start_ok & timely & (pred.robust_gap_m < -COLLISION_MARGIN_M)
         safe = start_ok & (pred.gap_m > scenario.near_miss_gap_m + 0.05)
         brake: BrakePlan | None = None
         yielding = -1

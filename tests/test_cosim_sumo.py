@@ -34,7 +34,8 @@ def test_all_kinds_present(cross4_gt_200: Rows) -> None:
     kinds = {r["kind"] for r in runs}
     assert kinds == {"safe", "near_miss", "collision"}
     near = [r for r in runs if r["kind"] == "near_miss"]
-    assert all(0.0 < r["min_gap_m"] < 0.40 for r in near)
+    # a near miss came within 0.4 m; a gap of 0 only where SUMO missed a contact the geometry saw
+    assert all(r["min_gap_m"] < 0.40 and (r["min_gap_m"] > 0.0 or r["geom_collision"]) for r in near)
     assert any(r["planned_kind"] == "near_miss" and not np.isnan(r["v0_brake_time_s"]) for r in near) or any(
         not np.isnan(r["v1_brake_time_s"]) for r in near
     )
