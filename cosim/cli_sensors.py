@@ -47,7 +47,7 @@ def render_run(data: Path, run_id: int, out: Path, ego: str = "v0", width_px: in
     images = []
     for rec in frames.sort_values("frame").itertuples(index=False):
         snap = Snapshot.build(
-            float(rec.time_s),
+            float(str(rec.time_s)),
             [str(rec.ego_id), str(rec.target_id)],
             [rec.ego_x_m, rec.tgt_x_m],
             [rec.ego_y_m, rec.tgt_y_m],

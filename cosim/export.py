@@ -85,20 +85,20 @@ def export_run(data: Path, run_id: int, out: Path) -> Path:
     length = float(vehicle["length_m"])
     fcd = ET.Element("fcd-export")
     for time_s, group in frames.groupby("time_s", sort=True):
-        step = ET.SubElement(fcd, "timestep", time=f"{float(time_s):.3f}")
+        step = ET.SubElement(fcd, "timestep", time=f"{float(str(time_s)):.3f}")
         seen: set[str] = set()
         for rec in group.itertuples(index=False):
-            for prefix, vid in (("ego", rec.ego_id), ("tgt", rec.target_id)):
+            for prefix, vid in (("ego", str(rec.ego_id)), ("tgt", str(rec.target_id))):
                 if vid in seen:
                     continue
-                seen.add(str(vid))
+                seen.add(vid)
                 h = float(getattr(rec, f"{prefix}_heading_rad"))
                 fx = float(getattr(rec, f"{prefix}_x_m")) + 0.5 * length * np.cos(h)
                 fy = float(getattr(rec, f"{prefix}_y_m")) + 0.5 * length * np.sin(h)
                 ET.SubElement(
                     step,
                     "vehicle",
-                    id=str(vid),
+                    id=vid,
                     x=f"{fx:.4f}",
                     y=f"{fy:.4f}",
                     angle=f"{float(heading_rad_to_sumo_angle(h)):.3f}",

@@ -281,18 +281,18 @@ def load_network(src: NetworkSource, force_build: bool = False) -> Network:
     root = ET.parse(net_file).getroot()
     for edge in root.iter("edge"):
         internal = edge.get("function") == "internal"
-        for lane in edge.iter("lane"):
+        for elem in edge.iter("lane"):
             shape = np.array(
-                [[float(c) for c in pt.split(",")[:2]] for pt in lane.get("shape", "").split()],
+                [[float(c) for c in pt.split(",")[:2]] for pt in elem.get("shape", "").split()],
                 dtype=np.float64,
             )
-            lid = lane.get("id", "")
+            lid = elem.get("id", "")
             lanes[lid] = Lane(
                 id=lid,
                 edge_id=edge.get("id", ""),
-                index=int(lane.get("index", "0")),
-                length_m=float(lane.get("length", "0")),
-                width_m=float(lane.get("width", "3.2")),
+                index=int(elem.get("index", "0")),
+                length_m=float(elem.get("length", "0")),
+                width_m=float(elem.get("width", "3.2")),
                 shape=shape,
                 internal=internal,
                 outgoing=(),

@@ -150,7 +150,7 @@ def _predict(
     # the closest approach of a planned safe run counts until a vehicle really leaves (conservative)
     hit_gap, _ = _min_until_stop(sep, (sep < 0) & ~leaving, both_clear | leaving)
     gap, t_idx = _min_until_stop(sep, sep < 0, both_clear | arrived)
-    return _Prediction(np.minimum(gap, np.where(hit_gap < 0, hit_gap, gap)), hit_gap, t_idx * dt_s)
+    return _Prediction(gap, hit_gap, np.asarray(t_idx * dt_s, dtype=np.float64))
 
 
 def _min_until_stop(

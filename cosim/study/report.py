@@ -37,7 +37,7 @@ def _plt() -> Any:
 
 def _run_curve(scores: pd.DataFrame, run_id: int, kind: str) -> pd.DataFrame:
     s = scores[(scores["run_id"] == run_id) & (scores["model"] == kind)]
-    curve: pd.DataFrame = s.groupby("frame", as_index=False)["probability"].max()
+    curve = s.groupby("frame", as_index=False).agg(probability=("probability", "max"))
     return curve
 
 
