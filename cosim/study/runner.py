@@ -360,7 +360,8 @@ def run_study(
         key = f"{tid}/{cell.config.model.model_dump_json()}"
         if key not in trained:
             trained[key] = _models_for(store, study, cell, by_id.get(tid), ex.chunk_runs)
-        results.append(evaluate_cell(store, study, cell, by_id[cell.id], trained[key]))
+        evaluate_cell(store, study, cell, by_id[cell.id], trained[key])
+        results.append(store.read_cell(cell.id))  # the stored form, so a resumed summary is identical
     kinds = base_config(study).model.kinds
     store.write_summary(summary_frame(study, results, kinds))
     manifest = store.read_manifest()

@@ -1,0 +1,20 @@
+# v2v_penetration: how many vehicles must carry an OBU for V2V to give the warning time back?
+# cross4 with its buildings; the penetration (probability each vehicle is equipped, drawn per run)
+# sweeps 0..1; each cell is also perceived with buildings and no V2V (ego only) and without buildings
+# (reference), so WTL and the time recovered by V2V come out per cell. One LSTM for the network.
+name: v2v_penetration
+description: >
+  V2V penetration 0-100% at the occluded crossing: median TTA, WTL and time recovered by V2V.
+seed: 21
+networks: [cross4]
+runs: 400
+v2v: {channel: {model: ideal}}
+model:
+  kinds: [lstm]
+  retrain: per_network
+  train_runs: 400
+  config: {train: {epochs: 20}}
+evaluation: {twins: true}
+sweep:
+  grid:
+    v2v.penetration: [0.0, 0.25, 0.5, 0.75, 1.0]

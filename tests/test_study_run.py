@@ -1,0 +1,174 @@
+"""End-to-end studies on a tiny sweep: local pool vs Ray, kill -9 then --resume, the HTML report."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from cosim.cli import main
+
+pytestmark = pytest.mark.sumo
+
+TINY = """\
+# tiny test study
+name: tiny
+seed: 3
+networks: [cross4]
+runs: 12
+perception: {perception}
+model: {{kinds: [lstm], train_runs: 12, config: {{model: {{hidden: 8}}, train: {{epochs: 1}}}}}}
+evaluation: {{twins: true, bootstrap: 10}}
+execution: {{workers: 2, chunk_runs: 2}}
+sweep: {{grid: {{v2v.penetration: [0.0, 1.0]}}}}
+"""
+
+
+def _write(tmp: Path, perception: str = "los") -> Path:
+    path = tmp / "tiny.yaml"
+    path.write_text(TINY.format(perception=perception))
+    return path
+
+
+def _tables(root: Path) -> dict[str, pd.DataFrame]:
+    out = {}
+    for cell in sorted((root / "cells").iterdir()):
+        for name in ("runs", "frames", "scores"):
+            out[f"{cell.name}/{name}"] = pd.read_parquet(cell / f"{name}.parquet")
+        for twin in sorted((cell / "twins").glob("*")):
+            out[f"{cell.name}/{twin.name}/runs"] = pd.read_parquet(twin / "runs.parquet")
+    return out
+
+
+@pytest.fixture(scope="module")
+def local_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    tmp = tmp_path_factory.mktemp("local")
+    out = tmp / "out"
+    assert main(["study", "run", str(_write(tmp)), "--out", str(out), "--no-progress"]) == 0
+    return out
+
+
+def test_layout_summary_and_report(local_run: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    manifest = (local_run / "manifest.json").read_text()
+    assert "study_digest" in manifest and "versions" in manifest
+    summary = pd.read_csv(local_run / "summary.csv")
+    assert len(summary) == 2 and set(summary["v2v.penetration"]) == {0.0, 1.0}
+    for col in (
+        "collision_share",
+        "f1",
+        "f1_lo",
+        "f1_hi",
+        "auc",
+        "tta_median_s",
+        "false_alarm_rate",
+        "wtl_s",
+    ):
+        assert col in summary.columns
+    assert summary["runs"].tolist() == [12, 12]
+    assert "recovered_s" in summary.columns  # the V2V cell has ego-only twins
+    runs = pd.read_parquet(local_run / "cells" / summary["cell"][0] / "runs.parquet")
+    assert runs["run_id"].tolist() == list(range(12))
+    assert list((local_run / "models").glob("lstm-*/model.pt"))
+    html = (local_run / "report.html").read_text()
+    assert html.count("data:image/png;base64,") >= 2 and (local_run / "report.md").is_file()
+    assert (local_run / "figures" / "trajectories.png").is_file()
+    assert main(["report", str(local_run)]) == 0
+    assert "report.html" in capsys.readouterr().out
+
+
+def test_html_report_renders_in_chromium(local_run: Path, tmp_path: Path) -> None:
+    browser = next(
+        (b for b in ("chromium", "chromium-browser", "google-chrome", "chrome") if shutil.which(b)), None
+    )
+    if browser is None:
+        pytest.skip("no headless Chromium installed (manual check: open report.html, figures visible)")
+    shot = tmp_path / "shot.png"
+    subprocess.run(
+        [
+            browser,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            f"--screenshot={shot}",
+            "--window-size=1200,2000",
+            (local_run / "report.html").as_uri(),
+        ],
+        check=True,
+        timeout=60,
+        capture_output=True,
+    )
+    assert shot.stat().st_size > 10_000
+
+
+def test_ray_equals_local(local_run: Path, tmp_path: Path) -> None:
+    pytest.importorskip("ray")
+    import ray
+
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        out = tmp_path / "ray"
+        code = main(
+            ["study", "run", str(_write(tmp_path)), "--out", str(out), "--executor", "ray", "--no-progress"]
+        )
+        assert code == 0
+    finally:
+        ray.shutdown()
+    a, b = _tables(local_run), _tables(out)
+    assert a.keys() == b.keys()
+    for key in a:
+        pd.testing.assert_frame_equal(a[key], b[key], obj=key)
+
+
+def test_kill9_then_resume(local_run: Path, tmp_path: Path) -> None:
+    study = _write(tmp_path)
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "cosim.cli", "study", "run", str(study), "--out", str(out), "--no-progress"]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    try:
+        while time.time() < deadline:
+            if len(list(out.glob("cells/*/chunks/*.runs.parquet"))) >= 3:
+                break
+            if proc.poll() is not None:
+                pytest.fail("the study finished before it could be killed")
+            time.sleep(0.05)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert not (out / "summary.csv").exists()
+    done_before = len(list(out.glob("cells/*/chunks/*.runs.parquet")))
+    assert main(["study", "run", str(study), "--out", str(out), "--no-progress"]) == 2  # needs --resume
+    assert main(["study", "run", str(study), "--out", str(out), "--resume", "--no-progress"]) == 0
+    assert len(list(out.glob("cells/*/chunks/*.runs.parquet"))) >= done_before
+    a, b = _tables(local_run), _tables(out)
+    assert a.keys() == b.keys()
+    for key in a:
+        if key.endswith("runs"):
+            assert b[key]["run_id"].tolist() == list(range(12)), key
+        pd.testing.assert_frame_equal(a[key], b[key], obj=key)
+    pd.testing.assert_frame_equal(pd.read_csv(local_run / "summary.csv"), pd.read_csv(out / "summary.csv"))
+
+
+def test_resume_of_finished_study_is_a_no_op(local_run: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    study = local_run.parent / "tiny.yaml"
+    before = (local_run / "summary.csv").read_text()
+    t0 = time.perf_counter()
+    assert main(["study", "run", str(study), "--out", str(local_run), "--resume", "--no-progress"]) == 0
+    assert time.perf_counter() - t0 < 30
+    assert (local_run / "summary.csv").read_text() == before
+
+
+def test_resume_with_another_study_is_refused(
+    local_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    other = tmp_path / "other.yaml"
+    other.write_text(TINY.format(perception="los").replace("seed: 3", "seed: 4"))
+    assert main(["study", "run", str(other), "--out", str(local_run), "--resume"]) == 2
+    assert "different study" in capsys.readouterr().err

@@ -1,0 +1,158 @@
+"""Study files: malformed files give one line naming the field and exit 2; sweeps, geometry, registry."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from cosim.cli import main
+
+BASE = """\
+name: t
+networks: [cross4]
+runs: 4
+"""
+
+# (extra YAML appended to / replacing BASE, text the error line must contain)
+MALFORMED: list[tuple[str, str, str]] = [
+    ("int_name", "name: 5\nnetworks: [cross4]\nruns: 4\n", "name"),
+    ("space_name", "name: my study\nnetworks: [cross4]\nruns: 4\n", "name"),
+    ("unknown_top_key", BASE + "colour: red\n", "colour"),
+    ("negative_runs", "name: t\nnetworks: [cross4]\nruns: -3\n", "runs"),
+    ("string_runs", "name: t\nnetworks: [cross4]\nruns: many\n", "runs"),
+    ("zero_runs", "name: t\nnetworks: [cross4]\nruns: 0\n", "runs"),
+    ("empty_networks", "name: t\nnetworks: []\nruns: 4\n", "networks"),
+    ("unknown_network", "name: t\nnetworks: [atlantis]\nruns: 4\n", "networks"),
+    ("missing_networks", "name: t\nruns: 4\n", "networks"),
+    ("negative_seed", BASE + "seed: -1\n", "seed"),
+    ("empty_sweep", BASE + "sweep: {grid: {v2v.penetration: []}}\n", "sweep"),
+    ("sweep_unknown_root", BASE + "sweep: {grid: {weather.rain: [1]}}\n", "sweep.grid.weather.rain"),
+    ("sweep_unknown_leaf", BASE + "sweep: {grid: {occlusion.setbak_m: [1]}}\n", "occlusion.setbak_m"),
+    ("sweep_bad_type", BASE + "sweep: {grid: {v2v.penetration: [lots]}}\n", "v2v.penetration"),
+    ("sweep_out_of_range", BASE + "sweep: {zip: {v2v.channel.loss: [0.1, 1.5]}}\n", "v2v.channel.loss"),
+    ("zip_lengths", BASE + "sweep: {zip: {v2v.penetration: [0, 1], v2v.channel.loss: [0.1]}}\n", "zip"),
+    ("grid_and_zip", BASE + "sweep: {grid: {v2v.penetration: [0]}, zip: {v2v.penetration: [1]}}\n", "both"),
+    ("sweep_unknown_part", BASE + "sweep: {random: {v2v.penetration: [0]}}\n", "sweep.random"),
+    ("sweep_not_list", BASE + "sweep: {grid: {v2v.penetration: 0.5}}\n", "sweep.grid.v2v.penetration"),
+    ("unknown_model", BASE + "model: {kinds: [transformer]}\n", "model.kinds"),
+    ("bad_retrain", BASE + "model: {retrain: sometimes}\n", "model.retrain"),
+    ("retrain_none_no_path", BASE + "model: {retrain: none}\n", "model.path"),
+    ("model_path_missing", BASE + "model: {retrain: none, path: /nonexistent/model}\n", "model.path"),
+    ("train_runs_zero", BASE + "model: {train_runs: 0}\n", "model.train_runs"),
+    ("train_epochs_zero", BASE + "model: {config: {train: {epochs: 0}}}\n", "train.epochs"),
+    ("train_unknown_key", BASE + "model: {config: {bogus: 1}}\n", "bogus"),
+    ("negative_setback", BASE + "occlusion: {setback_m: -1}\n", "occlusion.setback_m"),
+    ("bad_buildings", BASE + "occlusion: {buildings: drawn}\n", "occlusion.buildings"),
+    ("shares_over_one", BASE + "scenario: {collision_share: 2}\n", "scenario.collision_share"),
+    ("zero_substeps", BASE + "sim: {substeps: 0}\n", "sim.substeps"),
+    ("loss_over_one", BASE + "v2v: {channel: {loss: 1.5}}\n", "v2v.channel.loss"),
+    ("camera_noise_str", BASE + "sensors: {camera: {bbox_noise_px: loud}}\n", "sensors.camera.bbox_noise_px"),
+    ("section_not_mapping", BASE + "v2v: 3\n", "v2v"),
+    ("unknown_executor", BASE + "execution: {executor: slurm}\n", "execution.executor"),
+    ("zero_workers", BASE + "execution: {workers: 0}\n", "execution.workers"),
+    ("negative_bootstrap", BASE + "evaluation: {bootstrap: -5}\n", "evaluation.bootstrap"),
+    ("bad_perception", BASE + "perception: magic\n", "perception"),
+    ("bad_yaml", "name: [unclosed\nnetworks: [cross4\n", "invalid YAML"),
+    ("tab_yaml", "name: t\n\tnetworks: [cross4]\n", "invalid YAML"),
+    ("root_list", "- name\n- t\n", "(root)"),
+]
+
+
+@pytest.mark.parametrize(("label", "text", "field"), MALFORMED, ids=[m[0] for m in MALFORMED])
+def test_malformed_study_one_line_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], label: str, text: str, field: str
+) -> None:
+    path = tmp_path / f"{label}.yaml"
+    path.write_text(text)
+    assert main(["study", "validate", str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("error: ") and field in err[0], err[0]
+    assert "Traceback" not in err[0]
+
+
+def test_malformed_count() -> None:
+    assert len(MALFORMED) >= 25
+
+
+def test_run_reports_first_problem(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "s.yaml"
+    path.write_text(BASE + "seed: -2\ncolour: 1\n")
+    assert main(["study", "run", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "seed" in err[0] and "and 1 more" in err[0]
+    assert not (tmp_path / "o").exists()
+
+
+def test_missing_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["study", "validate", str(tmp_path / "nope.yaml")]) == 2
+    assert "not found" in capsys.readouterr().err
+
+
+def test_every_problem_listed(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "s.yaml"
+    path.write_text("name: t\nnetworks: [cross4]\nruns: -1\nseed: -2\ncolour: 1\n")
+    assert main(["study", "validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    for field in ("runs", "seed", "colour"):
+        assert field in err
+
+
+@pytest.mark.parametrize("path", sorted(Path("studies").glob("*.yaml")), ids=lambda p: p.stem)
+def test_shipped_studies_validate(path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["study", "validate", str(path)]) == 0, capsys.readouterr().err
+    text = path.read_text()
+    assert text.startswith("#"), "each shipped study is documented at its top"
+
+
+def test_sweep_expansion_grid_times_zip() -> None:
+    from cosim.study.schema import Study
+    from cosim.study.sweep import expand_cells
+
+    study = Study.model_validate(
+        {
+            "name": "s",
+            "networks": ["cross4", "tjunction"],
+            "runs": 2,
+            "sweep": {
+                "grid": {"occlusion.setback_m": [0.5, 1.0]},
+                "zip": {"v2v.penetration": [0.0, 1.0, 0.5], "v2v.channel.loss": [0.0, 0.1, 0.2]},
+            },
+        }
+    )
+    cells = expand_cells(study)
+    assert len(cells) == 2 * 2 * 3
+    assert len({c.id for c in cells}) == len(cells)
+    c = cells[-1]
+    assert c.network == "tjunction" and c.config.occlusion.setback_m == 1.0
+    assert c.config.v2v.penetration == 0.5 and c.config.v2v.channel.loss == 0.2
+    assert cells[0].config.v2v.channel.loss == 0.0
+
+
+def test_unknown_executor_lists_valid() -> None:
+    from cosim.errors import ConfigError
+    from cosim.study.executors import make_executor
+
+    with pytest.raises(ConfigError, match="valid: local, ray"):
+        make_executor("slurm", 1, None, 0)
+
+
+@pytest.mark.sumo
+def test_generated_buildings_match_shipped_cross4() -> None:
+    import numpy as np
+
+    from cosim.networks import load_network, resolve_network
+    from cosim.study.geometry import corner_buildings
+
+    net = load_network(resolve_network("cross4"))
+    gen = corner_buildings(net, setback_m=0.75, size_m=4.0)
+    assert len(gen) == 4
+    shipped = sorted(
+        tuple(np.round(p.min(axis=0), 1)) + tuple(np.round(p.max(axis=0), 1)) for p in net.footprints.polygons
+    )
+    mine = sorted(tuple(np.round(p.min(axis=0), 1)) + tuple(np.round(p.max(axis=0), 1)) for p in gen.polygons)
+    assert shipped == mine
+    far = corner_buildings(net, setback_m=2.0, size_m=3.0)
+    assert all(np.abs(p).min() >= 2.3 for p in far.polygons)
+    assert len(corner_buildings(load_network(resolve_network("tjunction")), 0.5, 2.0)) == 3
