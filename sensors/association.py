@@ -30,12 +30,14 @@ class Candidate:
         cluster: the cluster.
         centre_ego: (2,) fitted box centre in the ego body frame, metres.
         d_m, theta_rad: eq. (7) range and bearing of ``centre_ego`` from the ego body centre.
+        ambiguity_m: :attr:`~sensors.boxfit.BoxFit.ambiguity_m` of the fit.
     """
 
     cluster: Cluster
     centre_ego: FloatArray
     d_m: float
     theta_rad: float
+    ambiguity_m: float = 0.0
 
 
 def candidates(
@@ -82,7 +84,7 @@ def candidates(
         )
         bx, by = cluster_to_ego(lidar, fit.centre[0], fit.centre[1])
         d, th = range_bearing(bx, by)
-        out.append(Candidate(c, np.array([float(bx), float(by)]), float(d), float(th)))
+        out.append(Candidate(c, np.array([float(bx), float(by)]), float(d), float(th), fit.ambiguity_m))
     return out
 
 

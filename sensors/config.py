@@ -146,6 +146,19 @@ class AssociationConfig(BaseModel):
     """Bearing gate (~7 deg): camera bearing is to the box centre in the image."""
     max_cluster_extent_m: float = Field(0.7, gt=0)
     """Clusters wider than this (walls) are not vehicle candidates; QCar diagonal is 0.47 m."""
+    max_centre_ambiguity_m: float = Field(0.015, ge=0)
+    """A matched cluster whose box fit leaves the centre more uncertain than this (fewer than 3 points,
+    a side hidden behind an occluder, length and width both fitting, too few rays on a far target:
+    :attr:`sensors.boxfit.BoxFit.ambiguity_m`) is not accepted as an association, so the frame falls
+    back to ``coop`` instead of yielding a wrong ``ego`` feature. The bound is geometric (noise-free
+    points); the estimate is the middle of the feasible interval, so its error is typically far below
+    it. 1.5 cm keeps noise-free frame-to-frame relative speed within 5 % on the cross4 runs. Applied
+    with ``sensors.noise`` off only: with noise the range noise (1 % of range, centimetres) is above
+    this scale and defeats the noise-free feasibility tests the bound rests on, so there only
+    ``min_fit_points`` applies."""
+    min_fit_points: int = Field(3, ge=1)
+    """A matched cluster with fewer points is not accepted as an association: with two points the box
+    orientation is not determined (they may lie on two sides)."""
     line_tolerance_m: float = Field(0.01, gt=0)
     """Point-to-face distance counted as on a face when fitting the rectangle (noise off: 1 mm used)."""
 
@@ -259,8 +272,10 @@ class V2VConfig(BaseModel):
     wheelbase, with the axles symmetric about the centre."""
     receiver_must_be_equipped: bool = True
     """An unequipped ego cannot receive (both ends need an OBU); False: only the sender's equipment counts."""
-    extrapolation: Literal["cv", "ctrv", "hold"] = "cv"
-    """How the latest message is carried to the frame time: constant velocity along the broadcast
-    heading (default), constant turn rate from the last two messages' unwrapped headings, or none."""
+    extrapolation: Literal["cv", "ca", "twist", "ctrv", "hold"] = "twist"
+    """How the latest message is carried to the frame time (see :mod:`sensors.v2v`): rigid-body
+    motion (SE(2) twist per metre of the last two messages, constant acceleration from their speed
+    change; default), constant acceleration along the broadcast heading, constant velocity along it,
+    constant turn rate from the last two messages' unwrapped headings, or none."""
     channel: ChannelConfig = ChannelConfig()
     """Delivery model."""

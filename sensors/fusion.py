@@ -8,9 +8,18 @@ Relative motion, one meaning for every source (ARCHITECTURE.md): with b(t) the t
 the ego body frame of frame t, Δb = b(t) - b(t-1), ``v = |Δb| / Δt`` and ``psi = atan2(-Δb_y, Δb_x)``
 (direction the target moves as seen from the ego, positive to the ego's right like theta). This fixes
 the paper's eq. 4 / eq. 8 argument swap. psi is the direction of a displacement, always in (-pi, pi].
-Fused psi/v are NaN on a track's first frame and on the first frame after a ``none`` gap; the difference
-may span a change of source (ego <-> coop). ``coop_psi/v`` difference consecutive cooperative positions
-only; ground truth uses true centres on consecutive frames of the pair.
+
+Which b(t-1) each source differences against, so that one bad or stale position never leaks into the
+motion of another source:
+
+* ``coop``: both ends come from the *current* message: b(t) and b(t-1) are the message carried to the
+  two frame times (``coop_prev_b``, put in the ego's pose of the previous frame, which the ego knows).
+  So ``coop_psi/v`` do not depend on what the previous frame's source was, nor on an older message; they
+  exist whenever a previous frame of the track exists (NaN only on the track's first frame).
+* ``ego``: the previous frame's LiDAR centre when that frame was ``ego`` too; otherwise the cooperative
+  estimate of the previous position (``coop_prev_b``) when a message is held; otherwise NaN.
+
+Ground truth uses true centres on consecutive frames of the pair.
 """
 
 from __future__ import annotations
@@ -39,6 +48,7 @@ class PairTrack:
     """Previous-frame state of one (ego, target) pair."""
 
     time_s: float = math.nan
+    mode: str = "none"
     fused_b: tuple[float, float] | None = None
     coop_b: tuple[float, float] | None = None
     gt_b: tuple[float, float] | None = None
@@ -77,20 +87,26 @@ class Fusion:
         ego_b: tuple[float, float] | None,
         coop_b: tuple[float, float] | None,
         gt_b: tuple[float, float],
+        coop_prev_b: tuple[float, float] | None = None,
     ) -> Fused:
         """Fuse one frame: ``ego_b`` is the associated LiDAR centre (None unless ``ego`` is possible),
-        ``coop_b`` the fresh cooperative centre (None unless ``coop`` is possible), ``gt_b`` the truth."""
+        ``coop_b`` the fresh cooperative centre (None unless ``coop`` is possible), ``gt_b`` the truth,
+        ``coop_prev_b`` the same message carried to the previous frame (see the module docstring; when
+        None, cooperative motion differences the previous frame's cooperative centre instead)."""
         tr = self.tracks.setdefault((ego_id, target_id), PairTrack())
         dt = time_s - tr.time_s if math.isfinite(tr.time_s) else math.nan
+        if coop_b is None or coop_prev_b is None or not all(map(math.isfinite, coop_prev_b)):
+            coop_prev_b = tr.coop_b if coop_b is not None else None
         if ego_b is not None:
             mode, b = "ego", ego_b
+            prev_b = tr.fused_b if tr.mode == "ego" else coop_prev_b
         elif coop_b is not None:
-            mode, b = "coop", coop_b
+            mode, b, prev_b = "coop", coop_b, coop_prev_b
         else:
-            mode, b = "none", None
-        psi, v = relative_motion(tr.fused_b, b, dt)
-        cpsi, cv = relative_motion(tr.coop_b, coop_b, dt)
+            mode, b, prev_b = "none", None, None
+        psi, v = relative_motion(prev_b, b, dt)
+        cpsi, cv = relative_motion(coop_prev_b, coop_b, dt)
         gpsi, gv = relative_motion(tr.gt_b, gt_b, dt)
         d, th = (math.hypot(*b), math.atan2(-b[1], b[0])) if b is not None else (math.nan, math.nan)
-        tr.time_s, tr.fused_b, tr.coop_b, tr.gt_b = time_s, b, coop_b, gt_b
+        tr.time_s, tr.mode, tr.fused_b, tr.coop_b, tr.gt_b = time_s, mode, b, coop_b, gt_b
         return Fused(mode, d, th, psi, v, cpsi, cv, gpsi, gv)

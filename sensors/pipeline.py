@@ -142,6 +142,8 @@ class SensorPipeline:
         self.fusion = Fusion()
         self._radius_m = max(sensors.camera.max_range_m, sensors.lidar.max_range_m) + 1.0
         self.last_scans: dict[str, Scan] = {}
+        self._prev_pose: dict[str, tuple[float, tuple[float, float, float]]] = {}
+        self._pose_now: dict[str, tuple[float, tuple[float, float, float]]] = {}
 
     @property
     def equipped(self) -> dict[str, bool]:
@@ -166,6 +168,8 @@ class SensorPipeline:
         for key in list(self.fusion.tracks):
             if key[0] not in present or key[1] not in present:
                 self.fusion.reset(*key)
+        self._prev_pose = {k: v for k, v in self._pose_now.items() if k in present}
+        self._pose_now = {vid: (snap.time_s, ego_pose(snap, k)) for k, vid in enumerate(ids)}
         all_corners = snap.corners()
         fit_len = float(np.median(snap.length_m)) if len(ids) else 0.0
         fit_wid = float(np.median(snap.width_m)) if len(ids) else 0.0
@@ -187,10 +191,21 @@ class SensorPipeline:
             clusters = self.lidar.clusters(scan) if near else []
             cands = candidates(scan, clusters, cfg.lidar, cfg.association, fit_len, fit_wid, noise, near=near)
             match = associate([(dets[n].d_m, dets[n].theta_rad) for n in detected], cands, cfg.association)
-            assoc: dict[int, int] = {n: m for n, m in zip(detected, match, strict=True) if m is not None}
+            assoc: dict[int, int] = {
+                n: m for n, m in zip(detected, match, strict=True) if m is not None and self._accept(cands[m])
+            }
             for n, j in enumerate(targets):
                 rows.append(self._row(snap, i, j, dets[n], cands[assoc[n]] if n in assoc else None))
         return rows
+
+    def _accept(self, cand: Candidate) -> bool:
+        """Whether a matched candidate's box fit is good enough to be an association (see
+        :class:`~sensors.config.AssociationConfig`); a refused match leaves the detection unassociated,
+        it does not pass to another cluster."""
+        a = self.sensors.association
+        if len(cand.cluster.rays) < a.min_fit_points:
+            return False
+        return self.sensors.noise or cand.ambiguity_m <= a.max_centre_ambiguity_m
 
     def _row(
         self, snap: Snapshot, i: int, j: int, det: CameraDetection, cand: Candidate | None
@@ -198,7 +213,9 @@ class SensorPipeline:
         ego_id, tgt_id = snap.ids[i], snap.ids[j]
         pose = ego_pose(snap, i)
         coop = (
-            self.network.observe(snap, ego_id, tgt_id, self.sensors.fusion.max_age_s)
+            self.network.observe(
+                snap, ego_id, tgt_id, self.sensors.fusion.max_age_s, self._prev_pose.get(ego_id)
+            )
             if self.network.can_receive(ego_id)
             else None
         )
@@ -207,7 +224,8 @@ class SensorPipeline:
         gbx, gby = world_to_ego(*pose, float(snap.x_m[j]), float(snap.y_m[j]))
         gt_b = (float(gbx), float(gby))
         gd, gth = range_bearing(gbx, gby)
-        fused = self.fusion.update(ego_id, tgt_id, snap.time_s, ego_b, coop_b, gt_b)
+        coop_prev_b = coop.previous_centre_ego if coop_b is not None and coop is not None else None
+        fused = self.fusion.update(ego_id, tgt_id, snap.time_s, ego_b, coop_b, gt_b, coop_prev_b)
         x1, y1, x2, y2 = det.bbox_px
         assoc = cand is not None
         nan = math.nan

@@ -10,12 +10,23 @@ step's state. Messages reach each receiver per the channel (:class:`Channel`); t
 newest one per sender (by generation time).
 
 Cooperative features at a frame time t: the latest message is carried to t by the configured
-extrapolation (default constant velocity along the broadcast heading at the broadcast speed; with an
-ideal channel this recovers the sender's true state at t on straight segments, i.e. the paper's
-"received reliably within the temporal resolution" assumption), converted to the body centre, then to
-the ego body frame with eqs. (5)-(6) and to range/bearing with eq. (7). ``ctrv`` also uses the yaw rate
-from the last two messages; their heading difference is wrapped to (-pi, pi] first (angle unwrapping),
-so a heading crossing +-pi does not fake a full turn.
+extrapolation, converted to the body centre, then to the ego body frame with eqs. (5)-(6) and to
+range/bearing with eq. (7). Models (``v2v.extrapolation``):
+
+* ``twist`` (default): rigid-body motion. The last two messages of the sender give the relative pose
+  (translation of the body centre in the earlier message's axes, unwrapped heading change: angle
+  unwrapping, so a heading crossing +-pi does not fake a full turn); its SE(2) logarithm per metre
+  travelled is carried on for the distance covered at constant acceleration (speed change between the
+  two messages over their interval, never reversing through a stop). Exact on straight segments at
+  constant acceleration and on arcs; with a single message it is ``ca``.
+* ``ca``: constant acceleration along the broadcast heading; ``cv``: constant velocity along the
+  broadcast heading (recovers the true state only at constant speed on straight segments); ``ctrv``:
+  constant turn rate from the last two messages' unwrapped headings at constant speed; ``hold``: none.
+
+With an ideal channel (noise off) this recovers the sender's state at t up to how much its motion
+changed since the message (at most 1 / rate_hz old), i.e. the paper's "received reliably within the
+temporal resolution" assumption. The same message is also carried to the previous frame's time for
+relative motion (see :mod:`sensors.fusion`).
 """
 
 from __future__ import annotations
@@ -177,7 +188,65 @@ def _ctrv(msg: V2VMessage, prev: V2VMessage | None, t: float, off: float) -> tup
     return body_centre_from_rear_axle(x, y, h1, off)
 
 
+def _travel_m(v0: float, a: float, tau: float) -> float:
+    """Distance covered in ``tau`` s (negative: backwards in time) from speed ``v0`` at constant
+    acceleration ``a``; the vehicle never reverses, so the speed stays 0 once it reaches 0 (a stop)."""
+    if a != 0.0 and v0 + a * tau < 0.0:
+        tau = -v0 / a
+    return v0 * tau + 0.5 * a * tau * tau
+
+
+def _acceleration(msg: V2VMessage, prev: V2VMessage | None) -> float:
+    """Speed change per second between the last two messages of a sender (0 without a previous one)."""
+    if prev is None or msg.gen_time_s - prev.gen_time_s <= _EPS_S:
+        return 0.0
+    return (msg.speed_mps - prev.speed_mps) / (msg.gen_time_s - prev.gen_time_s)
+
+
+def _ca(msg: V2VMessage, prev: V2VMessage | None, t: float, off: float) -> tuple[float, float]:
+    s = _travel_m(msg.speed_mps, _acceleration(msg, prev), t - msg.gen_time_s)
+    x = msg.x_m + s * math.cos(msg.heading_rad)
+    y = msg.y_m + s * math.sin(msg.heading_rad)
+    return body_centre_from_rear_axle(x, y, msg.heading_rad, off)
+
+
+def _se2_factors(w: float) -> tuple[float, float]:
+    """(sin w / w, (1 - cos w) / w), the SE(2) exponential's translation factors (series near 0)."""
+    if abs(w) < 1e-6:
+        return 1.0 - w * w / 6.0, 0.5 * w
+    return math.sin(w) / w, (1.0 - math.cos(w)) / w
+
+
+def _twist(msg: V2VMessage, prev: V2VMessage | None, t: float, off: float) -> tuple[float, float]:
+    # Rigid-body pose of each message: body centre + heading.
+    cx, cy = body_centre_from_rear_axle(msg.x_m, msg.y_m, msg.heading_rad, off)
+    if prev is None or msg.gen_time_s - prev.gen_time_s <= _EPS_S:
+        return _ca(msg, prev, t, off)
+    px, py = body_centre_from_rear_axle(prev.x_m, prev.y_m, prev.heading_rad, off)
+    dt = msg.gen_time_s - prev.gen_time_s
+    a = _acceleration(msg, prev)
+    moved_m = 0.5 * (msg.speed_mps + prev.speed_mps) * dt
+    if moved_m < 1e-4:
+        return _ca(msg, prev, t, off)
+    # Relative pose prev -> msg in prev's body axes, and its twist (SE(2) logarithm), per metre moved.
+    ch, sh = math.cos(prev.heading_rad), math.sin(prev.heading_rad)
+    gx, gy = cx - px, cy - py
+    bx, by = ch * gx + sh * gy, -sh * gx + ch * gy
+    w = float(wrap_angle(msg.heading_rad - prev.heading_rad))
+    fa, fb = _se2_factors(w)
+    det = fa * fa + fb * fb
+    ux, uy = (fa * bx + fb * by) / det, (-fb * bx + fa * by) / det
+    # Same twist carried on for the distance travelled at constant acceleration from the latest message.
+    f = _travel_m(msg.speed_mps, a, t - msg.gen_time_s) / moved_m
+    ga, gb = _se2_factors(w * f)
+    ex, ey = f * (ga * ux - gb * uy), f * (gb * ux + ga * uy)
+    cm, sm = math.cos(msg.heading_rad), math.sin(msg.heading_rad)
+    return cx + cm * ex - sm * ey, cy + sm * ex + cm * ey
+
+
 EXTRAPOLATIONS.register("hold", _hold)
+EXTRAPOLATIONS.register("ca", _ca)
+EXTRAPOLATIONS.register("twist", _twist)
 EXTRAPOLATIONS.register("cv", _cv)
 EXTRAPOLATIONS.register("ctrv", _ctrv)
 
@@ -191,6 +260,10 @@ class CoopObservation:
         age_s: frame time - generation time of the latest held message (NaN if none held).
         centre_ego: (bx, by) of the extrapolated target body centre (NaN if none held or too old).
         d_m, theta_rad: eq. (7) of ``centre_ego``.
+        previous_centre_ego: the same message carried to the previous frame's time and put in the
+            ego's body frame of that frame (the ego knows its own past pose), so that relative motion
+            over the frame interval comes from one message and one motion model (NaN when not asked
+            for, or when ``centre_ego`` is NaN).
     """
 
     received_new: bool
@@ -198,6 +271,7 @@ class CoopObservation:
     centre_ego: tuple[float, float]
     d_m: float
     theta_rad: float
+    previous_centre_ego: tuple[float, float] = (math.nan, math.nan)
 
 
 class V2VNetwork:
@@ -279,9 +353,17 @@ class V2VNetwork:
         """Newest message from ``sender`` held by ``receiver``."""
         return self._latest.get((receiver, sender))
 
-    def observe(self, snap: Snapshot, receiver: str, sender: str, max_age_s: float) -> CoopObservation:
+    def observe(
+        self,
+        snap: Snapshot,
+        receiver: str,
+        sender: str,
+        max_age_s: float,
+        previous: tuple[float, tuple[float, float, float]] | None = None,
+    ) -> CoopObservation:
         """Cooperative features of ``sender`` as seen by ``receiver`` at ``snap.time_s`` (clears the
-        "new message" flag of the pair)."""
+        "new message" flag of the pair). ``previous``: (time_s, receiver pose (x, y, heading)) of the
+        previous frame, for :attr:`CoopObservation.previous_centre_ego`."""
         key = (receiver, sender)
         new = key in self._new
         self._new.discard(key)
@@ -293,8 +375,15 @@ class V2VNetwork:
         age = t - msg.gen_time_s
         if age > max_age_s + _EPS_S:
             return CoopObservation(new, age, nan2, math.nan, math.nan)
-        cx, cy = self.extrapolate(msg, self._previous.get(key), t, self.cfg.rear_axle_offset_m)
+        prev_msg, off = self._previous.get(key), self.cfg.rear_axle_offset_m
+        cx, cy = self.extrapolate(msg, prev_msg, t, off)
         e = snap.index(receiver)
         bx, by = world_to_ego(float(snap.x_m[e]), float(snap.y_m[e]), float(snap.heading_rad[e]), cx, cy)
         d, th = range_bearing(bx, by)
-        return CoopObservation(new, age, (float(bx), float(by)), float(d), float(th))
+        prev_b = nan2
+        if previous is not None:
+            t0, (ex, ey, eh) = previous
+            px, py = self.extrapolate(msg, prev_msg, t0, off)
+            pbx, pby = world_to_ego(ex, ey, eh, px, py)
+            prev_b = (float(pbx), float(pby))
+        return CoopObservation(new, age, (float(bx), float(by)), float(d), float(th), prev_b)
