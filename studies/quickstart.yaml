@@ -1,7 +1,7 @@
 # quickstart: the README's main job, small enough for a laptop (< 3 minutes on 2 cores, training
 # included). One network (cross4 with its four corner buildings), 80 evaluation runs in each of two
 # cells that differ only by V2V penetration (0 = ego sensing only, 1 = every vehicle equipped), an
-# LSTM trained once on 80 separate runs of cross4 (2 epochs), every frame scored with the streaming
+# LSTM trained once on 80 separate runs of cross4 (40 epochs, about a second), every frame scored with the streaming
 # scorer, twins without buildings for the warning time lost. Ends by printing the report path.
 #
 #   sightline study run studies/quickstart.yaml --out studies_out/quickstart
@@ -18,7 +18,7 @@ model:
   train_runs: 80
   config:
     model: {hidden: 32}
-    train: {epochs: 2, batch_size: 32}
+    train: {epochs: 40, batch_size: 32}
 evaluation:
   twins: true
   bootstrap: 100

@@ -120,18 +120,21 @@ def cell_metrics(
     y, p = samples["y"].to_numpy(), samples["p"].to_numpy()
     groups = [np.asarray(g) for g in samples.groupby("run_id").indices.values()] if len(samples) else []
     point = prefix_metrics(y, p, threshold) if len(y) else {}
-    for key in ("precision", "recall", "f1", "auc"):
+    keys = ("precision", "recall", "f1", "auc")
+    boot: dict[str, list[float]] = {k: [] for k in keys}
+    for _ in range(n_boot if groups else 0):
+        pick = rng.integers(0, len(groups), len(groups))
+        sample = np.concatenate([groups[i] for i in pick])
+        m = prefix_metrics(y[sample], p[sample], threshold)
+        for k in keys:
+            if np.isfinite(m[k]):
+                boot[k].append(m[k])
+    for key in keys:
         out[key] = float(point.get(key, math.nan))
-
-        def stat(sample: np.ndarray, key: str = key) -> float:
-            ys = y[sample]
-            if key == "auc" and len(np.unique(ys)) < 2:
-                return math.nan
-            return float(prefix_metrics(ys, p[sample], threshold)[key]) if len(sample) else math.nan
-
-        out[f"{key}_lo"], out[f"{key}_hi"] = (
-            _bootstrap(groups, stat, n_boot, rng) if groups else (math.nan,) * 2
-        )
+        vals = boot[key]
+        ok = len(vals) >= 2
+        out[f"{key}_lo"] = float(np.percentile(vals, 2.5)) if ok else math.nan
+        out[f"{key}_hi"] = float(np.percentile(vals, 97.5)) if ok else math.nan
     per_run = run_table(data, scores, cfg, threshold)
     col = per_run[per_run["collision"].astype(bool)] if len(per_run) else per_run
     neg = per_run[~per_run["collision"].astype(bool)] if len(per_run) else per_run

@@ -137,6 +137,12 @@ def execute_task(task: SimTask) -> TaskResult:
     return out
 
 
+def _ray_task(task: SimTask) -> TaskResult:
+    """Ray entry point: one compute thread (Ray already sets OMP_NUM_THREADS=1), then the task."""
+    worker_init()
+    return execute_task(task)
+
+
 def _guarded(task: SimTask) -> TaskResult:
     try:
         return execute_task(task)
@@ -152,8 +158,33 @@ class Executor(Protocol):
     def close(self) -> None: ...
 
 
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")
+
+
+def worker_init() -> None:
+    """One compute thread per worker process (set before numpy/cv2/torch load), so N workers use N
+    cores instead of oversubscribing them: the sensor pipeline's libraries would otherwise spread
+    every worker over all cores and the pool would not scale."""
+    import os
+
+    for var in THREAD_VARS:
+        os.environ[var] = "1"
+    try:
+        import cv2
+
+        cv2.setNumThreads(1)
+    except ImportError:
+        pass
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:
+        pass
+
+
 class LocalExecutor:
-    """``workers`` spawned processes (``workers == 1``: in this process, no pool)."""
+    """``workers`` spawned processes, each with one compute thread (:func:`worker_init`)."""
 
     def __init__(self, workers: int, address: str | None = None, retries: int = 0) -> None:
         if address is not None:
@@ -162,12 +193,10 @@ class LocalExecutor:
         self.pool: ProcessPoolExecutor | None = None
 
     def map(self, tasks: Sequence[SimTask]) -> Iterator[tuple[SimTask, TaskResult]]:
-        if self.workers <= 1:
-            for task in tasks:
-                yield task, execute_task(task)
-            return
         if self.pool is None:
-            self.pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=mp.get_context("spawn"))
+            self.pool = ProcessPoolExecutor(
+                max_workers=self.workers, mp_context=mp.get_context("spawn"), initializer=worker_init
+            )
         pending: dict[Future[TaskResult], SimTask] = {}
         queue = list(tasks)
         while queue or pending:
@@ -206,7 +235,7 @@ class RayExecutor:
             except ConnectionError as exc:
                 raise ConfigError(f"--address {address}: cannot connect to a Ray cluster ({exc})") from None
             self.started = True
-        self.remote = ray.remote(num_cpus=1, max_retries=retries, retry_exceptions=False)(execute_task)
+        self.remote = ray.remote(num_cpus=1, max_retries=retries, retry_exceptions=False)(_ray_task)
 
     def map(self, tasks: Sequence[SimTask]) -> Iterator[tuple[SimTask, TaskResult]]:
         refs = {self.remote.remote(t): t for t in tasks}
