@@ -277,7 +277,8 @@ def write_report(root: Path) -> Path:
     figdir.mkdir(exist_ok=True)
     figures: list[tuple[str, Path]] = []
     if cells:
-        f = fig_trajectories(store, cells[0], kinds[0], figdir / "trajectories.png")
+        coop = [c for c in cells if (store.dataset_dir(c["id"]) / "twins" / "ego_only").is_dir()]
+        f = fig_trajectories(store, (coop or cells)[0], kinds[0], figdir / "trajectories.png")
         if f:
             figures.append(("Collision probability of representative runs (Fig. 3-4 style)", f))
     f = fig_model_bars(summary, kinds, figdir / "model_comparison.png")
