@@ -139,9 +139,19 @@ class ScenarioConfig(FrozenModel):
 
 
 class OcclusionConfig(FrozenModel):
-    """Buildings used for sensing (trajectories never depend on them)."""
+    """Buildings used for sensing (trajectories never depend on them).
+
+    ``buildings="network"`` uses the network's ``*.poly.xml``; ``"generated"`` puts one building in each
+    corner between adjacent junction arms (:mod:`cosim.buildings`), ``setback_m`` from the road edges and
+    ``size_m`` on a side, so occlusion geometry can be swept on any network.
+    """
 
     enabled: bool = Field(default=True, description="False removes every building for sensing (twin runs).")
+    buildings: Literal["network", "generated"] = Field(
+        default="network", description="Building source: the network's polygon file or generated corners."
+    )
+    setback_m: float = Field(default=0.75, ge=0, description="Generated buildings: gap to the road edge, m.")
+    size_m: float = Field(default=4.0, gt=0, description="Generated buildings: side length, m.")
 
 
 class SimulateConfig(FrozenModel):

@@ -142,8 +142,8 @@ def test_unknown_executor_lists_valid() -> None:
 def test_generated_buildings_match_shipped_cross4() -> None:
     import numpy as np
 
+    from cosim.buildings import corner_buildings
     from cosim.networks import load_network, resolve_network
-    from cosim.study.geometry import corner_buildings
 
     net = load_network(resolve_network("cross4"))
     gen = corner_buildings(net, setback_m=0.75, size_m=4.0)

@@ -72,10 +72,10 @@ def _session(ctx: Any) -> Any:
 
 def _context(network: str, config: Any, seed: int, sensing: bool) -> tuple[Any, Any]:
     """(SimContext with the cell's buildings, footprints), cached per process."""
+    from cosim.buildings import study_footprints
     from cosim.config import SimulateConfig
     from cosim.networks import resolve_network
     from cosim.runner import SimContext
-    from cosim.study.geometry import study_footprints
 
     key = (network, config.model_dump_json(), seed, sensing)
     cache: dict[Any, Any] = _STATE.setdefault("contexts", {})

@@ -16,7 +16,7 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from cosim.config import ScenarioConfig, SimConfig, apply_overrides
+from cosim.config import OcclusionConfig, ScenarioConfig, SimConfig, apply_overrides
 from cosim.errors import ConfigError
 from sensors.config import SensorsConfig, V2VConfig
 
@@ -27,20 +27,6 @@ random stream (``SeedSequence(seed, spawn_key=(id,))``)."""
 
 class _Frozen(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
-
-
-class StudyOcclusion(_Frozen):
-    """Buildings used for sensing (trajectories never depend on them).
-
-    ``buildings="network"`` uses the network's own ``*.poly.xml``; ``"generated"`` builds one corner
-    building per pair of adjacent junction arms (:mod:`cosim.study.geometry`), ``setback_m`` from the
-    road edge, a square of side ``size_m`` (a ``size_m`` x ``depth`` block across a T junction's stem).
-    """
-
-    enabled: bool = Field(default=True, description="False removes every building (twin reference runs).")
-    buildings: Literal["network", "generated"] = "network"
-    setback_m: float = Field(default=0.75, ge=0, description="Gap between road edge and building, m.")
-    size_m: float = Field(default=4.0, gt=0, description="Side of the corner building, m.")
 
 
 class ModelSection(_Frozen):
@@ -177,7 +163,7 @@ class CellConfig(_Frozen):
 
     sim: SimConfig = SimConfig()
     scenario: ScenarioConfig = ScenarioConfig()
-    occlusion: StudyOcclusion = StudyOcclusion()
+    occlusion: OcclusionConfig = OcclusionConfig()
     sensors: SensorsConfig = SensorsConfig()
     v2v: V2VConfig = V2VConfig()
     model: ModelSection = ModelSection()

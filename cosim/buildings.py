@@ -1,4 +1,4 @@
-"""Parametric corner buildings from a built network's junction and lane geometry.
+"""Parametric corner buildings from a network's junction and lane geometry (`occlusion.buildings`).
 
 For every junction that is not a dead end, the arms are the directions from the junction centre to
 its incoming/outgoing (non-internal) lanes. Between two neighbouring arms (angular gap < 180°) one
