@@ -19,7 +19,7 @@ from scipy.optimize import linear_sum_assignment
 from sensors.boxfit import fit_box
 from sensors.config import AssociationConfig, LidarConfig
 from sensors.geometry import FloatArray, range_bearing, wrap_angle
-from sensors.lidar import Cluster, Scan, cluster_to_ego, neighbour_rays
+from sensors.lidar import Cluster, Scan, cluster_to_ego, local_to_world, neighbour_rays
 
 
 @dataclass(frozen=True)
@@ -49,12 +49,16 @@ def candidates(
     width_m: float,
     noise: bool,
     near: Sequence[tuple[float, float]] | None = None,
+    background: FloatArray | None = None,
 ) -> list[Candidate]:
     """Fit a ``length_m`` x ``width_m`` box to every cluster no wider than ``max_cluster_extent_m``.
 
     ``near``: camera detections (d_m, theta_rad); when given, only clusters whose first point could pass
     the gates of one of them (gates widened by the box diagonal) are fitted, which saves the fits of
     building fragments (the result of :func:`associate` is unchanged).
+    ``background``: mapped static outlines, world segments (E, 2, 2) (the building footprints' edges);
+    a cluster whose points mostly lie on them (see ``AssociationConfig.background_gap_m``) is a piece
+    of building, not a vehicle candidate (a building corner seen through a gap fits a box corner).
     """
     tol = cfg.line_tolerance_m if noise else 1e-3
     diag = math.hypot(length_m, width_m)
@@ -72,6 +76,14 @@ def candidates(
         if c.extent_m > cfg.max_cluster_extent_m:
             continue
         r = float(np.mean(np.hypot(c.points[:, 0], c.points[:, 1])))
+        if background is not None and len(background):
+            gap = cfg.background_gap_m
+            if noise:
+                gap += 3.0 * math.hypot(lidar.range_noise_frac * r, lidar.range_noise_floor_m)
+            if 2 * int((_points_to_segments(local_to_world(scan, c.points), background) <= gap).sum()) > len(
+                c.points
+            ):
+                continue
         fit = fit_box(
             c.points,
             length_m,
@@ -86,6 +98,18 @@ def candidates(
         d, th = range_bearing(bx, by)
         out.append(Candidate(c, np.array([float(bx), float(by)]), float(d), float(th), fit.ambiguity_m))
     return out
+
+
+def _points_to_segments(pts: FloatArray, seg: FloatArray) -> FloatArray:
+    """Distance (K,) from each point (K, 2) to the nearest of the segments (E, 2, 2)."""
+    a, ab = seg[None, :, 0], seg[None, :, 1] - seg[None, :, 0]
+    ap = pts[:, None, :] - a
+    den = np.einsum("kej,kej->ke", ab, ab)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.clip(np.einsum("kej,kej->ke", ap, ab) / den, 0.0, 1.0)
+    t = np.where(den > 0, t, 0.0)
+    d = ap - t[..., None] * ab
+    return np.asarray(np.sqrt(np.einsum("kej,kej->ke", d, d)).min(axis=1))
 
 
 def associate(

@@ -146,19 +146,25 @@ class AssociationConfig(BaseModel):
     """Bearing gate (~7 deg): camera bearing is to the box centre in the image."""
     max_cluster_extent_m: float = Field(0.7, gt=0)
     """Clusters wider than this (walls) are not vehicle candidates; QCar diagonal is 0.47 m."""
-    max_centre_ambiguity_m: float = Field(0.015, ge=0)
+    max_centre_ambiguity_m: float = Field(0.005, ge=0)
     """A matched cluster whose box fit leaves the centre more uncertain than this (fewer than 3 points,
     a side hidden behind an occluder, length and width both fitting, too few rays on a far target:
     :attr:`sensors.boxfit.BoxFit.ambiguity_m`) is not accepted as an association, so the frame falls
     back to ``coop`` instead of yielding a wrong ``ego`` feature. The bound is geometric (noise-free
     points); the estimate is the middle of the feasible interval, so its error is typically far below
-    it. 1.5 cm keeps noise-free frame-to-frame relative speed within 5 % on the cross4 runs. Applied
+    it. Relative motion differences two fits, so at 0.3 m/s relative speed (4 cm per 7.4 Hz frame)
+    a 5 % speed tolerance needs centres good to a few millimetres: 5 mm keeps noise-free frame-to-frame
+    speed within 1.5 % and heading within 1.5 deg on 150 cross4 runs (1.5 cm: up to 11 %). Applied
     with ``sensors.noise`` off only: with noise the range noise (1 % of range, centimetres) is above
     this scale and defeats the noise-free feasibility tests the bound rests on, so there only
     ``min_fit_points`` applies."""
     min_fit_points: int = Field(3, ge=1)
     """A matched cluster with fewer points is not accepted as an association: with two points the box
     orientation is not determined (they may lie on two sides)."""
+    background_gap_m: float = Field(0.01, ge=0)
+    """LiDAR points closer than this to a mapped building outline (plus three range-noise standard
+    deviations with noise on) are static background; a cluster made mostly of them is not a vehicle
+    candidate. Vehicles keep to the roads, well clear of building walls."""
     line_tolerance_m: float = Field(0.01, gt=0)
     """Point-to-face distance counted as on a face when fitting the rectangle (noise off: 1 mm used)."""
 

@@ -189,7 +189,10 @@ class SensorPipeline:
             detected = [n for n, d in enumerate(dets) if d.detected]
             near = [(dets[n].d_m, dets[n].theta_rad) for n in detected]
             clusters = self.lidar.clusters(scan) if near else []
-            cands = candidates(scan, clusters, cfg.lidar, cfg.association, fit_len, fit_wid, noise, near=near)
+            background = edges[owner == OWNER_BUILDING]
+            cands = candidates(
+                scan, clusters, cfg.lidar, cfg.association, fit_len, fit_wid, noise, near, background
+            )
             match = associate([(dets[n].d_m, dets[n].theta_rad) for n in detected], cands, cfg.association)
             assoc: dict[int, int] = {
                 n: m for n, m in zip(detected, match, strict=True) if m is not None and self._accept(cands[m])
