@@ -96,6 +96,12 @@ def test_html_report_renders_in_chromium(local_run: Path, tmp_path: Path) -> Non
             "--headless",
             "--no-sandbox",
             "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            f"--user-data-dir={tmp_path / 'chromium-profile'}",
             f"--screenshot={shot}",
             "--window-size=1200,2000",
             (local_run / "report.html").as_uri(),
@@ -104,7 +110,14 @@ def test_html_report_renders_in_chromium(local_run: Path, tmp_path: Path) -> Non
         timeout=60,
         capture_output=True,
     )
-    assert shot.stat().st_size > 10_000
+    import cv2
+
+    image = cv2.imread(str(shot))
+    assert image is not None and image.shape[0] >= 1000
+    # the page is not blank and the embedded figures are drawn (their coloured lines and CI bands)
+    assert (image.min(axis=2) < 235).mean() > 0.03
+    coloured = (image.max(axis=2).astype(int) - image.min(axis=2).astype(int)) > 40
+    assert coloured.mean() > 0.001
 
 
 def test_ray_equals_local(local_run: Path, tmp_path: Path) -> None:
