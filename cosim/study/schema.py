@@ -16,9 +16,8 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from cosim.config import OcclusionConfig, ScenarioConfig, SimConfig, apply_overrides
+from cosim.config import SimulateConfig, apply_overrides
 from cosim.errors import ConfigError
-from sensors.config import SensorsConfig, V2VConfig
 
 TRAIN_RUN_ID_BASE = 10_000_000
 """Training runs use run ids from here on, so run ``i`` of a cell and training run ``j`` never share a
@@ -158,14 +157,9 @@ class Sweep(_Frozen):
         return list(self.grid) + list(self.zip)
 
 
-class CellConfig(_Frozen):
-    """Everything that may differ between cells: the sweepable part of a study."""
+class CellConfig(SimulateConfig):
+    """Everything that may differ between cells: the simulate config plus the model and perception."""
 
-    sim: SimConfig = SimConfig()
-    scenario: ScenarioConfig = ScenarioConfig()
-    occlusion: OcclusionConfig = OcclusionConfig()
-    sensors: SensorsConfig = SensorsConfig()
-    v2v: V2VConfig = V2VConfig()
     model: ModelSection = ModelSection()
     perception: Literal["auto", "pipeline", "los"] = Field(
         default="auto",
@@ -174,10 +168,8 @@ class CellConfig(_Frozen):
     )
 
     def simulate_dict(self) -> dict[str, Any]:
-        """The :class:`cosim.config.SimulateConfig` dict of this cell (occlusion reduced to ``enabled``)."""
-        data = self.model_dump(mode="json", include={"sim", "scenario", "sensors", "v2v"})
-        data["occlusion"] = {"enabled": self.occlusion.enabled}
-        return data
+        """The :class:`cosim.config.SimulateConfig` dict of this cell."""
+        return self.model_dump(mode="json", include=set(SimulateConfig.model_fields))
 
 
 class Study(_Frozen):
