@@ -49,6 +49,80 @@ def draw_frame_accelerations(params: DriverParams, n_frames: int, rng: np.random
     return np.asarray(rng.normal(params.a_mu_mps2, params.sigma_a_mps2, size=n_frames), dtype=np.float64)
 
 
+def _eq1_steps(
+    v: list[float],
+    cur: float,
+    n_from: int,
+    n_to: int,
+    eps: list[float],
+    substeps: int,
+    v_max: float,
+    dt_s: float,
+) -> float:
+    """Eq. (1) Euler steps ``n_from .. n_to - 1`` from speed ``cur``: fills ``v[n + 1]``, returns the last.
+
+    The arithmetic is exactly ``max(0, cur + eps_k * (1 - cur / v_max) * dt)`` per step (same operations
+    in the same order), one frame's factor at a time.
+    """
+    last_frame = len(eps) - 1
+    n = n_from
+    while n < n_to:
+        k = n // substeps
+        e = eps[k if k < last_frame else last_frame]
+        stop = (k + 1) * substeps
+        if stop > n_to or k >= last_frame:
+            stop = n_to
+        for m in range(n + 1, stop + 1):
+            cur = cur + e * (1.0 - cur / v_max) * dt_s
+            if not cur > 0.0:
+                cur = 0.0
+            v[m] = cur
+        n = stop
+    return cur
+
+
+def _first_step_at(t_s: float, n_from: int, n_to: int, dt_s: float) -> int:
+    """Smallest step ``n`` in ``[n_from, n_to)`` with ``n * dt_s >= t_s`` (``n_to`` if none)."""
+    n = max(n_from, int(t_s / dt_s) - 1)
+    while n > n_from and (n - 1) * dt_s >= t_s:
+        n -= 1
+    while n < n_to and n * dt_s < t_s:
+        n += 1
+    return min(n, n_to)
+
+
+def _brake_tail(
+    v: list[float],
+    cur: float,
+    n_on: int,
+    n_steps: int,
+    eps: list[float],
+    params: DriverParams,
+    dt_s: float,
+    substeps: int,
+    brake: BrakePlan,
+) -> None:
+    """Steps from the brake onset ``n_on`` on: decelerate to standstill, pause, then eq. (1) again."""
+    end = n_steps - 1
+    dv = brake.decel_mps2 * dt_s
+    n = n_on
+    while True:  # the brake step is taken at the onset even when the vehicle already stands still
+        cur = cur - dv
+        if not cur > 0.0:
+            cur = 0.0
+        v[n + 1] = cur
+        if cur == 0.0:
+            break
+        n += 1
+        if n >= end:
+            return
+    # standstill reached in step n: the brake steps go on (at 0) until the pause is over
+    resume = _first_step_at(n * dt_s + brake.pause_s, n + 1, end, dt_s)
+    for m in range(n + 2, resume + 1):
+        v[m] = 0.0
+    _eq1_steps(v, 0.0, resume, end, eps, substeps, params.v_max_mps, dt_s)
+
+
 def speed_profile(
     params: DriverParams,
     eps_mps2: FloatArray,
@@ -61,23 +135,46 @@ def speed_profile(
     if n_steps == 0:
         return np.empty(0, dtype=np.float64)
     eps = [float(e) for e in eps_mps2]
-    last_frame = len(eps) - 1
-    v_max = params.v_max_mps
     v = [0.0] * n_steps
-    cur = params.v_init_mps
-    v[0] = cur
-    stopped_at = -1.0
-    for n in range(n_steps - 1):
-        t = n * dt_s
-        if brake is not None and t >= brake.start_s and (stopped_at < 0 or t < stopped_at + brake.pause_s):
-            cur = max(0.0, cur - brake.decel_mps2 * dt_s)
-            if cur == 0.0 and stopped_at < 0:
-                stopped_at = t
-        else:
-            e = eps[min(n // substeps, last_frame)]
-            cur = max(0.0, cur + e * (1.0 - cur / v_max) * dt_s)
-        v[n + 1] = cur
+    v[0] = params.v_init_mps
+    end = n_steps - 1
+    n_on = end if brake is None else _first_step_at(brake.start_s, 0, end, dt_s)
+    cur = _eq1_steps(v, params.v_init_mps, 0, n_on, eps, substeps, params.v_max_mps, dt_s)
+    if brake is not None and n_on < end:
+        _brake_tail(v, cur, n_on, n_steps, eps, params, dt_s, substeps, brake)
     return np.array(v, dtype=np.float64)
+
+
+def brake_profiles(
+    params: DriverParams,
+    eps_mps2: FloatArray,
+    base_mps: FloatArray,
+    dt_s: float,
+    substeps: int,
+    onsets_s: FloatArray,
+    decel_mps2: float,
+    pause_s: float,
+) -> FloatArray:
+    """``speed_profile`` with ``BrakePlan(onset, decel, pause)`` for each onset, shape (J, len(base_mps)).
+
+    ``base_mps`` must be the brake-free ``speed_profile`` of the same vehicle: a braking profile equals it
+    up to the onset step, so only the steps from there on are computed (bit-identical results).
+    """
+    n_steps = len(base_mps)
+    out = np.empty((len(onsets_s), n_steps), dtype=np.float64)
+    if n_steps == 0:
+        return out
+    eps = [float(e) for e in eps_mps2]
+    base = [float(x) for x in base_mps]
+    end = n_steps - 1
+    for j, t_on in enumerate(onsets_s):
+        brake = BrakePlan(float(t_on), decel_mps2, pause_s)
+        n_on = _first_step_at(brake.start_s, 0, end, dt_s)
+        v = base[:]
+        if n_on < end:
+            _brake_tail(v, base[n_on], n_on, n_steps, eps, params, dt_s, substeps, brake)
+        out[j] = v
+    return out
 
 
 def distance_travelled(speeds_mps: FloatArray, dt_s: float) -> FloatArray:

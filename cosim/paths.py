@@ -47,6 +47,10 @@ class LanePath:
     xy_m: FloatArray = field(repr=False)
     heading_rad: FloatArray = field(repr=False)
     first_lane_length_m: float
+    _grid: _ArcGrid = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_grid", _ArcGrid(self.s_m, self.xy_m))
 
     @property
     def length_m(self) -> float:
@@ -54,13 +58,64 @@ class LanePath:
 
     def locate(self, s_m: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Centre-line x, y and heading at arc positions ``s_m`` (any shape), clamped to the path."""
-        s = np.clip(s_m, 0.0, self.length_m)
-        idx = np.clip(np.searchsorted(self.s_m, s, side="right") - 1, 0, len(self.s_m) - 2)
-        s0, s1 = self.s_m[idx], self.s_m[idx + 1]
-        w = np.where(s1 > s0, (s - s0) / np.where(s1 > s0, s1 - s0, 1.0), 0.0)
-        x = self.xy_m[idx, 0] + w * (self.xy_m[idx + 1, 0] - self.xy_m[idx, 0])
-        y = self.xy_m[idx, 1] + w * (self.xy_m[idx + 1, 1] - self.xy_m[idx, 1])
+        idx, w = self._grid.interval(s_m)
+        x, y = self._grid.xy(idx, w)
         return x, y, self.heading_rad[idx]
+
+    def locate_xy(self, s_m: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The x, y of :meth:`locate` only."""
+        idx, w = self._grid.interval(s_m)
+        return self._grid.xy(idx, w)
+
+
+class _ArcGrid:
+    """Interpolation tables of a path's samples ``(s_m, xy_m)`` for :meth:`LanePath.locate`.
+
+    The samples are piecewise uniform (each lane is sampled evenly), so the sample interval holding an
+    arc position is found by index arithmetic: a uniform grid finer than the smallest sample spacing
+    maps each grid cell to the interval holding its start, and one comparison on each side corrects by
+    at most one interval. Results are bit-identical to ``searchsorted`` followed by linear interpolation.
+    """
+
+    def __init__(self, s_m: FloatArray, xy_m: FloatArray) -> None:
+        s = np.ascontiguousarray(s_m, dtype=np.float64)
+        self.s = s
+        self.length_m = float(s[-1])
+        self.last = len(s) - 2
+        ds = np.diff(s)
+        self.nonzero = ds > 0
+        self.positive = bool(np.all(self.nonzero))
+        self.ds = ds if self.positive else np.where(self.nonzero, ds, 1.0)
+        self.x0 = np.ascontiguousarray(xy_m[:-1, 0])
+        self.y0 = np.ascontiguousarray(xy_m[:-1, 1])
+        self.dx = xy_m[1:, 0] - xy_m[:-1, 0]
+        self.dy = xy_m[1:, 1] - xy_m[:-1, 1]
+        pos = ds[ds > 0]
+        cell = 0.5 * float(pos.min()) if len(pos) else 1.0
+        self.inv_cell = 1.0 / cell
+        n_cells = int(self.length_m * self.inv_cell) + 2
+        starts = np.arange(n_cells) * cell
+        self.table = np.clip(np.searchsorted(s, starts, side="right") - 1, 0, self.last)
+        # coincident samples (zero-length intervals) break the one-step correction: binary search there
+        self.exact_grid = self.positive
+
+    def interval(self, s_m: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
+        """Index of the sample interval holding each (clamped) ``s_m`` and the weight within it."""
+        s = np.clip(s_m, 0.0, self.length_m)
+        if self.exact_grid:
+            t = self.table[np.minimum((s * self.inv_cell).astype(np.intp), len(self.table) - 1)]
+            idx = t + (self.s[t + 1] <= s) - (self.s[t] > s)
+            np.clip(idx, 0, self.last, out=idx)
+        else:
+            idx = np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, self.last)
+        if self.positive:
+            w = (s - self.s[idx]) / self.ds[idx]
+        else:
+            w = np.where(self.nonzero[idx], (s - self.s[idx]) / self.ds[idx], 0.0)
+        return idx, w
+
+    def xy(self, idx: NDArray[np.intp], w: FloatArray) -> tuple[FloatArray, FloatArray]:
+        return self.x0[idx] + w * self.dx[idx], self.y0[idx] + w * self.dy[idx]
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cosim.config import ScenarioConfig, SimConfig
-from cosim.driver import BrakePlan, DriverParams, distance_travelled, draw_frame_accelerations, speed_profile
+from cosim.driver import (
+    BrakePlan,
+    DriverParams,
+    brake_profiles,
+    distance_travelled,
+    draw_frame_accelerations,
+    speed_profile,
+)
 from cosim.paths import LanePath, PathPair
 
 FloatArray = NDArray[np.float64]
@@ -64,8 +71,8 @@ def _centres(
     path: LanePath, s_front: FloatArray, length_m: float
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Body centres as SUMO reports them: heading along the chord from the rear to the front bumper."""
-    xf, yf, _ = path.locate(s_front)
-    xr, yr, _ = path.locate(np.asarray(s_front) - length_m)
+    xf, yf = path.locate_xy(s_front)
+    xr, yr = path.locate_xy(np.asarray(s_front) - length_m)
     h = np.arctan2(yf - yr, xf - xr)
     return xf - 0.5 * length_m * np.cos(h), yf - 0.5 * length_m * np.sin(h), h
 
@@ -133,19 +140,26 @@ def _predict(
     last_a, last_b = zone_ends(pair, paths)
     sa2, sb2 = np.atleast_2d(s_a), np.atleast_2d(s_b)
     shape = np.broadcast_shapes(sa2.shape, sb2.shape)
+    arrived = (sa2 >= paths[0].length_m) | (sb2 >= paths[1].length_m)
+    leaving = (sa2 >= paths[0].length_m - END_MARGIN_M) | (sb2 >= paths[1].length_m - END_MARGIN_M)
+    both_clear = (sa2 - length > last_a - 1e-6) & (sb2 - length > last_b - 1e-6)
+    # Both minima below stop at a row's first end (leaving comes no later than arriving), so the steps
+    # after the last row's first end cannot matter: they are not evaluated.
+    ended = np.broadcast_to(both_clear | arrived, shape)
+    first_end = np.argmax(ended, axis=1)
+    horizon = int(first_end.max()) + 1 if ended[np.arange(shape[0]), first_end].all() else shape[1]
+    sa2, sb2 = sa2[:, :horizon], sb2[:, :horizon]
+    shape = (shape[0], horizon)
     # only steps where vehicle a's box overlaps its near zone can bring the boxes close
     (near_lo, near_hi), _ = _ordered(pair.near_m, pair, paths)
     cols = np.flatnonzero(((sa2 >= near_lo) & (sa2 - length <= near_hi)).any(axis=0))
     sep = np.full(shape, np.inf)
     if len(cols):
-        ca = np.broadcast_to(sa2, shape)[:, cols]
-        cb = np.broadcast_to(sb2, shape)[:, cols]
-        xa, ya, ha = _centres(paths[0], ca, length)
-        xb, yb, hb = _centres(paths[1], cb, length)
+        # a side given as one row (the other vehicle of a candidate batch) is located once, not per row
+        xa, ya, ha = _centres(paths[0], sa2[:, cols], length)
+        xb, yb, hb = _centres(paths[1], sb2[:, cols], length)
         sep[:, cols] = box_separation(xa, ya, ha, xb, yb, hb, length, width)
-    arrived = (sa2 >= paths[0].length_m) | (sb2 >= paths[1].length_m)
-    leaving = (sa2 >= paths[0].length_m - END_MARGIN_M) | (sb2 >= paths[1].length_m - END_MARGIN_M)
-    both_clear = (sa2 - length > last_a - 1e-6) & (sb2 - length > last_b - 1e-6)
+    arrived, leaving, both_clear = arrived[:, :horizon], leaving[:, :horizon], both_clear[:, :horizon]
     # contact counts for a planned collision only before either vehicle nears its path end (robust);
     # the closest approach of a planned safe run counts until a vehicle really leaves (conservative)
     hit_gap, _ = _min_until_stop(sep, (sep < 0) & ~leaving, both_clear | leaving)
@@ -265,13 +279,13 @@ def sample_run(
                 starts,
                 params,
                 eps,
+                speeds,
                 travel,
                 yielding,
                 horizon,
                 scenario,
                 sim,
                 dt_s,
-                n_steps,
                 scenario_rng,
             )
             if found is None:
@@ -289,36 +303,32 @@ def _plan_brake(
     starts: tuple[float, float],
     params: tuple[DriverParams, DriverParams],
     eps: tuple[FloatArray, ...],
+    speeds: list[FloatArray],
     travel: list[FloatArray],
     yielding: int,
     horizon_s: float,
     cfg: ScenarioConfig,
     sim: SimConfig,
     dt_s: float,
-    n_steps: int,
     rng: np.random.Generator,
 ) -> tuple[BrakePlan, FloatArray, float] | None:
     """A brake onset for vehicle ``yielding`` leaving a gap in (5 cm, near_miss_gap_m), or None."""
     decel = cfg.brake_decel_mps2.sample(rng)
     pause = cfg.brake_pause_s.sample(rng)
     onsets = np.arange(0.0, horizon_s, 3 * dt_s)
-    profiles = [
-        speed_profile(
-            params[yielding], eps[yielding], n_steps, dt_s, sim.substeps, BrakePlan(t, decel, pause)
-        )
-        for t in onsets
-    ]
-    moved = np.stack([distance_travelled(v, dt_s) for v in profiles])
+    base = speeds[yielding]
+    profiles = brake_profiles(params[yielding], eps[yielding], base, dt_s, sim.substeps, onsets, decel, pause)
+    moved = np.cumsum(profiles, axis=1) * dt_s
     other = 1 - yielding
     s_y = starts[yielding] + moved
-    s_o = np.broadcast_to(starts[other] + travel[other], s_y.shape)
+    s_o = starts[other] + travel[other]  # one row, broadcast against the J onsets
     s_a, s_b = (s_y, s_o) if yielding == 0 else (s_o, s_y)
     pred = _predict(pair, s_a, s_b, paths, cfg, dt_s)
     ok = np.flatnonzero((pred.gap_m > 0.05) & (pred.gap_m < cfg.near_miss_gap_m - 0.03))
     if len(ok) == 0:
         return None
     pick = int(rng.choice(ok))
-    return BrakePlan(float(onsets[pick]), decel, pause), profiles[pick], float(pred.gap_m[pick])
+    return BrakePlan(float(onsets[pick]), decel, pause), profiles[pick].copy(), float(pred.gap_m[pick])
 
 
 def _plan(

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from cosim.config import ScenarioConfig, SimConfig, TruncNormal
-from cosim.driver import BrakePlan, DriverParams, distance_travelled, speed_profile
+from cosim.driver import BrakePlan, DriverParams, brake_profiles, distance_travelled, speed_profile
+from cosim.paths import LanePath
 from cosim.runner import run_generators, sumo_step_s
 from cosim.scenario import box_separation
 from cosim.session import front_to_centre, heading_rad_to_sumo_angle, sumo_angle_to_heading_rad
@@ -106,3 +107,92 @@ def test_box_separation_analytic() -> None:
     # two 0.4 x 0.2 boxes nose to tail, 1 m between centres: 0.6 m apart; overlapping when 0.3 m apart
     sep = box_separation(0.0, 0.0, 0.0, np.array([1.0, 0.3]), 0.0, 0.0, 0.4, 0.2)
     assert sep == pytest.approx([0.6, -0.1])
+
+
+def _reference_speed_profile(
+    params: DriverParams, eps: np.ndarray, n_steps: int, dt: float, k: int, brake: BrakePlan | None
+) -> np.ndarray:
+    """The plain per-step loop of eq. (1) and the brake manoeuvre that ``speed_profile`` must reproduce."""
+    v = [0.0] * n_steps
+    cur = params.v_init_mps
+    if n_steps:
+        v[0] = cur
+    stopped_at = -1.0
+    for n in range(n_steps - 1):
+        t = n * dt
+        if brake is not None and t >= brake.start_s and (stopped_at < 0 or t < stopped_at + brake.pause_s):
+            cur = max(0.0, cur - brake.decel_mps2 * dt)
+            if cur == 0.0 and stopped_at < 0:
+                stopped_at = t
+        else:
+            cur = max(0.0, cur + float(eps[min(n // k, len(eps) - 1)]) * (1.0 - cur / params.v_max_mps) * dt)
+        v[n + 1] = cur
+    return np.array(v, dtype=np.float64)
+
+
+def test_speed_profiles_bit_identical_to_reference_loop() -> None:
+    """Fast profiles (frame-wise eq. 1, brake tails from the onset) equal the per-step loop exactly."""
+    rng = np.random.default_rng(4)
+    for case in range(300):
+        v_max = float(rng.uniform(1.0, 7.0))
+        v0 = 0.0 if case % 9 == 0 else float(rng.uniform(0.0, 1.0)) * v_max
+        params = DriverParams(v_max, 0.25, 0.08, v0)
+        dt, k = (0.027, 5) if case % 2 else (0.01, int(rng.integers(1, 6)))
+        n = int(rng.integers(0, 400))
+        # negative factors (speed clamped at 0), and fewer factors than frames (the last one is reused)
+        eps = rng.normal(0.25 if case % 3 else -0.05, 0.3, max(1, n // k + (2 if case % 4 else -5)))
+        pause = 0.0 if case % 5 == 0 else float(rng.uniform(0.0, 1.5))
+        brake = BrakePlan(float(rng.uniform(-0.1, 1.1 * n * dt)), float(rng.uniform(0.5, 30.0)), pause)
+        for plan in (None, brake):
+            ref = _reference_speed_profile(params, eps, n, dt, k, plan)
+            assert speed_profile(params, eps, n, dt, k, plan).tobytes() == ref.tobytes()
+        if n and case % 3 == 0:
+            onsets = np.arange(0.0, n * dt, 3 * dt)
+            base = speed_profile(params, eps, n, dt, k)
+            got = brake_profiles(params, eps, base, dt, k, onsets, brake.decel_mps2, pause)
+            for j, t_on in enumerate(onsets):
+                plan = BrakePlan(t_on, brake.decel_mps2, pause)
+                assert got[j].tobytes() == _reference_speed_profile(params, eps, n, dt, k, plan).tobytes()
+
+
+def _reference_locate(path: LanePath, s_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    s = np.clip(s_m, 0.0, path.length_m)
+    idx = np.clip(np.searchsorted(path.s_m, s, side="right") - 1, 0, len(path.s_m) - 2)
+    s0, s1 = path.s_m[idx], path.s_m[idx + 1]
+    w = np.where(s1 > s0, (s - s0) / np.where(s1 > s0, s1 - s0, 1.0), 0.0)
+    x = path.xy_m[idx, 0] + w * (path.xy_m[idx + 1, 0] - path.xy_m[idx, 0])
+    y = path.xy_m[idx, 1] + w * (path.xy_m[idx + 1, 1] - path.xy_m[idx, 1])
+    return x, y, path.heading_rad[idx]
+
+
+def _piecewise_path(rng: np.random.Generator, duplicate: bool) -> LanePath:
+    """Samples like ``cosim.paths._sample_path``: each lane evenly sampled at <= 2 cm, lanes chained."""
+    parts, offset = [np.zeros(1)], 0.0
+    for length in rng.uniform(0.01, 6.0, 5):
+        n = max(2, int(np.ceil(length / 0.02)) + 1)
+        parts.append(offset + np.linspace(0.0, length, n)[1:])
+        offset += length
+    s = np.concatenate(parts)
+    if duplicate:
+        s = np.insert(s, 7, s[7])
+    xy = np.cumsum(rng.normal(0.0, 0.02, (len(s), 2)), axis=0)
+    return LanePath("p", ("l",), ("e",), 0, s, xy, rng.uniform(-np.pi, np.pi, len(s)), float(s[-1]))
+
+
+def test_locate_grid_equals_binary_search_interpolation() -> None:
+    rng = np.random.default_rng(5)
+    for case in range(20):
+        path = _piecewise_path(rng, duplicate=case % 4 == 0)
+        s = np.concatenate(
+            [
+                rng.uniform(-1.0, path.length_m + 1.0, (50, 40)).ravel(),
+                path.s_m,
+                np.nextafter(path.s_m, -np.inf),
+                np.nextafter(path.s_m, np.inf),
+            ]
+        )
+        ref = _reference_locate(path, s)
+        got = path.locate(s)
+        for a, b in zip(ref, got, strict=True):
+            assert a.tobytes() == b.tobytes()
+        assert all(a.tobytes() == b.tobytes() for a, b in zip(ref[:2], path.locate_xy(s), strict=True))
