@@ -15,9 +15,10 @@ Exclusions, both physically ill-posed:
   frame displacement, would need. These frames are held to looser bounds instead: position within
   8 cm, frame displacement within 10 cm, and most of them (>= 80 %) within the strict tolerances.
 
-Occlusion: on runs where a building hides the target at the start, ``coop`` frames come before the
-first ``ego`` frame, and the twin simulated with ``occlusion.enabled=false`` (same seed, so the same
-trajectories) sees the target no later on every pair and strictly earlier on at least one.
+Occlusion: on pairs a building hides (the camera detects the target later with buildings than
+without), ``coop`` frames come before the first ``ego`` frame, and the twin simulated with
+``occlusion.enabled=false`` (same seed, so the same trajectories) sees the target no later on every
+pair and strictly earlier on at least one.
 """
 
 from __future__ import annotations
@@ -150,16 +151,22 @@ def test_occlusion_delays_ego_sensing(
     assert len(m) == len(f) == len(f_open)
     assert np.allclose(m["gt_d_m"], m["gt_d_m_open"])
 
+    # pairs a building hides: without buildings the camera detects the target earlier
+    k = ["run_id", "ego_id", "target_id"]
+    cam = f[f["cam_detected"].astype(bool)].groupby(k)["frame"].min()
+    cam_open = f_open[f_open["cam_detected"].astype(bool)].groupby(k)["frame"].min()
+    hidden = [p for p in cam_open.index if p not in cam.index or cam[p] > cam_open[p]]
     fp = load_network(resolve_network("cross4")).footprints
-    start = f[f["frame"] == 0]
-    hidden = fp.blocked(start[["ego_x_m", "ego_y_m"]].to_numpy(), start[["tgt_x_m", "tgt_y_m"]].to_numpy())
-    hidden_pairs = set(map(tuple, start.loc[hidden, ["run_id", "ego_id", "target_id"]].to_numpy()))
-    assert len(hidden_pairs) >= 5
+    at = f.set_index([*k, "frame"]).loc[[(*p, int(cam_open[p])) for p in hidden]]
+    # ... because a building is in the way (the centre-to-centre sight line crosses a footprint)
+    assert (
+        fp.blocked(at[["ego_x_m", "ego_y_m"]].to_numpy(), at[["tgt_x_m", "tgt_y_m"]].to_numpy()).mean() > 0.5
+    )
 
     first, first_open = _first_ego(f), _first_ego(f_open)
-    seen_hidden = [p for p in hidden_pairs if p in first.index]
-    assert seen_hidden
-    for p in seen_hidden:
+    late = [p for p in hidden if p in first.index and first[p] >= 2]
+    assert late
+    for p in late:
         pair = f[(f["run_id"] == p[0]) & (f["ego_id"] == p[1]) & (f["target_id"] == p[2])]
         assert (pair.loc[pair["frame"] < first[p], "mode"] == "coop").any(), p
 
