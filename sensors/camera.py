@@ -91,10 +91,16 @@ def box_points_3d(
     x_m: float, y_m: float, heading_rad: float, length_m: float, width_m: float, height_m: float
 ) -> FloatArray:
     """The 8 corners (8, 3) of a vehicle box standing on the ground: bottom 4 then top 4 (world, metres)."""
-    c = box_corners(x_m, y_m, heading_rad, length_m, width_m)[0]
-    bottom = np.column_stack([c, np.zeros(4)])
-    top = np.column_stack([c, np.full(4, height_m)])
-    return np.vstack([bottom, top])
+    return box_points_from_footprint(box_corners(x_m, y_m, heading_rad, length_m, width_m)[0], height_m)
+
+
+def box_points_from_footprint(corners: FloatArray, height_m: float) -> FloatArray:
+    """:func:`box_points_3d` from an already computed footprint (4, 2)."""
+    out = np.zeros((8, 3))
+    out[:4, :2] = corners
+    out[4:, :2] = corners
+    out[4:, 2] = height_m
+    return out
 
 
 def project_box(

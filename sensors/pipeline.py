@@ -12,12 +12,13 @@ False), ``v2v_rng`` the equipment draw, broadcast phases and channel (see :class
 from __future__ import annotations
 
 import math
+import statistics
 from collections.abc import Sequence
 
 import numpy as np
 
 from sensors.association import Candidate, associate, candidates
-from sensors.camera import Camera, CameraDetection, box_points_3d, fov_polygon
+from sensors.camera import Camera, CameraDetection, box_points_from_footprint, fov_polygon
 from sensors.config import SensorsConfig, V2VConfig
 from sensors.errors import GeometryError
 from sensors.fusion import Fusion, polar_to_b
@@ -171,8 +172,8 @@ class SensorPipeline:
         self._prev_pose = {k: v for k, v in self._pose_now.items() if k in present}
         self._pose_now = {vid: (snap.time_s, ego_pose(snap, k)) for k, vid in enumerate(ids)}
         all_corners = snap.corners()
-        fit_len = float(np.median(snap.length_m)) if len(ids) else 0.0
-        fit_wid = float(np.median(snap.width_m)) if len(ids) else 0.0
+        fit_len = statistics.median(snap.length_m.tolist()) if len(ids) else 0.0
+        fit_wid = statistics.median(snap.width_m.tolist()) if len(ids) else 0.0
         for i, ego_id in enumerate(ids):
             targets = [j for j in range(len(ids)) if j != i]
             if not targets:
@@ -184,7 +185,7 @@ class SensorPipeline:
             dets = []
             for j in targets:
                 occ = owner != j
-                box3d = box_points_3d(*ego_pose(snap, j), snap.length_m[j], snap.width_m[j], snap.height_m[j])
+                box3d = box_points_from_footprint(corners[j], float(snap.height_m[j]))
                 dets.append(self.camera.observe(pose, box3d, corners[j], edges[occ], self.sensor_rng, noise))
             detected = [n for n, d in enumerate(dets) if d.detected]
             near = [(dets[n].d_m, dets[n].theta_rad) for n in detected]
