@@ -38,6 +38,44 @@ class CausalNet(nn.Module):
         """Advance ``n`` tracks by one frame: ``x`` (n, C) → logits (n,), new state."""
         raise NotImplementedError
 
+    def stepper(self, n: int) -> Stepper | None:
+        """An in-place, preallocated :class:`Stepper` for ``n`` tracks, or ``None`` (use :meth:`step`)."""
+        return None
+
+
+class Stepper:
+    """Fast one-frame advance of a fixed set of ``n`` tracks, in place on preallocated buffers.
+
+    Feature-major: tracks are the *columns* of every buffer, so each gate / tap / channel block is a
+    contiguous row slice and one frame is a few BLAS ``addmm`` calls plus in-place pointwise ops, with
+    no allocation. The weights are a snapshot taken when the stepper is built (in eval mode): build a
+    new one after changing the net. :meth:`load` / :meth:`export` convert from / to the net's canonical
+    :data:`State` (track = dim 0, as :meth:`CausalNet.step` uses), so both paths can hand over.
+    """
+
+    n: int
+
+    def input(self) -> np.ndarray:
+        """float32 (C, n) view to write the next frame's normalised inputs into (before :meth:`step`)."""
+        raise NotImplementedError
+
+    def step(self) -> Tensor:
+        """Advance all ``n`` tracks by the frame in :meth:`input`; logits (1, n), a buffer overwritten by
+        the next call."""
+        raise NotImplementedError
+
+    def reset(self, cols: Tensor) -> None:
+        """Zero state (fresh tracks) for the track columns ``cols`` (long)."""
+        raise NotImplementedError
+
+    def load(self, state: State) -> None:
+        """Take the canonical per-track state (each tensor (n, ...))."""
+        raise NotImplementedError
+
+    def export(self) -> State:
+        """The canonical per-track state (fresh tensors)."""
+        raise NotImplementedError
+
 
 class RNNNet(CausalNet):
     """Unidirectional LSTM or GRU (``layers`` stacked, ``hidden`` units) and a linear head per step."""
@@ -74,6 +112,123 @@ class RNNNet(CausalNet):
                 new.append(h)
             inp = h
         return self.head(inp).squeeze(-1), new
+
+    def stepper(self, n: int) -> Stepper:
+        return RNNStepper(self, n)
+
+
+def _col(t: Tensor) -> Tensor:
+    return t.detach().reshape(-1, 1).clone()
+
+
+class RNNStepper(Stepper):
+    """LSTM / GRU, one fused ``addmm`` per layer on ``[input; h]`` (rows) with the net's weights.
+
+    Layer k keeps ``xh_k`` (in_k + H, n): rows ``[:in_k]`` its input, rows ``[in_k:]`` its hidden state
+    h_k; ``gates_k`` (4H, n). LSTM gate rows are reordered to (i, f, o, g) so one ``sigmoid_`` covers
+    three gates; the cell is ``c = f c + i g``, ``h = o tanh(c)``. GRU rows are (r, z, n_x, n_h) with
+    the weight ``[[W_ir, W_hr], [W_iz, W_hz], [W_in, 0], [0, W_hn]]`` so that
+    ``n = tanh(n_x + r n_h)`` and ``h = n + z (h - n)`` as in :class:`torch.nn.GRU`.
+    """
+
+    def __init__(self, net: RNNNet, n: int) -> None:
+        self.n = n
+        self.kind = net.kind
+        hid = net.hidden
+        rnn = net.rnn
+        self.w: list[Tensor] = []
+        self.b: list[Tensor] = []
+        self.xh: list[Tensor] = []
+        self.gates: list[Tensor] = []
+        self.c: list[Tensor] = []
+        with torch.no_grad():
+            for k in range(net.layers):
+                w_ih = getattr(rnn, f"weight_ih_l{k}").detach()
+                w_hh = getattr(rnn, f"weight_hh_l{k}").detach()
+                b_ih = getattr(rnn, f"bias_ih_l{k}").detach()
+                b_hh = getattr(rnn, f"bias_hh_l{k}").detach()
+                n_in = w_ih.shape[1]
+                if self.kind == "lstm":
+                    order = torch.cat(
+                        [
+                            torch.arange(0, 2 * hid),
+                            torch.arange(3 * hid, 4 * hid),
+                            torch.arange(2 * hid, 3 * hid),
+                        ]
+                    )
+                    w = torch.cat([w_ih, w_hh], dim=1)[order]
+                    b = (b_ih + b_hh)[order]
+                else:
+                    w = torch.zeros(4 * hid, n_in + hid)
+                    w[: 2 * hid, :n_in] = w_ih[: 2 * hid]
+                    w[: 2 * hid, n_in:] = w_hh[: 2 * hid]
+                    w[2 * hid : 3 * hid, :n_in] = w_ih[2 * hid :]
+                    w[3 * hid :, n_in:] = w_hh[2 * hid :]
+                    b = torch.cat([b_ih[: 2 * hid] + b_hh[: 2 * hid], b_ih[2 * hid :], b_hh[2 * hid :]])
+                self.w.append(w.contiguous())
+                self.b.append(_col(b))
+                self.xh.append(torch.zeros(n_in + hid, n))
+                self.gates.append(torch.empty(4 * hid, n))
+                self.c.append(torch.zeros(hid, n))
+            self.head_w = net.head.weight.detach().clone()
+            self.head_b = _col(net.head.bias)
+        self.hid = hid
+        self.h = [xh[xh.shape[0] - hid :] for xh in self.xh]
+        self.logits = torch.empty(1, n)
+        self._x = self.xh[0][: self.xh[0].shape[0] - hid].numpy()
+        g = self.gates
+        h = hid
+        if self.kind == "lstm":
+            self._v = [(gk[: 3 * h], gk[3 * h :], gk[:h], gk[h : 2 * h], gk[2 * h : 3 * h]) for gk in g]
+        else:
+            self._v = [(gk[: 2 * h], gk[:h], gk[h : 2 * h], gk[2 * h : 3 * h], gk[3 * h :]) for gk in g]
+
+    def input(self) -> np.ndarray:
+        return self._x
+
+    def step(self) -> Tensor:
+        last = len(self.w) - 1
+        for k, (w, b, xh, gates, h) in enumerate(
+            zip(self.w, self.b, self.xh, self.gates, self.h, strict=True)
+        ):
+            torch.addmm(b, w, xh, out=gates)
+            if self.kind == "lstm":
+                sig, g, i, f, o = self._v[k]
+                c = self.c[k]
+                sig.sigmoid_()
+                g.tanh_()
+                c.mul_(f).addcmul_(i, g)
+                torch.tanh(c, out=h)
+                h.mul_(o)
+            else:
+                rz, r, z, nx, nh = self._v[k]
+                rz.sigmoid_()
+                nh.mul_(r)
+                nx.add_(nh).tanh_()
+                h.sub_(nx).mul_(z).add_(nx)
+            if k < last:
+                self.xh[k + 1][: self.hid].copy_(h)
+        return torch.addmm(self.head_b, self.head_w, self.h[last], out=self.logits)
+
+    def reset(self, cols: Tensor) -> None:
+        for h, c in zip(self.h, self.c, strict=True):
+            h.index_fill_(1, cols, 0.0)
+            c.index_fill_(1, cols, 0.0)
+
+    def load(self, state: State) -> None:
+        per = 2 if self.kind == "lstm" else 1
+        for k, h in enumerate(self.h):
+            h.copy_(state[per * k].T)
+            if per == 2:
+                self.c[k].copy_(state[2 * k + 1].T)
+
+    def export(self) -> State:
+        out: State = []
+        for k, h in enumerate(self.h):
+            out.append(h.T.contiguous())
+            if self.kind == "lstm":
+                out.append(self.c[k].T.contiguous())
+        return out
 
 
 class CausalConv1d(nn.Module):

@@ -3,6 +3,13 @@
 :class:`StreamingScorer` keeps, per track, the last observed value of each held channel and the net's
 state (LSTM/GRU hidden state, TCN per-conv input rings); a step is one batched call over the tracks
 that received a frame. Outputs equal :func:`models.scoring.score_tracks` within float tolerance.
+
+Two paths share one state. When every slot steps, in slot order (all capacity tracks live), the net's
+:class:`~models.nets.Stepper` advances all of them in place on preallocated feature-major buffers (no
+allocation, no gather / scatter, inputs normalised straight into its input buffer). Any other step
+(a subset of slots) gathers those tracks' canonical state, calls :meth:`CausalNet.step`, and scatters
+it back; the state moves between the two forms only when the path changes. The stepper snapshots the
+net's weights: build a new scorer after changing them.
 """
 
 from __future__ import annotations
@@ -13,7 +20,7 @@ import numpy as np
 import torch
 
 from models.dataset import MODE_CODES, n_held, raw_channels
-from models.nets import State
+from models.nets import State, Stepper
 from models.training import TrainedModel
 
 
@@ -37,9 +44,18 @@ class StreamingScorer:
         self.held = np.zeros((0, self.n_hold))
         self._arange = np.zeros(0, dtype=np.int64)
         self.state: State = []
+        self._stepper: Stepper | None = None
+        self._fast = False  # True: the live state is in self._stepper, not self.state
         self._grow(max(1, capacity))
 
+    def _canonical(self) -> None:
+        if self._fast and self._stepper is not None:
+            with torch.inference_mode(False), torch.no_grad():
+                self.state = self._stepper.export()
+        self._fast = False
+
     def _grow(self, capacity: int) -> None:
+        self._canonical()
         extra = capacity - self.capacity
         self.held = np.concatenate([self.held, np.full((extra, self.n_hold), np.nan)])
         fresh = self.net.init_state(extra)
@@ -49,11 +65,19 @@ class StreamingScorer:
         self.free.extend(range(capacity - 1, self.capacity - 1, -1))
         self.capacity = capacity
         self._arange = np.arange(capacity)
+        self._stepper = self.net.stepper(capacity)
+        self._mask = np.zeros((capacity, self.n_hold), dtype=bool)
+        self._x64 = np.zeros((capacity, len(self.mean)))
+        self._nan = np.zeros((capacity, len(self.mean)), dtype=bool)
+        self._whole: np.ndarray | None = None  # a read-only slots array known to be all slots in order
 
     def _reset_slots(self, slots: list[int]) -> None:
         idx = torch.tensor(slots, dtype=torch.long)
-        with torch.no_grad():
-            self._zero(idx)
+        with torch.inference_mode():
+            if self._fast and self._stepper is not None:
+                self._stepper.reset(idx)
+            else:
+                self._zero(idx)
         self.held[slots] = np.nan
 
     def _zero(self, idx: torch.Tensor) -> None:
@@ -72,7 +96,11 @@ class StreamingScorer:
             fresh.append(slot)
         if fresh:
             self._reset_slots(fresh)
-        return np.fromiter((self.slots[k] for k in keys), dtype=np.int64, count=len(keys))
+        slots = np.fromiter((self.slots[k] for k in keys), dtype=np.int64, count=len(keys))
+        slots.flags.writeable = False
+        if len(slots) == self.capacity and bool((slots == self._arange).all()):
+            self._whole = slots
+        return slots
 
     def end(self, keys: Sequence[Hashable]) -> None:
         """Close tracks; their slots are reused."""
@@ -112,6 +140,10 @@ class StreamingScorer:
         """Fast path: ``slots`` (n,) from :meth:`open`, ``raw`` (n, C) unfilled channels
         (:func:`models.dataset.raw_channels`). Returns probabilities (n,)."""
         h = self.n_hold
+        whole = slots is self._whole or (len(slots) == self.capacity and bool((slots == self._arange).all()))
+        stepper = self._stepper
+        if whole and stepper is not None:
+            return self._step_all(stepper, raw)
         held = self.held[slots]
         kin = raw[:, :h]
         seen = np.isfinite(kin)
@@ -120,14 +152,36 @@ class StreamingScorer:
         x = raw.copy()
         x[:, :h] = held
         xn = np.nan_to_num((x - self.mean) / self.std, nan=0.0).astype(np.float32)
-        whole = len(slots) == self.capacity and bool(np.all(slots == self._arange))
-        with torch.no_grad():
+        self._canonical()
+        with torch.inference_mode():
             if whole:
                 logits, self.state = self.net.step(torch.from_numpy(xn), self.state)
             else:
-                idx = torch.from_numpy(slots)
+                idx = torch.from_numpy(np.array(slots, dtype=np.int64))
                 state = [s.index_select(0, idx) for s in self.state]
                 logits, new = self.net.step(torch.from_numpy(xn), state)
                 for s, n in zip(self.state, new, strict=True):
                     s.index_copy_(0, idx, n)
             return torch.sigmoid(logits).numpy().astype(np.float64)
+
+    def _step_all(self, stepper: Stepper, raw: np.ndarray) -> np.ndarray:
+        """Every slot, in slot order: hold, normalise into the stepper's input, advance in place."""
+        h = self.n_hold
+        if not self._fast:
+            with torch.no_grad():
+                stepper.load(self.state)
+            self.state = []
+            self._fast = True
+        kin = raw[:, :h]
+        np.isfinite(kin, out=self._mask)
+        np.copyto(self.held, kin, where=self._mask)
+        x = self._x64
+        np.subtract(self.held, self.mean[:h], out=x[:, :h])
+        if x.shape[1] > h:
+            np.subtract(raw[:, h:], self.mean[h:], out=x[:, h:])
+        np.divide(x, self.std, out=x)
+        np.isnan(x, out=self._nan)
+        np.copyto(x, 0.0, where=self._nan)  # never observed -> 0, as nan_to_num in the gathered path
+        np.copyto(stepper.input(), x.T, casting="same_kind")
+        with torch.inference_mode():
+            return stepper.step().sigmoid_().numpy()[0].astype(np.float64)

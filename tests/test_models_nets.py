@@ -151,3 +151,64 @@ def test_overfits_one_small_batch(name: str) -> None:
         prob = torch.sigmoid(net(x))[:, 3:]
     assert loss.item() < 0.05
     assert bool(((prob > 0.5).float() == y[:, 3:]).all())
+
+
+@pytest.mark.parametrize("name", NETS)
+@pytest.mark.parametrize("extra", [[], ["model.layers=1", "model.levels=3", "model.kernel_size=2"]])
+def test_stepper_equals_full_sequence(name: str, extra: list[str]) -> None:
+    net, _ = _net(name, extra=extra)
+    x = torch.randn(5, 40, 4, generator=torch.Generator().manual_seed(2))
+    stepper = net.stepper(5)  # type: ignore[operator]
+    if stepper is None:
+        pytest.skip("no in-place stepper")
+    with torch.inference_mode():
+        full = net(x)
+        got = []
+        for t in range(40):
+            stepper.input()[:] = x[:, t].T.numpy()
+            got.append(stepper.step()[0].clone())
+            if t == 17:  # canonical state round trip mid-track
+                stepper.load(stepper.export())
+    torch.testing.assert_close(torch.stack(got, 1), full, atol=1e-5, rtol=0)
+
+
+def _frame(rng: np.random.Generator, n: int) -> tuple[np.ndarray, ...]:
+    d = rng.uniform(2, 60, n)
+    th, ps = rng.uniform(-3, 3, n), rng.uniform(-3, 3, n)
+    v = rng.uniform(0, 20, n)
+    for a in (d, th, ps, v):
+        a[rng.random(n) < 0.3] = np.nan
+    mode = rng.choice(np.array(["ego", "coop", "none"]), n)
+    return d, th, ps, v, mode, rng.uniform(0, 1, n)
+
+
+@pytest.mark.parametrize("name", [*NETS, "ttc"])
+@pytest.mark.parametrize("extra", [[], ["data.mode_onehot=true", "data.message_age=true", "model.layers=1"]])
+def test_streaming_fast_path_matches_gathered_path(name: str, extra: list[str]) -> None:
+    """All-live steps (in-place stepper), subsets (gather / scatter), resets and growth, vs a scorer
+    whose capacity keeps it on the gathered path (itself checked against the full sequence above)."""
+    net, cfg = _net(name, extra=extra)
+    from models.dataset import n_channels
+
+    c = n_channels(cfg.data)  # type: ignore[attr-defined]
+    rng = np.random.default_rng(4)
+    norm = Normalizer(mean=rng.normal(size=c), std=rng.uniform(0.5, 2, c))
+    tm = TrainedModel(config=cfg, net=net, normalizer=norm, fingerprint="x")  # type: ignore[arg-type]
+    fast, slow = StreamingScorer(tm, capacity=4), StreamingScorer(tm, capacity=64)
+    live = ["k0", "k1", "k2", "k3"]
+    for t in range(40):
+        keys = list(live)
+        if t == 10:
+            keys = ["k0", "k1"]
+        if t == 15:
+            for s in (fast, slow):
+                s.end(["k2"])
+            live[2] = "k4"
+            keys = list(live)
+        if t == 30:
+            live.append("k5")
+            keys = list(live)
+        args = _frame(rng, len(keys))
+        np.testing.assert_allclose(fast.step(keys, *args), slow.step(keys, *args), atol=1e-5, rtol=0)
+        if t == 12 and net.stepper(1) is not None:  # type: ignore[operator]
+            assert fast._fast
