@@ -2,8 +2,12 @@
 
 Per frame and ego, the work is shared by all its targets: building edges near the ego are selected
 once, one LiDAR scan is cast against them and every other vehicle's outline, segmented, and every
-vehicle-sized cluster is box-fitted; each target then gets a camera observation (occluded by buildings
-and vehicles other than ego and target) and all detections are associated jointly.
+vehicle-sized cluster near a camera detection that does not lie on a mapped building outline is
+box-fitted; each target then gets a camera observation (occluded by buildings and vehicles other than
+ego and target) and all detections are associated jointly. A match is kept as an association only if
+its box fit is trustworthy (at least ``min_fit_points`` points and, with noise off, a centre ambiguity
+within ``max_centre_ambiguity_m``, see :class:`~sensors.config.AssociationConfig`); otherwise the
+frame falls back to ``coop``.
 
 Randomness: ``sensor_rng`` feeds camera and LiDAR noise (nothing is drawn when ``sensors.noise`` is
 False), ``v2v_rng`` the equipment draw, broadcast phases and channel (see :class:`~sensors.v2v.V2VNetwork`).
@@ -216,10 +220,13 @@ class SensorPipeline:
     ) -> dict[str, object]:
         ego_id, tgt_id = snap.ids[i], snap.ids[j]
         pose = ego_pose(snap, i)
+        # the ego's pose at the pair's previous frame, to carry the message back to that frame
+        prev = self._prev_pose.get(ego_id)
+        track = self.fusion.tracks.get((ego_id, tgt_id))
+        if prev is None or track is None or abs(prev[0] - track.time_s) > 1e-9:
+            prev = None
         coop = (
-            self.network.observe(
-                snap, ego_id, tgt_id, self.sensors.fusion.max_age_s, self._prev_pose.get(ego_id)
-            )
+            self.network.observe(snap, ego_id, tgt_id, self.sensors.fusion.max_age_s, prev)
             if self.network.can_receive(ego_id)
             else None
         )
