@@ -103,34 +103,46 @@ def _plan_row(plan: RunPlan) -> dict[str, Any]:
     return row
 
 
-def _gt_frame_rows(snap: Snapshot, frame: int) -> list[dict[str, Any]]:
-    rows: list[dict[str, Any]] = []
-    n = len(snap.ids)
-    for e in range(n):
-        bx, by = world_to_ego(snap.x_m[e], snap.y_m[e], snap.heading_rad[e], snap.x_m, snap.y_m)
-        d, theta = range_bearing(bx, by)
-        for t in range(n):
-            if t == e:
-                continue
-            rows.append(
-                {
-                    "frame": frame,
-                    "time_s": snap.time_s,
-                    "ego_id": snap.ids[e],
-                    "target_id": snap.ids[t],
-                    "ego_x_m": snap.x_m[e],
-                    "ego_y_m": snap.y_m[e],
-                    "ego_heading_rad": snap.heading_rad[e],
-                    "ego_speed_mps": snap.speed_mps[e],
-                    "tgt_x_m": snap.x_m[t],
-                    "tgt_y_m": snap.y_m[t],
-                    "tgt_heading_rad": snap.heading_rad[t],
-                    "tgt_speed_mps": snap.speed_mps[t],
-                    "gt_d_m": float(d[t]),
-                    "gt_theta_rad": float(theta[t]),
-                }
-            )
-    return rows
+def _gt_frame_rows(state: StepState, frame: int) -> list[dict[str, Any]]:
+    """Ground-truth rows of one frame, one per ordered (ego, target) pair.
+
+    The relative geometry is ``sensors.geometry.world_to_ego`` + ``range_bearing`` (eqs. 5-7) computed
+    for every pair at once: the same element-wise operations, so the same values.
+    """
+    ids, xs, ys, hs, vs = state.ids, state.x_m, state.y_m, state.heading_rad, state.speed_mps
+    n = len(ids)
+    pairs = [(e, t) for e in range(n) for t in range(n) if t != e]
+    if not pairs:
+        return []
+    ego = [e for e, _ in pairs]
+    tgt = [t for _, t in pairs]
+    ex, ey, eh = (
+        np.array([xs[e] for e in ego]),
+        np.array([ys[e] for e in ego]),
+        np.array([hs[e] for e in ego]),
+    )
+    bx, by = world_to_ego(ex, ey, eh, np.array([xs[t] for t in tgt]), np.array([ys[t] for t in tgt]))
+    d, theta = range_bearing(bx, by)
+    time_s = state.time_s
+    return [
+        {
+            "frame": frame,
+            "time_s": time_s,
+            "ego_id": ids[e],
+            "target_id": ids[t],
+            "ego_x_m": xs[e],
+            "ego_y_m": ys[e],
+            "ego_heading_rad": hs[e],
+            "ego_speed_mps": vs[e],
+            "tgt_x_m": xs[t],
+            "tgt_y_m": ys[t],
+            "tgt_heading_rad": hs[t],
+            "tgt_speed_mps": vs[t],
+            "gt_d_m": dk,
+            "gt_theta_rad": tk,
+        }
+        for (e, t), dk, tk in zip(pairs, d.tolist(), theta.tolist(), strict=True)
+    ]
 
 
 def simulate_run(ctx: SimContext, session: SumoSession, run_id: int) -> RunResult:
@@ -189,12 +201,18 @@ def _drive(
         [VehicleSpec(v.id, v.path.edges, v.path.depart_lane, v.depart_pos_m) for v in plan.vehicles]
     )
     state = session.step()
-    if len(state.snapshot.ids) != 2:
-        raise SimulationError(f"insertion failed, vehicles present: {state.snapshot.ids}")
+    if len(state.ids) != 2:
+        raise SimulationError(f"insertion failed, vehicles present: {state.ids}")
     length = cfg.scenario.vehicle.length_m
+    near_m = cfg.scenario.near_miss_gap_m
     last = {v.id: v.clear_after_m for v in plan.vehicles}
     departs = {v.id: v.depart_pos_m for v in plan.vehicles}
     n_max = min(len(plan.vehicles[0].speeds_mps), round(cfg.sim.max_duration_s / dt))
+    commands = [(v.id, v.speeds_mps.tolist()) for v in plan.vehicles]
+    half_diag = [float(np.hypot(session.length_m, session.width_m))] * 2
+    diag = (half_diag[0] + half_diag[1]) / 2  # as _geometry computes it from the snapshot sizes
+    far_m = diag + near_m
+    hypot = np.hypot
     frames: list[dict[str, Any]] = []
     sumo_hit_step = -1
     geom_hit_step = -1
@@ -202,33 +220,38 @@ def _drive(
     hit_time_s = float("nan")
     n = 0
     for n in range(n_max):
-        session.set_speeds(
-            {v.id: float(v.speeds_mps[n]) for v in plan.vehicles if v.id in state.snapshot.ids}
-        )
+        present = state.ids
+        session.set_speeds({vid: speeds[n] for vid, speeds in commands if vid in present})
         state = session.step()
-        snap = state.snapshot
-        if len(snap.ids) == 2:
-            gap, overlap = _geometry(snap, cfg.scenario.near_miss_gap_m)
-            min_gap = min(min_gap, gap)
-            if overlap and geom_hit_step < 0:
-                geom_hit_step = n
+        if len(state.ids) == 2:
+            xs, ys = state.x_m, state.y_m
+            centre = float(hypot(xs[1] - xs[0], ys[1] - ys[0]))
+            if centre > far_m:  # the boxes can neither touch nor be a near miss (see _geometry)
+                gap = centre - diag
+            else:
+                gap, overlap = _geometry(state.snapshot, near_m)
+                if overlap and geom_hit_step < 0:
+                    geom_hit_step = n
+            if gap < min_gap:
+                min_gap = gap
         if state.sumo_collisions and sumo_hit_step < 0:
             sumo_hit_step = n
-            hit_time_s = snap.time_s
+            hit_time_s = state.time_s
         if pipeline is not None:
-            pipeline.on_sim_step(snap)
+            pipeline.on_sim_step(state.snapshot)
         if n % k == 0:
             frame = n // k
-            if pipeline is not None and len(snap.ids) == 2:
-                extra = pipeline.on_frame(snap, frame)
-                base_rows = _gt_frame_rows(snap, frame)
-                frames.extend({**b, **e} for b, e in zip(base_rows, extra, strict=True))
-            elif len(snap.ids) == 2:
-                frames.extend(_gt_frame_rows(snap, frame))
-            if sumo_hit_step >= 0 or _cleared(state, departs, last, length) or len(snap.ids) < 2:
+            if len(state.ids) == 2:
+                if pipeline is not None:
+                    extra = pipeline.on_frame(state.snapshot, frame)
+                    base_rows = _gt_frame_rows(state, frame)
+                    frames.extend({**b, **e} for b, e in zip(base_rows, extra, strict=True))
+                else:
+                    frames.extend(_gt_frame_rows(state, frame))
+            if sumo_hit_step >= 0 or _cleared(state, departs, last, length) or len(state.ids) < 2:
                 break
     collided = sumo_hit_step >= 0
-    kind = "collision" if collided else ("near_miss" if min_gap < cfg.scenario.near_miss_gap_m else "safe")
+    kind = "collision" if collided else ("near_miss" if min_gap < near_m else "safe")
     n_frames = len({f["frame"] for f in frames})
     outcome = {
         "kind": kind,

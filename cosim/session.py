@@ -6,6 +6,7 @@ allows one simulation per process, so parallel runs use separate processes (see 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,14 +33,70 @@ class VehicleSpec:
     depart_pos_m: float
 
 
-@dataclass(frozen=True)
 class StepState:
-    """What one step reports besides the snapshot: SUMO's collisions and each vehicle's path arc."""
+    """What one step reports: each present vehicle's state, SUMO's collisions and each vehicle's path arc.
 
-    snapshot: Snapshot
-    sumo_collisions: tuple[tuple[str, str], ...]
-    distance_m: dict[str, float]
-    arrived: tuple[str, ...]
+    The per-vehicle values are plain floats (indexed like ``ids``); :attr:`snapshot` turns them into the
+    immutable :class:`Snapshot` the sensors take, built on first use. Treat every attribute as read-only.
+    """
+
+    __slots__ = (
+        "_dims",
+        "_snapshot",
+        "arrived",
+        "distance_m",
+        "heading_rad",
+        "ids",
+        "speed_mps",
+        "sumo_collisions",
+        "time_s",
+        "x_m",
+        "y_m",
+    )
+
+    def __init__(
+        self,
+        time_s: float,
+        ids: tuple[str, ...],
+        x_m: tuple[float, ...],
+        y_m: tuple[float, ...],
+        heading_rad: tuple[float, ...],
+        speed_mps: tuple[float, ...],
+        dims_m: tuple[float, float, float],
+        sumo_collisions: tuple[tuple[str, str], ...],
+        distance_m: dict[str, float],
+        arrived: tuple[str, ...],
+    ) -> None:
+        self.time_s = time_s
+        self.ids = ids
+        self.x_m = x_m
+        self.y_m = y_m
+        self.heading_rad = heading_rad
+        self.speed_mps = speed_mps
+        self._dims = dims_m
+        self.sumo_collisions = sumo_collisions
+        self.distance_m = distance_m
+        self.arrived = arrived
+        self._snapshot: Snapshot | None = None
+
+    @property
+    def snapshot(self) -> Snapshot:
+        """The step as an immutable :class:`Snapshot` (body centres, heading CCW from +x, sizes)."""
+        if self._snapshot is None:
+            n = len(self.ids)
+            length, width, height = self._dims
+            self._snapshot = Snapshot.build(
+                self.time_s,
+                self.ids,
+                self.x_m,
+                self.y_m,
+                self.heading_rad,
+                self.speed_mps,
+                np.full(n, length),
+                np.full(n, width),
+                np.full(n, height),
+            )
+        return self._snapshot
 
 
 def _libsumo() -> Any:
@@ -190,38 +247,62 @@ class SumoSession:
                 get_position(vid)
 
     def step(self) -> StepState:
-        """Advance one step and read every tracked vehicle (body centre, heading CCW from +x)."""
+        """Advance one step and read every tracked vehicle (body centre, heading CCW from +x).
+
+        The conversions (:func:`body_centre`) work on floats, which keeps a step cheap.
+        """
         ts = self.ts
         ts.simulationStep()
-        collisions = tuple((c.collider, c.victim) for c in ts.simulation.getCollisions())
-        arrived = tuple(ts.simulation.getArrivedIDList())
-        present = [vid for vid in self._ids if vid not in arrived]
+        simulation = ts.simulation
+        hits = simulation.getCollisions()
+        collisions = tuple((c.collider, c.victim) for c in hits) if hits else ()
+        arrived = tuple(simulation.getArrivedIDList())
+        present = tuple(vid for vid in self._ids if vid not in arrived) if arrived else self._ids
         vehicle = ts.vehicle
-        n = len(present)
-        front = np.empty((n, 2))
-        angle = np.empty(n)
-        speed = np.empty(n)
+        half = 0.5 * self.length_m
+        xs: list[float] = []
+        ys: list[float] = []
+        headings: list[float] = []
+        speeds: list[float] = []
         distance: dict[str, float] = {}
-        for i, vid in enumerate(present):
-            front[i] = vehicle.getPosition(vid)
-            angle[i] = vehicle.getAngle(vid)
-            speed[i] = vehicle.getSpeed(vid)
+        for vid in present:
+            fx, fy = vehicle.getPosition(vid)
+            cx, cy, h = body_centre(fx, fy, vehicle.getAngle(vid), half)
+            xs.append(cx)
+            ys.append(cy)
+            headings.append(h)
+            speeds.append(vehicle.getSpeed(vid))
             distance[vid] = vehicle.getDistance(vid)
-        heading = sumo_angle_to_heading_rad(angle)
-        cx, cy = front_to_centre(front[:, 0], front[:, 1], heading, self.length_m)
-        snap = Snapshot.build(
-            ts.simulation.getTime(),
+        self._ids = present
+        return StepState(
+            simulation.getTime(),
             present,
-            cx,
-            cy,
-            heading,
-            speed,
-            np.full(n, self.length_m),
-            np.full(n, self.width_m),
-            np.full(n, self.height_m),
+            tuple(xs),
+            tuple(ys),
+            tuple(headings),
+            tuple(speeds),
+            (self.length_m, self.width_m, self.height_m),
+            collisions,
+            distance,
+            arrived,
         )
-        self._ids = tuple(present)
-        return StepState(snap, collisions, distance, arrived)
+
+
+_HALF_PI = math.pi / 2.0
+_TWO_PI = 2.0 * math.pi
+
+
+def body_centre(
+    front_x_m: float, front_y_m: float, angle_deg: float, half_length_m: float
+) -> tuple[float, ...]:
+    """(centre x, centre y, heading) from SUMO's front bumper and angle, on floats.
+
+    :func:`sumo_angle_to_heading_rad` then :func:`front_to_centre` written out with the same operations
+    (so the same values, see the unit test) but without numpy's per-call cost.
+    """
+    h = _HALF_PI - math.radians(angle_deg)
+    h = math.pi - (math.pi - h) % _TWO_PI
+    return front_x_m - half_length_m * math.cos(h), front_y_m - half_length_m * math.sin(h), h
 
 
 def sumo_angle_to_heading_rad(angle_deg: float | np.ndarray) -> np.ndarray:

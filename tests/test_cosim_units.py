@@ -8,9 +8,15 @@ import pytest
 from cosim.config import ScenarioConfig, SimConfig, TruncNormal
 from cosim.driver import BrakePlan, DriverParams, brake_profiles, distance_travelled, speed_profile
 from cosim.paths import LanePath
-from cosim.runner import run_generators, sumo_step_s
+from cosim.runner import _gt_frame_rows, run_generators, sumo_step_s
 from cosim.scenario import box_separation
-from cosim.session import front_to_centre, heading_rad_to_sumo_angle, sumo_angle_to_heading_rad
+from cosim.session import (
+    StepState,
+    body_centre,
+    front_to_centre,
+    heading_rad_to_sumo_angle,
+    sumo_angle_to_heading_rad,
+)
 from sensors.geometry import ego_to_world, range_bearing, world_to_ego
 
 
@@ -196,3 +202,38 @@ def test_locate_grid_equals_binary_search_interpolation() -> None:
         for a, b in zip(ref, got, strict=True):
             assert a.tobytes() == b.tobytes()
         assert all(a.tobytes() == b.tobytes() for a, b in zip(ref[:2], path.locate_xy(s), strict=True))
+
+
+def test_body_centre_equals_numpy_conversions() -> None:
+    """The per-step float conversion gives exactly the values of the documented numpy helpers."""
+    rng = np.random.default_rng(6)
+    angle = np.concatenate([rng.uniform(0.0, 360.0, 5000), [0.0, 90.0, 180.0, 270.0, 359.999999]])
+    fx, fy = rng.uniform(-50.0, 50.0, len(angle)), rng.uniform(-50.0, 50.0, len(angle))
+    heading = sumo_angle_to_heading_rad(angle)
+    cx, cy = front_to_centre(fx, fy, heading, 0.425)
+    got = np.array(
+        [
+            body_centre(float(a), float(b), float(c), 0.5 * 0.425)
+            for a, b, c in zip(fx, fy, angle, strict=True)
+        ]
+    )
+    assert got[:, 0].tobytes() == cx.tobytes()
+    assert got[:, 1].tobytes() == cy.tobytes()
+    assert got[:, 2].tobytes() == heading.tobytes()
+
+
+def test_gt_frame_rows_equal_per_ego_geometry() -> None:
+    rng = np.random.default_rng(7)
+    ids = ("v0", "v1", "v2")
+    x, y, h, v = (tuple(float(q) for q in rng.uniform(-5.0, 5.0, 3)) for _ in range(4))
+    state = StepState(1.25, ids, x, y, h, v, (0.425, 0.192, 0.182), (), {}, ())
+    snap = state.snapshot
+    rows = _gt_frame_rows(state, 4)
+    expected = []
+    for e in range(3):
+        bx, by = world_to_ego(snap.x_m[e], snap.y_m[e], snap.heading_rad[e], snap.x_m, snap.y_m)
+        d, theta = range_bearing(bx, by)
+        expected += [(ids[e], ids[t], float(d[t]), float(theta[t])) for t in range(3) if t != e]
+    assert [(r["ego_id"], r["target_id"], r["gt_d_m"], r["gt_theta_rad"]) for r in rows] == expected
+    assert rows[0]["ego_x_m"] == snap.x_m[0] and rows[0]["tgt_heading_rad"] == snap.heading_rad[1]
+    assert all(r["frame"] == 4 and r["time_s"] == 1.25 for r in rows)
