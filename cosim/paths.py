@@ -134,10 +134,61 @@ class PathPair:
     conflict_m: tuple[tuple[float, float], tuple[float, float]]
     near_m: tuple[tuple[float, float], tuple[float, float]]
     """Like ``conflict_m`` but within ``contact_m + near_extra_m``: outside it the boxes are far apart."""
+    _front_bound: _FrontBound = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_front_bound", _FrontBound(self.a, self.b))
 
     @property
     def id(self) -> str:
         return f"{self.a.id}|{self.b.id}"
+
+    def front_distance_bound(
+        self, paths: tuple[LanePath, LanePath], s0_m: FloatArray, s1_m: FloatArray
+    ) -> NDArray[np.float32]:
+        """A lower bound on the distance between the centre-line points at ``s0_m`` on ``paths[0]`` and
+        ``s1_m`` on ``paths[1]`` (``paths`` is this pair in either order; arrays broadcast), metres."""
+        fb = self._front_bound
+        if paths[0] is self.a:
+            return fb.table[fb.cell(fb.a, s0_m), fb.cell(fb.b, s1_m)]
+        return fb.table[fb.cell(fb.a, s1_m), fb.cell(fb.b, s0_m)]
+
+
+FRONT_BOUND_CELL_M = 0.1
+
+
+class _FrontBound:
+    """Cell table of lower bounds on the distance between two paths' centre-line points.
+
+    Each path is cut into arc cells of ``FRONT_BOUND_CELL_M``; a point in a cell lies within
+    ``lipschitz * cell / 2`` of the cell's midpoint (``locate`` interpolates linearly, so the centre line
+    moves at most ``lipschitz`` metres per metre of arc), so the midpoint distance minus both radii (and a
+    millimetre for rounding) bounds the distance of any two points of the two cells from below.
+    """
+
+    def __init__(self, a: LanePath, b: LanePath) -> None:
+        self.a = self._cells(a)
+        self.b = self._cells(b)
+        (xa, ya, ra, _), (xb, yb, rb, _) = self.a, self.b
+        d = np.hypot(xa[:, None] - xb[None, :], ya[:, None] - yb[None, :]) - ra - rb - 1e-3
+        self.table = np.asarray(np.maximum(d, 0.0), dtype=np.float32)
+
+    @staticmethod
+    def _cells(path: LanePath) -> tuple[FloatArray, FloatArray, float, float]:
+        cell = FRONT_BOUND_CELL_M
+        n = max(1, int(np.ceil(path.length_m / cell)))
+        x, y = path.locate_xy(np.minimum((np.arange(n) + 0.5) * cell, path.length_m))
+        ds = np.diff(path.s_m)
+        step = np.hypot(np.diff(path.xy_m[:, 0]), np.diff(path.xy_m[:, 1]))
+        moving = ds > 0
+        lipschitz = float(np.max(step[moving] / ds[moving])) if moving.any() else 1.0
+        return x, y, lipschitz * 0.5 * cell, path.length_m
+
+    @staticmethod
+    def cell(cells: tuple[FloatArray, FloatArray, float, float], s_m: FloatArray) -> NDArray[np.intp]:
+        n = len(cells[0])
+        idx = (np.clip(s_m, 0.0, cells[3]) * (1.0 / FRONT_BOUND_CELL_M)).astype(np.intp)
+        return np.minimum(idx, n - 1, out=idx)
 
 
 def _lane_chain(net: Network, lane_id: str, to_lane: str, via: str) -> list[str]:

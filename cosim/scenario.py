@@ -134,8 +134,14 @@ def _predict(
     paths: tuple[LanePath, LanePath],
     cfg: ScenarioConfig,
     dt_s: float,
+    prune: bool = True,
 ) -> _Prediction:
-    """Predicted encounter for trajectories ``s_a`` (C, N) or (N,) and ``s_b`` (C, N) of front positions."""
+    """Predicted encounter for trajectories ``s_a`` (C, N) or (N,) and ``s_b`` (C, N) of front positions.
+
+    With ``prune``, box pairs that :func:`_pruned_separation` proves farther apart than every threshold
+    the sampler applies count as infinitely far: every decision is the same as without pruning, and so
+    is every gap that lies below those thresholds (a larger gap may come out larger).
+    """
     length, width = cfg.vehicle.length_m, cfg.vehicle.width_m
     last_a, last_b = zone_ends(pair, paths)
     sa2, sb2 = np.atleast_2d(s_a), np.atleast_2d(s_b)
@@ -155,16 +161,55 @@ def _predict(
     cols = np.flatnonzero(((sa2 >= near_lo) & (sa2 - length <= near_hi)).any(axis=0))
     sep = np.full(shape, np.inf)
     if len(cols):
-        # a side given as one row (the other vehicle of a candidate batch) is located once, not per row
-        xa, ya, ha = _centres(paths[0], sa2[:, cols], length)
-        xb, yb, hb = _centres(paths[1], sb2[:, cols], length)
-        sep[:, cols] = box_separation(xa, ya, ha, xb, yb, hb, length, width)
+        ca, cb = sa2[:, cols], sb2[:, cols]
+        if prune:
+            sep[:, cols] = _pruned_separation(pair, paths, ca, cb, cfg)
+        else:
+            # a side given as one row (the other vehicle of a candidate batch) is located once
+            xa, ya, ha = _centres(paths[0], ca, length)
+            xb, yb, hb = _centres(paths[1], cb, length)
+            sep[:, cols] = box_separation(xa, ya, ha, xb, yb, hb, length, width)
     arrived, leaving, both_clear = arrived[:, :horizon], leaving[:, :horizon], both_clear[:, :horizon]
     # contact counts for a planned collision only before either vehicle nears its path end (robust);
     # the closest approach of a planned safe run counts until a vehicle really leaves (conservative)
     hit_gap, _ = _min_until_stop(sep, (sep < 0) & ~leaving, both_clear | leaving)
     gap, t_idx = _min_until_stop(sep, sep < 0, both_clear | arrived)
     return _Prediction(gap, hit_gap, np.asarray(t_idx * dt_s, dtype=np.float64))
+
+
+def prune_separation_m(cfg: ScenarioConfig) -> float:
+    """Separations above this are never compared by the sampler (safe: gap > near_miss_gap_m + 0.05)."""
+    return max(cfg.near_miss_gap_m + 0.05, 0.1) + 0.05
+
+
+def _pruned_separation(
+    pair: PathPair, paths: tuple[LanePath, LanePath], ca: FloatArray, cb: FloatArray, cfg: ScenarioConfig
+) -> FloatArray:
+    """``box_separation`` of the boxes at front positions ``ca`` (R or 1, M) and ``cb`` (R or 1, M), with
+    ``inf`` where the boxes are provably more than :func:`prune_separation_m` apart.
+
+    The separation is at least the centre distance minus the box diagonal, each centre lies half a
+    length behind its front point, so front points farther apart than ``length + diagonal + that``
+    cannot matter; :meth:`PathPair.front_distance_bound` tells those pairs cheaply.
+    """
+    length, width = cfg.vehicle.length_m, cfg.vehicle.width_m
+    reach = length + float(np.hypot(length, width)) + prune_separation_m(cfg)
+    shape = np.broadcast_shapes(ca.shape, cb.shape)
+    close = np.broadcast_to(pair.front_distance_bound(paths, ca, cb) <= reach, shape)
+    rows, cols = np.nonzero(close)
+    out = np.full(shape, np.inf)
+    if len(rows) == 0:
+        return out
+    sides = []
+    for path, s2 in ((paths[0], ca), (paths[1], cb)):
+        if s2.shape[0] == 1 and shape[0] > 1:  # one row: locate each column once
+            x, y, h = _centres(path, s2[0], length)
+            sides.append((x[cols], y[cols], h[cols]))
+        else:
+            sides.append(_centres(path, s2[rows, cols], length))
+    (xa, ya, ha), (xb, yb, hb) = sides
+    out[rows, cols] = box_separation(xa, ya, ha, xb, yb, hb, length, width)
+    return out
 
 
 def _min_until_stop(
@@ -264,15 +309,17 @@ def sample_run(
                     speeds,
                     None,
                     -1,
-                    float(pred.gap_m[pick]),
+                    float(_predict(pair, s_a, s_b[pick], paths, scenario, dt_s, prune=False).gap_m[0]),
                 )
             continue
         pick = int(scenario_rng.choice(ok))
         starts = (s0, float(cand[pick]))
-        gap = float(pred.gap_m[pick])
+        # the picked start's own unpruned prediction: its exact gap and time of closest approach
+        exact = _predict(pair, s_a, s_b[pick], paths, scenario, dt_s, prune=False)
+        gap = float(exact.gap_m[0])
         if planned == "near_miss":
             yielding = int(scenario_rng.integers(2))
-            horizon = float(pred.t_closest_s[pick])
+            horizon = float(exact.t_closest_s[0])
             found = _plan_brake(
                 pair,
                 paths,
@@ -328,7 +375,9 @@ def _plan_brake(
     if len(ok) == 0:
         return None
     pick = int(rng.choice(ok))
-    return BrakePlan(float(onsets[pick]), decel, pause), profiles[pick].copy(), float(pred.gap_m[pick])
+    s_a, s_b = (s_y[pick], s_o) if yielding == 0 else (s_o, s_y[pick])
+    gap = float(_predict(pair, s_a, s_b, paths, cfg, dt_s, prune=False).gap_m[0])
+    return BrakePlan(float(onsets[pick]), decel, pause), profiles[pick].copy(), gap
 
 
 def _plan(

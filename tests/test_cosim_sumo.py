@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from cosim import scenario
 from cosim.cli import main
 from cosim.config import SimulateConfig
 from cosim.driver import DriverParams, speed_profile
@@ -219,3 +220,38 @@ def test_bad_cli_argument(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
 def test_default_config_round_trips() -> None:
     cfg = SimulateConfig()
     assert SimulateConfig.model_validate(cfg.model_dump()) == cfg
+
+
+def test_front_distance_bound_is_a_lower_bound() -> None:
+    rng = np.random.default_rng(8)
+    for name in ("cross4", "tjunction", "straight"):
+        pairs = conflicting_pairs(enumerate_paths(load_network(resolve_network(name))), 0.192)
+        for pair in pairs:
+            for paths in ((pair.a, pair.b), (pair.b, pair.a)):
+                s0 = rng.uniform(-0.5, paths[0].length_m + 0.5, 400)
+                s1 = rng.uniform(-0.5, paths[1].length_m + 0.5, 400)
+                x0, y0 = paths[0].locate_xy(s0)
+                x1, y1 = paths[1].locate_xy(s1)
+                assert np.all(pair.front_distance_bound(paths, s0, s1) <= np.hypot(x1 - x0, y1 - y0))
+
+
+def test_pruned_prediction_keeps_every_decision() -> None:
+    """Pruning far box pairs changes no comparison the sampler makes (and no gap below the thresholds)."""
+    cfg = SimulateConfig().scenario
+    limit = scenario.prune_separation_m(cfg)
+    rng = np.random.default_rng(9)
+    travel = np.cumsum(np.full(400, 3.0 * 0.027))
+    for name in ("cross4", "tjunction"):
+        pairs = conflicting_pairs(enumerate_paths(load_network(resolve_network(name))), 0.192)
+        for pair in pairs:
+            paths = (pair.a, pair.b) if rng.random() < 0.5 else (pair.b, pair.a)
+            s_a = rng.uniform(0.5, paths[0].first_lane_length_m) + travel * rng.uniform(0.5, 1.5)
+            s_b = np.linspace(0.5, paths[1].first_lane_length_m, 40)[:, None] + travel[None, :]
+            fast = scenario._predict(pair, s_a, s_b, paths, cfg, 0.027)
+            full = scenario._predict(pair, s_a, s_b, paths, cfg, 0.027, prune=False)
+            below = full.gap_m <= limit
+            assert np.array_equal(fast.gap_m[below], full.gap_m[below])
+            assert np.all(fast.gap_m[~below] > limit)
+            hit = full.robust_gap_m <= limit
+            assert np.array_equal(fast.robust_gap_m[hit], full.robust_gap_m[hit])
+            assert np.array_equal(fast.t_closest_s[full.gap_m < 0], full.t_closest_s[full.gap_m < 0])
