@@ -62,16 +62,36 @@ def _trackset(tm: TrainedModel, held: np.ndarray) -> TrackSet:
 
 
 def bench_scoring(
-    model: str = "lstm", n_tracks: int = 1024, n_frames: int = 100, prefix_tracks: int = 64, seed: int = 0
+    model: str = "lstm",
+    n_tracks: int = 1024,
+    n_frames: int = 100,
+    prefix_tracks: int = 64,
+    seed: int = 0,
+    repeats: int = 3,
 ) -> dict[str, Any]:
-    """Timings on this CPU (torch threads as configured by the caller).
+    """Timings on this CPU (torch threads as configured by the caller), untrained ``model`` weights.
 
-    ``streaming_s`` / ``rerun_s``: scoring ``prefix_tracks`` tracks for ``n_frames`` frames with the
-    streaming scorer vs re-running the model on every prefix X_1:t (t = 1..T) at every frame;
-    ``speedup``; ``rerun_scorer_s`` / ``speedup_scorer``: the re-run through the package's full-sequence
-    path (padding + normalising each prefix, as :func:`models.scoring.score_tracks` does).
-    ``pair_steps_per_s``: streaming steps batched over ``n_tracks`` live tracks.
+    Streaming (``streaming_s``): :class:`~models.streaming.StreamingScorer` fed ``prefix_tracks``
+    tracks for ``n_frames`` frames, one batched :meth:`~StreamingScorer.step_slots` per frame (hold-last,
+    normalisation and the net step all timed), giving every frame's probability.
+
+    The baseline gives the same probabilities by re-running a full-sequence scorer on every prefix
+    X_1:t, t = 1..T, each re-run batched over the same ``prefix_tracks`` tracks (T calls in all):
+
+    - ``rerun_s`` (net only): the held inputs are filled forward once, untimed; per prefix only
+      normalising X_1:t and one ``net(x)`` call + sigmoid of the last step are timed.
+    - ``rerun_scorer_s`` (full scorer): per prefix the package's full-sequence path, as
+      :func:`models.scoring.score_tracks` does it: :func:`models.dataset.make_batch` (pad + normalise)
+      and ``sigmoid(net(x))`` to numpy.
+
+    ``speedup`` = rerun_s / streaming_s and ``speedup_scorer`` = rerun_scorer_s / streaming_s. Each
+    side is warmed up, then the three are timed in turn ``repeats`` times (interleaved, so a busy CPU
+    hits all of them alike) and the fastest of each is kept. ``pair_steps_per_s``: streaming steps
+    batched over ``n_tracks`` live tracks (all slots live: the in-place stepper path), fastest of
+    ``repeats``. ``max_abs_diff``: streaming vs the net-only re-run probabilities.
     """
+    from models.scoring import _forward
+
     tm = _model(model, seed)
     out: dict[str, Any] = {
         "model": model,
@@ -79,6 +99,7 @@ def bench_scoring(
         "prefix_tracks": prefix_tracks,
         "n_tracks": n_tracks,
         "torch_threads": torch.get_num_threads(),
+        "repeats": repeats,
     }
 
     def stream(x: np.ndarray) -> tuple[float, np.ndarray]:
@@ -91,31 +112,45 @@ def bench_scoring(
         return time.perf_counter() - t0, probs
 
     x_small = _inputs(prefix_tracks, n_frames, seed)
-    stream(x_small[:, :5])
-    out["streaming_s"], p_stream = stream(x_small)
     held = x_small.copy()
     for t in range(1, n_frames):
         held[:, t] = np.where(np.isnan(held[:, t]), held[:, t - 1], held[:, t])
-    p_rerun = np.zeros(x_small.shape[:2])
-    t0 = time.perf_counter()
-    with torch.inference_mode():
-        for t in range(1, n_frames + 1):
-            xn = np.nan_to_num((held[:, :t] - tm.normalizer.mean) / tm.normalizer.std, nan=0.0)
-            p_rerun[:, t - 1] = torch.sigmoid(tm.net(torch.from_numpy(xn.astype(np.float32)))[:, -1]).numpy()
-    out["rerun_s"] = time.perf_counter() - t0
     tracks = _trackset(tm, held)
     starts = tracks.offsets[:-1]
-    t0 = time.perf_counter()
-    with torch.inference_mode():
-        for t in range(1, n_frames + 1):
-            tm.net(make_batch(tracks, starts, starts + t, tm.normalizer).x)
-    out["rerun_scorer_s"] = time.perf_counter() - t0
+
+    def rerun(stop: int) -> tuple[float, np.ndarray]:
+        p = np.zeros((prefix_tracks, stop))
+        t0 = time.perf_counter()
+        with torch.inference_mode():
+            for t in range(1, stop + 1):
+                xn = np.nan_to_num((held[:, :t] - tm.normalizer.mean) / tm.normalizer.std, nan=0.0)
+                logits = tm.net(torch.from_numpy(xn.astype(np.float32)))[:, -1]
+                p[:, t - 1] = torch.sigmoid(logits).numpy()
+        return time.perf_counter() - t0, p
+
+    def rerun_scorer(stop: int) -> float:
+        t0 = time.perf_counter()
+        for t in range(1, stop + 1):
+            _forward(tm.net, make_batch(tracks, starts, starts + t, tm.normalizer).x)
+        return time.perf_counter() - t0
+
+    stream(x_small[:, :5])
+    rerun(5)
+    rerun_scorer(5)
+    times: dict[str, list[float]] = {"streaming_s": [], "rerun_s": [], "rerun_scorer_s": []}
+    for _ in range(max(1, repeats)):
+        t_s, p_stream = stream(x_small)
+        t_r, p_rerun = rerun(n_frames)
+        times["streaming_s"].append(t_s)
+        times["rerun_s"].append(t_r)
+        times["rerun_scorer_s"].append(rerun_scorer(n_frames))
+    out.update({k: min(v) for k, v in times.items()})
+    out["speedup"] = out["rerun_s"] / out["streaming_s"]
     out["speedup_scorer"] = out["rerun_scorer_s"] / out["streaming_s"]
     out["max_abs_diff"] = float(np.nanmax(np.abs(p_stream - p_rerun)))
-    out["speedup"] = out["rerun_s"] / out["streaming_s"]
     x_big = _inputs(n_tracks, n_frames, seed + 1)
     stream(x_big[:, :5])
-    big_s, _ = stream(x_big)
+    big_s = min(stream(x_big)[0] for _ in range(max(1, repeats)))
     out["batched_s"] = big_s
     out["pair_steps_per_s"] = n_tracks * n_frames / big_s
     return out

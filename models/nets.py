@@ -313,6 +313,156 @@ class TCNNet(CausalNet):
             new += bufs
         return self.head(h).squeeze(-1), new
 
+    def stepper(self, n: int) -> Stepper:
+        return TCNStepper(self, n)
+
+
+class _Ring:
+    """Inputs of one conv at the frames of one phase (frame index mod dilation), dilation 1 inside:
+    a sliding window of ``kernel`` slots (C rows each, n columns) over ``length`` slots, so the taps of
+    the current frame are one contiguous (kernel C, n) block; when the window reaches the end, its
+    ``kernel - 1`` past slots are copied to the front (every ``length - kernel + 1`` frames)."""
+
+    def __init__(self, ch: int, kernel: int, n: int) -> None:
+        self.ch, self.kernel = ch, kernel
+        self.length = 2 * (kernel - 1) + 8
+        self.store = torch.zeros(self.length * ch, n)
+        last = self.length - kernel
+        self.win = [self.store[p * ch : (p + kernel) * ch] for p in range(last + 1)]
+        self.cur = [self.store[(p + kernel - 1) * ch : (p + kernel) * ch] for p in range(last + 1)]
+        self.cur_np = [c.numpy() for c in self.cur]
+        self.p = 0
+
+    def advance(self) -> None:
+        if self.p + self.kernel < self.length:
+            self.p += 1
+            return
+        k, c = self.kernel, self.ch
+        self.store[: (k - 1) * c].copy_(self.store[(self.p + 1) * c : (self.p + k) * c])
+        self.p = 0
+
+    def slot(self, back: int) -> Tensor:
+        """(C, n) input ``back`` uses before the current slot (1 = previous frame of this phase)."""
+        at = self.p + self.kernel - 1 - back
+        return self.store[at * self.ch : (at + 1) * self.ch]
+
+
+class _ConvSteps:
+    """One causal conv in the stepper: weight (C', kernel C) with tap-major columns, ``dilation`` rings."""
+
+    def __init__(self, conv: CausalConv1d, n: int) -> None:
+        w = conv.conv.weight.detach()  # (C', C, k)
+        self.out_ch, self.in_ch, self.kernel = w.shape
+        self.dilation = int(conv.conv.dilation[0])
+        self.pad = conv.pad
+        self.w = w.permute(0, 2, 1).reshape(self.out_ch, -1).contiguous()
+        self.b = _col(cast(Tensor, conv.conv.bias))
+        self.rings = [_Ring(self.in_ch, self.kernel, n) for _ in range(self.dilation)]
+
+    def load(self, buf: Tensor) -> None:
+        """Canonical ring ``buf`` (n, C, pad + 1): index i holds frame i - pad - 1 relative to the next."""
+        k, d, pad = self.kernel, self.dilation, self.pad
+        for phase, ring in enumerate(self.rings):
+            ring.p = 0
+            ring.store.zero_()
+            for m in range(1, k):
+                ring.slot(m).copy_(buf[:, :, phase - m * d + pad + 1].T)
+
+    def export(self, s: int) -> Tensor:
+        k, d, pad = self.kernel, self.dilation, self.pad
+        n = self.rings[0].store.shape[1]
+        buf = torch.zeros(n, self.in_ch, pad + 1)
+        for j in range(1, pad + 1):
+            t = s - j
+            phase = t % d
+            nxt = s + (phase - s) % d
+            m = (nxt - t) // d
+            assert 1 <= m <= k - 1
+            buf[:, :, pad + 1 - j] = self.rings[phase].slot(m).T
+        return buf
+
+
+class TCNStepper(Stepper):
+    """TCN, one ``addmm`` per causal conv: conv ``j`` keeps ``dilation`` phase rings of its past inputs
+    (only the last ``(kernel - 1) * dilation`` frames are ever read), and each layer's output is written
+    straight into the next conv's current slot. Block ``i >= 1`` skips the outer ReLU of the residual
+    sum: its input is a ReLU output, so ``relu(h) + x >= 0`` already."""
+
+    def __init__(self, net: TCNNet, n: int) -> None:
+        self.n = n
+        self.s = 0
+        self.convs: list[tuple[_ConvSteps, _ConvSteps]] = []
+        self.skips: list[tuple[Tensor, Tensor] | None] = []
+        self.tmp: list[Tensor] = []
+        with torch.no_grad():
+            for block in net._blocks():
+                c1, c2 = _ConvSteps(block.conv1, n), _ConvSteps(block.conv2, n)
+                self.convs.append((c1, c2))
+                sk = block.skip
+                self.skips.append(
+                    None
+                    if sk is None
+                    else (sk.weight.detach()[:, :, 0].contiguous(), _col(cast(Tensor, sk.bias)))
+                )
+                self.tmp.append(torch.empty(c2.out_ch, n))
+            self.head_w = net.head.weight.detach().clone()
+            self.head_b = _col(net.head.bias)
+        self.out = torch.empty(self.convs[-1][1].out_ch, n)
+        self.logits = torch.empty(1, n)
+
+    def input(self) -> np.ndarray:
+        c1 = self.convs[0][0]
+        ring = c1.rings[self.s % c1.dilation]
+        return ring.cur_np[ring.p]
+
+    def step(self) -> Tensor:
+        s = self.s
+        last = len(self.convs) - 1
+        for i, (c1, c2) in enumerate(self.convs):
+            r1 = c1.rings[s % c1.dilation]
+            r2 = c2.rings[s % c2.dilation]
+            x = r1.cur[r1.p]
+            y1 = r2.cur[r2.p]
+            torch.addmm(c1.b, c1.w, r1.win[r1.p], out=y1)
+            y1.relu_()
+            h = torch.addmm(c2.b, c2.w, r2.win[r2.p], out=self.tmp[i])
+            h.relu_()
+            if i < last:
+                nc = self.convs[i + 1][0]
+                nr = nc.rings[s % nc.dilation]
+                dest = nr.cur[nr.p]
+            else:
+                dest = self.out
+            skip = self.skips[i]
+            if skip is not None:
+                torch.addmm(skip[1], skip[0], x, out=dest)
+                dest.add_(h).relu_()
+            else:
+                torch.add(h, x, out=dest)
+                if i == 0:
+                    dest.relu_()
+            r1.advance()
+            r2.advance()
+        self.s = s + 1
+        return torch.addmm(self.head_b, self.head_w, self.out, out=self.logits)
+
+    def reset(self, cols: Tensor) -> None:
+        for c1, c2 in self.convs:
+            for ring in (*c1.rings, *c2.rings):
+                ring.store.index_fill_(1, cols, 0.0)
+
+    def load(self, state: State) -> None:
+        self.s = 0
+        for i, (c1, c2) in enumerate(self.convs):
+            c1.load(state[2 * i])
+            c2.load(state[2 * i + 1])
+
+    def export(self) -> State:
+        out: State = []
+        for c1, c2 in self.convs:
+            out += [c1.export(self.s), c2.export(self.s)]
+        return out
+
 
 TTC_CAP_S = 10.0
 

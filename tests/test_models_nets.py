@@ -212,3 +212,12 @@ def test_streaming_fast_path_matches_gathered_path(name: str, extra: list[str]) 
         np.testing.assert_allclose(fast.step(keys, *args), slow.step(keys, *args), atol=1e-5, rtol=0)
         if t == 12 and net.stepper(1) is not None:  # type: ignore[operator]
             assert fast._fast
+
+
+@pytest.mark.parametrize("name", NETS)
+def test_bench_scoring_runs_and_agrees(name: str) -> None:
+    from models.bench import bench_scoring
+
+    r = bench_scoring(name, n_tracks=8, n_frames=12, prefix_tracks=4, repeats=1)
+    assert r["max_abs_diff"] < 1e-5
+    assert r["speedup"] > 0 and r["pair_steps_per_s"] > 0
