@@ -145,6 +145,34 @@ def speed_profile(
     return np.array(v, dtype=np.float64)
 
 
+class ProfileBuilder:
+    """:func:`speed_profile` (no brake) computed on demand: ``prefix(m)`` equals its first ``m`` speeds."""
+
+    def __init__(
+        self, params: DriverParams, eps_mps2: FloatArray, n_steps: int, dt_s: float, substeps: int
+    ) -> None:
+        self.params = params
+        self.n_steps = n_steps
+        self._eps = [float(e) for e in eps_mps2]
+        self._v = [0.0] * n_steps
+        if n_steps:
+            self._v[0] = params.v_init_mps
+        self._cur = params.v_init_mps
+        self._dt = dt_s
+        self._substeps = substeps
+        self._done = 0  # speeds v[0 .. _done] are known
+
+    def prefix(self, m: int) -> FloatArray:
+        m = min(m, self.n_steps)
+        if m - 1 > self._done:
+            p = self.params
+            self._cur = _eq1_steps(
+                self._v, self._cur, self._done, m - 1, self._eps, self._substeps, p.v_max_mps, self._dt
+            )
+            self._done = m - 1
+        return np.array(self._v[:m], dtype=np.float64)
+
+
 def brake_profiles(
     params: DriverParams,
     eps_mps2: FloatArray,

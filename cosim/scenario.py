@@ -27,10 +27,10 @@ from cosim.config import ScenarioConfig, SimConfig
 from cosim.driver import (
     BrakePlan,
     DriverParams,
+    ProfileBuilder,
     brake_profiles,
     distance_travelled,
     draw_frame_accelerations,
-    speed_profile,
 )
 from cosim.paths import LanePath, PathPair
 
@@ -38,6 +38,8 @@ FloatArray = NDArray[np.float64]
 
 KINDS = ("safe", "near_miss", "collision")
 N_CANDIDATES = 80
+PREFIX_STEPS = 300
+BRAKE_PREFIX_STEPS = 400
 COLLISION_MARGIN_M = 0.04
 END_MARGIN_M = 0.5
 MAX_TRIES = 60
@@ -177,6 +179,31 @@ def _predict(
     return _Prediction(gap, hit_gap, np.asarray(t_idx * dt_s, dtype=np.float64))
 
 
+def _all_ended(
+    pair: PathPair, s_a: FloatArray, s_b: FloatArray, paths: tuple[LanePath, LanePath], length_m: float
+) -> bool:
+    """True when every row of the trajectories reaches its end (as in :func:`_predict`) within them."""
+    last_a, last_b = zone_ends(pair, paths)
+    sa2, sb2 = np.atleast_2d(s_a), np.atleast_2d(s_b)
+    arrived = (sa2 >= paths[0].length_m) | (sb2 >= paths[1].length_m)
+    both_clear = (sa2 - length_m > last_a - 1e-6) & (sb2 - length_m > last_b - 1e-6)
+    return bool(
+        np.broadcast_to(both_clear | arrived, np.broadcast_shapes(sa2.shape, sb2.shape)).any(axis=1).all()
+    )
+
+
+def _start_gap(
+    pair: PathPair, s_a: FloatArray, s_b: FloatArray, paths: tuple[LanePath, LanePath], cfg: ScenarioConfig
+) -> FloatArray:
+    """``_predict(...).gap_m`` of a single step (``s_a`` (1,), ``s_b`` (C, 1)), computed directly."""
+    length = cfg.vehicle.length_m
+    (near_lo, near_hi), _ = _ordered(pair.near_m, pair, paths)
+    sa2 = np.atleast_2d(s_a)
+    if not bool(((sa2 >= near_lo) & (sa2 - length <= near_hi)).any()):
+        return np.full(len(s_b), np.inf)
+    return _pruned_separation(pair, paths, sa2, np.atleast_2d(s_b), cfg)[:, 0]
+
+
 def prune_separation_m(cfg: ScenarioConfig) -> float:
     """Separations above this are never compared by the sampler (safe: gap > near_miss_gap_m + 0.05)."""
     return max(cfg.near_miss_gap_m + 0.05, 0.1) + 0.05
@@ -279,18 +306,25 @@ def sample_run(
         paths = (pair.a, pair.b) if scenario_rng.random() < 0.5 else (pair.b, pair.a)
         params = (_draw_params(scenario, driver_rng), _draw_params(scenario, driver_rng))
         eps = tuple(draw_frame_accelerations(p, n_frames, driver_rng) for p in params)
-        speeds = [speed_profile(p, e, n_steps, dt_s, sim.substeps) for p, e in zip(params, eps, strict=True)]
-        travel = [distance_travelled(v, dt_s) for v in speeds]
+        builders = [
+            ProfileBuilder(p, e, n_steps, dt_s, sim.substeps) for p, e in zip(params, eps, strict=True)
+        ]
         lo0, hi0 = _start_range(paths[0], length)
         lo1, hi1 = _start_range(paths[1], length)
         if hi0 <= lo0 or hi1 <= lo1:
             continue
         s0 = float(scenario_rng.uniform(lo0, hi0))
         cand = np.linspace(lo1, hi1, N_CANDIDATES)
-        s_a = s0 + travel[0]
-        s_b = cand[:, None] + travel[1][None, :]
+        # the speed profiles are computed only as far as some candidate's prediction still runs
+        for m in (PREFIX_STEPS, n_steps):
+            speeds = [b.prefix(m) for b in builders]
+            travel = [distance_travelled(v, dt_s) for v in speeds]
+            s_a = s0 + travel[0]
+            s_b = cand[:, None] + travel[1][None, :]
+            if m >= n_steps or _all_ended(pair, s_a, s_b, paths, length):
+                break
         pred = _predict(pair, s_a, s_b, paths, scenario, dt_s)
-        start_ok = _predict(pair, s_a[:1], s_b[:, :1], paths, scenario, dt_s).gap_m > 0.1
+        start_ok = _start_gap(pair, s_a[:1], s_b[:, :1], paths, scenario) > 0.1
         timely = pred.t_closest_s >= scenario.approach_min_s
         collide = start_ok & timely & (pred.robust_gap_m < -COLLISION_MARGIN_M)
         safe = start_ok & (pred.gap_m > scenario.near_miss_gap_m + 0.05)
@@ -300,6 +334,7 @@ def sample_run(
         if len(ok) == 0:
             if fallback is None and np.any(safe):
                 pick = int(scenario_rng.choice(np.flatnonzero(safe)))
+                speeds = [b.prefix(n_steps) for b in builders]
                 fallback = _plan(
                     pair,
                     "safe",
@@ -317,6 +352,8 @@ def sample_run(
         # the picked start's own unpruned prediction: its exact gap and time of closest approach
         exact = _predict(pair, s_a, s_b[pick], paths, scenario, dt_s, prune=False)
         gap = float(exact.gap_m[0])
+        speeds = [b.prefix(n_steps) for b in builders]
+        travel = [distance_travelled(v, dt_s) for v in speeds]
         if planned == "near_miss":
             yielding = int(scenario_rng.integers(2))
             horizon = float(exact.t_closest_s[0])
@@ -364,12 +401,19 @@ def _plan_brake(
     pause = cfg.brake_pause_s.sample(rng)
     onsets = np.arange(0.0, horizon_s, 3 * dt_s)
     base = speeds[yielding]
-    profiles = brake_profiles(params[yielding], eps[yielding], base, dt_s, sim.substeps, onsets, decel, pause)
-    moved = np.cumsum(profiles, axis=1) * dt_s
     other = 1 - yielding
-    s_y = starts[yielding] + moved
-    s_o = starts[other] + travel[other]  # one row, broadcast against the J onsets
-    s_a, s_b = (s_y, s_o) if yielding == 0 else (s_o, s_y)
+    n_steps = len(base)
+    # profiles only as long as some onset's prediction still runs (a prefix of a profile is exact)
+    for m in (BRAKE_PREFIX_STEPS, n_steps):
+        m = min(m, n_steps)
+        profiles = brake_profiles(
+            params[yielding], eps[yielding], base[:m], dt_s, sim.substeps, onsets, decel, pause
+        )
+        s_y = starts[yielding] + np.cumsum(profiles, axis=1) * dt_s
+        s_o = starts[other] + travel[other][:m]  # one row, broadcast against the J onsets
+        s_a, s_b = (s_y, s_o) if yielding == 0 else (s_o, s_y)
+        if m >= n_steps or _all_ended(pair, s_a, s_b, paths, cfg.vehicle.length_m):
+            break
     pred = _predict(pair, s_a, s_b, paths, cfg, dt_s)
     ok = np.flatnonzero((pred.gap_m > 0.05) & (pred.gap_m < cfg.near_miss_gap_m - 0.03))
     if len(ok) == 0:
@@ -377,7 +421,10 @@ def _plan_brake(
     pick = int(rng.choice(ok))
     s_a, s_b = (s_y[pick], s_o) if yielding == 0 else (s_o, s_y[pick])
     gap = float(_predict(pair, s_a, s_b, paths, cfg, dt_s, prune=False).gap_m[0])
-    return BrakePlan(float(onsets[pick]), decel, pause), profiles[pick].copy(), gap
+    speed = brake_profiles(
+        params[yielding], eps[yielding], base, dt_s, sim.substeps, onsets[pick : pick + 1], decel, pause
+    )[0]
+    return BrakePlan(float(onsets[pick]), decel, pause), speed, gap
 
 
 def _plan(

@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 
 from cosim.config import ScenarioConfig, SimConfig, TruncNormal
-from cosim.driver import BrakePlan, DriverParams, brake_profiles, distance_travelled, speed_profile
+from cosim.driver import (
+    BrakePlan,
+    DriverParams,
+    ProfileBuilder,
+    brake_profiles,
+    distance_travelled,
+    speed_profile,
+)
 from cosim.paths import LanePath
 from cosim.runner import _gt_frame_rows, run_generators, sumo_step_s
 from cosim.scenario import box_separation
@@ -237,3 +244,13 @@ def test_gt_frame_rows_equal_per_ego_geometry() -> None:
     assert [(r["ego_id"], r["target_id"], r["gt_d_m"], r["gt_theta_rad"]) for r in rows] == expected
     assert rows[0]["ego_x_m"] == snap.x_m[0] and rows[0]["tgt_heading_rad"] == snap.heading_rad[1]
     assert all(r["frame"] == 4 and r["time_s"] == 1.25 for r in rows)
+
+
+def test_profile_builder_prefixes_equal_the_full_profile() -> None:
+    rng = np.random.default_rng(10)
+    params = DriverParams(3.0, 0.25, 0.08, 1.2)
+    eps = rng.normal(0.25, 0.2, 120)
+    full = speed_profile(params, eps, 557, 0.027, 5)
+    builder = ProfileBuilder(params, eps, 557, 0.027, 5)
+    for m in (1, 2, 7, 300, 299, 556, 557, 900):
+        assert builder.prefix(m).tobytes() == full[:m].tobytes()
