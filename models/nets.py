@@ -124,8 +124,9 @@ def _col(t: Tensor) -> Tensor:
 class RNNStepper(Stepper):
     """LSTM / GRU, one fused ``addmm`` per layer on ``[input; h]`` (rows) with the net's weights.
 
-    Layer k keeps ``xh_k`` (in_k + H, n): rows ``[:in_k]`` its input, rows ``[in_k:]`` its hidden state
-    h_k; ``gates_k`` (4H, n). LSTM gate rows are reordered to (i, f, o, g) so one ``sigmoid_`` covers
+    Layer k keeps ``xh_k`` (in_k + 1 + H, n): rows ``[:in_k]`` its input, row ``in_k`` ones (the bias
+    is that column of the weight, so one ``mm`` does it all), rows ``[in_k + 1:]`` its hidden state h_k;
+    ``gates_k`` (4H, n). LSTM gate rows are reordered to (i, f, o, g) so one ``sigmoid_`` covers
     three gates; the cell is ``c = f c + i g``, ``h = o tanh(c)``. GRU rows are (r, z, n_x, n_h) with
     the weight ``[[W_ir, W_hr], [W_iz, W_hz], [W_in, 0], [0, W_hn]]`` so that
     ``n = tanh(n_x + r n_h)`` and ``h = n + z (h - n)`` as in :class:`torch.nn.GRU`.
@@ -137,7 +138,6 @@ class RNNStepper(Stepper):
         hid = net.hidden
         rnn = net.rnn
         self.w: list[Tensor] = []
-        self.b: list[Tensor] = []
         self.xh: list[Tensor] = []
         self.gates: list[Tensor] = []
         self.c: list[Tensor] = []
@@ -165,9 +165,10 @@ class RNNStepper(Stepper):
                     w[2 * hid : 3 * hid, :n_in] = w_ih[2 * hid :]
                     w[3 * hid :, n_in:] = w_hh[2 * hid :]
                     b = torch.cat([b_ih[: 2 * hid] + b_hh[: 2 * hid], b_ih[2 * hid :], b_hh[2 * hid :]])
-                self.w.append(w.contiguous())
-                self.b.append(_col(b))
-                self.xh.append(torch.zeros(n_in + hid, n))
+                self.w.append(torch.cat([w[:, :n_in], b[:, None], w[:, n_in:]], dim=1).contiguous())
+                xh = torch.zeros(n_in + 1 + hid, n)
+                xh[n_in] = 1.0
+                self.xh.append(xh)
                 self.gates.append(torch.empty(4 * hid, n))
                 self.c.append(torch.zeros(hid, n))
             self.head_w = net.head.weight.detach().clone()
@@ -175,7 +176,7 @@ class RNNStepper(Stepper):
         self.hid = hid
         self.h = [xh[xh.shape[0] - hid :] for xh in self.xh]
         self.logits = torch.empty(1, n)
-        self._x = self.xh[0][: self.xh[0].shape[0] - hid].numpy()
+        self._x = self.xh[0][: self.xh[0].shape[0] - hid - 1].numpy()
         g = self.gates
         h = hid
         if self.kind == "lstm":
@@ -188,10 +189,8 @@ class RNNStepper(Stepper):
 
     def step(self) -> Tensor:
         last = len(self.w) - 1
-        for k, (w, b, xh, gates, h) in enumerate(
-            zip(self.w, self.b, self.xh, self.gates, self.h, strict=True)
-        ):
-            torch.addmm(b, w, xh, out=gates)
+        for k, (w, xh, gates, h) in enumerate(zip(self.w, self.xh, self.gates, self.h, strict=True)):
+            torch.mm(w, xh, out=gates)
             if self.kind == "lstm":
                 sig, g, i, f, o = self._v[k]
                 c = self.c[k]

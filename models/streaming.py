@@ -67,9 +67,14 @@ class StreamingScorer:
         self._arange = np.arange(capacity)
         self._stepper = self.net.stepper(capacity)
         self._mask = np.zeros((capacity, self.n_hold), dtype=bool)
-        self._x64 = np.zeros((capacity, len(self.mean)))
-        self._nan = np.zeros((capacity, len(self.mean)), dtype=bool)
+        c, h = len(self.mean), self.n_hold
+        self._x_t = np.zeros((c, capacity))
+        self._nan = np.zeros((c, capacity), dtype=bool)
         self._whole: np.ndarray | None = None  # a read-only slots array known to be all slots in order
+        self._x_h = self._x_t[:h]
+        self._x_rest = self._x_t[h:] if c > h else None
+        self._mean_h, self._mean_rest = self.mean[:h, None], self.mean[h:, None]
+        self._std = self.std[:, None]
 
     def _reset_slots(self, slots: list[int]) -> None:
         idx = torch.tensor(slots, dtype=torch.long)
@@ -175,13 +180,14 @@ class StreamingScorer:
         kin = raw[:, :h]
         np.isfinite(kin, out=self._mask)
         np.copyto(self.held, kin, where=self._mask)
-        x = self._x64
-        np.subtract(self.held, self.mean[:h], out=x[:, :h])
-        if x.shape[1] > h:
-            np.subtract(raw[:, h:], self.mean[h:], out=x[:, h:])
-        np.divide(x, self.std, out=x)
+        x = self._x_t  # (C, capacity): tracks along the fast axis, channels broadcast per row
+        np.subtract(self.held.T, self._mean_h, out=self._x_h)
+        if self._x_rest is not None:
+            np.subtract(raw[:, h:].T, self._mean_rest, out=self._x_rest)
+        np.divide(x, self._std, out=x)
         np.isnan(x, out=self._nan)
         np.copyto(x, 0.0, where=self._nan)  # never observed -> 0, as nan_to_num in the gathered path
-        np.copyto(stepper.input(), x.T, casting="same_kind")
+        np.copyto(stepper.input(), x, casting="same_kind")
         with torch.inference_mode():
-            return stepper.step().sigmoid_().numpy()[0].astype(np.float64)
+            logits = stepper.step().sigmoid_()
+        return logits.numpy()[0].astype(np.float64)
