@@ -318,44 +318,58 @@ class TCNNet(CausalNet):
 
 class _Ring:
     """Inputs of one conv at the frames of one phase (frame index mod dilation), dilation 1 inside:
-    a sliding window of ``kernel`` slots (C rows each, n columns) over ``length`` slots, so the taps of
-    the current frame are one contiguous (kernel C, n) block; when the window reaches the end, its
-    ``kernel - 1`` past slots are copied to the front (every ``length - kernel + 1`` frames)."""
+    a sliding window of ``kernel`` slots (C input rows + a row of ones each, n columns) over ``length``
+    slots, so the taps of the current frame are one contiguous (kernel (C + 1), n) block and the bias
+    rides in the weight; when the window reaches the end, its ``kernel - 1`` past slots are copied to
+    the front (every ``length - kernel + 1`` frames)."""
 
     def __init__(self, ch: int, kernel: int, n: int) -> None:
         self.ch, self.kernel = ch, kernel
         self.length = 2 * (kernel - 1) + 8
-        self.store = torch.zeros(self.length * ch, n)
+        rows = self.rows = ch + 1
+        self.store = torch.zeros(self.length * rows, n)
+        self.data = self.store.view(self.length, rows, n)[:, :ch]
+        self.clear()
         last = self.length - kernel
-        self.win = [self.store[p * ch : (p + kernel) * ch] for p in range(last + 1)]
-        self.cur = [self.store[(p + kernel - 1) * ch : (p + kernel) * ch] for p in range(last + 1)]
+        self.win = [self.store[p * rows : (p + kernel) * rows] for p in range(last + 1)]
+        self.cur = [
+            self.store[(p + kernel - 1) * rows : (p + kernel - 1) * rows + ch] for p in range(last + 1)
+        ]
         self.cur_np = [c.numpy() for c in self.cur]
         self.p = 0
+
+    def clear(self) -> None:
+        self.store.zero_()
+        self.store.view(self.length, self.rows, -1)[:, self.ch] = 1.0
 
     def advance(self) -> None:
         if self.p + self.kernel < self.length:
             self.p += 1
             return
-        k, c = self.kernel, self.ch
-        self.store[: (k - 1) * c].copy_(self.store[(self.p + 1) * c : (self.p + k) * c])
+        k, r = self.kernel, self.rows
+        self.store[: (k - 1) * r].copy_(self.store[(self.p + 1) * r : (self.p + k) * r])
         self.p = 0
 
     def slot(self, back: int) -> Tensor:
         """(C, n) input ``back`` uses before the current slot (1 = previous frame of this phase)."""
         at = self.p + self.kernel - 1 - back
-        return self.store[at * self.ch : (at + 1) * self.ch]
+        return self.store[at * self.rows : at * self.rows + self.ch]
 
 
 class _ConvSteps:
-    """One causal conv in the stepper: weight (C', kernel C) with tap-major columns, ``dilation`` rings."""
+    """One causal conv in the stepper: weight (C', kernel (C + 1)), tap-major columns, each tap's
+    ``W[:, :, m]`` then a bias column (the bias on the current tap, zeros on the others), ``dilation``
+    rings."""
 
     def __init__(self, conv: CausalConv1d, n: int) -> None:
         w = conv.conv.weight.detach()  # (C', C, k)
         self.out_ch, self.in_ch, self.kernel = w.shape
         self.dilation = int(conv.conv.dilation[0])
         self.pad = conv.pad
-        self.w = w.permute(0, 2, 1).reshape(self.out_ch, -1).contiguous()
-        self.b = _col(cast(Tensor, conv.conv.bias))
+        taps = w.permute(0, 2, 1)  # (C', k, C)
+        bias = torch.zeros(self.out_ch, self.kernel, 1)
+        bias[:, -1, 0] = cast(Tensor, conv.conv.bias).detach()
+        self.w = torch.cat([taps, bias], dim=2).reshape(self.out_ch, -1).contiguous()
         self.rings = [_Ring(self.in_ch, self.kernel, n) for _ in range(self.dilation)]
 
     def load(self, buf: Tensor) -> None:
@@ -363,7 +377,7 @@ class _ConvSteps:
         k, d, pad = self.kernel, self.dilation, self.pad
         for phase, ring in enumerate(self.rings):
             ring.p = 0
-            ring.store.zero_()
+            ring.clear()
             for m in range(1, k):
                 ring.slot(m).copy_(buf[:, :, phase - m * d + pad + 1].T)
 
@@ -382,7 +396,7 @@ class _ConvSteps:
 
 
 class TCNStepper(Stepper):
-    """TCN, one ``addmm`` per causal conv: conv ``j`` keeps ``dilation`` phase rings of its past inputs
+    """TCN, one ``mm`` per causal conv: conv ``j`` keeps ``dilation`` phase rings of its past inputs
     (only the last ``(kernel - 1) * dilation`` frames are ever read), and each layer's output is written
     straight into the next conv's current slot. Block ``i >= 1`` skips the outer ReLU of the residual
     sum: its input is a ReLU output, so ``relu(h) + x >= 0`` already."""
@@ -422,9 +436,9 @@ class TCNStepper(Stepper):
             r2 = c2.rings[s % c2.dilation]
             x = r1.cur[r1.p]
             y1 = r2.cur[r2.p]
-            torch.addmm(c1.b, c1.w, r1.win[r1.p], out=y1)
+            torch.mm(c1.w, r1.win[r1.p], out=y1)
             y1.relu_()
-            h = torch.addmm(c2.b, c2.w, r2.win[r2.p], out=self.tmp[i])
+            h = torch.mm(c2.w, r2.win[r2.p], out=self.tmp[i])
             h.relu_()
             if i < last:
                 nc = self.convs[i + 1][0]
@@ -448,7 +462,7 @@ class TCNStepper(Stepper):
     def reset(self, cols: Tensor) -> None:
         for c1, c2 in self.convs:
             for ring in (*c1.rings, *c2.rings):
-                ring.store.index_fill_(1, cols, 0.0)
+                ring.data.index_fill_(2, cols, 0.0)
 
     def load(self, state: State) -> None:
         self.s = 0
