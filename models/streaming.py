@@ -69,18 +69,19 @@ class StreamingScorer:
         self._mask = np.zeros((capacity, self.n_hold), dtype=bool)
         c, h = len(self.mean), self.n_hold
         self._x_t = np.zeros((c, capacity))
-        self._nan = np.zeros((c, capacity), dtype=bool)
+        self._new_h = np.zeros((h, capacity))
         self._whole: np.ndarray | None = None  # a read-only slots array known to be all slots in order
         self._x_h = self._x_t[:h]
         self._x_rest = self._x_t[h:] if c > h else None
         self._mean_h, self._mean_rest = self.mean[:h, None], self.mean[h:, None]
-        self._std = self.std[:, None]
+        self._std_h, self._std_rest = self.std[:h, None], self.std[h:, None]
 
     def _reset_slots(self, slots: list[int]) -> None:
         idx = torch.tensor(slots, dtype=torch.long)
         with torch.inference_mode():
             if self._fast and self._stepper is not None:
                 self._stepper.reset(idx)
+                self._x_h[:, slots] = 0.0
             else:
                 self._zero(idx)
         self.held[slots] = np.nan
@@ -170,24 +171,33 @@ class StreamingScorer:
             return torch.sigmoid(logits).numpy().astype(np.float64)
 
     def _step_all(self, stepper: Stepper, raw: np.ndarray) -> np.ndarray:
-        """Every slot, in slot order: hold, normalise into the stepper's input, advance in place."""
+        """Every slot, in slot order: hold, normalise into the stepper's input, advance in place.
+
+        ``_x_t`` (C, capacity) keeps the *normalised* held values (0 = never observed) while the state
+        is in the stepper, so a frame only normalises its new observations: the same
+        ``(value - mean) / std`` as the gathered path, computed once per observation."""
         h = self.n_hold
+        x_h = self._x_h
         if not self._fast:
             with torch.no_grad():
                 stepper.load(self.state)
             self.state = []
             self._fast = True
+            np.subtract(self.held.T, self._mean_h, out=x_h)
+            np.divide(x_h, self._std_h, out=x_h)
+            np.copyto(x_h, 0.0, where=np.isnan(x_h))
         kin = raw[:, :h]
-        np.isfinite(kin, out=self._mask)
-        np.copyto(self.held, kin, where=self._mask)
-        x = self._x_t  # (C, capacity): tracks along the fast axis, channels broadcast per row
-        np.subtract(self.held.T, self._mean_h, out=self._x_h)
+        mask = self._mask
+        np.isfinite(kin, out=mask)
+        np.copyto(self.held, kin, where=mask)
+        new = self._new_h
+        np.subtract(kin.T, self._mean_h, out=new)
+        np.divide(new, self._std_h, out=new)
+        np.copyto(x_h, new, where=mask.T)
         if self._x_rest is not None:
             np.subtract(raw[:, h:].T, self._mean_rest, out=self._x_rest)
-        np.divide(x, self._std, out=x)
-        np.isnan(x, out=self._nan)
-        np.copyto(x, 0.0, where=self._nan)  # never observed -> 0, as nan_to_num in the gathered path
-        np.copyto(stepper.input(), x, casting="same_kind")
+            np.divide(self._x_rest, self._std_rest, out=self._x_rest)
+        np.copyto(stepper.input(), self._x_t, casting="same_kind")
         with torch.inference_mode():
             logits = stepper.step().sigmoid_()
         return logits.numpy()[0].astype(np.float64)
