@@ -122,7 +122,7 @@ def _col(t: Tensor) -> Tensor:
 
 
 class RNNStepper(Stepper):
-    """LSTM / GRU, one fused ``addmm`` per layer on ``[input; h]`` (rows) with the net's weights.
+    """LSTM / GRU, one fused ``mm`` per layer on ``[input; 1; h]`` (rows) with the net's weights.
 
     Layer k keeps ``xh_k`` (in_k + 1 + H, n): rows ``[:in_k]`` its input, row ``in_k`` ones (the bias
     is that column of the weight, so one ``mm`` does it all), rows ``[in_k + 1:]`` its hidden state h_k;

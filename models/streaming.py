@@ -91,7 +91,7 @@ class StreamingScorer:
             s.index_copy_(0, idx, z)
 
     def open(self, keys: Sequence[Hashable]) -> np.ndarray:
-        """Slots of ``keys``, opening fresh tracks for unknown keys."""
+        """Slots of ``keys`` (a read-only array), opening fresh tracks for unknown keys."""
         new = [k for k in keys if k not in self.slots]
         if len(new) > len(self.free):
             self._grow(max(2 * self.capacity, self.capacity + len(new) - len(self.free)))
@@ -197,6 +197,7 @@ class StreamingScorer:
         if self._x_rest is not None:
             np.subtract(raw[:, h:].T, self._mean_rest, out=self._x_rest)
             np.divide(self._x_rest, self._std_rest, out=self._x_rest)
+            np.copyto(self._x_rest, 0.0, where=np.isnan(self._x_rest))  # as nan_to_num, gathered path
         np.copyto(stepper.input(), self._x_t, casting="same_kind")
         with torch.inference_mode():
             logits = stepper.step().sigmoid_()
