@@ -8,6 +8,7 @@ tables do not depend on the worker count.
 from __future__ import annotations
 
 import logging
+import math
 import multiprocessing as mp
 import traceback
 from collections.abc import Callable, Iterator, Sequence
@@ -104,44 +105,52 @@ def _plan_row(plan: RunPlan) -> dict[str, Any]:
 
 
 def _gt_frame_rows(state: StepState, frame: int) -> list[dict[str, Any]]:
-    """Ground-truth rows of one frame, one per ordered (ego, target) pair.
+    """Ground-truth rows of one frame, one per ordered (ego, target) pair (see :func:`_gt_rows`)."""
+    return _gt_rows([(frame, state)])
+
+
+def _gt_rows(frames: Sequence[tuple[int, StepState]]) -> list[dict[str, Any]]:
+    """Ground-truth rows of several frames, one per (frame, ordered (ego, target) pair), in order.
 
     The relative geometry is ``sensors.geometry.world_to_ego`` + ``range_bearing`` (eqs. 5-7) computed
-    for every pair at once: the same element-wise operations, so the same values.
+    for all rows at once: the same element-wise operations, so the same values as frame by frame.
     """
-    ids, xs, ys, hs, vs = state.ids, state.x_m, state.y_m, state.heading_rad, state.speed_mps
-    n = len(ids)
-    pairs = [(e, t) for e in range(n) for t in range(n) if t != e]
-    if not pairs:
+    keys = [
+        (frame, st, e, t)
+        for frame, st in frames
+        for e in range(len(st.ids))
+        for t in range(len(st.ids))
+        if t != e
+    ]
+    if not keys:
         return []
-    ego = [e for e, _ in pairs]
-    tgt = [t for _, t in pairs]
-    ex, ey, eh = (
-        np.array([xs[e] for e in ego]),
-        np.array([ys[e] for e in ego]),
-        np.array([hs[e] for e in ego]),
+    ex, ey, eh, tx, ty = (
+        np.array(vals)
+        for vals in zip(
+            *[(st.x_m[e], st.y_m[e], st.heading_rad[e], st.x_m[t], st.y_m[t]) for _, st, e, t in keys],
+            strict=True,
+        )
     )
-    bx, by = world_to_ego(ex, ey, eh, np.array([xs[t] for t in tgt]), np.array([ys[t] for t in tgt]))
+    bx, by = world_to_ego(ex, ey, eh, tx, ty)
     d, theta = range_bearing(bx, by)
-    time_s = state.time_s
     return [
         {
             "frame": frame,
-            "time_s": time_s,
-            "ego_id": ids[e],
-            "target_id": ids[t],
-            "ego_x_m": xs[e],
-            "ego_y_m": ys[e],
-            "ego_heading_rad": hs[e],
-            "ego_speed_mps": vs[e],
-            "tgt_x_m": xs[t],
-            "tgt_y_m": ys[t],
-            "tgt_heading_rad": hs[t],
-            "tgt_speed_mps": vs[t],
+            "time_s": st.time_s,
+            "ego_id": st.ids[e],
+            "target_id": st.ids[t],
+            "ego_x_m": st.x_m[e],
+            "ego_y_m": st.y_m[e],
+            "ego_heading_rad": st.heading_rad[e],
+            "ego_speed_mps": st.speed_mps[e],
+            "tgt_x_m": st.x_m[t],
+            "tgt_y_m": st.y_m[t],
+            "tgt_heading_rad": st.heading_rad[t],
+            "tgt_speed_mps": st.speed_mps[t],
             "gt_d_m": dk,
             "gt_theta_rad": tk,
         }
-        for (e, t), dk, tk in zip(pairs, d.tolist(), theta.tolist(), strict=True)
+        for (frame, st, e, t), dk, tk in zip(keys, d.tolist(), theta.tolist(), strict=True)
     ]
 
 
@@ -213,7 +222,8 @@ def _drive(
     diag = (half_diag[0] + half_diag[1]) / 2  # as _geometry computes it from the snapshot sizes
     far_m = diag + near_m
     hypot = np.hypot
-    frames: list[dict[str, Any]] = []
+    frame_states: list[tuple[int, StepState]] = []
+    extras: list[dict[str, Any]] = []
     sumo_hit_step = -1
     geom_hit_step = -1
     min_gap = float("inf")
@@ -228,6 +238,12 @@ def _drive(
             centre = float(hypot(xs[1] - xs[0], ys[1] - ys[0]))
             if centre > far_m:  # the boxes can neither touch nor be a near miss (see _geometry)
                 gap = centre - diag
+            elif (
+                _separation_bound(state, session.length_m, session.width_m)
+                > max(min_gap, 0.0) + SKIP_MARGIN_M
+            ):
+                # provably apart and no closer than before: shapely could change neither result
+                gap = min_gap
             else:
                 gap, overlap = _geometry(state.snapshot, near_m)
                 if overlap and geom_hit_step < 0:
@@ -243,13 +259,14 @@ def _drive(
             frame = n // k
             if len(state.ids) == 2:
                 if pipeline is not None:
-                    extra = pipeline.on_frame(state.snapshot, frame)
-                    base_rows = _gt_frame_rows(state, frame)
-                    frames.extend({**b, **e} for b, e in zip(base_rows, extra, strict=True))
-                else:
-                    frames.extend(_gt_frame_rows(state, frame))
+                    extras.extend(pipeline.on_frame(state.snapshot, frame))
+                frame_states.append((frame, state))
             if sumo_hit_step >= 0 or _cleared(state, departs, last, length) or len(state.ids) < 2:
                 break
+    # ground-truth rows of all frames at once; the sensor columns, when any, row by row beside them
+    frames = _gt_rows(frame_states)
+    if pipeline is not None:
+        frames = [{**b, **e} for b, e in zip(frames, extras, strict=True)]
     collided = sumo_hit_step >= 0
     kind = "collision" if collided else ("near_miss" if min_gap < near_m else "safe")
     n_frames = len({f["frame"] for f in frames})
@@ -265,6 +282,27 @@ def _drive(
         "duration_s": (n + 1) * dt,
     }
     return outcome, frames
+
+
+SKIP_MARGIN_M = 1e-6
+
+
+def _separation_bound(state: StepState, length_m: float, width_m: float) -> float:
+    """Separating-axis bound on the distance between the two boxes of ``state`` (m; <= 0 if they may touch).
+
+    The largest gap between the boxes' projections on their four edge normals: the projection onto a
+    unit axis shortens every distance, so a positive value is a lower bound on the true distance.
+    """
+    xs, ys, hs = state.x_m, state.y_m, state.heading_rad
+    dx, dy = xs[1] - xs[0], ys[1] - ys[0]
+    c0, s0, c1, s1 = math.cos(hs[0]), math.sin(hs[0]), math.cos(hs[1]), math.sin(hs[1])
+    half_l, half_w = 0.5 * length_m, 0.5 * width_m
+    best = -math.inf
+    for ux, uy in ((c0, s0), (-s0, c0), (c1, s1), (-s1, c1)):
+        ra = half_l * abs(c0 * ux + s0 * uy) + half_w * abs(-s0 * ux + c0 * uy)
+        rb = half_l * abs(c1 * ux + s1 * uy) + half_w * abs(-s1 * ux + c1 * uy)
+        best = max(best, abs(dx * ux + dy * uy) - ra - rb)
+    return best
 
 
 def _geometry(snap: Snapshot, near_m: float) -> tuple[float, bool]:

@@ -15,7 +15,7 @@ from cosim.driver import (
     speed_profile,
 )
 from cosim.paths import LanePath
-from cosim.runner import _gt_frame_rows, run_generators, sumo_step_s
+from cosim.runner import _gt_frame_rows, _separation_bound, run_generators, sumo_step_s
 from cosim.scenario import box_separation
 from cosim.session import (
     StepState,
@@ -24,7 +24,14 @@ from cosim.session import (
     heading_rad_to_sumo_angle,
     sumo_angle_to_heading_rad,
 )
-from sensors.geometry import ego_to_world, range_bearing, world_to_ego
+from sensors.geometry import (
+    box_corners,
+    boxes_distance,
+    boxes_overlap,
+    ego_to_world,
+    range_bearing,
+    world_to_ego,
+)
 
 
 @pytest.mark.parametrize(
@@ -254,3 +261,19 @@ def test_profile_builder_prefixes_equal_the_full_profile() -> None:
     builder = ProfileBuilder(params, eps, 557, 0.027, 5)
     for m in (1, 2, 7, 300, 299, 556, 557, 900):
         assert builder.prefix(m).tobytes() == full[:m].tobytes()
+
+
+def test_separation_bound_never_exceeds_the_shapely_distance() -> None:
+    rng = np.random.default_rng(11)
+    for _ in range(3000):
+        x, y = tuple(rng.uniform(-0.6, 0.6, 2).tolist()), tuple(rng.uniform(-0.6, 0.6, 2).tolist())
+        h = tuple(rng.uniform(-np.pi, np.pi, 2).tolist())
+        state = StepState(
+            0.0, ("a", "b"), (0.0, x[1]), (0.0, y[1]), h, (0.0, 0.0), (0.425, 0.192, 0.1), (), {}, ()
+        )
+        corners = box_corners(np.array(state.x_m), np.array(state.y_m), np.array(h), 0.425, 0.192)
+        bound = _separation_bound(state, 0.425, 0.192)
+        if boxes_overlap(corners[0], corners[1]):
+            assert bound <= 1e-12
+        else:
+            assert bound <= boxes_distance(corners[0], corners[1]) + 1e-12
