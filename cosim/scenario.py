@@ -179,6 +179,27 @@ def _predict(
     return _Prediction(gap, hit_gap, np.asarray(t_idx * dt_s, dtype=np.float64))
 
 
+def _exact_gap(
+    pred: _Prediction,
+    pick: int,
+    pair: PathPair,
+    s_a: FloatArray,
+    s_b: FloatArray,
+    paths: tuple[LanePath, LanePath],
+    cfg: ScenarioConfig,
+    dt_s: float,
+) -> tuple[float, float]:
+    """Gap and closest-approach time of candidate ``pick`` as an unpruned prediction gives them.
+
+    A pruned gap up to :func:`prune_separation_m` is exact already (so is its time); a larger one
+    may be an overestimate and is recomputed for that candidate alone.
+    """
+    if pred.gap_m[pick] <= prune_separation_m(cfg):
+        return float(pred.gap_m[pick]), float(pred.t_closest_s[pick])
+    exact = _predict(pair, s_a, s_b[pick], paths, cfg, dt_s, prune=False)
+    return float(exact.gap_m[0]), float(exact.t_closest_s[0])
+
+
 def _all_ended(
     pair: PathPair, s_a: FloatArray, s_b: FloatArray, paths: tuple[LanePath, LanePath], length_m: float
 ) -> bool:
@@ -324,10 +345,13 @@ def sample_run(
             if m >= n_steps or _all_ended(pair, s_a, s_b, paths, length):
                 break
         pred = _predict(pair, s_a, s_b, paths, scenario, dt_s)
-        start_ok = _start_gap(pair, s_a[:1], s_b[:, :1], paths, scenario) > 0.1
-        timely = pred.t_closest_s >= scenario.approach_min_s
-        collide = start_ok & timely & (pred.robust_gap_m < -COLLISION_MARGIN_M)
-        safe = start_ok & (pred.gap_m > scenario.near_miss_gap_m + 0.05)
+        collide = (pred.t_closest_s >= scenario.approach_min_s) & (pred.robust_gap_m < -COLLISION_MARGIN_M)
+        safe = pred.gap_m > scenario.near_miss_gap_m + 0.05
+        # the start check only matters when some candidate could be used
+        if (collide.any() and planned != "safe") or (safe.any() and (planned == "safe" or fallback is None)):
+            start_ok = _start_gap(pair, s_a[:1], s_b[:, :1], paths, scenario) > 0.1
+            collide &= start_ok
+            safe &= start_ok
         brake: BrakePlan | None = None
         yielding = -1
         ok = np.flatnonzero(safe if planned == "safe" else collide)
@@ -344,19 +368,17 @@ def sample_run(
                     speeds,
                     None,
                     -1,
-                    float(_predict(pair, s_a, s_b[pick], paths, scenario, dt_s, prune=False).gap_m[0]),
+                    _exact_gap(pred, pick, pair, s_a, s_b, paths, scenario, dt_s)[0],
                 )
             continue
         pick = int(scenario_rng.choice(ok))
         starts = (s0, float(cand[pick]))
-        # the picked start's own unpruned prediction: its exact gap and time of closest approach
-        exact = _predict(pair, s_a, s_b[pick], paths, scenario, dt_s, prune=False)
-        gap = float(exact.gap_m[0])
+        gap, t_closest = _exact_gap(pred, pick, pair, s_a, s_b, paths, scenario, dt_s)
         speeds = [b.prefix(n_steps) for b in builders]
         travel = [distance_travelled(v, dt_s) for v in speeds]
         if planned == "near_miss":
             yielding = int(scenario_rng.integers(2))
-            horizon = float(exact.t_closest_s[0])
+            horizon = t_closest
             found = _plan_brake(
                 pair,
                 paths,
@@ -419,8 +441,7 @@ def _plan_brake(
     if len(ok) == 0:
         return None
     pick = int(rng.choice(ok))
-    s_a, s_b = (s_y[pick], s_o) if yielding == 0 else (s_o, s_y[pick])
-    gap = float(_predict(pair, s_a, s_b, paths, cfg, dt_s, prune=False).gap_m[0])
+    gap = float(pred.gap_m[pick])  # below near_miss_gap_m, so unaffected by pruning
     speed = brake_profiles(
         params[yielding], eps[yielding], base, dt_s, sim.substeps, onsets[pick : pick + 1], decel, pause
     )[0]
