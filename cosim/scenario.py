@@ -144,6 +144,24 @@ def _predict(
     the sampler applies count as infinitely far: every decision is the same as without pruning, and so
     is every gap that lies below those thresholds (a larger gap may come out larger).
     """
+    pred = _predict_within(pair, s_a, s_b, paths, cfg, dt_s, prune, need_end=False)
+    if pred is None:  # pragma: no cover - need_end=False always predicts
+        raise RuntimeError("prediction without an end")
+    return pred
+
+
+def _predict_within(
+    pair: PathPair,
+    s_a: FloatArray,
+    s_b: FloatArray,
+    paths: tuple[LanePath, LanePath],
+    cfg: ScenarioConfig,
+    dt_s: float,
+    prune: bool = True,
+    need_end: bool = True,
+) -> _Prediction | None:
+    """:func:`_predict`; with ``need_end``, None unless every row ends within the given steps (then the
+    result equals that of any longer trajectories with the same beginning)."""
     length, width = cfg.vehicle.length_m, cfg.vehicle.width_m
     last_a, last_b = zone_ends(pair, paths)
     sa2, sb2 = np.atleast_2d(s_a), np.atleast_2d(s_b)
@@ -155,7 +173,10 @@ def _predict(
     # after the last row's first end cannot matter: they are not evaluated.
     ended = np.broadcast_to(both_clear | arrived, shape)
     first_end = np.argmax(ended, axis=1)
-    horizon = int(first_end.max()) + 1 if ended[np.arange(shape[0]), first_end].all() else shape[1]
+    all_end = bool(ended[np.arange(shape[0]), first_end].all())
+    if need_end and not all_end:
+        return None
+    horizon = int(first_end.max()) + 1 if all_end else shape[1]
     sa2, sb2 = sa2[:, :horizon], sb2[:, :horizon]
     shape = (shape[0], horizon)
     # only steps where vehicle a's box overlaps its near zone can bring the boxes close
@@ -198,19 +219,6 @@ def _exact_gap(
         return float(pred.gap_m[pick]), float(pred.t_closest_s[pick])
     exact = _predict(pair, s_a, s_b[pick], paths, cfg, dt_s, prune=False)
     return float(exact.gap_m[0]), float(exact.t_closest_s[0])
-
-
-def _all_ended(
-    pair: PathPair, s_a: FloatArray, s_b: FloatArray, paths: tuple[LanePath, LanePath], length_m: float
-) -> bool:
-    """True when every row of the trajectories reaches its end (as in :func:`_predict`) within them."""
-    last_a, last_b = zone_ends(pair, paths)
-    sa2, sb2 = np.atleast_2d(s_a), np.atleast_2d(s_b)
-    arrived = (sa2 >= paths[0].length_m) | (sb2 >= paths[1].length_m)
-    both_clear = (sa2 - length_m > last_a - 1e-6) & (sb2 - length_m > last_b - 1e-6)
-    return bool(
-        np.broadcast_to(both_clear | arrived, np.broadcast_shapes(sa2.shape, sb2.shape)).any(axis=1).all()
-    )
 
 
 def _start_gap(
@@ -342,9 +350,12 @@ def sample_run(
             travel = [distance_travelled(v, dt_s) for v in speeds]
             s_a = s0 + travel[0]
             s_b = cand[:, None] + travel[1][None, :]
-            if m >= n_steps or _all_ended(pair, s_a, s_b, paths, length):
+            predicted = _predict_within(pair, s_a, s_b, paths, scenario, dt_s, need_end=m < n_steps)
+            if predicted is not None:
                 break
-        pred = _predict(pair, s_a, s_b, paths, scenario, dt_s)
+        if predicted is None:  # pragma: no cover - the full horizon always predicts
+            continue
+        pred = predicted
         collide = (pred.t_closest_s >= scenario.approach_min_s) & (pred.robust_gap_m < -COLLISION_MARGIN_M)
         safe = pred.gap_m > scenario.near_miss_gap_m + 0.05
         # the start check only matters when some candidate could be used
@@ -434,9 +445,12 @@ def _plan_brake(
         s_y = starts[yielding] + np.cumsum(profiles, axis=1) * dt_s
         s_o = starts[other] + travel[other][:m]  # one row, broadcast against the J onsets
         s_a, s_b = (s_y, s_o) if yielding == 0 else (s_o, s_y)
-        if m >= n_steps or _all_ended(pair, s_a, s_b, paths, cfg.vehicle.length_m):
+        predicted = _predict_within(pair, s_a, s_b, paths, cfg, dt_s, need_end=m < n_steps)
+        if predicted is not None:
             break
-    pred = _predict(pair, s_a, s_b, paths, cfg, dt_s)
+    if predicted is None:  # pragma: no cover - the full horizon always predicts
+        return None
+    pred = predicted
     ok = np.flatnonzero((pred.gap_m > 0.05) & (pred.gap_m < cfg.near_miss_gap_m - 0.03))
     if len(ok) == 0:
         return None
