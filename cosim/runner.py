@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import shapely
 
 from cosim.config import SimulateConfig
 from cosim.errors import SimulationError
@@ -27,8 +28,6 @@ from cosim.session import StepState, SumoSession, VehicleSpec
 from sensors.geometry import (
     Footprints,
     box_corners,
-    boxes_distance,
-    boxes_overlap,
     range_bearing,
     world_to_ego,
 )
@@ -318,8 +317,10 @@ def _geometry(snap: Snapshot, near_m: float) -> tuple[float, bool]:
     if centre > diag + near_m:
         return centre - diag, False
     corners = box_corners(snap.x_m, snap.y_m, snap.heading_rad, snap.length_m, snap.width_m)
-    overlap = boxes_overlap(corners[0], corners[1])
-    return (0.0 if overlap else boxes_distance(corners[0], corners[1])), overlap
+    # sensors.geometry.boxes_overlap / boxes_distance on the same two polygons, each built once
+    box_a, box_b = shapely.Polygon(corners[0]), shapely.Polygon(corners[1])
+    overlap = bool(shapely.intersects(box_a, box_b))
+    return (0.0 if overlap else float(shapely.distance(box_a, box_b))), overlap
 
 
 def _cleared(state: StepState, departs: dict[str, float], last: dict[str, float], length: float) -> bool:
