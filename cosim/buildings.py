@@ -107,10 +107,3 @@ def corner_buildings(network: Network, setback_m: float, size_m: float) -> Footp
             polygons.append(poly)
             ids.append(f"gen_{junction.get('id')}_{k}")
     return Footprints.from_polygons(polygons, ids)
-
-
-def study_footprints(network: Network, buildings: str, setback_m: float, size_m: float) -> Footprints:
-    """The buildings of a cell: the network's own (``"network"``) or generated (``"generated"``)."""
-    if buildings == "generated":
-        return corner_buildings(network, setback_m, size_m)
-    return network.footprints

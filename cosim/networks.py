@@ -37,6 +37,8 @@ BASE_NETCONVERT_OPTIONS: tuple[str, ...] = (
     "true",
     "--default.junctions.radius",
     "0.6",
+    "--junctions.internal-link-detail",
+    "20",
     "--junctions.corner-detail",
     "5",
     "--default.lanewidth",

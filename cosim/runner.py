@@ -7,6 +7,7 @@ tables do not depend on the worker count.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import multiprocessing as mp
@@ -19,6 +20,7 @@ from typing import Any
 import numpy as np
 import shapely
 
+from cosim.buildings import corner_buildings
 from cosim.config import SimulateConfig
 from cosim.errors import SimulationError
 from cosim.networks import Network, NetworkSource, load_network
@@ -71,7 +73,13 @@ class SimContext:
 
     @staticmethod
     def create(src: NetworkSource, config: SimulateConfig, seed: int, sensing: bool = True) -> SimContext:
+        """Load the network with the buildings ``config.occlusion`` asks for and derive its path pairs."""
         network = load_network(src)
+        occ = config.occlusion
+        if occ.buildings == "generated":
+            network = dataclasses.replace(
+                network, footprints=corner_buildings(network, occ.setback_m, occ.size_m)
+            )
         pairs = conflicting_pairs(enumerate_paths(network), contact_m=config.scenario.vehicle.width_m)
         return SimContext(network, pairs, config, seed, sensing)
 

@@ -10,7 +10,6 @@ Executors are registered in :data:`EXECUTORS`; an unknown name lists the valid o
 
 from __future__ import annotations
 
-import dataclasses
 import multiprocessing as mp
 import traceback
 from collections.abc import Callable, Iterator, Sequence
@@ -72,7 +71,6 @@ def _session(ctx: Any) -> Any:
 
 def _context(network: str, config: Any, seed: int, sensing: bool) -> tuple[Any, Any]:
     """(SimContext with the cell's buildings, footprints), cached per process."""
-    from cosim.buildings import study_footprints
     from cosim.config import SimulateConfig
     from cosim.networks import resolve_network
     from cosim.runner import SimContext
@@ -84,9 +82,7 @@ def _context(network: str, config: Any, seed: int, sensing: bool) -> tuple[Any, 
             cache.clear()
         sim_cfg = SimulateConfig.model_validate(config.simulate_dict())
         ctx = SimContext.create(resolve_network(network), sim_cfg, seed, sensing)
-        occ = config.occlusion
-        footprints = study_footprints(ctx.network, occ.buildings, occ.setback_m, occ.size_m)
-        ctx.network = dataclasses.replace(ctx.network, footprints=footprints)
+        footprints = ctx.network.footprints
         cache[key] = (ctx, footprints)
     result: tuple[Any, Any] = cache[key]
     return result
