@@ -11,6 +11,7 @@ shapely stays behind this module: callers see numpy arrays and :class:`Footprint
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -300,3 +301,73 @@ def mount_pose_world(
     """World position (m) and heading (rad) of a sensor mounted at (forward, lateral, yaw) on the ego."""
     x, y = ego_to_world(ego_x_m, ego_y_m, ego_heading_rad, forward_m, lateral_m)
     return float(x), float(y), float(wrap_angle(ego_heading_rad + yaw_rad))
+
+
+def cast_scan_rays(
+    origin: FloatArray,
+    heading_rad: float,
+    angles_rad: FloatArray,
+    edges: FloatArray,
+    max_range_m: float,
+) -> tuple[FloatArray, NDArray[np.int64]]:
+    """:func:`cast_rays` for a uniform scan: ray k points at ``heading_rad + angles_rad[k]`` with
+    ``angles_rad[k] = k * 2 pi / R``. Same result, bit for bit, but each edge is only tested against
+    the rays in its angular sector (plus a margin of a few rays), and edges out of range are skipped.
+
+    Every (ray, edge) pair that is tested uses exactly the arithmetic of :func:`cast_rays`, the untested
+    pairs cannot hit, and ties keep the lowest edge index, so ranges and edge indices are identical.
+    """
+    o = np.asarray(origin, dtype=np.float64).reshape(2)
+    ang = np.asarray(angles_rad, dtype=np.float64).reshape(-1)
+    n = len(ang)
+    dirs = ang + heading_rad
+    e = np.asarray(edges, dtype=np.float64).reshape(-1, 2, 2)
+    r_out = np.full(n, np.inf)
+    i_out = np.full(n, -1, dtype=np.int64)
+    if len(e) == 0 or n == 0:
+        return r_out, i_out
+    a = e[:, 0, :] - o
+    f = e[:, 1, :] - e[:, 0, :]
+    dist = segment_point_distance(e, o)
+    keep = np.flatnonzero(dist <= max_range_m * (1.0 + 1e-9) + 1e-6)
+    if len(keep) == 0:
+        return r_out, i_out
+    cosd, sind = np.cos(dirs), np.sin(dirs)
+    step = 2.0 * math.pi / n
+    margin = 3
+    b = e[keep, 1, :] - o
+    ak = a[keep]
+    a0 = np.arctan2(ak[:, 1], ak[:, 0])
+    a1 = np.arctan2(b[:, 1], b[:, 0])
+    diff = np.pi - np.mod(np.pi - (a1 - a0), 2.0 * np.pi)
+    amin = a0 + np.minimum(diff, 0.0)
+    span = np.abs(diff)
+    rel = np.mod(amin - heading_rad, 2.0 * math.pi)
+    lo = np.floor(rel / step).astype(np.int64) - margin
+    count = np.floor(span / step).astype(np.int64) + 2 * margin + 2
+    full = (dist[keep] < 1e-6) | (span > math.pi - 1e-3) | (count >= n)
+    lo = np.where(full, 0, lo)
+    count = np.where(full, n, count)
+    rep = np.repeat(np.arange(len(keep)), count)
+    starts = np.cumsum(count) - count
+    k = (lo[rep] + (np.arange(len(rep)) - starts[rep])) % n
+    ei = keep[rep]
+    dx, dy = cosd[k], sind[k]
+    fx, fy = f[ei, 0], f[ei, 1]
+    num = (a[:, 0] * f[:, 1] - a[:, 1] * f[:, 0])[ei]
+    denom = dx * fy - dy * fx
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / denom
+        t = num * inv
+        u = (a[ei, 0] * dy - a[ei, 1] * dx) * inv
+    valid = (t >= 0.0) & (t <= max_range_m) & (u >= 0.0) & (u <= 1.0)
+    if not valid.any():
+        return r_out, i_out
+    kv, tv, ev = k[valid], t[valid], ei[valid]
+    order = np.lexsort((ev, tv, kv))
+    kv, tv, ev = kv[order], tv[order], ev[order]
+    first = np.ones(len(kv), dtype=bool)
+    first[1:] = kv[1:] != kv[:-1]
+    r_out[kv[first]] = tv[first]
+    i_out[kv[first]] = ev[first]
+    return r_out, i_out

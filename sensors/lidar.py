@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sensors.config import LidarConfig
-from sensors.geometry import FloatArray, cast_rays, ego_to_world, mount_pose_world, mount_to_ego
+from sensors.geometry import FloatArray, cast_scan_rays, ego_to_world, mount_pose_world, mount_to_ego
 from sensors.registry import register_sensor
 
 OWNER_NONE = -1
@@ -124,7 +124,7 @@ def cast_scan(
     """
     pose = lidar_pose(cfg, ego_pose)
     ang = ray_angles(cfg)
-    r, idx = cast_rays(np.array(pose[:2]), ang + pose[2], edges, cfg.max_range_m)
+    r, idx = cast_scan_rays(np.array(pose[:2]), pose[2], ang, edges, cfg.max_range_m)
     owner = np.where(idx >= 0, np.asarray(edge_owner, dtype=np.int64)[np.maximum(idx, 0)], OWNER_NONE)
     if noise and rng is not None:
         sigma = np.hypot(cfg.range_noise_floor_m, cfg.range_noise_frac * np.where(np.isfinite(r), r, 0.0))
