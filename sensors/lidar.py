@@ -106,6 +106,16 @@ def lidar_pose(cfg: LidarConfig, ego_pose: tuple[float, float, float]) -> tuple[
     return mount_pose_world(*ego_pose, cfg.forward_m, cfg.lateral_m, cfg.yaw_rad)
 
 
+def draw_noise(
+    cfg: LidarConfig, rng: np.random.Generator | None, noise: bool
+) -> tuple[FloatArray, FloatArray] | None:
+    """The draws of one scan's noise, as :func:`cast_scan` takes them: R standard normals then R
+    uniforms from ``rng`` (None, nothing drawn, without noise)."""
+    if not noise or rng is None:
+        return None
+    return rng.standard_normal(cfg.n_rays), rng.random(cfg.n_rays)
+
+
 def cast_scan(
     cfg: LidarConfig,
     ego_pose: tuple[float, float, float],
@@ -113,6 +123,7 @@ def cast_scan(
     edge_owner: NDArray[np.int64],
     rng: np.random.Generator | None,
     noise: bool,
+    draws: tuple[FloatArray, FloatArray] | None = None,
 ) -> Scan:
     """Cast one scan from the LiDAR on an ego at ``ego_pose`` against world segments.
 
@@ -121,15 +132,19 @@ def cast_scan(
         edge_owner: (E,) owner label per segment (vehicle index or :data:`OWNER_BUILDING`).
         rng: sensor generator; used only when ``noise`` (R normals then R uniforms, always both).
         noise: add range noise and dropouts.
+        draws: the scan's noise draws already taken with :func:`draw_noise` (then ``rng`` is not used).
     """
     pose = lidar_pose(cfg, ego_pose)
     ang = ray_angles(cfg)
     r, idx = cast_scan_rays(np.array(pose[:2]), pose[2], ang, edges, cfg.max_range_m)
     owner = np.where(idx >= 0, np.asarray(edge_owner, dtype=np.int64)[np.maximum(idx, 0)], OWNER_NONE)
-    if noise and rng is not None:
+    if draws is None:
+        draws = draw_noise(cfg, rng, noise)
+    if draws is not None:
+        normals, uniforms = draws
         sigma = np.hypot(cfg.range_noise_floor_m, cfg.range_noise_frac * np.where(np.isfinite(r), r, 0.0))
-        r = r + sigma * rng.standard_normal(len(r))
-        drop = rng.random(len(r)) < cfg.dropout
+        r = r + sigma * normals
+        drop = uniforms < cfg.dropout
         r = np.where(drop, np.inf, r)
     bad = ~np.isfinite(r) | (r < cfg.min_range_m) | (r > cfg.max_range_m)
     r = np.where(bad, np.nan, r)
@@ -236,9 +251,10 @@ class Lidar:
         edge_owner: NDArray[np.int64],
         rng: np.random.Generator | None,
         noise: bool,
+        draws: tuple[FloatArray, FloatArray] | None = None,
     ) -> Scan:
         """One scan (see :func:`cast_scan`)."""
-        return cast_scan(self.cfg, ego_pose, edges, edge_owner, rng, noise)
+        return cast_scan(self.cfg, ego_pose, edges, edge_owner, rng, noise, draws)
 
     def clusters(self, scan: Scan) -> list[Cluster]:
         """Segment a scan (see :func:`segment`)."""

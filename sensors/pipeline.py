@@ -34,10 +34,14 @@ from sensors.geometry import (
     segment_point_distance,
     world_to_ego,
 )
-from sensors.lidar import OWNER_BUILDING, Lidar, Scan
+from sensors.lidar import OWNER_BUILDING, Lidar, Scan, draw_noise
 from sensors.registry import build_sensor
 from sensors.snapshot import Snapshot
 from sensors.v2v import V2VNetwork
+
+_Draws = tuple[FloatArray, FloatArray] | None
+_PendingScan = tuple[tuple[float, float, float], FloatArray, np.ndarray, _Draws]
+"""What casting a scan later needs: ego pose, edges, owners and the noise draws."""
 
 ROW_KEYS: tuple[str, ...] = (
     "ego_id",
@@ -146,9 +150,23 @@ class SensorPipeline:
         self.network = V2VNetwork(v2v, footprints, self.vehicle_ids, v2v_rng, ideal=not sensors.noise)
         self.fusion = Fusion()
         self._radius_m = max(sensors.camera.max_range_m, sensors.lidar.max_range_m) + 1.0
-        self.last_scans: dict[str, Scan] = {}
+        self._scans: dict[str, Scan | _PendingScan] = {}
         self._prev_pose: dict[str, tuple[float, tuple[float, float, float]]] = {}
         self._pose_now: dict[str, tuple[float, tuple[float, float, float]]] = {}
+
+    @property
+    def last_scans(self) -> dict[str, Scan]:
+        """Each ego's LiDAR scan of the last frame (cast here if the frame did not need it)."""
+        return {vid: self._scan(vid) for vid in self._scans}
+
+    def _scan(self, ego_id: str) -> Scan:
+        s = self._scans[ego_id]
+        if isinstance(s, Scan):
+            return s
+        pose, edges, owner, draws = s
+        scan = self.lidar.scan(pose, edges, owner, None, draws is not None, draws)
+        self._scans[ego_id] = scan
+        return scan
 
     @property
     def equipped(self) -> dict[str, bool]:
@@ -184,8 +202,10 @@ class SensorPipeline:
                 continue
             pose = ego_pose(snap, i)
             edges, owner, corners = world_edges(snap, self.footprints, i, self._radius_m, all_corners)
-            scan = self.lidar.scan(pose, edges, owner, self.sensor_rng, noise)
-            self.last_scans[ego_id] = scan
+            # the scan's noise is drawn first, as when it was cast first; it is cast only when a camera
+            # detection needs it (the draws, hence every later draw, are the same either way)
+            draws = draw_noise(self.lidar.cfg, self.sensor_rng, noise)
+            self._scans[ego_id] = (pose, edges, owner, draws)
             dets = []
             for j in targets:
                 occ = owner != j
@@ -193,11 +213,14 @@ class SensorPipeline:
                 dets.append(self.camera.observe(pose, box3d, corners[j], edges[occ], self.sensor_rng, noise))
             detected = [n for n, d in enumerate(dets) if d.detected]
             near = [(dets[n].d_m, dets[n].theta_rad) for n in detected]
-            clusters = self.lidar.clusters(scan) if near else []
-            background = edges[owner == OWNER_BUILDING]
-            cands = candidates(
-                scan, clusters, cfg.lidar, cfg.association, fit_len, fit_wid, noise, near, background
-            )
+            cands: list[Candidate] = []
+            if near:
+                scan = self._scan(ego_id)
+                clusters = self.lidar.clusters(scan)
+                background = edges[owner == OWNER_BUILDING]
+                cands = candidates(
+                    scan, clusters, cfg.lidar, cfg.association, fit_len, fit_wid, noise, near, background
+                )
             match = associate([(dets[n].d_m, dets[n].theta_rad) for n in detected], cands, cfg.association)
             assoc: dict[int, int] = {
                 n: m for n, m in zip(detected, match, strict=True) if m is not None and self._accept(cands[m])
