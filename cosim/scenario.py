@@ -73,8 +73,11 @@ def _centres(
     path: LanePath, s_front: FloatArray, length_m: float
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Body centres as SUMO reports them: heading along the chord from the rear to the front bumper."""
-    xf, yf = path.locate_xy(s_front)
-    xr, yr = path.locate_xy(np.asarray(s_front) - length_m)
+    s_front = np.asarray(s_front)
+    # front and rear located in one call (element-wise, so the same values as two calls)
+    xy = path.locate_xy(np.stack((s_front, s_front - length_m)))
+    xf, xr = xy[0]
+    yf, yr = xy[1]
     h = np.arctan2(yf - yr, xf - xr)
     return xf - 0.5 * length_m * np.cos(h), yf - 0.5 * length_m * np.sin(h), h
 
@@ -107,14 +110,16 @@ def box_separation(
     if not near.any():
         return out.reshape(shape)
     dxn, dyn, han, hbn = dx[near], dy[near], ha[near], hb[near]
-    best = np.full(dxn.shape, -np.inf)
     half_l, half_w = 0.5 * length_m, 0.5 * width_m
     ca, sa, cb, sb = np.cos(han), np.sin(han), np.cos(hbn), np.sin(hbn)
-    for ux, uy in ((ca, sa), (-sa, ca), (cb, sb), (-sb, cb)):
-        dist = np.abs(dxn * ux + dyn * uy)
-        ra = half_l * np.abs(ca * ux + sa * uy) + half_w * np.abs(-sa * ux + ca * uy)
-        rb = half_l * np.abs(cb * ux + sb * uy) + half_w * np.abs(-sb * ux + cb * uy)
-        best = np.maximum(best, dist - ra - rb)
+    # the four edge normals (ca, sa), (-sa, ca), (cb, sb), (-sb, cb) stacked as rows: the same
+    # element-wise operations as one axis at a time, in a quarter of the numpy calls
+    nsa, nsb = -sa, -sb
+    ux, uy = np.stack((ca, nsa, cb, nsb)), np.stack((sa, ca, sb, cb))
+    dist = np.abs(dxn * ux + dyn * uy)
+    ra = half_l * np.abs(ca * ux + sa * uy) + half_w * np.abs(nsa * ux + ca * uy)
+    rb = half_l * np.abs(cb * ux + sb * uy) + half_w * np.abs(nsb * ux + cb * uy)
+    best = (dist - ra - rb).max(axis=0)
     out[near] = np.maximum(best, out[near])
     return out.reshape(shape)
 
