@@ -170,8 +170,15 @@ def visible_fraction(
     """Share of the target's camera-facing sample points that lie in the horizontal FOV, within range,
     and whose ground-plane sight line from the camera crosses no occluder edge (E, 2, 2)."""
     cam_x, cam_y, cam_h = mount_pose_world(*ego_pose, cfg.forward_m, cfg.lateral_m, cfg.yaw_rad)
+    c = np.asarray(target_corners, dtype=np.float64).reshape(4, 2)
+    # cheap exact pre-test: every footprint point lies within the corners' circle about their mean, so
+    # when that circle is out of range no sample point can pass ``d <= max_range_m`` (fraction 0)
+    mx, my = float(c[:, 0].mean()), float(c[:, 1].mean())
+    rad = float(np.sqrt(((c[:, 0] - mx) ** 2 + (c[:, 1] - my) ** 2).max()))
+    if math.hypot(mx - cam_x, my - cam_y) - rad > cfg.max_range_m * (1.0 + 1e-9) + 1e-6:
+        return 0.0
     cam = np.array([cam_x, cam_y])
-    pts = facing_samples(target_corners, cam, cfg.samples_per_face)
+    pts = facing_samples(c, cam, cfg.samples_per_face)
     if len(pts) == 0:
         return 0.0
     fx_, fy_ = world_to_ego(cam_x, cam_y, cam_h, pts[:, 0], pts[:, 1])
