@@ -18,7 +18,9 @@ The label is whatever SUMO then reports; the plan only steers the mix of kinds.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 from numpy.typing import NDArray
@@ -334,7 +336,7 @@ def sample_run(
     n_steps = int(np.ceil(sim.max_duration_s / dt_s)) + 1
     n_frames = n_steps // sim.substeps + 2
     length = scenario.vehicle.length_m
-    fallback: RunPlan | None = None
+    fallback: Callable[[], RunPlan] | None = None
     for _ in range(MAX_TRIES):
         pair = usable[int(scenario_rng.integers(len(usable)))]
         paths = (pair.a, pair.b) if scenario_rng.random() < 0.5 else (pair.b, pair.a)
@@ -374,17 +376,16 @@ def sample_run(
         if len(ok) == 0:
             if fallback is None and np.any(safe):
                 pick = int(scenario_rng.choice(np.flatnonzero(safe)))
-                speeds = [b.prefix(n_steps) for b in builders]
-                fallback = _plan(
+                # built only if no try succeeds (it draws nothing more, so the draws are unchanged)
+                fallback = partial(
+                    _fallback_plan,
                     pair,
-                    "safe",
                     paths,
                     (s0, float(cand[pick])),
                     params,
-                    speeds,
-                    None,
-                    -1,
-                    _exact_gap(pred, pick, pair, s_a, s_b, paths, scenario, dt_s)[0],
+                    builders,
+                    n_steps,
+                    (pred, pick, s_a, s_b, scenario, dt_s),
                 )
             continue
         pick = int(scenario_rng.choice(ok))
@@ -415,8 +416,24 @@ def sample_run(
             brake, speeds[yielding], gap = found
         return _plan(pair, planned, paths, starts, params, speeds, brake, yielding, gap)
     if fallback is not None:
-        return fallback
+        return fallback()
     raise ValueError("could not plan an encounter on this network: no path pair gives a valid start")
+
+
+def _fallback_plan(
+    pair: PathPair,
+    paths: tuple[LanePath, LanePath],
+    starts: tuple[float, float],
+    params: tuple[DriverParams, DriverParams],
+    builders: list[ProfileBuilder],
+    n_steps: int,
+    gap_args: tuple[_Prediction, int, FloatArray, FloatArray, ScenarioConfig, float],
+) -> RunPlan:
+    """The safe plan a non-safe run falls back to when every try fails (computed only then)."""
+    pred, pick, s_a, s_b, cfg, dt_s = gap_args
+    speeds = [b.prefix(n_steps) for b in builders]
+    gap = _exact_gap(pred, pick, pair, s_a, s_b, paths, cfg, dt_s)[0]
+    return _plan(pair, "safe", paths, starts, params, speeds, None, -1, gap)
 
 
 def _plan_brake(

@@ -255,3 +255,23 @@ def test_pruned_prediction_keeps_every_decision() -> None:
             hit = full.robust_gap_m <= limit
             assert np.array_equal(fast.robust_gap_m[hit], full.robust_gap_m[hit])
             assert np.array_equal(fast.t_closest_s[full.gap_m < 0], full.t_closest_s[full.gap_m < 0])
+
+
+def test_unplannable_collision_falls_back_to_a_safe_plan(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With no usable collision start, the first try's safe candidate is planned (built lazily at the end)."""
+    from cosim.runner import run_generators, sumo_step_s
+
+    cfg = SimulateConfig.model_validate(
+        {"scenario": {"collision_share": 1.0, "near_miss_share": 0.0, "approach_min_s": 1000.0}}
+    )
+    pairs = conflicting_pairs(enumerate_paths(load_network(resolve_network("cross4"))), 0.192)
+    monkeypatch.setattr(scenario, "MAX_TRIES", 3)
+    dt = sumo_step_s(cfg)
+    n_steps = int(np.ceil(cfg.sim.max_duration_s / dt)) + 1
+    rngs = run_generators(2, 0)
+    plan = scenario.sample_run(pairs, cfg.scenario, cfg.sim, dt, rngs["scenario"], rngs["driver"])
+    assert plan.planned_kind == "safe"
+    assert plan.predicted_gap_m > cfg.scenario.near_miss_gap_m
+    for veh in plan.vehicles:
+        assert veh.brake is None and len(veh.speeds_mps) == n_steps
+        assert veh.speeds_mps[0] == veh.params.v_init_mps
