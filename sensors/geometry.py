@@ -217,10 +217,13 @@ class Footprints:
         return out
 
 
+_NEXT_CORNER = np.array([1, 2, 3, 0])
+
+
 def box_edges(corners: FloatArray) -> FloatArray:
     """Edges of N rectangles (N, 4, 2) as segments, shape (N * 4, 2, 2); edge k of box n is row 4n + k."""
     c = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
-    return np.stack([c, np.roll(c, -1, axis=1)], axis=2).reshape(-1, 2, 2)
+    return np.stack([c, c[:, _NEXT_CORNER]], axis=2).reshape(-1, 2, 2)
 
 
 def segment_point_distance(edges: FloatArray, point: FloatArray) -> FloatArray:

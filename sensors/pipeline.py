@@ -101,12 +101,12 @@ def world_edges(
     """
     corners = snap.corners() if corners is None else corners
     b = nearby_building_edges(footprints, np.array([snap.x_m[ego], snap.y_m[ego]]), radius_m)
-    others = [k for k in range(len(snap.ids)) if k != ego]
-    v = box_edges(corners[others]) if others else np.zeros((0, 2, 2))
-    owner = np.concatenate(
-        [np.full(len(b), OWNER_BUILDING), np.repeat(np.asarray(others, dtype=np.int64), 4)]
-    )
-    return np.concatenate([b, v]), owner.astype(np.int64), corners
+    others = np.delete(np.arange(len(snap.ids), dtype=np.int64), ego)
+    v = box_edges(corners[others]) if len(others) else np.zeros((0, 2, 2))
+    owner = np.empty(len(b) + 4 * len(others), dtype=np.int64)
+    owner[: len(b)] = OWNER_BUILDING
+    owner[len(b) :] = np.repeat(others, 4)
+    return np.concatenate([b, v]), owner, corners
 
 
 def scan_world(
