@@ -235,11 +235,13 @@ def _drive(
     geom_hit_step = -1
     min_gap = float("inf")
     hit_time_s = float("nan")
+    full_every = pipeline is not None
     n = 0
     for n in range(n_max):
         present = state.ids
         session.set_speeds({vid: speeds[n] for vid, speeds in commands if vid in present})
-        state = session.step()
+        # speeds and arc positions are read only where used: frames (rows, the end check), sensors
+        state = session.step(full_every or n % k == 0)
         if len(state.ids) == 2:
             xs, ys = state.x_m, state.y_m
             centre = float(hypot(xs[1] - xs[0], ys[1] - ys[0]))

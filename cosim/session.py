@@ -246,10 +246,12 @@ class SumoSession:
             for vid in get_ids():
                 get_position(vid)
 
-    def step(self) -> StepState:
+    def step(self, full: bool = True) -> StepState:
         """Advance one step and read every tracked vehicle (body centre, heading CCW from +x).
 
-        The conversions (:func:`body_centre`) work on floats, which keeps a step cheap.
+        The conversions (:func:`body_centre`) work on floats, which keeps a step cheap. With
+        ``full=False`` only the pose is read: speeds are NaN and ``distance_m`` is empty (for steps whose
+        speed and arc position nobody looks at; two libsumo calls fewer per vehicle).
         """
         ts = self.ts
         ts.simulationStep()
@@ -265,14 +267,19 @@ class SumoSession:
         headings: list[float] = []
         speeds: list[float] = []
         distance: dict[str, float] = {}
+        get_position, get_angle = vehicle.getPosition, vehicle.getAngle
         for vid in present:
-            fx, fy = vehicle.getPosition(vid)
-            cx, cy, h = body_centre(fx, fy, vehicle.getAngle(vid), half)
+            fx, fy = get_position(vid)
+            cx, cy, h = body_centre(fx, fy, get_angle(vid), half)
             xs.append(cx)
             ys.append(cy)
             headings.append(h)
-            speeds.append(vehicle.getSpeed(vid))
-            distance[vid] = vehicle.getDistance(vid)
+        if full:
+            for vid in present:
+                speeds.append(vehicle.getSpeed(vid))
+                distance[vid] = vehicle.getDistance(vid)
+        else:
+            speeds = [math.nan] * len(present)
         self._ids = present
         return StepState(
             simulation.getTime(),

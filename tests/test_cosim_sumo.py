@@ -275,3 +275,23 @@ def test_unplannable_collision_falls_back_to_a_safe_plan(monkeypatch: pytest.Mon
     for veh in plan.vehicles:
         assert veh.brake is None and len(veh.speeds_mps) == n_steps
         assert veh.speeds_mps[0] == veh.params.v_init_mps
+
+
+def test_pose_only_steps_read_the_same_pose() -> None:
+    """``step(full=False)`` gives the same pose as a full step (speeds NaN, no arc positions)."""
+    net = load_network(resolve_network("straight"))
+    poses = []
+    with SumoSession(net.net_file, 0.027) as sim:
+        for full in (True, False):
+            sim.reset()
+            sim.insert([VehicleSpec("v0", ("A2B",), 0, 1.0)])
+            sim.step()
+            run = []
+            for i in range(40):
+                sim.set_speeds({"v0": 1.0 + 0.01 * i})
+                st = sim.step(full)
+                run.append((st.x_m, st.y_m, st.heading_rad))
+                assert (st.distance_m == {}) == (not full)
+                assert bool(np.isnan(st.speed_mps[0])) == (not full)
+            poses.append(run)
+    assert poses[0] == poses[1]
