@@ -355,22 +355,25 @@ def cast_scan_rays(
     starts = np.cumsum(count) - count
     k = (lo[rep] + (np.arange(len(rep)) - starts[rep])) % n
     ei = keep[rep]
+    # per-edge terms (fx, fy, ax, ay and the ray-independent numerator of t) gathered once per pair
+    params = np.column_stack([f[:, 0], f[:, 1], a[:, 0], a[:, 1], a[:, 0] * f[:, 1] - a[:, 1] * f[:, 0]])
+    pe = params[keep][rep]
     dx, dy = cosd[k], sind[k]
-    fx, fy = f[ei, 0], f[ei, 1]
-    num = (a[:, 0] * f[:, 1] - a[:, 1] * f[:, 0])[ei]
+    fx, fy, ax, ay, num = pe[:, 0], pe[:, 1], pe[:, 2], pe[:, 3], pe[:, 4]
     denom = dx * fy - dy * fx
     with np.errstate(divide="ignore", invalid="ignore"):
         inv = 1.0 / denom
         t = num * inv
-        u = (a[ei, 0] * dy - a[ei, 1] * dx) * inv
+        u = (ax * dy - ay * dx) * inv
     valid = (t >= 0.0) & (t <= max_range_m) & (u >= 0.0) & (u <= 1.0)
     if not valid.any():
         return r_out, i_out
     kv, tv, ev = k[valid], t[valid], ei[valid]
-    order = np.lexsort((ev, tv, kv))
-    kv, tv, ev = kv[order], tv[order], ev[order]
-    first = np.ones(len(kv), dtype=bool)
-    first[1:] = kv[1:] != kv[:-1]
-    r_out[kv[first]] = tv[first]
-    i_out[kv[first]] = ev[first]
+    np.minimum.at(r_out, kv, tv)
+    # the lowest edge index among each ray's nearest hits (np.argmin's first occurrence)
+    eq = tv == r_out[kv]
+    big = np.iinfo(np.int64).max
+    first = np.full(n, big, dtype=np.int64)
+    np.minimum.at(first, kv[eq], ev[eq])
+    i_out = np.where(first < big, first, -1).astype(np.int64)
     return r_out, i_out

@@ -9,7 +9,15 @@ import pytest
 
 from sensors.boxfit import fit_box
 from sensors.config import LidarConfig
-from sensors.geometry import box_corners, box_edges, cast_rays, ego_to_world, range_bearing, world_to_ego
+from sensors.geometry import (
+    box_corners,
+    box_edges,
+    cast_rays,
+    cast_scan_rays,
+    ego_to_world,
+    range_bearing,
+    world_to_ego,
+)
 from sensors.lidar import OWNER_NONE, cast_scan, neighbour_rays, segment
 
 
@@ -86,3 +94,25 @@ def test_box_fit_recovers_centre(centre: tuple[float, float], heading: float) ->
         c.points, 0.425, 0.192, 1e-3, r * cfg.angular_resolution_rad, False, False, neighbour_rays(scan, c)
     )
     assert math.hypot(*(fit.centre - np.array(centre))) < 0.03
+
+
+def test_cast_scan_rays_matches_dense_cast_rays() -> None:
+    """The sector-culled scan cast returns exactly (bit for bit) what the dense one does."""
+    rng = np.random.default_rng(3)
+    n = 800
+    ang = np.arange(n, dtype=np.float64) * (2.0 * math.pi / n)
+    for trial in range(300):
+        m = int(rng.integers(1, 30))
+        edges = rng.uniform(-15.0, 15.0, (m, 1, 2)) + rng.uniform(-3.0, 3.0, (m, 2, 2))
+        if trial % 5 == 0:
+            edges[0] = [[0.0, -1.0], [0.0, 1.0]]  # through the origin
+        if trial % 7 == 0:
+            edges[-1, 1] = edges[-1, 0]  # degenerate
+        if trial % 11 == 0:
+            edges = np.round(edges)  # shared vertices, ties
+        origin = np.zeros(2) if trial % 3 == 0 else rng.uniform(-2.0, 2.0, 2)
+        heading = 0.0 if trial % 4 == 0 else float(rng.uniform(-math.pi, math.pi))
+        r1, i1 = cast_rays(origin, ang + heading, edges, 12.0)
+        r2, i2 = cast_scan_rays(origin, heading, ang, edges, 12.0)
+        np.testing.assert_array_equal(r1, r2)
+        np.testing.assert_array_equal(i1, i2)
