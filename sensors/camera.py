@@ -76,6 +76,25 @@ def camera_matrix(cfg: CameraConfig) -> FloatArray:
     return np.array([[cfg.fx_px, 0.0, cfg.cx_px], [0.0, cfg.fy_px, cfg.cy_px], [0.0, 0.0, 1.0]])
 
 
+_ZERO3 = np.zeros(3)
+_ZERO3.setflags(write=False)
+_INTRINSICS: dict[int, tuple[CameraConfig, FloatArray, FloatArray]] = {}
+
+
+def _intrinsics(cfg: CameraConfig) -> tuple[FloatArray, FloatArray]:
+    """(K, distortion) of ``cfg``, built once per config object (read-only arrays)."""
+    hit = _INTRINSICS.get(id(cfg))
+    if hit is None or hit[0] is not cfg:
+        k_mat = camera_matrix(cfg)
+        dist = np.asarray(cfg.distortion, dtype=np.float64)
+        k_mat.setflags(write=False)
+        dist.setflags(write=False)
+        if len(_INTRINSICS) > 64:
+            _INTRINSICS.clear()
+        hit = _INTRINSICS[id(cfg)] = (cfg, k_mat, dist)
+    return hit[1], hit[2]
+
+
 def ego_to_camera(cfg: CameraConfig, bx_m: FloatArray, by_m: FloatArray, z_m: FloatArray) -> FloatArray:
     """Ego body-frame points (forward, left, up) to the OpenCV camera frame, shape (M, 3)."""
     dx = np.asarray(bx_m, dtype=np.float64) - cfg.forward_m
@@ -128,13 +147,8 @@ def project_box(
         s = (_NEAR_M - za) / (zb - za)
         cut = pc[a[cross]] + s[:, None] * (pc[b[cross]] - pc[a[cross]])
         pts = np.vstack([pts, cut])
-    img, _ = cv2.projectPoints(
-        pts.reshape(-1, 1, 3),
-        np.zeros(3),
-        np.zeros(3),
-        camera_matrix(cfg),
-        np.asarray(cfg.distortion, dtype=np.float64),
-    )
+    k_mat, dist = _intrinsics(cfg)
+    img, _ = cv2.projectPoints(pts.reshape(-1, 1, 3), _ZERO3, _ZERO3, k_mat, dist)
     uv = img.reshape(-1, 2)
     x1, y1 = uv.min(axis=0)
     x2, y2 = uv.max(axis=0)
@@ -173,8 +187,9 @@ def visible_fraction(
     c = np.asarray(target_corners, dtype=np.float64).reshape(4, 2)
     # cheap exact pre-test: every footprint point lies within the corners' circle about their mean, so
     # when that circle is out of range no sample point can pass ``d <= max_range_m`` (fraction 0)
-    mx, my = float(c[:, 0].mean()), float(c[:, 1].mean())
-    rad = float(np.sqrt(((c[:, 0] - mx) ** 2 + (c[:, 1] - my) ** 2).max()))
+    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = c.tolist()
+    mx, my = 0.25 * (x0 + x1 + x2 + x3), 0.25 * (y0 + y1 + y2 + y3)
+    rad = max(math.hypot(x - mx, y - my) for x, y in ((x0, y0), (x1, y1), (x2, y2), (x3, y3)))
     if math.hypot(mx - cam_x, my - cam_y) - rad > cfg.max_range_m * (1.0 + 1e-9) + 1e-6:
         return 0.0
     cam = np.array([cam_x, cam_y])
