@@ -114,14 +114,21 @@ def box_separation(
     dxn, dyn, han, hbn = dx[near], dy[near], ha[near], hb[near]
     half_l, half_w = 0.5 * length_m, 0.5 * width_m
     ca, sa, cb, sb = np.cos(han), np.sin(han), np.cos(hbn), np.sin(hbn)
-    # the four edge normals (ca, sa), (-sa, ca), (cb, sb), (-sb, cb) stacked as rows: the same
-    # element-wise operations as one axis at a time, in a quarter of the numpy calls
-    nsa, nsb = -sa, -sb
-    ux, uy = np.stack((ca, nsa, cb, nsb)), np.stack((sa, ca, sb, cb))
-    dist = np.abs(dxn * ux + dyn * uy)
-    ra = half_l * np.abs(ca * ux + sa * uy) + half_w * np.abs(nsa * ux + ca * uy)
-    rb = half_l * np.abs(cb * ux + sb * uy) + half_w * np.abs(nsb * ux + cb * uy)
-    best = (dist - ra - rb).max(axis=0)
+    # Per edge normal u of the four (ca, sa), (-sa, ca), (cb, sb), (-sb, cb): |d.u| - r_a(u) - r_b(u),
+    # r(u) = half_l |c ux + s uy| + half_w |-s ux + c uy|. Written out, the projections reduce exactly
+    # (IEEE: x*y == y*x, (-x)*y == -(x*y), -(x) + x == 0, a + (-b) == a - b == -(b - a)) to the
+    # norms na = ca ca + sa sa, nb, and p = cb ca + sb sa, q = cb sa - sb ca, so these are the values the
+    # per-axis formula gives, bit for bit, at half the operations.
+    na = ca * ca + sa * sa
+    nb = cb * cb + sb * sb
+    p = np.abs(cb * ca + sb * sa)
+    q = np.abs(cb * sa - sb * ca)
+    r1 = half_l * p + half_w * q
+    r2 = half_l * q + half_w * p
+    best = np.abs(dxn * ca + dyn * sa) - half_l * na - r1
+    np.maximum(best, np.abs(dyn * ca - dxn * sa) - half_w * na - r2, out=best)
+    np.maximum(best, np.abs(dxn * cb + dyn * sb) - r1 - half_l * nb, out=best)
+    np.maximum(best, np.abs(dyn * cb - dxn * sb) - r2 - half_w * nb, out=best)
     out[near] = np.maximum(best, out[near])
     return out.reshape(shape)
 

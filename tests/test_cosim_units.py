@@ -129,6 +129,31 @@ def test_box_separation_analytic() -> None:
     assert sep == pytest.approx([0.6, -0.1])
 
 
+def test_box_separation_equals_the_per_axis_formula_bit_for_bit() -> None:
+    """The reduced separating-axis arithmetic gives exactly the values of the plain four-axis loop."""
+    rng = np.random.default_rng(11)
+    n = 20000
+    special = np.array([0.0, np.pi / 2, -np.pi / 2, np.pi, -np.pi, np.pi / 4, 1e-17, np.pi / 3])
+    xa, ya, xb, yb = (rng.normal(0.0, 0.4, n) for _ in range(4))
+    ha, hb = rng.uniform(-np.pi, np.pi, n), rng.uniform(-np.pi, np.pi, n)
+    ha[::2] = rng.choice(special, len(ha[::2]))
+    hb[::3] = ha[::3]
+    length, width = 0.425, 0.192
+    dx, dy = xb - xa, yb - ya
+    ca, sa, cb, sb = np.cos(ha), np.sin(ha), np.cos(hb), np.sin(hb)
+    best = np.full(n, -np.inf)
+    for ux, uy in ((ca, sa), (-sa, ca), (cb, sb), (-sb, cb)):
+        dist = np.abs(dx * ux + dy * uy)
+        ra = 0.5 * length * np.abs(ca * ux + sa * uy) + 0.5 * width * np.abs(-sa * ux + ca * uy)
+        rb = 0.5 * length * np.abs(cb * ux + sb * uy) + 0.5 * width * np.abs(-sb * ux + cb * uy)
+        best = np.maximum(best, dist - ra - rb)
+    diag = float(np.hypot(length, width))
+    centre = np.hypot(dx, dy)
+    ref = np.where(centre < diag + 1.0, np.maximum(best, centre - diag), centre - diag)
+    got = box_separation(xa, ya, ha, xb, yb, hb, length, width)
+    assert got.tobytes() == ref.tobytes()
+
+
 def _reference_speed_profile(
     params: DriverParams, eps: np.ndarray, n_steps: int, dt: float, k: int, brake: BrakePlan | None
 ) -> np.ndarray:
