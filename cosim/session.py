@@ -7,6 +7,8 @@ allows one simulation per process, so parallel runs use separate processes (see 
 from __future__ import annotations
 
 import math
+import os
+import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -115,8 +117,9 @@ class SumoSession:
 
     ``with SumoSession(net_file, dt_s) as sim:`` starts SUMO with collision detection on junctions and a
     mingap factor of 0 (vehicles collide only when their boxes touch), teleports off, and the collision
-    action ``warn`` so both vehicles stay where they hit. :meth:`reset` reloads the network for the next
-    run so runs never depend on each other.
+    action ``warn`` so both vehicles stay where they hit. :meth:`reset` restores the state saved right
+    after the start (:meth:`reload` reloads the network, five times slower) so runs never depend on each
+    other.
     """
 
     def __init__(
@@ -137,6 +140,7 @@ class SumoSession:
         self._ts: Any = None
         self._ids: tuple[str, ...] = ()
         self._type_id = "qcar"
+        self._state_file: str | None = None
 
     def _args(self) -> list[str]:
         return [
@@ -171,6 +175,11 @@ class SumoSession:
             raise SimulationError(f"SUMO failed to start on {self.net_file}: {exc}") from exc
         self._ts = ts
         self._define_type()
+        # the state right after the start (time 0, no vehicles, the type defined): reset restores it
+        fd, name = tempfile.mkstemp(prefix="sightline-state-", suffix=".xml")
+        os.close(fd)
+        self._state_file = name
+        ts.simulation.saveState(name)
         return self
 
     def __exit__(
@@ -179,6 +188,9 @@ class SumoSession:
         if self._ts is not None:
             self._ts.close()
             self._ts = None
+        if self._state_file is not None:
+            Path(self._state_file).unlink(missing_ok=True)
+            self._state_file = None
 
     @property
     def ts(self) -> Any:
@@ -187,8 +199,11 @@ class SumoSession:
         return self._ts
 
     def _define_type(self) -> None:
+        self.ts.vehicletype.copy("DEFAULT_VEHTYPE", self._type_id)
+        self._set_type()
+
+    def _set_type(self) -> None:
         vt = self.ts.vehicletype
-        vt.copy("DEFAULT_VEHTYPE", self._type_id)
         vt.setLength(self._type_id, self.length_m)
         vt.setWidth(self._type_id, self.width_m)
         vt.setHeight(self._type_id, self.height_m)
@@ -202,7 +217,20 @@ class SumoSession:
         vt.setSpeedDeviation(self._type_id, 0.0)
 
     def reset(self) -> None:
-        """Reload the network: time back to 0, no vehicles."""
+        """Back to the state right after the start: time 0, no vehicles, routes or collisions.
+
+        Restores the state saved at the start (``simulation.loadState``, ~0.7 ms) instead of reloading
+        the network (``load``, ~5 ms); the type is set again because the state file rounds its sizes.
+        """
+        if self._state_file is None:
+            self.reload()
+            return
+        self.ts.simulation.loadState(self._state_file)
+        self._set_type()
+        self._ids = ()
+
+    def reload(self) -> None:
+        """Reload the network from scratch: time back to 0, no vehicles."""
         self.ts.load(self._args())
         self._define_type()
         self._ids = ()
@@ -234,7 +262,7 @@ class SumoSession:
 
     def run_bare(self, vehicles: Sequence[VehicleSpec], speeds_mps: dict[str, float], n_steps: int) -> None:
         """Benchmark reference: reload, insert, then ``n_steps`` bare steps reading positions."""
-        self.reset()
+        self.reload()
         self.insert(vehicles)
         ts = self.ts
         ts.simulationStep()

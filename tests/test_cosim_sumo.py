@@ -295,3 +295,19 @@ def test_pose_only_steps_read_the_same_pose() -> None:
                 assert bool(np.isnan(st.speed_mps[0])) == (not full)
             poses.append(run)
     assert poses[0] == poses[1]
+
+
+def test_state_reset_equals_a_network_reload(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Runs after ``reset`` (restored start state) equal runs after a full reload, in any order."""
+    from cosim.runner import SimContext, simulate_run
+
+    ctx = SimContext.create(resolve_network("cross4"), SimulateConfig(), 5, sensing=False)
+    order = [4, 0, 7, 0, 2]
+    with ctx.session() as session:
+        fast = [simulate_run(ctx, session, i) for i in order]
+        monkeypatch.setattr(session, "reset", session.reload)
+        slow = [simulate_run(ctx, session, i) for i in order]
+    assert all(r.run["status"] == "ok" for r in fast)
+    pd.testing.assert_frame_equal(pd.DataFrame([r.run for r in fast]), pd.DataFrame([r.run for r in slow]))
+    frames = [pd.DataFrame([f for r in runs for f in r.frames]) for runs in (fast, slow)]
+    pd.testing.assert_frame_equal(frames[0], frames[1])
