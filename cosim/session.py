@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import os
 import tempfile
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -179,6 +180,8 @@ class SumoSession:
         fd, name = tempfile.mkstemp(prefix="sightline-state-", suffix=".xml")
         os.close(fd)
         self._state_file = name
+        # removed on __exit__, or at interpreter exit for sessions never closed (pool workers)
+        weakref.finalize(self, _unlink_quietly, name)
         ts.simulation.saveState(name)
         return self
 
@@ -321,6 +324,10 @@ class SumoSession:
             distance,
             arrived,
         )
+
+
+def _unlink_quietly(name: str) -> None:
+    Path(name).unlink(missing_ok=True)
 
 
 _HALF_PI = math.pi / 2.0
