@@ -328,7 +328,7 @@ def _geometry(snap: Snapshot, near_m: float) -> tuple[float, bool]:
         return centre - diag, False
     corners = box_corners(snap.x_m, snap.y_m, snap.heading_rad, snap.length_m, snap.width_m)
     # sensors.geometry.boxes_overlap / boxes_distance on the same two polygons, each built once
-    box_a, box_b = shapely.Polygon(corners[0]), shapely.Polygon(corners[1])
+    box_a, box_b = shapely.polygons(corners)  # one call; the same rings as shapely.Polygon per box
     overlap = bool(shapely.intersects(box_a, box_b))
     return (0.0 if overlap else float(shapely.distance(box_a, box_b))), overlap
 
