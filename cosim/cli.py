@@ -13,7 +13,7 @@ import typer
 from pydantic import ValidationError
 
 from cosim import cli_models, cli_nets, cli_sensors, cli_sim, cli_study
-from cosim.errors import SightlineError
+from cosim.errors import SightlineError, format_validation_error
 from models.errors import ModelsError
 from sensors.errors import SensorsError
 
@@ -70,9 +70,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
     except ValidationError as exc:
-        first = exc.errors()[0]
-        loc = ".".join(str(p) for p in first["loc"])
-        print(f"error: {loc}: {_one_line(first['msg'])}", file=sys.stderr)
+        print(f"error: {_one_line(format_validation_error(exc))}", file=sys.stderr)
         return 2
     return int(result) if isinstance(result, int) else 0
 

@@ -45,29 +45,29 @@ def render_run(data: Path, run_id: int, out: Path, ego: str = "v0", width_px: in
     view = View.fit(np.array(track), width_px=width_px, margin_m=2.0)
     vehicle = config.scenario.vehicle
     images = []
-    for rec in frames.sort_values("frame").itertuples(index=False):
+    for rec in frames.sort_values("frame").to_dict("records"):
         snap = Snapshot.build(
-            float(str(rec.time_s)),
-            [str(rec.ego_id), str(rec.target_id)],
-            [rec.ego_x_m, rec.tgt_x_m],
-            [rec.ego_y_m, rec.tgt_y_m],
-            [rec.ego_heading_rad, rec.tgt_heading_rad],
-            [rec.ego_speed_mps, rec.tgt_speed_mps],
+            float(rec["time_s"]),
+            [str(rec["ego_id"]), str(rec["target_id"])],
+            [rec["ego_x_m"], rec["tgt_x_m"]],
+            [rec["ego_y_m"], rec["tgt_y_m"]],
+            [rec["ego_heading_rad"], rec["tgt_heading_rad"]],
+            [rec["ego_speed_mps"], rec["tgt_speed_mps"]],
             [vehicle.length_m] * 2,
             [vehicle.width_m] * 2,
             [vehicle.height_m] * 2,
         )
-        hits, _ = scan_world(config.sensors, snap, str(rec.ego_id), footprints)
-        mode = str(getattr(rec, "mode", "")) or None
+        hits, _ = scan_world(config.sensors, snap, str(rec["ego_id"]), footprints)
+        mode = str(rec.get("mode", "")) or None
         links = [
             LinkState(
-                str(rec.ego_id),
-                str(rec.target_id),
-                bool(getattr(rec, "v2v_equipped", False)),
-                bool(getattr(rec, "v2v_received", False)),
+                str(rec["ego_id"]),
+                str(rec["target_id"]),
+                bool(rec.get("v2v_equipped", False)),
+                bool(rec.get("v2v_received", False)),
             )
         ]
-        title = f"run {run_id} frame {rec.frame} t={rec.time_s:.2f}s d={rec.gt_d_m:.2f}m"
+        title = f"run {run_id} frame {rec['frame']} t={rec['time_s']:.2f}s d={rec['gt_d_m']:.2f}m"
         images.append(
             draw_frame(
                 view,
@@ -75,7 +75,7 @@ def render_run(data: Path, run_id: int, out: Path, ego: str = "v0", width_px: in
                 footprints,
                 snap,
                 config.sensors.camera,
-                str(rec.ego_id),
+                str(rec["ego_id"]),
                 hits,
                 links,
                 mode,

@@ -15,7 +15,7 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from cosim.errors import ConfigError
+from cosim.errors import ConfigError, format_validation_error
 from sensors.config import SensorsConfig, V2VConfig
 
 
@@ -162,16 +162,6 @@ class SimulateConfig(FrozenModel):
     occlusion: OcclusionConfig = OcclusionConfig()
     sensors: SensorsConfig = SensorsConfig()
     v2v: V2VConfig = V2VConfig()
-
-
-def format_validation_error(exc: ValidationError, source: str = "") -> str:
-    """First pydantic error as ``[source: ]path.to.field: what was expected, got X``."""
-    err = exc.errors()[0]
-    loc = ".".join(str(p) for p in err["loc"]) or "(root)"
-    got = err.get("input")
-    got_text = "" if isinstance(got, dict) else f", got {got!r}"
-    prefix = f"{source}: " if source else ""
-    return f"{prefix}{loc}: {err['msg']}{got_text}"
 
 
 def parse_set(items: Sequence[str]) -> list[tuple[list[str], Any]]:

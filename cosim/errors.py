@@ -6,6 +6,8 @@ sensor and model packages' own error bases); anything else is a bug and keeps it
 
 from __future__ import annotations
 
+from pydantic import ValidationError
+
 
 class SightlineError(Exception):
     """Base class: bad input the user can fix (config, network, data folder, CLI argument)."""
@@ -25,3 +27,13 @@ class DataError(SightlineError):
 
 class SimulationError(Exception):
     """SUMO failed while simulating one run; recorded in the run's ``status`` (not a user error)."""
+
+
+def format_validation_error(exc: ValidationError, source: str = "") -> str:
+    """First pydantic error as ``[source: ]path.to.field: what was expected, got X``."""
+    err = exc.errors()[0]
+    loc = ".".join(str(p) for p in err["loc"]) or "(root)"
+    got = err.get("input")
+    got_text = "" if isinstance(got, dict) else f", got {got!r}"
+    prefix = f"{source}: " if source else ""
+    return f"{prefix}{loc}: {err['msg']}{got_text}"

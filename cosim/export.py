@@ -6,6 +6,7 @@ angle in degrees clockwise from north), so sumo-gui, sumolib and SUMO's FCD tool
 
 from __future__ import annotations
 
+import itertools
 import json
 import shutil
 import xml.etree.ElementTree as ET
@@ -84,17 +85,18 @@ def export_run(data: Path, run_id: int, out: Path) -> Path:
 
     length = float(vehicle["length_m"])
     fcd = ET.Element("fcd-export")
-    for time_s, group in frames.groupby("time_s", sort=True):
-        step = ET.SubElement(fcd, "timestep", time=f"{float(str(time_s)):.3f}")
+    records = frames.sort_values(["time_s", "ego_id"], kind="stable").to_dict("records")
+    for time_s, group in itertools.groupby(records, key=lambda r: float(r["time_s"])):
+        step = ET.SubElement(fcd, "timestep", time=f"{time_s:.3f}")
         seen: set[str] = set()
-        for rec in group.itertuples(index=False):
-            for prefix, vid in (("ego", str(rec.ego_id)), ("tgt", str(rec.target_id))):
+        for rec in group:
+            for prefix, vid in (("ego", str(rec["ego_id"])), ("tgt", str(rec["target_id"]))):
                 if vid in seen:
                     continue
                 seen.add(vid)
-                h = float(getattr(rec, f"{prefix}_heading_rad"))
-                fx = float(getattr(rec, f"{prefix}_x_m")) + 0.5 * length * np.cos(h)
-                fy = float(getattr(rec, f"{prefix}_y_m")) + 0.5 * length * np.sin(h)
+                h = float(rec[f"{prefix}_heading_rad"])
+                fx = float(rec[f"{prefix}_x_m"]) + 0.5 * length * np.cos(h)
+                fy = float(rec[f"{prefix}_y_m"]) + 0.5 * length * np.sin(h)
                 ET.SubElement(
                     step,
                     "vehicle",
@@ -103,7 +105,7 @@ def export_run(data: Path, run_id: int, out: Path) -> Path:
                     y=f"{fy:.4f}",
                     angle=f"{float(heading_rad_to_sumo_angle(h)):.3f}",
                     type="qcar",
-                    speed=f"{float(getattr(rec, f'{prefix}_speed_mps')):.4f}",
+                    speed=f"{float(rec[f'{prefix}_speed_mps']):.4f}",
                 )
     _indent_write(fcd, out / f"{stem}.fcd.xml")
 

@@ -24,7 +24,7 @@ import yaml
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from cosim.errors import NetworkError
+from cosim.errors import NetworkError, format_validation_error
 from sensors.geometry import Footprints
 
 FloatArray = NDArray[np.float64]
@@ -158,9 +158,7 @@ def resolve_network(name_or_path: str | Path, root: Path = NETS_ROOT) -> Network
     try:
         meta = NetworkMeta.model_validate(raw)
     except ValidationError as exc:
-        err = exc.errors()[0]
-        loc = ".".join(str(p) for p in err["loc"])
-        raise NetworkError(f"{meta_file}: {loc}: {err['msg']}") from None
+        raise NetworkError(format_validation_error(exc, str(meta_file))) from None
     return NetworkSource(folder, meta, nodes, edges, connections, polygons)
 
 

@@ -84,11 +84,9 @@ class ModelConfig(_Frozen):
     @field_validator("name")
     @classmethod
     def _known(cls, value: str) -> str:
-        from models.nets import REGISTRY
+        from models.nets import check_model_name
 
-        if value not in REGISTRY:
-            raise ValueError(f"unknown model {value!r}; valid: {', '.join(sorted(REGISTRY))}")
-        return value
+        return check_model_name(value)
 
 
 class OptimConfig(_Frozen):

@@ -550,10 +550,19 @@ REGISTRY: dict[str, Builder] = {
 }
 
 
+def check_model_name(name: str) -> str:
+    """``name`` if it is a key of :data:`REGISTRY`, else ``ValueError`` listing the valid ones."""
+    if name not in REGISTRY:
+        raise ValueError(f"unknown model {name!r}; valid: {', '.join(sorted(REGISTRY))}")
+    return name
+
+
 def build_net(model: ModelConfig, data: DataConfig) -> CausalNet:
     """Instantiate ``model.name`` from :data:`REGISTRY`; unknown names list the valid ones."""
-    if model.name not in REGISTRY:
-        raise TrainConfigError(f"unknown model {model.name!r}; valid: {', '.join(sorted(REGISTRY))}")
+    try:
+        check_model_name(model.name)
+    except ValueError as exc:
+        raise TrainConfigError(str(exc)) from None
     return REGISTRY[model.name](model, data)
 
 

@@ -49,11 +49,10 @@ class ModelSection(_Frozen):
     @field_validator("kinds")
     @classmethod
     def _known(cls, value: tuple[str, ...]) -> tuple[str, ...]:
-        from models.nets import REGISTRY
+        from models.nets import check_model_name
 
         for kind in value:
-            if kind not in REGISTRY:
-                raise ValueError(f"unknown model {kind!r}; valid: {', '.join(sorted(REGISTRY))}")
+            check_model_name(kind)
         if len(set(value)) != len(value):
             raise ValueError("model kinds must be distinct")
         return value
