@@ -235,13 +235,13 @@ def _drive(
     geom_hit_step = -1
     min_gap = float("inf")
     hit_time_s = float("nan")
-    full_every = pipeline is not None
     n = 0
     for n in range(n_max):
         present = state.ids
         session.set_speeds({vid: speeds[n] for vid, speeds in commands if vid in present})
-        # speeds and arc positions are read only where used: frames (rows, the end check), sensors
-        state = session.step(full_every or n % k == 0)
+        # speeds and arc positions are read only where used: frames (rows, the end check), V2V steps
+        v2v_due = pipeline is not None and pipeline.needs_step(round(state.time_s + dt, 3), present)
+        state = session.step(v2v_due or n % k == 0)
         if len(state.ids) == 2:
             xs, ys = state.x_m, state.y_m
             centre = float(hypot(xs[1] - xs[0], ys[1] - ys[0]))
@@ -262,7 +262,7 @@ def _drive(
         if state.sumo_collisions and sumo_hit_step < 0:
             sumo_hit_step = n
             hit_time_s = state.time_s
-        if pipeline is not None:
+        if v2v_due:
             pipeline.on_sim_step(state.snapshot)
         if n % k == 0:
             frame = n // k

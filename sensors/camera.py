@@ -43,7 +43,8 @@ class CameraDetection:
     Attributes:
         visible_fraction: share of the target's camera-facing sample points seen, in [0, 1].
         bbox_true_px: noise-free projected box (x1, y1, x2, y2) clipped to the image, or None when the
-            box projects outside the image or lies behind the camera.
+            box projects outside the image or lies behind the camera, or when :func:`may_see` ruled the
+            target out (then it is not projected).
         detected: whether the detector reports the target this frame.
         bbox_px: reported box (jittered when noise is on), (x1, y1, x2, y2); NaNs when not detected.
         d_m, theta_rad: eqs. (2)-(3) from ``bbox_px``, referred to the ego body centre (the camera
@@ -240,11 +241,51 @@ def bbox_features(cfg: CameraConfig, bbox_px: tuple[float, float, float, float])
     return float(d), float(th)
 
 
+def may_see(cfg: CameraConfig, ego_pose: tuple[float, float, float], target_corners: FloatArray) -> bool:
+    """Cheap exact pre-test of :func:`visible_fraction`: False only when the fraction is surely 0.
+
+    Every footprint point lies in the corners' circle about their mean; the fraction is 0 when that
+    circle lies beyond ``max_range_m``, behind the camera, or wholly outside the horizontal FOV (its
+    bearing interval misses ``[-half_left, half_right]``). Scalar math only (a few microseconds).
+    """
+    ex, ey, eh = ego_pose
+    ce, se = math.cos(eh), math.sin(eh)
+    cam_x = ex + ce * cfg.forward_m - se * cfg.lateral_m
+    cam_y = ey + se * cfg.forward_m + ce * cfg.lateral_m
+    pts = np.asarray(target_corners, dtype=np.float64).reshape(4, 2).tolist()
+    mx, my = 0.25 * sum(p[0] for p in pts), 0.25 * sum(p[1] for p in pts)
+    rad = max(math.hypot(x - mx, y - my) for x, y in pts) + 1e-6
+    c, s = math.cos(eh + cfg.yaw_rad), math.sin(eh + cfg.yaw_rad)
+    fwd = c * (mx - cam_x) + s * (my - cam_y)
+    left = -s * (mx - cam_x) + c * (my - cam_y)
+    dist = math.hypot(fwd, left)
+    if dist - rad > cfg.max_range_m * (1.0 + 1e-9) + 1e-6 or fwd + rad <= _NEAR_M:
+        return False
+    if dist <= rad:
+        return True
+    bearing, half = math.atan2(-left, fwd), math.asin(rad / dist)
+    half_left = math.atan(cfg.cx_px / cfg.fx_px)
+    half_right = math.atan((cfg.width_px - cfg.cx_px) / cfg.fx_px)
+    lo, hi = bearing - half, bearing + half
+    # the interval is at most pi wide and the FOV lies within (-pi/2, pi/2), so one shift suffices
+    return any(
+        lo + k * 2.0 * math.pi <= half_right and hi + k * 2.0 * math.pi >= -half_left for k in (-1, 0, 1)
+    )
+
+
+UNSEEN = CameraDetection(0.0, None, False, _NAN_BOX, math.nan, math.nan)
+"""What :meth:`Camera.observe` reports when :func:`may_see` rules the target out."""
+
+
 class Camera:
     """The camera sensor: ``observe`` one target from one ego in one frame."""
 
     def __init__(self, cfg: CameraConfig) -> None:
         self.cfg = cfg
+
+    def may_see(self, ego_pose: tuple[float, float, float], target_corners: FloatArray) -> bool:
+        """See :func:`may_see`; when False, :meth:`observe` would report :data:`UNSEEN` and draw nothing."""
+        return may_see(self.cfg, ego_pose, target_corners)
 
     def observe(
         self,
@@ -266,6 +307,8 @@ class Camera:
             noise: False: detected iff visible fraction >= ``min_visible_fraction``, box exact.
         """
         cfg = self.cfg
+        if not may_see(cfg, ego_pose, target_corners):
+            return UNSEEN
         bbox = project_box(cfg, ego_pose, target_box_3d)
         frac = visible_fraction(cfg, ego_pose, target_corners, occluder_edges) if bbox is not None else 0.0
         if bbox is None or frac <= 0.0:

@@ -22,7 +22,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from sensors.association import Candidate, associate, candidates
-from sensors.camera import Camera, CameraDetection, box_points_from_footprint, fov_polygon
+from sensors.camera import UNSEEN, Camera, CameraDetection, box_points_from_footprint, fov_polygon
 from sensors.config import SensorsConfig, V2VConfig
 from sensors.errors import GeometryError
 from sensors.fusion import Fusion, polar_to_b
@@ -40,8 +40,27 @@ from sensors.snapshot import Snapshot
 from sensors.v2v import V2VNetwork
 
 _Draws = tuple[FloatArray, FloatArray] | None
-_PendingScan = tuple[tuple[float, float, float], FloatArray, np.ndarray, _Draws]
-"""What casting a scan later needs: ego pose, edges, owners and the noise draws."""
+_Occluders = tuple[FloatArray, np.ndarray, FloatArray]
+""":func:`world_edges`' result: edges, owners, vehicle corners."""
+
+
+class _LazyEdges:
+    """:func:`world_edges` of one ego, computed on first use (frames without a visible target skip it)."""
+
+    def __init__(
+        self, snap: Snapshot, footprints: Footprints, ego: int, radius_m: float, corners: FloatArray
+    ):
+        self._args = (snap, footprints, ego, radius_m, corners)
+        self._value: _Occluders | None = None
+
+    def get(self) -> _Occluders:
+        if self._value is None:
+            self._value = world_edges(*self._args)
+        return self._value
+
+
+_PendingScan = tuple[tuple[float, float, float], "_Occluders | _LazyEdges", _Draws]
+"""What casting a scan later needs: ego pose, occluders (maybe not computed yet) and the noise draws."""
 
 ROW_KEYS: tuple[str, ...] = (
     "ego_id",
@@ -82,11 +101,17 @@ def ego_pose(snap: Snapshot, k: int) -> tuple[float, float, float]:
     return float(snap.x_m[k]), float(snap.y_m[k]), float(snap.heading_rad[k])
 
 
+CULL_MIN_EDGES = 64
+"""Below this many building edges, :func:`nearby_building_edges` returns them all: culling would cost
+more than the few far edges do (the sensors ignore what lies beyond their range either way)."""
+
+
 def nearby_building_edges(footprints: Footprints, point: FloatArray, radius_m: float) -> FloatArray:
-    """Building edges (E', 2, 2) within ``radius_m`` of ``point``: the only ones a sensor can hit."""
+    """Building edges (E', 2, 2) within ``radius_m`` of ``point`` (the only ones a sensor can hit), or
+    all of them when there are fewer than :data:`CULL_MIN_EDGES`."""
     e = footprints.edges
-    if len(e) == 0:
-        return np.zeros((0, 2, 2))
+    if len(e) < CULL_MIN_EDGES:
+        return e
     return e[segment_point_distance(e, point) <= radius_m]
 
 
@@ -163,7 +188,8 @@ class SensorPipeline:
         s = self._scans[ego_id]
         if isinstance(s, Scan):
             return s
-        pose, edges, owner, draws = s
+        pose, occluders, draws = s
+        edges, owner, _ = occluders.get() if isinstance(occluders, _LazyEdges) else occluders
         scan = self.lidar.scan(pose, edges, owner, None, draws is not None, draws)
         self._scans[ego_id] = scan
         return scan
@@ -172,6 +198,11 @@ class SensorPipeline:
     def equipped(self) -> dict[str, bool]:
         """V2V equipment per vehicle id, drawn once in ``__init__`` from ``v2v_rng``."""
         return dict(self.network.equipped)
+
+    def needs_step(self, time_s: float, present: Sequence[str]) -> bool:
+        """Whether :meth:`on_sim_step` at ``time_s`` (vehicles ``present``) has work to do; the caller may
+        skip the snapshot and the call otherwise (see :meth:`~sensors.v2v.V2VNetwork.due`)."""
+        return self.network.due(time_s, present)
 
     def on_sim_step(self, snap: Snapshot) -> None:
         """V2V broadcast schedule, channel and deliveries up to ``snap.time_s``."""
@@ -201,22 +232,32 @@ class SensorPipeline:
             if not targets:
                 continue
             pose = ego_pose(snap, i)
-            edges, owner, corners = world_edges(snap, self.footprints, i, self._radius_m, all_corners)
             # the scan's noise is drawn first, as when it was cast first; it is cast only when a camera
             # detection needs it (the draws, hence every later draw, are the same either way)
             draws = draw_noise(self.lidar.cfg, self.sensor_rng, noise)
-            self._scans[ego_id] = (pose, edges, owner, draws)
+            occluders: _Occluders | _LazyEdges | None = None
             dets = []
             for j in targets:
-                occ = owner != j
+                if not self.camera.may_see(pose, all_corners[j]):
+                    dets.append(UNSEEN)
+                    continue
+                if occluders is None:
+                    occluders = world_edges(snap, self.footprints, i, self._radius_m, all_corners)
+                edges, owner, corners = occluders
                 box3d = box_points_from_footprint(corners[j], float(snap.height_m[j]))
-                dets.append(self.camera.observe(pose, box3d, corners[j], edges[occ], self.sensor_rng, noise))
+                dets.append(
+                    self.camera.observe(pose, box3d, corners[j], edges[owner != j], self.sensor_rng, noise)
+                )
+            if occluders is None:
+                occluders = _LazyEdges(snap, self.footprints, i, self._radius_m, all_corners)
+            self._scans[ego_id] = (pose, occluders, draws)
             detected = [n for n, d in enumerate(dets) if d.detected]
             near = [(dets[n].d_m, dets[n].theta_rad) for n in detected]
             cands: list[Candidate] = []
             if near:
                 scan = self._scan(ego_id)
                 clusters = self.lidar.clusters(scan)
+                edges, owner, _ = occluders.get() if isinstance(occluders, _LazyEdges) else occluders
                 background = edges[owner == OWNER_BUILDING]
                 cands = candidates(
                     scan, clusters, cfg.lidar, cfg.association, fit_len, fit_wid, noise, near, background

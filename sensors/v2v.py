@@ -306,6 +306,20 @@ class V2VNetwork:
         """Whether ``receiver`` has a radio (always True when receivers need no equipment)."""
         return self.equipped.get(receiver, False) or not self.cfg.receiver_must_be_equipped
 
+    def due(self, time_s: float, present: Sequence[str]) -> bool:
+        """Whether :meth:`step` at ``time_s`` with vehicles ``present`` would do anything: a broadcast
+        falls due, a present sender has no schedule yet, or a message in flight arrives. Steps for
+        which it is False may be skipped (the result of later steps is the same)."""
+        if time_s <= self._last_time + _EPS_S:
+            return False
+        t = time_s + 1e-6  # conservative: a caller's predicted step time may be off by rounding
+        for sender in present:
+            if self.equipped.get(sender, False):
+                nxt = self._next_tx.get(sender)
+                if nxt is None or nxt <= t:
+                    return True
+        return any(arrival <= t for arrival, _, _ in self._pending)
+
     def step(self, snap: Snapshot) -> None:
         """Advance to ``snap.time_s``: generate due broadcasts, push them through the channel, deliver
         arrivals. Idempotent for a time already processed."""
