@@ -9,8 +9,11 @@ its box fit is trustworthy (at least ``min_fit_points`` points and, with noise o
 within ``max_centre_ambiguity_m``, see :class:`~sensors.config.AssociationConfig`); otherwise the
 frame falls back to ``coop``.
 
-Randomness: ``sensor_rng`` feeds camera and LiDAR noise (nothing is drawn when ``sensors.noise`` is
-False), ``v2v_rng`` the equipment draw, broadcast phases and channel (see :class:`~sensors.v2v.V2VNetwork`).
+Randomness: ``sensor_rng`` feeds the camera noise (nothing is drawn when ``sensors.noise`` is False) and,
+once at construction, the entropy of the LiDAR noise: the scan of frame f and ego k draws from its own
+``SeedSequence(entropy, spawn_key=(f, k))``, so a scan costs draws only when it is cast and casting
+one (or not) changes no other draw. ``v2v_rng`` feeds the equipment draw, broadcast phases and channel
+(see :class:`~sensors.v2v.V2VNetwork`).
 """
 
 from __future__ import annotations
@@ -34,12 +37,11 @@ from sensors.geometry import (
     segment_point_distance,
     world_to_ego,
 )
-from sensors.lidar import OWNER_BUILDING, Lidar, Scan, draw_noise
+from sensors.lidar import OWNER_BUILDING, Lidar, Scan
 from sensors.registry import build_sensor
 from sensors.snapshot import Snapshot
 from sensors.v2v import V2VNetwork
 
-_Draws = tuple[FloatArray, FloatArray] | None
 _Occluders = tuple[FloatArray, np.ndarray, FloatArray]
 """:func:`world_edges`' result: edges, owners, vehicle corners."""
 
@@ -59,8 +61,9 @@ class _LazyEdges:
         return self._value
 
 
-_PendingScan = tuple[tuple[float, float, float], "_Occluders | _LazyEdges", _Draws]
-"""What casting a scan later needs: ego pose, occluders (maybe not computed yet) and the noise draws."""
+_PendingScan = tuple[tuple[float, float, float], "_Occluders | _LazyEdges", tuple[int, int] | None]
+"""What casting a scan later needs: ego pose, occluders (maybe not computed yet) and the spawn key of
+its noise (None without noise)."""
 
 ROW_KEYS: tuple[str, ...] = (
     "ego_id",
@@ -170,6 +173,8 @@ class SensorPipeline:
         self.footprints = footprints
         self.vehicle_ids = tuple(vehicle_ids)
         self.sensor_rng = sensor_rng
+        self._lidar_entropy = int(sensor_rng.integers(2**63)) if sensors.noise else 0
+        self._ego_key = {vid: k for k, vid in enumerate(self.vehicle_ids)}
         self.camera: Camera = build_sensor("camera", sensors)
         self.lidar: Lidar = build_sensor("lidar", sensors)
         self.network = V2VNetwork(v2v, footprints, self.vehicle_ids, v2v_rng, ideal=not sensors.noise)
@@ -188,9 +193,12 @@ class SensorPipeline:
         s = self._scans[ego_id]
         if isinstance(s, Scan):
             return s
-        pose, occluders, draws = s
+        pose, occluders, seed_key = s
         edges, owner, _ = occluders.get() if isinstance(occluders, _LazyEdges) else occluders
-        scan = self.lidar.scan(pose, edges, owner, None, draws is not None, draws)
+        rng = None
+        if seed_key is not None:
+            rng = np.random.default_rng(np.random.SeedSequence(self._lidar_entropy, spawn_key=seed_key))
+        scan = self.lidar.scan(pose, edges, owner, rng, rng is not None)
         self._scans[ego_id] = scan
         return scan
 
@@ -210,7 +218,8 @@ class SensorPipeline:
 
     def on_frame(self, snap: Snapshot, frame: int) -> list[dict[str, object]]:
         """One row per ordered (ego, target) pair of distinct vehicles present in ``snap`` (keys
-        :data:`ROW_KEYS`; floats NaN when missing). ``frame`` is the frame index (only used in errors)."""
+        :data:`ROW_KEYS`; floats NaN when missing). ``frame``: the frame index (>= 0; keys the LiDAR
+        noise, named in errors)."""
         self.network.step(snap)
         ids = snap.ids
         if len(set(ids)) != len(ids):
@@ -232,25 +241,26 @@ class SensorPipeline:
             if not targets:
                 continue
             pose = ego_pose(snap, i)
-            # the scan's noise is drawn first, as when it was cast first; it is cast only when a camera
-            # detection needs it (the draws, hence every later draw, are the same either way)
-            draws = draw_noise(self.lidar.cfg, self.sensor_rng, noise)
-            occluders: _Occluders | _LazyEdges | None = None
+            built: _Occluders | None = None
             dets = []
             for j in targets:
                 if not self.camera.may_see(pose, all_corners[j]):
                     dets.append(UNSEEN)
                     continue
-                if occluders is None:
-                    occluders = world_edges(snap, self.footprints, i, self._radius_m, all_corners)
-                edges, owner, corners = occluders
+                if built is None:
+                    built = world_edges(snap, self.footprints, i, self._radius_m, all_corners)
+                edges, owner, corners = built
                 box3d = box_points_from_footprint(corners[j], float(snap.height_m[j]))
                 dets.append(
                     self.camera.observe(pose, box3d, corners[j], edges[owner != j], self.sensor_rng, noise)
                 )
-            if occluders is None:
-                occluders = _LazyEdges(snap, self.footprints, i, self._radius_m, all_corners)
-            self._scans[ego_id] = (pose, occluders, draws)
+            occluders: _Occluders | _LazyEdges = (
+                built
+                if built is not None
+                else _LazyEdges(snap, self.footprints, i, self._radius_m, all_corners)
+            )
+            noise_key = (frame, self._ego_key.get(ego_id, len(self._ego_key) + i))
+            self._scans[ego_id] = (pose, occluders, noise_key if noise else None)
             detected = [n for n, d in enumerate(dets) if d.detected]
             near = [(dets[n].d_m, dets[n].theta_rad) for n in detected]
             cands: list[Candidate] = []
