@@ -11,13 +11,14 @@ shapely stays behind this module: callers see numpy arrays and :class:`Footprint
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
 from numpy.typing import NDArray
+
+from sensors import kernels
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -246,15 +247,12 @@ def segments_blocked(p0: FloatArray, p1: FloatArray, edges: FloatArray) -> BoolA
     Touching at the sight line's end points counts as blocked only strictly inside (0, 1) along it, so
     a sample point lying on an occluder's own outline is not blocked by that outline.
     """
-    a = np.atleast_2d(np.asarray(p0, dtype=np.float64))
-    b = np.atleast_2d(np.asarray(p1, dtype=np.float64))
-    e = np.asarray(edges, dtype=np.float64).reshape(-1, 2, 2)
+    a = np.ascontiguousarray(np.atleast_2d(np.asarray(p0, dtype=np.float64)))
+    b = np.ascontiguousarray(np.atleast_2d(np.asarray(p1, dtype=np.float64)))
+    e = np.ascontiguousarray(edges, dtype=np.float64).reshape(-1, 2, 2)
     if len(e) == 0:
         return np.zeros(len(a), dtype=bool)
-    t, u = _segment_hits(a, b, e[:, 0], e[:, 1])
-    eps = 1e-9
-    hit = (t > eps) & (t < 1.0 - eps) & (u >= 0.0) & (u <= 1.0)
-    return np.asarray(hit.any(axis=1))
+    return np.asarray(kernels.blocked(a, b, e), dtype=bool)
 
 
 def cast_rays(
@@ -318,62 +316,17 @@ def cast_scan_rays(
     the rays in its angular sector (plus a margin of a few rays), and edges out of range are skipped.
 
     Every (ray, edge) pair that is tested uses exactly the arithmetic of :func:`cast_rays`, the untested
-    pairs cannot hit, and ties keep the lowest edge index, so ranges and edge indices are identical.
+    pairs cannot hit, and ties keep the lowest edge index, so ranges and edge indices are identical. The
+    loop runs compiled (:func:`sensors.kernels.cast_scan`).
     """
     o = np.asarray(origin, dtype=np.float64).reshape(2)
     ang = np.asarray(angles_rad, dtype=np.float64).reshape(-1)
     n = len(ang)
-    dirs = ang + heading_rad
-    e = np.asarray(edges, dtype=np.float64).reshape(-1, 2, 2)
-    r_out = np.full(n, np.inf)
-    i_out = np.full(n, -1, dtype=np.int64)
+    e = np.ascontiguousarray(edges, dtype=np.float64).reshape(-1, 2, 2)
     if len(e) == 0 or n == 0:
-        return r_out, i_out
-    a = e[:, 0, :] - o
-    f = e[:, 1, :] - e[:, 0, :]
-    dist = segment_point_distance(e, o)
-    keep = np.flatnonzero(dist <= max_range_m * (1.0 + 1e-9) + 1e-6)
-    if len(keep) == 0:
-        return r_out, i_out
-    cosd, sind = np.cos(dirs), np.sin(dirs)
-    step = 2.0 * math.pi / n
-    margin = 3
-    b = e[keep, 1, :] - o
-    ak = a[keep]
-    a0 = np.arctan2(ak[:, 1], ak[:, 0])
-    a1 = np.arctan2(b[:, 1], b[:, 0])
-    diff = np.pi - np.mod(np.pi - (a1 - a0), 2.0 * np.pi)
-    amin = a0 + np.minimum(diff, 0.0)
-    span = np.abs(diff)
-    rel = np.mod(amin - heading_rad, 2.0 * math.pi)
-    lo = np.floor(rel / step).astype(np.int64) - margin
-    count = np.floor(span / step).astype(np.int64) + 2 * margin + 2
-    full = (dist[keep] < 1e-6) | (span > math.pi - 1e-3) | (count >= n)
-    lo = np.where(full, 0, lo)
-    count = np.where(full, n, count)
-    rep = np.repeat(np.arange(len(keep)), count)
-    starts = np.cumsum(count) - count
-    k = (lo[rep] + (np.arange(len(rep)) - starts[rep])) % n
-    ei = keep[rep]
-    # per-edge terms (fx, fy, ax, ay and the ray-independent numerator of t) gathered once per pair
-    params = np.column_stack([f[:, 0], f[:, 1], a[:, 0], a[:, 1], a[:, 0] * f[:, 1] - a[:, 1] * f[:, 0]])
-    pe = params[keep][rep]
-    dx, dy = cosd[k], sind[k]
-    fx, fy, ax, ay, num = pe[:, 0], pe[:, 1], pe[:, 2], pe[:, 3], pe[:, 4]
-    denom = dx * fy - dy * fx
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / denom
-        t = num * inv
-        u = (ax * dy - ay * dx) * inv
-    valid = (t >= 0.0) & (t <= max_range_m) & (u >= 0.0) & (u <= 1.0)
-    if not valid.any():
-        return r_out, i_out
-    kv, tv, ev = k[valid], t[valid], ei[valid]
-    np.minimum.at(r_out, kv, tv)
-    # the lowest edge index among each ray's nearest hits (np.argmin's first occurrence)
-    eq = tv == r_out[kv]
-    big = np.iinfo(np.int64).max
-    first = np.full(n, big, dtype=np.int64)
-    np.minimum.at(first, kv[eq], ev[eq])
-    i_out = np.where(first < big, first, -1).astype(np.int64)
-    return r_out, i_out
+        return np.full(n, np.inf), np.full(n, -1, dtype=np.int64)
+    dirs = ang + heading_rad
+    r, idx = kernels.cast_scan(
+        float(o[0]), float(o[1]), float(heading_rad), np.cos(dirs), np.sin(dirs), e, float(max_range_m), 3
+    )
+    return np.asarray(r), np.asarray(idx, dtype=np.int64)

@@ -1,0 +1,352 @@
+"""Compiled inner loops of the sensor layer (numba, ``cache=True``): the per-frame work that numpy would
+otherwise spread over hundreds of tiny array calls.
+
+Each kernel is the loop form of a documented function elsewhere and is only called through it:
+:func:`cast_scan` by :func:`sensors.geometry.cast_scan_rays`, :func:`fit_box` by
+:func:`sensors.boxfit.fit_box`, :func:`blocked` by :func:`sensors.geometry.segments_blocked`,
+:func:`points_to_segments` by :mod:`sensors.association`. The arithmetic follows those functions
+operation by operation, so results agree with the numpy formulation to the last bits or so (``math``
+and numpy's vectorized trigonometry may differ by an ulp). ``error_model="numpy"``: a division by zero
+gives inf/NaN as in numpy, no exception.
+
+The first call in a process loads the compiled code from ``__pycache__`` (about 0.3 s) or, once per
+checkout, compiles it (a few seconds).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_HALF_PI = 0.5 * math.pi
+_TWO_PI = 2.0 * math.pi
+
+
+@njit(cache=True, error_model="numpy")
+def cast_scan(
+    ox: float,
+    oy: float,
+    heading: float,
+    cosd: np.ndarray,
+    sind: np.ndarray,
+    edges: np.ndarray,
+    max_range_m: float,
+    margin: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest hit (range, edge index) per ray of a uniform scan; see ``cast_scan_rays``.
+
+    ``cosd, sind``: (R,) direction cosines of ray k at ``heading + 2 pi k / R``; ``edges``: (E, 2, 2).
+    Each edge within range is tested against the rays of its angular sector widened by ``margin`` rays
+    (all rays when it is very near or spans half the circle); ties keep the lowest edge index.
+    """
+    n = cosd.shape[0]
+    r = np.full(n, np.inf)
+    idx = np.full(n, -1, dtype=np.int64)
+    step = _TWO_PI / n
+    lim = max_range_m * (1.0 + 1e-9) + 1e-6
+    for e in range(edges.shape[0]):
+        x0, y0, x1, y1 = edges[e, 0, 0], edges[e, 0, 1], edges[e, 1, 0], edges[e, 1, 1]
+        fx, fy = x1 - x0, y1 - y0
+        den = fx * fx + fy * fy
+        s = 0.0
+        if den > 0:
+            s = min(max(((ox - x0) * fx + (oy - y0) * fy) / den, 0.0), 1.0)
+        dist = math.hypot(x0 + s * fx - ox, y0 + s * fy - oy)
+        if dist > lim:
+            continue
+        ax, ay = x0 - ox, y0 - oy
+        a0 = math.atan2(ay, ax)
+        a1 = math.atan2(y1 - oy, x1 - ox)
+        diff = math.pi - (math.pi - (a1 - a0)) % _TWO_PI
+        amin = a0 + min(diff, 0.0)
+        span = abs(diff)
+        rel = (amin - heading) % _TWO_PI
+        lo = math.floor(rel / step) - margin
+        count = math.floor(span / step) + 2 * margin + 2
+        if dist < 1e-6 or span > math.pi - 1e-3 or count >= n:
+            lo, count = 0, n
+        num = ax * fy - ay * fx
+        for c in range(count):
+            k = (lo + c) % n
+            if k < 0:
+                k += n
+            dx, dy = cosd[k], sind[k]
+            inv = 1.0 / (dx * fy - dy * fx)
+            t = num * inv
+            u = (ax * dy - ay * dx) * inv
+            if t >= 0.0 and t <= max_range_m and u >= 0.0 and u <= 1.0 and t < r[k]:
+                r[k] = t
+                idx[k] = e
+    return r, idx
+
+
+@njit(cache=True, error_model="numpy")
+def blocked(p0: np.ndarray, p1: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """(M,) whether any edge (E, 2, 2) crosses sight line p0[m] -> p1[m] strictly inside it; see
+    ``segments_blocked`` (parallel pairs never block)."""
+    m = p0.shape[0]
+    out = np.zeros(m, dtype=np.bool_)
+    eps = 1e-9
+    for i in range(m):
+        dx, dy = p1[i, 0] - p0[i, 0], p1[i, 1] - p0[i, 1]
+        for e in range(edges.shape[0]):
+            fx, fy = edges[e, 1, 0] - edges[e, 0, 0], edges[e, 1, 1] - edges[e, 0, 1]
+            denom = dx * fy - dy * fx
+            if abs(denom) < 1e-12:
+                continue
+            wx, wy = edges[e, 0, 0] - p0[i, 0], edges[e, 0, 1] - p0[i, 1]
+            t = (wx * fy - wy * fx) / denom
+            u = (wx * dy - wy * dx) / denom
+            if t > eps and t < 1.0 - eps and u >= 0.0 and u <= 1.0:
+                out[i] = True
+                break
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def points_to_segments(pts: np.ndarray, seg: np.ndarray) -> np.ndarray:
+    """Distance (K,) from each point (K, 2) to the nearest segment (E, 2, 2); inf without segments."""
+    out = np.full(pts.shape[0], np.inf)
+    for i in range(pts.shape[0]):
+        px, py = pts[i, 0], pts[i, 1]
+        for e in range(seg.shape[0]):
+            ax, ay = seg[e, 0, 0], seg[e, 0, 1]
+            bx, by = seg[e, 1, 0] - ax, seg[e, 1, 1] - ay
+            den = bx * bx + by * by
+            t = 0.0
+            if den > 0:
+                t = min(max(((px - ax) * bx + (py - ay) * by) / den, 0.0), 1.0)
+            d = math.sqrt((px - ax - t * bx) ** 2 + (py - ay - t * by) ** 2)
+            if d < out[i]:
+                out[i] = d
+    return out
+
+
+# ---- known-size rectangle fit (sensors.boxfit) -------------------------------------------------------
+
+
+@njit(cache=True, error_model="numpy")
+def _near_face_cost(p: np.ndarray, phi: float, cap: float) -> float:
+    """Sum over points of the distance to the nearer visible side of the phi-oriented bounding box."""
+    c, s = math.cos(phi), math.sin(phi)
+    k = p.shape[0]
+    pu = c * p[:, 0] + s * p[:, 1]
+    pv = -s * p[:, 0] + c * p[:, 1]
+    dist = np.full(k, np.inf)
+    for q in (pu, pv):
+        lo, hi = q.min(), q.max()
+        if lo > 0:
+            face = lo
+        elif hi < 0:
+            face = hi
+        else:
+            continue
+        for i in range(k):
+            dist[i] = min(dist[i], abs(q[i] - face))
+    total = 0.0
+    for i in range(k):
+        total += min(dist[i], cap) if math.isfinite(dist[i]) else cap
+    return total
+
+
+@njit(cache=True)
+def _on_face(q: np.ndarray, tol: float) -> np.ndarray:
+    lo, hi = q.min(), q.max()
+    if lo > 0:
+        return np.abs(q - lo) <= tol
+    if hi < 0:
+        return np.abs(q - hi) <= tol
+    return np.zeros(q.shape[0], dtype=np.bool_)
+
+
+@njit(cache=True)
+def _tls_direction(p: np.ndarray) -> float:
+    """Direction (rad, mod pi) of the principal axis of points (K, 2)."""
+    mx, my = p[:, 0].mean(), p[:, 1].mean()
+    sxx = ((p[:, 0] - mx) ** 2).sum()
+    syy = ((p[:, 1] - my) ** 2).sum()
+    sxy = ((p[:, 0] - mx) * (p[:, 1] - my)).sum()
+    return 0.5 * math.atan2(2.0 * sxy, sxx - syy)
+
+
+@njit(cache=True, error_model="numpy")
+def _slab_span(angle: float, range_m: float, k: int, cj: float, dim_j: float) -> tuple[bool, float, float]:
+    """(hit, lo, hi): axis-k extent of the ray segment's part inside the other axis' slab."""
+    if range_m <= 0.0:
+        return False, 0.0, 0.0
+    d0, d1 = math.cos(angle), math.sin(angle)
+    dj = d1 if k == 0 else d0
+    dk = d0 if k == 0 else d1
+    lo_j, hi_j = cj - 0.5 * dim_j, cj + 0.5 * dim_j
+    if abs(dj) < 1e-15:
+        if not (lo_j <= 0.0 <= hi_j):
+            return False, 0.0, 0.0
+        t0, t1 = 0.0, range_m
+    else:
+        ta, tb = lo_j / dj, hi_j / dj
+        if ta > tb:
+            ta, tb = tb, ta
+        t0, t1 = max(ta, 0.0), min(tb, range_m)
+        if t0 > t1:
+            return False, 0.0, 0.0
+    qa, qb = t0 * dk, t1 * dk
+    return True, min(qa, qb), max(qa, qb)
+
+
+@njit(cache=True, error_model="numpy")
+def _ray_entry(c0: float, c1: float, dim0: float, dim1: float, angle: float) -> float:
+    """Distance along a ray from the origin to where it enters the box (inf if it misses)."""
+    d = (math.cos(angle), math.sin(angle))
+    cen = (c0, c1)
+    dims = (dim0, dim1)
+    t0, t1 = 0.0, np.inf
+    for k in range(2):
+        a, b = cen[k] - 0.5 * dims[k], cen[k] + 0.5 * dims[k]
+        if abs(d[k]) < 1e-15:
+            if not (a <= 0.0 <= b):
+                return np.inf
+            continue
+        ta, tb = a / d[k], b / d[k]
+        if ta > tb:
+            ta, tb = tb, ta
+        t0, t1 = max(t0, ta), min(t1, tb)
+    return t0 if t0 <= t1 else np.inf
+
+
+@njit(cache=True, error_model="numpy")
+def _centre_uv(
+    dim0: float,
+    dim1: float,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    seen0: bool,
+    seen1: bool,
+    ray_angles: np.ndarray,
+    ray_ranges: np.ndarray,
+    tol: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Centre in the box axes and the half-width of its feasible interval per axis (see boxfit)."""
+    dims = (dim0, dim1)
+    seen = (seen0, seen1)
+    out = 0.5 * (lo + hi)
+    half = np.zeros(2)
+    fixed = [False, False]
+    for k in range(2):
+        if lo[k] > 0.0 and seen[k]:
+            out[k] = lo[k] + 0.5 * dims[k]
+            fixed[k] = True
+        elif hi[k] < 0.0 and seen[k]:
+            out[k] = hi[k] - 0.5 * dims[k]
+            fixed[k] = True
+    for k in range(2):
+        if fixed[k]:
+            continue
+        j = 1 - k
+        a, b = hi[k] - 0.5 * dims[k] - tol, lo[k] + 0.5 * dims[k] + tol
+        if not fixed[j]:
+            half[j] = max(0.5 * (dims[j] - (hi[j] - lo[j])), 0.0)
+        for r in range(ray_angles.shape[0]):
+            hit, s0, s1 = _slab_span(ray_angles[r], min(ray_ranges[r] - 3.0 * tol, 1e3), k, out[j], dims[j])
+            if not hit:
+                continue
+            bl, bh = s0 - 0.5 * dims[k], s1 + 0.5 * dims[k]
+            if bh <= a or bl >= b:
+                continue
+            if bl <= a and bh >= b:
+                a, b = np.inf, -np.inf
+                break
+            if bl <= a:
+                a = bh
+            elif bh >= b or bl - a >= b - bh:
+                b = bl
+            else:
+                a = bh
+        if a > b:
+            half[k] = np.inf
+        else:
+            out[k], half[k] = 0.5 * (a + b), 0.5 * (b - a)
+    return out, half
+
+
+@njit(cache=True, error_model="numpy")
+def fit_box(
+    p: np.ndarray,
+    length_m: float,
+    width_m: float,
+    tol: float,
+    spacing_m: float,
+    ray_angles: np.ndarray,
+    ray_ranges: np.ndarray,
+) -> tuple[float, float, float, float, float]:
+    """(centre_x, centre_y, heading_rad, residual_m, ambiguity_m) of the rectangle fit to K >= 2 points
+    (K, 2); ``ray_angles, ray_ranges``: the free neighbour rays. The algorithm of
+    :func:`sensors.boxfit.fit_box`, step for step."""
+    k_pts = p.shape[0]
+    cap = 3.0 * tol
+    best_cost, phi = np.inf, 0.0
+    for i in range(k_pts - 1):
+        cand = math.atan2(p[i + 1, 1] - p[i, 1], p[i + 1, 0] - p[i, 0]) % _HALF_PI
+        cost = _near_face_cost(p, cand, cap)
+        if cost < best_cost:
+            best_cost, phi = cost, cand
+    c, s = math.cos(phi), math.sin(phi)
+    pu, pv = c * p[:, 0] + s * p[:, 1], -s * p[:, 0] + c * p[:, 1]
+    on_v, on_u = _on_face(pv, tol), _on_face(pu, tol)
+    nv, nu = on_v.sum(), on_u.sum()
+    if max(nv, nu) >= 3:
+        if nv >= nu:
+            phi = _tls_direction(p[on_v]) % _HALF_PI
+        else:
+            phi = (_tls_direction(p[on_u]) - _HALF_PI) % _HALF_PI
+        c, s = math.cos(phi), math.sin(phi)
+        pu, pv = c * p[:, 0] + s * p[:, 1], -s * p[:, 0] + c * p[:, 1]
+        on_v, on_u = _on_face(pv, tol), _on_face(pu, tol)
+        nv, nu = on_v.sum(), on_u.sum()
+    lo = np.array([pu.min(), pv.min()])
+    hi = np.array([pu.max(), pv.max()])
+    ext = hi - lo
+    slack = np.full(2, -1.0)
+    for k in range(2):
+        q = np.sort(pu[on_v]) if k == 0 else np.sort(pv[on_u])
+        if q.shape[0] >= 2:
+            slack[k] = tol + max(2.0 * (q[1:] - q[:-1]).max(), spacing_m)
+    seen0 = bool((on_u & ~on_v).any())
+    seen1 = bool((on_v & ~on_u).any())
+    rel = ray_angles - phi
+    # the two length/width assignments: key (feasible, -ambiguity, full sides, tie) ranks them
+    cens = np.zeros((2, 2))
+    ambs = np.zeros(2)
+    keys = np.zeros((2, 4))
+    for h in range(2):
+        d0, d1 = (length_m, width_m) if h == 0 else (width_m, length_m)
+        cen, half_w = _centre_uv(d0, d1, lo, hi, seen0, seen1, rel, ray_ranges, tol)
+        feasible = math.isfinite(half_w[0]) and math.isfinite(half_w[1])
+        feasible = feasible and ext[0] <= d0 + 3.0 * tol and ext[1] <= d1 + 3.0 * tol
+        if feasible:
+            for r in range(rel.shape[0]):
+                if _ray_entry(cen[0], cen[1], d0, d1, rel[r]) < ray_ranges[r] - 3.0 * tol:
+                    feasible = False
+                    break
+        full = int(abs(ext[0] - d0) <= slack[0]) + int(abs(ext[1] - d1) <= slack[1])
+        tie = ext[0] - ext[1] if d0 >= d1 else ext[1] - ext[0]
+        amb = math.hypot(half_w[0], half_w[1]) if feasible else np.inf
+        cens[h] = cen
+        ambs[h] = amb
+        keys[h, 0], keys[h, 1], keys[h, 2], keys[h, 3] = 1.0 if feasible else 0.0, -amb, full, tie
+    b = 0
+    for m in range(4):  # lexicographic: the second wins only if strictly greater (stable sort)
+        if keys[1, m] != keys[0, m]:
+            b = 1 if keys[1, m] > keys[0, m] else 0
+            break
+    o = 1 - b
+    ambiguity = ambs[b]
+    if math.isfinite(ambs[o]):
+        ambiguity = max(ambiguity, math.hypot(cens[o, 0] - cens[b, 0], cens[o, 1] - cens[b, 1]) + ambs[o])
+    if k_pts < 3 or max(nv, nu) < 2:
+        ambiguity = np.inf
+    cu, cv = cens[b, 0], cens[b, 1]
+    heading = phi if (length_m if b == 0 else width_m) == length_m else phi + _HALF_PI
+    resid = _near_face_cost(p, phi, cap) / k_pts
+    return c * cu - s * cv, s * cu + c * cv, heading % math.pi, resid, ambiguity
