@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from sensors import kernels
 from sensors.config import CameraConfig
 from sensors.geometry import (
     FloatArray,
@@ -25,15 +26,10 @@ from sensors.geometry import (
     mount_pose_world,
     mount_to_ego,
     range_bearing,
-    segments_blocked,
-    world_to_ego,
 )
 from sensors.registry import register_sensor
 
 _NEAR_M = 0.01
-_BOX_EDGES = np.array(
-    [[0, 1], [1, 2], [2, 3], [3, 0], [4, 5], [5, 6], [6, 7], [7, 4], [0, 4], [1, 5], [2, 6], [3, 7]]
-)
 
 
 @dataclass(frozen=True)
@@ -96,17 +92,6 @@ def _intrinsics(cfg: CameraConfig) -> tuple[FloatArray, FloatArray]:
     return hit[1], hit[2]
 
 
-def ego_to_camera(cfg: CameraConfig, bx_m: FloatArray, by_m: FloatArray, z_m: FloatArray) -> FloatArray:
-    """Ego body-frame points (forward, left, up) to the OpenCV camera frame, shape (M, 3)."""
-    dx = np.asarray(bx_m, dtype=np.float64) - cfg.forward_m
-    dy = np.asarray(by_m, dtype=np.float64) - cfg.lateral_m
-    c, s = math.cos(cfg.yaw_rad), math.sin(cfg.yaw_rad)
-    fwd = c * dx + s * dy
-    left = -s * dx + c * dy
-    up = np.asarray(z_m, dtype=np.float64) - cfg.height_m
-    return np.stack([-left, -up, fwd], axis=-1).reshape(-1, 3)
-
-
 def box_points_3d(
     x_m: float, y_m: float, heading_rad: float, length_m: float, width_m: float, height_m: float
 ) -> FloatArray:
@@ -128,26 +113,18 @@ def project_box(
 ) -> tuple[float, float, float, float] | None:
     """Pixel bounding box of a 3D box (8, 3 world) with ``cv2.projectPoints``, clipped to the image.
 
-    The box is first clipped against a near plane 1 cm in front of the camera (edges crossing it are cut)
-    so partly-behind boxes project correctly. Returns None when nothing lies in front of the camera or the
-    projection misses the image.
+    The corners go to the OpenCV camera frame (x right, y down, z along the optical axis) and the box is
+    clipped against a near plane 1 cm in front of the camera (edges crossing it are cut, see
+    :func:`sensors.kernels.box_in_camera`), so partly-behind boxes project correctly. Returns None when
+    nothing lies in front of the camera or the projection misses the image.
     """
     ex, ey, eh = ego_pose
-    p = np.asarray(corners_world_3d, dtype=np.float64)
-    bx, by = world_to_ego(ex, ey, eh, p[:, 0], p[:, 1])
-    pc = ego_to_camera(cfg, bx, by, p[:, 2])
-    z = pc[:, 2]
-    front = z > _NEAR_M
-    if not front.any():
+    p = np.ascontiguousarray(corners_world_3d, dtype=np.float64).reshape(8, 3)
+    pts = kernels.box_in_camera(
+        ex, ey, eh, cfg.forward_m, cfg.lateral_m, cfg.yaw_rad, cfg.height_m, p, _NEAR_M
+    )
+    if len(pts) == 0:
         return None
-    pts = pc[front]
-    if not front.all():
-        a, b = _BOX_EDGES[:, 0], _BOX_EDGES[:, 1]
-        cross = front[a] != front[b]
-        za, zb = z[a[cross]], z[b[cross]]
-        s = (_NEAR_M - za) / (zb - za)
-        cut = pc[a[cross]] + s[:, None] * (pc[b[cross]] - pc[a[cross]])
-        pts = np.vstack([pts, cut])
     k_mat, dist = _intrinsics(cfg)
     img, _ = cv2.projectPoints(pts.reshape(-1, 1, 3), _ZERO3, _ZERO3, k_mat, dist)
     uv = img.reshape(-1, 2)
@@ -160,22 +137,6 @@ def project_box(
     return (x1, y1, x2, y2)
 
 
-def facing_samples(corners: FloatArray, viewpoint: FloatArray, per_face: int) -> FloatArray:
-    """Sample points (M, 2) on the sides of a footprint rectangle (4, 2, counter-clockwise) that face
-    ``viewpoint`` (2,): ``per_face`` evenly spaced points per facing side, ends included. Empty (0, 2)
-    when the viewpoint is inside the rectangle."""
-    c = np.asarray(corners, dtype=np.float64).reshape(4, 2)
-    a, b = c, np.roll(c, -1, axis=0)
-    edge = b - a
-    outward = np.column_stack([edge[:, 1], -edge[:, 0]])
-    facing = np.einsum("ij,ij->i", outward, np.asarray(viewpoint, dtype=np.float64) - a) > 1e-12
-    if not facing.any():
-        return np.zeros((0, 2))
-    s = np.linspace(0.0, 1.0, per_face)
-    pts = a[facing, None, :] + s[None, :, None] * edge[facing, None, :]
-    return pts.reshape(-1, 2)
-
-
 def visible_fraction(
     cfg: CameraConfig,
     ego_pose: tuple[float, float, float],
@@ -183,9 +144,13 @@ def visible_fraction(
     occluder_edges: FloatArray,
 ) -> float:
     """Share of the target's camera-facing sample points that lie in the horizontal FOV, within range,
-    and whose ground-plane sight line from the camera crosses no occluder edge (E, 2, 2)."""
+    and whose ground-plane sight line from the camera crosses no occluder edge (E, 2, 2).
+
+    The sample points are ``samples_per_face`` evenly spaced points (ends included) on each side of the
+    footprint whose outward normal points at the camera; none when the camera is inside the footprint
+    (fraction 0). Counted in :func:`sensors.kernels.visible_fraction`."""
     cam_x, cam_y, cam_h = mount_pose_world(*ego_pose, cfg.forward_m, cfg.lateral_m, cfg.yaw_rad)
-    c = np.asarray(target_corners, dtype=np.float64).reshape(4, 2)
+    c = np.ascontiguousarray(target_corners, dtype=np.float64).reshape(4, 2)
     # cheap exact pre-test: every footprint point lies within the corners' circle about their mean, so
     # when that circle is out of range no sample point can pass ``d <= max_range_m`` (fraction 0)
     (x0, y0), (x1, y1), (x2, y2), (x3, y3) = c.tolist()
@@ -193,18 +158,23 @@ def visible_fraction(
     rad = max(math.hypot(x - mx, y - my) for x, y in ((x0, y0), (x1, y1), (x2, y2), (x3, y3)))
     if math.hypot(mx - cam_x, my - cam_y) - rad > cfg.max_range_m * (1.0 + 1e-9) + 1e-6:
         return 0.0
-    cam = np.array([cam_x, cam_y])
-    pts = facing_samples(c, cam, cfg.samples_per_face)
-    if len(pts) == 0:
-        return 0.0
-    fx_, fy_ = world_to_ego(cam_x, cam_y, cam_h, pts[:, 0], pts[:, 1])
-    d, bearing = range_bearing(fx_, fy_)
     half_left = math.atan(cfg.cx_px / cfg.fx_px)
     half_right = math.atan((cfg.width_px - cfg.cx_px) / cfg.fx_px)
-    ok = (fx_ > _NEAR_M) & (bearing <= half_right) & (bearing >= -half_left) & (d <= cfg.max_range_m)
-    if ok.any():
-        ok[ok] = ~segments_blocked(np.broadcast_to(cam, (int(ok.sum()), 2)), pts[ok], occluder_edges)
-    return float(ok.mean())
+    edges = np.ascontiguousarray(occluder_edges, dtype=np.float64).reshape(-1, 2, 2)
+    return float(
+        kernels.visible_fraction(
+            cam_x,
+            cam_y,
+            cam_h,
+            c,
+            cfg.samples_per_face,
+            half_left,
+            half_right,
+            cfg.max_range_m,
+            _NEAR_M,
+            edges,
+        )
+    )
 
 
 def fov_polygon(cfg: CameraConfig, ego_pose: tuple[float, float, float]) -> FloatArray:

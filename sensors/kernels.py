@@ -350,3 +350,98 @@ def fit_box(
     heading = phi if (length_m if b == 0 else width_m) == length_m else phi + _HALF_PI
     resid = _near_face_cost(p, phi, cap) / k_pts
     return c * cu - s * cv, s * cu + c * cv, heading % math.pi, resid, ambiguity
+
+
+# ---- camera (sensors.camera) -------------------------------------------------------------------------
+
+_BOX_EDGES = ((0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4), (0, 4), (1, 5), (2, 6), (3, 7))
+
+
+@njit(cache=True, error_model="numpy")
+def box_in_camera(
+    ex: float,
+    ey: float,
+    eh: float,
+    forward_m: float,
+    lateral_m: float,
+    yaw_rad: float,
+    height_m: float,
+    corners: np.ndarray,
+    near_m: float,
+) -> np.ndarray:
+    """World box corners (8, 3) to the OpenCV camera frame, clipped against the plane ``z = near_m``:
+    the corners in front, then where the 12 box edges cross that plane; (M, 3), M = 0 when nothing is
+    in front. See ``sensors.camera.project_box``."""
+    c, s = math.cos(eh), math.sin(eh)
+    cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
+    pc = np.empty((8, 3))
+    for i in range(8):
+        dx, dy = corners[i, 0] - ex, corners[i, 1] - ey
+        bx, by = c * dx + s * dy - forward_m, -s * dx + c * dy - lateral_m
+        fwd, left = cy * bx + sy * by, -sy * bx + cy * by
+        pc[i, 0], pc[i, 1], pc[i, 2] = -left, -(corners[i, 2] - height_m), fwd
+    out = np.empty((20, 3))
+    m = 0
+    for i in range(8):
+        if pc[i, 2] > near_m:
+            out[m] = pc[i]
+            m += 1
+    if m == 0 or m == 8:
+        return out[:m].copy()
+    for a, b in _BOX_EDGES:
+        if (pc[a, 2] > near_m) != (pc[b, 2] > near_m):
+            t = (near_m - pc[a, 2]) / (pc[b, 2] - pc[a, 2])
+            out[m] = pc[a] + t * (pc[b] - pc[a])
+            m += 1
+    return out[:m].copy()
+
+
+@njit(cache=True, error_model="numpy")
+def visible_fraction(
+    cam_x: float,
+    cam_y: float,
+    cam_h: float,
+    corners: np.ndarray,
+    per_face: int,
+    half_left: float,
+    half_right: float,
+    max_range_m: float,
+    near_m: float,
+    edges: np.ndarray,
+) -> float:
+    """Share of the sample points on the camera-facing sides of a footprint (4, 2) that are in the
+    horizontal FOV, in range and not hidden by an occluder edge (E, 2, 2); 0 when no side faces the
+    camera. See ``sensors.camera.visible_fraction``."""
+    c, s = math.cos(cam_h), math.sin(cam_h)
+    total, seen = 0, 0
+    for i in range(4):
+        ax, ay = corners[i, 0], corners[i, 1]
+        fx, fy = corners[(i + 1) % 4, 0] - ax, corners[(i + 1) % 4, 1] - ay
+        if fy * (cam_x - ax) - fx * (cam_y - ay) <= 1e-12:
+            continue
+        for k in range(per_face):
+            t = k / (per_face - 1)
+            px, py = ax + t * fx, ay + t * fy
+            total += 1
+            dx, dy = px - cam_x, py - cam_y
+            bx, by = c * dx + s * dy, -s * dx + c * dy
+            bearing = math.atan2(-by, bx)
+            if not (
+                bx > near_m and -half_left <= bearing <= half_right and math.hypot(bx, by) <= max_range_m
+            ):
+                continue
+            hidden = False
+            for e in range(edges.shape[0]):
+                gx, gy = edges[e, 1, 0] - edges[e, 0, 0], edges[e, 1, 1] - edges[e, 0, 1]
+                denom = dx * gy - dy * gx
+                if abs(denom) < 1e-12:
+                    continue
+                wx, wy = edges[e, 0, 0] - cam_x, edges[e, 0, 1] - cam_y
+                tt = (wx * gy - wy * gx) / denom
+                uu = (wx * dy - wy * dx) / denom
+                if tt > 1e-9 and tt < 1.0 - 1e-9 and uu >= 0.0 and uu <= 1.0:
+                    hidden = True
+                    break
+            if not hidden:
+                seen += 1
+    return seen / total if total else 0.0
