@@ -60,6 +60,10 @@ def bench_simulate(
 ) -> SimBench:
     """Time ``runs`` simulate runs (planning, driving, checks, frames, sensors if asked) vs the bare loop."""
     ctx = SimContext.create(src, config, seed, sensing)
+    if sensing:
+        from sensors.kernels import warm_up
+
+        warm_up()  # the compiled kernels' one-off load, outside the timed loop
     dt = sumo_step_s(config)
     with ctx.session() as session:
         simulate_run(ctx, session, 0)  # warm-up: imports and first load

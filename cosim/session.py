@@ -95,9 +95,9 @@ class StepState:
                 self.y_m,
                 self.heading_rad,
                 self.speed_mps,
-                np.full(n, length),
-                np.full(n, width),
-                np.full(n, height),
+                (length,) * n,
+                (width,) * n,
+                (height,) * n,
             )
         return self._snapshot
 

@@ -445,3 +445,20 @@ def visible_fraction(
             if not hidden:
                 seen += 1
     return seen / total if total else 0.0
+
+
+def warm_up() -> None:
+    """Load (or compile) every kernel now, with tiny inputs, so that the one-off cost (about 0.3 s per
+    process once cached) does not land inside a timed loop. Results are discarded."""
+    edges = np.array([[[1.0, -1.0], [1.0, 1.0]]])
+    pts = np.array([[1.0, 0.0], [1.0, 0.1], [1.1, 0.2]])
+    ang = np.linspace(0.0, 2.0 * math.pi, 8, endpoint=False)
+    cast_scan(0.0, 0.0, 0.0, np.cos(ang), np.sin(ang), edges, 5.0, 3)
+    blocked(np.zeros((1, 2)), np.array([[2.0, 0.0]]), edges)
+    points_to_segments(pts, edges)
+    fit_box(pts, 0.4, 0.2, 0.01, 0.01, np.array([0.1]), np.array([np.inf]))
+    box = np.zeros((8, 3))
+    box[:4, :2] = box[4:, :2] = np.array([[2.0, -0.1], [2.4, -0.1], [2.4, 0.1], [2.0, 0.1]])
+    box[4:, 2] = 0.2
+    box_in_camera(0.0, 0.0, 0.0, 0.2, 0.0, 0.0, 0.15, box, 0.01)
+    visible_fraction(0.0, 0.0, 0.0, box[:4, :2].copy(), 5, 0.5, 0.5, 10.0, 0.01, edges)

@@ -16,6 +16,9 @@ def _frozen(values: object) -> FloatArray:
     return arr
 
 
+_FIELDS = ("x_m", "y_m", "heading_rad", "speed_mps", "length_m", "width_m", "height_m")
+
+
 @dataclass(frozen=True)
 class Snapshot:
     """State of all N vehicles at one simulation step, in world coordinates.
@@ -52,22 +55,22 @@ class Snapshot:
         height_m: object,
     ) -> Snapshot:
         """Create a snapshot from array-likes, copying them into read-only float64 arrays."""
-        snap = Snapshot(
-            time_s=float(time_s),
-            ids=tuple(ids),
-            x_m=_frozen(x_m),
-            y_m=_frozen(y_m),
-            heading_rad=_frozen(heading_rad),
-            speed_mps=_frozen(speed_mps),
-            length_m=_frozen(length_m),
-            width_m=_frozen(width_m),
-            height_m=_frozen(height_m),
-        )
-        n = len(snap.ids)
-        for name in ("x_m", "y_m", "heading_rad", "speed_mps", "length_m", "width_m", "height_m"):
-            if getattr(snap, name).shape != (n,):
-                raise ValueError(f"Snapshot.{name}: expected shape ({n},), got {getattr(snap, name).shape}")
-        return snap
+        ids = tuple(ids)
+        n = len(ids)
+        fields = (x_m, y_m, heading_rad, speed_mps, length_m, width_m, height_m)
+        try:  # one (7, N) copy whose rows are the fields (read-only views)
+            table = np.array(fields, dtype=np.float64)
+        except ValueError:
+            table = None
+        if table is None or table.shape != (7, n):
+            arrays = [_frozen(v) for v in fields]
+            for name, arr in zip(_FIELDS, arrays, strict=True):
+                if arr.shape != (n,):
+                    raise ValueError(f"Snapshot.{name}: expected shape ({n},), got {arr.shape}")
+        else:
+            table.setflags(write=False)
+            arrays = list(table)
+        return Snapshot(float(time_s), ids, *arrays)
 
     def index(self, vehicle_id: str) -> int:
         """Position of ``vehicle_id`` in the arrays; ``KeyError`` if absent."""
