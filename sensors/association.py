@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from sensors import kernels
 from sensors.boxfit import fit_box
 from sensors.config import AssociationConfig, LidarConfig
 from sensors.geometry import FloatArray, range_bearing, wrap_angle
@@ -62,17 +63,18 @@ def candidates(
     """
     tol = cfg.line_tolerance_m if noise else 1e-3
     diag = math.hypot(length_m, width_m)
+    if near is not None and clusters:
+        first = np.array([c.points[0] for c in clusters])
+        bx, by = cluster_to_ego(lidar, first[:, 0], first[:, 1])
+        d0, t0 = range_bearing(bx, by)
+        gate_d = cfg.gate_distance_m + cfg.gate_distance_frac * d0 + diag
+        gate_t = cfg.gate_bearing_rad + np.arctan2(diag, np.maximum(d0, 1e-6))
+        keep = np.zeros(len(clusters), dtype=bool)
+        for d, t in near:
+            keep |= (np.abs(d0 - d) <= gate_d) & (np.abs(wrap_angle(t0 - t)) <= gate_t)
+        clusters = [c for c, k in zip(clusters, keep.tolist(), strict=True) if k]
     out = []
     for c in clusters:
-        if near is not None:
-            bx, by = cluster_to_ego(lidar, c.points[0, 0], c.points[0, 1])
-            d0, t0 = (float(v) for v in range_bearing(bx, by))
-            if not any(
-                abs(d0 - d) <= cfg.gate_distance_m + cfg.gate_distance_frac * d0 + diag
-                and abs(float(wrap_angle(t0 - t))) <= cfg.gate_bearing_rad + math.atan2(diag, max(d0, 1e-6))
-                for d, t in near
-            ):
-                continue
         if c.extent_m > cfg.max_cluster_extent_m:
             continue
         r = float(np.mean(np.hypot(c.points[:, 0], c.points[:, 1])))
@@ -80,9 +82,9 @@ def candidates(
             gap = cfg.background_gap_m
             if noise:
                 gap += 3.0 * math.hypot(lidar.range_noise_frac * r, lidar.range_noise_floor_m)
-            if 2 * int((_points_to_segments(local_to_world(scan, c.points), background) <= gap).sum()) > len(
-                c.points
-            ):
+            world = np.ascontiguousarray(local_to_world(scan, c.points))
+            on_outline = kernels.points_to_segments(world, np.ascontiguousarray(background)) <= gap
+            if 2 * int(on_outline.sum()) > len(c.points):
                 continue
         fit = fit_box(
             c.points,
@@ -94,22 +96,10 @@ def candidates(
             c.end_truncated,
             neighbour_rays(scan, c),
         )
-        bx, by = cluster_to_ego(lidar, fit.centre[0], fit.centre[1])
-        d, th = range_bearing(bx, by)
-        out.append(Candidate(c, np.array([float(bx), float(by)]), float(d), float(th), fit.ambiguity_m))
+        cx, cy = cluster_to_ego(lidar, fit.centre[0], fit.centre[1])
+        d, th = range_bearing(cx, cy)
+        out.append(Candidate(c, np.array([float(cx), float(cy)]), float(d), float(th), fit.ambiguity_m))
     return out
-
-
-def _points_to_segments(pts: FloatArray, seg: FloatArray) -> FloatArray:
-    """Distance (K,) from each point (K, 2) to the nearest of the segments (E, 2, 2)."""
-    a, ab = seg[None, :, 0], seg[None, :, 1] - seg[None, :, 0]
-    ap = pts[:, None, :] - a
-    den = np.einsum("kej,kej->ke", ab, ab)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.clip(np.einsum("kej,kej->ke", ap, ab) / den, 0.0, 1.0)
-    t = np.where(den > 0, t, 0.0)
-    d = ap - t[..., None] * ab
-    return np.asarray(np.sqrt(np.einsum("kej,kej->ke", d, d)).min(axis=1))
 
 
 def associate(

@@ -462,3 +462,81 @@ def warm_up() -> None:
     box[4:, 2] = 0.2
     box_in_camera(0.0, 0.0, 0.0, 0.2, 0.0, 0.0, 0.15, box, 0.01)
     visible_fraction(0.0, 0.0, 0.0, box[:4, :2].copy(), 5, 0.5, 0.5, 10.0, 0.01, edges)
+
+
+# ---- LiDAR segmentation (sensors.lidar.segment) ------------------------------------------------------
+
+
+@njit(cache=True, error_model="numpy")
+def segment_scan(
+    r: np.ndarray,
+    valid: np.ndarray,
+    px: np.ndarray,
+    py: np.ndarray,
+    gap_m: float,
+    gap_factor: float,
+    max_missing: int,
+    orphan_gap_m: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Clusters of a circular scan as runs of the valid returns; see ``sensors.lidar.segment``.
+
+    ``r``: (R,) ranges (NaN without return); ``valid``: (V,) indices of the returns in ray order;
+    ``px, py``: (V,) their points. Returns ``(order, starts, lens)``: group g is
+    ``order[(starts[g] + k) % V]`` for ``k < lens[g]`` (indices into ``valid``), in scan order; groups
+    of length 0 were single returns adopted by a neighbour.
+    """
+    n, v = r.shape[0], valid.shape[0]
+    step = 2.0 * math.pi / n
+    brk = np.zeros(v, dtype=np.bool_)
+    for i in range(v):
+        j = (i + 1) % v
+        ray_gap = (valid[j] - valid[i]) % n
+        thresh = gap_m + gap_factor * min(r[valid[i]], r[valid[j]]) * step * ray_gap
+        brk[i] = math.hypot(px[j] - px[i], py[j] - py[i]) > thresh or ray_gap > max_missing + 1
+    if v == 1:
+        brk[0] = True
+    order = np.arange(v)
+    last = -1
+    for i in range(v):
+        if brk[i]:
+            last = i
+    if last < 0:
+        return order, np.zeros(1, dtype=np.int64), np.full(1, v, dtype=np.int64)
+    start = (last + 1) % v
+    order = np.roll(order, -start)
+    g = 0
+    for i in range(v):
+        if brk[order[i]]:
+            g += 1
+    starts = np.zeros(g, dtype=np.int64)
+    lens = np.zeros(g, dtype=np.int64)
+    k, pos = 0, 0
+    for i in range(v):
+        if brk[order[i]]:
+            starts[k], lens[k] = pos, i + 1 - pos
+            pos = i + 1
+            k += 1
+    if g < 2:
+        return order, starts, lens
+    orig = lens.copy()
+    for i in range(g):
+        if orig[i] != 1 or (orig[(i - 1) % g] < 2 and orig[(i + 1) % g] < 2):
+            continue
+        me = order[starts[i]]
+        for side in range(2):
+            j = (i - 1) % g if side == 0 else (i + 1) % g
+            if lens[j] < 2:
+                continue
+            nb = order[(starts[j] + lens[j] - 1) % v] if side == 0 else order[starts[j]]
+            adjacent = (valid[me] - valid[nb]) % n
+            if (adjacent == 1 or adjacent == n - 1) and math.hypot(
+                px[nb] - px[me], py[nb] - py[me]
+            ) <= orphan_gap_m:
+                if side == 0:
+                    lens[j] += 1
+                else:
+                    starts[j] = starts[i]
+                    lens[j] += 1
+                lens[i] = 0
+                break
+    return order, starts, lens

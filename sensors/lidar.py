@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from sensors import kernels
 from sensors.config import LidarConfig
 from sensors.geometry import FloatArray, cast_scan_rays, ego_to_world, mount_pose_world, mount_to_ego
 from sensors.registry import register_sensor
@@ -153,72 +154,43 @@ def cast_scan(
 
 
 def segment(scan: Scan, cfg: LidarConfig) -> list[Cluster]:
-    """Split a scan into clusters (see the module docstring), dropping those under ``min_cluster_points``."""
+    """Split a scan into clusters (see the module docstring), dropping those under ``min_cluster_points``.
+
+    Breaks and groups come from :func:`sensors.kernels.segment_scan`; a single return between two
+    groups joins the cluster on the directly adjacent ray when within ``orphan_gap_m`` (a box side seen
+    at grazing incidence returns sparse points far apart, the last one often alone; without it the
+    rectangle fit would not know the side is there).
+    """
     r = scan.ranges_m
     n = len(r)
     valid = np.flatnonzero(np.isfinite(r))
     if len(valid) == 0:
         return []
-    pts_all = scan.points_local()
-    p = pts_all[valid]
-    step = 2.0 * math.pi / n
-    nxt = np.roll(np.arange(len(valid)), -1)
-    gap = np.hypot(*(p[nxt] - p).T)
-    ray_gap = (valid[nxt] - valid) % n
-    thresh = cfg.cluster_gap_m + cfg.cluster_gap_factor * np.minimum(r[valid], r[valid[nxt]]) * step * ray_gap
-    brk = (gap > thresh) | (ray_gap > cfg.max_missing_rays + 1)
-    if len(valid) == 1:
-        brk[:] = True
-    if not brk.any():
-        groups = [np.arange(len(valid))]
-    else:
-        start = int(np.flatnonzero(brk)[-1] + 1) % len(valid)
-        order = np.roll(np.arange(len(valid)), -start)
-        cuts = np.flatnonzero(brk[order][:-1]) + 1
-        groups = _adopt_orphans(np.split(order, cuts), valid, p, n, cfg.orphan_gap_m)
+    rv = r[valid]
+    ang = scan.angles_rad[valid]
+    px, py = rv * np.cos(ang), rv * np.sin(ang)
+    order, starts, lens = kernels.segment_scan(
+        r, valid, px, py, cfg.cluster_gap_m, cfg.cluster_gap_factor, cfg.max_missing_rays, cfg.orphan_gap_m
+    )
+    nv = len(valid)
     out: list[Cluster] = []
-    for g in groups:
-        if len(g) < cfg.min_cluster_points:
+    for start, size in zip(starts.tolist(), lens.tolist(), strict=True):
+        if size < cfg.min_cluster_points or size == 0:
             continue
+        g = order[(start + np.arange(size)) % nv] if start + size > nv else order[start : start + size]
         rays = valid[g]
         first, last = int(rays[0]), int(rays[-1])
-        before, after = r[(first - 1) % n], r[(last + 1) % n]
+        before, after = float(r[(first - 1) % n]), float(r[(last + 1) % n])
+        r_first, r_last = float(r[first]), float(r[last])
         out.append(
             Cluster(
                 rays=rays.astype(np.int64),
-                points=p[g],
-                start_truncated=bool(np.isfinite(before) and before < r[first] - cfg.cluster_gap_m),
-                end_truncated=bool(np.isfinite(after) and after < r[last] - cfg.cluster_gap_m),
+                points=np.column_stack([px[g], py[g]]),
+                start_truncated=math.isfinite(before) and before < r_first - cfg.cluster_gap_m,
+                end_truncated=math.isfinite(after) and after < r_last - cfg.cluster_gap_m,
             )
         )
     return out
-
-
-def _adopt_orphans(
-    groups: list[NDArray[np.intp]], valid: NDArray[np.intp], p: FloatArray, n: int, max_gap_m: float
-) -> list[NDArray[np.intp]]:
-    """Join single-return groups to the cluster on the directly adjacent ray when within ``max_gap_m``.
-
-    A box side seen at grazing incidence returns sparse points far apart (the last one often alone);
-    without it the rectangle fit would not know the side is there.
-    """
-    if len(groups) < 2:
-        return groups
-    out = list(groups)
-    for i, g in enumerate(groups):
-        if len(g) != 1 or (len(groups[i - 1]) < 2 and len(groups[(i + 1) % len(groups)]) < 2):
-            continue
-        ray = int(valid[g[0]])
-        for j, at_end in ((i - 1, True), ((i + 1) % len(groups), False)):
-            h = out[j]
-            if len(h) < 2:
-                continue
-            nb = h[-1] if at_end else h[0]
-            if (ray - int(valid[nb])) % n in (1, n - 1) and np.hypot(*(p[nb] - p[g[0]])) <= max_gap_m:
-                out[j] = np.concatenate([h, g]) if at_end else np.concatenate([g, h])
-                out[i] = g[:0]
-                break
-    return [g for g in out if len(g)]
 
 
 def cluster_to_ego(cfg: LidarConfig, x_m: FloatArray, y_m: FloatArray) -> tuple[FloatArray, FloatArray]:
