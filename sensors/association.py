@@ -70,8 +70,8 @@ def candidates(
         gate_d = cfg.gate_distance_m + cfg.gate_distance_frac * d0 + diag
         gate_t = cfg.gate_bearing_rad + np.arctan2(diag, np.maximum(d0, 1e-6))
         keep = np.zeros(len(clusters), dtype=bool)
-        for d, t in near:
-            keep |= (np.abs(d0 - d) <= gate_d) & (np.abs(wrap_angle(t0 - t)) <= gate_t)
+        for det_d, det_t in near:
+            keep |= (np.abs(d0 - det_d) <= gate_d) & (np.abs(wrap_angle(t0 - det_t)) <= gate_t)
         clusters = [c for c, k in zip(clusters, keep.tolist(), strict=True) if k]
     out = []
     for c in clusters:
