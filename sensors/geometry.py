@@ -11,6 +11,7 @@ shapely stays behind this module: callers see numpy arrays and :class:`Footprint
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -45,6 +46,26 @@ def world_to_ego(
     return c * dx + s * dy, -s * dx + c * dy
 
 
+def world_to_ego_xy(
+    ego_x_m: float, ego_y_m: float, ego_heading_rad: float, x_m: float, y_m: float
+) -> tuple[float, float]:
+    """:func:`world_to_ego` of one point in plain floats (the per-pair paths call it thousands of times
+    per run, where numpy's per-call cost would dominate)."""
+    c, s = math.cos(ego_heading_rad), math.sin(ego_heading_rad)
+    dx, dy = x_m - ego_x_m, y_m - ego_y_m
+    return c * dx + s * dy, -s * dx + c * dy
+
+
+def range_bearing_xy(bx_m: float, by_m: float) -> tuple[float, float]:
+    """:func:`range_bearing` of one point in plain floats."""
+    return math.hypot(bx_m, by_m), math.atan2(-by_m, bx_m)
+
+
+def wrap_angle_f(angle_rad: float) -> float:
+    """:func:`wrap_angle` of one float."""
+    return math.pi - (math.pi - angle_rad) % (2.0 * math.pi)
+
+
 def ego_to_world(
     ego_x_m: FloatArray | float,
     ego_y_m: FloatArray | float,
@@ -77,14 +98,13 @@ def box_corners(
 
     Order: rear-right, front-right, front-left, rear-left.
     """
-    x, y, h, ln, w = np.broadcast_arrays(
-        *(np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in (x_m, y_m, heading_rad, length_m, width_m))
-    )
-    local = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
-    lx = local[None, :, 0] * ln[:, None]
-    ly = local[None, :, 1] * w[:, None]
-    c, s = np.cos(h)[:, None], np.sin(h)[:, None]
-    return np.stack([x[:, None] + c * lx - s * ly, y[:, None] + s * lx + c * ly], axis=-1)
+    arrs = [
+        np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in (x_m, y_m, heading_rad, length_m, width_m)
+    ]
+    if len({a.shape for a in arrs}) > 1:
+        arrs = list(np.broadcast_arrays(*arrs))
+    x, y, h, ln, w = arrs
+    return np.asarray(kernels.box_corners(x, y, np.cos(h), np.sin(h), ln, w))
 
 
 def boxes_overlap(corners_a: FloatArray, corners_b: FloatArray) -> bool:

@@ -82,6 +82,24 @@ def cast_scan(
     return r, idx
 
 
+_LOCAL_CORNERS = ((-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5))
+
+
+@njit(cache=True)
+def box_corners(
+    x: np.ndarray, y: np.ndarray, c: np.ndarray, s: np.ndarray, length: np.ndarray, width: np.ndarray
+) -> np.ndarray:
+    """(N, 4, 2) corners of N oriented rectangles (centre, heading cosine/sine, length, width), in the
+    order rear-right, front-right, front-left, rear-left; see ``sensors.geometry.box_corners``."""
+    out = np.empty((x.shape[0], 4, 2))
+    for i in range(x.shape[0]):
+        for k in range(4):
+            lx, ly = _LOCAL_CORNERS[k][0] * length[i], _LOCAL_CORNERS[k][1] * width[i]
+            out[i, k, 0] = x[i] + c[i] * lx - s[i] * ly
+            out[i, k, 1] = y[i] + s[i] * lx + c[i] * ly
+    return out
+
+
 @njit(cache=True, error_model="numpy")
 def blocked(p0: np.ndarray, p1: np.ndarray, edges: np.ndarray) -> np.ndarray:
     """(M,) whether any edge (E, 2, 2) crosses sight line p0[m] -> p1[m] strictly inside it; see
@@ -457,11 +475,17 @@ def warm_up() -> None:
     blocked(np.zeros((1, 2)), np.array([[2.0, 0.0]]), edges)
     points_to_segments(pts, edges)
     fit_box(pts, 0.4, 0.2, 0.01, 0.01, np.array([0.1]), np.array([np.inf]))
+    one = np.ones(1)
+    box_corners(one, one, one, one, one, one)
     box = np.zeros((8, 3))
     box[:4, :2] = box[4:, :2] = np.array([[2.0, -0.1], [2.4, -0.1], [2.4, 0.1], [2.0, 0.1]])
     box[4:, 2] = 0.2
     box_in_camera(0.0, 0.0, 0.0, 0.2, 0.0, 0.0, 0.15, box, 0.01)
     visible_fraction(0.0, 0.0, 0.0, box[:4, :2].copy(), 5, 0.5, 0.5, 10.0, 0.01, edges)
+    r = np.full(8, np.nan)
+    r[[1, 2, 5]] = 1.0
+    valid = np.flatnonzero(np.isfinite(r))
+    segment_scan(r, valid, np.cos(ang[valid]), np.sin(ang[valid]), 0.15, 3.0, 2, 0.45)
 
 
 # ---- LiDAR segmentation (sensors.lidar.segment) ------------------------------------------------------

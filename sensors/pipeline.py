@@ -33,9 +33,9 @@ from sensors.geometry import (
     FloatArray,
     Footprints,
     box_edges,
-    range_bearing,
+    range_bearing_xy,
     segment_point_distance,
-    world_to_ego,
+    world_to_ego_xy,
 )
 from sensors.lidar import OWNER_BUILDING, Lidar, Scan
 from sensors.registry import build_sensor
@@ -306,9 +306,9 @@ class SensorPipeline:
         )
         coop_b = coop.centre_ego if coop is not None and math.isfinite(coop.d_m) else None
         ego_b = (float(cand.centre_ego[0]), float(cand.centre_ego[1])) if cand is not None else None
-        gbx, gby = world_to_ego(*pose, float(snap.x_m[j]), float(snap.y_m[j]))
+        gbx, gby = world_to_ego_xy(*pose, float(snap.x_m[j]), float(snap.y_m[j]))
         gt_b = (float(gbx), float(gby))
-        gd, gth = range_bearing(gbx, gby)
+        gd, gth = range_bearing_xy(gbx, gby)
         coop_prev_b = coop.previous_centre_ego if coop_b is not None and coop is not None else None
         fused = self.fusion.update(ego_id, tgt_id, snap.time_s, ego_b, coop_b, gt_b, coop_prev_b)
         x1, y1, x2, y2 = det.bbox_px

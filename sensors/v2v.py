@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sensors.config import ChannelConfig, V2VConfig
-from sensors.geometry import Footprints, range_bearing, world_to_ego, wrap_angle
+from sensors.geometry import Footprints, range_bearing_xy, world_to_ego_xy, wrap_angle_f
 from sensors.registry import Registry
 from sensors.snapshot import Snapshot
 
@@ -177,7 +177,7 @@ def _cv(msg: V2VMessage, prev: V2VMessage | None, t: float, off: float) -> tuple
 def _ctrv(msg: V2VMessage, prev: V2VMessage | None, t: float, off: float) -> tuple[float, float]:
     if prev is None or msg.gen_time_s - prev.gen_time_s <= _EPS_S:
         return _cv(msg, prev, t, off)
-    omega = float(wrap_angle(msg.heading_rad - prev.heading_rad)) / (msg.gen_time_s - prev.gen_time_s)
+    omega = wrap_angle_f(msg.heading_rad - prev.heading_rad) / (msg.gen_time_s - prev.gen_time_s)
     tau = t - msg.gen_time_s
     if abs(omega * tau) < 1e-6:
         return _cv(msg, prev, t, off)
@@ -232,7 +232,7 @@ def _twist(msg: V2VMessage, prev: V2VMessage | None, t: float, off: float) -> tu
     ch, sh = math.cos(prev.heading_rad), math.sin(prev.heading_rad)
     gx, gy = cx - px, cy - py
     bx, by = ch * gx + sh * gy, -sh * gx + ch * gy
-    w = float(wrap_angle(msg.heading_rad - prev.heading_rad))
+    w = wrap_angle_f(msg.heading_rad - prev.heading_rad)
     fa, fb = _se2_factors(w)
     det = fa * fa + fb * fb
     ux, uy = (fa * bx + fb * by) / det, (-fb * bx + fa * by) / det
@@ -392,12 +392,12 @@ class V2VNetwork:
         prev_msg, off = self._previous.get(key), self.cfg.rear_axle_offset_m
         cx, cy = self.extrapolate(msg, prev_msg, t, off)
         e = snap.index(receiver)
-        bx, by = world_to_ego(float(snap.x_m[e]), float(snap.y_m[e]), float(snap.heading_rad[e]), cx, cy)
-        d, th = range_bearing(bx, by)
+        bx, by = world_to_ego_xy(float(snap.x_m[e]), float(snap.y_m[e]), float(snap.heading_rad[e]), cx, cy)
+        d, th = range_bearing_xy(bx, by)
         prev_b = nan2
         if previous is not None:
             t0, (ex, ey, eh) = previous
             px, py = self.extrapolate(msg, prev_msg, t0, off)
-            pbx, pby = world_to_ego(ex, ey, eh, px, py)
+            pbx, pby = world_to_ego_xy(ex, ey, eh, px, py)
             prev_b = (float(pbx), float(pby))
         return CoopObservation(new, age, (float(bx), float(by)), float(d), float(th), prev_b)
