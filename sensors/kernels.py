@@ -484,8 +484,49 @@ def warm_up() -> None:
     visible_fraction(0.0, 0.0, 0.0, box[:4, :2].copy(), 5, 0.5, 0.5, 10.0, 0.01, edges)
     r = np.full(8, np.nan)
     r[[1, 2, 5]] = 1.0
+    idx = np.zeros(8, dtype=np.int64)
+    scan_returns(r, idx, idx, r, r, 0.0, 0.0, 0.0, 0.1, 5.0, -1)
+    scan_returns(r, idx, idx, r[:0], r[:0], 0.0, 0.0, 0.0, 0.1, 5.0, -1)
     valid = np.flatnonzero(np.isfinite(r))
     segment_scan(r, valid, np.cos(ang[valid]), np.sin(ang[valid]), 0.15, 3.0, 2, 0.45)
+
+
+@njit(cache=True)
+def scan_returns(
+    r: np.ndarray,
+    idx: np.ndarray,
+    edge_owner: np.ndarray,
+    normals: np.ndarray,
+    uniforms: np.ndarray,
+    noise_floor_m: float,
+    noise_frac: float,
+    dropout: float,
+    min_range_m: float,
+    max_range_m: float,
+    owner_none: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Measured ranges and owners of a cast scan; see ``sensors.lidar.cast_scan``.
+
+    ``r, idx``: (R,) exact ranges (inf without hit) and hit edge; ``normals, uniforms``: (R,) noise
+    draws, or empty arrays without noise (range noise sigma = hypot(floor, frac * r), dropout where the
+    uniform is below ``dropout``). Returns (ranges with NaN where there is no valid return, owner).
+    """
+    n = r.shape[0]
+    noisy = normals.shape[0] == n
+    out = np.empty(n)
+    owner = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        rk = r[k]
+        if noisy:
+            base = rk if math.isfinite(rk) else 0.0
+            rk = rk + math.hypot(noise_floor_m, noise_frac * base) * normals[k]
+            if uniforms[k] < dropout:
+                rk = np.inf
+        if not math.isfinite(rk) or rk < min_range_m or rk > max_range_m:
+            out[k], owner[k] = np.nan, owner_none
+        else:
+            out[k], owner[k] = rk, edge_owner[idx[k]] if idx[k] >= 0 else owner_none
+    return out, owner
 
 
 # ---- LiDAR segmentation (sensors.lidar.segment) ------------------------------------------------------

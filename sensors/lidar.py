@@ -138,19 +138,26 @@ def cast_scan(
     pose = lidar_pose(cfg, ego_pose)
     ang = ray_angles(cfg)
     r, idx = cast_scan_rays(np.array(pose[:2]), pose[2], ang, edges, cfg.max_range_m)
-    owner = np.where(idx >= 0, np.asarray(edge_owner, dtype=np.int64)[np.maximum(idx, 0)], OWNER_NONE)
     if draws is None:
         draws = draw_noise(cfg, rng, noise)
-    if draws is not None:
-        normals, uniforms = draws
-        sigma = np.hypot(cfg.range_noise_floor_m, cfg.range_noise_frac * np.where(np.isfinite(r), r, 0.0))
-        r = r + sigma * normals
-        drop = uniforms < cfg.dropout
-        r = np.where(drop, np.inf, r)
-    bad = ~np.isfinite(r) | (r < cfg.min_range_m) | (r > cfg.max_range_m)
-    r = np.where(bad, np.nan, r)
-    owner = np.where(bad, OWNER_NONE, owner)
-    return Scan(ang, r, owner.astype(np.int64), pose)
+    normals, uniforms = draws if draws is not None else (_EMPTY, _EMPTY)
+    ranges, owner = kernels.scan_returns(
+        r,
+        idx,
+        np.ascontiguousarray(edge_owner, dtype=np.int64),
+        normals,
+        uniforms,
+        cfg.range_noise_floor_m,
+        cfg.range_noise_frac,
+        cfg.dropout,
+        cfg.min_range_m,
+        cfg.max_range_m,
+        OWNER_NONE,
+    )
+    return Scan(ang, ranges, owner, pose)
+
+
+_EMPTY = np.zeros(0)
 
 
 def segment(scan: Scan, cfg: LidarConfig) -> list[Cluster]:
@@ -173,19 +180,21 @@ def segment(scan: Scan, cfg: LidarConfig) -> list[Cluster]:
         r, valid, px, py, cfg.cluster_gap_m, cfg.cluster_gap_factor, cfg.max_missing_rays, cfg.orphan_gap_m
     )
     nv = len(valid)
+    pts = np.column_stack([px, py])
+    valid64 = valid.astype(np.int64)
     out: list[Cluster] = []
     for start, size in zip(starts.tolist(), lens.tolist(), strict=True):
         if size < cfg.min_cluster_points or size == 0:
             continue
         g = order[(start + np.arange(size)) % nv] if start + size > nv else order[start : start + size]
-        rays = valid[g]
+        rays = valid64[g]
         first, last = int(rays[0]), int(rays[-1])
         before, after = float(r[(first - 1) % n]), float(r[(last + 1) % n])
         r_first, r_last = float(r[first]), float(r[last])
         out.append(
             Cluster(
-                rays=rays.astype(np.int64),
-                points=np.column_stack([px[g], py[g]]),
+                rays=rays,
+                points=pts[g],
                 start_truncated=math.isfinite(before) and before < r_first - cfg.cluster_gap_m,
                 end_truncated=math.isfinite(after) and after < r_last - cfg.cluster_gap_m,
             )
