@@ -24,8 +24,7 @@ from sensors.geometry import (
     FloatArray,
     box_corners,
     mount_pose_world,
-    mount_to_ego,
-    range_bearing,
+    range_bearing_xy,
 )
 from sensors.registry import register_sensor
 
@@ -204,11 +203,9 @@ def bbox_features(cfg: CameraConfig, bbox_px: tuple[float, float, float, float])
     th_cam = eq3_bearing(cfg.fx_px, cfg.cx_px, 0.5 * (x1 + x2))
     if not math.isfinite(d_cam):
         return math.nan, math.nan
-    bx, by = mount_to_ego(
-        cfg.forward_m, cfg.lateral_m, cfg.yaw_rad, d_cam * math.cos(th_cam), -d_cam * math.sin(th_cam)
-    )
-    d, th = range_bearing(bx, by)
-    return float(d), float(th)
+    cx, cy = d_cam * math.cos(th_cam), -d_cam * math.sin(th_cam)
+    cyaw, syaw = math.cos(cfg.yaw_rad), math.sin(cfg.yaw_rad)
+    return range_bearing_xy(cfg.forward_m + cyaw * cx - syaw * cy, cfg.lateral_m + syaw * cx + cyaw * cy)
 
 
 def may_see(cfg: CameraConfig, ego_pose: tuple[float, float, float], target_corners: FloatArray) -> bool:

@@ -319,9 +319,12 @@ def mount_to_ego(
 def mount_pose_world(
     ego_x_m: float, ego_y_m: float, ego_heading_rad: float, forward_m: float, lateral_m: float, yaw_rad: float
 ) -> tuple[float, float, float]:
-    """World position (m) and heading (rad) of a sensor mounted at (forward, lateral, yaw) on the ego."""
-    x, y = ego_to_world(ego_x_m, ego_y_m, ego_heading_rad, forward_m, lateral_m)
-    return float(x), float(y), float(wrap_angle(ego_heading_rad + yaw_rad))
+    """World position (m) and heading (rad) of a sensor mounted at (forward, lateral, yaw) on the ego
+    (plain floats: it runs per sensor per frame)."""
+    c, s = math.cos(ego_heading_rad), math.sin(ego_heading_rad)
+    x = ego_x_m + c * forward_m - s * lateral_m
+    y = ego_y_m + s * forward_m + c * lateral_m
+    return x, y, wrap_angle_f(ego_heading_rad + yaw_rad)
 
 
 def cast_scan_rays(

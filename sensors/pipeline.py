@@ -272,10 +272,14 @@ class SensorPipeline:
                 cands = candidates(
                     scan, clusters, cfg.lidar, cfg.association, fit_len, fit_wid, noise, near, background
                 )
-            match = associate([(dets[n].d_m, dets[n].theta_rad) for n in detected], cands, cfg.association)
-            assoc: dict[int, int] = {
-                n: m for n, m in zip(detected, match, strict=True) if m is not None and self._accept(cands[m])
-            }
+            assoc: dict[int, int] = {}
+            if cands:
+                match = associate(near, cands, cfg.association)
+                assoc = {
+                    n: m
+                    for n, m in zip(detected, match, strict=True)
+                    if m is not None and self._accept(cands[m])
+                }
             for n, j in enumerate(targets):
                 rows.append(self._row(snap, i, j, dets[n], cands[assoc[n]] if n in assoc else None))
         return rows
