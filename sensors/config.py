@@ -193,7 +193,7 @@ class SensorsConfig(BaseModel):
     """Mode selection."""
     noise: bool = True
     """False: no camera jitter or misses (detected iff visible fraction >= threshold), no LiDAR noise or
-    dropout, and the V2V channel treated as ideal (every message delivered at once)."""
+    dropout, and the V2V channel treated as ideal (each frame's state delivered at that frame)."""
 
 
 class PathLossConfig(BaseModel):
@@ -248,12 +248,16 @@ class LatencyConfig(BaseModel):
 
 
 class ChannelConfig(BaseModel):
-    """V2V channel: ``ideal`` (the paper: every message delivered at once) or ``realistic``."""
+    """V2V channel: ``ideal`` (the paper's abstraction) or ``realistic``."""
 
     model_config = _FROZEN
 
     model: Literal["ideal", "realistic"] = "ideal"
-    """``ideal`` ignores every part below; ``realistic`` applies the enabled ones."""
+    """``ideal``: at every perception frame each equipped vehicle's state of that frame is received at
+    once (the paper: received within the perception pipeline's temporal resolution, no delay, loss or
+    synchronization error); it ignores ``rate_hz`` and every part below. ``realistic``: ``rate_hz``
+    broadcasts on each sender's own phase, through the enabled parts below (all off: the asynchronous
+    schedule alone, messages up to 1 / rate_hz old at a frame)."""
     path_loss: PathLossConfig = PathLossConfig()
     """Log-distance path loss with a sensitivity threshold."""
     shadowing: ShadowingConfig = ShadowingConfig()
@@ -272,7 +276,8 @@ class V2VConfig(BaseModel):
     penetration: float = Field(1.0, ge=0, le=1)
     """Probability that a vehicle is equipped, drawn once per run per vehicle (1 = the paper)."""
     rate_hz: float = Field(10.0, gt=0)
-    """Broadcast rate of each equipped vehicle (ETSI CAM / SAE BSM nominal 10 Hz)."""
+    """Broadcast rate of each equipped vehicle on the realistic channel (ETSI CAM / SAE BSM nominal
+    10 Hz); the ideal channel delivers every perception frame's state instead."""
     rear_axle_offset_m: float = Field(0.128, ge=0)
     """Broadcast position is the rear axle, this far behind the body centre: half the QCar's 0.256 m
     wheelbase, with the axles symmetric about the centre."""

@@ -102,7 +102,7 @@ def box_corners(
         np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in (x_m, y_m, heading_rad, length_m, width_m)
     ]
     if len({a.shape for a in arrs}) > 1:
-        arrs = list(np.broadcast_arrays(*arrs))
+        arrs = [np.ascontiguousarray(a) for a in np.broadcast_arrays(*arrs)]
     x, y, h, ln, w = arrs
     return np.asarray(kernels.box_corners(x, y, np.cos(h), np.sin(h), ln, w))
 

@@ -1,4 +1,5 @@
-"""The object ``cosim`` drives: V2V every sim step, camera + LiDAR + association + fusion every frame.
+"""The object ``cosim`` drives: V2V on sim steps (realistic channel) and frames, camera + LiDAR +
+association + fusion every frame.
 
 Per frame and ego, the work is shared by all its targets: building edges near the ego are selected
 once, one LiDAR scan is cast against them and every other vehicle's outline, segmented, and every
@@ -220,7 +221,7 @@ class SensorPipeline:
         """One row per ordered (ego, target) pair of distinct vehicles present in ``snap`` (keys
         :data:`ROW_KEYS`; floats NaN when missing). ``frame``: the frame index (>= 0; keys the LiDAR
         noise, named in errors)."""
-        self.network.step(snap)
+        self.network.frame(snap)
         ids = snap.ids
         if len(set(ids)) != len(ids):
             raise GeometryError(f"frame {frame}: duplicate vehicle ids in snapshot {ids}")

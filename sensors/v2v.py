@@ -4,10 +4,15 @@ Broadcast content (id, generation time, rear-axle position, heading, speed): the
 0.256 m with the axles symmetric about the body centre, so the rear axle is 0.128 m behind it along the
 heading. The receiver converts back to the body centre with the broadcast heading.
 
-Schedule: each equipped vehicle broadcasts every ``1 / rate_hz`` s on its own grid, with a phase drawn
-once per run; a message is generated at the first sim step at or after each grid time and carries that
-step's state. Messages reach each receiver per the channel (:class:`Channel`); the receiver keeps the
-newest one per sender (by generation time).
+Schedule. Realistic channel: each equipped vehicle broadcasts every ``1 / rate_hz`` s on its own grid,
+with a phase drawn once per run; a message is generated at the first sim step at or after each grid
+time and carries that step's state. Messages reach each receiver per the channel (:class:`Channel`);
+the receiver keeps the newest one per sender (by generation time). Ideal channel: the paper's
+abstraction (section III-D: received "reliably within the temporal resolution of the perception
+pipeline", delays, losses and synchronization errors not modelled): at every perception frame each
+equipped vehicle's state of that frame reaches every receiver at once (:meth:`V2VNetwork.frame`);
+``rate_hz`` applies to the realistic channel only. The realistic channel with every part switched
+off is the 10 Hz asynchronous schedule without impairments.
 
 Cooperative features at a frame time t: the latest message is carried to t by the configured
 extrapolation, converted to the body centre, then to the ego body frame with eqs. (5)-(6) and to
@@ -23,10 +28,12 @@ range/bearing with eq. (7). Models (``v2v.extrapolation``):
   broadcast heading (recovers the true state only at constant speed on straight segments); ``ctrv``:
   constant turn rate from the last two messages' unwrapped headings at constant speed; ``hold``: none.
 
-With an ideal channel (noise off) this recovers the sender's state at t up to how much its motion
-changed since the message (at most 1 / rate_hz old), i.e. the paper's "received reliably within the
-temporal resolution" assumption. The same message is also carried to the previous frame's time for
-relative motion (see :mod:`sensors.fusion`).
+On the realistic channel this recovers the sender's state at t up to how much its motion changed since
+the message (at least 1 / rate_hz old at times, plus latency): a target entering or leaving a turn
+within that time is off by centimetres. On the ideal channel the message is of the frame itself
+(age 0), so the features are exact. The same message is also carried to the previous frame's time for
+relative motion (see :mod:`sensors.fusion`); with the ideal channel's consecutive messages the twist
+model carries it back exactly onto the previous message.
 """
 
 from __future__ import annotations
@@ -310,7 +317,7 @@ class V2VNetwork:
         """Whether :meth:`step` at ``time_s`` with vehicles ``present`` would do anything: a broadcast
         falls due, a present sender has no schedule yet, or a message in flight arrives. Steps for
         which it is False may be skipped (the result of later steps is the same)."""
-        if time_s <= self._last_time + _EPS_S:
+        if self.channel.ideal or time_s <= self._last_time + _EPS_S:
             return False
         t = time_s + 1e-6  # conservative: a caller's predicted step time may be off by rounding
         for sender in present:
@@ -321,10 +328,11 @@ class V2VNetwork:
         return any(arrival <= t for arrival, _, _ in self._pending)
 
     def step(self, snap: Snapshot) -> None:
-        """Advance to ``snap.time_s``: generate due broadcasts, push them through the channel, deliver
-        arrivals. Idempotent for a time already processed."""
+        """Advance to ``snap.time_s`` (a sim step): generate due broadcasts, push them through the
+        channel, deliver arrivals. Idempotent for a time already processed. Does nothing on the ideal
+        channel, whose messages are generated at the perception frames (:meth:`frame`)."""
         t = snap.time_s
-        if t <= self._last_time + _EPS_S:
+        if self.channel.ideal or t <= self._last_time + _EPS_S:
             return
         self._last_time = t
         present = {vid: k for k, vid in enumerate(snap.ids)}
@@ -335,20 +343,47 @@ class V2VNetwork:
             if nxt > t + _EPS_S:
                 continue
             self._next_tx[sender] = nxt + self._period * (math.floor((t - nxt) / self._period + _EPS_S) + 1)
-            k = present[sender]
-            h = float(snap.heading_rad[k])
-            xr, yr = rear_axle_position(
-                float(snap.x_m[k]), float(snap.y_m[k]), h, self.cfg.rear_axle_offset_m
-            )
-            for receiver in self.ids:
-                if receiver == sender or receiver not in present or not self.can_receive(receiver):
-                    continue
-                j = present[receiver]
-                rx = (float(snap.x_m[j]), float(snap.y_m[j]))
-                arrival = self.channel.transmit(t, (float(snap.x_m[k]), float(snap.y_m[k])), rx, self.rng)
-                if arrival is not None:
-                    msg = V2VMessage(sender, t, xr, yr, h, float(snap.speed_mps[k]), arrival)
-                    self._pending.append((arrival, receiver, msg))
+            self._broadcast(snap, present, sender)
+        self._deliver(t)
+
+    def frame(self, snap: Snapshot) -> None:
+        """Bring the inboxes to a perception frame at ``snap.time_s``. Realistic channel: as :meth:`step`.
+        Ideal channel (the paper's abstraction: received within the temporal resolution of the
+        perception pipeline, no delay, loss or synchronization error): every equipped sender's state at
+        this frame reaches every receiver now. Idempotent for a time already processed."""
+        if not self.channel.ideal:
+            self.step(snap)
+            return
+        t = snap.time_s
+        if t <= self._last_time + _EPS_S:
+            return
+        self._last_time = t
+        present = {vid: k for k, vid in enumerate(snap.ids)}
+        for sender in self.ids:
+            if self.equipped[sender] and sender in present:
+                self._broadcast(snap, present, sender)
+        self._deliver(t)
+
+    def _broadcast(self, snap: Snapshot, present: dict[str, int], sender: str) -> None:
+        """One message of ``sender`` carrying its state in ``snap``, through the channel to every
+        receiver present (in flight until its arrival time)."""
+        t = snap.time_s
+        k = present[sender]
+        h = float(snap.heading_rad[k])
+        tx = (float(snap.x_m[k]), float(snap.y_m[k]))
+        xr, yr = rear_axle_position(tx[0], tx[1], h, self.cfg.rear_axle_offset_m)
+        for receiver in self.ids:
+            if receiver == sender or receiver not in present or not self.can_receive(receiver):
+                continue
+            j = present[receiver]
+            rx = (float(snap.x_m[j]), float(snap.y_m[j]))
+            arrival = self.channel.transmit(t, tx, rx, self.rng)
+            if arrival is not None:
+                msg = V2VMessage(sender, t, xr, yr, h, float(snap.speed_mps[k]), arrival)
+                self._pending.append((arrival, receiver, msg))
+
+    def _deliver(self, t: float) -> None:
+        """Move the messages arrived by ``t`` into the receivers' inboxes (newest per sender kept)."""
         keep = []
         for arrival, receiver, msg in self._pending:
             if arrival > t + _EPS_S:

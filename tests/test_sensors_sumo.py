@@ -1,19 +1,14 @@
 """Real-SUMO checks of the sensor layer (issue 3) on a small noise-off cross4 batch.
 
-With ``sensors.noise=false`` every ``ego`` frame must match the ground truth within 3 cm / 1 deg in
-``d_m`` / ``theta_rad`` and within 5 deg / 5 % in ``psi_rad`` / ``v_mps`` once ``gt_v_mps > 0.3``.
-The same holds for every ``coop`` frame whose target drives straight.
+With ``sensors.noise=false`` every ``ego`` and every ``coop`` frame must match the ground truth within
+3 cm / 1 deg in ``d_m`` / ``theta_rad`` and within 5 deg / 5 % in ``psi_rad`` / ``v_mps`` once
+``gt_v_mps > 0.3``, turning targets included: noise off means the ideal V2V channel, whose messages
+carry each perception frame's own state (the paper's abstraction, see :mod:`sensors.v2v`). Regression:
+with the 10 Hz asynchronous schedule under noise off, up to 3 in 1,000 coop frames of turning targets
+missed (a message up to 0.1 s old cannot know the turn began).
 
-Exclusions, both physically ill-posed:
-
-* the collision frame of a collision run (``frame == collision_frame``): the two boxes overlap there,
-  so the target's body centre may be inside the ego's own outline;
-* ``coop`` frames whose target is turning (its heading changed over either of the last two frame
-  intervals). A V2V message is up to 1 / 10 Hz old at a frame and SUMO moves a turning vehicle along
-  a polyline lane (its body centre changes direction in steps), so no extrapolation of the last
-  broadcasts recovers its position to the millimetres that 1 deg at 0.3 m range, or 5 % of a 4 cm
-  frame displacement, would need. These frames are held to looser bounds instead: position within
-  8 cm, frame displacement within 10 cm, and most of them (>= 80 %) within the strict tolerances.
+Exclusion, physically ill-posed: the collision frame of a collision run (``frame == collision_frame``):
+the two boxes overlap there, so the target's body centre may be inside the ego's own outline.
 
 Occlusion: on pairs a building hides (the camera detects the target later with buildings than
 without), ``coop`` frames come before the first ``ego`` frame, and the twin simulated with
@@ -71,11 +66,6 @@ def open_twin() -> tuple[pd.DataFrame, pd.DataFrame]:
     return _simulate("occlusion.enabled=false")
 
 
-def _b(r: Any, angle: Any) -> Any:
-    """Polar (length, angle positive to the right) -> ego-frame (x, y) arrays, as eq. (7) inverted."""
-    return np.array([r * np.cos(angle), -r * np.sin(angle)])
-
-
 def _errors(f: pd.DataFrame) -> pd.DataFrame:
     """Error columns per frame; rows of the collision frame itself are dropped (boxes overlap). The
     previous frame of a pair is the previous row of (run, ego), so shifts are taken before dropping."""
@@ -88,9 +78,6 @@ def _errors(f: pd.DataFrame) -> pd.DataFrame:
     pos_ok = (f["e_d"] <= D_TOL_M) & (f["e_theta"] <= THETA_TOL_RAD)
     motion_ok = (f["e_psi"] <= PSI_TOL_RAD) & (f["e_v"] <= V_TOL_FRAC)  # NaN compares False
     f["ok"] = pos_ok & (motion_ok | ~f["moving"])
-    f["e_pos"] = np.hypot(*(_b(f["d_m"], f["theta_rad"]) - _b(f["gt_d_m"], f["gt_theta_rad"])))
-    dt = f["time_s"] - f.groupby(["run_id", "ego_id", "target_id"])["time_s"].shift(1)
-    f["e_disp"] = np.hypot(*(_b(f["v_mps"], f["psi_rad"]) - _b(f["gt_v_mps"], f["gt_psi_rad"]))) * dt
     g = f.groupby(["run_id", "ego_id", "target_id"])["tgt_heading_rad"]
     turn1 = _wrap(f["tgt_heading_rad"] - g.shift(1)).abs()
     turn2 = _wrap(g.shift(1) - g.shift(2)).abs()
@@ -115,24 +102,20 @@ def test_ego_frames_match_ground_truth(occluded: tuple[pd.DataFrame, pd.DataFram
 def test_coop_frames_match_ground_truth(occluded: tuple[pd.DataFrame, pd.DataFrame]) -> None:
     f = _errors(occluded[1])
     coop = f[f["mode"] == "coop"]
-    straight, turning = coop[~coop["turning"]], coop[coop["turning"]]
-    assert len(straight) >= 500
-    # psi / v exist on every coop frame but a track's first (frame 0 never has a message).
+    assert len(coop) >= 500
+    assert int(coop["turning"].sum()) >= 100  # turning targets are part of the check
+    assert (coop["v2v_age_s"] == 0.0).all()
+    # psi / v exist on every coop frame but a track's first
     assert coop.loc[coop["moving"] & (coop["frame"] > 0), "psi_rad"].notna().all()
-    bad = straight[~straight["ok"]]
+    bad = coop[~coop["ok"]]
     assert bad.empty, _report(bad)
-    # turning targets: loose bounds on position and frame displacement (see the module docstring)
-    assert turning["e_pos"].max() <= 0.08
-    assert turning.loc[turning["moving"] & (turning["frame"] > 0), "e_disp"].max() <= 0.10
-    assert turning["ok"].mean() >= 0.80
 
 
-def test_none_only_before_the_first_message(occluded: tuple[pd.DataFrame, pd.DataFrame]) -> None:
+def test_no_none_with_full_penetration(occluded: tuple[pd.DataFrame, pd.DataFrame]) -> None:
     f = occluded[1]
-    none = f[f["mode"] == "none"]
-    # penetration 1 and an ideal channel: ``none`` only while no broadcast has been generated yet
-    assert (none["frame"] == 0).all()
-    assert none["v2v_age_s"].isna().all()
+    # penetration 1 and the ideal channel: every frame holds a message of its own time
+    assert (f["mode"] != "none").all()
+    assert f["v2v_received"].all()
 
 
 def _first_ego(f: pd.DataFrame) -> pd.Series:

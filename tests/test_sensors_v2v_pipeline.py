@@ -156,3 +156,65 @@ def test_same_seed_same_observations_and_noise_changes_them() -> None:
             np.array([ra[k] for k in key], dtype=float), np.array([rb[k] for k in key], dtype=float)
         )
     assert len(a) == len(c)
+
+
+def _turning_target(t: float) -> tuple[float, float, float]:
+    """Target behind the ego (outside the camera's view): north along x = -2 at 3 m/s for 1 s, then a
+    left quarter circle of radius 0.5 m about (-2.5, 1), then west. Pose (x, y, heading)."""
+    v, r = 3.0, 0.5
+    if t <= 1.0:
+        return -2.0, -2.0 + v * t, math.pi / 2
+    a = v * (t - 1.0) / r
+    if a <= math.pi / 2:
+        return -2.5 + r * math.cos(a), 1.0 + r * math.sin(a), math.pi / 2 + a
+    s = v * (t - 1.0) - r * math.pi / 2
+    return -2.5 - s, 1.5, math.pi
+
+
+def _coop_errors(v2v: V2VConfig, noise: bool = False) -> list[tuple[float, float]]:
+    """(age_s, position error m) of every coop frame while the target drives ``_turning_target``
+    (``noise`` on keeps a realistic channel realistic; the target is never in the camera's view)."""
+    ss = np.random.SeedSequence(1).spawn(2)
+    pipe = SensorPipeline(
+        SensorsConfig(noise=noise), v2v, Footprints(), ["ego", "tgt"], *(np.random.default_rng(s) for s in ss)
+    )
+    dt = 0.027
+    out = []
+    for step in range(int(1.8 / dt)):
+        t = step * dt
+        x, y, h = _turning_target(t)
+        snap = Snapshot.build(
+            t, ["ego", "tgt"], [0.0, x], [0.0, y], [0.0, h], [0.0, 3.0], [L] * 2, [W] * 2, [H] * 2
+        )
+        pipe.on_sim_step(snap)
+        if step % 5 == 0:
+            row = next(r for r in pipe.on_frame(snap, step // 5) if r["ego_id"] == "ego")
+            assert row["mode"] != "ego"
+            if row["mode"] != "coop":  # before the first message (asynchronous schedule only)
+                continue
+            b = np.array(
+                [
+                    [float(row[f"{p}d_m"]) * math.cos(float(row[f"{p}theta_rad"])) for p in ("", "gt_")],  # type: ignore[arg-type]
+                    [float(row[f"{p}d_m"]) * math.sin(float(row[f"{p}theta_rad"])) for p in ("", "gt_")],  # type: ignore[arg-type]
+                ]
+            )
+            out.append((float(row["v2v_age_s"]), float(np.hypot(*(b[:, 0] - b[:, 1])))))  # type: ignore[arg-type]
+    return out
+
+
+def test_ideal_channel_is_frame_synchronous_and_exact_on_a_turn() -> None:
+    # regression: the ideal channel used the 10 Hz asynchronous schedule, so noise-off coop frames of
+    # a target entering a turn were centimetres off; it now carries each frame's own state
+    ideal = _coop_errors(V2VConfig())
+    assert len(ideal) == 14
+    assert all(age == 0.0 for age, _ in ideal)
+    assert max(err for _, err in ideal) < 1e-9
+    # the realistic channel with every impairment off keeps the asynchronous 10 Hz schedule (sensor
+    # noise on, else the channel counts as ideal; it does not touch the V2V features)
+    off = ChannelConfig.model_validate(
+        {"model": "realistic", "path_loss": {"enabled": False}, "shadowing": {"enabled": False}}
+        | {"latency": {"enabled": False}}
+    )
+    periodic = _coop_errors(V2VConfig(channel=off), noise=True)
+    assert max(age for age, _ in periodic) > 0.05
+    assert max(err for _, err in periodic) > 0.01  # centimetres off around the turn
