@@ -160,46 +160,81 @@ def cast_scan(
 _EMPTY = np.zeros(0)
 
 
-def segment(scan: Scan, cfg: LidarConfig) -> list[Cluster]:
-    """Split a scan into clusters (see the module docstring), dropping those under ``min_cluster_points``.
+@dataclass(frozen=True)
+class Segmentation:
+    """A segmented scan as arrays (what :func:`segment` turns into :class:`Cluster` objects).
 
-    Breaks and groups come from :func:`sensors.kernels.segment_scan`; a single return between two
-    groups joins the cluster on the directly adjacent ray when within ``orphan_gap_m`` (a box side seen
-    at grazing incidence returns sparse points far apart, the last one often alone; without it the
-    rectangle fit would not know the side is there).
+    Attributes:
+        valid: (V,) ray indices of the returns, in ray order.
+        points: (V, 2) their points in the LiDAR frame.
+        order, starts, lens: group g is ``valid[order[(starts[g] + k) % V]]`` for ``k < lens[g]``
+            (see :func:`sensors.kernels.segment_scan`; length 0: a single return adopted by a neighbour).
     """
-    r = scan.ranges_m
-    n = len(r)
-    valid = np.flatnonzero(np.isfinite(r))
-    if len(valid) == 0:
-        return []
-    rv = r[valid]
-    ang = scan.angles_rad[valid]
-    px, py = rv * np.cos(ang), rv * np.sin(ang)
-    order, starts, lens = kernels.segment_scan(
-        r, valid, px, py, cfg.cluster_gap_m, cfg.cluster_gap_factor, cfg.max_missing_rays, cfg.orphan_gap_m
-    )
-    nv = len(valid)
-    pts = np.column_stack([px, py])
-    valid64 = valid.astype(np.int64)
-    out: list[Cluster] = []
-    for start, size in zip(starts.tolist(), lens.tolist(), strict=True):
-        if size < cfg.min_cluster_points or size == 0:
-            continue
-        g = order[(start + np.arange(size)) % nv] if start + size > nv else order[start : start + size]
-        rays = valid64[g]
+
+    valid: NDArray[np.int64]
+    points: FloatArray
+    order: NDArray[np.int64]
+    starts: NDArray[np.int64]
+    lens: NDArray[np.int64]
+
+    def members(self, g: int) -> NDArray[np.int64]:
+        """Indices into ``valid`` / ``points`` of group ``g``, in scan order."""
+        start, size, nv = int(self.starts[g]), int(self.lens[g]), len(self.valid)
+        if start + size > nv:
+            return self.order[(start + np.arange(size)) % nv]
+        return self.order[start : start + size]
+
+    def cluster(self, scan: Scan, cfg: LidarConfig, g: int) -> Cluster:
+        """Group ``g`` as a :class:`Cluster` (with its truncation flags)."""
+        r = scan.ranges_m
+        n = len(r)
+        m = self.members(g)
+        rays = self.valid[m]
         first, last = int(rays[0]), int(rays[-1])
         before, after = float(r[(first - 1) % n]), float(r[(last + 1) % n])
-        r_first, r_last = float(r[first]), float(r[last])
-        out.append(
-            Cluster(
-                rays=rays,
-                points=pts[g],
-                start_truncated=math.isfinite(before) and before < r_first - cfg.cluster_gap_m,
-                end_truncated=math.isfinite(after) and after < r_last - cfg.cluster_gap_m,
-            )
+        return Cluster(
+            rays=rays,
+            points=self.points[m],
+            start_truncated=math.isfinite(before) and before < float(r[first]) - cfg.cluster_gap_m,
+            end_truncated=math.isfinite(after) and after < float(r[last]) - cfg.cluster_gap_m,
         )
-    return out
+
+
+def segment_arrays(scan: Scan, cfg: LidarConfig) -> Segmentation:
+    """Breaks and groups of a scan (see the module docstring) from :func:`sensors.kernels.segment_scan`;
+    a single return between two groups joins the cluster on the directly adjacent ray when within
+    ``orphan_gap_m`` (a box side seen at grazing incidence returns sparse points far apart, the last one
+    often alone; without it the rectangle fit would not know the side is there)."""
+    r = scan.ranges_m
+    valid = np.flatnonzero(np.isfinite(r)).astype(np.int64)
+    rv = r[valid]
+    ang = scan.angles_rad[valid]
+    pts = np.column_stack([rv * np.cos(ang), rv * np.sin(ang)])
+    if len(valid) == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return Segmentation(valid, pts, empty, empty, empty)
+    order, starts, lens = kernels.segment_scan(
+        r,
+        valid,
+        np.ascontiguousarray(pts[:, 0]),
+        np.ascontiguousarray(pts[:, 1]),
+        cfg.cluster_gap_m,
+        cfg.cluster_gap_factor,
+        cfg.max_missing_rays,
+        cfg.orphan_gap_m,
+    )
+    return Segmentation(valid, pts, order, starts, lens)
+
+
+def segment(scan: Scan, cfg: LidarConfig) -> list[Cluster]:
+    """Split a scan into clusters (see :func:`segment_arrays`), dropping those under
+    ``min_cluster_points``."""
+    seg = segment_arrays(scan, cfg)
+    return [
+        seg.cluster(scan, cfg, g)
+        for g, size in enumerate(seg.lens.tolist())
+        if size >= cfg.min_cluster_points and size > 0
+    ]
 
 
 def cluster_to_ego(cfg: LidarConfig, x_m: FloatArray, y_m: FloatArray) -> tuple[FloatArray, FloatArray]:
