@@ -9,18 +9,17 @@ those candidates and assigned optimally (``scipy.optimize.linear_sum_assignment`
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
 from sensors import kernels
-from sensors.boxfit import fit_box
 from sensors.config import AssociationConfig, LidarConfig
-from sensors.geometry import FloatArray, range_bearing, wrap_angle
-from sensors.lidar import Cluster, Scan, cluster_to_ego, local_to_world, neighbour_rays
+from sensors.geometry import FloatArray, wrap_angle
+from sensors.lidar import Cluster, Scan, Segmentation
 
 
 @dataclass(frozen=True)
@@ -60,46 +59,110 @@ def candidates(
     ``background``: mapped static outlines, world segments (E, 2, 2) (the building footprints' edges);
     a cluster whose points mostly lie on them (see ``AssociationConfig.background_gap_m``) is a piece
     of building, not a vehicle candidate (a building corner seen through a gap fits a box corner).
+    The per-cluster work runs compiled (:func:`sensors.kernels.candidates`).
     """
-    tol = cfg.line_tolerance_m if noise else 1e-3
-    diag = math.hypot(length_m, width_m)
-    if near is not None and clusters:
-        first = np.array([c.points[0] for c in clusters])
-        bx, by = cluster_to_ego(lidar, first[:, 0], first[:, 1])
-        d0, t0 = range_bearing(bx, by)
-        gate_d = cfg.gate_distance_m + cfg.gate_distance_frac * d0 + diag
-        gate_t = cfg.gate_bearing_rad + np.arctan2(diag, np.maximum(d0, 1e-6))
-        keep = np.zeros(len(clusters), dtype=bool)
-        for det_d, det_t in near:
-            keep |= (np.abs(d0 - det_d) <= gate_d) & (np.abs(wrap_angle(t0 - det_t)) <= gate_t)
-        clusters = [c for c, k in zip(clusters, keep.tolist(), strict=True) if k]
-    out = []
-    for c in clusters:
-        if c.extent_m > cfg.max_cluster_extent_m:
-            continue
-        r = float(np.mean(np.hypot(c.points[:, 0], c.points[:, 1])))
-        if background is not None and len(background):
-            gap = cfg.background_gap_m
-            if noise:
-                gap += 3.0 * math.hypot(lidar.range_noise_frac * r, lidar.range_noise_floor_m)
-            world = np.ascontiguousarray(local_to_world(scan, c.points))
-            on_outline = kernels.points_to_segments(world, np.ascontiguousarray(background)) <= gap
-            if 2 * int(on_outline.sum()) > len(c.points):
-                continue
-        fit = fit_box(
-            c.points,
-            length_m,
-            width_m,
-            tol,
-            r * lidar.angular_resolution_rad,
-            c.start_truncated,
-            c.end_truncated,
-            neighbour_rays(scan, c),
-        )
-        cx, cy = cluster_to_ego(lidar, fit.centre[0], fit.centre[1])
-        d, th = range_bearing(cx, cy)
-        out.append(Candidate(c, np.array([float(cx), float(cy)]), float(d), float(th), fit.ambiguity_m))
-    return out
+    if not clusters:
+        return []
+    sizes = np.array([len(c.rays) for c in clusters], dtype=np.int64)
+    pts = np.concatenate([c.points for c in clusters])
+    rays = np.concatenate([c.rays for c in clusters]).astype(np.int64)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+    order = np.arange(len(rays), dtype=np.int64)
+    found = _fit_groups(
+        scan, pts, rays, order, starts, sizes, 1, lidar, cfg, length_m, width_m, noise, near, background
+    )
+    return [Candidate(clusters[g], c, d, th, amb) for g, c, d, th, amb in found]
+
+
+def scan_candidates(
+    scan: Scan,
+    seg: Segmentation,
+    lidar: LidarConfig,
+    cfg: AssociationConfig,
+    length_m: float,
+    width_m: float,
+    noise: bool,
+    near: Sequence[tuple[float, float]] | None = None,
+    background: FloatArray | None = None,
+) -> list[Candidate]:
+    """:func:`candidates` of ``segment(scan, lidar)`` straight from its :class:`Segmentation`: only the
+    clusters that become candidates are built."""
+    found = _fit_groups(
+        scan,
+        seg.points,
+        seg.valid,
+        seg.order,
+        seg.starts,
+        seg.lens,
+        lidar.min_cluster_points,
+        lidar,
+        cfg,
+        length_m,
+        width_m,
+        noise,
+        near,
+        background,
+    )
+    return [Candidate(seg.cluster(scan, lidar, g), c, d, th, amb) for g, c, d, th, amb in found]
+
+
+def _fit_groups(
+    scan: Scan,
+    pts: FloatArray,
+    rays: NDArray[np.int64],
+    order: NDArray[np.int64],
+    starts: NDArray[np.int64],
+    lens: NDArray[np.int64],
+    min_points: int,
+    lidar: LidarConfig,
+    cfg: AssociationConfig,
+    length_m: float,
+    width_m: float,
+    noise: bool,
+    near: Sequence[tuple[float, float]] | None,
+    background: FloatArray | None,
+) -> list[tuple[int, FloatArray, float, float, float]]:
+    """(group, centre_ego, d, theta, ambiguity) of each candidate among the groups (see kernels)."""
+    if len(starts) == 0:
+        return []
+    dets = np.asarray(near if near is not None else [], dtype=np.float64).reshape(-1, 2)
+    if near is not None and len(dets) == 0:
+        return []
+    bg = np.ascontiguousarray(background if background is not None else _NO_SEGMENTS, dtype=np.float64)
+    g, centre, dt, amb = kernels.candidates(
+        np.ascontiguousarray(pts[:, 0]),
+        np.ascontiguousarray(pts[:, 1]),
+        rays,
+        order,
+        starts,
+        lens,
+        int(min_points),
+        scan.ranges_m,
+        scan.angles_rad,
+        scan.pose,
+        (lidar.forward_m, lidar.lateral_m, lidar.yaw_rad),
+        dets,
+        (cfg.gate_distance_m, cfg.gate_distance_frac, cfg.gate_bearing_rad),
+        cfg.max_cluster_extent_m,
+        bg.reshape(-1, 2, 2),
+        (
+            cfg.background_gap_m,
+            lidar.range_noise_frac if noise else 0.0,
+            lidar.range_noise_floor_m if noise else 0.0,
+        ),
+        (
+            float(length_m),
+            float(width_m),
+            cfg.line_tolerance_m if noise else 1e-3,
+            lidar.angular_resolution_rad,
+        ),
+    )
+    return [
+        (int(g[m]), centre[m].copy(), float(dt[m, 0]), float(dt[m, 1]), float(amb[m])) for m in range(len(g))
+    ]
+
+
+_NO_SEGMENTS = np.zeros((0, 2, 2))
 
 
 def associate(

@@ -25,7 +25,6 @@ All in the LiDAR frame, sensor at the origin, metres.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -84,12 +83,8 @@ def fit_box(
     intervals, ranked by (feasible, -ambiguity, full sides seen, extent tie-break).
     """
     p = np.ascontiguousarray(pts, dtype=np.float64).reshape(-1, 2)
-    if len(p) == 1:
-        half = 0.5 * (length_m + width_m) * 0.5
-        r = float(np.hypot(*p[0]))
-        return BoxFit(p[0] * (1.0 + half / r), math.atan2(p[0, 1], p[0, 0]) % math.pi, 0.0, math.inf)
     rays = np.asarray(neighbour_rays, dtype=np.float64).reshape(-1, 2)
-    cx, cy, heading, resid, amb = kernels.fit_box(
+    cx, cy, heading, resid, amb = kernels.fit_rectangle(
         p,
         float(length_m),
         float(width_m),

@@ -2,12 +2,15 @@
 otherwise spread over hundreds of tiny array calls.
 
 Each kernel is the loop form of a documented function elsewhere and is only called through it:
-:func:`cast_scan` by :func:`sensors.geometry.cast_scan_rays`, :func:`fit_box` by
-:func:`sensors.boxfit.fit_box`, :func:`blocked` by :func:`sensors.geometry.segments_blocked`,
-:func:`points_to_segments` by :mod:`sensors.association`. The arithmetic follows those functions
-operation by operation, so results agree with the numpy formulation to the last bits or so (``math``
-and numpy's vectorized trigonometry may differ by an ulp). ``error_model="numpy"``: a division by zero
-gives inf/NaN as in numpy, no exception.
+:func:`cast_scan` and :func:`scan_returns` by :func:`sensors.lidar.cast_scan` (via
+:func:`sensors.geometry.cast_scan_rays`), :func:`segment_scan` by :func:`sensors.lidar.segment_arrays`,
+:func:`candidates` (with :func:`fit_rectangle`, :func:`fit_box`, :func:`points_to_segments`) by
+:mod:`sensors.association`, :func:`blocked` by :func:`sensors.geometry.segments_blocked`,
+:func:`box_in_camera` and :func:`visible_fraction` by :mod:`sensors.camera`, :func:`box_corners` by
+:func:`sensors.geometry.box_corners`. The arithmetic follows the numpy formulation operation by
+operation, so results agree with it to the last bits or so (``math`` and numpy's vectorized
+trigonometry may differ by an ulp). ``error_model="numpy"``: a division by zero gives inf/NaN as in
+numpy, no exception.
 
 The first call in a process loads the compiled code from ``__pycache__`` (about 0.3 s) or, once per
 checkout, compiles it (a few seconds).
@@ -475,8 +478,31 @@ def warm_up() -> None:
     blocked(np.zeros((1, 2)), np.array([[2.0, 0.0]]), edges)
     points_to_segments(pts, edges)
     fit_box(pts, 0.4, 0.2, 0.01, 0.01, np.array([0.1]), np.array([np.inf]))
-    one = np.ones(1)
+    fit_rectangle(pts[:1], 0.4, 0.2, 0.01, 0.01, np.array([0.1]), np.array([np.inf]))
+    order = np.arange(3, dtype=np.int64)
+    candidates(
+        pts[:, 0].copy(),
+        pts[:, 1].copy(),
+        order,
+        order,
+        order[:1],
+        np.full(1, 3, dtype=np.int64),
+        2,
+        np.ones(8),
+        ang,
+        (0.0, 0.0, 0.0),
+        (0.0, 0.0, 0.0),
+        np.array([[1.0, 0.0]]),
+        (0.1, 0.1, 0.1),
+        1.0,
+        edges,
+        (0.01, 0.0, 0.0),
+        (0.4, 0.2, 0.01, 0.01),
+    )
+    one, frozen = np.ones(1), np.ones(1)
+    frozen.setflags(write=False)
     box_corners(one, one, one, one, one, one)
+    box_corners(frozen, frozen, one, one, frozen, frozen)  # snapshot fields are read-only
     box = np.zeros((8, 3))
     box[:4, :2] = box[4:, :2] = np.array([[2.0, -0.1], [2.4, -0.1], [2.4, 0.1], [2.0, 0.1]])
     box[4:, 2] = 0.2
@@ -605,3 +631,137 @@ def segment_scan(
                 lens[i] = 0
                 break
     return order, starts, lens
+
+
+# ---- vehicle candidates among LiDAR clusters (sensors.association.candidates) ------------------------
+
+
+@njit(cache=True, error_model="numpy")
+def fit_rectangle(
+    p: np.ndarray,
+    length_m: float,
+    width_m: float,
+    tol: float,
+    spacing_m: float,
+    ra: np.ndarray,
+    rr: np.ndarray,
+) -> tuple[float, float, float, float, float]:
+    """:func:`fit_box` for any K >= 1 points: one point gives a centre pushed back along its ray by half
+    the mean half-dimension, heading along the ray, ambiguity inf."""
+    if p.shape[0] == 1:
+        half = 0.5 * (length_m + width_m) * 0.5
+        r = math.hypot(p[0, 0], p[0, 1])
+        return (
+            p[0, 0] * (1.0 + half / r),
+            p[0, 1] * (1.0 + half / r),
+            math.atan2(p[0, 1], p[0, 0]) % math.pi,
+            0.0,
+            np.inf,
+        )
+    return fit_box(p, length_m, width_m, tol, spacing_m, ra, rr)
+
+
+@njit(cache=True, error_model="numpy")
+def candidates(
+    px: np.ndarray,
+    py: np.ndarray,
+    rays: np.ndarray,
+    order: np.ndarray,
+    starts: np.ndarray,
+    lens: np.ndarray,
+    min_points: int,
+    ranges: np.ndarray,
+    angles: np.ndarray,
+    pose: tuple[float, float, float],
+    mount: tuple[float, float, float],
+    dets: np.ndarray,
+    gate: tuple[float, float, float],
+    max_extent_m: float,
+    background: np.ndarray,
+    background_gap: tuple[float, float, float],
+    box: tuple[float, float, float, float],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Fitted vehicle candidates among the groups of a segmented scan; see ``association.candidates``.
+
+    Group g is ``order[(starts[g] + k) % V]`` (k < lens[g]) into ``px, py, rays`` (LiDAR-frame points and
+    their ray indices); groups under ``min_points`` are skipped. ``ranges, angles``: the scan (R,), for
+    the neighbour rays; ``pose``: LiDAR (x, y, heading) in the world; ``mount``: LiDAR (forward, lateral,
+    yaw) on the ego. ``dets``: (D, 2) camera detections (d_m, theta_rad); D = 0 gates nothing. ``gate``:
+    (gate_distance_m, gate_distance_frac, gate_bearing_rad), widened by the box diagonal.
+    ``background``: (B, 2, 2) world outlines; ``background_gap``: (gap_m, range-noise fraction, range-
+    noise floor; both 0 without noise). ``box``: (length, width, fit tolerance, angular resolution).
+
+    Returns ``(group, centre_ego (M, 2), d_theta (M, 2), ambiguity (M,))`` of the M candidates in group
+    order: the fitted box centre in the ego body frame and its eq. (7) range and bearing.
+    """
+    length_m, width_m, tol, res = box
+    gate_d, gate_frac, gate_b = gate
+    gap_m, noise_frac, noise_floor = background_gap
+    fwd, lat, yaw = mount
+    cyaw, syaw = math.cos(yaw), math.sin(yaw)
+    ch, sh = math.cos(pose[2]), math.sin(pose[2])
+    diag = math.hypot(length_m, width_m)
+    n, v, g_count = ranges.shape[0], px.shape[0], starts.shape[0]
+    out_g = np.empty(g_count, dtype=np.int64)
+    out_c = np.empty((g_count, 2))
+    out_dt = np.empty((g_count, 2))
+    out_a = np.empty(g_count)
+    m_out = 0
+    for g in range(g_count):
+        k_pts = lens[g]
+        if k_pts < min_points or k_pts == 0:
+            continue
+        idx = np.empty(k_pts, dtype=np.int64)
+        for k in range(k_pts):
+            idx[k] = order[(starts[g] + k) % v]
+        p = np.empty((k_pts, 2))
+        for k in range(k_pts):
+            p[k, 0], p[k, 1] = px[idx[k]], py[idx[k]]
+        if dets.shape[0] > 0:
+            bx0, by0 = fwd + cyaw * p[0, 0] - syaw * p[0, 1], lat + syaw * p[0, 0] + cyaw * p[0, 1]
+            d0, t0 = math.hypot(bx0, by0), math.atan2(-by0, bx0)
+            near = False
+            for q in range(dets.shape[0]):
+                dt = math.pi - (math.pi - (t0 - dets[q, 1])) % (2.0 * math.pi)
+                ok_d = abs(d0 - dets[q, 0]) <= gate_d + gate_frac * d0 + diag
+                if ok_d and abs(dt) <= gate_b + math.atan2(diag, max(d0, 1e-6)):
+                    near = True
+                    break
+            if not near:
+                continue
+        ext = 0.0
+        for k in range(k_pts):
+            ext = max(ext, math.hypot(p[k, 0] - p[0, 0], p[k, 1] - p[0, 1]))
+            ext = max(ext, math.hypot(p[k, 0] - p[k_pts - 1, 0], p[k, 1] - p[k_pts - 1, 1]))
+        if ext > max_extent_m:
+            continue
+        r_mean = 0.0
+        for k in range(k_pts):
+            r_mean += math.hypot(p[k, 0], p[k, 1])
+        r_mean /= k_pts
+        if background.shape[0] > 0:
+            gap = gap_m + 3.0 * math.hypot(noise_frac * r_mean, noise_floor)
+            world = np.empty((k_pts, 2))
+            for k in range(k_pts):
+                world[k, 0] = pose[0] + ch * p[k, 0] - sh * p[k, 1]
+                world[k, 1] = pose[1] + sh * p[k, 0] + ch * p[k, 1]
+            dist = points_to_segments(world, background)
+            on_outline = 0
+            for k in range(k_pts):
+                if dist[k] <= gap:
+                    on_outline += 1
+            if 2 * on_outline > k_pts:
+                continue
+        ra, rr = np.empty(2), np.empty(2)
+        for side in range(2):
+            ray = (rays[idx[0]] - 1) % n if side == 0 else (rays[idx[k_pts - 1]] + 1) % n
+            ra[side] = angles[ray]
+            rr[side] = ranges[ray] if math.isfinite(ranges[ray]) else np.inf
+        cx, cy, _, _, amb = fit_rectangle(p, length_m, width_m, tol, r_mean * res, ra, rr)
+        bx, by = fwd + cyaw * cx - syaw * cy, lat + syaw * cx + cyaw * cy
+        out_g[m_out] = g
+        out_c[m_out, 0], out_c[m_out, 1] = bx, by
+        out_dt[m_out, 0], out_dt[m_out, 1] = math.hypot(bx, by), math.atan2(-by, bx)
+        out_a[m_out] = amb
+        m_out += 1
+    return out_g[:m_out].copy(), out_c[:m_out].copy(), out_dt[:m_out].copy(), out_a[:m_out].copy()

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from sensors import kernels
 from sensors.config import LidarConfig
-from sensors.geometry import FloatArray, cast_scan_rays, ego_to_world, mount_pose_world, mount_to_ego
+from sensors.geometry import FloatArray, cast_scan_rays, mount_pose_world
 from sensors.registry import register_sensor
 
 OWNER_NONE = -1
@@ -235,23 +235,6 @@ def segment(scan: Scan, cfg: LidarConfig) -> list[Cluster]:
         for g, size in enumerate(seg.lens.tolist())
         if size >= cfg.min_cluster_points and size > 0
     ]
-
-
-def cluster_to_ego(cfg: LidarConfig, x_m: FloatArray, y_m: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """LiDAR-frame points to the ego body frame."""
-    return mount_to_ego(cfg.forward_m, cfg.lateral_m, cfg.yaw_rad, x_m, y_m)
-
-
-def lidar_points_world(scan: Scan) -> FloatArray:
-    """(K, 2) world hit points of a scan (alias of :meth:`Scan.points_world`, for the renderer)."""
-    return scan.points_world()
-
-
-def local_to_world(scan: Scan, pts: FloatArray) -> FloatArray:
-    """LiDAR-frame points (K, 2) of ``scan`` to world coordinates."""
-    x, y, h = scan.pose
-    wx, wy = ego_to_world(x, y, h, pts[:, 0], pts[:, 1])
-    return np.column_stack([wx, wy])
 
 
 class Lidar:

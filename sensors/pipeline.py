@@ -25,7 +25,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from sensors.association import Candidate, associate, candidates
+from sensors.association import Candidate, associate, scan_candidates
 from sensors.camera import UNSEEN, Camera, CameraDetection, box_points_from_footprint, fov_polygon
 from sensors.config import SensorsConfig, V2VConfig
 from sensors.errors import GeometryError
@@ -38,7 +38,7 @@ from sensors.geometry import (
     segment_point_distance,
     world_to_ego_xy,
 )
-from sensors.lidar import OWNER_BUILDING, Lidar, Scan
+from sensors.lidar import OWNER_BUILDING, Lidar, Scan, segment_arrays
 from sensors.registry import build_sensor
 from sensors.snapshot import Snapshot
 from sensors.v2v import V2VNetwork
@@ -267,11 +267,11 @@ class SensorPipeline:
             cands: list[Candidate] = []
             if near:
                 scan = self._scan(ego_id)
-                clusters = self.lidar.clusters(scan)
+                seg = segment_arrays(scan, cfg.lidar)
                 edges, owner, _ = occluders.get() if isinstance(occluders, _LazyEdges) else occluders
                 background = edges[owner == OWNER_BUILDING]
-                cands = candidates(
-                    scan, clusters, cfg.lidar, cfg.association, fit_len, fit_wid, noise, near, background
+                cands = scan_candidates(
+                    scan, seg, cfg.lidar, cfg.association, fit_len, fit_wid, noise, near, background
                 )
             assoc: dict[int, int] = {}
             if cands:
