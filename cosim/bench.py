@@ -27,6 +27,8 @@ class SimBench:
     sim_steps: int
     simulate_s: float
     reference_s: float
+    failed_runs: int = 0
+    """Runs whose status is not ``ok``: the figures mean nothing unless this is 0."""
 
     @property
     def simulate_runs_per_s(self) -> float:
@@ -52,6 +54,7 @@ class SimBench:
             "simulate_runs_per_s": self.simulate_runs_per_s,
             "reference_runs_per_s": self.reference_runs_per_s,
             "ratio": self.ratio,
+            "failed_runs": self.failed_runs,
         }
 
 
@@ -84,4 +87,5 @@ def bench_simulate(
             ]
             session.run_bare(specs, {v.id: float(v.speeds_mps[0]) for v in plan.vehicles}, n)
         reference_s = time.perf_counter() - t0
-    return SimBench(src.name, runs, sensing, sum(steps), simulate_s, reference_s)
+    failed = sum(r.run.get("status") != "ok" for r in results)
+    return SimBench(src.name, runs, sensing, sum(steps), simulate_s, reference_s, failed)

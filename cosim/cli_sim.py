@@ -69,6 +69,11 @@ def _bench(
     typer.echo(f"ratio simulate/bare: {result.ratio:.3f}")
     if json_file is not None:
         json_file.write_text(json.dumps(result.as_dict(), indent=2) + "\n")
+    if result.failed_runs:
+        typer.echo(
+            f"error: {result.failed_runs} of {result.runs} runs failed; the figures are not valid", err=True
+        )
+        raise typer.Exit(1)
 
 
 def bench_simulate_cmd(

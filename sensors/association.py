@@ -9,6 +9,7 @@ those candidates and assigned optimally (``scipy.optimize.linear_sum_assignment`
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -18,7 +19,7 @@ from scipy.optimize import linear_sum_assignment
 
 from sensors import kernels
 from sensors.config import AssociationConfig, LidarConfig
-from sensors.geometry import FloatArray, wrap_angle
+from sensors.geometry import FloatArray, wrap_angle, wrap_angle_f
 from sensors.lidar import Cluster, Scan, Segmentation
 
 
@@ -172,6 +173,17 @@ def associate(
     per detection. Optimal over all detections jointly, each candidate used at most once."""
     if not detections or not cands:
         return [None] * len(detections)
+    if len(detections) == 1:  # one row: the assignment is the cheapest gated candidate
+        d, t = detections[0]
+        best, best_cost = None, math.inf
+        for m, c in enumerate(cands):
+            gate_m = cfg.gate_distance_m + cfg.gate_distance_frac * c.d_m
+            err_d, err_t = abs(d - c.d_m), abs(wrap_angle_f(t - c.theta_rad))
+            if err_d <= gate_m and err_t <= cfg.gate_bearing_rad:
+                c_m = (err_d / gate_m) ** 2 + (err_t / cfg.gate_bearing_rad) ** 2
+                if c_m < best_cost:
+                    best, best_cost = m, c_m
+        return [best]
     det = np.asarray(detections, dtype=np.float64).reshape(-1, 2)
     cd = np.array([c.d_m for c in cands])
     ct = np.array([c.theta_rad for c in cands])

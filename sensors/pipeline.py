@@ -233,7 +233,8 @@ class SensorPipeline:
             if key[0] not in present or key[1] not in present:
                 self.fusion.reset(*key)
         self._prev_pose = {k: v for k, v in self._pose_now.items() if k in present}
-        self._pose_now = {vid: (snap.time_s, ego_pose(snap, k)) for k, vid in enumerate(ids)}
+        poses = list(zip(snap.x_m.tolist(), snap.y_m.tolist(), snap.heading_rad.tolist(), strict=True))
+        self._pose_now = {vid: (snap.time_s, poses[k]) for k, vid in enumerate(ids)}
         all_corners = snap.corners()
         fit_len = statistics.median(snap.length_m.tolist()) if len(ids) else 0.0
         fit_wid = statistics.median(snap.width_m.tolist()) if len(ids) else 0.0
@@ -241,7 +242,7 @@ class SensorPipeline:
             targets = [j for j in range(len(ids)) if j != i]
             if not targets:
                 continue
-            pose = ego_pose(snap, i)
+            pose = poses[i]
             built: _Occluders | None = None
             dets = []
             for j in targets:
@@ -282,7 +283,7 @@ class SensorPipeline:
                     if m is not None and self._accept(cands[m])
                 }
             for n, j in enumerate(targets):
-                rows.append(self._row(snap, i, j, dets[n], cands[assoc[n]] if n in assoc else None))
+                rows.append(self._row(snap, poses, i, j, dets[n], cands[assoc[n]] if n in assoc else None))
         return rows
 
     def _accept(self, cand: Candidate) -> bool:
@@ -295,24 +296,30 @@ class SensorPipeline:
         return self.sensors.noise or cand.ambiguity_m <= a.max_centre_ambiguity_m
 
     def _row(
-        self, snap: Snapshot, i: int, j: int, det: CameraDetection, cand: Candidate | None
+        self,
+        snap: Snapshot,
+        poses: list[tuple[float, float, float]],
+        i: int,
+        j: int,
+        det: CameraDetection,
+        cand: Candidate | None,
     ) -> dict[str, object]:
         ego_id, tgt_id = snap.ids[i], snap.ids[j]
-        pose = ego_pose(snap, i)
+        pose = poses[i]
         # the ego's pose at the pair's previous frame, to carry the message back to that frame
         prev = self._prev_pose.get(ego_id)
         track = self.fusion.tracks.get((ego_id, tgt_id))
         if prev is None or track is None or abs(prev[0] - track.time_s) > 1e-9:
             prev = None
         coop = (
-            self.network.observe(snap, ego_id, tgt_id, self.sensors.fusion.max_age_s, prev)
+            self.network.observe(snap, ego_id, tgt_id, self.sensors.fusion.max_age_s, prev, pose)
             if self.network.can_receive(ego_id)
             else None
         )
         coop_b = coop.centre_ego if coop is not None and math.isfinite(coop.d_m) else None
         ego_b = (float(cand.centre_ego[0]), float(cand.centre_ego[1])) if cand is not None else None
-        gbx, gby = world_to_ego_xy(*pose, float(snap.x_m[j]), float(snap.y_m[j]))
-        gt_b = (float(gbx), float(gby))
+        gbx, gby = world_to_ego_xy(*pose, poses[j][0], poses[j][1])
+        gt_b = (gbx, gby)
         gd, gth = range_bearing_xy(gbx, gby)
         coop_prev_b = coop.previous_centre_ego if coop_b is not None and coop is not None else None
         fused = self.fusion.update(ego_id, tgt_id, snap.time_s, ego_b, coop_b, gt_b, coop_prev_b)

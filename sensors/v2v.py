@@ -409,10 +409,12 @@ class V2VNetwork:
         sender: str,
         max_age_s: float,
         previous: tuple[float, tuple[float, float, float]] | None = None,
+        receiver_pose: tuple[float, float, float] | None = None,
     ) -> CoopObservation:
         """Cooperative features of ``sender`` as seen by ``receiver`` at ``snap.time_s`` (clears the
         "new message" flag of the pair). ``previous``: (time_s, receiver pose (x, y, heading)) of the
-        previous frame, for :attr:`CoopObservation.previous_centre_ego`."""
+        previous frame, for :attr:`CoopObservation.previous_centre_ego`; ``receiver_pose``: the receiver's
+        (x, y, heading) in ``snap`` when the caller has it at hand (else read from ``snap``)."""
         key = (receiver, sender)
         new = key in self._new
         self._new.discard(key)
@@ -426,8 +428,10 @@ class V2VNetwork:
             return CoopObservation(new, age, nan2, math.nan, math.nan)
         prev_msg, off = self._previous.get(key), self.cfg.rear_axle_offset_m
         cx, cy = self.extrapolate(msg, prev_msg, t, off)
-        e = snap.index(receiver)
-        bx, by = world_to_ego_xy(float(snap.x_m[e]), float(snap.y_m[e]), float(snap.heading_rad[e]), cx, cy)
+        if receiver_pose is None:
+            e = snap.index(receiver)
+            receiver_pose = (float(snap.x_m[e]), float(snap.y_m[e]), float(snap.heading_rad[e]))
+        bx, by = world_to_ego_xy(*receiver_pose, cx, cy)
         d, th = range_bearing_xy(bx, by)
         prev_b = nan2
         if previous is not None:
