@@ -208,8 +208,11 @@ def bbox_features(cfg: CameraConfig, bbox_px: tuple[float, float, float, float])
     return range_bearing_xy(cfg.forward_m + cyaw * cx - syaw * cy, cfg.lateral_m + syaw * cx + cyaw * cy)
 
 
-def may_see(cfg: CameraConfig, ego_pose: tuple[float, float, float], target_corners: FloatArray) -> bool:
+def may_see(
+    cfg: CameraConfig, ego_pose: tuple[float, float, float], target_corners: FloatArray | list[list[float]]
+) -> bool:
     """Cheap exact pre-test of :func:`visible_fraction`: False only when the fraction is surely 0.
+    ``target_corners``: the (4, 2) footprint, as an array or as nested lists.
 
     Every footprint point lies in the corners' circle about their mean; the fraction is 0 when that
     circle lies beyond ``max_range_m``, behind the camera, or wholly outside the horizontal FOV (its
@@ -219,7 +222,7 @@ def may_see(cfg: CameraConfig, ego_pose: tuple[float, float, float], target_corn
     ce, se = math.cos(eh), math.sin(eh)
     cam_x = ex + ce * cfg.forward_m - se * cfg.lateral_m
     cam_y = ey + se * cfg.forward_m + ce * cfg.lateral_m
-    pts = np.asarray(target_corners, dtype=np.float64).reshape(4, 2).tolist()
+    pts = target_corners if isinstance(target_corners, list) else np.reshape(target_corners, (4, 2)).tolist()
     mx, my = 0.25 * sum(p[0] for p in pts), 0.25 * sum(p[1] for p in pts)
     rad = max(math.hypot(x - mx, y - my) for x, y in pts) + 1e-6
     c, s = math.cos(eh + cfg.yaw_rad), math.sin(eh + cfg.yaw_rad)
@@ -250,7 +253,9 @@ class Camera:
     def __init__(self, cfg: CameraConfig) -> None:
         self.cfg = cfg
 
-    def may_see(self, ego_pose: tuple[float, float, float], target_corners: FloatArray) -> bool:
+    def may_see(
+        self, ego_pose: tuple[float, float, float], target_corners: FloatArray | list[list[float]]
+    ) -> bool:
         """See :func:`may_see`; when False, :meth:`observe` would report :data:`UNSEEN` and draw nothing."""
         return may_see(self.cfg, ego_pose, target_corners)
 

@@ -236,6 +236,7 @@ class SensorPipeline:
         poses = list(zip(snap.x_m.tolist(), snap.y_m.tolist(), snap.heading_rad.tolist(), strict=True))
         self._pose_now = {vid: (snap.time_s, poses[k]) for k, vid in enumerate(ids)}
         all_corners = snap.corners()
+        corner_lists = all_corners.tolist()
         fit_len = statistics.median(snap.length_m.tolist()) if len(ids) else 0.0
         fit_wid = statistics.median(snap.width_m.tolist()) if len(ids) else 0.0
         for i, ego_id in enumerate(ids):
@@ -246,7 +247,7 @@ class SensorPipeline:
             built: _Occluders | None = None
             dets = []
             for j in targets:
-                if not self.camera.may_see(pose, all_corners[j]):
+                if not self.camera.may_see(pose, corner_lists[j]):
                     dets.append(UNSEEN)
                     continue
                 if built is None:
