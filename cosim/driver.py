@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
@@ -49,12 +50,13 @@ def draw_frame_accelerations(params: DriverParams, n_frames: int, rng: np.random
     return np.asarray(rng.normal(params.a_mu_mps2, params.sigma_a_mps2, size=n_frames), dtype=np.float64)
 
 
+@njit(cache=True)
 def _eq1_steps(
-    v: list[float],
+    v: FloatArray,
     cur: float,
     n_from: int,
     n_to: int,
-    eps: list[float],
+    eps: FloatArray,
     substeps: int,
     v_max: float,
     dt_s: float,
@@ -62,7 +64,8 @@ def _eq1_steps(
     """Eq. (1) Euler steps ``n_from .. n_to - 1`` from speed ``cur``: fills ``v[n + 1]``, returns the last.
 
     The arithmetic is exactly ``max(0, cur + eps_k * (1 - cur / v_max) * dt)`` per step (same operations
-    in the same order), one frame's factor at a time.
+    in the same order), one frame's factor at a time; compiled (numba, no fast-math), so IEEE doubles
+    as in Python.
     """
     last_frame = len(eps) - 1
     n = n_from
@@ -81,6 +84,7 @@ def _eq1_steps(
     return cur
 
 
+@njit(cache=True)
 def _first_step_at(t_s: float, n_from: int, n_to: int, dt_s: float) -> int:
     """Smallest step ``n`` in ``[n_from, n_to)`` with ``n * dt_s >= t_s`` (``n_to`` if none)."""
     n = max(n_from, int(t_s / dt_s) - 1)
@@ -91,20 +95,22 @@ def _first_step_at(t_s: float, n_from: int, n_to: int, dt_s: float) -> int:
     return min(n, n_to)
 
 
+@njit(cache=True)
 def _brake_tail(
-    v: list[float],
+    v: FloatArray,
     cur: float,
     n_on: int,
     n_steps: int,
-    eps: list[float],
-    params: DriverParams,
+    eps: FloatArray,
+    v_max_mps: float,
     dt_s: float,
     substeps: int,
-    brake: BrakePlan,
+    decel_mps2: float,
+    pause_s: float,
 ) -> None:
     """Steps from the brake onset ``n_on`` on: decelerate to standstill, pause, then eq. (1) again."""
     end = n_steps - 1
-    dv = brake.decel_mps2 * dt_s
+    dv = decel_mps2 * dt_s
     n = n_on
     while True:  # the brake step is taken at the onset even when the vehicle already stands still
         cur = cur - dv
@@ -117,10 +123,10 @@ def _brake_tail(
         if n >= end:
             return
     # standstill reached in step n: the brake steps go on (at 0) until the pause is over
-    resume = _first_step_at(n * dt_s + brake.pause_s, n + 1, end, dt_s)
+    resume = _first_step_at(n * dt_s + pause_s, n + 1, end, dt_s)
     for m in range(n + 2, resume + 1):
         v[m] = 0.0
-    _eq1_steps(v, 0.0, resume, end, eps, substeps, params.v_max_mps, dt_s)
+    _eq1_steps(v, 0.0, resume, end, eps, substeps, v_max_mps, dt_s)
 
 
 def speed_profile(
@@ -134,15 +140,17 @@ def speed_profile(
     """Speeds commanded in steps 0..n_steps-1, shape (n_steps,), m/s; ``v[0] = v_init``."""
     if n_steps == 0:
         return np.empty(0, dtype=np.float64)
-    eps = [float(e) for e in eps_mps2]
-    v = [0.0] * n_steps
+    eps = np.ascontiguousarray(eps_mps2, dtype=np.float64)
+    v = np.zeros(n_steps)
     v[0] = params.v_init_mps
     end = n_steps - 1
     n_on = end if brake is None else _first_step_at(brake.start_s, 0, end, dt_s)
     cur = _eq1_steps(v, params.v_init_mps, 0, n_on, eps, substeps, params.v_max_mps, dt_s)
     if brake is not None and n_on < end:
-        _brake_tail(v, cur, n_on, n_steps, eps, params, dt_s, substeps, brake)
-    return np.array(v, dtype=np.float64)
+        _brake_tail(
+            v, cur, n_on, n_steps, eps, params.v_max_mps, dt_s, substeps, brake.decel_mps2, brake.pause_s
+        )
+    return v
 
 
 class ProfileBuilder:
@@ -153,8 +161,8 @@ class ProfileBuilder:
     ) -> None:
         self.params = params
         self.n_steps = n_steps
-        self._eps = [float(e) for e in eps_mps2]
-        self._v = [0.0] * n_steps
+        self._eps = np.ascontiguousarray(eps_mps2, dtype=np.float64)
+        self._v = np.zeros(n_steps)
         if n_steps:
             self._v[0] = params.v_init_mps
         self._cur = params.v_init_mps
@@ -170,7 +178,7 @@ class ProfileBuilder:
                 self._v, self._cur, self._done, m - 1, self._eps, self._substeps, p.v_max_mps, self._dt
             )
             self._done = m - 1
-        return np.array(self._v[:m], dtype=np.float64)
+        return self._v[:m].copy()
 
 
 def brake_profiles(
@@ -192,16 +200,16 @@ def brake_profiles(
     out = np.empty((len(onsets_s), n_steps), dtype=np.float64)
     if n_steps == 0:
         return out
-    eps = [float(e) for e in eps_mps2]
-    base = [float(x) for x in base_mps]
+    eps = np.ascontiguousarray(eps_mps2, dtype=np.float64)
     end = n_steps - 1
-    for j, t_on in enumerate(onsets_s):
-        brake = BrakePlan(float(t_on), decel_mps2, pause_s)
-        n_on = _first_step_at(brake.start_s, 0, end, dt_s)
-        v = base[:]
+    out[:] = base_mps
+    for j, t_on in enumerate(onsets_s.tolist()):
+        n_on = _first_step_at(t_on, 0, end, dt_s)
         if n_on < end:
-            _brake_tail(v, base[n_on], n_on, n_steps, eps, params, dt_s, substeps, brake)
-        out[j] = v
+            v = out[j]
+            _brake_tail(
+                v, float(v[n_on]), n_on, n_steps, eps, params.v_max_mps, dt_s, substeps, decel_mps2, pause_s
+            )
     return out
 
 
