@@ -13,7 +13,7 @@ fraction counts those also inside the horizontal field of view and within ``max_
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -31,8 +31,7 @@ from sensors.registry import register_sensor
 _NEAR_M = 0.01
 
 
-@dataclass(frozen=True)
-class CameraDetection:
+class CameraDetection(NamedTuple):
     """What the camera reports for one target in one frame.
 
     Attributes:

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 
 def relative_motion(
@@ -54,8 +55,7 @@ class PairTrack:
     gt_b: tuple[float, float] | None = None
 
 
-@dataclass(frozen=True)
-class Fused:
+class Fused(NamedTuple):
     """Fused output of one pair-frame (see the module docstring)."""
 
     mode: str

@@ -41,6 +41,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -52,8 +53,7 @@ from sensors.snapshot import Snapshot
 _EPS_S = 1e-9
 
 
-@dataclass(frozen=True)
-class V2VMessage:
+class V2VMessage(NamedTuple):
     """One broadcast as received.
 
     Attributes:
@@ -260,8 +260,7 @@ EXTRAPOLATIONS.register("cv", _cv)
 EXTRAPOLATIONS.register("ctrv", _ctrv)
 
 
-@dataclass(frozen=True)
-class CoopObservation:
+class CoopObservation(NamedTuple):
     """Cooperative view of one target from one ego at one frame.
 
     Attributes:
