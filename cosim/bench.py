@@ -64,7 +64,7 @@ def bench_simulate(
     """Time ``runs`` simulate runs (planning, driving, checks, frames, sensors if asked) vs the bare loop."""
     ctx = SimContext.create(src, config, seed, sensing)
     if sensing:
-        from sensors.kernels import warm_up
+        from sensors.pipeline import warm_up
 
         warm_up()  # the compiled kernels' one-off load, outside the timed loop
     dt = sumo_step_s(config)

@@ -33,9 +33,11 @@ def relative_motion(
     prev_b: tuple[float, float] | None, b: tuple[float, float] | None, dt_s: float
 ) -> tuple[float, float]:
     """(psi_rad, v_mps) from two ego-frame centres ``dt_s`` apart; NaNs when either is missing."""
-    if prev_b is None or b is None or not dt_s > 0 or not all(map(math.isfinite, (*prev_b, *b))):
+    if prev_b is None or b is None or not dt_s > 0:
         return math.nan, math.nan
     dx, dy = b[0] - prev_b[0], b[1] - prev_b[1]
+    if not (math.isfinite(dx) and math.isfinite(dy)):
+        return math.nan, math.nan
     return math.atan2(-dy, dx), math.hypot(dx, dy) / dt_s
 
 
@@ -93,7 +95,9 @@ class Fusion:
         ``coop_b`` the fresh cooperative centre (None unless ``coop`` is possible), ``gt_b`` the truth,
         ``coop_prev_b`` the same message carried to the previous frame (see the module docstring; when
         None, cooperative motion differences the previous frame's cooperative centre instead)."""
-        tr = self.tracks.setdefault((ego_id, target_id), PairTrack())
+        tr = self.tracks.get((ego_id, target_id))
+        if tr is None:
+            tr = self.tracks[(ego_id, target_id)] = PairTrack()
         dt = time_s - tr.time_s if math.isfinite(tr.time_s) else math.nan
         if coop_b is None or coop_prev_b is None or not all(map(math.isfinite, coop_prev_b)):
             coop_prev_b = tr.coop_b if coop_b is not None else None

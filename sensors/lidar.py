@@ -13,6 +13,7 @@ hit something nearer, so the object may continue behind an occluder.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -97,9 +98,16 @@ def neighbour_rays(scan: Scan, cluster: Cluster) -> tuple[tuple[float, float], t
     return out[0], out[1]
 
 
+@functools.lru_cache(maxsize=8)
+def _ray_angles(n_rays: int) -> FloatArray:
+    ang = np.arange(n_rays, dtype=np.float64) * (2.0 * math.pi / n_rays)
+    ang.setflags(write=False)
+    return ang
+
+
 def ray_angles(cfg: LidarConfig) -> FloatArray:
-    """(R,) ray angles in the LiDAR frame, radians, starting at 0."""
-    return np.arange(cfg.n_rays, dtype=np.float64) * (2.0 * math.pi / cfg.n_rays)
+    """(R,) ray angles in the LiDAR frame, radians, starting at 0 (one read-only array per ray count)."""
+    return _ray_angles(cfg.n_rays)
 
 
 def lidar_pose(cfg: LidarConfig, ego_pose: tuple[float, float, float]) -> tuple[float, float, float]:

@@ -130,12 +130,14 @@ def world_edges(
     """
     corners = snap.corners() if corners is None else corners
     b = nearby_building_edges(footprints, np.array([snap.x_m[ego], snap.y_m[ego]]), radius_m)
-    others = np.delete(np.arange(len(snap.ids), dtype=np.int64), ego)
-    v = box_edges(corners[others]) if len(others) else np.zeros((0, 2, 2))
-    owner = np.empty(len(b) + 4 * len(others), dtype=np.int64)
-    owner[: len(b)] = OWNER_BUILDING
-    owner[len(b) :] = np.repeat(others, 4)
-    return np.concatenate([b, v]), owner, corners
+    others = [k for k in range(len(snap.ids)) if k != ego]
+    n_b, n_v = len(b), 4 * len(others)
+    edges = np.empty((n_b + n_v, 2, 2))
+    edges[:n_b] = b
+    edges[n_b:] = box_edges(corners[others])
+    owner = np.full(n_b + n_v, OWNER_BUILDING, dtype=np.int64)
+    owner[n_b:] = np.repeat(np.asarray(others, dtype=np.int64), 4)
+    return edges, owner, corners
 
 
 def scan_world(
@@ -361,3 +363,32 @@ class SensorPipeline:
 
 
 __all__ = ["ROW_KEYS", "SensorPipeline", "camera_fov", "polar_to_b", "scan_world"]
+
+
+def warm_up() -> None:
+    """Load the compiled kernels (:func:`sensors.kernels.warm_up`) and run the pipeline once on a tiny
+    hand-built scene (a target ahead of the ego, a building beside it, noise on and off), so the call
+    signatures a real run uses are loaded too, before anything is timed. Results are discarded."""
+    from sensors import kernels
+    from sensors.config import SensorsConfig, V2VConfig
+
+    kernels.warm_up()
+    building = Footprints.from_polygons([[(1.0, 1.0), (3.0, 1.0), (3.0, 2.0), (1.0, 2.0)]])
+    for noise in (False, True):
+        rngs = np.random.SeedSequence(0).spawn(2)
+        pipe = SensorPipeline(
+            SensorsConfig(noise=noise),
+            V2VConfig(),
+            building,
+            ("ego", "tgt"),
+            np.random.default_rng(rngs[0]),
+            np.random.default_rng(rngs[1]),
+        )
+        for frame in range(2):
+            t = 0.1 * frame
+            dims = ((0.425, 0.425), (0.192, 0.192), (0.182, 0.182))
+            snap = Snapshot.build(
+                t, ("ego", "tgt"), (0.0, 2.0 + t), (0.0, 0.0), (0.0, 0.0), (1.0, 1.0), *dims
+            )
+            pipe.on_sim_step(snap)
+            pipe.on_frame(snap, frame)
