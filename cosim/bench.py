@@ -2,7 +2,7 @@
 
 The reference is a bare libsumo loop over the same runs: reload the network, insert the same two
 vehicles, step as many times as the real run took, read their positions. Both are measured in the
-same process, one after the other, so the ratio compares like with like.
+same process, alternating, best of ``repeat`` passes each, so the ratio compares like with like.
 """
 
 from __future__ import annotations
@@ -59,9 +59,13 @@ class SimBench:
 
 
 def bench_simulate(
-    src: NetworkSource, config: SimulateConfig, runs: int, seed: int, sensing: bool
+    src: NetworkSource, config: SimulateConfig, runs: int, seed: int, sensing: bool, repeat: int = 3
 ) -> SimBench:
-    """Time ``runs`` simulate runs (planning, driving, checks, frames, sensors if asked) vs the bare loop."""
+    """Time ``runs`` simulate runs (planning, driving, checks, frames, sensors if asked) vs the bare loop.
+
+    The two loops alternate ``repeat`` times over the same runs and each keeps its fastest pass (the
+    usual best-of-k: on a shared machine the slow passes measure the neighbours, not the code).
+    """
     ctx = SimContext.create(src, config, seed, sensing)
     if sensing:
         from sensors.pipeline import warm_up
@@ -70,22 +74,25 @@ def bench_simulate(
     dt = sumo_step_s(config)
     with ctx.session() as session:
         simulate_run(ctx, session, 0)  # warm-up: imports and first load
-        t0 = time.perf_counter()
         results = [simulate_run(ctx, session, i) for i in range(runs)]
-        simulate_s = time.perf_counter() - t0
         steps = [max(1, round(r.run.get("duration_s", 0.0) / dt)) for r in results]
-        plans = []
-        for i in range(runs):
+        bare = []
+        for i, n in enumerate(steps):
             rngs = run_generators(seed, i)
-            plans.append(
-                sample_run(ctx.pairs, config.scenario, config.sim, dt, rngs["scenario"], rngs["driver"])
-            )
-        t0 = time.perf_counter()
-        for plan, n in zip(plans, steps, strict=True):
+            plan = sample_run(ctx.pairs, config.scenario, config.sim, dt, rngs["scenario"], rngs["driver"])
             specs = [
                 VehicleSpec(v.id, v.path.edges, v.path.depart_lane, v.depart_pos_m) for v in plan.vehicles
             ]
-            session.run_bare(specs, {v.id: float(v.speeds_mps[0]) for v in plan.vehicles}, n)
-        reference_s = time.perf_counter() - t0
+            bare.append((specs, {v.id: float(v.speeds_mps[0]) for v in plan.vehicles}, n))
+        simulate_s = reference_s = float("inf")
+        for _ in range(max(1, repeat)):
+            t0 = time.perf_counter()
+            for i in range(runs):
+                simulate_run(ctx, session, i)
+            simulate_s = min(simulate_s, time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            for specs, speeds, n in bare:
+                session.run_bare(specs, speeds, n)
+            reference_s = min(reference_s, time.perf_counter() - t0)
     failed = sum(r.run.get("status") != "ok" for r in results)
     return SimBench(src.name, runs, sensing, sum(steps), simulate_s, reference_s, failed)

@@ -48,16 +48,19 @@ def export_sumo_cmd(
 
 
 def _bench(
-    network: str, runs: int, seed: int, sensing: bool, json_file: Path | None, sets: list[str]
+    network: str, runs: int, seed: int, sensing: bool, json_file: Path | None, sets: list[str], repeat: int
 ) -> None:
     from cosim.bench import bench_simulate
     from cosim.config import load_simulate_config
     from cosim.networks import resolve_network
 
     cfg = load_simulate_config(None, sets)
-    result = bench_simulate(resolve_network(network), cfg, runs, seed, sensing)
+    result = bench_simulate(resolve_network(network), cfg, runs, seed, sensing, repeat)
     label = "with sensors" if sensing else "ground truth only"
-    typer.echo(f"network {result.network}, {result.runs} runs, {result.sim_steps} SUMO steps, {label}")
+    typer.echo(
+        f"network {result.network}, {result.runs} runs, {result.sim_steps} SUMO steps, {label}, "
+        f"best of {repeat} passes"
+    )
     typer.echo(f"simulate:       {result.simulate_runs_per_s:8.2f} runs/s ({result.simulate_s:.2f} s)")
     typer.echo(f"bare libsumo:   {result.reference_runs_per_s:8.2f} runs/s ({result.reference_s:.2f} s)")
     if sensing:
@@ -81,10 +84,11 @@ def bench_simulate_cmd(
     runs: Annotated[int, typer.Option("--runs", min=1)] = 40,
     seed: Annotated[int, typer.Option("--seed", min=0)] = 0,
     json_file: Annotated[Path | None, typer.Option("--json", help="Save the figures as JSON.")] = None,
+    repeat: Annotated[int, typer.Option("--repeat", min=1, help="Timed passes; the fastest counts.")] = 3,
     set_: SetOpt = None,
 ) -> None:
     """simulate (ground truth only) runs/s beside a bare libsumo loop; the ratio is the last line."""
-    _bench(network, runs, seed, False, json_file, set_ or [])
+    _bench(network, runs, seed, False, json_file, set_ or [], repeat)
 
 
 def bench_sensors_cmd(
@@ -92,10 +96,11 @@ def bench_sensors_cmd(
     runs: Annotated[int, typer.Option("--runs", min=1)] = 40,
     seed: Annotated[int, typer.Option("--seed", min=0)] = 0,
     json_file: Annotated[Path | None, typer.Option("--json", help="Save the figures as JSON.")] = None,
+    repeat: Annotated[int, typer.Option("--repeat", min=1, help="Timed passes; the fastest counts.")] = 3,
     set_: SetOpt = None,
 ) -> None:
     """simulate with sensors runs/s beside the bare libsumo loop, and the sensor cost per frame."""
-    _bench(network, runs, seed, True, json_file, set_ or [])
+    _bench(network, runs, seed, True, json_file, set_ or [], repeat)
 
 
 def register(app: typer.Typer, bench: typer.Typer) -> None:
