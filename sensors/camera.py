@@ -156,8 +156,7 @@ def visible_fraction(
     rad = max(math.hypot(x - mx, y - my) for x, y in ((x0, y0), (x1, y1), (x2, y2), (x3, y3)))
     if math.hypot(mx - cam_x, my - cam_y) - rad > cfg.max_range_m * (1.0 + 1e-9) + 1e-6:
         return 0.0
-    half_left = math.atan(cfg.cx_px / cfg.fx_px)
-    half_right = math.atan((cfg.width_px - cfg.cx_px) / cfg.fx_px)
+    half_left, half_right = cfg.fov_half_angles_rad
     edges = np.ascontiguousarray(occluder_edges, dtype=np.float64).reshape(-1, 2, 2)
     return float(
         kernels.visible_fraction(
@@ -222,8 +221,11 @@ def may_see(
     cam_x = ex + ce * cfg.forward_m - se * cfg.lateral_m
     cam_y = ey + se * cfg.forward_m + ce * cfg.lateral_m
     pts = target_corners if isinstance(target_corners, list) else np.reshape(target_corners, (4, 2)).tolist()
-    mx, my = 0.25 * sum(p[0] for p in pts), 0.25 * sum(p[1] for p in pts)
-    rad = max(math.hypot(x - mx, y - my) for x, y in pts) + 1e-6
+    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = pts
+    mx, my = 0.25 * (x0 + x1 + x2 + x3), 0.25 * (y0 + y1 + y2 + y3)
+    hyp = math.hypot
+    rad = max(hyp(x0 - mx, y0 - my), hyp(x1 - mx, y1 - my), hyp(x2 - mx, y2 - my), hyp(x3 - mx, y3 - my))
+    rad += 1e-6
     c, s = math.cos(eh + cfg.yaw_rad), math.sin(eh + cfg.yaw_rad)
     fwd = c * (mx - cam_x) + s * (my - cam_y)
     left = -s * (mx - cam_x) + c * (my - cam_y)
@@ -233,12 +235,14 @@ def may_see(
     if dist <= rad:
         return True
     bearing, half = math.atan2(-left, fwd), math.asin(rad / dist)
-    half_left = math.atan(cfg.cx_px / cfg.fx_px)
-    half_right = math.atan((cfg.width_px - cfg.cx_px) / cfg.fx_px)
+    half_left, half_right = cfg.fov_half_angles_rad
     lo, hi = bearing - half, bearing + half
     # the interval is at most pi wide and the FOV lies within (-pi/2, pi/2), so one shift suffices
-    return any(
-        lo + k * 2.0 * math.pi <= half_right and hi + k * 2.0 * math.pi >= -half_left for k in (-1, 0, 1)
+    if lo <= half_right and hi >= -half_left:
+        return True
+    two_pi = 2.0 * math.pi
+    return (lo - two_pi <= half_right and hi - two_pi >= -half_left) or (
+        lo + two_pi <= half_right and hi + two_pi >= -half_left
     )
 
 
@@ -266,6 +270,7 @@ class Camera:
         occluder_edges: FloatArray,
         rng: np.random.Generator,
         noise: bool,
+        prechecked: bool = False,
     ) -> CameraDetection:
         """Detect one target.
 
@@ -276,9 +281,10 @@ class Camera:
             occluder_edges: (E, 2, 2) building edges and other vehicles' outlines (not ego's, not target's).
             rng: the sensor generator (draws only when ``noise``: one uniform, then 4 normals if detected).
             noise: False: detected iff visible fraction >= ``min_visible_fraction``, box exact.
+            prechecked: the caller has seen :meth:`may_see` return True for this pose and target.
         """
         cfg = self.cfg
-        if not may_see(cfg, ego_pose, target_corners):
+        if not prechecked and not may_see(cfg, ego_pose, target_corners):
             return UNSEEN
         bbox = project_box(cfg, ego_pose, target_box_3d)
         frac = visible_fraction(cfg, ego_pose, target_corners, occluder_edges) if bbox is not None else 0.0

@@ -17,6 +17,7 @@ Where the defaults come from:
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Literal
 
@@ -85,9 +86,14 @@ class CameraConfig(BaseModel):
     @property
     def horizontal_fov_rad(self) -> float:
         """Full horizontal field of view of the undistorted pinhole (2 atan(w / 2 fx)); ~55 deg."""
-        left = math.atan(self.cx_px / self.fx_px)
-        right = math.atan((self.width_px - self.cx_px) / self.fx_px)
+        left, right = self.fov_half_angles_rad
         return left + right
+
+    @functools.cached_property
+    def fov_half_angles_rad(self) -> tuple[float, float]:
+        """(left, right) half angles of the horizontal FOV from the optical axis: atan(cx / fx) and
+        atan((width - cx) / fx)."""
+        return math.atan(self.cx_px / self.fx_px), math.atan((self.width_px - self.cx_px) / self.fx_px)
 
 
 class LidarConfig(BaseModel):

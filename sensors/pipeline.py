@@ -20,7 +20,6 @@ one (or not) changes no other draw. ``v2v_rng`` feeds the equipment draw, broadc
 from __future__ import annotations
 
 import math
-import statistics
 from collections.abc import Sequence
 
 import numpy as np
@@ -119,6 +118,15 @@ def nearby_building_edges(footprints: Footprints, point: FloatArray, radius_m: f
     return e[segment_point_distance(e, point) <= radius_m]
 
 
+def _median(values: list[float]) -> float:
+    """:func:`statistics.median` (0 for no values), the same arithmetic."""
+    n = len(values)
+    if n == 0:
+        return 0.0
+    v = sorted(values)
+    return v[n // 2] if n % 2 else (v[n // 2 - 1] + v[n // 2]) / 2
+
+
 def world_edges(
     snap: Snapshot, footprints: Footprints, ego: int, radius_m: float, corners: FloatArray | None = None
 ) -> tuple[FloatArray, np.ndarray, FloatArray]:
@@ -186,6 +194,7 @@ class SensorPipeline:
         self._scans: dict[str, Scan | _PendingScan] = {}
         self._prev_pose: dict[str, tuple[float, tuple[float, float, float]]] = {}
         self._pose_now: dict[str, tuple[float, tuple[float, float, float]]] = {}
+        self._last_ids: tuple[str, ...] = ()
 
     @property
     def last_scans(self) -> dict[str, Scan]:
@@ -231,16 +240,18 @@ class SensorPipeline:
         noise = cfg.noise
         rows: list[dict[str, object]] = []
         present = set(ids)
-        for key in list(self.fusion.tracks):
-            if key[0] not in present or key[1] not in present:
-                self.fusion.reset(*key)
-        self._prev_pose = {k: v for k, v in self._pose_now.items() if k in present}
+        if ids != self._last_ids:  # a vehicle left: forget its tracks and poses
+            for key in list(self.fusion.tracks):
+                if key[0] not in present or key[1] not in present:
+                    self.fusion.reset(*key)
+            self._pose_now = {k: v for k, v in self._pose_now.items() if k in present}
+            self._last_ids = ids
+        self._prev_pose = self._pose_now
         poses = list(zip(snap.x_m.tolist(), snap.y_m.tolist(), snap.heading_rad.tolist(), strict=True))
         self._pose_now = {vid: (snap.time_s, poses[k]) for k, vid in enumerate(ids)}
         all_corners = snap.corners()
         corner_lists = all_corners.tolist()
-        fit_len = statistics.median(snap.length_m.tolist()) if len(ids) else 0.0
-        fit_wid = statistics.median(snap.width_m.tolist()) if len(ids) else 0.0
+        fit_len, fit_wid = _median(snap.length_m.tolist()), _median(snap.width_m.tolist())
         for i, ego_id in enumerate(ids):
             targets = [j for j in range(len(ids)) if j != i]
             if not targets:
@@ -257,7 +268,9 @@ class SensorPipeline:
                 edges, owner, corners = built
                 box3d = box_points_from_footprint(corners[j], float(snap.height_m[j]))
                 dets.append(
-                    self.camera.observe(pose, box3d, corners[j], edges[owner != j], self.sensor_rng, noise)
+                    self.camera.observe(
+                        pose, box3d, corners[j], edges[owner != j], self.sensor_rng, noise, prechecked=True
+                    )
                 )
             occluders: _Occluders | _LazyEdges = (
                 built
