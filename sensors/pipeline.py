@@ -195,6 +195,8 @@ class SensorPipeline:
         self._prev_pose: dict[str, tuple[float, tuple[float, float, float]]] = {}
         self._pose_now: dict[str, tuple[float, tuple[float, float, float]]] = {}
         self._last_ids: tuple[str, ...] = ()
+        self._receivers: dict[str, bool] = {}
+        self._max_age_s = sensors.fusion.max_age_s
 
     @property
     def last_scans(self) -> dict[str, Scan]:
@@ -266,11 +268,11 @@ class SensorPipeline:
                 if built is None:
                     built = world_edges(snap, self.footprints, i, self._radius_m, all_corners)
                 edges, owner, corners = built
+                # world_edges lists the buildings first, then the targets' outlines in order
+                occ = edges[: len(edges) - 4] if len(targets) == 1 else edges[owner != j]
                 box3d = box_points_from_footprint(corners[j], float(snap.height_m[j]))
                 dets.append(
-                    self.camera.observe(
-                        pose, box3d, corners[j], edges[owner != j], self.sensor_rng, noise, prechecked=True
-                    )
+                    self.camera.observe(pose, box3d, corners[j], occ, self.sensor_rng, noise, prechecked=True)
                 )
             occluders: _Occluders | _LazyEdges = (
                 built
@@ -286,7 +288,7 @@ class SensorPipeline:
                 scan = self._scan(ego_id)
                 seg = segment_arrays(scan, cfg.lidar)
                 edges, owner, _ = occluders.get() if isinstance(occluders, _LazyEdges) else occluders
-                background = edges[owner == OWNER_BUILDING]
+                background = edges[: len(edges) - 4 * len(targets)]
                 cands = scan_candidates(
                     scan, seg, cfg.lidar, cfg.association, fit_len, fit_wid, noise, near, background
                 )
@@ -301,6 +303,13 @@ class SensorPipeline:
             for n, j in enumerate(targets):
                 rows.append(self._row(snap, poses, i, j, dets[n], cands[assoc[n]] if n in assoc else None))
         return rows
+
+    def _can_receive(self, vehicle_id: str) -> bool:
+        """:meth:`~sensors.v2v.V2VNetwork.can_receive`, looked up once per vehicle."""
+        rx = self._receivers.get(vehicle_id)
+        if rx is None:
+            rx = self._receivers[vehicle_id] = self.network.can_receive(vehicle_id)
+        return rx
 
     def _accept(self, cand: Candidate) -> bool:
         """Whether a matched candidate's box fit is good enough to be an association (see
@@ -328,8 +337,8 @@ class SensorPipeline:
         if prev is None or track is None or abs(prev[0] - track.time_s) > 1e-9:
             prev = None
         coop = (
-            self.network.observe(snap, ego_id, tgt_id, self.sensors.fusion.max_age_s, prev, pose)
-            if self.network.can_receive(ego_id)
+            self.network.observe(snap, ego_id, tgt_id, self._max_age_s, prev, pose)
+            if self._can_receive(ego_id)
             else None
         )
         coop_b = coop.centre_ego if coop is not None and math.isfinite(coop.d_m) else None
