@@ -99,12 +99,15 @@ def box_corners(
     Order: rear-right, front-right, front-left, rear-left.
     """
     arrs = [
-        np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in (x_m, y_m, heading_rad, length_m, width_m)
+        v
+        if type(v) is np.ndarray and v.ndim == 1 and v.dtype == np.float64
+        else np.atleast_1d(np.asarray(v, dtype=np.float64))
+        for v in (x_m, y_m, heading_rad, length_m, width_m)
     ]
     if len({a.shape for a in arrs}) > 1:
         arrs = [np.ascontiguousarray(a) for a in np.broadcast_arrays(*arrs)]
     x, y, h, ln, w = arrs
-    return np.asarray(kernels.box_corners(x, y, np.cos(h), np.sin(h), ln, w))
+    return np.asarray(kernels.box_corners(x, y, h, ln, w))
 
 
 def boxes_overlap(corners_a: FloatArray, corners_b: FloatArray) -> bool:

@@ -90,16 +90,17 @@ _LOCAL_CORNERS = ((-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5))
 
 @njit(cache=True)
 def box_corners(
-    x: np.ndarray, y: np.ndarray, c: np.ndarray, s: np.ndarray, length: np.ndarray, width: np.ndarray
+    x: np.ndarray, y: np.ndarray, heading: np.ndarray, length: np.ndarray, width: np.ndarray
 ) -> np.ndarray:
-    """(N, 4, 2) corners of N oriented rectangles (centre, heading cosine/sine, length, width), in the
-    order rear-right, front-right, front-left, rear-left; see ``sensors.geometry.box_corners``."""
+    """(N, 4, 2) corners of N oriented rectangles (centre, heading, length, width), in the order
+    rear-right, front-right, front-left, rear-left; see ``sensors.geometry.box_corners``."""
     out = np.empty((x.shape[0], 4, 2))
     for i in range(x.shape[0]):
+        c, s = math.cos(heading[i]), math.sin(heading[i])
         for k in range(4):
             lx, ly = _LOCAL_CORNERS[k][0] * length[i], _LOCAL_CORNERS[k][1] * width[i]
-            out[i, k, 0] = x[i] + c[i] * lx - s[i] * ly
-            out[i, k, 1] = y[i] + s[i] * lx + c[i] * ly
+            out[i, k, 0] = x[i] + c * lx - s * ly
+            out[i, k, 1] = y[i] + s * lx + c * ly
     return out
 
 
@@ -501,8 +502,8 @@ def warm_up() -> None:
     )
     one, frozen = np.ones(1), np.ones(1)
     frozen.setflags(write=False)
-    box_corners(one, one, one, one, one, one)
-    box_corners(frozen, frozen, one, one, frozen, frozen)  # snapshot fields are read-only
+    box_corners(one, one, one, one, one)
+    box_corners(frozen, frozen, frozen, frozen, frozen)  # snapshot fields are read-only
     box = np.zeros((8, 3))
     box[:4, :2] = box[4:, :2] = np.array([[2.0, -0.1], [2.4, -0.1], [2.4, 0.1], [2.0, 0.1]])
     box[4:, 2] = 0.2
