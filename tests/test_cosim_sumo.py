@@ -11,7 +11,7 @@ import pytest
 
 from cosim import scenario
 from cosim.cli import main
-from cosim.config import SimulateConfig
+from cosim.config import SimulateConfig, load_simulate_config
 from cosim.driver import DriverParams, speed_profile
 from cosim.networks import build_network, load_network, resolve_network
 from cosim.paths import conflicting_pairs, enumerate_paths
@@ -311,3 +311,20 @@ def test_state_reset_equals_a_network_reload(monkeypatch: pytest.MonkeyPatch) ->
     pd.testing.assert_frame_equal(pd.DataFrame([r.run for r in fast]), pd.DataFrame([r.run for r in slow]))
     frames = [pd.DataFrame([f for r in runs for f in r.frames]) for runs in (fast, slow)]
     pd.testing.assert_frame_equal(frames[0], frames[1])
+
+
+def test_bench_reports_failed_runs(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Regression: a failing run is fast, so the benchmark must count failures instead of timing them."""
+    from cosim import runner
+    from cosim.bench import bench_simulate
+
+    cfg = load_simulate_config(None, [])
+    ok = bench_simulate(resolve_network("cross4"), cfg, 2, 0, sensing=True, repeat=1)
+    assert ok.failed_runs == 0 and ok.ratio > 0 and ok.sim_steps > 0
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(runner, "_drive", broken)
+    bad = bench_simulate(resolve_network("cross4"), cfg, 2, 0, sensing=False, repeat=1)
+    assert bad.failed_runs == 2
