@@ -228,7 +228,8 @@ def _drive(
     half_diag = [float(np.hypot(session.length_m, session.width_m))] * 2
     diag = (half_diag[0] + half_diag[1]) / 2  # as _geometry computes it from the snapshot sizes
     far_m = diag + near_m
-    hypot = np.hypot
+    hypot = math.hypot
+    steps_for_v2v = pipeline is not None and pipeline.uses_sim_steps
     frame_states: list[tuple[int, StepState]] = []
     extras: list[dict[str, Any]] = []
     sumo_hit_step = -1
@@ -240,11 +241,11 @@ def _drive(
         present = state.ids
         session.set_speeds({vid: speeds[n] for vid, speeds in commands if vid in present})
         # speeds and arc positions are read only where used: frames (rows, the end check), V2V steps
-        v2v_due = pipeline is not None and pipeline.needs_step(round(state.time_s + dt, 3), present)
+        v2v_due = steps_for_v2v and pipeline.needs_step(round(state.time_s + dt, 3), present)
         state = session.step(v2v_due or n % k == 0)
         if len(state.ids) == 2:
             xs, ys = state.x_m, state.y_m
-            centre = float(hypot(xs[1] - xs[0], ys[1] - ys[0]))
+            centre = hypot(xs[1] - xs[0], ys[1] - ys[0])
             if centre > far_m:  # the boxes can neither touch nor be a near miss (see _geometry)
                 gap = centre - diag
             elif (

@@ -221,6 +221,11 @@ class SensorPipeline:
         """V2V equipment per vehicle id, drawn once in ``__init__`` from ``v2v_rng``."""
         return dict(self.network.equipped)
 
+    @property
+    def uses_sim_steps(self) -> bool:
+        """Whether :meth:`on_sim_step` ever has work (the realistic V2V channel); False: frames only."""
+        return not self.network.channel.ideal
+
     def needs_step(self, time_s: float, present: Sequence[str]) -> bool:
         """Whether :meth:`on_sim_step` at ``time_s`` (vehicles ``present``) has work to do; the caller may
         skip the snapshot and the call otherwise (see :meth:`~sensors.v2v.V2VNetwork.due`)."""
