@@ -212,23 +212,31 @@ def may_see(
     """Cheap exact pre-test of :func:`visible_fraction`: False only when the fraction is surely 0.
     ``target_corners``: the (4, 2) footprint, as an array or as nested lists.
 
-    Every footprint point lies in the corners' circle about their mean; the fraction is 0 when that
-    circle lies beyond ``max_range_m``, behind the camera, or wholly outside the horizontal FOV (its
-    bearing interval misses ``[-half_left, half_right]``). Scalar math only (a few microseconds).
+    Every footprint point lies in the corners' circle about their mean (see :func:`may_see_circle`).
     """
-    ex, ey, eh = ego_pose
-    ce, se = math.cos(eh), math.sin(eh)
-    cam_x = ex + ce * cfg.forward_m - se * cfg.lateral_m
-    cam_y = ey + se * cfg.forward_m + ce * cfg.lateral_m
     pts = target_corners if isinstance(target_corners, list) else np.reshape(target_corners, (4, 2)).tolist()
     (x0, y0), (x1, y1), (x2, y2), (x3, y3) = pts
     mx, my = 0.25 * (x0 + x1 + x2 + x3), 0.25 * (y0 + y1 + y2 + y3)
     hyp = math.hypot
     rad = max(hyp(x0 - mx, y0 - my), hyp(x1 - mx, y1 - my), hyp(x2 - mx, y2 - my), hyp(x3 - mx, y3 - my))
-    rad += 1e-6
+    return may_see_circle(cfg, ego_pose, mx, my, rad)
+
+
+def may_see_circle(
+    cfg: CameraConfig, ego_pose: tuple[float, float, float], cx_m: float, cy_m: float, radius_m: float
+) -> bool:
+    """:func:`may_see` for a target known to lie within ``radius_m`` of ``(cx_m, cy_m)`` (a box: its
+    centre and half diagonal). The fraction is 0 when that circle (widened by 1 um for rounding) lies
+    beyond ``max_range_m``, behind the camera, or wholly outside the horizontal FOV (its bearing interval
+    misses ``[-half_left, half_right]``). Scalar math only (a few microseconds)."""
+    ex, ey, eh = ego_pose
+    ce, se = math.cos(eh), math.sin(eh)
+    cam_x = ex + ce * cfg.forward_m - se * cfg.lateral_m
+    cam_y = ey + se * cfg.forward_m + ce * cfg.lateral_m
+    rad = radius_m + 1e-6
     c, s = math.cos(eh + cfg.yaw_rad), math.sin(eh + cfg.yaw_rad)
-    fwd = c * (mx - cam_x) + s * (my - cam_y)
-    left = -s * (mx - cam_x) + c * (my - cam_y)
+    fwd = c * (cx_m - cam_x) + s * (cy_m - cam_y)
+    left = -s * (cx_m - cam_x) + c * (cy_m - cam_y)
     dist = math.hypot(fwd, left)
     if dist - rad > cfg.max_range_m * (1.0 + 1e-9) + 1e-6 or fwd + rad <= _NEAR_M:
         return False

@@ -25,7 +25,14 @@ from collections.abc import Sequence
 import numpy as np
 
 from sensors.association import Candidate, associate, scan_candidates
-from sensors.camera import UNSEEN, Camera, CameraDetection, box_points_from_footprint, fov_polygon
+from sensors.camera import (
+    UNSEEN,
+    Camera,
+    CameraDetection,
+    box_points_from_footprint,
+    fov_polygon,
+    may_see_circle,
+)
 from sensors.config import SensorsConfig, V2VConfig
 from sensors.errors import GeometryError
 from sensors.fusion import Fusion, polar_to_b
@@ -50,7 +57,7 @@ class _LazyEdges:
     """:func:`world_edges` of one ego, computed on first use (frames without a visible target skip it)."""
 
     def __init__(
-        self, snap: Snapshot, footprints: Footprints, ego: int, radius_m: float, corners: FloatArray
+        self, snap: Snapshot, footprints: Footprints, ego: int, radius_m: float, corners: FloatArray | None
     ):
         self._args = (snap, footprints, ego, radius_m, corners)
         self._value: _Occluders | None = None
@@ -244,6 +251,7 @@ class SensorPipeline:
         if len(set(ids)) != len(ids):
             raise GeometryError(f"frame {frame}: duplicate vehicle ids in snapshot {ids}")
         cfg = self.sensors
+        cam_cfg = cfg.camera
         noise = cfg.noise
         rows: list[dict[str, object]] = []
         present = set(ids)
@@ -256,9 +264,10 @@ class SensorPipeline:
         self._prev_pose = self._pose_now
         poses = list(zip(snap.x_m.tolist(), snap.y_m.tolist(), snap.heading_rad.tolist(), strict=True))
         self._pose_now = {vid: (snap.time_s, poses[k]) for k, vid in enumerate(ids)}
-        all_corners = snap.corners()
-        corner_lists = all_corners.tolist()
-        fit_len, fit_wid = _median(snap.length_m.tolist()), _median(snap.width_m.tolist())
+        lengths, widths = snap.length_m.tolist(), snap.width_m.tolist()
+        half_diag = [0.5 * math.hypot(ln, w) for ln, w in zip(lengths, widths, strict=True)]
+        all_corners: FloatArray | None = None  # computed once a target is in view
+        fit_len, fit_wid = _median(lengths), _median(widths)
         for i, ego_id in enumerate(ids):
             targets = [j for j in range(len(ids)) if j != i]
             if not targets:
@@ -267,10 +276,12 @@ class SensorPipeline:
             built: _Occluders | None = None
             dets = []
             for j in targets:
-                if not self.camera.may_see(pose, corner_lists[j]):
+                if not may_see_circle(cam_cfg, pose, poses[j][0], poses[j][1], half_diag[j]):
                     dets.append(UNSEEN)
                     continue
                 if built is None:
+                    if all_corners is None:
+                        all_corners = snap.corners()
                     built = world_edges(snap, self.footprints, i, self._radius_m, all_corners)
                 edges, owner, corners = built
                 # world_edges lists the buildings first, then the targets' outlines in order
