@@ -104,6 +104,29 @@ def box_corners(
     return out
 
 
+@njit(cache=True)
+def occluder_edges(
+    building: np.ndarray, corners: np.ndarray, ego: int, owner_building: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Building edges (B, 2, 2) then the outline edges of every vehicle of ``corners`` (N, 4, 2) but
+    ``ego`` (edge k of a box runs from corner k to corner k + 1), with their owners (building label or
+    vehicle index); see ``sensors.pipeline.world_edges``."""
+    nb, n = building.shape[0], corners.shape[0]
+    out = np.empty((nb + 4 * max(n - 1, 0), 2, 2))
+    owner = np.full(out.shape[0], owner_building, dtype=np.int64)
+    out[:nb] = building
+    m = nb
+    for v in range(n):
+        if v == ego:
+            continue
+        for k in range(4):
+            out[m, 0, 0], out[m, 0, 1] = corners[v, k, 0], corners[v, k, 1]
+            out[m, 1, 0], out[m, 1, 1] = corners[v, (k + 1) % 4, 0], corners[v, (k + 1) % 4, 1]
+            owner[m] = v
+            m += 1
+    return out, owner
+
+
 @njit(cache=True, error_model="numpy")
 def blocked(p0: np.ndarray, p1: np.ndarray, edges: np.ndarray) -> np.ndarray:
     """(M,) whether any edge (E, 2, 2) crosses sight line p0[m] -> p1[m] strictly inside it; see

@@ -24,6 +24,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from sensors import kernels
 from sensors.association import Candidate, associate, scan_candidates
 from sensors.camera import (
     UNSEEN,
@@ -39,7 +40,6 @@ from sensors.fusion import Fusion, polar_to_b
 from sensors.geometry import (
     FloatArray,
     Footprints,
-    box_edges,
     range_bearing_xy,
     segment_point_distance,
     world_to_ego_xy,
@@ -144,14 +144,12 @@ def world_edges(
     snapshot's :meth:`~sensors.snapshot.Snapshot.corners` if already computed.
     """
     corners = snap.corners() if corners is None else corners
-    b = nearby_building_edges(footprints, np.array([snap.x_m[ego], snap.y_m[ego]]), radius_m)
-    others = [k for k in range(len(snap.ids)) if k != ego]
-    n_b, n_v = len(b), 4 * len(others)
-    edges = np.empty((n_b + n_v, 2, 2))
-    edges[:n_b] = b
-    edges[n_b:] = box_edges(corners[others])
-    owner = np.full(n_b + n_v, OWNER_BUILDING, dtype=np.int64)
-    owner[n_b:] = np.repeat(np.asarray(others, dtype=np.int64), 4)
+    b = footprints.edges
+    if len(b) >= CULL_MIN_EDGES:
+        b = np.ascontiguousarray(
+            nearby_building_edges(footprints, np.array([snap.x_m[ego], snap.y_m[ego]]), radius_m)
+        )
+    edges, owner = kernels.occluder_edges(b, corners, ego, OWNER_BUILDING)
     return edges, owner, corners
 
 
