@@ -537,8 +537,8 @@ def warm_up() -> None:
     idx = np.zeros(8, dtype=np.int64)
     scan_returns(r, idx, idx, r, r, 0.0, 0.0, 0.0, 0.1, 5.0, -1)
     scan_returns(r, idx, idx, r[:0], r[:0], 0.0, 0.0, 0.0, 0.1, 5.0, -1)
-    valid = np.flatnonzero(np.isfinite(r))
-    segment_scan(r, valid, np.cos(ang[valid]), np.sin(ang[valid]), 0.15, 3.0, 2, 0.45)
+    valid, px, py = scan_points(r, np.cos(ang), np.sin(ang))
+    segment_scan(r, valid, px, py, 0.15, 3.0, 2, 0.45)
 
 
 @njit(cache=True)
@@ -577,6 +577,27 @@ def scan_returns(
         else:
             out[k], owner[k] = rk, edge_owner[idx[k]] if idx[k] >= 0 else owner_none
     return out, owner
+
+
+@njit(cache=True)
+def scan_points(
+    r: np.ndarray, cos_a: np.ndarray, sin_a: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(valid ray indices (V,), px (V,), py (V,)) of a scan's finite returns in the LiDAR frame, from
+    the ray angles' cosines and sines (R,)."""
+    n = r.shape[0]
+    valid = np.empty(n, dtype=np.int64)
+    v = 0
+    for k in range(n):
+        if math.isfinite(r[k]):
+            valid[v] = k
+            v += 1
+    valid = valid[:v].copy()
+    px, py = np.empty(v), np.empty(v)
+    for i in range(v):
+        k = valid[i]
+        px[i], py[i] = r[k] * cos_a[k], r[k] * sin_a[k]
+    return valid, px, py
 
 
 # ---- LiDAR segmentation (sensors.lidar.segment) ------------------------------------------------------

@@ -105,6 +105,16 @@ def _ray_angles(n_rays: int) -> FloatArray:
     return ang
 
 
+@functools.lru_cache(maxsize=8)
+def _ray_trig(n_rays: int) -> tuple[FloatArray, FloatArray]:
+    """Read-only cosines and sines of the ray angles of an ``n_rays`` scan."""
+    ang = _ray_angles(n_rays)
+    c, s = np.cos(ang), np.sin(ang)
+    c.setflags(write=False)
+    s.setflags(write=False)
+    return c, s
+
+
 def ray_angles(cfg: LidarConfig) -> FloatArray:
     """(R,) ray angles in the LiDAR frame, radians, starting at 0 (one read-only array per ray count)."""
     return _ray_angles(cfg.n_rays)
@@ -214,22 +224,14 @@ def segment_arrays(scan: Scan, cfg: LidarConfig) -> Segmentation:
     ``orphan_gap_m`` (a box side seen at grazing incidence returns sparse points far apart, the last one
     often alone; without it the rectangle fit would not know the side is there)."""
     r = scan.ranges_m
-    valid = np.flatnonzero(np.isfinite(r)).astype(np.int64)
-    rv = r[valid]
-    ang = scan.angles_rad[valid]
-    pts = np.column_stack([rv * np.cos(ang), rv * np.sin(ang)])
+    cos_a, sin_a = _ray_trig(len(r))
+    valid, px, py = kernels.scan_points(r, cos_a, sin_a)
+    pts = np.column_stack([px, py])
     if len(valid) == 0:
         empty = np.zeros(0, dtype=np.int64)
         return Segmentation(valid, pts, empty, empty, empty)
     order, starts, lens = kernels.segment_scan(
-        r,
-        valid,
-        np.ascontiguousarray(pts[:, 0]),
-        np.ascontiguousarray(pts[:, 1]),
-        cfg.cluster_gap_m,
-        cfg.cluster_gap_factor,
-        cfg.max_missing_rays,
-        cfg.orphan_gap_m,
+        r, valid, px, py, cfg.cluster_gap_m, cfg.cluster_gap_factor, cfg.max_missing_rays, cfg.orphan_gap_m
     )
     return Segmentation(valid, pts, order, starts, lens)
 
