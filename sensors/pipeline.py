@@ -216,7 +216,9 @@ class SensorPipeline:
         edges, owner, _ = occluders.get() if isinstance(occluders, _LazyEdges) else occluders
         rng = None
         if seed_key is not None:
-            rng = np.random.default_rng(np.random.SeedSequence(self._lidar_entropy, spawn_key=seed_key))
+            rng = np.random.Generator(
+                np.random.PCG64(np.random.SeedSequence(self._lidar_entropy, spawn_key=seed_key))
+            )
         scan = self.lidar.scan(pose, edges, owner, rng, rng is not None)
         self._scans[ego_id] = scan
         return scan
