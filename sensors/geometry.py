@@ -336,6 +336,7 @@ def cast_scan_rays(
     angles_rad: FloatArray,
     edges: FloatArray,
     max_range_m: float,
+    direction_trig: tuple[FloatArray, FloatArray] | None = None,
 ) -> tuple[FloatArray, NDArray[np.int64]]:
     """:func:`cast_rays` for a uniform scan: ray k points at ``heading_rad + angles_rad[k]`` with
     ``angles_rad[k] = k * 2 pi / R``. Same result, bit for bit, but each edge is only tested against
@@ -343,7 +344,8 @@ def cast_scan_rays(
 
     Every (ray, edge) pair that is tested uses exactly the arithmetic of :func:`cast_rays`, the untested
     pairs cannot hit, and ties keep the lowest edge index, so ranges and edge indices are identical. The
-    loop runs compiled (:func:`sensors.kernels.cast_scan`).
+    loop runs compiled (:func:`sensors.kernels.cast_scan`). ``direction_trig``: the rays' direction
+    cosines and sines when the caller has them (else ``np.cos`` / ``np.sin`` of the directions).
     """
     o = np.asarray(origin, dtype=np.float64).reshape(2)
     ang = np.asarray(angles_rad, dtype=np.float64).reshape(-1)
@@ -351,8 +353,11 @@ def cast_scan_rays(
     e = np.ascontiguousarray(edges, dtype=np.float64).reshape(-1, 2, 2)
     if len(e) == 0 or n == 0:
         return np.full(n, np.inf), np.full(n, -1, dtype=np.int64)
-    dirs = ang + heading_rad
+    if direction_trig is None:
+        dirs = ang + heading_rad
+        direction_trig = (np.cos(dirs), np.sin(dirs))
+    cos_d, sin_d = direction_trig
     r, idx = kernels.cast_scan(
-        float(o[0]), float(o[1]), float(heading_rad), np.cos(dirs), np.sin(dirs), e, float(max_range_m), 3
+        float(o[0]), float(o[1]), float(heading_rad), cos_d, sin_d, e, float(max_range_m), 3
     )
     return np.asarray(r), np.asarray(idx, dtype=np.int64)

@@ -155,7 +155,11 @@ def cast_scan(
     """
     pose = lidar_pose(cfg, ego_pose)
     ang = ray_angles(cfg)
-    r, idx = cast_scan_rays(np.array(pose[:2]), pose[2], ang, edges, cfg.max_range_m)
+    # ray directions by rotating the cached ray-angle table (within an ulp of cos/sin of the sum)
+    cos_a, sin_a = _ray_trig(len(ang))
+    ch, sh = math.cos(pose[2]), math.sin(pose[2])
+    trig = (cos_a * ch - sin_a * sh, sin_a * ch + cos_a * sh)
+    r, idx = cast_scan_rays(np.array(pose[:2]), pose[2], ang, edges, cfg.max_range_m, trig)
     if draws is None:
         draws = draw_noise(cfg, rng, noise)
     normals, uniforms = draws if draws is not None else (_EMPTY, _EMPTY)
