@@ -1,6 +1,7 @@
 """Cost of sensor synthesis per (ego, target) pair-frame on a hand-built two-vehicle crossing.
 
-``measure()`` is what ``sightline bench sensors`` prints; ``python -m sensors.bench`` runs it alone.
+``python -m sensors.bench`` prints ``measure()`` for noise on/off and both channels, after
+:func:`sensors.pipeline.warm_up` (``sightline bench sensors`` times the whole simulate loop instead).
 The scene: two QCars crossing at a block corner with ``n_buildings`` 4-edge buildings around, 37 Hz
 sim steps with a sensor frame every 5th, so it counts ``on_sim_step`` (V2V) as cosim calls it.
 """
@@ -14,7 +15,7 @@ import numpy as np
 
 from sensors.config import ChannelConfig, SensorsConfig, V2VConfig
 from sensors.geometry import Footprints
-from sensors.pipeline import SensorPipeline
+from sensors.pipeline import SensorPipeline, warm_up
 from sensors.snapshot import Snapshot
 
 
@@ -74,6 +75,7 @@ def measure(
 
 
 if __name__ == "__main__":
+    warm_up()
     for noise in (True, False):
         for realistic in (False, True):
             r = measure(noise=noise, realistic=realistic)
