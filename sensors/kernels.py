@@ -127,26 +127,31 @@ def occluder_edges(
     return out, owner
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _sight_blocked(x0: float, y0: float, x1: float, y1: float, edges: np.ndarray) -> bool:
+    """Whether an edge (E, 2, 2) crosses the sight line (x0, y0) -> (x1, y1) strictly inside it
+    (parallel pairs never block)."""
+    dx, dy = x1 - x0, y1 - y0
+    for e in range(edges.shape[0]):
+        fx, fy = edges[e, 1, 0] - edges[e, 0, 0], edges[e, 1, 1] - edges[e, 0, 1]
+        denom = dx * fy - dy * fx
+        if abs(denom) < 1e-12:
+            continue
+        wx, wy = edges[e, 0, 0] - x0, edges[e, 0, 1] - y0
+        t = (wx * fy - wy * fx) / denom
+        u = (wx * dy - wy * dx) / denom
+        if t > 1e-9 and t < 1.0 - 1e-9 and u >= 0.0 and u <= 1.0:
+            return True
+    return False
+
+
 @njit(cache=True, error_model="numpy")
 def blocked(p0: np.ndarray, p1: np.ndarray, edges: np.ndarray) -> np.ndarray:
     """(M,) whether any edge (E, 2, 2) crosses sight line p0[m] -> p1[m] strictly inside it; see
     ``segments_blocked`` (parallel pairs never block)."""
-    m = p0.shape[0]
-    out = np.zeros(m, dtype=np.bool_)
-    eps = 1e-9
-    for i in range(m):
-        dx, dy = p1[i, 0] - p0[i, 0], p1[i, 1] - p0[i, 1]
-        for e in range(edges.shape[0]):
-            fx, fy = edges[e, 1, 0] - edges[e, 0, 0], edges[e, 1, 1] - edges[e, 0, 1]
-            denom = dx * fy - dy * fx
-            if abs(denom) < 1e-12:
-                continue
-            wx, wy = edges[e, 0, 0] - p0[i, 0], edges[e, 0, 1] - p0[i, 1]
-            t = (wx * fy - wy * fx) / denom
-            u = (wx * dy - wy * dx) / denom
-            if t > eps and t < 1.0 - eps and u >= 0.0 and u <= 1.0:
-                out[i] = True
-                break
+    out = np.zeros(p0.shape[0], dtype=np.bool_)
+    for i in range(p0.shape[0]):
+        out[i] = _sight_blocked(p0[i, 0], p0[i, 1], p1[i, 0], p1[i, 1], edges)
     return out
 
 
@@ -475,18 +480,7 @@ def visible_fraction(
                 bx > near_m and -half_left <= bearing <= half_right and math.hypot(bx, by) <= max_range_m
             ):
                 continue
-            hidden = False
-            for e in range(edges.shape[0]):
-                gx, gy = edges[e, 1, 0] - edges[e, 0, 0], edges[e, 1, 1] - edges[e, 0, 1]
-                denom = dx * gy - dy * gx
-                if abs(denom) < 1e-12:
-                    continue
-                wx, wy = edges[e, 0, 0] - cam_x, edges[e, 0, 1] - cam_y
-                tt = (wx * gy - wy * gx) / denom
-                uu = (wx * dy - wy * dx) / denom
-                if tt > 1e-9 and tt < 1.0 - 1e-9 and uu >= 0.0 and uu <= 1.0:
-                    hidden = True
-                    break
+            hidden = _sight_blocked(cam_x, cam_y, px, py, edges)
             if not hidden:
                 seen += 1
     return seen / total if total else 0.0
