@@ -11,10 +11,11 @@ within ``max_centre_ambiguity_m``, see :class:`~sensors.config.AssociationConfig
 frame falls back to ``coop``.
 
 Randomness: ``sensor_rng`` feeds the camera noise (nothing is drawn when ``sensors.noise`` is False) and,
-once at construction, the entropy of the LiDAR noise: the scan of frame f and ego k draws from its own
-``SeedSequence(entropy, spawn_key=(f, k))``, so a scan costs draws only when it is cast and casting
-one (or not) changes no other draw. ``v2v_rng`` feeds the equipment draw, broadcast phases and channel
-(see :class:`~sensors.v2v.V2VNetwork`).
+once at construction, the key of the LiDAR noise: the scan of frame f and ego k draws from the
+counter-based Philox generator with that key and the counter set to (0, 0, f, k) (a scan takes a few
+hundred counter steps of the lowest word, so the scans' streams never overlap); a scan costs draws only
+when it is cast, and casting one (or not) changes no other draw. ``v2v_rng`` feeds the equipment draw,
+broadcast phases and channel (see :class:`~sensors.v2v.V2VNetwork`).
 """
 
 from __future__ import annotations
@@ -189,7 +190,9 @@ class SensorPipeline:
         self.footprints = footprints
         self.vehicle_ids = tuple(vehicle_ids)
         self.sensor_rng = sensor_rng
-        self._lidar_entropy = int(sensor_rng.integers(2**63)) if sensors.noise else 0
+        self._lidar_bits = np.random.Philox(key=int(sensor_rng.integers(2**63)) if sensors.noise else 0)
+        self._lidar_rng = np.random.Generator(self._lidar_bits)
+        self._lidar_state = self._lidar_bits.state
         self._ego_key = {vid: k for k, vid in enumerate(self.vehicle_ids)}
         self.camera: Camera = build_sensor("camera", sensors)
         self.lidar: Lidar = build_sensor("lidar", sensors)
@@ -216,9 +219,11 @@ class SensorPipeline:
         edges, owner, _ = occluders.get() if isinstance(occluders, _LazyEdges) else occluders
         rng = None
         if seed_key is not None:
-            rng = np.random.Generator(
-                np.random.PCG64(np.random.SeedSequence(self._lidar_entropy, spawn_key=seed_key))
-            )
+            frame, ego = seed_key
+            state = self._lidar_state
+            state["state"]["counter"] = np.array([0, 0, frame, ego], dtype=np.uint64)
+            self._lidar_bits.state = state  # also clears the generator's buffered words
+            rng = self._lidar_rng
         scan = self.lidar.scan(pose, edges, owner, rng, rng is not None)
         self._scans[ego_id] = scan
         return scan
