@@ -361,11 +361,28 @@ class V2VNetwork:
         if t <= self._last_time + _EPS_S:
             return
         self._last_time = t
-        present = {vid: k for k, vid in enumerate(snap.ids)}
-        for sender in self.ids:
-            if self.equipped[sender] and sender in present:
-                self._broadcast(snap, present, sender)
-        self._deliver(t)
+        ids = snap.ids
+        xs, ys, hs, vs = (
+            snap.x_m.tolist(),
+            snap.y_m.tolist(),
+            snap.heading_rad.tolist(),
+            snap.speed_mps.tolist(),
+        )
+        off = self.cfg.rear_axle_offset_m
+        for k, sender in enumerate(ids):
+            if not self.equipped.get(sender, False):
+                continue
+            xr, yr = rear_axle_position(xs[k], ys[k], hs[k], off)
+            msg = V2VMessage(sender, t, xr, yr, hs[k], vs[k], t)
+            for receiver in ids:
+                if receiver == sender or not self.can_receive(receiver):
+                    continue
+                key = (receiver, sender)
+                cur = self._latest.get(key)
+                if cur is not None:
+                    self._previous[key] = cur
+                self._latest[key] = msg
+                self._new.add(key)
 
     def _broadcast(self, snap: Snapshot, present: dict[str, int], sender: str) -> None:
         """One message of ``sender`` carrying its state in ``snap``, through the channel to every
