@@ -405,7 +405,7 @@ class SensorPipeline:
         }
 
 
-__all__ = ["ROW_KEYS", "SensorPipeline", "camera_fov", "polar_to_b", "scan_world"]
+__all__ = ["ROW_KEYS", "SensorPipeline", "camera_fov", "polar_to_b", "scan_world", "warm_up"]
 
 
 def warm_up() -> None:
