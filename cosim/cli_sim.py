@@ -81,7 +81,9 @@ def _bench(
 
 def bench_simulate_cmd(
     network: Annotated[str, typer.Option("--network", "-n")] = "cross4",
-    runs: Annotated[int, typer.Option("--runs", min=1)] = 40,
+    runs: Annotated[
+        int, typer.Option("--runs", min=1, help="Runs per pass (200: a stable mix of run lengths).")
+    ] = 200,
     seed: Annotated[int, typer.Option("--seed", min=0)] = 0,
     json_file: Annotated[Path | None, typer.Option("--json", help="Save the figures as JSON.")] = None,
     repeat: Annotated[int, typer.Option("--repeat", min=1, help="Timed passes; the fastest counts.")] = 3,
@@ -93,7 +95,9 @@ def bench_simulate_cmd(
 
 def bench_sensors_cmd(
     network: Annotated[str, typer.Option("--network", "-n")] = "cross4",
-    runs: Annotated[int, typer.Option("--runs", min=1)] = 40,
+    runs: Annotated[
+        int, typer.Option("--runs", min=1, help="Runs per pass (200: a stable mix of run lengths).")
+    ] = 200,
     seed: Annotated[int, typer.Option("--seed", min=0)] = 0,
     json_file: Annotated[Path | None, typer.Option("--json", help="Save the figures as JSON.")] = None,
     repeat: Annotated[int, typer.Option("--repeat", min=1, help="Timed passes; the fastest counts.")] = 3,
