@@ -79,14 +79,21 @@ def _bench(
         raise typer.Exit(1)
 
 
+BenchNetworkOpt = Annotated[str, typer.Option("--network", "-n")]
+BenchRunsOpt = Annotated[
+    int, typer.Option("--runs", min=1, help="Runs per pass (200: a stable mix of run lengths).")
+]
+BenchSeedOpt = Annotated[int, typer.Option("--seed", min=0)]
+BenchJsonOpt = Annotated[Path | None, typer.Option("--json", help="Save the figures as JSON.")]
+BenchRepeatOpt = Annotated[int, typer.Option("--repeat", min=1, help="Timed passes; the fastest counts.")]
+
+
 def bench_simulate_cmd(
-    network: Annotated[str, typer.Option("--network", "-n")] = "cross4",
-    runs: Annotated[
-        int, typer.Option("--runs", min=1, help="Runs per pass (200: a stable mix of run lengths).")
-    ] = 200,
-    seed: Annotated[int, typer.Option("--seed", min=0)] = 0,
-    json_file: Annotated[Path | None, typer.Option("--json", help="Save the figures as JSON.")] = None,
-    repeat: Annotated[int, typer.Option("--repeat", min=1, help="Timed passes; the fastest counts.")] = 3,
+    network: BenchNetworkOpt = "cross4",
+    runs: BenchRunsOpt = 200,
+    seed: BenchSeedOpt = 0,
+    json_file: BenchJsonOpt = None,
+    repeat: BenchRepeatOpt = 3,
     set_: SetOpt = None,
 ) -> None:
     """simulate (ground truth only) runs/s beside a bare libsumo loop; the ratio is the last line."""
@@ -94,13 +101,11 @@ def bench_simulate_cmd(
 
 
 def bench_sensors_cmd(
-    network: Annotated[str, typer.Option("--network", "-n")] = "cross4",
-    runs: Annotated[
-        int, typer.Option("--runs", min=1, help="Runs per pass (200: a stable mix of run lengths).")
-    ] = 200,
-    seed: Annotated[int, typer.Option("--seed", min=0)] = 0,
-    json_file: Annotated[Path | None, typer.Option("--json", help="Save the figures as JSON.")] = None,
-    repeat: Annotated[int, typer.Option("--repeat", min=1, help="Timed passes; the fastest counts.")] = 3,
+    network: BenchNetworkOpt = "cross4",
+    runs: BenchRunsOpt = 200,
+    seed: BenchSeedOpt = 0,
+    json_file: BenchJsonOpt = None,
+    repeat: BenchRepeatOpt = 3,
     set_: SetOpt = None,
 ) -> None:
     """simulate with sensors runs/s beside the bare libsumo loop, and the sensor cost per frame."""

@@ -147,15 +147,8 @@ def visible_fraction(
     The sample points are ``samples_per_face`` evenly spaced points (ends included) on each side of the
     footprint whose outward normal points at the camera; none when the camera is inside the footprint
     (fraction 0). Counted in :func:`sensors.kernels.visible_fraction`."""
-    cam_x, cam_y, cam_h = mount_pose_world(*ego_pose, cfg.forward_m, cfg.lateral_m, cfg.yaw_rad)
     c = np.ascontiguousarray(target_corners, dtype=np.float64).reshape(4, 2)
-    # cheap exact pre-test: every footprint point lies within the corners' circle about their mean, so
-    # when that circle is out of range no sample point can pass ``d <= max_range_m`` (fraction 0)
-    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = c.tolist()
-    mx, my = 0.25 * (x0 + x1 + x2 + x3), 0.25 * (y0 + y1 + y2 + y3)
-    rad = max(math.hypot(x - mx, y - my) for x, y in ((x0, y0), (x1, y1), (x2, y2), (x3, y3)))
-    if math.hypot(mx - cam_x, my - cam_y) - rad > cfg.max_range_m * (1.0 + 1e-9) + 1e-6:
-        return 0.0
+    cam_x, cam_y, cam_h = mount_pose_world(*ego_pose, cfg.forward_m, cfg.lateral_m, cfg.yaw_rad)
     half_left, half_right = cfg.fov_half_angles_rad
     edges = np.ascontiguousarray(occluder_edges, dtype=np.float64).reshape(-1, 2, 2)
     return float(
@@ -264,12 +257,6 @@ class Camera:
     def __init__(self, cfg: CameraConfig) -> None:
         self.cfg = cfg
 
-    def may_see(
-        self, ego_pose: tuple[float, float, float], target_corners: FloatArray | list[list[float]]
-    ) -> bool:
-        """See :func:`may_see`; when False, :meth:`observe` would report :data:`UNSEEN` and draw nothing."""
-        return may_see(self.cfg, ego_pose, target_corners)
-
     def observe(
         self,
         ego_pose: tuple[float, float, float],
@@ -289,7 +276,8 @@ class Camera:
             occluder_edges: (E, 2, 2) building edges and other vehicles' outlines (not ego's, not target's).
             rng: the sensor generator (draws only when ``noise``: one uniform, then 4 normals if detected).
             noise: False: detected iff visible fraction >= ``min_visible_fraction``, box exact.
-            prechecked: the caller has seen :meth:`may_see` return True for this pose and target.
+            prechecked: the caller has seen :func:`may_see` (or :func:`may_see_circle`) return True for
+                this pose and target.
         """
         cfg = self.cfg
         if not prechecked and not may_see(cfg, ego_pose, target_corners):

@@ -264,20 +264,6 @@ def segment_point_distance(edges: FloatArray, point: FloatArray) -> FloatArray:
     return np.asarray(np.hypot(*(closest - p).T))
 
 
-def segments_blocked(p0: FloatArray, p1: FloatArray, edges: FloatArray) -> BoolArray:
-    """For M sight lines p0[m] -> p1[m] ((M, 2) each), whether any of the E segments (E, 2, 2) crosses them.
-
-    Touching at the sight line's end points counts as blocked only strictly inside (0, 1) along it, so
-    a sample point lying on an occluder's own outline is not blocked by that outline.
-    """
-    a = np.ascontiguousarray(np.atleast_2d(np.asarray(p0, dtype=np.float64)))
-    b = np.ascontiguousarray(np.atleast_2d(np.asarray(p1, dtype=np.float64)))
-    e = np.ascontiguousarray(edges, dtype=np.float64).reshape(-1, 2, 2)
-    if len(e) == 0:
-        return np.zeros(len(a), dtype=bool)
-    return np.asarray(kernels.blocked(a, b, e), dtype=bool)
-
-
 def cast_rays(
     origin: FloatArray, directions_rad: FloatArray, edges: FloatArray, max_range_m: float
 ) -> tuple[FloatArray, NDArray[np.int64]]:

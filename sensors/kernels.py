@@ -3,11 +3,12 @@ otherwise spread over hundreds of tiny array calls.
 
 Each kernel is the loop form of a documented function elsewhere and is only called through it:
 :func:`cast_scan` and :func:`scan_returns` by :func:`sensors.lidar.cast_scan` (via
-:func:`sensors.geometry.cast_scan_rays`), :func:`segment_scan` by :func:`sensors.lidar.segment_arrays`,
-:func:`candidates` (with :func:`fit_rectangle`, :func:`fit_box`, :func:`points_to_segments`) by
-:mod:`sensors.association`, :func:`blocked` by :func:`sensors.geometry.segments_blocked`,
-:func:`box_in_camera` and :func:`visible_fraction` by :mod:`sensors.camera`, :func:`box_corners` by
-:func:`sensors.geometry.box_corners`. The arithmetic follows the numpy formulation operation by
+:func:`sensors.geometry.cast_scan_rays`), :func:`scan_points` and :func:`segment_scan` by
+:func:`sensors.lidar.segment_arrays`, :func:`candidates` (with :func:`fit_rectangle`, :func:`fit_box`,
+:func:`points_to_segments`) by :mod:`sensors.association`, :func:`box_in_camera` and
+:func:`visible_fraction` by :mod:`sensors.camera`, :func:`box_corners` by
+:func:`sensors.geometry.box_corners`, :func:`occluder_edges` by :func:`sensors.pipeline.world_edges`.
+The arithmetic follows the numpy formulation operation by
 operation, so results agree with it to the last bits or so (``math`` and numpy's vectorized
 trigonometry may differ by an ulp). ``error_model="numpy"``: a division by zero gives inf/NaN as in
 numpy, no exception.
@@ -143,16 +144,6 @@ def _sight_blocked(x0: float, y0: float, x1: float, y1: float, edges: np.ndarray
         if t > 1e-9 and t < 1.0 - 1e-9 and u >= 0.0 and u <= 1.0:
             return True
     return False
-
-
-@njit(cache=True, error_model="numpy")
-def blocked(p0: np.ndarray, p1: np.ndarray, edges: np.ndarray) -> np.ndarray:
-    """(M,) whether any edge (E, 2, 2) crosses sight line p0[m] -> p1[m] strictly inside it; see
-    ``segments_blocked`` (parallel pairs never block)."""
-    out = np.zeros(p0.shape[0], dtype=np.bool_)
-    for i in range(p0.shape[0]):
-        out[i] = _sight_blocked(p0[i, 0], p0[i, 1], p1[i, 0], p1[i, 1], edges)
-    return out
 
 
 @njit(cache=True, error_model="numpy")
@@ -493,7 +484,6 @@ def warm_up() -> None:
     pts = np.array([[1.0, 0.0], [1.0, 0.1], [1.1, 0.2]])
     ang = np.linspace(0.0, 2.0 * math.pi, 8, endpoint=False)
     cast_scan(0.0, 0.0, 0.0, np.cos(ang), np.sin(ang), edges, 5.0, 3)
-    blocked(np.zeros((1, 2)), np.array([[2.0, 0.0]]), edges)
     points_to_segments(pts, edges)
     fit_box(pts, 0.4, 0.2, 0.01, 0.01, np.array([0.1]), np.array([np.inf]))
     fit_rectangle(pts[:1], 0.4, 0.2, 0.01, 0.01, np.array([0.1]), np.array([np.inf]))

@@ -21,6 +21,7 @@ broadcast phases and channel (see :class:`~sensors.v2v.V2VNetwork`).
 from __future__ import annotations
 
 import math
+import statistics
 from collections.abc import Sequence
 
 import numpy as np
@@ -126,15 +127,6 @@ def nearby_building_edges(footprints: Footprints, point: FloatArray, radius_m: f
     return e[segment_point_distance(e, point) <= radius_m]
 
 
-def _median(values: list[float]) -> float:
-    """:func:`statistics.median` (0 for no values), the same arithmetic."""
-    n = len(values)
-    if n == 0:
-        return 0.0
-    v = sorted(values)
-    return v[n // 2] if n % 2 else (v[n // 2 - 1] + v[n // 2]) / 2
-
-
 def world_edges(
     snap: Snapshot, footprints: Footprints, ego: int, radius_m: float, corners: FloatArray | None = None
 ) -> tuple[FloatArray, np.ndarray, FloatArray]:
@@ -145,11 +137,7 @@ def world_edges(
     snapshot's :meth:`~sensors.snapshot.Snapshot.corners` if already computed.
     """
     corners = snap.corners() if corners is None else corners
-    b = footprints.edges
-    if len(b) >= CULL_MIN_EDGES:
-        b = np.ascontiguousarray(
-            nearby_building_edges(footprints, np.array([snap.x_m[ego], snap.y_m[ego]]), radius_m)
-        )
+    b = nearby_building_edges(footprints, np.array([snap.x_m[ego], snap.y_m[ego]]), radius_m)
     edges, owner = kernels.occluder_edges(b, corners, ego, OWNER_BUILDING)
     return edges, owner, corners
 
@@ -272,7 +260,7 @@ class SensorPipeline:
         lengths, widths = snap.length_m.tolist(), snap.width_m.tolist()
         half_diag = [0.5 * math.hypot(ln, w) for ln, w in zip(lengths, widths, strict=True)]
         all_corners: FloatArray | None = None  # computed once a target is in view
-        fit_len, fit_wid = _median(lengths), _median(widths)
+        fit_len, fit_wid = statistics.median(lengths), statistics.median(widths)
         for i, ego_id in enumerate(ids):
             targets = [j for j in range(len(ids)) if j != i]
             if not targets:

@@ -375,14 +375,8 @@ class V2VNetwork:
             xr, yr = rear_axle_position(xs[k], ys[k], hs[k], off)
             msg = V2VMessage(sender, t, xr, yr, hs[k], vs[k], t)
             for receiver in ids:
-                if receiver == sender or not self.can_receive(receiver):
-                    continue
-                key = (receiver, sender)
-                cur = self._latest.get(key)
-                if cur is not None:
-                    self._previous[key] = cur
-                self._latest[key] = msg
-                self._new.add(key)
+                if receiver != sender and self.can_receive(receiver):
+                    self._store(receiver, msg)
 
     def _broadcast(self, snap: Snapshot, present: dict[str, int], sender: str) -> None:
         """One message of ``sender`` carrying its state in ``snap``, through the channel to every
@@ -409,14 +403,18 @@ class V2VNetwork:
             if arrival > t + _EPS_S:
                 keep.append((arrival, receiver, msg))
                 continue
-            key = (receiver, msg.sender_id)
-            cur = self._latest.get(key)
-            if cur is None or msg.gen_time_s > cur.gen_time_s:
-                if cur is not None:
-                    self._previous[key] = cur
-                self._latest[key] = msg
-                self._new.add(key)
+            self._store(receiver, msg)
         self._pending = keep
+
+    def _store(self, receiver: str, msg: V2VMessage) -> None:
+        """Put ``msg`` in ``receiver``'s inbox if newer than the held one (that one becomes the previous)."""
+        key = (receiver, msg.sender_id)
+        cur = self._latest.get(key)
+        if cur is None or msg.gen_time_s > cur.gen_time_s:
+            if cur is not None:
+                self._previous[key] = cur
+            self._latest[key] = msg
+            self._new.add(key)
 
     def latest(self, receiver: str, sender: str) -> V2VMessage | None:
         """Newest message from ``sender`` held by ``receiver``."""
