@@ -7,22 +7,15 @@ from a YAML file (``--config``) and overridden with ``--set dotted.key=value`` (
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, model_validator
 
-from cosim.errors import ConfigError, format_validation_error
+from core.config import FrozenModel, apply_overrides, read_yaml_mapping, validate
 from sensors.config import SensorsConfig, V2VConfig
-
-
-class FrozenModel(BaseModel):
-    """Base for every config section: immutable, unknown keys rejected."""
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
 
 
 class TruncNormal(FrozenModel):
@@ -164,61 +157,9 @@ class SimulateConfig(FrozenModel):
     v2v: V2VConfig = V2VConfig()
 
 
-def parse_set(items: Sequence[str]) -> list[tuple[list[str], Any]]:
-    """Parse ``dotted.key=value`` strings; the value is YAML (``0.3``, ``false``, ``[1, 2]``)."""
-    out: list[tuple[list[str], Any]] = []
-    for item in items:
-        key, sep, raw = item.partition("=")
-        if not sep or not key.strip() or any(not part for part in key.strip().split(".")):
-            raise ConfigError(f"--set {item!r}: expected dotted.key=value")
-        try:
-            value = yaml.safe_load(raw)
-        except yaml.YAMLError:
-            value = raw
-        out.append((key.strip().split("."), value))
-    return out
-
-
-def apply_overrides(data: Mapping[str, Any], items: Sequence[str]) -> dict[str, Any]:
-    """Return a copy of ``data`` with each ``--set`` override applied (nested dicts created as needed)."""
-    result: dict[str, Any] = _deep_copy(data)
-    for path, value in parse_set(items):
-        node = result
-        for part in path[:-1]:
-            child = node.get(part)
-            if not isinstance(child, dict):
-                child = {}
-                node[part] = child
-            node = child
-        node[path[-1]] = value
-    return result
-
-
-def _deep_copy(data: Mapping[str, Any]) -> dict[str, Any]:
-    return {k: _deep_copy(v) if isinstance(v, Mapping) else v for k, v in data.items()}
-
-
-def read_yaml_mapping(path: Path) -> dict[str, Any]:
-    """Read a YAML file that must hold a mapping; errors name the file."""
-    if not path.is_file():
-        raise ConfigError(f"{path}: config file not found")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: invalid YAML ({' '.join(str(exc).split())})") from None
-    if data is None:
-        return {}
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: expected a mapping of config sections, got {type(data).__name__}")
-    return data
-
-
 def load_simulate_config(config_file: Path | None = None, sets: Sequence[str] = ()) -> SimulateConfig:
     """Defaults, then the YAML file, then ``--set`` overrides; validated into a :class:`SimulateConfig`."""
     data = read_yaml_mapping(config_file) if config_file is not None else {}
-    data = apply_overrides(data, sets)
-    try:
-        return SimulateConfig.model_validate(data)
-    except ValidationError as exc:
-        source = str(config_file) if config_file is not None and not sets else ""
-        raise ConfigError(format_validation_error(exc, source)) from None
+    data = apply_overrides(data, sets, SimulateConfig)
+    source = str(config_file) if config_file is not None and not sets else ""
+    return validate(SimulateConfig, data, source)

@@ -22,9 +22,10 @@ from pathlib import Path
 import numpy as np
 import yaml
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import Field, ValidationError
 
-from cosim.errors import NetworkError, format_validation_error
+from core.config import FrozenModel, format_validation_error
+from cosim.errors import NetworkError
 from sensors.geometry import Footprints
 
 FloatArray = NDArray[np.float64]
@@ -48,10 +49,8 @@ BASE_NETCONVERT_OPTIONS: tuple[str, ...] = (
 )
 
 
-class NetworkMeta(BaseModel):
+class NetworkMeta(FrozenModel):
     """Contents of ``network.yaml``."""
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
 
     name: str = Field(description="Network name used on the command line.")
     description: str = Field(default="", description="One paragraph for `sightline nets list`.")

@@ -10,16 +10,15 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-import multiprocessing as mp
 import traceback
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import shapely
 
+from core.pool import process_pool
 from cosim.buildings import corner_buildings
 from cosim.config import SimulateConfig
 from cosim.errors import SimulationError
@@ -383,12 +382,7 @@ def iter_runs(
                 yield simulate_run(ctx, session, i)
         return
     chunks = [list(run_ids[i : i + chunk]) for i in range(0, len(run_ids), chunk)]
-    with ProcessPoolExecutor(
-        max_workers=workers,
-        mp_context=mp.get_context("spawn"),
-        initializer=_worker_init,
-        initargs=(src, config, seed, sensing),
-    ) as pool:
+    with process_pool(workers, _worker_init, (src, config, seed, sensing)) as pool:
         for results in pool.map(_worker_runs, chunks):
             yield from results
 

@@ -10,19 +10,16 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import Field, ValidationError, field_validator
 
+from core.config import FrozenModel, apply_overrides, format_validation_error
+from core.errors import ConfigError
 from models.errors import TrainConfigError
 
 SENSOR_RATE_HZ = 7.4
 
 
-class _Frozen(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
-
-class WindowConfig(_Frozen):
+class WindowConfig(FrozenModel):
     """Which frames of a track form one training/evaluation sequence.
 
     ``anchor="event"``: collision runs use the ``length`` frames ending at the collision frame,
@@ -41,7 +38,7 @@ class WindowConfig(_Frozen):
     warmup: Literal["track", "none"] = "track"
 
 
-class LabelConfig(_Frozen):
+class LabelConfig(FrozenModel):
     """Per-frame label: ``"run"`` = the run's collision flag on every frame (paper); ``"horizon"`` =
     1 on frames of a collision run at most ``horizon_s`` seconds before the collision frame."""
 
@@ -49,7 +46,7 @@ class LabelConfig(_Frozen):
     horizon_s: float = Field(2.0, gt=0)
 
 
-class DataConfig(_Frozen):
+class DataConfig(FrozenModel):
     """Dataset options: features, missing-frame handling, windows, labels.
 
     Features per frame are eq. (11) ``[d_m, theta_rad, psi_rad, v_mps]``; ``angles="sincos"`` (default)
@@ -70,8 +67,20 @@ class DataConfig(_Frozen):
     min_prefix: int = Field(2, ge=1)
 
 
-class ModelConfig(_Frozen):
-    """Network options. ``name`` is a key of :data:`models.nets.REGISTRY` (lstm, gru, tcn, ttc)."""
+MODEL_NAMES: tuple[str, ...] = ("gru", "lstm", "tcn", "ttc")
+"""The names :data:`models.nets.REGISTRY` builds (a test keeps the two equal). Listed here so configs and
+study files validate without importing torch; add a model by adding its builder there and its name here."""
+
+
+def check_model_name(name: str) -> str:
+    """``name`` if it is in :data:`MODEL_NAMES`, else ``ValueError`` listing the valid ones."""
+    if name not in MODEL_NAMES:
+        raise ValueError(f"unknown model {name!r}; valid: {', '.join(MODEL_NAMES)}")
+    return name
+
+
+class ModelConfig(FrozenModel):
+    """Network options. ``name`` is one of :data:`MODEL_NAMES` (built by :data:`models.nets.REGISTRY`)."""
 
     name: str = "lstm"
     hidden: int = Field(64, ge=1)
@@ -84,12 +93,10 @@ class ModelConfig(_Frozen):
     @field_validator("name")
     @classmethod
     def _known(cls, value: str) -> str:
-        from models.nets import check_model_name
-
         return check_model_name(value)
 
 
-class OptimConfig(_Frozen):
+class OptimConfig(FrozenModel):
     """Optimisation. ``earliness_tau_s``: weight collision frames by ``exp(-max(0, t_c - t) / tau)``
     (accident-anticipation exponential loss); ``None`` = uniform. ``label_flip``: fraction of collision
     training sequences relabelled as non-collision (test data stays clean)."""
@@ -106,14 +113,14 @@ class OptimConfig(_Frozen):
     num_threads: int = Field(1, ge=1)
 
 
-class EvalConfig(_Frozen):
+class EvalConfig(FrozenModel):
     """Cross-validation: ``folds``-fold StratifiedGroupKFold by run; decisions at ``threshold``."""
 
     folds: int = Field(5, ge=2)
     threshold: float = Field(0.5, gt=0, lt=1)
 
 
-class TrainConfig(_Frozen):
+class TrainConfig(FrozenModel):
     """Everything a training run needs; saved as ``config.json`` in the model folder."""
 
     data: DataConfig = DataConfig()
@@ -122,51 +129,19 @@ class TrainConfig(_Frozen):
     eval: EvalConfig = EvalConfig()
 
 
-def parse_set(item: str) -> tuple[list[str], Any]:
-    """Split ``"a.b.c=value"`` into the key path and the YAML-parsed value."""
-    if "=" not in item:
-        raise TrainConfigError(f"--set {item!r}: expected key=value")
-    key, raw = item.split("=", 1)
-    path = key.strip().split(".")
-    if not key.strip() or any(not p for p in path):
-        raise TrainConfigError(f"--set {item!r}: empty key")
-    try:
-        value = yaml.safe_load(raw)
-    except yaml.YAMLError as exc:
-        raise TrainConfigError(f"--set {key}: value is not valid YAML ({exc})") from exc
-    return path, value
-
-
-def apply_override(data: dict[str, Any], path: list[str], value: Any) -> None:
-    """Set ``data[path[0]]...[path[-1]] = value``, creating nothing but the last key."""
-    node: Any = data
-    for i, part in enumerate(path[:-1]):
-        child = node.get(part) if isinstance(node, dict) else None
-        if not isinstance(child, dict):
-            raise TrainConfigError(f"--set {'.'.join(path)}: unknown key {'.'.join(path[: i + 1])!r}")
-        node = child
-    if not isinstance(node, dict) or path[-1] not in node:
-        raise TrainConfigError(f"--set {'.'.join(path)}: unknown key")
-    node[path[-1]] = value
-
-
 def build_config(
     base: dict[str, Any] | TrainConfig | None = None, sets: list[str] | None = None
 ) -> TrainConfig:
-    """Validate ``base`` (default config if ``None``) with ``--set`` overrides applied in order.
+    """Validate ``base`` (the default config if ``None``; a partial dict is merged over the defaults)
+    with the ``--set`` overrides applied in order (:func:`core.config.apply_overrides`).
 
     Raises :class:`TrainConfigError` naming the first bad key.
     """
-    if isinstance(base, TrainConfig):
-        data = base.model_dump()
-    else:
-        data = TrainConfig().model_dump()
-        if base:
-            for key, value in _flatten(base):
-                apply_override(data, key, value)
-    for item in sets or []:
-        path, value = parse_set(item)
-        apply_override(data, path, value)
+    data = base.model_dump() if isinstance(base, TrainConfig) else dict(base or {})
+    try:
+        data = apply_overrides(data, sets or [], TrainConfig)
+    except ConfigError as exc:
+        raise TrainConfigError(str(exc)) from None
     return validate_config(data)
 
 
@@ -175,16 +150,4 @@ def validate_config(data: dict[str, Any]) -> TrainConfig:
     try:
         return TrainConfig.model_validate(data)
     except ValidationError as exc:
-        first = exc.errors()[0]
-        loc = ".".join(str(p) for p in first["loc"])
-        raise TrainConfigError(f"config {loc}: {first['msg']}") from exc
-
-
-def _flatten(tree: dict[str, Any], prefix: tuple[str, ...] = ()) -> list[tuple[list[str], Any]]:
-    out: list[tuple[list[str], Any]] = []
-    for key, value in tree.items():
-        if isinstance(value, dict) and value:
-            out.extend(_flatten(value, (*prefix, key)))
-        else:
-            out.append(([*prefix, key], value))
-    return out
+        raise TrainConfigError(f"config {format_validation_error(exc)}") from None

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from core.errors import ConfigError, DataError, SightlineError
 
-class ModelsError(Exception):
+
+class ModelsError(SightlineError):
     """Base class for model-side input errors: bad training options, datasets or model folders."""
 
 
@@ -11,9 +13,9 @@ class ArtifactError(ModelsError):
     """A trained-model folder is missing a file or holds a wrong one; the message names the file."""
 
 
-class DataTableError(ModelsError):
+class DataTableError(ModelsError, DataError):
     """A data folder, ``runs.parquet`` / ``frames.parquet`` or one of their columns is missing or bad."""
 
 
-class TrainConfigError(ModelsError):
+class TrainConfigError(ModelsError, ConfigError):
     """A training option (config key, ``--set`` override, model name) is unknown or has a wrong type."""

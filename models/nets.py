@@ -15,7 +15,7 @@ import torch
 from torch import Tensor, nn
 from torch.nn import functional as fn
 
-from models.config import DataConfig, ModelConfig
+from models.config import DataConfig, ModelConfig, check_model_name
 from models.errors import TrainConfigError
 
 State = list[Tensor]
@@ -550,13 +550,6 @@ REGISTRY: dict[str, Builder] = {
 }
 
 
-def check_model_name(name: str) -> str:
-    """``name`` if it is a key of :data:`REGISTRY`, else ``ValueError`` listing the valid ones."""
-    if name not in REGISTRY:
-        raise ValueError(f"unknown model {name!r}; valid: {', '.join(sorted(REGISTRY))}")
-    return name
-
-
 def build_net(model: ModelConfig, data: DataConfig) -> CausalNet:
     """Instantiate ``model.name`` from :data:`REGISTRY`; unknown names list the valid ones."""
     try:
@@ -564,8 +557,3 @@ def build_net(model: ModelConfig, data: DataConfig) -> CausalNet:
     except ValueError as exc:
         raise TrainConfigError(str(exc)) from None
     return REGISTRY[model.name](model, data)
-
-
-def count_parameters(net: nn.Module) -> int:
-    """Number of trainable parameters."""
-    return int(np.sum([p.numel() for p in net.parameters() if p.requires_grad]))

@@ -26,7 +26,6 @@ from sensors.geometry import (
     mount_pose_world,
     range_bearing_xy,
 )
-from sensors.registry import register_sensor
 
 _NEAR_M = 0.01
 
@@ -303,6 +302,3 @@ class Camera:
             meas = (x1, y1, max(x2, x1 + 1.0), max(y2, y1 + 1.0))
         d, th = bbox_features(cfg, meas)
         return CameraDetection(frac, bbox, True, meas, d, th)
-
-
-register_sensor("camera", lambda cfg: Camera(cfg.camera))

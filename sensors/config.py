@@ -21,15 +21,13 @@ import functools
 import math
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import Field, field_validator
 
-_FROZEN = ConfigDict(frozen=True, extra="forbid", use_attribute_docstrings=True)
+from core.config import FrozenModel
 
 
-class CameraConfig(BaseModel):
+class CameraConfig(FrozenModel):
     """Pinhole camera on the ego (OpenCV model, optical axis along the mount yaw, level)."""
-
-    model_config = _FROZEN
 
     forward_m: float = 0.2
     """Mount position ahead of the ego body centre; the QCar's RealSense sits at the front bumper
@@ -96,10 +94,8 @@ class CameraConfig(BaseModel):
         return math.atan(self.cx_px / self.fx_px), math.atan((self.width_px - self.cx_px) / self.fx_px)
 
 
-class LidarConfig(BaseModel):
+class LidarConfig(FrozenModel):
     """360 deg planar scanner on the ego; the scan plane is assumed to cut every vehicle box."""
-
-    model_config = _FROZEN
 
     forward_m: float = 0.0
     """Mount position ahead of the body centre (the QCar's RPLIDAR sits on the roof, centred)."""
@@ -139,10 +135,8 @@ class LidarConfig(BaseModel):
         return round(2.0 * math.pi / self.angular_resolution_rad)
 
 
-class AssociationConfig(BaseModel):
+class AssociationConfig(FrozenModel):
     """Camera detection <-> LiDAR cluster gating and rectangle fitting."""
-
-    model_config = _FROZEN
 
     gate_distance_m: float = Field(0.6, gt=0)
     """Fixed distance gate; covers eq. 2 measuring the near face (up to half a length from the centre)."""
@@ -175,19 +169,15 @@ class AssociationConfig(BaseModel):
     """Point-to-face distance counted as on a face when fitting the rectangle (noise off: 1 mm used)."""
 
 
-class FusionConfig(BaseModel):
+class FusionConfig(FrozenModel):
     """Eq. (11) mode selection."""
-
-    model_config = _FROZEN
 
     max_age_s: float = Field(0.5, ge=0)
     """A V2V message older than this no longer supports ``coop`` mode (5 missed 10 Hz broadcasts)."""
 
 
-class SensorsConfig(BaseModel):
+class SensorsConfig(FrozenModel):
     """The ``sensors`` section of the simulate config."""
-
-    model_config = _FROZEN
 
     camera: CameraConfig = CameraConfig()
     """Camera mount, intrinsics, detection model."""
@@ -202,10 +192,8 @@ class SensorsConfig(BaseModel):
     dropout, and the V2V channel treated as ideal (each frame's state delivered at that frame)."""
 
 
-class PathLossConfig(BaseModel):
+class PathLossConfig(FrozenModel):
     """Log-distance path loss and the margin -> delivery-probability curve."""
-
-    model_config = _FROZEN
 
     enabled: bool = True
     """Switch the path-loss part of the realistic channel."""
@@ -227,10 +215,8 @@ class PathLossConfig(BaseModel):
     1/10-scale QCar world at full-size radio ranges)."""
 
 
-class ShadowingConfig(BaseModel):
+class ShadowingConfig(FrozenModel):
     """Veins' SimpleObstacleShadowing from the building footprints."""
-
-    model_config = _FROZEN
 
     enabled: bool = True
     """Switch building shadowing."""
@@ -240,10 +226,8 @@ class ShadowingConfig(BaseModel):
     """Attenuation per metre travelled inside buildings (Veins default gamma = 0.4 dB/m)."""
 
 
-class LatencyConfig(BaseModel):
+class LatencyConfig(FrozenModel):
     """Delivery delay = fixed + uniform(0, jitter)."""
-
-    model_config = _FROZEN
 
     enabled: bool = True
     """Switch latency (off: delivered at generation time)."""
@@ -253,10 +237,8 @@ class LatencyConfig(BaseModel):
     """Width of the uniform random part (contention/back-off)."""
 
 
-class ChannelConfig(BaseModel):
+class ChannelConfig(FrozenModel):
     """V2V channel: ``ideal`` (the paper's abstraction) or ``realistic``."""
-
-    model_config = _FROZEN
 
     model: Literal["ideal", "realistic"] = "ideal"
     """``ideal``: at every perception frame each equipped vehicle's state of that frame is received at
@@ -274,10 +256,8 @@ class ChannelConfig(BaseModel):
     """Extra independent random loss probability per message (0: losses come from the link budget)."""
 
 
-class V2VConfig(BaseModel):
+class V2VConfig(FrozenModel):
     """The ``v2v`` section of the simulate config."""
-
-    model_config = _FROZEN
 
     penetration: float = Field(1.0, ge=0, le=1)
     """Probability that a vehicle is equipped, drawn once per run per vehicle (1 = the paper)."""

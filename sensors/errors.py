@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from core.errors import SightlineError
 
-class SensorsError(Exception):
+
+class SensorsError(SightlineError):
     """Base class for sensor-layer input errors (bad config values, bad geometry)."""
 
 

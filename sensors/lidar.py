@@ -23,7 +23,6 @@ from numpy.typing import NDArray
 from sensors import kernels
 from sensors.config import LidarConfig
 from sensors.geometry import FloatArray, cast_scan_rays, mount_pose_world
-from sensors.registry import register_sensor
 
 OWNER_NONE = -1
 """``Scan.owner`` for rays without a return."""
@@ -272,6 +271,3 @@ class Lidar:
     def clusters(self, scan: Scan) -> list[Cluster]:
         """Segment a scan (see :func:`segment`)."""
         return segment(scan, self.cfg)
-
-
-register_sensor("lidar", lambda cfg: Lidar(cfg.lidar))

@@ -47,7 +47,6 @@ from sensors.geometry import (
     world_to_ego_xy,
 )
 from sensors.lidar import OWNER_BUILDING, Lidar, Scan, segment_arrays
-from sensors.registry import build_sensor
 from sensors.snapshot import Snapshot
 from sensors.v2v import V2VNetwork
 
@@ -182,8 +181,8 @@ class SensorPipeline:
         self._lidar_rng = np.random.Generator(self._lidar_bits)
         self._lidar_state = self._lidar_bits.state
         self._ego_key = {vid: k for k, vid in enumerate(self.vehicle_ids)}
-        self.camera: Camera = build_sensor("camera", sensors)
-        self.lidar: Lidar = build_sensor("lidar", sensors)
+        self.camera = Camera(sensors.camera)
+        self.lidar = Lidar(sensors.lidar)
         self.network = V2VNetwork(v2v, footprints, self.vehicle_ids, v2v_rng, ideal=not sensors.noise)
         self.fusion = Fusion()
         self._radius_m = max(sensors.camera.max_range_m, sensors.lidar.max_range_m) + 1.0

@@ -1,7 +1,7 @@
 """Name -> object registries, so configs select implementations by name instead of if-chains.
 
-Every pluggable piece of the sensor layer (sensor models, V2V delivery curves, V2V extrapolation,
-render output formats) lives in one :class:`Registry`; an unknown name raises
+The pluggable pieces of the sensor layer that configs pick by name (V2V delivery curves, V2V
+extrapolation, render output formats) each live in one :class:`Registry`; an unknown name raises
 :class:`~sensors.errors.UnknownNameError` listing the valid ones, and config validators call
 :meth:`Registry.check` so pydantic reports the offending field.
 """
@@ -9,7 +9,7 @@ render output formats) lives in one :class:`Registry`; an unknown name raises
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, Generic, TypeVar
+from typing import Generic, TypeVar
 
 from sensors.errors import UnknownNameError
 
@@ -57,17 +57,3 @@ class Registry(Generic[T]):
 
     def __contains__(self, name: object) -> bool:
         return name in self._items
-
-
-SENSORS: Registry[Callable[[Any], Any]] = Registry("sensor")
-"""Sensor factories: ``SensorsConfig -> sensor object``; ``camera`` and ``lidar`` register on import."""
-
-
-def register_sensor(name: str, factory: Callable[[Any], Any]) -> None:
-    """Register a sensor factory taking the whole :class:`~sensors.config.SensorsConfig`."""
-    SENSORS.register(name, factory)
-
-
-def build_sensor(name: str, cfg: Any) -> Any:
-    """Instantiate the sensor registered as ``name`` (:class:`UnknownNameError` lists the valid ones)."""
-    return SENSORS.get(name)(cfg)

@@ -1,5 +1,5 @@
 # occlusion_sweep: how close may corner buildings stand before the warning is lost?
-# The corner buildings are generated from each network's junction geometry (cosim/study/geometry.py)
+# The corner buildings are generated from each network's junction geometry (studies/geometry.py)
 # with a swept setback from the road edge (metres, 1/10 scale) and size; cross4 and tjunction; one
 # LSTM per network trained on the network's own default geometry (setback 0.75 m, size 4 m), so the
 # curves show how a fixed model degrades; V2V off to isolate occlusion. Paired differences across

@@ -10,12 +10,12 @@ import pandas as pd
 import pytest
 
 from cosim import scenario
-from cosim.cli import main
 from cosim.config import SimulateConfig, load_simulate_config
 from cosim.driver import DriverParams, speed_profile
 from cosim.networks import build_network, load_network, resolve_network
 from cosim.paths import conflicting_pairs, enumerate_paths
 from cosim.session import SumoSession, VehicleSpec
+from studies.cli import main
 
 pytestmark = pytest.mark.sumo
 

@@ -1,4 +1,4 @@
-"""Model folders and the train / evaluate / score commands (models.artifact, cosim.cli_models)."""
+"""Model folders and the train / evaluate / score commands (models.artifact, studies.cli.train)."""
 
 from __future__ import annotations
 
@@ -11,13 +11,13 @@ import pandas as pd
 import pytest
 import torch
 
-from cosim.cli import main
 from models.artifact import load_model, save_model
 from models.config import build_config
 from models.errors import ArtifactError
 from models.scoring import score_frames
 from models.synthetic import synthetic_tables, write_synthetic_folder
 from models.training import train_model
+from studies.cli import main
 
 FAST = ["--set", "model.hidden=8", "--set", "train.epochs=2"]
 

@@ -12,9 +12,14 @@ from sensors.config import ChannelConfig, PathLossConfig, SensorsConfig, V2VConf
 from sensors.errors import UnknownNameError
 from sensors.geometry import Footprints
 from sensors.pipeline import ROW_KEYS, SensorPipeline
-from sensors.registry import build_sensor
 from sensors.snapshot import Snapshot
-from sensors.v2v import Channel, body_centre_from_rear_axle, draw_equipment, rear_axle_position
+from sensors.v2v import (
+    EXTRAPOLATIONS,
+    Channel,
+    body_centre_from_rear_axle,
+    draw_equipment,
+    rear_axle_position,
+)
 
 L, W, H = 0.425, 0.192, 0.182
 REALISTIC = ChannelConfig(model="realistic")
@@ -70,8 +75,8 @@ def test_config_rejects_unknown_and_bad_values() -> None:
         V2VConfig.model_validate({"penetration": 1.5})
     with pytest.raises(ValidationError, match="ideal"):
         V2VConfig.model_validate({"channel": {"model": "magic"}})
-    with pytest.raises(UnknownNameError, match="camera, lidar"):
-        build_sensor("radar", SensorsConfig())
+    with pytest.raises(UnknownNameError, match="valid: "):
+        EXTRAPOLATIONS.get("kalman")
     cfg = SensorsConfig.model_validate({"camera": {"bbox_noise_px": 3}, "noise": False})
     assert cfg.camera.bbox_noise_px == 3.0 and not cfg.noise
     assert V2VConfig.model_validate({"channel": {"loss": 0.1}}).channel.loss == 0.1

@@ -13,7 +13,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from cosim.cli import main
+from studies.cli import main
 
 pytestmark = pytest.mark.sumo
 
@@ -142,7 +142,17 @@ def test_ray_equals_local(local_run: Path, tmp_path: Path) -> None:
 def test_kill9_then_resume(local_run: Path, tmp_path: Path) -> None:
     study = _write(tmp_path)
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "cosim.cli", "study", "run", str(study), "--out", str(out), "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "studies.cli",
+        "study",
+        "run",
+        str(study),
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     try:

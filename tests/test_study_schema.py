@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.cli import main
+from studies.cli import main
 
 BASE = """\
 name: t
@@ -107,8 +107,8 @@ def test_shipped_studies_validate(path: Path, capsys: pytest.CaptureFixture[str]
 
 
 def test_sweep_expansion_grid_times_zip() -> None:
-    from cosim.study.schema import Study
-    from cosim.study.sweep import expand_cells
+    from studies.schema import Study
+    from studies.sweep import expand_cells
 
     study = Study.model_validate(
         {
@@ -132,7 +132,7 @@ def test_sweep_expansion_grid_times_zip() -> None:
 
 def test_unknown_executor_lists_valid() -> None:
     from cosim.errors import ConfigError
-    from cosim.study.executors import make_executor
+    from studies.executors import make_executor
 
     with pytest.raises(ConfigError, match="valid: local, ray"):
         make_executor("slurm", 1, None, 0)

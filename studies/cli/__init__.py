@@ -1,7 +1,8 @@
 """The ``sightline`` command line (typer).
 
-Commands live in ``cosim/cli_*.py`` modules, each with ``register(app, bench)``; this module wires them
-together and turns user-input errors into one line on stderr and exit code 2, with no traceback.
+Commands live in the modules of this package (``nets``, ``sim``, ``render``, ``train``, ``study``), each
+with ``register(app, bench)``; this module wires them together and turns user-input errors into one
+line on stderr and exit code 2, with no traceback.
 """
 
 from __future__ import annotations
@@ -12,10 +13,9 @@ import click
 import typer
 from pydantic import ValidationError
 
-from cosim import cli_models, cli_nets, cli_sensors, cli_sim, cli_study
-from cosim.errors import SightlineError, format_validation_error
-from models.errors import ModelsError
-from sensors.errors import SensorsError
+from core.config import format_validation_error
+from core.errors import SightlineError
+from studies.cli import nets, render, sim, study, train
 
 app = typer.Typer(
     name="sightline",
@@ -27,10 +27,11 @@ app = typer.Typer(
 bench = typer.Typer(help="Benchmarks that print figures (never asserted).", no_args_is_help=True)
 app.add_typer(bench, name="bench")
 
-for _module in (cli_nets, cli_sim, cli_sensors, cli_models, cli_study):
+for _module in (nets, sim, render, train, study):
     _module.register(app, bench)
 
-USER_ERRORS = (SightlineError, SensorsError, ModelsError)
+USER_ERRORS = (SightlineError,)
+"""User-input errors of every package (they all derive from :class:`core.errors.SightlineError`)."""
 
 
 def _click_exception_types() -> tuple[type[Exception], ...]:
@@ -73,7 +74,3 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {_one_line(format_validation_error(exc))}", file=sys.stderr)
         return 2
     return int(result) if isinstance(result, int) else 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

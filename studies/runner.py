@@ -21,10 +21,10 @@ from typing import Any
 
 import pandas as pd
 
-from cosim.study.executors import SimTask, make_executor
-from cosim.study.schema import TRAIN_RUN_ID_BASE, CellConfig, Study, load_study
-from cosim.study.storage import StudyDir
-from cosim.study.sweep import Cell, base_config, expand_cells
+from studies.executors import SimTask, make_executor
+from studies.schema import TRAIN_RUN_ID_BASE, CellConfig, Study, load_study
+from studies.storage import StudyDir
+from studies.sweep import Cell, base_config, expand_cells
 
 log = logging.getLogger(__name__)
 
@@ -53,7 +53,7 @@ def cell_variants(study: Study, cfg: CellConfig) -> tuple[str, ...]:
 
 def plan_datasets(study: Study, cells: list[Cell]) -> tuple[list[Dataset], dict[str, str]]:
     """(datasets to simulate, cell id -> training dataset id or "" for a loaded model)."""
-    from cosim.study.perception import resolve_perception
+    from studies.perception import resolve_perception
 
     datasets: list[Dataset] = []
     train_of: dict[str, str] = {}
@@ -109,7 +109,7 @@ def build_manifest(
     """Resolved study, cells, seeds/run ids, perception, versions (SUMO included) and git revision."""
     from cosim.session import sumo_version
     from cosim.simulate_job import package_versions
-    from cosim.study.storage import git_revision
+    from studies.storage import git_revision
 
     versions: dict[str, Any] = dict(package_versions())
     try:
@@ -231,7 +231,7 @@ def evaluate_cell(
     store: StudyDir, study: Study, cell: Cell, ds: Dataset, models: dict[str, tuple[Any, Path]]
 ) -> dict[str, Any]:
     """Score every variant with every model (streaming), compute the cell's metrics, write cell.json."""
-    from cosim.study.evaluate import cell_metrics, run_table, stream_scores, wtl_metrics
+    from studies.evaluate import cell_metrics, run_table, stream_scores, wtl_metrics
 
     n_chunks = len(range(0, len(ds.run_ids), study.execution.chunk_runs))
     result: dict[str, Any] = {"id": cell.id, "network": cell.network, "values": cell.values, "models": {}}
@@ -335,7 +335,7 @@ def run_study(
     store = StudyDir(root)
     cells = expand_cells(study)
     datasets, train_of = plan_datasets(study, cells)
-    from cosim.study.executors import EXECUTORS
+    from studies.executors import EXECUTORS
 
     if executor not in EXECUTORS:
         from cosim.errors import ConfigError
@@ -371,7 +371,7 @@ def run_study(
 
     write_json(manifest, store.manifest_path)
     if report:
-        from cosim.study.report import write_report
+        from studies.report import write_report
 
         write_report(root)
     return root

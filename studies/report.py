@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from cosim.study.storage import StudyDir
+from studies.storage import StudyDir
 
 CURVE_METRICS = (("f1", "F1"), ("auc", "AUC"), ("tta_median_s", "median TTA (s)"), ("wtl_s", "WTL (s)"))
 VARIANT_LABELS = {"reference": "no buildings", "ego_only": "occluded, ego only", "main": "this cell"}
@@ -183,7 +183,7 @@ def fig_heatmap(summary: pd.DataFrame, keys: list[str], metric: str, out: Path) 
 
 def paired_table(store: StudyDir, cells: list[dict[str, Any]], kind: str) -> pd.DataFrame:
     """TTA difference (cell - first cell of the same network) over shared collision runs, mean and CI."""
-    from cosim.study.evaluate import paired_difference
+    from studies.evaluate import paired_difference
 
     rows = []
     first: dict[str, pd.DataFrame] = {}

@@ -13,8 +13,8 @@ import re
 from dataclasses import dataclass, field
 from typing import Any
 
-from cosim.config import apply_overrides
-from cosim.study.schema import CellConfig, Study
+from core.config import with_values
+from studies.schema import CellConfig, Study
 
 
 @dataclass(frozen=True)
@@ -59,8 +59,7 @@ def expand_cells(study: Study) -> list[Cell]:
     base = study.base_cell_dict()
     for network in study.networks:
         for values in sweep_points(study):
-            sets = [f"{k}={json.dumps(v)}" for k, v in values.items()]
-            config = CellConfig.model_validate(apply_overrides(base, sets))
+            config = CellConfig.model_validate(with_values(base, values))
             index = len(cells)
             cells.append(Cell(index, cell_id(index, network, values), network, values, config))
     return cells

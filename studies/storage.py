@@ -31,7 +31,7 @@ from cosim.storage import frames_frame, runs_frame, write_json, write_parquet
 
 def git_revision() -> str | None:
     """``git rev-parse HEAD`` of the source tree (with ``+dirty``), or None outside a checkout."""
-    root = Path(__file__).resolve().parents[2]
+    root = Path(__file__).resolve().parents[1]
     try:
         rev = subprocess.run(
             ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10, check=True

@@ -67,7 +67,7 @@ def perceive_los(
 ) -> list[dict[str, Any]]:
     """Add the ``los`` sensed columns to one run's ground-truth frame rows (see the module docstring).
 
-    ``config`` is a :class:`cosim.study.schema.CellConfig`; ``rng_v2v`` the run's ``v2v`` generator.
+    ``config`` is a :class:`studies.schema.CellConfig`; ``rng_v2v`` the run's ``v2v`` generator.
     """
     if not frames:
         return []

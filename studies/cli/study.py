@@ -1,5 +1,5 @@
 """`sightline study validate|run`, `sightline report` and `sightline bench study` (registered by
-:mod:`cosim.cli`). Heavy imports (torch, libsumo, ray, matplotlib) happen inside the commands."""
+:mod:`studies.cli`). Heavy imports (torch, libsumo, ray, matplotlib) happen inside the commands."""
 
 from __future__ import annotations
 
@@ -17,8 +17,8 @@ study_app = typer.Typer(
 @study_app.command("validate")
 def validate_cmd(file: Annotated[Path, typer.Argument(help="Study YAML file.")]) -> None:
     """Check a study file; prints every problem as `path.to.field: expected ..., got X` and exits 2."""
-    from cosim.study.schema import read_study_yaml, study_problems
-    from cosim.study.sweep import expand_cells
+    from studies.schema import read_study_yaml, study_problems
+    from studies.sweep import expand_cells
 
     study, problems = study_problems(read_study_yaml(file))
     if study is None:
@@ -54,7 +54,7 @@ def run_cmd(
     """Run a study: simulate every cell, train, stream-score, evaluate, write summary.csv and the report."""
     import time
 
-    from cosim.study.runner import run_study
+    from studies.runner import run_study
 
     t0 = time.perf_counter()
     root = run_study(file, out, executor, workers, address, resume, show_progress=progress)
@@ -65,7 +65,7 @@ def run_cmd(
 
 def report_cmd(folder: Annotated[Path, typer.Argument(help="Study folder written by `study run`.")]) -> None:
     """Write report.md and a self-contained report.html (figures in figures/) for a study folder."""
-    from cosim.study.report import write_report
+    from studies.report import write_report
 
     typer.echo(f"report: {write_report(folder)}")
 
@@ -83,7 +83,7 @@ def bench_study_cmd(
     ] = None,
 ) -> None:
     """One cell simulated + stream-scored with 1 and 2 local workers; the ratio is the last line."""
-    from cosim.study.bench import bench_cell, bench_study_file
+    from studies.bench import bench_cell, bench_study_file
 
     if study_file is not None:
         wall = bench_study_file(study_file)

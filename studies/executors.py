@@ -10,14 +10,14 @@ Executors are registered in :data:`EXECUTORS`; an unknown name lists the valid o
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from cosim.errors import ConfigError
+from core.errors import ConfigError
+from core.pool import pin_one_thread, process_pool
 
 VARIANTS: dict[str, dict[str, Any]] = {
     "main": {},
@@ -50,11 +50,9 @@ _STATE: dict[str, Any] = {}
 
 def variant_config(config: Any, variant: str) -> Any:
     """The CellConfig of a perception variant."""
-    from cosim.config import apply_overrides
-    from cosim.study.schema import CellConfig
+    from core.config import with_values
 
-    sets = [f"{k}={str(v).lower() if isinstance(v, bool) else v}" for k, v in VARIANTS[variant].items()]
-    return CellConfig.model_validate(apply_overrides(config.model_dump(mode="json"), sets))
+    return type(config).model_validate(with_values(config.model_dump(mode="json"), VARIANTS[variant]))
 
 
 def _session(ctx: Any) -> Any:
@@ -91,7 +89,7 @@ def _context(network: str, config: Any, seed: int, sensing: bool) -> tuple[Any, 
 def execute_task(task: SimTask) -> TaskResult:
     """Simulate (and perceive) one chunk; a failing run is recorded in its ``status``, never raised."""
     from cosim.runner import run_generators, simulate_run
-    from cosim.study.perception import perceive_los
+    from studies.perception import perceive_los
 
     out: TaskResult = {}
     if task.perception == "los":
@@ -135,7 +133,7 @@ def execute_task(task: SimTask) -> TaskResult:
 
 def _ray_task(task: SimTask) -> TaskResult:
     """Ray entry point: one compute thread (Ray already sets OMP_NUM_THREADS=1), then the task."""
-    worker_init()
+    pin_one_thread()
     return execute_task(task)
 
 
@@ -154,33 +152,8 @@ class Executor(Protocol):
     def close(self) -> None: ...
 
 
-THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")
-
-
-def worker_init() -> None:
-    """One compute thread per worker process (set before numpy/cv2/torch load), so N workers use N
-    cores instead of oversubscribing them: the sensor pipeline's libraries would otherwise spread
-    every worker over all cores and the pool would not scale."""
-    import os
-
-    for var in THREAD_VARS:
-        os.environ[var] = "1"
-    try:
-        import cv2
-
-        cv2.setNumThreads(1)
-    except ImportError:
-        pass
-    try:
-        import torch
-
-        torch.set_num_threads(1)
-    except ImportError:
-        pass
-
-
 class LocalExecutor:
-    """``workers`` spawned processes, each with one compute thread (:func:`worker_init`)."""
+    """``workers`` spawned processes, each with one compute thread (:func:`core.pool.process_pool`)."""
 
     def __init__(self, workers: int, address: str | None = None, retries: int = 0) -> None:
         if address is not None:
@@ -190,9 +163,7 @@ class LocalExecutor:
 
     def map(self, tasks: Sequence[SimTask]) -> Iterator[tuple[SimTask, TaskResult]]:
         if self.pool is None:
-            self.pool = ProcessPoolExecutor(
-                max_workers=self.workers, mp_context=mp.get_context("spawn"), initializer=worker_init
-            )
+            self.pool = process_pool(self.workers)
         pending: dict[Future[TaskResult], SimTask] = {}
         queue = list(tasks)
         while queue or pending:

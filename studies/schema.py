@@ -14,21 +14,18 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
-from cosim.config import SimulateConfig, apply_overrides
-from cosim.errors import ConfigError
+from core.config import FrozenModel, error_lines, with_values
+from core.errors import ConfigError
+from cosim.config import SimulateConfig
 
 TRAIN_RUN_ID_BASE = 10_000_000
 """Training runs use run ids from here on, so run ``i`` of a cell and training run ``j`` never share a
 random stream (``SeedSequence(seed, spawn_key=(id,))``)."""
 
 
-class _Frozen(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
-
-class ModelSection(_Frozen):
+class ModelSection(FrozenModel):
     """Which model(s) to train and how.
 
     ``kinds``: keys of :data:`models.nets.REGISTRY` (lstm, gru, tcn, ttc); the first one is the primary
@@ -49,7 +46,7 @@ class ModelSection(_Frozen):
     @field_validator("kinds")
     @classmethod
     def _known(cls, value: tuple[str, ...]) -> tuple[str, ...]:
-        from models.nets import check_model_name
+        from models.config import check_model_name
 
         for kind in value:
             check_model_name(kind)
@@ -67,9 +64,7 @@ class ModelSection(_Frozen):
         try:
             TrainConfig.model_validate(value)
         except ValidationError as exc:
-            err = exc.errors()[0]
-            loc = ".".join(str(p) for p in err["loc"])
-            raise ValueError(f"{loc}: {err['msg']}") from None
+            raise ValueError(error_lines(exc)[0]) from None
         return value
 
     @field_validator("path")
@@ -93,12 +88,11 @@ class ModelSection(_Frozen):
         """The validated :class:`models.config.TrainConfig` for ``kind``."""
         from models.config import TrainConfig
 
-        data = json.loads(json.dumps(self.config))
-        data.setdefault("model", {})["name"] = kind
+        data = with_values(self.config, {"model.name": kind})
         return TrainConfig.model_validate(data)
 
 
-class Evaluation(_Frozen):
+class Evaluation(FrozenModel):
     """Per-cell evaluation options.
 
     ``twins``: also perceive every run without buildings (reference) and, where V2V is on, with
@@ -111,7 +105,7 @@ class Evaluation(_Frozen):
     threshold: float | None = Field(default=None, gt=0, lt=1, description="Default: model eval.threshold.")
 
 
-class Execution(_Frozen):
+class Execution(FrozenModel):
     """Defaults for ``study run`` (the command-line options override them)."""
 
     executor: str = "local"
@@ -123,14 +117,14 @@ class Execution(_Frozen):
     @field_validator("executor")
     @classmethod
     def _executor(cls, value: str) -> str:
-        from cosim.study.executors import EXECUTORS
+        from studies.executors import EXECUTORS
 
         if value not in EXECUTORS:
             raise ValueError(f"unknown executor {value!r}; valid: {', '.join(sorted(EXECUTORS))}")
         return value
 
 
-class Sweep(_Frozen):
+class Sweep(FrozenModel):
     """``grid``: every combination of the listed values; ``zip``: lists of one length, taken row by
     row; the cells are grid points x zip rows (x networks). Keys are dotted keys of the cell config."""
 
@@ -171,7 +165,7 @@ class CellConfig(SimulateConfig):
         return self.model_dump(mode="json", include=set(SimulateConfig.model_fields))
 
 
-class Study(_Frozen):
+class Study(FrozenModel):
     """A study file."""
 
     name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")
@@ -222,24 +216,6 @@ class Study(_Frozen):
         return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _got(value: Any) -> str:
-    if isinstance(value, dict | list) and len(json.dumps(value, default=str)) > 60:
-        return f", got a {type(value).__name__}"
-    return f", got {value!r}"
-
-
-def format_errors(exc: ValidationError, prefix: str = "") -> list[str]:
-    """Every pydantic error as ``path.to.field: message, got X`` (``prefix`` joined before the path)."""
-    lines = []
-    for err in exc.errors():
-        loc = ".".join(str(p) for p in err["loc"])
-        path = ".".join(p for p in (prefix, loc) if p) or "(root)"
-        msg = " ".join(str(err["msg"]).split()).removeprefix("Value error, ")
-        got = "" if err["type"] == "missing" else _got(err.get("input"))
-        lines.append(f"{path}: {msg}{got}")
-    return lines
-
-
 def _sweep_problems(study: Study) -> list[str]:
     """Check every sweep value by applying it to the base cell dict and validating a CellConfig."""
     problems: list[str] = []
@@ -252,11 +228,11 @@ def _sweep_problems(study: Study) -> list[str]:
                 problems.append(f"sweep.{part}.{key}: expected a key under one of {valid}, got {root!r}")
                 continue
             for i, value in enumerate(values):
-                data = apply_overrides(base, [f"{key}={json.dumps(value)}"])
+                data = with_values(base, {key: value})
                 try:
                     CellConfig.model_validate(data)
                 except ValidationError as exc:
-                    for line in format_errors(exc):
+                    for line in error_lines(exc):
                         problems.append(f"sweep.{part}.{key}[{i}]: {line}")
     return problems
 
@@ -268,11 +244,11 @@ def study_problems(data: Any) -> tuple[Study | None, list[str]]:
     try:
         study = Study.model_validate(data)
     except ValidationError as exc:
-        return None, format_errors(exc)
+        return None, error_lines(exc)
     try:
         CellConfig.model_validate(study.base_cell_dict())
     except ValidationError as exc:
-        return None, format_errors(exc)
+        return None, error_lines(exc)
     problems = _sweep_problems(study)
     return (study if not problems else None), problems
 

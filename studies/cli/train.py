@@ -1,4 +1,4 @@
-"""`sightline` commands: models (registered by :mod:`cosim.cli`).
+"""`sightline` commands: models (registered by :mod:`studies.cli`).
 
 ``train`` (k-fold table, then the final model folder), ``evaluate``, ``score`` and ``bench scoring``;
 thin wrappers over :mod:`models`. Heavy imports (torch, sklearn) happen inside the commands.

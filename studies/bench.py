@@ -1,6 +1,6 @@
 """``sightline bench study``: one cell simulated and stream-scored with 1 and 2 local workers.
 
-Both timings run the same tasks (chunks of runs) through :class:`~cosim.study.executors.LocalExecutor`;
+Both timings run the same tasks (chunks of runs) through :class:`~studies.executors.LocalExecutor`;
 the 2-worker pool is started (and its workers warmed by one task each) before timing so the figure
 compares steady-state throughput. Scoring uses a 1-epoch LSTM trained on the cell's first runs
 (training is not timed): the streaming scorer runs once in this process and is added to both totals.
@@ -26,13 +26,13 @@ def _frames(results: list[Any]) -> tuple[Any, Any]:
 
 def bench_cell(network: str, runs: int, seed: int, chunk: int, perception: str) -> dict[str, Any]:
     """Timings (s) of simulating ``runs`` runs with 1 and 2 workers, scoring time, and the ratio."""
-    from cosim.study.evaluate import stream_scores
-    from cosim.study.executors import LocalExecutor, SimTask
-    from cosim.study.perception import resolve_perception
-    from cosim.study.schema import CellConfig
     from models.config import build_config
     from models.tables import validate_tables
     from models.training import train_model
+    from studies.evaluate import stream_scores
+    from studies.executors import LocalExecutor, SimTask
+    from studies.perception import resolve_perception
+    from studies.schema import CellConfig
 
     cfg = CellConfig()
     kind = resolve_perception(perception)
@@ -73,7 +73,7 @@ def bench_study_file(path: Path) -> float:
     """Wall time (s) of running a study end to end in a temporary folder."""
     import tempfile
 
-    from cosim.study.runner import run_study
+    from studies.runner import run_study
 
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()

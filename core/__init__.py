@@ -1,0 +1,7 @@
+"""The base layer every Sightline package may import, and which imports none of them.
+
+- :mod:`core.errors`: the user-input error hierarchy the CLI turns into ``error: ...`` and exit 2.
+- :mod:`core.config`: the one frozen pydantic base, the one ``--set`` parser and the one
+  validation-error formatter.
+- :mod:`core.pool`: the one process pool (spawned workers, one compute thread each).
+"""

@@ -1,0 +1,8 @@
+"""YAML studies: validated study files, sweeps, batch co-simulation, resumable storage, reports.
+
+Modules: :mod:`~studies.schema` (the study file), :mod:`~studies.sweep` (cells),
+:mod:`~studies.perception`
+(how frames get their sensed features), :mod:`~studies.executors` (local pool / Ray),
+:mod:`~studies.storage` (the study folder), :mod:`~studies.evaluate` (streaming scoring and
+per-cell statistics), :mod:`~studies.runner` (the orchestration) and :mod:`~studies.report`.
+"""

@@ -1,0 +1,5 @@
+"""``python -m studies.cli``: the ``sightline`` command."""
+
+from studies.cli import main
+
+raise SystemExit(main())
