@@ -12,6 +12,7 @@ coordinates and the polygon file needs no offset.
 from __future__ import annotations
 
 import hashlib
+import os
 import shutil
 import subprocess
 import xml.etree.ElementTree as ET
@@ -193,7 +194,7 @@ def build_network(src: NetworkSource, force: bool = False) -> Path:
     if not force and net_file.exists() and stamp.exists() and stamp.read_text().strip() == key:
         return net_file
     out_dir.mkdir(exist_ok=True)
-    tmp = out_dir / f".{src.name}.{key}.net.xml"
+    tmp = out_dir / f".{src.name}.{key}.{os.getpid()}.net.xml"  # private: workers may build at once
     cmd = [netconvert]
     for flag, files in (("-n", src.nodes), ("-e", src.edges), ("-x", src.connections)):
         for path in files:
@@ -206,7 +207,9 @@ def build_network(src: NetworkSource, force: bool = False) -> Path:
         raise NetworkError(f"{src.folder}: netconvert failed: {detail}")
     _strip_header(tmp)
     tmp.replace(net_file)
-    stamp.write_text(key + "\n")
+    stamp_tmp = stamp.with_name(f".build.key.{os.getpid()}")
+    stamp_tmp.write_text(key + "\n")
+    stamp_tmp.replace(stamp)
     return net_file
 
 

@@ -9,6 +9,7 @@ keys of the cell config). Every problem is reported as ``path.to.field: what was
 from __future__ import annotations
 
 import hashlib
+import importlib.resources
 import json
 from pathlib import Path
 from typing import Any, Literal
@@ -253,10 +254,34 @@ def study_problems(data: Any) -> tuple[Study | None, list[str]]:
     return (study if not problems else None), problems
 
 
+def shipped_studies() -> dict[str, Path]:
+    """The studies shipped with the package (``studies/*.yaml``, package data): name -> file."""
+    root = importlib.resources.files("studies")
+    found = {}
+    for entry in root.iterdir():
+        if entry.name.endswith(".yaml") and entry.is_file():
+            found[entry.name.removesuffix(".yaml")] = Path(str(entry))
+    return dict(sorted(found.items()))
+
+
+def resolve_study_file(path: Path | str) -> Path:
+    """``path`` if it is a file, else the shipped study of that name (``quickstart``); otherwise a
+    :class:`ConfigError` listing the shipped studies."""
+    path = Path(path)
+    if path.is_file():
+        return path
+    shipped = shipped_studies()
+    if path.name == str(path) and path.name.removesuffix(".yaml") in shipped:
+        return shipped[path.name.removesuffix(".yaml")]
+    raise ConfigError(
+        f"{path}: study file not found (give a path or a shipped study: {', '.join(shipped) or 'none'})"
+    )
+
+
 def read_study_yaml(path: Path) -> Any:
-    """Parse the YAML of a study file; a missing file or bad syntax is a :class:`ConfigError`."""
-    if not path.is_file():
-        raise ConfigError(f"{path}: study file not found")
+    """Parse the YAML of a study file (a path or a shipped study's name, :func:`resolve_study_file`);
+    a missing file or bad syntax is a :class:`ConfigError`."""
+    path = resolve_study_file(path)
     try:
         return yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:

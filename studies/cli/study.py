@@ -14,8 +14,24 @@ study_app = typer.Typer(
 )
 
 
+StudyArg = Annotated[
+    Path, typer.Argument(help="Study YAML file, or the name of a shipped study (`sightline study list`).")
+]
+
+
+@study_app.command("list")
+def list_cmd() -> None:
+    """The studies shipped with Sightline (run one by name: `sightline study run quickstart`)."""
+    from studies.schema import read_study_yaml, shipped_studies
+
+    for name, path in shipped_studies().items():
+        data = read_study_yaml(path)
+        text = " ".join(str(data.get("description", "")).split()) if isinstance(data, dict) else ""
+        typer.echo(f"{name:18s} {text}")
+
+
 @study_app.command("validate")
-def validate_cmd(file: Annotated[Path, typer.Argument(help="Study YAML file.")]) -> None:
+def validate_cmd(file: StudyArg) -> None:
     """Check a study file; prints every problem as `path.to.field: expected ..., got X` and exits 2."""
     from studies.schema import read_study_yaml, study_problems
     from studies.sweep import expand_cells
@@ -35,7 +51,7 @@ def validate_cmd(file: Annotated[Path, typer.Argument(help="Study YAML file.")])
 
 @study_app.command("run")
 def run_cmd(
-    file: Annotated[Path, typer.Argument(help="Study YAML file.")],
+    file: StudyArg,
     out: Annotated[
         Path | None, typer.Option("--out", "-o", help="Study folder (default studies_out/NAME).")
     ] = None,
