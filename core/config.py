@@ -23,7 +23,7 @@ from typing import Any
 import yaml
 from pydantic import BaseModel, ConfigDict, ValidationError
 
-from core.errors import ConfigError
+from core.errors import ConfigError, SightlineError
 
 M = typing.TypeVar("M", bound=BaseModel)
 
@@ -124,18 +124,29 @@ def with_values(
     return result
 
 
-def read_yaml_mapping(path: Path, what: str = "config file") -> dict[str, Any]:
-    """Read a YAML file that must hold a mapping; errors name the file."""
+def read_yaml(path: Path, what: str = "config file", error: type[SightlineError] = ConfigError) -> Any:
+    """Parse a YAML file (safe loader); a missing file or bad syntax raises ``error`` naming the file
+    and, where YAML knows it, the line and column."""
     if not path.is_file():
-        raise ConfigError(f"{path}: {what} not found")
+        raise error(f"{path}: {what} not found")
     try:
-        data = yaml.safe_load(path.read_text())
+        return yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: invalid YAML ({' '.join(str(exc).split())})") from None
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or "syntax error"
+        raise error(f"{path}: invalid YAML{where}: {problem}") from None
+
+
+def read_yaml_mapping(
+    path: Path, what: str = "config file", error: type[SightlineError] = ConfigError
+) -> dict[str, Any]:
+    """:func:`read_yaml` for a file that must hold a mapping (an empty file is ``{}``)."""
+    data = read_yaml(path, what, error)
     if data is None:
         return {}
     if not isinstance(data, dict):
-        raise ConfigError(f"{path}: expected a mapping, got {type(data).__name__}")
+        raise error(f"{path}: expected a mapping, got {type(data).__name__}")
     return data
 
 

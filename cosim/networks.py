@@ -21,11 +21,10 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 from pydantic import Field, ValidationError
 
-from core.config import FrozenModel, format_validation_error
+from core.config import FrozenModel, format_validation_error, read_yaml_mapping
 from cosim.errors import NetworkError
 from sensors.geometry import Footprints
 
@@ -146,14 +145,9 @@ def resolve_network(name_or_path: str | Path, root: Path = NETS_ROOT) -> Network
     for path in polygons:
         _check_xml(path, "additional")
     meta_file = folder / "network.yaml"
-    raw: object = {"name": folder.name}
+    raw: dict[str, object] = {"name": folder.name}
     if meta_file.exists():
-        try:
-            raw = yaml.safe_load(meta_file.read_text()) or {}
-        except yaml.YAMLError as exc:
-            raise NetworkError(f"{meta_file}: broken YAML ({' '.join(str(exc).split())})") from None
-        if not isinstance(raw, dict):
-            raise NetworkError(f"{meta_file}: expected a mapping with name, description, scale")
+        raw = read_yaml_mapping(meta_file, "network.yaml", NetworkError)
         raw.setdefault("name", folder.name)
     try:
         meta = NetworkMeta.model_validate(raw)

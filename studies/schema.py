@@ -14,10 +14,9 @@ import json
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
 from pydantic import Field, ValidationError, field_validator, model_validator
 
-from core.config import FrozenModel, error_lines, with_values
+from core.config import FrozenModel, error_lines, read_yaml, with_values
 from core.errors import ConfigError
 from cosim.config import SimulateConfig
 
@@ -281,14 +280,7 @@ def resolve_study_file(path: Path | str) -> Path:
 def read_study_yaml(path: Path) -> Any:
     """Parse the YAML of a study file (a path or a shipped study's name, :func:`resolve_study_file`);
     a missing file or bad syntax is a :class:`ConfigError`."""
-    path = resolve_study_file(path)
-    try:
-        return yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        problem = getattr(exc, "problem", None) or "syntax error"
-        raise ConfigError(f"{path}: invalid YAML{where}: {problem}") from None
+    return read_yaml(resolve_study_file(path), "study file")
 
 
 def load_study(path: Path) -> Study:
