@@ -4,4 +4,6 @@
 - :mod:`core.config`: the one frozen pydantic base, the one ``--set`` parser and the one
   validation-error formatter.
 - :mod:`core.pool`: the one process pool (spawned workers, one compute thread each).
+- :mod:`core.tables`: the one data contract (table columns, ``meta.json``) and the one reader of a
+  data folder.
 """

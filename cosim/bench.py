@@ -14,7 +14,7 @@ from cosim.config import SimulateConfig
 from cosim.networks import NetworkSource
 from cosim.runner import SimContext, run_generators, simulate_run, sumo_step_s
 from cosim.scenario import sample_run
-from cosim.session import VehicleSpec
+from cosim.session import SumoSession, VehicleSpec
 
 
 @dataclass(frozen=True)
@@ -58,6 +58,23 @@ class SimBench:
         }
 
 
+def bare_run(
+    session: SumoSession, vehicles: list[VehicleSpec], speeds_mps: dict[str, float], n_steps: int
+) -> None:
+    """The reference loop: reload, insert, then ``n_steps`` bare libsumo steps reading positions."""
+    session.reload()
+    session.insert(vehicles)
+    ts = session.ts
+    ts.simulationStep()
+    session.set_speeds(speeds_mps)
+    get_position = ts.vehicle.getPosition
+    get_ids = ts.vehicle.getIDList
+    for _ in range(n_steps):
+        ts.simulationStep()
+        for vid in get_ids():
+            get_position(vid)
+
+
 def bench_simulate(
     src: NetworkSource, config: SimulateConfig, runs: int, seed: int, sensing: bool, repeat: int = 3
 ) -> SimBench:
@@ -92,7 +109,7 @@ def bench_simulate(
             simulate_s = min(simulate_s, time.perf_counter() - t0)
             t0 = time.perf_counter()
             for specs, speeds, n in bare:
-                session.run_bare(specs, speeds, n)
+                bare_run(session, specs, speeds, n)
             reference_s = min(reference_s, time.perf_counter() - t0)
     failed = sum(r.run.get("status") != "ok" for r in results)
     return SimBench(src.name, runs, sensing, sum(steps), simulate_s, reference_s, failed)

@@ -67,12 +67,10 @@ class SimConfig(FrozenModel):
     max_duration_s: float = Field(default=15.0, gt=0, description="A run stops after this much time.")
 
     @property
-    def frame_dt_s(self) -> float:
-        return 1.0 / self.sensor_rate_hz
-
-    @property
     def dt_s(self) -> float:
-        """SUMO step length: sensor period / k."""
+        """Nominal SUMO step length: sensor period / k. SUMO rounds it to whole milliseconds
+        (:func:`cosim.runner.sumo_step_s`); the real frame period is that times k (``meta.json``'s
+        ``frame_dt_s``)."""
         return 1.0 / (self.sensor_rate_hz * self.substeps)
 
 

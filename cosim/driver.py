@@ -129,32 +129,9 @@ def _brake_tail(
     _eq1_steps(v, 0.0, resume, end, eps, substeps, v_max_mps, dt_s)
 
 
-def speed_profile(
-    params: DriverParams,
-    eps_mps2: FloatArray,
-    n_steps: int,
-    dt_s: float,
-    substeps: int,
-    brake: BrakePlan | None = None,
-) -> FloatArray:
-    """Speeds commanded in steps 0..n_steps-1, shape (n_steps,), m/s; ``v[0] = v_init``."""
-    if n_steps == 0:
-        return np.empty(0, dtype=np.float64)
-    eps = np.ascontiguousarray(eps_mps2, dtype=np.float64)
-    v = np.zeros(n_steps)
-    v[0] = params.v_init_mps
-    end = n_steps - 1
-    n_on = end if brake is None else _first_step_at(brake.start_s, 0, end, dt_s)
-    cur = _eq1_steps(v, params.v_init_mps, 0, n_on, eps, substeps, params.v_max_mps, dt_s)
-    if brake is not None and n_on < end:
-        _brake_tail(
-            v, cur, n_on, n_steps, eps, params.v_max_mps, dt_s, substeps, brake.decel_mps2, brake.pause_s
-        )
-    return v
-
-
 class ProfileBuilder:
-    """:func:`speed_profile` (no brake) computed on demand: ``prefix(m)`` equals its first ``m`` speeds."""
+    """The eq. (1) speed profile without a brake, computed on demand: the speeds commanded in steps
+    0..n_steps-1 (m/s, ``v[0] = v_init``), of which ``prefix(m)`` returns the first ``m``."""
 
     def __init__(
         self, params: DriverParams, eps_mps2: FloatArray, n_steps: int, dt_s: float, substeps: int
@@ -191,10 +168,10 @@ def brake_profiles(
     decel_mps2: float,
     pause_s: float,
 ) -> FloatArray:
-    """``speed_profile`` with ``BrakePlan(onset, decel, pause)`` for each onset, shape (J, len(base_mps)).
+    """The speed profile with ``BrakePlan(onset, decel, pause)`` for each onset, shape (J, len(base_mps)).
 
-    ``base_mps`` must be the brake-free ``speed_profile`` of the same vehicle: a braking profile equals it
-    up to the onset step, so only the steps from there on are computed (bit-identical results).
+    ``base_mps`` must be the brake-free profile of the same vehicle (:class:`ProfileBuilder`): a braking
+    profile equals it up to the onset step, so only the steps from there on are computed.
     """
     n_steps = len(base_mps)
     out = np.empty((len(onsets_s), n_steps), dtype=np.float64)

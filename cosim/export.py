@@ -7,18 +7,18 @@ angle in degrees clockwise from north), so sumo-gui, sumolib and SUMO's FCD tool
 from __future__ import annotations
 
 import itertools
-import json
 import shutil
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
 
+from core.tables import GT_FRAME_COLUMNS, RUNS_FILE, VEHICLE_IDS
 from cosim.errors import DataError
-from cosim.networks import build_network, load_network, resolve_network
+from cosim.networks import build_network, load_network
 from cosim.paths import enumerate_paths
+from cosim.replay import open_recording
 from cosim.session import heading_rad_to_sumo_angle
-from cosim.storage import read_table
 
 
 def _indent_write(root: ET.Element, path: Path) -> None:
@@ -28,18 +28,16 @@ def _indent_write(root: ET.Element, path: Path) -> None:
 
 def export_run(data: Path, run_id: int, out: Path) -> Path:
     """Write the SUMO scenario of run ``run_id`` of folder ``data`` into ``out``; returns the .sumocfg."""
-    meta_file = data / "meta.json"
-    if not meta_file.is_file():
-        raise DataError(f"{meta_file}: not found (expected a folder written by `sightline simulate`)")
-    meta = json.loads(meta_file.read_text())
-    runs = read_table(data, "runs", ["run_id", "v0_route", "v1_route"])
+    plan = [f"{vid}_{name}" for vid in VEHICLE_IDS for name in ("route", "depart_pos_m")]
+    recording = open_recording(data, ("run_id", *plan), GT_FRAME_COLUMNS)
+    runs = recording.files.runs
     row = runs[runs["run_id"] == run_id]
     if row.empty:
-        raise DataError(f"{data / 'runs.parquet'}: no run with run_id {run_id}")
+        raise DataError(f"{data / RUNS_FILE}: no run with run_id {run_id}")
     run = row.iloc[0]
-    frames = read_table(data, "frames", ["run_id", "frame", "time_s", "ego_id", "tgt_x_m"])
+    frames = recording.files.frames
     frames = frames[frames["run_id"] == run_id]
-    src = resolve_network(meta.get("network_folder") or meta["network"])
+    src = recording.source
     net_file = build_network(src)
     paths = {p.id: p for p in enumerate_paths(load_network(src))}
     out.mkdir(parents=True, exist_ok=True)
@@ -51,15 +49,15 @@ def export_run(data: Path, run_id: int, out: Path) -> Path:
         shutil.copyfile(poly, out / name)
         poly_names.append(name)
 
-    vehicle = meta["config"]["scenario"]["vehicle"]
+    vehicle = recording.config.scenario.vehicle
     routes = ET.Element("routes")
     ET.SubElement(
         routes,
         "vType",
         id="qcar",
-        length=str(vehicle["length_m"]),
-        width=str(vehicle["width_m"]),
-        height=str(vehicle["height_m"]),
+        length=str(vehicle.length_m),
+        width=str(vehicle.width_m),
+        height=str(vehicle.height_m),
         minGap="0.05",
         maxSpeed="20",
         accel="20",
@@ -67,7 +65,7 @@ def export_run(data: Path, run_id: int, out: Path) -> Path:
         emergencyDecel="20",
         sigma="0",
     )
-    for vid in ("v0", "v1"):
+    for vid in VEHICLE_IDS:
         path = paths.get(str(run[f"{vid}_route"]))
         if path is None:
             raise DataError(f"run {run_id}: route {run[f'{vid}_route']} not in network {src.name}")
@@ -83,7 +81,7 @@ def export_run(data: Path, run_id: int, out: Path) -> Path:
         ).append(ET.Element("route", edges=" ".join(path.edges)))
     _indent_write(routes, out / f"{stem}.rou.xml")
 
-    length = float(vehicle["length_m"])
+    length = float(vehicle.length_m)
     fcd = ET.Element("fcd-export")
     records = frames.sort_values(["time_s", "ego_id"], kind="stable").to_dict("records")
     for time_s, group in itertools.groupby(records, key=lambda r: float(r["time_s"])):
@@ -116,7 +114,7 @@ def export_run(data: Path, run_id: int, out: Path) -> Path:
     if poly_names:
         ET.SubElement(inp, "additional-files", value=",".join(poly_names))
     t = ET.SubElement(cfg, "time")
-    ET.SubElement(t, "step-length", value=str(meta.get("sumo_step_s", 0.027)))
+    ET.SubElement(t, "step-length", value=str(recording.files.meta.sumo_step_s))
     proc = ET.SubElement(cfg, "processing")
     ET.SubElement(proc, "collision.check-junctions", value="true")
     ET.SubElement(proc, "collision.mingap-factor", value="0")

@@ -75,9 +75,6 @@ class NetworkSource:
     def name(self) -> str:
         return self.meta.name
 
-    def source_files(self) -> tuple[Path, ...]:
-        return self.nodes + self.edges + self.connections + self.polygons
-
 
 def sumo_binary(name: str) -> str:
     """Path of a SUMO executable (``sumo``, ``netconvert``) from the eclipse-sumo wheel or PATH."""

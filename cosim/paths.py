@@ -191,7 +191,7 @@ class _FrontBound:
         return np.minimum(idx, n - 1, out=idx)
 
 
-def _lane_chain(net: Network, lane_id: str, to_lane: str, via: str) -> list[str]:
+def _lane_chain(net: Network, to_lane: str, via: str) -> list[str]:
     chain: list[str] = []
     cur = via
     seen: set[str] = set()
@@ -260,7 +260,7 @@ def enumerate_paths(net: Network) -> list[LanePath]:
         for to_lane, via in last.outgoing:
             if to_lane in seq:
                 continue
-            chain = _lane_chain(net, last.id, to_lane, via)
+            chain = _lane_chain(net, to_lane, via)
             walk(seq + chain)
 
     for src in sources:

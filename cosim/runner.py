@@ -19,6 +19,7 @@ import numpy as np
 import shapely
 
 from core.pool import process_pool
+from core.tables import GT_ROW_KEYS
 from cosim.buildings import corner_buildings
 from cosim.config import SimulateConfig
 from cosim.errors import SimulationError
@@ -110,13 +111,9 @@ def _plan_row(plan: RunPlan) -> dict[str, Any]:
     return row
 
 
-def _gt_frame_rows(state: StepState, frame: int) -> list[dict[str, Any]]:
-    """Ground-truth rows of one frame, one per ordered (ego, target) pair (see :func:`_gt_rows`)."""
-    return _gt_rows([(frame, state)])
-
-
 def _gt_rows(frames: Sequence[tuple[int, StepState]]) -> list[dict[str, Any]]:
-    """Ground-truth rows of several frames, one per (frame, ordered (ego, target) pair), in order.
+    """Ground-truth rows of several frames, one per (frame, ordered (ego, target) pair), in order; keys
+    :data:`core.tables.GT_ROW_KEYS`.
 
     The relative geometry is ``sensors.geometry.world_to_ego`` + ``range_bearing`` (eqs. 5-7) computed
     for all rows at once: the same element-wise operations, so the same values as frame by frame.
@@ -139,23 +136,30 @@ def _gt_rows(frames: Sequence[tuple[int, StepState]]) -> list[dict[str, Any]]:
     )
     bx, by = world_to_ego(ex, ey, eh, tx, ty)
     d, theta = range_bearing(bx, by)
+    # values in the order of core.tables.GT_ROW_KEYS: key columns, ego pose, target pose, eq. 7
     return [
-        {
-            "frame": frame,
-            "time_s": st.time_s,
-            "ego_id": st.ids[e],
-            "target_id": st.ids[t],
-            "ego_x_m": st.x_m[e],
-            "ego_y_m": st.y_m[e],
-            "ego_heading_rad": st.heading_rad[e],
-            "ego_speed_mps": st.speed_mps[e],
-            "tgt_x_m": st.x_m[t],
-            "tgt_y_m": st.y_m[t],
-            "tgt_heading_rad": st.heading_rad[t],
-            "tgt_speed_mps": st.speed_mps[t],
-            "gt_d_m": dk,
-            "gt_theta_rad": tk,
-        }
+        dict(
+            zip(
+                GT_ROW_KEYS,
+                (
+                    frame,
+                    st.time_s,
+                    st.ids[e],
+                    st.ids[t],
+                    st.x_m[e],
+                    st.y_m[e],
+                    st.heading_rad[e],
+                    st.speed_mps[e],
+                    st.x_m[t],
+                    st.y_m[t],
+                    st.heading_rad[t],
+                    st.speed_mps[t],
+                    dk,
+                    tk,
+                ),
+                strict=True,
+            )
+        )
         for (frame, st, e, t), dk, tk in zip(keys, d.tolist(), theta.tolist(), strict=True)
     ]
 
@@ -327,7 +331,7 @@ def _geometry(snap: Snapshot, near_m: float) -> tuple[float, bool]:
     if centre > diag + near_m:
         return centre - diag, False
     corners = box_corners(snap.x_m, snap.y_m, snap.heading_rad, snap.length_m, snap.width_m)
-    # sensors.geometry.boxes_overlap / boxes_distance on the same two polygons, each built once
+    # shapely intersection / distance of the two boxes (the tests' boxes_overlap / boxes_distance)
     box_a, box_b = shapely.polygons(corners)  # one call; the same rings as shapely.Polygon per box
     overlap = bool(shapely.intersects(box_a, box_b))
     return (0.0 if overlap else float(shapely.distance(box_a, box_b))), overlap

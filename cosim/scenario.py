@@ -38,7 +38,6 @@ from cosim.paths import LanePath, PathPair
 
 FloatArray = NDArray[np.float64]
 
-KINDS = ("safe", "near_miss", "collision")
 N_CANDIDATES = 80
 PREFIX_STEPS = 300
 BRAKE_PREFIX_STEPS = 400

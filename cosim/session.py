@@ -263,20 +263,6 @@ class SumoSession:
         for vid, v in speeds_mps.items():
             vehicle.setSpeed(vid, float(v))
 
-    def run_bare(self, vehicles: Sequence[VehicleSpec], speeds_mps: dict[str, float], n_steps: int) -> None:
-        """Benchmark reference: reload, insert, then ``n_steps`` bare steps reading positions."""
-        self.reload()
-        self.insert(vehicles)
-        ts = self.ts
-        ts.simulationStep()
-        self.set_speeds(speeds_mps)
-        get_position = ts.vehicle.getPosition
-        get_ids = ts.vehicle.getIDList
-        for _ in range(n_steps):
-            ts.simulationStep()
-            for vid in get_ids():
-                get_position(vid)
-
     def step(self, full: bool = True) -> StepState:
         """Advance one step and read every tracked vehicle (body centre, heading CCW from +x).
 
@@ -337,36 +323,17 @@ _TWO_PI = 2.0 * math.pi
 def body_centre(
     front_x_m: float, front_y_m: float, angle_deg: float, half_length_m: float
 ) -> tuple[float, ...]:
-    """(centre x, centre y, heading) from SUMO's front bumper and angle, on floats.
-
-    :func:`sumo_angle_to_heading_rad` then :func:`front_to_centre` written out with the same operations
-    (so the same values, see the unit test) but without numpy's per-call cost.
+    """(centre x, centre y, heading) from SUMO's front bumper and angle, on floats: the angle (degrees
+    clockwise from north) becomes a heading (radians CCW from +x, in (-pi, pi]), and the front bumper
+    moves back half a length along it. The unit test checks it against the numpy form of both steps
+    (``tests/oracles.py``), bit for bit.
     """
     h = _HALF_PI - math.radians(angle_deg)
     h = math.pi - (math.pi - h) % _TWO_PI
     return front_x_m - half_length_m * math.cos(h), front_y_m - half_length_m * math.sin(h), h
 
 
-def sumo_angle_to_heading_rad(angle_deg: float | np.ndarray) -> np.ndarray:
-    """SUMO angle (degrees clockwise from north) to heading (radians CCW from +x, in (-pi, pi])."""
-    h = np.pi / 2.0 - np.deg2rad(angle_deg)
-    return np.asarray(np.pi - np.mod(np.pi - h, 2.0 * np.pi))
-
-
 def heading_rad_to_sumo_angle(heading_rad: float | np.ndarray) -> np.ndarray:
-    """Inverse of :func:`sumo_angle_to_heading_rad`, degrees in [0, 360)."""
+    """Heading (radians CCW from +x) to a SUMO angle (degrees clockwise from north, in [0, 360)); the
+    inverse of the conversion in :func:`body_centre`."""
     return np.asarray(np.mod(90.0 - np.rad2deg(heading_rad), 360.0))
-
-
-def front_to_centre(
-    front_x_m: np.ndarray | float,
-    front_y_m: np.ndarray | float,
-    heading_rad: np.ndarray | float,
-    length_m: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Body centre from SUMO's front-bumper position: move back half a length along the heading."""
-    h = np.asarray(heading_rad, dtype=np.float64)
-    return (
-        np.asarray(front_x_m) - 0.5 * length_m * np.cos(h),
-        np.asarray(front_y_m) - 0.5 * length_m * np.sin(h),
-    )

@@ -6,14 +6,14 @@ import importlib.metadata
 import logging
 import platform
 from pathlib import Path
-from typing import Any
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
+from core.tables import FRAMES_FILE, RUNS_FILE, DataMeta, write_meta
 from cosim.config import SimulateConfig, load_simulate_config
 from cosim.networks import NetworkSource, resolve_network
 from cosim.runner import simulate, sumo_step_s
-from cosim.storage import frames_frame, runs_frame, write_json, write_parquet
+from cosim.storage import frames_frame, runs_frame, write_parquet
 
 log = logging.getLogger(__name__)
 
@@ -29,21 +29,20 @@ def package_versions() -> dict[str, str]:
     return out
 
 
-def data_meta(
-    src: NetworkSource, config: SimulateConfig, runs: int, seed: int, sensing: bool
-) -> dict[str, Any]:
-    """Self-description of a data folder (``meta.json``)."""
-    return {
-        "network": src.name,
-        "network_folder": str(src.folder),
-        "runs": runs,
-        "seed": seed,
-        "sensing": sensing,
-        "sumo_step_s": sumo_step_s(config),
-        "frame_dt_s": sumo_step_s(config) * config.sim.substeps,
-        "config": config.model_dump(mode="json"),
-        "versions": package_versions(),
-    }
+def data_meta(src: NetworkSource, config: SimulateConfig, runs: int, seed: int, sensing: bool) -> DataMeta:
+    """Self-description of a data folder (``meta.json``, :class:`core.tables.DataMeta`): the frame
+    period is SUMO's step (whole milliseconds) times the substeps."""
+    return DataMeta(
+        network=src.name,
+        network_folder=str(src.folder),
+        runs=runs,
+        seed=seed,
+        sensing=sensing,
+        sumo_step_s=sumo_step_s(config),
+        frame_dt_s=sumo_step_s(config) * config.sim.substeps,
+        config=config.model_dump(mode="json"),
+        versions=package_versions(),
+    )
 
 
 def run_simulate_job(
@@ -73,9 +72,9 @@ def run_simulate_job(
     runs_df = runs_frame(run_rows)
     frames_df = frames_frame(frame_rows)
     out.mkdir(parents=True, exist_ok=True)
-    write_parquet(runs_df, out / "runs.parquet")
-    write_parquet(frames_df, out / "frames.parquet")
-    write_json(data_meta(src, config, runs, seed, sensing), out / "meta.json")
+    write_parquet(runs_df, out / RUNS_FILE)
+    write_parquet(frames_df, out / FRAMES_FILE)
+    write_meta(data_meta(src, config, runs, seed, sensing), out)
     ok = runs_df[runs_df["status"] == "ok"]
     disagree = ok[ok["sumo_collision"] != ok["geom_collision"]] if len(ok) else ok
     for rid in disagree["run_id"].tolist():

@@ -1,13 +1,19 @@
-"""Model folders: save and load a :class:`models.training.TrainedModel`.
+"""Model folders: train (optionally cross-validated), save and load a :class:`models.training.TrainedModel`.
 
 A folder holds ``model.pt`` (state_dict), ``config.json`` (the :class:`models.config.TrainConfig`),
 ``normalization.json`` (per-channel mean/std), ``meta.json`` (training-data fingerprint, versions of
-torch/SUMO, fit details, loss history) and ``metrics.json`` (cross-validation results, may be ``{}``).
+torch/SUMO, fit details, loss history) and ``metrics.json`` (cross-validation results, may be ``{}``);
+with cross-validation also :data:`CV_FILES` (:func:`save_model_folder`).
+
+:func:`train_validated` then :func:`save_model_folder` is the one train -> cross-validate -> save flow
+(``sightline train`` and the study's model cache both use it).
 """
 
 from __future__ import annotations
 
 import json
+import shutil
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -16,11 +22,17 @@ import torch
 from models.config import TrainConfig, validate_config
 from models.dataset import Normalizer, channel_names, n_channels
 from models.errors import ArtifactError, ModelsError
+from models.evaluation import CVResult, cross_validate
 from models.nets import build_net
-from models.training import TrainedModel
+from models.tables import DataFolder
+from models.training import TrainedModel, train_model
 
 FORMAT = 1
 FILES = ("model.pt", "config.json", "normalization.json", "meta.json", "metrics.json")
+"""What :func:`save_model` writes."""
+CV_FILES = ("cv_table.csv", "cv_folds.csv", "cv_per_run.csv", "cv.json")
+"""What :func:`save_model_folder` adds with a cross-validation: the Table I layout, one row per fold,
+the run-level rows of every fold, and :meth:`CVResult.to_json`."""
 
 
 def _json_default(value: Any) -> Any:
@@ -58,6 +70,63 @@ def save_model(model: TrainedModel, folder: str | Path) -> Path:
     return out
 
 
+def train_validated(
+    data: DataFolder,
+    config: TrainConfig,
+    folds: int | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> tuple[TrainedModel, CVResult | None]:
+    """Cross-validate ``config`` with ``folds`` folds (none when ``folds`` is None; the model keeps
+    ``config`` itself, ``eval.folds`` included), then train the final model on all of ``data``.
+
+    The final model's ``metrics`` are the cross-validation's :meth:`CVResult.to_json` (``{}`` without).
+    Every fit seeds itself (:func:`models.training.seeded`), so the final model does not depend on
+    whether or how the cross-validation ran. ``progress`` gets one line per fold.
+    """
+    cv = None
+    if folds is not None:
+        cv_config = config.model_copy(update={"eval": config.eval.model_copy(update={"folds": folds})})
+        cv = cross_validate(data, config=cv_config, progress=progress)
+    model = train_model(data, config=config)
+    if cv is not None:
+        model.metrics = cv.to_json()
+    return model, cv
+
+
+def save_model_folder(model: TrainedModel, cv: CVResult | None, folder: str | Path) -> Path:
+    """Write the model folder of :func:`train_validated`'s result: :func:`save_model`'s files plus, with
+    ``cv``, :data:`CV_FILES`. Atomic: everything is written to the sibling ``FOLDER.partial`` first,
+    which then takes the place of ``folder``, so ``folder`` is never a half-written model. An existing
+    ``folder`` is replaced only when it holds nothing but model-folder files (else
+    :class:`ArtifactError`: it is not ours to delete). Returns the folder path.
+    """
+    out = Path(folder)
+    if out.is_dir():
+        others = sorted(p.name for p in out.iterdir() if p.name not in (*FILES, *CV_FILES))
+        if others:
+            raise ArtifactError(f"{out}: holds {', '.join(others[:3])}, not only a model folder's files")
+    elif out.exists():
+        raise ArtifactError(f"{out}: exists and is not a folder")
+    tmp = out.with_name(out.name + ".partial")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    save_model(model, tmp)
+    if cv is not None:
+        cv.table.to_csv(tmp / "cv_table.csv", index=False)
+        cv.folds.to_csv(tmp / "cv_folds.csv", index=False)
+        cv.per_run.to_csv(tmp / "cv_per_run.csv", index=False)
+        _dump(tmp / "cv.json", cv.to_json())
+    old = out.with_name(out.name + ".replaced")
+    if out.exists():
+        if old.exists():
+            shutil.rmtree(old)
+        out.replace(old)
+    tmp.replace(out)
+    if old.exists():
+        shutil.rmtree(old)
+    return out
+
+
 def _load_json(path: Path) -> Any:
     if not path.is_file():
         raise ArtifactError(f"{path}: file missing from the model folder")
@@ -65,6 +134,21 @@ def _load_json(path: Path) -> Any:
         return json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ArtifactError(f"{path}: not valid JSON ({exc})") from exc
+
+
+RETIRED_CONFIG_KEYS = (("data", "fps_hz"),)
+"""``config.json`` keys older model folders hold that are no longer config: dropped on load (the frame
+rate ``data.fps_hz`` is now the data's own frame period, ``meta.json``'s ``frame_dt_s``)."""
+
+
+def _without_retired_keys(raw: Any) -> Any:
+    if not isinstance(raw, dict):
+        return raw
+    out = dict(raw)
+    for section, key in RETIRED_CONFIG_KEYS:
+        if isinstance(out.get(section), dict) and key in out[section]:
+            out[section] = {k: v for k, v in out[section].items() if k != key}
+    return out
 
 
 def load_model(folder: str | Path) -> TrainedModel:
@@ -75,7 +159,7 @@ def load_model(folder: str | Path) -> TrainedModel:
     root = Path(folder)
     if not root.is_dir():
         raise ArtifactError(f"{root}: model folder not found")
-    raw_cfg = _load_json(root / "config.json")
+    raw_cfg = _without_retired_keys(_load_json(root / "config.json"))
     try:
         cfg: TrainConfig = validate_config(raw_cfg)
     except ModelsError as exc:

@@ -58,6 +58,7 @@ def _trackset(tm: TrainedModel, held: np.ndarray) -> TrackSet:
         time_to_collision_s=np.full(rows, np.nan),
         label=np.zeros(rows, dtype=np.float32),
         cfg=tm.config.data,
+        frame_dt_s=float("nan"),  # no collisions: nothing is timed
     )
 
 

@@ -16,8 +16,6 @@ from core.config import FrozenModel, apply_overrides, format_validation_error
 from core.errors import ConfigError
 from models.errors import TrainConfigError
 
-SENSOR_RATE_HZ = 7.4
-
 
 class WindowConfig(FrozenModel):
     """Which frames of a track form one training/evaluation sequence.
@@ -56,9 +54,11 @@ class DataConfig(FrozenModel):
     ``message_age`` adds ``v2v_age_s`` (0 when absent). Frames with mode none (and the NaN psi/v of a
     track's first frame) hold the last observed value of the track; before any observation the
     normalised value is 0 (the training mean).
+
+    Times (``label.horizon_s``, TTA) are frames times the frame period of the data itself
+    (:attr:`models.tables.DataFolder.frame_dt_s`), so no rate is configured here.
     """
 
-    fps_hz: float = Field(SENSOR_RATE_HZ, gt=0)
     angles: Literal["raw", "sincos"] = "sincos"
     mode_onehot: bool = False
     message_age: bool = False

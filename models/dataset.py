@@ -121,8 +121,10 @@ class TrackSet:
 
     ``keys``: one row per track (run_id, ego_id, target_id, collision, collision_frame); ``offsets``
     (n_tracks + 1,) row bounds; ``held`` (n_rows, C) channels after holding (NaN before the first
-    observation); ``frame``, ``mode`` (codes), ``gt_d_m`` per row; ``time_to_collision_s`` per row (NaN
-    on non-collision runs); ``label`` per row (0/1 by :class:`models.config.LabelConfig`).
+    observation); ``frame``, ``mode`` (codes), ``gt_d_m`` per row; ``time_to_collision_s`` per row
+    (collision frame - frame, times ``frame_dt_s``; NaN on non-collision runs); ``label`` per row (0/1
+    by :class:`models.config.LabelConfig`); ``frame_dt_s``: the data's frame period
+    (:attr:`models.tables.DataFolder.frame_dt_s`).
     """
 
     keys: pd.DataFrame
@@ -134,6 +136,7 @@ class TrackSet:
     time_to_collision_s: np.ndarray
     label: np.ndarray
     cfg: DataConfig
+    frame_dt_s: float
 
     @property
     def n_tracks(self) -> int:
@@ -151,7 +154,8 @@ def hold_forward(raw: np.ndarray, track: np.ndarray, n_hold: int) -> np.ndarray:
 
 
 def build_tracks(data: DataFolder, cfg: DataConfig) -> TrackSet:
-    """Split the folder's frames into tracks and compute held channels, labels and times to collision."""
+    """Split the folder's frames into tracks and compute held channels, labels and times to collision
+    (in seconds of the data's frame period, ``data.frame_dt_s``)."""
     frames = data.frames
     if cfg.message_age and "v2v_age_s" not in frames.columns:
         raise DataTableError("frames.parquet: missing column 'v2v_age_s' (needed by data.message_age)")
@@ -180,7 +184,7 @@ def build_tracks(data: DataFolder, cfg: DataConfig) -> TrackSet:
     frame = frames["frame"].to_numpy(dtype=np.int64)
     row_collision = keys["collision"].to_numpy()[track] if len(track) else np.zeros(0, dtype=bool)
     row_cf = keys["collision_frame"].to_numpy()[track] if len(track) else np.zeros(0, dtype=np.int64)
-    ttc = np.where(row_collision & (row_cf >= 0), (row_cf - frame) / cfg.fps_hz, np.nan)
+    ttc = np.where(row_collision & (row_cf >= 0), (row_cf - frame) * data.frame_dt_s, np.nan)
     if cfg.label.kind == "run":
         label = row_collision.astype(np.float32)
     else:
@@ -195,6 +199,7 @@ def build_tracks(data: DataFolder, cfg: DataConfig) -> TrackSet:
         time_to_collision_s=ttc,
         label=label,
         cfg=cfg,
+        frame_dt_s=data.frame_dt_s,
     )
 
 

@@ -17,7 +17,15 @@ import pandas as pd
 from models.config import TrainConfig
 from models.dataset import TrackSet, build_tracks, make_windows
 from models.errors import ModelsError
-from models.metrics import mean_ci, prefix_metrics, run_curves, run_level, run_summary, warning_time_lost
+from models.metrics import (
+    WTL_COLUMNS,
+    mean_ci,
+    prefix_metrics,
+    run_curves,
+    run_level,
+    run_summary,
+    warning_time_summary,
+)
 from models.nets import CausalNet
 from models.scoring import predict_windows, score_tracks
 from models.tables import DataFolder, validate_tables
@@ -33,6 +41,9 @@ METRICS = (
     ("false_alarm_rate", "False-alarm rate"),
     ("stabilization_mean_s", "Stabilization (s)"),
 )
+WTL_SUMMARY_COLUMNS = ("tta_ref_s", "tta_occ_s", "tta_v2v_s", *WTL_COLUMNS)
+"""What :func:`evaluate_model` summarises of the warning-time-lost table: the study's columns plus the
+three TTAs (a missed collision counts as 0 s)."""
 
 
 def split_folds(windows: pd.DataFrame, n_folds: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -79,11 +90,12 @@ def run_table(
     cfg: TrainConfig,
     run_ids: np.ndarray,
 ) -> pd.DataFrame:
-    """Per-run TTA, alarm and stabilization for ``run_ids`` (whole tracks, see ``metrics.run_level``)."""
+    """Per-run TTA, alarm and stabilization for ``run_ids`` (whole tracks, see ``metrics.run_level``;
+    seconds in the frame period of the tracks' data)."""
     ids = np.flatnonzero(tracks.keys["run_id"].isin(run_ids).to_numpy())
     scores = score_tracks(net, tracks, normalizer, ids)
     curves = run_curves(scores, runs, cfg.data.min_prefix)
-    return run_level(curves, runs, cfg.data.fps_hz, cfg.eval.threshold)
+    return run_level(curves, runs, tracks.frame_dt_s, cfg.eval.threshold)
 
 
 @dataclass(frozen=True)
@@ -171,7 +183,9 @@ def evaluate_model(
 
     With ``reference`` (the same runs without buildings) adds the warning time lost per collision run
     present in both; with ``v2v`` (the same occluded runs with V2V) also the time recovered. Returns
-    ``{"metrics": {...}, "per_run": DataFrame, "wtl": DataFrame | None, "wtl_summary": {...}}``.
+    ``{"metrics": {...}, "per_run": DataFrame, "wtl": DataFrame | None, "wtl_summary": {...}}``, the
+    summary of :func:`models.metrics.warning_time_summary` (keys ``n_twins``, ``COL``, ``COL_lo``,
+    ``COL_hi`` for :data:`WTL_SUMMARY_COLUMNS`, as in a study's ``summary.csv``).
     """
     cfg = model.config
     tracks = build_tracks(data, cfg.data)
@@ -187,12 +201,7 @@ def evaluate_model(
 
     ref_runs = per_run_of(reference)
     v2v_runs = per_run_of(v2v) if v2v is not None else None
-    wtl = warning_time_lost(ref_runs, per_run, v2v_runs)
-    summary: dict[str, float] = {"n_twins": float(len(wtl))}
-    for col in ("tta_ref_s", "tta_occ_s", "wtl_s", "tta_v2v_s", "wtl_v2v_s", "recovered_s"):
-        if col in wtl.columns:
-            m, lo, hi = mean_ci(wtl[col].to_numpy())
-            summary[f"{col}_mean"], summary[f"{col}_ci_low"], summary[f"{col}_ci_high"] = m, lo, hi
+    summary, wtl = warning_time_summary(ref_runs, per_run, v2v_runs, WTL_SUMMARY_COLUMNS)
     out["wtl"] = wtl
     out["wtl_summary"] = summary
     return out

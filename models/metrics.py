@@ -40,13 +40,14 @@ def first_crossing(frames: np.ndarray, prob: np.ndarray, threshold: float = 0.5)
 
 
 def time_to_accident(
-    frames: np.ndarray, prob: np.ndarray, collision_frame: int, fps_hz: float, threshold: float = 0.5
+    frames: np.ndarray, prob: np.ndarray, collision_frame: int, frame_dt_s: float, threshold: float = 0.5
 ) -> float:
-    """Eq. (15): ``(f_collision - f_first) / fps`` in seconds over frames <= the collision frame; NaN
-    when the threshold is never reached (missed collision)."""
+    """Eq. (15): ``(f_collision - f_first) * frame_dt_s`` in seconds (``frame_dt_s``: the data's frame
+    period) over frames <= the collision frame; NaN when the threshold is never reached (missed
+    collision)."""
     keep = np.asarray(frames) <= collision_frame
     f_first = first_crossing(np.asarray(frames)[keep], np.asarray(prob)[keep], threshold)
-    return float("nan") if f_first is None else (collision_frame - f_first) / fps_hz
+    return float("nan") if f_first is None else (collision_frame - f_first) * frame_dt_s
 
 
 def stabilization_frame(frames: np.ndarray, prob: np.ndarray, threshold: float = 0.5) -> int:
@@ -74,11 +75,12 @@ def run_curves(scores: pd.DataFrame, runs: pd.DataFrame, min_prefix: int = 2) ->
 
 
 def run_level(
-    curves: pd.DataFrame, runs: pd.DataFrame, fps_hz: float, threshold: float = 0.5
+    curves: pd.DataFrame, runs: pd.DataFrame, frame_dt_s: float, threshold: float = 0.5
 ) -> pd.DataFrame:
     """Per run: ``run_id, collision, f_first, tta_s`` (NaN if missed or non-collision), ``alarm`` (any
     decision positive), ``stable_frame``, ``stabilization_s`` (from the curve's first frame),
-    ``final_decision``."""
+    ``final_decision``. Seconds are frames times ``frame_dt_s``, the data's frame period
+    (:attr:`models.tables.DataFolder.frame_dt_s`)."""
     collision_of = dict(zip(runs["run_id"], runs["collision"].astype(bool), strict=True))
     cf_of = dict(zip(runs["run_id"], runs["collision_frame"].astype(np.int64), strict=True))
     rows = []
@@ -88,7 +90,11 @@ def run_level(
         collision = bool(collision_of[run_id])
         cf = int(cf_of[run_id])
         f_first = first_crossing(frames, prob, threshold)
-        tta = time_to_accident(frames, prob, cf, fps_hz, threshold) if collision and cf >= 0 else float("nan")
+        tta = (
+            time_to_accident(frames, prob, cf, frame_dt_s, threshold)
+            if collision and cf >= 0
+            else float("nan")
+        )
         stable = stabilization_frame(frames, prob, threshold)
         rows.append(
             {
@@ -98,7 +104,7 @@ def run_level(
                 "tta_s": tta,
                 "alarm": f_first is not None,
                 "stable_frame": stable,
-                "stabilization_s": (stable - int(frames[0])) / fps_hz,
+                "stabilization_s": (stable - int(frames[0])) * frame_dt_s,
                 "final_decision": bool(prob[-1] >= threshold),
             }
         )
@@ -162,3 +168,26 @@ def mean_ci(values: np.ndarray | list[float], level: float = 0.95) -> tuple[floa
         return (m, m, m)
     half = float(stats.t.ppf((1 + level) / 2, len(v) - 1) * v.std(ddof=1) / math.sqrt(len(v)))
     return (m, m - half, m + half)
+
+
+WTL_COLUMNS = ("wtl_s", "wtl_v2v_s", "recovered_s")
+"""The :func:`warning_time_lost` columns :func:`warning_time_summary` summarises by default."""
+
+
+def warning_time_summary(
+    reference: pd.DataFrame,
+    occluded: pd.DataFrame,
+    v2v: pd.DataFrame | None = None,
+    columns: tuple[str, ...] = WTL_COLUMNS,
+) -> tuple[dict[str, float], pd.DataFrame]:
+    """(summary, table): the :func:`warning_time_lost` table of the per-run tables and, over its runs,
+    ``n_twins`` and for each of ``columns`` the table has ``COL`` (mean), ``COL_lo``, ``COL_hi`` (95%
+    Student-t interval, :func:`mean_ci`). An empty ``reference`` or ``occluded`` gives ``({}, empty)``."""
+    if len(reference) == 0 or len(occluded) == 0:
+        return {}, pd.DataFrame()
+    table = warning_time_lost(reference, occluded, v2v)
+    out: dict[str, float] = {"n_twins": float(len(table))}
+    for col in columns:
+        if col in table.columns:
+            out[col], out[f"{col}_lo"], out[f"{col}_hi"] = mean_ci(table[col].to_numpy(dtype=np.float64))
+    return out, table

@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 import torch
 
+from core.tables import SCORE_COLUMNS, TRACK_SCORE_COLUMNS
 from models.dataset import Normalizer, TrackSet, build_tracks, make_batch, window_batch
 from models.nets import CausalNet
 from models.tables import MODES, DataFolder, validate_tables
@@ -44,8 +45,8 @@ def score_tracks(
 ) -> pd.DataFrame:
     """Probability at every frame of whole tracks (the model run from each track's first frame).
 
-    Returns ``run_id, frame, ego_id, target_id, probability, mode, step`` (``step`` = 1-based prefix
-    length), rows in track then frame order.
+    Returns :data:`core.tables.TRACK_SCORE_COLUMNS` (``run_id, frame, ego_id, target_id, probability,
+    mode, step``; ``step`` = 1-based prefix length), rows in track then frame order.
     """
     ids = np.arange(tracks.n_tracks) if track_ids is None else np.asarray(track_ids, dtype=np.int64)
     lengths = tracks.offsets[ids + 1] - tracks.offsets[ids]
@@ -62,31 +63,35 @@ def score_tracks(
     track_of_row = np.repeat(ids, lengths)
     step = rows - tracks.offsets[track_of_row] + 1
     keys = tracks.keys.iloc[track_of_row]
-    return pd.DataFrame(
-        {
-            "run_id": keys["run_id"].to_numpy(),
-            "frame": tracks.frame[rows],
-            "ego_id": keys["ego_id"].to_numpy(),
-            "target_id": keys["target_id"].to_numpy(),
-            "probability": prob[rows],
-            "mode": np.asarray(MODES, dtype=object)[tracks.mode[rows]],
-            "step": step,
-        }
+    values = (
+        keys["run_id"].to_numpy(),
+        tracks.frame[rows],
+        keys["ego_id"].to_numpy(),
+        keys["target_id"].to_numpy(),
+        prob[rows],
+        np.asarray(MODES, dtype=object)[tracks.mode[rows]],
+        step,
     )
+    return pd.DataFrame(dict(zip(TRACK_SCORE_COLUMNS, values, strict=True)))
 
 
 def score_frames(
-    model: TrainedModel, frames: pd.DataFrame | DataFolder, runs: pd.DataFrame | None = None
+    model: TrainedModel,
+    frames: pd.DataFrame | DataFolder,
+    runs: pd.DataFrame | None = None,
+    frame_dt_s: float | None = None,
 ) -> pd.DataFrame:
     """The ``scores.parquet`` table for ``frames`` (all of its (run, ego, target) tracks; with ``runs``
-    only ok runs): ``run_id, frame, ego_id, target_id, probability, mode``."""
+    only ok runs): :data:`core.tables.SCORE_COLUMNS` (``run_id, frame, ego_id, target_id, probability,
+    mode``). Tables in memory are validated with ``frame_dt_s`` (see
+    :func:`models.tables.validate_tables`)."""
     if isinstance(frames, DataFolder):
         data = frames
     else:
         if runs is None:
             ids = frames["run_id"].unique()
             runs = pd.DataFrame({"run_id": ids, "collision": False, "collision_frame": -1, "status": "ok"})
-        data = validate_tables(runs, frames)
+        data = validate_tables(runs, frames, frame_dt_s=frame_dt_s)
     tracks = build_tracks(data, model.config.data)
     out = score_tracks(model.net, tracks, model.normalizer)
-    return out.drop(columns=["step"])
+    return out[list(SCORE_COLUMNS)]

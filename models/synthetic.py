@@ -6,17 +6,23 @@ frame and ordered pair the fused features follow ARCHITECTURE.md (eq. 7 range/be
 frame-to-frame displacement in the ego frame) with Gaussian noise. With ``occlusion`` the target is
 unseen (mode none, or coop with ``v2v``) while both vehicles are farther than ``occlusion_radius_m``
 from the crossing. Run ``i`` draws from ``SeedSequence(seed, spawn_key=(i,))`` (children: scenario,
-sensors), so occluded/non-occluded twins share trajectories.
+sensors), so occluded/non-occluded twins share trajectories. Frames are ``frame_dt_s`` apart (default
+0.135 s, the default simulate config's period: 27 ms SUMO step x 5); :func:`write_synthetic_folder`
+records it in ``meta.json`` like a simulated folder.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
-FPS_HZ = 7.4
+from core.tables import FRAMES_FILE, RUNS_FILE, DataMeta, write_meta
+
+FRAME_DT_S = 0.135
+"""Default frame period (s) of the synthetic tables."""
 COLLISION_GAP_M = 2.5
 
 
@@ -24,9 +30,10 @@ def _wrap(a: np.ndarray) -> np.ndarray:
     return np.arctan2(np.sin(a), np.cos(a))
 
 
-def _trajectories(rng: np.random.Generator, kind: str, n_frames: int) -> tuple[np.ndarray, np.ndarray]:
-    """Positions (2, n, 2) and speeds (2, n) of both vehicles at the sensor frames."""
-    dt = 1.0 / FPS_HZ
+def _trajectories(
+    rng: np.random.Generator, kind: str, n_frames: int, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (2, n, 2) and speeds (2, n) of both vehicles at the sensor frames ``dt`` apart."""
     v = rng.uniform(6.0, 12.0, size=2)
     t_arrive0 = rng.uniform(2.5, 5.0)
     offset = {
@@ -61,6 +68,7 @@ def synthetic_tables(
     dropout: float = 0.03,
     occlusion_radius_m: float = 15.0,
     error_runs: int = 0,
+    frame_dt_s: float = FRAME_DT_S,
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """``(runs, frames)`` tables; ``error_runs`` extra runs get ``status = "error: ..."`` and no frames."""
     run_rows = []
@@ -76,7 +84,7 @@ def synthetic_tables(
             if u < collision_fraction
             else ("near_miss" if u < collision_fraction + 0.3 else "safe")
         )
-        pos, speed = _trajectories(rng, kind, n_frames)
+        pos, speed = _trajectories(rng, kind, n_frames, frame_dt_s)
         gap = np.hypot(*(pos[0] - pos[1]).T)
         hit = np.flatnonzero(gap < COLLISION_GAP_M)
         collision = len(hit) > 0
@@ -91,7 +99,7 @@ def synthetic_tables(
                 "kind": "collision" if collision else ("near_miss" if gap.min() < 8.0 else "safe"),
                 "planned_kind": kind,
                 "collision": collision,
-                "collision_time_s": cf / FPS_HZ if collision else np.nan,
+                "collision_time_s": cf * frame_dt_s if collision else np.nan,
                 "collision_frame": np.int64(cf),
                 "n_frames": n,
                 "status": status,
@@ -123,13 +131,13 @@ def synthetic_tables(
             mode[(srng.random(n) < dropout) & (mode == "ego")] = "none"
             none = mode == "none"
             psi = np.arctan2(-dby, dbx)
-            vv = np.hypot(dbx, dby) * FPS_HZ
+            vv = np.hypot(dbx, dby) / frame_dt_s
             frame_parts.append(
                 pd.DataFrame(
                     {
                         "run_id": np.int64(i),
                         "frame": frames_idx.astype(np.int64),
-                        "time_s": frames_idx / FPS_HZ,
+                        "time_s": frames_idx * frame_dt_s,
                         "ego_id": ids[e],
                         "target_id": ids[t],
                         "ego_x_m": pos[e, :n, 0],
@@ -143,7 +151,7 @@ def synthetic_tables(
                         "gt_d_m": gt_d,
                         "gt_theta_rad": gt_th,
                         "gt_psi_rad": np.arctan2(-gdby, gdbx),
-                        "gt_v_mps": np.hypot(gdbx, gdby) * FPS_HZ,
+                        "gt_v_mps": np.hypot(gdbx, gdby) / frame_dt_s,
                         "mode": mode.astype(str),
                         "d_m": np.where(none, np.nan, d),
                         "theta_rad": np.where(none, np.nan, th),
@@ -158,11 +166,25 @@ def synthetic_tables(
     return runs, frames
 
 
-def write_synthetic_folder(path: str | Path, **kwargs: object) -> Path:
-    """Write ``runs.parquet`` and ``frames.parquet`` of :func:`synthetic_tables` into ``path``."""
+def write_synthetic_folder(path: str | Path, **kwargs: Any) -> Path:
+    """Write ``runs.parquet``, ``frames.parquet`` of :func:`synthetic_tables` (``kwargs``) and their
+    ``meta.json`` (network ``synthetic``, no SUMO: one step per frame) into ``path``."""
     out = Path(path)
     out.mkdir(parents=True, exist_ok=True)
-    runs, frames = synthetic_tables(**kwargs)  # type: ignore[arg-type]
-    runs.to_parquet(out / "runs.parquet", index=False)
-    frames.to_parquet(out / "frames.parquet", index=False)
+    runs, frames = synthetic_tables(**kwargs)
+    runs.to_parquet(out / RUNS_FILE, index=False)
+    frames.to_parquet(out / FRAMES_FILE, index=False)
+    dt = float(kwargs.get("frame_dt_s", FRAME_DT_S))
+    meta = DataMeta(
+        network="synthetic",
+        network_folder="",
+        runs=len(runs),
+        seed=int(kwargs.get("seed", 0)),
+        sensing=False,
+        sumo_step_s=dt,
+        frame_dt_s=dt,
+        config={},
+        versions={},
+    )
+    write_meta(meta, out)
     return out

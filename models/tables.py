@@ -1,75 +1,89 @@
-"""Reading and validating a data folder (``runs.parquet``, ``frames.parquet``) and fingerprinting it."""
+"""Reading and validating a data folder (``runs.parquet``, ``frames.parquet``, ``meta.json``) and
+fingerprinting it. The columns are :mod:`core.tables`' (the one data contract); the files are read by
+:func:`core.tables.open_data_folder`.
+
+**Frame period.** Every time-based figure (TTA, stabilization, the time-to-collision labels) is a
+number of frames times :attr:`DataFolder.frame_dt_s`, the period of the data itself:
+
+- :func:`load_data_folder`: ``meta.json``'s ``frame_dt_s``;
+- :func:`validate_tables` (tables in memory): the ``frame_dt_s`` the caller passes, else the period
+  the frames show (:func:`core.tables.infer_frame_dt_s`: median over tracks of Δ``time_s`` /
+  Δ``frame``, whole microseconds). Frames that show a period other than the one passed, or frames
+  that show none (no ``time_s``, no track with two frames) while none is passed, are a
+  :class:`DataTableError`. A table without frames has period NaN (nothing to time).
+"""
 
 from __future__ import annotations
 
 import hashlib
-import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from core import tables
+from core.errors import DataError
+from core.tables import DataMeta, infer_frame_dt_s, open_data_folder
 from models.errors import DataTableError
 
-RUNS_FILE = "runs.parquet"
-FRAMES_FILE = "frames.parquet"
+RUNS_FILE = tables.RUNS_FILE
+FRAMES_FILE = tables.FRAMES_FILE
 
-RUNS_REQUIRED = ("run_id", "collision", "collision_frame", "status")
-RUNS_OPTIONAL = ("kind", "n_frames", "occlusion_enabled", "network", "seed", "sumo_version")
-FRAMES_REQUIRED = (
-    "run_id",
-    "frame",
-    "ego_id",
-    "target_id",
-    "mode",
-    "d_m",
-    "theta_rad",
-    "psi_rad",
-    "v_mps",
-    "gt_d_m",
-)
-FRAMES_OPTIONAL = ("time_s", "v2v_age_s")
-FEATURE_COLUMNS = ("d_m", "theta_rad", "psi_rad", "v_mps")
-MODES = ("ego", "coop", "none")
+RUNS_REQUIRED = tables.MODEL_RUNS_REQUIRED
+RUNS_OPTIONAL = tables.MODEL_RUNS_OPTIONAL
+FRAMES_REQUIRED = tables.MODEL_FRAMES_REQUIRED
+FRAMES_OPTIONAL = tables.MODEL_FRAMES_OPTIONAL
+FEATURE_COLUMNS = tables.FEATURE_COLUMNS
+MODES = tables.MODES
+
+FRAME_DT_TOLERANCE_S = 1e-6
+"""How far the period the frames show may be from the one given (``meta.json`` or the caller)."""
 
 
 @dataclass(frozen=True)
 class DataFolder:
     """The validated tables of one data folder. ``runs`` holds only ``status == "ok"`` runs, ``frames``
-    only their rows, sorted by (run_id, ego_id, target_id, frame)."""
+    only their rows, sorted by (run_id, ego_id, target_id, frame). ``frame_dt_s``: the frame period
+    (see the module docstring); ``meta``: the folder's ``meta.json`` (None for tables in memory)."""
 
     path: Path | None
     runs: pd.DataFrame
     frames: pd.DataFrame
-    metadata: dict[str, object]
+    frame_dt_s: float
+    meta: DataMeta | None = None
 
 
-def _columns(path: Path) -> list[str]:
-    import pyarrow.parquet as pq
+def frame_period(frames: pd.DataFrame, frame_dt_s: float | None, where: str = "data") -> float:
+    """The frame period of ``frames`` by the rule of the module docstring."""
+    shown = infer_frame_dt_s(frames)
+    if frame_dt_s is not None:
+        if not (frame_dt_s > 0 and math.isfinite(frame_dt_s)):
+            raise DataTableError(
+                f"{where}: frame period must be a positive number of seconds, got {frame_dt_s}"
+            )
+        if shown is not None and abs(shown - frame_dt_s) > FRAME_DT_TOLERANCE_S:
+            raise DataTableError(
+                f"{where}/frames.parquet: column 'time_s' shows {shown} s per frame, "
+                f"not the frame period {frame_dt_s} s"
+            )
+        return float(frame_dt_s)
+    if shown is None:
+        if len(frames) == 0:
+            return math.nan
+        raise DataTableError(
+            f"{where}/frames.parquet: cannot tell the frame period (needs column 'time_s' and a track of "
+            "two frames or more); pass frame_dt_s"
+        )
+    return shown
 
-    try:
-        return list(pq.read_schema(path).names)
-    except Exception as exc:
-        raise DataTableError(f"{path}: not a readable parquet file ({exc})") from exc
 
-
-def _read(path: Path, required: tuple[str, ...], optional: tuple[str, ...]) -> pd.DataFrame:
-    if not path.is_file():
-        raise DataTableError(f"{path}: file not found")
-    names = _columns(path)
-    missing = [c for c in required if c not in names]
-    if missing:
-        raise DataTableError(f"{path}: missing column {missing[0]!r}")
-    wanted = list(required) + [c for c in optional if c in names]
-    try:
-        return pd.read_parquet(path, columns=wanted)
-    except Exception as exc:
-        raise DataTableError(f"{path}: cannot read ({exc})") from exc
-
-
-def validate_tables(runs: pd.DataFrame, frames: pd.DataFrame, where: str = "data") -> DataFolder:
-    """Check columns and values, keep ok runs, sort frames; returns a :class:`DataFolder`."""
+def validate_tables(
+    runs: pd.DataFrame, frames: pd.DataFrame, where: str = "data", frame_dt_s: float | None = None
+) -> DataFolder:
+    """Check columns and values, keep ok runs, sort frames; returns a :class:`DataFolder` whose frame
+    period is ``frame_dt_s`` or, when None, the one the frames show (see the module docstring)."""
     for name, table, required in (("runs", runs, RUNS_REQUIRED), ("frames", frames, FRAMES_REQUIRED)):
         missing = [c for c in required if c not in table.columns]
         if missing:
@@ -95,33 +109,22 @@ def validate_tables(runs: pd.DataFrame, frames: pd.DataFrame, where: str = "data
     kept = kept.sort_values(["run_id", "ego_id", "target_id", "frame"], kind="stable").reset_index(drop=True)
     has_frames = ok["run_id"].isin(kept["run_id"].unique())
     ok = ok[has_frames].sort_values("run_id").reset_index(drop=True)
-    return DataFolder(path=None, runs=ok, frames=kept, metadata={})
+    return DataFolder(path=None, runs=ok, frames=kept, frame_dt_s=frame_period(kept, frame_dt_s, where))
 
 
 def load_data_folder(path: str | Path) -> DataFolder:
-    """Read and validate ``path/runs.parquet`` and ``path/frames.parquet``.
+    """Read (:func:`core.tables.open_data_folder`) and validate ``path/runs.parquet``,
+    ``path/frames.parquet`` and ``path/meta.json``; the frame period is ``meta.json``'s.
 
-    Raises :class:`DataTableError` naming the folder, file or column at fault. ``metadata`` is the
-    content of ``path/meta.json`` (or ``metadata.json``) when present (e.g. the SUMO version), else ``{}``.
+    Raises :class:`DataTableError` naming the folder, file or column at fault.
     """
     folder = Path(path)
-    if not folder.is_dir():
-        raise DataTableError(f"{folder}: data folder not found")
-    runs = _read(folder / RUNS_FILE, RUNS_REQUIRED, RUNS_OPTIONAL)
-    frames = _read(folder / FRAMES_FILE, FRAMES_REQUIRED, FRAMES_OPTIONAL)
-    data = validate_tables(runs, frames, where=str(folder))
-    metadata: dict[str, object] = {}
-    for name in ("meta.json", "metadata.json"):
-        meta_path = folder / name
-        if meta_path.is_file():
-            try:
-                loaded = json.loads(meta_path.read_text())
-            except (OSError, json.JSONDecodeError):
-                continue
-            if isinstance(loaded, dict):
-                metadata = loaded
-                break
-    return DataFolder(path=folder, runs=data.runs, frames=data.frames, metadata=metadata)
+    try:
+        files = open_data_folder(folder, RUNS_REQUIRED, FRAMES_REQUIRED, RUNS_OPTIONAL, FRAMES_OPTIONAL)
+    except DataError as exc:
+        raise DataTableError(str(exc)) from None
+    data = validate_tables(files.runs, files.frames, where=str(folder), frame_dt_s=files.frame_dt_s)
+    return DataFolder(folder, data.runs, data.frames, data.frame_dt_s, files.meta)
 
 
 def fingerprint(runs: pd.DataFrame, frames: pd.DataFrame) -> str:
@@ -136,16 +139,11 @@ def fingerprint(runs: pd.DataFrame, frames: pd.DataFrame) -> str:
 
 
 def sumo_version(data: DataFolder) -> str | None:
-    """The SUMO version recorded in the folder's metadata or ``runs.parquet``, if any."""
-    for key in ("sumo_version", "sumo"):
-        value = data.metadata.get(key)
-        if isinstance(value, str):
-            return value
-    versions = data.metadata.get("versions")
-    if isinstance(versions, dict):
-        for key in ("eclipse-sumo", "libsumo", "sumo"):
-            if isinstance(versions.get(key), str):
-                return str(versions[key])
+    """The SUMO version recorded in the folder's ``meta.json`` or ``runs.parquet``, if any."""
+    versions = data.meta.versions if data.meta is not None else {}
+    for key in ("eclipse-sumo", "libsumo", "sumo"):
+        if isinstance(versions.get(key), str):
+            return str(versions[key])
     if "sumo_version" in data.runs.columns and len(data.runs):
         return str(data.runs["sumo_version"].iloc[0])
     return None

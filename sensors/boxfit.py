@@ -60,8 +60,6 @@ def fit_box(
     width_m: float,
     tolerance_m: float,
     spacing_m: float,
-    start_truncated: bool = False,
-    end_truncated: bool = False,
     neighbour_rays: Sequence[tuple[float, float]] = (),
 ) -> BoxFit:
     """Fit a ``length_m`` x ``width_m`` rectangle to cluster points (K, 2) seen from the origin.
@@ -71,8 +69,6 @@ def fit_box(
         tolerance_m: distance counted as "on a side" (range noise scale).
         spacing_m: distance between neighbouring rays at the cluster's range; with twice the largest
             step between consecutive points along an axis it bounds how much of a side the rays missed.
-        start_truncated, end_truncated: the first / last point's neighbour ray hit something nearer
-            (kept for callers; the neighbour rays' ranges carry the same information).
         neighbour_rays: (angle_rad, range_m) of the rays just outside the cluster (range ``inf`` when
             they returned nothing): a hypothesis the rays would have hit before that range is rejected
             (free-space check that settles which side is the length).

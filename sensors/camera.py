@@ -22,7 +22,6 @@ from sensors import kernels
 from sensors.config import CameraConfig
 from sensors.geometry import (
     FloatArray,
-    box_corners,
     mount_pose_world,
     range_bearing_xy,
 )
@@ -89,15 +88,9 @@ def _intrinsics(cfg: CameraConfig) -> tuple[FloatArray, FloatArray]:
     return hit[1], hit[2]
 
 
-def box_points_3d(
-    x_m: float, y_m: float, heading_rad: float, length_m: float, width_m: float, height_m: float
-) -> FloatArray:
-    """The 8 corners (8, 3) of a vehicle box standing on the ground: bottom 4 then top 4 (world, metres)."""
-    return box_points_from_footprint(box_corners(x_m, y_m, heading_rad, length_m, width_m)[0], height_m)
-
-
 def box_points_from_footprint(corners: FloatArray, height_m: float) -> FloatArray:
-    """:func:`box_points_3d` from an already computed footprint (4, 2)."""
+    """The 8 corners (8, 3) of a vehicle box standing on the ground with footprint ``corners`` (4, 2):
+    bottom 4 then top 4 (world, metres)."""
     out = np.zeros((8, 3))
     out[:4, :2] = corners
     out[4:, :2] = corners
@@ -270,7 +263,7 @@ class Camera:
 
         Args:
             ego_pose: ego body centre (x_m, y_m, heading_rad), world.
-            target_box_3d: (8, 3) world corners of the target box (:func:`box_points_3d`).
+            target_box_3d: (8, 3) world corners of the target box (:func:`box_points_from_footprint`).
             target_corners: (4, 2) footprint of the target.
             occluder_edges: (E, 2, 2) building edges and other vehicles' outlines (not ego's, not target's).
             rng: the sensor generator (draws only when ``noise``: one uniform, then 4 normals if detected).

@@ -81,12 +81,6 @@ class CameraConfig(FrozenModel):
             raise ValueError(f"needs 4, 5 or 8 OpenCV coefficients, got {len(v)}")
         return v
 
-    @property
-    def horizontal_fov_rad(self) -> float:
-        """Full horizontal field of view of the undistorted pinhole (2 atan(w / 2 fx)); ~55 deg."""
-        left, right = self.fov_half_angles_rad
-        return left + right
-
     @functools.cached_property
     def fov_half_angles_rad(self) -> tuple[float, float]:
         """(left, right) half angles of the horizontal FOV from the optical axis: atan(cx / fx) and

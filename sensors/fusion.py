@@ -6,7 +6,8 @@ LiDAR cluster (features = the cluster's fitted centre); else ``coop`` when a V2V
 
 Relative motion, one meaning for every source (ARCHITECTURE.md): with b(t) the target body centre in
 the ego body frame of frame t, Δb = b(t) - b(t-1), ``v = |Δb| / Δt`` and ``psi = atan2(-Δb_y, Δb_x)``
-(direction the target moves as seen from the ego, positive to the ego's right like theta). This fixes
+(direction the target moves as seen from the ego, positive to the ego's right like theta;
+:func:`sensors.geometry.relative_motion_xy`). This fixes
 the paper's eq. 4 / eq. 8 argument swap. psi is the direction of a displacement, always in (-pi, pi].
 
 Which b(t-1) each source differences against, so that one bad or stale position never leaks into the
@@ -28,17 +29,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-
-def relative_motion(
-    prev_b: tuple[float, float] | None, b: tuple[float, float] | None, dt_s: float
-) -> tuple[float, float]:
-    """(psi_rad, v_mps) from two ego-frame centres ``dt_s`` apart; NaNs when either is missing."""
-    if prev_b is None or b is None or not dt_s > 0:
-        return math.nan, math.nan
-    dx, dy = b[0] - prev_b[0], b[1] - prev_b[1]
-    if not (math.isfinite(dx) and math.isfinite(dy)):
-        return math.nan, math.nan
-    return math.atan2(-dy, dx), math.hypot(dx, dy) / dt_s
+from sensors.geometry import range_bearing_xy, relative_motion_xy
 
 
 def polar_to_b(d_m: float, theta_rad: float) -> tuple[float, float]:
@@ -108,9 +99,9 @@ class Fusion:
             mode, b, prev_b = "coop", coop_b, coop_prev_b
         else:
             mode, b, prev_b = "none", None, None
-        psi, v = relative_motion(prev_b, b, dt)
-        cpsi, cv = relative_motion(coop_prev_b, coop_b, dt)
-        gpsi, gv = relative_motion(tr.gt_b, gt_b, dt)
-        d, th = (math.hypot(*b), math.atan2(-b[1], b[0])) if b is not None else (math.nan, math.nan)
+        psi, v = relative_motion_xy(prev_b, b, dt)
+        cpsi, cv = relative_motion_xy(coop_prev_b, coop_b, dt)
+        gpsi, gv = relative_motion_xy(tr.gt_b, gt_b, dt)
+        d, th = range_bearing_xy(*b) if b is not None else (math.nan, math.nan)
         tr.time_s, tr.mode, tr.fused_b, tr.coop_b, tr.gt_b = time_s, mode, b, coop_b, gt_b
         return Fused(mode, d, th, psi, v, cpsi, cv, gpsi, gv)

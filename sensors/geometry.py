@@ -66,25 +66,44 @@ def wrap_angle_f(angle_rad: float) -> float:
     return math.pi - (math.pi - angle_rad) % (2.0 * math.pi)
 
 
-def ego_to_world(
-    ego_x_m: FloatArray | float,
-    ego_y_m: FloatArray | float,
-    ego_heading_rad: FloatArray | float,
-    bx_m: FloatArray | float,
-    by_m: FloatArray | float,
-) -> tuple[FloatArray, FloatArray]:
-    """Inverse of :func:`world_to_ego`."""
-    c, s = np.cos(ego_heading_rad), np.sin(ego_heading_rad)
-    bx = np.asarray(bx_m, dtype=np.float64)
-    by = np.asarray(by_m, dtype=np.float64)
-    return ego_x_m + c * bx - s * by, ego_y_m + s * bx + c * by
-
-
 def range_bearing(bx_m: FloatArray | float, by_m: FloatArray | float) -> tuple[FloatArray, FloatArray]:
     """Eq. (7): distance (m) and bearing (rad, positive to the ego's right) of a body-frame point."""
     bx = np.asarray(bx_m, dtype=np.float64)
     by = np.asarray(by_m, dtype=np.float64)
     return np.hypot(bx, by), np.arctan2(-by, bx)
+
+
+def relative_motion(
+    prev_bx_m: FloatArray | float,
+    prev_by_m: FloatArray | float,
+    bx_m: FloatArray | float,
+    by_m: FloatArray | float,
+    dt_s: FloatArray | float,
+) -> tuple[FloatArray, FloatArray]:
+    """Relative motion (ARCHITECTURE.md, eqs. 4 and 8): the target centre moves from ``b(t-1)`` (in the
+    ego body frame of t-1) to ``b(t)`` (in the ego body frame of t) in ``dt_s``; with ``Δb = b(t) -
+    b(t-1)``, ``psi = atan2(-Δb_y, Δb_x)`` (rad, zero = the way the ego faces, positive to its right)
+    and ``v = |Δb| / dt`` (m/s). NaN where ``dt_s <= 0`` or ``Δb`` is not finite."""
+    dbx = np.asarray(bx_m, dtype=np.float64) - prev_bx_m
+    dby = np.asarray(by_m, dtype=np.float64) - prev_by_m
+    dt = np.asarray(dt_s, dtype=np.float64)
+    ok = (dt > 0) & np.isfinite(dbx) & np.isfinite(dby)
+    v = np.where(ok, np.hypot(dbx, dby) / np.where(dt > 0, dt, 1.0), np.nan)
+    psi = np.where(ok, np.arctan2(-dby, dbx), np.nan)
+    return np.asarray(psi, dtype=np.float64), np.asarray(v, dtype=np.float64)
+
+
+def relative_motion_xy(
+    prev_b: tuple[float, float] | None, b: tuple[float, float] | None, dt_s: float
+) -> tuple[float, float]:
+    """:func:`relative_motion` of one pair of ego-frame centres in plain floats, ``(psi_rad, v_mps)``;
+    NaNs when either centre is missing (None)."""
+    if prev_b is None or b is None or not dt_s > 0:
+        return math.nan, math.nan
+    dx, dy = b[0] - prev_b[0], b[1] - prev_b[1]
+    if not (math.isfinite(dx) and math.isfinite(dy)):
+        return math.nan, math.nan
+    return math.atan2(-dy, dx), math.hypot(dx, dy) / dt_s
 
 
 def box_corners(
@@ -108,16 +127,6 @@ def box_corners(
         arrs = [np.ascontiguousarray(a) for a in np.broadcast_arrays(*arrs)]
     x, y, h, ln, w = arrs
     return np.asarray(kernels.box_corners(x, y, h, ln, w))
-
-
-def boxes_overlap(corners_a: FloatArray, corners_b: FloatArray) -> bool:
-    """True when two (4, 2) rectangles share area or touch (shapely polygon intersection)."""
-    return bool(shapely.intersects(shapely.Polygon(corners_a), shapely.Polygon(corners_b)))
-
-
-def boxes_distance(corners_a: FloatArray, corners_b: FloatArray) -> float:
-    """Smallest distance between two (4, 2) rectangles, metres (0 when they overlap)."""
-    return float(shapely.distance(shapely.Polygon(corners_a), shapely.Polygon(corners_b)))
 
 
 def _segment_hits(
@@ -183,10 +192,6 @@ class Footprints:
         """All polygon edges, shape (E, 2, 2): edge index, endpoint, xy."""
         return self._edges
 
-    def translated(self, dx_m: float, dy_m: float) -> Footprints:
-        """The same buildings shifted by (dx, dy) metres."""
-        return Footprints(tuple(p + np.array([dx_m, dy_m]) for p in self.polygons), self.ids)
-
     def blocked(self, p0: FloatArray, p1: FloatArray) -> BoolArray:
         """For M sight lines p0[m] -> p1[m] (each (M, 2)), whether any building edge crosses them."""
         p0 = np.atleast_2d(np.asarray(p0, dtype=np.float64))
@@ -196,22 +201,6 @@ class Footprints:
         t, u = _segment_hits(p0, p1, self._edges[:, 0], self._edges[:, 1])
         hit = (t >= 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)
         return np.asarray(hit.any(axis=1))
-
-    def ray_ranges(self, origin: FloatArray, directions_rad: FloatArray, max_range_m: float) -> FloatArray:
-        """Distance from ``origin`` (2,) along each world direction to the first building edge.
-
-        Returns (R,) metres; ``inf`` where no edge lies within ``max_range_m``.
-        """
-        o = np.asarray(origin, dtype=np.float64).reshape(2)
-        dirs = np.asarray(directions_rad, dtype=np.float64)
-        ends = o + max_range_m * np.stack([np.cos(dirs), np.sin(dirs)], axis=-1)
-        if len(self._edges) == 0:
-            return np.full(len(dirs), np.inf)
-        starts = np.broadcast_to(o, ends.shape)
-        t, u = _segment_hits(starts, ends, self._edges[:, 0], self._edges[:, 1])
-        valid = (t >= 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)
-        t = np.where(valid, t, np.inf)
-        return np.asarray(t.min(axis=1) * max_range_m)
 
     def crossings(self, p0: FloatArray, p1: FloatArray) -> tuple[NDArray[np.int64], FloatArray]:
         """Walls crossed and metres travelled inside buildings along each of M segments p0 -> p1.
@@ -232,23 +221,6 @@ class Footprints:
             inside += shapely.length(shapely.intersection(lines, shape))
         return n, inside
 
-    def contains(self, x_m: FloatArray, y_m: FloatArray) -> BoolArray:
-        """Whether points lie inside (or on) any building, (M,) bools."""
-        pts = shapely.points(np.asarray(x_m, dtype=np.float64), np.asarray(y_m, dtype=np.float64))
-        out = np.zeros(np.shape(pts), dtype=bool)
-        for shape in self._shapes:
-            out |= shapely.covers(shape, pts)
-        return out
-
-
-_NEXT_CORNER = np.array([1, 2, 3, 0])
-
-
-def box_edges(corners: FloatArray) -> FloatArray:
-    """Edges of N rectangles (N, 4, 2) as segments, shape (N * 4, 2, 2); edge k of box n is row 4n + k."""
-    c = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
-    return np.stack([c, c[:, _NEXT_CORNER]], axis=2).reshape(-1, 2, 2)
-
 
 def segment_point_distance(edges: FloatArray, point: FloatArray) -> FloatArray:
     """Distance (m) from one point (2,) to each of E segments (E, 2, 2), shape (E,)."""
@@ -262,47 +234,6 @@ def segment_point_distance(edges: FloatArray, point: FloatArray) -> FloatArray:
     s = np.where(denom > 0, s, 0.0)
     closest = a + s[:, None] * ab
     return np.asarray(np.hypot(*(closest - p).T))
-
-
-def cast_rays(
-    origin: FloatArray, directions_rad: FloatArray, edges: FloatArray, max_range_m: float
-) -> tuple[FloatArray, NDArray[np.int64]]:
-    """Exact 2D ray casting from ``origin`` (2,) along R world directions against E segments (E, 2, 2).
-
-    Returns ``(ranges (R,), edge_index (R,))``: distance to the nearest crossed segment (``inf`` when
-    none lies within ``max_range_m``) and which segment it is (-1 when none). One (R, E) broadcast, no
-    Python loop over rays.
-    """
-    o = np.asarray(origin, dtype=np.float64).reshape(2)
-    dirs = np.asarray(directions_rad, dtype=np.float64).reshape(-1)
-    e = np.asarray(edges, dtype=np.float64).reshape(-1, 2, 2)
-    if len(e) == 0 or len(dirs) == 0:
-        return np.full(len(dirs), np.inf), np.full(len(dirs), -1, dtype=np.int64)
-    dx, dy = np.cos(dirs)[:, None], np.sin(dirs)[:, None]
-    a = e[None, :, 0, :] - o
-    f = e[:, 1, :] - e[:, 0, :]
-    fx, fy = f[None, :, 0], f[None, :, 1]
-    denom = dx * fy - dy * fx
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / denom
-        t = (a[..., 0] * fy - a[..., 1] * fx) * inv
-        u = (a[..., 0] * dy - a[..., 1] * dx) * inv
-    valid = (t >= 0.0) & (t <= max_range_m) & (u >= 0.0) & (u <= 1.0)
-    t = np.where(valid, t, np.inf)
-    idx = np.argmin(t, axis=1)
-    r = t[np.arange(len(dirs)), idx]
-    return np.asarray(r), np.where(np.isfinite(r), idx, -1).astype(np.int64)
-
-
-def mount_to_ego(
-    forward_m: float, lateral_m: float, yaw_rad: float, x_m: FloatArray | float, y_m: FloatArray | float
-) -> tuple[FloatArray, FloatArray]:
-    """Points in a sensor frame (x along the sensor's axis, y left) mounted at (forward, lateral, yaw)
-    on the ego to the ego body frame, metres."""
-    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
-    x = np.asarray(x_m, dtype=np.float64)
-    y = np.asarray(y_m, dtype=np.float64)
-    return forward_m + c * x - s * y, lateral_m + s * x + c * y
 
 
 def mount_pose_world(
@@ -324,12 +255,15 @@ def cast_scan_rays(
     max_range_m: float,
     direction_trig: tuple[FloatArray, FloatArray] | None = None,
 ) -> tuple[FloatArray, NDArray[np.int64]]:
-    """:func:`cast_rays` for a uniform scan: ray k points at ``heading_rad + angles_rad[k]`` with
-    ``angles_rad[k] = k * 2 pi / R``. Same result, bit for bit, but each edge is only tested against
-    the rays in its angular sector (plus a margin of a few rays), and edges out of range are skipped.
+    """Exact 2D ray casting of a uniform scan from ``origin`` (2,) against E segments (E, 2, 2): ray k
+    points at ``heading_rad + angles_rad[k]`` with ``angles_rad[k] = k * 2 pi / R``.
 
-    Every (ray, edge) pair that is tested uses exactly the arithmetic of :func:`cast_rays`, the untested
-    pairs cannot hit, and ties keep the lowest edge index, so ranges and edge indices are identical. The
+    Returns ``(ranges (R,), edge_index (R,))``: distance to the nearest crossed segment (``inf`` when
+    none lies within ``max_range_m``) and which segment it is (-1 when none). Each edge is only tested
+    against the rays in its angular sector (plus a margin of a few rays), and edges out of range are
+    skipped: every (ray, edge) pair that is tested uses exactly the arithmetic of a dense (R, E) cast
+    (the tests' oracle), the untested pairs cannot hit, and ties keep the lowest edge index, so ranges
+    and edge indices are identical to the dense cast's, bit for bit. The
     loop runs compiled (:func:`sensors.kernels.cast_scan`). ``direction_trig``: the rays' direction
     cosines and sines when the caller has them (else ``np.cos`` / ``np.sin`` of the directions).
     """

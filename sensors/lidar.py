@@ -47,12 +47,6 @@ class Scan:
     owner: NDArray[np.int64]
     pose: tuple[float, float, float]
 
-    def points_local(self) -> FloatArray:
-        """(R, 2) return points in the LiDAR frame (x along the mount axis, y left); NaN without return."""
-        return np.column_stack(
-            [self.ranges_m * np.cos(self.angles_rad), self.ranges_m * np.sin(self.angles_rad)]
-        )
-
     def points_world(self) -> FloatArray:
         """(K, 2) world coordinates of the valid returns only."""
         ok = np.isfinite(self.ranges_m)
@@ -76,15 +70,6 @@ class Cluster:
     points: FloatArray
     start_truncated: bool
     end_truncated: bool
-
-    @property
-    def extent_m(self) -> float:
-        """Size proxy for gating, metres: the largest distance from either end point to any point (equals
-        the true extent for a box seen from outside, O(K))."""
-        p = self.points
-        d0 = np.hypot(p[:, 0] - p[0, 0], p[:, 1] - p[0, 1]).max()
-        d1 = np.hypot(p[:, 0] - p[-1, 0], p[:, 1] - p[-1, 1]).max()
-        return float(max(d0, d1))
 
 
 def neighbour_rays(scan: Scan, cluster: Cluster) -> tuple[tuple[float, float], tuple[float, float]]:

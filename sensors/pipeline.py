@@ -26,6 +26,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from core.tables import PIPELINE_ROW_KEYS
 from sensors import kernels
 from sensors.association import Candidate, associate, scan_candidates
 from sensors.camera import (
@@ -73,38 +74,9 @@ _PendingScan = tuple[tuple[float, float, float], "_Occluders | _LazyEdges", tupl
 """What casting a scan later needs: ego pose, occluders (maybe not computed yet) and the spawn key of
 its noise (None without noise)."""
 
-ROW_KEYS: tuple[str, ...] = (
-    "ego_id",
-    "target_id",
-    "cam_detected",
-    "cam_x1_px",
-    "cam_y1_px",
-    "cam_x2_px",
-    "cam_y2_px",
-    "cam_d_m",
-    "cam_theta_rad",
-    "lidar_points",
-    "lidar_d_m",
-    "lidar_theta_rad",
-    "associated",
-    "v2v_equipped",
-    "v2v_received",
-    "v2v_age_s",
-    "coop_d_m",
-    "coop_theta_rad",
-    "coop_psi_rad",
-    "coop_v_mps",
-    "mode",
-    "d_m",
-    "theta_rad",
-    "psi_rad",
-    "v_mps",
-    "gt_d_m",
-    "gt_theta_rad",
-    "gt_psi_rad",
-    "gt_v_mps",
-)
-"""Keys of every :meth:`SensorPipeline.on_frame` row, in column order."""
+ROW_KEYS: tuple[str, ...] = PIPELINE_ROW_KEYS
+"""Keys of every :meth:`SensorPipeline.on_frame` row, in column order
+(:data:`core.tables.PIPELINE_ROW_KEYS`; :meth:`SensorPipeline._row` writes them in this order)."""
 
 
 def ego_pose(snap: Snapshot, k: int) -> tuple[float, float, float]:
@@ -173,7 +145,6 @@ class SensorPipeline:
         v2v_rng: np.random.Generator,
     ) -> None:
         self.sensors = sensors
-        self.v2v_cfg = v2v
         self.footprints = footprints
         self.vehicle_ids = tuple(vehicle_ids)
         self.sensor_rng = sensor_rng

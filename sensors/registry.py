@@ -2,13 +2,13 @@
 
 The pluggable pieces of the sensor layer that configs pick by name (V2V delivery curves, V2V
 extrapolation, render output formats) each live in one :class:`Registry`; an unknown name raises
-:class:`~sensors.errors.UnknownNameError` listing the valid ones, and config validators call
-:meth:`Registry.check` so pydantic reports the offending field.
+:class:`~sensors.errors.UnknownNameError` listing the valid ones. The config fields that name them are
+``Literal`` types (so :mod:`sensors.config` validates without importing the implementations); a test
+checks that each lists exactly its registry's names.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Generic, TypeVar
 
 from sensors.errors import UnknownNameError
@@ -28,23 +28,9 @@ class Registry(Generic[T]):
         self._items[name] = item
         return item
 
-    def decorator(self, name: str) -> Callable[[T], T]:
-        """``@registry.decorator("name")`` form of :meth:`register`."""
-
-        def wrap(item: T) -> T:
-            return self.register(name, item)
-
-        return wrap
-
     def names(self) -> tuple[str, ...]:
         """Registered names, sorted."""
         return tuple(sorted(self._items))
-
-    def check(self, name: str) -> str:
-        """``name`` if registered, else ``ValueError`` listing the valid names (for validators)."""
-        if name not in self._items:
-            raise ValueError(f"unknown {self.kind} {name!r}; valid: {', '.join(self.names())}")
-        return name
 
     def get(self, name: str) -> T:
         """The item registered as ``name``; :class:`UnknownNameError` (listing valid names) otherwise."""

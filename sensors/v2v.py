@@ -416,10 +416,6 @@ class V2VNetwork:
             self._latest[key] = msg
             self._new.add(key)
 
-    def latest(self, receiver: str, sender: str) -> V2VMessage | None:
-        """Newest message from ``sender`` held by ``receiver``."""
-        return self._latest.get((receiver, sender))
-
     def observe(
         self,
         snap: Snapshot,

@@ -5,8 +5,9 @@ Scoring feeds every frame of every run, in time order, to :class:`models.streami
 Per cell, from those scores: prefix-level precision/recall/F1/AUC over the supervised window frames
 (the Table I definition with ``data.window.warmup = track``, the default), run-level TTA (eq. 15),
 detection and false-alarm rates, and, with twins, the warning time lost (WTL) and the time V2V
-recovers. 95% CIs: run-level bootstrap for P/R/F1/AUC and the median TTA, Student-t for means, Wilson
-for rates. Paired cell-to-cell differences use the run ids both cells share (same seed and run ids).
+recovers (:func:`models.metrics.warning_time_summary` of the per-run tables). 95% CIs: run-level
+bootstrap for P/R/F1/AUC and the median TTA, Student-t for means, Wilson for rates. Paired
+cell-to-cell differences use the run ids both cells share (same seed and run ids).
 """
 
 from __future__ import annotations
@@ -18,13 +19,14 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-SCORE_KEYS = ["run_id", "ego_id", "target_id", "frame"]
+from core.tables import SCORE_KEY_COLUMNS, TRACK_SCORE_COLUMNS
 
 
 def stream_scores(model: Any, frames: pd.DataFrame) -> pd.DataFrame:
-    """``run_id, frame, ego_id, target_id, probability, mode, step`` for every row of ``frames``
-    (validated frames of ok runs), scored frame by frame with one batched scorer step per frame index
-    across all runs. Rows keep the order of ``frames``; ``step`` is the 1-based prefix length."""
+    """:data:`core.tables.TRACK_SCORE_COLUMNS` (``run_id, frame, ego_id, target_id, probability, mode,
+    step``) for every row of ``frames`` (validated frames of ok runs), scored frame by frame with one
+    batched scorer step per frame index across all runs. Rows keep the order of ``frames``; ``step`` is
+    the 1-based prefix length."""
     from models.streaming import StreamingScorer
 
     n = len(frames)
@@ -50,10 +52,10 @@ def stream_scores(model: Any, frames: pd.DataFrame) -> pd.DataFrame:
             prob[idx] = scorer.step(
                 [keys[i] for i in idx], d[idx], th[idx], psi[idx], v[idx], mode[idx], age[idx]
             )
-    out = frames[["run_id", "frame", "ego_id", "target_id", "mode"]].copy()
+    out = frames[[*SCORE_KEY_COLUMNS, "mode"]].copy()
     out["probability"] = prob
     out["step"] = frames.groupby(["run_id", "ego_id", "target_id"], sort=False).cumcount().to_numpy() + 1
-    return out[["run_id", "frame", "ego_id", "target_id", "probability", "mode", "step"]]
+    return out[list(TRACK_SCORE_COLUMNS)]
 
 
 def wilson(k: float, n: float, z: float = 1.959964) -> tuple[float, float, float]:
@@ -99,13 +101,14 @@ def _bootstrap(
 
 
 def run_table(data: Any, scores: pd.DataFrame, cfg: Any, threshold: float) -> pd.DataFrame:
-    """Per-run ``tta_s``, ``alarm``, ... (:func:`models.metrics.run_level`) from the streamed scores."""
+    """Per-run ``tta_s``, ``alarm``, ... (:func:`models.metrics.run_level`) from the streamed scores;
+    seconds in the frame period of ``data`` (a :class:`models.tables.DataFolder`, ``frame_dt_s``)."""
     from models.metrics import run_curves, run_level
 
     curves = run_curves(scores, data.runs, cfg.data.min_prefix)
     if len(curves) == 0:
         return pd.DataFrame(columns=["run_id", "collision", "tta_s", "alarm"])
-    return run_level(curves, data.runs, cfg.data.fps_hz, threshold)
+    return run_level(curves, data.runs, data.frame_dt_s, threshold)
 
 
 def cell_metrics(
@@ -152,24 +155,6 @@ def cell_metrics(
     )
     out["n_prefixes"] = float(len(y))
     return out, per_run
-
-
-def wtl_metrics(
-    reference: pd.DataFrame, occluded: pd.DataFrame, v2v: pd.DataFrame | None
-) -> tuple[dict[str, float], pd.DataFrame]:
-    """WTL (reference TTA - occluded ego-only TTA) and, with ``v2v``, the time recovered, mean and 95%
-    CI over the collision runs present in the twins (a missed collision counts as 0 s of warning)."""
-    from models.metrics import mean_ci, warning_time_lost
-
-    if len(reference) == 0 or len(occluded) == 0:
-        return {}, pd.DataFrame()
-    table = warning_time_lost(reference, occluded, v2v)
-    out: dict[str, float] = {"n_twins": float(len(table))}
-    for col in ("wtl_s", "wtl_v2v_s", "recovered_s"):
-        if col in table.columns:
-            m, lo, hi = mean_ci(table[col].to_numpy(dtype=np.float64))
-            out[col], out[f"{col}_lo"], out[f"{col}_hi"] = m, lo, hi
-    return out, table
 
 
 def paired_difference(a: pd.DataFrame, b: pd.DataFrame, column: str) -> dict[str, float]:

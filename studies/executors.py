@@ -86,49 +86,34 @@ def _context(network: str, config: Any, seed: int, sensing: bool) -> tuple[Any, 
     return result
 
 
-def execute_task(task: SimTask) -> TaskResult:
-    """Simulate (and perceive) one chunk; a failing run is recorded in its ``status``, never raised."""
-    from cosim.runner import run_generators, simulate_run
-    from studies.perception import perceive_los
+class _Simulator:
+    """:class:`studies.perception.Simulator` over this process's cached contexts and session."""
 
-    out: TaskResult = {}
-    if task.perception == "los":
-        ctx, _ = _context(task.network, task.config, task.seed, False)
+    def __init__(self, network: str, seed: int) -> None:
+        self.network = network
+        self.seed = seed
+
+    def runner(self, config: Any, sensing: bool) -> Callable[[int], Any]:
+        from cosim.runner import simulate_run
+
+        ctx, _ = _context(self.network, config, self.seed, sensing)
         session = _session(ctx)
-        results = [simulate_run(ctx, session, i) for i in task.run_ids]
-        for variant in task.variants:
-            cfg = variant_config(task.config, variant)
-            _, footprints = _context(task.network, cfg, task.seed, False)
-            runs, frames = [], []
-            for res in results:
-                run = {**res.run, "occlusion_enabled": cfg.occlusion.enabled}
-                rows = [] if run["status"] != "ok" else [dict(f) for f in res.frames]
-                try:
-                    rng = run_generators(task.seed, int(run["run_id"]))["v2v"]
-                    perceived = perceive_los(rows, cfg, footprints, rng)
-                except Exception as exc:  # recorded like a simulation failure
-                    run["status"] = f"error: perception failed: {type(exc).__name__}: {exc}"[:300]
-                    perceived = []
-                for vid in ("v0", "v1"):
-                    eq = [r["v2v_equipped_ego"] for r in perceived if r["ego_id"] == vid]
-                    run[f"{vid}_v2v_equipped"] = bool(eq[0]) if eq else False
-                for r in perceived:
-                    r.pop("v2v_equipped_ego", None)
-                runs.append(run)
-                frames.extend(perceived)
-            out[variant] = (runs, frames)
-        return out
-    for variant in task.variants:
-        cfg = variant_config(task.config, variant)
-        ctx, _ = _context(task.network, cfg, task.seed, True)
-        session = _session(ctx)
-        runs, frames = [], []
-        for i in task.run_ids:
-            res = simulate_run(ctx, session, i)
-            runs.append(res.run)
-            frames.extend(res.frames)
-        out[variant] = (runs, frames)
-    return out
+        return lambda run_id: simulate_run(ctx, session, run_id)
+
+    def footprints(self, config: Any) -> Any:
+        return _context(self.network, config, self.seed, False)[1]
+
+
+def execute_task(task: SimTask) -> TaskResult:
+    """Simulate (and perceive) one chunk with the task's registered perception
+    (:data:`studies.perception.PERCEPTIONS`); a failing run is recorded in its ``status``, never raised."""
+    from studies.perception import PerceptionContext, perception
+
+    perceive = perception(task.perception)
+    variants = {variant: variant_config(task.config, variant) for variant in task.variants}
+    return perceive(
+        PerceptionContext(task.config, variants, task.seed, task.run_ids, _Simulator(task.network, task.seed))
+    )
 
 
 def _ray_task(task: SimTask) -> TaskResult:
@@ -221,9 +206,15 @@ EXECUTORS: dict[str, Callable[..., Executor]] = {"local": LocalExecutor, "ray": 
 """Executor name -> factory(workers, address, retries)."""
 
 
-def make_executor(name: str, workers: int, address: str | None, retries: int) -> Executor:
-    """Build a registered executor; an unknown name is a :class:`ConfigError` listing the valid ones."""
+def executor_factory(name: str) -> Callable[..., Executor]:
+    """The registered executor factory of ``name``; an unknown name is a :class:`ConfigError` listing
+    the valid ones."""
     factory = EXECUTORS.get(name)
     if factory is None:
         raise ConfigError(f"--executor {name!r}: unknown executor; valid: {', '.join(sorted(EXECUTORS))}")
-    return factory(workers, address, retries)
+    return factory
+
+
+def make_executor(name: str, workers: int, address: str | None, retries: int) -> Executor:
+    """Build a registered executor (:func:`executor_factory`)."""
+    return executor_factory(name)(workers, address, retries)

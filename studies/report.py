@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from core.tables import read_meta
 from studies.storage import StudyDir
 
 CURVE_METRICS = (("f1", "F1"), ("auc", "AUC"), ("tta_median_s", "median TTA (s)"), ("wtl_s", "WTL (s)"))
@@ -43,7 +44,8 @@ def _run_curve(scores: pd.DataFrame, run_id: int, kind: str) -> pd.DataFrame:
 
 def fig_trajectories(store: StudyDir, cell: dict[str, Any], kind: str, out: Path) -> Path | None:
     """Run curves (max probability over the run's tracks per frame) of one safe, near-miss and
-    collision run of ``cell``, every variant overlaid."""
+    collision run of ``cell``, every variant overlaid; time is frames times the cell's frame period
+    (its ``meta.json``)."""
     folder = store.dataset_dir(cell["id"])
     if not (folder / "scores.parquet").is_file():
         return None
@@ -66,15 +68,15 @@ def fig_trajectories(store: StudyDir, cell: dict[str, Any], kind: str, out: Path
         return None
     plt = _plt()
     fig, axes = plt.subplots(1, len(picks), figsize=(4.2 * len(picks), 3.2), squeeze=False)
-    fps = 7.4
+    frame_dt_s = read_meta(folder).frame_dt_s  # the twins share the cell's time base
     for ax, (k, rid) in zip(axes[0], picks, strict=True):
         for v, sc in variants.items():
             c = _run_curve(sc, rid, kind)
             label = main_label or "model" if v == "main" else VARIANT_LABELS[v]
-            ax.plot(c["frame"] / fps, c["probability"], label=label, lw=1.6)
+            ax.plot(c["frame"] * frame_dt_s, c["probability"], label=label, lw=1.6)
         row = runs[runs["run_id"] == rid].iloc[0]
         if bool(row["collision"]):
-            ax.axvline(int(row["collision_frame"]) / fps, color="k", ls="--", lw=1, label="collision")
+            ax.axvline(int(row["collision_frame"]) * frame_dt_s, color="k", ls="--", lw=1, label="collision")
         ax.axhline(0.5, color="grey", lw=0.6)
         ax.set_ylim(-0.02, 1.02)
         ax.set_title(f"{k.replace('_', ' ')} (run {rid})")

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import datetime as dt
 import hashlib
-import json
 import logging
 import time
 from dataclasses import dataclass
@@ -21,7 +20,8 @@ from typing import Any
 
 import pandas as pd
 
-from studies.executors import SimTask, make_executor
+from core.tables import DataMeta
+from studies.executors import SimTask, executor_factory, make_executor
 from studies.schema import TRAIN_RUN_ID_BASE, CellConfig, Study, load_study
 from studies.storage import StudyDir
 from studies.sweep import Cell, base_config, expand_cells
@@ -185,19 +185,33 @@ def simulate_all(
             executor.close()
 
 
-def _validated(runs: pd.DataFrame, frames: pd.DataFrame, where: str) -> Any:
+def dataset_meta(study: Study, ds: Dataset, variant: str) -> DataMeta:
+    """The ``meta.json`` (:class:`core.tables.DataMeta`) of a consolidated variant folder of ``ds``: its
+    network, run count, seed, simulate config and frame period, as ``simulate`` writes them."""
+    from cosim.config import SimulateConfig
+    from cosim.networks import resolve_network
+    from cosim.simulate_job import data_meta
+    from studies.executors import variant_config
+
+    config = SimulateConfig.model_validate(variant_config(ds.config, variant).simulate_dict())
+    return data_meta(
+        resolve_network(ds.network), config, len(ds.run_ids), study.seed, ds.perception == "pipeline"
+    )
+
+
+def _validated(runs: pd.DataFrame, frames: pd.DataFrame, where: str, frame_dt_s: float) -> Any:
     from models.tables import validate_tables
 
-    return validate_tables(runs, frames, where=where)
+    return validate_tables(runs, frames, where=where, frame_dt_s=frame_dt_s)
 
 
 def train_cached(store: StudyDir, kind: str, section: Any, data: Any, dataset_id: str) -> tuple[Any, Path]:
     """Train ``kind`` on ``data`` or load it from ``DIR/models`` when the same data and config were
-    trained before (key: :func:`models.tables.fingerprint` + the training config)."""
-    from models.artifact import load_model, save_model
-    from models.evaluation import cross_validate
+    trained before (key: :func:`models.tables.fingerprint` + the training config). Training is
+    :func:`models.artifact.train_validated` (with ``cv_folds`` > 0 cross-validated too), the folder
+    :func:`models.artifact.save_model_folder`."""
+    from models.artifact import load_model, save_model_folder, train_validated
     from models.tables import fingerprint
-    from models.training import train_model
 
     cfg = section.train_config(kind)
     fp = fingerprint(data.runs, data.frames)
@@ -205,25 +219,9 @@ def train_cached(store: StudyDir, kind: str, section: Any, data: Any, dataset_id
     folder = store.root / "models" / f"{kind}-{key}"
     if (folder / "meta.json").is_file():
         return load_model(folder), folder
-    model = train_model(data, config=cfg)
-    if section.cv_folds > 0:
-        cv_cfg = cfg.model_copy(update={"eval": cfg.eval.model_copy(update={"folds": section.cv_folds})})
-        cv = cross_validate(data, config=cv_cfg)
-        model.metrics = cv.to_json()
-        folder.mkdir(parents=True, exist_ok=True)
-        cv.table.to_csv(folder / "cv_table.csv", index=False)
-        cv.folds.to_csv(folder / "cv_folds.csv", index=False)
+    model, cv = train_validated(data, cfg, section.cv_folds if section.cv_folds > 0 else None)
     model.metrics["trained_on"] = dataset_id
-    tmp = folder.with_name(folder.name + ".partial")
-    save_model(model, tmp)
-    for extra in ("cv_table.csv", "cv_folds.csv"):
-        if (folder / extra).is_file():
-            (folder / extra).replace(tmp / extra)
-    if folder.exists():
-        for f in folder.iterdir():
-            f.unlink()
-        folder.rmdir()
-    tmp.replace(folder)
+    save_model_folder(model, cv, folder)
     return model, folder
 
 
@@ -231,11 +229,13 @@ def evaluate_cell(
     store: StudyDir, study: Study, cell: Cell, ds: Dataset, models: dict[str, tuple[Any, Path]]
 ) -> dict[str, Any]:
     """Score every variant with every model (streaming), compute the cell's metrics, write cell.json."""
-    from studies.evaluate import cell_metrics, run_table, stream_scores, wtl_metrics
+    from models.metrics import warning_time_summary
+    from studies.evaluate import cell_metrics, run_table, stream_scores
 
     n_chunks = len(range(0, len(ds.run_ids), study.execution.chunk_runs))
     result: dict[str, Any] = {"id": cell.id, "network": cell.network, "values": cell.values, "models": {}}
-    tables = {v: store.consolidate(cell.id, v, n_chunks) for v in ds.variants}
+    metas = {v: dataset_meta(study, ds, v) for v in ds.variants}
+    tables = {v: store.consolidate(cell.id, v, n_chunks, metas[v]) for v in ds.variants}
     runs_main = tables["main"][0]
     ok = runs_main[runs_main["status"] == "ok"]
     result["runs"] = len(runs_main)
@@ -249,7 +249,8 @@ def evaluate_cell(
         per_variant: dict[str, pd.DataFrame] = {}
         for variant in ds.variants:
             runs, frames = tables[variant]
-            data = _validated(runs, frames, str(store.variant_dir(cell.id, variant)))
+            where = str(store.variant_dir(cell.id, variant))
+            data = _validated(runs, frames, where, metas[variant].frame_dt_s)
             scores = stream_scores(model, data.frames)
             scores.insert(0, "model", kind)
             path = store.variant_dir(cell.id, variant) / "scores.parquet"
@@ -274,7 +275,7 @@ def evaluate_cell(
         if "reference" in per_variant:
             occluded = per_variant.get("ego_only", per_variant["main"])
             v2v = per_variant["main"] if "ego_only" in per_variant else None
-            wtl, _ = wtl_metrics(per_variant["reference"], occluded, v2v)
+            wtl, _ = warning_time_summary(per_variant["reference"], occluded, v2v)
             result["models"][kind]["wtl"] = wtl
     store.write_cell(cell.id, result)
     return result
@@ -335,12 +336,7 @@ def run_study(
     store = StudyDir(root)
     cells = expand_cells(study)
     datasets, train_of = plan_datasets(study, cells)
-    from studies.executors import EXECUTORS
-
-    if executor not in EXECUTORS:
-        from cosim.errors import ConfigError
-
-        raise ConfigError(f"--executor {executor!r}: unknown executor; valid: {', '.join(sorted(EXECUTORS))}")
+    executor_factory(executor)  # an unknown name fails here, before anything is simulated
     store.prepare(build_manifest(study, cells, datasets, ex.chunk_runs), resume)
     t0 = time.perf_counter()
     pending = [d for d in datasets if not (d.id in train_of and store.cell_done(d.id))]
@@ -387,12 +383,7 @@ def _models_for(
         assert section.path is not None  # guaranteed by the schema (retrain: none needs a path)
         return {section.kinds[0]: (load_model(section.path), section.path)}
     n_chunks = len(range(0, len(ds.run_ids), chunk_runs))
-    runs, frames = store.consolidate(ds.id, "main", n_chunks)
-    data = _validated(runs, frames, str(store.dataset_dir(ds.id)))
+    meta = dataset_meta(study, ds, "main")
+    runs, frames = store.consolidate(ds.id, "main", n_chunks, meta)
+    data = _validated(runs, frames, str(store.dataset_dir(ds.id)), meta.frame_dt_s)
     return {kind: train_cached(store, kind, section, data, ds.id) for kind in section.kinds}
-
-
-def study_json(root: Path) -> dict[str, Any]:
-    """The manifest of a study folder (for reports and tests)."""
-    result: dict[str, Any] = json.loads((Path(root) / "manifest.json").read_text())
-    return result

@@ -4,8 +4,8 @@ Layout::
 
     DIR/manifest.json                       resolved study, cells, seeds, versions, git revision
     DIR/cells/<cell>/chunks/<variant>-<k>.{frames,runs}.parquet   one chunk of runs (frames first)
-    DIR/cells/<cell>/{runs,frames,scores}.parquet                  consolidated main variant
-    DIR/cells/<cell>/twins/<variant>/{runs,frames,scores}.parquet  reference / ego-only twins
+    DIR/cells/<cell>/{runs,frames,scores}.parquet, meta.json       consolidated main variant
+    DIR/cells/<cell>/twins/<variant>/{runs,frames,scores}.parquet, meta.json  reference / ego-only twins
     DIR/cells/<cell>/cell.json              the cell's evaluation (written last: the cell is done)
     DIR/train/<dataset>/...                 training runs, same layout
     DIR/models/<kind>-<fingerprint>/        trained model folders (cache key: data + config)
@@ -13,7 +13,8 @@ Layout::
 
 A chunk counts as done when its ``runs`` file exists; the frames file is written before it, so a kill
 -9 loses at most the chunks in flight and never duplicates a run (chunk ``k`` always holds run ids
-``k*chunk_runs ..``).
+``k*chunk_runs ..``). A consolidated variant folder is a data folder like a ``simulate`` output
+(:mod:`core.tables`: the same columns and a ``meta.json`` with its frame period).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from typing import Any
 
 import pandas as pd
 
+from core.tables import FRAMES_FILE, RUNS_FILE, DataMeta, write_meta
 from cosim.errors import ConfigError, DataError
 from cosim.storage import frames_frame, runs_frame, write_json, write_parquet
 
@@ -84,8 +86,11 @@ class StudyDir:
         write_parquet(frames_frame(frames), fpath)
         write_parquet(runs_frame(runs), rpath)
 
-    def consolidate(self, dataset: str, variant: str, n_chunks: int) -> tuple[pd.DataFrame, pd.DataFrame]:
-        """Concatenate the chunks into ``runs.parquet`` / ``frames.parquet`` of the variant folder."""
+    def consolidate(
+        self, dataset: str, variant: str, n_chunks: int, meta: DataMeta
+    ) -> tuple[pd.DataFrame, pd.DataFrame]:
+        """Concatenate the chunks into ``runs.parquet`` / ``frames.parquet`` of the variant folder and
+        write its ``meta.json`` (``meta``: what the variant's runs are, its frame period included)."""
         runs, frames = [], []
         for k in range(n_chunks):
             fpath, rpath = self.chunk_paths(dataset, variant, k)
@@ -103,8 +108,9 @@ class StudyDir:
         if runs_df["run_id"].duplicated().any():
             raise DataError(f"{self.dataset_dir(dataset)}: duplicated run ids across chunks")
         out = self.variant_dir(dataset, variant)
-        write_parquet(runs_df, out / "runs.parquet")
-        write_parquet(frames_df, out / "frames.parquet")
+        write_parquet(runs_df, out / RUNS_FILE)
+        write_parquet(frames_df, out / FRAMES_FILE)
+        write_meta(meta, out)
         return runs_df, frames_df
 
     def cell_done(self, cell_id: str) -> bool:

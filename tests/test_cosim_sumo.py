@@ -11,11 +11,12 @@ import pytest
 
 from cosim import scenario
 from cosim.config import SimulateConfig, load_simulate_config
-from cosim.driver import DriverParams, speed_profile
+from cosim.driver import DriverParams
 from cosim.networks import build_network, load_network, resolve_network
 from cosim.paths import conflicting_pairs, enumerate_paths
 from cosim.session import SumoSession, VehicleSpec
 from studies.cli import main
+from tests.oracles import speed_profile
 
 pytestmark = pytest.mark.sumo
 

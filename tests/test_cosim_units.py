@@ -6,31 +6,19 @@ import numpy as np
 import pytest
 
 from cosim.config import ScenarioConfig, SimConfig, TruncNormal
-from cosim.driver import (
-    BrakePlan,
-    DriverParams,
-    ProfileBuilder,
-    brake_profiles,
-    distance_travelled,
-    speed_profile,
-)
+from cosim.driver import BrakePlan, DriverParams, ProfileBuilder, brake_profiles, distance_travelled
 from cosim.paths import LanePath
-from cosim.runner import _gt_frame_rows, _separation_bound, run_generators, sumo_step_s
+from cosim.runner import _gt_rows, _separation_bound, run_generators, sumo_step_s
 from cosim.scenario import box_separation
-from cosim.session import (
-    StepState,
-    body_centre,
-    front_to_centre,
-    heading_rad_to_sumo_angle,
-    sumo_angle_to_heading_rad,
-)
-from sensors.geometry import (
-    box_corners,
+from cosim.session import StepState, body_centre, heading_rad_to_sumo_angle
+from sensors.geometry import box_corners, range_bearing, world_to_ego
+from tests.oracles import (
     boxes_distance,
     boxes_overlap,
     ego_to_world,
-    range_bearing,
-    world_to_ego,
+    front_to_centre,
+    speed_profile,
+    sumo_angle_to_heading_rad,
 )
 
 
@@ -157,7 +145,8 @@ def test_box_separation_equals_the_per_axis_formula_bit_for_bit() -> None:
 def _reference_speed_profile(
     params: DriverParams, eps: np.ndarray, n_steps: int, dt: float, k: int, brake: BrakePlan | None
 ) -> np.ndarray:
-    """The plain per-step loop of eq. (1) and the brake manoeuvre that ``speed_profile`` must reproduce."""
+    """The plain per-step loop of eq. (1) and the brake manoeuvre that the driver's profiles (here
+    through ``tests.oracles.speed_profile``) must reproduce."""
     v = [0.0] * n_steps
     cur = params.v_init_mps
     if n_steps:
@@ -267,7 +256,7 @@ def test_gt_frame_rows_equal_per_ego_geometry() -> None:
     x, y, h, v = (tuple(float(q) for q in rng.uniform(-5.0, 5.0, 3)) for _ in range(4))
     state = StepState(1.25, ids, x, y, h, v, (0.425, 0.192, 0.182), (), {}, ())
     snap = state.snapshot
-    rows = _gt_frame_rows(state, 4)
+    rows = _gt_rows([(4, state)])
     expected = []
     for e in range(3):
         bx, by = world_to_ego(snap.x_m[e], snap.y_m[e], snap.heading_rad[e], snap.x_m, snap.y_m)
@@ -282,7 +271,7 @@ def test_profile_builder_prefixes_equal_the_full_profile() -> None:
     rng = np.random.default_rng(10)
     params = DriverParams(3.0, 0.25, 0.08, 1.2)
     eps = rng.normal(0.25, 0.2, 120)
-    full = speed_profile(params, eps, 557, 0.027, 5)
+    full = _reference_speed_profile(params, eps, 557, 0.027, 5, None)  # one shot, the plain loop
     builder = ProfileBuilder(params, eps, 557, 0.027, 5)
     for m in (1, 2, 7, 300, 299, 556, 557, 900):
         assert builder.prefix(m).tobytes() == full[:m].tobytes()

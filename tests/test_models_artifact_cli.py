@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 import torch
 
-from models.artifact import load_model, save_model
+from models.artifact import CV_FILES, FILES, load_model, save_model, save_model_folder, train_validated
 from models.config import build_config
 from models.errors import ArtifactError
 from models.scoring import score_frames
@@ -58,6 +58,25 @@ def test_missing_or_corrupt_file_names_it(trained, tmp_path: Path, name: str) ->
         load_model(copy)
 
 
+def test_config_with_retired_fps_hz_loads(trained, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """A model folder saved while the frame rate was config (``data.fps_hz``) still loads: the frame
+    period now comes from the data, so the key is dropped."""
+    import shutil
+
+    folder, runs, frames = trained
+    copy = tmp_path / "m"
+    shutil.copytree(folder, copy)
+    cfg = json.loads((copy / "config.json").read_text())
+    cfg["data"]["fps_hz"] = 7.4
+    (copy / "config.json").write_text(json.dumps(cfg))
+    loaded = load_model(copy)
+    assert "fps_hz" not in loaded.config.data.model_dump()
+    a = score_frames(loaded, frames, runs)
+    np.testing.assert_array_equal(
+        a["probability"], score_frames(load_model(folder), frames, runs)["probability"]
+    )
+
+
 def test_weights_not_matching_config(trained, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     import shutil
 
@@ -69,6 +88,25 @@ def test_weights_not_matching_config(trained, tmp_path: Path) -> None:  # type: 
     (copy / "config.json").write_text(json.dumps(cfg))
     with pytest.raises(ArtifactError, match=r"model\.pt"):
         load_model(copy)
+
+
+def test_save_model_folder_replaces_only_model_folders(tmp_path: Path) -> None:
+    from models.tables import validate_tables
+
+    runs, frames = synthetic_tables(12, seed=2, n_frames=20)
+    cfg = build_config(sets=["model.name=gru", "model.hidden=4", "train.epochs=1"])
+    model, cv = train_validated(validate_tables(runs, frames), cfg)
+    assert cv is None and model.metrics == {}
+    folder = tmp_path / "m"
+    save_model_folder(model, cv, folder)
+    save_model_folder(model, cv, folder)  # a model folder is replaced as a whole
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m"]
+    assert sorted(p.name for p in folder.iterdir()) == sorted(FILES) and not set(CV_FILES) & set(FILES)
+    assert load_model(folder).config == cfg
+    (folder / "notes.txt").write_text("mine")
+    with pytest.raises(ArtifactError, match=r"notes\.txt"):
+        save_model_folder(model, cv, folder)
+    assert (folder / "notes.txt").is_file()
 
 
 def test_cli_train_score_evaluate(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -95,6 +133,7 @@ def test_cli_train_score_evaluate(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert code == 0
     printed = capsys.readouterr().out
     assert "F1-Score" in printed and "AUC" in printed
+    assert {p.name for p in out.iterdir()} == {*FILES, *CV_FILES}
     table = pd.read_csv(out / "cv_table.csv")
     assert list(table.columns[:4]) == ["metric", "fold 1", "fold 2", "fold 3"]
     assert json.loads((out / "metrics.json").read_text())["summary"]["f1"]
@@ -121,7 +160,7 @@ def test_cli_train_score_evaluate(tmp_path: Path, capsys: pytest.CaptureFixture[
     )
     assert code == 0
     wtl = json.loads(report.read_text())["wtl"]
-    assert wtl["n_twins"] > 0 and "recovered_s_mean" in wtl
+    assert wtl["n_twins"] > 0 and {"recovered_s", "recovered_s_lo", "wtl_s", "tta_ref_s"} <= set(wtl)
 
 
 def test_cli_user_errors_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

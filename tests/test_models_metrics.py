@@ -35,10 +35,10 @@ def test_prefix_metrics_hand_computed() -> None:
 def test_tta_eq15() -> None:
     frames = np.arange(10, 30)
     prob = np.where(frames >= 17, 0.9, 0.1)
-    assert time_to_accident(frames, prob, 27, 7.4) == pytest.approx(10 / 7.4)
-    assert math.isnan(time_to_accident(frames, np.zeros(20), 27, 7.4))
+    assert time_to_accident(frames, prob, 27, 0.135) == pytest.approx(10 * 0.135)
+    assert math.isnan(time_to_accident(frames, np.zeros(20), 27, 0.135))
     late = np.where(frames >= 28, 0.9, 0.1)
-    assert math.isnan(time_to_accident(frames, late, 27, 7.4))
+    assert math.isnan(time_to_accident(frames, late, 27, 0.135))
 
 
 def test_stabilization_frame() -> None:
@@ -71,12 +71,12 @@ def test_run_level_and_summary() -> None:
             )
     curves = run_curves(pd.DataFrame(rows), runs, min_prefix=2)
     assert curves[curves["run_id"] == 1]["frame"].tolist() == list(range(1, 9))
-    per_run = run_level(curves, runs, fps_hz=2.0).set_index("run_id")
+    per_run = run_level(curves, runs, frame_dt_s=0.5).set_index("run_id")
     # run 1: frame 3 crosses via track b->a (0.1 + 0.3 < 0.5, no), so first crossing is frame 5
     assert per_run.at[1, "f_first"] == 5
-    assert per_run.at[1, "tta_s"] == pytest.approx((8 - 5) / 2.0)
+    assert per_run.at[1, "tta_s"] == pytest.approx((8 - 5) * 0.5)
     assert per_run.at[1, "stable_frame"] == 5
-    assert per_run.at[1, "stabilization_s"] == pytest.approx((5 - 1) / 2.0)
+    assert per_run.at[1, "stabilization_s"] == pytest.approx((5 - 1) * 0.5)
     # run 2: frame 0 is a 1-frame prefix (ignored); frame 7 alarms, decision flips back at 8
     assert bool(per_run.at[2, "alarm"])
     assert per_run.at[2, "stable_frame"] == 8

@@ -7,11 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from sensors.camera import Camera, box_points_3d, eq2_distance, eq3_bearing, project_box
+from sensors.camera import Camera, eq2_distance, eq3_bearing, project_box
 from sensors.config import CameraConfig, LidarConfig, SensorsConfig, V2VConfig
 from sensors.geometry import Footprints, box_corners
 from sensors.pipeline import SensorPipeline
 from sensors.snapshot import Snapshot
+from tests.oracles import box_points_3d
 
 L, W, H = 0.425, 0.192, 0.182
 

@@ -12,9 +12,10 @@ from sensors.association import candidates
 from sensors.boxfit import fit_box
 from sensors.config import AssociationConfig, LidarConfig, V2VConfig
 from sensors.fusion import Fusion
-from sensors.geometry import box_corners, box_edges
+from sensors.geometry import box_corners
 from sensors.lidar import OWNER_BUILDING, Cluster, Scan, cast_scan, neighbour_rays, segment
 from sensors.v2v import EXTRAPOLATIONS, V2VMessage, rear_axle_position
+from tests.oracles import box_edges
 
 L, W = 0.425, 0.192
 OFF = 0.128
@@ -94,9 +95,7 @@ def _scan_box(
 
 def test_corner_view_is_unambiguous() -> None:
     cfg, scan, (c,) = _scan_box((3.0, 1.0), 0.6)
-    fit = fit_box(
-        c.points, L, W, 1e-3, 3.2 * cfg.angular_resolution_rad, False, False, neighbour_rays(scan, c)
-    )
+    fit = fit_box(c.points, L, W, 1e-3, 3.2 * cfg.angular_resolution_rad, neighbour_rays(scan, c))
     assert fit.ambiguity_m < 1e-3
     assert math.hypot(*(fit.centre - np.array([3.0, 1.0]))) < 1e-3
 
@@ -105,9 +104,7 @@ def test_ambiguity_bounds_the_error_and_few_points_are_ambiguous() -> None:
     for centre, heading in [((3.0, 1.0), 0.6), ((6.0, -5.0), 1.2), ((-2.0, 4.0), 0.0), ((8.0, 0.0), 0.0)]:
         cfg, scan, (c,) = _scan_box(centre, heading)
         r = math.hypot(*centre)
-        fit = fit_box(
-            c.points, L, W, 1e-3, r * cfg.angular_resolution_rad, False, False, neighbour_rays(scan, c)
-        )
+        fit = fit_box(c.points, L, W, 1e-3, r * cfg.angular_resolution_rad, neighbour_rays(scan, c))
         assert math.hypot(*(fit.centre - np.array(centre))) <= fit.ambiguity_m + 2e-3
     two = np.array([[5.0, 0.0], [5.0, 0.04]])
     assert fit_box(two, L, W, 1e-3, 0.04).ambiguity_m == math.inf
@@ -120,9 +117,7 @@ def test_side_hidden_behind_an_occluder_is_ambiguous() -> None:
     car = [c for c in clusters if (scan.owner[c.rays] == 0).all()]
     assert len(car) == 1
     c = car[0]
-    fit = fit_box(
-        c.points, L, W, 1e-3, 5.0 * cfg.angular_resolution_rad, False, False, neighbour_rays(scan, c)
-    )
+    fit = fit_box(c.points, L, W, 1e-3, 5.0 * cfg.angular_resolution_rad, neighbour_rays(scan, c))
     assert fit.ambiguity_m > 0.05
 
 

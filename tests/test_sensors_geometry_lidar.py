@@ -9,16 +9,9 @@ import pytest
 
 from sensors.boxfit import fit_box
 from sensors.config import LidarConfig
-from sensors.geometry import (
-    box_corners,
-    box_edges,
-    cast_rays,
-    cast_scan_rays,
-    ego_to_world,
-    range_bearing,
-    world_to_ego,
-)
+from sensors.geometry import box_corners, cast_scan_rays, range_bearing, world_to_ego
 from sensors.lidar import OWNER_NONE, cast_scan, neighbour_rays, segment
+from tests.oracles import box_edges, cast_rays, cluster_extent_m, ego_to_world
 
 
 def test_world_ego_world_round_trip() -> None:
@@ -79,7 +72,7 @@ def test_segmentation_separates_vehicle_from_wall() -> None:
     kinds = sorted({int(o) for o in scan.owner[c.rays]}.pop() for c in clusters)
     assert kinds.count(1) == 1
     car_cluster = next(c for c in clusters if scan.owner[c.rays[0]] == 1)
-    assert car_cluster.extent_m < 0.5
+    assert cluster_extent_m(car_cluster.points) < 0.5
 
 
 @pytest.mark.parametrize("heading", [0.0, 0.4, 1.2, 2.0, -2.7])
@@ -90,9 +83,7 @@ def test_box_fit_recovers_centre(centre: tuple[float, float], heading: float) ->
     scan = cast_scan(cfg, (0.0, 0.0, 0.0), edges, np.zeros(4, dtype=np.int64), None, False)
     (c,) = segment(scan, cfg)
     r = math.hypot(*centre)
-    fit = fit_box(
-        c.points, 0.425, 0.192, 1e-3, r * cfg.angular_resolution_rad, False, False, neighbour_rays(scan, c)
-    )
+    fit = fit_box(c.points, 0.425, 0.192, 1e-3, r * cfg.angular_resolution_rad, neighbour_rays(scan, c))
     assert math.hypot(*(fit.centre - np.array(centre))) < 0.03
 
 

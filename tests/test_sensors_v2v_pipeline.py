@@ -14,6 +14,7 @@ from sensors.geometry import Footprints
 from sensors.pipeline import ROW_KEYS, SensorPipeline
 from sensors.snapshot import Snapshot
 from sensors.v2v import (
+    DELIVERY_CURVES,
     EXTRAPOLATIONS,
     Channel,
     body_centre_from_rear_axle,
@@ -82,6 +83,15 @@ def test_config_rejects_unknown_and_bad_values() -> None:
     assert V2VConfig.model_validate({"channel": {"loss": 0.1}}).channel.loss == 0.1
 
 
+def test_config_names_are_the_registered_implementations() -> None:
+    """The config's Literal fields (validated at load, without the implementations) and the registries
+    the channel looks the names up in list the same names."""
+    from typing import get_args
+
+    assert get_args(PathLossConfig.model_fields["curve"].annotation) == DELIVERY_CURVES.names()
+    assert set(get_args(V2VConfig.model_fields["extrapolation"].annotation)) == set(EXTRAPOLATIONS.names())
+
+
 BUILDING = Footprints.from_polygons([[(-4.0, -4.0), (-0.6, -4.0), (-0.6, -0.6), (-4.0, -0.6)]])
 
 
@@ -122,7 +132,7 @@ def _angle_err_deg(a: object, b: object) -> float:
 
 def test_noise_off_fused_features_match_ground_truth() -> None:
     rows, _ = _crossing(SensorsConfig(noise=False), V2VConfig())
-    assert set(rows[0]) == set(ROW_KEYS)
+    assert list(rows[0]) == list(ROW_KEYS)  # the keys in column order
     modes = {r["mode"] for r in rows}
     assert {"ego", "coop"} <= modes
     checked = {"ego": 0, "coop": 0}

@@ -138,6 +138,19 @@ def test_unknown_executor_lists_valid() -> None:
         make_executor("slurm", 1, None, 0)
 
 
+def test_perception_registry_is_what_the_schema_names() -> None:
+    from typing import get_args
+
+    from core.errors import ConfigError
+    from studies.perception import PERCEPTIONS, perception
+    from studies.schema import CellConfig
+
+    assert set(get_args(CellConfig.model_fields["perception"].annotation)) == {"auto", *PERCEPTIONS}
+    assert perception("los") is PERCEPTIONS["los"] and perception("auto") in PERCEPTIONS.values()
+    with pytest.raises(ConfigError, match="valid: auto, los, pipeline"):
+        perception("radar")
+
+
 @pytest.mark.sumo
 def test_generated_buildings_match_shipped_cross4() -> None:
     import numpy as np
@@ -156,3 +169,31 @@ def test_generated_buildings_match_shipped_cross4() -> None:
     far = corner_buildings(net, setback_m=2.0, size_m=3.0)
     assert all(np.abs(p).min() >= 2.3 for p in far.polygons)
     assert len(corner_buildings(load_network(resolve_network("tjunction")), 0.5, 2.0)) == 3
+
+
+def test_sensor_rate_sweep_cells_carry_their_frame_period() -> None:
+    """A study sweeping ``sim.sensor_rate_hz`` writes each cell's own frame period into its data
+    folders' ``meta.json`` (what every time-based metric of the cell then counts frames in)."""
+    from studies.runner import dataset_meta, plan_datasets
+    from studies.schema import Study
+    from studies.sweep import expand_cells
+
+    study = Study.model_validate(
+        {
+            "name": "rates",
+            "networks": ["cross4"],
+            "runs": 2,
+            "evaluation": {"twins": True},
+            "sweep": {"grid": {"sim.sensor_rate_hz": [7.4, 5.0, 10.0]}},
+        }
+    )
+    datasets, _ = plan_datasets(study, expand_cells(study))
+    periods = {}
+    for ds in datasets:
+        if ds.id.startswith("train"):
+            continue
+        metas = {v: dataset_meta(study, ds, v) for v in ds.variants}
+        assert len({m.frame_dt_s for m in metas.values()}) == 1, "twins share the cell's time base"
+        periods[ds.config.sim.sensor_rate_hz] = metas["main"].frame_dt_s
+    # SUMO steps in whole milliseconds: 1/(7.4*5) -> 27 ms, 1/(5*5) -> 40 ms, 1/(10*5) -> 20 ms
+    assert periods == pytest.approx({7.4: 0.135, 5.0: 0.2, 10.0: 0.1}, abs=1e-12)

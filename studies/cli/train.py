@@ -54,12 +54,10 @@ def train(
     seed: Annotated[int | None, typer.Option("--seed", help="Seed for folds, init and shuffling.")] = None,
 ) -> None:
     """Cross-validate a model (prints the fold table like the paper's Table I), then train it on all
-    data and save the model folder (with cv_table.csv, cv_folds.csv, cv.json)."""
-    from models.artifact import save_model
+    data and save the model folder (with cv_table.csv, cv_folds.csv, cv_per_run.csv, cv.json)."""
+    from models.artifact import save_model_folder, train_validated
     from models.config import build_config
-    from models.evaluation import cross_validate
     from models.tables import load_data_folder, sumo_version
-    from models.training import train_model
 
     base: dict[str, Any] = {"model": {"name": model}, "eval": {"folds": folds}}
     if label_flip is not None:
@@ -69,17 +67,11 @@ def train(
     cfg = build_config(base, sets)
     folder = load_data_folder(data)
     typer.echo(f"{cfg.model.name}: {len(folder.runs)} runs, {int(folder.runs['collision'].sum())} collisions")
-    cv = cross_validate(folder, config=cfg, progress=typer.echo)
+    final, cv = train_validated(folder, cfg, cfg.eval.folds, progress=typer.echo)
+    assert cv is not None  # folds were given
     _print_table(f"{cfg.eval.folds}-fold validation: {cfg.model.name}", cv.table)
-    out.mkdir(parents=True, exist_ok=True)
-    cv.table.to_csv(out / "cv_table.csv", index=False)
-    cv.folds.to_csv(out / "cv_folds.csv", index=False)
-    cv.per_run.to_csv(out / "cv_per_run.csv", index=False)
-    _write_json(out / "cv.json", cv.to_json())
-    final = train_model(folder, config=cfg)
-    final.metrics = cv.to_json()
     final.versions["sumo"] = sumo_version(folder)
-    save_model(final, out)
+    save_model_folder(final, cv, out)
     typer.echo(f"model saved to {out}")
 
 

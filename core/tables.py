@@ -1,0 +1,345 @@
+"""The one data contract: the columns of the tables every package writes or reads, the ``meta.json``
+schema, and the one reader of a data folder.
+
+A **data folder** (written by ``sightline simulate``; a study writes one per cell, twin and training
+set) holds ``runs.parquet`` (:data:`RUN_COLUMNS`), ``frames.parquet`` (one of :data:`FRAME_LAYOUTS`)
+and ``meta.json`` (:class:`DataMeta`). ``scores.parquet`` holds :data:`SCORE_COLUMNS`. Writers build
+their rows from these names and emit them in this order; readers ask for these names. Nothing else
+restates them.
+
+Time: a run's frame period is ``meta.json``'s ``frame_dt_s`` (SUMO's step, whole milliseconds, times
+the substeps: 27 ms x 5 = 0.135 s with the defaults). Every time-based figure (TTA, stabilization,
+time-to-collision labels, warning time lost, the report's time axis) is frames times that period;
+:func:`infer_frame_dt_s` recovers it from a frames table's ``time_s`` where no ``meta.json`` comes
+with the tables.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from pydantic import Field, ValidationError
+
+from core.config import FrozenModel, format_validation_error
+from core.errors import DataError
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+RUNS_FILE = "runs.parquet"
+FRAMES_FILE = "frames.parquet"
+SCORES_FILE = "scores.parquet"
+META_FILE = "meta.json"
+
+# ---------------------------------------------------------------- runs.parquet
+
+VEHICLE_IDS = ("v0", "v1")
+"""The two vehicles of a run (``cosim.scenario`` names them ``v0``, ``v1``)."""
+
+RUN_KEY_COLUMNS = (
+    "run_id",
+    "seed",
+    "network",
+    "kind",
+    "collision",
+    "collision_time_s",
+    "collision_frame",
+    "n_frames",
+    "status",
+)
+"""Columns every run row has, failed runs included (``kind`` in {safe, near_miss, collision};
+``collision_frame`` -1 if none; ``status`` "ok" or the error)."""
+
+VEHICLE_RUN_FIELDS = (
+    "route",
+    "depart_pos_m",
+    "v_init_mps",
+    "v_max_mps",
+    "a_mu_mps2",
+    "sigma_a_mps2",
+    "brake_time_s",
+    "brake_decel_mps2",
+)
+"""Per-vehicle plan fields; the column is ``<vehicle id>_<field>`` (``v0_route``)."""
+
+RUN_PLAN_COLUMNS = (
+    "planned_kind",
+    "route_pair",
+    "encounter",
+    *(f"{vid}_{name}" for vid in VEHICLE_IDS for name in VEHICLE_RUN_FIELDS),
+)
+"""The sampled plan of a run (missing when planning failed)."""
+
+RUN_SENSING_COLUMNS = ("occlusion_enabled", *(f"{vid}_v2v_equipped" for vid in VEHICLE_IDS))
+"""Sensing flags, only in runs with sensed frames: buildings on, each vehicle's own V2V equipment."""
+
+RUN_OUTCOME_COLUMNS = ("sumo_collision", "geom_collision", "min_gap_m", "duration_s")
+"""The two collision checks, the smallest box gap and the simulated time."""
+
+RUN_COLUMNS = RUN_KEY_COLUMNS + RUN_PLAN_COLUMNS + RUN_SENSING_COLUMNS + RUN_OUTCOME_COLUMNS
+"""``runs.parquet``, in column order (a run row holds the ones that apply to it, in this order)."""
+
+# ---------------------------------------------------------------- frames.parquet
+
+FRAME_KEY_COLUMNS = ("run_id", "frame", "time_s", "ego_id", "target_id")
+"""One row per (run, sensor frame, ego, target) ordered pair."""
+
+POSE_COLUMNS = (
+    "ego_x_m",
+    "ego_y_m",
+    "ego_heading_rad",
+    "ego_speed_mps",
+    "tgt_x_m",
+    "tgt_y_m",
+    "tgt_heading_rad",
+    "tgt_speed_mps",
+)
+"""True body-centre poses of ego and target (ARCHITECTURE.md, "Frames, time and units")."""
+
+GT_GEOMETRY_COLUMNS = ("gt_d_m", "gt_theta_rad")
+"""Eq. 7 on the true centres."""
+
+GT_MOTION_COLUMNS = ("gt_psi_rad", "gt_v_mps")
+"""The relative motion (psi, v) on the true centres; NaN on a track's first frame."""
+
+GT_FRAME_COLUMNS = FRAME_KEY_COLUMNS + POSE_COLUMNS + GT_GEOMETRY_COLUMNS
+"""A ground-truth-only frame (``simulate --no-sensors``); the first columns of every layout."""
+
+GT_ROW_KEYS = GT_FRAME_COLUMNS[1:]
+"""Keys of one ground-truth row as ``cosim.runner`` builds it (the run adds ``run_id``)."""
+
+FEATURE_COLUMNS = ("d_m", "theta_rad", "psi_rad", "v_mps")
+"""The fused features, eq. (11); NaN when ``mode == "none"``."""
+
+MODES = ("ego", "coop", "none")
+"""Values of the ``mode`` column: onboard sensing, a V2V message, nothing."""
+
+FUSED_COLUMNS = ("mode", *FEATURE_COLUMNS)
+
+SENSOR_COLUMNS = (
+    "cam_detected",
+    "cam_x1_px",
+    "cam_y1_px",
+    "cam_x2_px",
+    "cam_y2_px",
+    "cam_d_m",
+    "cam_theta_rad",
+    "lidar_points",
+    "lidar_d_m",
+    "lidar_theta_rad",
+    "associated",
+    "v2v_equipped",
+    "v2v_received",
+    "v2v_age_s",
+    "coop_d_m",
+    "coop_theta_rad",
+    "coop_psi_rad",
+    "coop_v_mps",
+)
+"""What the sensor pipeline observes per pair (``v2v_equipped``: the target's flag, the sender)."""
+
+PIPELINE_ROW_KEYS = (
+    "ego_id",
+    "target_id",
+    *SENSOR_COLUMNS,
+    *FUSED_COLUMNS,
+    *GT_GEOMETRY_COLUMNS,
+    *GT_MOTION_COLUMNS,
+)
+"""Keys of one ``sensors.pipeline.SensorPipeline.on_frame`` row, in order."""
+
+LOS_COLUMNS = (*GT_MOTION_COLUMNS, *FEATURE_COLUMNS, "mode", "v2v_age_s")
+"""Columns the study's ``los`` perception adds to the ground-truth rows, in order."""
+
+FRAME_LAYOUTS: dict[str, tuple[str, ...]] = {
+    "ground_truth": GT_FRAME_COLUMNS,
+    "pipeline": GT_FRAME_COLUMNS + SENSOR_COLUMNS + FUSED_COLUMNS + GT_MOTION_COLUMNS,
+    "los": GT_FRAME_COLUMNS + LOS_COLUMNS,
+}
+"""``frames.parquet`` by perception, in column order: the ground-truth rows, then what the pipeline
+(``simulate``) or the ``los`` perception (studies) adds."""
+
+
+def frame_layout(columns: Sequence[str]) -> tuple[str, ...]:
+    """The layout of :data:`FRAME_LAYOUTS` holding exactly ``columns``, else :data:`GT_FRAME_COLUMNS`
+    (which the writer then puts first)."""
+    names = set(columns)
+    for layout in FRAME_LAYOUTS.values():
+        if set(layout) == names:
+            return layout
+    return GT_FRAME_COLUMNS
+
+
+# ---------------------------------------------------------------- what the models read
+
+MODEL_RUNS_REQUIRED = ("run_id", "collision", "collision_frame", "status")
+MODEL_RUNS_OPTIONAL = ("kind", "n_frames", "occlusion_enabled", "network", "seed", "sumo_version")
+MODEL_FRAMES_REQUIRED = ("run_id", "frame", "ego_id", "target_id", *FUSED_COLUMNS, "gt_d_m")
+MODEL_FRAMES_OPTIONAL = ("time_s", "v2v_age_s")
+"""Columns ``models`` reads (required ones must be there; optional ones are read when present)."""
+
+# ---------------------------------------------------------------- scores.parquet
+
+SCORE_KEY_COLUMNS = ("run_id", "frame", "ego_id", "target_id")
+SCORE_COLUMNS = (*SCORE_KEY_COLUMNS, "probability", "mode")
+"""``scores.parquet`` of ``sightline score``: the collision probability of every frame of a track."""
+
+TRACK_SCORE_COLUMNS = (*SCORE_COLUMNS, "step")
+"""In-memory scores of whole tracks (``step``: 1-based prefix length); a study's ``scores.parquet``
+holds these after a ``model`` column."""
+
+# ---------------------------------------------------------------- meta.json
+
+
+class DataMeta(FrozenModel):
+    """``meta.json``: what a data folder is (one writer, :func:`write_meta`; one reader,
+    :func:`read_meta`)."""
+
+    network: str
+    """Network name."""
+    network_folder: str
+    """The network's source folder (what ``export-sumo`` and ``render`` load again); "" if none."""
+    runs: int = Field(ge=0)
+    """Runs simulated (failed ones included)."""
+    seed: int
+    """The simulate seed."""
+    sensing: bool
+    """Whether the sensor pipeline ran (the frames hold its columns)."""
+    sumo_step_s: float = Field(gt=0)
+    """SUMO's step: the frame period / substeps rounded to whole milliseconds."""
+    frame_dt_s: float = Field(gt=0)
+    """The frame period: ``sumo_step_s * substeps``; every time-based metric uses it."""
+    config: dict[str, Any]
+    """The resolved simulate config (``cosim.config.SimulateConfig``, JSON)."""
+    versions: dict[str, str]
+    """Versions of the packages that shape results."""
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` so readers see the old file or the new one, never a partial one."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_meta(meta: DataMeta, folder: Path) -> Path:
+    """Write ``folder/meta.json`` atomically (pretty JSON, sorted keys); returns its path."""
+    path = Path(folder) / META_FILE
+    text = json.dumps(meta.model_dump(mode="json"), indent=2, sort_keys=True) + "\n"
+    atomic_write_bytes(path, text.encode())
+    return path
+
+
+def read_meta(folder: Path) -> DataMeta:
+    """``folder/meta.json`` validated; a missing, unreadable or malformed file is a one-line
+    :class:`~core.errors.DataError` naming it."""
+    path = Path(folder) / META_FILE
+    if not path.is_file():
+        raise DataError(f"{path}: not found (expected a folder written by `sightline simulate`)")
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DataError(f"{path}: not valid JSON ({' '.join(str(exc).split())})") from None
+    try:
+        return DataMeta.model_validate(data)
+    except ValidationError as exc:
+        raise DataError(format_validation_error(exc, str(path))) from None
+
+
+# ---------------------------------------------------------------- the one reader
+
+
+def read_table(
+    path: Path, required: Sequence[str] = (), optional: Sequence[str] | None = None
+) -> pd.DataFrame:
+    """Read one Parquet table: all columns (``optional`` None) or ``required`` plus the ``optional``
+    ones present. A missing or unreadable file or a missing column is a one-line
+    :class:`~core.errors.DataError` naming the file."""
+    import pandas as pd
+    import pyarrow.parquet as pq
+
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"{path}: not found (expected a folder written by `sightline simulate`)")
+    try:
+        names = list(pq.read_schema(path).names)
+    except Exception as exc:
+        raise DataError(f"{path}: not a readable Parquet file ({type(exc).__name__})") from None
+    missing = [c for c in required if c not in names]
+    if missing:
+        s = "s" if len(missing) > 1 else ""
+        raise DataError(f"{path}: missing column{s} {', '.join(repr(c) for c in missing)}")
+    columns = None if optional is None else [*required, *(c for c in optional if c in names)]
+    try:
+        return pd.read_parquet(path, columns=columns)
+    except Exception as exc:
+        raise DataError(f"{path}: not a readable Parquet file ({type(exc).__name__})") from None
+
+
+@dataclass(frozen=True)
+class DataFolderFiles:
+    """The raw tables of one data folder and its validated ``meta.json`` (see :func:`open_data_folder`)."""
+
+    path: Path
+    runs: pd.DataFrame
+    frames: pd.DataFrame
+    meta: DataMeta
+
+    @property
+    def frame_dt_s(self) -> float:
+        """The frame period of the folder's runs (``meta.json``)."""
+        return self.meta.frame_dt_s
+
+
+def open_data_folder(
+    path: str | Path,
+    runs_required: Sequence[str] = (),
+    frames_required: Sequence[str] = (),
+    runs_optional: Sequence[str] | None = None,
+    frames_optional: Sequence[str] | None = None,
+) -> DataFolderFiles:
+    """Read ``runs.parquet``, ``frames.parquet`` and ``meta.json`` of the folder ``path``.
+
+    Each table: every column (``*_optional`` None) or the required ones plus the optional ones present
+    (:func:`read_table`). A missing folder or file, an unreadable Parquet file, a missing column and a
+    missing or malformed ``meta.json`` are one-line :class:`~core.errors.DataError` naming the file.
+    """
+    folder = Path(path)
+    if not folder.is_dir():
+        raise DataError(f"{folder}: data folder not found")
+    runs = read_table(folder / RUNS_FILE, runs_required, runs_optional)
+    frames = read_table(folder / FRAMES_FILE, frames_required, frames_optional)
+    return DataFolderFiles(folder, runs, frames, read_meta(folder))
+
+
+def infer_frame_dt_s(frames: pd.DataFrame) -> float | None:
+    """The frame period a frames table shows: the median over its (run, ego, target) tracks with two
+    frames or more of ``(time_s[last] - time_s[first]) / (frame[last] - frame[first])``, rounded to
+    whole microseconds; None without ``time_s`` or without such a track."""
+    import numpy as np
+
+    if "time_s" not in frames.columns or len(frames) == 0:
+        return None
+    g = frames.groupby(["run_id", "ego_id", "target_id"], sort=False)
+    span_f = (g["frame"].max() - g["frame"].min()).to_numpy(dtype=np.float64)
+    span_t = (g["time_s"].max() - g["time_s"].min()).to_numpy(dtype=np.float64)
+    ok = span_f > 0
+    if not ok.any():
+        return None
+    value = float(np.median(span_t[ok] / span_f[ok]))
+    return round(value, 6) if math.isfinite(value) and value > 0 else None
