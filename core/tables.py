@@ -125,6 +125,8 @@ FUSED_COLUMNS = ("mode", *FEATURE_COLUMNS)
 
 SENSOR_COLUMNS = (
     "cam_detected",
+    "cam_status",
+    "cam_index",
     "cam_x1_px",
     "cam_y1_px",
     "cam_x2_px",
@@ -132,6 +134,7 @@ SENSOR_COLUMNS = (
     "cam_d_m",
     "cam_theta_rad",
     "lidar_points",
+    "lidar_status",
     "lidar_d_m",
     "lidar_theta_rad",
     "associated",
@@ -143,7 +146,35 @@ SENSOR_COLUMNS = (
     "coop_psi_rad",
     "coop_v_mps",
 )
-"""What the sensor pipeline observes per pair (``v2v_equipped``: the target's flag, the sender)."""
+"""What the sensor pipeline observes per pair (``v2v_equipped``: the target's flag, the sender;
+``cam_status`` / ``lidar_status``: :data:`CAM_STATUSES` / :data:`LIDAR_STATUSES`; ``cam_index``: the rig
+camera the detection comes from, -1 without one)."""
+
+CAM_STATUSES = (
+    "detected",
+    "out_of_range",
+    "out_of_fov",
+    "occluded_building",
+    "occluded_vehicle",
+    "too_small",
+    "missed",
+)
+"""Values of ``cam_status``: why the camera rig did or did not report the target this frame. The
+reasons follow the detection chain, and a frame gets the first one that stops it (the best camera of
+the rig decides): no facing point of the target within ``max_range_m`` (``out_of_range``), none of
+those in a camera's field of view (``out_of_fov``), too little of it visible past the buildings
+(``occluded_building``) or past the buildings and other vehicles (``occluded_vehicle``), a visible
+target whose box is too short for the detector (``too_small``), and a visible, large enough target
+the noisy detector did not report (``missed``)."""
+
+LIDAR_STATUSES = ("detected", "out_of_range", "occluded_building", "occluded_vehicle", "too_few_points")
+"""Values of ``lidar_status``: the LiDAR's counterpart of :data:`CAM_STATUSES` (360 deg, so no field
+of view), from the noise-free scan geometry (:func:`sensors.lidar.target_status`): ``detected`` when at
+least ``association.min_fit_points`` rays reach the target, else the first reason of range, buildings
+in the way, vehicles in the way, or a target in sight that too few rays hit."""
+
+STATUS_COLUMNS = ("cam_status", "lidar_status")
+"""The two sensing-status columns (:data:`CAM_STATUSES`, :data:`LIDAR_STATUSES`)."""
 
 PIPELINE_ROW_KEYS = (
     "ego_id",
@@ -155,8 +186,10 @@ PIPELINE_ROW_KEYS = (
 )
 """Keys of one ``sensors.pipeline.SensorPipeline.on_frame`` row, in order."""
 
-LOS_COLUMNS = (*GT_MOTION_COLUMNS, *FEATURE_COLUMNS, "mode", "v2v_age_s")
-"""Columns the study's ``los`` perception adds to the ground-truth rows, in order."""
+LOS_COLUMNS = (*GT_MOTION_COLUMNS, *FEATURE_COLUMNS, "mode", "v2v_age_s", "cam_status")
+"""Columns the study's ``los`` perception adds to the ground-truth rows, in order; its ``cam_status``
+takes only ``detected``, ``out_of_range`` and ``occluded_building`` of :data:`CAM_STATUSES` (an ideal
+line-of-sight sensor: no field of view, no other-vehicle occlusion, no detector)."""
 
 FRAME_LAYOUTS: dict[str, tuple[str, ...]] = {
     "ground_truth": GT_FRAME_COLUMNS,

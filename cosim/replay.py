@@ -111,7 +111,7 @@ def render_run(data: Path, run_id: int, out: Path, ego: str = "v0", width_px: in
                 lanes,
                 footprints,
                 snap,
-                config.sensors.camera,
+                config.sensors.cameras,
                 str(rec["ego_id"]),
                 hits,
                 links,

@@ -1,4 +1,6 @@
-"""Monocular pinhole camera: 3D box projection (OpenCV), occlusion-aware visibility, detection, eqs. (2)-(3).
+"""Cameras: 3D box projection through a pinhole or fisheye lens (OpenCV), occlusion-aware visibility,
+detection with a reason when there is none, eqs. (2)-(3) on the undistorted box, and the rig that
+merges several cameras of one ego.
 
 Camera optical frame (OpenCV): x right, y down, z along the optical axis. The camera sits on the ego at
 ``(forward_m, lateral_m, height_m)`` in the ego body frame, looking along ``yaw_rad`` (level, no roll).
@@ -18,6 +20,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
+from core.tables import CAM_STATUSES
 from sensors import kernels
 from sensors.config import CameraConfig
 from sensors.geometry import (
@@ -30,17 +33,19 @@ _NEAR_M = 0.01
 
 
 class CameraDetection(NamedTuple):
-    """What the camera reports for one target in one frame.
+    """What the camera (or the rig) reports for one target in one frame.
 
     Attributes:
         visible_fraction: share of the target's camera-facing sample points seen, in [0, 1].
-        bbox_true_px: noise-free projected box (x1, y1, x2, y2) clipped to the image, or None when the
-            box projects outside the image or lies behind the camera, or when :func:`may_see` ruled the
-            target out (then it is not projected).
+        bbox_true_px: noise-free box (x1, y1, x2, y2) in the (distorted) image, clipped to it, or None
+            when the box projects outside the image or lies behind the camera, or when the target was
+            ruled out before projecting it.
         detected: whether the detector reports the target this frame.
         bbox_px: reported box (jittered when noise is on), (x1, y1, x2, y2); NaNs when not detected.
-        d_m, theta_rad: eqs. (2)-(3) from ``bbox_px``, referred to the ego body centre (the camera
-            mount offset added); NaN when not detected. Eq. 2 sees the near face, not the centre.
+        d_m, theta_rad: eqs. (2)-(3) on the undistorted ``bbox_px``, referred to the ego body centre
+            (:func:`bbox_features`); NaN when not detected.
+        status: why the target was or was not reported, one of :data:`core.tables.CAM_STATUSES`.
+        camera: index of the rig camera the detection comes from (-1 when not detected).
     """
 
     visible_fraction: float
@@ -49,6 +54,8 @@ class CameraDetection(NamedTuple):
     bbox_px: tuple[float, float, float, float]
     d_m: float
     theta_rad: float
+    status: str = "out_of_range"
+    camera: int = -1
 
 
 _NAN_BOX = (math.nan, math.nan, math.nan, math.nan)
@@ -98,26 +105,58 @@ def box_points_from_footprint(corners: FloatArray, height_m: float) -> FloatArra
     return out
 
 
+_EDGE_SAMPLES = 7
+"""Points per box edge (ends included) projected through a fisheye lens, whose image of a straight
+edge is curved (a pinhole's is straight: its corners suffice)."""
+
+
+def project_points(cfg: CameraConfig, pts_camera: FloatArray) -> FloatArray:
+    """Pixel coordinates (N, 2) of camera-frame points (N, 3) in front of the camera, through the lens
+    model (``cv2.projectPoints`` or ``cv2.fisheye.projectPoints``)."""
+    k_mat, dist = _intrinsics(cfg)
+    obj = np.ascontiguousarray(pts_camera, dtype=np.float64).reshape(-1, 1, 3)
+    if cfg.lens == "fisheye":
+        img, _ = cv2.fisheye.projectPoints(obj, _ZERO3.reshape(1, 1, 3), _ZERO3.reshape(1, 1, 3), k_mat, dist)
+    else:
+        img, _ = cv2.projectPoints(obj, _ZERO3, _ZERO3, k_mat, dist)
+    return np.asarray(img, dtype=np.float64).reshape(-1, 2)
+
+
+def undistort_pixels(cfg: CameraConfig, uv_px: FloatArray) -> FloatArray:
+    """Pixels (N, 2) of the (distorted) image to the ideal pinhole image of the same K (N, 2): the
+    inverse of :func:`project_points` (``cv2.undistortPoints`` / ``cv2.fisheye.undistortPoints``, with
+    ``P = K``). Identity for a pinhole without distortion."""
+    uv = np.ascontiguousarray(uv_px, dtype=np.float64).reshape(-1, 1, 2)
+    k_mat, dist = _intrinsics(cfg)
+    if cfg.lens == "fisheye":
+        out = cv2.fisheye.undistortPoints(uv, k_mat, dist, P=k_mat)
+    elif any(dist):
+        out = cv2.undistortPoints(uv, k_mat, dist, P=k_mat)
+    else:
+        return uv.reshape(-1, 2)
+    return np.asarray(out, dtype=np.float64).reshape(-1, 2)
+
+
 def project_box(
     cfg: CameraConfig, ego_pose: tuple[float, float, float], corners_world_3d: FloatArray
 ) -> tuple[float, float, float, float] | None:
-    """Pixel bounding box of a 3D box (8, 3 world) with ``cv2.projectPoints``, clipped to the image.
+    """Pixel bounding box of a 3D box (8, 3 world) through the camera's lens, clipped to the image.
 
     The corners go to the OpenCV camera frame (x right, y down, z along the optical axis) and the box is
     clipped against a near plane 1 cm in front of the camera (edges crossing it are cut, see
-    :func:`sensors.kernels.box_in_camera`), so partly-behind boxes project correctly. Returns None when
-    nothing lies in front of the camera or the projection misses the image.
+    :func:`sensors.kernels.box_in_camera`), so partly-behind boxes project correctly; through a fisheye
+    the edges are sampled too (:data:`_EDGE_SAMPLES` points each), as their images curve. Returns None
+    when nothing lies in front of the camera or the projection misses the image.
     """
     ex, ey, eh = ego_pose
     p = np.ascontiguousarray(corners_world_3d, dtype=np.float64).reshape(8, 3)
+    samples = _EDGE_SAMPLES if cfg.lens == "fisheye" else 2
     pts = kernels.box_in_camera(
-        ex, ey, eh, cfg.forward_m, cfg.lateral_m, cfg.yaw_rad, cfg.height_m, p, _NEAR_M
+        ex, ey, eh, cfg.forward_m, cfg.lateral_m, cfg.yaw_rad, cfg.height_m, p, _NEAR_M, samples
     )
     if len(pts) == 0:
         return None
-    k_mat, dist = _intrinsics(cfg)
-    img, _ = cv2.projectPoints(pts.reshape(-1, 1, 3), _ZERO3, _ZERO3, k_mat, dist)
-    uv = img.reshape(-1, 2)
+    uv = project_points(cfg, pts)
     x1, y1 = uv.min(axis=0)
     x2, y2 = uv.max(axis=0)
     x1, x2 = max(float(x1), 0.0), min(float(x2), float(cfg.width_px))
@@ -127,24 +166,43 @@ def project_box(
     return (x1, y1, x2, y2)
 
 
-def visible_fraction(
+class VisibleCounts(NamedTuple):
+    """Sample points on the target's camera-facing sides, stage by stage (:func:`visible_counts`)."""
+
+    total: int
+    in_range: int
+    in_view: int
+    past_buildings: int
+    seen: int
+
+    @property
+    def fraction(self) -> float:
+        """The visible fraction: seen / total (0 when no side faces the camera)."""
+        return self.seen / self.total if self.total else 0.0
+
+
+def visible_counts(
     cfg: CameraConfig,
     ego_pose: tuple[float, float, float],
     target_corners: FloatArray,
     occluder_edges: FloatArray,
-) -> float:
-    """Share of the target's camera-facing sample points that lie in the horizontal FOV, within range,
-    and whose ground-plane sight line from the camera crosses no occluder edge (E, 2, 2).
+    n_building_edges: int | None = None,
+) -> VisibleCounts:
+    """Count the target's camera-facing sample points that lie within range, of those in the
+    horizontal FOV, of those whose ground-plane sight line from the camera crosses no building edge (the
+    first ``n_building_edges`` of ``occluder_edges`` (E, 2, 2); all when None), and of those no other
+    occluder edge either (other vehicles' outlines).
 
     The sample points are ``samples_per_face`` evenly spaced points (ends included) on each side of the
-    footprint whose outward normal points at the camera; none when the camera is inside the footprint
-    (fraction 0). Counted in :func:`sensors.kernels.visible_fraction`."""
+    footprint whose outward normal points at the camera; none when the camera is inside the footprint.
+    Counted in :func:`sensors.kernels.visible_counts`."""
     c = np.ascontiguousarray(target_corners, dtype=np.float64).reshape(4, 2)
     cam_x, cam_y, cam_h = mount_pose_world(*ego_pose, cfg.forward_m, cfg.lateral_m, cfg.yaw_rad)
     half_left, half_right = cfg.fov_half_angles_rad
     edges = np.ascontiguousarray(occluder_edges, dtype=np.float64).reshape(-1, 2, 2)
-    return float(
-        kernels.visible_fraction(
+    nb = len(edges) if n_building_edges is None else int(n_building_edges)
+    return VisibleCounts(
+        *kernels.visible_counts(
             cam_x,
             cam_y,
             cam_h,
@@ -155,15 +213,27 @@ def visible_fraction(
             cfg.max_range_m,
             _NEAR_M,
             edges,
+            nb,
         )
     )
+
+
+def visible_fraction(
+    cfg: CameraConfig,
+    ego_pose: tuple[float, float, float],
+    target_corners: FloatArray,
+    occluder_edges: FloatArray,
+) -> float:
+    """Share of the target's camera-facing sample points that lie in the horizontal FOV, within range,
+    and whose ground-plane sight line from the camera crosses no occluder edge (E, 2, 2)
+    (:func:`visible_counts`)."""
+    return visible_counts(cfg, ego_pose, target_corners, occluder_edges).fraction
 
 
 def fov_polygon(cfg: CameraConfig, ego_pose: tuple[float, float, float]) -> FloatArray:
     """World polygon (K, 2) of the camera's horizontal field of view out to ``max_range_m`` (for drawing)."""
     cam_x, cam_y, cam_h = mount_pose_world(*ego_pose, cfg.forward_m, cfg.lateral_m, cfg.yaw_rad)
-    half_left = math.atan(cfg.cx_px / cfg.fx_px)
-    half_right = math.atan((cfg.width_px - cfg.cx_px) / cfg.fx_px)
+    half_left, half_right = cfg.fov_half_angles_rad
     a = cam_h + np.linspace(half_left, -half_right, 24)
     arc = np.column_stack([cam_x + cfg.max_range_m * np.cos(a), cam_y + cfg.max_range_m * np.sin(a)])
     return np.vstack([[cam_x, cam_y], arc])
@@ -180,40 +250,42 @@ def detection_probability(cfg: CameraConfig, fraction: float, bbox_height_px: fl
 
 
 def bbox_features(cfg: CameraConfig, bbox_px: tuple[float, float, float, float]) -> tuple[float, float]:
-    """Eqs. (2)-(3) on a box, then referred to the ego body centre: (d_m, theta_rad)."""
+    """Eqs. (2)-(3) on the undistorted box, then referred to the ego body centre: (d_m, theta_rad).
+
+    The box's top-centre, bottom-centre and centre pixels are undistorted to the ideal pinhole image of
+    the same K (:func:`undistort_pixels`; nothing to do for a pinhole without distortion). Eq. 2 on the
+    undistorted height gives the depth along the optical axis (a vertical edge of height H at depth z
+    is f_y H / z tall), eq. 3 the bearing of the centre column, and the range is depth / cos(bearing).
+    The box's height is that of its nearest vertical edge, so the point found is the near face, not the
+    centre (the association gates allow for it).
+    """
     x1, y1, x2, y2 = bbox_px
-    d_cam = eq2_distance(cfg.fy_px, cfg.target_height_m, y2 - y1)
-    th_cam = eq3_bearing(cfg.fx_px, cfg.cx_px, 0.5 * (x1 + x2))
-    if not math.isfinite(d_cam):
+    xc, yc = 0.5 * (x1 + x2), 0.5 * (y1 + y2)
+    if cfg.lens == "fisheye" or any(cfg.distortion):
+        (_, top), (_, bottom), (u, _) = undistort_pixels(cfg, np.array([[xc, y1], [xc, y2], [xc, yc]]))
+        h, u = float(bottom - top), float(u)
+    else:
+        h, u = y2 - y1, xc
+    depth = eq2_distance(cfg.fy_px, cfg.target_height_m, h)
+    if not math.isfinite(depth):
         return math.nan, math.nan
+    th_cam = eq3_bearing(cfg.fx_px, cfg.cx_px, u)
+    d_cam = depth / math.cos(th_cam)
     cx, cy = d_cam * math.cos(th_cam), -d_cam * math.sin(th_cam)
     cyaw, syaw = math.cos(cfg.yaw_rad), math.sin(cfg.yaw_rad)
     return range_bearing_xy(cfg.forward_m + cyaw * cx - syaw * cy, cfg.lateral_m + syaw * cx + cyaw * cy)
 
 
-def may_see(
-    cfg: CameraConfig, ego_pose: tuple[float, float, float], target_corners: FloatArray | list[list[float]]
-) -> bool:
-    """Cheap exact pre-test of :func:`visible_fraction`: False only when the fraction is surely 0.
-    ``target_corners``: the (4, 2) footprint, as an array or as nested lists.
-
-    Every footprint point lies in the corners' circle about their mean (see :func:`may_see_circle`).
-    """
-    pts = target_corners if isinstance(target_corners, list) else np.reshape(target_corners, (4, 2)).tolist()
-    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = pts
-    mx, my = 0.25 * (x0 + x1 + x2 + x3), 0.25 * (y0 + y1 + y2 + y3)
-    hyp = math.hypot
-    rad = max(hyp(x0 - mx, y0 - my), hyp(x1 - mx, y1 - my), hyp(x2 - mx, y2 - my), hyp(x3 - mx, y3 - my))
-    return may_see_circle(cfg, ego_pose, mx, my, rad)
-
-
 def may_see_circle(
     cfg: CameraConfig, ego_pose: tuple[float, float, float], cx_m: float, cy_m: float, radius_m: float
-) -> bool:
-    """:func:`may_see` for a target known to lie within ``radius_m`` of ``(cx_m, cy_m)`` (a box: its
-    centre and half diagonal). The fraction is 0 when that circle (widened by 1 um for rounding) lies
-    beyond ``max_range_m``, behind the camera, or wholly outside the horizontal FOV (its bearing interval
-    misses ``[-half_left, half_right]``). Scalar math only (a few microseconds)."""
+) -> str:
+    """Cheap exact pre-test of :func:`visible_counts` for a target known to lie within ``radius_m`` of
+    ``(cx_m, cy_m)`` (a box: its centre and half diagonal): "" when the camera may see it, else why it
+    surely cannot: ``out_of_range`` when that circle (widened by 1 um for rounding) lies beyond
+    ``max_range_m``; ``out_of_fov`` when it lies behind the camera or wholly outside the horizontal FOV
+    (its bearing interval misses ``[-half_left, half_right]``) and wholly within range; ``fov_or_range``
+    when it is outside the FOV and straddles the range (the sample points decide). Scalar math only (a
+    few microseconds)."""
     ex, ey, eh = ego_pose
     ce, se = math.cos(eh), math.sin(eh)
     cam_x = ex + ce * cfg.forward_m - se * cfg.lateral_m
@@ -223,31 +295,95 @@ def may_see_circle(
     fwd = c * (cx_m - cam_x) + s * (cy_m - cam_y)
     left = -s * (cx_m - cam_x) + c * (cy_m - cam_y)
     dist = math.hypot(fwd, left)
-    if dist - rad > cfg.max_range_m * (1.0 + 1e-9) + 1e-6 or fwd + rad <= _NEAR_M:
-        return False
+    max_r = cfg.max_range_m * (1.0 + 1e-9) + 1e-6
+    if dist - rad > max_r:
+        return "out_of_range"
+    unseen = "out_of_fov" if dist + rad <= cfg.max_range_m else "fov_or_range"
+    if fwd + rad <= _NEAR_M:
+        return unseen
     if dist <= rad:
-        return True
+        return ""
     bearing, half = math.atan2(-left, fwd), math.asin(rad / dist)
     half_left, half_right = cfg.fov_half_angles_rad
     lo, hi = bearing - half, bearing + half
     # the interval is at most pi wide and the FOV lies within (-pi/2, pi/2), so one shift suffices
     if lo <= half_right and hi >= -half_left:
-        return True
+        return ""
     two_pi = 2.0 * math.pi
-    return (lo - two_pi <= half_right and hi - two_pi >= -half_left) or (
+    if (lo - two_pi <= half_right and hi - two_pi >= -half_left) or (
         lo + two_pi <= half_right and hi + two_pi >= -half_left
-    )
+    ):
+        return ""
+    return unseen
 
 
-UNSEEN = CameraDetection(0.0, None, False, _NAN_BOX, math.nan, math.nan)
-"""What :meth:`Camera.observe` reports when :func:`may_see` rules the target out."""
+def may_see(
+    cfg: CameraConfig, ego_pose: tuple[float, float, float], target_corners: FloatArray | list[list[float]]
+) -> bool:
+    """Whether :func:`may_see_circle` lets the target with footprint ``target_corners`` (4, 2) through:
+    False only when its visible fraction is surely 0 (every footprint point lies in the corners' circle
+    about their mean)."""
+    pts = target_corners if isinstance(target_corners, list) else np.reshape(target_corners, (4, 2)).tolist()
+    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = pts
+    mx, my = 0.25 * (x0 + x1 + x2 + x3), 0.25 * (y0 + y1 + y2 + y3)
+    hyp = math.hypot
+    rad = max(hyp(x0 - mx, y0 - my), hyp(x1 - mx, y1 - my), hyp(x2 - mx, y2 - my), hyp(x3 - mx, y3 - my))
+    return may_see_circle(cfg, ego_pose, mx, my, rad) == ""
+
+
+STATUS_ORDER = {name: k for k, name in enumerate(CAM_STATUSES[1:])}
+"""How far along the detection chain each non-detection status got (a rig reports its best camera's)."""
+
+
+def _unseen(
+    status: str, fraction: float = 0.0, bbox: tuple[float, float, float, float] | None = None
+) -> CameraDetection:
+    return CameraDetection(fraction, bbox, False, _NAN_BOX, math.nan, math.nan, status)
+
+
+UNSEEN = _unseen("out_of_range")
+"""A target no camera can see (the status of the rig's result says why)."""
+
+
+def chain_status(cfg: CameraConfig, counts: VisibleCounts) -> str:
+    """The first stage of the detection chain at which too little of the target is left: the share of
+    facing sample points within range, then also in view, then past the buildings, then past every
+    occluder, each against ``min_visible_fraction`` (a zero share always stops it). "" when the target
+    is visible enough at every stage."""
+    thr = cfg.min_visible_fraction
+    total = counts.total
+    for status, n in (
+        ("out_of_range", counts.in_range),
+        ("out_of_fov", counts.in_view),
+        ("occluded_building", counts.past_buildings),
+        ("occluded_vehicle", counts.seen),
+    ):
+        if n == 0 or n < thr * total:
+            return status
+    return ""
 
 
 class Camera:
-    """The camera sensor: ``observe`` one target from one ego in one frame."""
+    """One camera: ``observe`` one target from one ego in one frame."""
 
     def __init__(self, cfg: CameraConfig) -> None:
         self.cfg = cfg
+
+    def precheck(
+        self, ego_pose: tuple[float, float, float], cx_m: float, cy_m: float, radius_m: float
+    ) -> str:
+        """:func:`may_see_circle` for this camera."""
+        return may_see_circle(self.cfg, ego_pose, cx_m, cy_m, radius_m)
+
+    def resolve_unseen(
+        self, ego_pose: tuple[float, float, float], target_corners: FloatArray | None, status: str
+    ) -> str:
+        """A precheck's ``fov_or_range`` decided on the sample points (no occluders needed; the target's
+        footprint ``target_corners`` (4, 2) is needed only then)."""
+        if status != "fov_or_range" or target_corners is None:
+            return status
+        counts = visible_counts(self.cfg, ego_pose, np.asarray(target_corners), _NO_EDGES)
+        return "out_of_range" if chain_status(self.cfg, counts) == "out_of_range" else "out_of_fov"
 
     def observe(
         self,
@@ -258,33 +394,49 @@ class Camera:
         rng: np.random.Generator,
         noise: bool,
         prechecked: bool = False,
+        n_building_edges: int | None = None,
     ) -> CameraDetection:
-        """Detect one target.
+        """Detect one target; the result's ``status`` says why it was or was not reported.
 
         Args:
             ego_pose: ego body centre (x_m, y_m, heading_rad), world.
             target_box_3d: (8, 3) world corners of the target box (:func:`box_points_from_footprint`).
             target_corners: (4, 2) footprint of the target.
-            occluder_edges: (E, 2, 2) building edges and other vehicles' outlines (not ego's, not target's).
-            rng: the sensor generator (draws only when ``noise``: one uniform, then 4 normals if detected).
+            occluder_edges: (E, 2, 2) building edges, then other vehicles' outlines (not ego's, not
+                target's).
+            rng: the sensor generator (draws only when ``noise`` and the target is in view and
+                projects into the image: one uniform, then 4 normals if detected).
             noise: False: detected iff visible fraction >= ``min_visible_fraction``, box exact.
-            prechecked: the caller has seen :func:`may_see` (or :func:`may_see_circle`) return True for
-                this pose and target.
+            prechecked: the caller has seen :meth:`precheck` return "" for this pose and target.
+            n_building_edges: how many of ``occluder_edges`` are buildings (None: all).
         """
         cfg = self.cfg
-        if not prechecked and not may_see(cfg, ego_pose, target_corners):
-            return UNSEEN
+        if not prechecked:
+            pre = may_see(cfg, ego_pose, target_corners)
+            if not pre:
+                ring = np.reshape(target_corners, (4, 2))
+                mx, my = ring.mean(axis=0)
+                rad = float(np.hypot(*(ring - (mx, my)).T).max())
+                why = self.resolve_unseen(ego_pose, ring, self.precheck(ego_pose, mx, my, rad))
+                return _unseen(why)
+        counts = visible_counts(cfg, ego_pose, target_corners, occluder_edges, n_building_edges)
+        frac = counts.fraction
+        why = chain_status(cfg, counts)  # nonempty whenever nothing is seen
+        if frac <= 0.0:
+            return _unseen(why, frac)
         bbox = project_box(cfg, ego_pose, target_box_3d)
-        frac = visible_fraction(cfg, ego_pose, target_corners, occluder_edges) if bbox is not None else 0.0
-        if bbox is None or frac <= 0.0:
-            return CameraDetection(frac, bbox, False, _NAN_BOX, math.nan, math.nan)
+        if bbox is None:
+            return _unseen("out_of_fov", frac)
+        height_px = bbox[3] - bbox[1]
         if noise:
-            p = detection_probability(cfg, frac, bbox[3] - bbox[1])
+            p = detection_probability(cfg, frac, height_px)
             detected = bool(rng.random() < p)
         else:
             detected = frac >= cfg.min_visible_fraction
         if not detected:
-            return CameraDetection(frac, bbox, False, _NAN_BOX, math.nan, math.nan)
+            if not why:
+                why = "too_small" if noise and height_px <= cfg.min_bbox_height_px else "missed"
+            return _unseen(why, frac, bbox)
         meas = bbox
         if noise and cfg.bbox_noise_px > 0:
             j = rng.normal(0.0, cfg.bbox_noise_px, 4)
@@ -294,4 +446,65 @@ class Camera:
             y1, y2 = max(y1, 0.0), min(y2, float(cfg.height_px))
             meas = (x1, y1, max(x2, x1 + 1.0), max(y2, y1 + 1.0))
         d, th = bbox_features(cfg, meas)
-        return CameraDetection(frac, bbox, True, meas, d, th)
+        return CameraDetection(frac, bbox, True, meas, d, th, "detected", 0)
+
+
+_NO_EDGES = np.zeros((0, 2, 2))
+_NO_EDGES.setflags(write=False)
+
+
+class CameraRig:
+    """The cameras of one ego (``sensors.cameras``): each observes the target, and the rig reports one
+    detection per target.
+
+    Merge rule: when cameras detect the target, the detection of the one that sees the largest share of
+    it (ties: the taller box, then the lower index) is the rig's, with ``camera`` its index; otherwise
+    the rig's status is the one of the camera that got furthest along the detection chain
+    (:data:`STATUS_ORDER`) and its visible fraction the largest any camera saw. Cameras observe in rig
+    order and each draws only what :meth:`Camera.observe` draws.
+    """
+
+    def __init__(self, cameras: tuple[CameraConfig, ...]) -> None:
+        self.cameras = tuple(Camera(c) for c in cameras)
+
+    def precheck(
+        self, ego_pose: tuple[float, float, float], cx_m: float, cy_m: float, radius_m: float
+    ) -> list[str]:
+        """Each camera's :meth:`Camera.precheck`."""
+        return [cam.precheck(ego_pose, cx_m, cy_m, radius_m) for cam in self.cameras]
+
+    def unseen(
+        self, ego_pose: tuple[float, float, float], target_corners: FloatArray | None, pre: list[str]
+    ) -> CameraDetection:
+        """The rig's result when every camera's precheck ruled the target out (``pre``)."""
+        reasons = [
+            cam.resolve_unseen(ego_pose, target_corners, p) for cam, p in zip(self.cameras, pre, strict=True)
+        ]
+        return _unseen(max(reasons, key=STATUS_ORDER.__getitem__))
+
+    def observe(
+        self,
+        ego_pose: tuple[float, float, float],
+        target_box_3d: FloatArray,
+        target_corners: FloatArray,
+        occluder_edges: FloatArray,
+        rng: np.random.Generator,
+        noise: bool,
+        pre: list[str],
+        n_building_edges: int | None = None,
+    ) -> CameraDetection:
+        """Observe one target with every camera whose precheck (``pre``) let it through and merge."""
+        results: list[CameraDetection] = []
+        for k, (cam, p) in enumerate(zip(self.cameras, pre, strict=True)):
+            if p:
+                results.append(_unseen(cam.resolve_unseen(ego_pose, target_corners, p)))
+                continue
+            det = cam.observe(
+                ego_pose, target_box_3d, target_corners, occluder_edges, rng, noise, True, n_building_edges
+            )
+            results.append(det._replace(camera=k) if det.detected else det)
+        hits = [d for d in results if d.detected]
+        if hits:
+            return max(hits, key=lambda d: (d.visible_fraction, d.bbox_px[3] - d.bbox_px[1], -d.camera))
+        best = max(results, key=lambda d: STATUS_ORDER[d.status])
+        return best._replace(visible_fraction=max(d.visible_fraction for d in results))

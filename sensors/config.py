@@ -1,13 +1,14 @@
-"""Typed configuration of the sensor layer: ``SensorsConfig`` (camera, LiDAR, association, fusion) and
-``V2VConfig`` (equipment, broadcast rate, channel).
+"""Typed configuration of the sensor layer: ``SensorsConfig`` (camera rig, LiDAR, association, fusion)
+and ``V2VConfig`` (equipment, broadcast rate, channel).
 
 The simulate config (owned by ``cosim``) embeds these as its ``sensors`` and ``v2v`` sections, so every
-field can be set with ``--set sensors.camera.bbox_noise_px=3`` or ``--set v2v.channel.loss=0.1``.
+field can be set with ``--set sensors.lidar.dropout=0.05`` or ``--set v2v.channel.loss=0.1``; the camera
+rig by preset name (``--set sensors.cameras=qcar_csi_360``) or as a YAML list of cameras.
 All models are frozen and reject unknown keys. Units are in the field names; angles are radians.
 
 Where the defaults come from:
-    * camera: Intel RealSense D435 RGB stream at 640x480 as mounted on the Quanser QCar (intrinsics
-      fx = fy ~ 615 px, principal point at the image centre, negligible distortion);
+    * cameras: the presets of :data:`CAMERA_PRESETS` and :data:`RIGS` (sources in their docstrings);
+      the default rig is the QCar's front CSI camera (README, "Camera rig", says why);
     * LiDAR: Slamtec RPLIDAR A2 datasheet (0.45 deg resolution at 10 Hz, 0.15-12 m, ~1 % range accuracy);
     * V2V channel: IEEE 802.11p at 5.9 GHz (free-space reference loss at 1 m, 20 dBm transmit power,
       -89 dBm sensitivity as in Veins' defaults), Veins' SimpleObstacleShadowing (9 dB per wall,
@@ -19,16 +20,29 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import Literal
+from typing import Any, Literal
 
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 
 from core.config import FrozenModel
 
+MAX_HALF_FOV_RAD = math.radians(89.0)
+"""Largest horizontal half field of view of one camera: the sensor geometry works in front of the
+camera's optical centre (a wider view needs several cameras, as :data:`RIGS` ``qcar_csi_360``)."""
+
 
 class CameraConfig(FrozenModel):
-    """Pinhole camera on the ego (OpenCV model, optical axis along the mount yaw, level)."""
+    """One camera on the ego (optical axis along the mount yaw, level): OpenCV's pinhole model with
+    Brown-Conrady distortion, or its fisheye (equidistant, ``cv2.fisheye``) model. The defaults are the
+    D435 colour stream (:data:`CAMERA_PRESETS` ``d435_rgb``)."""
 
+    name: str = "camera"
+    """Label of the camera (the preset it came from, or the user's), for reports and errors."""
+    lens: Literal["pinhole", "fisheye"] = "pinhole"
+    """``pinhole``: ``cv2.projectPoints`` with ``distortion`` as (k1, k2, p1, p2[, k3[, k4, k5, k6]]);
+    ``fisheye``: ``cv2.fisheye.projectPoints``, image radius ``f * theta_d`` with ``theta_d = theta (1 +
+    k1 theta^2 + k2 theta^4 + k3 theta^6 + k4 theta^8)`` and ``distortion`` as (k1, k2, k3, k4) (all
+    zero: the ideal equidistant lens). Eqs. (2)-(3) apply to the undistorted box either way."""
     forward_m: float = 0.2
     """Mount position ahead of the ego body centre; the QCar's RealSense sits at the front bumper
     (half the 0.425 m body length, rounded)."""
@@ -51,8 +65,8 @@ class CameraConfig(FrozenModel):
     height_px: int = Field(480, gt=0)
     """Image height."""
     distortion: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)
-    """OpenCV distortion coefficients (k1, k2, p1, p2[, k3[, k4, k5, k6]]); the D435 colour stream
-    reports a Brown-Conrady model with all-zero coefficients."""
+    """OpenCV distortion coefficients of the lens model (see ``lens``); the D435 colour stream reports
+    a Brown-Conrady model with all-zero coefficients."""
     max_range_m: float = Field(10.0, gt=0)
     """Detector range: beyond it the 0.182 m tall QCar is under ~11 px tall, where a YOLO detector on
     640x480 images stops finding it."""
@@ -74,18 +88,144 @@ class CameraConfig(FrozenModel):
     bbox_noise_px: float = Field(2.0, ge=0)
     """Standard deviation of the Gaussian jitter on each bbox edge (typical YOLO localisation error)."""
 
-    @field_validator("distortion")
-    @classmethod
-    def _distortion_len(cls, v: tuple[float, ...]) -> tuple[float, ...]:
-        if len(v) not in (4, 5, 8):
-            raise ValueError(f"needs 4, 5 or 8 OpenCV coefficients, got {len(v)}")
-        return v
+    @model_validator(mode="after")
+    def _lens(self) -> CameraConfig:
+        n = len(self.distortion)
+        if self.lens == "pinhole" and n not in (4, 5, 8):
+            raise ValueError(f"distortion: a pinhole lens needs 4, 5 or 8 OpenCV coefficients, got {n}")
+        if self.lens == "fisheye" and n != 4:
+            raise ValueError(f"distortion: a fisheye lens needs 4 coefficients (k1..k4), got {n}")
+        left, right = self.fov_half_angles_rad
+        if not (0.0 < left <= MAX_HALF_FOV_RAD and 0.0 < right <= MAX_HALF_FOV_RAD):
+            raise ValueError(
+                f"cx_px/fx_px: horizontal half field of view {math.degrees(left):.1f} / "
+                f"{math.degrees(right):.1f} deg; each side must be in (0, "
+                f"{math.degrees(MAX_HALF_FOV_RAD):.0f}] deg (use several cameras for a wider view)"
+            )
+        return self
 
     @functools.cached_property
     def fov_half_angles_rad(self) -> tuple[float, float]:
-        """(left, right) half angles of the horizontal FOV from the optical axis: atan(cx / fx) and
-        atan((width - cx) / fx)."""
-        return math.atan(self.cx_px / self.fx_px), math.atan((self.width_px - self.cx_px) / self.fx_px)
+        """(left, right) half angles of the horizontal FOV from the optical axis: the angles whose
+        image lies on the left (column 0) and right (column ``width_px``) image borders, on the image's
+        horizontal through the principal point. Pinhole: atan(cx / fx) and atan((width - cx) / fx)
+        (distortion not counted, as before); fisheye: the inverse of ``theta_d(theta) = r / fx``."""
+        left, right = self.cx_px / self.fx_px, (self.width_px - self.cx_px) / self.fx_px
+        if self.lens == "pinhole":
+            return math.atan(left), math.atan(right)
+        return fisheye_angle(left, self.distortion), fisheye_angle(right, self.distortion)
+
+
+def fisheye_theta_d(theta_rad: float, k: tuple[float, ...]) -> float:
+    """OpenCV's fisheye distortion: ``theta (1 + k1 theta^2 + k2 theta^4 + k3 theta^6 + k4 theta^8)``."""
+    t2 = theta_rad * theta_rad
+    return theta_rad * (1.0 + t2 * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * k[3]))))
+
+
+def fisheye_angle(theta_d: float, k: tuple[float, ...]) -> float:
+    """The ray angle (rad, from the optical axis) a fisheye maps to the normalised image radius
+    ``theta_d`` (the inverse of :func:`fisheye_theta_d`, by bisection on [0, pi/2], where it is taken
+    to be increasing); pi/2 when the lens maps no angle below pi/2 that far out."""
+    if theta_d <= 0.0:
+        return 0.0
+    lo, hi = 0.0, 0.5 * math.pi
+    if fisheye_theta_d(hi, k) <= theta_d:
+        return hi
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        if fisheye_theta_d(mid, k) < theta_d:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+_CSI_FOV_RAD = math.radians(160.0)
+_CSI_F_PX = 410.0 / (0.5 * _CSI_FOV_RAD)
+
+CAMERA_PRESETS: dict[str, dict[str, Any]] = {
+    "d435_rgb": {},
+    "qcar_csi_front": {
+        "name": "qcar_csi_front",
+        "lens": "fisheye",
+        "forward_m": 0.19,
+        "lateral_m": 0.0,
+        "height_m": 0.16,
+        "yaw_rad": 0.0,
+        "fx_px": _CSI_F_PX,
+        "fy_px": _CSI_F_PX,
+        "cx_px": 410.0,
+        "cy_px": 205.0,
+        "width_px": 820,
+        "height_px": 410,
+        "distortion": (0.0, 0.0, 0.0, 0.0),
+        "max_range_m": 8.0,
+    },
+}
+"""Named cameras (fields that differ from :class:`CameraConfig`'s defaults):
+
+- ``d435_rgb``: the Intel RealSense D435 colour stream at 640x480 as mounted on the QCar (Quanser:
+  "an Intel D435 RGBD camera"; QLabs renders its RGB at 640x480): factory intrinsics fx = fy ~ 615 px,
+  principal point at the image centre, negligible distortion: a 55 deg horizontal field of view.
+- ``qcar_csi_front``: the front one of the QCar's four wide-angle CSI cameras (Quanser: "360 degree
+  camera view via four wide-angle 8MP cameras"; QLabs renders each at 820x410). Quanser publishes no
+  intrinsics; the lens is taken as an ideal equidistant fisheye with a 160 deg horizontal field of view
+  (the wide-angle IMX219 modules of this kind; four of them then overlap by 20 deg each side, a 360 deg
+  view), so f = 410 px / 80 deg = 293.6 px, principal point at the image centre (vertical half field of
+  view 40 deg). Mounted on the front bumper, on the centreline, 0.16 m up (estimated from the QCar's
+  drawings). ``max_range_m`` 8 m: there the 0.182 m tall QCar is f H / d = 6.7 px tall, at YOLO's
+  smallest anchors (``min_bbox_height_px``); with noise on, the detector's size term fades detection
+  out before that (probability 0.5 at about 5 m).
+"""
+
+
+def camera_preset(name: str, **overrides: Any) -> CameraConfig:
+    """The :data:`CAMERA_PRESETS` camera ``name`` with ``overrides``; an unknown name is a ``ValueError``
+    listing the valid ones."""
+    if name not in CAMERA_PRESETS:
+        raise ValueError(f"unknown camera preset {name!r}; valid: {', '.join(sorted(CAMERA_PRESETS))}")
+    return CameraConfig.model_validate({"name": name, **CAMERA_PRESETS[name], **overrides})
+
+
+def _csi(name: str, yaw_deg: float, forward_m: float, lateral_m: float) -> dict[str, Any]:
+    return {
+        **CAMERA_PRESETS["qcar_csi_front"],
+        "name": name,
+        "yaw_rad": math.radians(yaw_deg),
+        "forward_m": forward_m,
+        "lateral_m": lateral_m,
+    }
+
+
+RIGS: dict[str, tuple[dict[str, Any], ...]] = {
+    "qcar_csi_front": (CAMERA_PRESETS["qcar_csi_front"],),
+    "qcar_csi_360": (
+        _csi("qcar_csi_front", 0.0, 0.19, 0.0),
+        _csi("qcar_csi_left", 90.0, 0.0, 0.09),
+        _csi("qcar_csi_back", 180.0, -0.19, 0.0),
+        _csi("qcar_csi_right", -90.0, 0.0, -0.09),
+    ),
+    "d435_rgb": ({"name": "d435_rgb"},),
+}
+"""Named camera rigs (lists of :data:`CAMERA_PRESETS` cameras):
+
+- ``qcar_csi_front`` (the default): the QCar's front CSI camera alone: one forward-facing RGB camera,
+  the paper's setting (section III: "an ego-facing RGB monocular camera" for "frontal semantic
+  perception"), wide enough to see a crossing car on a collision course (which keeps a bearing near
+  45 deg).
+- ``qcar_csi_360``: all four CSI cameras (front, left, back, right; each 160 deg, mounted on the body
+  outline), the QCar's 360 deg view.
+- ``d435_rgb``: the D435 colour stream alone (55 deg): the earlier default, kept for comparison.
+"""
+
+DEFAULT_RIG = "qcar_csi_front"
+
+
+def rig_cameras(name: str) -> tuple[CameraConfig, ...]:
+    """The cameras of rig ``name``; an unknown name is a ``ValueError`` listing the valid ones."""
+    if name not in RIGS:
+        raise ValueError(f"unknown camera rig {name!r}; valid: {', '.join(sorted(RIGS))}")
+    return tuple(CameraConfig.model_validate(c) for c in RIGS[name])
 
 
 class LidarConfig(FrozenModel):
@@ -173,8 +313,11 @@ class FusionConfig(FrozenModel):
 class SensorsConfig(FrozenModel):
     """The ``sensors`` section of the simulate config."""
 
-    camera: CameraConfig = CameraConfig()
-    """Camera mount, intrinsics, detection model."""
+    cameras: tuple[CameraConfig, ...] = Field(default_factory=lambda: rig_cameras(DEFAULT_RIG))
+    """The camera rig: each camera's mount, intrinsics, lens and detection model. In a config: a rig
+    name of :data:`RIGS`, or a list whose items are a :data:`CAMERA_PRESETS` name, a camera mapping, or
+    a mapping with ``preset: NAME`` and the fields to change. A target seen by several cameras of one
+    ego gives one detection (:class:`sensors.camera.CameraRig`)."""
     lidar: LidarConfig = LidarConfig()
     """2D LiDAR mount, scan and segmentation."""
     association: AssociationConfig = AssociationConfig()
@@ -184,6 +327,35 @@ class SensorsConfig(FrozenModel):
     noise: bool = True
     """False: no camera jitter or misses (detected iff visible fraction >= threshold), no LiDAR noise or
     dropout, and the V2V channel treated as ideal (each frame's state delivered at that frame)."""
+
+    @field_validator("cameras", mode="before")
+    @classmethod
+    def _rig(cls, value: Any) -> Any:
+        if isinstance(value, str):
+            return rig_cameras(value)
+        if isinstance(value, (list, tuple)):
+            out = []
+            for item in value:
+                if isinstance(item, str):
+                    item = camera_preset(item)
+                elif isinstance(item, dict) and "preset" in item:
+                    rest = {k: v for k, v in item.items() if k != "preset"}
+                    item = camera_preset(str(item["preset"]), **rest)
+                out.append(item)
+            return tuple(out)
+        return value
+
+    @field_validator("cameras")
+    @classmethod
+    def _not_empty(cls, value: tuple[CameraConfig, ...]) -> tuple[CameraConfig, ...]:
+        if not value:
+            raise ValueError("needs at least one camera (a rig name or a list of cameras)")
+        return value
+
+    @property
+    def max_camera_range_m(self) -> float:
+        """The longest detector range of the rig's cameras."""
+        return max(c.max_range_m for c in self.cameras)
 
 
 class PathLossConfig(FrozenModel):

@@ -6,7 +6,7 @@ Each kernel is the loop form of a documented function elsewhere and is only call
 :func:`sensors.geometry.cast_scan_rays`), :func:`scan_points` and :func:`segment_scan` by
 :func:`sensors.lidar.segment_arrays`, :func:`candidates` (with :func:`fit_rectangle`, :func:`fit_box`,
 :func:`points_to_segments`) by :mod:`sensors.association`, :func:`box_in_camera` and
-:func:`visible_fraction` by :mod:`sensors.camera`, :func:`box_corners` by
+:func:`visible_counts` by :mod:`sensors.camera`, :func:`box_corners` by
 :func:`sensors.geometry.box_corners`, :func:`occluder_edges` by :func:`sensors.pipeline.world_edges`.
 The arithmetic follows the numpy formulation operation by
 operation, so results agree with it to the last bits or so (``math`` and numpy's vectorized
@@ -409,10 +409,12 @@ def box_in_camera(
     height_m: float,
     corners: np.ndarray,
     near_m: float,
+    edge_samples: int = 2,
 ) -> np.ndarray:
     """World box corners (8, 3) to the OpenCV camera frame, clipped against the plane ``z = near_m``:
-    the corners in front, then where the 12 box edges cross that plane; (M, 3), M = 0 when nothing is
-    in front. See ``sensors.camera.project_box``."""
+    the corners in front, then where the 12 box edges cross that plane, then (``edge_samples`` > 2)
+    the ``edge_samples - 2`` evenly spaced inner points of each edge that lie in front; (M, 3), M = 0
+    when no corner is in front. See ``sensors.camera.project_box``."""
     c, s = math.cos(eh), math.sin(eh)
     cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
     pc = np.empty((8, 3))
@@ -421,24 +423,33 @@ def box_in_camera(
         bx, by = c * dx + s * dy - forward_m, -s * dx + c * dy - lateral_m
         fwd, left = cy * bx + sy * by, -sy * bx + cy * by
         pc[i, 0], pc[i, 1], pc[i, 2] = -left, -(corners[i, 2] - height_m), fwd
-    out = np.empty((20, 3))
+    inner = max(edge_samples - 2, 0)
+    out = np.empty((20 + 12 * inner, 3))
     m = 0
     for i in range(8):
         if pc[i, 2] > near_m:
             out[m] = pc[i]
             m += 1
-    if m == 0 or m == 8:
-        return out[:m].copy()
+    if m == 0:
+        return out[:0].copy()
+    if m < 8:
+        for a, b in _BOX_EDGES:
+            if (pc[a, 2] > near_m) != (pc[b, 2] > near_m):
+                t = (near_m - pc[a, 2]) / (pc[b, 2] - pc[a, 2])
+                out[m] = pc[a] + t * (pc[b] - pc[a])
+                m += 1
     for a, b in _BOX_EDGES:
-        if (pc[a, 2] > near_m) != (pc[b, 2] > near_m):
-            t = (near_m - pc[a, 2]) / (pc[b, 2] - pc[a, 2])
-            out[m] = pc[a] + t * (pc[b] - pc[a])
-            m += 1
+        for q in range(1, inner + 1):
+            t = q / (inner + 1)
+            p = pc[a] + t * (pc[b] - pc[a])
+            if p[2] > near_m:
+                out[m] = p
+                m += 1
     return out[:m].copy()
 
 
 @njit(cache=True, error_model="numpy")
-def visible_fraction(
+def visible_counts(
     cam_x: float,
     cam_y: float,
     cam_h: float,
@@ -449,12 +460,18 @@ def visible_fraction(
     max_range_m: float,
     near_m: float,
     edges: np.ndarray,
-) -> float:
-    """Share of the sample points on the camera-facing sides of a footprint (4, 2) that are in the
-    horizontal FOV, in range and not hidden by an occluder edge (E, 2, 2); 0 when no side faces the
-    camera. See ``sensors.camera.visible_fraction``."""
+    n_building_edges: int,
+) -> tuple[int, int, int, int, int]:
+    """Sample points on the camera-facing sides of a footprint (4, 2), counted stage by stage:
+    ``(total, in_range, in_view, past_buildings, seen)``: all of them, those within ``max_range_m``,
+    of those the ones in the horizontal FOV (and ``near_m`` in front), of those the ones whose sight
+    line crosses none of the first ``n_building_edges`` occluder edges (E, 2, 2; the buildings), and of
+    those the ones it crosses no other edge either (the other vehicles). ``total`` is 0 when no side
+    faces the camera. See ``sensors.camera.visible_counts``."""
     c, s = math.cos(cam_h), math.sin(cam_h)
-    total, seen = 0, 0
+    total, in_range, in_view, past_b, seen = 0, 0, 0, 0, 0
+    buildings = edges[:n_building_edges]
+    others = edges[n_building_edges:]
     for i in range(4):
         ax, ay = corners[i, 0], corners[i, 1]
         fx, fy = corners[(i + 1) % 4, 0] - ax, corners[(i + 1) % 4, 1] - ay
@@ -466,15 +483,19 @@ def visible_fraction(
             total += 1
             dx, dy = px - cam_x, py - cam_y
             bx, by = c * dx + s * dy, -s * dx + c * dy
-            bearing = math.atan2(-by, bx)
-            if not (
-                bx > near_m and -half_left <= bearing <= half_right and math.hypot(bx, by) <= max_range_m
-            ):
+            if not math.hypot(bx, by) <= max_range_m:
                 continue
-            hidden = _sight_blocked(cam_x, cam_y, px, py, edges)
-            if not hidden:
+            in_range += 1
+            bearing = math.atan2(-by, bx)
+            if not (bx > near_m and -half_left <= bearing <= half_right):
+                continue
+            in_view += 1
+            if _sight_blocked(cam_x, cam_y, px, py, buildings):
+                continue
+            past_b += 1
+            if not _sight_blocked(cam_x, cam_y, px, py, others):
                 seen += 1
-    return seen / total if total else 0.0
+    return total, in_range, in_view, past_b, seen
 
 
 def warm_up() -> None:
@@ -515,7 +536,7 @@ def warm_up() -> None:
     box[:4, :2] = box[4:, :2] = np.array([[2.0, -0.1], [2.4, -0.1], [2.4, 0.1], [2.0, 0.1]])
     box[4:, 2] = 0.2
     box_in_camera(0.0, 0.0, 0.0, 0.2, 0.0, 0.0, 0.15, box, 0.01)
-    visible_fraction(0.0, 0.0, 0.0, box[:4, :2].copy(), 5, 0.5, 0.5, 10.0, 0.01, edges)
+    visible_counts(0.0, 0.0, 0.0, box[:4, :2].copy(), 5, 0.5, 0.5, 10.0, 0.01, edges, 1)
     r = np.full(8, np.nan)
     r[[1, 2, 5]] = 1.0
     idx = np.zeros(8, dtype=np.int64)
@@ -523,6 +544,8 @@ def warm_up() -> None:
     scan_returns(r, idx, idx, r[:0], r[:0], 0.0, 0.0, 0.0, 0.1, 5.0, -1)
     valid, px, py = scan_points(r, np.cos(ang), np.sin(ang))
     segment_scan(r, valid, px, py, 0.15, 3.0, 2, 0.45)
+    target_rays(0.0, 0.0, 0.0, box[:4, :2].copy(), edges, np.array([-2]), 1, -2, 8, 0.1, 5.0)
+    box_in_camera(0.0, 0.0, 0.0, 0.2, 0.0, 0.0, 0.15, box, 0.01, 5)
 
 
 @njit(cache=True)
@@ -794,3 +817,74 @@ def candidates(
         out_a[m_out] = amb
         m_out += 1
     return out_g[:m_out].copy(), out_c[:m_out].copy(), out_dt[:m_out].copy(), out_a[:m_out].copy()
+
+
+@njit(cache=True, error_model="numpy")
+def _ray_hit(ox: float, oy: float, dx: float, dy: float, e: np.ndarray) -> float:
+    """Distance along the ray (origin, unit direction) to segment ``e`` (2, 2); inf when it misses."""
+    ax, ay = e[0, 0] - ox, e[0, 1] - oy
+    fx, fy = e[1, 0] - e[0, 0], e[1, 1] - e[0, 1]
+    den = dx * fy - dy * fx
+    if den == 0.0:
+        return np.inf
+    t = (ax * fy - ay * fx) / den
+    u = (ax * dy - ay * dx) / den
+    return t if t >= 0.0 and 0.0 <= u <= 1.0 else np.inf
+
+
+@njit(cache=True, error_model="numpy")
+def target_rays(
+    lx: float,
+    ly: float,
+    lh: float,
+    corners: np.ndarray,
+    edges: np.ndarray,
+    owner: np.ndarray,
+    target: int,
+    owner_building: int,
+    n_rays: int,
+    min_range_m: float,
+    max_range_m: float,
+) -> tuple[int, int, int]:
+    """Noise-free rays of a uniform scan (ray k at ``lh + k 2 pi / n_rays``) from (lx, ly) into the
+    angular sector of a target footprint (4, 2): ``(candidates, blocked_by_buildings,
+    blocked_by_vehicles)``, where a candidate hits the target within [min_range_m, max_range_m] and is
+    blocked when an occluder edge (E, 2, 2, owner (E,): ``owner_building`` or a vehicle index; the
+    target's own ``target`` edges are skipped) lies nearer. See ``sensors.lidar.target_status``."""
+    mx = 0.25 * (corners[0, 0] + corners[1, 0] + corners[2, 0] + corners[3, 0])
+    my = 0.25 * (corners[0, 1] + corners[1, 1] + corners[2, 1] + corners[3, 1])
+    mid = math.atan2(my - ly, mx - lx)
+    lo, hi = np.inf, -np.inf
+    for i in range(4):
+        a = math.atan2(corners[i, 1] - ly, corners[i, 0] - lx) - mid
+        a = math.atan2(math.sin(a), math.cos(a))
+        lo, hi = min(lo, a), max(hi, a)
+    res = 2.0 * math.pi / n_rays
+    k0 = math.ceil((mid + lo - lh) / res)
+    k1 = math.floor((mid + hi - lh) / res)
+    seg = np.empty((2, 2))
+    n_cand, n_b, n_v = 0, 0, 0
+    for k in range(k0, k1 + 1):
+        ang = lh + k * res
+        dx, dy = math.cos(ang), math.sin(ang)
+        tt = np.inf
+        for i in range(4):
+            seg[0, 0], seg[0, 1] = corners[i, 0], corners[i, 1]
+            seg[1, 0], seg[1, 1] = corners[(i + 1) % 4, 0], corners[(i + 1) % 4, 1]
+            tt = min(tt, _ray_hit(lx, ly, dx, dy, seg))
+        if not (min_range_m <= tt <= max_range_m):
+            continue
+        n_cand += 1
+        by_building, by_vehicle = False, False
+        for e in range(edges.shape[0]):
+            if owner[e] == target or _ray_hit(lx, ly, dx, dy, edges[e]) >= tt:
+                continue
+            if owner[e] == owner_building:
+                by_building = True
+                break
+            by_vehicle = True
+        if by_building:
+            n_b += 1
+        elif by_vehicle:
+            n_v += 1
+    return n_cand, n_b, n_v

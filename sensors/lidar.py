@@ -256,3 +256,42 @@ class Lidar:
     def clusters(self, scan: Scan) -> list[Cluster]:
         """Segment a scan (see :func:`segment`)."""
         return segment(scan, self.cfg)
+
+
+def target_status(
+    cfg: LidarConfig,
+    ego_pose: tuple[float, float, float],
+    target_corners: FloatArray,
+    target: int,
+    edges: FloatArray,
+    edge_owner: NDArray[np.int64],
+    min_points: int,
+) -> str:
+    """``lidar_status`` of one target (:data:`core.tables.LIDAR_STATUSES`) from the noise-free scan
+    geometry, without casting the whole scan: only the rays pointing into the target's angular
+    sector are cast (:func:`sensors.kernels.target_rays`), against the target's outline (4, 2) and the
+    occluders ``edges`` (E, 2, 2) with ``edge_owner`` (E,) (:data:`OWNER_BUILDING` or a vehicle index;
+    the target's own edges, owner ``target``, are skipped).
+
+    Of the rays that would hit the target within ``[min_range_m, max_range_m]`` (candidates):
+    ``detected`` when at least ``min_points`` of them reach it; otherwise, by the first reason that
+    leaves fewer than ``min_points``: buildings in the way (``occluded_building``), vehicles in the way
+    (``occluded_vehicle``), or a target in sight that few rays hit (``too_few_points``);
+    ``out_of_range`` when no candidate reaches it and its nearest corner lies beyond range. Dropouts
+    and range noise are left out: the status says what the geometry allows.
+    """
+    lx, ly, lh = lidar_pose(cfg, ego_pose)
+    c = np.ascontiguousarray(target_corners, dtype=np.float64).reshape(4, 2)
+    n_cand, n_b, n_v = kernels.target_rays(
+        lx, ly, lh, c, edges, edge_owner, target, OWNER_BUILDING, cfg.n_rays, cfg.min_range_m, cfg.max_range_m
+    )
+    if n_cand == 0:
+        near = min(math.hypot(x - lx, y - ly) for x, y in c.tolist())
+        return "out_of_range" if near > cfg.max_range_m else "too_few_points"
+    if n_cand - n_b - n_v >= min_points:
+        return "detected"
+    if n_b and n_cand - n_b < min_points:
+        return "occluded_building"
+    if n_v and n_cand - n_b - n_v < min_points:
+        return "occluded_vehicle"
+    return "too_few_points"

@@ -29,25 +29,19 @@ import numpy as np
 from core.tables import PIPELINE_ROW_KEYS
 from sensors import kernels
 from sensors.association import Candidate, associate, scan_candidates
-from sensors.camera import (
-    UNSEEN,
-    Camera,
-    CameraDetection,
-    box_points_from_footprint,
-    fov_polygon,
-    may_see_circle,
-)
+from sensors.camera import CameraDetection, CameraRig, box_points_from_footprint, fov_polygon
 from sensors.config import SensorsConfig, V2VConfig
 from sensors.errors import GeometryError
 from sensors.fusion import Fusion, polar_to_b
 from sensors.geometry import (
     FloatArray,
     Footprints,
+    mount_pose_world,
     range_bearing_xy,
     segment_point_distance,
     world_to_ego_xy,
 )
-from sensors.lidar import OWNER_BUILDING, Lidar, Scan, segment_arrays
+from sensors.lidar import OWNER_BUILDING, Lidar, Scan, segment_arrays, target_status
 from sensors.snapshot import Snapshot
 from sensors.v2v import V2VNetwork
 
@@ -125,9 +119,10 @@ def scan_world(
     return scan.points_world(), scan.owner[ok]
 
 
-def camera_fov(sensors: SensorsConfig, snap: Snapshot, ego_id: str) -> FloatArray:
-    """World polygon (K, 2) of ``ego_id``'s camera field of view (for the renderer)."""
-    return fov_polygon(sensors.camera, ego_pose(snap, snap.index(ego_id)))
+def camera_fov(sensors: SensorsConfig, snap: Snapshot, ego_id: str) -> list[FloatArray]:
+    """World polygons (K, 2) of ``ego_id``'s cameras' fields of view, one per camera (for the renderer)."""
+    pose = ego_pose(snap, snap.index(ego_id))
+    return [fov_polygon(cam, pose) for cam in sensors.cameras]
 
 
 class SensorPipeline:
@@ -152,11 +147,11 @@ class SensorPipeline:
         self._lidar_rng = np.random.Generator(self._lidar_bits)
         self._lidar_state = self._lidar_bits.state
         self._ego_key = {vid: k for k, vid in enumerate(self.vehicle_ids)}
-        self.camera = Camera(sensors.camera)
+        self.rig = CameraRig(sensors.cameras)
         self.lidar = Lidar(sensors.lidar)
         self.network = V2VNetwork(v2v, footprints, self.vehicle_ids, v2v_rng, ideal=not sensors.noise)
         self.fusion = Fusion()
-        self._radius_m = max(sensors.camera.max_range_m, sensors.lidar.max_range_m) + 1.0
+        self._radius_m = max(sensors.max_camera_range_m, sensors.lidar.max_range_m) + 1.0
         self._scans: dict[str, Scan | _PendingScan] = {}
         self._prev_pose: dict[str, tuple[float, tuple[float, float, float]]] = {}
         self._pose_now: dict[str, tuple[float, tuple[float, float, float]]] = {}
@@ -214,7 +209,6 @@ class SensorPipeline:
         if len(set(ids)) != len(ids):
             raise GeometryError(f"frame {frame}: duplicate vehicle ids in snapshot {ids}")
         cfg = self.sensors
-        cam_cfg = cfg.camera
         noise = cfg.noise
         rows: list[dict[str, object]] = []
         present = set(ids)
@@ -238,21 +232,26 @@ class SensorPipeline:
             pose = poses[i]
             built: _Occluders | None = None
             dets = []
+            n_b = 0  # building edges at the head of the occluder list
             for j in targets:
-                if not may_see_circle(cam_cfg, pose, poses[j][0], poses[j][1], half_diag[j]):
-                    dets.append(UNSEEN)
+                pre = self.rig.precheck(pose, poses[j][0], poses[j][1], half_diag[j])
+                if all(pre):
+                    if all_corners is None and "fov_or_range" in pre:
+                        all_corners = snap.corners()
+                    dets.append(
+                        self.rig.unseen(pose, all_corners[j] if all_corners is not None else None, pre)
+                    )
                     continue
                 if built is None:
                     if all_corners is None:
                         all_corners = snap.corners()
                     built = world_edges(snap, self.footprints, i, self._radius_m, all_corners)
                 edges, owner, corners = built
+                n_b = len(edges) - 4 * len(targets)
                 # world_edges lists the buildings first, then the targets' outlines in order
                 occ = edges[: len(edges) - 4] if len(targets) == 1 else edges[owner != j]
                 box3d = box_points_from_footprint(corners[j], float(snap.height_m[j]))
-                dets.append(
-                    self.camera.observe(pose, box3d, corners[j], occ, self.sensor_rng, noise, prechecked=True)
-                )
+                dets.append(self.rig.observe(pose, box3d, corners[j], occ, self.sensor_rng, noise, pre, n_b))
             occluders: _Occluders | _LazyEdges = (
                 built
                 if built is not None
@@ -280,8 +279,28 @@ class SensorPipeline:
                     if m is not None and self._accept(cands[m])
                 }
             for n, j in enumerate(targets):
-                rows.append(self._row(snap, poses, i, j, dets[n], cands[assoc[n]] if n in assoc else None))
+                status = self._lidar_status(snap, j, pose, occluders)
+                rows.append(
+                    self._row(snap, poses, i, j, dets[n], cands[assoc[n]] if n in assoc else None, status)
+                )
         return rows
+
+    def _lidar_status(
+        self,
+        snap: Snapshot,
+        j: int,
+        pose: tuple[float, float, float],
+        occluders: _Occluders | _LazyEdges,
+    ) -> str:
+        """``lidar_status`` of target ``j`` (:func:`sensors.lidar.target_status`); the occluders are
+        built only for a target within the LiDAR's range."""
+        lid = self.sensors.lidar
+        lx, ly, _ = mount_pose_world(*pose, lid.forward_m, lid.lateral_m, lid.yaw_rad)
+        reach = 0.5 * math.hypot(float(snap.length_m[j]), float(snap.width_m[j]))
+        if math.hypot(float(snap.x_m[j]) - lx, float(snap.y_m[j]) - ly) - reach > lid.max_range_m:
+            return "out_of_range"
+        edges, owner, corners = occluders.get() if isinstance(occluders, _LazyEdges) else occluders
+        return target_status(lid, pose, corners[j], j, edges, owner, self.sensors.association.min_fit_points)
 
     def _can_receive(self, vehicle_id: str) -> bool:
         """:meth:`~sensors.v2v.V2VNetwork.can_receive`, looked up once per vehicle."""
@@ -307,6 +326,7 @@ class SensorPipeline:
         j: int,
         det: CameraDetection,
         cand: Candidate | None,
+        lidar_status: str,
     ) -> dict[str, object]:
         ego_id, tgt_id = snap.ids[i], snap.ids[j]
         pose = poses[i]
@@ -334,6 +354,8 @@ class SensorPipeline:
             "ego_id": ego_id,
             "target_id": tgt_id,
             "cam_detected": det.detected,
+            "cam_status": det.status,
+            "cam_index": det.camera,
             "cam_x1_px": x1,
             "cam_y1_px": y1,
             "cam_x2_px": x2,
@@ -341,6 +363,7 @@ class SensorPipeline:
             "cam_d_m": det.d_m,
             "cam_theta_rad": det.theta_rad,
             "lidar_points": len(cand.cluster.rays) if cand is not None else 0,
+            "lidar_status": lidar_status,
             "lidar_d_m": cand.d_m if cand is not None else nan,
             "lidar_theta_rad": cand.theta_rad if cand is not None else nan,
             "associated": assoc,

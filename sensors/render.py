@@ -77,7 +77,7 @@ def draw_frame(
     lanes: Sequence[tuple[FloatArray, float]],
     footprints: Footprints,
     snap: Snapshot,
-    camera: CameraConfig | None = None,
+    cameras: Sequence[CameraConfig] = (),
     ego_id: str | None = None,
     lidar_points: FloatArray | None = None,
     links: Sequence[LinkState] = (),
@@ -88,7 +88,7 @@ def draw_frame(
 
     Args:
         lanes: (polyline (K, 2) world metres, lane width m) per lane.
-        camera, ego_id: draw this vehicle's camera FOV wedge (both needed).
+        cameras, ego_id: draw this vehicle's cameras' FOV wedges (both needed).
         lidar_points: (M, 2) world LiDAR hits of the ego.
         links: V2V links (line from target to ego: solid = fresh message, dashed-grey = equipped only).
         mode: the ego's fusion mode for the target (label colour per :data:`MODE_COLOURS`).
@@ -102,13 +102,12 @@ def draw_frame(
             cv2.polylines(img, [pts], False, (255, 255, 255), 1, cv2.LINE_AA)
     for poly in footprints.polygons:
         cv2.fillPoly(img, [view.to_px(poly)], (120, 110, 100), cv2.LINE_AA)
-    if camera is not None and ego_id is not None and ego_id in snap.ids:
+    if cameras and ego_id is not None and ego_id in snap.ids:
         k = snap.index(ego_id)
-        wedge = view.to_px(
-            fov_polygon(camera, (float(snap.x_m[k]), float(snap.y_m[k]), float(snap.heading_rad[k])))
-        )
+        pose = (float(snap.x_m[k]), float(snap.y_m[k]), float(snap.heading_rad[k]))
         overlay = img.copy()
-        cv2.fillPoly(overlay, [wedge], (120, 220, 250), cv2.LINE_AA)
+        for camera in cameras:
+            cv2.fillPoly(overlay, [view.to_px(fov_polygon(camera, pose))], (120, 220, 250), cv2.LINE_AA)
         img = np.asarray(cv2.addWeighted(overlay, 0.35, img, 0.65, 0.0), dtype=np.uint8)
     corners = snap.corners()
     for n, vid in enumerate(snap.ids):

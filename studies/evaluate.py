@@ -8,6 +8,19 @@ detection and false-alarm rates, and, with twins, the warning time lost (WTL) an
 recovers (:func:`models.metrics.warning_time_summary` of the per-run tables). 95% CIs: run-level
 bootstrap for P/R/F1/AUC and the median TTA, Student-t for means, Wilson for rates. Paired
 cell-to-cell differences use the run ids both cells share (same seed and run ids).
+
+Sensing status shares (:func:`status_shares`, model-independent, so ``cell.json`` keeps them under
+``sensing`` and ``summary.csv`` gets them as columns): over the frame rows (one per frame and ordered
+(ego, target) pair) of the ok collision runs before impact (``frame < collision_frame``), the share
+of each ``cam_status`` value (:data:`core.tables.CAM_STATUSES`) as ``cam_share_<status>`` and of each
+``lidar_status`` value (:data:`core.tables.LIDAR_STATUSES`) as ``lidar_share_<status>``, with the
+number of frame rows counted in ``cam_status_n`` / ``lidar_status_n`` (a row whose status is null
+is not counted). Every status of the contract
+gets a key (0 when it never occurs; a value outside the contract gets its own key), so a sensor's
+shares sum to 1; with no pre-impact frame they are NaN. Frames without the column (the pipeline
+before it records statuses, a ground-truth table) give no keys for that sensor. The cell's main
+variant gives the plain keys; its ``ego_only`` twin (occluded, V2V off), where the cell has one, the
+same keys prefixed ``ego_only_`` (``ego_only_cam_share_occluded_building``).
 """
 
 from __future__ import annotations
@@ -19,7 +32,19 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from core.tables import SCORE_KEY_COLUMNS, TRACK_SCORE_COLUMNS
+from core.tables import (
+    CAM_STATUSES,
+    LIDAR_STATUSES,
+    SCORE_KEY_COLUMNS,
+    STATUS_COLUMNS,
+    TRACK_SCORE_COLUMNS,
+)
+
+SENSOR_STATUSES: dict[str, tuple[str, ...]] = {
+    STATUS_COLUMNS[0]: CAM_STATUSES,
+    STATUS_COLUMNS[1]: LIDAR_STATUSES,
+}
+"""Status column -> its values in the contract's order (``cam_status``, ``lidar_status``)."""
 
 
 def stream_scores(model: Any, frames: pd.DataFrame) -> pd.DataFrame:
@@ -167,3 +192,38 @@ def paired_difference(a: pd.DataFrame, b: pd.DataFrame, column: str) -> dict[str
     diff = (merged[f"{column}_b"] - merged[f"{column}_a"]).to_numpy(dtype=np.float64)
     m, lo, hi = mean_ci(diff)
     return {"mean": m, "lo": lo, "hi": hi, "n": float(np.isfinite(diff).sum())}
+
+
+def pre_impact_frames(runs: pd.DataFrame, frames: pd.DataFrame) -> pd.DataFrame:
+    """The rows of ``frames`` that belong to ok collision runs of ``runs`` and lie before the impact
+    (``frame < collision_frame``)."""
+    if len(runs) == 0 or len(frames) == 0:
+        return frames.iloc[:0]
+    ok = runs["status"].astype(str) == "ok"
+    hit = pd.to_numeric(runs["collision"], errors="coerce").fillna(0).astype(bool)
+    cf = pd.to_numeric(runs["collision_frame"], errors="coerce").fillna(-1)
+    impact = pd.Series(cf[ok & hit & (cf >= 0)].to_numpy(), index=runs.loc[ok & hit & (cf >= 0), "run_id"])
+    limit = frames["run_id"].map(impact)
+    keep = limit.notna().to_numpy() & (frames["frame"].to_numpy() < limit.fillna(-1).to_numpy())
+    return frames[keep]
+
+
+def status_shares(runs: pd.DataFrame, frames: pd.DataFrame, prefix: str = "") -> dict[str, float]:
+    """``{prefix}cam_share_<status>``, ``{prefix}lidar_share_<status>`` and the counts
+    ``{prefix}cam_status_n`` / ``{prefix}lidar_status_n`` over the pre-impact frames of the collision
+    runs (:func:`pre_impact_frames`; see the module docstring). Only the status columns ``frames``
+    has give keys; empty when it has none."""
+    out: dict[str, float] = {}
+    pre = pre_impact_frames(runs, frames)
+    for column, statuses in SENSOR_STATUSES.items():
+        if column not in frames.columns:
+            continue
+        sensor = column.removesuffix("_status")
+        values = pre[column].dropna().astype(str)
+        counts = values.value_counts()
+        n = int(counts.sum())
+        extra = sorted(set(counts.index) - set(statuses))
+        for status in (*statuses, *extra):
+            out[f"{prefix}{sensor}_share_{status}"] = float(counts.get(status, 0)) / n if n else math.nan
+        out[f"{prefix}{column}_n"] = float(n)
+    return out

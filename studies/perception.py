@@ -8,7 +8,10 @@ returns the (run rows, frame rows) of each of its perception variants (:func:`pe
 - ``los``: an ideal line-of-sight sensor on ground truth; each run is simulated once (ground truth
   only) and perceived per variant by :func:`perceive_los`. The ego sees the target when the segment
   between their body centres crosses no building edge and the range is at most
-  ``sensors.camera.max_range_m``; otherwise, a V2V message fills in (mode ``coop``) when the target is
+  ``sensors.cameras``' longest ``max_range_m``; its ``cam_status`` (:data:`core.tables.CAM_STATUSES`) is
+  ``detected``, else ``out_of_range`` beyond that range, else ``occluded_building`` (range first, as
+  the pipeline's detection chain orders its reasons; no field of view, no other-vehicle occlusion).
+  Otherwise, a V2V message fills in (mode ``coop``) when the target is
   equipped (probability ``v2v.penetration``, :func:`sensors.v2v.draw_equipment` once per vehicle from
   the run's ``v2v`` stream), the ego is equipped or ``v2v.receiver_must_be_equipped`` is false, and the
   message is not lost (probability ``v2v.channel.loss``, one draw per frame and ordered pair). Features
@@ -87,7 +90,9 @@ def perceive_los(
     fp = footprints if config.occlusion.enabled else Footprints()
     ego_xy = df[["ego_x_m", "ego_y_m"]].to_numpy()
     tgt_xy = df[["tgt_x_m", "tgt_y_m"]].to_numpy()
-    visible = (d <= config.sensors.camera.max_range_m) & ~fp.blocked(ego_xy, tgt_xy)
+    in_range = d <= config.sensors.max_camera_range_m
+    blocked = fp.blocked(ego_xy, tgt_xy)
+    visible = in_range & ~blocked
     vehicles = sorted(set(df["ego_id"]) | set(df["target_id"]))
     equipped = draw_equipment(vehicles, config.v2v.penetration, rng_v2v)
     order = np.lexsort((df["target_id"].to_numpy(), df["ego_id"].to_numpy(), df["frame"].to_numpy()))
@@ -106,6 +111,7 @@ def perceive_los(
     df["v_mps"] = np.where(seen, v, np.nan)
     df["mode"] = mode
     df["v2v_age_s"] = 0.0
+    df["cam_status"] = np.where(visible, "detected", np.where(in_range, "occluded_building", "out_of_range"))
     df["v2v_equipped_ego"] = df["ego_id"].map(equipped).astype(bool)
     return df.to_dict(orient="records")  # type: ignore[return-value]
 

@@ -1,12 +1,20 @@
 """``sightline report DIR``: ``report.md`` and a self-contained ``report.html`` (PNG figures in
 ``DIR/figures/``, embedded as base64 in the HTML) from a finished study folder.
 
+Tables: a compact main table (:func:`main_table`: short cell id, network, swept values, runs,
+collision runs, F1, AUC, recall, median TTA and WTL as ``value [lo, hi]``), then, folded
+(``<details>``), every other ``summary.csv`` column (:func:`detail_table`) and the sensing status
+shares (:func:`status_table`).
+
 Figures, where the data allows: collision-probability trajectories of representative runs (safe,
 near miss, collision) with the twins overlaid (no buildings / occluded ego only / cooperative, as the
 paper's Fig. 3-4); model comparison bars (Fig. 5); the k-fold table (Table I); the label-noise curve
-(Fig. 7) when a sweep key is a ``label_flip``; metric-vs-sweep-value curves with 95% CI bands; a
-heatmap of the median TTA for two-key sweeps; paired TTA differences against the first cell of each
-network (same seeds and run ids).
+(Fig. 7) when a sweep key is a ``label_flip``; metric-vs-sweep-value curves as small multiples (one
+column per metric, one row per value of the other sweep keys, one line and 95% CI band per network);
+heatmaps of the median TTA, recall and WTL for two-key sweeps (one panel per network, the colour
+scale fitted to the values, diverging around zero for signed metrics, each value written in its
+square); stacked bars of the pre-impact camera (and LiDAR) status shares per cell; paired TTA
+differences against the first cell of each network (same seeds and run ids).
 """
 
 from __future__ import annotations
@@ -23,7 +31,24 @@ import pandas as pd
 from core.tables import read_meta
 from studies.storage import StudyDir
 
-CURVE_METRICS = (("f1", "F1"), ("auc", "AUC"), ("tta_median_s", "median TTA (s)"), ("wtl_s", "WTL (s)"))
+CURVE_METRICS = (
+    ("f1", "F1"),
+    ("auc", "AUC"),
+    ("recall", "recall"),
+    ("tta_median_s", "median TTA (s)"),
+    ("wtl_s", "WTL (s)"),
+)
+"""Metrics drawn against each sweep key (:func:`fig_sweep_curves`), with their labels."""
+HEATMAP_METRICS = (
+    ("tta_median_s", "median TTA (s)", "tta"),
+    ("recall", "recall", "recall"),
+    ("wtl_s", "WTL (s)", "wtl"),
+)
+"""Metrics of the two-key heatmaps (:func:`fig_heatmap`): key, label, file stem."""
+MIN_Y_SPAN = 0.1
+"""Smallest y range of a sweep-curve column, so a constant metric is a flat line, not float noise."""
+SIGNED_METRICS = frozenset({"wtl_s", "wtl_v2v_s", "recovered_s"})
+"""Metrics whose sign matters: drawn with a zero line and, in heatmaps, a diverging map around zero."""
 VARIANT_LABELS = {"reference": "no buildings", "ego_only": "occluded, ego only", "main": "this cell"}
 
 
@@ -120,65 +145,274 @@ def _numeric(series: pd.Series) -> bool:
     return bool(pd.to_numeric(series, errors="coerce").notna().all())
 
 
+def short_key(key: str, keys: list[str]) -> str:
+    """A sweep key's last dotted part (``occlusion.setback_m`` -> ``setback_m``) unless two keys share
+    it, then the whole key."""
+    last = key.split(".")[-1]
+    return last if sum(k.split(".")[-1] == last for k in keys) == 1 else key
+
+
+def short_cell(cell_id: str) -> str:
+    """``c003`` of ``c003_cross4_setback_m-0.3``: the index part of a cell id (its folder name)."""
+    return str(cell_id).split("_")[0]
+
+
+def _network_colours(networks: list[str]) -> dict[str, Any]:
+    plt = _plt()
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    return {net: cycle[i % len(cycle)] for i, net in enumerate(networks)}
+
+
 def fig_sweep_curves(
     summary: pd.DataFrame, key: str, others: list[str], out: Path, title: str
 ) -> Path | None:
-    """Metric vs one sweep key, one line per network (and other-key value), 95% CI bands."""
+    """Metrics (:data:`CURVE_METRICS`) against one sweep key as small multiples: one column per metric
+    (shared y axis down the column), one row per value (combination) of the other sweep keys, one line
+    per network with its 95% CI band, so no panel holds more bands than networks. The x axis is
+    logarithmic when the key's values are positive and span a factor of 10 or more."""
     if key not in summary.columns or summary[key].nunique() < 2 or not _numeric(summary[key]):
         return None
     metrics = [(m, lbl) for m, lbl in CURVE_METRICS if m in summary.columns and summary[m].notna().any()]
     if not metrics:
         return None
+    others = [o for o in others if o in summary.columns]
+    combos: list[tuple[Any, ...]] = (
+        sorted({tuple(r) for r in summary[others].itertuples(index=False)}, key=lambda t: [str(v) for v in t])
+        if others
+        else [()]
+    )
+    networks = list(dict.fromkeys(summary["network"].astype(str)))
+    colours = _network_colours(networks)
+    xs = np.sort(pd.to_numeric(summary[key]).unique().astype(float))
+    log_x = bool(xs.min() > 0 and xs.max() / xs.min() >= 10)
     plt = _plt()
-    fig, axes = plt.subplots(1, len(metrics), figsize=(3.6 * len(metrics), 3.1), squeeze=False)
-    group_cols = ["network"] + [o for o in others if o in summary.columns]
-    for ax, (m, label) in zip(axes[0], metrics, strict=True):
-        for name, g in summary.groupby(group_cols, sort=True):
-            g = g.sort_values(key)
-            x = pd.to_numeric(g[key]).to_numpy(dtype=float)
-            y = g[m].to_numpy(dtype=float)
-            parts = name if isinstance(name, tuple) else (name,)
-            line = ax.plot(x, y, marker="o", label=" ".join(str(n) for n in parts))
-            if f"{m}_lo" in g.columns:
-                ax.fill_between(
-                    x,
-                    g[f"{m}_lo"].to_numpy(float),
-                    g[f"{m}_hi"].to_numpy(float),
-                    color=line[0].get_color(),
-                    alpha=0.2,
+    n_rows, n_cols = len(combos), len(metrics)
+    fig, axes = plt.subplots(
+        n_rows,
+        n_cols,
+        figsize=(2.7 * n_cols + 0.6, 2.0 * n_rows + 0.9),
+        squeeze=False,
+        sharex=True,
+        sharey="col",
+    )
+    for r, combo in enumerate(combos):
+        sub = summary
+        for o, v in zip(others, combo, strict=True):
+            sub = sub[sub[o] == v]
+        for c, (m, label) in enumerate(metrics):
+            ax = axes[r][c]
+            for net in networks:
+                g = sub[sub["network"].astype(str) == net].sort_values(key)
+                if g.empty:
+                    continue
+                x = pd.to_numeric(g[key]).to_numpy(dtype=float)
+                y = g[m].to_numpy(dtype=float)
+                ax.plot(x, y, marker="o", ms=3.5, lw=1.5, color=colours[net], label=net)
+                if f"{m}_lo" in g.columns and f"{m}_hi" in g.columns:
+                    lo, hi = g[f"{m}_lo"].to_numpy(float), g[f"{m}_hi"].to_numpy(float)
+                    ax.fill_between(x, lo, hi, color=colours[net], alpha=0.15, lw=0)
+            if m in SIGNED_METRICS:
+                ax.axhline(0.0, color="grey", lw=0.6)
+            ax.grid(alpha=0.3, lw=0.5)
+            ax.tick_params(labelsize=7)
+            if r == 0:
+                ax.set_title(label, fontsize=9)
+            if r == n_rows - 1:
+                ax.set_xlabel(short_key(key, [key, *others]), fontsize=8)
+            if c == 0 and others:
+                what = ", ".join(
+                    f"{short_key(o, [key, *others])}={v}" for o, v in zip(others, combo, strict=True)
                 )
-        ax.set_xlabel(key)
-        ax.set_ylabel(label)
-    axes[0][0].legend(fontsize=7)
-    fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
+                ax.set_ylabel(what, fontsize=8)
+    for c in range(len(metrics)):  # a flat column (one value everywhere) gets a readable span
+        lo, hi = axes[0][c].get_ylim()
+        if hi - lo < MIN_Y_SPAN:
+            mid = 0.0 if abs(lo + hi) < 1e-9 else 0.5 * (lo + hi)
+            axes[0][c].set_ylim(mid - MIN_Y_SPAN / 2, mid + MIN_Y_SPAN / 2)
+    if log_x:
+        axes[0][0].set_xscale("log")
+    if log_x or len(xs) <= 8:
+        for ax in axes[-1]:
+            ax.set_xticks(xs, [f"{v:g}" for v in xs])
+            ax.minorticks_off()
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper right", fontsize=8, ncols=len(networks), frameon=False)
+    fig.suptitle(f"{title} (lines: network; bands: 95% CI)", fontsize=10, x=0.01, ha="left")
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
 
 
-def fig_heatmap(summary: pd.DataFrame, keys: list[str], metric: str, out: Path) -> Path | None:
-    """Two-key sweep heatmap of ``metric`` (first network)."""
-    if len(keys) < 2 or metric not in summary.columns:
+def _text_colour(rgba: Any) -> str:
+    r, g, b = rgba[:3]
+    return "black" if 0.299 * r + 0.587 * g + 0.114 * b > 0.55 else "white"
+
+
+def fig_heatmap(
+    summary: pd.DataFrame, keys: list[str], metric: str, out: Path, label: str | None = None
+) -> Path | None:
+    """Two-key sweep heatmap of ``metric``, one panel per network on one colour scale, the value written
+    in each cell. The scale spans the data (its min to max); a signed metric (:data:`SIGNED_METRICS`)
+    gets a diverging map centred on zero (-max|v| .. +max|v|). The key with more values runs along x."""
+    if len(keys) < 2 or metric not in summary.columns or not summary[metric].notna().any():
         return None
-    net = summary["network"].iloc[0]
-    sub = summary[summary["network"] == net]
-    table = sub.pivot_table(index=keys[0], columns=keys[1], values=metric, aggfunc="mean")
-    if table.shape[0] < 2 or table.shape[1] < 2:
+    ky, kx = keys[0], keys[1]
+    if summary[kx].nunique() < summary[ky].nunique():
+        kx, ky = ky, kx
+    networks = list(dict.fromkeys(summary["network"].astype(str)))
+    tables = {}
+    for net in networks:
+        sub = summary[summary["network"].astype(str) == net]
+        table = sub.pivot_table(index=ky, columns=kx, values=metric, aggfunc="mean", dropna=False)
+        if table.shape[0] >= 2 and table.shape[1] >= 2:
+            tables[net] = table
+    if not tables:
+        return None
+    values = np.concatenate([t.to_numpy(dtype=float).ravel() for t in tables.values()])
+    finite = values[np.isfinite(values)]
+    if finite.size == 0:
         return None
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(1.2 * table.shape[1] + 2.5, 0.8 * table.shape[0] + 1.8))
-    im = ax.imshow(table.to_numpy(dtype=float), cmap="viridis", aspect="auto", origin="lower")
-    ax.set_xticks(range(table.shape[1]), [str(c) for c in table.columns])
-    ax.set_yticks(range(table.shape[0]), [str(i) for i in table.index])
-    ax.set_xlabel(keys[1])
-    ax.set_ylabel(keys[0])
-    for (i, j), v in np.ndenumerate(table.to_numpy(dtype=float)):
-        ax.text(j, i, "-" if math.isnan(v) else f"{v:.2f}", ha="center", va="center", color="w", fontsize=8)
-    fig.colorbar(im, ax=ax, label=metric)
-    ax.set_title(f"{net}: {metric}", fontsize=9)
+    from matplotlib.colors import Normalize, TwoSlopeNorm
+
+    signed = metric in SIGNED_METRICS
+    if signed:
+        span = float(np.abs(finite).max()) or 1.0
+        norm: Any = TwoSlopeNorm(vcenter=0.0, vmin=-span, vmax=span)
+        cmap = plt.get_cmap("RdBu_r").with_extremes(bad="#dddddd")
+    else:
+        lo, hi = float(finite.min()), float(finite.max())
+        if hi - lo < 1e-12:
+            lo, hi = lo - 0.5, hi + 0.5
+        norm = Normalize(vmin=lo, vmax=hi)
+        cmap = plt.get_cmap("viridis").with_extremes(bad="#dddddd")
+    first = next(iter(tables.values()))
+    w = 0.75 * first.shape[1] + 1.2
+    h = 0.55 * first.shape[0] + 1.5
+    fig, axes = plt.subplots(
+        1, len(tables), figsize=(w * len(tables) + 1.2, h), squeeze=False, layout="constrained"
+    )
+    im = None
+    for ax, (net, table) in zip(axes[0], tables.items(), strict=True):
+        data = table.to_numpy(dtype=float)
+        im = ax.imshow(np.ma.masked_invalid(data), cmap=cmap, norm=norm, aspect="auto", origin="lower")
+        ax.set_xticks(
+            range(table.shape[1]), [f"{c:g}" if isinstance(c, float) else str(c) for c in table.columns]
+        )
+        ax.set_yticks(
+            range(table.shape[0]), [f"{i:g}" if isinstance(i, float) else str(i) for i in table.index]
+        )
+        ax.set_xlabel(short_key(kx, keys), fontsize=8)
+        ax.set_ylabel(short_key(ky, keys), fontsize=8)
+        ax.tick_params(labelsize=7)
+        for (i, j), v in np.ndenumerate(data):
+            if math.isnan(v):
+                ax.text(j, i, "-", ha="center", va="center", color="black", fontsize=8)
+            else:
+                colour = _text_colour(cmap(norm(v)))
+                ax.text(j, i, f"{v:.2f}", ha="center", va="center", color=colour, fontsize=8)
+        ax.set_title(net, fontsize=9)
+    fig.colorbar(im, ax=list(axes[0]), label=label or metric, shrink=0.9, pad=0.02)
+    fig.suptitle(f"{label or metric} ({short_key(ky, keys)} x {short_key(kx, keys)})", fontsize=10)
+    fig.savefig(out, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return out
+
+
+def status_keys(summary: pd.DataFrame, sensor: str, prefix: str = "") -> list[str]:
+    """The statuses of ``sensor`` (``cam`` / ``lidar``) that ``summary`` has share columns for, in the
+    contract's order (:data:`core.tables.CAM_STATUSES`, :data:`core.tables.LIDAR_STATUSES`), then any
+    other value found."""
+    from studies.evaluate import SENSOR_STATUSES
+
+    head = f"{prefix}{sensor}_share_"
+    found = [c[len(head) :] for c in summary.columns if c.startswith(head)]
+    known = SENSOR_STATUSES[f"{sensor}_status"]
+    return [s for s in known if s in found] + sorted(s for s in found if s not in known)
+
+
+STATUS_COLOURS = {
+    "detected": "#4daf4a",
+    "out_of_range": "#999999",
+    "out_of_fov": "#80b1d3",
+    "occluded_building": "#a6611a",
+    "occluded_vehicle": "#ff7f00",
+    "too_small": "#984ea3",
+    "missed": "#e41a1c",
+    "too_few_points": "#f781bf",
+}
+"""One colour per sensing status (the same status has the same colour on both sensors' panels)."""
+
+
+def cell_label(row: Any, keys: list[str]) -> str:
+    """``c003 cross4 setback_m=0.3 size_m=2``: short cell id, network and swept values."""
+    parts = [short_cell(row["cell"]), str(row["network"])]
+    parts += [
+        f"{short_key(k, keys)}={row[k]:g}" if isinstance(row[k], float) else f"{short_key(k, keys)}={row[k]}"
+        for k in keys
+        if k in row
+    ]
+    return " ".join(parts)
+
+
+def fig_status_shares(summary: pd.DataFrame, keys: list[str], out: Path) -> Path | None:
+    """One horizontal stacked bar per cell of the pre-impact camera status shares (``cam_share_*``) and,
+    when the cells have them, a second panel of the LiDAR shares (``lidar_share_*``): how much of the
+    time before impact the target was sensed, or out of range, out of the field of view, behind a
+    building, ...; None when no cell has camera or LiDAR shares."""
+    sensors = [
+        (sensor, title)
+        for sensor, title in (("cam", "camera"), ("lidar", "LiDAR"))
+        if (cols := [f"{sensor}_share_{s}" for s in status_keys(summary, sensor)])
+        and summary[cols].notna().any(axis=None)
+    ]
+    if not sensors or summary.empty:
+        return None
+    plt = _plt()
+    n = len(summary)
+    fig, axes = plt.subplots(
+        1, len(sensors), figsize=(5.2 * len(sensors) + 2.6, 0.26 * n + 1.9), squeeze=False, sharey=True
+    )
+    labels = [cell_label(row, keys) for _, row in summary.iterrows()]
+    y = np.arange(n)
+    legend: dict[str, Any] = {}
+    for ax, (sensor, title) in zip(axes[0], sensors, strict=True):
+        left = np.zeros(n)
+        for status in status_keys(summary, sensor):
+            share = summary[f"{sensor}_share_{status}"].to_numpy(dtype=float)
+            share = np.nan_to_num(share, nan=0.0)
+            if not (share > 0).any():
+                continue  # a status no cell shows stays out of the bars and the legend
+            colour = STATUS_COLOURS.get(status)
+            bars = ax.barh(y, share, left=left, height=0.8, color=colour, label=status.replace("_", " "))
+            legend.setdefault(status.replace("_", " "), bars)
+            left += share
+        counted = summary.get(f"{sensor}_status_n")
+        if counted is not None:
+            for yi, k in zip(y, counted.to_numpy(dtype=float), strict=True):
+                if not np.isfinite(k) or k == 0:
+                    ax.text(0.01, yi, "no pre-impact frames", va="center", fontsize=7)
+        ax.set_xlim(0, 1)
+        ax.set_xticks([0, 0.25, 0.5, 0.75, 1.0], ["0", "25%", "50%", "75%", "100%"])
+        ax.tick_params(labelsize=7)
+        ax.set_title(f"{title}: status of pre-impact frames", fontsize=9)
+        ax.grid(axis="x", alpha=0.3, lw=0.5)
+    axes[0][0].set_yticks(y, labels, fontsize=7)
+    axes[0][0].invert_yaxis()
+    if legend:
+        fig.legend(
+            list(legend.values()),
+            list(legend),
+            loc="upper center",
+            bbox_to_anchor=(0.5, 0.0),
+            ncols=min(len(legend), 6),
+            fontsize=8,
+            frameon=False,
+        )
+    fig.suptitle("Why the target was (not) sensed before impact (collision runs, main variant)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
+    fig.savefig(out, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return out
 
@@ -215,6 +449,8 @@ def paired_table(store: StudyDir, cells: list[dict[str, Any]], kind: str) -> pd.
 
 
 def _fmt(v: Any) -> str:
+    if v is pd.NA:
+        return "-"
     if isinstance(v, float | np.floating):
         return "-" if math.isnan(float(v)) else f"{float(v):.3f}"
     return str(v)
@@ -237,28 +473,162 @@ def _html_table(df: pd.DataFrame) -> str:
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
-SUMMARY_COLUMNS = (
-    "runs",
-    "runs_failed",
-    "collision_share",
-    "precision",
-    "recall",
-    "f1",
-    "f1_lo",
-    "f1_hi",
-    "auc",
-    "auc_lo",
-    "auc_hi",
-    "tta_median_s",
-    "tta_median_s_lo",
-    "tta_median_s_hi",
-    "tta_mean_s",
-    "false_alarm_rate",
-    "wtl_s",
-    "wtl_s_lo",
-    "wtl_s_hi",
-    "recovered_s",
+MAIN_METRICS = (
+    ("f1", "F1"),
+    ("auc", "AUC"),
+    ("recall", "recall"),
+    ("tta_median_s", "median TTA (s)"),
+    ("wtl_s", "WTL (s)"),
 )
+"""The metrics of the main summary table, each written as ``value [lo, hi]`` (95% CI)."""
+
+ID_COLUMNS = ("cell", "network")
+
+CSS = (
+    "body{font-family:sans-serif;max-width:1200px;margin:auto;padding:0 12px}"
+    "table{border-collapse:collapse;font-size:12px}"
+    "td,th{border:1px solid #ccc;padding:2px 6px;white-space:nowrap}th{background:#f2f2f2}"
+    "tbody tr:nth-child(even){background:#fafafa}td{text-align:right}"
+    "td:first-child,td:nth-child(2){text-align:left}.scroll{overflow-x:auto;max-width:100%}"
+    "details{margin:8px 0}summary{cursor:pointer;font-weight:bold}img{max-width:100%}"
+    ".legend{font-size:13px;color:#444}"
+)
+"""The report page's style: compact tables, wide ones scroll inside their box instead of the page."""
+
+
+def _value_text(v: Any) -> str:
+    """A swept value as written in the tables: ``0.75``, ``4``, ``cross4``."""
+    if isinstance(v, float | np.floating) and math.isfinite(float(v)):
+        return f"{float(v):g}"
+    return str(v)
+
+
+def ci_text(value: Any, lo: Any = math.nan, hi: Any = math.nan, digits: int = 2) -> str:
+    """``0.12 [0.05, 0.19]``; the value alone without a finite interval; ``-`` for a missing value."""
+
+    def num(v: Any) -> float:
+        try:
+            return float(v)
+        except (TypeError, ValueError):
+            return math.nan
+
+    v, a, b = num(value), num(lo), num(hi)
+    if not math.isfinite(v):
+        return "-"
+    if math.isfinite(a) and math.isfinite(b):
+        return f"{v:.{digits}f} [{a:.{digits}f}, {b:.{digits}f}]"
+    return f"{v:.{digits}f}"
+
+
+def _collisions(summary: pd.DataFrame) -> pd.Series | None:
+    """Collision runs per cell (``collision_share`` x ``runs_ok``, both of ``summary.csv``)."""
+    if "collision_share" not in summary.columns:
+        return None
+    n = summary["runs_ok"] if "runs_ok" in summary.columns else summary.get("runs")
+    if n is None:
+        return None
+    count = (pd.to_numeric(summary["collision_share"], errors="coerce") * n).round()
+    return count.astype("Int64")
+
+
+def main_table(summary: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
+    """The compact table: short cell id, network, the swept values (short key names), runs, collision
+    runs, and :data:`MAIN_METRICS` of the primary model as ``value [lo, hi]`` (a metric no cell has is
+    left out)."""
+    out = pd.DataFrame(index=summary.index)
+    out["cell"] = summary["cell"].map(short_cell)
+    out["network"] = summary["network"]
+    for k in keys:
+        if k in summary.columns:
+            out[short_key(k, keys)] = summary[k].map(_value_text)
+    if "runs" in summary.columns:
+        out["runs"] = summary["runs"]
+    collisions = _collisions(summary)
+    if collisions is not None:
+        out["collisions"] = collisions
+    for m, label in MAIN_METRICS:
+        if m not in summary.columns or not summary[m].notna().any():
+            continue
+        lo = summary.get(f"{m}_lo", pd.Series(math.nan, index=summary.index))
+        hi = summary.get(f"{m}_hi", pd.Series(math.nan, index=summary.index))
+        out[label] = [ci_text(v, a, b) for v, a, b in zip(summary[m], lo, hi, strict=True)]
+    return out.reset_index(drop=True)
+
+
+def _is_status_column(column: str) -> bool:
+    return "_share_" in column or column.endswith("_status_n")
+
+
+def detail_table(summary: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
+    """Everything :func:`main_table` leaves out (the status shares excepted, see :func:`status_table`):
+    the full cell id (its folder under ``cells/``), then every other ``summary.csv`` column, a metric
+    with ``_lo``/``_hi`` bounds merged into one ``value [lo, hi]`` column."""
+    shown = {*ID_COLUMNS, *keys, "runs", *(m for m, _ in MAIN_METRICS)}
+    shown |= {f"{m}_{b}" for m, _ in MAIN_METRICS for b in ("lo", "hi")}
+    out = pd.DataFrame(index=summary.index)
+    out["cell"] = summary["cell"].map(short_cell)
+    out["folder"] = summary["cell"]
+    columns = list(summary.columns)
+    for c in columns:
+        if c in shown or _is_status_column(c) or c.endswith(("_lo", "_hi")):
+            continue
+        if f"{c}_lo" in summary.columns and f"{c}_hi" in summary.columns:
+            lo, hi = summary[f"{c}_lo"], summary[f"{c}_hi"]
+            out[c] = [ci_text(v, a, b, 3) for v, a, b in zip(summary[c], lo, hi, strict=True)]
+        else:
+            out[c] = _integral(summary[c])
+    return out.reset_index(drop=True)
+
+
+def _integral(col: pd.Series) -> pd.Series:
+    """Counts stored as floats (``n_prefixes``, ``n_twins``) as integers; other columns unchanged."""
+    values = pd.to_numeric(col, errors="coerce")
+    if col.dtype.kind != "f" or not values.notna().any():
+        return col
+    finite = values.dropna()
+    if bool((finite == finite.round()).all()) and bool((finite.abs() >= 1).any()) and finite.max() > 1:
+        return values.round().astype("Int64")
+    return col
+
+
+def status_table(summary: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
+    """Sensing status shares per cell as percentages (``cam detected``, ``lidar out of range``, ...;
+    ``ego_only`` twin columns after the main ones) and the pre-impact frame rows counted; empty when
+    ``summary`` has no share column."""
+    if not any("_share_" in c for c in summary.columns):
+        return pd.DataFrame()
+    out = pd.DataFrame(index=summary.index)
+    out["cell"] = summary["cell"].map(short_cell)
+    out["network"] = summary["network"]
+    for k in keys:
+        if k in summary.columns:
+            out[short_key(k, keys)] = summary[k].map(_value_text)
+    for prefix in ("", "ego_only_"):
+        for sensor in ("cam", "lidar"):
+            statuses = status_keys(summary, sensor, prefix)
+            if not statuses:
+                continue
+            who = f"{prefix.replace('_', ' ')}{sensor}"
+            n = summary.get(f"{prefix}{sensor}_status_n")
+            if n is not None:
+                out[f"{who} frames"] = pd.to_numeric(n, errors="coerce").round().astype("Int64")
+            for status in statuses:
+                share = pd.to_numeric(summary[f"{prefix}{sensor}_share_{status}"], errors="coerce")
+                out[f"{who} {status.replace('_', ' ')}"] = [
+                    "-" if not math.isfinite(v) else f"{100 * v:.0f}%" for v in share
+                ]
+    return out.reset_index(drop=True)
+
+
+def _md_details(summary_line: str, body: str) -> list[str]:
+    """A folded block in Markdown (HTML ``<details>``, which GitHub and most viewers fold)."""
+    return ["<details>", f"<summary>{html.escape(summary_line)}</summary>", "", body, "", "</details>", ""]
+
+
+def _html_details(summary_line: str, body: str) -> str:
+    return (
+        f"<details><summary>{html.escape(summary_line)}</summary><div class='scroll'>{body}</div></details>"
+    )
 
 
 def write_report(root: Path) -> Path:
@@ -295,15 +665,20 @@ def write_report(root: Path) -> Path:
         if f:
             figures.append((title, f))
     if len(keys) >= 2:
-        f = fig_heatmap(summary, keys[:2], "tta_median_s", figdir / "heatmap_tta.png")
-        if f:
-            figures.append((f"{keys[0]} x {keys[1]}: median TTA", f))
+        for metric, label, stem in HEATMAP_METRICS:
+            f = fig_heatmap(summary, keys[:2], metric, figdir / f"heatmap_{stem}.png", label)
+            if f:
+                figures.append((f"{keys[0]} x {keys[1]}: {label}", f))
+    f = fig_status_shares(summary, keys, figdir / "status_shares.png")
+    if f:
+        figures.append(("Sensing status before impact (what limits sensing)", f))
     cv_tables = []
     for folder in sorted((store.root / "models").glob("*/cv_table.csv")):
         cv_tables.append((folder.parent.name, pd.read_csv(folder)))
     paired = paired_table(store, cells, kinds[0])
-    cols = ["cell", "network", *keys, *[c for c in SUMMARY_COLUMNS if c in summary.columns]]
-    short = summary[[c for c in dict.fromkeys(cols) if c in summary.columns]]
+    main = main_table(summary, keys)
+    details = detail_table(summary, keys)
+    statuses = status_table(summary, keys)
     title = f"Study {study['name']}"
     versions = manifest.get("versions", {})
     meta_lines = [
@@ -314,8 +689,18 @@ def write_report(root: Path) -> Path:
         f"- SUMO {versions.get('sumo', '?')}, git {manifest.get('git_revision')}",
         f"- started {manifest.get('started_utc')}, finished {manifest.get('finished_utc')}",
     ]
+    legend = (
+        f"Model {kinds[0]}; values with their 95% CI as `value [lo, hi]`. cell: the index of the cell's "
+        "folder (full name in the folded table); collisions: collision runs among the ok runs; TTA: time "
+        "to accident (eq. 15); WTL: warning time lost to the buildings (no-buildings twin minus this cell)."
+    )
+    detail_caption = f"All other summary columns ({len(details.columns) - 2})"
+    status_caption = "Sensing status shares before impact (collision runs)"
     md = [f"# {title}", "", study.get("description", "").strip(), "", *meta_lines, "", "## Summary", ""]
-    md += [_md_table(short), ""]
+    md += [legend, "", _md_table(main), ""]
+    md += _md_details(detail_caption, _md_table(details))
+    if len(statuses):
+        md += _md_details(status_caption, _md_table(statuses))
     for caption, path in figures:
         md += [f"## {caption}", "", f"![{caption}](figures/{path.name})", ""]
     for name, table in cv_tables:
@@ -325,14 +710,16 @@ def write_report(root: Path) -> Path:
     (store.root / "report.md").write_text("\n".join(md) + "\n")
     parts = [
         "<!DOCTYPE html><html><head><meta charset='utf-8'>",
-        f"<title>{html.escape(title)}</title><style>body{{font-family:sans-serif;max-width:1200px;margin:auto}}"
-        "table{border-collapse:collapse;font-size:12px}td,th{border:1px solid #ccc;padding:2px 6px}"
-        "img{max-width:100%}</style></head><body>",
+        f"<title>{html.escape(title)}</title><style>{CSS}</style></head><body>",
         f"<h1>{html.escape(title)}</h1><p>{html.escape(study.get('description', ''))}</p><ul>",
         *(f"<li>{html.escape(line[2:])}</li>" for line in meta_lines),
         "</ul><h2>Summary</h2>",
-        _html_table(short),
+        f"<p class='legend'>{html.escape(legend.replace('`', ''))}</p>",
+        f"<div class='scroll'>{_html_table(main)}</div>",
+        _html_details(detail_caption, _html_table(details)),
     ]
+    if len(statuses):
+        parts.append(_html_details(status_caption, _html_table(statuses)))
     for caption, path in figures:
         data = base64.b64encode(path.read_bytes()).decode()
         alt = html.escape(caption)

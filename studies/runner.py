@@ -230,7 +230,7 @@ def evaluate_cell(
 ) -> dict[str, Any]:
     """Score every variant with every model (streaming), compute the cell's metrics, write cell.json."""
     from models.metrics import warning_time_summary
-    from studies.evaluate import cell_metrics, run_table, stream_scores
+    from studies.evaluate import cell_metrics, run_table, status_shares, stream_scores
 
     n_chunks = len(range(0, len(ds.run_ids), study.execution.chunk_runs))
     result: dict[str, Any] = {"id": cell.id, "network": cell.network, "values": cell.values, "models": {}}
@@ -243,6 +243,15 @@ def evaluate_cell(
     result["runs_failed"] = int(len(runs_main) - len(ok))
     result["collision_share"] = float(ok["collision"].mean()) if len(ok) else float("nan")
     result["kinds"] = {k: int(v) for k, v in ok["kind"].value_counts().items()} if len(ok) else {}
+    # sensing status shares (model-independent): main variant, and the ego-only twin prefixed
+    result["sensing"] = {
+        key: value
+        for variant in ds.variants
+        if variant in ("main", "ego_only")
+        for key, value in status_shares(
+            *tables[variant], prefix="" if variant == "main" else f"{variant}_"
+        ).items()
+    }
     for kind, (model, folder) in models.items():
         cfg = model.config
         thr = study.evaluation.threshold or cfg.eval.threshold
@@ -293,7 +302,8 @@ def _append_scores(path: Path, scores: pd.DataFrame, kind: str) -> None:
 
 def summary_frame(study: Study, results: list[dict[str, Any]], kinds: tuple[str, ...]) -> pd.DataFrame:
     """One row per cell: sweep values, counts, collision share, primary-model metrics with CI bounds,
-    WTL; other models' metrics prefixed by their kind."""
+    WTL; other models' metrics prefixed by their kind; then the sensing status shares (cell.json's
+    ``sensing``: ``cam_share_*``, ``lidar_share_*``, ``ego_only_*``) where the frames have them."""
     rows = []
     for res in results:
         row: dict[str, Any] = {"cell": res["id"], "network": res["network"]}
@@ -312,6 +322,7 @@ def summary_frame(study: Study, results: list[dict[str, Any]], kinds: tuple[str,
             for key, value in {**m.get("metrics", {}), **m.get("wtl", {})}.items():
                 row[prefix + key] = value
         row["model"] = kinds[0]
+        row.update(res.get("sensing", {}))  # cam_share_* / lidar_share_* (absent without status columns)
         rows.append(row)
     return pd.DataFrame(rows)
 

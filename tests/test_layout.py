@@ -140,7 +140,7 @@ def test_set_parser_is_strict() -> None:
         ("sim.sensor_rat_hz", r"unknown key 'sim\.sensor_rat_hz'"),
         ("simm.substeps", r"unknown key 'simm'"),
         ("sim.substeps.x", r"'sim\.substeps' takes a value"),
-        ("sensors.camera.fov", r"unknown key 'sensors\.camera\.fov'"),
+        ("sensors.lidar.fov", r"unknown key 'sensors\.lidar\.fov'"),
     ],
 )
 def test_unknown_keys_named_for_every_config(key: str, match: str) -> None:

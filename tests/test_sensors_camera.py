@@ -76,7 +76,7 @@ def _wall_run(y0: float, speed: float, n_frames: int) -> tuple[list[bool], list[
     driving north along x = 6 from y0. Returns per frame (camera detected, LiDAR sees target)."""
     sensors = SensorsConfig(
         noise=False,
-        camera=CameraConfig(forward_m=0.0, min_visible_fraction=1.0),
+        cameras=(CameraConfig(forward_m=0.0, min_visible_fraction=1.0),),
         lidar=LidarConfig(),
     )
     fp = Footprints.from_polygons([[(3.0, -5.0), (3.1, -5.0), (3.1, 1.0), (3.0, 1.0)]])

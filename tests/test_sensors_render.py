@@ -26,7 +26,7 @@ def _frame() -> np.ndarray:
     view = View.fit(np.array([[-2.0, -2.0], [7.0, 4.0]]), width_px=320)
     lanes = [(np.array([[-2.0, 0.0], [7.0, 0.0]]), 0.4)]
     return draw_frame(
-        view, lanes, fp, snap, CameraConfig(), "a", hits, [LinkState("a", "b", True, True)], "coop"
+        view, lanes, fp, snap, [CameraConfig()], "a", hits, [LinkState("a", "b", True, True)], "coop"
     )
 
 

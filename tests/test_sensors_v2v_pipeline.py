@@ -71,15 +71,26 @@ def test_rear_axle_round_trip() -> None:
 
 def test_config_rejects_unknown_and_bad_values() -> None:
     with pytest.raises(ValidationError):
-        SensorsConfig.model_validate({"camera": {"bbox_noise": 1.0}})
+        SensorsConfig.model_validate({"cameras": [{"bbox_noise": 1.0}]})
+    with pytest.raises(ValidationError, match="valid: d435_rgb, qcar_csi_360, qcar_csi_front"):
+        SensorsConfig.model_validate({"cameras": "gopro"})
+    with pytest.raises(ValidationError, match="fisheye lens needs 4"):
+        SensorsConfig.model_validate(
+            {"cameras": [{"preset": "qcar_csi_front", "distortion": [0, 0, 0, 0, 0]}]}
+        )
     with pytest.raises(ValidationError):
         V2VConfig.model_validate({"penetration": 1.5})
     with pytest.raises(ValidationError, match="ideal"):
         V2VConfig.model_validate({"channel": {"model": "magic"}})
     with pytest.raises(UnknownNameError, match="valid: "):
         EXTRAPOLATIONS.get("kalman")
-    cfg = SensorsConfig.model_validate({"camera": {"bbox_noise_px": 3}, "noise": False})
-    assert cfg.camera.bbox_noise_px == 3.0 and not cfg.noise
+    cfg = SensorsConfig.model_validate({"cameras": [{"bbox_noise_px": 3}], "noise": False})
+    assert cfg.cameras[0].bbox_noise_px == 3.0 and cfg.cameras[0].lens == "pinhole" and not cfg.noise
+    rig = SensorsConfig.model_validate(
+        {"cameras": ["d435_rgb", {"preset": "qcar_csi_front", "yaw_rad": 3.0}]}
+    )
+    assert [c.name for c in rig.cameras] == ["d435_rgb", "qcar_csi_front"] and rig.cameras[1].yaw_rad == 3.0
+    assert SensorsConfig.model_validate(rig.model_dump(mode="json")) == rig
     assert V2VConfig.model_validate({"channel": {"loss": 0.1}}).channel.loss == 0.1
 
 
@@ -164,9 +175,10 @@ def test_same_seed_same_observations_and_noise_changes_them() -> None:
     b, eb = _crossing(sensors, v2v, seed=3, seconds=3.0)
     c, _ = _crossing(SensorsConfig(noise=False), v2v, seed=3, seconds=3.0)
     assert ea == eb
-    key = [k for k in ROW_KEYS if k not in ("ego_id", "target_id", "mode")]
+    labels = ("ego_id", "target_id", "mode", "cam_status", "lidar_status")
+    key = [k for k in ROW_KEYS if k not in labels]
     for ra, rb in zip(a, b, strict=True):
-        assert ra["mode"] == rb["mode"]
+        assert all(ra[k] == rb[k] for k in labels)
         np.testing.assert_array_equal(
             np.array([ra[k] for k in key], dtype=float), np.array([rb[k] for k in key], dtype=float)
         )

@@ -73,6 +73,14 @@ def test_layout_summary_and_report(local_run: Path, capsys: pytest.CaptureFixtur
         assert col in summary.columns
     assert summary["runs"].tolist() == [12, 12]
     assert "recovered_s" in summary.columns  # the V2V cell has ego-only twins
+    # los frames carry cam_status: pre-impact shares per cell sum to 1; the ego-only twin (same
+    # trajectories and buildings, V2V off) sees exactly what the cooperative cell's camera sees
+    cam = [c for c in summary.columns if c.startswith("cam_share_")]
+    assert "cam_share_occluded_building" in cam and not any(c.startswith("lidar_share_") for c in summary)
+    assert ((summary[cam].sum(axis=1) - 1).abs() < 1e-9).all()
+    v2v = summary[summary["v2v.penetration"] == 1.0].iloc[0]
+    for c in cam:
+        assert v2v[f"ego_only_{c}"] == pytest.approx(v2v[c])
     runs = pd.read_parquet(local_run / "cells" / summary["cell"][0] / "runs.parquet")
     assert runs["run_id"].tolist() == list(range(12))
     assert list((local_run / "models").glob("lstm-*/model.pt"))

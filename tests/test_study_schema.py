@@ -47,7 +47,12 @@ MALFORMED: list[tuple[str, str, str]] = [
     ("shares_over_one", BASE + "scenario: {collision_share: 2}\n", "scenario.collision_share"),
     ("zero_substeps", BASE + "sim: {substeps: 0}\n", "sim.substeps"),
     ("loss_over_one", BASE + "v2v: {channel: {loss: 1.5}}\n", "v2v.channel.loss"),
-    ("camera_noise_str", BASE + "sensors: {camera: {bbox_noise_px: loud}}\n", "sensors.camera.bbox_noise_px"),
+    (
+        "camera_noise_str",
+        BASE + "sensors: {cameras: [{bbox_noise_px: loud}]}\n",
+        "sensors.cameras.0.bbox_noise_px",
+    ),
+    ("camera_rig_unknown", BASE + "sensors: {cameras: gopro}\n", "sensors.cameras"),
     ("section_not_mapping", BASE + "v2v: 3\n", "v2v"),
     ("unknown_executor", BASE + "execution: {executor: slurm}\n", "execution.executor"),
     ("zero_workers", BASE + "execution: {workers: 0}\n", "execution.workers"),

@@ -1,0 +1,286 @@
+"""Camera rigs (issue 10): the fisheye lens, the presets, why a target is not seen (``cam_status``,
+``lidar_status``) on hand-built scenes with analytic answers, and noise-free features that equal the
+ground truth for every rig.
+
+The scenes put the target's one camera-facing side square to the sight line, so its
+``samples_per_face`` = 5 sample points sit at known lateral offsets (-W/2, -W/4, 0, W/4, W/2); what
+the camera sees of them then follows from plane geometry: a bearing against the half field of view, a
+sight line against a wall's end point.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from core.tables import CAM_STATUSES, LIDAR_STATUSES, PIPELINE_ROW_KEYS
+from sensors.camera import Camera, CameraRig, bbox_features, project_box, project_points
+from sensors.config import RIGS, CameraConfig, SensorsConfig, V2VConfig, camera_preset, rig_cameras
+from sensors.geometry import Footprints, box_corners, mount_pose_world
+from sensors.pipeline import SensorPipeline
+from sensors.snapshot import Snapshot
+from tests.oracles import box_edges, box_points_3d
+
+L, W, H = 0.425, 0.192, 0.182
+SAMPLE_OFFSETS_M = (-W / 2, -W / 4, 0.0, W / 4, W / 2)
+"""Lateral offsets of the 5 sample points on a facing side of width W (``samples_per_face`` 5)."""
+D_TOL_M, THETA_TOL_RAD, PSI_TOL_RAD, V_TOL_FRAC = 0.03, math.radians(1.0), math.radians(5.0), 0.05
+"""The issue's noise-free tolerances: 3 cm, 1 deg, 5 deg, 5 %."""
+
+
+def _cam_xy(cfg: CameraConfig) -> tuple[float, float]:
+    x, y, _ = mount_pose_world(0.0, 0.0, 0.0, cfg.forward_m, cfg.lateral_m, cfg.yaw_rad)
+    return x, y
+
+
+def _target_at(cfg: CameraConfig, range_m: float, bearing_rad: float) -> tuple[float, float, float]:
+    """Pose of a target whose near short side faces the camera squarely, its centre at ``range_m`` +
+    L/2 along the world bearing ``bearing_rad`` (positive to the right) from the camera (ego at the
+    origin facing +x): only that side faces the camera."""
+    cx, cy = _cam_xy(cfg)
+    d = range_m + L / 2
+    heading = -bearing_rad
+    return cx + d * math.cos(heading), cy + d * math.sin(heading), heading
+
+
+def _observe(
+    cfg: CameraConfig, pose: tuple[float, float, float], occluders: np.ndarray, n_b: int | None = None
+) -> str:
+    x, y, h = pose
+    det = Camera(cfg).observe(
+        (0.0, 0.0, 0.0),
+        box_points_3d(x, y, h, L, W, H),
+        box_corners(x, y, h, L, W)[0],
+        occluders,
+        np.random.default_rng(0),
+        False,
+        n_building_edges=n_b,
+    )
+    assert det.status in CAM_STATUSES
+    assert det.detected == (det.status == "detected")
+    return det.status
+
+
+NO_EDGES = np.zeros((0, 2, 2))
+
+
+# ---------------------------------------------------------------- the lens
+
+
+def test_fisheye_preset_is_equidistant_160_deg() -> None:
+    """qcar_csi_front: image radius f * theta (ideal equidistant lens), the image border at 80 deg."""
+    cfg = camera_preset("qcar_csi_front")
+    assert cfg.lens == "fisheye"
+    left, right = cfg.fov_half_angles_rad
+    assert left == pytest.approx(math.radians(80.0)) and right == pytest.approx(math.radians(80.0))
+    for theta in (0.1, 0.6, 1.2, math.radians(79.0)):
+        pt = np.array([[math.sin(theta), 0.0, math.cos(theta)]])  # camera frame: x right, z forward
+        u, v = project_points(cfg, pt)[0]
+        assert u - cfg.cx_px == pytest.approx(cfg.fx_px * theta, rel=1e-9) and v == pytest.approx(cfg.cy_px)
+
+
+@pytest.mark.parametrize("preset", ["d435_rgb", "qcar_csi_front"])
+@pytest.mark.parametrize(("range_m", "bearing_deg"), [(1.5, 0.0), (3.0, 20.0), (2.0, -25.0)])
+def test_eqs_2_3_on_the_undistorted_box(preset: str, range_m: float, bearing_deg: float) -> None:
+    """Eqs. (2)-(3) on the exact (noise-free) box give the near face: its distance within 2 cm plus
+    W/2 sin(bearing) (the box's height is that of its nearest vertical edge, a face corner that much
+    nearer in depth) and the centre's bearing within a degree, through either lens."""
+    cfg = camera_preset(preset)
+    bearing = math.radians(bearing_deg)
+    pose = _target_at(cfg, range_m, bearing)
+    bbox = project_box(cfg, (0.0, 0.0, 0.0), box_points_3d(*pose, L, W, H))
+    assert bbox is not None
+    d, th = bbox_features(cfg, bbox)
+    cx, cy = _cam_xy(cfg)
+    near = (cx + range_m * math.cos(-bearing), cy + range_m * math.sin(-bearing))
+    assert d == pytest.approx(math.hypot(*near), abs=0.02 + W / 2 * abs(math.sin(bearing)))
+    assert th == pytest.approx(math.atan2(-pose[1], pose[0]), abs=math.radians(1.0))
+
+
+def test_fisheye_distortion_is_opencvs() -> None:
+    plain = camera_preset("qcar_csi_front")
+    bent = camera_preset("qcar_csi_front", distortion=(0.02, 0.0, 0.0, 0.0))
+    pt = np.array([[math.sin(1.0), 0.0, math.cos(1.0)]])
+    assert project_points(bent, pt)[0, 0] > project_points(plain, pt)[0, 0]
+    ref, _ = cv2.fisheye.projectPoints(
+        pt.reshape(1, 1, 3),
+        np.zeros((1, 1, 3)),
+        np.zeros((1, 1, 3)),
+        np.array([[bent.fx_px, 0, bent.cx_px], [0, bent.fy_px, bent.cy_px], [0, 0, 1]]),
+        np.array(bent.distortion),
+    )
+    assert project_points(bent, pt)[0] == pytest.approx(ref.reshape(2))
+
+
+# ---------------------------------------------------------------- why not seen
+
+
+@pytest.mark.parametrize("preset", ["d435_rgb", "qcar_csi_front"])
+def test_target_at_the_fov_edge(preset: str) -> None:
+    """Target at 3 m with its centre sample half a degree inside / outside the right FOV edge: 3 of 5
+    samples in view (detected, min_visible_fraction 0.5) / 2 of 5 (out_of_fov). A sample's angle from
+    the centre one is atan(offset / 3 m): 0.92 and 1.83 deg."""
+    cfg = camera_preset(preset)
+    edge = cfg.fov_half_angles_rad[1]
+    assert math.degrees(math.atan(W / 4 / 3.0)) > 0.5
+    assert _observe(cfg, _target_at(cfg, 3.0, edge - math.radians(0.5)), NO_EDGES) == "detected"
+    assert _observe(cfg, _target_at(cfg, 3.0, edge + math.radians(0.5)), NO_EDGES) == "out_of_fov"
+    assert _observe(cfg, _target_at(cfg, 3.0, edge + math.radians(10.0)), NO_EDGES) == "out_of_fov"
+
+
+@pytest.mark.parametrize("preset", ["d435_rgb", "qcar_csi_front"])
+def test_target_at_the_range_limit(preset: str) -> None:
+    cfg = camera_preset(preset)
+    r = cfg.max_range_m
+    assert _observe(cfg, _target_at(cfg, r - 0.01, 0.0), NO_EDGES) == "detected"
+    assert _observe(cfg, _target_at(cfg, r + 0.01, 0.0), NO_EDGES) == "out_of_range"
+    assert _observe(cfg, _target_at(cfg, r + 0.01, 2.5), NO_EDGES) == "out_of_range"  # behind, far
+
+
+def _wall_edges(x_m: float, y_top_m: float) -> np.ndarray:
+    """A thin wall along x = ``x_m`` from y = -10 m up to ``y_top_m`` (its 4 edges)."""
+    return box_edges(np.array([[[x_m, -10.0], [x_m + 0.05, -10.0], [x_m + 0.05, y_top_m], [x_m, y_top_m]]]))
+
+
+@pytest.mark.parametrize("preset", ["d435_rgb", "qcar_csi_front"])
+def test_target_behind_a_building_corner(preset: str) -> None:
+    """Target straight ahead at 4 m, a wall at x = 2 whose end cuts the sight lines: the sight line to
+    the sample at lateral offset y crosses x = 2 at y * (2 - cx) / (4 - cx); a wall end between the
+    2nd and 3rd sample leaves 3 of 5 seen (detected), between the 3rd and 4th 2 of 5
+    (occluded_building)."""
+    cfg = camera_preset(preset)
+    cx, _ = _cam_xy(cfg)
+    pose = _target_at(cfg, 4.0 - cx, 0.0)
+    ratio = (2.0 - cx) / (4.0 - cx)
+    assert _observe(cfg, pose, _wall_edges(2.0, -0.03 * ratio)) == "detected"
+    assert _observe(cfg, pose, _wall_edges(2.0, 0.03 * ratio)) == "occluded_building"
+    # the same wall as another vehicle's outline (no building edges): occluded by a vehicle
+    assert _observe(cfg, pose, _wall_edges(2.0, 0.03 * ratio), n_b=0) == "occluded_vehicle"
+    # a building leaving enough in view and a vehicle hiding the rest: occluded_vehicle
+    both = np.concatenate([_wall_edges(2.0, -0.03 * ratio), _wall_edges(3.0, 0.2)])
+    assert _observe(cfg, pose, both, n_b=4) == "occluded_vehicle"
+
+
+def test_rig_merges_to_one_detection_and_the_furthest_reason() -> None:
+    """The 360 rig sees a target behind the ego (its back camera) where the front camera alone
+    cannot; the rig reports the camera it came from; a far target is out_of_range for every camera."""
+    front = CameraRig(rig_cameras("qcar_csi_front"))
+    ring = CameraRig(rig_cameras("qcar_csi_360"))
+    x, y, h = -2.0, 0.0, 0.0
+    args = (
+        box_points_3d(x, y, h, L, W, H),
+        box_corners(x, y, h, L, W)[0],
+        NO_EDGES,
+        np.random.default_rng(0),
+        False,
+    )
+    pre_f = front.precheck((0.0, 0.0, 0.0), x, y, 0.5 * math.hypot(L, W))
+    assert all(pre_f)
+    assert front.unseen((0.0, 0.0, 0.0), args[1], pre_f).status == "out_of_fov"
+    pre = ring.precheck((0.0, 0.0, 0.0), x, y, 0.5 * math.hypot(L, W))
+    det = ring.observe((0.0, 0.0, 0.0), *args, pre)
+    assert det.detected and det.status == "detected"
+    assert ring.cameras[det.camera].cfg.name == "qcar_csi_back"
+    far = ring.precheck((0.0, 0.0, 0.0), 20.0, 0.0, 0.3)
+    assert ring.unseen((0.0, 0.0, 0.0), None, far).status == "out_of_range"
+
+
+# ---------------------------------------------------------------- through the pipeline
+
+
+def _scene(
+    sensors: SensorsConfig, fp: Footprints, poses: list[tuple[float, float, float]]
+) -> list[dict[str, object]]:
+    ids = [f"v{k}" for k in range(len(poses))]
+    pipe = SensorPipeline(
+        sensors, V2VConfig(penetration=0.0), fp, ids, np.random.default_rng(0), np.random.default_rng(1)
+    )
+    n = len(poses)
+    snap = Snapshot.build(
+        0.0,
+        ids,
+        [p[0] for p in poses],
+        [p[1] for p in poses],
+        [p[2] for p in poses],
+        [0.0] * n,
+        [L] * n,
+        [W] * n,
+        [H] * n,
+    )
+    rows = pipe.on_frame(snap, 0)
+    assert all(list(r) == list(PIPELINE_ROW_KEYS) for r in rows)
+    return [r for r in rows if r["ego_id"] == "v0"]
+
+
+def test_pipeline_statuses_for_camera_and_lidar() -> None:
+    """Ego v0 at the origin facing +x. v1 ahead at 3 m (seen by both); v2 behind a wall (LiDAR and
+    camera blocked by a building); v3 20 m away (out of range for both)."""
+    sensors = SensorsConfig(noise=False)
+    wall = Footprints.from_polygons([[(1.0, 1.0), (1.2, 1.0), (1.2, 4.0), (1.0, 4.0)]])
+    rows = _scene(sensors, wall, [(0.0, 0.0, 0.0), (3.0, 0.0, 0.0), (1.6, 3.0, 0.0), (20.0, 0.0, 0.0)])
+    got = {r["target_id"]: (r["cam_status"], r["lidar_status"]) for r in rows}
+    assert got["v1"] == ("detected", "detected")
+    assert got["v2"] == ("occluded_building", "occluded_building")
+    assert got["v3"] == ("out_of_range", "out_of_range")
+    assert all(s in LIDAR_STATUSES for _, s in got.values())
+    v1 = next(r for r in rows if r["target_id"] == "v1")
+    assert v1["cam_index"] == 0
+    assert next(r for r in rows if r["target_id"] == "v3")["cam_index"] == -1
+
+
+def test_pipeline_vehicle_occlusion() -> None:
+    """v1 straight ahead at 1.5 m hides v2 (ahead at 4 m, same line) from camera and LiDAR."""
+    rows = _scene(
+        SensorsConfig(noise=False), Footprints(), [(0.0, 0.0, 0.0), (1.5, 0.0, 0.0), (4.0, 0.0, 0.0)]
+    )
+    got = {r["target_id"]: (r["cam_status"], r["lidar_status"]) for r in rows}
+    assert got["v1"] == ("detected", "detected")
+    assert got["v2"] == ("occluded_vehicle", "occluded_vehicle")
+
+
+BUILDING = Footprints.from_polygons([[(-4.0, -4.0), (-0.6, -4.0), (-0.6, -0.6), (-4.0, -0.6)]])
+
+
+@pytest.mark.parametrize("rig", sorted(RIGS))
+def test_noise_off_features_equal_ground_truth_for_every_rig(rig: str) -> None:
+    """A crossing behind a corner building (ego east along y = 0, target north along x = 0): with
+    noise off every ``ego`` frame's features equal the ground truth within 3 cm / 1 deg / 5 deg / 5 %,
+    and the rig does see the target onboard before the crossing."""
+    sensors = SensorsConfig(noise=False, cameras=rig)
+    pipe = SensorPipeline(
+        sensors, V2VConfig(), BUILDING, ["ego", "tgt"], np.random.default_rng(0), np.random.default_rng(1)
+    )
+    dt, ego = 5.0 / 37.0, 0
+    for f in range(int(6.5 / dt)):
+        t = f * dt
+        snap = Snapshot.build(
+            t,
+            ["ego", "tgt"],
+            [-6.0 + t, 0.0],
+            [0.0, -7.0 + 0.8 * t],
+            [0.0, math.pi / 2],
+            [1.0, 0.8],
+            [L, L],
+            [W, W],
+            [H, H],
+        )
+        for r in pipe.on_frame(snap, f):
+            if r["mode"] != "ego":
+                continue
+            ego += 1
+            assert abs(float(r["d_m"]) - float(r["gt_d_m"])) < D_TOL_M, r  # type: ignore[arg-type]
+            assert (
+                abs(math.remainder(float(r["theta_rad"]) - float(r["gt_theta_rad"]), 2 * math.pi))
+                < THETA_TOL_RAD
+            )  # type: ignore[arg-type]
+            gv = float(r["gt_v_mps"])  # type: ignore[arg-type]
+            if math.isfinite(float(r["psi_rad"])) and gv > 0.3:  # type: ignore[arg-type]
+                assert (
+                    abs(math.remainder(float(r["psi_rad"]) - float(r["gt_psi_rad"]), 2 * math.pi))
+                    < PSI_TOL_RAD
+                ), r  # type: ignore[arg-type]
+                assert abs(float(r["v_mps"]) - gv) / gv < V_TOL_FRAC, r  # type: ignore[arg-type]
+    assert ego >= 5
