@@ -67,10 +67,36 @@ def _run_curve(scores: pd.DataFrame, run_id: int, kind: str) -> pd.DataFrame:
     return curve
 
 
+def _first_crossing(curve: pd.DataFrame, threshold: float = 0.5) -> int | None:
+    """The first frame of a run curve at or above ``threshold`` (None if it never gets there)."""
+    hit = curve[curve["probability"] >= threshold]
+    return int(hit["frame"].iloc[0]) if len(hit) else None
+
+
+def _representative_collision(
+    runs: pd.DataFrame, variants: dict[str, pd.DataFrame], kind: str, fallback: int
+) -> int:
+    """The collision run whose warning time lost (reference crossing minus occluded ego-only crossing,
+    in frames, a missed warning counting from the collision frame) is nearest the median over the
+    runs the reference warns on: the one Fig. 4 shows."""
+    lost: dict[int, int] = {}
+    for rid, cf in zip(runs["run_id"].tolist(), runs["collision_frame"].tolist(), strict=True):
+        ref = _first_crossing(_run_curve(variants["reference"], int(rid), kind))
+        occ = _first_crossing(_run_curve(variants["ego_only"], int(rid), kind))
+        if ref is not None and ref <= cf:
+            lost[int(rid)] = (cf if occ is None or occ > cf else occ) - ref
+    if not lost:
+        return fallback
+    med = float(np.median(list(lost.values())))
+    return min(lost, key=lambda r: (abs(lost[r] - med), r))
+
+
 def fig_trajectories(store: StudyDir, cell: dict[str, Any], kind: str, out: Path) -> Path | None:
     """Run curves (max probability over the run's tracks per frame) of one safe, near-miss and
-    collision run of ``cell``, every variant overlaid; time is frames times the cell's frame period
-    (its ``meta.json``)."""
+    collision run of ``cell``, every variant overlaid, each curve's first 0.5 crossing marked with its
+    frame (the paper's Fig. 4); with twins the collision run is the representative one
+    (:func:`_representative_collision`); time is frames times the cell's frame period (its
+    ``meta.json``)."""
     folder = store.dataset_dir(cell["id"])
     if not (folder / "scores.parquet").is_file():
         return None
@@ -88,7 +114,10 @@ def fig_trajectories(store: StudyDir, cell: dict[str, Any], kind: str, out: Path
     for k in ("safe", "near_miss", "collision"):
         sub = runs[runs["kind"] == k]
         if len(sub):
-            picks.append((k, int(sub.sort_values("n_frames")["run_id"].iloc[len(sub) // 2])))
+            rid = int(sub.sort_values("n_frames")["run_id"].iloc[len(sub) // 2])
+            if k == "collision" and "reference" in variants and "ego_only" in variants:
+                rid = _representative_collision(sub, variants, kind, rid)
+            picks.append((k, rid))
     if not picks:
         return None
     plt = _plt()
@@ -98,7 +127,18 @@ def fig_trajectories(store: StudyDir, cell: dict[str, Any], kind: str, out: Path
         for v, sc in variants.items():
             c = _run_curve(sc, rid, kind)
             label = main_label or "model" if v == "main" else VARIANT_LABELS[v]
-            ax.plot(c["frame"] * frame_dt_s, c["probability"], label=label, lw=1.6)
+            line = ax.plot(c["frame"] * frame_dt_s, c["probability"], label=label, lw=1.6)[0]
+            f_cross = _first_crossing(c)
+            if f_cross is not None:  # the paper's Fig. 4 marks where each curve first reaches 0.5
+                ax.plot(f_cross * frame_dt_s, 0.5, "o", color=line.get_color(), ms=5)
+                ax.annotate(
+                    f"f{f_cross}",
+                    (f_cross * frame_dt_s, 0.5),
+                    textcoords="offset points",
+                    xytext=(2, 4 + 8 * len(ax.texts)),
+                    fontsize=6,
+                    color=line.get_color(),
+                )
         row = runs[runs["run_id"] == rid].iloc[0]
         if bool(row["collision"]):
             ax.axvline(int(row["collision_frame"]) * frame_dt_s, color="k", ls="--", lw=1, label="collision")
