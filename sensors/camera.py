@@ -156,9 +156,13 @@ def project_box(
     )
     if len(pts) == 0:
         return None
-    uv = project_points(cfg, pts)
-    x1, y1 = uv.min(axis=0)
-    x2, y2 = uv.max(axis=0)
+    if cfg.lens == "fisheye":
+        _, dist = _intrinsics(cfg)
+        x1, y1, x2, y2 = kernels.fisheye_bbox(pts, cfg.fx_px, cfg.fy_px, cfg.cx_px, cfg.cy_px, dist)
+    else:
+        uv = project_points(cfg, pts)
+        x1, y1 = uv.min(axis=0)
+        x2, y2 = uv.max(axis=0)
     x1, x2 = max(float(x1), 0.0), min(float(x2), float(cfg.width_px))
     y1, y2 = max(float(y1), 0.0), min(float(y2), float(cfg.height_px))
     if x2 <= x1 or y2 <= y1:
@@ -341,7 +345,8 @@ def _unseen(
     return CameraDetection(fraction, bbox, False, _NAN_BOX, math.nan, math.nan, status)
 
 
-UNSEEN = _unseen("out_of_range")
+_UNSEEN_BY_STATUS = {status: _unseen(status) for status in CAM_STATUSES[1:]}
+UNSEEN = _UNSEEN_BY_STATUS["out_of_range"]
 """A target no camera can see (the status of the rig's result says why)."""
 
 
@@ -466,21 +471,24 @@ class CameraRig:
 
     def __init__(self, cameras: tuple[CameraConfig, ...]) -> None:
         self.cameras = tuple(Camera(c) for c in cameras)
+        self._cfgs = tuple(cameras)
 
     def precheck(
         self, ego_pose: tuple[float, float, float], cx_m: float, cy_m: float, radius_m: float
     ) -> list[str]:
         """Each camera's :meth:`Camera.precheck`."""
-        return [cam.precheck(ego_pose, cx_m, cy_m, radius_m) for cam in self.cameras]
+        return [may_see_circle(cfg, ego_pose, cx_m, cy_m, radius_m) for cfg in self._cfgs]
 
     def unseen(
         self, ego_pose: tuple[float, float, float], target_corners: FloatArray | None, pre: list[str]
     ) -> CameraDetection:
         """The rig's result when every camera's precheck ruled the target out (``pre``)."""
-        reasons = [
-            cam.resolve_unseen(ego_pose, target_corners, p) for cam, p in zip(self.cameras, pre, strict=True)
-        ]
-        return _unseen(max(reasons, key=STATUS_ORDER.__getitem__))
+        if "fov_or_range" in pre:
+            pre = [
+                cam.resolve_unseen(ego_pose, target_corners, p)
+                for cam, p in zip(self.cameras, pre, strict=True)
+            ]
+        return _UNSEEN_BY_STATUS[max(pre, key=STATUS_ORDER.__getitem__)]
 
     def observe(
         self,

@@ -546,6 +546,7 @@ def warm_up() -> None:
     segment_scan(r, valid, px, py, 0.15, 3.0, 2, 0.45)
     target_rays(0.0, 0.0, 0.0, box[:4, :2].copy(), edges, np.array([-2]), 1, -2, 8, 0.1, 5.0)
     box_in_camera(0.0, 0.0, 0.0, 0.2, 0.0, 0.0, 0.15, box, 0.01, 5)
+    fisheye_bbox(np.array([[0.1, 0.1, 1.0]]), 300.0, 300.0, 400.0, 200.0, np.zeros(4))
 
 
 @njit(cache=True)
@@ -888,3 +889,26 @@ def target_rays(
         elif by_vehicle:
             n_v += 1
     return n_cand, n_b, n_v
+
+
+@njit(cache=True, error_model="numpy")
+def fisheye_bbox(
+    pts: np.ndarray, fx: float, fy: float, cx: float, cy: float, k: np.ndarray
+) -> tuple[float, float, float, float]:
+    """Pixel bounding box (u_min, v_min, u_max, v_max) of camera-frame points (M, 3), all in front,
+    through OpenCV's fisheye model (``cv2.fisheye.projectPoints`` with no skew, operation by
+    operation: theta = atan(r), theta_d = theta (1 + k1 theta^2 + ... + k4 theta^8), the normalised
+    point scaled by theta_d / r). See ``sensors.camera.project_box``."""
+    u0, v0, u1, v1 = np.inf, np.inf, -np.inf, -np.inf
+    for i in range(pts.shape[0]):
+        a, b = pts[i, 0] / pts[i, 2], pts[i, 1] / pts[i, 2]
+        r = math.sqrt(a * a + b * b)
+        theta = math.atan(r)
+        t2 = theta * theta
+        t4 = t2 * t2
+        theta_d = theta * (1.0 + k[0] * t2 + k[1] * t4 + k[2] * t4 * t2 + k[3] * t4 * t4)
+        scale = theta_d / r if r > 1e-8 else 1.0
+        u = fx * (a * scale) + cx
+        v = fy * (b * scale) + cy
+        u0, v0, u1, v1 = min(u0, u), min(v0, v), max(u1, u), max(v1, v)
+    return u0, v0, u1, v1

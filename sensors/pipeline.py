@@ -61,7 +61,16 @@ class _LazyEdges:
     def get(self) -> _Occluders:
         if self._value is None:
             self._value = world_edges(*self._args)
+            self._args = (*self._args[:4], self._value[2])
         return self._value
+
+    def corners(self) -> FloatArray:
+        """The snapshot's vehicle corners (N, 4, 2), computed once."""
+        snap, footprints, ego, radius_m, corners = self._args
+        if corners is None:
+            corners = snap.corners()
+            self._args = (snap, footprints, ego, radius_m, corners)
+        return corners
 
 
 _PendingScan = tuple[tuple[float, float, float], "_Occluders | _LazyEdges", tuple[int, int] | None]
@@ -158,6 +167,7 @@ class SensorPipeline:
         self._last_ids: tuple[str, ...] = ()
         self._receivers: dict[str, bool] = {}
         self._max_age_s = sensors.fusion.max_age_s
+        self._building_owner = np.full(len(footprints.edges), OWNER_BUILDING, dtype=np.int64)
 
     @property
     def last_scans(self) -> dict[str, Scan]:
@@ -299,7 +309,14 @@ class SensorPipeline:
         reach = 0.5 * math.hypot(float(snap.length_m[j]), float(snap.width_m[j]))
         if math.hypot(float(snap.x_m[j]) - lx, float(snap.y_m[j]) - ly) - reach > lid.max_range_m:
             return "out_of_range"
-        edges, owner, corners = occluders.get() if isinstance(occluders, _LazyEdges) else occluders
+        if isinstance(occluders, _LazyEdges) and len(snap.ids) == 2:  # no third car: buildings suffice
+            edges = nearby_building_edges(self.footprints, np.array(pose[:2]), self._radius_m)
+            owner = self._building_owner if len(edges) == len(self._building_owner) else None
+            if owner is None:
+                owner = np.full(len(edges), OWNER_BUILDING, dtype=np.int64)
+            corners = occluders.corners()
+        else:
+            edges, owner, corners = occluders.get() if isinstance(occluders, _LazyEdges) else occluders
         return target_status(lid, pose, corners[j], j, edges, owner, self.sensors.association.min_fit_points)
 
     def _can_receive(self, vehicle_id: str) -> bool:

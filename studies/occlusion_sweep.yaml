@@ -1,13 +1,18 @@
-# occlusion_sweep: how close may corner buildings stand before the warning is lost?
-# The corner buildings are generated from each network's junction geometry (studies/geometry.py)
-# with a swept setback from the road edge (metres, 1/10 scale) and size; cross4 and tjunction; one
+# occlusion_sweep: how close may corner buildings stand before the warning is lost, and does the
+# camera's field of view or the buildings limit sensing?
+# The corner buildings are generated from each network's junction geometry (cosim/buildings.py)
+# with a swept setback from the road edge (metres, 1/10 scale), seen through two camera rigs: the
+# default front CSI camera (160 deg) and the D435 colour stream (55 deg). The building size was swept
+# before (2 and 4 m) and did not matter: WTL equal to 0.01 s in every cell, because within the
+# camera's 8 m range the sight line between two approaching cars meets a block near its inner corner;
+# the size only changed what the 12 m LiDAR saw (study figures in the issue 10 note). cross4 and tjunction; one
 # LSTM per network trained on the network's own default geometry (setback 0.75 m, size 4 m), so the
 # curves show how a fixed model degrades; V2V off to isolate occlusion. Paired differences across
 # setbacks use the same seeds and run ids (same trajectories in every cell).
 name: occlusion_sweep
 description: >
-  Building setback x size on cross4 and tjunction, ego sensing only: recall, median TTA and warning
-  time lost against the setback of generated corner buildings.
+  Building setback x camera rig on cross4 and tjunction, ego sensing only: recall, median TTA and
+  warning time lost against the setback of generated corner buildings, with a wide and a narrow camera.
 seed: 11
 networks: [cross4, tjunction]
 runs: 300
@@ -21,4 +26,4 @@ model:
 sweep:
   grid:
     occlusion.setback_m: [0.1, 0.3, 0.75, 1.5, 3.0]
-    occlusion.size_m: [2.0, 4.0]
+    sensors.cameras: [qcar_csi_front, d435_rgb]

@@ -100,6 +100,18 @@ def test_eqs_2_3_on_the_undistorted_box(preset: str, range_m: float, bearing_deg
     assert th == pytest.approx(math.atan2(-pose[1], pose[0]), abs=math.radians(1.0))
 
 
+@pytest.mark.parametrize("distortion", [(0.0, 0.0, 0.0, 0.0), (0.02, -0.01, 0.003, -0.001)])
+def test_fisheye_box_kernel_is_opencvs_projection(distortion: tuple[float, ...]) -> None:
+    """The compiled fisheye bounding box equals the box of ``cv2.fisheye.projectPoints``'s pixels."""
+    from sensors import kernels
+
+    cfg = camera_preset("qcar_csi_front", distortion=distortion)
+    pts = np.random.default_rng(3).uniform((-2.0, -0.5, 0.05), (2.0, 0.5, 3.0), (40, 3))
+    uv = project_points(cfg, pts)
+    got = kernels.fisheye_bbox(pts, cfg.fx_px, cfg.fy_px, cfg.cx_px, cfg.cy_px, np.array(distortion))
+    np.testing.assert_allclose(got, (*uv.min(axis=0), *uv.max(axis=0)), rtol=0, atol=1e-9)
+
+
 def test_fisheye_distortion_is_opencvs() -> None:
     plain = camera_preset("qcar_csi_front")
     bent = camera_preset("qcar_csi_front", distortion=(0.02, 0.0, 0.0, 0.0))
