@@ -571,16 +571,22 @@ def _collisions(summary: pd.DataFrame) -> pd.Series | None:
     return count.astype("Int64")
 
 
-def main_table(summary: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
-    """The compact table: short cell id, network, the swept values (short key names), runs, collision
-    runs, and :data:`MAIN_METRICS` of the primary model as ``value [lo, hi]`` (a metric no cell has is
-    left out)."""
+def _cell_columns(summary: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
+    """The columns every per-cell table starts with: short cell id, network, the swept values."""
     out = pd.DataFrame(index=summary.index)
     out["cell"] = summary["cell"].map(short_cell)
     out["network"] = summary["network"]
     for k in keys:
         if k in summary.columns:
             out[short_key(k, keys)] = summary[k].map(_value_text)
+    return out
+
+
+def main_table(summary: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
+    """The compact table: short cell id, network, the swept values (short key names), runs, collision
+    runs, and :data:`MAIN_METRICS` of the primary model as ``value [lo, hi]`` (a metric no cell has is
+    left out)."""
+    out = _cell_columns(summary, keys)
     if "runs" in summary.columns:
         out["runs"] = summary["runs"]
     collisions = _collisions(summary)
@@ -637,12 +643,7 @@ def status_table(summary: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
     ``summary`` has no share column."""
     if not any("_share_" in c for c in summary.columns):
         return pd.DataFrame()
-    out = pd.DataFrame(index=summary.index)
-    out["cell"] = summary["cell"].map(short_cell)
-    out["network"] = summary["network"]
-    for k in keys:
-        if k in summary.columns:
-            out[short_key(k, keys)] = summary[k].map(_value_text)
+    out = _cell_columns(summary, keys)
     for prefix in ("", "ego_only_"):
         for sensor in ("cam", "lidar"):
             statuses = status_keys(summary, sensor, prefix)
