@@ -124,13 +124,16 @@ def project_points(cfg: CameraConfig, pts_camera: FloatArray) -> FloatArray:
 
 def undistort_pixels(cfg: CameraConfig, uv_px: FloatArray) -> FloatArray:
     """Pixels (N, 2) of the (distorted) image to the ideal pinhole image of the same K (N, 2): the
-    inverse of :func:`project_points` (``cv2.undistortPoints`` / ``cv2.fisheye.undistortPoints``, with
-    ``P = K``). Identity for a pinhole without distortion."""
+    inverse of :func:`project_points` (``cv2.undistortPoints`` with ``P = K``; for a fisheye the
+    compiled :func:`sensors.kernels.fisheye_undistort`, checked against ``cv2.fisheye.undistortPoints``
+    in the tests). Identity for a pinhole without distortion."""
     uv = np.ascontiguousarray(uv_px, dtype=np.float64).reshape(-1, 1, 2)
     k_mat, dist = _intrinsics(cfg)
     if cfg.lens == "fisheye":
-        out = cv2.fisheye.undistortPoints(uv, k_mat, dist, P=k_mat)
-    elif any(dist):
+        return np.asarray(
+            kernels.fisheye_undistort(uv.reshape(-1, 2), cfg.fx_px, cfg.fy_px, cfg.cx_px, cfg.cy_px, dist)
+        )
+    if any(dist):
         out = cv2.undistortPoints(uv, k_mat, dist, P=k_mat)
     else:
         return uv.reshape(-1, 2)
@@ -502,6 +505,10 @@ class CameraRig:
         n_building_edges: int | None = None,
     ) -> CameraDetection:
         """Observe one target with every camera whose precheck (``pre``) let it through and merge."""
+        if len(self.cameras) == 1 and not pre[0]:  # one camera: nothing to merge
+            return self.cameras[0].observe(
+                ego_pose, target_box_3d, target_corners, occluder_edges, rng, noise, True, n_building_edges
+            )
         results: list[CameraDetection] = []
         for k, (cam, p) in enumerate(zip(self.cameras, pre, strict=True)):
             if p:

@@ -547,6 +547,7 @@ def warm_up() -> None:
     target_rays(0.0, 0.0, 0.0, box[:4, :2].copy(), edges, np.array([-2]), 1, -2, 8, 0.1, 5.0)
     box_in_camera(0.0, 0.0, 0.0, 0.2, 0.0, 0.0, 0.15, box, 0.01, 5)
     fisheye_bbox(np.array([[0.1, 0.1, 1.0]]), 300.0, 300.0, 400.0, 200.0, np.zeros(4))
+    fisheye_undistort(np.array([[410.0, 205.0]]), 300.0, 300.0, 400.0, 200.0, np.zeros(4))
 
 
 @njit(cache=True)
@@ -912,3 +913,31 @@ def fisheye_bbox(
         v = fy * (b * scale) + cy
         u0, v0, u1, v1 = min(u0, u), min(v0, v), max(u1, u), max(v1, v)
     return u0, v0, u1, v1
+
+
+@njit(cache=True, error_model="numpy")
+def fisheye_undistort(
+    uv: np.ndarray, fx: float, fy: float, cx: float, cy: float, k: np.ndarray
+) -> np.ndarray:
+    """Fisheye pixels (M, 2) to the ideal pinhole pixels of the same K (M, 2): the inverse of
+    :func:`fisheye_bbox`'s projection, as ``cv2.fisheye.undistortPoints(..., P=K)``: theta solved from
+    theta_d by Newton's method (exact at once for the ideal equidistant lens, k = 0), then the point
+    moved out to radius tan(theta). See ``sensors.camera.undistort_pixels``."""
+    out = np.empty_like(uv)
+    for i in range(uv.shape[0]):
+        xd, yd = (uv[i, 0] - cx) / fx, (uv[i, 1] - cy) / fy
+        theta_d = math.sqrt(xd * xd + yd * yd)
+        theta = theta_d
+        for _ in range(20):
+            t2 = theta * theta
+            t4 = t2 * t2
+            f = theta * (1.0 + k[0] * t2 + k[1] * t4 + k[2] * t4 * t2 + k[3] * t4 * t4) - theta_d
+            df = 1.0 + 3.0 * k[0] * t2 + 5.0 * k[1] * t4 + 7.0 * k[2] * t4 * t2 + 9.0 * k[3] * t4 * t4
+            step = f / df
+            theta -= step
+            if abs(step) < 1e-15:
+                break
+        scale = math.tan(theta) / theta_d if theta_d > 1e-12 else 1.0
+        out[i, 0] = fx * (xd * scale) + cx
+        out[i, 1] = fy * (yd * scale) + cy
+    return out

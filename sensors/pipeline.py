@@ -233,7 +233,7 @@ class SensorPipeline:
         self._pose_now = {vid: (snap.time_s, poses[k]) for k, vid in enumerate(ids)}
         lengths, widths = snap.length_m.tolist(), snap.width_m.tolist()
         half_diag = [0.5 * math.hypot(ln, w) for ln, w in zip(lengths, widths, strict=True)]
-        all_corners: FloatArray | None = None  # computed once a target is in view
+        all_corners = snap.corners()  # every status needs the footprints
         fit_len, fit_wid = statistics.median(lengths), statistics.median(widths)
         for i, ego_id in enumerate(ids):
             targets = [j for j in range(len(ids)) if j != i]
@@ -246,15 +246,9 @@ class SensorPipeline:
             for j in targets:
                 pre = self.rig.precheck(pose, poses[j][0], poses[j][1], half_diag[j])
                 if all(pre):
-                    if all_corners is None and "fov_or_range" in pre:
-                        all_corners = snap.corners()
-                    dets.append(
-                        self.rig.unseen(pose, all_corners[j] if all_corners is not None else None, pre)
-                    )
+                    dets.append(self.rig.unseen(pose, all_corners[j], pre))
                     continue
                 if built is None:
-                    if all_corners is None:
-                        all_corners = snap.corners()
                     built = world_edges(snap, self.footprints, i, self._radius_m, all_corners)
                 edges, owner, corners = built
                 n_b = len(edges) - 4 * len(targets)

@@ -112,6 +112,26 @@ def test_fisheye_box_kernel_is_opencvs_projection(distortion: tuple[float, ...])
     np.testing.assert_allclose(got, (*uv.min(axis=0), *uv.max(axis=0)), rtol=0, atol=1e-9)
 
 
+@pytest.mark.parametrize("distortion", [(0.0, 0.0, 0.0, 0.0), (0.02, -0.01, 0.003, -0.001)])
+def test_fisheye_undistortion_is_opencvs(distortion: tuple[float, ...]) -> None:
+    """The compiled undistortion equals ``cv2.fisheye.undistortPoints(..., P=K)`` and inverts the
+    projection (points up to 75 deg off axis)."""
+    from sensors.camera import undistort_pixels
+
+    cfg = camera_preset("qcar_csi_front", distortion=distortion)
+    ang = np.random.default_rng(4).uniform(-1.3, 1.3, (30, 2))
+    pts = np.column_stack([np.tan(ang[:, 0]), 0.3 * np.tan(ang[:, 1]), np.ones(30)])
+    uv = project_points(cfg, pts)
+    k_mat = np.array([[cfg.fx_px, 0, cfg.cx_px], [0, cfg.fy_px, cfg.cy_px], [0, 0, 1.0]])
+    ref = cv2.fisheye.undistortPoints(uv.reshape(-1, 1, 2), k_mat, np.array(distortion), P=k_mat).reshape(
+        -1, 2
+    )
+    got = undistort_pixels(cfg, uv)
+    np.testing.assert_allclose(got, ref, rtol=1e-7, atol=1e-6)
+    pinhole = pts[:, :2] / pts[:, 2:] * (cfg.fx_px, cfg.fy_px) + (cfg.cx_px, cfg.cy_px)
+    np.testing.assert_allclose(got, pinhole, rtol=1e-9, atol=1e-7)
+
+
 def test_fisheye_distortion_is_opencvs() -> None:
     plain = camera_preset("qcar_csi_front")
     bent = camera_preset("qcar_csi_front", distortion=(0.02, 0.0, 0.0, 0.0))
