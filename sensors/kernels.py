@@ -548,6 +548,9 @@ def warm_up() -> None:
     box_in_camera(0.0, 0.0, 0.0, 0.2, 0.0, 0.0, 0.15, box, 0.01, 5)
     fisheye_bbox(np.array([[0.1, 0.1, 1.0]]), 300.0, 300.0, 400.0, 200.0, np.zeros(4))
     fisheye_undistort(np.array([[410.0, 205.0]]), 300.0, 300.0, 400.0, 200.0, np.zeros(4))
+    lidar_status_code(
+        0.0, 0.0, 0.0, 0.0, 0.0, 0.0, box[:4, :2].copy(), edges, np.array([-2]), 1, -2, 8, 0.1, 5.0, 3
+    )
 
 
 @njit(cache=True)
@@ -941,3 +944,50 @@ def fisheye_undistort(
         out[i, 0] = fx * (xd * scale) + cx
         out[i, 1] = fy * (yd * scale) + cy
     return out
+
+
+@njit(cache=True, error_model="numpy")
+def lidar_status_code(
+    ex: float,
+    ey: float,
+    eh: float,
+    forward_m: float,
+    lateral_m: float,
+    yaw_rad: float,
+    corners: np.ndarray,
+    edges: np.ndarray,
+    owner: np.ndarray,
+    target: int,
+    owner_building: int,
+    n_rays: int,
+    min_range_m: float,
+    max_range_m: float,
+    min_points: int,
+) -> int:
+    """``sensors.lidar.target_status`` in one call, as an index into ``core.tables.LIDAR_STATUSES``
+    (0 detected, 1 out_of_range, 2 occluded_building, 3 occluded_vehicle, 4 too_few_points): the
+    scanner's pose from the ego pose and mount, a target whose outline lies beyond range ruled out, then
+    :func:`target_rays` and the first reason that leaves fewer than ``min_points`` rays."""
+    c, s = math.cos(eh), math.sin(eh)
+    lx, ly, lh = ex + c * forward_m - s * lateral_m, ey + s * forward_m + c * lateral_m, eh + yaw_rad
+    near = np.inf  # distance from the scanner to the target's outline
+    for i in range(4):
+        ax, ay = corners[i, 0], corners[i, 1]
+        fx, fy = corners[(i + 1) % 4, 0] - ax, corners[(i + 1) % 4, 1] - ay
+        t = ((lx - ax) * fx + (ly - ay) * fy) / (fx * fx + fy * fy)
+        t = min(max(t, 0.0), 1.0)
+        near = min(near, math.hypot(ax + t * fx - lx, ay + t * fy - ly))
+    if near > max_range_m:
+        return 1
+    n_cand, n_b, n_v = target_rays(
+        lx, ly, lh, corners, edges, owner, target, owner_building, n_rays, min_range_m, max_range_m
+    )
+    if n_cand == 0:
+        return 4
+    if n_cand - n_b - n_v >= min_points:
+        return 0
+    if n_b > 0 and n_cand - n_b < min_points:
+        return 2
+    if n_v > 0 and n_cand - n_b - n_v < min_points:
+        return 3
+    return 4

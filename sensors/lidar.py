@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from core.tables import LIDAR_STATUSES
 from sensors import kernels
 from sensors.config import LidarConfig
 from sensors.geometry import FloatArray, cast_scan_rays, mount_pose_world
@@ -277,21 +278,25 @@ def target_status(
     ``detected`` when at least ``min_points`` of them reach it; otherwise, by the first reason that
     leaves fewer than ``min_points``: buildings in the way (``occluded_building``), vehicles in the way
     (``occluded_vehicle``), or a target in sight that few rays hit (``too_few_points``);
-    ``out_of_range`` when no candidate reaches it and its nearest corner lies beyond range. Dropouts
+    ``out_of_range`` when all of its outline lies beyond range. Dropouts
     and range noise are left out: the status says what the geometry allows.
     """
-    lx, ly, lh = lidar_pose(cfg, ego_pose)
-    c = np.ascontiguousarray(target_corners, dtype=np.float64).reshape(4, 2)
-    n_cand, n_b, n_v = kernels.target_rays(
-        lx, ly, lh, c, edges, edge_owner, target, OWNER_BUILDING, cfg.n_rays, cfg.min_range_m, cfg.max_range_m
+    ex, ey, eh = ego_pose
+    code = kernels.lidar_status_code(
+        ex,
+        ey,
+        eh,
+        cfg.forward_m,
+        cfg.lateral_m,
+        cfg.yaw_rad,
+        np.ascontiguousarray(target_corners, dtype=np.float64).reshape(4, 2),
+        edges,
+        edge_owner,
+        target,
+        OWNER_BUILDING,
+        cfg.n_rays,
+        cfg.min_range_m,
+        cfg.max_range_m,
+        min_points,
     )
-    if n_cand == 0:
-        near = min(math.hypot(x - lx, y - ly) for x, y in c.tolist())
-        return "out_of_range" if near > cfg.max_range_m else "too_few_points"
-    if n_cand - n_b - n_v >= min_points:
-        return "detected"
-    if n_b and n_cand - n_b < min_points:
-        return "occluded_building"
-    if n_v and n_cand - n_b - n_v < min_points:
-        return "occluded_vehicle"
-    return "too_few_points"
+    return LIDAR_STATUSES[code]

@@ -36,7 +36,6 @@ from sensors.fusion import Fusion, polar_to_b
 from sensors.geometry import (
     FloatArray,
     Footprints,
-    mount_pose_world,
     range_bearing_xy,
     segment_point_distance,
     world_to_ego_xy,
@@ -290,28 +289,22 @@ class SensorPipeline:
         return rows
 
     def _lidar_status(
-        self,
-        snap: Snapshot,
-        j: int,
-        pose: tuple[float, float, float],
-        occluders: _Occluders | _LazyEdges,
+        self, snap: Snapshot, j: int, pose: tuple[float, float, float], occluders: _Occluders | _LazyEdges
     ) -> str:
-        """``lidar_status`` of target ``j`` (:func:`sensors.lidar.target_status`); the occluders are
-        built only for a target within the LiDAR's range."""
-        lid = self.sensors.lidar
-        lx, ly, _ = mount_pose_world(*pose, lid.forward_m, lid.lateral_m, lid.yaw_rad)
-        reach = 0.5 * math.hypot(float(snap.length_m[j]), float(snap.width_m[j]))
-        if math.hypot(float(snap.x_m[j]) - lx, float(snap.y_m[j]) - ly) - reach > lid.max_range_m:
-            return "out_of_range"
-        if isinstance(occluders, _LazyEdges) and len(snap.ids) == 2:  # no third car: buildings suffice
+        """``lidar_status`` of target ``j`` (:func:`sensors.lidar.target_status`); in a two-car frame
+        whose occluders were not needed yet, the building edges alone (the target's outline is skipped
+        either way)."""
+        if isinstance(occluders, _LazyEdges) and len(snap.ids) == 2:
             edges = nearby_building_edges(self.footprints, np.array(pose[:2]), self._radius_m)
-            owner = self._building_owner if len(edges) == len(self._building_owner) else None
-            if owner is None:
+            owner = self._building_owner
+            if len(edges) != len(owner):
                 owner = np.full(len(edges), OWNER_BUILDING, dtype=np.int64)
             corners = occluders.corners()
         else:
             edges, owner, corners = occluders.get() if isinstance(occluders, _LazyEdges) else occluders
-        return target_status(lid, pose, corners[j], j, edges, owner, self.sensors.association.min_fit_points)
+        return target_status(
+            self.sensors.lidar, pose, corners[j], j, edges, owner, self.sensors.association.min_fit_points
+        )
 
     def _can_receive(self, vehicle_id: str) -> bool:
         """:meth:`~sensors.v2v.V2VNetwork.can_receive`, looked up once per vehicle."""
