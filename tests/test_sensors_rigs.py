@@ -316,3 +316,34 @@ def test_noise_off_features_equal_ground_truth_for_every_rig(rig: str) -> None:
                 ), r  # type: ignore[arg-type]
                 assert abs(float(r["v_mps"]) - gv) / gv < V_TOL_FRAC, r  # type: ignore[arg-type]
     assert ego >= 5
+
+
+def test_lidar_status_two_car_shortcut_equals_full_occluders() -> None:
+    """In a two-car frame the pipeline hands the LiDAR status the building edges alone; with the full
+    occluder list (buildings, then the target's outline, which is skipped) the status is the same."""
+    from sensors.lidar import OWNER_BUILDING, target_status
+    from sensors.pipeline import world_edges
+
+    lid = SensorsConfig().lidar
+    rng = np.random.default_rng(5)
+    seen = set()
+    for _ in range(200):
+        tx, ty = rng.uniform(-8.0, 8.0, 2)
+        snap = Snapshot.build(
+            0.0,
+            ["e", "t"],
+            [0.0, tx],
+            [0.0, ty],
+            [0.3, rng.uniform(-3, 3)],
+            [0.0, 0.0],
+            [L, L],
+            [W, W],
+            [H, H],
+        )
+        edges, owner, corners = world_edges(snap, BUILDING, 0, 20.0)
+        full = target_status(lid, (0.0, 0.0, 0.3), corners[1], 1, edges, owner, 3)
+        b = BUILDING.edges
+        short = target_status(lid, (0.0, 0.0, 0.3), corners[1], 1, b, np.full(len(b), OWNER_BUILDING), 3)
+        assert full == short
+        seen.add(full)
+    assert {"detected", "occluded_building"} <= seen
