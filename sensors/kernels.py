@@ -6,8 +6,10 @@ Each kernel is the loop form of a documented function elsewhere and is only call
 :func:`sensors.geometry.cast_scan_rays`), :func:`scan_points` and :func:`segment_scan` by
 :func:`sensors.lidar.segment_arrays`, :func:`candidates` (with :func:`fit_rectangle`, :func:`fit_box`,
 :func:`points_to_segments`) by :mod:`sensors.association`, :func:`box_in_camera` and
-:func:`visible_counts` by :mod:`sensors.camera`, :func:`box_corners` by
-:func:`sensors.geometry.box_corners`, :func:`occluder_edges` by :func:`sensors.pipeline.world_edges`.
+:func:`visible_counts`, :func:`fisheye_bbox` and :func:`fisheye_undistort` by :mod:`sensors.camera`,
+:func:`lidar_status_code` (with :func:`target_rays`) by :func:`sensors.lidar.target_status`,
+:func:`box_corners` by :func:`sensors.geometry.box_corners`, :func:`occluder_edges` by
+:func:`sensors.pipeline.world_edges`.
 The arithmetic follows the numpy formulation operation by
 operation, so results agree with it to the last bits or so (``math`` and numpy's vectorized
 trigonometry may differ by an ulp). ``error_model="numpy"``: a division by zero gives inf/NaN as in
