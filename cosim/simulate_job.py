@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import importlib.metadata
 import logging
 import platform
@@ -19,7 +20,13 @@ log = logging.getLogger(__name__)
 
 
 def package_versions() -> dict[str, str]:
-    """Versions of the packages that shape results (SUMO included)."""
+    """Versions of the packages that shape results (SUMO included); read once per process (a study
+    writes one ``meta.json`` per cell and variant), a fresh dict each call."""
+    return dict(_package_versions())
+
+
+@functools.cache
+def _package_versions() -> dict[str, str]:
     out = {"python": platform.python_version()}
     for name in ("sightline", "eclipse-sumo", "libsumo", "numpy", "shapely", "torch", "pandas", "pyarrow"):
         try:

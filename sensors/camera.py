@@ -225,18 +225,6 @@ def visible_counts(
     )
 
 
-def visible_fraction(
-    cfg: CameraConfig,
-    ego_pose: tuple[float, float, float],
-    target_corners: FloatArray,
-    occluder_edges: FloatArray,
-) -> float:
-    """Share of the target's camera-facing sample points that lie in the horizontal FOV, within range,
-    and whose ground-plane sight line from the camera crosses no occluder edge (E, 2, 2)
-    (:func:`visible_counts`)."""
-    return visible_counts(cfg, ego_pose, target_corners, occluder_edges).fraction
-
-
 def fov_polygon(cfg: CameraConfig, ego_pose: tuple[float, float, float]) -> FloatArray:
     """World polygon (K, 2) of the camera's horizontal field of view out to ``max_range_m`` (for drawing)."""
     cam_x, cam_y, cam_h = mount_pose_world(*ego_pose, cfg.forward_m, cfg.lateral_m, cfg.yaw_rad)
@@ -324,18 +312,15 @@ def may_see_circle(
     return unseen
 
 
-def may_see(
-    cfg: CameraConfig, ego_pose: tuple[float, float, float], target_corners: FloatArray | list[list[float]]
-) -> bool:
-    """Whether :func:`may_see_circle` lets the target with footprint ``target_corners`` (4, 2) through:
-    False only when its visible fraction is surely 0 (every footprint point lies in the corners' circle
-    about their mean)."""
+def footprint_circle(target_corners: FloatArray | list[list[float]]) -> tuple[float, float, float]:
+    """(centre x, centre y, radius) of the circle about a footprint's (4, 2) corner mean through its
+    farthest corner: every footprint point lies inside it (the input of :func:`may_see_circle`)."""
     pts = target_corners if isinstance(target_corners, list) else np.reshape(target_corners, (4, 2)).tolist()
     (x0, y0), (x1, y1), (x2, y2), (x3, y3) = pts
     mx, my = 0.25 * (x0 + x1 + x2 + x3), 0.25 * (y0 + y1 + y2 + y3)
     hyp = math.hypot
     rad = max(hyp(x0 - mx, y0 - my), hyp(x1 - mx, y1 - my), hyp(x2 - mx, y2 - my), hyp(x3 - mx, y3 - my))
-    return may_see_circle(cfg, ego_pose, mx, my, rad) == ""
+    return mx, my, rad
 
 
 STATUS_ORDER = {name: k for k, name in enumerate(CAM_STATUSES[1:])}
@@ -349,7 +334,7 @@ def _unseen(
 
 
 _UNSEEN_BY_STATUS = {status: _unseen(status) for status in CAM_STATUSES[1:]}
-UNSEEN = _UNSEEN_BY_STATUS["out_of_range"]
+"""What a camera reports for a target it could not see, per reason (shared, immutable)."""
 """A target no camera can see (the status of the rig's result says why)."""
 
 
@@ -376,12 +361,6 @@ class Camera:
 
     def __init__(self, cfg: CameraConfig) -> None:
         self.cfg = cfg
-
-    def precheck(
-        self, ego_pose: tuple[float, float, float], cx_m: float, cy_m: float, radius_m: float
-    ) -> str:
-        """:func:`may_see_circle` for this camera."""
-        return may_see_circle(self.cfg, ego_pose, cx_m, cy_m, radius_m)
 
     def resolve_unseen(
         self, ego_pose: tuple[float, float, float], target_corners: FloatArray | None, status: str
@@ -415,18 +394,14 @@ class Camera:
             rng: the sensor generator (draws only when ``noise`` and the target is in view and
                 projects into the image: one uniform, then 4 normals if detected).
             noise: False: detected iff visible fraction >= ``min_visible_fraction``, box exact.
-            prechecked: the caller has seen :meth:`precheck` return "" for this pose and target.
+            prechecked: the caller has seen :func:`may_see_circle` return "" for this pose and target.
             n_building_edges: how many of ``occluder_edges`` are buildings (None: all).
         """
         cfg = self.cfg
         if not prechecked:
-            pre = may_see(cfg, ego_pose, target_corners)
-            if not pre:
-                ring = np.reshape(target_corners, (4, 2))
-                mx, my = ring.mean(axis=0)
-                rad = float(np.hypot(*(ring - (mx, my)).T).max())
-                why = self.resolve_unseen(ego_pose, ring, self.precheck(ego_pose, mx, my, rad))
-                return _unseen(why)
+            pre = may_see_circle(cfg, ego_pose, *footprint_circle(target_corners))
+            if pre:
+                return _UNSEEN_BY_STATUS[self.resolve_unseen(ego_pose, target_corners, pre)]
         counts = visible_counts(cfg, ego_pose, target_corners, occluder_edges, n_building_edges)
         frac = counts.fraction
         why = chain_status(cfg, counts)  # nonempty whenever nothing is seen
@@ -479,7 +454,7 @@ class CameraRig:
     def precheck(
         self, ego_pose: tuple[float, float, float], cx_m: float, cy_m: float, radius_m: float
     ) -> list[str]:
-        """Each camera's :meth:`Camera.precheck`."""
+        """Each camera's :func:`may_see_circle` ("" or why it surely cannot see the target)."""
         return [may_see_circle(cfg, ego_pose, cx_m, cy_m, radius_m) for cfg in self._cfgs]
 
     def unseen(
@@ -512,7 +487,7 @@ class CameraRig:
         results: list[CameraDetection] = []
         for k, (cam, p) in enumerate(zip(self.cameras, pre, strict=True)):
             if p:
-                results.append(_unseen(cam.resolve_unseen(ego_pose, target_corners, p)))
+                results.append(_UNSEEN_BY_STATUS[cam.resolve_unseen(ego_pose, target_corners, p)])
                 continue
             det = cam.observe(
                 ego_pose, target_box_3d, target_corners, occluder_edges, rng, noise, True, n_building_edges

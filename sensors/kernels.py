@@ -7,7 +7,7 @@ Each kernel is the loop form of a documented function elsewhere and is only call
 :func:`sensors.lidar.segment_arrays`, :func:`candidates` (with :func:`fit_rectangle`, :func:`fit_box`,
 :func:`points_to_segments`) by :mod:`sensors.association`, :func:`box_in_camera` and
 :func:`visible_counts`, :func:`fisheye_bbox` and :func:`fisheye_undistort` by :mod:`sensors.camera`,
-:func:`lidar_status_code` (with :func:`target_rays`) by :func:`sensors.lidar.target_status`,
+:func:`lidar_status_code` by :func:`sensors.lidar.target_status`,
 :func:`box_corners` by :func:`sensors.geometry.box_corners`, :func:`occluder_edges` by
 :func:`sensors.pipeline.world_edges`.
 The arithmetic follows the numpy formulation operation by
@@ -546,7 +546,6 @@ def warm_up() -> None:
     scan_returns(r, idx, idx, r[:0], r[:0], 0.0, 0.0, 0.0, 0.1, 5.0, -1)
     valid, px, py = scan_points(r, np.cos(ang), np.sin(ang))
     segment_scan(r, valid, px, py, 0.15, 3.0, 2, 0.45)
-    target_rays(0.0, 0.0, 0.0, box[:4, :2].copy(), edges, np.array([-2]), 1, -2, 8, 0.1, 5.0)
     box_in_camera(0.0, 0.0, 0.0, 0.2, 0.0, 0.0, 0.15, box, 0.01, 5)
     fisheye_bbox(np.array([[0.1, 0.1, 1.0]]), 300.0, 300.0, 400.0, 200.0, np.zeros(4))
     fisheye_undistort(np.array([[410.0, 205.0]]), 300.0, 300.0, 400.0, 200.0, np.zeros(4))
@@ -840,64 +839,6 @@ def _ray_hit(ox: float, oy: float, dx: float, dy: float, e: np.ndarray) -> float
 
 
 @njit(cache=True, error_model="numpy")
-def target_rays(
-    lx: float,
-    ly: float,
-    lh: float,
-    corners: np.ndarray,
-    edges: np.ndarray,
-    owner: np.ndarray,
-    target: int,
-    owner_building: int,
-    n_rays: int,
-    min_range_m: float,
-    max_range_m: float,
-) -> tuple[int, int, int]:
-    """Noise-free rays of a uniform scan (ray k at ``lh + k 2 pi / n_rays``) from (lx, ly) into the
-    angular sector of a target footprint (4, 2): ``(candidates, blocked_by_buildings,
-    blocked_by_vehicles)``, where a candidate hits the target within [min_range_m, max_range_m] and is
-    blocked when an occluder edge (E, 2, 2, owner (E,): ``owner_building`` or a vehicle index; the
-    target's own ``target`` edges are skipped) lies nearer. See ``sensors.lidar.target_status``."""
-    mx = 0.25 * (corners[0, 0] + corners[1, 0] + corners[2, 0] + corners[3, 0])
-    my = 0.25 * (corners[0, 1] + corners[1, 1] + corners[2, 1] + corners[3, 1])
-    mid = math.atan2(my - ly, mx - lx)
-    lo, hi = np.inf, -np.inf
-    for i in range(4):
-        a = math.atan2(corners[i, 1] - ly, corners[i, 0] - lx) - mid
-        a = math.atan2(math.sin(a), math.cos(a))
-        lo, hi = min(lo, a), max(hi, a)
-    res = 2.0 * math.pi / n_rays
-    k0 = math.ceil((mid + lo - lh) / res)
-    k1 = math.floor((mid + hi - lh) / res)
-    seg = np.empty((2, 2))
-    n_cand, n_b, n_v = 0, 0, 0
-    for k in range(k0, k1 + 1):
-        ang = lh + k * res
-        dx, dy = math.cos(ang), math.sin(ang)
-        tt = np.inf
-        for i in range(4):
-            seg[0, 0], seg[0, 1] = corners[i, 0], corners[i, 1]
-            seg[1, 0], seg[1, 1] = corners[(i + 1) % 4, 0], corners[(i + 1) % 4, 1]
-            tt = min(tt, _ray_hit(lx, ly, dx, dy, seg))
-        if not (min_range_m <= tt <= max_range_m):
-            continue
-        n_cand += 1
-        by_building, by_vehicle = False, False
-        for e in range(edges.shape[0]):
-            if owner[e] == target or _ray_hit(lx, ly, dx, dy, edges[e]) >= tt:
-                continue
-            if owner[e] == owner_building:
-                by_building = True
-                break
-            by_vehicle = True
-        if by_building:
-            n_b += 1
-        elif by_vehicle:
-            n_v += 1
-    return n_cand, n_b, n_v
-
-
-@njit(cache=True, error_model="numpy")
 def fisheye_bbox(
     pts: np.ndarray, fx: float, fy: float, cx: float, cy: float, k: np.ndarray
 ) -> tuple[float, float, float, float]:
@@ -967,9 +908,14 @@ def lidar_status_code(
     min_points: int,
 ) -> int:
     """``sensors.lidar.target_status`` in one call, as an index into ``core.tables.LIDAR_STATUSES``
-    (0 detected, 1 out_of_range, 2 occluded_building, 3 occluded_vehicle, 4 too_few_points): the
-    scanner's pose from the ego pose and mount, a target whose outline lies beyond range ruled out, then
-    :func:`target_rays` and the first reason that leaves fewer than ``min_points`` rays."""
+    (0 detected, 1 out_of_range, 2 occluded_building, 3 occluded_vehicle, 4 too_few_points).
+
+    The scanner's pose comes from the ego pose and mount; a target whose outline (4, 2) lies beyond
+    range is out_of_range. Otherwise the noise-free rays of the uniform scan (ray k at
+    ``heading + k 2 pi / n_rays``) that point into the target's angular sector are cast: a candidate
+    hits the target within [min_range_m, max_range_m], and is blocked when an occluder edge (E, 2, 2,
+    ``owner`` (E,): ``owner_building`` or a vehicle index; the target's own ``target`` edges are
+    skipped) lies nearer. The status is the first reason that leaves fewer than ``min_points`` rays."""
     c, s = math.cos(eh), math.sin(eh)
     lx, ly, lh = ex + c * forward_m - s * lateral_m, ey + s * forward_m + c * lateral_m, eh + yaw_rad
     near = np.inf  # distance from the scanner to the target's outline
@@ -981,9 +927,40 @@ def lidar_status_code(
         near = min(near, math.hypot(ax + t * fx - lx, ay + t * fy - ly))
     if near > max_range_m:
         return 1
-    n_cand, n_b, n_v = target_rays(
-        lx, ly, lh, corners, edges, owner, target, owner_building, n_rays, min_range_m, max_range_m
-    )
+    mx = 0.25 * (corners[0, 0] + corners[1, 0] + corners[2, 0] + corners[3, 0])
+    my = 0.25 * (corners[0, 1] + corners[1, 1] + corners[2, 1] + corners[3, 1])
+    mid = math.atan2(my - ly, mx - lx)
+    lo, hi = np.inf, -np.inf
+    for i in range(4):
+        a = math.atan2(corners[i, 1] - ly, corners[i, 0] - lx) - mid
+        a = math.atan2(math.sin(a), math.cos(a))
+        lo, hi = min(lo, a), max(hi, a)
+    res = 2.0 * math.pi / n_rays
+    seg = np.empty((2, 2))
+    n_cand, n_b, n_v = 0, 0, 0
+    for k in range(math.ceil((mid + lo - lh) / res), math.floor((mid + hi - lh) / res) + 1):
+        ang = lh + k * res
+        dx, dy = math.cos(ang), math.sin(ang)
+        tt = np.inf
+        for i in range(4):
+            seg[0, 0], seg[0, 1] = corners[i, 0], corners[i, 1]
+            seg[1, 0], seg[1, 1] = corners[(i + 1) % 4, 0], corners[(i + 1) % 4, 1]
+            tt = min(tt, _ray_hit(lx, ly, dx, dy, seg))
+        if not (min_range_m <= tt <= max_range_m):
+            continue
+        n_cand += 1
+        by_building, by_vehicle = False, False
+        for e in range(edges.shape[0]):
+            if owner[e] == target or _ray_hit(lx, ly, dx, dy, edges[e]) >= tt:
+                continue
+            if owner[e] == owner_building:
+                by_building = True
+                break
+            by_vehicle = True
+        if by_building:
+            n_b += 1
+        elif by_vehicle:
+            n_v += 1
     if n_cand == 0:
         return 4
     if n_cand - n_b - n_v >= min_points:

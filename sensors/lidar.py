@@ -270,7 +270,7 @@ def target_status(
 ) -> str:
     """``lidar_status`` of one target (:data:`core.tables.LIDAR_STATUSES`) from the noise-free scan
     geometry, without casting the whole scan: only the rays pointing into the target's angular
-    sector are cast (:func:`sensors.kernels.target_rays`), against the target's outline (4, 2) and the
+    sector are cast (:func:`sensors.kernels.lidar_status_code`), against the target's outline (4, 2) and the
     occluders ``edges`` (E, 2, 2) with ``edge_owner`` (E,) (:data:`OWNER_BUILDING` or a vehicle index;
     the target's own edges, owner ``target``, are skipped).
 

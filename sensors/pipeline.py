@@ -52,7 +52,7 @@ class _LazyEdges:
     """:func:`world_edges` of one ego, computed on first use (frames without a visible target skip it)."""
 
     def __init__(
-        self, snap: Snapshot, footprints: Footprints, ego: int, radius_m: float, corners: FloatArray | None
+        self, snap: Snapshot, footprints: Footprints, ego: int, radius_m: float, corners: FloatArray
     ):
         self._args = (snap, footprints, ego, radius_m, corners)
         self._value: _Occluders | None = None
@@ -60,16 +60,7 @@ class _LazyEdges:
     def get(self) -> _Occluders:
         if self._value is None:
             self._value = world_edges(*self._args)
-            self._args = (*self._args[:4], self._value[2])
         return self._value
-
-    def corners(self) -> FloatArray:
-        """The snapshot's vehicle corners (N, 4, 2), computed once."""
-        snap, footprints, ego, radius_m, corners = self._args
-        if corners is None:
-            corners = snap.corners()
-            self._args = (snap, footprints, ego, radius_m, corners)
-        return corners
 
 
 _PendingScan = tuple[tuple[float, float, float], "_Occluders | _LazyEdges", tuple[int, int] | None]
@@ -241,7 +232,6 @@ class SensorPipeline:
             pose = poses[i]
             built: _Occluders | None = None
             dets = []
-            n_b = 0  # building edges at the head of the occluder list
             for j in targets:
                 pre = self.rig.precheck(pose, poses[j][0], poses[j][1], half_diag[j])
                 if all(pre):
@@ -250,8 +240,7 @@ class SensorPipeline:
                 if built is None:
                     built = world_edges(snap, self.footprints, i, self._radius_m, all_corners)
                 edges, owner, corners = built
-                n_b = len(edges) - 4 * len(targets)
-                # world_edges lists the buildings first, then the targets' outlines in order
+                n_b = len(edges) - 4 * len(targets)  # buildings first, then the targets' outlines
                 occ = edges[: len(edges) - 4] if len(targets) == 1 else edges[owner != j]
                 box3d = box_points_from_footprint(corners[j], float(snap.height_m[j]))
                 dets.append(self.rig.observe(pose, box3d, corners[j], occ, self.sensor_rng, noise, pre, n_b))
@@ -282,14 +271,19 @@ class SensorPipeline:
                     if m is not None and self._accept(cands[m])
                 }
             for n, j in enumerate(targets):
-                status = self._lidar_status(snap, j, pose, occluders)
+                status = self._lidar_status(snap, j, pose, occluders, all_corners)
                 rows.append(
                     self._row(snap, poses, i, j, dets[n], cands[assoc[n]] if n in assoc else None, status)
                 )
         return rows
 
     def _lidar_status(
-        self, snap: Snapshot, j: int, pose: tuple[float, float, float], occluders: _Occluders | _LazyEdges
+        self,
+        snap: Snapshot,
+        j: int,
+        pose: tuple[float, float, float],
+        occluders: _Occluders | _LazyEdges,
+        corners: FloatArray,
     ) -> str:
         """``lidar_status`` of target ``j`` (:func:`sensors.lidar.target_status`); in a two-car frame
         whose occluders were not needed yet, the building edges alone (the target's outline is skipped
@@ -299,9 +293,8 @@ class SensorPipeline:
             owner = self._building_owner
             if len(edges) != len(owner):
                 owner = np.full(len(edges), OWNER_BUILDING, dtype=np.int64)
-            corners = occluders.corners()
         else:
-            edges, owner, corners = occluders.get() if isinstance(occluders, _LazyEdges) else occluders
+            edges, owner, _ = occluders.get() if isinstance(occluders, _LazyEdges) else occluders
         return target_status(
             self.sensors.lidar, pose, corners[j], j, edges, owner, self.sensors.association.min_fit_points
         )
