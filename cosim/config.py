@@ -111,7 +111,10 @@ class ScenarioConfig(FrozenModel):
         description="Initial speed as a fraction of the vehicle's v_max (default U(0.4, 0.9)).",
     )
     approach_min_s: float = Field(
-        default=2.0, ge=0, description="Both vehicles need at least this long to reach the conflict zone."
+        default=2.0,
+        ge=0,
+        description="Both vehicles need at least this long to reach the conflict zone, whatever the planned "
+        "kind (following pairs: a collision's closest approach comes no earlier).",
     )
     brake_decel_mps2: Uniform = Field(
         default=Uniform(low=1.5, high=3.0), description="Deceleration of the yielding vehicle (near misses)."

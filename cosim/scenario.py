@@ -12,7 +12,10 @@ For each run (all draws from the run's own generators):
        lane centre lines with those profiles) has the planned kind: boxes overlapping by >= 4 cm for a
        collision, staying > ``near_miss_gap_m`` apart for a safe run. A near miss starts from a
        collision geometry and makes one vehicle brake and yield, with the brake onset drawn uniformly
-       among those that leave a gap in (5 cm, ``near_miss_gap_m``).
+       among those that leave a gap in (5 cm, ``near_miss_gap_m``). On crossing and merging pairs, every
+       kind needs both fronts to reach the conflict zone no earlier than ``approach_min_s``: were only
+       collisions held to it, a long approach (a corner hiding both cars for long) would tell the kind.
+       If no try gives the planned kind, the first try's safe-gap candidate is planned as a safe run.
 The label is whatever SUMO then reports; the plan only steers the mix of kinds.
 """
 
@@ -307,6 +310,30 @@ def zone_ends(pair: PathPair, paths: tuple[LanePath, LanePath]) -> tuple[float, 
     return za[1], zb[1]
 
 
+def _late_arrival(
+    pair: PathPair,
+    paths: tuple[LanePath, LanePath],
+    s_a: FloatArray,
+    s_b: FloatArray,
+    approach_min_s: float,
+    dt_s: float,
+) -> NDArray[np.bool_]:
+    """(C,) whether both fronts reach the conflict zone no earlier than ``approach_min_s``.
+
+    ``s_a`` (N,) and ``s_b`` (C, N) are front positions per SUMO step; a front that never reaches the
+    zone within the N steps counts as late. Applied to every planned kind, so how long an approach
+    lasts (and so how long a corner hides a car) says nothing about the kind. ``following`` pairs share
+    the zone from the start: there the closest-approach time alone applies (to collisions).
+    """
+    if pair.kind == "following":
+        return np.ones(len(s_b), dtype=bool)
+    (start_a, _), (start_b, _) = _ordered(pair.conflict_m, pair, paths)
+    first = int(np.ceil(approach_min_s / dt_s - 1e-9))
+    early_a = bool((np.atleast_2d(s_a)[0, :first] >= start_a).any())
+    early_b = (s_b[:, :first] >= start_b).any(axis=1)
+    return ~early_b & (not early_a)
+
+
 def _draw_params(cfg: ScenarioConfig, rng: np.random.Generator) -> DriverParams:
     v_max = cfg.v_max_mps.sample(rng)
     return DriverParams(
@@ -369,19 +396,25 @@ def sample_run(
         if predicted is None:  # pragma: no cover - the full horizon always predicts
             continue
         pred = predicted
-        collide = (pred.t_closest_s >= scenario.approach_min_s) & (pred.robust_gap_m < -COLLISION_MARGIN_M)
-        safe = pred.gap_m > scenario.near_miss_gap_m + 0.05
+        late = _late_arrival(pair, paths, s_a, s_b, scenario.approach_min_s, dt_s)
+        collide = (
+            late & (pred.t_closest_s >= scenario.approach_min_s) & (pred.robust_gap_m < -COLLISION_MARGIN_M)
+        )
+        # the fallback (used only if no try gives the planned kind) needs a safe gap, not a late arrival
+        apart = pred.gap_m > scenario.near_miss_gap_m + 0.05
+        safe = late & apart
         # the start check only matters when some candidate could be used
-        if (collide.any() and planned != "safe") or (safe.any() and (planned == "safe" or fallback is None)):
+        if (collide.any() and planned != "safe") or (apart.any() and (planned == "safe" or fallback is None)):
             start_ok = _start_gap(pair, s_a[:1], s_b[:, :1], paths, scenario) > 0.1
             collide &= start_ok
             safe &= start_ok
+            apart &= start_ok
         brake: BrakePlan | None = None
         yielding = -1
         ok = np.flatnonzero(safe if planned == "safe" else collide)
         if len(ok) == 0:
-            if fallback is None and np.any(safe):
-                pick = int(scenario_rng.choice(np.flatnonzero(safe)))
+            if fallback is None and np.any(apart):
+                pick = int(scenario_rng.choice(np.flatnonzero(apart)))
                 # built only if no try succeeds (it draws nothing more, so the draws are unchanged)
                 fallback = partial(
                     _fallback_plan,

@@ -13,6 +13,11 @@
 # with the mode one-hot, so it has seen onboard, cooperative and unobserved frames and knows which is
 # which. (Trained on V2V-only data without the one-hot, the model never sees an unobserved track: in
 # a trial it warned on every ego-only and reference run at frame 7, whatever it saw, so WTL ~ 0.)
+# It is trained on whole tracks (window anchor full), every frame labelled with the run's outcome, so
+# every frame the evaluation scores was supervised: with the default 15-frame window before the event,
+# the unsupervised early frames of these long approaches fired at random (WTL -0.06 s in a trial).
+# The warning time lost cannot exceed the first-sight delay: without buildings the 8 m camera range
+# shows the other car 2.07 s before impact (mean), with them 0.98 s, so at most ~1.1 s.
 # About 4 minutes on 2 cores (1 minute with runs 50 and train_runs 75).
 #
 #   sightline study run paper_occlusion --out studies_out/paper_occlusion
@@ -38,7 +43,7 @@ model:
   retrain: per_network
   train_runs: 300
   config:
-    data: {mode_onehot: true}
+    data: {mode_onehot: true, window: {anchor: full}}
     model: {hidden: 32}
     train: {epochs: 40, batch_size: 32}
 evaluation:

@@ -329,3 +329,35 @@ def test_bench_reports_failed_runs(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(runner, "_drive", broken)
     bad = bench_simulate(resolve_network("cross4"), cfg, 2, 0, sensing=False, repeat=1)
     assert bad.failed_runs == 2
+
+
+@pytest.mark.parametrize("planned", ["collision", "safe"])
+def test_every_planned_kind_reaches_the_conflict_zone_no_earlier_than_approach_min(planned: str) -> None:
+    """Regression: only collisions were held to ``approach_min_s``, so on paper_occlusion safe runs
+    came into sight at median frame 12 and collisions at 21: a long-hidden approach told the kind."""
+    from cosim.runner import run_generators, sumo_step_s
+
+    shares = {"collision": (1.0, 0.0), "safe": (0.0, 0.0)}[planned]
+    cfg = SimulateConfig.model_validate(
+        {
+            "scenario": {
+                "collision_share": shares[0],
+                "near_miss_share": shares[1],
+                "encounters": ["crossing"],
+                "approach_min_s": 3.0,
+            }
+        }
+    )
+    pairs = conflicting_pairs(enumerate_paths(load_network(resolve_network("paper_occlusion"))), 0.192)
+    dt = sumo_step_s(cfg)
+    for run in range(8):
+        rngs = run_generators(11, run)
+        plan = scenario.sample_run(pairs, cfg.scenario, cfg.sim, dt, rngs["scenario"], rngs["driver"])
+        assert plan.planned_kind == planned
+        paths = (plan.vehicles[0].path, plan.vehicles[1].path)
+        zones = scenario._ordered(plan.pair.conflict_m, plan.pair, paths)
+        for veh, (zone_start, _) in zip(plan.vehicles, zones, strict=True):
+            front = veh.depart_pos_m + scenario.distance_travelled(veh.speeds_mps, dt)
+            first_in = int(np.argmax(front >= zone_start))
+            assert front[first_in] >= zone_start
+            assert first_in * dt >= cfg.scenario.approach_min_s - 1e-9, (run, veh.id)
