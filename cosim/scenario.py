@@ -330,8 +330,10 @@ def _late_arrival(
     (start_a, _), (start_b, _) = _ordered(pair.conflict_m, pair, paths)
     first = int(np.ceil(approach_min_s / dt_s - 1e-9))
     early_a = bool((np.atleast_2d(s_a)[0, :first] >= start_a).any())
-    early_b = (s_b[:, :first] >= start_b).any(axis=1)
-    return ~early_b & (not early_a)
+    if early_a:
+        return np.zeros(len(s_b), dtype=bool)
+    late_b: NDArray[np.bool_] = ~(s_b[:, :first] >= start_b).any(axis=1)
+    return late_b
 
 
 def _draw_params(cfg: ScenarioConfig, rng: np.random.Generator) -> DriverParams:
