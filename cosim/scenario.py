@@ -332,8 +332,7 @@ def _late_arrival(
     early_a = bool((np.atleast_2d(s_a)[0, :first] >= start_a).any())
     if early_a:
         return np.zeros(len(s_b), dtype=bool)
-    late_b: NDArray[np.bool_] = ~(s_b[:, :first] >= start_b).any(axis=1)
-    return late_b
+    return np.logical_not(np.any(s_b[:, :first] >= start_b, axis=1))
 
 
 def _draw_params(cfg: ScenarioConfig, rng: np.random.Generator) -> DriverParams:
