@@ -263,6 +263,15 @@ class SumoSession:
         for vid, v in speeds_mps.items():
             vehicle.setSpeed(vid, float(v))
 
+    def _state_time_s(self, clock_s: float) -> float:
+        """The time SUMO's own outputs (FCD, collision output, SSM) give the state a step just made.
+
+        After ``simulationStep()`` the clock already reads the next step's time: the positions read
+        then are the ones SUMO writes under ``clock - step length`` (checked in test_cosim_sumo against
+        ``--fcd-output``). Whole milliseconds, as SUMO keeps time.
+        """
+        return (round(clock_s * 1000.0) - round(self.dt_s * 1000.0)) / 1000.0
+
     def step(self, full: bool = True) -> StepState:
         """Advance one step and read every tracked vehicle (body centre, heading CCW from +x).
 
@@ -299,7 +308,7 @@ class SumoSession:
             speeds = [math.nan] * len(present)
         self._ids = present
         return StepState(
-            simulation.getTime(),
+            self._state_time_s(simulation.getTime()),
             present,
             tuple(xs),
             tuple(ys),

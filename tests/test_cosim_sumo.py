@@ -14,6 +14,7 @@ from cosim.config import SimulateConfig, load_simulate_config
 from cosim.driver import DriverParams
 from cosim.networks import build_network, load_network, resolve_network
 from cosim.paths import conflicting_pairs, enumerate_paths
+from cosim.runner import sumo_step_s
 from cosim.session import SumoSession, VehicleSpec
 from studies.cli import main
 from tests.oracles import speed_profile
@@ -260,7 +261,7 @@ def test_pruned_prediction_keeps_every_decision() -> None:
 
 def test_unplannable_collision_falls_back_to_a_safe_plan(monkeypatch: pytest.MonkeyPatch) -> None:
     """With no usable collision start, the first try's safe candidate is planned (built lazily at the end)."""
-    from cosim.runner import run_generators, sumo_step_s
+    from cosim.runner import run_generators
 
     cfg = SimulateConfig.model_validate(
         {"scenario": {"collision_share": 1.0, "near_miss_share": 0.0, "approach_min_s": 1000.0}}
@@ -335,7 +336,7 @@ def test_bench_reports_failed_runs(monkeypatch: pytest.MonkeyPatch) -> None:
 def test_every_planned_kind_reaches_the_conflict_zone_no_earlier_than_approach_min(planned: str) -> None:
     """Regression: only collisions were held to ``approach_min_s``, so on paper_occlusion safe runs
     came into sight at median frame 12 and collisions at 21: a long-hidden approach told the kind."""
-    from cosim.runner import run_generators, sumo_step_s
+    from cosim.runner import run_generators
 
     shares = {"collision": (1.0, 0.0), "safe": (0.0, 0.0)}[planned]
     cfg = SimulateConfig.model_validate(
@@ -361,3 +362,37 @@ def test_every_planned_kind_reaches_the_conflict_zone_no_earlier_than_approach_m
             first_in = int(np.argmax(front >= zone_start))
             assert front[first_in] >= zone_start
             assert first_in * dt >= cfg.scenario.approach_min_s - 1e-9, (run, veh.id)
+
+
+def test_recorded_times_are_sumo_output_times(tmp_path: Path) -> None:
+    """Regression (one clock): every recorded time is the time SUMO's own outputs give that state. The
+    frames' body centres equal ``--fcd-output``'s front bumpers moved back half a length at the frame's
+    ``time_s``, and ``collision_time_s`` is ``--collision-output``'s time (both were one step late)."""
+    import xml.etree.ElementTree as ET
+
+    from cosim.runner import SimContext, simulate_run
+
+    cfg = SimulateConfig.model_validate({"scenario": {"collision_share": 1.0, "near_miss_share": 0.0}})
+    ctx = SimContext.create(resolve_network("cross4"), cfg, 7, sensing=False)
+    fcd, hits = tmp_path / "fcd.xml", tmp_path / "collisions.xml"
+    v = cfg.scenario.vehicle
+    extra = ["--fcd-output", str(fcd), "--precision", "6", "--collision-output", str(hits)]
+    with SumoSession(ctx.network.net_file, sumo_step_s(cfg), v.length_m, v.width_m, v.height_m, extra) as s:
+        result = simulate_run(ctx, s, 0)
+    assert result.run["collision"], result.run["status"]
+    front = {
+        (round(float(step.get("time")), 3), veh.get("id")): (
+            float(veh.get("x")),
+            float(veh.get("y")),
+            np.deg2rad(90.0 - float(veh.get("angle"))),
+        )
+        for step in ET.parse(fcd).getroot()
+        for veh in step
+    }
+    assert result.frames
+    for row in result.frames:
+        fx, fy, h = front[(round(row["time_s"], 3), row["ego_id"])]
+        assert abs(fx - 0.5 * v.length_m * np.cos(h) - row["ego_x_m"]) < 1e-4
+        assert abs(fy - 0.5 * v.length_m * np.sin(h) - row["ego_y_m"]) < 1e-4
+    times = [float(c.get("time")) for c in ET.parse(hits).getroot()]
+    assert times and abs(times[0] - result.run["collision_time_s"]) < 1e-9
