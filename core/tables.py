@@ -80,8 +80,17 @@ RUN_PLAN_COLUMNS = (
 RUN_SENSING_COLUMNS = ("occlusion_enabled", *(f"{vid}_v2v_equipped" for vid in VEHICLE_IDS))
 """Sensing flags, only in runs with sensed frames: buildings on, each vehicle's own V2V equipment."""
 
-RUN_OUTCOME_COLUMNS = ("sumo_collision", "geom_collision", "min_gap_m", "duration_s")
-"""The two collision checks, the smallest box gap and the simulated time."""
+RUN_OUTCOME_COLUMNS = (
+    "sumo_collision",
+    "geom_collision",
+    "min_gap_m",
+    "duration_s",
+    "min_ttc_s",
+    "pet_s",
+    "max_drac_mps2",
+)
+"""The two collision checks, the smallest box gap, the simulated time, and the SSM measures
+(``cosim.conflicts``: minimum TTC, PET, maximum DRAC over every SUMO step; NaN where none applies)."""
 
 RUN_COLUMNS = RUN_KEY_COLUMNS + RUN_PLAN_COLUMNS + RUN_SENSING_COLUMNS + RUN_OUTCOME_COLUMNS
 """``runs.parquet``, in column order (a run row holds the ones that apply to it, in this order)."""
@@ -109,7 +118,14 @@ GT_GEOMETRY_COLUMNS = ("gt_d_m", "gt_theta_rad")
 GT_MOTION_COLUMNS = ("gt_psi_rad", "gt_v_mps")
 """The relative motion (psi, v) on the true centres; NaN on a track's first frame."""
 
-GT_FRAME_COLUMNS = FRAME_KEY_COLUMNS + POSE_COLUMNS + GT_GEOMETRY_COLUMNS
+GT_CONFLICT_COLUMNS = ("gt_ttc_s", "gt_drac_mps2")
+"""The SSM TTC and DRAC of the pair at the frame (``cosim.conflicts``; NaN where none applies), the
+same for both egos."""
+
+GT_BASE_COLUMNS = FRAME_KEY_COLUMNS + POSE_COLUMNS + GT_GEOMETRY_COLUMNS
+"""What readers of ground truth need (data written before the conflict columns has these)."""
+
+GT_FRAME_COLUMNS = GT_BASE_COLUMNS + GT_CONFLICT_COLUMNS
 """A ground-truth-only frame (``simulate --no-sensors``); the first columns of every layout."""
 
 GT_ROW_KEYS = GT_FRAME_COLUMNS[1:]

@@ -92,7 +92,8 @@ class ScenarioConfig(FrozenModel):
     near_miss_gap_m: float = Field(
         default=0.40,
         gt=0,
-        description="A non-collision run whose boxes came closer than this is a near miss.",
+        description="Planning only: a planned near miss brakes to a box gap below this, a planned safe run "
+        "stays above it (the label comes from the conflict measures, ``conflicts``).",
     )
     encounters: tuple[Literal["crossing", "merging", "following"], ...] = Field(
         default=("crossing", "merging", "following"), min_length=1, description="Path-pair kinds to sample."
@@ -148,11 +149,31 @@ class OcclusionConfig(FrozenModel):
     size_m: float = Field(default=4.0, gt=0, description="Generated buildings: side length, m.")
 
 
+class ConflictConfig(FrozenModel):
+    """When a run without a collision is a near miss: any SSM measure past its threshold
+    (:mod:`cosim.conflicts`; SUMO's SSM device logs an encounter from TTC < 3 s, DRAC > 3 m/s2 or
+    PET < 2 s, far looser than a conflict a driver would call close).
+
+    Defaults from the traffic-conflict literature: TTC below 1.5 s marks a serious conflict in the
+    Swedish Traffic Conflict Technique (Hyden 1987); PET below 1 s is Allen et al.'s (1978) conflict
+    level; DRAC above 3.35 m/s2 is the AASHTO comfortable-braking limit Archer (2005) uses as the
+    conflict threshold. Times are kept as published: at QCar scale the cars are slower but so short
+    that the times stay comparable.
+    """
+
+    near_miss_ttc_s: float = Field(1.5, gt=0, description="Near miss if the run's minimum TTC is below this.")
+    near_miss_pet_s: float = Field(1.0, gt=0, description="Near miss if the run's PET is below this.")
+    near_miss_drac_mps2: float = Field(
+        3.35, gt=0, description="Near miss if the run's maximum DRAC exceeds this."
+    )
+
+
 class SimulateConfig(FrozenModel):
     """Everything a ``simulate`` call needs besides the network, run count and seed."""
 
     sim: SimConfig = SimConfig()
     scenario: ScenarioConfig = ScenarioConfig()
+    conflicts: ConflictConfig = ConflictConfig()
     occlusion: OcclusionConfig = OcclusionConfig()
     sensors: SensorsConfig = SensorsConfig()
     v2v: V2VConfig = V2VConfig()

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from core.tables import GT_FRAME_COLUMNS, RUNS_FILE, VEHICLE_IDS
+from core.tables import GT_BASE_COLUMNS, RUNS_FILE, VEHICLE_IDS
 from cosim.errors import DataError
 from cosim.networks import build_network, load_network
 from cosim.paths import enumerate_paths
@@ -29,7 +29,7 @@ def _indent_write(root: ET.Element, path: Path) -> None:
 def export_run(data: Path, run_id: int, out: Path) -> Path:
     """Write the SUMO scenario of run ``run_id`` of folder ``data`` into ``out``; returns the .sumocfg."""
     plan = [f"{vid}_{name}" for vid in VEHICLE_IDS for name in ("route", "depart_pos_m")]
-    recording = open_recording(data, ("run_id", *plan), GT_FRAME_COLUMNS)
+    recording = open_recording(data, ("run_id", *plan), GT_BASE_COLUMNS)
     runs = recording.files.runs
     row = runs[runs["run_id"] == run_id]
     if row.empty:

@@ -37,6 +37,7 @@ class LanePath:
         xy_m: (K, 2) centre-line points at ``s_m``.
         heading_rad: (K,) driving direction at ``s_m`` (counter-clockwise from +x).
         first_lane_length_m: length of the first lane (departure positions must lie on it).
+        lane_starts_m: arc position where each of ``lanes`` starts (empty: not known).
     """
 
     id: str
@@ -47,6 +48,7 @@ class LanePath:
     xy_m: FloatArray = field(repr=False)
     heading_rad: FloatArray = field(repr=False)
     first_lane_length_m: float
+    lane_starts_m: tuple[float, ...] = ()
     _grid: _ArcGrid = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -244,6 +246,7 @@ def enumerate_paths(net: Network) -> list[LanePath]:
                 dict.fromkeys(net.lanes[lid].edge_id for lid in lanes if not net.lanes[lid].internal)
             )
             first = net.lanes[lanes[0]]
+            starts = np.concatenate([[0.0], np.cumsum([net.lanes[lid].length_m for lid in lanes])[:-1]])
             paths.append(
                 LanePath(
                     id=f"{lanes[0]}->{lanes[-1]}",
@@ -254,6 +257,7 @@ def enumerate_paths(net: Network) -> list[LanePath]:
                     xy_m=xy,
                     heading_rad=heading,
                     first_lane_length_m=first.length_m,
+                    lane_starts_m=tuple(float(x) for x in starts),
                 )
             )
             return

@@ -16,7 +16,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from core.config import format_validation_error
-from core.tables import GT_FRAME_COLUMNS, META_FILE, DataFolderFiles, open_data_folder
+from core.tables import GT_BASE_COLUMNS, META_FILE, DataFolderFiles, open_data_folder
 from cosim.config import SimulateConfig, VehicleConfig
 from cosim.errors import DataError
 from cosim.networks import NetworkSource, resolve_network
@@ -34,7 +34,7 @@ class Recording:
 
 
 def open_recording(
-    data: Path, runs_required: Sequence[str] = ("run_id",), frames_required: Sequence[str] = GT_FRAME_COLUMNS
+    data: Path, runs_required: Sequence[str] = ("run_id",), frames_required: Sequence[str] = GT_BASE_COLUMNS
 ) -> Recording:
     """Read the data folder ``data`` (every column; the ``*_required`` ones must be there) and resolve
     its config and network from ``meta.json``. Problems are one-line :class:`DataError` naming the file."""

@@ -22,6 +22,8 @@ from core.pool import process_pool
 from core.tables import GT_ROW_KEYS
 from cosim.buildings import corner_buildings
 from cosim.config import SimulateConfig
+from cosim.conflicts import ConflictArea, Measures, conflict_area, ssm_measures
+from cosim.driver import distance_travelled
 from cosim.errors import SimulationError
 from cosim.networks import Network, NetworkSource, load_network
 from cosim.paths import PathPair, conflicting_pairs, enumerate_paths
@@ -70,6 +72,16 @@ class SimContext:
     config: SimulateConfig
     seed: int
     sensing: bool = True
+    _areas: dict[tuple[str, str], ConflictArea | None] = field(default_factory=dict, repr=False)
+
+    def conflict_area(self, plan: RunPlan) -> ConflictArea | None:
+        """The SSM conflict area of the plan's pair for its vehicles' order (computed once per order)."""
+        paths = (plan.vehicles[0].path, plan.vehicles[1].path)
+        key = (paths[0].id, paths[1].id)
+        if key not in self._areas:
+            veh = self.config.scenario.vehicle
+            self._areas[key] = conflict_area(plan.pair, paths, veh.length_m, veh.width_m)
+        return self._areas[key]
 
     @staticmethod
     def create(src: NetworkSource, config: SimulateConfig, seed: int, sensing: bool = True) -> SimContext:
@@ -111,9 +123,11 @@ def _plan_row(plan: RunPlan) -> dict[str, Any]:
     return row
 
 
-def _gt_rows(frames: Sequence[tuple[int, StepState]]) -> list[dict[str, Any]]:
+def _gt_rows(
+    frames: Sequence[tuple[int, StepState]], conflicts: dict[int, tuple[float, float]] | None = None
+) -> list[dict[str, Any]]:
     """Ground-truth rows of several frames, one per (frame, ordered (ego, target) pair), in order; keys
-    :data:`core.tables.GT_ROW_KEYS`.
+    :data:`core.tables.GT_ROW_KEYS`. ``conflicts`` maps a frame to the pair's (TTC s, DRAC m/s2).
 
     The relative geometry is ``sensors.geometry.world_to_ego`` + ``range_bearing`` (eqs. 5-7) computed
     for all rows at once: the same element-wise operations, so the same values as frame by frame.
@@ -127,6 +141,8 @@ def _gt_rows(frames: Sequence[tuple[int, StepState]]) -> list[dict[str, Any]]:
     ]
     if not keys:
         return []
+    nan_pair = (math.nan, math.nan)
+    conflicts = conflicts or {}
     ex, ey, eh, tx, ty = (
         np.array(vals)
         for vals in zip(
@@ -156,6 +172,7 @@ def _gt_rows(frames: Sequence[tuple[int, StepState]]) -> list[dict[str, Any]]:
                     st.speed_mps[t],
                     dk,
                     tk,
+                    *conflicts.get(frame, nan_pair),
                 ),
                 strict=True,
             )
@@ -208,6 +225,9 @@ def _empty_outcome() -> dict[str, Any]:
         "sumo_collision": False,
         "geom_collision": False,
         "min_gap_m": float("nan"),
+        "min_ttc_s": float("nan"),
+        "pet_s": float("nan"),
+        "max_drac_mps2": float("nan"),
     }
 
 
@@ -276,12 +296,14 @@ def _drive(
                 frame_states.append((frame, state))
             if sumo_hit_step >= 0 or _cleared(state, departs, last, length) or len(state.ids) < 2:
                 break
+    measures = _conflict_measures(ctx, plan, n + 1, dt)
+    by_frame = {f: (float(measures.ttc_s[f * k]), float(measures.drac_mps2[f * k])) for f, _ in frame_states}
     # ground-truth rows of all frames at once; the sensor columns, when any, row by row beside them
-    frames = _gt_rows(frame_states)
+    frames = _gt_rows(frame_states, by_frame)
     if pipeline is not None:
         frames = [{**b, **e} for b, e in zip(frames, extras, strict=True)]
     collided = sumo_hit_step >= 0
-    kind = "collision" if collided else ("near_miss" if min_gap < near_m else "safe")
+    kind = "collision" if collided else ("near_miss" if _is_near_miss(measures, cfg) else "safe")
     n_frames = len({f["frame"] for f in frames})
     outcome = {
         "kind": kind,
@@ -293,8 +315,36 @@ def _drive(
         "geom_collision": geom_hit_step >= 0,
         "min_gap_m": 0.0 if geom_hit_step >= 0 else min_gap,
         "duration_s": (n + 1) * dt,
+        "min_ttc_s": measures.min_ttc_s,
+        "pet_s": measures.pet_s,
+        "max_drac_mps2": measures.max_drac_mps2,
     }
     return outcome, frames
+
+
+def _conflict_measures(ctx: SimContext, plan: RunPlan, n_steps: int, dt: float) -> Measures:
+    """SSM measures of the ``n_steps`` states after insertion, from the planned speeds: SUMO moves each
+    car by exactly its commanded speed times the step (speed mode 32), so the front's arc position is
+    the departure position plus ``dt * cumsum(v)`` (checked against ``getDistance`` in test_conflicts)."""
+    veh = ctx.config.scenario.vehicle
+    v = np.stack([p.speeds_mps[:n_steps] for p in plan.vehicles])
+    s = np.stack([p.depart_pos_m + distance_travelled(p.speeds_mps[:n_steps], dt) for p in plan.vehicles])
+    time_s = (np.arange(n_steps, dtype=np.float64) + 1.0) * dt
+    area = ctx.conflict_area(plan)
+    if area is None:
+        nan = np.full(n_steps, np.nan)
+        return Measures(nan, nan, math.nan)
+    return ssm_measures(area, s, v, time_s, veh.length_m)
+
+
+def _is_near_miss(m: Measures, cfg: SimulateConfig) -> bool:
+    """Any SSM measure past its threshold (:class:`cosim.config.ConflictConfig`); NaN never counts."""
+    c = cfg.conflicts
+    return bool(
+        m.min_ttc_s < c.near_miss_ttc_s
+        or m.pet_s < c.near_miss_pet_s
+        or m.max_drac_mps2 > c.near_miss_drac_mps2
+    )
 
 
 SKIP_MARGIN_M = 1e-6

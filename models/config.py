@@ -57,8 +57,14 @@ class DataConfig(FrozenModel):
 
     Times (``label.horizon_s``, TTA) are frames times the frame period of the data itself
     (:attr:`models.tables.DataFolder.frame_dt_s`), so no rate is configured here.
+
+    ``features="gt"`` trains and scores the model on the ground-truth relative geometry
+    (``gt_d_m, gt_theta_rad, gt_psi_rad, gt_v_mps``) at every frame, as if the target were always
+    observed exactly: the **oracle**, whose gap to the same model on ``"fused"`` (the perceived
+    features, the default) is what perception costs.
     """
 
+    features: Literal["fused", "gt"] = "fused"
     angles: Literal["raw", "sincos"] = "sincos"
     mode_onehot: bool = False
     message_age: bool = False

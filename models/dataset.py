@@ -20,11 +20,19 @@ import numpy as np
 import pandas as pd
 import torch
 
+from core.tables import FEATURE_COLUMNS, GT_GEOMETRY_COLUMNS, GT_MOTION_COLUMNS
 from models.config import DataConfig
 from models.errors import DataTableError, ModelsError
 from models.tables import MODES, DataFolder
 
 MODE_CODES = {m: i for i, m in enumerate(MODES)}
+
+FEATURE_SOURCES: dict[str, tuple[str, ...]] = {
+    "fused": FEATURE_COLUMNS,
+    "gt": (*GT_GEOMETRY_COLUMNS, *GT_MOTION_COLUMNS),
+}
+"""Frame columns of eq. (11)'s four features per ``data.features`` (the oracle reads the truth, with
+every frame observed)."""
 
 
 def channel_names(cfg: DataConfig) -> list[str]:
@@ -169,17 +177,21 @@ def build_tracks(data: DataFolder, cfg: DataConfig) -> TrackSet:
     keys = frames.iloc[starts][["run_id", "ego_id", "target_id"]].reset_index(drop=True)
     keys["collision"] = runs.loc[keys["run_id"], "collision"].to_numpy(dtype=bool)
     keys["collision_frame"] = runs.loc[keys["run_id"], "collision_frame"].to_numpy(dtype=np.int64)
-    mode = frames["mode"].map(MODE_CODES).to_numpy(dtype=np.int8)
-    age = frames["v2v_age_s"].to_numpy() if "v2v_age_s" in frames.columns else np.zeros(len(frames))
-    raw = raw_channels(
-        frames["d_m"].to_numpy(),
-        frames["theta_rad"].to_numpy(),
-        frames["psi_rad"].to_numpy(),
-        frames["v_mps"].to_numpy(),
-        mode,
-        age,
-        cfg,
+    columns = FEATURE_SOURCES[cfg.features]
+    missing = [c for c in columns if c not in frames.columns]
+    if missing:
+        raise DataTableError(
+            f"frames.parquet: missing column {missing[0]!r} (needed by data.features={cfg.features}; "
+            "ground-truth motion is written by a sensed simulate)"
+        )
+    mode: np.ndarray = (
+        np.full(len(frames), MODE_CODES["ego"], dtype=np.int8)
+        if cfg.features == "gt"
+        else frames["mode"].map(MODE_CODES).to_numpy(dtype=np.int8)
     )
+    age = frames["v2v_age_s"].to_numpy() if "v2v_age_s" in frames.columns else np.zeros(len(frames))
+    d, theta, psi, v = (frames[c].to_numpy() for c in columns)
+    raw = raw_channels(d, theta, psi, v, mode, age, cfg)
     held = hold_forward(raw, track, n_held(cfg))
     frame = frames["frame"].to_numpy(dtype=np.int64)
     row_collision = keys["collision"].to_numpy()[track] if len(track) else np.zeros(0, dtype=bool)

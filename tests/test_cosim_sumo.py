@@ -37,8 +37,16 @@ def test_all_kinds_present(cross4_gt_200: Rows) -> None:
     kinds = {r["kind"] for r in runs}
     assert kinds == {"safe", "near_miss", "collision"}
     near = [r for r in runs if r["kind"] == "near_miss"]
-    # a near miss came within 0.4 m; a gap of 0 only where SUMO missed a contact the geometry saw
-    assert all(r["min_gap_m"] < 0.40 and (r["min_gap_m"] > 0.0 or r["geom_collision"]) for r in near)
+    # a near miss is a conflict measure past its threshold (ConflictConfig defaults), nothing else
+    c = SimulateConfig().conflicts
+
+    def past(r: dict[str, Any]) -> bool:
+        return bool(r["min_ttc_s"] < c.near_miss_ttc_s or r["pet_s"] < c.near_miss_pet_s) or bool(
+            r["max_drac_mps2"] > c.near_miss_drac_mps2
+        )
+
+    assert near and all(past(r) for r in near)
+    assert not any(past(r) for r in runs if r["kind"] == "safe")
     assert any(r["planned_kind"] == "near_miss" and not np.isnan(r["v0_brake_time_s"]) for r in near) or any(
         not np.isnan(r["v1_brake_time_s"]) for r in near
     )

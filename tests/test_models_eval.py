@@ -109,3 +109,21 @@ def test_bad_inputs_are_models_errors(tables) -> None:  # type: ignore[no-untype
         build_config(sets=["model.hiddn=3"])
     with pytest.raises(TrainConfigError, match=r"train\.epochs"):
         build_config(sets=["train.epochs=many"])
+
+
+def test_oracle_features_read_the_ground_truth_at_every_frame() -> None:
+    """``data.features=gt`` (the oracle): channels are the true geometry, every frame observed, even the
+    frames the fused features miss; the default reads the fused columns with their gaps."""
+    runs, frames = synthetic_tables(4, seed=3, dropout=0.3, n_frames=20)
+    data = validate_tables(runs, frames)
+    raw = build_config(sets=["data.angles=raw"])
+    fused = build_tracks(data, raw.data)
+    oracle = build_tracks(data, build_config(sets=["data.angles=raw", "data.features=gt"]).data)
+    assert (fused.mode == 2).any() and (oracle.mode == 0).all()
+    np.testing.assert_array_equal(oracle.held[:, 0], data.frames["gt_d_m"].to_numpy())
+    np.testing.assert_array_equal(oracle.held[:, 1], data.frames["gt_theta_rad"].to_numpy())
+    seen = fused.mode != 2
+    np.testing.assert_array_equal(fused.held[seen, 0], data.frames["d_m"].to_numpy()[seen])
+    without = frames.drop(columns=["gt_v_mps"])
+    with pytest.raises(DataTableError, match="gt_v_mps"):
+        build_tracks(validate_tables(runs, without), build_config(sets=["data.features=gt"]).data)

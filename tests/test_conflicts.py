@@ -1,0 +1,165 @@
+"""SSM measures (cosim/conflicts.py): analytic cases on hand-built paths, the planned arc positions
+against SUMO's odometer, and the measures against SUMO's own SSM device driven through TraCI."""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.conflicts import conflict_area, ssm_measures
+from cosim.paths import LanePath, PathPair
+
+L_M, W_M = 0.425, 0.192
+
+
+def _straight(name: str, start: tuple[float, float], heading_rad: float, length_m: float) -> LanePath:
+    s = np.linspace(0.0, length_m, int(length_m / 0.02) + 1)
+    xy = np.stack([start[0] + s * math.cos(heading_rad), start[1] + s * math.sin(heading_rad)], axis=1)
+    return LanePath(
+        name, (name,), (name,), 0, s, xy, np.full(len(s), heading_rad), length_m, lane_starts_m=(0.0,)
+    )
+
+
+def _pair(a: LanePath, b: LanePath, kind: str) -> PathPair:
+    whole = ((0.0, a.length_m), (0.0, b.length_m))
+    return PathPair(a, b, kind, whole, whole)
+
+
+def test_perpendicular_crossing_area_ttc_and_pet_analytic() -> None:
+    # a eastbound along y=0 from x=-10, b northbound along x=0 from y=-10: they cross at arc 10 on both
+    a = _straight("a", (-10.0, 0.0), 0.0, 20.0)
+    b = _straight("b", (0.0, -10.0), math.pi / 2, 20.0)
+    area = conflict_area(_pair(a, b, "crossing"), (a, b), L_M, W_M)
+    assert area is not None and area.kind == "crossing"
+    np.testing.assert_allclose(area.entry_m, (10.0 - W_M / 2,) * 2, atol=1e-9)
+    np.testing.assert_allclose(area.exit_m, (10.0 + W_M / 2 + L_M,) * 2, atol=1e-9)
+    # constant 1 m/s; a 2.0 m, b 2.2 m before their entries: a leads, b enters (2.2 s) before a has left
+    # (2.0 + W + L = 2.617 s), so a collision is predicted and TTC is b's time to the entry
+    entry = area.entry_m[0]
+    t = np.array([0.0, 0.1])
+    s = np.array([[entry - 2.0, entry - 1.9], [entry - 2.2, entry - 2.1]])
+    v = np.ones((2, 2))
+    m = ssm_measures(area, s, v, t, L_M)
+    np.testing.assert_allclose(m.ttc_s, [2.2, 2.1], atol=1e-12)
+    # b 3.0 m back: a has left at 2.617 s, b enters at 3.0 s: no TTC, PET 3.0 - 2.617 from the positions
+    dt = 0.01
+    t = np.arange(0, 600, dtype=np.float64) * dt
+    s = np.stack([entry - 2.0 + t, entry - 3.0 + t])
+    m = ssm_measures(area, s, np.ones_like(s), t, L_M)
+    assert np.isnan(m.ttc_s).all()
+    assert m.pet_s == pytest.approx(3.0 - (2.0 + W_M + L_M), abs=1e-9)
+
+
+def test_following_ttc_and_drac_analytic() -> None:
+    a = _straight("a", (0.0, 0.0), 0.0, 30.0)
+    area = conflict_area(_pair(a, a, "following"), (a, a), L_M, W_M)
+    assert area is not None and area.kind == "following"
+    s = np.array([[5.0], [3.0]])
+    v = np.array([[1.0], [2.0]])
+    m = ssm_measures(area, s, v, np.zeros(1), L_M)
+    gap = 5.0 - L_M - 3.0
+    assert m.ttc_s[0] == pytest.approx(gap / 1.0)
+    assert m.drac_mps2[0] == pytest.approx(0.5 * 1.0**2 / gap)
+    # the leader faster: no TTC, no deceleration needed
+    m = ssm_measures(area, s, v[::-1], np.zeros(1), L_M)
+    assert np.isnan(m.ttc_s[0]) and m.drac_mps2[0] == 0.0
+
+
+def test_adjacent_opposite_lanes_never_conflict() -> None:
+    """Regression: a head-on pass in adjacent lanes (centres 0.34 m apart, boxes 0.148 m apart) was
+    labelled a near miss by the box-gap rule; the lanes never cross, so there is no conflict area."""
+    a = _straight("a", (-10.0, -0.17), 0.0, 20.0)
+    b = _straight("b", (10.0, 0.17), math.pi, 20.0)
+    assert conflict_area(_pair(a, b, "crossing"), (a, b), L_M, W_M) is None
+
+
+@pytest.mark.sumo
+def test_planned_arc_positions_are_sumos_odometer() -> None:
+    """The runner derives the measures from the planned speeds: the front's arc position after step n
+    is the departure position plus ``dt * cumsum(v)[n]``; SUMO's ``getDistance`` says the same."""
+    from cosim.config import SimulateConfig
+    from cosim.driver import distance_travelled
+    from cosim.networks import resolve_network
+    from cosim.runner import SimContext, run_generators, sumo_step_s
+    from cosim.scenario import sample_run
+    from cosim.session import VehicleSpec
+
+    cfg = SimulateConfig()
+    ctx = SimContext.create(resolve_network("cross4"), cfg, 7, sensing=False)
+    dt = sumo_step_s(cfg)
+    with ctx.session() as session:
+        for run in range(4):
+            rngs = run_generators(7, run)
+            plan = sample_run(ctx.pairs, cfg.scenario, cfg.sim, dt, rngs["scenario"], rngs["driver"])
+            session.reset()
+            session.insert(
+                [VehicleSpec(p.id, p.path.edges, p.path.depart_lane, p.depart_pos_m) for p in plan.vehicles]
+            )
+            session.step()
+            travel = {p.id: p.depart_pos_m + distance_travelled(p.speeds_mps, dt) for p in plan.vehicles}
+            for n in range(60):
+                session.set_speeds({p.id: p.speeds_mps[n] for p in plan.vehicles})
+                state = session.step()
+                for vid, odo in state.distance_m.items():
+                    depart = next(p.depart_pos_m for p in plan.vehicles if p.id == vid)
+                    assert abs(depart + odo - travel[vid][n]) < 1e-6, (run, n, vid)
+
+
+@pytest.mark.sumo
+def test_measures_match_sumo_ssm_device_in_the_sumo_binary(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Runs replayed in the ``sumo`` binary (TraCI, the run's own speed commands) with SSM on both cars:
+    wherever SSM logs a minimum TTC or a PET for a run without a planned brake, ours is within one
+    step of it (collision runs: that, or both under 0.1 s, at contact). Runs with a planned brake are
+    compared on TTC within two steps only: SSM extrapolates the yielding car's deceleration into its estimated
+    arrival, and once that car waits, SSM's traced distance to the area (it subtracts the last step's
+    travel from the last stored distance) puts its entry up to 0.3 m early, so its PET differs."""
+    import traci
+
+    import cosim.session as session_mod
+    from cosim.config import SimulateConfig
+    from cosim.networks import resolve_network
+    from cosim.runner import SimContext, simulate_run, sumo_step_s
+
+    monkeypatch.setattr(session_mod, "_libsumo", lambda: traci)
+    cfg = SimulateConfig()
+    v = cfg.scenario.vehicle
+    dt = sumo_step_s(cfg)
+    compared = {"ttc": 0, "pet": 0}
+    for net, seed, runs in (("cross4", 7, 24), ("tjunction", 3, 16)):
+        ctx = SimContext.create(resolve_network(net), cfg, seed, sensing=False)
+        for run in range(runs):
+            out = tmp_path / f"{net}-{run}.xml"
+            extra = ["--device.ssm.probability", "1", "--device.ssm.file", str(out)]
+            extra += ["--device.ssm.measures", "TTC DRAC PET", "--device.ssm.range", "100"]
+            with session_mod.SumoSession(
+                ctx.network.net_file, dt, v.length_m, v.width_m, v.height_m, extra
+            ) as s:
+                row = simulate_run(ctx, s, run).run
+            assert row["status"] == "ok"
+            conflicts = list(ET.parse(out).getroot())
+            ttc = [x for c in conflicts if (x := _logged(c, "minTTC")) is not None]
+            pet = [x for c in conflicts if (x := _logged(c, "PET")) is not None]
+            braked = any(not math.isnan(row[f"v{i}_brake_time_s"]) for i in (0, 1))
+            if ttc:
+                compared["ttc"] += 1
+                tol = (2 if braked else 1) * dt + 1e-6
+                close = abs(min(ttc) - row["min_ttc_s"]) <= tol
+                at_contact = row["collision"] and min(ttc) < 0.1 and row["min_ttc_s"] < 0.1
+                assert close or at_contact, (net, run, min(ttc), row["min_ttc_s"])
+            if pet and not braked:
+                compared["pet"] += 1
+                assert abs(min(pet) - row["pet_s"]) <= dt + 1e-6, (net, run, min(pet), row["pet_s"])
+    assert compared["ttc"] >= 15 and compared["pet"] >= 1, compared
+
+
+def _logged(conflict: ET.Element, tag: str) -> float | None:
+    """The value SSM logged under ``tag`` for one conflict, None where it logged none ("NA")."""
+    el = conflict.find(tag)
+    value = None if el is None else el.get("value")
+    return None if value in (None, "NA") else float(str(value))
