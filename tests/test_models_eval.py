@@ -127,3 +127,14 @@ def test_oracle_features_read_the_ground_truth_at_every_frame() -> None:
     without = frames.drop(columns=["gt_v_mps"])
     with pytest.raises(DataTableError, match="gt_v_mps"):
         build_tracks(validate_tables(runs, without), build_config(sets=["data.features=gt"]).data)
+
+
+def test_oracle_reads_a_data_folder(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """Regression: the folder reader loaded only the fused columns, so ``data.features=gt`` failed on
+    every real data folder ("missing column 'gt_theta_rad'")."""
+    from models.synthetic import write_synthetic_folder
+    from models.tables import load_data_folder
+
+    folder = load_data_folder(write_synthetic_folder(tmp_path / "d", n_runs=4, seed=3, n_frames=20))
+    tracks = build_tracks(folder, build_config(sets=["data.angles=raw", "data.features=gt"]).data)
+    np.testing.assert_array_equal(tracks.held[:, 1], folder.frames["gt_theta_rad"].to_numpy())
