@@ -163,3 +163,39 @@ def _logged(conflict: ET.Element, tag: str) -> float | None:
     el = conflict.find(tag)
     value = None if el is None else el.get("value")
     return None if value in (None, "NA") else float(str(value))
+
+
+def test_merging_ttc_at_the_merge_point_then_following() -> None:
+    """Merging: a collision at the merge point is predicted when the follower arrives before the
+    leader's rear has passed it (TTC = its time to the point); once both are past it, the following TTC
+    on the common lane applies."""
+    from cosim.conflicts import ConflictArea
+
+    area = ConflictArea("merging", (10.0, 10.0), (10.0 + L_M, 10.0 + L_M))
+    # leader 1.0 m before the merge point, follower 1.2 m, both 1 m/s: the leader's rear passes at
+    # 1.425 s, the follower arrives at 1.2 s -> collision at the merge point, TTC 1.2 s
+    m = ssm_measures(area, np.array([[9.0], [8.8]]), np.ones((2, 1)), np.zeros(1), L_M)
+    assert m.ttc_s[0] == pytest.approx(1.2) and math.isnan(m.pet_s)
+    # both past the point, follower 1 m/s faster and 0.5 m behind the leader's rear
+    s = np.array([[12.0], [12.0 - L_M - 0.5]])
+    m = ssm_measures(area, s, np.array([[1.0], [2.0]]), np.zeros(1), L_M)
+    assert m.ttc_s[0] == pytest.approx(0.5)
+    assert m.drac_mps2[0] == pytest.approx(0.5 * 1.0**2 / 0.5)
+
+
+@pytest.mark.sumo
+def test_near_miss_thresholds_are_config_keys() -> None:
+    """The same runs: with the default thresholds some are near misses; with thresholds no measure can
+    cross, none is, and collisions stay collisions."""
+    from cosim.config import SimulateConfig
+    from cosim.networks import resolve_network
+    from cosim.runner import simulate
+
+    strict = {"conflicts": {"near_miss_ttc_s": 1e-9, "near_miss_pet_s": 1e-9, "near_miss_drac_mps2": 1e9}}
+    kinds = []
+    for cfg in (SimulateConfig(), SimulateConfig.model_validate(strict)):
+        runs, _ = simulate(resolve_network("cross4"), cfg, 30, seed=7, workers=1, sensing=False)
+        kinds.append([r["kind"] for r in runs])
+    default, none = kinds
+    assert "near_miss" in default and "near_miss" not in none
+    assert [k == "collision" for k in default] == [k == "collision" for k in none]
