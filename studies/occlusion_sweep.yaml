@@ -9,6 +9,11 @@
 # LSTM per network trained on the network's own default geometry (setback 0.75 m, size 4 m), so the
 # curves show how a fixed model degrades; V2V off to isolate occlusion. Paired differences across
 # setbacks use the same seeds and run ids (same trajectories in every cell).
+# The LSTM trains on whole tracks (window anchor full) so every frame the evaluation scores was
+# supervised: with the default 15-frame event window the unsupervised early frames fired at random
+# and cross4 showed WTL -0.11 s at 1.5 m (measured; whole tracks: 0.45 -> 0.38 -> 0.21 -> 0.05 -> 0).
+# Prefix F1 then counts every early frame of a collision run as a positive, so it reads low (0.14-0.30);
+# AUC and the run-level figures are the ones to compare.
 name: occlusion_sweep
 description: >
   Building setback x camera rig on cross4 and tjunction, ego sensing only: recall, median TTA and
@@ -22,7 +27,7 @@ model:
   kinds: [lstm]
   retrain: per_network
   train_runs: 400
-  config: {train: {epochs: 20}}
+  config: {data: {window: {anchor: full}}, train: {epochs: 20}}
 sweep:
   grid:
     occlusion.setback_m: [0.1, 0.3, 0.75, 1.5, 3.0]
