@@ -166,10 +166,9 @@ def ssm_measures(
 def _decelerations(v: FloatArray, time_s: FloatArray) -> FloatArray:
     """(2, N) each step's acceleration where negative (SSM extrapolates decelerations only), else 0;
     the first step counts as from standstill (vehicles are inserted at speed 0)."""
-    t = np.asarray(time_s, dtype=np.float64)
-    dt = np.diff(t, prepend=t[0] - (t[1] - t[0] if len(t) > 1 else 1.0))
-    prev = np.concatenate([np.zeros((2, 1)), v[:, :-1]], axis=1)
-    return np.minimum((v - prev) / dt, 0.0)
+    dt = np.diff(np.asarray(time_s, dtype=np.float64), prepend=0.0)
+    dt[0] = dt[1] if len(dt) > 1 else 1.0
+    return np.minimum(np.diff(v, axis=1, prepend=0.0) / dt, 0.0)
 
 
 def _following(
