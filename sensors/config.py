@@ -308,6 +308,14 @@ class FusionConfig(FrozenModel):
 
     max_age_s: float = Field(0.5, ge=0)
     """A V2V message older than this no longer supports ``coop`` mode (5 missed 10 Hz broadcasts)."""
+    camera_hold_s: float = Field(1.0, ge=0)
+    """Track maintenance: a target that was in ``ego`` mode on the previous frame, with a camera
+    detection associated no longer ago than this, stays in ``ego`` mode on a LiDAR cluster gated around
+    its predicted position when the camera misses it (a tracker coasting on its second sensor:
+    confirmed by the camera, updated by either). 1.0 s is about 7 frames at 7.4 Hz: with the
+    detector's 50 % detection probability at 5 m, seven misses in a row happen 0.8 % of the time.
+    0 gives the paper's strict per-frame rule (camera and LiDAR on every frame), under which a far
+    target that the camera finds on half the frames yields a relative speed on a quarter of them."""
 
 
 class SensorsConfig(FrozenModel):

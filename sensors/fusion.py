@@ -1,8 +1,10 @@
 """Eq. (11) fusion: per (ego, target) track, pick the feature source and derive relative motion.
 
 Mode per frame: ``ego`` when the camera detected the target and the detection is associated with a
-LiDAR cluster (features = the cluster's fitted centre); else ``coop`` when a V2V message no older than
-``max_age_s`` is held (features = eqs. 5-7 of the extrapolated message); else ``none`` (NaN features).
+LiDAR cluster, or the pipeline holds the track on its LiDAR cluster through a camera miss
+(``sensors.fusion.camera_hold_s``; features = the cluster's fitted centre); else ``coop`` when a V2V
+message no older than ``max_age_s`` is held (features = eqs. 5-7 of the extrapolated message); else
+``none`` (NaN features).
 
 Relative motion, one meaning for every source (ARCHITECTURE.md): with b(t) the target body centre in
 the ego body frame of frame t, Δb = b(t) - b(t-1), ``v = |Δb| / Δt`` and ``psi = atan2(-Δb_y, Δb_x)``

@@ -56,6 +56,14 @@ def world_to_ego_xy(
     return c * dx + s * dy, -s * dx + c * dy
 
 
+def ego_to_world_xy(
+    ego_x_m: float, ego_y_m: float, ego_heading_rad: float, bx_m: float, by_m: float
+) -> tuple[float, float]:
+    """Inverse of :func:`world_to_ego_xy`: a point in the ego body frame back to world metres."""
+    c, s = math.cos(ego_heading_rad), math.sin(ego_heading_rad)
+    return ego_x_m + c * bx_m - s * by_m, ego_y_m + s * bx_m + c * by_m
+
+
 def range_bearing_xy(bx_m: float, by_m: float) -> tuple[float, float]:
     """:func:`range_bearing` of one point in plain floats."""
     return math.hypot(bx_m, by_m), math.atan2(-by_m, bx_m)

@@ -10,6 +10,12 @@ its box fit is trustworthy (at least ``min_fit_points`` points and, with noise o
 within ``max_centre_ambiguity_m``, see :class:`~sensors.config.AssociationConfig`); otherwise the
 frame falls back to ``coop``.
 
+Track maintenance (``sensors.fusion.camera_hold_s``): a target the camera misses whose track was in
+``ego`` mode on the previous frame, with a camera association at most that long ago, is looked for
+in the LiDAR scan at its predicted position (the last fix moved on by its world velocity, put in the
+ego's current pose) and gated like a camera detection; a trustworthy match keeps the frame ``ego``
+(``cam_detected`` False, ``associated`` False).
+
 Randomness: ``sensor_rng`` feeds the camera noise (nothing is drawn when ``sensors.noise`` is False) and,
 once at construction, the key of the LiDAR noise: the scan of frame f and ego k draws from the
 counter-based Philox generator with that key and the counter set to (0, 0, f, k) (a scan takes a few
@@ -23,6 +29,7 @@ from __future__ import annotations
 import math
 import statistics
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -36,6 +43,7 @@ from sensors.fusion import Fusion, polar_to_b
 from sensors.geometry import (
     FloatArray,
     Footprints,
+    ego_to_world_xy,
     range_bearing_xy,
     segment_point_distance,
     world_to_ego_xy,
@@ -61,6 +69,21 @@ class _LazyEdges:
         if self._value is None:
             self._value = world_edges(*self._args)
         return self._value
+
+
+@dataclass(frozen=True)
+class _Fix:
+    """The last ``ego``-mode position of one (ego, target) track, for track maintenance."""
+
+    time_s: float
+    x_m: float
+    y_m: float
+    """World position of the fused target centre."""
+    vx_mps: float
+    vy_mps: float
+    """World velocity from the two last consecutive fixes (NaN after the first)."""
+    camera_time_s: float
+    """Time of the last frame whose fix came from a camera detection associated with LiDAR."""
 
 
 _PendingScan = tuple[tuple[float, float, float], "_Occluders | _LazyEdges", tuple[int, int] | None]
@@ -157,6 +180,8 @@ class SensorPipeline:
         self._last_ids: tuple[str, ...] = ()
         self._receivers: dict[str, bool] = {}
         self._max_age_s = sensors.fusion.max_age_s
+        self._hold_s = sensors.fusion.camera_hold_s
+        self._fixes: dict[tuple[str, str], _Fix] = {}
         self._building_owner = np.full(len(footprints.edges), OWNER_BUILDING, dtype=np.int64)
 
     @property
@@ -217,6 +242,7 @@ class SensorPipeline:
                 if key[0] not in present or key[1] not in present:
                     self.fusion.reset(*key)
             self._pose_now = {k: v for k, v in self._pose_now.items() if k in present}
+            self._fixes = {k: v for k, v in self._fixes.items() if k[0] in present and k[1] in present}
             self._last_ids = ids
         self._prev_pose = self._pose_now
         poses = list(zip(snap.x_m.tolist(), snap.y_m.tolist(), snap.heading_rad.tolist(), strict=True))
@@ -251,8 +277,16 @@ class SensorPipeline:
             )
             noise_key = (frame, self._ego_key.get(ego_id, len(self._ego_key) + i))
             self._scans[ego_id] = (pose, occluders, noise_key if noise else None)
+            # camera detections, then the predicted positions of held tracks the camera missed
             detected = [n for n, d in enumerate(dets) if d.detected]
             near = [(dets[n].d_m, dets[n].theta_rad) for n in detected]
+            if self._hold_s > 0.0:
+                for n, j in enumerate(targets):
+                    if not dets[n].detected:
+                        hint = self._predicted(ego_id, ids[j], snap.time_s, pose)
+                        if hint is not None:
+                            near.append(hint)
+                            detected.append(n)
             cands: list[Candidate] = []
             if near:
                 scan = self._scan(ego_id)
@@ -299,6 +333,42 @@ class SensorPipeline:
             self.sensors.lidar, pose, corners[j], j, edges, owner, self.sensors.association.min_fit_points
         )
 
+    def _predicted(
+        self, ego_id: str, target_id: str, time_s: float, pose: tuple[float, float, float]
+    ) -> tuple[float, float] | None:
+        """(d_m, theta_rad) where a held track's target should be now in the ego frame of ``pose``, or
+        None when the track is not held (no ``ego`` fix on the previous frame, or its last camera
+        association is more than ``camera_hold_s`` ago)."""
+        fix = self._fixes.get((ego_id, target_id))
+        if fix is None or time_s - fix.camera_time_s > self._hold_s + 1e-9:
+            return None
+        dt = time_s - fix.time_s
+        x, y = fix.x_m, fix.y_m
+        if math.isfinite(fix.vx_mps):
+            x, y = x + fix.vx_mps * dt, y + fix.vy_mps * dt
+        return range_bearing_xy(*world_to_ego_xy(*pose, x, y))
+
+    def _keep_fix(
+        self,
+        key: tuple[str, str],
+        time_s: float,
+        pose: tuple[float, float, float],
+        ego_b: tuple[float, float] | None,
+        camera: bool,
+        previous_time_s: float,
+    ) -> None:
+        """Record the ``ego`` fix of this frame (or forget the track's fix when there is none)."""
+        if ego_b is None:
+            self._fixes.pop(key, None)
+            return
+        x, y = ego_to_world_xy(*pose, *ego_b)
+        old = self._fixes.get(key)
+        vx = vy = math.nan
+        if old is not None and abs(old.time_s - previous_time_s) <= 1e-9 and time_s > old.time_s:
+            vx, vy = (x - old.x_m) / (time_s - old.time_s), (y - old.y_m) / (time_s - old.time_s)
+        camera_time = time_s if camera else (old.camera_time_s if old is not None else -math.inf)
+        self._fixes[key] = _Fix(time_s, x, y, vx, vy, camera_time)
+
     def _can_receive(self, vehicle_id: str) -> bool:
         """:meth:`~sensors.v2v.V2VNetwork.can_receive`, looked up once per vehicle."""
         rx = self._receivers.get(vehicle_id)
@@ -330,6 +400,7 @@ class SensorPipeline:
         # the ego's pose at the pair's previous frame, to carry the message back to that frame
         prev = self._prev_pose.get(ego_id)
         track = self.fusion.tracks.get((ego_id, tgt_id))
+        previous_time_s = track.time_s if track is not None else math.nan
         if prev is None or track is None or abs(prev[0] - track.time_s) > 1e-9:
             prev = None
         coop = (
@@ -344,8 +415,10 @@ class SensorPipeline:
         gd, gth = range_bearing_xy(gbx, gby)
         coop_prev_b = coop.previous_centre_ego if coop_b is not None and coop is not None else None
         fused = self.fusion.update(ego_id, tgt_id, snap.time_s, ego_b, coop_b, gt_b, coop_prev_b)
+        if self._hold_s > 0.0:
+            self._keep_fix((ego_id, tgt_id), snap.time_s, pose, ego_b, det.detected, previous_time_s)
         x1, y1, x2, y2 = det.bbox_px
-        assoc = cand is not None
+        assoc = cand is not None and det.detected
         nan = math.nan
         return {
             "ego_id": ego_id,

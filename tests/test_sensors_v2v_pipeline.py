@@ -245,3 +245,65 @@ def test_ideal_channel_is_frame_synchronous_and_exact_on_a_turn() -> None:
     periodic = _coop_errors(V2VConfig(channel=off), noise=True)
     assert max(age for age, _ in periodic) > 0.05
     assert max(err for _, err in periodic) > 0.01  # centimetres off around the turn
+
+
+def _passing_target(hold_s: float | None) -> list[dict[str, object]]:
+    """Ego parked at the origin facing +x; target driving west along y = 1 at 2 m/s from x = 1.5, so it
+    leaves the front camera's 160 deg field of view (bearing past 80 deg) while the 360 deg LiDAR keeps
+    seeing it. Noise off, V2V off, frames every 0.1 s for 1.6 s."""
+    fusion = {} if hold_s is None else {"camera_hold_s": hold_s}
+    sensors = SensorsConfig.model_validate({"noise": False, "fusion": fusion})
+    ss = np.random.SeedSequence(0).spawn(2)
+    pipe = SensorPipeline(
+        sensors,
+        V2VConfig(penetration=0.0),
+        Footprints.from_polygons([]),
+        ["ego", "tgt"],
+        np.random.default_rng(ss[0]),
+        np.random.default_rng(ss[1]),
+    )
+    rows: list[dict[str, object]] = []
+    for frame in range(17):
+        t = 0.1 * frame
+        snap = Snapshot.build(
+            t,
+            ["ego", "tgt"],
+            [0.0, 1.5 - 2.0 * t],
+            [0.0, 1.0],
+            [0.0, math.pi],
+            [0.0, 2.0],
+            [L, L],
+            [W, W],
+            [H, H],
+        )
+        rows += [r for r in pipe.on_frame(snap, frame) if r["ego_id"] == "ego"]
+    return rows
+
+
+def test_camera_confirmed_track_is_held_on_lidar_through_camera_misses() -> None:
+    """Track maintenance (sensors.fusion.camera_hold_s): after the camera loses a confirmed target, the
+    LiDAR cluster at its predicted position keeps the track in ``ego`` mode, with exact features, for
+    camera_hold_s; then the track drops to ``none``. With 0 (the paper's per-frame rule) every camera miss
+    is ``none``. Regression: before the hold, a far target the camera found on half the frames gave a
+    relative speed on a quarter of them (paper_occlusion reference twins: ego mode on 68 % of the frames
+    after first sight although LiDAR saw the target on all)."""
+    rows = _passing_target(None)
+    seen = [r["cam_detected"] for r in rows]
+    assert seen[0] and not all(seen)
+    last_cam = max(n for n, s in enumerate(seen) if s)
+    assert all(not s for s in seen[last_cam + 1 :])  # lost for good once past the field of view
+    assert all(r["lidar_status"] == "detected" for r in rows)
+    for n, r in enumerate(rows):
+        held = n > last_cam and 0.1 * (n - last_cam) <= 1.0 + 1e-9
+        if seen[n] or held:
+            assert r["mode"] == "ego", (n, r)
+            assert r["associated"] == seen[n]
+            assert abs(float(r["d_m"]) - float(r["gt_d_m"])) < 0.03, r  # type: ignore[arg-type]
+            assert _angle_err_deg(r["theta_rad"], r["gt_theta_rad"]) < 1.0, r
+            if n > 0 and math.isfinite(float(r["v_mps"])):  # type: ignore[arg-type]
+                assert abs(float(r["v_mps"]) - float(r["gt_v_mps"])) / float(r["gt_v_mps"]) < 0.05, r  # type: ignore[arg-type]
+        else:
+            assert r["mode"] == "none", (n, r)
+    assert sum(1 for n in range(last_cam + 1, len(rows)) if rows[n]["mode"] == "ego") == 10
+    strict = _passing_target(0.0)
+    assert [r["mode"] == "ego" for r in strict] == [bool(s) for s in seen]
