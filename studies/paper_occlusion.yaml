@@ -9,16 +9,21 @@
 # perceived three ways from the same trajectories (twins): no buildings (reference), buildings with
 # ego sensing only, buildings with V2V (main), for the warning time lost to the building (wtl_s) and
 # the part of it V2V recovers (recovered_s; the paper: 1.35 s lost, all of it recovered).
-# One LSTM trained on 300 separate runs at penetration 0.7 (about half the tracks, 0.7^2, carry V2V),
-# with the mode one-hot, so it has seen onboard, cooperative and unobserved frames and knows which is
-# which. (Trained on V2V-only data without the one-hot, the model never sees an unobserved track: in
-# a trial it warned on every ego-only and reference run at frame 7, whatever it saw, so WTL ~ 0.)
+# One LSTM trained on 600 separate runs of the same intersection without its building
+# (model.train_set occlusion.enabled false: the paper's protocol, a model that learns on unoccluded
+# encounters and meets the occluded intersection as a test case) at penetration 0.7 (about half the
+# tracks, 0.7^2, carry V2V), with the mode one-hot, so it has seen onboard, cooperative and unobserved
+# frames and knows which is which. Trained with the building instead, the unoccluded reference is a
+# condition the model never saw (a target in sight from 8 m away): seed 6 gave WTL 0.77 s
+# [0.71, 0.82] that way against 1.05 s [0.99, 1.12] with this protocol; 300 training runs gave 0.95.
+# (Trained on V2V-only data without the one-hot, the model never sees an unobserved track: in a trial
+# it warned on every ego-only and reference run at frame 7, whatever it saw, so WTL ~ 0.)
 # It is trained on whole tracks (window anchor full), every frame labelled with the run's outcome, so
 # every frame the evaluation scores was supervised: with the default 15-frame window before the event,
 # the unsupervised early frames of these long approaches fired at random (WTL -0.06 s in a trial).
 # The warning time lost cannot exceed the first-sight delay: without buildings the 8 m camera range
 # shows the other car 2.07 s before impact (mean), with them 0.98 s, so at most ~1.1 s.
-# About 4 minutes on 2 cores (1 minute with runs 50 and train_runs 75).
+# About 5 minutes on 2 cores (1.5 minutes with runs 50 and train_runs 150).
 #
 #   sightline study run paper_occlusion --out studies_out/paper_occlusion
 name: paper_occlusion
@@ -41,7 +46,8 @@ v2v:
 model:
   kinds: [lstm]
   retrain: per_network
-  train_runs: 300
+  train_runs: 600
+  train_set: {occlusion.enabled: false}
   config:
     data: {mode_onehot: true, window: {anchor: full}}
     model: {hidden: 32}

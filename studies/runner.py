@@ -75,7 +75,7 @@ def plan_datasets(study: Study, cells: list[Cell]) -> tuple[list[Dataset], dict[
             train_of[cell.id] = ""
             continue
         if retrain == "per_network":
-            base = base_config(study)
+            base = base_config(study).training_config()
             tid = f"train_{cell.network}"
             if all(d.id != tid for d in datasets):
                 datasets.append(
@@ -86,8 +86,9 @@ def plan_datasets(study: Study, cells: list[Cell]) -> tuple[list[Dataset], dict[
         else:
             tid = f"train_{cell.id}"
             ids = tuple(TRAIN_RUN_ID_BASE + j for j in range(cfg.model.train_runs))
+            tcfg = cfg.training_config()
             datasets.append(
-                Dataset(tid, cell.network, cfg, ids, ("main",), resolve_perception(cfg.perception))
+                Dataset(tid, cell.network, tcfg, ids, ("main",), resolve_perception(tcfg.perception))
             )
         train_of[cell.id] = tid
     return datasets, train_of

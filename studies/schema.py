@@ -16,7 +16,7 @@ from typing import Any, Literal
 
 from pydantic import Field, ValidationError, field_validator, model_validator
 
-from core.config import FrozenModel, error_lines, read_yaml, with_values
+from core.config import FrozenModel, check_key, error_lines, read_yaml, with_values
 from core.errors import ConfigError
 from cosim.config import SimulateConfig
 
@@ -42,6 +42,11 @@ class ModelSection(FrozenModel):
     train_runs: int = Field(default=100, ge=4)
     cv_folds: int = Field(default=0, ge=0)
     config: dict[str, Any] = Field(default_factory=dict)
+    train_set: dict[str, Any] = Field(default_factory=dict)
+    """Dotted simulate-config keys set on the training runs only (``sim``, ``scenario``, ``conflicts``,
+    ``sensors``, ``v2v``, ``occlusion``), e.g. ``occlusion.enabled: false`` trains on the network
+    without its buildings and evaluates with them: the paper's protocol, whose model learns on
+    unoccluded scenarios and meets the occluded intersection as a test case."""
 
     @field_validator("kinds")
     @classmethod
@@ -52,6 +57,21 @@ class ModelSection(FrozenModel):
             check_model_name(kind)
         if len(set(value)) != len(value):
             raise ValueError("model kinds must be distinct")
+        return value
+
+    @field_validator("train_set")
+    @classmethod
+    def _train_set(cls, value: dict[str, Any]) -> dict[str, Any]:
+        for key in value:
+            if not isinstance(key, str) or key.split(".")[0] not in SimulateConfig.model_fields:
+                raise ValueError(
+                    f"train_set key {key!r}: expected a dotted key of one of the sections "
+                    f"{', '.join(SimulateConfig.model_fields)}"
+                )
+            try:
+                check_key(SimulateConfig, key.split("."))
+            except ConfigError as exc:
+                raise ValueError(f"train_set: {str(exc).removeprefix('--set ')}") from None
         return value
 
     @field_validator("config")
@@ -163,6 +183,22 @@ class CellConfig(SimulateConfig):
     def simulate_dict(self) -> dict[str, Any]:
         """The :class:`cosim.config.SimulateConfig` dict of this cell."""
         return self.model_dump(mode="json", include=set(SimulateConfig.model_fields))
+
+    def training_config(self) -> CellConfig:
+        """The config of this cell's training runs: ``model.train_set`` applied (and then emptied)."""
+        if not self.model.train_set:
+            return self
+        values = {**self.model.train_set, "model.train_set": {}}
+        return CellConfig.model_validate(with_values(self.model_dump(mode="json"), values))
+
+    @model_validator(mode="after")
+    def _valid_training_config(self) -> CellConfig:
+        if self.model.train_set:
+            try:
+                self.training_config()
+            except ValidationError as exc:
+                raise ValueError(f"model.train_set: {error_lines(exc)[0]}") from None
+        return self
 
 
 class Study(FrozenModel):

@@ -42,6 +42,9 @@ MALFORMED: list[tuple[str, str, str]] = [
     ("train_runs_zero", BASE + "model: {train_runs: 0}\n", "model.train_runs"),
     ("train_epochs_zero", BASE + "model: {config: {train: {epochs: 0}}}\n", "train.epochs"),
     ("train_unknown_key", BASE + "model: {config: {bogus: 1}}\n", "bogus"),
+    ("train_set_section", BASE + "model: {train_set: {model.kinds: [gru]}}\n", "train_set"),
+    ("train_set_leaf", BASE + "model: {train_set: {occlusion.enabld: false}}\n", "occlusion.enabld"),
+    ("train_set_value", BASE + "model: {train_set: {v2v.penetration: 5}}\n", "v2v.penetration"),
     ("negative_setback", BASE + "occlusion: {setback_m: -1}\n", "occlusion.setback_m"),
     ("bad_buildings", BASE + "occlusion: {buildings: drawn}\n", "occlusion.buildings"),
     ("shares_over_one", BASE + "scenario: {collision_share: 2}\n", "scenario.collision_share"),
@@ -133,6 +136,30 @@ def test_sweep_expansion_grid_times_zip() -> None:
     assert c.network == "tjunction" and c.config.occlusion.setback_m == 1.0
     assert c.config.v2v.penetration == 0.5 and c.config.v2v.channel.loss == 0.2
     assert cells[0].config.v2v.channel.loss == 0.0
+
+
+def test_train_set_changes_the_training_runs_only() -> None:
+    """``model.train_set`` keys apply to the training dataset's config; the cells keep theirs."""
+    from studies.runner import plan_datasets
+    from studies.schema import Study
+    from studies.sweep import expand_cells
+
+    for retrain in ("per_network", "per_cell"):
+        study = Study.model_validate(
+            {
+                "name": "s",
+                "networks": ["cross4"],
+                "runs": 2,
+                "occlusion": {"enabled": True},
+                "model": {"retrain": retrain, "train_set": {"occlusion.enabled": False}},
+            }
+        )
+        cells = expand_cells(study)
+        datasets, train_of = plan_datasets(study, cells)
+        by_id = {d.id: d for d in datasets}
+        train = by_id[train_of[cells[0].id]]
+        assert by_id[cells[0].id].config.occlusion.enabled
+        assert not train.config.occlusion.enabled and not train.config.model.train_set
 
 
 def test_unknown_executor_lists_valid() -> None:
