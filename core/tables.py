@@ -231,7 +231,7 @@ def frame_layout(columns: Sequence[str]) -> tuple[str, ...]:
 MODEL_RUNS_REQUIRED = ("run_id", "collision", "collision_frame", "status")
 MODEL_RUNS_OPTIONAL = ("kind", "n_frames", "occlusion_enabled", "network", "seed", "sumo_version")
 MODEL_FRAMES_REQUIRED = ("run_id", "frame", "ego_id", "target_id", *FUSED_COLUMNS, "gt_d_m")
-MODEL_FRAMES_OPTIONAL = ("time_s", "v2v_age_s", "gt_theta_rad", *GT_MOTION_COLUMNS)
+MODEL_FRAMES_OPTIONAL = ("time_s", "v2v_age_s", "ego_speed_mps", "gt_theta_rad", *GT_MOTION_COLUMNS)
 """Columns ``models`` reads (required ones must be there; optional ones are read when present)."""
 
 # ---------------------------------------------------------------- scores.parquet

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import Field, ValidationError, field_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
 from core.config import FrozenModel, apply_overrides, format_validation_error
 from core.errors import ConfigError
@@ -68,6 +68,9 @@ class DataConfig(FrozenModel):
     angles: Literal["raw", "sincos"] = "sincos"
     mode_onehot: bool = False
     message_age: bool = False
+    ego_speed: bool = False
+    """Add the ego's own speed (frame column ``ego_speed_mps``: odometry, which every car has) as an
+    input channel, observed on every frame. On by default for ``ttc``, which needs it."""
     window: WindowConfig = WindowConfig()
     label: LabelConfig = LabelConfig()
     min_prefix: int = Field(2, ge=1)
@@ -95,6 +98,11 @@ class ModelConfig(FrozenModel):
     kernel_size: int = Field(3, ge=2)
     channels: int = Field(32, ge=1)
     levels: int = Field(3, ge=1)
+    ttc_length_m: float = Field(0.425, gt=0)
+    """Length of the boxes the ``ttc`` baseline extrapolates (the QCar's, as cosim's
+    ``scenario.vehicle.length_m``)."""
+    ttc_width_m: float = Field(0.192, gt=0)
+    """Width of those boxes (the QCar's, as ``scenario.vehicle.width_m``)."""
 
     @field_validator("name")
     @classmethod
@@ -133,6 +141,25 @@ class TrainConfig(FrozenModel):
     model: ModelConfig = ModelConfig()
     train: OptimConfig = OptimConfig()
     eval: EvalConfig = EvalConfig()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _ttc_ego_speed_default(cls, data: Any) -> Any:
+        """``data.ego_speed`` defaults to true for ``model.name: ttc`` (its TTC moves the ego too)."""
+        if not isinstance(data, dict):
+            return data
+        model = data.get("model")
+        name = model.get("name") if isinstance(model, dict) else getattr(model, "name", None)
+        section = data.get("data")
+        if name == "ttc" and (section is None or (isinstance(section, dict) and "ego_speed" not in section)):
+            data = {**data, "data": {**(section or {}), "ego_speed": True}}
+        return data
+
+    @model_validator(mode="after")
+    def _ttc_needs_ego_speed(self) -> TrainConfig:
+        if self.model.name == "ttc" and not self.data.ego_speed:
+            raise ValueError("data.ego_speed: model ttc needs the ego's own speed (true)")
+        return self
 
 
 def build_config(

@@ -1,10 +1,11 @@
 """Per-track feature sequences, training windows and padded batches.
 
 One **track** is the frame-ordered rows of one (run, ego, target) pair. Its per-frame input is eq. (11)
-``[d_m, theta_rad, psi_rad, v_mps]`` (optionally angles as sin/cos, the mode one-hot and the V2V
-message age). Missing values (mode ``none``, and psi/v on a track's first frame) are handled by
-**holding** the track's last observed value per channel; a channel not yet observed is 0 after
-normalisation (the training mean). With ``mode_onehot`` the model also sees that the frame is unobserved.
+``[d_m, theta_rad, psi_rad, v_mps]`` (optionally angles as sin/cos, the mode one-hot, the V2V
+message age and the ego's own speed). Missing values (mode ``none``, and psi/v on a track's first
+frame) are handled by **holding** the track's last observed value per channel; a channel not yet
+observed is 0 after normalisation (the training mean). With ``mode_onehot`` the model also sees that
+the frame is unobserved.
 
 Training and prefix-level evaluation use one **window** per track (see
 :class:`models.config.WindowConfig`); run-level metrics and scoring apply the model to whole tracks.
@@ -44,6 +45,8 @@ def channel_names(cfg: DataConfig) -> list[str]:
         names += [f"mode_{m}" for m in MODES]
     if cfg.message_age:
         names.append("v2v_age_s")
+    if cfg.ego_speed:
+        names.append("ego_speed_mps")
     return names
 
 
@@ -65,10 +68,12 @@ def raw_channels(
     mode: np.ndarray,
     age: np.ndarray,
     cfg: DataConfig,
+    ego_speed: np.ndarray | None = None,
 ) -> np.ndarray:
     """Unfilled channels, shape (n, C): kinematic ones NaN where not observed, extras always finite.
 
-    ``mode``: int codes (0 ego, 1 coop, 2 none); ``age``: message age in s (NaN → 0).
+    ``mode``: int codes (0 ego, 1 coop, 2 none); ``age``: message age in s (NaN → 0); ``ego_speed``:
+    the ego's speed in m/s (needed when ``cfg.ego_speed``).
     """
     none = mode == MODE_CODES["none"]
     d, theta, psi, v = (np.where(none, np.nan, a.astype(np.float64)) for a in (d, theta, psi, v))
@@ -81,7 +86,46 @@ def raw_channels(
         cols += [(mode == i).astype(np.float64) for i in range(len(MODES))]
     if cfg.message_age:
         cols.append(np.nan_to_num(age.astype(np.float64), nan=0.0))
+    if cfg.ego_speed:
+        if ego_speed is None:
+            raise ModelsError("data.ego_speed: the ego's speed (ego_speed_mps) is needed for every frame")
+        cols.append(np.asarray(ego_speed, dtype=np.float64))
     return np.stack(cols, axis=1)
+
+
+FrameInputs = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]
+"""``(d, theta, psi, v, mode codes, age, ego speed or None)`` per frame row, as :func:`raw_channels`
+takes them."""
+
+
+def frame_inputs(frames: pd.DataFrame, cfg: DataConfig) -> FrameInputs:
+    """The per-row inputs of :func:`raw_channels` from frame rows: eq. (11)'s features from the columns
+    ``cfg.features`` names (:data:`FEATURE_SOURCES`; the oracle's rows all count as observed, mode
+    ``ego``), the V2V message age (0 where absent) and, with ``cfg.ego_speed``, ``ego_speed_mps``.
+    Training (:func:`build_tracks`) and scoring read the frames through this one function."""
+    columns = FEATURE_SOURCES[cfg.features]
+    extra = {"v2v_age_s": cfg.message_age, "ego_speed_mps": cfg.ego_speed}
+    needed = [*columns, *(c for c, on in extra.items() if on)]
+    missing = [c for c in needed if c not in frames.columns]
+    if missing:
+        why = {"v2v_age_s": "data.message_age", "ego_speed_mps": "data.ego_speed"}.get(
+            missing[0], f"data.features={cfg.features}; ground-truth motion is written by a sensed simulate"
+        )
+        raise DataTableError(f"frames.parquet: missing column {missing[0]!r} (needed by {why})")
+    n = len(frames)
+    mode: np.ndarray = (
+        np.full(n, MODE_CODES["ego"], dtype=np.int8)
+        if cfg.features == "gt"
+        else frames["mode"].astype(str).map(MODE_CODES).to_numpy(dtype=np.int8)
+    )
+    age = (
+        frames["v2v_age_s"].fillna(0.0).to_numpy(dtype=np.float64)
+        if "v2v_age_s" in frames.columns
+        else np.zeros(n)
+    )
+    d, theta, psi, v = (frames[c].to_numpy(dtype=np.float64) for c in columns)
+    speed = frames["ego_speed_mps"].to_numpy(dtype=np.float64) if cfg.ego_speed else None
+    return d, theta, psi, v, mode, age, speed
 
 
 @dataclass(frozen=True)
@@ -165,8 +209,6 @@ def build_tracks(data: DataFolder, cfg: DataConfig) -> TrackSet:
     """Split the folder's frames into tracks and compute held channels, labels and times to collision
     (in seconds of the data's frame period, ``data.frame_dt_s``)."""
     frames = data.frames
-    if cfg.message_age and "v2v_age_s" not in frames.columns:
-        raise DataTableError("frames.parquet: missing column 'v2v_age_s' (needed by data.message_age)")
     runs = data.runs.set_index("run_id")
     frames = frames[frames["run_id"].isin(runs.index)]
     track = frames.groupby(["run_id", "ego_id", "target_id"], sort=False).ngroup().to_numpy()
@@ -177,21 +219,8 @@ def build_tracks(data: DataFolder, cfg: DataConfig) -> TrackSet:
     keys = frames.iloc[starts][["run_id", "ego_id", "target_id"]].reset_index(drop=True)
     keys["collision"] = runs.loc[keys["run_id"], "collision"].to_numpy(dtype=bool)
     keys["collision_frame"] = runs.loc[keys["run_id"], "collision_frame"].to_numpy(dtype=np.int64)
-    columns = FEATURE_SOURCES[cfg.features]
-    missing = [c for c in columns if c not in frames.columns]
-    if missing:
-        raise DataTableError(
-            f"frames.parquet: missing column {missing[0]!r} (needed by data.features={cfg.features}; "
-            "ground-truth motion is written by a sensed simulate)"
-        )
-    mode: np.ndarray = (
-        np.full(len(frames), MODE_CODES["ego"], dtype=np.int8)
-        if cfg.features == "gt"
-        else frames["mode"].map(MODE_CODES).to_numpy(dtype=np.int8)
-    )
-    age = frames["v2v_age_s"].to_numpy() if "v2v_age_s" in frames.columns else np.zeros(len(frames))
-    d, theta, psi, v = (frames[c].to_numpy() for c in columns)
-    raw = raw_channels(d, theta, psi, v, mode, age, cfg)
+    d, theta, psi, v, mode, age, speed = frame_inputs(frames, cfg)
+    raw = raw_channels(d, theta, psi, v, mode, age, cfg, speed)
     held = hold_forward(raw, track, n_held(cfg))
     frame = frames["frame"].to_numpy(dtype=np.int64)
     row_collision = keys["collision"].to_numpy()[track] if len(track) else np.zeros(0, dtype=bool)

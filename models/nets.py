@@ -7,6 +7,7 @@ x_1..x_t (so right-padding never changes real steps), and can advance one frame 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import cast
 
@@ -480,48 +481,95 @@ class TCNStepper(Stepper):
 TTC_CAP_S = 10.0
 
 
-class TTCNet(CausalNet):
-    """Physics baseline: risk from the time to closest approach under constant relative velocity.
+def _axis_interval(a: Tensor, b: Tensor, c: Tensor) -> tuple[Tensor, Tensor]:
+    """Times ``t`` with ``|a + b t| < c`` (one separating axis of two boxes in uniform relative motion):
+    the open interval (lo, hi); the whole line when ``b`` is 0 and ``|a| < c``, empty (lo > hi) when
+    ``b`` is 0 otherwise."""
+    inf = torch.full_like(a, math.inf)
+    still = b.abs() < 1e-9
+    b_safe = torch.where(still, torch.ones_like(b), b)
+    t1, t2 = (-c - a) / b_safe, (c - a) / b_safe
+    lo, hi = torch.minimum(t1, t2), torch.maximum(t1, t2)
+    inside = a.abs() < c
+    lo = torch.where(still, torch.where(inside, -inf, inf), lo)
+    hi = torch.where(still, torch.where(inside, inf, -inf), hi)
+    return lo, hi
 
-    From the (de-normalised) features, relative position ``p = d (cos θ, -sin θ)`` and velocity
-    ``u = v (cos ψ, -sin ψ)`` in the ego frame (θ, ψ positive to the right); ``t* = -p·u / |u|²``,
-    ``d* = |p + u t*|``. ``q = t*`` if ``t* > 0`` and ``d* <= radius_m``, else ``TTC_CAP_S`` (no
-    conflict), clipped to ``[0, TTC_CAP_S]``; ``logit = coef * q + intercept``. ``radius_m``, ``coef``,
-    ``intercept`` are fitted on training data by :func:`models.training.fit_ttc`. Memoryless per frame.
+
+def box_time_to_collision(
+    px: Tensor, py: Tensor, ux: Tensor, uy: Tensor, heading: Tensor, length_m: float, width_m: float
+) -> Tensor:
+    """Exact time until two equal ``length_m`` x ``width_m`` boxes touch under constant velocities.
+
+    The ego box sits at the origin along +x; the target box's centre is at ``(px, py)`` and moves at
+    ``(ux, uy)`` relative to the ego, its long axis at ``heading`` (radians CCW from +x), all in the
+    ego frame. On each of the four separating axes (the boxes' edge normals) the projections overlap
+    on an interval of time; the boxes overlap on the intersection of the four. Returns the start of
+    that intersection (0 if they overlap now), ``inf`` if it is empty or over.
+    """
+    hl, hw = 0.5 * length_m, 0.5 * width_m
+    cb, sb = torch.cos(heading), torch.sin(heading)
+    r1 = hl * cb.abs() + hw * sb.abs()
+    r2 = hl * sb.abs() + hw * cb.abs()
+    axes = (
+        (px, ux, hl + r1),
+        (py, uy, hw + r2),
+        (px * cb + py * sb, ux * cb + uy * sb, r1 + hl),
+        (py * cb - px * sb, uy * cb - ux * sb, r2 + hw),
+    )
+    enter = torch.full_like(px, -math.inf)
+    leave = torch.full_like(px, math.inf)
+    for a, b, c in axes:
+        lo, hi = _axis_interval(a, b, c)
+        enter, leave = torch.maximum(enter, lo), torch.minimum(leave, hi)
+    hit = (enter < leave) & (leave > 0)
+    return torch.where(hit, enter.clamp_min(0.0), torch.full_like(px, math.inf))
+
+
+class TTCNet(CausalNet):
+    """Physics baseline: risk from the time to collision (TTC) of the two vehicle boxes, as SUMO's SSM
+    device defines it (the time until the boxes touch if both keep their speed), from what the ego
+    perceives.
+
+    From the (de-normalised) features: target centre ``p = d (cos θ, -sin θ)`` and relative velocity
+    ``u = v (cos ψ, -sin ψ)`` in the ego frame (θ, ψ positive to the right), the ego's own speed ``v_e``
+    (``data.ego_speed``, the last channel), so the target moves over the ground at ``u + (v_e, 0)`` and
+    its box points that way. Both keep their velocity (straight-line extrapolation: perception knows
+    no paths; SSM extrapolates along the routes); :func:`box_time_to_collision` gives the exact TTC,
+    capped at ``TTC_CAP_S`` (no conflict). ``logit = coef * TTC + intercept``, a logistic fit on the
+    training data (:func:`models.training.fit_ttc`), so it warns (p > 0.5) below the fitted threshold
+    ``-intercept / coef`` seconds (FCW practice: ~2.1 s). Memoryless per frame.
     """
 
     trainable = False
     mean: Tensor
     std: Tensor
-    radius_m: Tensor
     coef: Tensor
     intercept: Tensor
 
-    def __init__(self, in_ch: int, sincos: bool) -> None:
+    def __init__(self, in_ch: int, sincos: bool, length_m: float, width_m: float) -> None:
         super().__init__()
         self.sincos = sincos
+        self.length_m, self.width_m = float(length_m), float(width_m)
         self.register_buffer("mean", torch.zeros(in_ch))
         self.register_buffer("std", torch.ones(in_ch))
-        self.register_buffer("radius_m", torch.tensor(2.0))
         self.register_buffer("coef", torch.tensor(-1.0))
-        self.register_buffer("intercept", torch.tensor(2.0))
+        self.register_buffer("intercept", torch.tensor(2.1))
 
     def time_to_conflict(self, x: Tensor) -> Tensor:
-        """``q`` in seconds, shape x.shape[:-1], from normalised inputs ``x`` (..., C)."""
+        """TTC in seconds, shape x.shape[:-1], from normalised inputs ``x`` (..., C), in [0, TTC_CAP_S]."""
         raw = x * self.std + self.mean
         if self.sincos:
             d, st, ct, sp, cp, v = (raw[..., i] for i in range(6))
         else:
             d, th, ps, v = (raw[..., i] for i in range(4))
             st, ct, sp, cp = torch.sin(th), torch.cos(th), torch.sin(ps), torch.cos(ps)
+        ego_v = raw[..., -1]
         px, py = d * ct, -d * st
         ux, uy = v * cp, -v * sp
-        uu = (ux * ux + uy * uy).clamp_min(1e-9)
-        t_star = -(px * ux + py * uy) / uu
-        dx, dy = px + ux * t_star, py + uy * t_star
-        d_star = torch.sqrt(dx * dx + dy * dy)
-        conflict = (t_star > 0) & (d_star <= self.radius_m)
-        return torch.where(conflict, t_star, torch.full_like(t_star, TTC_CAP_S)).clamp(0.0, TTC_CAP_S)
+        heading = torch.atan2(uy, ux + ego_v)
+        ttc = box_time_to_collision(px, py, ux, uy, heading, self.length_m, self.width_m)
+        return ttc.clamp(0.0, TTC_CAP_S)
 
     def forward(self, x: Tensor) -> Tensor:
         return self.coef * self.time_to_conflict(x) + self.intercept
@@ -546,7 +594,7 @@ REGISTRY: dict[str, Builder] = {
     "lstm": lambda m, d: RNNNet("lstm", _n_in(d), m.hidden, m.layers, m.dropout),
     "gru": lambda m, d: RNNNet("gru", _n_in(d), m.hidden, m.layers, m.dropout),
     "tcn": lambda m, d: TCNNet(_n_in(d), m.channels, m.levels, m.kernel_size, m.dropout),
-    "ttc": lambda m, d: TTCNet(_n_in(d), d.angles == "sincos"),
+    "ttc": lambda m, d: TTCNet(_n_in(d), d.angles == "sincos", m.ttc_length_m, m.ttc_width_m),
 }
 
 

@@ -124,8 +124,10 @@ class StreamingScorer:
         v_mps: np.ndarray,
         mode: Sequence[str] | np.ndarray,
         v2v_age_s: np.ndarray | None = None,
+        ego_speed_mps: np.ndarray | None = None,
     ) -> np.ndarray:
-        """One frame for each of ``keys`` (distinct); arrays (n,), ``mode`` strings or codes. Returns (n,)."""
+        """One frame for each of ``keys`` (distinct); arrays (n,), ``mode`` strings or codes;
+        ``ego_speed_mps`` needed by models with ``data.ego_speed``. Returns (n,)."""
         slots = self.open(keys)
         codes = np.asarray(mode)
         if codes.dtype.kind in "UO":
@@ -139,6 +141,7 @@ class StreamingScorer:
             codes,
             age,
             self.cfg,
+            None if ego_speed_mps is None else np.asarray(ego_speed_mps),
         )
         return self.step_slots(slots, raw)
 

@@ -28,8 +28,6 @@ from models.errors import ModelsError
 from models.nets import CausalNet, TTCNet, build_net
 from models.tables import DataFolder, fingerprint, validate_tables
 
-TTC_RADII_M = (1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)
-
 
 @contextlib.contextmanager
 def seeded(seed: int, num_threads: int = 1) -> Iterator[None]:
@@ -115,13 +113,12 @@ def fit_net(
 
 
 def fit_ttc(net: TTCNet, batch: Batch, normalizer: Normalizer) -> dict[str, float]:
-    """Fit the TTC baseline on the supervised steps of ``batch``: for each radius in
-    :data:`TTC_RADII_M` a 1-D logistic regression of the label on ``q``; keep the lowest log-loss.
+    """Fit the TTC baseline on the supervised steps of ``batch``: a 1-D logistic regression of the label
+    on the box TTC (:meth:`models.nets.TTCNet.time_to_conflict`).
 
-    Returns ``radius_m``, ``coef``, ``intercept``, ``threshold_s`` (q at probability 0.5).
+    Returns ``coef``, ``intercept`` and ``threshold_s``, the TTC below which it warns (probability 0.5).
     """
     from sklearn.linear_model import LogisticRegression
-    from sklearn.metrics import log_loss
 
     net.mean.copy_(torch.from_numpy(normalizer.mean).float())
     net.std.copy_(torch.from_numpy(normalizer.std).float())
@@ -129,22 +126,14 @@ def fit_ttc(net: TTCNet, batch: Batch, normalizer: Normalizer) -> dict[str, floa
     y = batch.y[m].numpy().astype(int)
     if len(np.unique(y)) < 2:
         raise ModelsError("ttc: training data needs both collision and non-collision sequences")
-    best: tuple[float, float, float, float] | None = None
-    for radius in TTC_RADII_M:
-        net.radius_m.fill_(radius)
-        with torch.no_grad():
-            q = net.time_to_conflict(batch.x)[m].numpy().astype(np.float64)[:, None]
-        lr = LogisticRegression(C=1e4, max_iter=1000).fit(q, y)
-        loss = float(log_loss(y, lr.predict_proba(q)[:, 1], labels=[0, 1]))
-        if best is None or loss < best[0]:
-            best = (loss, radius, float(lr.coef_[0, 0]), float(lr.intercept_[0]))
-    assert best is not None
-    _, radius, coef, intercept = best
-    net.radius_m.fill_(radius)
+    with torch.no_grad():
+        q = net.time_to_conflict(batch.x)[m].numpy().astype(np.float64)[:, None]
+    lr = LogisticRegression(C=1e4, max_iter=1000).fit(q, y)
+    coef, intercept = float(lr.coef_[0, 0]), float(lr.intercept_[0])
     net.coef.fill_(coef)
     net.intercept.fill_(intercept)
     threshold = -intercept / coef if coef != 0 else float("nan")
-    return {"radius_m": radius, "coef": coef, "intercept": intercept, "threshold_s": threshold}
+    return {"coef": coef, "intercept": intercept, "threshold_s": threshold}
 
 
 @dataclass

@@ -51,7 +51,9 @@ def stream_scores(model: Any, frames: pd.DataFrame) -> pd.DataFrame:
     """:data:`core.tables.TRACK_SCORE_COLUMNS` (``run_id, frame, ego_id, target_id, probability, mode,
     step``) for every row of ``frames`` (validated frames of ok runs), scored frame by frame with one
     batched scorer step per frame index across all runs. Rows keep the order of ``frames``; ``step`` is
-    the 1-based prefix length."""
+    the 1-based prefix length. The model reads the columns its ``data`` config names
+    (:func:`models.dataset.frame_inputs`: the oracle the ground truth, ``ego_speed`` the ego's speed)."""
+    from models.dataset import frame_inputs
     from models.streaming import StreamingScorer
 
     n = len(frames)
@@ -59,23 +61,21 @@ def stream_scores(model: Any, frames: pd.DataFrame) -> pd.DataFrame:
     if n:
         scorer = StreamingScorer(model, capacity=max(16, 2 * frames["run_id"].nunique()))
         keys = list(zip(frames["run_id"], frames["ego_id"], frames["target_id"], strict=True))
-        d = frames["d_m"].to_numpy(dtype=np.float64)
-        th = frames["theta_rad"].to_numpy(dtype=np.float64)
-        psi = frames["psi_rad"].to_numpy(dtype=np.float64)
-        v = frames["v_mps"].to_numpy(dtype=np.float64)
-        mode = frames["mode"].astype(str).to_numpy()
-        age = (
-            frames["v2v_age_s"].fillna(0.0).to_numpy(dtype=np.float64)
-            if "v2v_age_s" in frames.columns
-            else np.zeros(n)
-        )
+        d, th, psi, v, mode, age, speed = frame_inputs(frames, model.config.data)
         fr = frames["frame"].to_numpy()
         order = np.argsort(fr, kind="stable")
         bounds = np.flatnonzero(np.r_[True, np.diff(fr[order]) != 0, True])
         for a, b in itertools.pairwise(bounds):
             idx = order[a:b]
             prob[idx] = scorer.step(
-                [keys[i] for i in idx], d[idx], th[idx], psi[idx], v[idx], mode[idx], age[idx]
+                [keys[i] for i in idx],
+                d[idx],
+                th[idx],
+                psi[idx],
+                v[idx],
+                mode[idx],
+                age[idx],
+                None if speed is None else speed[idx],
             )
     out = frames[[*SCORE_KEY_COLUMNS, "mode"]].copy()
     out["probability"] = prob

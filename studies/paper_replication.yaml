@@ -3,7 +3,11 @@
 # the four models of Fig. 5 (LSTM, GRU, TCN, TTC baseline) trained on 975 separate runs with 5-fold
 # cross-validation (Table I), every run perceived three ways from the same trajectories (twins): no
 # buildings (reference), buildings with ego sensing only, buildings with V2V (penetration 1), for the
-# warning time lost and the time V2V recovers (Fig. 3-4, WTL). Hours on a laptop: use --workers or
+# warning time lost and the time V2V recovers (Fig. 3-4, WTL). Each model is also cross-validated on
+# the ground-truth features (model.oracle): Table I puts it beside its oracle, the gap being what
+# perception costs. The TTC baseline is the time until the two vehicle boxes touch at constant
+# velocities (SUMO's SSM definition, from the perceived features and the ego's own speed), warning
+# below a threshold fitted on the training folds. About 20 minutes on 2 cores: use --workers or
 # --executor ray --address auto.
 #
 #   sightline study run studies/paper_replication.yaml --out studies_out/paper --workers 16
@@ -24,6 +28,7 @@ model:
   retrain: per_network
   train_runs: 975
   cv_folds: 5
+  oracle: true
   config:
     train: {epochs: 40}
 evaluation: {twins: true, bootstrap: 500}

@@ -672,6 +672,34 @@ def _html_details(summary_line: str, body: str) -> str:
     )
 
 
+TABLE_I_METRICS = ("Precision", "Recall", "F1-Score", "AUC", "TTA (s)", "Detection rate", "False-alarm rate")
+"""The rows of a model folder's ``cv_table.csv`` that become Table I's columns, in order."""
+
+
+def table_one(cv_tables: list[tuple[str, pd.DataFrame]]) -> pd.DataFrame:
+    """Table I: one row per cross-validated model folder (``<kind>[-oracle]-<key>``), the k-fold mean of
+    each :data:`TABLE_I_METRICS` with its 95% CI; ``features`` says whether the model read the perceived
+    features or the ground truth (the oracle), so each model stands next to its perception ceiling."""
+    rows = []
+    for name, table in cv_tables:
+        means = dict(zip(table["metric"], table["mean"].astype(float), strict=True))
+        cis = dict(zip(table["metric"], table["95% CI"].astype(str), strict=True))
+        kind, _, rest = name.partition("-")
+        oracle = rest.startswith("oracle-")
+        row: dict[str, object] = {
+            "model": kind,
+            "features": "ground truth (oracle)" if oracle else "perceived",
+        }
+        for metric in TABLE_I_METRICS:
+            if metric in means:
+                row[metric] = f"{means[metric]:.3f} {cis[metric]}"
+        rows.append(row)
+    out = pd.DataFrame(rows)
+    if len(out):
+        out = out.sort_values(["model", "features"], kind="stable").reset_index(drop=True)
+    return out
+
+
 def write_report(root: Path) -> Path:
     """Write ``report.md``, ``report.html`` and ``figures/*.png``; returns the HTML path."""
     store = StudyDir(Path(root))
@@ -744,8 +772,12 @@ def write_report(root: Path) -> Path:
         md += _md_details(status_caption, _md_table(statuses))
     for caption, path in figures:
         md += [f"## {caption}", "", f"![{caption}](figures/{path.name})", ""]
+    table_i = table_one(cv_tables)
+    if len(table_i):
+        table_i.to_csv(store.root / "table_i.csv", index=False)
+        md += ["## k-fold validation (Table I)", "", _md_table(table_i), ""]
     for name, table in cv_tables:
-        md += [f"## k-fold validation (Table I): {name}", "", _md_table(table), ""]
+        md += _md_details(f"Table I per fold: {name}", _md_table(table))
     if len(paired):
         md += ["## Paired TTA differences (same seeds and run ids)", "", _md_table(paired), ""]
     (store.root / "report.md").write_text("\n".join(md) + "\n")
@@ -765,8 +797,10 @@ def write_report(root: Path) -> Path:
         data = base64.b64encode(path.read_bytes()).decode()
         alt = html.escape(caption)
         parts.append(f"<h2>{alt}</h2><img alt='{alt}' src='data:image/png;base64,{data}'>")
+    if len(table_i):
+        parts += ["<h2>k-fold validation (Table I)</h2>", f"<div class='scroll'>{_html_table(table_i)}</div>"]
     for name, table in cv_tables:
-        parts += [f"<h2>k-fold validation (Table I): {html.escape(name)}</h2>", _html_table(table)]
+        parts.append(_html_details(f"Table I per fold: {name}", _html_table(table)))
     if len(paired):
         parts += ["<h2>Paired TTA differences (same seeds and run ids)</h2>", _html_table(paired)]
     parts.append("</body></html>")

@@ -206,18 +206,21 @@ def _validated(runs: pd.DataFrame, frames: pd.DataFrame, where: str, frame_dt_s:
     return validate_tables(runs, frames, where=where, frame_dt_s=frame_dt_s)
 
 
-def train_cached(store: StudyDir, kind: str, section: Any, data: Any, dataset_id: str) -> tuple[Any, Path]:
-    """Train ``kind`` on ``data`` or load it from ``DIR/models`` when the same data and config were
-    trained before (key: :func:`models.tables.fingerprint` + the training config). Training is
+def train_cached(
+    store: StudyDir, kind: str, section: Any, data: Any, dataset_id: str, oracle: bool = False
+) -> tuple[Any, Path]:
+    """Train ``kind`` (on the ground-truth features if ``oracle``) on ``data`` or load it from
+    ``DIR/models`` when the same data and config were trained before (key:
+    :func:`models.tables.fingerprint` + the training config). Training is
     :func:`models.artifact.train_validated` (with ``cv_folds`` > 0 cross-validated too), the folder
     :func:`models.artifact.save_model_folder`."""
     from models.artifact import load_model, save_model_folder, train_validated
     from models.tables import fingerprint
 
-    cfg = section.train_config(kind)
+    cfg = section.train_config(kind, oracle)
     fp = fingerprint(data.runs, data.frames)
     key = hashlib.sha256((fp + cfg.model_dump_json()).encode()).hexdigest()[:16]
-    folder = store.root / "models" / f"{kind}-{key}"
+    folder = store.root / "models" / f"{kind}{'-oracle' if oracle else ''}-{key}"
     if (folder / "meta.json").is_file():
         return load_model(folder), folder
     model, cv = train_validated(data, cfg, section.cv_folds if section.cv_folds > 0 else None)
@@ -398,4 +401,8 @@ def _models_for(
     meta = dataset_meta(study, ds, "main")
     runs, frames = store.consolidate(ds.id, "main", n_chunks, meta)
     data = _validated(runs, frames, str(store.dataset_dir(ds.id)), meta.frame_dt_s)
-    return {kind: train_cached(store, kind, section, data, ds.id) for kind in section.kinds}
+    models = {kind: train_cached(store, kind, section, data, ds.id) for kind in section.kinds}
+    if section.oracle:  # Table I rows only (cv_table.csv): cells are scored with the perceiving models
+        for kind in section.kinds:
+            train_cached(store, kind, section, data, ds.id, oracle=True)
+    return models

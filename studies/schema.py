@@ -33,7 +33,9 @@ class ModelSection(FrozenModel):
     network (trained on ``train_runs`` runs of the base config), per cell (``train_runs`` runs of the
     cell's own config) or ``none`` (load ``path``). ``config``: a :class:`models.config.TrainConfig`
     dict (``data``, ``model``, ``train``, ``eval``) without ``model.name``. ``cv_folds`` > 0 also runs
-    k-fold cross-validation on each training set (the paper's Table I).
+    k-fold cross-validation on each training set (the paper's Table I); with ``oracle`` each kind is
+    also cross-validated on the ground-truth features (``data.features: gt``), a row of its own in
+    Table I: the gap between a model and its oracle is what perception costs.
     """
 
     kinds: tuple[str, ...] = Field(default=("lstm",), min_length=1)
@@ -41,6 +43,7 @@ class ModelSection(FrozenModel):
     path: Path | None = None
     train_runs: int = Field(default=100, ge=4)
     cv_folds: int = Field(default=0, ge=0)
+    oracle: bool = False
     config: dict[str, Any] = Field(default_factory=dict)
     train_set: dict[str, Any] = Field(default_factory=dict)
     """Dotted simulate-config keys set on the training runs only (``sim``, ``scenario``, ``conflicts``,
@@ -102,14 +105,24 @@ class ModelSection(FrozenModel):
             raise ValueError("model.path is only used with retrain: none")
         if self.retrain == "none" and len(self.kinds) > 1:
             raise ValueError("retrain: none loads one model; give a single kind")
+        if self.oracle and self.cv_folds == 0:
+            raise ValueError("oracle: the oracle rows are cross-validated; set model.cv_folds > 0")
+        for kind in self.kinds:
+            try:
+                self.train_config(kind, self.oracle)
+            except ValidationError as exc:
+                raise ValueError(f"config for {kind}: {error_lines(exc)[0]}") from None
         return self
 
-    def train_config(self, kind: str) -> Any:
-        """The validated :class:`models.config.TrainConfig` for ``kind``."""
+    def train_config(self, kind: str, oracle: bool = False) -> Any:
+        """The validated :class:`models.config.TrainConfig` for ``kind`` (its oracle: ground-truth
+        features)."""
         from models.config import TrainConfig
 
-        data = with_values(self.config, {"model.name": kind})
-        return TrainConfig.model_validate(data)
+        values: dict[str, Any] = {"model.name": kind}
+        if oracle:
+            values["data.features"] = "gt"
+        return TrainConfig.model_validate(with_values(self.config, values))
 
 
 class Evaluation(FrozenModel):

@@ -27,13 +27,16 @@ def _net(name: str, seed: int = 0, extra: list[str] | None = None) -> tuple[torc
 
 @pytest.mark.parametrize("name", [*NETS, "ttc"])
 def test_output_at_t_ignores_the_future(name: str) -> None:
-    net, _ = _net(name)
-    x = torch.randn(3, 12, 4, generator=torch.Generator().manual_seed(1))
+    from models.dataset import n_channels
+
+    net, cfg = _net(name)
+    c = n_channels(cfg.data)  # type: ignore[attr-defined]
+    x = torch.randn(3, 12, c, generator=torch.Generator().manual_seed(1))
     with torch.no_grad():
         base = net(x)
         for t in range(11):
             y = x.clone()
-            y[:, t + 1 :] += 5.0 * torch.randn(3, 11 - t, 4)
+            y[:, t + 1 :] += 5.0 * torch.randn(3, 11 - t, c)
             out = net(y)
             assert torch.allclose(out[:, : t + 1], base[:, : t + 1], atol=1e-6)
             if name != "ttc":
@@ -69,7 +72,14 @@ def test_streaming_equals_full_sequence(name: str, extra: list[str]) -> None:
     for (_run, _frame), g in frames.groupby(["run_id", "frame"], sort=True):
         keys = list(zip(g["run_id"], g["ego_id"], g["target_id"], strict=True))
         p = scorer.step(
-            keys, g["d_m"], g["theta_rad"], g["psi_rad"], g["v_mps"], g["mode"].to_numpy(), g["v2v_age_s"]
+            keys,
+            g["d_m"],
+            g["theta_rad"],
+            g["psi_rad"],
+            g["v_mps"],
+            g["mode"].to_numpy(),
+            g["v2v_age_s"],
+            g["ego_speed_mps"],
         )
         for k, f, v in zip(keys, g["frame"], p, strict=True):
             got[pos[(k, f)]] = v
@@ -179,7 +189,7 @@ def _frame(rng: np.random.Generator, n: int) -> tuple[np.ndarray, ...]:
     for a in (d, th, ps, v):
         a[rng.random(n) < 0.3] = np.nan
     mode = rng.choice(np.array(["ego", "coop", "none"]), n)
-    return d, th, ps, v, mode, rng.uniform(0, 1, n)
+    return d, th, ps, v, mode, rng.uniform(0, 1, n), rng.uniform(0, 3, n)
 
 
 @pytest.mark.parametrize("name", [*NETS, "ttc"])
@@ -221,3 +231,60 @@ def test_bench_scoring_runs_and_agrees(name: str) -> None:
     r = bench_scoring(name, n_tracks=8, n_frames=12, prefix_tracks=4, repeats=1)
     assert r["max_abs_diff"] < 1e-5
     assert r["speedup"] > 0 and r["pair_steps_per_s"] > 0
+
+
+L_M, W_M = 0.425, 0.192
+
+
+@pytest.mark.parametrize(
+    ("px", "py", "ux", "uy", "heading", "expected"),
+    [
+        (5.0, 0.0, -1.0, 0.0, np.pi, 5.0 - L_M),  # head-on: touch when the centres are a length apart
+        (2.0, 2.0, -1.0, -1.0, -np.pi / 2, 2.0 - (L_M + W_M) / 2),  # perpendicular crossing
+        (3.0, 0.34, -2.0, 0.0, np.pi, np.inf),  # passing in the adjacent lane (0.34 m apart)
+        (0.3, 0.0, 1.0, 0.0, 0.0, 0.0),  # overlapping now
+        (2.0, 0.0, 1.0, 0.0, 0.0, np.inf),  # pulling away
+        (2.0, 0.0, 0.0, 0.0, 0.0, np.inf),  # no relative motion, apart
+    ],
+)
+def test_box_time_to_collision_analytic(
+    px: float, py: float, ux: float, uy: float, heading: float, expected: float
+) -> None:
+    from models.nets import box_time_to_collision
+
+    t = box_time_to_collision(
+        *(torch.tensor([v], dtype=torch.float64) for v in (px, py, ux, uy, heading)), L_M, W_M
+    )
+    assert float(t[0]) == pytest.approx(expected, abs=1e-9)
+
+
+def test_ttc_baseline_reads_the_perceived_crossing() -> None:
+    """From eq. (11) features and the ego's speed: ego at 1 m/s along +x, target 2 m ahead and 2 m to
+    the left driving across at 1 m/s; both would reach the crossing point in 2 s, so the boxes touch
+    (L + W) / 2 m of relative travel earlier, along the diagonal."""
+    from models.dataset import Normalizer, n_channels, raw_channels
+
+    net, cfg = _net("ttc", extra=["data.angles=sincos"])
+    data_cfg = cfg.data  # type: ignore[attr-defined]
+    assert data_cfg.ego_speed  # on by default for ttc
+    rel = np.array([-1.0, -1.0])  # target over ground (0, -1) minus the ego's (1, 0)
+    d, theta = np.hypot(2.0, 2.0), -np.arctan2(2.0, 2.0)  # theta positive to the right
+    psi, v = -np.arctan2(rel[1], rel[0]), np.hypot(*rel)
+    one = np.array
+    raw = raw_channels(
+        one([d]), one([theta]), one([psi]), one([v]), one([0]), one([0.0]), data_cfg, one([1.0])
+    )
+    c = n_channels(data_cfg)
+    norm = Normalizer(mean=np.zeros(c), std=np.ones(c))
+    x = torch.from_numpy(norm.apply(raw)).double()
+    net.double()  # type: ignore[attr-defined]
+    expected = 2.0 - (L_M + W_M) / 2 / 1.0
+    assert float(net.time_to_conflict(x)[0]) == pytest.approx(expected, abs=1e-6)  # type: ignore[operator]
+
+
+def test_ttc_needs_the_ego_speed() -> None:
+    from models.errors import TrainConfigError
+
+    with pytest.raises(TrainConfigError, match=r"data\.ego_speed"):
+        build_config(sets=["model.name=ttc", "data.ego_speed=false"])
+    assert not build_config(sets=["model.name=lstm"]).data.ego_speed

@@ -203,3 +203,45 @@ def test_resume_with_another_study_is_refused(
     other.write_text(TINY.format(perception="los").replace("seed: 3", "seed: 4"))
     assert main(["study", "run", str(other), "--out", str(local_run), "--resume"]) == 2
     assert "different study" in capsys.readouterr().err
+
+
+ORACLE = """\
+name: oracle
+seed: 4
+networks: [cross4]
+runs: 8
+perception: pipeline
+model:
+  kinds: [lstm, ttc]
+  train_runs: 24
+  cv_folds: 2
+  oracle: true
+  config: {model: {hidden: 8}, train: {epochs: 1}, eval: {folds: 2}}
+evaluation: {twins: false, bootstrap: 0}
+execution: {workers: 1, chunk_runs: 8}
+"""
+
+
+def test_table_i_puts_each_model_beside_its_oracle(tmp_path: Path) -> None:
+    """``model.oracle``: every kind is also cross-validated on the ground-truth features; Table I
+    (``table_i.csv`` and the report) has a perceived and an oracle row per kind, and the oracle models
+    really read the ground truth (their config says so)."""
+    import json
+
+    path = tmp_path / "oracle.yaml"
+    path.write_text(ORACLE)
+    out = tmp_path / "out"
+    assert main(["study", "run", str(path), "--out", str(out), "--no-progress"]) == 0
+    table = pd.read_csv(out / "table_i.csv")
+    assert sorted(zip(table["model"], table["features"], strict=True)) == [
+        ("lstm", "ground truth (oracle)"),
+        ("lstm", "perceived"),
+        ("ttc", "ground truth (oracle)"),
+        ("ttc", "perceived"),
+    ]
+    assert {"Precision", "F1-Score", "AUC", "False-alarm rate"} <= set(table.columns)
+    for folder in (out / "models").iterdir():
+        cfg = json.loads((folder / "config.json").read_text())
+        assert cfg["data"]["features"] == ("gt" if "-oracle-" in folder.name else "fused")
+        assert cfg["data"]["ego_speed"] == (folder.name.startswith("ttc"))
+    assert "k-fold validation (Table I)" in (out / "report.md").read_text()
