@@ -30,7 +30,14 @@ from models.training import TrainedModel, train_model
 FORMAT = 1
 FILES = ("model.pt", "config.json", "normalization.json", "meta.json", "metrics.json")
 """What :func:`save_model` writes."""
-CV_FILES = ("cv_table.csv", "cv_folds.csv", "cv_per_run.csv", "cv.json")
+CV_FILES = (
+    "cv_table.csv",
+    "cv_folds.csv",
+    "cv_per_run.csv",
+    "cv.json",
+    "cv_reliability.csv",
+    "cv_tta_fa.csv",
+)
 """What :func:`save_model_folder` adds with a cross-validation: the Table I layout, one row per fold,
 the run-level rows of every fold, and :meth:`CVResult.to_json`."""
 
@@ -116,6 +123,10 @@ def save_model_folder(model: TrainedModel, cv: CVResult | None, folder: str | Pa
         cv.folds.to_csv(tmp / "cv_folds.csv", index=False)
         cv.per_run.to_csv(tmp / "cv_per_run.csv", index=False)
         _dump(tmp / "cv.json", cv.to_json())
+        if cv.reliability is not None:
+            cv.reliability.to_csv(tmp / "cv_reliability.csv", index=False)
+        if cv.tta_fa is not None:
+            cv.tta_fa.to_csv(tmp / "cv_tta_fa.csv", index=False)
     old = out.with_name(out.name + ".replaced")
     if out.exists():
         if old.exists():

@@ -128,10 +128,15 @@ class OptimConfig(FrozenModel):
 
 
 class EvalConfig(FrozenModel):
-    """Cross-validation: ``folds``-fold StratifiedGroupKFold by run; decisions at ``threshold``."""
+    """Cross-validation: ``folds``-fold StratifiedGroupKFold by run; decisions at ``threshold``.
+
+    ``target_false_alarm``: the operating point of a warning system: per fold, the threshold at which
+    at most this share of the *training* runs without a collision would alarm; the test fold's
+    detection rate, false-alarm rate and TTA at it are reported beside the fixed-threshold ones."""
 
     folds: int = Field(5, ge=2)
     threshold: float = Field(0.5, gt=0, lt=1)
+    target_false_alarm: float = Field(0.1, ge=0, le=1)
 
 
 class TrainConfig(FrozenModel):

@@ -19,11 +19,16 @@ from models.dataset import TrackSet, build_tracks, make_windows
 from models.errors import ModelsError
 from models.metrics import (
     WTL_COLUMNS,
+    anticipation_metrics,
     mean_ci,
     prefix_metrics,
+    reliability_bins,
     run_curves,
     run_level,
+    run_scores,
     run_summary,
+    threshold_for_false_alarm,
+    tta_false_alarm_curve,
     warning_time_summary,
 )
 from models.nets import CausalNet
@@ -40,6 +45,14 @@ METRICS = (
     ("detection_rate", "Detection rate"),
     ("false_alarm_rate", "False-alarm rate"),
     ("stabilization_mean_s", "Stabilization (s)"),
+    ("brier", "Brier score"),
+    ("ece", "ECE"),
+    ("ap", "AP (runs)"),
+    ("tta_at_recall_s", "TTA @ 80% recall (s)"),
+    ("op_threshold", "Threshold @ FA target"),
+    ("op_detection_rate", "Detection @ FA target"),
+    ("op_false_alarm_rate", "False alarms @ FA target"),
+    ("op_tta_mean_s", "TTA @ FA target (s)"),
 )
 WTL_SUMMARY_COLUMNS = ("tta_ref_s", "tta_occ_s", "tta_v2v_s", *WTL_COLUMNS)
 """What :func:`evaluate_model` summarises of the warning-time-lost table: the study's columns plus the
@@ -71,15 +84,52 @@ def evaluate_net(
     windows: pd.DataFrame,
     runs: pd.DataFrame,
     cfg: TrainConfig,
+    operating_threshold: float | None = None,
 ) -> tuple[dict[str, float], pd.DataFrame]:
-    """Prefix-level metrics on ``windows`` plus run-level summary on the runs of those windows.
-    Returns (metrics, per-run table)."""
+    """Prefix-level metrics on ``windows`` plus run-level summary on the runs of those windows, and the
+    run-level anticipation metrics (:func:`models.metrics.anticipation_metrics`) at
+    ``operating_threshold`` (default ``cfg.eval.threshold``). Returns (metrics, per-run table)."""
+    metrics, per_run, _ = _evaluate(net, normalizer, tracks, windows, runs, cfg, operating_threshold)
+    return metrics, per_run
+
+
+def _evaluate(
+    net: CausalNet,
+    normalizer: Any,
+    tracks: TrackSet,
+    windows: pd.DataFrame,
+    runs: pd.DataFrame,
+    cfg: TrainConfig,
+    operating_threshold: float | None,
+) -> tuple[dict[str, float], pd.DataFrame, tuple[np.ndarray, np.ndarray, pd.DataFrame]]:
+    """:func:`evaluate_net` plus what cross-validation pools: (prefix labels, probabilities, curves)."""
     y, p = predict_windows(net, tracks, windows, normalizer)
     metrics = prefix_metrics(y, p, cfg.eval.threshold)
-    per_run = run_table(net, normalizer, tracks, runs, cfg, windows["run_id"].unique())
+    curves = _curves(net, normalizer, tracks, runs, cfg, windows["run_id"].unique())
+    per_run = run_level(curves, runs, tracks.frame_dt_s, cfg.eval.threshold) if len(curves) else _no_runs()
     metrics.update(run_summary(per_run))
+    op = cfg.eval.threshold if operating_threshold is None else operating_threshold
+    metrics.update(anticipation_metrics(curves, runs, tracks.frame_dt_s, op))
     metrics["n_runs"] = float(len(per_run))
-    return metrics, per_run
+    return metrics, per_run, (y, p, curves)
+
+
+def _no_runs() -> pd.DataFrame:
+    return pd.DataFrame(columns=["run_id", "collision", "tta_s", "alarm", "stabilization_s"])
+
+
+def _curves(
+    net: CausalNet,
+    normalizer: Any,
+    tracks: TrackSet,
+    runs: pd.DataFrame,
+    cfg: TrainConfig,
+    run_ids: np.ndarray,
+) -> pd.DataFrame:
+    """Run curves (:func:`models.metrics.run_curves`) of ``run_ids``, their whole tracks scored."""
+    ids = np.flatnonzero(tracks.keys["run_id"].isin(run_ids).to_numpy())
+    scores = score_tracks(net, tracks, normalizer, ids)
+    return run_curves(scores, runs, cfg.data.min_prefix)
 
 
 def run_table(
@@ -92,9 +142,7 @@ def run_table(
 ) -> pd.DataFrame:
     """Per-run TTA, alarm and stabilization for ``run_ids`` (whole tracks, see ``metrics.run_level``;
     seconds in the frame period of the tracks' data)."""
-    ids = np.flatnonzero(tracks.keys["run_id"].isin(run_ids).to_numpy())
-    scores = score_tracks(net, tracks, normalizer, ids)
-    curves = run_curves(scores, runs, cfg.data.min_prefix)
+    curves = _curves(net, normalizer, tracks, runs, cfg, run_ids)
     return run_level(curves, runs, tracks.frame_dt_s, cfg.eval.threshold)
 
 
@@ -102,12 +150,17 @@ def run_table(
 class CVResult:
     """``folds``: one row per fold (``fold``, counts, every metric of :data:`METRICS`); ``summary``:
     ``metric, mean, ci_low, ci_high`` (95% Student-t over folds); ``per_run``: run-level rows with
-    ``fold``; ``table``: Table I layout (rows metrics, columns ``fold 1..k``, ``mean``, ``95% CI``)."""
+    ``fold``; ``table``: Table I layout (rows metrics, columns ``fold 1..k``, ``mean``, ``95% CI``);
+    ``reliability``: the reliability diagram of every fold's test prefixes pooled
+    (:func:`models.metrics.reliability_bins`); ``tta_fa``: the TTA-false-alarm curve of the pooled
+    out-of-fold run curves (each run scored by the fold model that did not train on it)."""
 
     folds: pd.DataFrame
     summary: pd.DataFrame
     per_run: pd.DataFrame
     table: pd.DataFrame
+    reliability: pd.DataFrame | None = None
+    tta_fa: pd.DataFrame | None = None
 
     def to_json(self) -> dict[str, Any]:
         """JSON-able dict with the fold rows and the summary."""
@@ -153,10 +206,17 @@ def cross_validate(
     windows = make_windows(tracks)
     rows = []
     per_runs = []
+    pooled_y, pooled_p, pooled_curves = [], [], []
     for k, (tr, te) in enumerate(split_folds(windows, cfg.eval.folds, cfg.train.seed)):
-        net, normalizer, _, _ = fit_on_tracks(tracks, windows.iloc[tr].reset_index(drop=True), cfg)
+        train = windows.iloc[tr].reset_index(drop=True)
+        net, normalizer, _, _ = fit_on_tracks(tracks, train, cfg)
         test = windows.iloc[te].reset_index(drop=True)
-        metrics, per_run = evaluate_net(net, normalizer, tracks, test, data.runs, cfg)
+        train_curves = _curves(net, normalizer, tracks, data.runs, cfg, train["run_id"].unique())
+        op = threshold_for_false_alarm(run_scores(train_curves, data.runs), cfg.eval.target_false_alarm)
+        metrics, per_run, (y, p, curves) = _evaluate(net, normalizer, tracks, test, data.runs, cfg, op)
+        pooled_y.append(y)
+        pooled_p.append(p)
+        pooled_curves.append(curves)
         rows.append(
             {
                 "fold": k + 1,
@@ -170,7 +230,16 @@ def cross_validate(
             progress(f"fold {k + 1}/{cfg.eval.folds}: F1 {metrics['f1']:.3f} AUC {metrics['auc']:.3f}")
     folds = pd.DataFrame(rows)
     summary, table = fold_table(folds)
-    return CVResult(folds=folds, summary=summary, per_run=pd.concat(per_runs, ignore_index=True), table=table)
+    reliability = reliability_bins(np.concatenate(pooled_y), np.concatenate(pooled_p))
+    tta_fa = tta_false_alarm_curve(pd.concat(pooled_curves, ignore_index=True), data.runs, tracks.frame_dt_s)
+    return CVResult(
+        folds=folds,
+        summary=summary,
+        per_run=pd.concat(per_runs, ignore_index=True),
+        table=table,
+        reliability=reliability,
+        tta_fa=tta_fa,
+    )
 
 
 def evaluate_model(

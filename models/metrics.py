@@ -1,5 +1,8 @@
-"""Prefix-level and run-level metrics: precision/recall/F1/AUC, TTA (eq. 15), false alarms,
-stabilization time, warning time lost, and fold confidence intervals.
+"""Prefix-level and run-level metrics: precision/recall/F1/AUC, calibration (Brier score, expected
+calibration error, reliability bins), TTA (eq. 15), false alarms, the accident-anticipation run-level
+conventions (average precision, TTA at 80 % recall, the TTA-false-alarm curve, an operating point
+chosen for a target false-alarm rate), stabilization time, warning time lost, fold confidence
+intervals.
 
 Run-level quantities use the **run curve**: at each frame, the maximum probability over the run's
 (ego, target) tracks, counting only prefixes of length >= ``min_prefix``. On collision runs the curve
@@ -29,8 +32,45 @@ def prefix_metrics(y_true: np.ndarray, prob: np.ndarray, threshold: float = 0.5)
         "recall": float(r),
         "f1": float(f),
         "auc": auc,
+        "brier": brier_score(y, prob),
+        "ece": expected_calibration_error(y, prob),
         "n_prefixes": float(len(y)),
     }
+
+
+CALIBRATION_BINS = 10
+"""Equal-width probability bins of the reliability diagram and the ECE (the usual 10)."""
+
+
+def brier_score(y_true: np.ndarray, prob: np.ndarray) -> float:
+    """Mean squared error of the probabilities against the 0/1 labels (NaN for no samples)."""
+    y, p = np.asarray(y_true, dtype=np.float64), np.asarray(prob, dtype=np.float64)
+    return float(np.mean((p - y) ** 2)) if len(y) else float("nan")
+
+
+def reliability_bins(y_true: np.ndarray, prob: np.ndarray, n_bins: int = CALIBRATION_BINS) -> pd.DataFrame:
+    """Reliability diagram data: per equal-width bin of ``prob`` on [0, 1] (the last bin closed),
+    ``bin_lo, bin_hi, n, mean_probability, positive_rate`` (NaN means where a bin is empty)."""
+    y, p = np.asarray(y_true, dtype=np.float64), np.asarray(prob, dtype=np.float64)
+    edges = np.linspace(0.0, 1.0, n_bins + 1)
+    idx = np.clip(np.searchsorted(edges, p, side="right") - 1, 0, n_bins - 1)
+    n = np.bincount(idx, minlength=n_bins).astype(np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean_p = np.bincount(idx, weights=p, minlength=n_bins) / n
+        rate = np.bincount(idx, weights=y, minlength=n_bins) / n
+    return pd.DataFrame(
+        {"bin_lo": edges[:-1], "bin_hi": edges[1:], "n": n, "mean_probability": mean_p, "positive_rate": rate}
+    )
+
+
+def expected_calibration_error(y_true: np.ndarray, prob: np.ndarray, n_bins: int = CALIBRATION_BINS) -> float:
+    """ECE: the sample-weighted mean over :func:`reliability_bins` of ``|positive_rate - mean_prob|``."""
+    bins = reliability_bins(y_true, prob, n_bins)
+    full = bins[bins["n"] > 0]
+    if full["n"].sum() == 0:
+        return float("nan")
+    gap = (full["positive_rate"] - full["mean_probability"]).abs()
+    return float((gap * full["n"]).sum() / full["n"].sum())
 
 
 def first_crossing(frames: np.ndarray, prob: np.ndarray, threshold: float = 0.5) -> int | None:
@@ -130,6 +170,83 @@ def run_summary(per_run: pd.DataFrame) -> dict[str, float]:
         "detection_rate": float(col["alarm"].mean()) if len(col) else float("nan"),
         "false_alarm_rate": float(neg["alarm"].mean()) if len(neg) else float("nan"),
         "stabilization_mean_s": float(per_run["stabilization_s"].mean()),
+    }
+
+
+def run_scores(curves: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
+    """``run_id, collision, score``: each run's highest probability over its run curve (a run alarms at
+    a threshold iff its score reaches it), the run-level ranking score of average precision."""
+    score = curves.groupby("run_id")["probability"].max()
+    collision = runs.set_index("run_id")["collision"].astype(bool)
+    out = pd.DataFrame({"run_id": score.index, "score": score.to_numpy()})
+    out["collision"] = collision.reindex(out["run_id"]).to_numpy(dtype=bool)
+    return out[["run_id", "collision", "score"]]
+
+
+TTA_FA_THRESHOLDS = np.round(np.linspace(0.02, 0.98, 49), 4)
+"""Decision thresholds of the TTA-false-alarm curve."""
+
+
+def tta_false_alarm_curve(
+    curves: pd.DataFrame, runs: pd.DataFrame, frame_dt_s: float, thresholds: np.ndarray = TTA_FA_THRESHOLDS
+) -> pd.DataFrame:
+    """Per threshold: ``threshold, false_alarm_rate, detection_rate, tta_mean_s`` (mean over the
+    collision runs of eq. 15's TTA, a missed collision counting 0 s, the accident-anticipation
+    convention of scoring late and missing alike)."""
+    rows = []
+    for t in thresholds:
+        per_run = run_level(curves, runs, frame_dt_s, float(t))
+        col, neg = per_run[per_run["collision"]], per_run[~per_run["collision"]]
+        rows.append(
+            {
+                "threshold": float(t),
+                "false_alarm_rate": float(neg["alarm"].mean()) if len(neg) else math.nan,
+                "detection_rate": float(col["alarm"].mean()) if len(col) else math.nan,
+                "tta_mean_s": float(col["tta_s"].fillna(0.0).mean()) if len(col) else math.nan,
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def threshold_for_false_alarm(scores: pd.DataFrame, target: float) -> float:
+    """The lowest threshold whose run-level false-alarm rate over ``scores`` (:func:`run_scores`) is
+    at most ``target``: just above the ``k``-th highest non-collision score, ``k = floor(target * n)``
+    runs being allowed to alarm (1.0 + tiny when none may)."""
+    neg = np.sort(scores.loc[~scores["collision"], "score"].to_numpy(dtype=np.float64))[::-1]
+    if len(neg) == 0:
+        return 0.5
+    k = math.floor(target * len(neg) + 1e-9)
+    return float(np.nextafter(neg[k], np.inf)) if k < len(neg) else float(neg[-1])
+
+
+def anticipation_metrics(
+    curves: pd.DataFrame, runs: pd.DataFrame, frame_dt_s: float, threshold: float, recall: float = 0.8
+) -> dict[str, float]:
+    """Run-level ``ap`` (average precision of :func:`run_scores`), ``tta_at_recall_s`` (mean TTA over
+    the collision runs at the highest threshold that detects ``recall`` of them, missed ones 0 s) and,
+    at ``threshold`` (an operating point fixed beforehand): ``op_detection_rate``,
+    ``op_false_alarm_rate``, ``op_tta_mean_s`` (missed ones 0 s)."""
+    from sklearn.metrics import average_precision_score
+
+    scores = run_scores(curves, runs)
+    y = scores["collision"].to_numpy(dtype=int)
+    nan = math.nan
+    ap = float(average_precision_score(y, scores["score"])) if len(np.unique(y)) == 2 else nan
+    col = np.sort(scores.loc[scores["collision"], "score"].to_numpy(dtype=np.float64))[::-1]
+    tta_rec = nan
+    if len(col):
+        t_rec = float(col[max(0, math.ceil(recall * len(col)) - 1)])
+        at = run_level(curves, runs, frame_dt_s, t_rec)
+        tta_rec = float(at.loc[at["collision"], "tta_s"].fillna(0.0).mean())
+    op = run_level(curves, runs, frame_dt_s, threshold)
+    c, n = op[op["collision"]], op[~op["collision"]]
+    return {
+        "ap": ap,
+        "tta_at_recall_s": tta_rec,
+        "op_threshold": float(threshold),
+        "op_detection_rate": float(c["alarm"].mean()) if len(c) else nan,
+        "op_false_alarm_rate": float(n["alarm"].mean()) if len(n) else nan,
+        "op_tta_mean_s": float(c["tta_s"].fillna(0.0).mean()) if len(c) else nan,
     }
 
 

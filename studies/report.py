@@ -396,6 +396,45 @@ def cell_label(row: Any, keys: list[str]) -> str:
     return " ".join(parts)
 
 
+def fig_calibration(curves: list[tuple[str, Path]], out: Path) -> Path | None:
+    """Two panels over the cross-validated model folders ``(label, folder)``: the reliability diagram of
+    the pooled test prefixes (``cv_reliability.csv``: observed collision share against mean predicted
+    probability per bin, the diagonal being perfect calibration) and the run-level TTA-false-alarm curve
+    (``cv_tta_fa.csv``: mean warning time over the collision runs, a miss counting 0 s, against the
+    share of safe runs that alarm, one point per threshold). None when no folder has either file."""
+    found = [
+        (label, folder / "cv_reliability.csv", folder / "cv_tta_fa.csv")
+        for label, folder in curves
+        if (folder / "cv_reliability.csv").is_file() or (folder / "cv_tta_fa.csv").is_file()
+    ]
+    if not found:
+        return None
+    plt = _plt()
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
+    left.plot([0, 1], [0, 1], color="0.6", lw=0.8, ls="--", label="perfectly calibrated")
+    for label, rel_path, fa_path in found:
+        style = {"ls": ":" if "oracle" in label else "-", "marker": "o", "ms": 3, "lw": 1.2}
+        if rel_path.is_file():
+            rel = pd.read_csv(rel_path)
+            rel = rel[rel["n"] > 0]
+            left.plot(rel["mean_probability"], rel["positive_rate"], label=label, **style)
+        if fa_path.is_file():
+            fa = pd.read_csv(fa_path).sort_values("false_alarm_rate")
+            right.plot(fa["false_alarm_rate"], fa["tta_mean_s"], label=label, **style)
+    left.set(xlim=(0, 1), ylim=(0, 1), xlabel="predicted collision probability (bin mean)")
+    left.set_ylabel("observed collision share")
+    left.set_title("Reliability (k-fold test prefixes)", fontsize=10)
+    right.set(xlim=(0, 1), xlabel="run-level false-alarm rate", ylabel="mean TTA over collision runs (s)")
+    right.set_title("Warning time vs false alarms (thresholds 0.02-0.98)", fontsize=10)
+    for ax in (left, right):
+        ax.grid(alpha=0.3, lw=0.5)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return out
+
+
 def fig_status_shares(summary: pd.DataFrame, keys: list[str], out: Path) -> Path | None:
     """One horizontal stacked bar per cell of the pre-impact camera status shares (``cam_share_*``) and,
     when the cells have them, a second panel of the LiDAR shares (``lidar_share_*``): how much of the
@@ -675,10 +714,25 @@ def _html_details(summary_line: str, body: str) -> str:
 TABLE_I_METRICS = ("Precision", "Recall", "F1-Score", "AUC", "TTA (s)", "Detection rate", "False-alarm rate")
 """The rows of a model folder's ``cv_table.csv`` that become Table I's columns, in order."""
 
+WARNING_METRICS = (
+    "Brier score",
+    "ECE",
+    "AP (runs)",
+    "TTA @ 80% recall (s)",
+    "Threshold @ FA target",
+    "Detection @ FA target",
+    "False alarms @ FA target",
+    "TTA @ FA target (s)",
+)
+"""The rows that become the warning-system table's columns: calibration, the run-level
+accident-anticipation figures and the operating point chosen on the training folds."""
 
-def table_one(cv_tables: list[tuple[str, pd.DataFrame]]) -> pd.DataFrame:
+
+def table_one(
+    cv_tables: list[tuple[str, pd.DataFrame]], metrics: tuple[str, ...] = TABLE_I_METRICS
+) -> pd.DataFrame:
     """Table I: one row per cross-validated model folder (``<kind>[-oracle]-<key>``), the k-fold mean of
-    each :data:`TABLE_I_METRICS` with its 95% CI; ``features`` says whether the model read the perceived
+    each of ``metrics`` with its 95% CI; ``features`` says whether the model read the perceived
     features or the ground truth (the oracle), so each model stands next to its perception ceiling."""
     rows = []
     for name, table in cv_tables:
@@ -690,7 +744,7 @@ def table_one(cv_tables: list[tuple[str, pd.DataFrame]]) -> pd.DataFrame:
             "model": kind,
             "features": "ground truth (oracle)" if oracle else "perceived",
         }
-        for metric in TABLE_I_METRICS:
+        for metric in metrics:
             if metric in means:
                 row[metric] = f"{means[metric]:.3f} {cis[metric]}"
         rows.append(row)
@@ -698,6 +752,12 @@ def table_one(cv_tables: list[tuple[str, pd.DataFrame]]) -> pd.DataFrame:
     if len(out):
         out = out.sort_values(["model", "features"], kind="stable").reset_index(drop=True)
     return out
+
+
+def _model_label(folder_name: str) -> str:
+    """``lstm`` / ``lstm (oracle)`` from a model folder's name (``<kind>[-oracle]-<key>``)."""
+    kind, _, rest = folder_name.partition("-")
+    return f"{kind} (oracle)" if rest.startswith("oracle-") else kind
 
 
 def write_report(root: Path) -> Path:
@@ -744,6 +804,12 @@ def write_report(root: Path) -> Path:
     cv_tables = []
     for folder in sorted((store.root / "models").glob("*/cv_table.csv")):
         cv_tables.append((folder.parent.name, pd.read_csv(folder)))
+    labels = {name: _model_label(name) for name, _ in cv_tables}
+    f = fig_calibration(
+        [(labels[name], store.root / "models" / name) for name, _ in cv_tables], figdir / "calibration.png"
+    )
+    if f:
+        figures.append(("Calibration and warning time vs false alarms (k-fold)", f))
     paired = paired_table(store, cells, kinds[0])
     main = main_table(summary, keys)
     details = detail_table(summary, keys)
@@ -773,9 +839,14 @@ def write_report(root: Path) -> Path:
     for caption, path in figures:
         md += [f"## {caption}", "", f"![{caption}](figures/{path.name})", ""]
     table_i = table_one(cv_tables)
+    warning = table_one(cv_tables, WARNING_METRICS)
+    warning_title = "Risk a warning system can use (k-fold; operating point chosen on the training folds)"
     if len(table_i):
         table_i.to_csv(store.root / "table_i.csv", index=False)
         md += ["## k-fold validation (Table I)", "", _md_table(table_i), ""]
+    if len(warning.columns) > 2:
+        warning.to_csv(store.root / "table_warning.csv", index=False)
+        md += [f"## {warning_title}", "", _md_table(warning), ""]
     for name, table in cv_tables:
         md += _md_details(f"Table I per fold: {name}", _md_table(table))
     if len(paired):
@@ -799,6 +870,11 @@ def write_report(root: Path) -> Path:
         parts.append(f"<h2>{alt}</h2><img alt='{alt}' src='data:image/png;base64,{data}'>")
     if len(table_i):
         parts += ["<h2>k-fold validation (Table I)</h2>", f"<div class='scroll'>{_html_table(table_i)}</div>"]
+    if len(warning.columns) > 2:
+        parts += [
+            f"<h2>{html.escape(warning_title)}</h2>",
+            f"<div class='scroll'>{_html_table(warning)}</div>",
+        ]
     for name, table in cv_tables:
         parts.append(_html_details(f"Table I per fold: {name}", _html_table(table)))
     if len(paired):

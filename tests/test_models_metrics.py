@@ -107,3 +107,61 @@ def test_mean_ci_student_t() -> None:
     assert (lo, hi) == pytest.approx((0.95 - half, 0.95 + half))
     assert mean_ci([0.5]) == (0.5, 0.5, 0.5)
     assert all(math.isnan(v) for v in mean_ci([]))
+
+
+def test_calibration_hand_computed() -> None:
+    from models.metrics import brier_score, expected_calibration_error, reliability_bins
+
+    assert brier_score(np.array([0, 1]), np.array([0.2, 0.6])) == pytest.approx((0.04 + 0.16) / 2)
+    p = np.full(10, 0.75)
+    assert expected_calibration_error(np.r_[np.ones(7), np.zeros(3)], p) == pytest.approx(0.05)
+    assert expected_calibration_error(np.r_[np.ones(5), np.zeros(5)], p) == pytest.approx(0.25)
+    bins = reliability_bins(np.array([1, 0, 1]), np.array([1.0, 0.0, 0.05]))
+    assert bins["n"].tolist() == [2, 0, 0, 0, 0, 0, 0, 0, 0, 1]  # p = 1 lands in the last bin
+    assert bins.loc[0, "positive_rate"] == pytest.approx(0.5)
+    assert bins.loc[0, "mean_probability"] == pytest.approx(0.025)
+    m = prefix_metrics(np.array([0, 1]), np.array([0.2, 0.6]))
+    assert m["brier"] == pytest.approx(0.1) and "ece" in m
+
+
+def _hand_curves() -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Runs 0, 1 collide at frame 10; 2, 3 are safe. Each curve is 0.1 until a step at frame f_up to
+    the level p_up: run 0 reaches 0.9 at frame 4, run 1 0.6 at frame 8, run 2 0.7 at 5, run 3 0.3 at 2."""
+    steps = {0: (4, 0.9), 1: (8, 0.6), 2: (5, 0.7), 3: (2, 0.3)}
+    rows = [
+        {"run_id": r, "frame": f, "probability": (up if f >= f_up else 0.1)}
+        for r, (f_up, up) in steps.items()
+        for f in range(11)
+    ]
+    runs = pd.DataFrame(
+        {"run_id": [0, 1, 2, 3], "collision": [True, True, False, False], "collision_frame": [10, 10, -1, -1]}
+    )
+    return pd.DataFrame(rows), runs
+
+
+def test_anticipation_metrics_hand_computed() -> None:
+    from models.metrics import (
+        anticipation_metrics,
+        run_scores,
+        threshold_for_false_alarm,
+        tta_false_alarm_curve,
+    )
+
+    curves, runs = _hand_curves()
+    scores = run_scores(curves, runs)
+    assert scores["score"].tolist() == [0.9, 0.6, 0.7, 0.3]
+    # half the safe runs may alarm: just above the second-highest safe score (0.3); none: above 0.7
+    assert 0.3 < threshold_for_false_alarm(scores, 0.5) < 0.3 + 1e-12
+    assert 0.7 < threshold_for_false_alarm(scores, 0.0) < 0.7 + 1e-12
+    m = anticipation_metrics(curves, runs, 0.1, threshold=0.65)
+    # ranking 0.9 (hit) 0.7 (miss) 0.6 (hit) 0.3: AP = (1/1 + 2/3) / 2
+    assert m["ap"] == pytest.approx((1 + 2 / 3) / 2)
+    # 80 % recall of 2 collision runs needs both: threshold 0.6, TTAs (10-4) and (10-8) frames
+    assert m["tta_at_recall_s"] == pytest.approx((0.6 + 0.2) / 2)
+    # at 0.65: run 0 warned 0.6 s ahead, run 1 missed (0 s), run 2 alarms, run 3 not
+    assert m["op_detection_rate"] == pytest.approx(0.5)
+    assert m["op_false_alarm_rate"] == pytest.approx(0.5)
+    assert m["op_tta_mean_s"] == pytest.approx(0.3)
+    curve = tta_false_alarm_curve(curves, runs, 0.1, np.array([0.05, 0.5, 0.95]))
+    assert curve["false_alarm_rate"].tolist() == [1.0, 0.5, 0.0]
+    assert curve["tta_mean_s"].tolist() == pytest.approx([1.0, 0.4, 0.0])

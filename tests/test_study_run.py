@@ -245,3 +245,12 @@ def test_table_i_puts_each_model_beside_its_oracle(tmp_path: Path) -> None:
         assert cfg["data"]["features"] == ("gt" if "-oracle-" in folder.name else "fused")
         assert cfg["data"]["ego_speed"] == (folder.name.startswith("ttc"))
     assert "k-fold validation (Table I)" in (out / "report.md").read_text()
+    warning = pd.read_csv(out / "table_warning.csv")
+    assert {"Brier score", "ECE", "AP (runs)", "TTA @ 80% recall (s)", "Detection @ FA target"} <= set(
+        warning.columns
+    )
+    assert (out / "figures" / "calibration.png").is_file()
+    for folder in (out / "models").iterdir():
+        rel = pd.read_csv(folder / "cv_reliability.csv")
+        assert len(rel) == 10 and rel["n"].sum() > 0
+        assert len(pd.read_csv(folder / "cv_tta_fa.csv")) == 49
