@@ -96,7 +96,16 @@ def bench_simulate(
         bare = []
         for i, n in enumerate(steps):
             rngs = run_generators(seed, i)
-            plan = sample_run(ctx.pairs, config.scenario, config.sim, dt, rngs["scenario"], rngs["driver"])
+            plan = sample_run(
+                ctx.pairs,
+                config.scenario,
+                config.sim,
+                dt,
+                rngs["scenario"],
+                rngs["driver"],
+                ctx.network.footprints,
+                config.conflicts,
+            )
             specs = [
                 VehicleSpec(v.id, v.path.edges, v.path.depart_lane, v.depart_pos_m) for v in plan.vehicles
             ]

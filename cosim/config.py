@@ -123,6 +123,26 @@ class ScenarioConfig(FrozenModel):
     brake_pause_s: Uniform = Field(
         default=Uniform(low=0.5, high=1.5), description="Standstill before the yielding vehicle drives on."
     )
+    near_miss_mechanism: Literal["random_brake", "reactive"] = Field(
+        default="random_brake",
+        description="How a planned near miss comes about. random_brake: the yielding vehicle brakes at an "
+        "onset drawn uniformly among those that leave a near-miss gap (nothing in the encounter causes "
+        "it). reactive: its driver notices the conflict at the first step where the other car is in "
+        "sight (no building across the centre-to-centre line) and the encounter's SSM TTC is below "
+        "perceive_ttc_s, and brakes reaction_time_s later; reaction draws that do not end in a near-miss "
+        "gap are redrawn (so near misses are the slow reactions, or the late sightings).",
+    )
+    perceive_ttc_s: float = Field(
+        default=3.0,
+        gt=0,
+        description="reactive: the TTC below which a driver who sees the other car notices the conflict "
+        "(SSM's default TTC threshold for an encounter, 3 s).",
+    )
+    reaction_time_s: TruncNormal = Field(
+        default=TruncNormal(mean=1.0, std=0.3, low=0.4, high=2.0),
+        description="reactive: brake reaction time to an unexpected hazard (Johansson & Rumar 1971: median "
+        "0.9 s, most drivers 0.4-2 s; Green 2000: about 1.25 s when unexpected).",
+    )
     vehicle: VehicleConfig = VehicleConfig()
 
     @model_validator(mode="after")
@@ -166,6 +186,15 @@ class ConflictConfig(FrozenModel):
     near_miss_drac_mps2: float = Field(
         3.35, gt=0, description="Near miss if the run's maximum DRAC exceeds this."
     )
+
+    def crossed(self, min_ttc_s: float, pet_s: float, max_drac_mps2: float) -> bool:
+        """Whether any measure is past its threshold (NaN never counts): the near-miss rule, used by
+        the labels (``cosim.runner``) and by the planner of ``reactive`` near misses."""
+        return bool(
+            min_ttc_s < self.near_miss_ttc_s
+            or pet_s < self.near_miss_pet_s
+            or max_drac_mps2 > self.near_miss_drac_mps2
+        )
 
 
 class SimulateConfig(FrozenModel):

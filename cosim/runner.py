@@ -189,7 +189,16 @@ def simulate_run(ctx: SimContext, session: SumoSession, run_id: int) -> RunResul
     k = cfg.sim.substeps
     base = {"run_id": run_id, "seed": ctx.seed, "network": ctx.network.name}
     try:
-        plan = sample_run(ctx.pairs, cfg.scenario, cfg.sim, dt, rngs["scenario"], rngs["driver"])
+        plan = sample_run(
+            ctx.pairs,
+            cfg.scenario,
+            cfg.sim,
+            dt,
+            rngs["scenario"],
+            rngs["driver"],
+            ctx.network.footprints,
+            cfg.conflicts,
+        )
     except ValueError as exc:
         return RunResult({**base, **_empty_outcome(), "status": f"error: planning failed: {exc}"})
     row = {**base, **_plan_row(plan)}
@@ -338,13 +347,8 @@ def _conflict_measures(ctx: SimContext, plan: RunPlan, n_steps: int, dt: float) 
 
 
 def _is_near_miss(m: Measures, cfg: SimulateConfig) -> bool:
-    """Any SSM measure past its threshold (:class:`cosim.config.ConflictConfig`); NaN never counts."""
-    c = cfg.conflicts
-    return bool(
-        m.min_ttc_s < c.near_miss_ttc_s
-        or m.pet_s < c.near_miss_pet_s
-        or m.max_drac_mps2 > c.near_miss_drac_mps2
-    )
+    """Any SSM measure past its threshold (:meth:`cosim.config.ConflictConfig.crossed`)."""
+    return cfg.conflicts.crossed(m.min_ttc_s, m.pet_s, m.max_drac_mps2)
 
 
 SKIP_MARGIN_M = 1e-6

@@ -11,10 +11,15 @@ For each run (all draws from the run's own generators):
        positions on its first lane for which the predicted encounter (oriented boxes moved along the
        lane centre lines with those profiles) has the planned kind: boxes overlapping by >= 4 cm for a
        collision, staying > ``near_miss_gap_m`` apart for a safe run. A near miss starts from a
-       collision geometry and makes one vehicle brake and yield, with the brake onset drawn uniformly
-       among those that leave a gap in (5 cm, ``near_miss_gap_m``). On crossing and merging pairs, every
-       kind needs both fronts to reach the conflict zone no earlier than ``approach_min_s``: were only
-       collisions held to it, a long approach (a corner hiding both cars for long) would tell the kind.
+       collision geometry and makes one vehicle brake and yield, leaving a gap in (5 cm,
+       ``near_miss_gap_m``): with ``near_miss_mechanism: random_brake`` the onset is drawn uniformly
+       among those that do; with ``reactive`` its driver notices the conflict at the first step where
+       the other car is in sight of it (no building footprint across the centre-to-centre line) and the
+       encounter's SSM TTC (:mod:`cosim.conflicts`) is below ``perceive_ttc_s``, and brakes after a
+       drawn ``reaction_time_s``; draws that do not leave such a gap are redrawn. On crossing and
+       merging pairs, every kind needs both fronts to reach the conflict zone no earlier than
+       ``approach_min_s``: were only collisions held to it, a long approach (a corner hiding both cars
+       for long) would tell the kind.
        If no try gives the planned kind, the first try's safe-gap candidate is planned as a safe run.
 The label is whatever SUMO then reports; the plan only steers the mix of kinds.
 """
@@ -28,7 +33,8 @@ from functools import partial
 import numpy as np
 from numpy.typing import NDArray
 
-from cosim.config import ScenarioConfig, SimConfig
+from cosim.config import ConflictConfig, ScenarioConfig, SimConfig
+from cosim.conflicts import conflict_area, ssm_measures
 from cosim.driver import (
     BrakePlan,
     DriverParams,
@@ -38,6 +44,7 @@ from cosim.driver import (
     draw_frame_accelerations,
 )
 from cosim.paths import LanePath, PathPair
+from sensors.geometry import Footprints
 
 FloatArray = NDArray[np.float64]
 
@@ -47,6 +54,8 @@ BRAKE_PREFIX_STEPS = 400
 COLLISION_MARGIN_M = 0.04
 END_MARGIN_M = 0.5
 MAX_TRIES = 60
+REACTION_DRAWS = 12
+"""Reaction times drawn per reactive near-miss try (the first that leaves a near-miss gap is used)."""
 
 
 @dataclass(frozen=True)
@@ -356,8 +365,13 @@ def sample_run(
     dt_s: float,
     scenario_rng: np.random.Generator,
     driver_rng: np.random.Generator,
+    footprints: Footprints | None = None,
+    conflicts: ConflictConfig | None = None,
 ) -> RunPlan:
-    """Plan one run (see the module docstring). ``dt_s`` is the SUMO step actually used."""
+    """Plan one run (see the module docstring). ``dt_s`` is the SUMO step actually used;
+    ``footprints``: the buildings that hide the cars from each other's driver, ``conflicts``: the
+    near-miss rule the braked encounter must meet (both for ``reactive`` near misses; None: open
+    ground, the default rule)."""
     usable = [p for p in pairs if p.kind in scenario.encounters]
     if not usable:
         raise ValueError(f"no conflicting path pair of kinds {scenario.encounters}")
@@ -435,22 +449,37 @@ def sample_run(
         travel = [distance_travelled(v, dt_s) for v in speeds]
         if planned == "near_miss":
             yielding = int(scenario_rng.integers(2))
-            horizon = t_closest
-            found = _plan_brake(
-                pair,
-                paths,
-                starts,
-                params,
-                eps,
-                speeds,
-                travel,
-                yielding,
-                horizon,
-                scenario,
-                sim,
-                dt_s,
-                scenario_rng,
-            )
+            if scenario.near_miss_mechanism == "reactive":
+                found = _plan_reaction(
+                    pair,
+                    paths,
+                    starts,
+                    (params, eps),
+                    speeds,
+                    travel,
+                    yielding,
+                    scenario,
+                    sim,
+                    dt_s,
+                    scenario_rng,
+                    (footprints, conflicts or ConflictConfig()),
+                )
+            else:
+                found = _plan_brake(
+                    pair,
+                    paths,
+                    starts,
+                    params,
+                    eps,
+                    speeds,
+                    travel,
+                    yielding,
+                    t_closest,
+                    scenario,
+                    sim,
+                    dt_s,
+                    scenario_rng,
+                )
             if found is None:
                 continue
             brake, speeds[yielding], gap = found
@@ -522,6 +551,83 @@ def _plan_brake(
         params[yielding], eps[yielding], base, dt_s, sim.substeps, onsets[pick : pick + 1], decel, pause
     )[0]
     return BrakePlan(float(onsets[pick]), decel, pause), speed, gap
+
+
+def notice_step(
+    pair: PathPair,
+    paths: tuple[LanePath, LanePath],
+    s_m: FloatArray,
+    v_mps: FloatArray,
+    cfg: ScenarioConfig,
+    dt_s: float,
+    footprints: Footprints | None,
+) -> int | None:
+    """The first step at which a driver notices the conflict of the encounter ``s_m``, ``v_mps`` ((2, N)
+    front positions and speeds per step): the other car is in sight (no building edge crosses the
+    line between the body centres) and the SSM TTC is below ``cfg.perceive_ttc_s``; None if never."""
+    length = cfg.vehicle.length_m
+    area = conflict_area(pair, paths, length, cfg.vehicle.width_m)
+    if area is None:
+        return None
+    time_s = (np.arange(s_m.shape[1], dtype=np.float64) + 1.0) * dt_s
+    ttc = ssm_measures(area, s_m, v_mps, time_s, length).ttc_s
+    steps = np.flatnonzero(np.nan_to_num(ttc, nan=np.inf) < cfg.perceive_ttc_s)
+    if len(steps) and footprints is not None and len(footprints):
+        xa, ya, _ = _centres(paths[0], s_m[0, steps], length)
+        xb, yb, _ = _centres(paths[1], s_m[1, steps], length)
+        seen = ~footprints.blocked(np.stack([xa, ya], axis=1), np.stack([xb, yb], axis=1))
+        steps = steps[seen]
+    return int(steps[0]) if len(steps) else None
+
+
+def _plan_reaction(
+    pair: PathPair,
+    paths: tuple[LanePath, LanePath],
+    starts: tuple[float, float],
+    drivers: tuple[tuple[DriverParams, DriverParams], tuple[FloatArray, ...]],
+    speeds: list[FloatArray],
+    travel: list[FloatArray],
+    yielding: int,
+    cfg: ScenarioConfig,
+    sim: SimConfig,
+    dt_s: float,
+    rng: np.random.Generator,
+    world: tuple[Footprints | None, ConflictConfig],
+) -> tuple[BrakePlan, FloatArray, float] | None:
+    """``reactive`` near miss: vehicle ``yielding`` brakes ``reaction_time_s`` after its driver notices
+    the conflict (:func:`notice_step`, behind the ``world``'s buildings); the first of
+    :data:`REACTION_DRAWS` reaction draws whose braked encounter keeps the boxes more than 5 cm apart
+    and crosses the near-miss rule (the ``world``'s :class:`~cosim.config.ConflictConfig`) is used;
+    None if none does (or the conflict is never noticed)."""
+    params, eps = drivers
+    footprints, rule = world
+    decel = cfg.brake_decel_mps2.sample(rng)
+    pause = cfg.brake_pause_s.sample(rng)
+    reactions = np.array([cfg.reaction_time_s.sample(rng) for _ in range(REACTION_DRAWS)])
+    s = np.stack([starts[0] + travel[0], starts[1] + travel[1]])
+    k = notice_step(pair, paths, s, np.stack(speeds), cfg, dt_s, footprints)
+    if k is None:
+        return None
+    onsets = (k + 1) * dt_s + reactions  # the noticed state is the one after step k
+    other = 1 - yielding
+    profiles = brake_profiles(
+        params[yielding], eps[yielding], speeds[yielding], dt_s, sim.substeps, onsets, decel, pause
+    )
+    s_y = starts[yielding] + np.cumsum(profiles, axis=1) * dt_s
+    s_o = starts[other] + travel[other]
+    s_a, s_b = (s_y, s_o) if yielding == 0 else (s_o, s_y)
+    pred = _predict(pair, s_a, s_b, paths, cfg, dt_s)
+    area = conflict_area(pair, paths, cfg.vehicle.length_m, cfg.vehicle.width_m)
+    if area is None:  # pragma: no cover - notice_step found a conflict, so there is an area
+        return None
+    time_s = (np.arange(len(s_o), dtype=np.float64) + 1.0) * dt_s
+    for j in np.flatnonzero(pred.gap_m > 0.05):
+        pos = (s_y[j], s_o) if yielding == 0 else (s_o, s_y[j])
+        vel = (profiles[j], speeds[other]) if yielding == 0 else (speeds[other], profiles[j])
+        m = ssm_measures(area, np.stack(pos), np.stack(vel), time_s, cfg.vehicle.length_m)
+        if rule.crossed(m.min_ttc_s, m.pet_s, m.max_drac_mps2):
+            return BrakePlan(float(onsets[j]), decel, pause), profiles[j], float(pred.gap_m[j])
+    return None
 
 
 def _plan(

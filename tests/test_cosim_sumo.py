@@ -404,3 +404,70 @@ def test_recorded_times_are_sumo_output_times(tmp_path: Path) -> None:
         assert abs(fy - 0.5 * v.length_m * np.sin(h) - row["ego_y_m"]) < 1e-4
     times = [float(c.get("time")) for c in ET.parse(hits).getroot()]
     assert times and abs(times[0] - result.run["collision_time_s"]) < 1e-9
+
+
+def test_reactive_near_misses_brake_a_reaction_time_after_the_driver_could_notice() -> None:
+    """``scenario.near_miss_mechanism: reactive``: the yielding car brakes a drawn reaction time after
+    the first step where its driver sees the other car and the SSM TTC is below ``perceive_ttc_s``;
+    the braked encounter crosses the near-miss rule without contact. On paper_occlusion the corner
+    building delays that moment against open ground (same trajectories)."""
+    from cosim.conflicts import conflict_area, ssm_measures
+    from cosim.runner import run_generators
+
+    cfg = SimulateConfig.model_validate(
+        {
+            "scenario": {
+                "collision_share": 0.0,
+                "near_miss_share": 1.0,
+                "encounters": ["crossing"],
+                "near_miss_mechanism": "reactive",
+            }
+        }
+    )
+    net = load_network(resolve_network("paper_occlusion"))
+    pairs = conflicting_pairs(enumerate_paths(net), 0.192)
+    dt = sumo_step_s(cfg)
+    sc, veh = cfg.scenario, cfg.scenario.vehicle
+    later = 0
+    for run in range(8):
+        rngs = run_generators(5, run)
+        args = (pairs, sc, cfg.sim, dt, rngs["scenario"], rngs["driver"], net.footprints, cfg.conflicts)
+        plan = scenario.sample_run(*args)
+        assert plan.planned_kind == "near_miss", run
+        yielding = [v for v in plan.vehicles if v.brake is not None]
+        assert len(yielding) == 1
+        brake = yielding[0].brake
+        assert brake is not None
+        paths = (plan.vehicles[0].path, plan.vehicles[1].path)
+        s = np.stack([v.depart_pos_m + scenario.distance_travelled(v.speeds_mps, dt) for v in plan.vehicles])
+        v = np.stack([p.speeds_mps for p in plan.vehicles])
+        # the unbraked encounter: the yielding car's profile up to its onset is the planned one
+        onset_step = int(np.ceil(brake.start_s / dt - 1e-9))
+        k_seen = scenario.notice_step(plan.pair, paths, s, v, sc, dt, net.footprints)
+        k_open = scenario.notice_step(plan.pair, paths, s, v, sc, dt, None)
+        assert k_seen is not None and k_open is not None and k_seen < onset_step
+        reaction = brake.start_s - (k_seen + 1) * dt
+        assert sc.reaction_time_s.low - 1e-9 <= reaction <= sc.reaction_time_s.high + 1e-9, run
+        later += k_seen > k_open
+        area = conflict_area(plan.pair, paths, veh.length_m, veh.width_m)
+        assert area is not None
+        m = ssm_measures(area, s, v, (np.arange(s.shape[1]) + 1.0) * dt, veh.length_m)
+        assert cfg.conflicts.crossed(m.min_ttc_s, m.pet_s, m.max_drac_mps2), run
+        assert plan.predicted_gap_m > 0.05
+    assert later >= 4  # the building hides the other car past the TTC trigger on most runs
+
+
+def test_reactive_near_misses_are_labelled_near_misses(tmp_path: Path) -> None:
+    """Planned reactive near misses come out of SUMO as near misses (the label's own rule)."""
+    out = tmp_path / "nm"
+    sets = [
+        "scenario.collision_share=0",
+        "scenario.near_miss_share=1",
+        "scenario.near_miss_mechanism=reactive",
+    ]
+    args = ["simulate", "-n", "cross4", "--runs", "12", "--seed", "3", "--out", str(out), "--no-sensors"]
+    assert main([*args, *(a for s in sets for a in ("--set", s))]) == 0
+    runs = pd.read_parquet(out / "runs.parquet")
+    planned = runs[runs["planned_kind"] == "near_miss"]
+    assert len(planned) >= 10
+    assert (planned["kind"] == "near_miss").all(), planned[["run_id", "kind", "min_ttc_s", "pet_s"]]
