@@ -106,16 +106,12 @@ def _evaluate(
     y, p = predict_windows(net, tracks, windows, normalizer)
     metrics = prefix_metrics(y, p, cfg.eval.threshold)
     curves = _curves(net, normalizer, tracks, runs, cfg, windows["run_id"].unique())
-    per_run = run_level(curves, runs, tracks.frame_dt_s, cfg.eval.threshold) if len(curves) else _no_runs()
+    per_run = run_level(curves, runs, tracks.frame_dt_s, cfg.eval.threshold)
     metrics.update(run_summary(per_run))
     op = cfg.eval.threshold if operating_threshold is None else operating_threshold
     metrics.update(anticipation_metrics(curves, runs, tracks.frame_dt_s, op))
     metrics["n_runs"] = float(len(per_run))
     return metrics, per_run, (y, p, curves)
-
-
-def _no_runs() -> pd.DataFrame:
-    return pd.DataFrame(columns=["run_id", "collision", "tta_s", "alarm", "stabilization_s"])
 
 
 def _curves(

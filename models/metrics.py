@@ -228,9 +228,12 @@ def anticipation_metrics(
     ``op_false_alarm_rate``, ``op_tta_mean_s`` (missed ones 0 s)."""
     from sklearn.metrics import average_precision_score
 
+    nan = math.nan
+    keys = ("ap", "tta_at_recall_s", "op_detection_rate", "op_false_alarm_rate", "op_tta_mean_s")
+    if len(curves) == 0:
+        return {**dict.fromkeys(keys, nan), "op_threshold": float(threshold)}
     scores = run_scores(curves, runs)
     y = scores["collision"].to_numpy(dtype=int)
-    nan = math.nan
     ap = float(average_precision_score(y, scores["score"])) if len(np.unique(y)) == 2 else nan
     col = np.sort(scores.loc[scores["collision"], "score"].to_numpy(dtype=np.float64))[::-1]
     tta_rec = nan

@@ -165,3 +165,12 @@ def test_anticipation_metrics_hand_computed() -> None:
     curve = tta_false_alarm_curve(curves, runs, 0.1, np.array([0.05, 0.5, 0.95]))
     assert curve["false_alarm_rate"].tolist() == [1.0, 0.5, 0.0]
     assert curve["tta_mean_s"].tolist() == pytest.approx([1.0, 0.4, 0.0])
+
+
+def test_anticipation_metrics_without_runs_are_nan() -> None:
+    from models.metrics import anticipation_metrics
+
+    curves, runs = _hand_curves()
+    m = anticipation_metrics(curves.iloc[:0], runs, 0.1, threshold=0.4)
+    assert m["op_threshold"] == 0.4
+    assert all(math.isnan(v) for k, v in m.items() if k != "op_threshold")

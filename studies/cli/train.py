@@ -54,7 +54,8 @@ def train(
     seed: Annotated[int | None, typer.Option("--seed", help="Seed for folds, init and shuffling.")] = None,
 ) -> None:
     """Cross-validate a model (prints the fold table like the paper's Table I), then train it on all
-    data and save the model folder (with cv_table.csv, cv_folds.csv, cv_per_run.csv, cv.json)."""
+    data and save the model folder (with the k-fold files: cv_table.csv, cv_folds.csv, cv_per_run.csv,
+    cv.json, cv_reliability.csv, cv_tta_fa.csv)."""
     from models.artifact import save_model_folder, train_validated
     from models.config import build_config
     from models.tables import load_data_folder, sumo_version
