@@ -124,13 +124,15 @@ class ScenarioConfig(FrozenModel):
         default=Uniform(low=0.5, high=1.5), description="Standstill before the yielding vehicle drives on."
     )
     near_miss_mechanism: Literal["random_brake", "reactive"] = Field(
-        default="random_brake",
-        description="How a planned near miss comes about. random_brake: the yielding vehicle brakes at an "
-        "onset drawn uniformly among those that leave a near-miss gap (nothing in the encounter causes "
-        "it). reactive: its driver notices the conflict at the first step where the other car is in "
-        "sight (no building across the centre-to-centre line) and the encounter's SSM TTC is below "
-        "perceive_ttc_s, and brakes reaction_time_s later; reaction draws that do not end in a near-miss "
-        "gap are redrawn (so near misses are the slow reactions, or the late sightings).",
+        default="reactive",
+        description="How a planned near miss comes about. reactive (default): the yielding car's driver "
+        "notices the conflict at the first step where the other car is in sight (no building across the "
+        "centre-to-centre line) and the encounter's SSM TTC is below perceive_ttc_s, and brakes "
+        "reaction_time_s later; reaction draws whose braked encounter misses the near-miss rule are "
+        "redrawn (near misses are the slow reactions and the late sightings). random_brake: the brake "
+        "onset is drawn uniformly among those that leave a near-miss gap, so nothing in the encounter "
+        "causes it and the frames before it cannot tell (cross4, 300 runs: an LSTM on ground-truth "
+        "features reaches AUC 0.74 on such data, 0.86 on reactive near misses).",
     )
     perceive_ttc_s: float = Field(
         default=3.0,

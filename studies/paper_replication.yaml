@@ -7,7 +7,9 @@
 # the ground-truth features (model.oracle): Table I puts it beside its oracle, the gap being what
 # perception costs. The TTC baseline is the time until the two vehicle boxes touch at constant
 # velocities (SUMO's SSM definition, from the perceived features and the ego's own speed), warning
-# below a threshold fitted on the training folds. About 20 minutes on 2 cores: use --workers or
+# below a threshold fitted on the training folds. Near misses are reactive (the yielding driver brakes
+# a reaction time after the other car is in sight and the TTC falls below 3 s): the hard protocol,
+# where a near miss looks like a collision until the brake. About 20 minutes on 2 cores: use --workers or
 # --executor ray --address auto.
 #
 #   sightline study run studies/paper_replication.yaml --out studies_out/paper --workers 16
@@ -21,6 +23,7 @@ runs: 975
 scenario:
   collision_share: 0.40
   near_miss_share: 0.20
+  near_miss_mechanism: reactive
 occlusion: {enabled: true, buildings: network}
 v2v: {penetration: 1.0}
 model:
