@@ -8,11 +8,15 @@
 # the size only changed what the 12 m LiDAR saw (study figures in the issue 10 note). cross4 and tjunction; one
 # LSTM per network trained on the network's own default geometry (setback 0.75 m, size 4 m), so the
 # curves show how a fixed model degrades; V2V off to isolate occlusion. Paired differences across
-# setbacks use the same seeds and run ids (same trajectories in every cell).
+# setbacks use the same seeds and run ids: collision and safe runs keep their trajectories in every
+# cell (a reactive near miss brakes when its driver sees the other car, so the buildings move that).
 # The LSTM trains on whole tracks (window anchor full) so every frame the evaluation scores was
 # supervised: with the default 15-frame event window the unsupervised early frames fired at random
-# and cross4 showed WTL -0.11 s at 1.5 m (measured; whole tracks: 0.45 -> 0.38 -> 0.21 -> 0.05 -> 0).
-# Prefix F1 then counts every early frame of a collision run as a positive, so it reads low (0.14-0.30);
+# and cross4 showed WTL -0.11 s at 1.5 m. Measured with whole tracks, the LiDAR track hold and
+# reactive near misses (front CSI camera, setback 0.1 -> 0.3 -> 0.75 -> 1.5 -> 3.0 m): cross4
+# 0.33 -> 0.26 -> 0.11 -> -0.01 -> 0 s, tjunction 0.51 -> 0.42 -> 0.31 -> 0.14 -> 0 s; D435 0.08 and
+# 0.16 s at 0.1 m. Prefix F1 counts every early frame of a collision run as a positive, so it reads
+# low (0.17-0.38);
 # AUC and the run-level figures are the ones to compare.
 name: occlusion_sweep
 description: >

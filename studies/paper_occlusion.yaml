@@ -15,7 +15,12 @@
 # tracks, 0.7^2, carry V2V), with the mode one-hot, so it has seen onboard, cooperative and unobserved
 # frames and knows which is which. Trained with the building instead, the unoccluded reference is a
 # condition the model never saw (a target in sight from 8 m away): seed 6 gave WTL 0.77 s
-# [0.71, 0.82] that way against 1.05 s [0.99, 1.12] with this protocol; 300 training runs gave 0.95.
+# [0.71, 0.82] that way against 1.05 s [0.99, 1.12] with this protocol (random-brake near misses;
+# 300 training runs gave 0.95). With reactive near misses (the default): WTL 0.96 s [0.87, 1.05],
+# V2V recovering 3.17 s, while the twins alarm on 2 % of the safe runs and warn on 97-99 % of the
+# collisions. A building 0.75 m from the road edges gave WTL 1.26 s, but only because that model
+# spiked above 0.5 at every first sighting (the twins alarmed on 87 % of safe runs): read WTL beside
+# the false alarms.
 # (Trained on V2V-only data without the one-hot, the model never sees an unobserved track: in a trial
 # it warned on every ego-only and reference run at frame 7, whatever it saw, so WTL ~ 0.)
 # It is trained on whole tracks (window anchor full), every frame labelled with the run's outcome, so
