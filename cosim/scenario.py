@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cosim.config import ConflictConfig, ScenarioConfig, SimConfig
-from cosim.conflicts import conflict_area, ssm_measures
+from cosim.conflicts import ConflictArea, conflict_area, ssm_measures
 from cosim.driver import (
     BrakePlan,
     DriverParams,
@@ -554,7 +554,7 @@ def _plan_brake(
 
 
 def notice_step(
-    pair: PathPair,
+    area: ConflictArea,
     paths: tuple[LanePath, LanePath],
     s_m: FloatArray,
     v_mps: FloatArray,
@@ -562,13 +562,11 @@ def notice_step(
     dt_s: float,
     footprints: Footprints | None,
 ) -> int | None:
-    """The first step at which a driver notices the conflict of the encounter ``s_m``, ``v_mps`` ((2, N)
-    front positions and speeds per step): the other car is in sight (no building edge crosses the
-    line between the body centres) and the SSM TTC is below ``cfg.perceive_ttc_s``; None if never."""
+    """The first step at which a driver notices the conflict (``area``, :func:`cosim.conflicts.conflict_area`
+    of ``paths``) of the encounter ``s_m``, ``v_mps`` ((2, N) front positions and speeds per step): the
+    other car is in sight (no building edge crosses the line between the body centres) and the SSM TTC
+    is below ``cfg.perceive_ttc_s``; None if never."""
     length = cfg.vehicle.length_m
-    area = conflict_area(pair, paths, length, cfg.vehicle.width_m)
-    if area is None:
-        return None
     time_s = (np.arange(s_m.shape[1], dtype=np.float64) + 1.0) * dt_s
     ttc = ssm_measures(area, s_m, v_mps, time_s, length).ttc_s
     steps = np.flatnonzero(np.nan_to_num(ttc, nan=np.inf) < cfg.perceive_ttc_s)
@@ -604,8 +602,11 @@ def _plan_reaction(
     decel = cfg.brake_decel_mps2.sample(rng)
     pause = cfg.brake_pause_s.sample(rng)
     reactions = np.array([cfg.reaction_time_s.sample(rng) for _ in range(REACTION_DRAWS)])
+    area = conflict_area(pair, paths, cfg.vehicle.length_m, cfg.vehicle.width_m)
+    if area is None:
+        return None
     s = np.stack([starts[0] + travel[0], starts[1] + travel[1]])
-    k = notice_step(pair, paths, s, np.stack(speeds), cfg, dt_s, footprints)
+    k = notice_step(area, paths, s, np.stack(speeds), cfg, dt_s, footprints)
     if k is None:
         return None
     onsets = (k + 1) * dt_s + reactions  # the noticed state is the one after step k
@@ -617,9 +618,6 @@ def _plan_reaction(
     s_o = starts[other] + travel[other]
     s_a, s_b = (s_y, s_o) if yielding == 0 else (s_o, s_y)
     pred = _predict(pair, s_a, s_b, paths, cfg, dt_s)
-    area = conflict_area(pair, paths, cfg.vehicle.length_m, cfg.vehicle.width_m)
-    if area is None:  # pragma: no cover - notice_step found a conflict, so there is an area
-        return None
     time_s = (np.arange(len(s_o), dtype=np.float64) + 1.0) * dt_s
     for j in np.flatnonzero(pred.gap_m > 0.05):
         pos = (s_y[j], s_o) if yielding == 0 else (s_o, s_y[j])

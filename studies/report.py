@@ -738,8 +738,7 @@ def table_one(
     for name, table in cv_tables:
         means = dict(zip(table["metric"], table["mean"].astype(float), strict=True))
         cis = dict(zip(table["metric"], table["95% CI"].astype(str), strict=True))
-        kind, _, rest = name.partition("-")
-        oracle = rest.startswith("oracle-")
+        kind, oracle = _model_kind(name)
         row: dict[str, object] = {
             "model": kind,
             "features": "ground truth (oracle)" if oracle else "perceived",
@@ -754,10 +753,17 @@ def table_one(
     return out
 
 
-def _model_label(folder_name: str) -> str:
-    """``lstm`` / ``lstm (oracle)`` from a model folder's name (``<kind>[-oracle]-<key>``)."""
+def _model_kind(folder_name: str) -> tuple[str, bool]:
+    """(kind, whether it is the oracle) from a model folder's name (``<kind>[-oracle]-<key>``, as
+    :func:`studies.runner.train_cached` names it)."""
     kind, _, rest = folder_name.partition("-")
-    return f"{kind} (oracle)" if rest.startswith("oracle-") else kind
+    return kind, rest.startswith("oracle-")
+
+
+def _model_label(folder_name: str) -> str:
+    """``lstm`` / ``lstm (oracle)`` from a model folder's name."""
+    kind, oracle = _model_kind(folder_name)
+    return f"{kind} (oracle)" if oracle else kind
 
 
 def write_report(root: Path) -> Path:

@@ -443,14 +443,14 @@ def test_reactive_near_misses_brake_a_reaction_time_after_the_driver_could_notic
         v = np.stack([p.speeds_mps for p in plan.vehicles])
         # the unbraked encounter: the yielding car's profile up to its onset is the planned one
         onset_step = int(np.ceil(brake.start_s / dt - 1e-9))
-        k_seen = scenario.notice_step(plan.pair, paths, s, v, sc, dt, net.footprints)
-        k_open = scenario.notice_step(plan.pair, paths, s, v, sc, dt, None)
+        area = conflict_area(plan.pair, paths, veh.length_m, veh.width_m)
+        assert area is not None
+        k_seen = scenario.notice_step(area, paths, s, v, sc, dt, net.footprints)
+        k_open = scenario.notice_step(area, paths, s, v, sc, dt, None)
         assert k_seen is not None and k_open is not None and k_seen < onset_step
         reaction = brake.start_s - (k_seen + 1) * dt
         assert sc.reaction_time_s.low - 1e-9 <= reaction <= sc.reaction_time_s.high + 1e-9, run
         later += k_seen > k_open
-        area = conflict_area(plan.pair, paths, veh.length_m, veh.width_m)
-        assert area is not None
         m = ssm_measures(area, s, v, (np.arange(s.shape[1]) + 1.0) * dt, veh.length_m)
         assert cfg.conflicts.crossed(m.min_ttc_s, m.pet_s, m.max_drac_mps2), run
         assert plan.predicted_gap_m > 0.05
