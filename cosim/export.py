@@ -1,24 +1,44 @@
-"""Export one simulated run as a SUMO scenario: ``.sumocfg``, ``.rou.xml``, network, polygons and FCD.
+"""Export one simulated run as a SUMO scenario that SUMO's own binaries replay exactly.
 
-The FCD file holds the recorded sensor frames in SUMO's ``fcd-export`` format (front-bumper position,
-angle in degrees clockwise from north), so sumo-gui, sumolib and SUMO's FCD tools read it.
+The folder holds the network, the buildings the run had (shipped or generated), a ``.sumocfg`` with the
+options every run uses (:data:`cosim.session.SUMO_RUN_OPTIONS`), a ``.rou.xml`` with the run's vehicle
+type (:func:`cosim.session.vehicle_type_attributes`) and routes, a gui-settings file, the recorded sensor
+frames as SUMO FCD (front bumper, angle in degrees clockwise from north) and ``replay.json``: the
+per-step speed commands, re-planned from the folder's config and the run's seed (the plan is checked
+against ``runs.parquet``). :mod:`cosim.traci_replay` (copied in as ``replay.py``) drives ``sumo`` or
+``sumo-gui`` with them through TraCI.
 """
 
 from __future__ import annotations
 
 import itertools
+import json
+import math
 import shutil
 import xml.etree.ElementTree as ET
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from core.tables import GT_BASE_COLUMNS, RUNS_FILE, VEHICLE_IDS
+from cosim import traci_replay
 from cosim.errors import DataError
-from cosim.networks import build_network, load_network
-from cosim.paths import enumerate_paths
 from cosim.replay import open_recording
-from cosim.session import heading_rad_to_sumo_angle
+from cosim.runner import SimContext, run_generators, sumo_step_s
+from cosim.scenario import RunPlan, sample_run
+from cosim.session import (
+    LANE_CHANGE_MODE_OFF,
+    SPEED_MODE_ALL_CHECKS_OFF,
+    SUMO_RUN_OPTIONS,
+    VEHICLE_TYPE_ID,
+    heading_rad_to_sumo_angle,
+    vehicle_type_attributes,
+)
+from sensors.geometry import Footprints
+
+GUI_DELAY_FACTOR = 1.0
+"""sumo-gui's delay per step as a multiple of the step length (1.0: real time)."""
 
 
 def _indent_write(root: ET.Element, path: Path) -> None:
@@ -26,62 +46,120 @@ def _indent_write(root: ET.Element, path: Path) -> None:
     ET.ElementTree(root).write(path, encoding="UTF-8", xml_declaration=True)
 
 
-def export_run(data: Path, run_id: int, out: Path) -> Path:
-    """Write the SUMO scenario of run ``run_id`` of folder ``data`` into ``out``; returns the .sumocfg."""
-    plan = [f"{vid}_{name}" for vid in VEHICLE_IDS for name in ("route", "depart_pos_m")]
-    recording = open_recording(data, ("run_id", *plan), GT_BASE_COLUMNS)
+def export_run(data: Path, run_id: int, out: Path, force: bool = False) -> Path:
+    """Write the SUMO scenario of run ``run_id`` of folder ``data`` into ``out``; returns the .sumocfg.
+
+    ``out`` must be new or empty unless ``force``. Raises :class:`DataError` if the run is missing,
+    failed, or its plan cannot be reproduced from the folder's config and seed.
+    """
+    plan_cols = [f"{vid}_{name}" for vid in VEHICLE_IDS for name in ("route", "depart_pos_m")]
+    recording = open_recording(data, ("run_id", "status", "duration_s", *plan_cols), GT_BASE_COLUMNS)
     runs = recording.files.runs
     row = runs[runs["run_id"] == run_id]
     if row.empty:
         raise DataError(f"{data / RUNS_FILE}: no run with run_id {run_id}")
     run = row.iloc[0]
+    if str(run["status"]) != "ok":
+        raise DataError(f"{data / RUNS_FILE}: run {run_id} did not complete ({run['status']})")
+    if out.exists() and (not out.is_dir() or any(out.iterdir())) and not force:
+        raise DataError(f"{out}: exists and is not an empty folder (use --force to replace its files)")
+    config = recording.config
+    meta_seed = int(run["seed"]) if "seed" in run.index else int(recording.files.meta.seed)
+    ctx = SimContext.create(recording.source, config, meta_seed, sensing=False)
+    dt = sumo_step_s(config)
+    rngs = run_generators(meta_seed, run_id)
+    plan = sample_run(
+        ctx.pairs,
+        config.scenario,
+        config.sim,
+        dt,
+        rngs["scenario"],
+        rngs["driver"],
+        ctx.network.footprints,
+        config.conflicts,
+    )
+    _check_plan(plan, run, data)
+    n_commands = round(float(run["duration_s"]) / dt)
     frames = recording.files.frames
     frames = frames[frames["run_id"] == run_id]
-    src = recording.source
-    net_file = build_network(src)
-    paths = {p.id: p for p in enumerate_paths(load_network(src))}
+
     out.mkdir(parents=True, exist_ok=True)
     stem = f"run{run_id}"
-    shutil.copyfile(net_file, out / f"{stem}.net.xml")
-    poly_names = []
-    for i, poly in enumerate(src.polygons):
-        name = f"{stem}.buildings{i}.poly.xml"
-        shutil.copyfile(poly, out / name)
-        poly_names.append(name)
-
-    vehicle = recording.config.scenario.vehicle
+    shutil.copyfile(ctx.network.net_file, out / f"{stem}.net.xml")
+    additional = []
+    if len(ctx.network.footprints):
+        additional.append(f"{stem}.buildings.poly.xml")
+        _write_buildings(ctx.network.footprints, out / additional[0])
+    vehicle = config.scenario.vehicle
     routes = ET.Element("routes")
-    ET.SubElement(
-        routes,
-        "vType",
-        id="qcar",
-        length=str(vehicle.length_m),
-        width=str(vehicle.width_m),
-        height=str(vehicle.height_m),
-        minGap="0.05",
-        maxSpeed="20",
-        accel="20",
-        decel="20",
-        emergencyDecel="20",
-        sigma="0",
-    )
-    for vid in VEHICLE_IDS:
-        path = paths.get(str(run[f"{vid}_route"]))
-        if path is None:
-            raise DataError(f"run {run_id}: route {run[f'{vid}_route']} not in network {src.name}")
-        ET.SubElement(
-            routes,
-            "vehicle",
-            id=vid,
-            type="qcar",
-            depart="0",
-            departLane=str(path.depart_lane),
-            departPos=f"{float(run[f'{vid}_depart_pos_m']):.4f}",
-            departSpeed="0",
-        ).append(ET.Element("route", edges=" ".join(path.edges)))
+    attrs = vehicle_type_attributes(vehicle.length_m, vehicle.width_m, vehicle.height_m)
+    ET.SubElement(routes, "vType", {"id": VEHICLE_TYPE_ID, **{k: repr(v) for k, v in attrs.items()}})
+    for v in plan.vehicles:
+        ET.SubElement(routes, "route", id=f"route_{v.id}", edges=" ".join(v.path.edges))
     _indent_write(routes, out / f"{stem}.rou.xml")
+    _write_fcd(frames, float(vehicle.length_m), out / f"{stem}.fcd.xml")
+    _write_view(out / f"{stem}.view.xml", dt)
+    _write_sumocfg(out / f"{stem}.sumocfg", stem, additional, dt)
+    replay: dict[str, Any] = {
+        "format": traci_replay.REPLAY_FORMAT,
+        "version": traci_replay.REPLAY_VERSION,
+        "run_id": int(run_id),
+        "kind": str(run["kind"]) if "kind" in run.index else "",
+        "collision_time_s": _finite_or_none(run.get("collision_time_s")),
+        "sumocfg": f"{stem}.sumocfg",
+        "fcd_file": f"{stem}.fcd.xml",
+        "step_length_s": dt,
+        "type_id": VEHICLE_TYPE_ID,
+        "speed_mode": SPEED_MODE_ALL_CHECKS_OFF,
+        "lane_change_mode": LANE_CHANGE_MODE_OFF,
+        "ego_id": VEHICLE_IDS[0],
+        "vehicles": [
+            {
+                "id": v.id,
+                "route_id": f"route_{v.id}",
+                "depart_lane": int(v.path.depart_lane),
+                "depart_pos_m": float(v.depart_pos_m),
+                "speeds_mps": [float(x) for x in v.speeds_mps[:n_commands]],
+            }
+            for v in plan.vehicles
+        ],
+    }
+    (out / traci_replay.REPLAY_FILE).write_text(json.dumps(replay, indent=1) + "\n", encoding="utf-8")
+    shutil.copyfile(Path(traci_replay.__file__), out / "replay.py")
+    return out / f"{stem}.sumocfg"
 
-    length = float(vehicle.length_m)
+
+def _finite_or_none(value: object) -> float | None:
+    try:
+        x = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return None
+    return x if math.isfinite(x) else None
+
+
+def _check_plan(plan: RunPlan, run: Any, data: Path) -> None:
+    """The re-planned run must be the recorded one (same routes and departure positions)."""
+    for v in plan.vehicles:
+        route, pos = str(run[f"{v.id}_route"]), float(run[f"{v.id}_depart_pos_m"])
+        if v.path.id != route or abs(v.depart_pos_m - pos) > 1e-9:
+            raise DataError(
+                f"{data / RUNS_FILE}: run {int(run['run_id'])}: the folder's config and seed re-plan {v.id} "
+                f"on {v.path.id} at {v.depart_pos_m:.4f} m, the table says {route} at {pos:.4f} m "
+                "(simulated by another version?)"
+            )
+
+
+def _write_buildings(footprints: Footprints, path: Path) -> None:
+    root = ET.Element("additional")
+    for pid, poly in zip(footprints.ids, footprints.polygons, strict=True):
+        shape = " ".join(f"{x!r},{y!r}" for x, y in np.asarray(poly).tolist())
+        ET.SubElement(
+            root, "poly", id=pid, type="building", color="180,160,140", fill="1", layer="1", shape=shape
+        )
+    _indent_write(root, path)
+
+
+def _write_fcd(frames: Any, length: float, path: Path) -> None:
     fcd = ET.Element("fcd-export")
     records = frames.sort_values(["time_s", "ego_id"], kind="stable").to_dict("records")
     for time_s, group in itertools.groupby(records, key=lambda r: float(r["time_s"])):
@@ -99,26 +177,41 @@ def export_run(data: Path, run_id: int, out: Path) -> Path:
                     step,
                     "vehicle",
                     id=vid,
-                    x=f"{fx:.4f}",
-                    y=f"{fy:.4f}",
-                    angle=f"{float(heading_rad_to_sumo_angle(h)):.3f}",
-                    type="qcar",
+                    x=f"{fx:.6f}",
+                    y=f"{fy:.6f}",
+                    angle=f"{float(heading_rad_to_sumo_angle(h)):.4f}",
+                    type=VEHICLE_TYPE_ID,
                     speed=f"{float(rec[f'{prefix}_speed_mps']):.4f}",
                 )
-    _indent_write(fcd, out / f"{stem}.fcd.xml")
+    _indent_write(fcd, path)
 
+
+def _write_view(path: Path, dt_s: float) -> None:
+    """sumo-gui settings: the real-world scheme (buildings filled), real-time delay."""
+    root = ET.Element("viewsettings")
+    ET.SubElement(root, "scheme", name="real world")
+    ET.SubElement(root, "delay", value=f"{GUI_DELAY_FACTOR * dt_s * 1000.0:.0f}")
+    _indent_write(root, path)
+
+
+def _write_sumocfg(path: Path, stem: str, additional: list[str], dt_s: float) -> None:
     cfg = ET.Element("configuration")
+    cfg.append(
+        ET.Comment(
+            " The vehicles are inserted and driven by replay.py (python replay.py, add the gui flag) or "
+            "sightline replay FOLDER; opened alone this shows the network and buildings only. "
+        )
+    )
     inp = ET.SubElement(cfg, "input")
     ET.SubElement(inp, "net-file", value=f"{stem}.net.xml")
     ET.SubElement(inp, "route-files", value=f"{stem}.rou.xml")
-    if poly_names:
-        ET.SubElement(inp, "additional-files", value=",".join(poly_names))
+    if additional:
+        ET.SubElement(inp, "additional-files", value=",".join(additional))
     t = ET.SubElement(cfg, "time")
-    ET.SubElement(t, "step-length", value=str(recording.files.meta.sumo_step_s))
+    ET.SubElement(t, "step-length", value=repr(dt_s))
     proc = ET.SubElement(cfg, "processing")
-    ET.SubElement(proc, "collision.check-junctions", value="true")
-    ET.SubElement(proc, "collision.mingap-factor", value="0")
-    ET.SubElement(proc, "collision.action", value="warn")
-    cfg_file = out / f"{stem}.sumocfg"
-    _indent_write(cfg, cfg_file)
-    return cfg_file
+    for key, value in SUMO_RUN_OPTIONS:
+        ET.SubElement(proc, key, value=value)
+    gui = ET.SubElement(cfg, "gui_only")
+    ET.SubElement(gui, "gui-settings-file", value=f"{stem}.view.xml")
+    _indent_write(cfg, path)

@@ -24,6 +24,50 @@ from sensors.snapshot import Snapshot
 
 SPEED_MODE_ALL_CHECKS_OFF = 32
 LANE_CHANGE_MODE_OFF = 0
+VEHICLE_TYPE_ID = "qcar"
+
+SUMO_RUN_OPTIONS: tuple[tuple[str, str], ...] = (
+    ("collision.check-junctions", "true"),
+    ("collision.mingap-factor", "0"),
+    ("collision.action", "warn"),
+    ("time-to-teleport", "-1"),
+    ("seed", "0"),
+)
+"""SUMO options every run uses (beside the network and step length); the export's ``.sumocfg`` carries
+the same ones, so a replay in the ``sumo`` binary checks collisions the way the run did."""
+
+_TYPE_SETTERS: tuple[tuple[str, str], ...] = (
+    ("length", "setLength"),
+    ("width", "setWidth"),
+    ("height", "setHeight"),
+    ("minGap", "setMinGap"),
+    ("maxSpeed", "setMaxSpeed"),
+    ("accel", "setAccel"),
+    ("decel", "setDecel"),
+    ("emergencyDecel", "setEmergencyDecel"),
+    ("sigma", "setImperfection"),
+    ("speedFactor", "setSpeedFactor"),
+    ("speedDev", "setSpeedDeviation"),
+)
+
+
+def vehicle_type_attributes(length_m: float, width_m: float, height_m: float) -> dict[str, float]:
+    """The ``<vType>`` of every run, as SUMO attribute names: the QCar's size, a 5 cm min gap, limits
+    that never bind (speeds and accelerations are commanded, speed mode 32), no driver imperfection and
+    no speed factor spread (SUMO's default speedDev 0.1 would scale the lane limit per car)."""
+    return {
+        "length": float(length_m),
+        "width": float(width_m),
+        "height": float(height_m),
+        "minGap": 0.05,
+        "maxSpeed": 20.0,
+        "accel": 20.0,
+        "decel": 20.0,
+        "emergencyDecel": 20.0,
+        "sigma": 0.0,
+        "speedFactor": 1.0,
+        "speedDev": 0.0,
+    }
 
 
 @dataclass(frozen=True)
@@ -140,7 +184,7 @@ class SumoSession:
         self._extra = tuple(extra_args)
         self._ts: Any = None
         self._ids: tuple[str, ...] = ()
-        self._type_id = "qcar"
+        self._type_id = VEHICLE_TYPE_ID
         self._state_file: str | None = None
 
     def _args(self) -> list[str]:
@@ -149,22 +193,13 @@ class SumoSession:
             str(self.net_file),
             "--step-length",
             repr(self.dt_s),
-            "--collision.check-junctions",
-            "true",
-            "--collision.mingap-factor",
-            "0",
-            "--collision.action",
-            "warn",
-            "--time-to-teleport",
-            "-1",
+            *(arg for key, value in SUMO_RUN_OPTIONS for arg in (f"--{key}", value)),
             "--no-step-log",
             "true",
             "--no-warnings",
             "true",
             "--duration-log.disable",
             "true",
-            "--seed",
-            "0",
             *self._extra,
         ]
 
@@ -207,17 +242,9 @@ class SumoSession:
 
     def _set_type(self) -> None:
         vt = self.ts.vehicletype
-        vt.setLength(self._type_id, self.length_m)
-        vt.setWidth(self._type_id, self.width_m)
-        vt.setHeight(self._type_id, self.height_m)
-        vt.setMinGap(self._type_id, 0.05)
-        vt.setMaxSpeed(self._type_id, 20.0)
-        vt.setAccel(self._type_id, 20.0)
-        vt.setDecel(self._type_id, 20.0)
-        vt.setEmergencyDecel(self._type_id, 20.0)
-        vt.setImperfection(self._type_id, 0.0)
-        vt.setSpeedFactor(self._type_id, 1.0)
-        vt.setSpeedDeviation(self._type_id, 0.0)
+        attributes = vehicle_type_attributes(self.length_m, self.width_m, self.height_m)
+        for name, setter in _TYPE_SETTERS:
+            getattr(vt, setter)(self._type_id, attributes[name])
 
     def reset(self) -> None:
         """Back to the state right after the start: time 0, no vehicles, routes or collisions.

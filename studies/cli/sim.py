@@ -1,4 +1,4 @@
-"""`sightline simulate`, `sightline export-sumo` and `sightline bench simulate|sensors`."""
+"""`sightline simulate`, `export-sumo`, `replay` and `sightline bench simulate|sensors`."""
 
 from __future__ import annotations
 
@@ -38,13 +38,51 @@ def simulate_cmd(
 def export_sumo_cmd(
     data: Annotated[Path, typer.Argument(help="Folder written by `sightline simulate`.")],
     run_id: Annotated[int, typer.Option("--run-id", help="Run to export.")],
-    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for the SUMO scenario.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="New or empty folder for the SUMO scenario.")],
+    force: Annotated[bool, typer.Option("--force", help="Write into a folder that holds files.")] = False,
 ) -> None:
-    """Write a .sumocfg, .rou.xml, polygons and the run's FCD trajectories, openable in sumo-gui."""
+    """Write the run as a SUMO scenario that `sightline replay` (or the folder's replay.py) drives in
+    sumo or sumo-gui exactly as it ran: network, buildings, .sumocfg, routes, gui settings, the
+    recorded frames as FCD and the per-step speed commands."""
     from cosim.export import export_run
 
-    cfg = export_run(data, run_id, out)
-    typer.echo(f"wrote {cfg} (open with: sumo-gui -c {cfg})")
+    cfg = export_run(data, run_id, out, force)
+    folder = cfg.parent
+    typer.echo(
+        f"wrote {folder} (replay: sightline replay {folder} --gui, or python {folder / 'replay.py'} --gui)"
+    )
+
+
+def replay_cmd(
+    folder: Annotated[Path, typer.Argument(help="Folder written by `sightline export-sumo`.")],
+    gui: Annotated[bool, typer.Option("--gui", help="Run sumo-gui (follows the ego).")] = False,
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="New folder for SUMO's collision and FCD outputs.")
+    ] = None,
+    track: Annotated[str | None, typer.Option("--track", help="Vehicle the GUI view follows.")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Replace the files in an existing --out.")] = False,
+) -> None:
+    """Replay an exported run in SUMO's own binary through TraCI, with the recorded speed commands,
+    vehicle type, speed mode and lane-change mode; prints SUMO's collision and the largest distance to
+    the recorded frames."""
+    from cosim import traci_replay
+    from cosim.errors import DataError
+
+    try:
+        traci_replay.load_replay(folder)
+    except traci_replay.ReplayError as exc:
+        raise DataError(str(exc)) from None
+    if out is not None:
+        if out.exists() and not out.is_dir():
+            raise DataError(f"--out {out}: exists and is not a folder")
+        if out.is_dir() and any(out.iterdir()) and not force:
+            raise DataError(f"--out {out}: exists and holds files (use --force to replace them)")
+        out.mkdir(parents=True, exist_ok=True)
+    try:
+        result = traci_replay.replay(folder, gui, out, track=track)
+    except traci_replay.ReplayError as exc:
+        raise DataError(str(exc)) from None
+    typer.echo(traci_replay.summary(result))
 
 
 def _bench(
@@ -116,5 +154,6 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
     """Add simulate, export-sumo and the simulate/sensors benchmarks."""
     app.command("simulate")(simulate_cmd)
     app.command("export-sumo")(export_sumo_cmd)
+    app.command("replay")(replay_cmd)
     bench.command("simulate")(bench_simulate_cmd)
     bench.command("sensors")(bench_sensors_cmd)
