@@ -203,6 +203,30 @@ def _network_colours(networks: list[str]) -> dict[str, Any]:
     return {net: cycle[i % len(cycle)] for i, net in enumerate(networks)}
 
 
+def label_noise_onset(summary: pd.DataFrame, key: str, metric: str = "f1") -> str | None:
+    """Where ``metric`` starts to drop along the label-flip axis ``key``: the smallest flip share whose
+    95% CI lies wholly below the clean-label (smallest share) CI, per network; None without CIs."""
+    cols = {metric, f"{metric}_lo", f"{metric}_hi", key}
+    if not cols <= set(summary.columns):
+        return None
+    parts = []
+    for network, group in summary.groupby("network", sort=True) if "network" in summary else [("", summary)]:
+        g = group.sort_values(key)
+        clean = g.iloc[0]
+        below = g[g[f"{metric}_hi"] < clean[f"{metric}_lo"]]
+        where = (
+            f"first below it at {below.iloc[0][key]:g} ({metric.upper()} {below.iloc[0][metric]:.3f})"
+            if len(below)
+            else "no share tested falls below it"
+        )
+        label = f"{network}: " if network else ""
+        parts.append(
+            f"{label}{metric.upper()} {clean[metric]:.3f} [{clean[f'{metric}_lo']:.3f}, "
+            f"{clean[f'{metric}_hi']:.3f}] at flip share {clean[key]:g}; {where}"
+        )
+    return "Where it drops (95% CIs that do not overlap): " + "; ".join(parts) + "."
+
+
 def fig_sweep_curves(
     summary: pd.DataFrame, key: str, others: list[str], out: Path, title: str
 ) -> Path | None:
@@ -783,6 +807,7 @@ def write_report(root: Path) -> Path:
     figdir = store.root / "figures"
     figdir.mkdir(exist_ok=True)
     figures: list[tuple[str, Path]] = []
+    notes: dict[str, str] = {}
     if cells:
         coop = [c for c in cells if (store.dataset_dir(c["id"]) / "twins" / "ego_only").is_dir()]
         f = fig_trajectories(store, (coop or cells)[0], kinds[0], figdir / "trajectories.png")
@@ -799,6 +824,8 @@ def write_report(root: Path) -> Path:
         f = fig_sweep_curves(summary, key, others, figdir / f"sweep_{name}.png", title)
         if f:
             figures.append((title, f))
+            if is_flip and (note := label_noise_onset(summary, key)):
+                notes[title] = note
     if len(keys) >= 2:
         for metric, label, stem in HEATMAP_METRICS:
             f = fig_heatmap(summary, keys[:2], metric, figdir / f"heatmap_{stem}.png", label)
@@ -844,6 +871,8 @@ def write_report(root: Path) -> Path:
         md += _md_details(status_caption, _md_table(statuses))
     for caption, path in figures:
         md += [f"## {caption}", "", f"![{caption}](figures/{path.name})", ""]
+        if caption in notes:
+            md += [notes[caption], ""]
     table_i = table_one(cv_tables)
     warning = table_one(cv_tables, WARNING_METRICS)
     warning_title = "Risk a warning system can use (k-fold; operating point chosen on the training folds)"
@@ -874,6 +903,8 @@ def write_report(root: Path) -> Path:
         data = base64.b64encode(path.read_bytes()).decode()
         alt = html.escape(caption)
         parts.append(f"<h2>{alt}</h2><img alt='{alt}' src='data:image/png;base64,{data}'>")
+        if caption in notes:
+            parts.append(f"<p>{html.escape(notes[caption])}</p>")
     if len(table_i):
         parts += ["<h2>k-fold validation (Table I)</h2>", f"<div class='scroll'>{_html_table(table_i)}</div>"]
     if len(warning.columns) > 2:

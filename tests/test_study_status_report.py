@@ -343,3 +343,23 @@ def test_write_report_synthetic_20_cells(tmp_path: Path, with_shares: bool) -> N
     assert ("status_shares.png" in figures) == with_shares
     assert page.count("data:image/png;base64,") == len(figures)
     assert ("Sensing status shares" in md) == with_shares
+
+
+def test_label_noise_onset_names_the_first_share_whose_ci_is_below_the_clean_one() -> None:
+    key = "model.config.train.label_flip"
+    summary = pd.DataFrame(
+        {
+            "network": ["n"] * 4,
+            key: [0.1, 0.0, 0.02, 0.3],
+            "f1": [0.70, 0.80, 0.78, 0.50],
+            "f1_lo": [0.65, 0.75, 0.72, 0.45],
+            "f1_hi": [0.74, 0.85, 0.83, 0.55],
+        }
+    )
+    note = report.label_noise_onset(summary, key)
+    assert note is not None
+    assert "F1 0.800 [0.750, 0.850] at flip share 0" in note
+    assert "first below it at 0.1 (F1 0.700)" in note
+    flat = summary.assign(f1_hi=0.9)
+    assert "no share tested falls below it" in str(report.label_noise_onset(flat, key))
+    assert report.label_noise_onset(summary.drop(columns=["f1_lo"]), key) is None
