@@ -58,6 +58,8 @@ class NetworkMeta(FrozenModel):
     netconvert_options: tuple[str, ...] = Field(
         default=(), description="Extra netconvert arguments appended to the defaults."
     )
+    source: str = Field(default="", description="Where the sources come from (e.g. an OSM extract).")
+    licence: str = Field(default="", description="Licence of the source data (OSM: ODbL 1.0).")
 
 
 @dataclass(frozen=True)

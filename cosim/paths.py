@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -136,10 +137,11 @@ class PathPair:
     conflict_m: tuple[tuple[float, float], tuple[float, float]]
     near_m: tuple[tuple[float, float], tuple[float, float]]
     """Like ``conflict_m`` but within ``contact_m + near_extra_m``: outside it the boxes are far apart."""
-    _front_bound: _FrontBound = field(init=False, repr=False, compare=False)
 
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "_front_bound", _FrontBound(self.a, self.b))
+    @cached_property
+    def _front_bound(self) -> _FrontBound:
+        """Built on first use: a network may have thousands of pairs, a study samples few of them."""
+        return _FrontBound(self.a, self.b)
 
     @property
     def id(self) -> str:
@@ -227,8 +229,11 @@ def _sample_path(net: Network, lanes: list[str]) -> tuple[FloatArray, FloatArray
     return np.concatenate(s_parts), np.concatenate(xy_parts, axis=0)
 
 
-def enumerate_paths(net: Network) -> list[LanePath]:
-    """Every lane path from a fringe lane (no incoming connection) to a sink lane (no outgoing one)."""
+def enumerate_paths(net: Network, max_paths: int | None = None) -> list[LanePath]:
+    """Every lane path from a fringe lane (no incoming connection) to a sink lane (no outgoing one).
+
+    ``max_paths``: refuse (``NetworkError``) a network with more paths than this (the count grows
+    exponentially with the junctions of a large imported extract)."""
     normal = {lid: lane for lid, lane in net.lanes.items() if not lane.internal}
     has_incoming = {t for lane in normal.values() for (t, _) in lane.outgoing}
     sources = sorted(lid for lid in normal if lid not in has_incoming)
@@ -247,6 +252,11 @@ def enumerate_paths(net: Network) -> list[LanePath]:
             )
             first = net.lanes[lanes[0]]
             starts = np.concatenate([[0.0], np.cumsum([net.lanes[lid].length_m for lid in lanes])[:-1]])
+            if max_paths is not None and len(paths) >= max_paths:
+                raise NetworkError(
+                    f"{net.source.folder}: more than {max_paths} lane paths from a fringe lane to a sink "
+                    "lane; import a smaller area (--bbox)"
+                )
             paths.append(
                 LanePath(
                     id=f"{lanes[0]}->{lanes[-1]}",
@@ -274,12 +284,41 @@ def enumerate_paths(net: Network) -> list[LanePath]:
     return paths
 
 
-def _extent(path: LanePath, tree: cKDTree, radius_m: float) -> tuple[float, float] | None:
-    dist, _ = tree.query(path.xy_m, distance_upper_bound=radius_m)
-    near = np.flatnonzero(np.isfinite(dist))
-    if len(near) == 0:
+EXTENT_BLOCK = 16
+"""Points per block in :func:`_extent`'s coarse pass."""
+
+
+def _block_reach_m(path: LanePath) -> float:
+    """How far (m) a block of :data:`EXTENT_BLOCK` consecutive samples of ``path`` can reach from its
+    first sample."""
+    xy = path.xy_m
+    step = np.hypot(np.diff(xy[:, 0]), np.diff(xy[:, 1]))
+    return float(step.max()) * EXTENT_BLOCK if len(step) else 0.0
+
+
+def _extent(path: LanePath, tree: cKDTree, radius_m: float, reach: float) -> tuple[float, float] | None:
+    """First and last arc position where ``path`` comes within ``radius_m`` of the other path (its KD
+    ``tree``). A coarse pass queries one point per block of :data:`EXTENT_BLOCK` consecutive samples
+    with the radius widened by the block's ``reach`` (:func:`_block_reach_m`), so only blocks that may
+    hold a point within ``radius_m`` are queried point by point: the same answer as querying every
+    sample."""
+    xy = path.xy_m
+    n = len(xy)
+    anchors = np.arange(0, n, EXTENT_BLOCK)
+    coarse, _ = tree.query(xy[anchors], distance_upper_bound=radius_m + reach + 1e-9)
+    blocks = anchors[np.isfinite(coarse)].tolist()
+
+    def near_in(start: int) -> NDArray[np.intp]:
+        idx = np.arange(start, min(start + EXTENT_BLOCK, n))
+        dist, _ = tree.query(xy[idx], distance_upper_bound=radius_m)
+        return idx[np.isfinite(dist)]
+
+    # only the first and the last near sample matter: scan the candidate blocks from each end
+    first = next((hit[0] for b in blocks if len(hit := near_in(b))), None)
+    if first is None:
         return None
-    return float(path.s_m[near[0]]), float(path.s_m[near[-1]])
+    last = next(hit[-1] for b in reversed(blocks) if len(hit := near_in(b)))
+    return float(path.s_m[first]), float(path.s_m[last])
 
 
 def conflicting_pairs(paths: list[LanePath], contact_m: float, near_extra_m: float = 0.8) -> list[PathPair]:
@@ -290,6 +329,7 @@ def conflicting_pairs(paths: list[LanePath], contact_m: float, near_extra_m: flo
     """
     pairs: list[PathPair] = []
     trees = [cKDTree(p.xy_m) for p in paths]
+    reach = [_block_reach_m(p) for p in paths]
     for i, j in itertools.combinations_with_replacement(range(len(paths)), 2):
         a, b = paths[i], paths[j]
         if i == j:
@@ -297,7 +337,8 @@ def conflicting_pairs(paths: list[LanePath], contact_m: float, near_extra_m: flo
             whole = ((0.0, a.length_m), (0.0, b.length_m))
             pairs.append(PathPair(a, b, kind, whole, whole))
             continue
-        za, zb = _extent(a, trees[j], contact_m), _extent(b, trees[i], contact_m)
+        za = _extent(a, trees[j], contact_m, reach[i])
+        zb = _extent(b, trees[i], contact_m, reach[j]) if za is not None else None
         if za is None or zb is None:
             continue
         if a.lanes[0] == b.lanes[0]:
@@ -306,7 +347,7 @@ def conflicting_pairs(paths: list[LanePath], contact_m: float, near_extra_m: flo
             kind = "merging"
         else:
             kind = "crossing"
-        na = _extent(a, trees[j], contact_m + near_extra_m) or za
-        nb = _extent(b, trees[i], contact_m + near_extra_m) or zb
+        na = _extent(a, trees[j], contact_m + near_extra_m, reach[i]) or za
+        nb = _extent(b, trees[i], contact_m + near_extra_m, reach[j]) or zb
         pairs.append(PathPair(a, b, kind, (za, zb), (na, nb)))
     return pairs

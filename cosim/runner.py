@@ -24,7 +24,7 @@ from cosim.buildings import corner_buildings
 from cosim.config import SimulateConfig
 from cosim.conflicts import ConflictArea, Measures, conflict_area, ssm_measures
 from cosim.driver import distance_travelled
-from cosim.errors import SimulationError
+from cosim.errors import NetworkError, SimulationError
 from cosim.networks import Network, NetworkSource, load_network
 from cosim.paths import PathPair, conflicting_pairs, enumerate_paths
 from cosim.scenario import RunPlan, sample_run
@@ -93,11 +93,24 @@ class SimContext:
                 network, footprints=corner_buildings(network, occ.setback_m, occ.size_m)
             )
         pairs = conflicting_pairs(enumerate_paths(network), contact_m=config.scenario.vehicle.width_m)
+        check_encounters(src, pairs, config.scenario.encounters)
         return SimContext(network, pairs, config, seed, sensing)
 
     def session(self) -> SumoSession:
         v = self.config.scenario.vehicle
         return SumoSession(self.network.net_file, sumo_step_s(self.config), v.length_m, v.width_m, v.height_m)
+
+
+def check_encounters(src: NetworkSource, pairs: Sequence[PathPair], encounters: Sequence[str]) -> None:
+    """A network must give lane-path pairs of the encounter kinds a run draws; else one clear
+    :class:`NetworkError` before any run (every run would fail to plan)."""
+    if any(p.kind in encounters for p in pairs):
+        return
+    found = sorted({p.kind for p in pairs if p.kind != "following"}) or ["none"]
+    raise NetworkError(
+        f"{src.folder}: no conflicting lane paths of the kinds scenario.encounters asks for "
+        f"({', '.join(encounters)}); crossing/merging kinds this network has: {', '.join(found)}"
+    )
 
 
 def _plan_row(plan: RunPlan) -> dict[str, Any]:

@@ -13,7 +13,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from core.tables import FRAMES_FILE, RUNS_FILE, DataMeta, write_meta
 from cosim.config import SimulateConfig, load_simulate_config
 from cosim.networks import NetworkSource, resolve_network
-from cosim.runner import simulate, sumo_step_s
+from cosim.runner import SimContext, simulate, sumo_step_s
 from cosim.storage import frames_frame, runs_frame, write_parquet
 
 log = logging.getLogger(__name__)
@@ -65,6 +65,7 @@ def run_simulate_job(
     """Validate everything first (so bad input writes nothing), then simulate and write the tables."""
     src = resolve_network(network)
     config = load_simulate_config(config_file, sets)
+    SimContext.create(src, config, seed, sensing)  # the network's paths and pairs, checked before any run
     with Progress(
         TextColumn("[bold]simulate[/bold] " + src.name),
         BarColumn(),

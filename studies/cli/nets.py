@@ -1,7 +1,9 @@
-"""`sightline nets list|build`: the shipped networks and reproducible cached netconvert builds."""
+"""`sightline nets list|build|import-osm`: the shipped networks, reproducible cached netconvert builds and
+networks from OpenStreetMap data."""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Annotated
 
 import typer
@@ -41,6 +43,40 @@ def build(
         src = resolve_network(name)
         path = build_network(src, force=force)
         typer.echo(f"{src.name}: {path}")
+
+
+@nets.command("import-osm")
+def import_osm_cmd(
+    osm_file: Annotated[Path, typer.Argument(help="OpenStreetMap XML (.osm or .osm.gz).")],
+    name: Annotated[str, typer.Option("--name", help="Name of the new network (a name, not a path).")],
+    bbox: Annotated[
+        str | None, typer.Option("--bbox", help="west,south,east,north in degrees: keep the roads inside.")
+    ] = None,
+    scale: Annotated[float, typer.Option("--scale", help="Scale factor (0.1: QCar, 1/10).")] = 0.1,
+    lanes: Annotated[
+        int, typer.Option("--lanes", help="Lanes per direction on every road (0: as OSM tags them).")
+    ] = 1,
+    vclass: Annotated[
+        list[str] | None,
+        typer.Option("--vclass", help="SUMO vehicle classes whose roads are kept (default passenger)."),
+    ] = None,
+    out: Annotated[
+        Path, typer.Option("--out", help="Folder the network folder is written into.")
+    ] = NETS_ROOT,
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing network folder.")] = False,
+) -> None:
+    """Build a network folder (plain sources, buildings, network.yaml) from OpenStreetMap data with
+    netconvert and polyconvert, scaled to QCar size; it simulates and sweeps like a shipped one."""
+    from cosim.osm_import import import_osm, parse_bbox
+
+    box = parse_bbox(bbox) if bbox is not None else None
+    result = import_osm(
+        osm_file, name, out, box, scale, lanes if lanes > 0 else None, force, tuple(vclass or ["passenger"])
+    )
+    typer.echo(
+        f"{name}: {result.folder} ({result.edges} edges, {result.buildings} buildings, "
+        f"{result.lane_paths} lane paths, {result.conflicting_pairs} crossing or merging pairs)"
+    )
 
 
 def register(app: typer.Typer, bench: typer.Typer) -> None:
