@@ -219,7 +219,7 @@ def label_noise_onset(summary: pd.DataFrame, key: str, metric: str = "f1") -> st
             if len(below)
             else "no share tested falls below it"
         )
-        label = f"{network}: " if network else ""
+        label = (str(network) + ": ") if network else ""
         parts.append(
             f"{label}{metric.upper()} {clean[metric]:.3f} [{clean[f'{metric}_lo']:.3f}, "
             f"{clean[f'{metric}_hi']:.3f}] at flip share {clean[key]:g}; {where}"
