@@ -14,6 +14,7 @@ validation-error formatter.
 from __future__ import annotations
 
 import json
+import os
 import types
 import typing
 from collections.abc import Mapping, Sequence
@@ -31,7 +32,7 @@ M = typing.TypeVar("M", bound=BaseModel)
 class FrozenModel(BaseModel):
     """Base of every config section and file schema: immutable, unknown keys rejected."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid", use_attribute_docstrings=True)
+    model_config = ConfigDict(frozen=True, extra="forbid", use_attribute_docstrings=True, allow_inf_nan=False)
 
 
 def parse_set(item: str) -> tuple[list[str], Any]:
@@ -107,8 +108,32 @@ def apply_overrides(
         path, value = parse_set(item)
         if schema is not None:
             check_key(schema, path)
+            _seed_defaults(result, schema, path)
         set_path(result, path, value)
     return result
+
+
+def _seed_defaults(data: dict[str, Any], schema: type[BaseModel], path: Sequence[str]) -> None:
+    """Before ``path`` is set, give each sub-model on the way that ``data`` does not hold yet and
+    whose own fields are not all optional (a distribution's mean and std) its schema default, as plain
+    data, so ``--set a.b.c=1`` changes one field of ``a.b`` and keeps the others. Sub-models whose
+    fields all have defaults stay absent (``set_path`` creates them empty), so no other key becomes
+    explicitly set."""
+    node, model = data, schema
+    for part in path[:-1]:
+        field = model.model_fields.get(part)
+        sub = _model_of(field.annotation) if field is not None else None
+        if field is None or sub is None:
+            return
+        if not isinstance(node.get(part), dict):
+            default = field.get_default(call_default_factory=True)
+            required = any(f.is_required() for f in sub.model_fields.values())
+            node[part] = (
+                deep_copy(default.model_dump(mode="python"))
+                if required and isinstance(default, BaseModel)
+                else {}
+            )
+        node, model = node[part], sub
 
 
 def with_values(
@@ -124,13 +149,95 @@ def with_values(
     return result
 
 
+YAML_MAX_BYTES = int(os.environ.get("SIGHTLINE_YAML_MAX_BYTES", 1 << 20))
+"""Largest YAML file read (1 MiB; the environment variable raises it)."""
+YAML_MAX_NODES = int(os.environ.get("SIGHTLINE_YAML_MAX_NODES", 200_000))
+"""Most nodes a YAML document may expand to, aliases counted each time they are used (a
+'billion laughs' file is refused before anything is built from it)."""
+YAML_MAX_DEPTH = 64
+"""Deepest nesting of mappings and sequences."""
+
+
+class GuardedLoader(yaml.SafeLoader):
+    """PyYAML's safe loader with limits: nesting depth, the document's expanded size (aliases count
+    each time they appear) and duplicate mapping keys, each a YAML error at the offending node."""
+
+    def __init__(self, stream: Any) -> None:
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        self._depth += 1
+        try:
+            if self._depth > YAML_MAX_DEPTH:
+                mark = self.peek_event().start_mark
+                raise yaml.composer.ComposerError(
+                    None, None, f"nested deeper than {YAML_MAX_DEPTH} levels", mark
+                )
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def compose_document(self) -> Any:
+        node = super().compose_document()
+        if node is not None:
+            _check_expanded_size(node)
+        return node
+
+    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+        if isinstance(node, yaml.MappingNode):
+            seen: set[Any] = set()
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=True)
+                if isinstance(key, typing.Hashable) and key in seen:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f"duplicate key {key!r}", key_node.start_mark
+                    )
+                seen.add(key)
+        return super().construct_mapping(node, deep)
+
+
+def _check_expanded_size(root: Any) -> None:
+    sizes: dict[int, int] = {}
+
+    def size(node: Any) -> int:
+        known = sizes.get(id(node))
+        if known is not None:
+            return known
+        if isinstance(node, yaml.MappingNode):
+            total = 1 + sum(size(k) + size(v) for k, v in node.value)
+        elif isinstance(node, yaml.SequenceNode):
+            total = 1 + sum(size(v) for v in node.value)
+        else:
+            total = 1
+        if total > YAML_MAX_NODES:
+            raise yaml.composer.ComposerError(
+                None,
+                None,
+                f"expands to more than {YAML_MAX_NODES} nodes (aliases counted where used)",
+                node.start_mark,
+            )
+        sizes[id(node)] = total
+        return total
+
+    size(root)
+
+
 def read_yaml(path: Path, what: str = "config file", error: type[SightlineError] = ConfigError) -> Any:
-    """Parse a YAML file (safe loader); a missing file or bad syntax raises ``error`` naming the file
-    and, where YAML knows it, the line and column."""
+    """Parse a YAML file (:class:`GuardedLoader`); a missing, oversized or non-UTF-8 file, bad syntax,
+    a duplicate key or a document past the limits raises ``error`` naming the file and, where YAML
+    knows it, the line and column."""
     if not path.is_file():
         raise error(f"{path}: {what} not found")
+    size = path.stat().st_size
+    if size > YAML_MAX_BYTES:
+        raise error(f"{path}: {size} bytes, more than the {YAML_MAX_BYTES} a {what} may have")
     try:
-        return yaml.safe_load(path.read_text())
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not UTF-8 text (byte {exc.start})") from None
+    try:
+        return yaml.load(text, Loader=GuardedLoader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
@@ -161,10 +268,13 @@ def error_lines(exc: ValidationError, prefix: str = "") -> list[str]:
     lines = []
     for err in exc.errors():
         loc = ".".join(str(p) for p in err["loc"])
-        path = ".".join(p for p in (prefix, loc) if p) or "(root)"
+        path = ".".join(p for p in (prefix, loc) if p)
         msg = " ".join(str(err["msg"]).split()).removeprefix("Value error, ")
+        if not loc and err["type"] == "value_error":  # a whole-model check: its message names the fields
+            lines.append(f"{path}: {msg}" if path else msg)
+            continue
         got = "" if err["type"] == "missing" else _got(err.get("input"))
-        lines.append(f"{path}: {msg}{got}")
+        lines.append(f"{path or '(root)'}: {msg}{got}")
     return lines
 
 

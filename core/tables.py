@@ -29,6 +29,7 @@ from pydantic import Field, ValidationError
 
 from core.config import FrozenModel, format_validation_error
 from core.errors import DataError
+from core.outputs import file_mode
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -276,6 +277,7 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, file_mode())
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()

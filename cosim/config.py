@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from core.config import FrozenModel, apply_overrides, read_yaml_mapping, validate
 from sensors.config import SensorsConfig, V2VConfig
@@ -62,9 +62,13 @@ class Uniform(FrozenModel):
 class SimConfig(FrozenModel):
     """Time base: the sensor frame rate and the number of SUMO steps per frame."""
 
-    sensor_rate_hz: float = Field(default=7.4, gt=0, description="Sensor frame rate (paper: 7.4 Hz).")
+    sensor_rate_hz: float = Field(
+        default=7.4, gt=0, le=100, description="Sensor frame rate (paper: 7.4 Hz; at most 100 Hz)."
+    )
     substeps: int = Field(default=5, ge=1, le=100, description="SUMO steps per sensor frame (k).")
-    max_duration_s: float = Field(default=15.0, gt=0, description="A run stops after this much time.")
+    max_duration_s: float = Field(
+        default=15.0, gt=0, le=600, description="A run stops after this much time (at most 600 s)."
+    )
 
     @property
     def dt_s(self) -> float:
@@ -99,8 +103,17 @@ class ScenarioConfig(FrozenModel):
         default=("crossing", "merging", "following"), min_length=1, description="Path-pair kinds to sample."
     )
     v_max_mps: TruncNormal = Field(
-        default=TruncNormal(mean=3.75, std=1.318, low=1.0, high=7.0), description="Per-vehicle top speed."
+        default=TruncNormal(mean=3.75, std=1.318, low=1.0, high=7.0),
+        description="Per-vehicle top speed (low > 0: a car that cannot move has no encounter).",
     )
+
+    @field_validator("v_max_mps")
+    @classmethod
+    def _moving(cls, value: TruncNormal) -> TruncNormal:
+        if value.low <= 0:
+            raise ValueError(f"low must be > 0 m/s (every car drives), got {value.low}")
+        return value
+
     a_mu_mps2: TruncNormal = Field(
         default=TruncNormal(mean=0.25, std=0.05, low=0.02, high=0.6), description="Mean acceleration."
     )

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 import shutil
 import subprocess
 import xml.etree.ElementTree as ET
@@ -21,10 +22,12 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
+import shapely
 from numpy.typing import NDArray
-from pydantic import Field, ValidationError
+from pydantic import Field, ValidationError, field_validator
 
 from core.config import FrozenModel, format_validation_error, read_yaml_mapping
+from core.outputs import NAME_PATTERN, contained
 from cosim.errors import NetworkError
 from sensors.geometry import Footprints
 
@@ -49,10 +52,18 @@ BASE_NETCONVERT_OPTIONS: tuple[str, ...] = (
 )
 
 
+NETCONVERT_WRITE_OPTIONS = re.compile(r"^(-o|-l|-c|-C|--?.*(output|save|log|prefix|configuration|write).*)$")
+"""netconvert options that name files to read settings from or write to: refused in ``network.yaml``
+(the build writes exactly one file, inside the network's ``.build/`` folder)."""
+
+
 class NetworkMeta(FrozenModel):
     """Contents of ``network.yaml``."""
 
-    name: str = Field(description="Network name used on the command line.")
+    name: str = Field(
+        pattern=NAME_PATTERN.pattern,
+        description="Network name used on the command line (a name, not a path).",
+    )
     description: str = Field(default="", description="One paragraph for `sightline nets list`.")
     scale: float = Field(default=0.1, gt=0, description="Model scale (0.1 = QCar, 1/10).")
     netconvert_options: tuple[str, ...] = Field(
@@ -60,6 +71,18 @@ class NetworkMeta(FrozenModel):
     )
     source: str = Field(default="", description="Where the sources come from (e.g. an OSM extract).")
     licence: str = Field(default="", description="Licence of the source data (OSM: ODbL 1.0).")
+
+    @field_validator("netconvert_options")
+    @classmethod
+    def _no_file_options(cls, value: tuple[str, ...]) -> tuple[str, ...]:
+        for option in value:
+            flag = option.split("=", 1)[0]
+            if flag.startswith("-") and NETCONVERT_WRITE_OPTIONS.match(flag):
+                raise ValueError(
+                    f"{flag}: netconvert options that name input or output files are not allowed "
+                    "(the build writes only <folder>/.build/<name>.net.xml)"
+                )
+        return value
 
 
 @dataclass(frozen=True)
@@ -181,8 +204,8 @@ def build_network(src: NetworkSource, force: bool = False) -> Path:
     netconvert = sumo_binary("netconvert")
     options = BASE_NETCONVERT_OPTIONS + src.meta.netconvert_options
     key = _build_key(src, options, netconvert)
-    out_dir = src.folder / ".build"
-    net_file = out_dir / f"{src.name}.net.xml"
+    out_dir = contained(src.folder, ".build")
+    net_file = contained(out_dir, f"{src.name}.net.xml")
     stamp = out_dir / "build.key"
     if not force and net_file.exists() and stamp.exists() and stamp.read_text().strip() == key:
         return net_file
@@ -206,6 +229,13 @@ def build_network(src: NetworkSource, force: bool = False) -> Path:
     return net_file
 
 
+def _xy(pair: str) -> tuple[float, float]:
+    parts = pair.split(",")
+    if len(parts) not in (2, 3):
+        raise ValueError(pair)
+    return float(parts[0]), float(parts[1])
+
+
 def load_footprints(paths: tuple[Path, ...]) -> Footprints:
     """Building polygons from SUMO polygon files: every ``<poly>`` whose type is ``building`` (or untyped)."""
     polygons: list[FloatArray] = []
@@ -214,15 +244,23 @@ def load_footprints(paths: tuple[Path, ...]) -> Footprints:
         for poly in ET.parse(path).getroot().iter("poly"):
             if poly.get("type", "building") != "building":
                 continue
+            pid = poly.get("id")
             try:
-                pts = [tuple(float(c) for c in pair.split(",")) for pair in poly.get("shape", "").split()]
+                # SUMO shapes are "x,y" or "x,y,z" per point; a building's footprint is its x,y
+                pts = [_xy(pair) for pair in poly.get("shape", "").split()]
                 arr = np.array(pts, dtype=np.float64).reshape(-1, 2)
             except ValueError:
-                raise NetworkError(f"{path}: poly '{poly.get('id')}': shape must be 'x,y x,y ...'") from None
+                raise NetworkError(f"{path}: poly '{pid}': shape must be 'x,y x,y ...' (or x,y,z)") from None
+            if not np.isfinite(arr).all():
+                raise NetworkError(f"{path}: poly '{pid}': coordinates must be finite numbers")
             if len(arr) >= 2 and np.allclose(arr[0], arr[-1]):
                 arr = arr[:-1]
             if len(arr) < 3:
-                raise NetworkError(f"{path}: poly '{poly.get('id')}': a building needs at least 3 points")
+                raise NetworkError(f"{path}: poly '{pid}': a building needs at least 3 points")
+            shape = shapely.Polygon(arr)
+            if not shape.is_valid or shape.area <= 0:
+                why = shapely.is_valid_reason(shape)
+                raise NetworkError(f"{path}: poly '{pid}': not a simple polygon with an area ({why})")
             polygons.append(arr)
             ids.append(poly.get("id", f"building{len(ids)}"))
     return Footprints.from_polygons(polygons, ids)
@@ -310,4 +348,23 @@ def load_network(src: NetworkSource, force_build: bool = False) -> Network:
             lane.internal,
             tuple(outs),
         )
-    return Network(src, net_file, lanes, load_footprints(src.polygons))
+    footprints = load_footprints(src.polygons)
+    _check_buildings_off_roads(src, lanes, footprints)
+    return Network(src, net_file, lanes, footprints)
+
+
+def _check_buildings_off_roads(src: NetworkSource, lanes: dict[str, Lane], footprints: Footprints) -> None:
+    """A building across a lane's centre line would have cars drive through it: refused, naming both."""
+    if not len(footprints):
+        return
+    tree = shapely.STRtree(
+        [shapely.LineString(lane.shape) for lane in lanes.values() if len(lane.shape) >= 2]
+    )
+    ids = [lid for lid, lane in lanes.items() if len(lane.shape) >= 2]
+    for pid, poly in zip(footprints.ids, footprints.polygons, strict=True):
+        hits = tree.query(shapely.Polygon(poly), predicate="intersects")
+        if len(hits):
+            raise NetworkError(
+                f"{src.folder}: building '{pid}' covers lane {ids[int(hits[0])]} "
+                "(buildings must stand off the roads)"
+            )

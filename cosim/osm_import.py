@@ -27,11 +27,11 @@ from pathlib import Path
 
 import yaml
 
+from core.outputs import check_name
 from cosim.errors import NetworkError
 from cosim.networks import NETS_ROOT, build_network, load_network, resolve_network, sumo_binary
 from cosim.paths import conflicting_pairs, enumerate_paths
 
-NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
 LANE_SPEED_MPS = 10.0
 """Speed limit written on every lane, as on the shipped networks (runs command their speeds with every
 SUMO check off, speed mode 32, so the limit never binds)."""
@@ -71,16 +71,6 @@ class ImportResult:
     buildings: int
     lane_paths: int
     conflicting_pairs: int
-
-
-def check_name(name: str) -> str:
-    """A network name is a name, not a path: letters, digits, ``_`` and ``-``, up to 64 characters."""
-    if not NAME_PATTERN.match(name):
-        raise NetworkError(
-            f"--name {name!r}: expected a network name (letters, digits, '_' or '-', first a letter or "
-            "digit, at most 64 characters), not a path"
-        )
-    return name
 
 
 def parse_bbox(text: str) -> tuple[float, float, float, float]:
@@ -226,7 +216,7 @@ def import_osm(
     written roads allow every class, so the QCars drive them all). An existing
     folder is replaced only with ``force``. Raises :class:`NetworkError` naming the file or option.
     """
-    check_name(name)
+    check_name(name, "--name")
     if not (math.isfinite(scale) and 0 < scale <= 1):
         raise NetworkError(f"--scale {scale}: expected a factor in (0, 1] (0.1: QCar size)")
     if not vclasses or not all(re.fullmatch(r"[a-z_]+", v) for v in vclasses):

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
+from core.outputs import check_output_dir
 from core.tables import FRAMES_FILE, RUNS_FILE, DataMeta, write_meta
 from cosim.config import SimulateConfig, load_simulate_config
 from cosim.networks import NetworkSource, resolve_network
@@ -61,10 +62,13 @@ def run_simulate_job(
     config_file: Path | None,
     sets: list[str],
     sensing: bool = True,
+    force: bool = False,
 ) -> tuple[int, int]:
-    """Validate everything first (so bad input writes nothing), then simulate and write the tables."""
+    """Validate everything first (so bad input writes nothing, and an existing ``out`` with files is
+    refused unless ``force``), then simulate and write the tables."""
     src = resolve_network(network)
     config = load_simulate_config(config_file, sets)
+    check_output_dir(out, force)
     SimContext.create(src, config, seed, sensing)  # the network's paths and pairs, checked before any run
     with Progress(
         TextColumn("[bold]simulate[/bold] " + src.name),

@@ -16,6 +16,7 @@ from typing import Any
 
 import pandas as pd
 
+from core.outputs import file_mode
 from core.tables import GT_FRAME_COLUMNS, RUN_COLUMNS, RUN_KEY_COLUMNS, atomic_write_bytes, frame_layout
 
 __all__ = ["atomic_write_bytes", "frames_frame", "runs_frame", "write_json", "write_parquet"]
@@ -54,6 +55,7 @@ def write_parquet(df: pd.DataFrame, path: Path) -> None:
     os.close(fd)
     try:
         df.to_parquet(tmp, engine="pyarrow", index=False)
+        os.chmod(tmp, file_mode())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -264,12 +264,36 @@ def evaluate_model(
         t = build_tracks(folder, cfg.data)
         return run_table(model.net, model.normalizer, t, folder.runs, cfg, folder.runs["run_id"].to_numpy())
 
+    check_twins(data, reference, "--reference")
+    if v2v is not None:
+        check_twins(data, v2v, "--v2v")
     ref_runs = per_run_of(reference)
     v2v_runs = per_run_of(v2v) if v2v is not None else None
     summary, wtl = warning_time_summary(ref_runs, per_run, v2v_runs, WTL_SUMMARY_COLUMNS)
     out["wtl"] = wtl
     out["wtl_summary"] = summary
     return out
+
+
+def _seed_of(folder: DataFolder) -> int | None:
+    if folder.meta is not None:
+        return int(folder.meta.seed)
+    if "seed" in folder.runs.columns and len(folder.runs):
+        return int(folder.runs["seed"].iloc[0])
+    return None
+
+
+def check_twins(data: DataFolder, twin: DataFolder, what: str) -> None:
+    """``twin`` must hold the same runs as ``data`` perceived another way: the same simulate seed and
+    shared collision run ids (a twin from another seed pairs nothing, and WTL would be silently empty)."""
+    seeds = (_seed_of(data), _seed_of(twin))
+    if None not in seeds and seeds[0] != seeds[1]:
+        raise ModelsError(
+            f"{what} {twin.path}: simulated with seed {seeds[1]}, the data with seed {seeds[0]}"
+        )
+    hits = set(data.runs.loc[data.runs["collision"], "run_id"])
+    if not hits & set(twin.runs["run_id"]):
+        raise ModelsError(f"{what} {twin.path}: shares no collision run id with the data (not its twin)")
 
 
 def _need(runs: pd.DataFrame | None) -> pd.DataFrame:

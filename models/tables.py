@@ -90,6 +90,7 @@ def validate_tables(
             raise DataTableError(f"{where}/{name}.parquet: missing column {missing[0]!r}")
     if runs["run_id"].duplicated().any():
         raise DataTableError(f"{where}/runs.parquet: column 'run_id' has duplicates")
+    _check_dtypes(runs, frames, where)
     bad_modes = set(frames["mode"].astype(str).unique()) - set(MODES)
     if bad_modes:
         raise DataTableError(f"{where}/frames.parquet: column 'mode' has unknown values {sorted(bad_modes)}")
@@ -109,7 +110,41 @@ def validate_tables(
     kept = kept.sort_values(["run_id", "ego_id", "target_id", "frame"], kind="stable").reset_index(drop=True)
     has_frames = ok["run_id"].isin(kept["run_id"].unique())
     ok = ok[has_frames].sort_values("run_id").reset_index(drop=True)
+    if ok.empty:
+        raise DataTableError(
+            f"{where}/runs.parquet: no completed run with frames ({len(runs)} runs, "
+            f"{int((runs['status'].astype(str) == 'ok').sum())} with status ok)"
+        )
     return DataFolder(path=None, runs=ok, frames=kept, frame_dt_s=frame_period(kept, frame_dt_s, where))
+
+
+def _check_dtypes(runs: pd.DataFrame, frames: pd.DataFrame, where: str) -> None:
+    """Types and values the models rely on: boolean ``collision``, whole-number ids and frames, no
+    infinite feature, one row per (run, frame, ego, target). Each failure names file and column."""
+    if not pd.api.types.is_bool_dtype(runs["collision"]):
+        raise DataTableError(
+            f"{where}/runs.parquet: column 'collision' must be boolean, got {runs['collision'].dtype}"
+        )
+    for name, table, column in (
+        ("runs", runs, "run_id"),
+        ("frames", frames, "run_id"),
+        ("frames", frames, "frame"),
+    ):
+        if not pd.api.types.is_integer_dtype(table[column]):
+            raise DataTableError(
+                f"{where}/{name}.parquet: column {column!r} must hold whole numbers, "
+                f"got {table[column].dtype}"
+            )
+    if (frames["frame"] < 0).any():
+        raise DataTableError(f"{where}/frames.parquet: column 'frame' has negative values")
+    for column in [c for c in (*FRAMES_REQUIRED, *FRAMES_OPTIONAL) if c in frames.columns]:
+        values = frames[column]
+        if pd.api.types.is_float_dtype(values) and np.isinf(values.to_numpy()).any():
+            raise DataTableError(f"{where}/frames.parquet: column {column!r} has infinite values")
+    if frames.duplicated(["run_id", "frame", "ego_id", "target_id"]).any():
+        raise DataTableError(
+            f"{where}/frames.parquet: duplicate rows for one (run_id, frame, ego_id, target_id)"
+        )
 
 
 def load_data_folder(path: str | Path) -> DataFolder:

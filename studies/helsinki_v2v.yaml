@@ -6,7 +6,12 @@
 # without buildings give the warning time lost to the buildings and the part V2V recovers.
 # One LSTM trained on 300 separate runs of the same network (penetration 0.7, mode one-hot, whole
 # tracks), like paper_occlusion. Crossing and merging encounters only (rear-end runs on one road are
-# never hidden by a building). About 10 minutes on 2 cores.
+# never hidden by a building). About 6 minutes on 2 cores.
+# Measured (seed 12): the city blocks cost WTL 1.03 s [0.46, 1.60] with ego sensing only, and V2V
+# gives back 2.56 s [1.57, 3.55] (it warns 1.5 s earlier than even the no-buildings twin). The model
+# is weak here: F1 0.22 / AUC 0.69 ego only, 0.38 / 0.72 with V2V, run-level false alarms 0.50-0.60;
+# 300 training runs over 2242 crossing or merging path pairs (skewed junctions, divided roads) are
+# far fewer examples per geometry than on cross4. Raise model.train_runs before reading more into it.
 #
 #   sightline study run helsinki_v2v --out studies_out/helsinki_v2v
 name: helsinki_v2v

@@ -24,7 +24,7 @@ from core.tables import DataMeta
 from studies.executors import SimTask, executor_factory, make_executor
 from studies.schema import TRAIN_RUN_ID_BASE, CellConfig, Study, load_study
 from studies.storage import StudyDir
-from studies.sweep import Cell, base_config, expand_cells
+from studies.sweep import Cell, base_config, expand_cells, network_key
 
 log = logging.getLogger(__name__)
 
@@ -76,7 +76,7 @@ def plan_datasets(study: Study, cells: list[Cell]) -> tuple[list[Dataset], dict[
             continue
         if retrain == "per_network":
             base = base_config(study).training_config()
-            tid = f"train_{cell.network}"
+            tid = f"train_{network_key(cell.network)}"
             if all(d.id != tid for d in datasets):
                 datasets.append(
                     Dataset(

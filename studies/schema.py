@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import importlib.resources
 import json
+import math
 from pathlib import Path
 from typing import Any, Literal
 
@@ -18,6 +19,7 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 
 from core.config import FrozenModel, check_key, error_lines, read_yaml, with_values
 from core.errors import ConfigError
+from core.outputs import NAME_PATTERN
 from cosim.config import SimulateConfig
 
 TRAIN_RUN_ID_BASE = 10_000_000
@@ -157,6 +159,14 @@ class Execution(FrozenModel):
         return value
 
 
+class Limits(FrozenModel):
+    """Size limits checked before anything is expanded or allocated; raise them here if a study is
+    meant to be that large."""
+
+    max_cells: int = Field(default=1000, ge=1, description="Most cells (networks x sweep points).")
+    max_runs_per_cell: int = Field(default=100_000, ge=1, description="Most runs per cell.")
+
+
 class Sweep(FrozenModel):
     """``grid``: every combination of the listed values; ``zip``: lists of one length, taken row by
     row; the cells are grid points x zip rows (x networks). Keys are dotted keys of the cell config."""
@@ -217,9 +227,9 @@ class CellConfig(SimulateConfig):
 class Study(FrozenModel):
     """A study file."""
 
-    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")
+    name: str = Field(min_length=1, pattern=NAME_PATTERN.pattern, description="A name, not a path.")
     description: str = ""
-    seed: int = Field(default=0, ge=0)
+    seed: int = Field(default=0, ge=0, lt=2**63)
     networks: tuple[str, ...] = Field(min_length=1)
     runs: int = Field(ge=1, description="Evaluation runs per cell.")
     perception: Literal["auto", "pipeline", "los"] = "auto"
@@ -232,6 +242,20 @@ class Study(FrozenModel):
     evaluation: Evaluation = Evaluation()
     execution: Execution = Execution()
     sweep: Sweep = Sweep()
+    limits: Limits = Limits()
+
+    @model_validator(mode="after")
+    def _within_limits(self) -> Study:
+        if self.runs > self.limits.max_runs_per_cell:
+            raise ValueError(
+                f"runs {self.runs}: more than limits.max_runs_per_cell ({self.limits.max_runs_per_cell})"
+            )
+        cells = len(self.networks) * max(1, math.prod(len(v) for v in self.sweep.grid.values()))
+        if self.sweep.zip:
+            cells *= len(next(iter(self.sweep.zip.values())))
+        if cells > self.limits.max_cells:
+            raise ValueError(f"{cells} cells: more than limits.max_cells ({self.limits.max_cells})")
+        return self
 
     @field_validator("networks")
     @classmethod

@@ -26,6 +26,7 @@ from typing import Any
 
 import pandas as pd
 
+from core.outputs import contained
 from core.tables import FRAMES_FILE, RUNS_FILE, DataMeta, write_meta
 from cosim.errors import ConfigError, DataError
 from cosim.storage import frames_frame, runs_frame, write_json, write_parquet
@@ -61,8 +62,11 @@ class StudyDir:
         return self.root / "manifest.json"
 
     def dataset_dir(self, dataset: str) -> Path:
-        """``cells/<id>`` for cells, ``train/<id>`` for training sets (ids starting with ``train_``)."""
-        return self.root / ("train" if dataset.startswith("train_") else "cells") / dataset
+        """``cells/<id>`` for cells, ``train/<id>`` for training sets (ids starting with ``train_``); an id
+        that would lead outside the study folder is an :class:`~core.outputs.OutputError`."""
+        sub = "train" if dataset.startswith("train_") else "cells"
+        contained(self.root / sub, dataset)
+        return self.root / sub / dataset
 
     def variant_dir(self, dataset: str, variant: str) -> Path:
         base = self.dataset_dir(dataset)

@@ -7,6 +7,7 @@ trajectories wherever the sweep does not touch ``scenario``/``sim``).
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 import json
 import re
@@ -14,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from core.config import with_values
+from core.outputs import NAME_PATTERN
 from studies.schema import CellConfig, Study
 
 
@@ -31,6 +33,15 @@ class Cell:
 def _slug(value: Any) -> str:
     text = value if isinstance(value, str) else json.dumps(value)
     return re.sub(r"[^A-Za-z0-9.]+", "_", text).strip("_")[:24] or "x"
+
+
+def network_key(network: str) -> str:
+    """The network as it may appear in a folder name: a shipped name as it is, a folder path as a slug
+    plus a hash of the path (two folders never share a key, and no key is a path)."""
+    if NAME_PATTERN.match(network):
+        return network
+    slug = _slug(network).lstrip("._-") or "net"
+    return f"{slug}_{hashlib.sha256(network.encode()).hexdigest()[:8]}"
 
 
 def cell_id(index: int, network: str, values: dict[str, Any]) -> str:

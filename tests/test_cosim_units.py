@@ -291,3 +291,15 @@ def test_separation_bound_never_exceeds_the_shapely_distance() -> None:
             assert bound <= 1e-12
         else:
             assert bound <= boxes_distance(corners[0], corners[1]) + 1e-12
+
+
+def test_one_nested_set_value_overrides_one_field() -> None:
+    """Regression: ``--set scenario.v_max_mps.mean=3`` failed (std required) instead of changing the
+    mean and keeping the default std and bounds; sections without required fields stay unset."""
+    from cosim.config import SimulateConfig, load_simulate_config
+
+    cfg = load_simulate_config(None, ["scenario.v_max_mps.mean=3.0"])
+    default = SimulateConfig().scenario.v_max_mps
+    assert cfg.scenario.v_max_mps.mean == 3.0
+    assert (cfg.scenario.v_max_mps.std, cfg.scenario.v_max_mps.low) == (default.std, default.low)
+    assert cfg.scenario.collision_share == SimulateConfig().scenario.collision_share

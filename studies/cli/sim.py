@@ -20,7 +20,7 @@ def simulate_cmd(
     out: Annotated[Path, typer.Option("--out", "-o", help="Output folder (runs.parquet, frames.parquet).")],
     runs: Annotated[int, typer.Option("--runs", min=1, help="Number of runs.")] = 10,
     seed: Annotated[
-        int, typer.Option("--seed", min=0, help="Seed; run i uses SeedSequence(seed, (i,)).")
+        int, typer.Option("--seed", min=0, max=2**63 - 1, help="Seed; run i uses SeedSequence(seed, (i,)).")
     ] = 0,
     workers: Annotated[int, typer.Option("--workers", min=1, help="Worker processes (one SUMO each).")] = 1,
     config: ConfigOpt = None,
@@ -28,11 +28,12 @@ def simulate_cmd(
     sensors: Annotated[
         bool, typer.Option(help="Synthesize camera/LiDAR/V2V (off: ground truth only).")
     ] = True,
+    force: Annotated[bool, typer.Option("--force", help="Replace the files of an existing --out.")] = False,
 ) -> None:
     """Simulate stochastic two-vehicle encounters in SUMO and write runs.parquet and frames.parquet."""
     from cosim.simulate_job import run_simulate_job
 
-    run_simulate_job(network, out, runs, seed, workers, config, set_ or [], sensors)
+    run_simulate_job(network, out, runs, seed, workers, config, set_ or [], sensors, force)
 
 
 def export_sumo_cmd(

@@ -13,6 +13,8 @@ from typing import Annotated, Any
 
 import typer
 
+from core.outputs import check_output_dir, check_output_file
+
 
 def _fmt(value: Any) -> str:
     if isinstance(value, float):
@@ -51,7 +53,10 @@ def train(
         float | None,
         typer.Option("--label-flip", help="Fraction of collision training sequences relabelled."),
     ] = None,
-    seed: Annotated[int | None, typer.Option("--seed", help="Seed for folds, init and shuffling.")] = None,
+    seed: Annotated[
+        int | None, typer.Option("--seed", min=0, max=2**63 - 1, help="Seed for folds, init and shuffling.")
+    ] = None,
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing model folder.")] = False,
 ) -> None:
     """Cross-validate a model (prints the fold table like the paper's Table I), then train it on all
     data and save the model folder (with the k-fold files: cv_table.csv, cv_folds.csv, cv_per_run.csv,
@@ -60,6 +65,7 @@ def train(
     from models.config import build_config
     from models.tables import load_data_folder, sumo_version
 
+    check_output_dir(out, force)
     base: dict[str, Any] = {"model": {"name": model}, "eval": {"folds": folds}}
     if label_flip is not None:
         base["train"] = {"label_flip": label_flip}
@@ -118,6 +124,7 @@ def score(
     model: Annotated[Path, typer.Option("--model", help="Model folder from `sightline train`.")],
     data: Annotated[Path, typer.Option("--data", help="Data folder to score.")],
     out: Annotated[Path, typer.Option("--out", help="Output scores.parquet.")],
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing --out file.")] = False,
 ) -> None:
     """Collision probability at every frame of every (run, ego, target) track: writes
     run_id, frame, ego_id, target_id, probability, mode."""
@@ -125,6 +132,7 @@ def score(
     from models.scoring import score_frames
     from models.tables import load_data_folder
 
+    check_output_file(out, force)
     scores = score_frames(load_model(model), load_data_folder(data))
     out.parent.mkdir(parents=True, exist_ok=True)
     scores.to_parquet(out, index=False)
