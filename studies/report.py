@@ -790,6 +790,21 @@ def _model_label(folder_name: str) -> str:
     return f"{kind} (oracle)" if oracle else kind
 
 
+def read_summary(path: Path) -> pd.DataFrame:
+    """A study's ``summary.csv`` (one row per cell, ``cell`` and ``network`` columns); a broken file is a
+    one-line :class:`DataError` naming it."""
+    from cosim.errors import DataError
+
+    try:
+        summary = pd.read_csv(path)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, OSError) as exc:
+        raise DataError(f"{path}: not a readable CSV table ({' '.join(str(exc).split())[:200]})") from None
+    missing = [c for c in ("cell", "network") if c not in summary.columns]
+    if missing:
+        raise DataError(f"{path}: missing column {missing[0]!r} (not a study summary)")
+    return summary
+
+
 def write_report(root: Path) -> Path:
     """Write ``report.md``, ``report.html`` and ``figures/*.png``; returns the HTML path."""
     store = StudyDir(Path(root))
@@ -799,7 +814,7 @@ def write_report(root: Path) -> Path:
         from cosim.errors import DataError
 
         raise DataError(f"{summary_path}: not found (the study has not finished; run `study run --resume`)")
-    summary = pd.read_csv(summary_path)
+    summary = read_summary(summary_path)
     cells = [store.read_cell(c["id"]) for c in manifest["cells"] if store.cell_done(c["id"])]
     study = manifest["study"]
     kinds = list((study.get("model") or {}).get("kinds") or ["lstm"])

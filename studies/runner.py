@@ -352,39 +352,42 @@ def run_study(
     cells = expand_cells(study)
     datasets, train_of = plan_datasets(study, cells)
     executor_factory(executor)  # an unknown name fails here, before anything is simulated
-    store.prepare(build_manifest(study, cells, datasets, ex.chunk_runs), resume)
-    t0 = time.perf_counter()
-    pending = [d for d in datasets if not (d.id in train_of and store.cell_done(d.id))]
-    needed_train = {train_of[c.id] for c in cells if not store.cell_done(c.id)}
-    pending = [d for d in pending if not d.id.startswith("train_") or d.id in needed_train]
-    tasks = [t for d in pending for t in chunk_tasks(study, d, ex.chunk_runs)]
-    total_runs = sum(len(t.run_ids) for t in tasks)
-    simulate_all(store, tasks, executor, workers, address, ex.retries, len(cells), total_runs, show_progress)
-    by_id = {d.id: d for d in datasets}
-    trained: dict[str, dict[str, tuple[Any, Path]]] = {}
-    results = []
-    for cell in cells:
-        if store.cell_done(cell.id):
-            results.append(store.read_cell(cell.id))
-            continue
-        tid = train_of[cell.id]
-        key = f"{tid}/{cell.config.model.model_dump_json()}"
-        if key not in trained:
-            trained[key] = _models_for(store, study, cell, by_id.get(tid), ex.chunk_runs)
-        evaluate_cell(store, study, cell, by_id[cell.id], trained[key])
-        results.append(store.read_cell(cell.id))  # the stored form, so a resumed summary is identical
-    kinds = base_config(study).model.kinds
-    store.write_summary(summary_frame(study, results, kinds))
-    manifest = store.read_manifest()
-    manifest["finished_utc"] = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
-    manifest["wall_s_last_session"] = round(time.perf_counter() - t0, 2)
-    from cosim.storage import write_json
+    with store.locked():  # one writer per study folder
+        store.prepare(build_manifest(study, cells, datasets, ex.chunk_runs), resume)
+        t0 = time.perf_counter()
+        pending = [d for d in datasets if not (d.id in train_of and store.cell_done(d.id))]
+        needed_train = {train_of[c.id] for c in cells if not store.cell_done(c.id)}
+        pending = [d for d in pending if not d.id.startswith("train_") or d.id in needed_train]
+        tasks = [t for d in pending for t in chunk_tasks(study, d, ex.chunk_runs)]
+        total_runs = sum(len(t.run_ids) for t in tasks)
+        simulate_all(
+            store, tasks, executor, workers, address, ex.retries, len(cells), total_runs, show_progress
+        )
+        by_id = {d.id: d for d in datasets}
+        trained: dict[str, dict[str, tuple[Any, Path]]] = {}
+        results = []
+        for cell in cells:
+            if store.cell_done(cell.id):
+                results.append(store.read_cell(cell.id))
+                continue
+            tid = train_of[cell.id]
+            key = f"{tid}/{cell.config.model.model_dump_json()}"
+            if key not in trained:
+                trained[key] = _models_for(store, study, cell, by_id.get(tid), ex.chunk_runs)
+            evaluate_cell(store, study, cell, by_id[cell.id], trained[key])
+            results.append(store.read_cell(cell.id))  # the stored form, so a resumed summary is identical
+        kinds = base_config(study).model.kinds
+        store.write_summary(summary_frame(study, results, kinds))
+        manifest = store.read_manifest()
+        manifest["finished_utc"] = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
+        manifest["wall_s_last_session"] = round(time.perf_counter() - t0, 2)
+        from cosim.storage import write_json
 
-    write_json(manifest, store.manifest_path)
-    if report:
-        from studies.report import write_report
+        write_json(manifest, store.manifest_path)
+        if report:
+            from studies.report import write_report
 
-        write_report(root)
+            write_report(root)
     return root
 
 

@@ -19,8 +19,11 @@ A chunk counts as done when its ``runs`` file exists; the frames file is written
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import subprocess
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +52,26 @@ def git_revision() -> str | None:
     except (OSError, subprocess.SubprocessError):
         return None
     return rev + ("+dirty" if dirty else "")
+
+
+LOCK_FILE = ".lock"
+
+
+def read_json_object(path: Path, required: Sequence[str]) -> dict[str, Any]:
+    """A JSON object from ``path`` with the ``required`` keys; anything else is a one-line
+    :class:`DataError` naming the file."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise DataError(f"{path}: not found") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DataError(f"{path}: not valid JSON ({' '.join(str(exc).split())})") from None
+    if not isinstance(data, dict):
+        raise DataError(f"{path}: expected a JSON object, got {type(data).__name__}")
+    missing = [k for k in required if k not in data]
+    if missing:
+        raise DataError(f"{path}: missing key {missing[0]!r}")
+    return data
 
 
 class StudyDir:
@@ -121,8 +144,7 @@ class StudyDir:
         return (self.dataset_dir(cell_id) / "cell.json").is_file()
 
     def read_cell(self, cell_id: str) -> dict[str, Any]:
-        result: dict[str, Any] = json.loads((self.dataset_dir(cell_id) / "cell.json").read_text())
-        return result
+        return read_json_object(self.dataset_dir(cell_id) / "cell.json", ("id",))
 
     def write_cell(self, cell_id: str, result: dict[str, Any]) -> None:
         write_json(result, self.dataset_dir(cell_id) / "cell.json")
@@ -130,7 +152,7 @@ class StudyDir:
     def prepare(self, manifest: dict[str, Any], resume: bool) -> None:
         """Create the folder or check that ``--resume`` continues the same study."""
         if self.manifest_path.is_file():
-            old = json.loads(self.manifest_path.read_text())
+            old = read_json_object(self.manifest_path, ())
             if not resume:
                 raise ConfigError(
                     f"{self.root}: already holds a study; pass --resume or choose another --out"
@@ -141,7 +163,7 @@ class StudyDir:
                     "settings); --resume needs the same study file"
                 )
             manifest = {**manifest, "started_utc": old.get("started_utc", manifest.get("started_utc"))}
-        elif self.root.exists() and any(self.root.iterdir()):
+        elif self.root.exists() and any(p.name != LOCK_FILE for p in self.root.iterdir()):
             raise ConfigError(f"{self.root}: folder is not empty and holds no manifest.json")
         self.root.mkdir(parents=True, exist_ok=True)
         write_json(manifest, self.manifest_path)
@@ -151,8 +173,23 @@ class StudyDir:
             raise DataError(
                 f"{self.manifest_path}: not found (expected a folder written by `sightline study run`)"
             )
-        result: dict[str, Any] = json.loads(self.manifest_path.read_text())
-        return result
+        return read_json_object(self.manifest_path, ("study", "cells", "seed"))
+
+    @contextlib.contextmanager
+    def locked(self) -> Iterator[None]:
+        """Hold ``.lock`` in the study folder (an advisory ``flock``) while one process writes it; a
+        second ``study run`` on the same folder stops at once with a one-line error. The kernel drops
+        the lock when the holder exits, however it exits."""
+        self.root.mkdir(parents=True, exist_ok=True)
+        with open(self.root / LOCK_FILE, "a+") as handle:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise ConfigError(f"{self.root}: another `study run` is writing this folder") from None
+            try:
+                yield
+            finally:
+                fcntl.flock(handle, fcntl.LOCK_UN)
 
     def write_summary(self, df: pd.DataFrame) -> Path:
         path = self.root / "summary.csv"

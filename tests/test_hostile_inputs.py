@@ -190,3 +190,37 @@ def test_a_twin_from_another_seed_is_refused(small_data: Path, tmp_path: Path) -
     with pytest.raises(ModelsError, match="seed 4, the data with seed 3"):
         check_twins(data, load_data_folder(other), "--reference")
     check_twins(data, data, "--reference")
+
+
+def test_a_study_folder_has_one_writer(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """While one process holds the folder's lock, a second ``study run --resume`` stops at once."""
+    from studies.storage import StudyDir
+
+    study = tmp_path / "s.yaml"
+    study.write_text("name: lockme\nnetworks: [cross4]\nruns: 2\nevaluation: {twins: false}\n")
+    out = tmp_path / "out"
+    with StudyDir(out).locked():
+        assert main(["study", "run", str(study), "--out", str(out), "--resume", "--no-progress"]) == 2
+        assert "another `study run`" in _one_error_line(capsys)
+    assert not (out / "manifest.json").exists()
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "expected"),
+    [
+        ("manifest.json", "{broken", "not valid JSON"),
+        ("manifest.json", "[1, 2]", "expected a JSON object"),
+        ("manifest.json", '{"study": {}}', "missing key 'cells'"),
+        ("summary.csv", "a,b\n1,2\n", "missing column 'cell'"),
+    ],
+)
+def test_report_of_a_broken_study_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str, text: str, expected: str
+) -> None:
+    (tmp_path / "manifest.json").write_text('{"study": {"name": "x"}, "cells": [], "seed": 0}')
+    (tmp_path / name).write_text(text)
+    if name == "summary.csv" or not (tmp_path / "summary.csv").exists():
+        (tmp_path / "summary.csv").write_text(text if name == "summary.csv" else "cell,network\n")
+    assert main(["report", str(tmp_path)]) == 2
+    line = _one_error_line(capsys)
+    assert expected in line and name in line
