@@ -10,6 +10,10 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
+import sys
+import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
@@ -40,19 +44,73 @@ def pin_one_thread() -> None:
         pass
 
 
-def _init(initializer: Callable[..., None] | None, initargs: tuple[Any, ...]) -> None:
+PARENT_CHECK_S = 0.5
+"""How often a worker checks that the process that started it is still there."""
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """Exit this worker as soon as ``parent_pid`` is gone, however it went (``kill -9`` included): the
+    kernel's parent-death signal where Linux offers it, and a daemon thread that polls the parent pid
+    everywhere (a worker re-parented to init sees another ``getppid()``)."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent_pid:
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(PARENT_CHECK_S)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def _init(initializer: Callable[..., None] | None, initargs: tuple[Any, ...], parent_pid: int) -> None:
+    # Ctrl-C reaches the whole process group: the parent alone decides, and stops the pool
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    die_with_parent(parent_pid)
     pin_one_thread()
     if initializer is not None:
         initializer(*initargs)
 
 
+class Pool(ProcessPoolExecutor):
+    """A :class:`ProcessPoolExecutor` that, left through an exception (Ctrl-C, SIGTERM turned into
+    ``KeyboardInterrupt`` by the CLI, an error), cancels what is queued and kills its workers at once
+    instead of letting them finish every queued task."""
+
+    def terminate(self) -> None:
+        """Cancel pending work and kill the workers now (idempotent)."""
+        processes = list((getattr(self, "_processes", None) or {}).values())
+        self.shutdown(wait=False, cancel_futures=True)
+        for proc in processes:
+            if proc.is_alive():
+                proc.kill()
+        for proc in processes:
+            proc.join(timeout=5)
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> bool | None:
+        if exc_type is not None:
+            self.terminate()
+            return False
+        return super().__exit__(exc_type, exc, tb)
+
+
 def process_pool(
     workers: int, initializer: Callable[..., None] | None = None, initargs: tuple[Any, ...] = ()
-) -> ProcessPoolExecutor:
-    """A pool of ``workers`` spawned processes; each runs :func:`pin_one_thread`, then ``initializer``."""
-    return ProcessPoolExecutor(
+) -> Pool:
+    """A pool of ``workers`` spawned processes; each ignores SIGINT, exits with its parent, runs
+    :func:`pin_one_thread`, then ``initializer``."""
+    return Pool(
         max_workers=workers,
         mp_context=mp.get_context("spawn"),
         initializer=_init,
-        initargs=(initializer, initargs),
+        initargs=(initializer, initargs, os.getpid()),
     )

@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import traceback
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Future, wait
 from dataclasses import dataclass
 from typing import Any, Protocol
 
 from core.errors import ConfigError
-from core.pool import pin_one_thread, process_pool
+from core.pool import Pool, pin_one_thread, process_pool
 
 VARIANTS: dict[str, dict[str, Any]] = {
     "main": {},
@@ -134,7 +134,7 @@ class Executor(Protocol):
 
     def map(self, tasks: Sequence[SimTask]) -> Iterator[tuple[SimTask, TaskResult]]: ...
 
-    def close(self) -> None: ...
+    def close(self, abort: bool = False) -> None: ...
 
 
 class LocalExecutor:
@@ -144,7 +144,7 @@ class LocalExecutor:
         if address is not None:
             raise ConfigError("--address is only used with --executor ray")
         self.workers = workers
-        self.pool: ProcessPoolExecutor | None = None
+        self.pool: Pool | None = None
 
     def map(self, tasks: Sequence[SimTask]) -> Iterator[tuple[SimTask, TaskResult]]:
         if self.pool is None:
@@ -159,9 +159,13 @@ class LocalExecutor:
             for fut in done:
                 yield pending.pop(fut), fut.result()
 
-    def close(self) -> None:
+    def close(self, abort: bool = False) -> None:
+        """Shut the pool down; with ``abort`` (an interrupt or an error) kill its workers at once."""
         if self.pool is not None:
-            self.pool.shutdown(cancel_futures=True)
+            if abort:
+                self.pool.terminate()
+            else:
+                self.pool.shutdown(cancel_futures=True)
             self.pool = None
 
 
@@ -197,7 +201,8 @@ class RayExecutor:
             for ref in done:
                 yield refs[ref], self.ray.get(ref)
 
-    def close(self) -> None:
+    def close(self, abort: bool = False) -> None:
+        """Shut down the Ray this executor started (``abort`` changes nothing: Ray cancels its own)."""
         if self.started:
             self.ray.shutdown()
 

@@ -182,8 +182,10 @@ def simulate_all(
                 left[task.dataset] -= 1
                 if left[task.dataset] == 0 and task.dataset in cell_ids:
                     bar.advance(cells_bar, 1)
-        finally:
-            executor.close()
+        except BaseException:
+            executor.close(abort=True)  # Ctrl-C, SIGTERM or an error: stop the workers now
+            raise
+        executor.close()
 
 
 def dataset_meta(study: Study, ds: Dataset, variant: str) -> DataMeta:

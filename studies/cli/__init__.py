@@ -7,7 +7,9 @@ line on stderr and exit code 2, with no traceback.
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 
 import click
 import typer
@@ -53,14 +55,30 @@ def _one_line(message: str) -> str:
     return " ".join(str(message).split())
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the console script; returns the process exit code."""
+    """Entry point of the console script; returns the process exit code. SIGTERM is handled like
+    Ctrl-C (``KeyboardInterrupt``): the command stops, its worker pool is killed, exit code 130."""
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        return _main(argv)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv: list[str] | None) -> int:
     try:
         result = app(args=argv, standalone_mode=False)
     except (click.exceptions.Exit, typer.Exit) as exc:
         return int(getattr(exc, "exit_code", 0))
-    except (click.exceptions.Abort, typer.Abort):
-        print("error: aborted", file=sys.stderr)
+    except (click.exceptions.Abort, typer.Abort, KeyboardInterrupt):
+        print("error: interrupted", file=sys.stderr)
         return 130
     except CLICK_ERRORS as exc:
         message = _one_line(exc.format_message())  # type: ignore[attr-defined]
@@ -73,4 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValidationError as exc:
         print(f"error: {_one_line(format_validation_error(exc))}", file=sys.stderr)
         return 2
-    return int(result) if isinstance(result, int) else 0
+    code = int(result) if isinstance(result, int) else 0
+    if code == 130:  # typer (non-standalone) returns Ctrl-C as exit code 130
+        print("error: interrupted", file=sys.stderr)
+    return code
