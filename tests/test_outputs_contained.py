@@ -132,3 +132,17 @@ def test_outputs_get_the_users_umask(tmp_path: Path) -> None:
         outputs._umask.cache_clear()
     assert (tmp_path / "t.parquet").stat().st_mode & 0o777 == 0o644
     assert (tmp_path / "m.json").stat().st_mode & 0o777 == 0o644
+
+
+def test_render_and_evaluate_refuse_existing_files(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    png, js = tmp_path / "r.png", tmp_path / "e.json"
+    png.write_text("mine")
+    js.write_text("mine")
+    assert main(["render", str(tmp_path / "none"), "--run-id", "0", "--out", str(png)]) == 2
+    assert "--force" in _one_error_line(capsys)
+    argv = ["evaluate", "--model", str(tmp_path / "m"), "--data", str(tmp_path / "d"), "--json", str(js)]
+    assert main(argv) == 2
+    assert "--json" in _one_error_line(capsys)
+    assert png.read_text() == "mine" and js.read_text() == "mine"

@@ -14,10 +14,13 @@ def render_cmd(
     run_id: Annotated[int, typer.Option("--run-id", help="Run to draw.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Output .mp4, .gif or .png (contact sheet).")],
     ego: Annotated[str, typer.Option("--ego", help="Vehicle whose sensors are drawn.")] = "v0",
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing --out file.")] = False,
 ) -> None:
     """Bird's-eye view of a run: roads, buildings, vehicles, camera FOV, LiDAR hits, V2V link and mode."""
+    from core.outputs import check_output_file
     from cosim.replay import render_run
 
+    check_output_file(out, force)
     path = render_run(data, run_id, out, ego)
     typer.echo(f"wrote {path}")
 

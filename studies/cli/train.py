@@ -92,11 +92,14 @@ def evaluate(
     json_out: Annotated[
         Path | None, typer.Option("--json", help="Also write the figures to this JSON file.")
     ] = None,
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing --json file.")] = False,
 ) -> None:
     """Prefix- and run-level metrics of a trained model; with --reference the warning time lost
     (WTL = TTA(reference) - TTA(data)), with --v2v also the time recovered by V2V."""
     import pandas as pd
 
+    if json_out is not None:
+        check_output_file(json_out, force, "--json")
     from models.artifact import load_model
     from models.evaluation import evaluate_model
     from models.tables import load_data_folder
