@@ -11,9 +11,11 @@ with cross-validation also :data:`CV_FILES` (:func:`save_model_folder`).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import shutil
 from collections.abc import Callable
+from contextlib import AbstractContextManager
 from pathlib import Path
 from typing import Any
 
@@ -82,19 +84,24 @@ def train_validated(
     config: TrainConfig,
     folds: int | None = None,
     progress: Callable[[str], None] | None = None,
+    phase: Callable[[str], AbstractContextManager[object]] | None = None,
 ) -> tuple[TrainedModel, CVResult | None]:
     """Cross-validate ``config`` with ``folds`` folds (none when ``folds`` is None; the model keeps
     ``config`` itself, ``eval.folds`` included), then train the final model on all of ``data``.
 
     The final model's ``metrics`` are the cross-validation's :meth:`CVResult.to_json` (``{}`` without).
     Every fit seeds itself (:func:`models.training.seeded`), so the final model does not depend on
-    whether or how the cross-validation ran. ``progress`` gets one line per fold.
+    whether or how the cross-validation ran. ``progress`` gets one line per fold; ``phase`` (a
+    context-manager factory, e.g. a study's phase clock) wraps the ``"cv"`` and the ``"final"`` step.
     """
+    step = phase or (lambda _name: contextlib.nullcontext())
     cv = None
     if folds is not None:
         cv_config = config.model_copy(update={"eval": config.eval.model_copy(update={"folds": folds})})
-        cv = cross_validate(data, config=cv_config, progress=progress)
-    model = train_model(data, config=config)
+        with step("cv"):
+            cv = cross_validate(data, config=cv_config, progress=progress)
+    with step("final"):
+        model = train_model(data, config=config)
     if cv is not None:
         model.metrics = cv.to_json()
     return model, cv

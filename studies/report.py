@@ -790,6 +790,35 @@ def _model_label(folder_name: str) -> str:
     return f"{kind} (oracle)" if oracle else kind
 
 
+def phase_table(manifest: dict[str, Any]) -> pd.DataFrame:
+    """Wall and CPU seconds per phase (``manifest["phases_last_session"]``, :mod:`studies.phases`),
+    with CPU/wall (above 1: several cores worked) and each phase's share of the wall time."""
+    phases = manifest.get("phases_last_session") or {}
+    if not isinstance(phases, dict) or not phases:
+        return pd.DataFrame()
+    rows = [
+        {"phase": name, "wall_s": float(v.get("wall_s", 0.0)), "cpu_s": float(v.get("cpu_s", 0.0))}
+        for name, v in phases.items()
+        if isinstance(v, dict)
+    ]
+    from studies.phases import PHASES
+
+    rows.sort(key=lambda r: PHASES.index(r["phase"]) if r["phase"] in PHASES else len(PHASES))
+    table = pd.DataFrame(rows)
+    total = table["wall_s"].sum()
+    session = manifest.get("wall_s_last_session")
+    if isinstance(session, int | float) and session > total:
+        rows.append({"phase": "other", "wall_s": float(session) - total, "cpu_s": float("nan")})
+        table = pd.DataFrame(rows)
+        total = float(session)
+    table.loc[len(table)] = {"phase": "total", "wall_s": total, "cpu_s": table["cpu_s"].sum()}
+    table["cpu_per_wall"] = (table["cpu_s"] / table["wall_s"].where(table["wall_s"] > 0)).round(2)
+    table["share"] = (table["wall_s"] / total).round(3) if total > 0 else 0.0
+    table["wall_s"] = table["wall_s"].round(1)
+    table["cpu_s"] = table["cpu_s"].round(1)
+    return table
+
+
 def read_summary(path: Path) -> pd.DataFrame:
     """A study's ``summary.csv`` (one row per cell, ``cell`` and ``network`` columns); a broken file is a
     one-line :class:`DataError` naming it."""
@@ -901,6 +930,10 @@ def write_report(root: Path) -> Path:
         md += _md_details(f"Table I per fold: {name}", _md_table(table))
     if len(paired):
         md += ["## Paired TTA differences (same seeds and run ids)", "", _md_table(paired), ""]
+    phases = phase_table(manifest)
+    phase_title = "Where the time went (last session of study run)"
+    if len(phases):
+        md += [f"## {phase_title}", "", _md_table(phases), ""]
     (store.root / "report.md").write_text("\n".join(md) + "\n")
     parts = [
         "<!DOCTYPE html><html><head><meta charset='utf-8'>",
@@ -931,6 +964,8 @@ def write_report(root: Path) -> Path:
         parts.append(_html_details(f"Table I per fold: {name}", _html_table(table)))
     if len(paired):
         parts += ["<h2>Paired TTA differences (same seeds and run ids)</h2>", _html_table(paired)]
+    if len(phases):
+        parts += [f"<h2>{html.escape(phase_title)}</h2>", _html_table(phases)]
     parts.append("</body></html>")
     out = store.root / "report.html"
     from cosim.storage import atomic_write_bytes

@@ -22,6 +22,7 @@ import pandas as pd
 
 from core.tables import DataMeta
 from studies.executors import SimTask, executor_factory, make_executor
+from studies.phases import PhaseClock, stderr_echo
 from studies.schema import TRAIN_RUN_ID_BASE, CellConfig, Study, load_study
 from studies.storage import StudyDir
 from studies.sweep import Cell, base_config, expand_cells, network_key
@@ -209,7 +210,13 @@ def _validated(runs: pd.DataFrame, frames: pd.DataFrame, where: str, frame_dt_s:
 
 
 def train_cached(
-    store: StudyDir, kind: str, section: Any, data: Any, dataset_id: str, oracle: bool = False
+    store: StudyDir,
+    kind: str,
+    section: Any,
+    data: Any,
+    dataset_id: str,
+    oracle: bool = False,
+    clock: PhaseClock | None = None,
 ) -> tuple[Any, Path]:
     """Train ``kind`` (on the ground-truth features if ``oracle``) on ``data`` or load it from
     ``DIR/models`` when the same data and config were trained before (key:
@@ -225,14 +232,26 @@ def train_cached(
     folder = store.root / "models" / f"{kind}{'-oracle' if oracle else ''}-{key}"
     if (folder / "meta.json").is_file():
         return load_model(folder), folder
-    model, cv = train_validated(data, cfg, section.cv_folds if section.cv_folds > 0 else None)
+    clock = clock or PhaseClock()
+    name = f"{kind}{' oracle' if oracle else ''} on {dataset_id}"
+    model, cv = train_validated(
+        data,
+        cfg,
+        section.cv_folds if section.cv_folds > 0 else None,
+        phase=lambda step: clock.phase("cross-validate" if step == "cv" else "train", name),
+    )
     model.metrics["trained_on"] = dataset_id
     save_model_folder(model, cv, folder)
     return model, folder
 
 
 def evaluate_cell(
-    store: StudyDir, study: Study, cell: Cell, ds: Dataset, models: dict[str, tuple[Any, Path]]
+    store: StudyDir,
+    study: Study,
+    cell: Cell,
+    ds: Dataset,
+    models: dict[str, tuple[Any, Path]],
+    clock: PhaseClock | None = None,
 ) -> dict[str, Any]:
     """Score every variant with every model (streaming), compute the cell's metrics, write cell.json."""
     from models.metrics import warning_time_summary
@@ -240,8 +259,10 @@ def evaluate_cell(
 
     n_chunks = len(range(0, len(ds.run_ids), study.execution.chunk_runs))
     result: dict[str, Any] = {"id": cell.id, "network": cell.network, "values": cell.values, "models": {}}
+    clock = clock or PhaseClock()
     metas = {v: dataset_meta(study, ds, v) for v in ds.variants}
-    tables = {v: store.consolidate(cell.id, v, n_chunks, metas[v]) for v in ds.variants}
+    with clock.phase("consolidate", cell.id):
+        tables = {v: store.consolidate(cell.id, v, n_chunks, metas[v]) for v in ds.variants}
     runs_main = tables["main"][0]
     ok = runs_main[runs_main["status"] == "ok"]
     result["runs"] = len(runs_main)
@@ -266,7 +287,8 @@ def evaluate_cell(
             runs, frames = tables[variant]
             where = str(store.variant_dir(cell.id, variant))
             data = _validated(runs, frames, where, metas[variant].frame_dt_s)
-            scores = stream_scores(model, data.frames)
+            with clock.phase("score", f"{kind} on {cell.id}/{variant}"):
+                scores = stream_scores(model, data.frames)
             scores.insert(0, "model", kind)
             path = store.variant_dir(cell.id, variant) / "scores.parquet"
             _append_scores(path, scores, kind)
@@ -357,14 +379,16 @@ def run_study(
     with store.locked():  # one writer per study folder
         store.prepare(build_manifest(study, cells, datasets, ex.chunk_runs), resume)
         t0 = time.perf_counter()
+        clock = PhaseClock(stderr_echo if show_progress else None)
         pending = [d for d in datasets if not (d.id in train_of and store.cell_done(d.id))]
         needed_train = {train_of[c.id] for c in cells if not store.cell_done(c.id)}
         pending = [d for d in pending if not d.id.startswith("train_") or d.id in needed_train]
         tasks = [t for d in pending for t in chunk_tasks(study, d, ex.chunk_runs)]
         total_runs = sum(len(t.run_ids) for t in tasks)
-        simulate_all(
-            store, tasks, executor, workers, address, ex.retries, len(cells), total_runs, show_progress
-        )
+        with clock.phase("simulate", f"{total_runs} runs in {len(tasks)} chunks on {executor}"):
+            simulate_all(
+                store, tasks, executor, workers, address, ex.retries, len(cells), total_runs, show_progress
+            )
         by_id = {d.id: d for d in datasets}
         trained: dict[str, dict[str, tuple[Any, Path]]] = {}
         results = []
@@ -375,8 +399,9 @@ def run_study(
             tid = train_of[cell.id]
             key = f"{tid}/{cell.config.model.model_dump_json()}"
             if key not in trained:
-                trained[key] = _models_for(store, study, cell, by_id.get(tid), ex.chunk_runs)
-            evaluate_cell(store, study, cell, by_id[cell.id], trained[key])
+                trained[key] = _models_for(store, study, cell, by_id.get(tid), ex.chunk_runs, clock)
+            with clock.phase("evaluate", f"cell {cell.index + 1}/{len(cells)}: {cell.id}"):
+                evaluate_cell(store, study, cell, by_id[cell.id], trained[key], clock)
             results.append(store.read_cell(cell.id))  # the stored form, so a resumed summary is identical
         kinds = base_config(study).model.kinds
         store.write_summary(summary_frame(study, results, kinds))
@@ -385,16 +410,21 @@ def run_study(
         manifest["wall_s_last_session"] = round(time.perf_counter() - t0, 2)
         from cosim.storage import write_json
 
+        manifest["phases_last_session"] = clock.as_dict()
         write_json(manifest, store.manifest_path)
         if report:
             from studies.report import write_report
 
-            write_report(root)
+            with clock.phase("report"):
+                write_report(root)
+            manifest["phases_last_session"] = clock.as_dict()
+            manifest["wall_s_last_session"] = round(time.perf_counter() - t0, 2)
+            write_json(manifest, store.manifest_path)
     return root
 
 
 def _models_for(
-    store: StudyDir, study: Study, cell: Cell, ds: Dataset | None, chunk_runs: int
+    store: StudyDir, study: Study, cell: Cell, ds: Dataset | None, chunk_runs: int, clock: PhaseClock
 ) -> dict[str, tuple[Any, Path]]:
     section = cell.config.model
     if ds is None:
@@ -404,10 +434,11 @@ def _models_for(
         return {section.kinds[0]: (load_model(section.path), section.path)}
     n_chunks = len(range(0, len(ds.run_ids), chunk_runs))
     meta = dataset_meta(study, ds, "main")
-    runs, frames = store.consolidate(ds.id, "main", n_chunks, meta)
-    data = _validated(runs, frames, str(store.dataset_dir(ds.id)), meta.frame_dt_s)
-    models = {kind: train_cached(store, kind, section, data, ds.id) for kind in section.kinds}
+    with clock.phase("consolidate", ds.id):
+        runs, frames = store.consolidate(ds.id, "main", n_chunks, meta)
+        data = _validated(runs, frames, str(store.dataset_dir(ds.id)), meta.frame_dt_s)
+    models = {kind: train_cached(store, kind, section, data, ds.id, clock=clock) for kind in section.kinds}
     if section.oracle:  # Table I rows only (cv_table.csv): cells are scored with the perceiving models
         for kind in section.kinds:
-            train_cached(store, kind, section, data, ds.id, oracle=True)
+            train_cached(store, kind, section, data, ds.id, oracle=True, clock=clock)
     return models

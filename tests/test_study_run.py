@@ -254,3 +254,32 @@ def test_table_i_puts_each_model_beside_its_oracle(tmp_path: Path) -> None:
         rel = pd.read_csv(folder / "cv_reliability.csv")
         assert len(rel) == 10 and rel["n"].sum() > 0
         assert len(pd.read_csv(folder / "cv_tta_fa.csv")) == 49
+
+
+def test_manifest_and_report_say_where_the_time_went(local_run: Path) -> None:
+    import json
+
+    phases = json.loads((local_run / "manifest.json").read_text())["phases_last_session"]
+    assert {"simulate", "consolidate", "train", "score", "evaluate", "report"} <= set(phases)
+    assert all(v["wall_s"] >= 0 and v["cpu_s"] >= 0 for v in phases.values())
+    # simulate ran on 2 pool workers: their CPU counts once the pool is shut down
+    assert phases["simulate"]["cpu_s"] > 0
+    assert "Where the time went" in (local_run / "report.md").read_text()
+
+
+def test_phase_clock_times_nested_phases_exclusively() -> None:
+    import time
+
+    from studies.phases import PhaseClock
+
+    clock = PhaseClock()
+    with clock.phase("evaluate"):
+        time.sleep(0.05)
+        with clock.phase("score"):
+            time.sleep(0.1)
+    d = clock.as_dict()
+    assert list(d) == ["score", "evaluate"]  # PHASES order
+    assert 0.09 < d["score"]["wall_s"] < 0.5
+    assert 0.04 < d["evaluate"]["wall_s"] < 0.09 + 0.2  # the inner 0.1 s is not counted twice
+    with pytest.raises(ValueError, match="unknown phase"), clock.phase("nap"):
+        pass
