@@ -7,7 +7,7 @@ whole tracks scored from their first frame (see :mod:`models.metrics`).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -185,6 +185,55 @@ def fold_table(folds: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
     return pd.DataFrame(summary_rows), pd.DataFrame(table_rows)
 
 
+def cv_fold(
+    data: DataFolder, cfg: TrainConfig, fold: int, prepared: tuple[TrackSet, pd.DataFrame] | None = None
+) -> dict[str, Any]:
+    """Fold ``fold`` (0-based) of :func:`cross_validate`: fit on the other folds, pick the operating
+    point on them, evaluate on this one. The result depends on nothing but ``data``, ``cfg`` and
+    ``fold`` (every fit seeds itself), so folds may run in any process and in any order.
+    ``prepared``: the (tracks, windows) of ``data`` when the caller has them already."""
+    tracks, windows = prepared or _prepare(data, cfg)
+    tr, te = split_folds(windows, cfg.eval.folds, cfg.train.seed)[fold]
+    train = windows.iloc[tr].reset_index(drop=True)
+    net, normalizer, _, _ = fit_on_tracks(tracks, train, cfg)
+    test = windows.iloc[te].reset_index(drop=True)
+    train_curves = _curves(net, normalizer, tracks, data.runs, cfg, train["run_id"].unique())
+    op = threshold_for_false_alarm(run_scores(train_curves, data.runs), cfg.eval.target_false_alarm)
+    metrics, per_run, (y, p, curves) = _evaluate(net, normalizer, tracks, test, data.runs, cfg, op)
+    row = {
+        "fold": fold + 1,
+        "n_train_runs": int(windows.iloc[tr]["run_id"].nunique()),
+        "n_test_runs": int(test["run_id"].nunique()),
+        **metrics,
+    }
+    return {"row": row, "per_run": per_run.assign(fold=fold + 1), "y": y, "p": p, "curves": curves}
+
+
+def _prepare(data: DataFolder, cfg: TrainConfig) -> tuple[TrackSet, pd.DataFrame]:
+    tracks = build_tracks(data, cfg.data)
+    return tracks, make_windows(tracks)
+
+
+def assemble_cv(data: DataFolder, cfg: TrainConfig, folds: Sequence[dict[str, Any]]) -> CVResult:
+    """The :class:`CVResult` of the fold results of :func:`cv_fold` (in fold order)."""
+    ordered = sorted(folds, key=lambda f: int(f["row"]["fold"]))
+    table_rows = pd.DataFrame([f["row"] for f in ordered])
+    summary, table = fold_table(table_rows)
+    reliability = reliability_bins(
+        np.concatenate([f["y"] for f in ordered]), np.concatenate([f["p"] for f in ordered])
+    )
+    curves = pd.concat([f["curves"] for f in ordered], ignore_index=True)
+    tta_fa = tta_false_alarm_curve(curves, data.runs, data.frame_dt_s)
+    return CVResult(
+        folds=table_rows,
+        summary=summary,
+        per_run=pd.concat([f["per_run"] for f in ordered], ignore_index=True),
+        table=table,
+        reliability=reliability,
+        tta_fa=tta_fa,
+    )
+
+
 def cross_validate(
     frames: pd.DataFrame | DataFolder,
     runs: pd.DataFrame | None = None,
@@ -194,48 +243,20 @@ def cross_validate(
     """``config.eval.folds``-fold CV of ``config.model`` on the tables (or a :class:`DataFolder`).
 
     Folds come from :func:`split_folds` with ``config.train.seed``; label flipping applies to training
-    folds only. Returns a :class:`CVResult`.
+    folds only. Returns a :class:`CVResult`. The folds run here one after another; a study runs them as
+    parallel tasks (:func:`cv_fold`, :func:`assemble_cv`) with the same result.
     """
     cfg = config or TrainConfig()
     data = frames if isinstance(frames, DataFolder) else validate_tables(_need(runs), frames)
-    tracks = build_tracks(data, cfg.data)
-    windows = make_windows(tracks)
-    rows = []
-    per_runs = []
-    pooled_y, pooled_p, pooled_curves = [], [], []
-    for k, (tr, te) in enumerate(split_folds(windows, cfg.eval.folds, cfg.train.seed)):
-        train = windows.iloc[tr].reset_index(drop=True)
-        net, normalizer, _, _ = fit_on_tracks(tracks, train, cfg)
-        test = windows.iloc[te].reset_index(drop=True)
-        train_curves = _curves(net, normalizer, tracks, data.runs, cfg, train["run_id"].unique())
-        op = threshold_for_false_alarm(run_scores(train_curves, data.runs), cfg.eval.target_false_alarm)
-        metrics, per_run, (y, p, curves) = _evaluate(net, normalizer, tracks, test, data.runs, cfg, op)
-        pooled_y.append(y)
-        pooled_p.append(p)
-        pooled_curves.append(curves)
-        rows.append(
-            {
-                "fold": k + 1,
-                "n_train_runs": int(windows.iloc[tr]["run_id"].nunique()),
-                "n_test_runs": int(test["run_id"].nunique()),
-                **metrics,
-            }
-        )
-        per_runs.append(per_run.assign(fold=k + 1))
+    prepared = _prepare(data, cfg)
+    results = []
+    for k in range(cfg.eval.folds):
+        result = cv_fold(data, cfg, k, prepared)
+        results.append(result)
         if progress is not None:
-            progress(f"fold {k + 1}/{cfg.eval.folds}: F1 {metrics['f1']:.3f} AUC {metrics['auc']:.3f}")
-    folds = pd.DataFrame(rows)
-    summary, table = fold_table(folds)
-    reliability = reliability_bins(np.concatenate(pooled_y), np.concatenate(pooled_p))
-    tta_fa = tta_false_alarm_curve(pd.concat(pooled_curves, ignore_index=True), data.runs, tracks.frame_dt_s)
-    return CVResult(
-        folds=folds,
-        summary=summary,
-        per_run=pd.concat(per_runs, ignore_index=True),
-        table=table,
-        reliability=reliability,
-        tta_fa=tta_fa,
-    )
+            m = result["row"]
+            progress(f"fold {k + 1}/{cfg.eval.folds}: F1 {m['f1']:.3f} AUC {m['auc']:.3f}")
+    return assemble_cv(data, cfg, results)
 
 
 def evaluate_model(

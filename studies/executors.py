@@ -122,6 +122,12 @@ def _ray_task(task: SimTask) -> TaskResult:
     return execute_task(task)
 
 
+def _ray_call(fn: Callable[..., Any], args: tuple[Any, ...]) -> Any:
+    """Ray entry point of :meth:`RayExecutor.run_calls`: one compute thread, then ``fn(*args)``."""
+    pin_one_thread()
+    return fn(*args)
+
+
 def _guarded(task: SimTask) -> TaskResult:
     try:
         return execute_task(task)
@@ -135,6 +141,8 @@ class Executor(Protocol):
     def map(self, tasks: Sequence[SimTask]) -> Iterator[tuple[SimTask, TaskResult]]: ...
 
     def close(self, abort: bool = False) -> None: ...
+
+    def run_calls(self, fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]]) -> list[Any]: ...
 
 
 class LocalExecutor:
@@ -158,6 +166,15 @@ class LocalExecutor:
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:
                 yield pending.pop(fut), fut.result()
+
+    def run_calls(self, fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]]) -> list[Any]:
+        """``[fn(*args) for args in calls]`` on the pool (in order of ``calls``); one worker: here."""
+        if self.workers <= 1:
+            return [fn(*args) for args in calls]
+        if self.pool is None:
+            self.pool = process_pool(self.workers)
+        futures = [self.pool.submit(fn, *args) for args in calls]
+        return [f.result() for f in futures]
 
     def close(self, abort: bool = False) -> None:
         """Shut the pool down; with ``abort`` (an interrupt or an error) kill its workers at once."""
@@ -191,6 +208,7 @@ class RayExecutor:
             except ConnectionError as exc:
                 raise ConfigError(f"--address {address}: cannot connect to a Ray cluster ({exc})") from None
             self.started = True
+        self.retries = retries
         self.remote = ray.remote(num_cpus=1, max_retries=retries, retry_exceptions=False)(_ray_task)
 
     def map(self, tasks: Sequence[SimTask]) -> Iterator[tuple[SimTask, TaskResult]]:
@@ -200,6 +218,11 @@ class RayExecutor:
             done, remaining = self.ray.wait(remaining, num_returns=1)
             for ref in done:
                 yield refs[ref], self.ray.get(ref)
+
+    def run_calls(self, fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]]) -> list[Any]:
+        """``[fn(*args) for args in calls]`` as Ray tasks (one CPU each), in order of ``calls``."""
+        remote = self.ray.remote(num_cpus=1, max_retries=self.retries, retry_exceptions=False)(_ray_call)
+        return list(self.ray.get([remote.remote(fn, args) for args in calls]))
 
     def close(self, abort: bool = False) -> None:
         """Shut down the Ray this executor started (``abort`` changes nothing: Ray cancels its own)."""

@@ -14,6 +14,7 @@ import datetime as dt
 import hashlib
 import logging
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -209,6 +210,95 @@ def _validated(runs: pd.DataFrame, frames: pd.DataFrame, where: str, frame_dt_s:
     return validate_tables(runs, frames, where=where, frame_dt_s=frame_dt_s)
 
 
+RunCalls = Callable[[Callable[..., Any], Sequence[tuple[Any, ...]]], list[Any]]
+"""An executor's ``run_calls``: ``[fn(*args) for args in calls]``, wherever it runs them."""
+
+_TRAIN_DATA: dict[tuple[str, float], Any] = {}
+
+
+def train_step(data_dir: str, mtime_ns: int, config_json: str, fold: int) -> Any:
+    """One training task: fold ``fold`` of the cross-validation (:func:`models.evaluation.cv_fold`)
+    or, for ``fold`` -1, the final fit on all of the data, of the consolidated training folder
+    ``data_dir`` (read by path, cached per process while its ``runs.parquet`` keeps ``mtime_ns``).
+    Every fit seeds itself, so the result is the same in any process and any order."""
+    from models.config import TrainConfig
+    from models.evaluation import cv_fold
+    from models.tables import load_data_folder
+    from models.training import train_model
+
+    key = (data_dir, float(mtime_ns))
+    if key not in _TRAIN_DATA:
+        _TRAIN_DATA.clear()
+        _TRAIN_DATA[key] = load_data_folder(data_dir)
+    data = _TRAIN_DATA[key]
+    cfg = TrainConfig.model_validate_json(config_json)
+    return train_model(data, config=cfg) if fold < 0 else cv_fold(data, cfg, fold)
+
+
+def train_all_cached(
+    store: StudyDir,
+    section: Any,
+    data: Any,
+    dataset: tuple[str, str],
+    jobs: Sequence[tuple[str, bool]],
+    clock: PhaseClock,
+    run_calls: RunCalls | None = None,
+) -> dict[tuple[str, bool], tuple[Any, Path]]:
+    """Train every ``(kind, oracle)`` of ``jobs`` on the training set ``dataset`` (id, folder) not
+    cached in ``DIR/models`` yet (:func:`train_cached`'s key): every cross-validation fold of every
+    job as one batch of tasks on ``run_calls`` (phase cross-validate), then every final fit as another
+    (phase train). The same models, bytes included, as :func:`train_cached` one by one."""
+    from models.artifact import load_model, save_model_folder
+    from models.evaluation import assemble_cv
+
+    calls = run_calls or (lambda fn, items: [fn(*args) for args in items])
+    dataset_id, data_dir = dataset
+    out: dict[tuple[str, bool], tuple[Any, Path]] = {}
+    todo = []
+    for kind, oracle in jobs:
+        cfg = section.train_config(kind, oracle)
+        folder = _model_folder(store, kind, oracle, data, cfg)
+        if (folder / "meta.json").is_file():
+            out[(kind, oracle)] = (load_model(folder), folder)
+        else:
+            todo.append((kind, oracle, cfg, folder))
+    if not todo:
+        return out
+    n_folds = section.cv_folds if section.cv_folds > 0 else 0
+    mtime = (Path(data_dir) / "runs.parquet").stat().st_mtime_ns
+    names = ", ".join(f"{k}{' oracle' if o else ''}" for k, o, _, _ in todo)
+    cv_cfgs = [
+        cfg.model_copy(update={"eval": cfg.eval.model_copy(update={"folds": n_folds})})
+        for _, _, cfg, _ in todo
+    ]
+    folds: list[Any] = []
+    if n_folds:
+        with clock.phase("cross-validate", f"{names} on {dataset_id}: {len(todo) * n_folds} folds"):
+            folds = calls(
+                train_step,
+                [(data_dir, mtime, c.model_dump_json(), k) for c in cv_cfgs for k in range(n_folds)],
+            )
+    with clock.phase("train", f"{names} on {dataset_id}"):
+        finals = calls(train_step, [(data_dir, mtime, cfg.model_dump_json(), -1) for _, _, cfg, _ in todo])
+    for i, ((kind, oracle, _, folder), model) in enumerate(zip(todo, finals, strict=True)):
+        cv = assemble_cv(data, cv_cfgs[i], folds[i * n_folds : (i + 1) * n_folds]) if n_folds else None
+        if cv is not None:
+            model.metrics = cv.to_json()
+        model.metrics["trained_on"] = dataset_id
+        save_model_folder(model, cv, folder)
+        out[(kind, oracle)] = (model, folder)
+    return out
+
+
+def _model_folder(store: StudyDir, kind: str, oracle: bool, data: Any, cfg: Any) -> Path:
+    """``DIR/models/<kind>[-oracle]-<key>``: key = the data's fingerprint + the training config."""
+    from models.tables import fingerprint
+
+    fp = fingerprint(data.runs, data.frames)
+    key = hashlib.sha256((fp + cfg.model_dump_json()).encode()).hexdigest()[:16]
+    return store.root / "models" / f"{kind}{'-oracle' if oracle else ''}-{key}"
+
+
 def train_cached(
     store: StudyDir,
     kind: str,
@@ -224,12 +314,9 @@ def train_cached(
     :func:`models.artifact.train_validated` (with ``cv_folds`` > 0 cross-validated too), the folder
     :func:`models.artifact.save_model_folder`."""
     from models.artifact import load_model, save_model_folder, train_validated
-    from models.tables import fingerprint
 
     cfg = section.train_config(kind, oracle)
-    fp = fingerprint(data.runs, data.frames)
-    key = hashlib.sha256((fp + cfg.model_dump_json()).encode()).hexdigest()[:16]
-    folder = store.root / "models" / f"{kind}{'-oracle' if oracle else ''}-{key}"
+    folder = _model_folder(store, kind, oracle, data, cfg)
     if (folder / "meta.json").is_file():
         return load_model(folder), folder
     clock = clock or PhaseClock()
@@ -392,17 +479,25 @@ def run_study(
         by_id = {d.id: d for d in datasets}
         trained: dict[str, dict[str, tuple[Any, Path]]] = {}
         results = []
-        for cell in cells:
-            if store.cell_done(cell.id):
-                results.append(store.read_cell(cell.id))
-                continue
-            tid = train_of[cell.id]
-            key = f"{tid}/{cell.config.model.model_dump_json()}"
-            if key not in trained:
-                trained[key] = _models_for(store, study, cell, by_id.get(tid), ex.chunk_runs, clock)
-            with clock.phase("evaluate", f"cell {cell.index + 1}/{len(cells)}: {cell.id}"):
-                evaluate_cell(store, study, cell, by_id[cell.id], trained[key], clock)
-            results.append(store.read_cell(cell.id))  # the stored form, so a resumed summary is identical
+        trainer = make_executor(executor, workers, address, ex.retries)  # folds and fits as tasks
+        try:
+            for cell in cells:
+                if store.cell_done(cell.id):
+                    results.append(store.read_cell(cell.id))
+                    continue
+                tid = train_of[cell.id]
+                key = f"{tid}/{cell.config.model.model_dump_json()}"
+                if key not in trained:
+                    trained[key] = _models_for(
+                        store, study, cell, by_id.get(tid), ex.chunk_runs, clock, trainer.run_calls
+                    )
+                with clock.phase("evaluate", f"cell {cell.index + 1}/{len(cells)}: {cell.id}"):
+                    evaluate_cell(store, study, cell, by_id[cell.id], trained[key], clock)
+                results.append(store.read_cell(cell.id))  # the stored form: a resumed summary is identical
+        except BaseException:
+            trainer.close(abort=True)
+            raise
+        trainer.close()
         kinds = base_config(study).model.kinds
         store.write_summary(summary_frame(study, results, kinds))
         manifest = store.read_manifest()
@@ -424,7 +519,13 @@ def run_study(
 
 
 def _models_for(
-    store: StudyDir, study: Study, cell: Cell, ds: Dataset | None, chunk_runs: int, clock: PhaseClock
+    store: StudyDir,
+    study: Study,
+    cell: Cell,
+    ds: Dataset | None,
+    chunk_runs: int,
+    clock: PhaseClock,
+    run_calls: RunCalls | None = None,
 ) -> dict[str, tuple[Any, Path]]:
     section = cell.config.model
     if ds is None:
@@ -437,8 +538,10 @@ def _models_for(
     with clock.phase("consolidate", ds.id):
         runs, frames = store.consolidate(ds.id, "main", n_chunks, meta)
         data = _validated(runs, frames, str(store.dataset_dir(ds.id)), meta.frame_dt_s)
-    models = {kind: train_cached(store, kind, section, data, ds.id, clock=clock) for kind in section.kinds}
-    if section.oracle:  # Table I rows only (cv_table.csv): cells are scored with the perceiving models
-        for kind in section.kinds:
-            train_cached(store, kind, section, data, ds.id, oracle=True, clock=clock)
+    # the oracle rows are Table I only (cv_table.csv): cells are scored with the perceiving models
+    jobs = [(kind, False) for kind in section.kinds]
+    jobs += [(kind, True) for kind in section.kinds] if section.oracle else []
+    folder = str(store.variant_dir(ds.id, "main"))
+    done = train_all_cached(store, section, data, (ds.id, folder), jobs, clock, run_calls)
+    models = {kind: done[(kind, False)] for kind in section.kinds}
     return models

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -259,11 +260,12 @@ def test_table_i_puts_each_model_beside_its_oracle(tmp_path: Path) -> None:
 def test_manifest_and_report_say_where_the_time_went(local_run: Path) -> None:
     import json
 
+    from studies.phases import PHASES
+
+    # local_run may have been resumed by other tests: its last session has at least these phases
     phases = json.loads((local_run / "manifest.json").read_text())["phases_last_session"]
-    assert {"simulate", "consolidate", "train", "score", "evaluate", "report"} <= set(phases)
+    assert {"simulate", "report"} <= set(phases) <= set(PHASES)
     assert all(v["wall_s"] >= 0 and v["cpu_s"] >= 0 for v in phases.values())
-    # simulate ran on 2 pool workers: their CPU counts once the pool is shut down
-    assert phases["simulate"]["cpu_s"] > 0
     assert "Where the time went" in (local_run / "report.md").read_text()
 
 
@@ -283,3 +285,39 @@ def test_phase_clock_times_nested_phases_exclusively() -> None:
     assert 0.04 < d["evaluate"]["wall_s"] < 0.09 + 0.2  # the inner 0.1 s is not counted twice
     with pytest.raises(ValueError, match="unknown phase"), clock.phase("nap"):
         pass
+
+
+def test_training_tasks_give_the_same_bytes_for_any_worker_count(tmp_path: Path) -> None:
+    """Folds, kinds and oracles train as tasks on the executor: --workers 1 and --workers 2 give the
+    same summary.csv, Table I and k-fold files, byte for byte."""
+    text = TINY.format(perception="los").replace(
+        "model: {kinds: [lstm], train_runs: 12,",
+        "model: {kinds: [lstm, ttc], train_runs: 12, cv_folds: 2, oracle: true,",
+    )
+    study = tmp_path / "cv.yaml"
+    study.write_text(text.replace("name: tiny", "name: tiny_cv"))
+    outs = {}
+    for workers in (1, 2):
+        out = tmp_path / f"w{workers}"
+        assert (
+            main(["study", "run", str(study), "--out", str(out), "--workers", str(workers), "--no-progress"])
+            == 0
+        )
+        outs[workers] = out
+    kfold = sorted(str(p.relative_to(outs[1])) for p in (outs[1] / "models").glob("*/cv_*.csv"))
+    names = ["summary.csv", "table_i.csv", *kfold]
+    assert len(names) > 2 + 4
+    for name in names:
+        assert (outs[1] / name).read_bytes() == (outs[2] / name).read_bytes(), name
+    phases = json.loads((outs[2] / "manifest.json").read_text())["phases_last_session"]
+    assert set(phases) == {
+        "simulate",
+        "consolidate",
+        "cross-validate",
+        "train",
+        "score",
+        "evaluate",
+        "report",
+    }
+    # the pool's workers count once it is shut down: 2 workers do more CPU than wall seconds
+    assert phases["simulate"]["cpu_s"] > phases["simulate"]["wall_s"]
