@@ -79,3 +79,48 @@ def bench_study_file(path: Path) -> float:
         t0 = time.perf_counter()
         run_study(path, Path(tmp) / "study", show_progress=False)
         return time.perf_counter() - t0
+
+
+BENCH_STUDY = """\
+name: bench_study
+description: the study `sightline bench study` times (2 cells, twins, two kinds cross-validated)
+seed: 5
+networks: [cross4]
+runs: {runs}
+model:
+  kinds: [lstm, gru]
+  train_runs: {runs}
+  cv_folds: 3
+  config: {{model: {{hidden: 16}}, train: {{epochs: 8, batch_size: 32}}}}
+evaluation: {{twins: true, bootstrap: 50}}
+execution: {{chunk_runs: 8}}
+sweep: {{grid: {{v2v.penetration: [0.0, 1.0]}}}}
+"""
+
+
+def bench_study_phases(path: Path | None, runs: int, workers: int) -> dict[Any, Any]:
+    """Run a study (``path``, else :data:`BENCH_STUDY` with ``runs`` runs per cell) twice in temporary
+    folders, with 1 worker and with ``workers``; returns each run's phases (wall/CPU seconds from its
+    manifest), its wall time and whether the summaries are byte-identical."""
+    import json
+    import tempfile
+
+    from studies.runner import run_study
+
+    out: dict[Any, Any] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        study = path
+        if study is None:
+            study = Path(tmp) / "bench_study.yaml"
+            study.write_text(BENCH_STUDY.format(runs=runs))
+        summaries = {}
+        for w in (1, workers):
+            root = Path(tmp) / f"w{w}"
+            t0 = time.perf_counter()
+            run_study(study, root, workers=w, show_progress=False)
+            wall = time.perf_counter() - t0
+            manifest = json.loads((root / "manifest.json").read_text())
+            out[w] = {"wall_s": wall, "phases": manifest.get("phases_last_session", {})}
+            summaries[w] = (root / "summary.csv").read_bytes()
+        out["identical"] = summaries[1] == summaries[workers]
+    return out

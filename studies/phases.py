@@ -2,8 +2,9 @@
 
 :class:`PhaseClock` times nested phases exclusively (the time of a phase inside another counts for the
 inner one only), so the phases add up to the study's wall time. CPU time is this process's plus that of
-its finished children (``getrusage``): pool workers count once the pool is shut down, which happens at
-the end of the simulate phase.
+its finished children (``getrusage``): the simulation pool's workers count when it shuts down at the
+end of the simulate phase; training tasks report their own CPU seconds (:meth:`PhaseClock.add_cpu`),
+because their pool lives on until the study ends.
 """
 
 from __future__ import annotations
@@ -56,6 +57,11 @@ class PhaseClock:
             if self._stack:
                 self._stack[-1][2] += wall
                 self._stack[-1][3] += cpu
+
+    def add_cpu(self, name: str, cpu_s: float) -> None:
+        """Count ``cpu_s`` seconds that processes still alive spent for phase ``name`` (tasks on a pool
+        that outlives the phase, whose CPU ``getrusage`` sees only when the pool shuts down)."""
+        self.totals.setdefault(name, [0.0, 0.0])[1] += cpu_s
 
     def as_dict(self) -> dict[str, dict[str, float]]:
         """``{phase: {"wall_s", "cpu_s"}}`` in :data:`PHASES` order (phases that did not run left out)."""

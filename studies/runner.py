@@ -13,6 +13,7 @@ from __future__ import annotations
 import datetime as dt
 import hashlib
 import logging
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -216,11 +217,13 @@ RunCalls = Callable[[Callable[..., Any], Sequence[tuple[Any, ...]]], list[Any]]
 _TRAIN_DATA: dict[tuple[str, float], Any] = {}
 
 
-def train_step(data_dir: str, mtime_ns: int, config_json: str, fold: int) -> Any:
+def train_step(data_dir: str, mtime_ns: int, config_json: str, fold: int) -> tuple[Any, float, int]:
     """One training task: fold ``fold`` of the cross-validation (:func:`models.evaluation.cv_fold`)
     or, for ``fold`` -1, the final fit on all of the data, of the consolidated training folder
     ``data_dir`` (read by path, cached per process while its ``runs.parquet`` keeps ``mtime_ns``).
-    Every fit seeds itself, so the result is the same in any process and any order."""
+    Every fit seeds itself, so the result is the same in any process and any order. Returns the
+    result, the CPU seconds the task took and the pid of the process that ran it."""
+    cpu0 = time.process_time()
     from models.config import TrainConfig
     from models.evaluation import cv_fold
     from models.tables import load_data_folder
@@ -232,7 +235,8 @@ def train_step(data_dir: str, mtime_ns: int, config_json: str, fold: int) -> Any
         _TRAIN_DATA[key] = load_data_folder(data_dir)
     data = _TRAIN_DATA[key]
     cfg = TrainConfig.model_validate_json(config_json)
-    return train_model(data, config=cfg) if fold < 0 else cv_fold(data, cfg, fold)
+    result = train_model(data, config=cfg) if fold < 0 else cv_fold(data, cfg, fold)
+    return result, time.process_time() - cpu0, os.getpid()
 
 
 def train_all_cached(
@@ -251,7 +255,14 @@ def train_all_cached(
     from models.artifact import load_model, save_model_folder
     from models.evaluation import assemble_cv
 
-    calls = run_calls or (lambda fn, items: [fn(*args) for args in items])
+    run = run_calls or (lambda fn, items: [fn(*args) for args in items])
+
+    def calls(phase: str, items: list[tuple[Any, ...]]) -> list[Any]:
+        done = run(train_step, items)
+        # tasks that ran in this process are in the clock's own CPU count already
+        clock.add_cpu(phase, sum(cpu for _, cpu, pid in done if pid != os.getpid()))
+        return [result for result, _, _ in done]
+
     dataset_id, data_dir = dataset
     out: dict[tuple[str, bool], tuple[Any, Path]] = {}
     todo = []
@@ -275,11 +286,11 @@ def train_all_cached(
     if n_folds:
         with clock.phase("cross-validate", f"{names} on {dataset_id}: {len(todo) * n_folds} folds"):
             folds = calls(
-                train_step,
+                "cross-validate",
                 [(data_dir, mtime, c.model_dump_json(), k) for c in cv_cfgs for k in range(n_folds)],
             )
     with clock.phase("train", f"{names} on {dataset_id}"):
-        finals = calls(train_step, [(data_dir, mtime, cfg.model_dump_json(), -1) for _, _, cfg, _ in todo])
+        finals = calls("train", [(data_dir, mtime, cfg.model_dump_json(), -1) for _, _, cfg, _ in todo])
     for i, ((kind, oracle, _, folder), model) in enumerate(zip(todo, finals, strict=True)):
         cv = assemble_cv(data, cv_cfgs[i], folds[i * n_folds : (i + 1) * n_folds]) if n_folds else None
         if cv is not None:

@@ -95,15 +95,44 @@ def bench_study_cmd(
     chunk: Annotated[int, typer.Option("--chunk", min=1, help="Runs per task.")] = 8,
     perception: Annotated[str, typer.Option("--perception", help="auto | pipeline | los")] = "auto",
     study_file: Annotated[
-        Path | None, typer.Option("--study", help="Also time this study end to end (e.g. paper_replication).")
+        Path | None,
+        typer.Option(
+            "--study", help="Study to time (default: a small built-in one with --runs runs per cell)."
+        ),
     ] = None,
+    workers: Annotated[
+        int, typer.Option("--workers", min=0, help="Workers of the second pass (0: all cores, at least 2).")
+    ] = 0,
+    cell_only: Annotated[
+        bool, typer.Option("--cell-only", help="Only the one-cell simulate + score benchmark.")
+    ] = False,
 ) -> None:
-    """One cell simulated + stream-scored with 1 and 2 local workers; the ratio is the last line."""
-    from studies.bench import bench_cell, bench_study_file
+    """A small study run twice, with 1 worker and with all workers: the speed-up per phase and overall
+    (the last line), then one cell simulated + stream-scored with 1 and 2 workers."""
+    import os
 
-    if study_file is not None:
-        wall = bench_study_file(study_file)
-        typer.echo(f"{study_file}: end to end {wall:.1f} s with the study's executor settings")
+    from studies.bench import bench_cell, bench_study_phases
+    from studies.phases import PHASES
+
+    if not cell_only:
+        n = workers or max(2, os.cpu_count() or 2)
+        r2 = bench_study_phases(study_file, max(8, runs // 4), n)
+        one, many = r2[1], r2[n]
+        typer.echo(f"study {study_file or 'bench_study (built in)'}: 1 worker vs {n} workers")
+        typer.echo(f"{'phase':16}{'1 worker s':>12}{f'{n} workers s':>14}{'speed-up':>10}{'cpu/wall':>10}")
+        for name in PHASES:
+            if name in one["phases"] and name in many["phases"]:
+                a, b = one["phases"][name], many["phases"][name]
+                ratio = a["wall_s"] / b["wall_s"] if b["wall_s"] > 0 else float("nan")
+                busy = b["cpu_s"] / b["wall_s"] if b["wall_s"] > 0 else float("nan")
+                typer.echo(f"{name:16}{a['wall_s']:12.2f}{b['wall_s']:14.2f}{ratio:9.2f}x{busy:10.2f}")
+        typer.echo(f"summaries identical: {r2['identical']}")
+        typer.echo(
+            f"overall: {one['wall_s']:.1f} s / {many['wall_s']:.1f} s = "
+            f"{one['wall_s'] / many['wall_s']:.2f}x (target >= 1.7x on 2 cores)"
+        )
+        if cell_only is False and study_file is not None:
+            return
     r = bench_cell(network, runs, seed, chunk, perception)
     for w in (1, 2):
         typer.echo(
