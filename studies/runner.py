@@ -453,6 +453,23 @@ def summary_frame(study: Study, results: list[dict[str, Any]], kinds: tuple[str,
     return pd.DataFrame(rows)
 
 
+def check_cell_networks(cells: Sequence[Cell]) -> None:
+    """Every cell's network has lane-path pairs of the encounter kinds the cell asks for
+    (:func:`cosim.runner.check_encounters`): one clear error before anything is simulated."""
+    from cosim.networks import load_network, resolve_network
+    from cosim.paths import conflicting_pairs, enumerate_paths
+    from cosim.runner import check_encounters
+
+    pairs: dict[tuple[str, float], Any] = {}
+    for cell in cells:
+        width = cell.config.scenario.vehicle.width_m
+        key = (cell.network, width)
+        src = resolve_network(cell.network)
+        if key not in pairs:
+            pairs[key] = conflicting_pairs(enumerate_paths(load_network(src)), contact_m=width)
+        check_encounters(src, pairs[key], cell.config.scenario.encounters)
+
+
 def run_study(
     study_file: Path,
     out: Path | None = None,
@@ -474,6 +491,7 @@ def run_study(
     cells = expand_cells(study)
     datasets, train_of = plan_datasets(study, cells)
     executor_factory(executor)  # an unknown name fails here, before anything is simulated
+    check_cell_networks(cells)
     with store.locked():  # one writer per study folder
         store.prepare(build_manifest(study, cells, datasets, ex.chunk_runs), resume)
         t0 = time.perf_counter()

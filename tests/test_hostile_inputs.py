@@ -224,3 +224,15 @@ def test_report_of_a_broken_study_folder(
     assert main(["report", str(tmp_path)]) == 2
     line = _one_error_line(capsys)
     assert expected in line and name in line
+
+
+@pytest.mark.sumo
+def test_study_on_a_network_without_the_encounters_asked_stops_before_work(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    study = tmp_path / "s.yaml"
+    study.write_text("name: s\nnetworks: [straight]\nruns: 4\nscenario: {encounters: [crossing]}\n")
+    out = tmp_path / "out"
+    assert main(["study", "run", str(study), "--out", str(out), "--no-progress"]) == 2
+    assert "no conflicting lane paths" in _one_error_line(capsys)
+    assert not out.exists()
