@@ -113,6 +113,7 @@ def export_run(data: Path, run_id: int, out: Path, force: bool = False) -> Path:
         "speed_mode": SPEED_MODE_ALL_CHECKS_OFF,
         "lane_change_mode": LANE_CHANGE_MODE_OFF,
         "ego_id": VEHICLE_IDS[0],
+        "gui_zoom": traci_replay.GUI_ZOOM,
         "vehicles": [
             {
                 "id": v.id,

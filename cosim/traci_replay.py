@@ -35,6 +35,8 @@ REPLAY_FILE = "replay.json"
 REPLAY_FORMAT = "sightline-replay"
 REPLAY_VERSION = 1
 GUI_VIEW = "View #0"
+GUI_ZOOM = 500.0
+"""sumo-gui zoom (percent) while following the ego: a QCar intersection and its corner buildings in view."""
 
 
 class ReplayError(Exception):
@@ -208,7 +210,7 @@ def replay(
             target = track or str(spec.get("ego_id", ids[0]))
             if target in present:
                 traci.gui.trackVehicle(GUI_VIEW, target)
-                traci.gui.setZoom(GUI_VIEW, float(spec.get("gui_zoom", 2000.0)))
+                traci.gui.setZoom(GUI_VIEW, float(spec.get("gui_zoom", GUI_ZOOM)))
         for n in range(len(speeds[ids[0]])):
             for vid in ids:
                 if vid in present:
