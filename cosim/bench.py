@@ -12,8 +12,7 @@ from dataclasses import dataclass
 
 from cosim.config import SimulateConfig
 from cosim.networks import NetworkSource
-from cosim.runner import SimContext, run_generators, simulate_run, sumo_step_s
-from cosim.scenario import sample_run
+from cosim.runner import SimContext, plan_run, run_generators, simulate_run, sumo_step_s
 from cosim.session import SumoSession, VehicleSpec
 
 
@@ -95,17 +94,7 @@ def bench_simulate(
         steps = [max(1, round(r.run.get("duration_s", 0.0) / dt)) for r in results]
         bare = []
         for i, n in enumerate(steps):
-            rngs = run_generators(seed, i)
-            plan = sample_run(
-                ctx.pairs,
-                config.scenario,
-                config.sim,
-                dt,
-                rngs["scenario"],
-                rngs["driver"],
-                ctx.network.footprints,
-                config.conflicts,
-            )
+            plan = plan_run(ctx, run_generators(seed, i))
             specs = [
                 VehicleSpec(v.id, v.path.edges, v.path.depart_lane, v.depart_pos_m) for v in plan.vehicles
             ]

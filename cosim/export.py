@@ -25,8 +25,8 @@ from core.tables import GT_BASE_COLUMNS, RUNS_FILE, VEHICLE_IDS
 from cosim import traci_replay
 from cosim.errors import DataError
 from cosim.replay import open_recording
-from cosim.runner import SimContext, run_generators, sumo_step_s
-from cosim.scenario import RunPlan, sample_run
+from cosim.runner import SimContext, plan_run, run_generators, sumo_step_s
+from cosim.scenario import RunPlan
 from cosim.session import (
     LANE_CHANGE_MODE_OFF,
     SPEED_MODE_ALL_CHECKS_OFF,
@@ -67,17 +67,7 @@ def export_run(data: Path, run_id: int, out: Path, force: bool = False) -> Path:
     meta_seed = int(run["seed"]) if "seed" in run.index else int(recording.files.meta.seed)
     ctx = SimContext.create(recording.source, config, meta_seed, sensing=False)
     dt = sumo_step_s(config)
-    rngs = run_generators(meta_seed, run_id)
-    plan = sample_run(
-        ctx.pairs,
-        config.scenario,
-        config.sim,
-        dt,
-        rngs["scenario"],
-        rngs["driver"],
-        ctx.network.footprints,
-        config.conflicts,
-    )
+    plan = plan_run(ctx, run_generators(meta_seed, run_id))
     _check_plan(plan, run, data)
     n_commands = round(float(run["duration_s"]) / dt)
     frames = recording.files.frames

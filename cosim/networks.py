@@ -14,7 +14,6 @@ from __future__ import annotations
 import hashlib
 import os
 import re
-import shutil
 import subprocess
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -102,19 +101,14 @@ class NetworkSource:
 
 
 def sumo_binary(name: str) -> str:
-    """Path of a SUMO executable (``sumo``, ``netconvert``) from the eclipse-sumo wheel or PATH."""
-    try:
-        import sumo
+    """Path of a SUMO executable (``sumo``, ``netconvert``) from the eclipse-sumo wheel or PATH
+    (:func:`cosim.traci_replay.find_binary`, which the standalone replay script carries too)."""
+    from cosim.traci_replay import ReplayError, find_binary
 
-        candidate = Path(sumo.SUMO_HOME) / "bin" / name
-        if candidate.exists():
-            return str(candidate)
-    except ImportError:
-        pass
-    found = shutil.which(name)
-    if found is None:
-        raise NetworkError(f"{name}: SUMO executable not found (install eclipse-sumo)")
-    return found
+    try:
+        return find_binary(name)
+    except ReplayError as exc:
+        raise NetworkError(str(exc)) from None
 
 
 def available_networks(root: Path = NETS_ROOT) -> list[str]:

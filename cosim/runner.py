@@ -194,6 +194,22 @@ def _gt_rows(
     ]
 
 
+def plan_run(ctx: SimContext, rngs: dict[str, np.random.Generator]) -> RunPlan:
+    """The plan of a run from its generators (:func:`run_generators`): the one call of the sampler
+    that ``simulate``, the export (re-planning a recorded run) and the benchmark share."""
+    cfg = ctx.config
+    return sample_run(
+        ctx.pairs,
+        cfg.scenario,
+        cfg.sim,
+        sumo_step_s(cfg),
+        rngs["scenario"],
+        rngs["driver"],
+        ctx.network.footprints,
+        cfg.conflicts,
+    )
+
+
 def simulate_run(ctx: SimContext, session: SumoSession, run_id: int) -> RunResult:
     """Plan and drive one run in an open session; errors are recorded in ``status``, not raised."""
     cfg = ctx.config
@@ -202,16 +218,7 @@ def simulate_run(ctx: SimContext, session: SumoSession, run_id: int) -> RunResul
     k = cfg.sim.substeps
     base = {"run_id": run_id, "seed": ctx.seed, "network": ctx.network.name}
     try:
-        plan = sample_run(
-            ctx.pairs,
-            cfg.scenario,
-            cfg.sim,
-            dt,
-            rngs["scenario"],
-            rngs["driver"],
-            ctx.network.footprints,
-            cfg.conflicts,
-        )
+        plan = plan_run(ctx, rngs)
     except ValueError as exc:
         return RunResult({**base, **_empty_outcome(), "status": f"error: planning failed: {exc}"})
     row = {**base, **_plan_row(plan)}

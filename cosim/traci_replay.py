@@ -76,7 +76,8 @@ def _traci() -> Any:
 
 
 def find_binary(name: str) -> str:
-    """``sumo`` or ``sumo-gui`` from the eclipse-sumo wheel, else from PATH."""
+    """A SUMO executable (``sumo``, ``sumo-gui``, ``netconvert``, ...) from the eclipse-sumo wheel, else
+    from PATH."""
     try:
         import sumo
 
