@@ -24,7 +24,8 @@ THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NU
 def pin_one_thread() -> None:
     """One compute thread for this process: the BLAS/OpenMP variables (read when numpy, cv2 or torch
     load) and, for libraries already loaded (unpickling a task may import them first), threadpoolctl's
-    limit on their BLAS/OpenMP pools and OpenCV's and torch's own thread counts."""
+    limit on their BLAS/OpenMP pools and OpenCV's and torch's own thread counts. torch is not imported
+    here (about 2 s per worker); a training task sets its threads itself (``models.training.seeded``)."""
     for var in THREAD_VARS:
         os.environ[var] = "1"
     from threadpoolctl import threadpool_limits
@@ -36,12 +37,9 @@ def pin_one_thread() -> None:
         cv2.setNumThreads(1)
     except ImportError:
         pass
-    try:
-        import torch
-
+    torch = sys.modules.get("torch")  # not imported for it: a simulation worker never needs torch,
+    if torch is not None:  # and one imported later starts with OMP_NUM_THREADS=1
         torch.set_num_threads(1)
-    except ImportError:
-        pass
 
 
 PARENT_CHECK_S = 0.5
