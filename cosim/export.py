@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from core.outputs import check_output_dir
 from core.tables import GT_BASE_COLUMNS, RUNS_FILE, VEHICLE_IDS
 from cosim import traci_replay
 from cosim.errors import DataError
@@ -61,8 +62,7 @@ def export_run(data: Path, run_id: int, out: Path, force: bool = False) -> Path:
     run = row.iloc[0]
     if str(run["status"]) != "ok":
         raise DataError(f"{data / RUNS_FILE}: run {run_id} did not complete ({run['status']})")
-    if out.exists() and (not out.is_dir() or any(out.iterdir())) and not force:
-        raise DataError(f"{out}: exists and is not an empty folder (use --force to replace its files)")
+    check_output_dir(out, force)
     config = recording.config
     meta_seed = int(run["seed"]) if "seed" in run.index else int(recording.files.meta.seed)
     ctx = SimContext.create(recording.source, config, meta_seed, sensing=False)

@@ -66,6 +66,7 @@ def replay_cmd(
     """Replay an exported run in SUMO's own binary through TraCI, with the recorded speed commands,
     vehicle type, speed mode and lane-change mode; prints SUMO's collision and the largest distance to
     the recorded frames."""
+    from core.outputs import check_output_dir
     from cosim import traci_replay
     from cosim.errors import DataError
 
@@ -74,10 +75,7 @@ def replay_cmd(
     except traci_replay.ReplayError as exc:
         raise DataError(str(exc)) from None
     if out is not None:
-        if out.exists() and not out.is_dir():
-            raise DataError(f"--out {out}: exists and is not a folder")
-        if out.is_dir() and any(out.iterdir()) and not force:
-            raise DataError(f"--out {out}: exists and holds files (use --force to replace them)")
+        check_output_dir(out, force)
         out.mkdir(parents=True, exist_ok=True)
     try:
         result = traci_replay.replay(folder, gui, out, track=track)
