@@ -92,13 +92,29 @@ class SimContext:
             network = dataclasses.replace(
                 network, footprints=corner_buildings(network, occ.setback_m, occ.size_m)
             )
-        pairs = conflicting_pairs(enumerate_paths(network), contact_m=config.scenario.vehicle.width_m)
+        pairs = network_pairs(network, config.scenario.vehicle.width_m)
         check_encounters(src, pairs, config.scenario.encounters)
         return SimContext(network, pairs, config, seed, sensing)
 
     def session(self) -> SumoSession:
         v = self.config.scenario.vehicle
         return SumoSession(self.network.net_file, sumo_step_s(self.config), v.length_m, v.width_m, v.height_m)
+
+
+_PAIRS: dict[tuple[str, int, float], list[PathPair]] = {}
+
+
+def network_pairs(network: Network, contact_m: float) -> list[PathPair]:
+    """:func:`cosim.paths.conflicting_pairs` of the network's lane paths, derived once per process for
+    each built ``.net.xml`` (path and modification time) and vehicle width: a study worker builds a
+    context for every cell and twin variant, and on cross4 each derivation costs about 0.6 s. The
+    pairs depend on the lanes only, never on the buildings, so every variant shares them."""
+    key = (str(network.net_file), network.net_file.stat().st_mtime_ns, float(contact_m))
+    if key not in _PAIRS:
+        if len(_PAIRS) >= 8:
+            _PAIRS.clear()
+        _PAIRS[key] = conflicting_pairs(enumerate_paths(network), contact_m=contact_m)
+    return _PAIRS[key]
 
 
 def check_encounters(src: NetworkSource, pairs: Sequence[PathPair], encounters: Sequence[str]) -> None:

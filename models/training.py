@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
@@ -30,18 +31,40 @@ from models.tables import DataFolder, fingerprint, validate_tables
 
 
 @contextlib.contextmanager
-def seeded(seed: int, num_threads: int = 1) -> Iterator[None]:
-    """Seed torch, force deterministic algorithms and ``num_threads`` CPU threads; restore after."""
+def torch_threads(num_threads: int) -> Iterator[None]:
+    """``num_threads`` torch CPU threads inside, the previous count after: results of a model then do
+    not depend on the process it runs in (a pool worker or the parent)."""
     threads = torch.get_num_threads()
-    deterministic = torch.are_deterministic_algorithms_enabled()
-    torch.manual_seed(seed)
     torch.set_num_threads(num_threads)
-    torch.use_deterministic_algorithms(True)
     try:
         yield
     finally:
         torch.set_num_threads(threads)
-        torch.use_deterministic_algorithms(deterministic)
+
+
+def _set_deterministic(mode: bool) -> None:
+    """``torch.use_deterministic_algorithms(mode)`` without its import of ``torch._inductor`` (to set
+    Inductor's own flag): these models are never compiled, and that import costs 3 s or more in every
+    process that trains (each training task of a study's pool). Same ATen switch; the public call
+    where this torch lacks it or Inductor is loaded anyway."""
+    setter = getattr(torch._C, "_set_deterministic_algorithms", None)
+    if setter is None or "torch._inductor" in sys.modules:
+        torch.use_deterministic_algorithms(mode)
+    else:
+        setter(mode, warn_only=False)
+
+
+@contextlib.contextmanager
+def seeded(seed: int, num_threads: int = 1) -> Iterator[None]:
+    """Seed torch, force deterministic algorithms and ``num_threads`` CPU threads; restore after."""
+    deterministic = torch.are_deterministic_algorithms_enabled()
+    torch.manual_seed(seed)
+    _set_deterministic(True)
+    try:
+        with torch_threads(num_threads):
+            yield
+    finally:
+        _set_deterministic(deterministic)
 
 
 def step_weights(batch: Batch, earliness_tau_s: float | None) -> Tensor:

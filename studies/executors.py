@@ -10,6 +10,8 @@ Executors are registered in :data:`EXECUTORS`; an unknown name lists the valid o
 
 from __future__ import annotations
 
+import os
+import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, wait
@@ -116,23 +118,56 @@ def execute_task(task: SimTask) -> TaskResult:
     )
 
 
-def _ray_task(task: SimTask) -> TaskResult:
-    """Ray entry point: one compute thread (Ray already sets OMP_NUM_THREADS=1), then the task."""
+Timed = tuple[Any, float, int]
+"""What a task sends back: its result, the CPU seconds it took and the pid of the process it ran in."""
+
+
+def _timed(fn: Callable[..., Any], *args: Any) -> Timed:
+    cpu0 = time.process_time()
+    result = fn(*args)
+    return result, time.process_time() - cpu0, os.getpid()
+
+
+def _ray_call(fn: Callable[..., Any], args: tuple[Any, ...]) -> Timed:
+    """Ray entry point of every task: one compute thread (Ray already sets OMP_NUM_THREADS=1), then
+    ``fn(*args)``, timed."""
     pin_one_thread()
-    return execute_task(task)
+    return _timed(fn, *args)
 
 
-def _ray_call(fn: Callable[..., Any], args: tuple[Any, ...]) -> Any:
-    """Ray entry point of :meth:`RayExecutor.run_calls`: one compute thread, then ``fn(*args)``."""
-    pin_one_thread()
-    return fn(*args)
-
-
-def _guarded(task: SimTask) -> TaskResult:
+def _guarded(task: SimTask) -> Timed:
     try:
-        return execute_task(task)
+        return _timed(execute_task, task)
     except Exception:
         raise RuntimeError(traceback.format_exc()) from None
+
+
+def _warm() -> None:
+    """Import what a simulation task needs (numpy, pandas, shapely, numba, the sensor kernels, the
+    co-simulation loop): a worker does this once, while the parent still prepares the study."""
+    import cosim.runner  # noqa: F401
+    import sensors.pipeline  # noqa: F401
+    import studies.perception  # noqa: F401
+
+
+class _CpuCount:
+    """CPU seconds that finished tasks spent in processes other than this one: the study's
+    :class:`~studies.phases.PhaseClock` sees them only through this count, because the workers live
+    until the study ends (``getrusage`` counts a child's CPU once it has been waited for)."""
+
+    def __init__(self) -> None:
+        self._cpu_s = 0.0
+
+    def _unwrap(self, timed: Timed) -> Any:
+        result, cpu_s, pid = timed
+        if pid != os.getpid():
+            self._cpu_s += cpu_s
+        return result
+
+    def take_cpu_s(self) -> float:
+        """The count since the last call, and reset it."""
+        out, self._cpu_s = self._cpu_s, 0.0
+        return out
 
 
 class Executor(Protocol):
@@ -144,20 +179,35 @@ class Executor(Protocol):
 
     def run_calls(self, fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]]) -> list[Any]: ...
 
+    def take_cpu_s(self) -> float: ...
 
-class LocalExecutor:
-    """``workers`` spawned processes, each with one compute thread (:func:`core.pool.process_pool`)."""
+    def warm(self) -> None: ...
+
+
+class LocalExecutor(_CpuCount):
+    """``workers`` spawned processes, each with one compute thread (:func:`core.pool.process_pool`).
+    The pool starts on first use and serves every later task until :meth:`close`: a study pays the
+    workers' start-up (imports, compiled kernels, SUMO) once for all its phases."""
 
     def __init__(self, workers: int, address: str | None = None, retries: int = 0) -> None:
         if address is not None:
             raise ConfigError("--address is only used with --executor ray")
+        super().__init__()
         self.workers = workers
         self.pool: Pool | None = None
+
+    def warm(self) -> None:
+        """Start the workers now, each importing what a simulation task needs (:func:`_warm`), without
+        waiting for them."""
+        if self.pool is None:
+            self.pool = process_pool(self.workers)
+            for _ in range(self.workers):
+                self.pool.submit(_warm)
 
     def map(self, tasks: Sequence[SimTask]) -> Iterator[tuple[SimTask, TaskResult]]:
         if self.pool is None:
             self.pool = process_pool(self.workers)
-        pending: dict[Future[TaskResult], SimTask] = {}
+        pending: dict[Future[Timed], SimTask] = {}
         queue = list(tasks)
         while queue or pending:
             while queue and len(pending) < 2 * self.workers:
@@ -165,7 +215,7 @@ class LocalExecutor:
                 pending[self.pool.submit(_guarded, task)] = task
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:
-                yield pending.pop(fut), fut.result()
+                yield pending.pop(fut), self._unwrap(fut.result())
 
     def run_calls(self, fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]]) -> list[Any]:
         """``[fn(*args) for args in calls]`` on the pool (in order of ``calls``); one worker: here."""
@@ -173,8 +223,8 @@ class LocalExecutor:
             return [fn(*args) for args in calls]
         if self.pool is None:
             self.pool = process_pool(self.workers)
-        futures = [self.pool.submit(fn, *args) for args in calls]
-        return [f.result() for f in futures]
+        futures = [self.pool.submit(_timed, fn, *args) for args in calls]
+        return [self._unwrap(f.result()) for f in futures]
 
     def close(self, abort: bool = False) -> None:
         """Shut the pool down; with ``abort`` (an interrupt or an error) kill its workers at once."""
@@ -186,7 +236,7 @@ class LocalExecutor:
             self.pool = None
 
 
-class RayExecutor:
+class RayExecutor(_CpuCount):
     """Ray tasks (``max_retries=retries``): a local Ray with ``workers`` CPUs when ``address`` is None,
     else the cluster at ``address`` (``auto`` or ``HOST:PORT``)."""
 
@@ -195,6 +245,7 @@ class RayExecutor:
             import ray
         except ImportError:
             raise ConfigError("--executor ray needs the 'ray' package (pip install 'ray[default]')") from None
+        super().__init__()
         self.ray = ray
         self.started = False
         if not ray.is_initialized():
@@ -209,20 +260,22 @@ class RayExecutor:
                 raise ConfigError(f"--address {address}: cannot connect to a Ray cluster ({exc})") from None
             self.started = True
         self.retries = retries
-        self.remote = ray.remote(num_cpus=1, max_retries=retries, retry_exceptions=False)(_ray_task)
+        self.remote = ray.remote(num_cpus=1, max_retries=retries, retry_exceptions=False)(_ray_call)
 
     def map(self, tasks: Sequence[SimTask]) -> Iterator[tuple[SimTask, TaskResult]]:
-        refs = {self.remote.remote(t): t for t in tasks}
+        refs = {self.remote.remote(execute_task, (t,)): t for t in tasks}
         remaining = list(refs)
         while remaining:
             done, remaining = self.ray.wait(remaining, num_returns=1)
             for ref in done:
-                yield refs[ref], self.ray.get(ref)
+                yield refs[ref], self._unwrap(self.ray.get(ref))
 
     def run_calls(self, fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]]) -> list[Any]:
         """``[fn(*args) for args in calls]`` as Ray tasks (one CPU each), in order of ``calls``."""
-        remote = self.ray.remote(num_cpus=1, max_retries=self.retries, retry_exceptions=False)(_ray_call)
-        return list(self.ray.get([remote.remote(fn, args) for args in calls]))
+        return [self._unwrap(r) for r in self.ray.get([self.remote.remote(fn, args) for args in calls])]
+
+    def warm(self) -> None:
+        """Nothing: Ray starts its workers itself."""
 
     def close(self, abort: bool = False) -> None:
         """Shut down the Ray this executor started (``abort`` changes nothing: Ray cancels its own)."""

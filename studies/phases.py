@@ -3,13 +3,14 @@
 :class:`PhaseClock` times nested phases exclusively (the time of a phase inside another counts for the
 inner one only), so the phases add up to the study's wall time. CPU time is this process's plus that of
 its finished children (``getrusage``): the simulation pool's workers count when it shuts down at the
-end of the simulate phase; training tasks report their own CPU seconds (:meth:`PhaseClock.add_cpu`),
-because their pool lives on until the study ends.
+end of the study; tasks on the pool report their own CPU seconds (:meth:`PhaseClock.add_cpu`, and
+:meth:`PhaseClock.batch` for tasks that time their own phases), because the pool lives on until then.
 """
 
 from __future__ import annotations
 
 import contextlib
+import os
 import resource
 import sys
 import time
@@ -57,6 +58,38 @@ class PhaseClock:
             if self._stack:
                 self._stack[-1][2] += wall
                 self._stack[-1][3] += cpu
+
+    @contextlib.contextmanager
+    def batch(self, name: str, detail: str = "") -> Iterator[list[tuple[dict[str, list[float]], int]]]:
+        """Phase ``name`` around a batch of tasks that time themselves: the body appends each task's
+        ``(totals, pid)`` (its own :class:`PhaseClock`'s :attr:`totals` and the pid it ran in). The
+        batch's wall time is then shared among the phases the tasks timed, in proportion to their
+        summed task wall times (parallel tasks overlap, so only the batch's wall is real), and their CPU
+        seconds go to those phases: moved out of ``name`` for tasks that ran in this process (already
+        counted there), added for tasks that ran elsewhere. Ignore the executor's own CPU count for the
+        batch (it would count those seconds twice)."""
+        parts: list[tuple[dict[str, list[float]], int]] = []
+        before = self.totals.get(name, [0.0, 0.0])[0]
+        with self.phase(name, detail):
+            yield parts
+        wall = self.totals[name][0] - before
+        task_wall = {p: sum(t.get(p, [0.0, 0.0])[0] for t, _ in parts) for p in PHASES}
+        total_wall = sum(task_wall.values())
+        here = self.totals[name]
+        for phase in PHASES:
+            cpu = sum(t.get(phase, [0.0, 0.0])[1] for t, _ in parts)
+            local = sum(t.get(phase, [0.0, 0.0])[1] for t, pid in parts if pid == os.getpid())
+            if phase == name:
+                here[1] += cpu - local
+                continue
+            if task_wall[phase] == 0.0 and cpu == 0.0:
+                continue
+            share = wall * task_wall[phase] / total_wall if total_wall > 0 else 0.0
+            total = self.totals.setdefault(phase, [0.0, 0.0])
+            total[0] += share
+            total[1] += cpu
+            here[0] -= share
+            here[1] -= local
 
     def add_cpu(self, name: str, cpu_s: float) -> None:
         """Count ``cpu_s`` seconds that processes still alive spent for phase ``name`` (tasks on a pool

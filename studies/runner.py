@@ -15,7 +15,7 @@ import hashlib
 import logging
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -23,7 +23,7 @@ from typing import Any
 import pandas as pd
 
 from core.tables import DataMeta
-from studies.executors import SimTask, executor_factory, make_executor
+from studies.executors import Executor, SimTask, executor_factory, make_executor
 from studies.phases import PhaseClock, stderr_echo
 from studies.schema import TRAIN_RUN_ID_BASE, CellConfig, Study, load_study
 from studies.storage import StudyDir
@@ -147,15 +147,13 @@ def build_manifest(
 def simulate_all(
     store: StudyDir,
     tasks: list[SimTask],
-    executor_name: str,
-    workers: int,
-    address: str | None,
-    retries: int,
+    executor: Executor,
     n_cells: int,
     total_runs: int,
     show_progress: bool = True,
 ) -> None:
-    """Run the tasks not on disk yet, writing each chunk as it finishes; a rich bar shows cells, runs, ETA."""
+    """Run the tasks not on disk yet on ``executor``, writing each chunk as it finishes; a rich bar
+    shows cells, runs, ETA."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     todo = [t for t in tasks if not store.chunk_done(t.dataset, t.variants, t.chunk)]
@@ -174,21 +172,13 @@ def simulate_all(
     ) as bar:
         cells_bar = bar.add_task("cells", total=n_cells, completed=len(cell_ids - set(left)))
         runs_bar = bar.add_task("runs ", total=total_runs, completed=done_runs)
-        if not todo:
-            return
-        executor = make_executor(executor_name, workers, address, retries)
-        try:
-            for task, result in executor.map(todo):
-                for variant, (runs, frames) in result.items():
-                    store.write_chunk(task.dataset, variant, task.chunk, runs, frames)
-                bar.advance(runs_bar, len(task.run_ids))
-                left[task.dataset] -= 1
-                if left[task.dataset] == 0 and task.dataset in cell_ids:
-                    bar.advance(cells_bar, 1)
-        except BaseException:
-            executor.close(abort=True)  # Ctrl-C, SIGTERM or an error: stop the workers now
-            raise
-        executor.close()
+        for task, result in executor.map(todo):
+            for variant, (runs, frames) in result.items():
+                store.write_chunk(task.dataset, variant, task.chunk, runs, frames)
+            bar.advance(runs_bar, len(task.run_ids))
+            left[task.dataset] -= 1
+            if left[task.dataset] == 0 and task.dataset in cell_ids:
+                bar.advance(cells_bar, 1)
 
 
 def dataset_meta(study: Study, ds: Dataset, variant: str) -> DataMeta:
@@ -211,19 +201,14 @@ def _validated(runs: pd.DataFrame, frames: pd.DataFrame, where: str, frame_dt_s:
     return validate_tables(runs, frames, where=where, frame_dt_s=frame_dt_s)
 
 
-RunCalls = Callable[[Callable[..., Any], Sequence[tuple[Any, ...]]], list[Any]]
-"""An executor's ``run_calls``: ``[fn(*args) for args in calls]``, wherever it runs them."""
-
 _TRAIN_DATA: dict[tuple[str, float], Any] = {}
 
 
-def train_step(data_dir: str, mtime_ns: int, config_json: str, fold: int) -> tuple[Any, float, int]:
+def train_step(data_dir: str, mtime_ns: int, config_json: str, fold: int) -> Any:
     """One training task: fold ``fold`` of the cross-validation (:func:`models.evaluation.cv_fold`)
     or, for ``fold`` -1, the final fit on all of the data, of the consolidated training folder
     ``data_dir`` (read by path, cached per process while its ``runs.parquet`` keeps ``mtime_ns``).
-    Every fit seeds itself, so the result is the same in any process and any order. Returns the
-    result, the CPU seconds the task took and the pid of the process that ran it."""
-    cpu0 = time.process_time()
+    Every fit seeds itself, so the result is the same in any process and any order."""
     from models.config import TrainConfig
     from models.evaluation import cv_fold
     from models.tables import load_data_folder
@@ -235,8 +220,7 @@ def train_step(data_dir: str, mtime_ns: int, config_json: str, fold: int) -> tup
         _TRAIN_DATA[key] = load_data_folder(data_dir)
     data = _TRAIN_DATA[key]
     cfg = TrainConfig.model_validate_json(config_json)
-    result = train_model(data, config=cfg) if fold < 0 else cv_fold(data, cfg, fold)
-    return result, time.process_time() - cpu0, os.getpid()
+    return train_model(data, config=cfg) if fold < 0 else cv_fold(data, cfg, fold)
 
 
 def train_all_cached(
@@ -246,22 +230,22 @@ def train_all_cached(
     dataset: tuple[str, str],
     jobs: Sequence[tuple[str, bool]],
     clock: PhaseClock,
-    run_calls: RunCalls | None = None,
+    executor: Executor | None = None,
 ) -> dict[tuple[str, bool], tuple[Any, Path]]:
     """Train every ``(kind, oracle)`` of ``jobs`` on the training set ``dataset`` (id, folder) not
     cached in ``DIR/models`` yet (:func:`train_cached`'s key): every cross-validation fold of every
-    job as one batch of tasks on ``run_calls`` (phase cross-validate), then every final fit as another
-    (phase train). The same models, bytes included, as :func:`train_cached` one by one."""
+    job as one batch of tasks on ``executor`` (phase cross-validate; without one, here), then every
+    final fit as another (phase train). The same models, bytes included, as :func:`train_cached` one
+    by one."""
     from models.artifact import load_model, save_model_folder
     from models.evaluation import assemble_cv
 
-    run = run_calls or (lambda fn, items: [fn(*args) for args in items])
-
     def calls(phase: str, items: list[tuple[Any, ...]]) -> list[Any]:
-        done = run(train_step, items)
-        # tasks that ran in this process are in the clock's own CPU count already
-        clock.add_cpu(phase, sum(cpu for _, cpu, pid in done if pid != os.getpid()))
-        return [result for result, _, _ in done]
+        if executor is None:
+            return [train_step(*args) for args in items]
+        done = executor.run_calls(train_step, items)
+        clock.add_cpu(phase, executor.take_cpu_s())
+        return done
 
     dataset_id, data_dir = dataset
     out: dict[tuple[str, bool], tuple[Any, Path]] = {}
@@ -397,7 +381,9 @@ def evaluate_cell(
                 per_variant["main"] = per_run
                 result["models"][kind] = {
                     "metrics": metrics,
-                    "model_folder": str(folder.relative_to(store.root)),
+                    "model_folder": str(
+                        folder.relative_to(store.root) if folder.is_relative_to(store.root) else folder
+                    ),
                 }
             else:
                 per_variant[variant] = run_table(data, scores, cfg, thr)
@@ -414,6 +400,23 @@ def evaluate_cell(
             result["models"][kind]["wtl"] = wtl
     store.write_cell(cell.id, result)
     return result
+
+
+def evaluate_step(
+    root: str, study: Study, cell: Cell, ds: Dataset, model_folders: dict[str, str]
+) -> tuple[dict[str, list[float]], int]:
+    """One evaluation task: consolidate the cell's chunks, score every variant with every model (read
+    from its folder) on one torch thread, compute the metrics and write the cell's files, ``cell.json``
+    last (:func:`evaluate_cell`). Returns this task's phase totals
+    (:attr:`studies.phases.PhaseClock.totals`) and the pid of the process that ran it."""
+    from models.artifact import load_model
+    from models.training import torch_threads
+
+    models = {kind: (load_model(Path(folder)), Path(folder)) for kind, folder in model_folders.items()}
+    clock = PhaseClock()
+    with torch_threads(1), clock.phase("evaluate"):
+        evaluate_cell(StudyDir(Path(root)), study, cell, ds, models, clock)
+    return clock.totals, os.getpid()
 
 
 def _append_scores(path: Path, scores: pd.DataFrame, kind: str) -> None:
@@ -457,17 +460,15 @@ def check_cell_networks(cells: Sequence[Cell]) -> None:
     """Every cell's network has lane-path pairs of the encounter kinds the cell asks for
     (:func:`cosim.runner.check_encounters`): one clear error before anything is simulated."""
     from cosim.networks import load_network, resolve_network
-    from cosim.paths import conflicting_pairs, enumerate_paths
-    from cosim.runner import check_encounters
+    from cosim.runner import check_encounters, network_pairs
 
-    pairs: dict[tuple[str, float], Any] = {}
+    networks: dict[str, Any] = {}
     for cell in cells:
-        width = cell.config.scenario.vehicle.width_m
-        key = (cell.network, width)
         src = resolve_network(cell.network)
-        if key not in pairs:
-            pairs[key] = conflicting_pairs(enumerate_paths(load_network(src)), contact_m=width)
-        check_encounters(src, pairs[key], cell.config.scenario.encounters)
+        if cell.network not in networks:
+            networks[cell.network] = load_network(src)
+        pairs = network_pairs(networks[cell.network], cell.config.scenario.vehicle.width_m)
+        check_encounters(src, pairs, cell.config.scenario.encounters)
 
 
 def run_study(
@@ -480,7 +481,11 @@ def run_study(
     report: bool = True,
     show_progress: bool = True,
 ) -> Path:
-    """Run a study end to end; returns the study folder. Command-line values override ``execution``."""
+    """Run a study end to end; returns the study folder. Command-line values override ``execution``.
+
+    One executor serves every phase (simulation chunks, folds, final fits, cell evaluations); its
+    workers start, and import what they need, while this process checks the networks and writes the
+    manifest."""
     study = load_study(study_file)
     ex = study.execution
     executor = executor or ex.executor
@@ -491,60 +496,83 @@ def run_study(
     cells = expand_cells(study)
     datasets, train_of = plan_datasets(study, cells)
     executor_factory(executor)  # an unknown name fails here, before anything is simulated
-    check_cell_networks(cells)
-    with store.locked():  # one writer per study folder
-        store.prepare(build_manifest(study, cells, datasets, ex.chunk_runs), resume)
-        t0 = time.perf_counter()
-        clock = PhaseClock(stderr_echo if show_progress else None)
-        pending = [d for d in datasets if not (d.id in train_of and store.cell_done(d.id))]
-        needed_train = {train_of[c.id] for c in cells if not store.cell_done(c.id)}
-        pending = [d for d in pending if not d.id.startswith("train_") or d.id in needed_train]
-        tasks = [t for d in pending for t in chunk_tasks(study, d, ex.chunk_runs)]
-        total_runs = sum(len(t.run_ids) for t in tasks)
-        with clock.phase("simulate", f"{total_runs} runs in {len(tasks)} chunks on {executor}"):
-            simulate_all(
-                store, tasks, executor, workers, address, ex.retries, len(cells), total_runs, show_progress
+    pool = make_executor(executor, workers, address, ex.retries)
+    try:
+        pool.warm()
+        check_cell_networks(cells)
+        with store.locked():  # one writer per study folder
+            store.prepare(build_manifest(study, cells, datasets, ex.chunk_runs), resume)
+            clock = PhaseClock(stderr_echo if show_progress else None)
+            t0 = time.perf_counter()
+            results = _run_phases(
+                store, study, cells, datasets, train_of, pool, executor, clock, show_progress
             )
-        by_id = {d.id: d for d in datasets}
-        trained: dict[str, dict[str, tuple[Any, Path]]] = {}
-        results = []
-        trainer = make_executor(executor, workers, address, ex.retries)  # folds and fits as tasks
-        try:
-            for cell in cells:
-                if store.cell_done(cell.id):
-                    results.append(store.read_cell(cell.id))
-                    continue
-                tid = train_of[cell.id]
-                key = f"{tid}/{cell.config.model.model_dump_json()}"
-                if key not in trained:
-                    trained[key] = _models_for(
-                        store, study, cell, by_id.get(tid), ex.chunk_runs, clock, trainer.run_calls
-                    )
-                with clock.phase("evaluate", f"cell {cell.index + 1}/{len(cells)}: {cell.id}"):
-                    evaluate_cell(store, study, cell, by_id[cell.id], trained[key], clock)
-                results.append(store.read_cell(cell.id))  # the stored form: a resumed summary is identical
-        except BaseException:
-            trainer.close(abort=True)
-            raise
-        trainer.close()
-        kinds = base_config(study).model.kinds
-        store.write_summary(summary_frame(study, results, kinds))
-        manifest = store.read_manifest()
-        manifest["finished_utc"] = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
-        manifest["wall_s_last_session"] = round(time.perf_counter() - t0, 2)
-        from cosim.storage import write_json
-
-        manifest["phases_last_session"] = clock.as_dict()
-        write_json(manifest, store.manifest_path)
-        if report:
-            from studies.report import write_report
-
-            with clock.phase("report"):
-                write_report(root)
-            manifest["phases_last_session"] = clock.as_dict()
+            pool.close()
+            kinds = base_config(study).model.kinds
+            store.write_summary(summary_frame(study, results, kinds))
+            manifest = store.read_manifest()
+            manifest["finished_utc"] = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
             manifest["wall_s_last_session"] = round(time.perf_counter() - t0, 2)
+            from cosim.storage import write_json
+
+            manifest["phases_last_session"] = clock.as_dict()
             write_json(manifest, store.manifest_path)
+            if report:
+                from studies.report import write_report
+
+                with clock.phase("report"):
+                    write_report(root)
+                manifest["phases_last_session"] = clock.as_dict()
+                manifest["wall_s_last_session"] = round(time.perf_counter() - t0, 2)
+                write_json(manifest, store.manifest_path)
+    except BaseException:
+        pool.close(abort=True)  # Ctrl-C, SIGTERM or an error: stop the workers now
+        raise
     return root
+
+
+def _run_phases(
+    store: StudyDir,
+    study: Study,
+    cells: list[Cell],
+    datasets: list[Dataset],
+    train_of: dict[str, str],
+    pool: Executor,
+    executor: str,
+    clock: PhaseClock,
+    show_progress: bool,
+) -> list[dict[str, Any]]:
+    """Simulate what is not on disk, train (cached), evaluate the cells not done, all on ``pool``
+    (the executor named ``executor``); returns every cell's stored result, in cell order."""
+    ex = study.execution
+    pending = [d for d in datasets if not (d.id in train_of and store.cell_done(d.id))]
+    needed_train = {train_of[c.id] for c in cells if not store.cell_done(c.id)}
+    pending = [d for d in pending if not d.id.startswith("train_") or d.id in needed_train]
+    tasks = [t for d in pending for t in chunk_tasks(study, d, ex.chunk_runs)]
+    total_runs = sum(len(t.run_ids) for t in tasks)
+    with clock.phase("simulate", f"{total_runs} runs in {len(tasks)} chunks on {executor}"):
+        simulate_all(store, tasks, pool, len(cells), total_runs, show_progress)
+    clock.add_cpu("simulate", pool.take_cpu_s())
+    by_id = {d.id: d for d in datasets}
+    trained: dict[str, dict[str, tuple[Any, Path]]] = {}
+    todo: list[tuple[Cell, str]] = []
+    for cell in cells:
+        if store.cell_done(cell.id):
+            continue
+        tid = train_of[cell.id]
+        key = f"{tid}/{cell.config.model.model_dump_json()}"
+        if key not in trained:
+            trained[key] = _models_for(store, study, cell, by_id.get(tid), ex.chunk_runs, clock, pool)
+        todo.append((cell, key))
+    calls = [
+        (str(store.root), study, cell, by_id[cell.id], {k: str(f) for k, (_, f) in trained[key].items()})
+        for cell, key in todo
+    ]
+    if calls:
+        with clock.batch("evaluate", f"{len(calls)} cells") as batch:
+            batch.extend(pool.run_calls(evaluate_step, calls))
+        pool.take_cpu_s()  # counted per phase by the batch
+    return [store.read_cell(cell.id) for cell in cells]  # the stored form: a resumed summary is identical
 
 
 def _models_for(
@@ -554,7 +582,7 @@ def _models_for(
     ds: Dataset | None,
     chunk_runs: int,
     clock: PhaseClock,
-    run_calls: RunCalls | None = None,
+    executor: Executor | None = None,
 ) -> dict[str, tuple[Any, Path]]:
     section = cell.config.model
     if ds is None:
@@ -571,6 +599,6 @@ def _models_for(
     jobs = [(kind, False) for kind in section.kinds]
     jobs += [(kind, True) for kind in section.kinds] if section.oracle else []
     folder = str(store.variant_dir(ds.id, "main"))
-    done = train_all_cached(store, section, data, (ds.id, folder), jobs, clock, run_calls)
+    done = train_all_cached(store, section, data, (ds.id, folder), jobs, clock, executor)
     models = {kind: done[(kind, False)] for kind in section.kinds}
     return models

@@ -288,3 +288,21 @@ def test_ttc_needs_the_ego_speed() -> None:
     with pytest.raises(TrainConfigError, match=r"data\.ego_speed"):
         build_config(sets=["model.name=ttc", "data.ego_speed=false"])
     assert not build_config(sets=["model.name=lstm"]).data.ego_speed
+
+
+def test_seeded_is_deterministic_without_loading_inductor() -> None:
+    """Regression: ``torch.use_deterministic_algorithms`` imports ``torch._inductor`` (3 s and more in
+    every training process); ``seeded`` sets the same switch without it, and restores it after."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, torch\n"
+        "from models.training import seeded\n"
+        "with seeded(0):\n"
+        "    assert torch.are_deterministic_algorithms_enabled()\n"
+        "assert not torch.are_deterministic_algorithms_enabled()\n"
+        "assert 'torch._inductor' not in sys.modules\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr

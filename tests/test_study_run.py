@@ -322,3 +322,28 @@ def test_training_tasks_give_the_same_bytes_for_any_worker_count(tmp_path: Path)
     # the workers' CPU is counted (the parent alone does almost none of the simulation)
     assert phases["simulate"]["cpu_s"] > 0.5 * phases["simulate"]["wall_s"]
     assert phases["cross-validate"]["cpu_s"] > 0
+
+
+def test_phase_clock_shares_a_batch_among_the_phases_its_tasks_timed() -> None:
+    """A batch of self-timed tasks: the batch's wall is split in proportion to the tasks' own phase
+    walls; CPU of a task run elsewhere is added, CPU of a task run here is moved out of the batch."""
+    import os
+    import time
+
+    from studies.phases import PhaseClock
+
+    clock = PhaseClock()
+    elsewhere = {"evaluate": [1.0, 1.0], "score": [3.0, 2.5]}
+    here = {"evaluate": [0.0, 0.0], "consolidate": [0.0, 0.1]}
+    with clock.batch("evaluate") as parts:
+        time.sleep(0.1)
+        parts += [(elsewhere, os.getpid() + 1), (here, os.getpid())]
+    d = clock.totals
+    wall = d["evaluate"][0] + d["score"][0] + d.get("consolidate", [0.0])[0]
+    assert 0.09 < wall < 0.5
+    assert d["score"][0] == pytest.approx(0.75 * wall)
+    assert d["evaluate"][0] == pytest.approx(0.25 * wall)
+    assert d["score"][1] == pytest.approx(2.5)
+    assert d["consolidate"] == pytest.approx([0.0, 0.1])
+    # the batch's own CPU (about 0: it slept) plus the remote task's 1.0, less the local 0.1 moved out
+    assert 0.85 < d["evaluate"][1] < 1.0
