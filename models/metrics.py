@@ -192,20 +192,42 @@ def tta_false_alarm_curve(
 ) -> pd.DataFrame:
     """Per threshold: ``threshold, false_alarm_rate, detection_rate, tta_mean_s`` (mean over the
     collision runs of eq. 15's TTA, a missed collision counting 0 s, the accident-anticipation
-    convention of scoring late and missing alike)."""
-    rows = []
-    for t in thresholds:
-        per_run = run_level(curves, runs, frame_dt_s, float(t))
-        col, neg = per_run[per_run["collision"]], per_run[~per_run["collision"]]
-        rows.append(
-            {
-                "threshold": float(t),
-                "false_alarm_rate": float(neg["alarm"].mean()) if len(neg) else math.nan,
-                "detection_rate": float(col["alarm"].mean()) if len(col) else math.nan,
-                "tta_mean_s": float(col["tta_s"].fillna(0.0).mean()) if len(col) else math.nan,
-            }
-        )
-    return pd.DataFrame(rows)
+    convention of scoring late and missing alike). The same figures as :func:`run_level` at each
+    threshold, from one pass over the runs: a run's first frame at or above ``t`` is where its running
+    maximum first reaches ``t``, found for every threshold at once by a sorted search."""
+    thr = np.asarray(thresholds, dtype=np.float64)
+    collision_of = dict(zip(runs["run_id"], runs["collision"].astype(bool), strict=True))
+    cf_of = dict(zip(runs["run_id"], runs["collision_frame"].astype(np.int64), strict=True))
+    alarms: list[np.ndarray] = []
+    is_col: list[bool] = []
+    ttas: list[np.ndarray] = []
+    for run_id, g in curves.groupby("run_id", sort=True):
+        frames = g["frame"].to_numpy()
+        prob = g["probability"].to_numpy(dtype=np.float64)
+        peak = np.maximum.accumulate(np.where(np.isnan(prob), -np.inf, prob))  # NaN never crosses
+        alarms.append(peak[-1] >= thr)
+        collision, cf = bool(collision_of[run_id]), int(cf_of[run_id])
+        is_col.append(collision)
+        if not collision:
+            continue
+        tta = np.zeros(len(thr))  # a missed collision counts 0 s
+        n = int(np.count_nonzero(frames <= cf)) if cf >= 0 else 0
+        if n:
+            first = np.searchsorted(peak[:n], thr, side="left")
+            hit = first < n
+            tta[hit] = (cf - frames[first[hit]]) * frame_dt_s
+        ttas.append(tta)
+    alarm = np.array(alarms, dtype=bool).reshape(len(alarms), len(thr))
+    col = np.array(is_col, dtype=bool)
+    nan = np.full(len(thr), math.nan)
+    return pd.DataFrame(
+        {
+            "threshold": thr,
+            "false_alarm_rate": alarm[~col].mean(axis=0) if (~col).any() else nan,
+            "detection_rate": alarm[col].mean(axis=0) if col.any() else nan,
+            "tta_mean_s": np.array(ttas).mean(axis=0) if ttas else nan,
+        }
+    )
 
 
 def threshold_for_false_alarm(scores: pd.DataFrame, target: float) -> float:

@@ -150,6 +150,18 @@ def _warm() -> None:
     import studies.perception  # noqa: F401
 
 
+def warm_models() -> None:
+    """Import what a training, cross-validation or evaluation task needs (torch, scikit-learn, the
+    models package): submitted after the last simulation chunk (:meth:`LocalExecutor.map`'s
+    ``then``), so a worker does it while the others finish their chunks, not at the first fold."""
+    import sklearn.model_selection  # noqa: F401
+    import torch._dynamo  # noqa: F401  (imported by the first optimizer, 3 s)
+
+    import models.artifact
+    import models.evaluation  # noqa: F401
+    import studies.evaluate  # noqa: F401
+
+
 class _CpuCount:
     """CPU seconds that finished tasks spent in processes other than this one: the study's
     :class:`~studies.phases.PhaseClock` sees them only through this count, because the workers live
@@ -173,7 +185,9 @@ class _CpuCount:
 class Executor(Protocol):
     """Runs tasks and yields ``(task, result)`` in completion order."""
 
-    def map(self, tasks: Sequence[SimTask]) -> Iterator[tuple[SimTask, TaskResult]]: ...
+    def map(
+        self, tasks: Sequence[SimTask], then: Callable[[], None] | None = None
+    ) -> Iterator[tuple[SimTask, TaskResult]]: ...
 
     def close(self, abort: bool = False) -> None: ...
 
@@ -204,7 +218,12 @@ class LocalExecutor(_CpuCount):
             for _ in range(self.workers):
                 self.pool.submit(_warm)
 
-    def map(self, tasks: Sequence[SimTask]) -> Iterator[tuple[SimTask, TaskResult]]:
+    def map(
+        self, tasks: Sequence[SimTask], then: Callable[[], None] | None = None
+    ) -> Iterator[tuple[SimTask, TaskResult]]:
+        """Run ``tasks`` (at most two queued per worker), yielding ``(task, result)`` as they finish.
+        ``then`` (a warm-up for what :meth:`run_calls` runs next) goes to every worker once the last
+        task is queued: workers that run out of chunks do it while the others finish theirs."""
         if self.pool is None:
             self.pool = process_pool(self.workers)
         pending: dict[Future[Timed], SimTask] = {}
@@ -213,6 +232,9 @@ class LocalExecutor(_CpuCount):
             while queue and len(pending) < 2 * self.workers:
                 task = queue.pop(0)
                 pending[self.pool.submit(_guarded, task)] = task
+                if not queue and then is not None and self.workers > 1:  # one worker: calls run here
+                    for _ in range(self.workers):
+                        self.pool.submit(then)
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:
                 yield pending.pop(fut), self._unwrap(fut.result())
@@ -262,7 +284,11 @@ class RayExecutor(_CpuCount):
         self.retries = retries
         self.remote = ray.remote(num_cpus=1, max_retries=retries, retry_exceptions=False)(_ray_call)
 
-    def map(self, tasks: Sequence[SimTask]) -> Iterator[tuple[SimTask, TaskResult]]:
+    def map(
+        self, tasks: Sequence[SimTask], then: Callable[[], None] | None = None
+    ) -> Iterator[tuple[SimTask, TaskResult]]:
+        """Ray tasks for ``tasks``, yielded as they finish (``then`` is not used: Ray places each
+        task on any worker, so a warm-up cannot be aimed)."""
         refs = {self.remote.remote(execute_task, (t,)): t for t in tasks}
         remaining = list(refs)
         while remaining:

@@ -23,7 +23,7 @@ from typing import Any
 import pandas as pd
 
 from core.tables import DataMeta
-from studies.executors import Executor, SimTask, executor_factory, make_executor
+from studies.executors import Executor, SimTask, executor_factory, make_executor, warm_models
 from studies.phases import PhaseClock, stderr_echo
 from studies.schema import TRAIN_RUN_ID_BASE, CellConfig, Study, load_study
 from studies.storage import StudyDir
@@ -172,7 +172,7 @@ def simulate_all(
     ) as bar:
         cells_bar = bar.add_task("cells", total=n_cells, completed=len(cell_ids - set(left)))
         runs_bar = bar.add_task("runs ", total=total_runs, completed=done_runs)
-        for task, result in executor.map(todo):
+        for task, result in executor.map(todo, then=warm_models):
             for variant, (runs, frames) in result.items():
                 store.write_chunk(task.dataset, variant, task.chunk, runs, frames)
             bar.advance(runs_bar, len(task.run_ids))

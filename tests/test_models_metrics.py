@@ -174,3 +174,29 @@ def test_anticipation_metrics_without_runs_are_nan() -> None:
     m = anticipation_metrics(curves.iloc[:0], runs, 0.1, threshold=0.4)
     assert m["op_threshold"] == 0.4
     assert all(math.isnan(v) for k, v in m.items() if k != "op_threshold")
+
+
+def test_tta_false_alarm_curve_equals_run_level_at_every_threshold() -> None:
+    """The one-pass curve gives exactly what :func:`run_level` gives threshold by threshold, on random
+    curves with NaN scores, collisions without a collision frame and runs that never cross."""
+    from models.metrics import TTA_FA_THRESHOLDS, run_level, tta_false_alarm_curve
+
+    rng = np.random.default_rng(3)
+    rows, runs = [], []
+    for run_id in range(40):
+        n = int(rng.integers(1, 30))
+        first = int(rng.integers(0, 5))
+        prob = rng.random(n) * rng.random()
+        prob[rng.random(n) < 0.1] = np.nan
+        rows += [{"run_id": run_id, "frame": first + k, "probability": p} for k, p in enumerate(prob)]
+        collision = bool(rng.random() < 0.5)
+        cf = int(first + rng.integers(-2, n + 2)) if collision and rng.random() < 0.9 else -1
+        runs.append({"run_id": run_id, "collision": collision, "collision_frame": cf})
+    curves, runs_df = pd.DataFrame(rows), pd.DataFrame(runs)
+    curve = tta_false_alarm_curve(curves, runs_df, 0.1)
+    for t, got in zip(TTA_FA_THRESHOLDS, curve.itertuples(), strict=True):
+        per_run = run_level(curves, runs_df, 0.1, float(t))
+        col, neg = per_run[per_run["collision"]], per_run[~per_run["collision"]]
+        assert got.false_alarm_rate == float(neg["alarm"].mean())
+        assert got.detection_rate == float(col["alarm"].mean())
+        assert got.tta_mean_s == pytest.approx(float(col["tta_s"].fillna(0.0).mean()), abs=1e-12)
