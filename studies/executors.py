@@ -16,6 +16,7 @@ import traceback
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, wait
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Protocol
 
 from core.errors import ConfigError
@@ -42,6 +43,10 @@ class SimTask:
     run_ids: tuple[int, ...]
     variants: tuple[str, ...]
     perception: str
+    out_root: str | None = None
+    """A study folder on a file system this task's process shares: the task writes its chunk there
+    (:meth:`studies.storage.StudyDir.write_chunk`) and sends back nothing, so frame tables never
+    travel between processes. None: the tables come back as the result (Ray on a cluster)."""
 
 
 TaskResult = dict[str, tuple[list[dict[str, Any]], list[dict[str, Any]]]]
@@ -113,9 +118,17 @@ def execute_task(task: SimTask) -> TaskResult:
 
     perceive = perception(task.perception)
     variants = {variant: variant_config(task.config, variant) for variant in task.variants}
-    return perceive(
+    result = perceive(
         PerceptionContext(task.config, variants, task.seed, task.run_ids, _Simulator(task.network, task.seed))
     )
+    if task.out_root is None:
+        return result
+    from studies.storage import StudyDir
+
+    store = StudyDir(Path(task.out_root))
+    for variant, (runs, frames) in result.items():
+        store.write_chunk(task.dataset, variant, task.chunk, runs, frames)
+    return {}
 
 
 Timed = tuple[Any, float, int]
@@ -197,6 +210,11 @@ class Executor(Protocol):
 
     def warm(self) -> None: ...
 
+    @property
+    def shares_files(self) -> bool:
+        """Whether tasks run where this process's files are (then they write their own outputs)."""
+        ...
+
 
 class LocalExecutor(_CpuCount):
     """``workers`` spawned processes, each with one compute thread (:func:`core.pool.process_pool`).
@@ -209,6 +227,11 @@ class LocalExecutor(_CpuCount):
         super().__init__()
         self.workers = workers
         self.pool: Pool | None = None
+
+    @property
+    def shares_files(self) -> bool:
+        """Always: the workers are processes on this machine."""
+        return True
 
     def warm(self) -> None:
         """Start the workers now, each importing what a simulation task needs (:func:`_warm`), without
@@ -269,6 +292,7 @@ class RayExecutor(_CpuCount):
             raise ConfigError("--executor ray needs the 'ray' package (pip install 'ray[default]')") from None
         super().__init__()
         self.ray = ray
+        self.address = address
         self.started = False
         if not ray.is_initialized():
             kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
@@ -299,6 +323,11 @@ class RayExecutor(_CpuCount):
     def run_calls(self, fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]]) -> list[Any]:
         """``[fn(*args) for args in calls]`` as Ray tasks (one CPU each), in order of ``calls``."""
         return [self._unwrap(r) for r in self.ray.get([self.remote.remote(fn, args) for args in calls])]
+
+    @property
+    def shares_files(self) -> bool:
+        """Only for the local Ray this executor starts; a cluster's nodes may not see this folder."""
+        return self.address is None
 
     def warm(self) -> None:
         """Nothing: Ray starts its workers itself."""

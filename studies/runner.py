@@ -10,6 +10,7 @@ and evaluated; ``cell.json`` marks it done. ``--resume`` skips whatever is alrea
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 import hashlib
 import logging
@@ -152,11 +153,14 @@ def simulate_all(
     total_runs: int,
     show_progress: bool = True,
 ) -> None:
-    """Run the tasks not on disk yet on ``executor``, writing each chunk as it finishes; a rich bar
-    shows cells, runs, ETA."""
+    """Run the tasks not on disk yet on ``executor``; each chunk is written as it finishes (by the
+    task itself where the executor shares this file system, else here); a rich bar shows cells,
+    runs, ETA."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     todo = [t for t in tasks if not store.chunk_done(t.dataset, t.variants, t.chunk)]
+    if executor.shares_files:  # the workers write their chunks: no frame table crosses processes
+        todo = [dataclasses.replace(t, out_root=str(store.root)) for t in todo]
     left: dict[str, int] = {}
     for t in todo:
         left[t.dataset] = left.get(t.dataset, 0) + 1
