@@ -288,8 +288,9 @@ def test_phase_clock_times_nested_phases_exclusively() -> None:
 
 
 def test_training_tasks_give_the_same_bytes_for_any_worker_count(tmp_path: Path) -> None:
-    """Folds, kinds and oracles train as tasks on the executor: --workers 1 and --workers 2 give the
-    same summary.csv, Table I and k-fold files, byte for byte."""
+    """Folds, kinds and oracles train, and cells are scored and evaluated, as tasks on the executor
+    (chunks written by the workers): --workers 1 and --workers 2 give the same summary.csv, Table I,
+    k-fold files, chunk files and scores, byte for byte."""
     text = TINY.format(perception="los").replace(
         "model: {kinds: [lstm], train_runs: 12,",
         "model: {kinds: [lstm, ttc], train_runs: 12, cv_folds: 2, oracle: true,",
@@ -305,8 +306,10 @@ def test_training_tasks_give_the_same_bytes_for_any_worker_count(tmp_path: Path)
         )
         outs[workers] = out
     kfold = sorted(str(p.relative_to(outs[1])) for p in (outs[1] / "models").glob("*/cv_*.csv"))
-    names = ["summary.csv", "table_i.csv", *kfold]
-    assert len(names) > 2 + 4
+    chunks = sorted(str(p.relative_to(outs[1])) for p in outs[1].rglob("chunks/*.parquet"))
+    scores = sorted(str(p.relative_to(outs[1])) for p in outs[1].rglob("scores.parquet"))
+    names = ["summary.csv", "table_i.csv", *kfold, *chunks, *scores]
+    assert len(kfold) > 4 and len(chunks) > 4 and scores
     for name in names:
         assert (outs[1] / name).read_bytes() == (outs[2] / name).read_bytes(), name
     phases = json.loads((outs[2] / "manifest.json").read_text())["phases_last_session"]
