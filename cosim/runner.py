@@ -117,6 +117,19 @@ def network_pairs(network: Network, contact_m: float) -> list[PathPair]:
     return _PAIRS[key]
 
 
+def derived_pairs() -> dict[tuple[str, int, float], list[PathPair]]:
+    """The pairs this process has derived (:func:`network_pairs`'s cache, by key): a study's parent
+    hands them to its local workers (:func:`seed_pairs`) so no worker derives them again."""
+    return dict(_PAIRS)
+
+
+def seed_pairs(derived: dict[tuple[str, int, float], list[PathPair]]) -> None:
+    """Fill :func:`network_pairs`'s cache with pairs another process on this machine derived
+    (:func:`derived_pairs`); the key holds the ``.net.xml`` path and modification time, so a rebuilt
+    network is derived anew."""
+    _PAIRS.update(derived)
+
+
 def check_encounters(src: NetworkSource, pairs: Sequence[PathPair], encounters: Sequence[str]) -> None:
     """A network must give lane-path pairs of the encounter kinds a run draws; else one clear
     :class:`NetworkError` before any run (every run would fail to plan)."""

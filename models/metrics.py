@@ -12,6 +12,8 @@ stops at the collision frame. Decisions are ``probability >= threshold``.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -73,10 +75,19 @@ def expected_calibration_error(y_true: np.ndarray, prob: np.ndarray, n_bins: int
     return float((gap * full["n"]).sum() / full["n"].sum())
 
 
+def crossing_index(prob: np.ndarray, thresholds: np.ndarray) -> np.ndarray:
+    """For each of ``thresholds`` (T,), the index of the first ``prob >= t`` in ``prob`` (N,), ``N``
+    when there is none (NaN never reaches): where the running maximum first reaches ``t``, one sorted
+    search for every threshold."""
+    p = np.asarray(prob, dtype=np.float64)
+    peak = np.maximum.accumulate(np.where(np.isnan(p), -np.inf, p))
+    return np.searchsorted(peak, np.asarray(thresholds, dtype=np.float64), side="left")
+
+
 def first_crossing(frames: np.ndarray, prob: np.ndarray, threshold: float = 0.5) -> int | None:
     """First frame with ``prob >= threshold`` (frames ascending), or ``None``."""
-    hits = np.flatnonzero(np.asarray(prob) >= threshold)
-    return int(frames[hits[0]]) if len(hits) else None
+    i = int(crossing_index(prob, np.array([threshold]))[0])
+    return int(frames[i]) if i < len(frames) else None
 
 
 def time_to_accident(
@@ -114,6 +125,30 @@ def run_curves(scores: pd.DataFrame, runs: pd.DataFrame, min_prefix: int = 2) ->
     return curve[keep].sort_values(["run_id", "frame"]).reset_index(drop=True)
 
 
+def _crossings(
+    curves: pd.DataFrame, runs: pd.DataFrame, frame_dt_s: float, thresholds: np.ndarray
+) -> Iterator[tuple[Any, np.ndarray, np.ndarray, bool, np.ndarray, np.ndarray]]:
+    """Per run (ascending id): ``run_id, frames, prob, collision``, the first frame at or above each
+    threshold (T,) (-1 when never) and eq. (15)'s TTA at each (T,) seconds (NaN when missed, for a
+    non-collision run and for a collision without a frame). The one first-crossing rule of
+    :func:`run_level` and :func:`tta_false_alarm_curve`."""
+    thr = np.asarray(thresholds, dtype=np.float64)
+    collision_of = dict(zip(runs["run_id"], runs["collision"].astype(bool), strict=True))
+    cf_of = dict(zip(runs["run_id"], runs["collision_frame"].astype(np.int64), strict=True))
+    for run_id, g in curves.groupby("run_id", sort=True):
+        frames = g["frame"].to_numpy()
+        prob = g["probability"].to_numpy(dtype=np.float64)
+        idx = crossing_index(prob, thr)
+        hit = idx < len(frames)
+        f_first = np.where(hit, frames[np.minimum(idx, len(frames) - 1)], -1).astype(np.int64)
+        collision, cf = bool(collision_of[run_id]), int(cf_of[run_id])
+        tta = np.full(len(thr), math.nan)
+        if collision and cf >= 0:
+            warned = hit & (f_first <= cf)  # eq. (15) counts frames up to the collision only
+            tta[warned] = (cf - f_first[warned]) * frame_dt_s
+        yield run_id, frames, prob, collision, f_first, tta
+
+
 def run_level(
     curves: pd.DataFrame, runs: pd.DataFrame, frame_dt_s: float, threshold: float = 0.5
 ) -> pd.DataFrame:
@@ -121,28 +156,18 @@ def run_level(
     decision positive), ``stable_frame``, ``stabilization_s`` (from the curve's first frame),
     ``final_decision``. Seconds are frames times ``frame_dt_s``, the data's frame period
     (:attr:`models.tables.DataFolder.frame_dt_s`)."""
-    collision_of = dict(zip(runs["run_id"], runs["collision"].astype(bool), strict=True))
-    cf_of = dict(zip(runs["run_id"], runs["collision_frame"].astype(np.int64), strict=True))
     rows = []
-    for run_id, g in curves.groupby("run_id", sort=True):
-        frames = g["frame"].to_numpy()
-        prob = g["probability"].to_numpy()
-        collision = bool(collision_of[run_id])
-        cf = int(cf_of[run_id])
-        f_first = first_crossing(frames, prob, threshold)
-        tta = (
-            time_to_accident(frames, prob, cf, frame_dt_s, threshold)
-            if collision and cf >= 0
-            else float("nan")
-        )
+    for run_id, frames, prob, collision, f_first, tta in _crossings(
+        curves, runs, frame_dt_s, np.array([threshold])
+    ):
         stable = stabilization_frame(frames, prob, threshold)
         rows.append(
             {
                 "run_id": run_id,
                 "collision": collision,
-                "f_first": -1 if f_first is None else f_first,
-                "tta_s": tta,
-                "alarm": f_first is not None,
+                "f_first": int(f_first[0]),
+                "tta_s": float(tta[0]),
+                "alarm": bool(f_first[0] >= 0),
                 "stable_frame": stable,
                 "stabilization_s": (stable - int(frames[0])) * frame_dt_s,
                 "final_decision": bool(prob[-1] >= threshold),
@@ -192,31 +217,15 @@ def tta_false_alarm_curve(
 ) -> pd.DataFrame:
     """Per threshold: ``threshold, false_alarm_rate, detection_rate, tta_mean_s`` (mean over the
     collision runs of eq. 15's TTA, a missed collision counting 0 s, the accident-anticipation
-    convention of scoring late and missing alike). The same figures as :func:`run_level` at each
-    threshold, from one pass over the runs: a run's first frame at or above ``t`` is where its running
-    maximum first reaches ``t``, found for every threshold at once by a sorted search."""
+    convention of scoring late and missing alike): :func:`run_level`'s figures at every threshold,
+    from one pass over the runs (:func:`_crossings`)."""
     thr = np.asarray(thresholds, dtype=np.float64)
-    collision_of = dict(zip(runs["run_id"], runs["collision"].astype(bool), strict=True))
-    cf_of = dict(zip(runs["run_id"], runs["collision_frame"].astype(np.int64), strict=True))
-    alarms: list[np.ndarray] = []
-    is_col: list[bool] = []
-    ttas: list[np.ndarray] = []
-    for run_id, g in curves.groupby("run_id", sort=True):
-        frames = g["frame"].to_numpy()
-        prob = g["probability"].to_numpy(dtype=np.float64)
-        peak = np.maximum.accumulate(np.where(np.isnan(prob), -np.inf, prob))  # NaN never crosses
-        alarms.append(peak[-1] >= thr)
-        collision, cf = bool(collision_of[run_id]), int(cf_of[run_id])
+    alarms, is_col, ttas = [], [], []
+    for _, _, _, collision, f_first, tta in _crossings(curves, runs, frame_dt_s, thr):
+        alarms.append(f_first >= 0)
         is_col.append(collision)
-        if not collision:
-            continue
-        tta = np.zeros(len(thr))  # a missed collision counts 0 s
-        n = int(np.count_nonzero(frames <= cf)) if cf >= 0 else 0
-        if n:
-            first = np.searchsorted(peak[:n], thr, side="left")
-            hit = first < n
-            tta[hit] = (cf - frames[first[hit]]) * frame_dt_s
-        ttas.append(tta)
+        if collision:
+            ttas.append(np.nan_to_num(tta, nan=0.0))
     alarm = np.array(alarms, dtype=bool).reshape(len(alarms), len(thr))
     col = np.array(is_col, dtype=bool)
     nan = np.full(len(thr), math.nan)

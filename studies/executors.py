@@ -155,12 +155,15 @@ def _guarded(task: SimTask) -> Timed:
         raise RuntimeError(traceback.format_exc()) from None
 
 
-def _warm() -> None:
+def _warm(pairs: dict[Any, Any]) -> None:
     """Import what a simulation task needs (numpy, pandas, shapely, numba, the sensor kernels, the
-    co-simulation loop): a worker does this once, while the parent still prepares the study."""
-    import cosim.runner  # noqa: F401
+    co-simulation loop) and take the network pairs the parent derived (:func:`cosim.runner.seed_pairs`):
+    every worker does this once, as it starts, while the parent writes the manifest."""
+    import cosim.runner
     import sensors.pipeline  # noqa: F401
     import studies.perception  # noqa: F401
+
+    cosim.runner.seed_pairs(pairs)
 
 
 def warm_models() -> None:
@@ -208,7 +211,7 @@ class Executor(Protocol):
 
     def take_cpu_s(self) -> float: ...
 
-    def warm(self) -> None: ...
+    def warm(self, pairs: dict[Any, Any]) -> None: ...
 
     @property
     def shares_files(self) -> bool:
@@ -233,13 +236,13 @@ class LocalExecutor(_CpuCount):
         """Always: the workers are processes on this machine."""
         return True
 
-    def warm(self) -> None:
-        """Start the workers now, each importing what a simulation task needs (:func:`_warm`), without
-        waiting for them."""
+    def warm(self, pairs: dict[Any, Any]) -> None:
+        """Start the workers now, each importing what a simulation task needs and taking ``pairs``
+        (:func:`_warm`, the pool's initializer), without waiting for them."""
         if self.pool is None:
-            self.pool = process_pool(self.workers)
-            for _ in range(self.workers):
-                self.pool.submit(_warm)
+            self.pool = process_pool(self.workers, initializer=_warm, initargs=(pairs,))
+            for _ in range(self.workers):  # a spawning pool starts a worker per task it cannot place
+                self.pool.submit(os.getpid)
 
     def map(
         self, tasks: Sequence[SimTask], then: Callable[[], None] | None = None
@@ -329,8 +332,9 @@ class RayExecutor(_CpuCount):
         """Only for the local Ray this executor starts; a cluster's nodes may not see this folder."""
         return self.address is None
 
-    def warm(self) -> None:
-        """Nothing: Ray starts its workers itself."""
+    def warm(self, pairs: dict[Any, Any]) -> None:
+        """Nothing: Ray starts its workers itself, and each derives the pairs (a cluster's nodes may
+        hold the networks at other paths)."""
 
     def close(self, abort: bool = False) -> None:
         """Shut down the Ray this executor started (``abort`` changes nothing: Ray cancels its own)."""

@@ -460,11 +460,12 @@ def summary_frame(study: Study, results: list[dict[str, Any]], kinds: tuple[str,
     return pd.DataFrame(rows)
 
 
-def check_cell_networks(cells: Sequence[Cell]) -> None:
+def check_cell_networks(cells: Sequence[Cell]) -> dict[Any, Any]:
     """Every cell's network has lane-path pairs of the encounter kinds the cell asks for
-    (:func:`cosim.runner.check_encounters`): one clear error before anything is simulated."""
+    (:func:`cosim.runner.check_encounters`): one clear error before anything is simulated. Returns
+    the pairs derived (:func:`cosim.runner.derived_pairs`), for the local workers."""
     from cosim.networks import load_network, resolve_network
-    from cosim.runner import check_encounters, network_pairs
+    from cosim.runner import check_encounters, derived_pairs, network_pairs
 
     networks: dict[str, Any] = {}
     for cell in cells:
@@ -473,6 +474,7 @@ def check_cell_networks(cells: Sequence[Cell]) -> None:
             networks[cell.network] = load_network(src)
         pairs = network_pairs(networks[cell.network], cell.config.scenario.vehicle.width_m)
         check_encounters(src, pairs, cell.config.scenario.encounters)
+    return derived_pairs()
 
 
 def run_study(
@@ -487,8 +489,9 @@ def run_study(
 ) -> Path:
     """Run a study end to end; returns the study folder. Command-line values override ``execution``.
 
-    One executor serves every phase (simulation chunks, folds, final fits, cell evaluations); its
-    workers start, and import what they need, while this process checks the networks and writes the
+    Every check of the input (study, executor name, output folder, networks) comes before any worker
+    starts. One executor then serves every phase (simulation chunks, folds, final fits, cell
+    evaluations); its workers start, and import what they need, while this process writes the
     manifest."""
     study = load_study(study_file)
     ex = study.execution
@@ -500,12 +503,14 @@ def run_study(
     cells = expand_cells(study)
     datasets, train_of = plan_datasets(study, cells)
     executor_factory(executor)  # an unknown name fails here, before anything is simulated
-    pool = make_executor(executor, workers, address, ex.retries)
-    try:
-        pool.warm()
-        check_cell_networks(cells)
-        with store.locked():  # one writer per study folder
-            store.prepare(build_manifest(study, cells, datasets, ex.chunk_runs), resume)
+    manifest = build_manifest(study, cells, datasets, ex.chunk_runs)
+    pairs = check_cell_networks(cells)
+    with store.locked():  # one writer per study folder
+        store.check(manifest, resume)
+        pool = make_executor(executor, workers, address, ex.retries)
+        try:
+            pool.warm(pairs)
+            store.prepare(manifest, resume)
             clock = PhaseClock(stderr_echo if show_progress else None)
             t0 = time.perf_counter()
             results = _run_phases(
@@ -529,9 +534,9 @@ def run_study(
                 manifest["phases_last_session"] = clock.as_dict()
                 manifest["wall_s_last_session"] = round(time.perf_counter() - t0, 2)
                 write_json(manifest, store.manifest_path)
-    except BaseException:
-        pool.close(abort=True)  # Ctrl-C, SIGTERM or an error: stop the workers now
-        raise
+        except BaseException:
+            pool.close(abort=True)  # Ctrl-C, SIGTERM or an error: stop the workers now
+            raise
     return root
 
 

@@ -150,7 +150,16 @@ class StudyDir:
         write_json(result, self.dataset_dir(cell_id) / "cell.json")
 
     def prepare(self, manifest: dict[str, Any], resume: bool) -> None:
-        """Create the folder or check that ``--resume`` continues the same study."""
+        """Create the folder or check that ``--resume`` continues the same study (:meth:`check`), then
+        write ``manifest``."""
+        manifest = self.check(manifest, resume)
+        self.root.mkdir(parents=True, exist_ok=True)
+        write_json(manifest, self.manifest_path)
+
+    def check(self, manifest: dict[str, Any], resume: bool) -> dict[str, Any]:
+        """Refuse (:class:`ConfigError`) a folder that holds another study, or this one without
+        ``--resume``, or other files; writes nothing. Returns the manifest to write (a resumed study
+        keeps its start time)."""
         if self.manifest_path.is_file():
             old = read_json_object(self.manifest_path, ())
             if not resume:
@@ -165,8 +174,7 @@ class StudyDir:
             manifest = {**manifest, "started_utc": old.get("started_utc", manifest.get("started_utc"))}
         elif self.root.exists() and any(p.name != LOCK_FILE for p in self.root.iterdir()):
             raise ConfigError(f"{self.root}: folder is not empty and holds no manifest.json")
-        self.root.mkdir(parents=True, exist_ok=True)
-        write_json(manifest, self.manifest_path)
+        return manifest
 
     def read_manifest(self) -> dict[str, Any]:
         if not self.manifest_path.is_file():

@@ -176,9 +176,11 @@ def test_anticipation_metrics_without_runs_are_nan() -> None:
     assert all(math.isnan(v) for k, v in m.items() if k != "op_threshold")
 
 
-def test_tta_false_alarm_curve_equals_run_level_at_every_threshold() -> None:
-    """The one-pass curve gives exactly what :func:`run_level` gives threshold by threshold, on random
-    curves with NaN scores, collisions without a collision frame and runs that never cross."""
+def test_run_level_and_the_curve_equal_a_brute_force_scan_at_every_threshold() -> None:
+    """:func:`run_level` and the one-pass curve (both on one running-maximum search) give what a
+    frame-by-frame scan gives, threshold by threshold, on random curves with NaN scores, collisions
+    without a collision frame, collision frames before or after the curve ends, scores equal to a
+    threshold, and runs that never cross."""
     from models.metrics import TTA_FA_THRESHOLDS, run_level, tta_false_alarm_curve
 
     rng = np.random.default_rng(3)
@@ -187,16 +189,33 @@ def test_tta_false_alarm_curve_equals_run_level_at_every_threshold() -> None:
         n = int(rng.integers(1, 30))
         first = int(rng.integers(0, 5))
         prob = rng.random(n) * rng.random()
+        exact = rng.random(n) < 0.3  # a score equal to a threshold reaches it
+        prob[exact] = rng.choice(TTA_FA_THRESHOLDS, int(exact.sum()))
         prob[rng.random(n) < 0.1] = np.nan
         rows += [{"run_id": run_id, "frame": first + k, "probability": p} for k, p in enumerate(prob)]
         collision = bool(rng.random() < 0.5)
         cf = int(first + rng.integers(-2, n + 2)) if collision and rng.random() < 0.9 else -1
         runs.append({"run_id": run_id, "collision": collision, "collision_frame": cf})
     curves, runs_df = pd.DataFrame(rows), pd.DataFrame(runs)
+
+    def scan(t: float) -> list[tuple[int, float]]:
+        out = []
+        for r in runs:
+            g = curves[curves["run_id"] == r["run_id"]]
+            first = next((int(f) for f, p in zip(g["frame"], g["probability"], strict=True) if p >= t), -1)
+            warned = r["collision"] and r["collision_frame"] >= 0 and 0 <= first <= r["collision_frame"]
+            out.append((first, (r["collision_frame"] - first) * 0.1 if warned else math.nan))
+        return out
+
     curve = tta_false_alarm_curve(curves, runs_df, 0.1)
+    col = runs_df["collision"].to_numpy()
     for t, got in zip(TTA_FA_THRESHOLDS, curve.itertuples(), strict=True):
+        ref = scan(float(t))
         per_run = run_level(curves, runs_df, 0.1, float(t))
-        col, neg = per_run[per_run["collision"]], per_run[~per_run["collision"]]
-        assert got.false_alarm_rate == float(neg["alarm"].mean())
-        assert got.detection_rate == float(col["alarm"].mean())
-        assert got.tta_mean_s == pytest.approx(float(col["tta_s"].fillna(0.0).mean()), abs=1e-12)
+        assert per_run["f_first"].tolist() == [f for f, _ in ref]
+        np.testing.assert_allclose(per_run["tta_s"], [x for _, x in ref], atol=1e-12)
+        alarm = np.array([f >= 0 for f, _ in ref])
+        tta = np.nan_to_num(np.array([x for _, x in ref]), nan=0.0)
+        assert got.false_alarm_rate == float(alarm[~col].mean())
+        assert got.detection_rate == float(alarm[col].mean())
+        assert got.tta_mean_s == pytest.approx(float(tta[col].mean()), abs=1e-12)

@@ -206,6 +206,26 @@ def test_resume_with_another_study_is_refused(
     assert "different study" in capsys.readouterr().err
 
 
+def test_a_refused_folder_starts_no_worker(
+    local_run: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Regression: the output folder was checked after the workers had been started."""
+    import studies.runner
+
+    started: list[str] = []
+    monkeypatch.setattr(studies.runner, "make_executor", lambda *a: started.append("pool"))
+    study = local_run.parent / "tiny.yaml"
+    assert main(["study", "run", str(study), "--out", str(local_run), "--no-progress"]) == 2
+    assert "already holds a study" in capsys.readouterr().err
+    stray = tmp_path / "stray"
+    stray.mkdir()
+    (stray / "notes.txt").write_text("mine")
+    assert main(["study", "run", str(study), "--out", str(stray), "--no-progress"]) == 2
+    assert "not empty" in capsys.readouterr().err
+    assert started == []
+    assert not (stray / "manifest.json").exists() and (stray / "notes.txt").read_text() == "mine"
+
+
 ORACLE = """\
 name: oracle
 seed: 4
@@ -350,3 +370,23 @@ def test_phase_clock_shares_a_batch_among_the_phases_its_tasks_timed() -> None:
     assert d["consolidate"] == pytest.approx([0.0, 0.1])
     # the batch's own CPU (about 0: it slept) plus the remote task's 1.0, less the local 0.1 moved out
     assert 0.85 < d["evaluate"][1] < 1.0
+
+
+def test_local_workers_start_with_the_pairs_the_parent_derived() -> None:
+    """``check_cell_networks`` derives each network's path pairs in the parent; the local workers take
+    them as they start (the pool's initializer), so none derives them again."""
+    from cosim.networks import load_network, resolve_network
+    from cosim.runner import derived_pairs, network_pairs
+    from studies.executors import LocalExecutor
+
+    network_pairs(load_network(resolve_network("tjunction")), 0.192)
+    pairs = derived_pairs()
+    pool = LocalExecutor(2)
+    try:
+        pool.warm(pairs)
+        seen = pool.run_calls(derived_pairs, [(), ()])
+    finally:
+        pool.close()
+    assert all(set(s) == set(pairs) for s in seen)
+    key = next(k for k in pairs if "tjunction" in k[0])
+    assert all([p.id for p in s[key]] == [p.id for p in pairs[key]] for s in seen)
