@@ -100,12 +100,13 @@ sweep: {{grid: {{v2v.penetration: [0.0, 1.0]}}}}
 
 def bench_study_phases(path: Path | None, runs: int, workers: int) -> dict[Any, Any]:
     """Run a study (``path``, else :data:`BENCH_STUDY` with ``runs`` runs per cell) twice in temporary
-    folders, with 1 worker and with ``workers``; returns each run's phases (wall/CPU seconds from its
-    manifest), its wall time and whether the summaries are byte-identical."""
+    folders, with 1 worker and with ``workers``, each as its own ``sightline study run`` process (so
+    both pay the same start-up, as a user's run does); returns each run's phases (wall/CPU seconds
+    from its manifest), its wall time and whether the summaries are byte-identical."""
     import json
+    import subprocess
+    import sys
     import tempfile
-
-    from studies.runner import run_study
 
     out: dict[Any, Any] = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -116,9 +117,16 @@ def bench_study_phases(path: Path | None, runs: int, workers: int) -> dict[Any, 
         summaries = {}
         for w in (1, workers):
             root = Path(tmp) / f"w{w}"
+            cmd = [sys.executable, "-m", "studies.cli", "study", "run", str(study), "--out", str(root)]
             t0 = time.perf_counter()
-            run_study(study, root, workers=w, show_progress=False)
+            done = subprocess.run(
+                [*cmd, "--workers", str(w), "--no-progress"], capture_output=True, text=True, check=False
+            )
             wall = time.perf_counter() - t0
+            if done.returncode != 0:
+                raise RuntimeError(
+                    f"{' '.join(cmd)} failed ({done.returncode}): {done.stderr.strip()[-2000:]}"
+                )
             manifest = json.loads((root / "manifest.json").read_text())
             out[w] = {"wall_s": wall, "phases": manifest.get("phases_last_session", {})}
             summaries[w] = (root / "summary.csv").read_bytes()

@@ -11,6 +11,7 @@ Executors are registered in :data:`EXECUTORS`; an unknown name lists the valid o
 from __future__ import annotations
 
 import os
+import pickle
 import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
@@ -155,7 +156,7 @@ def _guarded(task: SimTask) -> Timed:
         raise RuntimeError(traceback.format_exc()) from None
 
 
-def _warm(pairs: dict[Any, Any]) -> None:
+def _warm(pairs_pickle: bytes) -> None:
     """Import what a simulation task needs (numpy, pandas, shapely, numba, the sensor kernels, the
     co-simulation loop) and take the network pairs the parent derived (:func:`cosim.runner.seed_pairs`):
     every worker does this once, as it starts, while the parent writes the manifest."""
@@ -163,7 +164,7 @@ def _warm(pairs: dict[Any, Any]) -> None:
     import sensors.pipeline  # noqa: F401
     import studies.perception  # noqa: F401
 
-    cosim.runner.seed_pairs(pairs)
+    cosim.runner.seed_pairs(pickle.loads(pairs_pickle))
 
 
 def warm_models() -> None:
@@ -205,7 +206,7 @@ class Executor(Protocol):
         self, tasks: Sequence[SimTask], then: Callable[[], None] | None = None
     ) -> Iterator[tuple[SimTask, TaskResult]]: ...
 
-    def close(self, abort: bool = False) -> None: ...
+    def close(self, abort: bool = False, wait: bool = True) -> None: ...
 
     def run_calls(self, fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]]) -> list[Any]: ...
 
@@ -240,7 +241,8 @@ class LocalExecutor(_CpuCount):
         """Start the workers now, each importing what a simulation task needs and taking ``pairs``
         (:func:`_warm`, the pool's initializer), without waiting for them."""
         if self.pool is None:
-            self.pool = process_pool(self.workers, initializer=_warm, initargs=(pairs,))
+            # as bytes: a worker reads them before it imports anything, so the parent never waits
+            self.pool = process_pool(self.workers, initializer=_warm, initargs=(pickle.dumps(pairs),))
             for _ in range(self.workers):  # a spawning pool starts a worker per task it cannot place
                 self.pool.submit(os.getpid)
 
@@ -274,13 +276,14 @@ class LocalExecutor(_CpuCount):
         futures = [self.pool.submit(_timed, fn, *args) for args in calls]
         return [self._unwrap(f.result()) for f in futures]
 
-    def close(self, abort: bool = False) -> None:
-        """Shut the pool down; with ``abort`` (an interrupt or an error) kill its workers at once."""
+    def close(self, abort: bool = False, wait: bool = True) -> None:
+        """Shut the pool down; with ``abort`` (an interrupt or an error) kill its workers at once;
+        without ``wait``, return while the idle workers exit (about 1 s each with torch loaded)."""
         if self.pool is not None:
             if abort:
                 self.pool.terminate()
             else:
-                self.pool.shutdown(cancel_futures=True)
+                self.pool.shutdown(wait=wait, cancel_futures=True)
             self.pool = None
 
 
@@ -336,8 +339,9 @@ class RayExecutor(_CpuCount):
         """Nothing: Ray starts its workers itself, and each derives the pairs (a cluster's nodes may
         hold the networks at other paths)."""
 
-    def close(self, abort: bool = False) -> None:
-        """Shut down the Ray this executor started (``abort`` changes nothing: Ray cancels its own)."""
+    def close(self, abort: bool = False, wait: bool = True) -> None:
+        """Shut down the Ray this executor started (``abort`` and ``wait`` change nothing: Ray cancels
+        its own tasks and stops its workers itself)."""
         if self.started:
             self.ray.shutdown()
 

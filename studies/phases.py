@@ -1,10 +1,11 @@
 """Where a study's time goes: wall and CPU seconds per phase, recorded in the manifest.
 
 :class:`PhaseClock` times nested phases exclusively (the time of a phase inside another counts for the
-inner one only), so the phases add up to the study's wall time. CPU time is this process's plus that of
-its finished children (``getrusage``): the simulation pool's workers count when it shuts down at the
-end of the study; tasks on the pool report their own CPU seconds (:meth:`PhaseClock.add_cpu`, and
-:meth:`PhaseClock.batch` for tasks that time their own phases), because the pool lives on until then.
+inner one only), so the phases add up to the study's wall time. CPU time is this process's own
+(``getrusage``) plus what tasks on the study's executor report for themselves
+(:meth:`PhaseClock.add_cpu`, and :meth:`PhaseClock.batch` for tasks that time their own phases): the
+workers live until the study ends and may exit during a later phase, so their CPU is never read from
+``RUSAGE_CHILDREN``, which would count a worker's whole life in the phase that waited for it.
 """
 
 from __future__ import annotations
@@ -23,10 +24,9 @@ perception, which runs in the same worker tasks as the simulation."""
 
 
 def cpu_seconds() -> float:
-    """User + system CPU seconds of this process and its waited-for children."""
+    """User + system CPU seconds of this process (its workers report theirs through the executor)."""
     own = resource.getrusage(resource.RUSAGE_SELF)
-    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+    return own.ru_utime + own.ru_stime
 
 
 @dataclass

@@ -779,7 +779,7 @@ def table_one(
 
 def _model_kind(folder_name: str) -> tuple[str, bool]:
     """(kind, whether it is the oracle) from a model folder's name (``<kind>[-oracle]-<key>``, as
-    :func:`studies.runner.train_cached` names it)."""
+    :func:`studies.runner._model_folder` names it)."""
     kind, _, rest = folder_name.partition("-")
     return kind, rest.startswith("oracle-")
 

@@ -208,23 +208,55 @@ def _validated(runs: pd.DataFrame, frames: pd.DataFrame, where: str, frame_dt_s:
 _TRAIN_DATA: dict[tuple[str, float], Any] = {}
 
 
-def train_step(data_dir: str, mtime_ns: int, config_json: str, fold: int) -> Any:
-    """One training task: fold ``fold`` of the cross-validation (:func:`models.evaluation.cv_fold`)
-    or, for ``fold`` -1, the final fit on all of the data, of the consolidated training folder
-    ``data_dir`` (read by path, cached per process while its ``runs.parquet`` keeps ``mtime_ns``).
-    Every fit seeds itself, so the result is the same in any process and any order."""
-    from models.config import TrainConfig
-    from models.evaluation import cv_fold
+def _train_data(data_dir: str, mtime_ns: int) -> Any:
+    """The consolidated training folder ``data_dir`` (:func:`models.tables.load_data_folder`), read
+    once per process while its ``runs.parquet`` keeps ``mtime_ns``."""
     from models.tables import load_data_folder
-    from models.training import train_model
 
     key = (data_dir, float(mtime_ns))
     if key not in _TRAIN_DATA:
         _TRAIN_DATA.clear()
         _TRAIN_DATA[key] = load_data_folder(data_dir)
-    data = _TRAIN_DATA[key]
-    cfg = TrainConfig.model_validate_json(config_json)
-    return train_model(data, config=cfg) if fold < 0 else cv_fold(data, cfg, fold)
+    return _TRAIN_DATA[key]
+
+
+def train_step(data_dir: str, mtime_ns: int, config_json: str, fold: int) -> Any:
+    """One cross-validation task: fold ``fold`` (:func:`models.evaluation.cv_fold`) of the consolidated
+    training folder ``data_dir`` (read by path, :func:`_train_data`). Every fit seeds itself, so the
+    result is the same in any process and any order."""
+    from models.config import TrainConfig
+    from models.evaluation import cv_fold
+
+    return cv_fold(_train_data(data_dir, mtime_ns), TrainConfig.model_validate_json(config_json), fold)
+
+
+def final_step(
+    data_dir: str,
+    mtime_ns: int,
+    config_json: str,
+    cv: tuple[str, list[Any]] | None,
+    folder: str,
+    dataset_id: str,
+) -> str:
+    """One final fit: train on all of ``data_dir`` with ``config_json``, attach the cross-validation
+    (``cv``: the config the folds ran with and :func:`train_step`'s fold results, assembled by
+    :func:`models.evaluation.assemble_cv`) and write the model folder (:func:`models.artifact.
+    save_model_folder`) where the task runs: the study's process never loads the model. Returns
+    ``folder``."""
+    from models.artifact import save_model_folder
+    from models.config import TrainConfig
+    from models.evaluation import assemble_cv
+    from models.training import train_model
+
+    data = _train_data(data_dir, mtime_ns)
+    model = train_model(data, config=TrainConfig.model_validate_json(config_json))
+    result = None
+    if cv is not None:
+        result = assemble_cv(data, TrainConfig.model_validate_json(cv[0]), cv[1])
+        model.metrics = result.to_json()
+    model.metrics["trained_on"] = dataset_id
+    save_model_folder(model, result, folder)
+    return folder
 
 
 def train_all_cached(
@@ -235,30 +267,28 @@ def train_all_cached(
     jobs: Sequence[tuple[str, bool]],
     clock: PhaseClock,
     executor: Executor | None = None,
-) -> dict[tuple[str, bool], tuple[Any, Path]]:
+) -> dict[tuple[str, bool], Path]:
     """Train every ``(kind, oracle)`` of ``jobs`` on the training set ``dataset`` (id, folder) not
-    cached in ``DIR/models`` yet (:func:`train_cached`'s key): every cross-validation fold of every
-    job as one batch of tasks on ``executor`` (phase cross-validate; without one, here), then every
-    final fit as another (phase train). The same models, bytes included, as :func:`train_cached` one
-    by one."""
-    from models.artifact import load_model, save_model_folder
-    from models.evaluation import assemble_cv
+    cached in ``DIR/models`` yet (key: :func:`models.tables.fingerprint` of ``data`` + the training
+    config): every cross-validation fold of every job as one batch of tasks on ``executor`` (phase
+    cross-validate; without one, here), then every final fit, which writes its model folder, as
+    another (phase train). Returns each job's model folder."""
 
-    def calls(phase: str, items: list[tuple[Any, ...]]) -> list[Any]:
+    def calls(phase: str, fn: Any, items: list[tuple[Any, ...]]) -> list[Any]:
         if executor is None:
-            return [train_step(*args) for args in items]
-        done = executor.run_calls(train_step, items)
+            return [fn(*args) for args in items]
+        done = executor.run_calls(fn, items)
         clock.add_cpu(phase, executor.take_cpu_s())
         return done
 
     dataset_id, data_dir = dataset
-    out: dict[tuple[str, bool], tuple[Any, Path]] = {}
+    out: dict[tuple[str, bool], Path] = {}
     todo = []
     for kind, oracle in jobs:
         cfg = section.train_config(kind, oracle)
         folder = _model_folder(store, kind, oracle, data, cfg)
         if (folder / "meta.json").is_file():
-            out[(kind, oracle)] = (load_model(folder), folder)
+            out[(kind, oracle)] = folder
         else:
             todo.append((kind, oracle, cfg, folder))
     if not todo:
@@ -267,7 +297,7 @@ def train_all_cached(
     mtime = (Path(data_dir) / "runs.parquet").stat().st_mtime_ns
     names = ", ".join(f"{k}{' oracle' if o else ''}" for k, o, _, _ in todo)
     cv_cfgs = [
-        cfg.model_copy(update={"eval": cfg.eval.model_copy(update={"folds": n_folds})})
+        cfg.model_copy(update={"eval": cfg.eval.model_copy(update={"folds": n_folds})}).model_dump_json()
         for _, _, cfg, _ in todo
     ]
     folds: list[Any] = []
@@ -275,17 +305,24 @@ def train_all_cached(
         with clock.phase("cross-validate", f"{names} on {dataset_id}: {len(todo) * n_folds} folds"):
             folds = calls(
                 "cross-validate",
-                [(data_dir, mtime, c.model_dump_json(), k) for c in cv_cfgs for k in range(n_folds)],
+                train_step,
+                [(data_dir, mtime, c, k) for c in cv_cfgs for k in range(n_folds)],
             )
+    finals = [
+        (
+            data_dir,
+            mtime,
+            cfg.model_dump_json(),
+            (cv_cfgs[i], folds[i * n_folds : (i + 1) * n_folds]) if n_folds else None,
+            str(folder),
+            dataset_id,
+        )
+        for i, (_, _, cfg, folder) in enumerate(todo)
+    ]
     with clock.phase("train", f"{names} on {dataset_id}"):
-        finals = calls("train", [(data_dir, mtime, cfg.model_dump_json(), -1) for _, _, cfg, _ in todo])
-    for i, ((kind, oracle, _, folder), model) in enumerate(zip(todo, finals, strict=True)):
-        cv = assemble_cv(data, cv_cfgs[i], folds[i * n_folds : (i + 1) * n_folds]) if n_folds else None
-        if cv is not None:
-            model.metrics = cv.to_json()
-        model.metrics["trained_on"] = dataset_id
-        save_model_folder(model, cv, folder)
-        out[(kind, oracle)] = (model, folder)
+        calls("train", final_step, finals)
+    for kind, oracle, _, folder in todo:
+        out[(kind, oracle)] = folder
     return out
 
 
@@ -296,39 +333,6 @@ def _model_folder(store: StudyDir, kind: str, oracle: bool, data: Any, cfg: Any)
     fp = fingerprint(data.runs, data.frames)
     key = hashlib.sha256((fp + cfg.model_dump_json()).encode()).hexdigest()[:16]
     return store.root / "models" / f"{kind}{'-oracle' if oracle else ''}-{key}"
-
-
-def train_cached(
-    store: StudyDir,
-    kind: str,
-    section: Any,
-    data: Any,
-    dataset_id: str,
-    oracle: bool = False,
-    clock: PhaseClock | None = None,
-) -> tuple[Any, Path]:
-    """Train ``kind`` (on the ground-truth features if ``oracle``) on ``data`` or load it from
-    ``DIR/models`` when the same data and config were trained before (key:
-    :func:`models.tables.fingerprint` + the training config). Training is
-    :func:`models.artifact.train_validated` (with ``cv_folds`` > 0 cross-validated too), the folder
-    :func:`models.artifact.save_model_folder`."""
-    from models.artifact import load_model, save_model_folder, train_validated
-
-    cfg = section.train_config(kind, oracle)
-    folder = _model_folder(store, kind, oracle, data, cfg)
-    if (folder / "meta.json").is_file():
-        return load_model(folder), folder
-    clock = clock or PhaseClock()
-    name = f"{kind}{' oracle' if oracle else ''} on {dataset_id}"
-    model, cv = train_validated(
-        data,
-        cfg,
-        section.cv_folds if section.cv_folds > 0 else None,
-        phase=lambda step: clock.phase("cross-validate" if step == "cv" else "train", name),
-    )
-    model.metrics["trained_on"] = dataset_id
-    save_model_folder(model, cv, folder)
-    return model, folder
 
 
 def evaluate_cell(
@@ -516,7 +520,7 @@ def run_study(
             results = _run_phases(
                 store, study, cells, datasets, train_of, pool, executor, clock, show_progress
             )
-            pool.close()
+            pool.close(wait=False)  # the workers exit while the summary and the report are written
             kinds = base_config(study).model.kinds
             store.write_summary(summary_frame(study, results, kinds))
             manifest = store.read_manifest()
@@ -563,7 +567,7 @@ def _run_phases(
         simulate_all(store, tasks, pool, len(cells), total_runs, show_progress)
     clock.add_cpu("simulate", pool.take_cpu_s())
     by_id = {d.id: d for d in datasets}
-    trained: dict[str, dict[str, tuple[Any, Path]]] = {}
+    trained: dict[str, dict[str, Path]] = {}
     todo: list[tuple[Cell, str]] = []
     for cell in cells:
         if store.cell_done(cell.id):
@@ -574,7 +578,7 @@ def _run_phases(
             trained[key] = _models_for(store, study, cell, by_id.get(tid), ex.chunk_runs, clock, pool)
         todo.append((cell, key))
     calls = [
-        (str(store.root), study, cell, by_id[cell.id], {k: str(f) for k, (_, f) in trained[key].items()})
+        (str(store.root), study, cell, by_id[cell.id], {k: str(f) for k, f in trained[key].items()})
         for cell, key in todo
     ]
     if calls:
@@ -592,13 +596,17 @@ def _models_for(
     chunk_runs: int,
     clock: PhaseClock,
     executor: Executor | None = None,
-) -> dict[str, tuple[Any, Path]]:
+) -> dict[str, Path]:
+    """Each model kind's folder for ``cell``: trained on ``ds`` (cached, :func:`train_all_cached`) or,
+    without a training set (``retrain: none``), the given model, loaded here once so that a broken
+    file fails with its one-line error before any cell is scored."""
     section = cell.config.model
     if ds is None:
         from models.artifact import load_model
 
         assert section.path is not None  # guaranteed by the schema (retrain: none needs a path)
-        return {section.kinds[0]: (load_model(section.path), section.path)}
+        load_model(section.path)
+        return {section.kinds[0]: section.path}
     n_chunks = len(range(0, len(ds.run_ids), chunk_runs))
     meta = dataset_meta(study, ds, "main")
     with clock.phase("consolidate", ds.id):
@@ -609,5 +617,4 @@ def _models_for(
     jobs += [(kind, True) for kind in section.kinds] if section.oracle else []
     folder = str(store.variant_dir(ds.id, "main"))
     done = train_all_cached(store, section, data, (ds.id, folder), jobs, clock, executor)
-    models = {kind: done[(kind, False)] for kind in section.kinds}
-    return models
+    return {kind: done[(kind, False)] for kind in section.kinds}

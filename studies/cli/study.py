@@ -126,6 +126,8 @@ def bench_study_cmd(
                 ratio = a["wall_s"] / b["wall_s"] if b["wall_s"] > 0 else float("nan")
                 busy = b["cpu_s"] / b["wall_s"] if b["wall_s"] > 0 else float("nan")
                 typer.echo(f"{name:16}{a['wall_s']:12.2f}{b['wall_s']:14.2f}{ratio:9.2f}x{busy:10.2f}")
+        rest = [r["wall_s"] - sum(p["wall_s"] for p in r["phases"].values()) for r in (one, many)]
+        typer.echo(f"{'other':16}{rest[0]:12.2f}{rest[1]:14.2f}   (process start-up, checks, manifest)")
         typer.echo(f"summaries identical: {r2['identical']}")
         typer.echo(
             f"overall: {one['wall_s']:.1f} s / {many['wall_s']:.1f} s = "
