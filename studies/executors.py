@@ -10,8 +10,10 @@ Executors are registered in :data:`EXECUTORS`; an unknown name lists the valid o
 
 from __future__ import annotations
 
+import atexit
 import os
 import pickle
+import sys
 import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
@@ -165,6 +167,21 @@ def _warm(pairs_pickle: bytes) -> None:
     import studies.perception  # noqa: F401
 
     cosim.runner.seed_pairs(pickle.loads(pairs_pickle))
+    atexit.register(_quick_exit)
+
+
+def _quick_exit() -> None:
+    """A local worker's last act (registered as it starts, so the handlers that libraries register
+    later run before it): close its SUMO session, which removes the session's state file, flush, and
+    leave with ``os._exit(0)``, skipping the interpreter's teardown of torch, scikit-learn and the
+    rest (about 1 s of CPU per worker, while the study writes its report). A worker exits only after
+    the pool's shutdown, and every task wrote and closed its files before it returned."""
+    session = _STATE.pop("session", None)
+    if session is not None:
+        session.__exit__(None, None, None)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 def warm_models() -> None:
@@ -206,7 +223,7 @@ class Executor(Protocol):
         self, tasks: Sequence[SimTask], then: Callable[[], None] | None = None
     ) -> Iterator[tuple[SimTask, TaskResult]]: ...
 
-    def close(self, abort: bool = False, wait: bool = True) -> None: ...
+    def close(self, abort: bool = False) -> None: ...
 
     def run_calls(self, fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]]) -> list[Any]: ...
 
@@ -276,14 +293,13 @@ class LocalExecutor(_CpuCount):
         futures = [self.pool.submit(_timed, fn, *args) for args in calls]
         return [self._unwrap(f.result()) for f in futures]
 
-    def close(self, abort: bool = False, wait: bool = True) -> None:
-        """Shut the pool down; with ``abort`` (an interrupt or an error) kill its workers at once;
-        without ``wait``, return while the idle workers exit (about 1 s each with torch loaded)."""
+    def close(self, abort: bool = False) -> None:
+        """Shut the pool down; with ``abort`` (an interrupt or an error) kill its workers at once."""
         if self.pool is not None:
             if abort:
                 self.pool.terminate()
             else:
-                self.pool.shutdown(wait=wait, cancel_futures=True)
+                self.pool.shutdown(cancel_futures=True)
             self.pool = None
 
 
@@ -339,9 +355,8 @@ class RayExecutor(_CpuCount):
         """Nothing: Ray starts its workers itself, and each derives the pairs (a cluster's nodes may
         hold the networks at other paths)."""
 
-    def close(self, abort: bool = False, wait: bool = True) -> None:
-        """Shut down the Ray this executor started (``abort`` and ``wait`` change nothing: Ray cancels
-        its own tasks and stops its workers itself)."""
+    def close(self, abort: bool = False) -> None:
+        """Shut down the Ray this executor started (``abort`` changes nothing: Ray cancels its own)."""
         if self.started:
             self.ray.shutdown()
 

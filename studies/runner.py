@@ -520,7 +520,7 @@ def run_study(
             results = _run_phases(
                 store, study, cells, datasets, train_of, pool, executor, clock, show_progress
             )
-            pool.close(wait=False)  # the workers exit while the summary and the report are written
+            pool.close()
             kinds = base_config(study).model.kinds
             store.write_summary(summary_frame(study, results, kinds))
             manifest = store.read_manifest()

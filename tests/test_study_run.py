@@ -390,3 +390,23 @@ def test_local_workers_start_with_the_pairs_the_parent_derived() -> None:
     assert all(set(s) == set(pairs) for s in seen)
     key = next(k for k in pairs if "tjunction" in k[0])
     assert all([p.id for p in s[key]] == [p.id for p in pairs[key]] for s in seen)
+
+
+def test_local_workers_leave_no_sumo_state_file_behind(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A local worker leaves through ``os._exit`` (skipping the interpreter's teardown): it must close
+    its SUMO session first, which removes the session's state file from the temporary folder."""
+    from studies.executors import LocalExecutor, SimTask
+    from studies.schema import CellConfig
+
+    monkeypatch.setenv("TMPDIR", str(tmp_path))  # the spawned workers' tempfile.gettempdir()
+    pool = LocalExecutor(2)
+    try:
+        pool.warm({})
+        tasks = [SimTask("t", k, "tjunction", CellConfig(), 1, (k,), ("main",), "los") for k in range(4)]
+        results = [result for _, result in pool.map(tasks)]
+        seen = sorted(p.name for p in tmp_path.glob("sightline-state-*"))
+    finally:
+        pool.close()
+    assert len(results) == 4 and all(r["main"][0][0]["status"] == "ok" for r in results)
+    assert seen, "the workers held no SUMO session: the test tests nothing"
+    assert sorted(tmp_path.glob("sightline-state-*")) == []

@@ -89,7 +89,12 @@ def report_cmd(folder: Annotated[Path, typer.Argument(help="Study folder written
 def bench_study_cmd(
     network: Annotated[str, typer.Option("--network", "-n")] = "cross4",
     runs: Annotated[
-        int, typer.Option("--runs", min=2, help="Runs in the cell (the issue's figure: 1000).")
+        int,
+        typer.Option(
+            "--runs",
+            min=8,
+            help="Runs per cell of the built-in study (and its training set) and of the one-cell benchmark.",
+        ),
     ] = 200,
     seed: Annotated[int, typer.Option("--seed", min=0)] = 0,
     chunk: Annotated[int, typer.Option("--chunk", min=1, help="Runs per task.")] = 8,
@@ -116,7 +121,7 @@ def bench_study_cmd(
 
     if not cell_only:
         n = workers or max(2, os.cpu_count() or 2)
-        r2 = bench_study_phases(study_file, max(8, runs // 4), n)
+        r2 = bench_study_phases(study_file, runs, n)
         one, many = r2[1], r2[n]
         typer.echo(f"study {study_file or 'bench_study (built in)'}: 1 worker vs {n} workers")
         typer.echo(f"{'phase':16}{'1 worker s':>12}{f'{n} workers s':>14}{'speed-up':>10}{'cpu/wall':>10}")
