@@ -834,8 +834,21 @@ def read_summary(path: Path) -> pd.DataFrame:
     return summary
 
 
-def write_report(root: Path) -> Path:
-    """Write ``report.md``, ``report.html`` and ``figures/*.png``; returns the HTML path."""
+def draw_figure(name: str, args: tuple[Any, ...]) -> Path | None:
+    """Draw one of the report's figures: ``name`` is one of the ``fig_*`` functions of this module,
+    called with ``args``; returns the PNG's path, or None where the data gives no such figure. A task
+    of its own, so a study's executor draws the figures side by side."""
+    fn = globals().get(name)
+    if not (name.startswith("fig_") and callable(fn)):
+        raise ValueError(f"{name}: not a figure of studies.report")
+    out: Path | None = fn(*args)
+    return out
+
+
+def write_report(root: Path, executor: Any = None) -> Path:
+    """Write ``report.md``, ``report.html`` and ``figures/*.png``; returns the HTML path. With
+    ``executor`` (a study's :class:`studies.executors.Executor` whose tasks see this folder), the
+    figures are its tasks (:func:`draw_figure`)."""
     store = StudyDir(Path(root))
     manifest = store.read_manifest()
     summary_path = store.root / "summary.csv"
@@ -850,43 +863,67 @@ def write_report(root: Path) -> Path:
     keys = list(manifest.get("sweep_keys", []))
     figdir = store.root / "figures"
     figdir.mkdir(exist_ok=True)
-    figures: list[tuple[str, Path]] = []
+    jobs: list[tuple[str, str, tuple[Any, ...]]] = []  # (caption, figure function, its arguments)
     notes: dict[str, str] = {}
     if cells:
         coop = [c for c in cells if (store.dataset_dir(c["id"]) / "twins" / "ego_only").is_dir()]
-        f = fig_trajectories(store, (coop or cells)[0], kinds[0], figdir / "trajectories.png")
-        if f:
-            figures.append(("Collision probability of representative runs (Fig. 3-4 style)", f))
-    f = fig_model_bars(summary, kinds, figdir / "model_comparison.png")
-    if f:
-        figures.append(("Model comparison (Fig. 5 style)", f))
+        jobs.append(
+            (
+                "Collision probability of representative runs (Fig. 3-4 style)",
+                "fig_trajectories",
+                (store, (coop or cells)[0], kinds[0], figdir / "trajectories.png"),
+            )
+        )
+    jobs.append(
+        (
+            "Model comparison (Fig. 5 style)",
+            "fig_model_bars",
+            (summary, kinds, figdir / "model_comparison.png"),
+        )
+    )
     for key in keys:
         others = [k for k in keys if k != key]
         is_flip = key.endswith("label_flip")
         name = "label_noise" if is_flip else key.replace(".", "_")
         title = f"label noise: metrics vs {key} (Fig. 7 style)" if is_flip else f"metrics vs {key}"
-        f = fig_sweep_curves(summary, key, others, figdir / f"sweep_{name}.png", title)
-        if f:
-            figures.append((title, f))
-            if is_flip and (note := label_noise_onset(summary, key)):
-                notes[title] = note
+        jobs.append((title, "fig_sweep_curves", (summary, key, others, figdir / f"sweep_{name}.png", title)))
+        if is_flip and (note := label_noise_onset(summary, key)):
+            notes[title] = note
     if len(keys) >= 2:
         for metric, label, stem in HEATMAP_METRICS:
-            f = fig_heatmap(summary, keys[:2], metric, figdir / f"heatmap_{stem}.png", label)
-            if f:
-                figures.append((f"{keys[0]} x {keys[1]}: {label}", f))
-    f = fig_status_shares(summary, keys, figdir / "status_shares.png")
-    if f:
-        figures.append(("Sensing status before impact (what limits sensing)", f))
+            jobs.append(
+                (
+                    f"{keys[0]} x {keys[1]}: {label}",
+                    "fig_heatmap",
+                    (summary, keys[:2], metric, figdir / f"heatmap_{stem}.png", label),
+                )
+            )
+    jobs.append(
+        (
+            "Sensing status before impact (what limits sensing)",
+            "fig_status_shares",
+            (summary, keys, figdir / "status_shares.png"),
+        )
+    )
     cv_tables = []
     for folder in sorted((store.root / "models").glob("*/cv_table.csv")):
         cv_tables.append((folder.parent.name, pd.read_csv(folder)))
     labels = {name: _model_label(name) for name, _ in cv_tables}
-    f = fig_calibration(
-        [(labels[name], store.root / "models" / name) for name, _ in cv_tables], figdir / "calibration.png"
+    jobs.append(
+        (
+            "Calibration and warning time vs false alarms (k-fold)",
+            "fig_calibration",
+            (
+                [(labels[name], store.root / "models" / name) for name, _ in cv_tables],
+                figdir / "calibration.png",
+            ),
+        )
     )
-    if f:
-        figures.append(("Calibration and warning time vs false alarms (k-fold)", f))
+    calls = [(fn, args) for _, fn, args in jobs]
+    drawn = (
+        executor.run_calls(draw_figure, calls) if executor is not None else [draw_figure(*c) for c in calls]
+    )
+    figures = [(caption, f) for (caption, _, _), f in zip(jobs, drawn, strict=True) if f]
     paired = paired_table(store, cells, kinds[0])
     main = main_table(summary, keys)
     details = detail_table(summary, keys)

@@ -520,7 +520,6 @@ def run_study(
             results = _run_phases(
                 store, study, cells, datasets, train_of, pool, executor, clock, show_progress
             )
-            pool.close()
             kinds = base_config(study).model.kinds
             store.write_summary(summary_frame(study, results, kinds))
             manifest = store.read_manifest()
@@ -534,10 +533,12 @@ def run_study(
                 from studies.report import write_report
 
                 with clock.phase("report"):
-                    write_report(root)
+                    write_report(root, pool if pool.shares_files else None)  # figures as tasks
+                clock.add_cpu("report", pool.take_cpu_s())
                 manifest["phases_last_session"] = clock.as_dict()
                 manifest["wall_s_last_session"] = round(time.perf_counter() - t0, 2)
                 write_json(manifest, store.manifest_path)
+            pool.close()
         except BaseException:
             pool.close(abort=True)  # Ctrl-C, SIGTERM or an error: stop the workers now
             raise

@@ -392,7 +392,9 @@ def test_local_workers_start_with_the_pairs_the_parent_derived() -> None:
     assert all([p.id for p in s[key]] == [p.id for p in pairs[key]] for s in seen)
 
 
-def test_local_workers_leave_no_sumo_state_file_behind(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_local_workers_leave_no_sumo_state_file_behind(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """A local worker leaves through ``os._exit`` (skipping the interpreter's teardown): it must close
     its SUMO session first, which removes the session's state file from the temporary folder."""
     from studies.executors import LocalExecutor, SimTask
@@ -410,3 +412,23 @@ def test_local_workers_leave_no_sumo_state_file_behind(tmp_path: Path, monkeypat
     assert len(results) == 4 and all(r["main"][0][0]["status"] == "ok" for r in results)
     assert seen, "the workers held no SUMO session: the test tests nothing"
     assert sorted(tmp_path.glob("sightline-state-*")) == []
+
+
+def test_figures_drawn_on_the_pool_equal_those_drawn_here(local_run: Path, tmp_path: Path) -> None:
+    """``study run`` draws the report's figures as tasks on its pool (2 workers here); drawn again in
+    this process, every figure and report.md are the same bytes."""
+    import shutil
+
+    from studies.report import draw_figure, write_report
+
+    copy = tmp_path / "copy"
+    shutil.copytree(local_run, copy)
+    shutil.rmtree(copy / "figures")
+    write_report(copy)
+    pngs = sorted(p.name for p in (local_run / "figures").glob("*.png"))
+    assert pngs and pngs == sorted(p.name for p in (copy / "figures").glob("*.png"))
+    for name in pngs:
+        assert (copy / "figures" / name).read_bytes() == (local_run / "figures" / name).read_bytes(), name
+    assert (copy / "report.md").read_text() == (local_run / "report.md").read_text()
+    with pytest.raises(ValueError, match="not a figure"):
+        draw_figure("write_report", (copy,))
