@@ -208,6 +208,20 @@ def _validated(runs: pd.DataFrame, frames: pd.DataFrame, where: str, frame_dt_s:
 _TRAIN_DATA: dict[tuple[str, float], Any] = {}
 
 
+def consolidate_step(root: str, study: Study, ds: Dataset) -> str:
+    """One task: consolidate the training set ``ds``'s chunks into its folder (main variant), check the
+    tables and return their :func:`models.tables.fingerprint` (the model cache's key), so the study's
+    process never holds the training frames."""
+    from models.tables import fingerprint
+
+    store = StudyDir(Path(root))
+    n_chunks = len(range(0, len(ds.run_ids), study.execution.chunk_runs))
+    meta = dataset_meta(study, ds, "main")
+    runs, frames = store.consolidate(ds.id, "main", n_chunks, meta)
+    data = _validated(runs, frames, str(store.dataset_dir(ds.id)), meta.frame_dt_s)
+    return fingerprint(data.runs, data.frames)
+
+
 def _train_data(data_dir: str, mtime_ns: int) -> Any:
     """The consolidated training folder ``data_dir`` (:func:`models.tables.load_data_folder`), read
     once per process while its ``runs.parquet`` keeps ``mtime_ns``."""
@@ -262,17 +276,17 @@ def final_step(
 def train_all_cached(
     store: StudyDir,
     section: Any,
-    data: Any,
+    data_fp: str,
     dataset: tuple[str, str],
     jobs: Sequence[tuple[str, bool]],
     clock: PhaseClock,
     executor: Executor | None = None,
 ) -> dict[tuple[str, bool], Path]:
     """Train every ``(kind, oracle)`` of ``jobs`` on the training set ``dataset`` (id, folder) not
-    cached in ``DIR/models`` yet (key: :func:`models.tables.fingerprint` of ``data`` + the training
-    config): every cross-validation fold of every job as one batch of tasks on ``executor`` (phase
-    cross-validate; without one, here), then every final fit, which writes its model folder, as
-    another (phase train). Returns each job's model folder."""
+    cached in ``DIR/models`` yet (key: ``data_fp``, the :func:`models.tables.fingerprint` of its
+    tables, + the training config): every cross-validation fold of every job as one batch of tasks
+    on ``executor`` (phase cross-validate; without one, here), then every final fit, which writes
+    its model folder, as another (phase train). Returns each job's model folder."""
 
     def calls(phase: str, fn: Any, items: list[tuple[Any, ...]]) -> list[Any]:
         if executor is None:
@@ -286,7 +300,7 @@ def train_all_cached(
     todo = []
     for kind, oracle in jobs:
         cfg = section.train_config(kind, oracle)
-        folder = _model_folder(store, kind, oracle, data, cfg)
+        folder = _model_folder(store, kind, oracle, data_fp, cfg)
         if (folder / "meta.json").is_file():
             out[(kind, oracle)] = folder
         else:
@@ -326,12 +340,9 @@ def train_all_cached(
     return out
 
 
-def _model_folder(store: StudyDir, kind: str, oracle: bool, data: Any, cfg: Any) -> Path:
+def _model_folder(store: StudyDir, kind: str, oracle: bool, data_fp: str, cfg: Any) -> Path:
     """``DIR/models/<kind>[-oracle]-<key>``: key = the data's fingerprint + the training config."""
-    from models.tables import fingerprint
-
-    fp = fingerprint(data.runs, data.frames)
-    key = hashlib.sha256((fp + cfg.model_dump_json()).encode()).hexdigest()[:16]
+    key = hashlib.sha256((data_fp + cfg.model_dump_json()).encode()).hexdigest()[:16]
     return store.root / "models" / f"{kind}{'-oracle' if oracle else ''}-{key}"
 
 
@@ -576,7 +587,7 @@ def _run_phases(
         tid = train_of[cell.id]
         key = f"{tid}/{cell.config.model.model_dump_json()}"
         if key not in trained:
-            trained[key] = _models_for(store, study, cell, by_id.get(tid), ex.chunk_runs, clock, pool)
+            trained[key] = _models_for(store, study, cell, by_id.get(tid), clock, pool)
         todo.append((cell, key))
     calls = [
         (str(store.root), study, cell, by_id[cell.id], {k: str(f) for k, f in trained[key].items()})
@@ -594,7 +605,6 @@ def _models_for(
     study: Study,
     cell: Cell,
     ds: Dataset | None,
-    chunk_runs: int,
     clock: PhaseClock,
     executor: Executor | None = None,
 ) -> dict[str, Path]:
@@ -608,14 +618,13 @@ def _models_for(
         assert section.path is not None  # guaranteed by the schema (retrain: none needs a path)
         load_model(section.path)
         return {section.kinds[0]: section.path}
-    n_chunks = len(range(0, len(ds.run_ids), chunk_runs))
-    meta = dataset_meta(study, ds, "main")
     with clock.phase("consolidate", ds.id):
-        runs, frames = store.consolidate(ds.id, "main", n_chunks, meta)
-        data = _validated(runs, frames, str(store.dataset_dir(ds.id)), meta.frame_dt_s)
+        call = (str(store.root), study, ds)
+        fp = executor.run_calls(consolidate_step, [call])[0] if executor else consolidate_step(*call)
+        clock.add_cpu("consolidate", executor.take_cpu_s() if executor else 0.0)
     # the oracle rows are Table I only (cv_table.csv): cells are scored with the perceiving models
     jobs = [(kind, False) for kind in section.kinds]
     jobs += [(kind, True) for kind in section.kinds] if section.oracle else []
     folder = str(store.variant_dir(ds.id, "main"))
-    done = train_all_cached(store, section, data, (ds.id, folder), jobs, clock, executor)
+    done = train_all_cached(store, section, fp, (ds.id, folder), jobs, clock, executor)
     return {kind: done[(kind, False)] for kind in section.kinds}

@@ -416,7 +416,7 @@ def test_local_workers_leave_no_sumo_state_file_behind(
 
 def test_figures_drawn_on_the_pool_equal_those_drawn_here(local_run: Path, tmp_path: Path) -> None:
     """``study run`` draws the report's figures as tasks on its pool (2 workers here); drawn again in
-    this process, every figure and report.md are the same bytes."""
+    this process, every figure and report.md (up to its phase table) are the same bytes."""
     import shutil
 
     from studies.report import draw_figure, write_report
@@ -429,6 +429,9 @@ def test_figures_drawn_on_the_pool_equal_those_drawn_here(local_run: Path, tmp_p
     assert pngs and pngs == sorted(p.name for p in (copy / "figures").glob("*.png"))
     for name in pngs:
         assert (copy / "figures" / name).read_bytes() == (local_run / "figures" / name).read_bytes(), name
-    assert (copy / "report.md").read_text() == (local_run / "report.md").read_text()
+    def text(root: Path) -> str:  # the phase table follows: it gains the report's own row later
+        return (root / "report.md").read_text().split("## Where the time went")[0]
+
+    assert text(copy) == text(local_run) and "## Summary" in text(copy)
     with pytest.raises(ValueError, match="not a figure"):
         draw_figure("write_report", (copy,))
