@@ -429,6 +429,7 @@ def test_figures_drawn_on_the_pool_equal_those_drawn_here(local_run: Path, tmp_p
     assert pngs and pngs == sorted(p.name for p in (copy / "figures").glob("*.png"))
     for name in pngs:
         assert (copy / "figures" / name).read_bytes() == (local_run / "figures" / name).read_bytes(), name
+
     def text(root: Path) -> str:  # the phase table follows: it gains the report's own row later
         return (root / "report.md").read_text().split("## Where the time went")[0]
 
