@@ -267,8 +267,10 @@ class LocalExecutor(_CpuCount):
         self, tasks: Sequence[SimTask], then: Callable[[], None] | None = None
     ) -> Iterator[tuple[SimTask, TaskResult]]:
         """Run ``tasks`` (at most two queued per worker), yielding ``(task, result)`` as they finish.
-        ``then`` (a warm-up for what :meth:`run_calls` runs next) goes to every worker once the last
-        task is queued: workers that run out of chunks do it while the others finish theirs."""
+        ``then`` (a warm-up for what :meth:`run_calls` runs next) goes to all workers but one once the
+        last task is queued: workers that run out of chunks do it while the others finish theirs, and
+        one stays free for the first call after the chunks (consolidating a training set), importing
+        what it needs when it needs it."""
         if self.pool is None:
             self.pool = process_pool(self.workers)
         pending: dict[Future[Timed], SimTask] = {}
@@ -278,7 +280,7 @@ class LocalExecutor(_CpuCount):
                 task = queue.pop(0)
                 pending[self.pool.submit(_guarded, task)] = task
                 if not queue and then is not None and self.workers > 1:  # one worker: calls run here
-                    for _ in range(self.workers):
+                    for _ in range(self.workers - 1):
                         self.pool.submit(then)
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:
