@@ -11,6 +11,7 @@ Executors are registered in :data:`EXECUTORS`; an unknown name lists the valid o
 from __future__ import annotations
 
 import atexit
+import multiprocessing
 import os
 import pickle
 import sys
@@ -167,7 +168,8 @@ def _warm(pairs_pickle: bytes) -> None:
     import studies.perception  # noqa: F401
 
     cosim.runner.seed_pairs(pickle.loads(pairs_pickle))
-    atexit.register(_quick_exit)
+    if multiprocessing.parent_process() is not None:  # a pool's worker, never a main program
+        atexit.register(_quick_exit)
 
 
 def _quick_exit() -> None:

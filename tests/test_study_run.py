@@ -436,3 +436,13 @@ def test_figures_drawn_on_the_pool_equal_those_drawn_here(local_run: Path, tmp_p
     assert text(copy) == text(local_run) and "## Summary" in text(copy)
     with pytest.raises(ValueError, match="not a figure"):
         draw_figure("write_report", (copy,))
+
+
+def test_the_quick_exit_is_for_pool_workers_only() -> None:
+    """``_warm`` registers the ``os._exit(0)`` at exit only in a pool's worker: in a main program it
+    would turn every exit status (pytest's included) into 0."""
+    import subprocess
+    import sys
+
+    code = "import pickle, sys, studies.executors as e; e._warm(pickle.dumps({})); sys.exit(3)"
+    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 3
