@@ -280,17 +280,15 @@ def train_all_cached(
     dataset: tuple[str, str],
     jobs: Sequence[tuple[str, bool]],
     clock: PhaseClock,
-    executor: Executor | None = None,
+    executor: Executor,
 ) -> dict[tuple[str, bool], Path]:
     """Train every ``(kind, oracle)`` of ``jobs`` on the training set ``dataset`` (id, folder) not
     cached in ``DIR/models`` yet (key: ``data_fp``, the :func:`models.tables.fingerprint` of its
     tables, + the training config): every cross-validation fold of every job as one batch of tasks
-    on ``executor`` (phase cross-validate; without one, here), then every final fit, which writes
-    its model folder, as another (phase train). Returns each job's model folder."""
+    on ``executor`` (phase cross-validate; with one worker they run here), then every final fit,
+    which writes its model folder, as another (phase train). Returns each job's model folder."""
 
     def calls(phase: str, fn: Any, items: list[tuple[Any, ...]]) -> list[Any]:
-        if executor is None:
-            return [fn(*args) for args in items]
         done = executor.run_calls(fn, items)
         clock.add_cpu(phase, executor.take_cpu_s())
         return done
@@ -521,11 +519,11 @@ def run_study(
     manifest = build_manifest(study, cells, datasets, ex.chunk_runs)
     pairs = check_cell_networks(cells)
     with store.locked():  # one writer per study folder
-        store.check(manifest, resume)
+        manifest = store.check(manifest, resume)  # the refusals, before any worker starts
         pool = make_executor(executor, workers, address, ex.retries)
         try:
             pool.warm(pairs)
-            store.prepare(manifest, resume)
+            store.write_manifest(manifest)
             clock = PhaseClock(stderr_echo if show_progress else None)
             t0 = time.perf_counter()
             results = _run_phases(
@@ -606,7 +604,7 @@ def _models_for(
     cell: Cell,
     ds: Dataset | None,
     clock: PhaseClock,
-    executor: Executor | None = None,
+    executor: Executor,
 ) -> dict[str, Path]:
     """Each model kind's folder for ``cell``: trained on ``ds`` (cached, :func:`train_all_cached`) or,
     without a training set (``retrain: none``), the given model, loaded here once so that a broken
@@ -619,9 +617,8 @@ def _models_for(
         load_model(section.path)
         return {section.kinds[0]: section.path}
     with clock.phase("consolidate", ds.id):
-        call = (str(store.root), study, ds)
-        fp = executor.run_calls(consolidate_step, [call])[0] if executor else consolidate_step(*call)
-        clock.add_cpu("consolidate", executor.take_cpu_s() if executor else 0.0)
+        fp = executor.run_calls(consolidate_step, [(str(store.root), study, ds)])[0]
+        clock.add_cpu("consolidate", executor.take_cpu_s())
     # the oracle rows are Table I only (cv_table.csv): cells are scored with the perceiving models
     jobs = [(kind, False) for kind in section.kinds]
     jobs += [(kind, True) for kind in section.kinds] if section.oracle else []

@@ -149,10 +149,8 @@ class StudyDir:
     def write_cell(self, cell_id: str, result: dict[str, Any]) -> None:
         write_json(result, self.dataset_dir(cell_id) / "cell.json")
 
-    def prepare(self, manifest: dict[str, Any], resume: bool) -> None:
-        """Create the folder or check that ``--resume`` continues the same study (:meth:`check`), then
-        write ``manifest``."""
-        manifest = self.check(manifest, resume)
+    def write_manifest(self, manifest: dict[str, Any]) -> None:
+        """Create the folder and write ``manifest`` (the one :meth:`check` returned)."""
         self.root.mkdir(parents=True, exist_ok=True)
         write_json(manifest, self.manifest_path)
 
