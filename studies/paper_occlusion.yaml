@@ -9,18 +9,26 @@
 # perceived three ways from the same trajectories (twins): no buildings (reference), buildings with
 # ego sensing only, buildings with V2V (main), for the warning time lost to the building (wtl_s) and
 # the part of it V2V recovers (recovered_s; the paper: 1.35 s lost, all of it recovered).
-# One LSTM trained on 600 separate runs of the same intersection without its building
+# One LSTM trained on 1200 separate runs of the same intersection without its building
 # (model.train_set occlusion.enabled false: the paper's protocol, a model that learns on unoccluded
 # encounters and meets the occluded intersection as a test case) at penetration 0.7 (about half the
 # tracks, 0.7^2, carry V2V), with the mode one-hot, so it has seen onboard, cooperative and unobserved
 # frames and knows which is which. Trained with the building instead, the unoccluded reference is a
 # condition the model never saw (a target in sight from 8 m away): seed 6 gave WTL 0.77 s
-# [0.71, 0.82] that way against 1.05 s [0.99, 1.12] with this protocol (random-brake near misses;
-# 300 training runs gave 0.95). With reactive near misses (the default): WTL 0.96 s [0.87, 1.05],
-# V2V recovering 3.17 s, while the twins alarm on 2 % of the safe runs and warn on 97-99 % of the
-# collisions. A building 0.75 m from the road edges gave WTL 1.26 s, but only because that model
-# spiked above 0.5 at every first sighting (the twins alarmed on 87 % of safe runs): read WTL beside
-# the false alarms.
+# [0.71, 0.82] that way against 1.05 s [0.99, 1.12] with this protocol (random-brake near misses).
+# Measured with reactive near misses (the default), 75 twins at seed 6 / 83 at seed 7:
+#   train_runs 1200: WTL 1.04 s [0.95, 1.13] / 1.12 [0.98, 1.27], V2V recovering 2.98 / 2.61 s,
+#                    AUC 0.967 / 0.945;
+#   train_runs 600:  WTL 0.96 s [0.87, 1.05] / 1.13 [0.99, 1.28], recovering 3.17 / 3.20 s,
+#                    AUC 0.957 / 0.925.
+# The 600-run model missed 2 of the 75 reference collisions at seed 6 (each a twin with WTL <= 0);
+# with 1200 runs none is missed and the reference warns 0.15 s after first sight (0.23 s before).
+# Its reference twin alarms on 28 % of the safe runs at seed 6 (2 % with 600 runs; 15 % and 21 % at
+# seed 7), so read WTL beside the false alarms. The seed moves WTL by 0.1-0.2 s.
+# A building 0.75 m from the road edges gave WTL 1.26 s, but only because that model
+# spiked above 0.5 at every first sighting (the twins alarmed on 87 % of safe runs).
+# The ego's own speed as an input (data.ego_speed) looks like a cue to this model: in a trial its
+# twins alarmed on 55-64 % of safe runs and WTL fell to 0.21 s.
 # (Trained on V2V-only data without the one-hot, the model never sees an unobserved track: in a trial
 # it warned on every ego-only and reference run at frame 7, whatever it saw, so WTL ~ 0.)
 # It is trained on whole tracks (window anchor full), every frame labelled with the run's outcome, so
@@ -28,7 +36,7 @@
 # the unsupervised early frames of these long approaches fired at random (WTL -0.06 s in a trial).
 # The warning time lost cannot exceed the first-sight delay: without buildings the 8 m camera range
 # shows the other car 2.07 s before impact (mean), with them 0.98 s, so at most ~1.1 s.
-# About 5 minutes on 2 cores (1.5 minutes with runs 50 and train_runs 150).
+# About 2 minutes on 2 cores (under a minute with runs 50 and train_runs 300).
 #
 #   sightline study run paper_occlusion --out studies_out/paper_occlusion
 name: paper_occlusion
@@ -51,7 +59,7 @@ v2v:
 model:
   kinds: [lstm]
   retrain: per_network
-  train_runs: 600
+  train_runs: 1200
   train_set: {occlusion.enabled: false}
   config:
     data: {mode_onehot: true, window: {anchor: full}}
