@@ -31,7 +31,6 @@ from dataclasses import dataclass
 from functools import partial
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
 from cosim.config import ConflictConfig, ScenarioConfig, SimConfig
@@ -44,7 +43,7 @@ from cosim.driver import (
     distance_travelled,
     draw_frame_accelerations,
 )
-from cosim.paths import ArcGridArrays, LanePath, PathPair
+from cosim.paths import LanePath, PathPair
 from sensors.geometry import Footprints
 
 FloatArray = NDArray[np.float64]
@@ -272,109 +271,25 @@ def _pruned_separation(
 
     The separation is at least the centre distance minus the box diagonal, each centre lies half a
     length behind its front point, so front points farther apart than ``length + diagonal + that``
-    cannot matter; :meth:`PathPair.front_distance_bound` tells those pairs cheaply. One compiled loop
-    (:func:`pruned_separation_kernel`) does all three per element: as numpy calls on these small
-    arrays it took about a tenth of a simulate run.
+    cannot matter; :meth:`PathPair.front_distance_bound` tells those pairs cheaply.
     """
     length, width = cfg.vehicle.length_m, cfg.vehicle.width_m
     reach = length + float(np.hypot(length, width)) + prune_separation_m(cfg)
-    table, in_order, inv_cell = pair.front_bound_table(paths)
-    m = np.broadcast_shapes(ca.shape, cb.shape)[1]
-    return pruned_separation_kernel(
-        np.ascontiguousarray(np.broadcast_to(ca, (ca.shape[0], m)), dtype=np.float64),
-        np.ascontiguousarray(np.broadcast_to(cb, (cb.shape[0], m)), dtype=np.float64),
-        table,
-        in_order,
-        inv_cell,
-        np.float32(reach),  # the bound table is float32, and numpy compares it with reach in float32
-        paths[0].arc_grid,
-        paths[1].arc_grid,
-        length,
-        width,
-        float(np.hypot(length, width)),
-    )
-
-
-@njit(cache=True, error_model="numpy")
-def _locate(grid: ArcGridArrays, s_m: float) -> tuple[float, float]:
-    """:meth:`LanePath.locate_xy` of one arc position, operation by operation (``_ArcGrid.interval``)."""
-    s_arr, table, inv_cell, last, ds, nonzero, x0, y0, dx, dy, length_m, exact = grid
-    s = min(max(s_m, 0.0), length_m)
-    if exact:
-        t = table[min(int(s * inv_cell), len(table) - 1)]
-        i = t + (1 if s_arr[t + 1] <= s else 0) - (1 if s_arr[t] > s else 0)
-    else:
-        i = np.searchsorted(s_arr, s, side="right") - 1
-    i = min(max(i, 0), last)
-    w = (s - s_arr[i]) / ds[i] if nonzero[i] else 0.0
-    return x0[i] + w * dx[i], y0[i] + w * dy[i]
-
-
-@njit(cache=True, error_model="numpy")
-def pruned_separation_kernel(
-    ca: FloatArray,
-    cb: FloatArray,
-    table: NDArray[np.float32],
-    in_order: bool,
-    inv_cell: float,
-    reach: np.float32,
-    grid_a: ArcGridArrays,
-    grid_b: ArcGridArrays,
-    length_m: float,
-    width_m: float,
-    diag_m: float,
-) -> FloatArray:
-    """The loop form of :func:`_pruned_separation` (``ca`` (Ra, M) and ``cb`` (Rb, M) front positions,
-    Ra, Rb in {1, R}): per element, :meth:`PathPair.front_distance_bound` against ``reach``, then the
-    body centres as :func:`_centres` gives them and :func:`box_separation`, with the same operations
-    in the same order, so the same doubles (``tests/oracles.py`` holds the array form; the test
-    compares them bit for bit). ``inf`` where the bound prunes."""
-    rows = max(ca.shape[0], cb.shape[0])
-    m = ca.shape[1]
-    out = np.full((rows, m), np.inf)
-    n_a, n_b = table.shape
-    len_a, len_b = grid_a[10], grid_b[10]
-    half_l, half_w = 0.5 * length_m, 0.5 * width_m
-    for r in range(rows):
-        ra = r if ca.shape[0] > 1 else 0
-        rb = r if cb.shape[0] > 1 else 0
-        for c in range(m):
-            s0, s1 = ca[ra, c], cb[rb, c]
-            if in_order:
-                i = min(int(min(max(s0, 0.0), len_a) * inv_cell), n_a - 1)
-                j = min(int(min(max(s1, 0.0), len_b) * inv_cell), n_b - 1)
-            else:
-                i = min(int(min(max(s1, 0.0), len_b) * inv_cell), n_a - 1)
-                j = min(int(min(max(s0, 0.0), len_a) * inv_cell), n_b - 1)
-            if not table[i, j] <= reach:
-                continue
-            xf, yf = _locate(grid_a, s0)
-            xr, yr = _locate(grid_a, s0 - length_m)
-            h0 = np.arctan2(yf - yr, xf - xr)
-            x0 = xf - 0.5 * length_m * np.cos(h0)
-            y0 = yf - 0.5 * length_m * np.sin(h0)
-            xf, yf = _locate(grid_b, s1)
-            xr, yr = _locate(grid_b, s1 - length_m)
-            h1 = np.arctan2(yf - yr, xf - xr)
-            x1 = xf - 0.5 * length_m * np.cos(h1)
-            y1 = yf - 0.5 * length_m * np.sin(h1)
-            dxn, dyn = x1 - x0, y1 - y0
-            centre = np.hypot(dxn, dyn)
-            sep = centre - diag_m
-            if centre < diag_m + 1.0:
-                c0, s0_, c1, s1_ = np.cos(h0), np.sin(h0), np.cos(h1), np.sin(h1)
-                na = c0 * c0 + s0_ * s0_
-                nb = c1 * c1 + s1_ * s1_
-                p = abs(c1 * c0 + s1_ * s0_)
-                q = abs(c1 * s0_ - s1_ * c0)
-                r1 = half_l * p + half_w * q
-                r2 = half_l * q + half_w * p
-                best = abs(dxn * c0 + dyn * s0_) - half_l * na - r1
-                best = max(best, abs(dyn * c0 - dxn * s0_) - half_w * na - r2)
-                best = max(best, abs(dxn * c1 + dyn * s1_) - r1 - half_l * nb)
-                best = max(best, abs(dyn * c1 - dxn * s1_) - r2 - half_w * nb)
-                sep = max(best, sep)
-            out[r, c] = sep
+    shape = np.broadcast_shapes(ca.shape, cb.shape)
+    close = np.broadcast_to(pair.front_distance_bound(paths, ca, cb) <= reach, shape)
+    rows, cols = np.nonzero(close)
+    out = np.full(shape, np.inf)
+    if len(rows) == 0:
+        return out
+    sides = []
+    for path, s2 in ((paths[0], ca), (paths[1], cb)):
+        if s2.shape[0] == 1 and shape[0] > 1:  # one row: locate each column once
+            x, y, h = _centres(path, s2[0], length)
+            sides.append((x[cols], y[cols], h[cols]))
+        else:
+            sides.append(_centres(path, s2[rows, cols], length))
+    (xa, ya, ha), (xb, yb, hb) = sides
+    out[rows, cols] = box_separation(xa, ya, ha, xb, yb, hb, length, width)
     return out
 
 

@@ -7,9 +7,9 @@ import pytest
 
 from cosim.config import ScenarioConfig, SimConfig, TruncNormal
 from cosim.driver import BrakePlan, DriverParams, ProfileBuilder, brake_profiles, distance_travelled
-from cosim.paths import LanePath, PathPair
+from cosim.paths import LanePath
 from cosim.runner import _gt_rows, _separation_bound, run_generators, sumo_step_s
-from cosim.scenario import _centres, _pruned_separation, box_separation, prune_separation_m
+from cosim.scenario import box_separation
 from cosim.session import StepState, body_centre, heading_rad_to_sumo_angle
 from sensors.geometry import box_corners, range_bearing, world_to_ego
 from tests.oracles import (
@@ -303,52 +303,3 @@ def test_one_nested_set_value_overrides_one_field() -> None:
     assert cfg.scenario.v_max_mps.mean == 3.0
     assert (cfg.scenario.v_max_mps.std, cfg.scenario.v_max_mps.low) == (default.std, default.low)
     assert cfg.scenario.collision_share == SimulateConfig().scenario.collision_share
-
-
-def _array_pruned_separation(
-    pair: PathPair, paths: tuple[LanePath, LanePath], ca: np.ndarray, cb: np.ndarray, reach: float
-) -> np.ndarray:
-    """The array form the planner's compiled separation loop replaces: the front-distance bound
-    prunes, then :func:`cosim.scenario._centres` and :func:`box_separation` on what is left."""
-    length, width = 0.425, 0.192
-    shape = np.broadcast_shapes(ca.shape, cb.shape)
-    close = np.broadcast_to(pair.front_distance_bound(paths, ca, cb) <= reach, shape)
-    rows, cols = np.nonzero(close)
-    out = np.full(shape, np.inf)
-    ca_b, cb_b = np.broadcast_to(ca, shape), np.broadcast_to(cb, shape)
-    xa, ya, ha = _centres(paths[0], ca_b[rows, cols], length)
-    xb, yb, hb = _centres(paths[1], cb_b[rows, cols], length)
-    out[rows, cols] = box_separation(xa, ya, ha, xb, yb, hb, length, width)
-    return out
-
-
-def _straight_path(name: str, start: tuple[float, float], heading_rad: float, duplicate: bool) -> LanePath:
-    """A 6 m straight lane path sampled every 2 cm (with ``duplicate``, one sample repeated: a
-    zero-length interval, where the arc grid falls back to a binary search)."""
-    s = np.arange(0.0, 6.0 + 1e-9, 0.02)
-    if duplicate:
-        s = np.sort(np.append(s, s[40]))
-    xy = np.stack([start[0] + s * np.cos(heading_rad), start[1] + s * np.sin(heading_rad)], axis=1)
-    return LanePath(name, (name,), (name,), 0, s, xy, np.full(len(s), heading_rad), 6.0)
-
-
-@pytest.mark.parametrize("duplicate", [False, True])
-def test_compiled_pruned_separation_equals_the_array_form_bit_for_bit(duplicate: bool) -> None:
-    """Regression for the planner's compiled loop (``pruned_separation_kernel``): on crossing paths, in
-    both orders, with one side given as one row or as many, and fronts before, on and past the
-    paths, it gives exactly the separations of the array form it replaced (inf where pruned)."""
-    a = _straight_path("a", (-3.0, -0.17), 0.0, duplicate)
-    b = _straight_path("b", (0.17, -3.0), np.pi / 2, False)
-    pair = PathPair(a, b, "crossing", ((2.5, 3.5), (2.5, 3.5)), ((2.0, 4.0), (2.0, 4.0)))
-    cfg = ScenarioConfig()
-    reach = 0.425 + float(np.hypot(0.425, 0.192)) + prune_separation_m(cfg)
-    rng = np.random.default_rng(5)
-    for paths in ((a, b), (b, a)):
-        for rows_a, rows_b in ((1, 40), (40, 1), (40, 40)):
-            ca = rng.uniform(-0.5, 6.5, (rows_a, 60))
-            cb = rng.uniform(-0.5, 6.5, (rows_b, 60))
-            ca[:, :5], cb[:, :5] = 3.0, 3.0  # overlapping boxes at the crossing
-            ref = _array_pruned_separation(pair, paths, ca, cb, reach)
-            got = _pruned_separation(pair, paths, ca, cb, cfg)
-            assert np.isfinite(ref).any() and np.isinf(ref).any() and (ref < 0).any()
-            assert got.tobytes() == ref.tobytes()
