@@ -70,6 +70,30 @@ class LanePath:
         idx, w = self._grid.interval(s_m)
         return self._grid.xy(idx, w)
 
+    @property
+    def arc_grid(self) -> ArcGridArrays:
+        """The interpolation tables behind :meth:`locate_xy`, for compiled loops that locate points the
+        same way (:func:`cosim.scenario.pruned_separation_kernel`)."""
+        return self._grid.arrays
+
+
+ArcGridArrays = tuple[
+    FloatArray,
+    NDArray[np.intp],
+    float,
+    int,
+    FloatArray,
+    NDArray[np.bool_],
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    float,
+    bool,
+]
+""":attr:`LanePath.arc_grid`: ``(s, table, inv_cell, last, ds, nonzero, x0, y0, dx, dy, length_m,
+exact_grid)`` of :class:`_ArcGrid`."""
+
 
 class _ArcGrid:
     """Interpolation tables of a path's samples ``(s_m, xy_m)`` for :meth:`LanePath.locate`.
@@ -101,6 +125,20 @@ class _ArcGrid:
         self.table = np.clip(np.searchsorted(s, starts, side="right") - 1, 0, self.last)
         # coincident samples (zero-length intervals) break the one-step correction: binary search there
         self.exact_grid = self.positive
+        self.arrays: ArcGridArrays = (
+            self.s,
+            np.ascontiguousarray(self.table, dtype=np.intp),
+            self.inv_cell,
+            self.last,
+            np.ascontiguousarray(self.ds),
+            np.ascontiguousarray(self.nonzero),
+            self.x0,
+            self.y0,
+            np.ascontiguousarray(self.dx),
+            np.ascontiguousarray(self.dy),
+            self.length_m,
+            self.exact_grid,
+        )
 
     def interval(self, s_m: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
         """Index of the sample interval holding each (clamped) ``s_m`` and the weight within it."""
@@ -156,6 +194,12 @@ class PathPair:
         if paths[0] is self.a:
             return fb.table[fb.cell(fb.a, s0_m), fb.cell(fb.b, s1_m)]
         return fb.table[fb.cell(fb.a, s1_m), fb.cell(fb.b, s0_m)]
+
+    def front_bound_table(self, paths: tuple[LanePath, LanePath]) -> tuple[NDArray[np.float32], bool, float]:
+        """What :meth:`front_distance_bound` reads, for compiled loops: (the cell table, indexed
+        ``[cell on pair.a, cell on pair.b]``; whether ``paths`` is in the pair's order; the inverse cell
+        size). A cell index is ``min(int(clip(s, 0, path length) * inverse), cells - 1)``."""
+        return self._front_bound.table, paths[0] is self.a, 1.0 / FRONT_BOUND_CELL_M
 
 
 FRONT_BOUND_CELL_M = 0.1

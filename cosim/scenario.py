@@ -43,6 +43,7 @@ from cosim.driver import (
     distance_travelled,
     draw_frame_accelerations,
 )
+from cosim.encounter_kernels import predict_rows
 from cosim.paths import LanePath, PathPair
 from sensors.geometry import Footprints
 
@@ -95,55 +96,6 @@ def _centres(
     return xf - 0.5 * length_m * np.cos(h), yf - 0.5 * length_m * np.sin(h), h
 
 
-def box_separation(
-    xa: FloatArray,
-    ya: FloatArray,
-    ha: FloatArray,
-    xb: FloatArray,
-    yb: FloatArray,
-    hb: FloatArray,
-    length_m: float,
-    width_m: float,
-) -> FloatArray:
-    """Separating-axis separation of two equal oriented boxes (broadcast arrays), metres.
-
-    Negative means overlap (its magnitude is the penetration depth along the best axis); positive
-    values are a lower bound on the distance between the boxes (exact when they face each other).
-    """
-    shape = np.broadcast_shapes(*(np.shape(v) for v in (xa, ya, ha, xb, yb, hb)))
-    dx, dy, ha, hb = (
-        np.array(np.broadcast_to(v, shape), dtype=np.float64).reshape(-1)
-        for v in (np.subtract(xb, xa), np.subtract(yb, ya), ha, hb)
-    )
-    diag = float(np.hypot(length_m, width_m))
-    centre = np.hypot(dx, dy)
-    # boxes whose centres are farther apart than a diagonal cannot overlap: the lower bound suffices there
-    out = centre - diag
-    near = centre < diag + 1.0
-    if not near.any():
-        return out.reshape(shape)
-    dxn, dyn, han, hbn = dx[near], dy[near], ha[near], hb[near]
-    half_l, half_w = 0.5 * length_m, 0.5 * width_m
-    ca, sa, cb, sb = np.cos(han), np.sin(han), np.cos(hbn), np.sin(hbn)
-    # Per edge normal u of the four (ca, sa), (-sa, ca), (cb, sb), (-sb, cb): |d.u| - r_a(u) - r_b(u),
-    # r(u) = half_l |c ux + s uy| + half_w |-s ux + c uy|. Written out, the projections reduce exactly
-    # (IEEE: x*y == y*x, (-x)*y == -(x*y), -(x) + x == 0, a + (-b) == a - b == -(b - a)) to the
-    # norms na = ca ca + sa sa, nb, and p = cb ca + sb sa, q = cb sa - sb ca, so these are the values the
-    # per-axis formula gives, bit for bit, at half the operations.
-    na = ca * ca + sa * sa
-    nb = cb * cb + sb * sb
-    p = np.abs(cb * ca + sb * sa)
-    q = np.abs(cb * sa - sb * ca)
-    r1 = half_l * p + half_w * q
-    r2 = half_l * q + half_w * p
-    best = np.abs(dxn * ca + dyn * sa) - half_l * na - r1
-    np.maximum(best, np.abs(dyn * ca - dxn * sa) - half_w * na - r2, out=best)
-    np.maximum(best, np.abs(dxn * cb + dyn * sb) - r1 - half_l * nb, out=best)
-    np.maximum(best, np.abs(dyn * cb - dxn * sb) - r2 - half_w * nb, out=best)
-    out[near] = np.maximum(best, out[near])
-    return out.reshape(shape)
-
-
 @dataclass(frozen=True)
 class _Prediction:
     gap_m: FloatArray
@@ -165,9 +117,9 @@ def _predict(
 ) -> _Prediction:
     """Predicted encounter for trajectories ``s_a`` (C, N) or (N,) and ``s_b`` (C, N) of front positions.
 
-    With ``prune``, box pairs that :func:`_pruned_separation` proves farther apart than every threshold
-    the sampler applies count as infinitely far: every decision is the same as without pruning, and so
-    is every gap that lies below those thresholds (a larger gap may come out larger).
+    With ``prune``, box pairs that :meth:`PathPair.front_distance_bound` proves farther apart than every
+    threshold the sampler applies count as infinitely far: every decision is the same as without
+    pruning, and so is every gap that lies below those thresholds (a larger gap may come out larger).
     """
     pred = _predict_within(pair, s_a, s_b, paths, cfg, dt_s, prune, need_end=False)
     if pred is None:  # pragma: no cover - need_end=False always predicts
@@ -186,42 +138,39 @@ def _predict_within(
     need_end: bool = True,
 ) -> _Prediction | None:
     """:func:`_predict`; with ``need_end``, None unless every row ends within the given steps (then the
-    result equals that of any longer trajectories with the same beginning)."""
+    result equals that of any longer trajectories with the same beginning).
+
+    Both minima stop at a row's first end (leaving comes no later than arriving), so the steps after
+    the last row's first end cannot matter, and only steps where vehicle a's box overlaps its near zone
+    can bring the boxes close. Contact counts for a planned collision only before either vehicle nears
+    its path end (robust); the closest approach of a planned safe run counts until a vehicle really
+    leaves (conservative). One compiled loop does it (:func:`cosim.encounter_kernels.predict_rows`).
+    """
     length, width = cfg.vehicle.length_m, cfg.vehicle.width_m
     last_a, last_b = zone_ends(pair, paths)
-    sa2, sb2 = np.atleast_2d(s_a), np.atleast_2d(s_b)
-    shape = np.broadcast_shapes(sa2.shape, sb2.shape)
-    arrived = (sa2 >= paths[0].length_m) | (sb2 >= paths[1].length_m)
-    leaving = (sa2 >= paths[0].length_m - END_MARGIN_M) | (sb2 >= paths[1].length_m - END_MARGIN_M)
-    both_clear = (sa2 - length > last_a - 1e-6) & (sb2 - length > last_b - 1e-6)
-    # Both minima below stop at a row's first end (leaving comes no later than arriving), so the steps
-    # after the last row's first end cannot matter: they are not evaluated.
-    ended = np.broadcast_to(both_clear | arrived, shape)
-    first_end = np.argmax(ended, axis=1)
-    all_end = bool(ended[np.arange(shape[0]), first_end].all())
-    if need_end and not all_end:
-        return None
-    horizon = int(first_end.max()) + 1 if all_end else shape[1]
-    sa2, sb2 = sa2[:, :horizon], sb2[:, :horizon]
-    shape = (shape[0], horizon)
-    # only steps where vehicle a's box overlaps its near zone can bring the boxes close
     (near_lo, near_hi), _ = _ordered(pair.near_m, pair, paths)
-    cols = np.flatnonzero(((sa2 >= near_lo) & (sa2 - length <= near_hi)).any(axis=0))
-    sep = np.full(shape, np.inf)
-    if len(cols):
-        ca, cb = sa2[:, cols], sb2[:, cols]
-        if prune:
-            sep[:, cols] = _pruned_separation(pair, paths, ca, cb, cfg)
-        else:
-            # a side given as one row (the other vehicle of a candidate batch) is located once
-            xa, ya, ha = _centres(paths[0], ca, length)
-            xb, yb, hb = _centres(paths[1], cb, length)
-            sep[:, cols] = box_separation(xa, ya, ha, xb, yb, hb, length, width)
-    arrived, leaving, both_clear = arrived[:, :horizon], leaving[:, :horizon], both_clear[:, :horizon]
-    # contact counts for a planned collision only before either vehicle nears its path end (robust);
-    # the closest approach of a planned safe run counts until a vehicle really leaves (conservative)
-    hit_gap, _ = _min_until_stop(sep, (sep < 0) & ~leaving, both_clear | leaving)
-    gap, t_idx = _min_until_stop(sep, sep < 0, both_clear | arrived)
+    ends = np.array(
+        [paths[0].length_m, paths[1].length_m, END_MARGIN_M, last_a, last_b, near_lo, near_hi],
+        dtype=np.float64,
+    )
+    diag = float(np.hypot(length, width))
+    reach = length + diag + prune_separation_m(cfg) if prune else np.inf
+    table, in_order, inv_cell = pair.front_bound_table(paths)
+    sa2, sb2 = np.atleast_2d(s_a), np.atleast_2d(s_b)
+    n = np.broadcast_shapes(sa2.shape, sb2.shape)[1]
+    ok, gap, hit_gap, t_idx = predict_rows(
+        np.ascontiguousarray(np.broadcast_to(sa2, (sa2.shape[0], n)), dtype=np.float64),
+        np.ascontiguousarray(np.broadcast_to(sb2, (sb2.shape[0], n)), dtype=np.float64),
+        ends,
+        need_end,
+        # the bound table is float32, and numpy compares it with the reach in float32
+        (table, in_order, inv_cell, np.float32(reach)),
+        paths[0].arc_grid,
+        paths[1].arc_grid,
+        (length, width, diag),
+    )
+    if not ok:
+        return None
     return _Prediction(gap, hit_gap, np.asarray(t_idx * dt_s, dtype=np.float64))
 
 
@@ -249,61 +198,14 @@ def _exact_gap(
 def _start_gap(
     pair: PathPair, s_a: FloatArray, s_b: FloatArray, paths: tuple[LanePath, LanePath], cfg: ScenarioConfig
 ) -> FloatArray:
-    """``_predict(...).gap_m`` of a single step (``s_a`` (1,), ``s_b`` (C, 1)), computed directly."""
-    length = cfg.vehicle.length_m
-    (near_lo, near_hi), _ = _ordered(pair.near_m, pair, paths)
-    sa2 = np.atleast_2d(s_a)
-    if not bool(((sa2 >= near_lo) & (sa2 - length <= near_hi)).any()):
-        return np.full(len(s_b), np.inf)
-    return _pruned_separation(pair, paths, sa2, np.atleast_2d(s_b), cfg)[:, 0]
+    """``_predict(...).gap_m`` of a single step (``s_a`` (1,), ``s_b`` (C, 1)): the pruned separation at
+    the start (``inf`` where pruned, or where vehicle a's box is outside its near zone)."""
+    return _predict(pair, np.atleast_2d(s_a), np.atleast_2d(s_b), paths, cfg, 1.0).gap_m
 
 
 def prune_separation_m(cfg: ScenarioConfig) -> float:
     """Separations above this are never compared by the sampler (safe: gap > near_miss_gap_m + 0.05)."""
     return max(cfg.near_miss_gap_m + 0.05, 0.1) + 0.05
-
-
-def _pruned_separation(
-    pair: PathPair, paths: tuple[LanePath, LanePath], ca: FloatArray, cb: FloatArray, cfg: ScenarioConfig
-) -> FloatArray:
-    """``box_separation`` of the boxes at front positions ``ca`` (R or 1, M) and ``cb`` (R or 1, M), with
-    ``inf`` where the boxes are provably more than :func:`prune_separation_m` apart.
-
-    The separation is at least the centre distance minus the box diagonal, each centre lies half a
-    length behind its front point, so front points farther apart than ``length + diagonal + that``
-    cannot matter; :meth:`PathPair.front_distance_bound` tells those pairs cheaply.
-    """
-    length, width = cfg.vehicle.length_m, cfg.vehicle.width_m
-    reach = length + float(np.hypot(length, width)) + prune_separation_m(cfg)
-    shape = np.broadcast_shapes(ca.shape, cb.shape)
-    close = np.broadcast_to(pair.front_distance_bound(paths, ca, cb) <= reach, shape)
-    rows, cols = np.nonzero(close)
-    out = np.full(shape, np.inf)
-    if len(rows) == 0:
-        return out
-    sides = []
-    for path, s2 in ((paths[0], ca), (paths[1], cb)):
-        if s2.shape[0] == 1 and shape[0] > 1:  # one row: locate each column once
-            x, y, h = _centres(path, s2[0], length)
-            sides.append((x[cols], y[cols], h[cols]))
-        else:
-            sides.append(_centres(path, s2[rows, cols], length))
-    (xa, ya, ha), (xb, yb, hb) = sides
-    out[rows, cols] = box_separation(xa, ya, ha, xb, yb, hb, length, width)
-    return out
-
-
-def _min_until_stop(
-    sep: FloatArray, hit: NDArray[np.bool_], ended: NDArray[np.bool_]
-) -> tuple[FloatArray, NDArray[np.int64]]:
-    """Smallest separation per row up to the first contact or end, and the step where it occurs."""
-    ended = np.broadcast_to(ended, sep.shape)
-    stop_mask = hit | ended
-    stop = np.where(stop_mask.any(axis=1), np.argmax(stop_mask, axis=1), sep.shape[1] - 1)
-    steps = np.arange(sep.shape[1])[None, :]
-    masked = np.where(steps <= stop[:, None], sep, np.inf)
-    idx = np.argmin(masked, axis=1)
-    return masked[np.arange(len(idx)), idx], idx
 
 
 def _ordered(

@@ -7,16 +7,18 @@ import pytest
 
 from cosim.config import ScenarioConfig, SimConfig, TruncNormal
 from cosim.driver import BrakePlan, DriverParams, ProfileBuilder, brake_profiles, distance_travelled
-from cosim.paths import LanePath
+from cosim.paths import LanePath, PathPair
 from cosim.runner import _gt_rows, _separation_bound, run_generators, sumo_step_s
-from cosim.scenario import box_separation
+from cosim.scenario import _predict_within
 from cosim.session import StepState, body_centre, heading_rad_to_sumo_angle
 from sensors.geometry import box_corners, range_bearing, world_to_ego
 from tests.oracles import (
+    box_separation,
     boxes_distance,
     boxes_overlap,
     ego_to_world,
     front_to_centre,
+    predict_within_arrays,
     speed_profile,
     sumo_angle_to_heading_rad,
 )
@@ -303,3 +305,56 @@ def test_one_nested_set_value_overrides_one_field() -> None:
     assert cfg.scenario.v_max_mps.mean == 3.0
     assert (cfg.scenario.v_max_mps.std, cfg.scenario.v_max_mps.low) == (default.std, default.low)
     assert cfg.scenario.collision_share == SimulateConfig().scenario.collision_share
+
+
+def _straight_path(name: str, start: tuple[float, float], heading_rad: float, duplicate: bool) -> LanePath:
+    """A 6 m straight lane path sampled every 2 cm (with ``duplicate``, one sample repeated: a
+    zero-length interval, where the arc grid falls back to a binary search)."""
+    s = np.arange(0.0, 6.0 + 1e-9, 0.02)
+    if duplicate:
+        s = np.sort(np.append(s, s[40]))
+    xy = np.stack([start[0] + s * np.cos(heading_rad), start[1] + s * np.sin(heading_rad)], axis=1)
+    return LanePath(name, (name,), (name,), 0, s, xy, np.full(len(s), heading_rad), 6.0)
+
+
+def _speeds(rng: np.random.Generator, rows: int, n_steps: int) -> np.ndarray:
+    """(rows, n_steps) speeds: each row its own pace (0.2-4 m/s), +-20 % per step, so that one car may
+    reach its path end while the other has not yet cleared the conflict zone."""
+    return rng.uniform(0.2, 4.0, (rows, 1)) * rng.uniform(0.8, 1.2, (rows, n_steps))
+
+
+@pytest.mark.parametrize("duplicate", [False, True])
+def test_compiled_encounter_prediction_equals_the_array_form_bit_for_bit(duplicate: bool) -> None:
+    """Regression for the sampler's compiled prediction loop (``cosim.encounter_kernels``): on crossing
+    paths in both orders, one side as one row or as many, pruned or not, with and without the need to
+    end, it gives exactly the gaps, robust gaps and closest-approach times of the array form
+    (``tests.oracles.predict_within_arrays``), and the same refusals."""
+    a = _straight_path("a", (-3.0, -0.17), 0.0, duplicate)
+    b = _straight_path("b", (0.17, -3.0), np.pi / 2, False)
+    pair = PathPair(a, b, "crossing", ((2.9, 3.45), (2.55, 3.1)), ((2.5, 3.9), (2.2, 3.5)))
+    cfg = ScenarioConfig()
+    dt = 0.027
+    rng = np.random.default_rng(8)
+    seen = {"none": 0, "hit": 0, "inf": 0}
+    for paths in ((a, b), (b, a)):
+        for rows_a, rows_b in ((1, 30), (30, 1), (30, 30)):
+            for n_steps in (40, 400):
+                start_a = rng.uniform(0.5, 2.5, (rows_a, 1))
+                start_b = rng.uniform(0.5, 2.5, (rows_b, 1))
+                s_a = start_a + np.cumsum(_speeds(rng, rows_a, n_steps) * dt, axis=1)
+                s_b = start_b + np.cumsum(_speeds(rng, rows_b, n_steps) * dt, axis=1)
+                for prune in (True, False):
+                    for need_end in (True, False):
+                        ref = predict_within_arrays(pair, s_a, s_b, paths, cfg, dt, prune, need_end)
+                        got = _predict_within(pair, s_a, s_b, paths, cfg, dt, prune, need_end)
+                        assert (ref is None) == (got is None)
+                        if ref is None or got is None:
+                            seen["none"] += 1
+                            continue
+                        for want, have in zip(
+                            ref, (got.gap_m, got.robust_gap_m, got.t_closest_s), strict=True
+                        ):
+                            assert have.tobytes() == want.tobytes()
+                        seen["hit"] += int((ref[0] < 0).any())
+                        seen["inf"] += int(np.isinf(ref[0]).any())
+    assert all(seen.values()), seen
