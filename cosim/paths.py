@@ -73,7 +73,7 @@ class LanePath:
     @property
     def arc_grid(self) -> ArcGridArrays:
         """The interpolation tables behind :meth:`locate_xy`, for compiled loops that locate points the
-        same way (:func:`cosim.scenario.pruned_separation_kernel`)."""
+        same way (:func:`cosim.encounter_kernels.predict_rows`)."""
         return self._grid.arrays
 
 
