@@ -24,34 +24,6 @@ FloatArray = NDArray[np.float64]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _locate(
-    s_arr: FloatArray,
-    table: NDArray[np.intp],
-    inv_cell: float,
-    last: int,
-    ds: FloatArray,
-    nonzero: NDArray[np.bool_],
-    x0: FloatArray,
-    y0: FloatArray,
-    dx: FloatArray,
-    dy: FloatArray,
-    length_m: float,
-    exact: bool,
-    s_m: float,
-) -> tuple[float, float]:
-    """x, y of one arc position as ``_ArcGrid.interval`` + ``_ArcGrid.xy`` give them."""
-    s = min(max(s_m, 0.0), length_m)
-    if exact:
-        t = table[min(int(s * inv_cell), len(table) - 1)]
-        i = t + (1 if s_arr[t + 1] <= s else 0) - (1 if s_arr[t] > s else 0)
-    else:
-        i = np.searchsorted(s_arr, s, side="right") - 1
-    i = min(max(i, 0), last)
-    w = (s - s_arr[i]) / ds[i] if nonzero[i] else 0.0
-    return x0[i] + w * dx[i], y0[i] + w * dy[i]
-
-
-@njit(cache=True, error_model="numpy", inline="always")
 def _centre(
     s_arr: FloatArray,
     table: NDArray[np.intp],
@@ -68,9 +40,24 @@ def _centre(
     s_m: float,
     car_m: float,
 ) -> tuple[float, float, float, float]:
-    """(x, y, cos h, sin h) of the body centre of a car of length ``car_m`` whose front is at ``s_m``."""
-    xf, yf = _locate(s_arr, table, inv_cell, last, ds, nonzero, x0, y0, dx, dy, length_m, exact, s_m)
-    xr, yr = _locate(s_arr, table, inv_cell, last, ds, nonzero, x0, y0, dx, dy, length_m, exact, s_m - car_m)
+    """(x, y, cos h, sin h) of the body centre of a car of length ``car_m`` whose front is at arc
+    position ``s_m``: front and rear bumper located as ``_ArcGrid.interval`` + ``_ArcGrid.xy`` give
+    them (the path's arc grid, :attr:`cosim.paths.LanePath.arc_grid`), heading along the chord."""
+    xf = yf = xr = yr = 0.0
+    for k in range(2):
+        s = min(max(s_m if k == 0 else s_m - car_m, 0.0), length_m)
+        if exact:
+            t = table[min(int(s * inv_cell), len(table) - 1)]
+            i = t + (1 if s_arr[t + 1] <= s else 0) - (1 if s_arr[t] > s else 0)
+        else:
+            i = np.searchsorted(s_arr, s, side="right") - 1
+        i = min(max(i, 0), last)
+        w = (s - s_arr[i]) / ds[i] if nonzero[i] else 0.0
+        x, y = x0[i] + w * dx[i], y0[i] + w * dy[i]
+        if k == 0:
+            xf, yf = x, y
+        else:
+            xr, yr = x, y
     h = math.atan2(yf - yr, xf - xr)
     c, s = math.cos(h), math.sin(h)
     return xf - 0.5 * car_m * c, yf - 0.5 * car_m * s, c, s

@@ -308,11 +308,12 @@ def test_one_nested_set_value_overrides_one_field() -> None:
 
 
 def _straight_path(name: str, start: tuple[float, float], heading_rad: float, duplicate: bool) -> LanePath:
-    """A 6 m straight lane path sampled every 2 cm (with ``duplicate``, one sample repeated: a
-    zero-length interval, where the arc grid falls back to a binary search)."""
+    """A 6 m straight lane path sampled every 2 cm (with ``duplicate``, the sample at 3 m, inside the
+    conflict zone, repeated: a zero-length interval, where the arc grid falls back to a binary
+    search)."""
     s = np.arange(0.0, 6.0 + 1e-9, 0.02)
     if duplicate:
-        s = np.sort(np.append(s, s[40]))
+        s = np.sort(np.append(s, s[150]))
     xy = np.stack([start[0] + s * np.cos(heading_rad), start[1] + s * np.sin(heading_rad)], axis=1)
     return LanePath(name, (name,), (name,), 0, s, xy, np.full(len(s), heading_rad), 6.0)
 
@@ -343,6 +344,9 @@ def test_compiled_encounter_prediction_equals_the_array_form_bit_for_bit(duplica
                 start_b = rng.uniform(0.5, 2.5, (rows_b, 1))
                 s_a = start_a + np.cumsum(_speeds(rng, rows_a, n_steps) * dt, axis=1)
                 s_b = start_b + np.cumsum(_speeds(rng, rows_b, n_steps) * dt, axis=1)
+                # fronts exactly on the path's samples (the repeated one too), where a search's side matters
+                on_a = s_a if paths[0] is a else s_b
+                on_a[:, 3:9] = a.s_m[147:153]
                 for prune in (True, False):
                     for need_end in (True, False):
                         ref = predict_within_arrays(pair, s_a, s_b, paths, cfg, dt, prune, need_end)
