@@ -98,13 +98,19 @@ def plan_datasets(study: Study, cells: list[Cell]) -> tuple[list[Dataset], dict[
     return datasets, train_of
 
 
+def chunk_starts(ds: Dataset, chunk_runs: int) -> range:
+    """Index in ``ds.run_ids`` where each of the dataset's chunks starts (chunk k holds ``chunk_runs``
+    runs from there): the one split that the simulation tasks and the consolidation both follow."""
+    return range(0, len(ds.run_ids), chunk_runs)
+
+
 def chunk_tasks(study: Study, ds: Dataset, chunk_runs: int) -> list[SimTask]:
     ids = ds.run_ids
     return [
         SimTask(
             ds.id, k, ds.network, ds.config, study.seed, ids[lo : lo + chunk_runs], ds.variants, ds.perception
         )
-        for k, lo in enumerate(range(0, len(ids), chunk_runs))
+        for k, lo in enumerate(chunk_starts(ds, chunk_runs))
     ]
 
 
@@ -215,7 +221,7 @@ def consolidate_step(root: str, study: Study, ds: Dataset) -> str:
     from models.tables import fingerprint
 
     store = StudyDir(Path(root))
-    n_chunks = len(range(0, len(ds.run_ids), study.execution.chunk_runs))
+    n_chunks = len(chunk_starts(ds, study.execution.chunk_runs))
     meta = dataset_meta(study, ds, "main")
     runs, frames = store.consolidate(ds.id, "main", n_chunks, meta)
     data = _validated(runs, frames, str(store.dataset_dir(ds.id)), meta.frame_dt_s)
@@ -356,7 +362,7 @@ def evaluate_cell(
     from models.metrics import warning_time_summary
     from studies.evaluate import cell_metrics, run_table, status_shares, stream_scores
 
-    n_chunks = len(range(0, len(ds.run_ids), study.execution.chunk_runs))
+    n_chunks = len(chunk_starts(ds, study.execution.chunk_runs))
     result: dict[str, Any] = {"id": cell.id, "network": cell.network, "values": cell.values, "models": {}}
     clock = clock or PhaseClock()
     metas = {v: dataset_meta(study, ds, v) for v in ds.variants}
