@@ -4,7 +4,8 @@ otherwise spread over hundreds of tiny array calls.
 Each kernel is the loop form of a documented function elsewhere and is only called through it:
 :func:`cast_scan` and :func:`scan_returns` by :func:`sensors.lidar.cast_scan` (via
 :func:`sensors.geometry.cast_scan_rays`), :func:`scan_points` and :func:`segment_scan` by
-:func:`sensors.lidar.segment_arrays`, :func:`candidates` (with :func:`fit_rectangle`, :func:`fit_box`,
+:func:`sensors.lidar.segment_arrays`, all four in one call (:func:`scan_segmented`) by
+:func:`sensors.lidar.cast_segmented`, :func:`candidates` (with :func:`fit_rectangle`, :func:`fit_box`,
 :func:`points_to_segments`) by :mod:`sensors.association`, :func:`box_in_camera` and
 :func:`visible_counts`, :func:`fisheye_bbox` and :func:`fisheye_undistort` by :mod:`sensors.camera`,
 :func:`lidar_status_code` by :func:`sensors.lidar.target_status`,
@@ -546,6 +547,23 @@ def warm_up() -> None:
     scan_returns(r, idx, idx, r[:0], r[:0], 0.0, 0.0, 0.0, 0.1, 5.0, -1)
     valid, px, py = scan_points(r, np.cos(ang), np.sin(ang))
     segment_scan(r, valid, px, py, 0.15, 3.0, 2, 0.45)
+    for draws in (r, r[:0]):
+        scan_segmented(
+            0.0,
+            0.0,
+            0.0,
+            1.0,
+            0.0,
+            np.cos(ang),
+            np.sin(ang),
+            edges,
+            idx[:1],
+            draws,
+            draws,
+            (0.0, 0.0, 0.0, 0.1, 5.0),
+            -1,
+            (0.15, 3.0, 2, 0.45),
+        )
     box_in_camera(0.0, 0.0, 0.0, 0.2, 0.0, 0.0, 0.15, box, 0.01, 5)
     fisheye_bbox(np.array([[0.1, 0.1, 1.0]]), 300.0, 300.0, 400.0, 200.0, np.zeros(4))
     fisheye_undistort(np.array([[410.0, 205.0]]), 300.0, 300.0, 400.0, 200.0, np.zeros(4))
@@ -689,6 +707,54 @@ def segment_scan(
                 lens[i] = 0
                 break
     return order, starts, lens
+
+
+@njit(cache=True, error_model="numpy")
+def scan_segmented(
+    ox: float,
+    oy: float,
+    heading: float,
+    ch: float,
+    sh: float,
+    cos_a: np.ndarray,
+    sin_a: np.ndarray,
+    edges: np.ndarray,
+    edge_owner: np.ndarray,
+    normals: np.ndarray,
+    uniforms: np.ndarray,
+    noise: tuple[float, float, float, float, float],
+    owner_none: int,
+    segmenting: tuple[float, float, int, float],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One LiDAR scan cast and segmented in one call: the ray directions (the ray-angle table
+    ``cos_a, sin_a`` (R,) rotated by ``(ch, sh)``, the cosine and sine of ``heading``, as
+    ``sensors.lidar.cast_scan`` rotates it), :func:`cast_scan`, :func:`scan_returns`,
+    :func:`scan_points` and :func:`segment_scan`, each on the previous one's result.
+
+    ``noise``: (noise floor m, noise fraction, dropout, min range m, max range m); ``segmenting``:
+    (gap m, gap factor, max missing rays, orphan gap m). Returns (ranges, owner, valid, points (V, 2),
+    order, starts, lens); ``edges`` may be empty (no hit anywhere).
+    """
+    n = cos_a.shape[0]
+    cosd, sind = np.empty(n), np.empty(n)
+    for k in range(n):
+        cosd[k] = cos_a[k] * ch - sin_a[k] * sh
+        sind[k] = sin_a[k] * ch + cos_a[k] * sh
+    r, idx = cast_scan(ox, oy, heading, cosd, sind, edges, noise[4], 3)
+    ranges, owner = scan_returns(
+        r, idx, edge_owner, normals, uniforms, noise[0], noise[1], noise[2], noise[3], noise[4], owner_none
+    )
+    valid, px, py = scan_points(ranges, cos_a, sin_a)
+    pts = np.empty((valid.shape[0], 2))
+    pts[:, 0] = px
+    pts[:, 1] = py
+    if valid.shape[0] == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return ranges, owner, valid, pts, empty, empty, empty
+    order, starts, lens = segment_scan(
+        ranges, valid, px, py, segmenting[0], segmenting[1], segmenting[2], segmenting[3]
+    )
+    return ranges, owner, valid, pts, order, starts, lens
 
 
 # ---- vehicle candidates among LiDAR clusters (sensors.association.candidates) ------------------------

@@ -225,6 +225,40 @@ def segment_arrays(scan: Scan, cfg: LidarConfig) -> Segmentation:
     return Segmentation(valid, pts, order, starts, lens)
 
 
+def cast_segmented(
+    cfg: LidarConfig,
+    ego_pose: tuple[float, float, float],
+    edges: FloatArray,
+    edge_owner: NDArray[np.int64],
+    draws: tuple[FloatArray, FloatArray] | None,
+) -> tuple[Scan, Segmentation]:
+    """``(cast_scan(...), segment_arrays(that scan))`` in one compiled call
+    (:func:`sensors.kernels.scan_segmented`), equal to them bit for bit (tested): the per-frame path
+    of the pipeline, where the separate calls' overhead outweighed their work. ``draws``: the scan's
+    noise (:func:`draw_noise`), None without noise."""
+    pose = lidar_pose(cfg, ego_pose)
+    ang = ray_angles(cfg)
+    cos_a, sin_a = _ray_trig(len(ang))
+    normals, uniforms = draws if draws is not None else (_EMPTY, _EMPTY)
+    ranges, owner, valid, pts, order, starts, lens = kernels.scan_segmented(
+        pose[0],
+        pose[1],
+        pose[2],
+        math.cos(pose[2]),
+        math.sin(pose[2]),
+        cos_a,
+        sin_a,
+        np.ascontiguousarray(edges, dtype=np.float64).reshape(-1, 2, 2),
+        np.ascontiguousarray(edge_owner, dtype=np.int64),
+        normals,
+        uniforms,
+        (cfg.range_noise_floor_m, cfg.range_noise_frac, cfg.dropout, cfg.min_range_m, cfg.max_range_m),
+        OWNER_NONE,
+        (cfg.cluster_gap_m, cfg.cluster_gap_factor, cfg.max_missing_rays, cfg.orphan_gap_m),
+    )
+    return Scan(ang, ranges, owner, pose), Segmentation(valid, pts, order, starts, lens)
+
+
 def segment(scan: Scan, cfg: LidarConfig) -> list[Cluster]:
     """Split a scan into clusters (see :func:`segment_arrays`), dropping those under
     ``min_cluster_points``."""

@@ -48,7 +48,15 @@ from sensors.geometry import (
     segment_point_distance,
     world_to_ego_xy,
 )
-from sensors.lidar import OWNER_BUILDING, Lidar, Scan, segment_arrays, target_status
+from sensors.lidar import (
+    OWNER_BUILDING,
+    Lidar,
+    Scan,
+    Segmentation,
+    cast_segmented,
+    draw_noise,
+    target_status,
+)
 from sensors.snapshot import Snapshot
 from sensors.v2v import V2VNetwork
 
@@ -170,11 +178,12 @@ class SensorPipeline:
         self._lidar_state = self._lidar_bits.state
         self._ego_key = {vid: k for k, vid in enumerate(self.vehicle_ids)}
         self.rig = CameraRig(sensors.cameras)
-        self.lidar = Lidar(sensors.lidar)
         self.network = V2VNetwork(v2v, footprints, self.vehicle_ids, v2v_rng, ideal=not sensors.noise)
         self.fusion = Fusion()
         self._radius_m = max(sensors.max_camera_range_m, sensors.lidar.max_range_m) + 1.0
-        self._scans: dict[str, Scan | _PendingScan] = {}
+        self._scans: dict[str, _PendingScan] = {}
+        self._cast: dict[str, tuple[Scan, Segmentation]] = {}
+        """This frame's scans (and segmentations) cast so far, by ego; the others are pending."""
         self._prev_pose: dict[str, tuple[float, tuple[float, float, float]]] = {}
         self._pose_now: dict[str, tuple[float, tuple[float, float, float]]] = {}
         self._last_ids: tuple[str, ...] = ()
@@ -190,21 +199,25 @@ class SensorPipeline:
         return {vid: self._scan(vid) for vid in self._scans}
 
     def _scan(self, ego_id: str) -> Scan:
-        s = self._scans[ego_id]
-        if isinstance(s, Scan):
-            return s
-        pose, occluders, seed_key = s
+        return self._segmented(ego_id)[0]
+
+    def _segmented(self, ego_id: str) -> tuple[Scan, Segmentation]:
+        """The ego's scan of this frame and its segmentation, cast on first use."""
+        done = self._cast.get(ego_id)
+        if done is not None:
+            return done
+        pose, occluders, seed_key = self._scans[ego_id]
         edges, owner, _ = occluders.get() if isinstance(occluders, _LazyEdges) else occluders
-        rng = None
+        draws = None
         if seed_key is not None:
             frame, ego = seed_key
             state = self._lidar_state
             state["state"]["counter"] = np.array([0, 0, frame, ego], dtype=np.uint64)
             self._lidar_bits.state = state  # also clears the generator's buffered words
-            rng = self._lidar_rng
-        scan = self.lidar.scan(pose, edges, owner, rng, rng is not None)
-        self._scans[ego_id] = scan
-        return scan
+            draws = draw_noise(self.sensors.lidar, self._lidar_rng, True)
+        done = cast_segmented(self.sensors.lidar, pose, edges, owner, draws)
+        self._cast[ego_id] = done
+        return done
 
     @property
     def equipped(self) -> dict[str, bool]:
@@ -277,6 +290,7 @@ class SensorPipeline:
             )
             noise_key = (frame, self._ego_key.get(ego_id, len(self._ego_key) + i))
             self._scans[ego_id] = (pose, occluders, noise_key if noise else None)
+            self._cast.pop(ego_id, None)
             # camera detections, then the predicted positions of held tracks the camera missed
             detected = [n for n, d in enumerate(dets) if d.detected]
             near = [(dets[n].d_m, dets[n].theta_rad) for n in detected]
@@ -289,8 +303,7 @@ class SensorPipeline:
                             detected.append(n)
             cands: list[Candidate] = []
             if near:
-                scan = self._scan(ego_id)
-                seg = segment_arrays(scan, cfg.lidar)
+                scan, seg = self._segmented(ego_id)
                 edges, owner, _ = occluders.get() if isinstance(occluders, _LazyEdges) else occluders
                 background = edges[: len(edges) - 4 * len(targets)]
                 cands = scan_candidates(

@@ -10,7 +10,15 @@ import pytest
 from sensors.boxfit import fit_box
 from sensors.config import LidarConfig
 from sensors.geometry import box_corners, cast_scan_rays, range_bearing, world_to_ego
-from sensors.lidar import OWNER_NONE, cast_scan, neighbour_rays, segment
+from sensors.lidar import (
+    OWNER_NONE,
+    cast_scan,
+    cast_segmented,
+    draw_noise,
+    neighbour_rays,
+    segment,
+    segment_arrays,
+)
 from tests.oracles import box_edges, cast_rays, cluster_extent_m, ego_to_world
 
 
@@ -107,3 +115,35 @@ def test_cast_scan_rays_matches_dense_cast_rays() -> None:
         r2, i2 = cast_scan_rays(origin, heading, ang, edges, 12.0)
         np.testing.assert_array_equal(r1, r2)
         np.testing.assert_array_equal(i1, i2)
+
+
+@pytest.mark.parametrize("noise", [False, True])
+def test_cast_segmented_equals_cast_scan_then_segment_arrays_bit_for_bit(noise: bool) -> None:
+    """The pipeline's one-call scan (``cast_segmented``) against the documented two-step form, on
+    random scenes of boxes and walls around a mounted, yawed scanner (empty scenes included)."""
+    cfg = LidarConfig(forward_m=0.05, lateral_m=-0.02, yaw_rad=0.3)
+    rng = np.random.default_rng(11)
+    for scene in range(25):
+        n_boxes = int(rng.integers(0, 6))
+        corners = box_corners(
+            rng.uniform(-6, 6, n_boxes),
+            rng.uniform(-6, 6, n_boxes),
+            rng.uniform(-math.pi, math.pi, n_boxes),
+            np.full(n_boxes, 0.425),
+            np.full(n_boxes, 0.192),
+        )
+        edges = box_edges(corners) if n_boxes else np.zeros((0, 2, 2))
+        walls = rng.uniform(-10, 10, (int(rng.integers(0, 4)), 2, 2))
+        edges = np.concatenate([edges, walls])
+        owner = rng.integers(-2, 5, len(edges))
+        pose = (float(rng.uniform(-1, 1)), float(rng.uniform(-1, 1)), float(rng.uniform(-4, 4)))
+        draws = draw_noise(cfg, np.random.default_rng(scene), noise)
+        scan, seg = cast_segmented(cfg, pose, edges, owner, draws)
+        ref = cast_scan(cfg, pose, edges, owner, None, False, draws)
+        ref_seg = segment_arrays(ref, cfg)
+        assert scan.pose == ref.pose
+        np.testing.assert_array_equal(scan.ranges_m, ref.ranges_m)
+        np.testing.assert_array_equal(scan.owner, ref.owner)
+        for field in ("valid", "points", "order", "starts", "lens"):
+            np.testing.assert_array_equal(getattr(seg, field), getattr(ref_seg, field), err_msg=field)
+        assert len(ref_seg.lens) > 0 or not np.isfinite(ref.ranges_m).any()
