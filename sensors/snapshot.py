@@ -80,7 +80,11 @@ class Snapshot:
             raise KeyError(vehicle_id) from None
 
     def corners(self) -> FloatArray:
-        """Footprint rectangles of all vehicles, shape (N, 4, 2), metres, counter-clockwise."""
-        from sensors.geometry import box_corners
+        """Footprint rectangles of all vehicles, shape (N, 4, 2), metres, counter-clockwise
+        (:func:`sensors.geometry.box_corners`, whose checks the snapshot's float64 (N,) fields pass by
+        construction)."""
+        from sensors import kernels
 
-        return box_corners(self.x_m, self.y_m, self.heading_rad, self.length_m, self.width_m)
+        return np.asarray(
+            kernels.box_corners(self.x_m, self.y_m, self.heading_rad, self.length_m, self.width_m)
+        )
