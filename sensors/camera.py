@@ -361,6 +361,43 @@ class Camera:
 
     def __init__(self, cfg: CameraConfig) -> None:
         self.cfg = cfg
+        half_left, half_right = cfg.fov_half_angles_rad
+        self._mount = (cfg.forward_m, cfg.lateral_m, cfg.yaw_rad, cfg.height_m)
+        self._sampling = (cfg.samples_per_face, half_left, half_right, cfg.max_range_m, _NEAR_M)
+        self._lens = (cfg.fx_px, cfg.fy_px, cfg.cx_px, cfg.cy_px, float(cfg.width_px), float(cfg.height_px))
+
+    def view(
+        self,
+        ego_pose: tuple[float, float, float],
+        target_box_3d: FloatArray,
+        target_corners: FloatArray,
+        occluder_edges: FloatArray,
+        n_building_edges: int | None = None,
+    ) -> tuple[VisibleCounts, tuple[float, float, float, float] | None]:
+        """:func:`visible_counts` and, when some sample point is seen, :func:`project_box` (else None);
+        for a fisheye lens both in one compiled call (:func:`sensors.kernels.fisheye_view`), equal to the
+        two functions bit for bit (tested)."""
+        cfg = self.cfg
+        if cfg.lens != "fisheye":
+            counts = visible_counts(cfg, ego_pose, target_corners, occluder_edges, n_building_edges)
+            some = counts.total > 0 and counts.seen > 0
+            return counts, project_box(cfg, ego_pose, target_box_3d) if some else None
+        edges = np.ascontiguousarray(occluder_edges, dtype=np.float64).reshape(-1, 2, 2)
+        total, in_range, in_view, past_b, seen, x1, y1, x2, y2 = kernels.fisheye_view(
+            mount_pose_world(*ego_pose, cfg.forward_m, cfg.lateral_m, cfg.yaw_rad),
+            ego_pose,
+            self._mount,
+            np.ascontiguousarray(target_corners, dtype=np.float64).reshape(4, 2),
+            np.ascontiguousarray(target_box_3d, dtype=np.float64).reshape(8, 3),
+            self._sampling,
+            edges,
+            len(edges) if n_building_edges is None else int(n_building_edges),
+            self._lens,
+            _intrinsics(cfg)[1],
+            _EDGE_SAMPLES,
+        )
+        box = None if math.isnan(x1) else (x1, y1, x2, y2)
+        return VisibleCounts(total, in_range, in_view, past_b, seen), box
 
     def resolve_unseen(
         self, ego_pose: tuple[float, float, float], target_corners: FloatArray | None, status: str
@@ -402,12 +439,11 @@ class Camera:
             pre = may_see_circle(cfg, ego_pose, *footprint_circle(target_corners))
             if pre:
                 return _UNSEEN_BY_STATUS[self.resolve_unseen(ego_pose, target_corners, pre)]
-        counts = visible_counts(cfg, ego_pose, target_corners, occluder_edges, n_building_edges)
+        counts, bbox = self.view(ego_pose, target_box_3d, target_corners, occluder_edges, n_building_edges)
         frac = counts.fraction
         why = chain_status(cfg, counts)  # nonempty whenever nothing is seen
         if frac <= 0.0:
             return _unseen(why, frac)
-        bbox = project_box(cfg, ego_pose, target_box_3d)
         if bbox is None:
             return _unseen("out_of_fov", frac)
         height_px = bbox[3] - bbox[1]

@@ -567,6 +567,19 @@ def warm_up() -> None:
     box_in_camera(0.0, 0.0, 0.0, 0.2, 0.0, 0.0, 0.15, box, 0.01, 5)
     fisheye_bbox(np.array([[0.1, 0.1, 1.0]]), 300.0, 300.0, 400.0, 200.0, np.zeros(4))
     fisheye_undistort(np.array([[410.0, 205.0]]), 300.0, 300.0, 400.0, 200.0, np.zeros(4))
+    fisheye_view(
+        (0.0, 0.0, 0.0),
+        (0.0, 0.0, 0.0),
+        (0.2, 0.0, 0.0, 0.15),
+        box[:4, :2].copy(),
+        box,
+        (5, 1.0, 1.0, 10.0, 0.01),
+        edges,
+        1,
+        (300.0, 300.0, 400.0, 200.0, 800.0, 400.0),
+        np.zeros(4),
+        7,
+    )
     lidar_status_code(
         0.0, 0.0, 0.0, 0.0, 0.0, 0.0, box[:4, :2].copy(), edges, np.array([-2]), 1, -2, 8, 0.1, 5.0, 3
     )
@@ -925,6 +938,60 @@ def fisheye_bbox(
         v = fy * (b * scale) + cy
         u0, v0, u1, v1 = min(u0, u), min(v0, v), max(u1, u), max(v1, v)
     return u0, v0, u1, v1
+
+
+@njit(cache=True, error_model="numpy")
+def fisheye_view(
+    cam: tuple[float, float, float],
+    ego: tuple[float, float, float],
+    mount: tuple[float, float, float, float],
+    footprint: np.ndarray,
+    box: np.ndarray,
+    sampling: tuple[int, float, float, float, float],
+    edges: np.ndarray,
+    n_building_edges: int,
+    lens: tuple[float, float, float, float, float, float],
+    k: np.ndarray,
+    edge_samples: int,
+) -> tuple[int, int, int, int, int, float, float, float, float]:
+    """A fisheye camera's view of one target in one call: :func:`visible_counts` of the ``footprint``
+    (4, 2) from the camera pose ``cam`` (x, y, heading), then, when some sample point is seen, the
+    clipped pixel box of ``box`` (8, 3) (:func:`box_in_camera` from the ``ego`` pose and ``mount``
+    (forward, lateral, yaw, height), :func:`fisheye_bbox`, clipped to the image as
+    ``sensors.camera.project_box`` clips it). ``sampling``: (samples per face, half left, half right,
+    max range m, near m); ``lens``: (fx, fy, cx, cy, width px, height px).
+
+    Returns the five counts then the box (x1, y1, x2, y2), NaNs where there is none (nothing seen,
+    nothing in front of the camera, or outside the image)."""
+    total, in_range, in_view, past_b, seen = visible_counts(
+        cam[0],
+        cam[1],
+        cam[2],
+        footprint,
+        sampling[0],
+        sampling[1],
+        sampling[2],
+        sampling[3],
+        sampling[4],
+        edges,
+        n_building_edges,
+    )
+    nan = np.nan
+    if total == 0 or seen == 0:
+        return total, in_range, in_view, past_b, seen, nan, nan, nan, nan
+    pts = box_in_camera(
+        ego[0], ego[1], ego[2], mount[0], mount[1], mount[2], mount[3], box, sampling[4], edge_samples
+    )
+    if pts.shape[0] == 0:
+        return total, in_range, in_view, past_b, seen, nan, nan, nan, nan
+    x1, y1, x2, y2 = fisheye_bbox(pts, lens[0], lens[1], lens[2], lens[3], k)
+    x1 = 0.0 if x1 < 0.0 else x1
+    x2 = lens[4] if lens[4] < x2 else x2
+    y1 = 0.0 if y1 < 0.0 else y1
+    y2 = lens[5] if lens[5] < y2 else y2
+    if x2 <= x1 or y2 <= y1:
+        return total, in_range, in_view, past_b, seen, nan, nan, nan, nan
+    return total, in_range, in_view, past_b, seen, x1, y1, x2, y2
 
 
 @njit(cache=True, error_model="numpy")

@@ -347,3 +347,35 @@ def test_lidar_status_two_car_shortcut_equals_full_occluders() -> None:
         assert full == short
         seen.add(full)
     assert {"detected", "occluded_building"} <= seen
+
+
+@pytest.mark.parametrize(
+    ("rig", "index", "distorted"),
+    [("qcar_csi_360", 0, True), ("qcar_csi_360", 1, False), ("d435_rgb", 0, False)],
+)
+def test_camera_view_equals_visible_counts_then_project_box(rig: str, index: int, distorted: bool) -> None:
+    """``Camera.view`` (one compiled call for a fisheye) against the two documented functions, bit for
+    bit, on random targets around the ego (behind it, beside it, partly behind the camera, beyond
+    range) with random walls and a building/vehicle edge split."""
+    from sensors.camera import visible_counts
+
+    cfg = rig_cameras(rig)[index]
+    if distorted:
+        cfg = cfg.model_copy(update={"distortion": (0.02, -0.01, 0.003, -0.001)})
+    cam = Camera(cfg)
+    rng = np.random.default_rng(21)
+    seen = boxed = 0
+    for _ in range(300):
+        x, y, h = rng.uniform(-4, 4), rng.uniform(-4, 4), rng.uniform(-math.pi, math.pi)
+        ego = (float(rng.uniform(-0.5, 0.5)), float(rng.uniform(-0.5, 0.5)), float(rng.uniform(-3, 3)))
+        walls = rng.uniform(-4, 4, (int(rng.integers(0, 5)), 2, 2))
+        n_b = int(rng.integers(0, len(walls) + 1))
+        box3d, corners = box_points_3d(x, y, h, L, W, H), box_corners(x, y, h, L, W)[0]
+        counts, bbox = cam.view(ego, box3d, corners, walls, n_b)
+        ref = visible_counts(cfg, ego, corners, walls, n_b)
+        assert counts == ref
+        ref_box = project_box(cfg, ego, box3d) if ref.total and ref.seen else None
+        assert bbox == ref_box
+        seen += ref.seen > 0
+        boxed += bbox is not None
+    assert seen > 15 and boxed > 10
