@@ -256,7 +256,13 @@ def bbox_features(cfg: CameraConfig, bbox_px: tuple[float, float, float, float])
     """
     x1, y1, x2, y2 = bbox_px
     xc, yc = 0.5 * (x1 + x2), 0.5 * (y1 + y2)
-    if cfg.lens == "fisheye" or any(cfg.distortion):
+    if cfg.lens == "fisheye":  # undistort_pixels of the three pixels, in one compiled call
+        dist = _intrinsics(cfg)[1]
+        top, bottom, u = kernels.fisheye_column(
+            xc, y1, y2, yc, cfg.fx_px, cfg.fy_px, cfg.cx_px, cfg.cy_px, dist
+        )
+        h = bottom - top
+    elif any(cfg.distortion):
         (_, top), (_, bottom), (u, _) = undistort_pixels(cfg, np.array([[xc, y1], [xc, y2], [xc, yc]]))
         h, u = float(bottom - top), float(u)
     else:

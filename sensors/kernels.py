@@ -567,6 +567,7 @@ def warm_up() -> None:
     box_in_camera(0.0, 0.0, 0.0, 0.2, 0.0, 0.0, 0.15, box, 0.01, 5)
     fisheye_bbox(np.array([[0.1, 0.1, 1.0]]), 300.0, 300.0, 400.0, 200.0, np.zeros(4))
     fisheye_undistort(np.array([[410.0, 205.0]]), 300.0, 300.0, 400.0, 200.0, np.zeros(4))
+    fisheye_column(410.0, 200.0, 210.0, 205.0, 300.0, 300.0, 400.0, 200.0, np.zeros(4))
     fisheye_view(
         (0.0, 0.0, 0.0),
         (0.0, 0.0, 0.0),
@@ -938,6 +939,29 @@ def fisheye_bbox(
         v = fy * (b * scale) + cy
         u0, v0, u1, v1 = min(u0, u), min(v0, v), max(u1, u), max(v1, v)
     return u0, v0, u1, v1
+
+
+@njit(cache=True, error_model="numpy")
+def fisheye_column(
+    u: float,
+    v_top: float,
+    v_bottom: float,
+    v_mid: float,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    k: np.ndarray,
+) -> tuple[float, float, float]:
+    """:func:`fisheye_undistort` of the three pixels eqs. (2)-(3) read off a box, (u, v_top),
+    (u, v_bottom) and (u, v_mid): returns (undistorted top v, bottom v, middle u). See
+    ``sensors.camera.bbox_features``."""
+    uv = np.empty((3, 2))
+    uv[0, 0], uv[0, 1] = u, v_top
+    uv[1, 0], uv[1, 1] = u, v_bottom
+    uv[2, 0], uv[2, 1] = u, v_mid
+    out = fisheye_undistort(uv, fx, fy, cx, cy, k)
+    return out[0, 1], out[1, 1], out[2, 0]
 
 
 @njit(cache=True, error_model="numpy")

@@ -379,3 +379,21 @@ def test_camera_view_equals_visible_counts_then_project_box(rig: str, index: int
         seen += ref.seen > 0
         boxed += bbox is not None
     assert seen > 15 and boxed > 10
+
+
+@pytest.mark.parametrize("distortion", [(0.0, 0.0, 0.0, 0.0), (0.02, -0.01, 0.003, -0.001)])
+def test_fisheye_column_is_undistort_pixels_bit_for_bit(distortion: tuple[float, ...]) -> None:
+    """The three pixels ``bbox_features`` undistorts, in one compiled call, against
+    ``undistort_pixels`` of the same pixels."""
+    from sensors import kernels
+    from sensors.camera import undistort_pixels
+
+    cfg = camera_preset("qcar_csi_front", distortion=distortion)
+    for u, v1, v2 in np.random.default_rng(5).uniform((0, 0, 0), (cfg.width_px, cfg.height_px, 50), (50, 3)):
+        v2 = min(v1 + v2 + 1.0, float(cfg.height_px))
+        vm = 0.5 * (v1 + v2)
+        ref = undistort_pixels(cfg, np.array([[u, v1], [u, v2], [u, vm]]))
+        got = kernels.fisheye_column(
+            u, v1, v2, vm, cfg.fx_px, cfg.fy_px, cfg.cx_px, cfg.cy_px, np.array(distortion)
+        )
+        assert got == (ref[0, 1], ref[1, 1], ref[2, 0])
