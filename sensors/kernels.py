@@ -612,9 +612,8 @@ def scan_returns(
     owner = np.empty(n, dtype=np.int64)
     for k in range(n):
         rk = r[k]
-        if noisy:
-            base = rk if math.isfinite(rk) else 0.0
-            rk = rk + math.hypot(noise_floor_m, noise_frac * base) * normals[k]
+        if noisy and math.isfinite(rk):  # a ray without a hit stays without a return either way
+            rk = rk + math.hypot(noise_floor_m, noise_frac * rk) * normals[k]
             if uniforms[k] < dropout:
                 rk = np.inf
         if not math.isfinite(rk) or rk < min_range_m or rk > max_range_m:
@@ -648,6 +647,19 @@ def scan_points(
 # ---- LiDAR segmentation (sensors.lidar.segment) ------------------------------------------------------
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _farther_than(dx: float, dy: float, limit: float) -> bool:
+    """``math.hypot(dx, dy) > limit``, deciding most cases without the hypot: it is at least the larger
+    and at most the sum of ``|dx|, |dy|``, and the margins (1e-12 relative, far above hypot's rounding
+    error) leave the near-ties to hypot itself."""
+    ax, ay = abs(dx), abs(dy)
+    if ax > limit * (1.0 + 1e-12) or ay > limit * (1.0 + 1e-12):
+        return True
+    if ax + ay < limit * (1.0 - 1e-12):
+        return False
+    return math.hypot(dx, dy) > limit
+
+
 @njit(cache=True, error_model="numpy")
 def segment_scan(
     r: np.ndarray,
@@ -673,7 +685,7 @@ def segment_scan(
         j = (i + 1) % v
         ray_gap = (valid[j] - valid[i]) % n
         thresh = gap_m + gap_factor * min(r[valid[i]], r[valid[j]]) * step * ray_gap
-        brk[i] = math.hypot(px[j] - px[i], py[j] - py[i]) > thresh or ray_gap > max_missing + 1
+        brk[i] = ray_gap > max_missing + 1 or _farther_than(px[j] - px[i], py[j] - py[i], thresh)
     if v == 1:
         brk[0] = True
     order = np.arange(v)
@@ -849,14 +861,10 @@ def candidates(
         k_pts = lens[g]
         if k_pts < min_points or k_pts == 0:
             continue
-        idx = np.empty(k_pts, dtype=np.int64)
-        for k in range(k_pts):
-            idx[k] = order[(starts[g] + k) % v]
-        p = np.empty((k_pts, 2))
-        for k in range(k_pts):
-            p[k, 0], p[k, 1] = px[idx[k]], py[idx[k]]
-        if dets.shape[0] > 0:
-            bx0, by0 = fwd + cyaw * p[0, 0] - syaw * p[0, 1], lat + syaw * p[0, 0] + cyaw * p[0, 1]
+        if dets.shape[0] > 0:  # gated on the group's first point, before its points are gathered
+            first = order[starts[g] % v]
+            p0x, p0y = px[first], py[first]
+            bx0, by0 = fwd + cyaw * p0x - syaw * p0y, lat + syaw * p0x + cyaw * p0y
             d0, t0 = math.hypot(bx0, by0), math.atan2(-by0, bx0)
             near = False
             for q in range(dets.shape[0]):
@@ -867,10 +875,18 @@ def candidates(
                     break
             if not near:
                 continue
-        ext = 0.0
+        idx = np.empty(k_pts, dtype=np.int64)
         for k in range(k_pts):
+            idx[k] = order[(starts[g] + k) % v]
+        p = np.empty((k_pts, 2))
+        for k in range(k_pts):
+            p[k, 0], p[k, 1] = px[idx[k]], py[idx[k]]
+        ext = 0.0
+        for k in range(k_pts):  # the extent only decides whether it exceeds the limit: stop once it does
             ext = max(ext, math.hypot(p[k, 0] - p[0, 0], p[k, 1] - p[0, 1]))
             ext = max(ext, math.hypot(p[k, 0] - p[k_pts - 1, 0], p[k, 1] - p[k_pts - 1, 1]))
+            if ext > max_extent_m:
+                break
         if ext > max_extent_m:
             continue
         r_mean = 0.0

@@ -147,3 +147,24 @@ def test_cast_segmented_equals_cast_scan_then_segment_arrays_bit_for_bit(noise: 
         for field in ("valid", "points", "order", "starts", "lens"):
             np.testing.assert_array_equal(getattr(seg, field), getattr(ref_seg, field), err_msg=field)
         assert len(ref_seg.lens) > 0 or not np.isfinite(ref.ranges_m).any()
+
+
+def test_segmentation_break_test_equals_hypot_including_near_ties() -> None:
+    """The break test's shortcut (``kernels._farther_than``) gives the compiled ``hypot(dx, dy) > limit``
+    exactly, also for limits one ulp around that hypot (numba's, which may differ from CPython's in the
+    last bit) and for axis-aligned steps."""
+    from numba import njit
+
+    from sensors import kernels
+
+    hypot = njit(lambda dx, dy: math.hypot(dx, dy))
+    rng = np.random.default_rng(8)
+    cases = [(0.3, 0.0, 0.3), (0.0, -0.2, 0.2), (0.0, 0.0, 0.0)]
+    for dx, dy in rng.normal(0.0, 0.3, (300, 2)):
+        h = hypot(dx, dy)
+        cases += [
+            (dx, dy, lim) for lim in (h, math.nextafter(h, 0.0), math.nextafter(h, 1.0), 0.5 * h, 2 * h)
+        ]
+        cases += [(dx, dy, max(abs(dx), abs(dy))), (dx, dy, abs(dx) + abs(dy))]
+    for dx, dy, lim in cases:
+        assert kernels._farther_than(dx, dy, lim) == (hypot(dx, dy) > lim), (dx, dy, lim)
