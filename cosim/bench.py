@@ -2,7 +2,8 @@
 
 The reference is a bare libsumo loop over the same runs: reload the network, insert the same two
 vehicles, step as many times as the real run took, read their positions. Both are measured in the
-same process, alternating, best of ``repeat`` passes each, so the ratio compares like with like.
+same process, alternating, best of ``repeat`` passes each, so the ratio compares like with like; by
+wall time (what a user waits) and by process CPU time (steadier on a shared machine).
 """
 
 from __future__ import annotations
@@ -28,6 +29,10 @@ class SimBench:
     reference_s: float
     failed_runs: int = 0
     """Runs whose status is not ``ok``: the figures mean nothing unless this is 0."""
+    simulate_cpu_s: float = float("nan")
+    reference_cpu_s: float = float("nan")
+    """The same passes' process CPU time (best of ``repeat`` each): on a shared machine the time the
+    neighbours take shows in the wall clock but not here, so the CPU ratio moves less between sittings."""
 
     @property
     def simulate_runs_per_s(self) -> float:
@@ -42,6 +47,11 @@ class SimBench:
         """simulate runs/s divided by bare-reference runs/s (1.0 = no overhead)."""
         return self.simulate_runs_per_s / self.reference_runs_per_s
 
+    @property
+    def cpu_ratio(self) -> float:
+        """:attr:`ratio` by process CPU time instead of wall time."""
+        return self.reference_cpu_s / self.simulate_cpu_s
+
     def as_dict(self) -> dict[str, float | int | str | bool]:
         return {
             "network": self.network,
@@ -53,6 +63,9 @@ class SimBench:
             "simulate_runs_per_s": self.simulate_runs_per_s,
             "reference_runs_per_s": self.reference_runs_per_s,
             "ratio": self.ratio,
+            "simulate_cpu_s": self.simulate_cpu_s,
+            "reference_cpu_s": self.reference_cpu_s,
+            "cpu_ratio": self.cpu_ratio,
             "failed_runs": self.failed_runs,
         }
 
@@ -99,15 +112,19 @@ def bench_simulate(
                 VehicleSpec(v.id, v.path.edges, v.path.depart_lane, v.depart_pos_m) for v in plan.vehicles
             ]
             bare.append((specs, {v.id: float(v.speeds_mps[0]) for v in plan.vehicles}, n))
-        simulate_s = reference_s = float("inf")
+        simulate_s = reference_s = simulate_cpu_s = reference_cpu_s = float("inf")
         for _ in range(max(1, repeat)):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             for i in range(runs):
                 simulate_run(ctx, session, i)
             simulate_s = min(simulate_s, time.perf_counter() - t0)
-            t0 = time.perf_counter()
+            simulate_cpu_s = min(simulate_cpu_s, time.process_time() - c0)
+            t0, c0 = time.perf_counter(), time.process_time()
             for specs, speeds, n in bare:
                 bare_run(session, specs, speeds, n)
             reference_s = min(reference_s, time.perf_counter() - t0)
+            reference_cpu_s = min(reference_cpu_s, time.process_time() - c0)
     failed = sum(r.run.get("status") != "ok" for r in results)
-    return SimBench(src.name, runs, sensing, sum(steps), simulate_s, reference_s, failed)
+    return SimBench(
+        src.name, runs, sensing, sum(steps), simulate_s, reference_s, failed, simulate_cpu_s, reference_cpu_s
+    )

@@ -27,7 +27,6 @@ broadcast phases and channel (see :class:`~sensors.v2v.V2VNetwork`).
 from __future__ import annotations
 
 import math
-import statistics
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -101,6 +100,19 @@ its noise (None without noise)."""
 ROW_KEYS: tuple[str, ...] = PIPELINE_ROW_KEYS
 """Keys of every :meth:`SensorPipeline.on_frame` row, in column order
 (:data:`core.tables.PIPELINE_ROW_KEYS`; :meth:`SensorPipeline._row` writes them in this order)."""
+
+
+def _median(values: list[float]) -> float:
+    """``statistics.median`` (the same arithmetic: the middle value, or the mean of the two middle
+    ones), without its generality's cost in the per-frame loop; NaN for no values (a frame without
+    vehicles, which has no pair to fit either)."""
+    data = sorted(values)
+    n = len(data)
+    if n == 0:
+        return math.nan
+    if n % 2 == 1:
+        return data[n // 2]
+    return (data[n // 2 - 1] + data[n // 2]) / 2
 
 
 def ego_pose(snap: Snapshot, k: int) -> tuple[float, float, float]:
@@ -244,12 +256,12 @@ class SensorPipeline:
         noise, named in errors)."""
         self.network.frame(snap)
         ids = snap.ids
-        if len(set(ids)) != len(ids):
+        present = set(ids)
+        if len(present) != len(ids):
             raise GeometryError(f"frame {frame}: duplicate vehicle ids in snapshot {ids}")
         cfg = self.sensors
         noise = cfg.noise
         rows: list[dict[str, object]] = []
-        present = set(ids)
         if ids != self._last_ids:  # a vehicle left: forget its tracks and poses
             for key in list(self.fusion.tracks):
                 if key[0] not in present or key[1] not in present:
@@ -263,7 +275,7 @@ class SensorPipeline:
         lengths, widths = snap.length_m.tolist(), snap.width_m.tolist()
         half_diag = [0.5 * math.hypot(ln, w) for ln, w in zip(lengths, widths, strict=True)]
         all_corners = snap.corners()  # every status needs the footprints
-        fit_len, fit_wid = statistics.median(lengths), statistics.median(widths)
+        fit_len, fit_wid = _median(lengths), _median(widths)
         for i, ego_id in enumerate(ids):
             targets = [j for j in range(len(ids)) if j != i]
             if not targets:
@@ -336,7 +348,9 @@ class SensorPipeline:
         whose occluders were not needed yet, the building edges alone (the target's outline is skipped
         either way)."""
         if isinstance(occluders, _LazyEdges) and len(snap.ids) == 2:
-            edges = nearby_building_edges(self.footprints, np.array(pose[:2]), self._radius_m)
+            edges = self.footprints.edges
+            if len(edges) >= CULL_MIN_EDGES:
+                edges = nearby_building_edges(self.footprints, np.array(pose[:2]), self._radius_m)
             owner = self._building_owner
             if len(edges) != len(owner):
                 owner = np.full(len(edges), OWNER_BUILDING, dtype=np.int64)

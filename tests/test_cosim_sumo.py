@@ -330,7 +330,7 @@ def test_bench_reports_failed_runs(monkeypatch: pytest.MonkeyPatch) -> None:
 
     cfg = load_simulate_config(None, [])
     ok = bench_simulate(resolve_network("cross4"), cfg, 2, 0, sensing=True, repeat=1)
-    assert ok.failed_runs == 0 and ok.ratio > 0 and ok.sim_steps > 0
+    assert ok.failed_runs == 0 and ok.ratio > 0 and ok.cpu_ratio > 0 and ok.sim_steps > 0
 
     def broken(*args: object, **kwargs: object) -> None:
         raise RuntimeError("boom")

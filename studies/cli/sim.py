@@ -107,6 +107,10 @@ def _bench(
             f"sensor frames:  {frames:.0f}; overhead beyond the bare loop {1e3 * extra / frames:.3f} ms/frame"
         )
     typer.echo(f"ratio simulate/bare: {result.ratio:.3f}")
+    typer.echo(
+        f"by CPU time:         {result.cpu_ratio:.3f} "
+        f"({result.simulate_cpu_s:.2f} s against {result.reference_cpu_s:.2f} s)"
+    )
     if json_file is not None:
         json_file.write_text(json.dumps(result.as_dict(), indent=2) + "\n")
     if result.failed_runs:
