@@ -358,8 +358,9 @@ def _drive(
     by_frame = {f: (float(measures.ttc_s[f * k]), float(measures.drac_mps2[f * k])) for f, _ in frame_states}
     # ground-truth rows of all frames at once; the sensor columns, when any, row by row beside them
     frames = _gt_rows(frame_states, by_frame)
-    if pipeline is not None:
-        frames = [{**b, **e} for b, e in zip(frames, extras, strict=True)]
+    if pipeline is not None:  # each ground-truth row is fresh: extend it in place, keys in the same order
+        for b, e in zip(frames, extras, strict=True):
+            b.update(e)
     collided = sumo_hit_step >= 0
     kind = "collision" if collided else ("near_miss" if _is_near_miss(measures, cfg) else "safe")
     n_frames = len({f["frame"] for f in frames})
