@@ -7,7 +7,9 @@ Each kernel is the loop form of a documented function elsewhere and is only call
 :func:`sensors.lidar.segment_arrays`, all four in one call (:func:`scan_segmented`) by
 :func:`sensors.lidar.cast_segmented`, :func:`candidates` (with :func:`fit_rectangle`, :func:`fit_box`,
 :func:`points_to_segments`) by :mod:`sensors.association`, :func:`box_in_camera` and
-:func:`visible_counts`, :func:`fisheye_bbox` and :func:`fisheye_undistort` by :mod:`sensors.camera`,
+:func:`visible_counts`, :func:`fisheye_bbox` and :func:`fisheye_undistort` by :mod:`sensors.camera`
+(for a fisheye, :func:`fisheye_view` runs the first three in one call and :func:`fisheye_column` the
+last on a box's three pixels),
 :func:`lidar_status_code` by :func:`sensors.lidar.target_status`,
 :func:`box_corners` by :func:`sensors.geometry.box_corners`, :func:`occluder_edges` by
 :func:`sensors.pipeline.world_edges`.
