@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import base64
 import html
+import json
 import math
 from pathlib import Path
 from typing import Any
@@ -752,18 +753,40 @@ WARNING_METRICS = (
 accident-anticipation figures and the operating point chosen on the training folds."""
 
 
-def table_one(
-    cv_tables: list[tuple[str, pd.DataFrame]], metrics: tuple[str, ...] = TABLE_I_METRICS
-) -> pd.DataFrame:
-    """Table I: one row per cross-validated model folder (``<kind>[-oracle]-<key>``), the k-fold mean of
-    each of ``metrics`` with its 95% CI; ``features`` says whether the model read the perceived
+CVTable = tuple[str, str, pd.DataFrame]
+"""One cross-validated model folder: its name (``<kind>[-oracle]-<key>``), the training set it was fitted
+on (:func:`trained_on`) and its ``cv_table.csv``."""
+
+
+def trained_on(folder: Path) -> str:
+    """The training set a study's model folder was fitted on, as the runner records it in
+    ``metrics.json`` (``train_<network>`` for ``retrain: per_network``, ``train_<cell id>`` for
+    ``per_cell``), without the ``train_`` prefix; ``""`` when the folder does not say."""
+    path = folder / "metrics.json"
+    name = json.loads(path.read_text()).get("trained_on", "") if path.is_file() else ""
+    return str(name).removeprefix("train_")
+
+
+def read_cv_tables(models_dir: Path) -> list[CVTable]:
+    """Every cross-validated model folder under ``models_dir``, sorted by folder name."""
+    return [
+        (path.parent.name, trained_on(path.parent), pd.read_csv(path))
+        for path in sorted(models_dir.glob("*/cv_table.csv"))
+    ]
+
+
+def table_one(cv_tables: list[CVTable], metrics: tuple[str, ...] = TABLE_I_METRICS) -> pd.DataFrame:
+    """Table I: one row per cross-validated model folder, the k-fold mean of each of ``metrics`` with
+    its 95% CI; ``trained on`` names the training set (one per network, or per cell when a study
+    retrains per cell, e.g. one per protocol), ``features`` whether the model read the perceived
     features or the ground truth (the oracle), so each model stands next to its perception ceiling."""
     rows = []
-    for name, table in cv_tables:
+    for name, source, table in cv_tables:
         means = dict(zip(table["metric"], table["mean"].astype(float), strict=True))
         cis = dict(zip(table["metric"], table["95% CI"].astype(str), strict=True))
         kind, oracle = _model_kind(name)
         row: dict[str, object] = {
+            "trained on": source,
             "model": kind,
             "features": "ground truth (oracle)" if oracle else "perceived",
         }
@@ -773,7 +796,7 @@ def table_one(
         rows.append(row)
     out = pd.DataFrame(rows)
     if len(out):
-        out = out.sort_values(["model", "features"], kind="stable").reset_index(drop=True)
+        out = out.sort_values(["trained on", "model", "features"], kind="stable").reset_index(drop=True)
     return out
 
 
@@ -905,16 +928,18 @@ def write_report(root: Path, executor: Any = None) -> Path:
             (summary, keys, figdir / "status_shares.png"),
         )
     )
-    cv_tables = []
-    for folder in sorted((store.root / "models").glob("*/cv_table.csv")):
-        cv_tables.append((folder.parent.name, pd.read_csv(folder)))
-    labels = {name: _model_label(name) for name, _ in cv_tables}
+    cv_tables = read_cv_tables(store.root / "models")
+    several_sets = len({source for _, source, _ in cv_tables}) > 1
+    labels = {
+        name: f"{_model_label(name)}, {source}" if several_sets else _model_label(name)
+        for name, source, _ in cv_tables
+    }
     jobs.append(
         (
             "Calibration and warning time vs false alarms (k-fold)",
             "fig_calibration",
             (
-                [(labels[name], store.root / "models" / name) for name, _ in cv_tables],
+                [(labels[name], store.root / "models" / name) for name, _, _ in cv_tables],
                 figdir / "calibration.png",
             ),
         )
@@ -956,15 +981,16 @@ def write_report(root: Path, executor: Any = None) -> Path:
             md += [notes[caption], ""]
     table_i = table_one(cv_tables)
     warning = table_one(cv_tables, WARNING_METRICS)
+    has_warning = any(m in warning.columns for m in WARNING_METRICS)
     warning_title = "Risk a warning system can use (k-fold; operating point chosen on the training folds)"
     if len(table_i):
         table_i.to_csv(store.root / "table_i.csv", index=False)
         md += ["## k-fold validation (Table I)", "", _md_table(table_i), ""]
-    if len(warning.columns) > 2:
+    if has_warning:
         warning.to_csv(store.root / "table_warning.csv", index=False)
         md += [f"## {warning_title}", "", _md_table(warning), ""]
-    for name, table in cv_tables:
-        md += _md_details(f"Table I per fold: {name}", _md_table(table))
+    for name, _, table in cv_tables:
+        md += _md_details(f"Table I per fold: {labels[name]} ({name})", _md_table(table))
     if len(paired):
         md += ["## Paired TTA differences (same seeds and run ids)", "", _md_table(paired), ""]
     phases = phase_table(manifest)
@@ -992,13 +1018,13 @@ def write_report(root: Path, executor: Any = None) -> Path:
             parts.append(f"<p>{html.escape(notes[caption])}</p>")
     if len(table_i):
         parts += ["<h2>k-fold validation (Table I)</h2>", f"<div class='scroll'>{_html_table(table_i)}</div>"]
-    if len(warning.columns) > 2:
+    if has_warning:
         parts += [
             f"<h2>{html.escape(warning_title)}</h2>",
             f"<div class='scroll'>{_html_table(warning)}</div>",
         ]
-    for name, table in cv_tables:
-        parts.append(_html_details(f"Table I per fold: {name}", _html_table(table)))
+    for name, _, table in cv_tables:
+        parts.append(_html_details(f"Table I per fold: {labels[name]} ({name})", _html_table(table)))
     if len(paired):
         parts += ["<h2>Paired TTA differences (same seeds and run ids)</h2>", _html_table(paired)]
     if len(phases):

@@ -277,6 +277,54 @@ def test_table_i_puts_each_model_beside_its_oracle(tmp_path: Path) -> None:
         assert len(pd.read_csv(folder / "cv_tta_fa.csv")) == 49
 
 
+PROTOCOLS = """\
+name: protocols
+seed: 4
+networks: [cross4]
+runs: 8
+perception: pipeline
+scenario: {collision_share: 0.4, near_miss_mechanism: reactive}
+sweep:
+  zip:
+    scenario.near_miss_share: [0.0, 0.25]
+model:
+  kinds: [lstm]
+  retrain: per_cell
+  train_runs: 16
+  cv_folds: 2
+  oracle: true
+  config: {model: {hidden: 8}, train: {epochs: 1}, eval: {folds: 2}}
+evaluation: {twins: false, bootstrap: 0}
+execution: {workers: 1, chunk_runs: 8}
+"""
+
+
+def test_table_i_names_the_training_set_of_each_protocol(tmp_path: Path) -> None:
+    """Regression: with ``retrain: per_cell`` (paper_replication's two protocols) Table I had two
+    indistinguishable ``lstm`` rows per feature set; each row now says which cell's training set
+    it was cross-validated on, and that set's runs are the ones its cell asked for."""
+    import json
+
+    path = tmp_path / "protocols.yaml"
+    path.write_text(PROTOCOLS)
+    out = tmp_path / "out"
+    assert main(["study", "run", str(path), "--out", str(out), "--no-progress"]) == 0
+    table = pd.read_csv(out / "table_i.csv")
+    cells = [c["id"] for c in json.loads((out / "manifest.json").read_text())["cells"]]
+    assert len(cells) == 2
+    assert sorted(zip(table["trained on"], table["features"], strict=True)) == sorted(
+        (cell, features) for cell in cells for features in ("ground truth (oracle)", "perceived")
+    )
+    assert list(table.columns[:3]) == ["trained on", "model", "features"]
+    report = (out / "report.md").read_text()
+    assert all(f"lstm (oracle), {cell}" in report for cell in cells)
+    planned = {
+        cell: set(pd.read_parquet(out / "train" / f"train_{cell}" / "runs.parquet")["planned_kind"])
+        for cell in cells
+    }
+    assert "near_miss" not in planned[cells[0]] and "near_miss" in planned[cells[1]]
+
+
 def test_manifest_and_report_say_where_the_time_went(local_run: Path) -> None:
     import json
 
