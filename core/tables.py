@@ -208,9 +208,16 @@ LOS_COLUMNS = (*GT_MOTION_COLUMNS, *FEATURE_COLUMNS, "mode", "v2v_age_s", "cam_s
 takes only ``detected``, ``out_of_range`` and ``occluded_building`` of :data:`CAM_STATUSES` (an ideal
 line-of-sight sensor: no field of view, no other-vehicle occlusion, no detector)."""
 
+INTENT_COLUMNS = ("v2v_ttc_s",)
+"""What the ego computes from the target's last V2V message when broadcasts carry the sender's route
+(intent sharing, beyond the paper's kinematic messages): the SSM TTC along both routes with both speeds
+held constant (``cosim.conflicts.constant_speed_ttc``); ``inf`` where the message predicts no
+collision, NaN without a usable message. Added by ``cosim.runner`` to the pipeline's rows; models
+read it only with ``data.v2v_ttc``."""
+
 FRAME_LAYOUTS: dict[str, tuple[str, ...]] = {
     "ground_truth": GT_FRAME_COLUMNS,
-    "pipeline": GT_FRAME_COLUMNS + SENSOR_COLUMNS + FUSED_COLUMNS + GT_MOTION_COLUMNS,
+    "pipeline": GT_FRAME_COLUMNS + SENSOR_COLUMNS + FUSED_COLUMNS + GT_MOTION_COLUMNS + INTENT_COLUMNS,
     "los": GT_FRAME_COLUMNS + LOS_COLUMNS,
 }
 """``frames.parquet`` by perception, in column order: the ground-truth rows, then what the pipeline
@@ -232,7 +239,14 @@ def frame_layout(columns: Sequence[str]) -> tuple[str, ...]:
 MODEL_RUNS_REQUIRED = ("run_id", "collision", "collision_frame", "status")
 MODEL_RUNS_OPTIONAL = ("kind", "n_frames", "occlusion_enabled", "network", "seed", "sumo_version")
 MODEL_FRAMES_REQUIRED = ("run_id", "frame", "ego_id", "target_id", *FUSED_COLUMNS, "gt_d_m")
-MODEL_FRAMES_OPTIONAL = ("time_s", "v2v_age_s", "ego_speed_mps", "gt_theta_rad", *GT_MOTION_COLUMNS)
+MODEL_FRAMES_OPTIONAL = (
+    "time_s",
+    "v2v_age_s",
+    "ego_speed_mps",
+    "gt_theta_rad",
+    *GT_MOTION_COLUMNS,
+    *INTENT_COLUMNS,
+)
 """Columns ``models`` reads (required ones must be there; optional ones are read when present)."""
 
 # ---------------------------------------------------------------- scores.parquet

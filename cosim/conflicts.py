@@ -163,6 +163,33 @@ def ssm_measures(
     return Measures(ttc, drac, _pet(d_in, d_out, np.asarray(time_s, dtype=np.float64)))
 
 
+def constant_speed_ttc(area: ConflictArea, s_m: FloatArray, v_mps: FloatArray, length_m: float) -> FloatArray:
+    """SSM's TTC of independent state pairs with both speeds held constant (no deceleration is
+    extrapolated: a V2V message carries a speed, not an acceleration).
+
+    What a receiver computes when broadcasts carry the sender's route (intent sharing): its own front
+    arc position and speed, the sender's moved on from the message, and both paths' conflict area.
+
+    Args:
+        area: from :func:`conflict_area`, vehicles in the order of the rows below.
+        s_m: (2, M) front arc positions, one column per state pair.
+        v_mps: (2, M) speeds.
+        length_m: vehicle length.
+
+    Returns:
+        (M,) TTC in s, NaN where no collision is predicted (see the module docstring).
+    """
+    s = np.asarray(s_m, dtype=np.float64).reshape(2, -1)
+    v = np.asarray(v_mps, dtype=np.float64).reshape(2, -1)
+    if area.kind == "following":
+        return _following(s, v, area.shared_m, length_m)[0]
+    d_in = np.asarray(area.entry_m)[:, None] - s
+    d_out = np.asarray(area.exit_m)[:, None] - s
+    if area.kind == "merging":
+        return _merging(d_in, d_out, v, length_m)[0]
+    return _crossing(d_in, d_out, v, np.zeros_like(v))[0]
+
+
 def _decelerations(v: FloatArray, time_s: FloatArray) -> FloatArray:
     """(2, N) each step's acceleration where negative (SSM extrapolates decelerations only), else 0;
     the first step counts as from standstill (vehicles are inserted at speed 0)."""

@@ -19,10 +19,10 @@ import numpy as np
 import shapely
 
 from core.pool import process_pool
-from core.tables import GT_ROW_KEYS
+from core.tables import GT_ROW_KEYS, INTENT_COLUMNS
 from cosim.buildings import corner_buildings
 from cosim.config import SimulateConfig
-from cosim.conflicts import ConflictArea, Measures, conflict_area, ssm_measures
+from cosim.conflicts import ConflictArea, Measures, conflict_area, constant_speed_ttc, ssm_measures
 from cosim.driver import distance_travelled
 from cosim.errors import NetworkError, SimulationError
 from cosim.networks import Network, NetworkSource, load_network
@@ -354,13 +354,17 @@ def _drive(
                 frame_states.append((frame, state))
             if sumo_hit_step >= 0 or _cleared(state, departs, last, length) or len(state.ids) < 2:
                 break
-    measures = _conflict_measures(ctx, plan, n + 1, dt)
+    s_m, v_mps = _trajectories(plan, n + 1, dt)
+    measures = _conflict_measures(ctx, plan, s_m, v_mps, dt)
     by_frame = {f: (float(measures.ttc_s[f * k]), float(measures.drac_mps2[f * k])) for f, _ in frame_states}
     # ground-truth rows of all frames at once; the sensor columns, when any, row by row beside them
     frames = _gt_rows(frame_states, by_frame)
     if pipeline is not None:  # each ground-truth row is fresh: extend it in place, keys in the same order
         for b, e in zip(frames, extras, strict=True):
             b.update(e)
+        _add_intent_ttc(
+            frames, plan, ctx.conflict_area(plan), (s_m, v_mps), dt, cfg.scenario.vehicle.length_m
+        )
     collided = sumo_hit_step >= 0
     kind = "collision" if collided else ("near_miss" if _is_near_miss(measures, cfg) else "safe")
     n_frames = len({f["frame"] for f in frames})
@@ -381,13 +385,59 @@ def _drive(
     return outcome, frames
 
 
-def _conflict_measures(ctx: SimContext, plan: RunPlan, n_steps: int, dt: float) -> Measures:
-    """SSM measures of the ``n_steps`` states after insertion, from the planned speeds: SUMO moves each
-    car by exactly its commanded speed times the step (speed mode 32), so the front's arc position is
-    the departure position plus ``dt * cumsum(v)`` (checked against ``getDistance`` in test_conflicts)."""
-    veh = ctx.config.scenario.vehicle
+def _trajectories(plan: RunPlan, n_steps: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(front arc positions, speeds), each (2, ``n_steps``), of the plan's vehicles in the states after
+    insertion: SUMO moves each car by exactly its commanded speed times the step (speed mode 32), so
+    the front's arc position is the departure position plus ``dt * cumsum(v)`` (checked against
+    ``getDistance`` in test_conflicts). State ``n`` is the one SUMO reports at ``(n + 1) * dt``."""
     v = np.stack([p.speeds_mps[:n_steps] for p in plan.vehicles])
     s = np.stack([p.depart_pos_m + distance_travelled(p.speeds_mps[:n_steps], dt) for p in plan.vehicles])
+    return s, v
+
+
+def _add_intent_ttc(
+    rows: list[dict[str, Any]],
+    plan: RunPlan,
+    area: ConflictArea | None,
+    trajectories: tuple[np.ndarray, np.ndarray],
+    dt: float,
+    length_m: float,
+) -> None:
+    """Add :data:`core.tables.INTENT_COLUMNS` to each sensed row: the SSM TTC the ego computes when V2V
+    broadcasts carry the sender's route and its progress along it (intent sharing; the paper's
+    messages carry kinematics only). The ego knows its own route, arc position and speed; the sender's
+    arc position is the message's moved on at the message's speed for the message's age
+    (:func:`cosim.conflicts.constant_speed_ttc`). ``inf`` where the message predicts no collision, NaN
+    without a usable message (``coop_d_m`` NaN) or without a conflict area."""
+    s_m, v_mps = trajectories
+    last = s_m.shape[1] - 1
+    index = {veh.id: i for i, veh in enumerate(plan.vehicles)}
+    used = []
+    pos = np.zeros((2, len(rows)))
+    speed = np.zeros((2, len(rows)))
+    for j, row in enumerate(rows):
+        age = float(row["v2v_age_s"])
+        if area is None or not math.isfinite(float(row["coop_d_m"])):
+            continue
+        e, t = index[row["ego_id"]], index[row["target_id"]]
+        now = min(max(round(row["time_s"] / dt) - 1, 0), last)
+        sent = min(max(round((row["time_s"] - age) / dt) - 1, 0), last)
+        pos[e, j], speed[e, j] = s_m[e, now], v_mps[e, now]
+        pos[t, j], speed[t, j] = s_m[t, sent] + v_mps[t, sent] * age, v_mps[t, sent]
+        used.append(j)
+    ttc = np.full(len(rows), math.nan)
+    if used and area is not None:
+        found = constant_speed_ttc(area, pos[:, used], speed[:, used], length_m)
+        ttc[used] = np.where(np.isnan(found), math.inf, found)
+    (column,) = INTENT_COLUMNS
+    for row, value in zip(rows, ttc.tolist(), strict=True):
+        row[column] = value
+
+
+def _conflict_measures(ctx: SimContext, plan: RunPlan, s: np.ndarray, v: np.ndarray, dt: float) -> Measures:
+    """SSM measures of the states of :func:`_trajectories` (``s``, ``v`` (2, N))."""
+    veh = ctx.config.scenario.vehicle
+    n_steps = s.shape[1]
     time_s = (np.arange(n_steps, dtype=np.float64) + 1.0) * dt
     area = ctx.conflict_area(plan)
     if area is None:

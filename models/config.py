@@ -68,6 +68,12 @@ class DataConfig(FrozenModel):
     angles: Literal["raw", "sincos"] = "sincos"
     mode_onehot: bool = False
     message_age: bool = False
+    v2v_ttc: bool = False
+    """Add what V2V intent sharing gives the ego (frame column ``v2v_ttc_s``,
+    :data:`core.tables.INTENT_COLUMNS`: the SSM TTC along both routes from the target's last message) as
+    two channels: ``v2v_inv_ttc_hz`` = 1 / TTC, capped at :data:`models.dataset.INV_TTC_CAP_HZ`, 0 where
+    no collision is predicted, and ``v2v_ttc_known`` (1 where a message gave it). Beyond the paper,
+    whose broadcasts carry kinematics only: off by default."""
     ego_speed: bool = False
     """Add the ego's own speed (frame column ``ego_speed_mps``: odometry, which every car has) as an
     input channel, observed on every frame. On by default for ``ttc``, which needs it."""

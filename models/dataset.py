@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 import torch
 
-from core.tables import FEATURE_COLUMNS, GT_GEOMETRY_COLUMNS, GT_MOTION_COLUMNS
+from core.tables import FEATURE_COLUMNS, GT_GEOMETRY_COLUMNS, GT_MOTION_COLUMNS, INTENT_COLUMNS
 from models.config import DataConfig
 from models.errors import DataTableError, ModelsError
 from models.tables import MODES, DataFolder
@@ -35,6 +35,10 @@ FEATURE_SOURCES: dict[str, tuple[str, ...]] = {
 """Frame columns of eq. (11)'s four features per ``data.features`` (the oracle reads the truth, with
 every frame observed)."""
 
+INV_TTC_CAP_HZ = 10.0
+"""Cap of the ``v2v_inv_ttc_hz`` channel (``data.v2v_ttc``): a TTC under 0.1 s (one frame is 0.135 s)
+counts as 0.1 s, so a TTC of 0 (already in the conflict area) stays finite."""
+
 
 def channel_names(cfg: DataConfig) -> list[str]:
     """Names of the model's input channels, in order."""
@@ -45,6 +49,8 @@ def channel_names(cfg: DataConfig) -> list[str]:
         names += [f"mode_{m}" for m in MODES]
     if cfg.message_age:
         names.append("v2v_age_s")
+    if cfg.v2v_ttc:
+        names += ["v2v_inv_ttc_hz", "v2v_ttc_known"]
     if cfg.ego_speed:
         names.append("ego_speed_mps")
     return names
@@ -69,11 +75,13 @@ def raw_channels(
     age: np.ndarray,
     cfg: DataConfig,
     ego_speed: np.ndarray | None = None,
+    v2v_ttc: np.ndarray | None = None,
 ) -> np.ndarray:
     """Unfilled channels, shape (n, C): kinematic ones NaN where not observed, extras always finite.
 
     ``mode``: int codes (0 ego, 1 coop, 2 none); ``age``: message age in s (NaN → 0); ``ego_speed``:
-    the ego's speed in m/s (needed when ``cfg.ego_speed``).
+    the ego's speed in m/s (needed when ``cfg.ego_speed``); ``v2v_ttc``: the ``v2v_ttc_s`` column
+    (needed when ``cfg.v2v_ttc``).
     """
     none = mode == MODE_CODES["none"]
     d, theta, psi, v = (np.where(none, np.nan, a.astype(np.float64)) for a in (d, theta, psi, v))
@@ -86,6 +94,10 @@ def raw_channels(
         cols += [(mode == i).astype(np.float64) for i in range(len(MODES))]
     if cfg.message_age:
         cols.append(np.nan_to_num(age.astype(np.float64), nan=0.0))
+    if cfg.v2v_ttc:
+        if v2v_ttc is None:
+            raise ModelsError("data.v2v_ttc: the V2V intent TTC (v2v_ttc_s) is needed for every frame")
+        cols += list(intent_channels(np.asarray(v2v_ttc, dtype=np.float64)))
     if cfg.ego_speed:
         if ego_speed is None:
             raise ModelsError("data.ego_speed: the ego's speed (ego_speed_mps) is needed for every frame")
@@ -93,22 +105,46 @@ def raw_channels(
     return np.stack(cols, axis=1)
 
 
-FrameInputs = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]
-"""``(d, theta, psi, v, mode codes, age, ego speed or None)`` per frame row, as :func:`raw_channels`
-takes them."""
+def intent_channels(ttc_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(v2v_inv_ttc_hz, v2v_ttc_known)`` from the ``v2v_ttc_s`` column (n,) (NaN: no usable message;
+    ``inf``: a message, and no collision predicted): 1 / TTC capped at :data:`INV_TTC_CAP_HZ` (0 for
+    ``inf`` and NaN), and 1 where a message gave the value."""
+    known = ~np.isnan(ttc_s)
+    safe = np.where(known, np.maximum(ttc_s, 1.0 / INV_TTC_CAP_HZ), np.inf)
+    return 1.0 / safe, known.astype(np.float64)
+
+
+FrameInputs = tuple[
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray | None,
+    np.ndarray | None,
+]
+"""``(d, theta, psi, v, mode codes, age, ego speed or None, V2V intent TTC or None)`` per frame row, as
+:func:`raw_channels` takes them."""
 
 
 def frame_inputs(frames: pd.DataFrame, cfg: DataConfig) -> FrameInputs:
     """The per-row inputs of :func:`raw_channels` from frame rows: eq. (11)'s features from the columns
     ``cfg.features`` names (:data:`FEATURE_SOURCES`; the oracle's rows all count as observed, mode
-    ``ego``), the V2V message age (0 where absent) and, with ``cfg.ego_speed``, ``ego_speed_mps``.
+    ``ego``), the V2V message age (0 where absent), with ``cfg.ego_speed`` ``ego_speed_mps`` and with
+    ``cfg.v2v_ttc`` ``v2v_ttc_s``.
     Training (:func:`build_tracks`) and scoring read the frames through this one function."""
     columns = FEATURE_SOURCES[cfg.features]
-    extra = {"v2v_age_s": cfg.message_age, "ego_speed_mps": cfg.ego_speed}
+    (intent,) = INTENT_COLUMNS
+    extra = {"v2v_age_s": cfg.message_age, "ego_speed_mps": cfg.ego_speed, intent: cfg.v2v_ttc}
     needed = [*columns, *(c for c, on in extra.items() if on)]
     missing = [c for c in needed if c not in frames.columns]
     if missing:
-        why = {"v2v_age_s": "data.message_age", "ego_speed_mps": "data.ego_speed"}.get(
+        why = {
+            "v2v_age_s": "data.message_age",
+            "ego_speed_mps": "data.ego_speed",
+            intent: "data.v2v_ttc",
+        }.get(
             missing[0], f"data.features={cfg.features}; ground-truth motion is written by a sensed simulate"
         )
         raise DataTableError(f"frames.parquet: missing column {missing[0]!r} (needed by {why})")
@@ -125,7 +161,8 @@ def frame_inputs(frames: pd.DataFrame, cfg: DataConfig) -> FrameInputs:
     )
     d, theta, psi, v = (frames[c].to_numpy(dtype=np.float64) for c in columns)
     speed = frames["ego_speed_mps"].to_numpy(dtype=np.float64) if cfg.ego_speed else None
-    return d, theta, psi, v, mode, age, speed
+    ttc = frames[intent].to_numpy(dtype=np.float64) if cfg.v2v_ttc else None
+    return d, theta, psi, v, mode, age, speed, ttc
 
 
 @dataclass(frozen=True)
@@ -219,8 +256,8 @@ def build_tracks(data: DataFolder, cfg: DataConfig) -> TrackSet:
     keys = frames.iloc[starts][["run_id", "ego_id", "target_id"]].reset_index(drop=True)
     keys["collision"] = runs.loc[keys["run_id"], "collision"].to_numpy(dtype=bool)
     keys["collision_frame"] = runs.loc[keys["run_id"], "collision_frame"].to_numpy(dtype=np.int64)
-    d, theta, psi, v, mode, age, speed = frame_inputs(frames, cfg)
-    raw = raw_channels(d, theta, psi, v, mode, age, cfg, speed)
+    d, theta, psi, v, mode, age, speed, ttc_s = frame_inputs(frames, cfg)
+    raw = raw_channels(d, theta, psi, v, mode, age, cfg, speed, ttc_s)
     held = hold_forward(raw, track, n_held(cfg))
     frame = frames["frame"].to_numpy(dtype=np.int64)
     row_collision = keys["collision"].to_numpy()[track] if len(track) else np.zeros(0, dtype=bool)

@@ -125,9 +125,11 @@ class StreamingScorer:
         mode: Sequence[str] | np.ndarray,
         v2v_age_s: np.ndarray | None = None,
         ego_speed_mps: np.ndarray | None = None,
+        v2v_ttc_s: np.ndarray | None = None,
     ) -> np.ndarray:
         """One frame for each of ``keys`` (distinct); arrays (n,), ``mode`` strings or codes;
-        ``ego_speed_mps`` needed by models with ``data.ego_speed``. Returns (n,)."""
+        ``ego_speed_mps`` needed by models with ``data.ego_speed``, ``v2v_ttc_s`` by those with
+        ``data.v2v_ttc``. Returns (n,)."""
         slots = self.open(keys)
         codes = np.asarray(mode)
         if codes.dtype.kind in "UO":
@@ -142,6 +144,7 @@ class StreamingScorer:
             age,
             self.cfg,
             None if ego_speed_mps is None else np.asarray(ego_speed_mps),
+            None if v2v_ttc_s is None else np.asarray(v2v_ttc_s),
         )
         return self.step_slots(slots, raw)
 

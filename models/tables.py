@@ -25,7 +25,7 @@ import pandas as pd
 
 from core import tables
 from core.errors import DataError
-from core.tables import DataMeta, infer_frame_dt_s, open_data_folder
+from core.tables import INTENT_COLUMNS, DataMeta, infer_frame_dt_s, open_data_folder
 from models.errors import DataTableError
 
 RUNS_FILE = tables.RUNS_FILE
@@ -120,7 +120,8 @@ def validate_tables(
 
 def _check_dtypes(runs: pd.DataFrame, frames: pd.DataFrame, where: str) -> None:
     """Types and values the models rely on: boolean ``collision``, whole-number ids and frames, no
-    infinite feature, one row per (run, frame, ego, target). Each failure names file and column."""
+    infinite feature (but the V2V intent TTC), one row per (run, frame, ego, target). Each failure names
+    file and column."""
     if not pd.api.types.is_bool_dtype(runs["collision"]):
         raise DataTableError(
             f"{where}/runs.parquet: column 'collision' must be boolean, got {runs['collision'].dtype}"
@@ -137,7 +138,11 @@ def _check_dtypes(runs: pd.DataFrame, frames: pd.DataFrame, where: str) -> None:
             )
     if (frames["frame"] < 0).any():
         raise DataTableError(f"{where}/frames.parquet: column 'frame' has negative values")
-    for column in [c for c in (*FRAMES_REQUIRED, *FRAMES_OPTIONAL) if c in frames.columns]:
+    # the V2V intent TTC is inf where its message predicts no collision (core.tables.INTENT_COLUMNS)
+    checked = [
+        c for c in (*FRAMES_REQUIRED, *FRAMES_OPTIONAL) if c in frames.columns and c not in INTENT_COLUMNS
+    ]
+    for column in checked:
         values = frames[column]
         if pd.api.types.is_float_dtype(values) and np.isinf(values.to_numpy()).any():
             raise DataTableError(f"{where}/frames.parquet: column {column!r} has infinite values")

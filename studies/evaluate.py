@@ -52,7 +52,8 @@ def stream_scores(model: Any, frames: pd.DataFrame) -> pd.DataFrame:
     step``) for every row of ``frames`` (validated frames of ok runs), scored frame by frame with one
     batched scorer step per frame index across all runs. Rows keep the order of ``frames``; ``step`` is
     the 1-based prefix length. The model reads the columns its ``data`` config names
-    (:func:`models.dataset.frame_inputs`: the oracle the ground truth, ``ego_speed`` the ego's speed)."""
+    (:func:`models.dataset.frame_inputs`: the oracle the ground truth, ``ego_speed`` the ego's speed,
+    ``v2v_ttc`` the V2V intent TTC)."""
     from models.dataset import frame_inputs
     from models.streaming import StreamingScorer
 
@@ -61,7 +62,7 @@ def stream_scores(model: Any, frames: pd.DataFrame) -> pd.DataFrame:
     if n:
         scorer = StreamingScorer(model, capacity=max(16, 2 * frames["run_id"].nunique()))
         keys = list(zip(frames["run_id"], frames["ego_id"], frames["target_id"], strict=True))
-        d, th, psi, v, mode, age, speed = frame_inputs(frames, model.config.data)
+        d, th, psi, v, mode, age, speed, ttc_s = frame_inputs(frames, model.config.data)
         fr = frames["frame"].to_numpy()
         order = np.argsort(fr, kind="stable")
         bounds = np.flatnonzero(np.r_[True, np.diff(fr[order]) != 0, True])
@@ -76,6 +77,7 @@ def stream_scores(model: Any, frames: pd.DataFrame) -> pd.DataFrame:
                 mode[idx],
                 age[idx],
                 None if speed is None else speed[idx],
+                None if ttc_s is None else ttc_s[idx],
             )
     out = frames[[*SCORE_KEY_COLUMNS, "mode"]].copy()
     out["probability"] = prob

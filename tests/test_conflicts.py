@@ -199,3 +199,68 @@ def test_near_miss_thresholds_are_config_keys() -> None:
     default, none = kinds
     assert "near_miss" in default and "near_miss" not in none
     assert [k == "collision" for k in default] == [k == "collision" for k in none]
+
+
+def test_constant_speed_ttc_analytic_and_equal_to_ssm_at_constant_speeds() -> None:
+    """The V2V intent TTC of single state pairs: the crossing case above by hand, and on random
+    constant-speed states the same values as :func:`ssm_measures` (which then extrapolates no
+    deceleration) for crossing, following and merging areas."""
+    from cosim.conflicts import ConflictArea, constant_speed_ttc
+
+    a = _straight("a", (-10.0, 0.0), 0.0, 20.0)
+    b = _straight("b", (0.0, -10.0), math.pi / 2, 20.0)
+    area = conflict_area(_pair(a, b, "crossing"), (a, b), L_M, W_M)
+    assert area is not None
+    entry = area.entry_m[0]
+    got = constant_speed_ttc(
+        area, np.array([[entry - 2.0, entry - 2.0], [entry - 2.2, entry - 3.0]]), np.ones((2, 2)), L_M
+    )
+    assert got[0] == pytest.approx(2.2, abs=1e-12) and np.isnan(got[1])
+    rng = np.random.default_rng(5)
+    areas = [
+        area,
+        ConflictArea("following", (0.0, 0.0), (0.0, 0.0), shared_m=30.0),
+        ConflictArea("merging", (8.0, 9.0), (8.0 + L_M, 9.0 + L_M)),
+    ]
+    for ar in areas:
+        s = rng.uniform(0.0, 12.0, size=(2, 1000))
+        v = rng.uniform(0.0, 2.0, size=(2, 1000))
+        want = np.array(
+            [
+                ssm_measures(
+                    ar,
+                    np.repeat(s[:, j : j + 1], 2, 1),
+                    np.repeat(v[:, j : j + 1], 2, 1),
+                    np.array([0.1, 0.2]),
+                    L_M,
+                ).ttc_s[1]
+                for j in range(1000)
+            ]
+        )
+        got = constant_speed_ttc(ar, s, v, L_M)
+        np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
+        np.testing.assert_allclose(got[np.isfinite(got)], want[np.isfinite(want)], rtol=0, atol=1e-12)
+        assert np.isfinite(got).sum() > 10, f"{ar.kind}: too few predicted collisions to compare"
+
+
+def test_v2v_intent_ttc_is_the_ground_truth_ttc_on_the_ideal_channel() -> None:
+    """On the ideal channel (every message fresh) the TTC the ego computes from the target's message
+    along both routes is the pair's SSM TTC of that frame (``gt_ttc_s``), ``inf`` where SSM predicts no
+    collision; without V2V (penetration 0) it is NaN on every row."""
+    from cosim.config import SimulateConfig
+    from cosim.networks import resolve_network
+    from cosim.runner import simulate
+
+    base = {"scenario": {"near_miss_share": 0.0, "collision_share": 0.5}}
+    for penetration in (1.0, 0.0):
+        cfg = SimulateConfig.model_validate({**base, "v2v": {"penetration": penetration}})
+        _, frames = simulate(resolve_network("cross4"), cfg, 8, seed=3, workers=1, sensing=True)
+        ttc = np.array([f["v2v_ttc_s"] for f in frames])
+        gt = np.array([f["gt_ttc_s"] for f in frames])
+        if penetration == 0.0:
+            assert np.isnan(ttc).all()
+            continue
+        has = np.array([math.isfinite(f["coop_d_m"]) for f in frames])
+        assert has.mean() > 0.9 and np.isfinite(gt[has]).sum() > 20
+        np.testing.assert_allclose(ttc[has & np.isfinite(gt)], gt[has & np.isfinite(gt)], rtol=0, atol=1e-9)
+        assert np.isinf(ttc[has & np.isnan(gt)]).all() and np.isnan(ttc[~has]).all()

@@ -290,6 +290,29 @@ def test_ttc_needs_the_ego_speed() -> None:
     assert not build_config(sets=["model.name=lstm"]).data.ego_speed
 
 
+def test_v2v_intent_channels_invert_the_ttc_and_mark_the_messages() -> None:
+    """``data.v2v_ttc``: NaN (no message) -> 0 Hz, unknown; ``inf`` (a message, no collision
+    predicted) -> 0 Hz, known; 2 s -> 0.5 Hz; 0 s (inside the area) -> the cap. The two channels come
+    before the ego's speed, which stays the last channel (the ``ttc`` baseline reads it there)."""
+    import pandas as pd
+
+    from models.dataset import INV_TTC_CAP_HZ, channel_names, frame_inputs, raw_channels
+    from models.errors import DataTableError
+
+    cfg = build_config(sets=["data.v2v_ttc=true", "data.ego_speed=true", "data.angles=raw"]).data
+    assert channel_names(cfg)[-3:] == ["v2v_inv_ttc_hz", "v2v_ttc_known", "ego_speed_mps"]
+    ttc = np.array([np.nan, np.inf, 2.0, 0.0])
+    z = np.zeros(4)
+    raw = raw_channels(z + 1.0, z, z, z, np.zeros(4, dtype=np.int8), z, cfg, z + 0.5, ttc)
+    np.testing.assert_array_equal(raw[:, -3], [0.0, 0.0, 0.5, INV_TTC_CAP_HZ])
+    np.testing.assert_array_equal(raw[:, -2], [0.0, 1.0, 1.0, 1.0])
+    np.testing.assert_array_equal(raw[:, -1], z + 0.5)
+    frames = pd.DataFrame(dict.fromkeys(("d_m", "theta_rad", "psi_rad", "v_mps", "ego_speed_mps"), z))
+    frames["mode"] = "ego"
+    with pytest.raises(DataTableError, match=r"v2v_ttc_s.*data\.v2v_ttc"):
+        frame_inputs(frames, cfg)
+
+
 def test_seeded_is_deterministic_without_loading_inductor() -> None:
     """Regression: ``torch.use_deterministic_algorithms`` imports ``torch._inductor`` (3 s and more in
     every training process); ``seeded`` sets the same switch without it, and restores it after."""
