@@ -9,20 +9,23 @@
 # The four models of Fig. 5 (LSTM, GRU, TCN, TTC baseline) are cross-validated with 5 folds on each
 # protocol's training set (Table I, one block per protocol: "trained on" names the cell). Each model is
 # also cross-validated on the ground-truth features (model.oracle): Table I puts it beside its oracle,
-# the gap being what perception costs. The TTC baseline is the time until the two vehicle boxes touch
-# at constant velocities (SUMO's SSM definition, from the perceived features and the ego's own speed),
-# warning below a threshold fitted on the training folds. Every run is perceived three ways from the
-# same trajectories (twins): no buildings (reference), buildings with ego sensing only, buildings with
-# V2V (penetration 1), for the warning time lost and the time V2V recovers (Fig. 3-4, WTL).
-# About 40 minutes on 2 cores: use --workers or --executor ray --address auto.
+# the gap being what perception costs; and with the V2V intent channels (model.intent: the TTC along
+# both routes when broadcasts also carry the sender's route, beyond the paper's kinematic messages),
+# because eq. (11)'s features do not say which path the other car takes, and that limits precision.
+# The cells are scored with the perceiving models. The TTC baseline is the time until the two vehicle
+# boxes touch at constant velocities (SUMO's SSM definition, from the perceived features and the ego's
+# own speed), warning below a threshold fitted on the training folds. Every run is perceived three ways
+# from the same trajectories (twins): no buildings (reference), buildings with ego sensing only,
+# buildings with V2V (penetration 1), for the warning time lost and the time V2V recovers (Fig. 3-4).
+# About an hour on 2 cores: use --workers or --executor ray --address auto.
 #
 #   sightline study run studies/paper_replication.yaml --out studies_out/paper --workers 16
 name: paper_replication
 description: >
   Replication of the paper's section IV on cross4 under two protocols (near_miss_share 0: the paper's;
-  0.2: caused near misses): 975 runs each (40% collisions), LSTM/GRU/TCN/TTC and their ground-truth
-  oracles with 5-fold validation per protocol, occluded ego-only vs cooperative twins and the
-  reference without buildings.
+  0.2: caused near misses): 975 runs each (40% collisions), LSTM/GRU/TCN/TTC, their ground-truth
+  oracles and their V2V-intent variants with 5-fold validation per protocol, occluded ego-only vs
+  cooperative twins and the reference without buildings.
 seed: 2024
 networks: [cross4]
 runs: 975
@@ -40,6 +43,7 @@ model:
   train_runs: 975
   cv_folds: 5
   oracle: true
+  intent: true
   config:
     train: {epochs: 40}
 evaluation: {twins: true, bootstrap: 500}

@@ -438,7 +438,8 @@ def fig_calibration(curves: list[tuple[str, Path]], out: Path) -> Path | None:
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
     left.plot([0, 1], [0, 1], color="0.6", lw=0.8, ls="--", label="perfectly calibrated")
     for label, rel_path, fa_path in found:
-        style = {"ls": ":" if "oracle" in label else "-", "marker": "o", "ms": 3, "lw": 1.2}
+        ls = ":" if "(oracle" in label else ("--" if "(V2V intent" in label else "-")
+        style = {"ls": ls, "marker": "o", "ms": 3, "lw": 1.2}
         if rel_path.is_file():
             rel = pd.read_csv(rel_path)
             rel = rel[rel["n"] > 0]
@@ -754,7 +755,7 @@ accident-anticipation figures and the operating point chosen on the training fol
 
 
 CVTable = tuple[str, str, pd.DataFrame]
-"""One cross-validated model folder: its name (``<kind>[-oracle]-<key>``), the training set it was fitted
+"""One cross-validated model folder: its name (``<kind>[-<variant>]-<key>``), the training set it was fitted
 on (:func:`trained_on`) and its ``cv_table.csv``."""
 
 
@@ -779,16 +780,17 @@ def table_one(cv_tables: list[CVTable], metrics: tuple[str, ...] = TABLE_I_METRI
     """Table I: one row per cross-validated model folder, the k-fold mean of each of ``metrics`` with
     its 95% CI; ``trained on`` names the training set (one per network, or per cell when a study
     retrains per cell, e.g. one per protocol), ``features`` whether the model read the perceived
-    features or the ground truth (the oracle), so each model stands next to its perception ceiling."""
+    features, the ground truth (the oracle) or the perceived features with the V2V intent channels, so
+    each model stands next to its perception ceiling and to what route sharing adds."""
     rows = []
     for name, source, table in cv_tables:
         means = dict(zip(table["metric"], table["mean"].astype(float), strict=True))
         cis = dict(zip(table["metric"], table["95% CI"].astype(str), strict=True))
-        kind, oracle = _model_kind(name)
+        kind, variant = _model_kind(name)
         row: dict[str, object] = {
             "trained on": source,
             "model": kind,
-            "features": "ground truth (oracle)" if oracle else "perceived",
+            "features": FEATURE_LABELS[variant],
         }
         for metric in metrics:
             if metric in means:
@@ -800,17 +802,26 @@ def table_one(cv_tables: list[CVTable], metrics: tuple[str, ...] = TABLE_I_METRI
     return out
 
 
-def _model_kind(folder_name: str) -> tuple[str, bool]:
-    """(kind, whether it is the oracle) from a model folder's name (``<kind>[-oracle]-<key>``, as
+FEATURE_LABELS = {
+    "perceived": "perceived",
+    "oracle": "ground truth (oracle)",
+    "intent": "perceived + V2V intent",
+}
+"""Table I's ``features`` column per training variant (:data:`studies.schema.MODEL_VARIANTS`)."""
+
+
+def _model_kind(folder_name: str) -> tuple[str, str]:
+    """(kind, variant) from a model folder's name (``<kind>[-<variant>]-<key>``, as
     :func:`studies.runner._model_folder` names it)."""
     kind, _, rest = folder_name.partition("-")
-    return kind, rest.startswith("oracle-")
+    variant = rest.partition("-")[0]
+    return kind, variant if variant in FEATURE_LABELS and variant != "perceived" else "perceived"
 
 
 def _model_label(folder_name: str) -> str:
-    """``lstm`` / ``lstm (oracle)`` from a model folder's name."""
-    kind, oracle = _model_kind(folder_name)
-    return f"{kind} (oracle)" if oracle else kind
+    """``lstm`` / ``lstm (oracle)`` / ``lstm (V2V intent)`` from a model folder's name."""
+    kind, variant = _model_kind(folder_name)
+    return {"oracle": f"{kind} (oracle)", "intent": f"{kind} (V2V intent)"}.get(variant, kind)
 
 
 def phase_table(manifest: dict[str, Any]) -> pd.DataFrame:

@@ -284,15 +284,16 @@ def train_all_cached(
     section: Any,
     data_fp: str,
     dataset: tuple[str, str],
-    jobs: Sequence[tuple[str, bool]],
+    jobs: Sequence[tuple[str, str]],
     clock: PhaseClock,
     executor: Executor,
-) -> dict[tuple[str, bool], Path]:
-    """Train every ``(kind, oracle)`` of ``jobs`` on the training set ``dataset`` (id, folder) not
-    cached in ``DIR/models`` yet (key: ``data_fp``, the :func:`models.tables.fingerprint` of its
-    tables, + the training config): every cross-validation fold of every job as one batch of tasks
-    on ``executor`` (phase cross-validate; with one worker they run here), then every final fit,
-    which writes its model folder, as another (phase train). Returns each job's model folder."""
+) -> dict[tuple[str, str], Path]:
+    """Train every ``(kind, variant)`` of ``jobs`` (:data:`studies.schema.MODEL_VARIANTS`) on the
+    training set ``dataset`` (id, folder) not cached in ``DIR/models`` yet (key: ``data_fp``, the
+    :func:`models.tables.fingerprint` of its tables, + the training config): every cross-validation
+    fold of every job as one batch of tasks on ``executor`` (phase cross-validate; with one worker they
+    run here), then every final fit, which writes its model folder, as another (phase train). Returns
+    each job's model folder."""
 
     def calls(phase: str, fn: Any, items: list[tuple[Any, ...]]) -> list[Any]:
         done = executor.run_calls(fn, items)
@@ -300,20 +301,20 @@ def train_all_cached(
         return done
 
     dataset_id, data_dir = dataset
-    out: dict[tuple[str, bool], Path] = {}
+    out: dict[tuple[str, str], Path] = {}
     todo = []
-    for kind, oracle in jobs:
-        cfg = section.train_config(kind, oracle)
-        folder = _model_folder(store, kind, oracle, data_fp, cfg)
+    for kind, variant in jobs:
+        cfg = section.train_config(kind, variant)
+        folder = _model_folder(store, kind, variant, data_fp, cfg)
         if (folder / "meta.json").is_file():
-            out[(kind, oracle)] = folder
+            out[(kind, variant)] = folder
         else:
-            todo.append((kind, oracle, cfg, folder))
+            todo.append((kind, variant, cfg, folder))
     if not todo:
         return out
     n_folds = section.cv_folds if section.cv_folds > 0 else 0
     mtime = (Path(data_dir) / "runs.parquet").stat().st_mtime_ns
-    names = ", ".join(f"{k}{' oracle' if o else ''}" for k, o, _, _ in todo)
+    names = ", ".join(k if v == "perceived" else f"{k} {v}" for k, v, _, _ in todo)
     cv_cfgs = [
         cfg.model_copy(update={"eval": cfg.eval.model_copy(update={"folds": n_folds})}).model_dump_json()
         for _, _, cfg, _ in todo
@@ -339,15 +340,17 @@ def train_all_cached(
     ]
     with clock.phase("train", f"{names} on {dataset_id}"):
         calls("train", final_step, finals)
-    for kind, oracle, _, folder in todo:
-        out[(kind, oracle)] = folder
+    for kind, variant, _, folder in todo:
+        out[(kind, variant)] = folder
     return out
 
 
-def _model_folder(store: StudyDir, kind: str, oracle: bool, data_fp: str, cfg: Any) -> Path:
-    """``DIR/models/<kind>[-oracle]-<key>``: key = the data's fingerprint + the training config."""
+def _model_folder(store: StudyDir, kind: str, variant: str, data_fp: str, cfg: Any) -> Path:
+    """``DIR/models/<kind>[-<variant>]-<key>`` (no variant part for ``perceived``): key = the data's
+    fingerprint + the training config."""
     key = hashlib.sha256((data_fp + cfg.model_dump_json()).encode()).hexdigest()[:16]
-    return store.root / "models" / f"{kind}{'-oracle' if oracle else ''}-{key}"
+    tag = "" if variant == "perceived" else f"-{variant}"
+    return store.root / "models" / f"{kind}{tag}-{key}"
 
 
 def evaluate_cell(
@@ -625,9 +628,8 @@ def _models_for(
     with clock.phase("consolidate", ds.id):
         fp = executor.run_calls(consolidate_step, [(str(store.root), study, ds)])[0]
         clock.add_cpu("consolidate", executor.take_cpu_s())
-    # the oracle rows are Table I only (cv_table.csv): cells are scored with the perceiving models
-    jobs = [(kind, False) for kind in section.kinds]
-    jobs += [(kind, True) for kind in section.kinds] if section.oracle else []
+    # the oracle and intent rows are Table I only (cv_table.csv): cells are scored with the perceiving models
+    jobs = [(kind, variant) for variant in section.variants() for kind in section.kinds]
     folder = str(store.variant_dir(ds.id, "main"))
     done = train_all_cached(store, section, fp, (ds.id, folder), jobs, clock, executor)
-    return {kind: done[(kind, False)] for kind in section.kinds}
+    return {kind: done[(kind, "perceived")] for kind in section.kinds}

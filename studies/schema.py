@@ -27,6 +27,15 @@ TRAIN_RUN_ID_BASE = 10_000_000
 random stream (``SeedSequence(seed, spawn_key=(id,))``)."""
 
 
+MODEL_VARIANTS: dict[str, dict[str, Any]] = {
+    "perceived": {},
+    "oracle": {"data.features": "gt"},
+    "intent": {"data.v2v_ttc": True},
+}
+"""The training variants of a study's model kinds (``model.oracle``, ``model.intent``) and the
+:class:`models.config.TrainConfig` keys each sets; ``perceived`` is the model cells are scored with."""
+
+
 class ModelSection(FrozenModel):
     """Which model(s) to train and how.
 
@@ -37,7 +46,10 @@ class ModelSection(FrozenModel):
     dict (``data``, ``model``, ``train``, ``eval``) without ``model.name``. ``cv_folds`` > 0 also runs
     k-fold cross-validation on each training set (the paper's Table I); with ``oracle`` each kind is
     also cross-validated on the ground-truth features (``data.features: gt``), a row of its own in
-    Table I: the gap between a model and its oracle is what perception costs.
+    Table I: the gap between a model and its oracle is what perception costs. With ``intent`` each
+    kind is also cross-validated with the V2V intent channels (``data.v2v_ttc``: the TTC along both
+    routes when broadcasts carry the sender's route, beyond the paper), a row of its own too. Cells are
+    scored with the perceiving models; the other variants are Table I rows only.
     """
 
     kinds: tuple[str, ...] = Field(default=("lstm",), min_length=1)
@@ -46,6 +58,7 @@ class ModelSection(FrozenModel):
     train_runs: int = Field(default=100, ge=4)
     cv_folds: int = Field(default=0, ge=0)
     oracle: bool = False
+    intent: bool = False
     config: dict[str, Any] = Field(default_factory=dict)
     train_set: dict[str, Any] = Field(default_factory=dict)
     """Dotted simulate-config keys set on the training runs only (``sim``, ``scenario``, ``conflicts``,
@@ -107,23 +120,28 @@ class ModelSection(FrozenModel):
             raise ValueError("model.path is only used with retrain: none")
         if self.retrain == "none" and len(self.kinds) > 1:
             raise ValueError("retrain: none loads one model; give a single kind")
-        if self.oracle and self.cv_folds == 0:
-            raise ValueError("oracle: the oracle rows are cross-validated; set model.cv_folds > 0")
+        for flag in ("oracle", "intent"):
+            if getattr(self, flag) and self.cv_folds == 0:
+                raise ValueError(f"{flag}: its Table I rows are cross-validated; set model.cv_folds > 0")
         for kind in self.kinds:
-            try:
-                self.train_config(kind, self.oracle)
-            except ValidationError as exc:
-                raise ValueError(f"config for {kind}: {error_lines(exc)[0]}") from None
+            for variant in self.variants():
+                try:
+                    self.train_config(kind, variant)
+                except ValidationError as exc:
+                    raise ValueError(f"config for {kind}: {error_lines(exc)[0]}") from None
         return self
 
-    def train_config(self, kind: str, oracle: bool = False) -> Any:
-        """The validated :class:`models.config.TrainConfig` for ``kind`` (its oracle: ground-truth
-        features)."""
+    def variants(self) -> tuple[str, ...]:
+        """The :data:`MODEL_VARIANTS` this section trains for each kind, ``perceived`` first."""
+        return ("perceived", *(v for v in tuple(MODEL_VARIANTS)[1:] if getattr(self, v)))
+
+    def train_config(self, kind: str, variant: str = "perceived") -> Any:
+        """The validated :class:`models.config.TrainConfig` for ``kind`` in ``variant`` (of
+        :data:`MODEL_VARIANTS`: the oracle reads the ground-truth features, intent the V2V intent
+        channels too)."""
         from models.config import TrainConfig
 
-        values: dict[str, Any] = {"model.name": kind}
-        if oracle:
-            values["data.features"] = "gt"
+        values: dict[str, Any] = {"model.name": kind, **MODEL_VARIANTS[variant]}
         return TrainConfig.model_validate(with_values(self.config, values))
 
 
@@ -213,6 +231,12 @@ class CellConfig(SimulateConfig):
             return self
         values = {**self.model.train_set, "model.train_set": {}}
         return CellConfig.model_validate(with_values(self.model_dump(mode="json"), values))
+
+    @model_validator(mode="after")
+    def _intent_needs_the_pipeline(self) -> CellConfig:
+        if self.model.intent and self.perception == "los":
+            raise ValueError("model.intent: needs perception pipeline (los computes no V2V intent TTC)")
+        return self
 
     @model_validator(mode="after")
     def _valid_training_config(self) -> CellConfig:

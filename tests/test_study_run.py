@@ -237,6 +237,7 @@ model:
   train_runs: 24
   cv_folds: 2
   oracle: true
+  intent: true
   config: {model: {hidden: 8}, train: {epochs: 1}, eval: {folds: 2}}
 evaluation: {twins: false, bootstrap: 0}
 execution: {workers: 1, chunk_runs: 8}
@@ -244,9 +245,10 @@ execution: {workers: 1, chunk_runs: 8}
 
 
 def test_table_i_puts_each_model_beside_its_oracle(tmp_path: Path) -> None:
-    """``model.oracle``: every kind is also cross-validated on the ground-truth features; Table I
-    (``table_i.csv`` and the report) has a perceived and an oracle row per kind, and the oracle models
-    really read the ground truth (their config says so)."""
+    """``model.oracle``: every kind is also cross-validated on the ground-truth features, and with
+    ``model.intent`` with the V2V intent channels; Table I (``table_i.csv`` and the report) has a
+    perceived, an oracle and an intent row per kind, and each model really reads what its row says
+    (its config)."""
     import json
 
     path = tmp_path / "oracle.yaml"
@@ -257,13 +259,16 @@ def test_table_i_puts_each_model_beside_its_oracle(tmp_path: Path) -> None:
     assert sorted(zip(table["model"], table["features"], strict=True)) == [
         ("lstm", "ground truth (oracle)"),
         ("lstm", "perceived"),
+        ("lstm", "perceived + V2V intent"),
         ("ttc", "ground truth (oracle)"),
         ("ttc", "perceived"),
+        ("ttc", "perceived + V2V intent"),
     ]
     assert {"Precision", "F1-Score", "AUC", "False-alarm rate"} <= set(table.columns)
     for folder in (out / "models").iterdir():
         cfg = json.loads((folder / "config.json").read_text())
         assert cfg["data"]["features"] == ("gt" if "-oracle-" in folder.name else "fused")
+        assert cfg["data"]["v2v_ttc"] == ("-intent-" in folder.name)
         assert cfg["data"]["ego_speed"] == (folder.name.startswith("ttc"))
     assert "k-fold validation (Table I)" in (out / "report.md").read_text()
     warning = pd.read_csv(out / "table_warning.csv")

@@ -40,6 +40,8 @@ MALFORMED: list[tuple[str, str, str]] = [
     ("retrain_none_no_path", BASE + "model: {retrain: none}\n", "model.path"),
     ("model_path_missing", BASE + "model: {retrain: none, path: /nonexistent/model}\n", "model.path"),
     ("train_runs_zero", BASE + "model: {train_runs: 0}\n", "model.train_runs"),
+    ("intent_without_cv", BASE + "model: {intent: true}\n", "cv_folds"),
+    ("intent_on_los", BASE + "perception: los\nmodel: {intent: true, cv_folds: 2}\n", "model.intent"),
     ("train_epochs_zero", BASE + "model: {config: {train: {epochs: 0}}}\n", "train.epochs"),
     ("train_unknown_key", BASE + "model: {config: {bogus: 1}}\n", "bogus"),
     ("train_set_section", BASE + "model: {train_set: {model.kinds: [gru]}}\n", "train_set"),
