@@ -536,7 +536,9 @@ class TTCNet(CausalNet):
     (``data.ego_speed``, the last channel), so the target moves over the ground at ``u + (v_e, 0)`` and
     its box points that way. Both keep their velocity (straight-line extrapolation: perception knows
     no paths; SSM extrapolates along the routes); :func:`box_time_to_collision` gives the exact TTC,
-    capped at ``TTC_CAP_S`` (no conflict). ``logit = coef * TTC + intercept``, a logistic fit on the
+    capped at ``TTC_CAP_S`` (no conflict). With ``data.v2v_ttc`` (``intent``), a frame whose V2V message
+    gave the TTC along both routes uses that one instead (SSM's own extrapolation; none predicted:
+    ``TTC_CAP_S``). ``logit = coef * TTC + intercept``, a logistic fit on the
     training data (:func:`models.training.fit_ttc`), so it warns (p > 0.5) below the fitted threshold
     ``-intercept / coef`` seconds (FCW practice: ~2.1 s). Memoryless per frame.
     """
@@ -547,9 +549,12 @@ class TTCNet(CausalNet):
     coef: Tensor
     intercept: Tensor
 
-    def __init__(self, in_ch: int, sincos: bool, length_m: float, width_m: float) -> None:
+    def __init__(
+        self, in_ch: int, sincos: bool, length_m: float, width_m: float, intent: bool = False
+    ) -> None:
         super().__init__()
         self.sincos = sincos
+        self.intent = intent
         self.length_m, self.width_m = float(length_m), float(width_m)
         self.register_buffer("mean", torch.zeros(in_ch))
         self.register_buffer("std", torch.ones(in_ch))
@@ -569,6 +574,10 @@ class TTCNet(CausalNet):
         ux, uy = v * cp, -v * sp
         heading = torch.atan2(uy, ux + ego_v)
         ttc = box_time_to_collision(px, py, ux, uy, heading, self.length_m, self.width_m)
+        if self.intent:  # the V2V intent TTC along both routes where a message gave it
+            inv_hz, known = raw[..., -3], raw[..., -2] > 0.5
+            along = torch.where(inv_hz > 0, 1.0 / inv_hz.clamp_min(1e-9), torch.full_like(inv_hz, TTC_CAP_S))
+            ttc = torch.where(known, along, ttc)
         return ttc.clamp(0.0, TTC_CAP_S)
 
     def forward(self, x: Tensor) -> Tensor:
@@ -594,7 +603,7 @@ REGISTRY: dict[str, Builder] = {
     "lstm": lambda m, d: RNNNet("lstm", _n_in(d), m.hidden, m.layers, m.dropout),
     "gru": lambda m, d: RNNNet("gru", _n_in(d), m.hidden, m.layers, m.dropout),
     "tcn": lambda m, d: TCNNet(_n_in(d), m.channels, m.levels, m.kernel_size, m.dropout),
-    "ttc": lambda m, d: TTCNet(_n_in(d), d.angles == "sincos", m.ttc_length_m, m.ttc_width_m),
+    "ttc": lambda m, d: TTCNet(_n_in(d), d.angles == "sincos", m.ttc_length_m, m.ttc_width_m, d.v2v_ttc),
 }
 
 

@@ -282,6 +282,37 @@ def test_ttc_baseline_reads_the_perceived_crossing() -> None:
     assert float(net.time_to_conflict(x)[0]) == pytest.approx(expected, abs=1e-6)  # type: ignore[operator]
 
 
+def test_ttc_baseline_uses_the_v2v_intent_ttc_where_a_message_gave_it() -> None:
+    """With ``data.v2v_ttc`` the baseline's TTC is the message's TTC along both routes (1.5 s), the
+    cap where the message predicts no collision, and the perceived box TTC (the crossing of the test
+    above) on a frame without a message."""
+    from models.dataset import Normalizer, n_channels, raw_channels
+    from models.nets import TTC_CAP_S
+
+    net, cfg = _net("ttc", extra=["data.angles=sincos", "data.v2v_ttc=true"])
+    data_cfg = cfg.data  # type: ignore[attr-defined]
+    rel = np.array([-1.0, -1.0])
+    d, theta = np.hypot(2.0, 2.0), -np.arctan2(2.0, 2.0)
+    psi, v = -np.arctan2(rel[1], rel[0]), np.hypot(*rel)
+    n = 3
+    raw = raw_channels(
+        np.full(n, d),
+        np.full(n, theta),
+        np.full(n, psi),
+        np.full(n, v),
+        np.zeros(n, dtype=np.int8),
+        np.zeros(n),
+        data_cfg,
+        np.ones(n),
+        np.array([1.5, np.inf, np.nan]),
+    )
+    c = n_channels(data_cfg)
+    x = torch.from_numpy(Normalizer(mean=np.zeros(c), std=np.ones(c)).apply(raw)).double()
+    net.double()  # type: ignore[attr-defined]
+    got = net.time_to_conflict(x).numpy()  # type: ignore[operator]
+    np.testing.assert_allclose(got, [1.5, TTC_CAP_S, 2.0 - (L_M + W_M) / 2], atol=1e-6)
+
+
 def test_ttc_needs_the_ego_speed() -> None:
     from models.errors import TrainConfigError
 
