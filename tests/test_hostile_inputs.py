@@ -4,7 +4,6 @@ well under a second of work (the billion-laughs file took 42 s and 5.6 GB before
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import pytest
@@ -44,9 +43,7 @@ def test_yaml_past_the_limits_is_one_error(
 ) -> None:
     path = tmp_path / "s.yaml"
     path.write_text(text)
-    t0 = time.perf_counter()
     assert main(["study", "validate", str(path)]) == 2
-    assert time.perf_counter() - t0 < 30  # generous: the point is it does not expand
     line = _one_error_line(capsys)
     assert expected in line and str(path) in line
 

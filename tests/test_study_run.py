@@ -189,12 +189,19 @@ def test_kill9_then_resume(local_run: Path, tmp_path: Path) -> None:
 
 
 def test_resume_of_finished_study_is_a_no_op(local_run: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Nothing is simulated, trained or scored again: every stored run, model and cell file keeps its
+    bytes and its modification time (only the manifest, summary and report are rewritten)."""
     study = local_run.parent / "tiny.yaml"
     before = (local_run / "summary.csv").read_text()
-    t0 = time.perf_counter()
+
+    def stamps() -> dict[Path, tuple[int, bytes]]:
+        files = [f for d in ("train", "models", "cells") for f in (local_run / d).rglob("*") if f.is_file()]
+        return {f: (f.stat().st_mtime_ns, f.read_bytes()) for f in files}
+
+    stored = stamps()
     assert main(["study", "run", str(study), "--out", str(local_run), "--resume", "--no-progress"]) == 0
-    assert time.perf_counter() - t0 < 30
     assert (local_run / "summary.csv").read_text() == before
+    assert stored and stamps() == stored
 
 
 def test_resume_with_another_study_is_refused(
