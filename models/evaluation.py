@@ -7,6 +7,7 @@ whole tracks scored from their first frame (see :mod:`models.metrics`).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -54,6 +55,14 @@ METRICS = (
     ("op_false_alarm_rate", "False alarms @ FA target"),
     ("op_tta_mean_s", "TTA @ FA target (s)"),
 )
+
+
+def metric_bounds(key: str) -> tuple[float, float]:
+    """The range a :data:`METRICS` value can take: seconds are >= 0, every other metric (rates,
+    scores, probabilities) lies in [0, 1]."""
+    return (0.0, math.inf) if key.endswith("_s") else (0.0, 1.0)
+
+
 WTL_SUMMARY_COLUMNS = ("tta_ref_s", "tta_occ_s", "tta_v2v_s", *WTL_COLUMNS)
 """What :func:`evaluate_model` summarises of the warning-time-lost table: the study's columns plus the
 three TTAs (a missed collision counts as 0 s)."""
@@ -174,7 +183,7 @@ def fold_table(folds: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
     table_rows = []
     for key, label in METRICS:
         values = folds[key].to_numpy(dtype=np.float64)
-        m, lo, hi = mean_ci(values)
+        m, lo, hi = mean_ci(values, bounds=metric_bounds(key))
         summary_rows.append({"metric": key, "mean": m, "ci_low": lo, "ci_high": hi})
         row: dict[str, Any] = {"metric": label}
         for i, v in enumerate(values):

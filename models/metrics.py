@@ -305,9 +305,13 @@ def warning_time_lost(
     return out.sort_values("run_id").reset_index(drop=True)
 
 
-def mean_ci(values: np.ndarray | list[float], level: float = 0.95) -> tuple[float, float, float]:
+def mean_ci(
+    values: np.ndarray | list[float], level: float = 0.95, bounds: tuple[float, float] | None = None
+) -> tuple[float, float, float]:
     """Mean and Student-t confidence interval ``mean ± t_{(1+level)/2, n-1} s / sqrt(n)`` of the finite
-    values; the interval collapses to the mean for one value, all NaN for none."""
+    values, clipped to ``bounds`` (the range the metric can take, e.g. (0, 1) for a rate, so a rate of
+    1.0 in four folds of five never gets an upper bound of 1.004); the interval collapses to the mean
+    for one value, all NaN for none."""
     from scipy import stats
 
     v = np.asarray(values, dtype=np.float64)
@@ -318,7 +322,8 @@ def mean_ci(values: np.ndarray | list[float], level: float = 0.95) -> tuple[floa
     if len(v) == 1:
         return (m, m, m)
     half = float(stats.t.ppf((1 + level) / 2, len(v) - 1) * v.std(ddof=1) / math.sqrt(len(v)))
-    return (m, m - half, m + half)
+    lo, hi = (-math.inf, math.inf) if bounds is None else bounds
+    return (m, max(m - half, lo), min(m + half, hi))
 
 
 WTL_COLUMNS = ("wtl_s", "wtl_v2v_s", "recovered_s")

@@ -17,7 +17,7 @@
 # own speed), warning below a threshold fitted on the training folds. Every run is perceived three ways
 # from the same trajectories (twins): no buildings (reference), buildings with ego sensing only,
 # buildings with V2V (penetration 1), for the warning time lost and the time V2V recovers (Fig. 3-4).
-# About an hour on 2 cores: use --workers or --executor ray --address auto.
+# About 30 minutes on 2 cores (28 min measured): use --workers or --executor ray --address auto.
 #
 #   sightline study run studies/paper_replication.yaml --out studies_out/paper --workers 16
 name: paper_replication

@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from models.evaluation import METRICS, fold_table, metric_bounds
 from models.metrics import (
     mean_ci,
     prefix_metrics,
@@ -107,6 +108,20 @@ def test_mean_ci_student_t() -> None:
     assert (lo, hi) == pytest.approx((0.95 - half, 0.95 + half))
     assert mean_ci([0.5]) == (0.5, 0.5, 0.5)
     assert all(math.isnan(v) for v in mean_ci([]))
+
+
+def test_mean_ci_stays_in_the_metric_range() -> None:
+    """Regression: a detection rate of 1.0 in four folds of five was reported as [0.991-1.004]."""
+    rates = [1.0, 1.0, 0.9875, 1.0, 1.0]
+    m, lo, hi = mean_ci(rates)
+    assert hi > 1.0
+    assert mean_ci(rates, bounds=(0.0, 1.0)) == (m, lo, 1.0)
+    assert metric_bounds("detection_rate") == (0.0, 1.0) and metric_bounds("tta_mean_s") == (0.0, math.inf)
+    folds = pd.DataFrame([{k: 1.0 for k, _ in METRICS} | {"detection_rate": r} for r in rates])
+    summary, table = fold_table(folds)
+    row = table.set_index("metric").loc["Detection rate"]
+    assert row["95% CI"].endswith("-1.000]")
+    assert summary.set_index("metric").loc["detection_rate", "ci_high"] == 1.0
 
 
 def test_calibration_hand_computed() -> None:
