@@ -32,6 +32,7 @@ model:
   retrain: per_network
   train_runs: 400
   config: {data: {window: {anchor: full}}, train: {epochs: 20}}
+evaluation: {twins: true}
 sweep:
   grid:
     occlusion.setback_m: [0.1, 0.3, 0.75, 1.5, 3.0]

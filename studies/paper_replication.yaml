@@ -14,9 +14,11 @@
 # because eq. (11)'s features do not say which path the other car takes, and that limits precision.
 # The cells are scored with the perceiving models. The TTC baseline is the time until the two vehicle
 # boxes touch at constant velocities (SUMO's SSM definition, from the perceived features and the ego's
-# own speed), warning below a threshold fitted on the training folds. Every run is perceived three ways
-# from the same trajectories (twins): no buildings (reference), buildings with ego sensing only,
-# buildings with V2V (penetration 1), for the warning time lost and the time V2V recovers (Fig. 3-4).
+# own speed), warning below a threshold fitted on the training folds. No twins: models trained at
+# penetration 1 (every track cooperative, Table I's protocol) have never seen an ego-only track and
+# alarmed on every ego-only twin from its first frame (warning time lost 0.00 s, V2V "costing" 1.1 s),
+# so the schema refuses twins here; the warning time lost to occlusion (Fig. 4) is paper_occlusion's,
+# whose model trains at penetration 0.7.
 # About 30 minutes on 2 cores (28 min measured): use --workers or --executor ray --address auto.
 #
 #   sightline study run studies/paper_replication.yaml --out studies_out/paper --workers 16
@@ -24,8 +26,7 @@ name: paper_replication
 description: >
   Replication of the paper's section IV on cross4 under two protocols (near_miss_share 0: the paper's;
   0.2: caused near misses): 975 runs each (40% collisions), LSTM/GRU/TCN/TTC, their ground-truth
-  oracles and their V2V-intent variants with 5-fold validation per protocol, occluded ego-only vs
-  cooperative twins and the reference without buildings.
+  oracles and their V2V-intent variants with 5-fold validation per protocol.
 seed: 2024
 networks: [cross4]
 runs: 975
@@ -46,5 +47,5 @@ model:
   intent: true
   config:
     train: {epochs: 40}
-evaluation: {twins: true, bootstrap: 500}
+evaluation: {twins: false, bootstrap: 500}
 execution: {workers: 2, chunk_runs: 16, retries: 3}

@@ -7,7 +7,9 @@
 # LSTM and the TTC baseline are cross-validated with 5 folds on each training set beside their
 # ground-truth oracle (model.oracle): Table I's "perceived" vs "ground truth" rows per cell are what
 # perception costs; the ideal channel at penetration 1 hands the receiver the true state, so its gap is
-# ~0 by construction (paper_replication) and it is not repeated here. About 45 minutes on 2 cores.
+# ~0 by construction (paper_replication) and it is not repeated here. No twins: the warning time lost
+# to the buildings needs a model trained on a mix of ego-only and cooperative tracks (paper_occlusion).
+# About 30 minutes on 2 cores.
 #
 #   sightline study run studies/perception_gap.yaml --out studies_out/perception_gap --workers 16
 name: perception_gap
@@ -34,4 +36,5 @@ model:
   oracle: true
   config:
     train: {epochs: 40}
+evaluation: {twins: false}
 execution: {workers: 2, chunk_runs: 16, retries: 3}

@@ -421,41 +421,68 @@ def cell_label(row: Any, keys: list[str]) -> str:
     return " ".join(parts)
 
 
-def fig_calibration(curves: list[tuple[str, Path]], out: Path) -> Path | None:
-    """Two panels over the cross-validated model folders ``(label, folder)``: the reliability diagram of
-    the pooled test prefixes (``cv_reliability.csv``: observed collision share against mean predicted
-    probability per bin, the diagonal being perfect calibration) and the run-level TTA-false-alarm curve
-    (``cv_tta_fa.csv``: mean warning time over the collision runs, a miss counting 0 s, against the
-    share of safe runs that alarm, one point per threshold). None when no folder has either file."""
+CalibrationCurve = tuple[str, str, str, Path]
+"""One cross-validated model folder for :func:`fig_calibration`: (kind, variant, training set, folder)."""
+
+VARIANT_STYLES = {"perceived": "-", "oracle": ":", "intent": "--"}
+"""Line style per training variant in the calibration figure (one colour per model kind)."""
+
+
+def fig_calibration(curves: list[CalibrationCurve], out: Path) -> Path | None:
+    """Small multiples over the cross-validated model folders: one row per training set, two panels per
+    row. Left, the reliability diagram of the pooled test prefixes (``cv_reliability.csv``: observed
+    collision share against mean predicted probability per bin, the diagonal being perfect
+    calibration); right, the run-level TTA-false-alarm curve (``cv_tta_fa.csv``: mean warning time
+    over the collision runs, a miss counting 0 s, against the share of safe runs that alarm, one point
+    per threshold). Colour = model kind, line style = features (:data:`VARIANT_STYLES`), one legend for
+    the figure, so a row holds at most kinds x variants lines. None when no folder has either file."""
     found = [
-        (label, folder / "cv_reliability.csv", folder / "cv_tta_fa.csv")
-        for label, folder in curves
+        (kind, variant, source, folder / "cv_reliability.csv", folder / "cv_tta_fa.csv")
+        for kind, variant, source, folder in curves
         if (folder / "cv_reliability.csv").is_file() or (folder / "cv_tta_fa.csv").is_file()
     ]
     if not found:
         return None
     plt = _plt()
-    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
-    left.plot([0, 1], [0, 1], color="0.6", lw=0.8, ls="--", label="perfectly calibrated")
-    for label, rel_path, fa_path in found:
-        ls = ":" if "(oracle" in label else ("--" if "(V2V intent" in label else "-")
-        style = {"ls": ls, "marker": "o", "ms": 3, "lw": 1.2}
-        if rel_path.is_file():
-            rel = pd.read_csv(rel_path)
-            rel = rel[rel["n"] > 0]
-            left.plot(rel["mean_probability"], rel["positive_rate"], label=label, **style)
-        if fa_path.is_file():
-            fa = pd.read_csv(fa_path).sort_values("false_alarm_rate")
-            right.plot(fa["false_alarm_rate"], fa["tta_mean_s"], label=label, **style)
-    left.set(xlim=(0, 1), ylim=(0, 1), xlabel="predicted collision probability (bin mean)")
-    left.set_ylabel("observed collision share")
-    left.set_title("Reliability (k-fold test prefixes)", fontsize=10)
-    right.set(xlim=(0, 1), xlabel="run-level false-alarm rate", ylabel="mean TTA over collision runs (s)")
-    right.set_title("Warning time vs false alarms (thresholds 0.02-0.98)", fontsize=10)
-    for ax in (left, right):
-        ax.grid(alpha=0.3, lw=0.5)
-        ax.legend(fontsize=7)
-    fig.tight_layout()
+    sources = sorted({source for _, _, source, _, _ in found})
+    kinds = list(dict.fromkeys(kind for kind, *_ in found))
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    colour = {kind: cycle[i % len(cycle)] for i, kind in enumerate(kinds)}
+    fig, axes = plt.subplots(len(sources), 2, figsize=(10, 3.3 * len(sources) + 0.9), squeeze=False)
+    for (left, right), source in zip(axes, sources, strict=True):
+        left.plot([0, 1], [0, 1], color="0.6", lw=0.8, ls="--")
+        for kind, variant, src, rel_path, fa_path in found:
+            if src != source:
+                continue
+            style = {"color": colour[kind], "ls": VARIANT_STYLES.get(variant, "-"), "marker": "o", "ms": 2.5}
+            if rel_path.is_file():
+                rel = pd.read_csv(rel_path)
+                rel = rel[rel["n"] > 0]
+                left.plot(rel["mean_probability"], rel["positive_rate"], lw=1.2, **style)
+            if fa_path.is_file():
+                fa = pd.read_csv(fa_path).sort_values("false_alarm_rate")
+                right.plot(fa["false_alarm_rate"], fa["tta_mean_s"], lw=1.2, **style)
+        left.set(xlim=(0, 1), ylim=(0, 1), ylabel="observed collision share")
+        left.set_title(
+            f"{source + ': ' if source else ''}reliability (test prefixes)", fontsize=9, loc="left"
+        )
+        right.set(xlim=(0, 1), ylabel="mean TTA over collision runs (s)")
+        right.set_title("warning time vs false alarms (test runs)", fontsize=9, loc="left")
+        for ax in (left, right):
+            ax.grid(alpha=0.3, lw=0.5)
+    axes[-1][0].set_xlabel("predicted collision probability (bin mean)")
+    axes[-1][1].set_xlabel("run-level false-alarm rate (thresholds 0.02-0.98)")
+    variants = list(dict.fromkeys(variant for _, variant, *_ in found))
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color=colour[k], lw=2, label=k) for k in kinds]
+    handles += [
+        Line2D([], [], color="0.3", ls=VARIANT_STYLES.get(v, "-"), lw=1.2, label=FEATURE_LABELS.get(v, v))
+        for v in variants
+    ]
+    handles.append(Line2D([], [], color="0.6", ls="--", lw=0.8, label="perfectly calibrated"))
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.4 / (3.3 * len(sources) + 0.9), 1, 1))
     fig.savefig(out, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return out
@@ -818,12 +845,6 @@ def _model_kind(folder_name: str) -> tuple[str, str]:
     return kind, variant if variant in FEATURE_LABELS and variant != "perceived" else "perceived"
 
 
-def _model_label(folder_name: str) -> str:
-    """``lstm`` / ``lstm (oracle)`` / ``lstm (V2V intent)`` from a model folder's name."""
-    kind, variant = _model_kind(folder_name)
-    return {"oracle": f"{kind} (oracle)", "intent": f"{kind} (V2V intent)"}.get(variant, kind)
-
-
 def phase_table(manifest: dict[str, Any]) -> pd.DataFrame:
     """Wall and CPU seconds per phase (``manifest["phases_last_session"]``, :mod:`studies.phases`),
     with CPU/wall (above 1: several cores worked) and each phase's share of the wall time."""
@@ -942,15 +963,17 @@ def write_report(root: Path, executor: Any = None) -> Path:
     cv_tables = read_cv_tables(store.root / "models")
     several_sets = len({source for _, source, _ in cv_tables}) > 1
     labels = {
-        name: f"{_model_label(name)}, {source}" if several_sets else _model_label(name)
+        name: ", ".join(
+            [_model_kind(name)[0], FEATURE_LABELS[_model_kind(name)[1]]] + [source] * several_sets
+        )
         for name, source, _ in cv_tables
     }
     jobs.append(
         (
-            "Calibration and warning time vs false alarms (k-fold)",
+            "Calibration and warning time vs false alarms (k-fold, one row per training set)",
             "fig_calibration",
             (
-                [(labels[name], store.root / "models" / name) for name, _, _ in cv_tables],
+                [(*_model_kind(name), source, store.root / "models" / name) for name, source, _ in cv_tables],
                 figdir / "calibration.png",
             ),
         )

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib.resources
+import itertools
 import json
 import math
 from pathlib import Path
@@ -150,10 +151,12 @@ class Evaluation(FrozenModel):
 
     ``twins``: also perceive every run without buildings (reference) and, where V2V is on, with
     buildings but without V2V (ego only), for the warning time lost (WTL) and the time V2V recovers.
+    Off by default: the twins' tracks are ego-only, so the models must have trained on ego-only
+    tracks too (a training penetration below 1; the study is refused otherwise).
     ``bootstrap``: resamples of runs for the 95% CIs of P/R/F1/AUC and the median TTA.
     """
 
-    twins: bool = True
+    twins: bool = False
     bootstrap: int = Field(default=200, ge=0, le=10_000)
     threshold: float | None = Field(default=None, gt=0, lt=1, description="Default: model eval.threshold.")
 
@@ -209,6 +212,18 @@ class Sweep(FrozenModel):
     @property
     def keys(self) -> list[str]:
         return list(self.grid) + list(self.zip)
+
+    def points(self) -> list[dict[str, Any]]:
+        """The value dicts of the cells (grid product, then zip rows); ``[{}]`` when nothing is swept."""
+        grid_keys = list(self.grid)
+        grid = list(itertools.product(*(self.grid[k] for k in grid_keys))) or [()]
+        zip_keys = list(self.zip)
+        rows = list(zip(*(self.zip[k] for k in zip_keys), strict=True)) if zip_keys else [()]
+        return [
+            {**dict(zip(grid_keys, g, strict=True)), **dict(zip(zip_keys, z, strict=True))}
+            for g in grid
+            for z in rows
+        ]
 
 
 class CellConfig(SimulateConfig):
@@ -334,6 +349,34 @@ def _sweep_problems(study: Study) -> list[str]:
     return problems
 
 
+def _coverage_problems(study: Study) -> list[str]:
+    """Models trained only on cooperative tracks must not score ego-only ones. At
+    ``v2v.penetration`` 1 every training track carries V2V from its first frame (on the ideal channel
+    the fused mode is never ``none``), so a cell at a lower penetration, or the ``ego_only`` and
+    ``reference`` twins (V2V off), feed the model inputs it never saw: measured on paper_replication
+    (penetration-1 LSTM, cross4), both twins alarmed on every safe run from the first frame, so the
+    warning time lost read 0.00 s and V2V seemed to cost 1.1 s. One line for the first such cell."""
+    base = study.base_cell_dict()
+    base_cfg = CellConfig.model_validate(base)
+    if base_cfg.model.retrain == "none":
+        return []
+    for values in study.sweep.points():
+        cell = CellConfig.model_validate(with_values(base, values))
+        trained = (cell if cell.model.retrain == "per_cell" else base_cfg).training_config()
+        if trained.v2v.penetration < 1:
+            continue
+        where = [f"cells at v2v.penetration {cell.v2v.penetration:g}"] if cell.v2v.penetration < 1 else []
+        if study.evaluation.twins and cell.occlusion.enabled:
+            where.append("the ego_only and reference twins (evaluation.twins)")
+        if where:
+            return [
+                "model.train_set: the models train at v2v.penetration 1 (every track cooperative) but "
+                f"would score ego-only tracks ({' and '.join(where)}); train on a mix, e.g. "
+                "model.train_set: {v2v.penetration: 0.7} with model.config.data.mode_onehot: true"
+            ]
+    return []
+
+
 def study_problems(data: Any) -> tuple[Study | None, list[str]]:
     """Validate a parsed study mapping: (the study or None, every problem as one line)."""
     if not isinstance(data, dict):
@@ -347,6 +390,8 @@ def study_problems(data: Any) -> tuple[Study | None, list[str]]:
     except ValidationError as exc:
         return None, error_lines(exc)
     problems = _sweep_problems(study)
+    if not problems:
+        problems = _coverage_problems(study)
     return (study if not problems else None), problems
 
 

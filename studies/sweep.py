@@ -8,7 +8,6 @@ trajectories wherever the sweep does not touch ``scenario``/``sim``).
 from __future__ import annotations
 
 import hashlib
-import itertools
 import json
 import re
 from dataclasses import dataclass, field
@@ -53,15 +52,7 @@ def cell_id(index: int, network: str, values: dict[str, Any]) -> str:
 
 def sweep_points(study: Study) -> list[dict[str, Any]]:
     """The sweep's value dicts (grid product, then zip rows); ``[{}]`` when nothing is swept."""
-    grid_keys = list(study.sweep.grid)
-    grid = list(itertools.product(*(study.sweep.grid[k] for k in grid_keys))) or [()]
-    zip_keys = list(study.sweep.zip)
-    rows = list(zip(*(study.sweep.zip[k] for k in zip_keys), strict=True)) if zip_keys else [()]
-    points = []
-    for g in grid:
-        for z in rows:
-            points.append({**dict(zip(grid_keys, g, strict=True)), **dict(zip(zip_keys, z, strict=True))})
-    return points
+    return study.sweep.points()
 
 
 def expand_cells(study: Study) -> list[Cell]:

@@ -1,7 +1,8 @@
 # v2v_penetration: how many vehicles must carry an OBU for V2V to give the warning time back?
 # cross4 with its buildings; the penetration (probability each vehicle is equipped, drawn per run)
 # sweeps 0..1; each cell is also perceived with buildings and no V2V (ego only) and without buildings
-# (reference), so WTL and the time recovered by V2V come out per cell. One LSTM for the network.
+# (reference), so WTL and the time recovered by V2V come out per cell. One LSTM for the network, trained
+# at penetration 0.7 with the mode one-hot, so every cell and twin feeds it tracks of a kind it has seen.
 name: v2v_penetration
 description: >
   V2V penetration 0-100% at the occluded crossing: median TTA, WTL and time recovered by V2V.
@@ -13,7 +14,8 @@ model:
   kinds: [lstm]
   retrain: per_network
   train_runs: 400
-  config: {train: {epochs: 20}}
+  train_set: {v2v.penetration: 0.7}
+  config: {data: {mode_onehot: true}, train: {epochs: 20}}
 evaluation: {twins: true}
 sweep:
   grid:

@@ -25,7 +25,11 @@ seed: 3
 networks: [cross4]
 runs: 12
 perception: {perception}
-model: {{kinds: [lstm], train_runs: 12, config: {{model: {{hidden: 8}}, train: {{epochs: 1}}}}}}
+model:
+  kinds: [lstm]
+  train_runs: 12
+  train_set: {{v2v.penetration: 0.5}}
+  config: {{model: {{hidden: 8}}, train: {{epochs: 1}}}}
 evaluation: {{twins: true, bootstrap: 10}}
 execution: {{workers: 2, chunk_runs: 2}}
 sweep: {{grid: {{v2v.penetration: [0.0, 1.0]}}}}
@@ -371,10 +375,9 @@ def test_training_tasks_give_the_same_bytes_for_any_worker_count(tmp_path: Path)
     """Folds, kinds and oracles train, and cells are scored and evaluated, as tasks on the executor
     (chunks written by the workers): --workers 1 and --workers 2 give the same summary.csv, Table I,
     k-fold files, chunk files and scores, byte for byte."""
-    text = TINY.format(perception="los").replace(
-        "model: {kinds: [lstm], train_runs: 12,",
-        "model: {kinds: [lstm, ttc], train_runs: 12, cv_folds: 2, oracle: true,",
-    )
+    tiny = TINY.format(perception="los")
+    text = tiny.replace("  kinds: [lstm]\n", "  kinds: [lstm, ttc]\n  cv_folds: 2\n  oracle: true\n")
+    assert text != tiny
     study = tmp_path / "cv.yaml"
     study.write_text(text.replace("name: tiny", "name: tiny_cv"))
     outs = {}

@@ -40,6 +40,17 @@ MALFORMED: list[tuple[str, str, str]] = [
     ("retrain_none_no_path", BASE + "model: {retrain: none}\n", "model.path"),
     ("model_path_missing", BASE + "model: {retrain: none, path: /nonexistent/model}\n", "model.path"),
     ("train_runs_zero", BASE + "model: {train_runs: 0}\n", "model.train_runs"),
+    ("twins_after_cooperative_training", BASE + "evaluation: {twins: true}\n", "model.train_set"),
+    (
+        "ego_only_cell_after_cooperative_training",
+        BASE + "sweep: {grid: {v2v.penetration: [0.0, 1.0]}}\n",
+        "cells at v2v.penetration 0",
+    ),
+    (
+        "per_cell_twins_after_cooperative_training",
+        BASE + "model: {retrain: per_cell}\nevaluation: {twins: true}\n",
+        "ego_only and reference twins",
+    ),
     ("intent_without_cv", BASE + "model: {intent: true}\n", "cv_folds"),
     ("intent_on_los", BASE + "perception: los\nmodel: {intent: true, cv_folds: 2}\n", "model.intent"),
     ("train_epochs_zero", BASE + "model: {config: {train: {epochs: 0}}}\n", "train.epochs"),
@@ -231,3 +242,26 @@ def test_sensor_rate_sweep_cells_carry_their_frame_period() -> None:
         periods[ds.config.sim.sensor_rate_hz] = metas["main"].frame_dt_s
     # SUMO steps in whole milliseconds: 1/(7.4*5) -> 27 ms, 1/(5*5) -> 40 ms, 1/(10*5) -> 20 ms
     assert periods == pytest.approx({7.4: 0.135, 5.0: 0.2, 10.0: 0.1}, abs=1e-12)
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [
+        "",
+        "evaluation: {twins: true}\nmodel: {train_set: {v2v.penetration: 0.7}}\n",
+        "evaluation: {twins: true}\nv2v: {penetration: 0.0}\n",
+        "evaluation: {twins: true}\nocclusion: {enabled: false}\n",
+        "model: {retrain: per_cell}\nevaluation: {twins: true}\nsweep: {grid: {v2v.penetration: [0, 0.5]}}\n",
+        "model: {train_set: {v2v.penetration: 0.7}}\nsweep: {grid: {v2v.penetration: [0.0, 1.0]}}\n",
+    ],
+    ids=["defaults", "mixed_training", "ego_only_study", "no_buildings", "per_cell_below_1", "mixed_sweep"],
+)
+def test_models_that_saw_ego_only_tracks_may_score_them(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: str
+) -> None:
+    """The coverage rule refuses only a penetration-1 training set scoring ego-only tracks: the defaults
+    (no twins, one cell at penetration 1), a mixed training set, an ego-only study, twins without
+    buildings (there are none) and per-cell training below penetration 1 are all valid."""
+    path = tmp_path / "s.yaml"
+    path.write_text(BASE + extra)
+    assert main(["study", "validate", str(path)]) == 0, capsys.readouterr().err
