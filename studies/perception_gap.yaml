@@ -9,7 +9,9 @@
 # perception costs; the ideal channel at penetration 1 hands the receiver the true state, so its gap is
 # ~0 by construction (paper_replication) and it is not repeated here. No twins: the warning time lost
 # to the buildings needs a model trained on a mix of ego-only and cooperative tracks (paper_occlusion).
-# About 30 minutes on 2 cores.
+# About 10 minutes on 2 cores (508 s measured). Measured (5-fold means, F1 / AUC; oracle 0.909 / 0.958
+# in every cell, the trajectories being the same): LSTM ego only 0.727 / 0.826, ego only 360 deg
+# 0.751 / 0.857, V2V realistic 0.917 / 0.961 (README, "What limits Table I").
 #
 #   sightline study run studies/perception_gap.yaml --out studies_out/perception_gap --workers 16
 name: perception_gap
