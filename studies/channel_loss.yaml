@@ -2,7 +2,8 @@
 # message loss swept against penetration (two-key sweep: the report draws a median-TTA heatmap).
 # Needs the sensor pipeline (perception: pipeline) for the realistic channel. One LSTM per network,
 # trained on the realistic channel without extra loss at penetration 0.7 (mode one-hot: it has seen
-# ego-only and cooperative tracks), so the sweep shows the cost of losses the model never saw.
+# ego-only and cooperative tracks) on whole tracks (window anchor full), so the sweep shows the cost of
+# losses the model never saw.
 name: channel_loss
 description: >
   Extra V2V message loss x penetration on a realistic channel at cross4: median TTA heatmap.
@@ -16,7 +17,7 @@ model:
   retrain: per_network
   train_runs: 400
   train_set: {v2v.penetration: 0.7}
-  config: {data: {mode_onehot: true}, train: {epochs: 20}}
+  config: {data: {mode_onehot: true, window: {anchor: full}}, train: {epochs: 20}}
 evaluation: {twins: true}
 sweep:
   grid:

@@ -2,7 +2,8 @@
 # included). One network (cross4 with its four corner buildings), 80 evaluation runs in each of two
 # cells that differ only by V2V penetration (0 = ego sensing only, 1 = every vehicle equipped), an
 # LSTM trained once on 80 separate runs of cross4 (40 epochs, about a second) at penetration 0.7, so it has
-# seen ego-only and cooperative tracks (mode one-hot) before it scores both cells and the ego-only twins;
+# seen ego-only and cooperative tracks (mode one-hot) before it scores both cells and the ego-only twins,
+# on whole tracks (window anchor full: every frame the streaming scorer reads was supervised);
 # every frame scored with the streaming scorer, twins without buildings for the warning time lost. Ends
 # by printing the report path.
 #
@@ -20,7 +21,7 @@ model:
   train_runs: 80
   train_set: {v2v.penetration: 0.7}
   config:
-    data: {mode_onehot: true}
+    data: {mode_onehot: true, window: {anchor: full}}
     model: {hidden: 32}
     train: {epochs: 40, batch_size: 32}
 evaluation:

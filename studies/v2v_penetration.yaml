@@ -2,7 +2,8 @@
 # cross4 with its buildings; the penetration (probability each vehicle is equipped, drawn per run)
 # sweeps 0..1; each cell is also perceived with buildings and no V2V (ego only) and without buildings
 # (reference), so WTL and the time recovered by V2V come out per cell. One LSTM for the network, trained
-# at penetration 0.7 with the mode one-hot, so every cell and twin feeds it tracks of a kind it has seen.
+# at penetration 0.7 with the mode one-hot, so every cell and twin feeds it tracks of a kind it has seen,
+# on whole tracks (window anchor full), so every frame the streaming scorer reads was supervised.
 name: v2v_penetration
 description: >
   V2V penetration 0-100% at the occluded crossing: median TTA, WTL and time recovered by V2V.
@@ -15,7 +16,7 @@ model:
   retrain: per_network
   train_runs: 400
   train_set: {v2v.penetration: 0.7}
-  config: {data: {mode_onehot: true}, train: {epochs: 20}}
+  config: {data: {mode_onehot: true, window: {anchor: full}}, train: {epochs: 20}}
 evaluation: {twins: true}
 sweep:
   grid:

@@ -333,7 +333,7 @@ def test_table_i_names_the_training_set_of_each_protocol(tmp_path: Path) -> None
     )
     assert list(table.columns[:3]) == ["trained on", "model", "features"]
     report = (out / "report.md").read_text()
-    assert all(f"lstm (oracle), {cell}" in report for cell in cells)
+    assert all(f"lstm, ground truth (oracle), {cell}" in report for cell in cells)
     planned = {
         cell: set(pd.read_parquet(out / "train" / f"train_{cell}" / "runs.parquet")["planned_kind"])
         for cell in cells
@@ -405,8 +405,9 @@ def test_training_tasks_give_the_same_bytes_for_any_worker_count(tmp_path: Path)
         "evaluate",
         "report",
     }
-    # the workers' CPU is counted (the parent alone does almost none of the simulation)
-    assert phases["simulate"]["cpu_s"] > 0.5 * phases["simulate"]["wall_s"]
+    # the workers' CPU is counted: the parent alone spends well under a second in this phase, the
+    # workers about 4 s simulating (CPU time, so a loaded machine does not move it the way it moves wall)
+    assert phases["simulate"]["cpu_s"] > 2.0
     assert phases["cross-validate"]["cpu_s"] > 0
 
 
