@@ -448,7 +448,9 @@ def fig_calibration(curves: list[CalibrationCurve], out: Path) -> Path | None:
     kinds = list(dict.fromkeys(kind for kind, *_ in found))
     cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     colour = {kind: cycle[i % len(cycle)] for i, kind in enumerate(kinds)}
-    fig, axes = plt.subplots(len(sources), 2, figsize=(10, 3.3 * len(sources) + 0.9), squeeze=False)
+    height = 3.3 * len(sources) + 0.9
+    fig, axes = plt.subplots(len(sources), 2, figsize=(10, height), squeeze=False)
+    headings: list[tuple[Any, str]] = []
     for (left, right), source in zip(axes, sources, strict=True):
         left.plot([0, 1], [0, 1], color="0.6", lw=0.8, ls="--")
         for kind, variant, src, rel_path, fa_path in found:
@@ -463,11 +465,11 @@ def fig_calibration(curves: list[CalibrationCurve], out: Path) -> Path | None:
                 fa = pd.read_csv(fa_path).sort_values("false_alarm_rate")
                 right.plot(fa["false_alarm_rate"], fa["tta_mean_s"], lw=1.2, **style)
         left.set(xlim=(0, 1), ylim=(0, 1), ylabel="observed collision share")
-        left.set_title(
-            f"{source + ': ' if source else ''}reliability (test prefixes)", fontsize=9, loc="left"
-        )
+        left.set_title("reliability (test prefixes)", fontsize=9, loc="left")
         right.set(xlim=(0, 1), ylabel="mean TTA over collision runs (s)")
         right.set_title("warning time vs false alarms (test runs)", fontsize=9, loc="left")
+        if source:
+            headings.append((left, f"trained on {source}"))
         for ax in (left, right):
             ax.grid(alpha=0.3, lw=0.5)
     axes[-1][0].set_xlabel("predicted collision probability (bin mean)")
@@ -482,7 +484,11 @@ def fig_calibration(curves: list[CalibrationCurve], out: Path) -> Path | None:
     ]
     handles.append(Line2D([], [], color="0.6", ls="--", lw=0.8, label="perfectly calibrated"))
     fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
-    fig.tight_layout(rect=(0, 0.4 / (3.3 * len(sources) + 0.9), 1, 1))
+    top = 1 - 0.3 / height if headings else 1
+    fig.tight_layout(rect=(0, 0.4 / height, 1, top), h_pad=2.2 if headings else None)
+    for ax, text in headings:  # each row's heading, over both panels (placed after the layout, so long
+        pos = ax.get_position()  # training-set names do not narrow the panels)
+        fig.text(pos.x0, pos.y1 + 0.3 / height, text, weight="bold", va="bottom")
     fig.savefig(out, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return out
