@@ -119,7 +119,11 @@ class ModelConfig(FrozenModel):
 class OptimConfig(FrozenModel):
     """Optimisation. ``earliness_tau_s``: weight collision frames by ``exp(-max(0, t_c - t) / tau)``
     (accident-anticipation exponential loss); ``None`` = uniform. ``label_flip``: fraction of collision
-    training sequences relabelled as non-collision (test data stays clean)."""
+    training sequences relabelled as non-collision (test data stays clean). ``val_share``:
+    validation-based early stopping: about that share of the training runs (grouped by run, stratified
+    by collision, seeded) is held out, the loss on them is measured after every epoch, training stops
+    after ``patience`` epochs without a new best, and the net of the best epoch is kept; 0 (default)
+    trains all ``epochs`` on all runs."""
 
     epochs: int = Field(40, ge=1)
     batch_size: int = Field(64, ge=1)
@@ -129,6 +133,8 @@ class OptimConfig(FrozenModel):
     earliness_tau_s: float | None = Field(None, gt=0)
     pos_weight: float | None = Field(None, gt=0)
     label_flip: float = Field(0.0, ge=0, le=1)
+    val_share: float = Field(0.0, ge=0, le=0.5)
+    patience: int = Field(5, ge=1)
     seed: int = 0
     num_threads: int = Field(1, ge=1)
 

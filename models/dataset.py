@@ -321,6 +321,38 @@ def make_windows(tracks: TrackSet, track_ids: np.ndarray | None = None) -> pd.Da
     return out
 
 
+def split_folds(
+    windows: pd.DataFrame, n_folds: int, seed: int, setting: str | None = None
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``StratifiedGroupKFold`` over sequences (``windows`` rows), groups = run_id, y = collision.
+    Returns (train_index, test_index) pairs into ``windows``; too few runs of a class is a
+    :class:`ModelsError` naming ``setting`` (default ``eval.folds=<n_folds>``)."""
+    from sklearn.model_selection import StratifiedGroupKFold
+
+    per_run = windows.groupby("run_id")["collision"].first()
+    counts = per_run.value_counts()
+    if len(counts) < 2 or int(counts.min()) < n_folds:
+        raise ModelsError(
+            f"{setting or f'eval.folds={n_folds}'} needs at least {n_folds} collision and {n_folds} "
+            f"non-collision runs (have {int(counts.get(True, 0))} and {int(counts.get(False, 0))})"
+        )
+    sgkf = StratifiedGroupKFold(n_splits=n_folds, shuffle=True, random_state=seed)
+    y = windows["collision"].to_numpy().astype(int)
+    groups = windows["run_id"].to_numpy()
+    return [(tr, te) for tr, te in sgkf.split(np.zeros(len(y)), y, groups)]
+
+
+def validation_split(windows: pd.DataFrame, share: float, seed: int) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(training, validation) windows for early stopping: the validation runs are the first fold of
+    ``round(1 / share)`` :func:`split_folds` folds (grouped by run, stratified by collision), so no run
+    has sequences on both sides; ``share`` 0 gives all windows and an empty validation set."""
+    if share <= 0:
+        return windows, windows.iloc[:0]
+    n_folds = max(2, round(1 / share))
+    tr, va = split_folds(windows, n_folds, seed, f"train.val_share={share:g}")[0]
+    return windows.iloc[tr].reset_index(drop=True), windows.iloc[va].reset_index(drop=True)
+
+
 def window_rows(windows: pd.DataFrame) -> np.ndarray:
     """All global row indices of the sequences of ``windows`` (``first`` to ``stop``)."""
     if len(windows) == 0:

@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from models.config import TrainConfig
-from models.dataset import TrackSet, build_tracks, make_windows
+from models.dataset import TrackSet, build_tracks, make_windows, split_folds
 from models.errors import ModelsError
 from models.metrics import (
     WTL_COLUMNS,
@@ -66,24 +66,6 @@ def metric_bounds(key: str) -> tuple[float, float]:
 WTL_SUMMARY_COLUMNS = ("tta_ref_s", "tta_occ_s", "tta_v2v_s", *WTL_COLUMNS)
 """What :func:`evaluate_model` summarises of the warning-time-lost table: the study's columns plus the
 three TTAs (a missed collision counts as 0 s)."""
-
-
-def split_folds(windows: pd.DataFrame, n_folds: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
-    """``StratifiedGroupKFold`` over sequences (``windows`` rows), groups = run_id, y = collision.
-    Returns (train_index, test_index) pairs into ``windows``."""
-    from sklearn.model_selection import StratifiedGroupKFold
-
-    per_run = windows.groupby("run_id")["collision"].first()
-    counts = per_run.value_counts()
-    if len(counts) < 2 or int(counts.min()) < n_folds:
-        raise ModelsError(
-            f"eval.folds={n_folds} needs at least {n_folds} collision and {n_folds} non-collision runs "
-            f"(have {int(counts.get(True, 0))} and {int(counts.get(False, 0))})"
-        )
-    sgkf = StratifiedGroupKFold(n_splits=n_folds, shuffle=True, random_state=seed)
-    y = windows["collision"].to_numpy().astype(int)
-    groups = windows["run_id"].to_numpy()
-    return [(tr, te) for tr, te in sgkf.split(np.zeros(len(y)), y, groups)]
 
 
 def evaluate_net(

@@ -22,6 +22,7 @@ from models.dataset import (
     build_tracks,
     flip_labels,
     make_windows,
+    validation_split,
     window_batch,
     window_rows,
 )
@@ -107,13 +108,19 @@ def fit_net(
     batch: Batch,
     cfg: TrainConfig,
     progress: Callable[[int, float], None] | None = None,
-) -> list[float]:
-    """Adam on :func:`prefix_loss` over shuffled minibatches of ``batch``; returns the mean loss per
-    epoch. Call inside :func:`seeded` for reproducibility."""
+    val: Batch | None = None,
+) -> tuple[list[float], dict[str, Any]]:
+    """Adam on :func:`prefix_loss` over shuffled minibatches of ``batch``; returns the mean training
+    loss per epoch and, with a validation batch ``val``, ``val_loss`` (per epoch), ``best_epoch``
+    (1-based) and ``best_val_loss``: training stops after ``cfg.train.patience`` epochs without a new
+    best validation loss, and ``net`` ends with the weights of the best epoch. Call inside
+    :func:`seeded` for reproducibility."""
     opt = torch.optim.Adam(net.parameters(), lr=cfg.train.lr, weight_decay=cfg.train.weight_decay)
     rng = np.random.default_rng(cfg.train.seed)
     n = int(batch.x.shape[0])
     history: list[float] = []
+    val_loss: list[float] = []
+    best_state: dict[str, Tensor] | None = None
     net.train()
     for epoch in range(cfg.train.epochs):
         order = rng.permutation(n)
@@ -131,8 +138,28 @@ def fit_net(
         history.append(total / max(count, 1))
         if progress is not None:
             progress(epoch, history[-1])
+        if val is not None:
+            val_loss.append(_loss_of(net, val, cfg))
+            if len(val_loss) == 1 or val_loss[-1] < min(val_loss[:-1]):
+                best_state = {k: t.detach().clone() for k, t in net.state_dict().items()}
+            elif epoch - int(np.argmin(val_loss)) >= cfg.train.patience:
+                break
+    if best_state is not None:
+        net.load_state_dict(best_state)
     net.eval()
-    return history
+    if val is None:
+        return history, {}
+    best = int(np.argmin(val_loss))
+    return history, {"val_loss": val_loss, "best_epoch": best + 1, "best_val_loss": val_loss[best]}
+
+
+def _loss_of(net: CausalNet, batch: Batch, cfg: TrainConfig) -> float:
+    """:func:`prefix_loss` of ``net`` on the whole ``batch`` in eval mode (no dropout, no gradient)."""
+    net.eval()
+    with torch.no_grad():
+        loss = prefix_loss(net(batch.x), batch, cfg.train.earliness_tau_s, cfg.train.pos_weight).item()
+    net.train()
+    return float(loss)
 
 
 def fit_ttc(net: TTCNet, batch: Batch, normalizer: Normalizer) -> dict[str, float]:
@@ -182,17 +209,25 @@ def fit_on_tracks(
     """Fit normaliser and net on ``windows`` of ``tracks`` (training data only), with label flipping."""
     if len(windows) == 0:
         raise ModelsError("no training sequences (every track is shorter than data.min_prefix)")
+    ttc = cfg.model.name == "ttc"  # a closed-form fit: nothing to stop early
+    windows, held_out = validation_split(windows, 0.0 if ttc else cfg.train.val_share, cfg.train.seed)
     normalizer = Normalizer.fit(tracks.held[window_rows(windows)])
     flipped = flip_labels(windows, cfg.train.label_flip, np.random.default_rng([cfg.train.seed, 1]))
     batch = window_batch(tracks, windows, normalizer, flipped)
+    # held-out runs are training data: their labels are as noisy as the rest (label_flip)
+    val_flipped = flip_labels(held_out, cfg.train.label_flip, np.random.default_rng([cfg.train.seed, 2]))
+    val = window_batch(tracks, held_out, normalizer, val_flipped) if len(held_out) else None
     with seeded(cfg.train.seed, cfg.train.num_threads):
         net = build_net(cfg.model, cfg.data)
         info: dict[str, Any] = {"n_sequences": len(windows), "n_flipped": int(flipped.sum())}
+        if val is not None:
+            info["n_val_sequences"] = len(held_out)
         if isinstance(net, TTCNet):
             info.update(fit_ttc(net, batch, normalizer))
             history: list[float] = []
         else:
-            history = fit_net(net, batch, cfg, progress)
+            history, stopping = fit_net(net, batch, cfg, progress, val)
+            info.update(stopping)
     net.eval()
     return net, normalizer, history, info
 

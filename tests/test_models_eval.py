@@ -138,3 +138,34 @@ def test_oracle_reads_a_data_folder(tmp_path) -> None:  # type: ignore[no-untype
     folder = load_data_folder(write_synthetic_folder(tmp_path / "d", n_runs=4, seed=3, n_frames=20))
     tracks = build_tracks(folder, build_config(sets=["data.angles=raw", "data.features=gt"]).data)
     np.testing.assert_array_equal(tracks.held[:, 1], folder.frames["gt_theta_rad"].to_numpy())
+
+
+def test_early_stopping_keeps_the_best_epoch(tables) -> None:  # type: ignore[no-untyped-def]
+    """``train.val_share``: whole runs are held out (no run on both sides), the validation loss is
+    recorded per epoch, training stops ``patience`` epochs after the best one (or at ``epochs``) and the
+    returned net is the best epoch's: its loss on the held-out runs equals the recorded minimum."""
+    from models.dataset import validation_split, window_batch
+    from models.training import prefix_loss
+
+    runs, frames = tables
+    cfg = build_config(
+        sets=[*FAST, "train.epochs=30", "train.lr=0.05", "train.val_share=0.25", "train.patience=2"]
+    )
+    model = train_model(frames, runs, cfg)
+    info = model.fit_info
+    tracks = build_tracks(validate_tables(runs, frames), cfg.data)
+    train_w, val_w = validation_split(make_windows(tracks), 0.25, cfg.train.seed)
+    assert not set(train_w["run_id"]) & set(val_w["run_id"])
+    assert info["n_sequences"] == len(train_w) and info["n_val_sequences"] == len(val_w) > 0
+    losses = info["val_loss"]
+    assert len(losses) == len(model.history) <= 30
+    assert info["best_epoch"] == int(np.argmin(losses)) + 1 and info["best_val_loss"] == min(losses)
+    assert len(losses) < 30 and len(losses) - info["best_epoch"] == 2  # it stopped, 2 epochs after the best
+    val = window_batch(tracks, val_w, model.normalizer)
+    with torch.no_grad():
+        again = prefix_loss(model.net(val.x), val).item()
+    assert again == pytest.approx(info["best_val_loss"], rel=1e-5)
+    plain = train_model(frames, runs, build_config(sets=[*FAST, "train.epochs=3"]))
+    assert "val_loss" not in plain.fit_info and len(plain.history) == 3
+    with pytest.raises(ModelsError, match=r"train\.val_share=0\.5"):
+        validation_split(make_windows(tracks).iloc[:6], 0.5, 0)
