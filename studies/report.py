@@ -1006,7 +1006,12 @@ def write_report(root: Path, executor: Any = None) -> Path:
     legend = (
         f"Model {kinds[0]}; values with their 95% CI as `value [lo, hi]`. cell: the index of the cell's "
         "folder (full name in the folded table); collisions: collision runs among the ok runs; TTA: time "
-        "to accident (eq. 15); WTL: warning time lost to the buildings (no-buildings twin minus this cell)."
+        "to accident (eq. 15)"
+        + (
+            "; WTL: warning time lost to the buildings (no-buildings twin minus this cell)."
+            if "wtl_s" in summary.columns
+            else "."
+        )
     )
     detail_caption = f"All other summary columns ({len(details.columns) - 2})"
     status_caption = "Sensing status shares before impact (collision runs)"
