@@ -43,7 +43,11 @@ def _alive(pid: int) -> bool:
 def _start(out: Path) -> tuple[subprocess.Popen[bytes], set[int]]:
     cmd = [sys.executable, "-m", "studies.cli", "simulate", "-n", "cross4", "--runs", "2000"]
     cmd += ["--workers", "2", "--no-sensors", "--out", str(out)]
-    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    # the workers are killed, so their SUMO state files stay behind: in the test's folder, not in /tmp
+    env = {**os.environ, "TMPDIR": str(out.parent)}
+    proc = subprocess.Popen(
+        cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env
+    )
     deadline = time.time() + 90
     workers: set[int] = set()
     while time.time() < deadline and len(workers) < 2:
