@@ -166,7 +166,10 @@ def test_kill9_then_resume(local_run: Path, tmp_path: Path) -> None:
         str(out),
         "--no-progress",
     ]
-    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    env = {**os.environ, "TMPDIR": str(tmp_path)}  # the killed workers' SUMO state files stay here
+    proc = subprocess.Popen(
+        cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env
+    )
     deadline = time.time() + 120
     try:
         while time.time() < deadline:
