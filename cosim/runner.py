@@ -409,6 +409,11 @@ def _add_intent_ttc(
     arc position is the message's moved on at the message's speed for the message's age
     (:func:`cosim.conflicts.constant_speed_ttc`). ``inf`` where the message predicts no collision, NaN
     without a usable message (``coop_d_m`` NaN) or without a conflict area."""
+    (column,) = INTENT_COLUMNS
+    if area is None:
+        for row in rows:
+            row[column] = math.nan
+        return
     s_m, v_mps = trajectories
     last = s_m.shape[1] - 1
     index = {veh.id: i for i, veh in enumerate(plan.vehicles)}
@@ -416,9 +421,9 @@ def _add_intent_ttc(
     pos = np.zeros((2, len(rows)))
     speed = np.zeros((2, len(rows)))
     for j, row in enumerate(rows):
-        age = float(row["v2v_age_s"])
-        if area is None or not math.isfinite(float(row["coop_d_m"])):
+        if not math.isfinite(float(row["coop_d_m"])):
             continue
+        age = float(row["v2v_age_s"])
         e, t = index[row["ego_id"]], index[row["target_id"]]
         now = min(max(round(row["time_s"] / dt) - 1, 0), last)
         sent = min(max(round((row["time_s"] - age) / dt) - 1, 0), last)
@@ -426,10 +431,9 @@ def _add_intent_ttc(
         pos[t, j], speed[t, j] = s_m[t, sent] + v_mps[t, sent] * age, v_mps[t, sent]
         used.append(j)
     ttc = np.full(len(rows), math.nan)
-    if used and area is not None:
+    if used:
         found = constant_speed_ttc(area, pos[:, used], speed[:, used], length_m)
         ttc[used] = np.where(np.isnan(found), math.inf, found)
-    (column,) = INTENT_COLUMNS
     for row, value in zip(rows, ttc.tolist(), strict=True):
         row[column] = value
 

@@ -120,7 +120,7 @@ def fit_net(
     n = int(batch.x.shape[0])
     history: list[float] = []
     val_loss: list[float] = []
-    best_state: dict[str, Tensor] | None = None
+    best, best_state = -1, None
     net.train()
     for epoch in range(cfg.train.epochs):
         order = rng.permutation(n)
@@ -140,16 +140,15 @@ def fit_net(
             progress(epoch, history[-1])
         if val is not None:
             val_loss.append(_loss_of(net, val, cfg))
-            if len(val_loss) == 1 or val_loss[-1] < min(val_loss[:-1]):
-                best_state = {k: t.detach().clone() for k, t in net.state_dict().items()}
-            elif epoch - int(np.argmin(val_loss)) >= cfg.train.patience:
+            if best < 0 or val_loss[-1] < val_loss[best]:
+                best, best_state = epoch, {k: t.detach().clone() for k, t in net.state_dict().items()}
+            elif epoch - best >= cfg.train.patience:
                 break
     if best_state is not None:
         net.load_state_dict(best_state)
     net.eval()
     if val is None:
         return history, {}
-    best = int(np.argmin(val_loss))
     return history, {"val_loss": val_loss, "best_epoch": best + 1, "best_val_loss": val_loss[best]}
 
 
@@ -214,9 +213,10 @@ def fit_on_tracks(
     normalizer = Normalizer.fit(tracks.held[window_rows(windows)])
     flipped = flip_labels(windows, cfg.train.label_flip, np.random.default_rng([cfg.train.seed, 1]))
     batch = window_batch(tracks, windows, normalizer, flipped)
-    # held-out runs are training data: their labels are as noisy as the rest (label_flip)
-    val_flipped = flip_labels(held_out, cfg.train.label_flip, np.random.default_rng([cfg.train.seed, 2]))
-    val = window_batch(tracks, held_out, normalizer, val_flipped) if len(held_out) else None
+    val = None
+    if len(held_out):  # held-out runs are training data: their labels are as noisy as the rest
+        val_flipped = flip_labels(held_out, cfg.train.label_flip, np.random.default_rng([cfg.train.seed, 2]))
+        val = window_batch(tracks, held_out, normalizer, val_flipped)
     with seeded(cfg.train.seed, cfg.train.num_threads):
         net = build_net(cfg.model, cfg.data)
         info: dict[str, Any] = {"n_sequences": len(windows), "n_flipped": int(flipped.sum())}

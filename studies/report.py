@@ -968,10 +968,9 @@ def write_report(root: Path, executor: Any = None) -> Path:
     )
     cv_tables = read_cv_tables(store.root / "models")
     several_sets = len({source for _, source, _ in cv_tables}) > 1
+    kind_of = {name: _model_kind(name) for name, _, _ in cv_tables}
     labels = {
-        name: ", ".join(
-            [_model_kind(name)[0], FEATURE_LABELS[_model_kind(name)[1]]] + [source] * several_sets
-        )
+        name: ", ".join([kind_of[name][0], FEATURE_LABELS[kind_of[name][1]]] + [source] * several_sets)
         for name, source, _ in cv_tables
     }
     jobs.append(
@@ -979,7 +978,7 @@ def write_report(root: Path, executor: Any = None) -> Path:
             "Calibration and warning time vs false alarms (k-fold, one row per training set)",
             "fig_calibration",
             (
-                [(*_model_kind(name), source, store.root / "models" / name) for name, source, _ in cv_tables],
+                [(*kind_of[name], source, store.root / "models" / name) for name, source, _ in cv_tables],
                 figdir / "calibration.png",
             ),
         )
