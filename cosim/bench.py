@@ -2,14 +2,23 @@
 
 The reference is a bare libsumo loop over the same runs: reload the network, insert the same two
 vehicles, step as many times as the real run took, read their positions. Both are measured in the
-same process, alternating, best of ``repeat`` passes each, so the ratio compares like with like; by
-wall time (what a user waits) and by process CPU time (steadier on a shared machine).
+same process on the same blocks of runs, one loop right after the other, and each block keeps its
+fastest of ``repeat`` passes per loop, so the ratio compares like with like; by wall time (what a user
+waits) and by process CPU time.
+
+Why blocks: on a shared machine the neighbours' load comes and goes within seconds. Timed as whole
+passes (several seconds each), a burst that lands on one loop's pass and not on the other's moved the
+ratio of the same code by 30 % between invocations; timed per block (a fraction of a second, both
+loops back to back), a burst spoils one block of one pass, which the other passes of that block
+replace.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+
+import numpy as np
 
 from cosim.config import SimulateConfig
 from cosim.networks import NetworkSource
@@ -87,13 +96,24 @@ def bare_run(
             get_position(vid)
 
 
+BLOCK_RUNS = 20
+"""Runs per timed block (see the module docstring): about 0.1-0.5 s of each loop."""
+
+
 def bench_simulate(
-    src: NetworkSource, config: SimulateConfig, runs: int, seed: int, sensing: bool, repeat: int = 3
+    src: NetworkSource,
+    config: SimulateConfig,
+    runs: int,
+    seed: int,
+    sensing: bool,
+    repeat: int = 3,
+    block_runs: int = BLOCK_RUNS,
 ) -> SimBench:
     """Time ``runs`` simulate runs (planning, driving, checks, frames, sensors if asked) vs the bare loop.
 
-    The two loops alternate ``repeat`` times over the same runs and each keeps its fastest pass (the
-    usual best-of-k: on a shared machine the slow passes measure the neighbours, not the code).
+    ``repeat`` passes go over the runs in blocks of ``block_runs``: each block is simulated, then run
+    in the bare loop. Per block and loop the fastest pass counts (best-of-k, per block: the slow passes
+    measure the neighbours, not the code); the times are those minima summed over the blocks.
     """
     ctx = SimContext.create(src, config, seed, sensing)
     if sensing:
@@ -112,18 +132,20 @@ def bench_simulate(
                 VehicleSpec(v.id, v.path.edges, v.path.depart_lane, v.depart_pos_m) for v in plan.vehicles
             ]
             bare.append((specs, {v.id: float(v.speeds_mps[0]) for v in plan.vehicles}, n))
-        simulate_s = reference_s = simulate_cpu_s = reference_cpu_s = float("inf")
+        blocks = [range(b, min(b + max(1, block_runs), runs)) for b in range(0, runs, max(1, block_runs))]
+        # per block: fastest (wall, cpu) of the simulate loop, then of the bare loop
+        best = np.full((len(blocks), 4), np.inf)
         for _ in range(max(1, repeat)):
-            t0, c0 = time.perf_counter(), time.process_time()
-            for i in range(runs):
-                simulate_run(ctx, session, i)
-            simulate_s = min(simulate_s, time.perf_counter() - t0)
-            simulate_cpu_s = min(simulate_cpu_s, time.process_time() - c0)
-            t0, c0 = time.perf_counter(), time.process_time()
-            for specs, speeds, n in bare:
-                bare_run(session, specs, speeds, n)
-            reference_s = min(reference_s, time.perf_counter() - t0)
-            reference_cpu_s = min(reference_cpu_s, time.process_time() - c0)
+            for b, block in enumerate(blocks):
+                t0, c0 = time.perf_counter(), time.process_time()
+                for i in block:
+                    simulate_run(ctx, session, i)
+                t1, c1 = time.perf_counter(), time.process_time()
+                for i in block:
+                    bare_run(session, *bare[i])
+                t2, c2 = time.perf_counter(), time.process_time()
+                best[b] = np.minimum(best[b], (t1 - t0, c1 - c0, t2 - t1, c2 - c1))
+    simulate_s, simulate_cpu_s, reference_s, reference_cpu_s = (float(v) for v in best.sum(axis=0))
     failed = sum(r.run.get("status") != "ok" for r in results)
     return SimBench(
         src.name, runs, sensing, sum(steps), simulate_s, reference_s, failed, simulate_cpu_s, reference_cpu_s

@@ -26,7 +26,7 @@ from cosim.conflicts import ConflictArea, Measures, conflict_area, constant_spee
 from cosim.driver import distance_travelled
 from cosim.errors import NetworkError, SimulationError
 from cosim.networks import Network, NetworkSource, load_network
-from cosim.paths import PathPair, conflicting_pairs, enumerate_paths
+from cosim.paths import LanePath, PathPair, conflicting_pairs, enumerate_paths
 from cosim.scenario import RunPlan, sample_run
 from cosim.session import StepState, SumoSession, VehicleSpec
 from sensors.geometry import (
@@ -75,12 +75,16 @@ class SimContext:
     _areas: dict[tuple[str, str], ConflictArea | None] = field(default_factory=dict, repr=False)
 
     def conflict_area(self, plan: RunPlan) -> ConflictArea | None:
-        """The SSM conflict area of the plan's pair for its vehicles' order (computed once per order)."""
-        paths = (plan.vehicles[0].path, plan.vehicles[1].path)
+        """The SSM conflict area of the plan's pair for its vehicles' order (:meth:`area`)."""
+        return self.area(plan.pair, (plan.vehicles[0].path, plan.vehicles[1].path))
+
+    def area(self, pair: PathPair, paths: tuple[LanePath, LanePath]) -> ConflictArea | None:
+        """:func:`~cosim.conflicts.conflict_area` of ``pair`` for vehicles on ``paths`` and the scenario's
+        vehicle size, computed once per pair and order (the sampler and the run's SSM measures share it)."""
         key = (paths[0].id, paths[1].id)
         if key not in self._areas:
             veh = self.config.scenario.vehicle
-            self._areas[key] = conflict_area(plan.pair, paths, veh.length_m, veh.width_m)
+            self._areas[key] = conflict_area(pair, paths, veh.length_m, veh.width_m)
         return self._areas[key]
 
     @staticmethod
@@ -236,6 +240,7 @@ def plan_run(ctx: SimContext, rngs: dict[str, np.random.Generator]) -> RunPlan:
         rngs["driver"],
         ctx.network.footprints,
         cfg.conflicts,
+        ctx.area,
     )
 
 

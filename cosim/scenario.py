@@ -28,7 +28,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import partial
+from functools import lru_cache, partial
 
 import numpy as np
 from numpy.typing import NDArray
@@ -96,6 +96,11 @@ def _centres(
     return xf - 0.5 * length_m * np.cos(h), yf - 0.5 * length_m * np.sin(h), h
 
 
+AreaLookup = Callable[[PathPair, tuple[LanePath, LanePath]], ConflictArea | None]
+"""The conflict area of a pair for vehicles on ``paths`` (its paths in either order), for the vehicle size
+of the scenario: :func:`~cosim.conflicts.conflict_area`, maybe cached."""
+
+
 @dataclass(frozen=True)
 class _Prediction:
     gap_m: FloatArray
@@ -156,11 +161,14 @@ def _predict_within(
     diag = float(np.hypot(length, width))
     reach = length + diag + prune_separation_m(cfg) if prune else np.inf
     table, in_order, inv_cell = pair.front_bound_table(paths)
-    sa2, sb2 = np.atleast_2d(s_a), np.atleast_2d(s_b)
-    n = np.broadcast_shapes(sa2.shape, sb2.shape)[1]
+    sa2, sb2 = _rows(s_a), _rows(s_b)
+    if sa2.shape[1] != sb2.shape[1]:  # one side a single step (or column) for every step of the other
+        n = np.broadcast_shapes(sa2.shape, sb2.shape)[1]
+        sa2 = np.ascontiguousarray(np.broadcast_to(sa2, (sa2.shape[0], n)))
+        sb2 = np.ascontiguousarray(np.broadcast_to(sb2, (sb2.shape[0], n)))
     ok, gap, hit_gap, t_idx = predict_rows(
-        np.ascontiguousarray(np.broadcast_to(sa2, (sa2.shape[0], n)), dtype=np.float64),
-        np.ascontiguousarray(np.broadcast_to(sb2, (sb2.shape[0], n)), dtype=np.float64),
+        sa2,
+        sb2,
         ends,
         need_end,
         # the bound table is float32, and numpy compares it with the reach in float32
@@ -172,6 +180,12 @@ def _predict_within(
     if not ok:
         return None
     return _Prediction(gap, hit_gap, np.asarray(t_idx * dt_s, dtype=np.float64))
+
+
+def _rows(s_m: FloatArray) -> FloatArray:
+    """``s_m`` (N,) or (R, N) as the C-contiguous float64 (R, N) array the compiled loop reads (a view
+    or the array itself when it already is one)."""
+    return np.ascontiguousarray(np.atleast_2d(s_m), dtype=np.float64)
 
 
 def _exact_gap(
@@ -256,6 +270,15 @@ def _draw_params(cfg: ScenarioConfig, rng: np.random.Generator) -> DriverParams:
     )
 
 
+@lru_cache(maxsize=256)
+def _candidate_starts(lo_m: float, hi_m: float) -> FloatArray:
+    """The :data:`N_CANDIDATES` evenly spaced start positions of the second vehicle in ``[lo_m, hi_m]``
+    (read-only; the same few ranges recur in every run of a network)."""
+    cand = np.linspace(lo_m, hi_m, N_CANDIDATES)
+    cand.setflags(write=False)
+    return cand
+
+
 def _start_range(path: LanePath, length_m: float) -> tuple[float, float]:
     return length_m + 0.05, path.first_lane_length_m - 0.05
 
@@ -269,11 +292,14 @@ def sample_run(
     driver_rng: np.random.Generator,
     footprints: Footprints | None = None,
     conflicts: ConflictConfig | None = None,
+    areas: AreaLookup | None = None,
 ) -> RunPlan:
     """Plan one run (see the module docstring). ``dt_s`` is the SUMO step actually used;
     ``footprints``: the buildings that hide the cars from each other's driver, ``conflicts``: the
     near-miss rule the braked encounter must meet (both for ``reactive`` near misses; None: open
-    ground, the default rule)."""
+    ground, the default rule); ``areas``: where the conflict areas of the pairs come from (a cache
+    such as :meth:`cosim.runner.SimContext.area`; None: :func:`~cosim.conflicts.conflict_area`
+    computed here)."""
     usable = [p for p in pairs if p.kind in scenario.encounters]
     if not usable:
         raise ValueError(f"no conflicting path pair of kinds {scenario.encounters}")
@@ -300,7 +326,7 @@ def sample_run(
         if hi0 <= lo0 or hi1 <= lo1:
             continue
         s0 = float(scenario_rng.uniform(lo0, hi0))
-        cand = np.linspace(lo1, hi1, N_CANDIDATES)
+        cand = _candidate_starts(lo1, hi1)
         # the speed profiles are computed only as far as some candidate's prediction still runs
         for m in (PREFIX_STEPS, n_steps):
             speeds = [b.prefix(m) for b in builders]
@@ -364,7 +390,7 @@ def sample_run(
                     sim,
                     dt_s,
                     scenario_rng,
-                    (footprints, conflicts or ConflictConfig()),
+                    (footprints, conflicts or ConflictConfig(), areas),
                 )
             else:
                 found = _plan_brake(
@@ -492,7 +518,7 @@ def _plan_reaction(
     sim: SimConfig,
     dt_s: float,
     rng: np.random.Generator,
-    world: tuple[Footprints | None, ConflictConfig],
+    world: tuple[Footprints | None, ConflictConfig, AreaLookup | None],
 ) -> tuple[BrakePlan, FloatArray, float] | None:
     """``reactive`` near miss: vehicle ``yielding`` brakes ``reaction_time_s`` after its driver notices
     the conflict (:func:`notice_step`, behind the ``world``'s buildings); the first of
@@ -500,11 +526,15 @@ def _plan_reaction(
     and crosses the near-miss rule (the ``world``'s :class:`~cosim.config.ConflictConfig`) is used;
     None if none does (or the conflict is never noticed)."""
     params, eps = drivers
-    footprints, rule = world
+    footprints, rule, areas = world
     decel = cfg.brake_decel_mps2.sample(rng)
     pause = cfg.brake_pause_s.sample(rng)
     reactions = np.array([cfg.reaction_time_s.sample(rng) for _ in range(REACTION_DRAWS)])
-    area = conflict_area(pair, paths, cfg.vehicle.length_m, cfg.vehicle.width_m)
+    area = (
+        areas(pair, paths)
+        if areas is not None
+        else conflict_area(pair, paths, cfg.vehicle.length_m, cfg.vehicle.width_m)
+    )
     if area is None:
         return None
     s = np.stack([starts[0] + travel[0], starts[1] + travel[1]])

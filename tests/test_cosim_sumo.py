@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -329,8 +330,10 @@ def test_bench_reports_failed_runs(monkeypatch: pytest.MonkeyPatch) -> None:
     from cosim.bench import bench_simulate
 
     cfg = load_simulate_config(None, [])
-    ok = bench_simulate(resolve_network("cross4"), cfg, 2, 0, sensing=True, repeat=1)
+    ok = bench_simulate(resolve_network("cross4"), cfg, 3, 0, sensing=True, repeat=2, block_runs=2)
     assert ok.failed_runs == 0 and ok.ratio > 0 and ok.cpu_ratio > 0 and ok.sim_steps > 0
+    times = (ok.simulate_s, ok.reference_s, ok.simulate_cpu_s, ok.reference_cpu_s)
+    assert all(math.isfinite(t) and t > 0 for t in times)  # two blocks, each timed in both loops
 
     def broken(*args: object, **kwargs: object) -> None:
         raise RuntimeError("boom")
