@@ -4,16 +4,24 @@ Spawned (not forked) so a worker never inherits a libsumo simulation or torch st
 thread so N workers use N cores instead of each spreading over all of them (numpy's BLAS, OpenCV and
 torch would otherwise oversubscribe the machine and the pool would not scale). Results never depend on
 the worker count: callers seed every run from its own id.
+
+Each pool owns a scratch folder that its workers use as their temporary folder (``tempfile``, TMPDIR):
+a worker killed on the spot (an interrupt, an error elsewhere, its parent gone) cannot remove what it
+wrote there, such as its SUMO session's state file, so the pool removes the folder once its workers
+are gone.
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import shutil
 import signal
 import sys
+import tempfile
 import threading
 import time
+import weakref
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
@@ -70,10 +78,14 @@ def die_with_parent(parent_pid: int) -> None:
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
-def _init(initializer: Callable[..., None] | None, initargs: tuple[Any, ...], parent_pid: int) -> None:
+def _init(
+    initializer: Callable[..., None] | None, initargs: tuple[Any, ...], parent_pid: int, scratch_dir: str
+) -> None:
     # Ctrl-C reaches the whole process group: the parent alone decides, and stops the pool
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     die_with_parent(parent_pid)
+    os.environ["TMPDIR"] = scratch_dir
+    tempfile.tempdir = scratch_dir
     pin_one_thread()
     if initializer is not None:
         initializer(*initargs)
@@ -82,7 +94,19 @@ def _init(initializer: Callable[..., None] | None, initargs: tuple[Any, ...], pa
 class Pool(ProcessPoolExecutor):
     """A :class:`ProcessPoolExecutor` that, left through an exception (Ctrl-C, SIGTERM turned into
     ``KeyboardInterrupt`` by the CLI, an error), cancels what is queued and kills its workers at once
-    instead of letting them finish every queued task."""
+    instead of letting them finish every queued task; its workers' temporary folder ``scratch_dir`` is
+    removed once they are gone (a shutdown that waits for them, :meth:`terminate`, or this process
+    exiting)."""
+
+    def __init__(self, *args: Any, scratch_dir: str, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.scratch_dir = scratch_dir
+        self._remove_scratch = weakref.finalize(self, shutil.rmtree, scratch_dir, ignore_errors=True)
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        super().shutdown(wait=wait, cancel_futures=cancel_futures)
+        if wait:
+            self._remove_scratch()
 
     def terminate(self) -> None:
         """Cancel pending work and kill the workers now (idempotent)."""
@@ -93,6 +117,7 @@ class Pool(ProcessPoolExecutor):
                 proc.kill()
         for proc in processes:
             proc.join(timeout=5)
+        self._remove_scratch()
 
     def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> bool | None:
         if exc_type is not None:
@@ -104,11 +129,13 @@ class Pool(ProcessPoolExecutor):
 def process_pool(
     workers: int, initializer: Callable[..., None] | None = None, initargs: tuple[Any, ...] = ()
 ) -> Pool:
-    """A pool of ``workers`` spawned processes; each ignores SIGINT, exits with its parent, runs
-    :func:`pin_one_thread`, then ``initializer``."""
+    """A pool of ``workers`` spawned processes; each ignores SIGINT, exits with its parent, takes the
+    pool's scratch folder as its temporary folder, runs :func:`pin_one_thread`, then ``initializer``."""
+    scratch = tempfile.mkdtemp(prefix="sightline-pool-")
     return Pool(
         max_workers=workers,
         mp_context=mp.get_context("spawn"),
         initializer=_init,
-        initargs=(initializer, initargs, os.getpid()),
+        initargs=(initializer, initargs, os.getpid(), scratch),
+        scratch_dir=scratch,
     )

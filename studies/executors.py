@@ -14,7 +14,9 @@ import atexit
 import multiprocessing
 import os
 import pickle
+import shutil
 import sys
+import tempfile
 import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
@@ -145,10 +147,14 @@ def _timed(fn: Callable[..., Any], *args: Any) -> Timed:
     return result, time.process_time() - cpu0, os.getpid()
 
 
-def _ray_call(fn: Callable[..., Any], args: tuple[Any, ...]) -> Timed:
-    """Ray entry point of every task: one compute thread (Ray already sets OMP_NUM_THREADS=1), then
-    ``fn(*args)``, timed."""
+def _ray_call(fn: Callable[..., Any], args: tuple[Any, ...], scratch_dir: str | None = None) -> Timed:
+    """Ray entry point of every task: one compute thread (Ray already sets OMP_NUM_THREADS=1), the
+    local Ray's scratch folder as the temporary folder (Ray kills its workers at shutdown, before they
+    can remove their SUMO state files; the executor removes the folder), then ``fn(*args)``, timed."""
     pin_one_thread()
+    if scratch_dir is not None and tempfile.tempdir != scratch_dir:
+        os.environ["TMPDIR"] = scratch_dir
+        tempfile.tempdir = scratch_dir
     return _timed(fn, *args)
 
 
@@ -320,6 +326,8 @@ class RayExecutor(_CpuCount):
         self.ray = ray
         self.address = address
         self.started = False
+        self.scratch_dir: str | None = None
+        """The temporary folder of the local Ray's workers (only of one this executor starts)."""
         if not ray.is_initialized():
             kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
             if address is None:
@@ -331,6 +339,8 @@ class RayExecutor(_CpuCount):
             except ConnectionError as exc:
                 raise ConfigError(f"--address {address}: cannot connect to a Ray cluster ({exc})") from None
             self.started = True
+            if address is None:
+                self.scratch_dir = tempfile.mkdtemp(prefix="sightline-ray-")
         self.retries = retries
         self.remote = ray.remote(num_cpus=1, max_retries=retries, retry_exceptions=False)(_ray_call)
 
@@ -339,7 +349,7 @@ class RayExecutor(_CpuCount):
     ) -> Iterator[tuple[SimTask, TaskResult]]:
         """Ray tasks for ``tasks``, yielded as they finish (``then`` is not used: Ray places each
         task on any worker, so a warm-up cannot be aimed)."""
-        refs = {self.remote.remote(execute_task, (t,)): t for t in tasks}
+        refs = {self.remote.remote(execute_task, (t,), self.scratch_dir): t for t in tasks}
         remaining = list(refs)
         while remaining:
             done, remaining = self.ray.wait(remaining, num_returns=1)
@@ -348,7 +358,8 @@ class RayExecutor(_CpuCount):
 
     def run_calls(self, fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]]) -> list[Any]:
         """``[fn(*args) for args in calls]`` as Ray tasks (one CPU each), in order of ``calls``."""
-        return [self._unwrap(r) for r in self.ray.get([self.remote.remote(fn, args) for args in calls])]
+        futures = [self.remote.remote(fn, args, self.scratch_dir) for args in calls]
+        return [self._unwrap(r) for r in self.ray.get(futures)]
 
     @property
     def shares_files(self) -> bool:
@@ -360,9 +371,13 @@ class RayExecutor(_CpuCount):
         hold the networks at other paths)."""
 
     def close(self, abort: bool = False) -> None:
-        """Shut down the Ray this executor started (``abort`` changes nothing: Ray cancels its own)."""
+        """Shut down the Ray this executor started (``abort`` changes nothing: Ray cancels its own),
+        then remove the local workers' scratch folder."""
         if self.started:
             self.ray.shutdown()
+        if self.scratch_dir is not None:
+            shutil.rmtree(self.scratch_dir, ignore_errors=True)
+            self.scratch_dir = None
 
 
 EXECUTORS: dict[str, Callable[..., Executor]] = {"local": LocalExecutor, "ray": RayExecutor}

@@ -43,7 +43,7 @@ def _alive(pid: int) -> bool:
 def _start(out: Path) -> tuple[subprocess.Popen[bytes], set[int]]:
     cmd = [sys.executable, "-m", "studies.cli", "simulate", "-n", "cross4", "--runs", "2000"]
     cmd += ["--workers", "2", "--no-sensors", "--out", str(out)]
-    # the workers are killed, so their SUMO state files stay behind: in the test's folder, not in /tmp
+    # the pool's scratch folder (its workers' SUMO state files) goes here, where the tests can see it
     env = {**os.environ, "TMPDIR": str(out.parent)}
     proc = subprocess.Popen(
         cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env
@@ -88,6 +88,8 @@ def test_interrupt_stops_simulate_and_its_workers(tmp_path: Path, sig: signal.Si
     assert not (out / "runs.parquet").exists()
     err = proc.stderr.read().decode() if proc.stderr else ""
     assert "error: interrupted" in err and "Traceback" not in err
+    # regression: the killed workers' SUMO state files were left in the temporary folder
+    assert sorted(p.name for p in out.parent.glob("sightline-*")) == []
 
 
 def test_workers_exit_when_the_parent_is_killed(tmp_path: Path) -> None:

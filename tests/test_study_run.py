@@ -8,6 +8,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -133,19 +134,24 @@ def test_html_report_renders_in_chromium(local_run: Path, tmp_path: Path) -> Non
     assert coloured.mean() > 0.001
 
 
-def test_ray_equals_local(local_run: Path, tmp_path: Path) -> None:
+def test_ray_equals_local(local_run: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     pytest.importorskip("ray")
     import ray
 
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    workers_tmp = Path(tempfile.gettempdir())  # where Ray's workers, started from here, would write
+    before = set(workers_tmp.glob("sightline-state-*"))
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))  # where the executor makes its workers' folder
+    out = tmp_path / "ray"
+    cmd = ["study", "run", str(_write(tmp_path)), "--out", str(out), "--executor", "ray", "--workers", "2"]
     try:
-        out = tmp_path / "ray"
-        code = main(
-            ["study", "run", str(_write(tmp_path)), "--out", str(out), "--executor", "ray", "--no-progress"]
-        )
-        assert code == 0
+        assert main([*cmd, "--no-progress"]) == 0
     finally:
-        ray.shutdown()
+        ray.shutdown()  # a no-op when the executor shut down the Ray it started
+    # regression: Ray killed its workers at shutdown, before they removed their SUMO state files
+    assert set(workers_tmp.glob("sightline-state-*")) - before == set()
+    assert sorted(p.name for p in scratch.iterdir()) == []
     a, b = _tables(local_run), _tables(out)
     assert a.keys() == b.keys()
     for key in a:
@@ -166,7 +172,7 @@ def test_kill9_then_resume(local_run: Path, tmp_path: Path) -> None:
         str(out),
         "--no-progress",
     ]
-    env = {**os.environ, "TMPDIR": str(tmp_path)}  # the killed workers' SUMO state files stay here
+    env = {**os.environ, "TMPDIR": str(tmp_path)}  # a killed study leaves its pool's scratch folder here
     proc = subprocess.Popen(
         cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env
     )
@@ -462,23 +468,24 @@ def test_local_workers_start_with_the_pairs_the_parent_derived() -> None:
 def test_local_workers_leave_no_sumo_state_file_behind(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """A local worker leaves through ``os._exit`` (skipping the interpreter's teardown): it must close
-    its SUMO session first, which removes the session's state file from the temporary folder."""
+    """A local worker leaves through ``os._exit`` (skipping the interpreter's teardown), and a killed
+    one cannot clean up at all: the workers keep their SUMO state files in the pool's scratch folder,
+    which is gone once the pool is closed."""
     from studies.executors import LocalExecutor, SimTask
     from studies.schema import CellConfig
 
-    monkeypatch.setenv("TMPDIR", str(tmp_path))  # the spawned workers' tempfile.gettempdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # where the pool makes its scratch folder
     pool = LocalExecutor(2)
     try:
         pool.warm({})
         tasks = [SimTask("t", k, "tjunction", CellConfig(), 1, (k,), ("main",), "los") for k in range(4)]
         results = [result for _, result in pool.map(tasks)]
-        seen = sorted(p.name for p in tmp_path.glob("sightline-state-*"))
+        seen = sorted(p.name for p in tmp_path.glob("sightline-pool-*/sightline-state-*"))
     finally:
         pool.close()
     assert len(results) == 4 and all(r["main"][0][0]["status"] == "ok" for r in results)
     assert seen, "the workers held no SUMO session: the test tests nothing"
-    assert sorted(tmp_path.glob("sightline-state-*")) == []
+    assert sorted(tmp_path.glob("sightline-*")) == []
 
 
 def test_figures_drawn_on_the_pool_equal_those_drawn_here(local_run: Path, tmp_path: Path) -> None:
