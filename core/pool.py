@@ -78,14 +78,20 @@ def die_with_parent(parent_pid: int) -> None:
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
+def use_temp_dir(path: str) -> None:
+    """Make ``path`` this process's temporary folder: ``tempfile``'s (SUMO state files) and, through
+    TMPDIR, that of anything it starts."""
+    os.environ["TMPDIR"] = path
+    tempfile.tempdir = path
+
+
 def _init(
     initializer: Callable[..., None] | None, initargs: tuple[Any, ...], parent_pid: int, scratch_dir: str
 ) -> None:
     # Ctrl-C reaches the whole process group: the parent alone decides, and stops the pool
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     die_with_parent(parent_pid)
-    os.environ["TMPDIR"] = scratch_dir
-    tempfile.tempdir = scratch_dir
+    use_temp_dir(scratch_dir)
     pin_one_thread()
     if initializer is not None:
         initializer(*initargs)
@@ -100,7 +106,6 @@ class Pool(ProcessPoolExecutor):
 
     def __init__(self, *args: Any, scratch_dir: str, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
-        self.scratch_dir = scratch_dir
         self._remove_scratch = weakref.finalize(self, shutil.rmtree, scratch_dir, ignore_errors=True)
 
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:

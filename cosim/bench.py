@@ -8,9 +8,9 @@ waits) and by process CPU time.
 
 Why blocks: on a shared machine the neighbours' load comes and goes within seconds. Timed as whole
 passes (several seconds each), a burst that lands on one loop's pass and not on the other's moved the
-ratio of the same code by 30 % between invocations; timed per block (a fraction of a second, both
-loops back to back), a burst spoils one block of one pass, which the other passes of that block
-replace.
+ratio of the same code between 0.34 and 0.47 from one invocation to the next; timed per block (a
+fraction of a second, both loops back to back), a burst spoils one block of one pass, which the other
+passes of that block replace.
 """
 
 from __future__ import annotations
@@ -132,7 +132,8 @@ def bench_simulate(
                 VehicleSpec(v.id, v.path.edges, v.path.depart_lane, v.depart_pos_m) for v in plan.vehicles
             ]
             bare.append((specs, {v.id: float(v.speeds_mps[0]) for v in plan.vehicles}, n))
-        blocks = [range(b, min(b + max(1, block_runs), runs)) for b in range(0, runs, max(1, block_runs))]
+        size = max(1, block_runs)
+        blocks = [range(b, min(b + size, runs)) for b in range(0, runs, size)]
         # per block: fastest (wall, cpu) of the simulate loop, then of the bare loop
         best = np.full((len(blocks), 4), np.inf)
         for _ in range(max(1, repeat)):

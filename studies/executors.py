@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from core.errors import ConfigError
-from core.pool import Pool, pin_one_thread, process_pool
+from core.pool import Pool, pin_one_thread, process_pool, use_temp_dir
 
 VARIANTS: dict[str, dict[str, Any]] = {
     "main": {},
@@ -152,9 +152,8 @@ def _ray_call(fn: Callable[..., Any], args: tuple[Any, ...], scratch_dir: str | 
     local Ray's scratch folder as the temporary folder (Ray kills its workers at shutdown, before they
     can remove their SUMO state files; the executor removes the folder), then ``fn(*args)``, timed."""
     pin_one_thread()
-    if scratch_dir is not None and tempfile.tempdir != scratch_dir:
-        os.environ["TMPDIR"] = scratch_dir
-        tempfile.tempdir = scratch_dir
+    if scratch_dir is not None:
+        use_temp_dir(scratch_dir)
     return _timed(fn, *args)
 
 
