@@ -24,7 +24,7 @@ from typing import Any
 import yaml
 from pydantic import BaseModel, ConfigDict, ValidationError
 
-from core.errors import ConfigError, SightlineError
+from sightline.core.errors import ConfigError, SightlineError
 
 M = typing.TypeVar("M", bound=BaseModel)
 

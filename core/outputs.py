@@ -14,7 +14,7 @@ import re
 from functools import lru_cache
 from pathlib import Path
 
-from core.errors import SightlineError
+from sightline.core.errors import SightlineError
 
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,127}$")
 """A name used in file names (networks, studies): a letter or digit first, then letters, digits, ``_``,

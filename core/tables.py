@@ -27,9 +27,9 @@ from typing import TYPE_CHECKING, Any
 
 from pydantic import Field, ValidationError
 
-from core.config import FrozenModel, format_validation_error
-from core.errors import DataError
-from core.outputs import file_mode
+from sightline.core.config import FrozenModel, format_validation_error
+from sightline.core.errors import DataError
+from sightline.core.outputs import file_mode
 
 if TYPE_CHECKING:
     import pandas as pd

@@ -20,10 +20,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cosim.config import SimulateConfig
-from cosim.networks import NetworkSource
-from cosim.runner import SimContext, plan_run, run_generators, simulate_run, sumo_step_s
-from cosim.session import SumoSession, VehicleSpec
+from sightline.cosim.config import SimulateConfig
+from sightline.cosim.networks import NetworkSource
+from sightline.cosim.runner import SimContext, plan_run, run_generators, simulate_run, sumo_step_s
+from sightline.cosim.session import SumoSession, VehicleSpec
 
 
 @dataclass(frozen=True)
@@ -117,7 +117,7 @@ def bench_simulate(
     """
     ctx = SimContext.create(src, config, seed, sensing)
     if sensing:
-        from sensors.pipeline import warm_up
+        from sightline.sensors.pipeline import warm_up
 
         warm_up()  # the compiled kernels' one-off load, outside the timed loop
     dt = sumo_step_s(config)

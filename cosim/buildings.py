@@ -16,8 +16,8 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from cosim.networks import Network
-from sensors.geometry import Footprints
+from sightline.cosim.networks import Network
+from sightline.sensors.geometry import Footprints
 
 ARM_TOL_RAD = 0.35
 """Lanes whose directions differ by less than this belong to the same arm."""

@@ -14,8 +14,8 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
-from core.config import FrozenModel, apply_overrides, read_yaml_mapping, validate
-from sensors.config import SensorsConfig, V2VConfig
+from sightline.core.config import FrozenModel, apply_overrides, read_yaml_mapping, validate
+from sightline.sensors.config import SensorsConfig, V2VConfig
 
 
 class TruncNormal(FrozenModel):

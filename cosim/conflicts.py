@@ -36,7 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 from shapely.geometry import LineString, Point
 
-from cosim.paths import LanePath, PathPair
+from sightline.cosim.paths import LanePath, PathPair
 
 FloatArray = NDArray[np.float64]
 

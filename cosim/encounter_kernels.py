@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from cosim.paths import ArcGridArrays
+from sightline.cosim.paths import ArcGridArrays
 
 FloatArray = NDArray[np.float64]
 

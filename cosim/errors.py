@@ -3,7 +3,7 @@ prints one line and exits 2); :class:`SimulationError` is recorded in a run's ``
 
 from __future__ import annotations
 
-from core.errors import ConfigError, DataError, SightlineError
+from sightline.core.errors import ConfigError, DataError, SightlineError
 
 __all__ = ["ConfigError", "DataError", "NetworkError", "SightlineError", "SimulationError"]
 

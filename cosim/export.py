@@ -21,14 +21,14 @@ from typing import Any
 
 import numpy as np
 
-from core.outputs import check_output_dir
-from core.tables import GT_BASE_COLUMNS, RUNS_FILE, VEHICLE_IDS
-from cosim import traci_replay
-from cosim.errors import DataError
-from cosim.replay import open_recording
-from cosim.runner import SimContext, plan_run, run_generators, sumo_step_s
-from cosim.scenario import RunPlan
-from cosim.session import (
+from sightline.core.outputs import check_output_dir
+from sightline.core.tables import GT_BASE_COLUMNS, RUNS_FILE, VEHICLE_IDS
+from sightline.cosim import traci_replay
+from sightline.cosim.errors import DataError
+from sightline.cosim.replay import open_recording
+from sightline.cosim.runner import SimContext, plan_run, run_generators, sumo_step_s
+from sightline.cosim.scenario import RunPlan
+from sightline.cosim.session import (
     LANE_CHANGE_MODE_OFF,
     SPEED_MODE_ALL_CHECKS_OFF,
     SUMO_RUN_OPTIONS,
@@ -36,7 +36,7 @@ from cosim.session import (
     heading_rad_to_sumo_angle,
     vehicle_type_attributes,
 )
-from sensors.geometry import Footprints
+from sightline.sensors.geometry import Footprints
 
 GUI_DELAY_FACTOR = 1.0
 """sumo-gui's delay per step as a multiple of the step length (1.0: real time)."""

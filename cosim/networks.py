@@ -25,10 +25,10 @@ import shapely
 from numpy.typing import NDArray
 from pydantic import Field, ValidationError, field_validator
 
-from core.config import FrozenModel, format_validation_error, read_yaml_mapping
-from core.outputs import NAME_PATTERN, contained
-from cosim.errors import NetworkError
-from sensors.geometry import Footprints
+from sightline.core.config import FrozenModel, format_validation_error, read_yaml_mapping
+from sightline.core.outputs import NAME_PATTERN, contained
+from sightline.cosim.errors import NetworkError
+from sightline.sensors.geometry import Footprints
 
 FloatArray = NDArray[np.float64]
 
@@ -103,7 +103,7 @@ class NetworkSource:
 def sumo_binary(name: str) -> str:
     """Path of a SUMO executable (``sumo``, ``netconvert``) from the eclipse-sumo wheel or PATH
     (:func:`cosim.traci_replay.find_binary`, which the standalone replay script carries too)."""
-    from cosim.traci_replay import ReplayError, find_binary
+    from sightline.cosim.traci_replay import ReplayError, find_binary
 
     try:
         return find_binary(name)

@@ -27,10 +27,10 @@ from pathlib import Path
 
 import yaml
 
-from core.outputs import check_name
-from cosim.errors import NetworkError
-from cosim.networks import NETS_ROOT, build_network, load_network, resolve_network, sumo_binary
-from cosim.paths import conflicting_pairs, enumerate_paths
+from sightline.core.outputs import check_name
+from sightline.cosim.errors import NetworkError
+from sightline.cosim.networks import NETS_ROOT, build_network, load_network, resolve_network, sumo_binary
+from sightline.cosim.paths import conflicting_pairs, enumerate_paths
 
 LANE_SPEED_MPS = 10.0
 """Speed limit written on every lane, as on the shipped networks (runs command their speeds with every

@@ -17,8 +17,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from cosim.errors import NetworkError
-from cosim.networks import Network
+from sightline.cosim.errors import NetworkError
+from sightline.cosim.networks import Network
 
 FloatArray = NDArray[np.float64]
 

@@ -15,12 +15,12 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from core.config import format_validation_error
-from core.tables import GT_BASE_COLUMNS, META_FILE, DataFolderFiles, open_data_folder
-from cosim.config import SimulateConfig, VehicleConfig
-from cosim.errors import DataError
-from cosim.networks import NetworkSource, resolve_network
-from sensors.snapshot import Snapshot
+from sightline.core.config import format_validation_error
+from sightline.core.tables import GT_BASE_COLUMNS, META_FILE, DataFolderFiles, open_data_folder
+from sightline.cosim.config import SimulateConfig, VehicleConfig
+from sightline.cosim.errors import DataError
+from sightline.cosim.networks import NetworkSource, resolve_network
+from sightline.sensors.snapshot import Snapshot
 
 
 @dataclass(frozen=True)
@@ -71,10 +71,10 @@ def render_run(data: Path, run_id: int, out: Path, ego: str = "v0", width_px: in
     """
     import numpy as np
 
-    from cosim.networks import load_network
-    from sensors.geometry import Footprints
-    from sensors.pipeline import scan_world
-    from sensors.render import LinkState, View, draw_frame, write_frames
+    from sightline.cosim.networks import load_network
+    from sightline.sensors.geometry import Footprints
+    from sightline.sensors.pipeline import scan_world
+    from sightline.sensors.render import LinkState, View, draw_frame, write_frames
 
     recording = open_recording(data)
     config = recording.config

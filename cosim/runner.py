@@ -18,24 +18,24 @@ from typing import Any
 import numpy as np
 import shapely
 
-from core.pool import process_pool
-from core.tables import GT_ROW_KEYS, INTENT_COLUMNS
-from cosim.buildings import corner_buildings
-from cosim.config import SimulateConfig
-from cosim.conflicts import ConflictArea, Measures, conflict_area, constant_speed_ttc, ssm_measures
-from cosim.driver import distance_travelled
-from cosim.errors import NetworkError, SimulationError
-from cosim.networks import Network, NetworkSource, load_network
-from cosim.paths import LanePath, PathPair, conflicting_pairs, enumerate_paths
-from cosim.scenario import RunPlan, sample_run
-from cosim.session import StepState, SumoSession, VehicleSpec
-from sensors.geometry import (
+from sightline.core.pool import process_pool
+from sightline.core.tables import GT_ROW_KEYS, INTENT_COLUMNS
+from sightline.cosim.buildings import corner_buildings
+from sightline.cosim.config import SimulateConfig
+from sightline.cosim.conflicts import ConflictArea, Measures, conflict_area, constant_speed_ttc, ssm_measures
+from sightline.cosim.driver import distance_travelled
+from sightline.cosim.errors import NetworkError, SimulationError
+from sightline.cosim.networks import Network, NetworkSource, load_network
+from sightline.cosim.paths import LanePath, PathPair, conflicting_pairs, enumerate_paths
+from sightline.cosim.scenario import RunPlan, sample_run
+from sightline.cosim.session import StepState, SumoSession, VehicleSpec
+from sightline.sensors.geometry import (
     Footprints,
     box_corners,
     range_bearing,
     world_to_ego,
 )
-from sensors.snapshot import Snapshot
+from sightline.sensors.snapshot import Snapshot
 
 log = logging.getLogger(__name__)
 
@@ -258,7 +258,7 @@ def simulate_run(ctx: SimContext, session: SumoSession, run_id: int) -> RunResul
     row = {**base, **_plan_row(plan)}
     pipeline = None
     if ctx.sensing:
-        from sensors.pipeline import SensorPipeline
+        from sightline.sensors.pipeline import SensorPipeline
 
         footprints = ctx.network.footprints if cfg.occlusion.enabled else Footprints()
         pipeline = SensorPipeline(

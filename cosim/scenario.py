@@ -33,9 +33,9 @@ from functools import lru_cache, partial
 import numpy as np
 from numpy.typing import NDArray
 
-from cosim.config import ConflictConfig, ScenarioConfig, SimConfig
-from cosim.conflicts import ConflictArea, conflict_area, ssm_measures
-from cosim.driver import (
+from sightline.cosim.config import ConflictConfig, ScenarioConfig, SimConfig
+from sightline.cosim.conflicts import ConflictArea, conflict_area, ssm_measures
+from sightline.cosim.driver import (
     BrakePlan,
     DriverParams,
     ProfileBuilder,
@@ -43,9 +43,9 @@ from cosim.driver import (
     distance_travelled,
     draw_frame_accelerations,
 )
-from cosim.encounter_kernels import predict_rows
-from cosim.paths import LanePath, PathPair
-from sensors.geometry import Footprints
+from sightline.cosim.encounter_kernels import predict_rows
+from sightline.cosim.paths import LanePath, PathPair
+from sightline.sensors.geometry import Footprints
 
 FloatArray = NDArray[np.float64]
 

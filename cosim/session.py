@@ -18,9 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from cosim.errors import SimulationError
-from cosim.networks import sumo_binary
-from sensors.snapshot import Snapshot
+from sightline.cosim.errors import SimulationError
+from sightline.cosim.networks import sumo_binary
+from sightline.sensors.snapshot import Snapshot
 
 SPEED_MODE_ALL_CHECKS_OFF = 32
 LANE_CHANGE_MODE_OFF = 0

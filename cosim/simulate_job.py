@@ -10,12 +10,12 @@ from pathlib import Path
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-from core.outputs import check_output_dir
-from core.tables import FRAMES_FILE, RUNS_FILE, DataMeta, write_meta
-from cosim.config import SimulateConfig, load_simulate_config
-from cosim.networks import NetworkSource, resolve_network
-from cosim.runner import SimContext, simulate, sumo_step_s
-from cosim.storage import frames_frame, runs_frame, write_parquet
+from sightline.core.outputs import check_output_dir
+from sightline.core.tables import FRAMES_FILE, RUNS_FILE, DataMeta, write_meta
+from sightline.cosim.config import SimulateConfig, load_simulate_config
+from sightline.cosim.networks import NetworkSource, resolve_network
+from sightline.cosim.runner import SimContext, simulate, sumo_step_s
+from sightline.cosim.storage import frames_frame, runs_frame, write_parquet
 
 log = logging.getLogger(__name__)
 

@@ -16,8 +16,14 @@ from typing import Any
 
 import pandas as pd
 
-from core.outputs import file_mode
-from core.tables import GT_FRAME_COLUMNS, RUN_COLUMNS, RUN_KEY_COLUMNS, atomic_write_bytes, frame_layout
+from sightline.core.outputs import file_mode
+from sightline.core.tables import (
+    GT_FRAME_COLUMNS,
+    RUN_COLUMNS,
+    RUN_KEY_COLUMNS,
+    atomic_write_bytes,
+    frame_layout,
+)
 
 __all__ = ["atomic_write_bytes", "frames_frame", "runs_frame", "write_json", "write_parquet"]
 

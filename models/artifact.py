@@ -21,13 +21,13 @@ from typing import Any
 
 import torch
 
-from models.config import TrainConfig, validate_config
-from models.dataset import Normalizer, channel_names, n_channels
-from models.errors import ArtifactError, ModelsError
-from models.evaluation import CVResult, cross_validate
-from models.nets import build_net
-from models.tables import DataFolder
-from models.training import TrainedModel, train_model
+from sightline.models.config import TrainConfig, validate_config
+from sightline.models.dataset import Normalizer, channel_names, n_channels
+from sightline.models.errors import ArtifactError, ModelsError
+from sightline.models.evaluation import CVResult, cross_validate
+from sightline.models.nets import build_net
+from sightline.models.tables import DataFolder
+from sightline.models.training import TrainedModel, train_model
 
 FORMAT = 1
 FILES = ("model.pt", "config.json", "normalization.json", "meta.json", "metrics.json")

@@ -9,11 +9,11 @@ import numpy as np
 import pandas as pd
 import torch
 
-from models.config import build_config
-from models.dataset import Normalizer, TrackSet, make_batch, n_channels
-from models.nets import build_net
-from models.streaming import StreamingScorer
-from models.training import TrainedModel, seeded
+from sightline.models.config import build_config
+from sightline.models.dataset import Normalizer, TrackSet, make_batch, n_channels
+from sightline.models.nets import build_net
+from sightline.models.streaming import StreamingScorer
+from sightline.models.training import TrainedModel, seeded
 
 
 def _model(name: str, seed: int) -> TrainedModel:
@@ -91,7 +91,7 @@ def bench_scoring(
     batched over ``n_tracks`` live tracks (all slots live: the in-place stepper path), fastest of
     ``repeats``. ``max_abs_diff``: streaming vs the net-only re-run probabilities.
     """
-    from models.scoring import _forward
+    from sightline.models.scoring import _forward
 
     tm = _model(model, seed)
     out: dict[str, Any] = {

@@ -12,9 +12,9 @@ from typing import Any, Literal
 
 from pydantic import Field, ValidationError, field_validator, model_validator
 
-from core.config import FrozenModel, apply_overrides, format_validation_error
-from core.errors import ConfigError
-from models.errors import TrainConfigError
+from sightline.core.config import FrozenModel, apply_overrides, format_validation_error
+from sightline.core.errors import ConfigError
+from sightline.models.errors import TrainConfigError
 
 
 class WindowConfig(FrozenModel):

@@ -21,10 +21,10 @@ import numpy as np
 import pandas as pd
 import torch
 
-from core.tables import FEATURE_COLUMNS, GT_GEOMETRY_COLUMNS, GT_MOTION_COLUMNS, INTENT_COLUMNS
-from models.config import DataConfig
-from models.errors import DataTableError, ModelsError
-from models.tables import MODES, DataFolder
+from sightline.core.tables import FEATURE_COLUMNS, GT_GEOMETRY_COLUMNS, GT_MOTION_COLUMNS, INTENT_COLUMNS
+from sightline.models.config import DataConfig
+from sightline.models.errors import DataTableError, ModelsError
+from sightline.models.tables import MODES, DataFolder
 
 MODE_CODES = {m: i for i, m in enumerate(MODES)}
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from core.errors import ConfigError, DataError, SightlineError
+from sightline.core.errors import ConfigError, DataError, SightlineError
 
 
 class ModelsError(SightlineError):

@@ -15,10 +15,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from models.config import TrainConfig
-from models.dataset import TrackSet, build_tracks, make_windows, split_folds
-from models.errors import ModelsError
-from models.metrics import (
+from sightline.models.config import TrainConfig
+from sightline.models.dataset import TrackSet, build_tracks, make_windows, split_folds
+from sightline.models.errors import ModelsError
+from sightline.models.metrics import (
     WTL_COLUMNS,
     anticipation_metrics,
     mean_ci,
@@ -32,10 +32,10 @@ from models.metrics import (
     tta_false_alarm_curve,
     warning_time_summary,
 )
-from models.nets import CausalNet
-from models.scoring import predict_windows, score_tracks
-from models.tables import DataFolder, validate_tables
-from models.training import TrainedModel, fit_on_tracks
+from sightline.models.nets import CausalNet
+from sightline.models.scoring import predict_windows, score_tracks
+from sightline.models.tables import DataFolder, validate_tables
+from sightline.models.training import TrainedModel, fit_on_tracks
 
 METRICS = (
     ("precision", "Precision"),

@@ -16,8 +16,8 @@ import torch
 from torch import Tensor, nn
 from torch.nn import functional as fn
 
-from models.config import DataConfig, ModelConfig, check_model_name
-from models.errors import TrainConfigError
+from sightline.models.config import DataConfig, ModelConfig, check_model_name
+from sightline.models.errors import TrainConfigError
 
 State = list[Tensor]
 
@@ -594,7 +594,7 @@ Builder = Callable[[ModelConfig, DataConfig], CausalNet]
 
 
 def _n_in(data: DataConfig) -> int:
-    from models.dataset import n_channels
+    from sightline.models.dataset import n_channels
 
     return n_channels(data)
 

@@ -6,11 +6,11 @@ import numpy as np
 import pandas as pd
 import torch
 
-from core.tables import SCORE_COLUMNS, TRACK_SCORE_COLUMNS
-from models.dataset import Normalizer, TrackSet, build_tracks, make_batch, window_batch
-from models.nets import CausalNet
-from models.tables import MODES, DataFolder, validate_tables
-from models.training import TrainedModel
+from sightline.core.tables import SCORE_COLUMNS, TRACK_SCORE_COLUMNS
+from sightline.models.dataset import Normalizer, TrackSet, build_tracks, make_batch, window_batch
+from sightline.models.nets import CausalNet
+from sightline.models.tables import MODES, DataFolder, validate_tables
+from sightline.models.training import TrainedModel
 
 
 def _forward(net: CausalNet, x: torch.Tensor) -> np.ndarray:

@@ -19,9 +19,9 @@ from collections.abc import Hashable, Sequence
 import numpy as np
 import torch
 
-from models.dataset import MODE_CODES, n_held, raw_channels
-from models.nets import State, Stepper
-from models.training import TrainedModel
+from sightline.models.dataset import MODE_CODES, n_held, raw_channels
+from sightline.models.nets import State, Stepper
+from sightline.models.training import TrainedModel
 
 
 class StreamingScorer:

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from core.tables import FRAMES_FILE, RUNS_FILE, DataMeta, write_meta
+from sightline.core.tables import FRAMES_FILE, RUNS_FILE, DataMeta, write_meta
 
 FRAME_DT_S = 0.135
 """Default frame period (s) of the synthetic tables."""

@@ -23,10 +23,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from core import tables
-from core.errors import DataError
-from core.tables import INTENT_COLUMNS, DataMeta, infer_frame_dt_s, open_data_folder
-from models.errors import DataTableError
+from sightline.core import tables
+from sightline.core.errors import DataError
+from sightline.core.tables import INTENT_COLUMNS, DataMeta, infer_frame_dt_s, open_data_folder
+from sightline.models.errors import DataTableError
 
 RUNS_FILE = tables.RUNS_FILE
 FRAMES_FILE = tables.FRAMES_FILE

@@ -14,8 +14,8 @@ import torch
 from torch import Tensor
 from torch.nn import functional as fn
 
-from models.config import TrainConfig
-from models.dataset import (
+from sightline.models.config import TrainConfig
+from sightline.models.dataset import (
     Batch,
     Normalizer,
     TrackSet,
@@ -26,9 +26,9 @@ from models.dataset import (
     window_batch,
     window_rows,
 )
-from models.errors import ModelsError
-from models.nets import CausalNet, TTCNet, build_net
-from models.tables import DataFolder, fingerprint, validate_tables
+from sightline.models.errors import ModelsError
+from sightline.models.nets import CausalNet, TTCNet, build_net
+from sightline.models.tables import DataFolder, fingerprint, validate_tables
 
 
 @contextlib.contextmanager

@@ -17,10 +17,10 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
-from sensors import kernels
-from sensors.config import AssociationConfig, LidarConfig
-from sensors.geometry import FloatArray, wrap_angle, wrap_angle_f
-from sensors.lidar import Cluster, Scan, Segmentation
+from sightline.sensors import kernels
+from sightline.sensors.config import AssociationConfig, LidarConfig
+from sightline.sensors.geometry import FloatArray, wrap_angle, wrap_angle_f
+from sightline.sensors.lidar import Cluster, Scan, Segmentation
 
 
 @dataclass(frozen=True)

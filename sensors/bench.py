@@ -13,10 +13,10 @@ import time
 
 import numpy as np
 
-from sensors.config import ChannelConfig, SensorsConfig, V2VConfig
-from sensors.geometry import Footprints
-from sensors.pipeline import SensorPipeline, warm_up
-from sensors.snapshot import Snapshot
+from sightline.sensors.config import ChannelConfig, SensorsConfig, V2VConfig
+from sightline.sensors.geometry import Footprints
+from sightline.sensors.pipeline import SensorPipeline, warm_up
+from sightline.sensors.snapshot import Snapshot
 
 
 def measure(

@@ -30,8 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sensors import kernels
-from sensors.geometry import FloatArray
+from sightline.sensors import kernels
+from sightline.sensors.geometry import FloatArray
 
 
 @dataclass(frozen=True)

@@ -20,10 +20,10 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from core.tables import CAM_STATUSES
-from sensors import kernels
-from sensors.config import CameraConfig
-from sensors.geometry import (
+from sightline.core.tables import CAM_STATUSES
+from sightline.sensors import kernels
+from sightline.sensors.config import CameraConfig
+from sightline.sensors.geometry import (
     FloatArray,
     mount_pose_world,
     range_bearing_xy,

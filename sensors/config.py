@@ -24,7 +24,7 @@ from typing import Any, Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from core.config import FrozenModel
+from sightline.core.config import FrozenModel
 
 MAX_HALF_FOV_RAD = math.radians(89.0)
 """Largest horizontal half field of view of one camera: the sensor geometry works in front of the

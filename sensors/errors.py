@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from core.errors import SightlineError
+from sightline.core.errors import SightlineError
 
 
 class SensorsError(SightlineError):

@@ -31,7 +31,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from sensors.geometry import range_bearing_xy, relative_motion_xy
+from sightline.sensors.geometry import range_bearing_xy, relative_motion_xy
 
 
 def polar_to_b(d_m: float, theta_rad: float) -> tuple[float, float]:

@@ -19,7 +19,7 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
-from sensors import kernels
+from sightline.sensors import kernels
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]

@@ -20,10 +20,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from core.tables import LIDAR_STATUSES
-from sensors import kernels
-from sensors.config import LidarConfig
-from sensors.geometry import FloatArray, cast_scan_rays, mount_pose_world
+from sightline.core.tables import LIDAR_STATUSES
+from sightline.sensors import kernels
+from sightline.sensors.config import LidarConfig
+from sightline.sensors.geometry import FloatArray, cast_scan_rays, mount_pose_world
 
 OWNER_NONE = -1
 """``Scan.owner`` for rays without a return."""

@@ -32,14 +32,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.tables import PIPELINE_ROW_KEYS
-from sensors import kernels
-from sensors.association import Candidate, associate, scan_candidates
-from sensors.camera import CameraDetection, CameraRig, box_points_from_footprint, fov_polygon
-from sensors.config import SensorsConfig, V2VConfig
-from sensors.errors import GeometryError
-from sensors.fusion import Fusion, polar_to_b
-from sensors.geometry import (
+from sightline.core.tables import PIPELINE_ROW_KEYS
+from sightline.sensors import kernels
+from sightline.sensors.association import Candidate, associate, scan_candidates
+from sightline.sensors.camera import CameraDetection, CameraRig, box_points_from_footprint, fov_polygon
+from sightline.sensors.config import SensorsConfig, V2VConfig
+from sightline.sensors.errors import GeometryError
+from sightline.sensors.fusion import Fusion, polar_to_b
+from sightline.sensors.geometry import (
     FloatArray,
     Footprints,
     ego_to_world_xy,
@@ -47,7 +47,7 @@ from sensors.geometry import (
     segment_point_distance,
     world_to_ego_xy,
 )
-from sensors.lidar import (
+from sightline.sensors.lidar import (
     OWNER_BUILDING,
     Lidar,
     Scan,
@@ -56,8 +56,8 @@ from sensors.lidar import (
     draw_noise,
     target_status,
 )
-from sensors.snapshot import Snapshot
-from sensors.v2v import V2VNetwork
+from sightline.sensors.snapshot import Snapshot
+from sightline.sensors.v2v import V2VNetwork
 
 _Occluders = tuple[FloatArray, np.ndarray, FloatArray]
 """:func:`world_edges`' result: edges, owners, vehicle corners."""
@@ -490,8 +490,8 @@ def warm_up() -> None:
     """Load the compiled kernels (:func:`sensors.kernels.warm_up`) and run the pipeline once on a tiny
     hand-built scene (a target ahead of the ego, a building beside it, noise on and off), so the call
     signatures a real run uses are loaded too, before anything is timed. Results are discarded."""
-    from sensors import kernels
-    from sensors.config import SensorsConfig, V2VConfig
+    from sightline.sensors import kernels
+    from sightline.sensors.config import SensorsConfig, V2VConfig
 
     kernels.warm_up()
     building = Footprints.from_polygons([[(1.0, 1.0), (3.0, 1.0), (3.0, 2.0), (1.0, 2.0)]])

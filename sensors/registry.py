@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Generic, TypeVar
 
-from sensors.errors import UnknownNameError
+from sightline.sensors.errors import UnknownNameError
 
 T = TypeVar("T")
 

@@ -16,12 +16,12 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from sensors.camera import fov_polygon
-from sensors.config import CameraConfig
-from sensors.errors import RenderError
-from sensors.geometry import FloatArray, Footprints
-from sensors.registry import Registry
-from sensors.snapshot import Snapshot
+from sightline.sensors.camera import fov_polygon
+from sightline.sensors.config import CameraConfig
+from sightline.sensors.errors import RenderError
+from sightline.sensors.geometry import FloatArray, Footprints
+from sightline.sensors.registry import Registry
+from sightline.sensors.snapshot import Snapshot
 
 Image = NDArray[np.uint8]
 

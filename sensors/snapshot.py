@@ -83,7 +83,7 @@ class Snapshot:
         """Footprint rectangles of all vehicles, shape (N, 4, 2), metres, counter-clockwise
         (:func:`sensors.geometry.box_corners`, whose checks the snapshot's float64 (N,) fields pass by
         construction)."""
-        from sensors import kernels
+        from sightline.sensors import kernels
 
         return np.asarray(
             kernels.box_corners(self.x_m, self.y_m, self.heading_rad, self.length_m, self.width_m)

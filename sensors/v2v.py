@@ -45,10 +45,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from sensors.config import ChannelConfig, V2VConfig
-from sensors.geometry import Footprints, range_bearing_xy, world_to_ego_xy, wrap_angle_f
-from sensors.registry import Registry
-from sensors.snapshot import Snapshot
+from sightline.sensors.config import ChannelConfig, V2VConfig
+from sightline.sensors.geometry import Footprints, range_bearing_xy, world_to_ego_xy, wrap_angle_f
+from sightline.sensors.registry import Registry
+from sightline.sensors.snapshot import Snapshot
 
 _EPS_S = 1e-9
 

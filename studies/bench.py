@@ -14,7 +14,7 @@ from typing import Any
 
 
 def _frames(results: list[Any]) -> tuple[Any, Any]:
-    from cosim.storage import frames_frame, runs_frame
+    from sightline.cosim.storage import frames_frame, runs_frame
 
     runs, frames = [], []
     for res in results:
@@ -26,13 +26,13 @@ def _frames(results: list[Any]) -> tuple[Any, Any]:
 
 def bench_cell(network: str, runs: int, seed: int, chunk: int, perception: str) -> dict[str, Any]:
     """Timings (s) of simulating ``runs`` runs with 1 and 2 workers, scoring time, and the ratio."""
-    from models.config import build_config
-    from models.tables import validate_tables
-    from models.training import train_model
-    from studies.evaluate import stream_scores
-    from studies.executors import LocalExecutor, SimTask
-    from studies.perception import resolve_perception
-    from studies.schema import CellConfig
+    from sightline.models.config import build_config
+    from sightline.models.tables import validate_tables
+    from sightline.models.training import train_model
+    from sightline.studies.evaluate import stream_scores
+    from sightline.studies.executors import LocalExecutor, SimTask
+    from sightline.studies.perception import resolve_perception
+    from sightline.studies.schema import CellConfig
 
     cfg = CellConfig()
     kind = resolve_perception(perception)
@@ -67,18 +67,6 @@ def bench_cell(network: str, runs: int, seed: int, chunk: int, perception: str) 
         out[f"total_{w}_s"] = out[f"sim_{w}_s"] + out["score_s"]
     out["ratio"] = out["total_1_s"] / out["total_2_s"]
     return out
-
-
-def bench_study_file(path: Path) -> float:
-    """Wall time (s) of running a study end to end in a temporary folder."""
-    import tempfile
-
-    from studies.runner import run_study
-
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        run_study(path, Path(tmp) / "study", show_progress=False)
-        return time.perf_counter() - t0
 
 
 BENCH_STUDY = """\
@@ -117,7 +105,16 @@ def bench_study_phases(path: Path | None, runs: int, workers: int) -> dict[Any, 
         summaries = {}
         for w in (1, workers):
             root = Path(tmp) / f"w{w}"
-            cmd = [sys.executable, "-m", "studies.cli", "study", "run", str(study), "--out", str(root)]
+            cmd = [
+                sys.executable,
+                "-m",
+                "sightline.studies.cli",
+                "study",
+                "run",
+                str(study),
+                "--out",
+                str(root),
+            ]
             t0 = time.perf_counter()
             done = subprocess.run(
                 [*cmd, "--workers", str(w), "--no-progress"], capture_output=True, text=True, check=False

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from core.tables import (
+from sightline.core.tables import (
     CAM_STATUSES,
     LIDAR_STATUSES,
     SCORE_KEY_COLUMNS,
@@ -54,8 +54,8 @@ def stream_scores(model: Any, frames: pd.DataFrame) -> pd.DataFrame:
     the 1-based prefix length. The model reads the columns its ``data`` config names
     (:func:`models.dataset.frame_inputs`: the oracle the ground truth, ``ego_speed`` the ego's speed,
     ``v2v_ttc`` the V2V intent TTC)."""
-    from models.dataset import frame_inputs
-    from models.streaming import StreamingScorer
+    from sightline.models.dataset import frame_inputs
+    from sightline.models.streaming import StreamingScorer
 
     n = len(frames)
     prob = np.full(n, np.nan)
@@ -97,7 +97,7 @@ def wilson(k: float, n: float, z: float = 1.959964) -> tuple[float, float, float
 
 def prefix_samples(data: Any, scores: pd.DataFrame, cfg: Any) -> pd.DataFrame:
     """``run_id, y, p``: one row per supervised prefix (window frames with prefix >= min_prefix)."""
-    from models.dataset import build_tracks, make_windows
+    from sightline.models.dataset import build_tracks, make_windows
 
     tracks = build_tracks(data, cfg.data)
     windows = make_windows(tracks)
@@ -130,7 +130,7 @@ def _bootstrap(
 def run_table(data: Any, scores: pd.DataFrame, cfg: Any, threshold: float) -> pd.DataFrame:
     """Per-run ``tta_s``, ``alarm``, ... (:func:`models.metrics.run_level`) from the streamed scores;
     seconds in the frame period of ``data`` (a :class:`models.tables.DataFolder`, ``frame_dt_s``)."""
-    from models.metrics import run_curves, run_level
+    from sightline.models.metrics import run_curves, run_level
 
     curves = run_curves(scores, data.runs, cfg.data.min_prefix)
     if len(curves) == 0:
@@ -142,7 +142,7 @@ def cell_metrics(
     data: Any, scores: pd.DataFrame, cfg: Any, threshold: float, n_boot: int, seed: int
 ) -> tuple[dict[str, float], pd.DataFrame]:
     """(metrics with ``_lo``/``_hi`` 95% bounds, per-run table) of one model on one cell."""
-    from models.metrics import mean_ci, prefix_metrics
+    from sightline.models.metrics import mean_ci, prefix_metrics
 
     rng = np.random.default_rng([seed, 7])
     out: dict[str, float] = {}
@@ -186,7 +186,7 @@ def cell_metrics(
 
 def paired_difference(a: pd.DataFrame, b: pd.DataFrame, column: str) -> dict[str, float]:
     """Mean and 95% CI of ``b[column] - a[column]`` over the run ids both per-run tables hold."""
-    from models.metrics import mean_ci
+    from sightline.models.metrics import mean_ci
 
     if column not in a.columns or column not in b.columns:
         return {}

@@ -25,8 +25,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
-from core.errors import ConfigError
-from core.pool import Pool, pin_one_thread, process_pool, use_temp_dir
+from sightline.core.errors import ConfigError
+from sightline.core.pool import Pool, pin_one_thread, process_pool, use_temp_dir
 
 VARIANTS: dict[str, dict[str, Any]] = {
     "main": {},
@@ -63,7 +63,7 @@ _STATE: dict[str, Any] = {}
 
 def variant_config(config: Any, variant: str) -> Any:
     """The CellConfig of a perception variant."""
-    from core.config import with_values
+    from sightline.core.config import with_values
 
     return type(config).model_validate(with_values(config.model_dump(mode="json"), VARIANTS[variant]))
 
@@ -82,9 +82,9 @@ def _session(ctx: Any) -> Any:
 
 def _context(network: str, config: Any, seed: int, sensing: bool) -> tuple[Any, Any]:
     """(SimContext with the cell's buildings, footprints), cached per process."""
-    from cosim.config import SimulateConfig
-    from cosim.networks import resolve_network
-    from cosim.runner import SimContext
+    from sightline.cosim.config import SimulateConfig
+    from sightline.cosim.networks import resolve_network
+    from sightline.cosim.runner import SimContext
 
     key = (network, config.model_dump_json(), seed, sensing)
     cache: dict[Any, Any] = _STATE.setdefault("contexts", {})
@@ -107,7 +107,7 @@ class _Simulator:
         self.seed = seed
 
     def runner(self, config: Any, sensing: bool) -> Callable[[int], Any]:
-        from cosim.runner import simulate_run
+        from sightline.cosim.runner import simulate_run
 
         ctx, _ = _context(self.network, config, self.seed, sensing)
         session = _session(ctx)
@@ -120,7 +120,7 @@ class _Simulator:
 def execute_task(task: SimTask) -> TaskResult:
     """Simulate (and perceive) one chunk with the task's registered perception
     (:data:`studies.perception.PERCEPTIONS`); a failing run is recorded in its ``status``, never raised."""
-    from studies.perception import PerceptionContext, perception
+    from sightline.studies.perception import PerceptionContext, perception
 
     perceive = perception(task.perception)
     variants = {variant: variant_config(task.config, variant) for variant in task.variants}
@@ -129,7 +129,7 @@ def execute_task(task: SimTask) -> TaskResult:
     )
     if task.out_root is None:
         return result
-    from studies.storage import StudyDir
+    from sightline.studies.storage import StudyDir
 
     store = StudyDir(Path(task.out_root))
     for variant, (runs, frames) in result.items():
@@ -168,11 +168,11 @@ def _warm(pairs_pickle: bytes) -> None:
     """Import what a simulation task needs (numpy, pandas, shapely, numba, the sensor kernels, the
     co-simulation loop) and take the network pairs the parent derived (:func:`cosim.runner.seed_pairs`):
     every worker does this once, as it starts, while the parent writes the manifest."""
-    import cosim.runner
-    import sensors.pipeline  # noqa: F401
-    import studies.perception  # noqa: F401
+    import sightline.sensors.pipeline
+    import sightline.studies.perception  # noqa: F401
+    from sightline.cosim import runner
 
-    cosim.runner.seed_pairs(pickle.loads(pairs_pickle))
+    runner.seed_pairs(pickle.loads(pairs_pickle))
     if multiprocessing.parent_process() is not None:  # a pool's worker, never a main program
         atexit.register(_quick_exit)
 
@@ -198,9 +198,9 @@ def warm_models() -> None:
     import sklearn.model_selection  # noqa: F401
     import torch._dynamo  # noqa: F401  (imported by the first optimizer, 3 s)
 
-    import models.artifact
-    import models.evaluation  # noqa: F401
-    import studies.evaluate  # noqa: F401
+    import sightline.models.artifact
+    import sightline.models.evaluation
+    import sightline.studies.evaluate  # noqa: F401
 
 
 class _CpuCount:

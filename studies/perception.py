@@ -32,10 +32,10 @@ from typing import Any, Protocol
 import numpy as np
 import pandas as pd
 
-from core import tables
-from core.errors import ConfigError
-from sensors.geometry import Footprints, range_bearing, relative_motion, world_to_ego
-from sensors.v2v import draw_equipment
+from sightline.core import tables
+from sightline.core.errors import ConfigError
+from sightline.sensors.geometry import Footprints, range_bearing, relative_motion, world_to_ego
+from sightline.sensors.v2v import draw_equipment
 
 LOS_COLUMNS = tables.LOS_COLUMNS
 """The columns ``los`` adds to the ground-truth rows, in order (:data:`core.tables.LOS_COLUMNS`)."""
@@ -46,7 +46,7 @@ def resolve_perception(name: str) -> str:
     if name != "auto":
         return name
     try:
-        return "pipeline" if importlib.util.find_spec("sensors.pipeline") is not None else "los"
+        return "pipeline" if importlib.util.find_spec("sightline.sensors.pipeline") is not None else "los"
     except ModuleNotFoundError:
         return "los"
 
@@ -164,7 +164,7 @@ def perceive_pipeline_task(ctx: PerceptionContext) -> VariantTables:
 def perceive_los_task(ctx: PerceptionContext) -> VariantTables:
     """``los``: each run simulated once without sensors, then :func:`perceive_los` per variant; a run
     whose perception fails is recorded in its ``status`` like a simulation failure."""
-    from cosim.runner import run_generators
+    from sightline.cosim.runner import run_generators
 
     simulate = ctx.simulator.runner(ctx.config, False)
     results = [simulate(i) for i in ctx.run_ids]

@@ -29,8 +29,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from core.tables import read_meta
-from studies.storage import StudyDir
+from sightline.core.tables import read_meta
+from sightline.studies.storage import StudyDir
 
 CURVE_METRICS = (
     ("f1", "F1"),
@@ -389,7 +389,7 @@ def status_keys(summary: pd.DataFrame, sensor: str, prefix: str = "") -> list[st
     """The statuses of ``sensor`` (``cam`` / ``lidar``) that ``summary`` has share columns for, in the
     contract's order (:data:`core.tables.CAM_STATUSES`, :data:`core.tables.LIDAR_STATUSES`), then any
     other value found."""
-    from studies.evaluate import SENSOR_STATUSES
+    from sightline.studies.evaluate import SENSOR_STATUSES
 
     head = f"{prefix}{sensor}_share_"
     found = [c[len(head) :] for c in summary.columns if c.startswith(head)]
@@ -557,7 +557,7 @@ def fig_status_shares(summary: pd.DataFrame, keys: list[str], out: Path) -> Path
 
 def paired_table(store: StudyDir, cells: list[dict[str, Any]], kind: str) -> pd.DataFrame:
     """TTA difference (cell - first cell of the same network) over shared collision runs, mean and CI."""
-    from studies.evaluate import paired_difference
+    from sightline.studies.evaluate import paired_difference
 
     rows = []
     first: dict[str, pd.DataFrame] = {}
@@ -862,7 +862,7 @@ def phase_table(manifest: dict[str, Any]) -> pd.DataFrame:
         for name, v in phases.items()
         if isinstance(v, dict)
     ]
-    from studies.phases import PHASES
+    from sightline.studies.phases import PHASES
 
     rows.sort(key=lambda r: PHASES.index(r["phase"]) if r["phase"] in PHASES else len(PHASES))
     table = pd.DataFrame(rows)
@@ -883,7 +883,7 @@ def phase_table(manifest: dict[str, Any]) -> pd.DataFrame:
 def read_summary(path: Path) -> pd.DataFrame:
     """A study's ``summary.csv`` (one row per cell, ``cell`` and ``network`` columns); a broken file is a
     one-line :class:`DataError` naming it."""
-    from cosim.errors import DataError
+    from sightline.cosim.errors import DataError
 
     try:
         summary = pd.read_csv(path)
@@ -914,7 +914,7 @@ def write_report(root: Path, executor: Any = None) -> Path:
     manifest = store.read_manifest()
     summary_path = store.root / "summary.csv"
     if not summary_path.is_file():
-        from cosim.errors import DataError
+        from sightline.cosim.errors import DataError
 
         raise DataError(f"{summary_path}: not found (the study has not finished; run `study run --resume`)")
     summary = read_summary(summary_path)
@@ -1075,7 +1075,7 @@ def write_report(root: Path, executor: Any = None) -> Path:
         parts += [f"<h2>{html.escape(phase_title)}</h2>", _html_table(phases)]
     parts.append("</body></html>")
     out = store.root / "report.html"
-    from cosim.storage import atomic_write_bytes
+    from sightline.cosim.storage import atomic_write_bytes
 
     atomic_write_bytes(out, "\n".join(parts).encode())
     return out

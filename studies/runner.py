@@ -23,12 +23,12 @@ from typing import Any
 
 import pandas as pd
 
-from core.tables import DataMeta
-from studies.executors import Executor, SimTask, executor_factory, make_executor, warm_models
-from studies.phases import PhaseClock, stderr_echo
-from studies.schema import TRAIN_RUN_ID_BASE, CellConfig, Study, load_study
-from studies.storage import StudyDir
-from studies.sweep import Cell, base_config, expand_cells, network_key
+from sightline.core.tables import DataMeta
+from sightline.studies.executors import Executor, SimTask, executor_factory, make_executor, warm_models
+from sightline.studies.phases import PhaseClock, stderr_echo
+from sightline.studies.schema import TRAIN_RUN_ID_BASE, CellConfig, StudySpec
+from sightline.studies.storage import StudyDir
+from sightline.studies.sweep import Cell, base_config, expand_cells, network_key
 
 log = logging.getLogger(__name__)
 
@@ -45,7 +45,7 @@ class Dataset:
     perception: str
 
 
-def cell_variants(study: Study, cfg: CellConfig) -> tuple[str, ...]:
+def cell_variants(study: StudySpec, cfg: CellConfig) -> tuple[str, ...]:
     """``main`` plus the twins the evaluation needs (reference without buildings; ego only with V2V)."""
     out = ["main"]
     if study.evaluation.twins and cfg.occlusion.enabled:
@@ -55,9 +55,9 @@ def cell_variants(study: Study, cfg: CellConfig) -> tuple[str, ...]:
     return tuple(out)
 
 
-def plan_datasets(study: Study, cells: list[Cell]) -> tuple[list[Dataset], dict[str, str]]:
+def plan_datasets(study: StudySpec, cells: list[Cell]) -> tuple[list[Dataset], dict[str, str]]:
     """(datasets to simulate, cell id -> training dataset id or "" for a loaded model)."""
-    from studies.perception import resolve_perception
+    from sightline.studies.perception import resolve_perception
 
     datasets: list[Dataset] = []
     train_of: dict[str, str] = {}
@@ -104,7 +104,7 @@ def chunk_starts(ds: Dataset, chunk_runs: int) -> range:
     return range(0, len(ds.run_ids), chunk_runs)
 
 
-def chunk_tasks(study: Study, ds: Dataset, chunk_runs: int) -> list[SimTask]:
+def chunk_tasks(study: StudySpec, ds: Dataset, chunk_runs: int) -> list[SimTask]:
     ids = ds.run_ids
     return [
         SimTask(
@@ -115,12 +115,12 @@ def chunk_tasks(study: Study, ds: Dataset, chunk_runs: int) -> list[SimTask]:
 
 
 def build_manifest(
-    study: Study, cells: list[Cell], datasets: list[Dataset], chunk_runs: int
+    study: StudySpec, cells: list[Cell], datasets: list[Dataset], chunk_runs: int
 ) -> dict[str, Any]:
     """Resolved study, cells, seeds/run ids, perception, versions (SUMO included) and git revision."""
-    from cosim.session import sumo_version
-    from cosim.simulate_job import package_versions
-    from studies.storage import git_revision
+    from sightline.cosim.session import sumo_version
+    from sightline.cosim.simulate_job import package_versions
+    from sightline.studies.storage import git_revision
 
     versions: dict[str, Any] = dict(package_versions())
     try:
@@ -191,13 +191,13 @@ def simulate_all(
                 bar.advance(cells_bar, 1)
 
 
-def dataset_meta(study: Study, ds: Dataset, variant: str) -> DataMeta:
+def dataset_meta(study: StudySpec, ds: Dataset, variant: str) -> DataMeta:
     """The ``meta.json`` (:class:`core.tables.DataMeta`) of a consolidated variant folder of ``ds``: its
     network, run count, seed, simulate config and frame period, as ``simulate`` writes them."""
-    from cosim.config import SimulateConfig
-    from cosim.networks import resolve_network
-    from cosim.simulate_job import data_meta
-    from studies.executors import variant_config
+    from sightline.cosim.config import SimulateConfig
+    from sightline.cosim.networks import resolve_network
+    from sightline.cosim.simulate_job import data_meta
+    from sightline.studies.executors import variant_config
 
     config = SimulateConfig.model_validate(variant_config(ds.config, variant).simulate_dict())
     return data_meta(
@@ -206,7 +206,7 @@ def dataset_meta(study: Study, ds: Dataset, variant: str) -> DataMeta:
 
 
 def _validated(runs: pd.DataFrame, frames: pd.DataFrame, where: str, frame_dt_s: float) -> Any:
-    from models.tables import validate_tables
+    from sightline.models.tables import validate_tables
 
     return validate_tables(runs, frames, where=where, frame_dt_s=frame_dt_s)
 
@@ -214,11 +214,11 @@ def _validated(runs: pd.DataFrame, frames: pd.DataFrame, where: str, frame_dt_s:
 _TRAIN_DATA: dict[tuple[str, float], Any] = {}
 
 
-def consolidate_step(root: str, study: Study, ds: Dataset) -> str:
+def consolidate_step(root: str, study: StudySpec, ds: Dataset) -> str:
     """One task: consolidate the training set ``ds``'s chunks into its folder (main variant), check the
     tables and return their :func:`models.tables.fingerprint` (the model cache's key), so the study's
     process never holds the training frames."""
-    from models.tables import fingerprint
+    from sightline.models.tables import fingerprint
 
     store = StudyDir(Path(root))
     n_chunks = len(chunk_starts(ds, study.execution.chunk_runs))
@@ -231,7 +231,7 @@ def consolidate_step(root: str, study: Study, ds: Dataset) -> str:
 def _train_data(data_dir: str, mtime_ns: int) -> Any:
     """The consolidated training folder ``data_dir`` (:func:`models.tables.load_data_folder`), read
     once per process while its ``runs.parquet`` keeps ``mtime_ns``."""
-    from models.tables import load_data_folder
+    from sightline.models.tables import load_data_folder
 
     key = (data_dir, float(mtime_ns))
     if key not in _TRAIN_DATA:
@@ -244,8 +244,8 @@ def train_step(data_dir: str, mtime_ns: int, config_json: str, fold: int) -> Any
     """One cross-validation task: fold ``fold`` (:func:`models.evaluation.cv_fold`) of the consolidated
     training folder ``data_dir`` (read by path, :func:`_train_data`). Every fit seeds itself, so the
     result is the same in any process and any order."""
-    from models.config import TrainConfig
-    from models.evaluation import cv_fold
+    from sightline.models.config import TrainConfig
+    from sightline.models.evaluation import cv_fold
 
     return cv_fold(_train_data(data_dir, mtime_ns), TrainConfig.model_validate_json(config_json), fold)
 
@@ -263,10 +263,10 @@ def final_step(
     :func:`models.evaluation.assemble_cv`) and write the model folder (:func:`models.artifact.
     save_model_folder`) where the task runs: the study's process never loads the model. Returns
     ``folder``."""
-    from models.artifact import save_model_folder
-    from models.config import TrainConfig
-    from models.evaluation import assemble_cv
-    from models.training import train_model
+    from sightline.models.artifact import save_model_folder
+    from sightline.models.config import TrainConfig
+    from sightline.models.evaluation import assemble_cv
+    from sightline.models.training import train_model
 
     data = _train_data(data_dir, mtime_ns)
     model = train_model(data, config=TrainConfig.model_validate_json(config_json))
@@ -355,15 +355,15 @@ def _model_folder(store: StudyDir, kind: str, variant: str, data_fp: str, cfg: A
 
 def evaluate_cell(
     store: StudyDir,
-    study: Study,
+    study: StudySpec,
     cell: Cell,
     ds: Dataset,
     models: dict[str, tuple[Any, Path]],
     clock: PhaseClock | None = None,
 ) -> dict[str, Any]:
     """Score every variant with every model (streaming), compute the cell's metrics, write cell.json."""
-    from models.metrics import warning_time_summary
-    from studies.evaluate import cell_metrics, run_table, status_shares, stream_scores
+    from sightline.models.metrics import warning_time_summary
+    from sightline.studies.evaluate import cell_metrics, run_table, status_shares, stream_scores
 
     n_chunks = len(chunk_starts(ds, study.execution.chunk_runs))
     result: dict[str, Any] = {"id": cell.id, "network": cell.network, "values": cell.values, "models": {}}
@@ -414,7 +414,7 @@ def evaluate_cell(
             else:
                 per_variant[variant] = run_table(data, scores, cfg, thr)
         for variant, per_run in per_variant.items():
-            from cosim.storage import write_parquet
+            from sightline.cosim.storage import write_parquet
 
             write_parquet(
                 per_run.assign(model=kind), store.variant_dir(cell.id, variant) / f"per_run_{kind}.parquet"
@@ -429,14 +429,14 @@ def evaluate_cell(
 
 
 def evaluate_step(
-    root: str, study: Study, cell: Cell, ds: Dataset, model_folders: dict[str, str]
+    root: str, study: StudySpec, cell: Cell, ds: Dataset, model_folders: dict[str, str]
 ) -> tuple[dict[str, list[float]], int]:
     """One evaluation task: consolidate the cell's chunks, score every variant with every model (read
     from its folder) on one torch thread, compute the metrics and write the cell's files, ``cell.json``
     last (:func:`evaluate_cell`). Returns this task's phase totals
     (:attr:`studies.phases.PhaseClock.totals`) and the pid of the process that ran it."""
-    from models.artifact import load_model
-    from models.training import torch_threads
+    from sightline.models.artifact import load_model
+    from sightline.models.training import torch_threads
 
     models = {kind: (load_model(Path(folder)), Path(folder)) for kind, folder in model_folders.items()}
     clock = PhaseClock()
@@ -447,7 +447,7 @@ def evaluate_step(
 
 def _append_scores(path: Path, scores: pd.DataFrame, kind: str) -> None:
     """Keep one ``scores.parquet`` per variant holding every model's rows (``model`` column)."""
-    from cosim.storage import write_parquet
+    from sightline.cosim.storage import write_parquet
 
     if path.is_file():
         old = pd.read_parquet(path)
@@ -455,7 +455,7 @@ def _append_scores(path: Path, scores: pd.DataFrame, kind: str) -> None:
     write_parquet(scores, path)
 
 
-def summary_frame(study: Study, results: list[dict[str, Any]], kinds: tuple[str, ...]) -> pd.DataFrame:
+def summary_frame(study: StudySpec, results: list[dict[str, Any]], kinds: tuple[str, ...]) -> pd.DataFrame:
     """One row per cell: sweep values, counts, collision share, primary-model metrics with CI bounds,
     WTL; other models' metrics prefixed by their kind; then the sensing status shares (cell.json's
     ``sensing``: ``cam_share_*``, ``lidar_share_*``, ``ego_only_*``) where the frames have them."""
@@ -486,8 +486,8 @@ def check_cell_networks(cells: Sequence[Cell]) -> dict[Any, Any]:
     """Every cell's network has lane-path pairs of the encounter kinds the cell asks for
     (:func:`cosim.runner.check_encounters`): one clear error before anything is simulated. Returns
     the pairs derived (:func:`cosim.runner.derived_pairs`), for the local workers."""
-    from cosim.networks import load_network, resolve_network
-    from cosim.runner import check_encounters, derived_pairs, network_pairs
+    from sightline.cosim.networks import load_network, resolve_network
+    from sightline.cosim.runner import check_encounters, derived_pairs, network_pairs
 
     networks: dict[str, Any] = {}
     for cell in cells:
@@ -500,7 +500,7 @@ def check_cell_networks(cells: Sequence[Cell]) -> dict[Any, Any]:
 
 
 def run_study(
-    study_file: Path,
+    study: StudySpec,
     out: Path | None = None,
     executor: str | None = None,
     workers: int | None = None,
@@ -515,7 +515,6 @@ def run_study(
     starts. One executor then serves every phase (simulation chunks, folds, final fits, cell
     evaluations); its workers start, and import what they need, while this process writes the
     manifest."""
-    study = load_study(study_file)
     ex = study.execution
     executor = executor or ex.executor
     workers = workers or ex.workers
@@ -543,12 +542,12 @@ def run_study(
             manifest = store.read_manifest()
             manifest["finished_utc"] = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
             manifest["wall_s_last_session"] = round(time.perf_counter() - t0, 2)
-            from cosim.storage import write_json
+            from sightline.cosim.storage import write_json
 
             manifest["phases_last_session"] = clock.as_dict()
             write_json(manifest, store.manifest_path)
             if report:
-                from studies.report import write_report
+                from sightline.studies.report import write_report
 
                 with clock.phase("report"):
                     write_report(root, pool if pool.shares_files else None)  # figures as tasks
@@ -565,7 +564,7 @@ def run_study(
 
 def _run_phases(
     store: StudyDir,
-    study: Study,
+    study: StudySpec,
     cells: list[Cell],
     datasets: list[Dataset],
     train_of: dict[str, str],
@@ -609,7 +608,7 @@ def _run_phases(
 
 def _models_for(
     store: StudyDir,
-    study: Study,
+    study: StudySpec,
     cell: Cell,
     ds: Dataset | None,
     clock: PhaseClock,
@@ -620,7 +619,7 @@ def _models_for(
     file fails with its one-line error before any cell is scored."""
     section = cell.config.model
     if ds is None:
-        from models.artifact import load_model
+        from sightline.models.artifact import load_model
 
         assert section.path is not None  # guaranteed by the schema (retrain: none needs a path)
         load_model(section.path)

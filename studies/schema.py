@@ -14,14 +14,14 @@ import itertools
 import json
 import math
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 from pydantic import Field, ValidationError, field_validator, model_validator
 
-from core.config import FrozenModel, check_key, error_lines, read_yaml, with_values
-from core.errors import ConfigError
-from core.outputs import NAME_PATTERN
-from cosim.config import SimulateConfig
+from sightline.core.config import FrozenModel, check_key, error_lines, read_yaml, with_values
+from sightline.core.errors import ConfigError
+from sightline.core.outputs import NAME_PATTERN
+from sightline.cosim.config import SimulateConfig
 
 TRAIN_RUN_ID_BASE = 10_000_000
 """Training runs use run ids from here on, so run ``i`` of a cell and training run ``j`` never share a
@@ -70,7 +70,7 @@ class ModelSection(FrozenModel):
     @field_validator("kinds")
     @classmethod
     def _known(cls, value: tuple[str, ...]) -> tuple[str, ...]:
-        from models.config import check_model_name
+        from sightline.models.config import check_model_name
 
         for kind in value:
             check_model_name(kind)
@@ -96,7 +96,7 @@ class ModelSection(FrozenModel):
     @field_validator("config")
     @classmethod
     def _train_config(cls, value: dict[str, Any]) -> dict[str, Any]:
-        from models.config import TrainConfig
+        from sightline.models.config import TrainConfig
 
         if "name" in (value.get("model") or {}):
             raise ValueError("set the model kind in model.kinds, not model.config.model.name")
@@ -140,7 +140,7 @@ class ModelSection(FrozenModel):
         """The validated :class:`models.config.TrainConfig` for ``kind`` in ``variant`` (of
         :data:`MODEL_VARIANTS`: the oracle reads the ground-truth features, intent the V2V intent
         channels too)."""
-        from models.config import TrainConfig
+        from sightline.models.config import TrainConfig
 
         values: dict[str, Any] = {"model.name": kind, **MODEL_VARIANTS[variant]}
         return TrainConfig.model_validate(with_values(self.config, values))
@@ -173,7 +173,7 @@ class Execution(FrozenModel):
     @field_validator("executor")
     @classmethod
     def _executor(cls, value: str) -> str:
-        from studies.executors import EXECUTORS
+        from sightline.studies.executors import EXECUTORS
 
         if value not in EXECUTORS:
             raise ValueError(f"unknown executor {value!r}; valid: {', '.join(sorted(EXECUTORS))}")
@@ -263,7 +263,7 @@ class CellConfig(SimulateConfig):
         return self
 
 
-class Study(FrozenModel):
+class StudySpec(FrozenModel):
     """A study file."""
 
     name: str = Field(min_length=1, pattern=NAME_PATTERN.pattern, description="A name, not a path.")
@@ -284,7 +284,7 @@ class Study(FrozenModel):
     limits: Limits = Limits()
 
     @model_validator(mode="after")
-    def _within_limits(self) -> Study:
+    def _within_limits(self) -> StudySpec:
         if self.runs > self.limits.max_runs_per_cell:
             raise ValueError(
                 f"runs {self.runs}: more than limits.max_runs_per_cell ({self.limits.max_runs_per_cell})"
@@ -299,8 +299,8 @@ class Study(FrozenModel):
     @field_validator("networks")
     @classmethod
     def _networks(cls, value: tuple[str, ...]) -> tuple[str, ...]:
-        from cosim.errors import NetworkError
-        from cosim.networks import resolve_network
+        from sightline.cosim.errors import NetworkError
+        from sightline.cosim.networks import resolve_network
 
         for name in value:
             try:
@@ -328,7 +328,7 @@ class Study(FrozenModel):
         return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _sweep_problems(study: Study) -> list[str]:
+def _sweep_problems(study: StudySpec) -> list[str]:
     """Check every sweep value by applying it to the base cell dict and validating a CellConfig."""
     problems: list[str] = []
     base = study.base_cell_dict()
@@ -349,7 +349,7 @@ def _sweep_problems(study: Study) -> list[str]:
     return problems
 
 
-def _coverage_problems(study: Study) -> list[str]:
+def _coverage_problems(study: StudySpec) -> list[str]:
     """Models trained only on cooperative tracks must not score ego-only ones. At
     ``v2v.penetration`` 1 every training track carries V2V from its first frame (on the ideal channel
     the fused mode is never ``none``), so a cell at a lower penetration, or the ``ego_only`` and
@@ -377,12 +377,15 @@ def _coverage_problems(study: Study) -> list[str]:
     return []
 
 
-def study_problems(data: Any) -> tuple[Study | None, list[str]]:
-    """Validate a parsed study mapping: (the study or None, every problem as one line)."""
+S = TypeVar("S", bound="StudySpec")
+
+
+def study_problems(data: Any, cls: type[S] = StudySpec) -> tuple[S | None, list[str]]:  # type: ignore[assignment]
+    """Validate a parsed study mapping as ``cls``: (the study or None, every problem as one line)."""
     if not isinstance(data, dict):
         return None, [f"(root): expected a mapping of study fields, got {type(data).__name__}"]
     try:
-        study = Study.model_validate(data)
+        study = cls.model_validate(data)
     except ValidationError as exc:
         return None, error_lines(exc)
     try:
@@ -425,7 +428,7 @@ def read_study_yaml(path: Path) -> Any:
     return read_yaml(resolve_study_file(path), "study file")
 
 
-def load_study(path: Path) -> Study:
+def load_study(path: Path) -> StudySpec:
     """Read and validate a study file; raises :class:`ConfigError` with the first problem."""
     study, problems = study_problems(read_study_yaml(path))
     if study is None:

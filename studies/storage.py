@@ -29,10 +29,10 @@ from typing import Any
 
 import pandas as pd
 
-from core.outputs import contained
-from core.tables import FRAMES_FILE, RUNS_FILE, DataMeta, write_meta
-from cosim.errors import ConfigError, DataError
-from cosim.storage import frames_frame, runs_frame, write_json, write_parquet
+from sightline.core.outputs import contained
+from sightline.core.tables import FRAMES_FILE, RUNS_FILE, DataMeta, write_meta
+from sightline.cosim.errors import ConfigError, DataError
+from sightline.cosim.storage import frames_frame, runs_frame, write_json, write_parquet
 
 
 def git_revision() -> str | None:
@@ -199,7 +199,7 @@ class StudyDir:
 
     def write_summary(self, df: pd.DataFrame) -> Path:
         path = self.root / "summary.csv"
-        from cosim.storage import atomic_write_bytes
+        from sightline.cosim.storage import atomic_write_bytes
 
         atomic_write_bytes(path, df.to_csv(index=False).encode())
         return path

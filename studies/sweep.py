@@ -13,9 +13,9 @@ import re
 from dataclasses import dataclass, field
 from typing import Any
 
-from core.config import with_values
-from core.outputs import NAME_PATTERN
-from studies.schema import CellConfig, Study
+from sightline.core.config import with_values
+from sightline.core.outputs import NAME_PATTERN
+from sightline.studies.schema import CellConfig, StudySpec
 
 
 @dataclass(frozen=True)
@@ -50,12 +50,12 @@ def cell_id(index: int, network: str, values: dict[str, Any]) -> str:
     return "_".join(parts)
 
 
-def sweep_points(study: Study) -> list[dict[str, Any]]:
+def sweep_points(study: StudySpec) -> list[dict[str, Any]]:
     """The sweep's value dicts (grid product, then zip rows); ``[{}]`` when nothing is swept."""
     return study.sweep.points()
 
 
-def expand_cells(study: Study) -> list[Cell]:
+def expand_cells(study: StudySpec) -> list[Cell]:
     """All cells of a validated study, networks outermost."""
     cells: list[Cell] = []
     base = study.base_cell_dict()
@@ -67,6 +67,6 @@ def expand_cells(study: Study) -> list[Cell]:
     return cells
 
 
-def base_config(study: Study) -> CellConfig:
+def base_config(study: StudySpec) -> CellConfig:
     """The unswept cell config (what per-network training uses)."""
     return CellConfig.model_validate(study.base_cell_dict())

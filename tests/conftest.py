@@ -7,9 +7,9 @@ from typing import Any
 
 import pytest
 
-from cosim.config import SimulateConfig
-from cosim.networks import resolve_network
-from cosim.runner import simulate
+from sightline.cosim.config import SimulateConfig
+from sightline.cosim.networks import resolve_network
+from sightline.cosim.runner import simulate
 
 
 @pytest.fixture(scope="session")

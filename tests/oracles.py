@@ -13,10 +13,10 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
-from cosim.driver import BrakePlan, DriverParams, ProfileBuilder, brake_profiles
-from cosim.scenario import END_MARGIN_M, _centres, _ordered, prune_separation_m, zone_ends
-from sensors.camera import box_points_from_footprint
-from sensors.geometry import box_corners
+from sightline.cosim.driver import BrakePlan, DriverParams, ProfileBuilder, brake_profiles
+from sightline.cosim.scenario import END_MARGIN_M, _centres, _ordered, prune_separation_m, zone_ends
+from sightline.sensors.camera import box_points_from_footprint
+from sightline.sensors.geometry import box_corners
 
 FloatArray = NDArray[np.float64]
 

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.conflicts import conflict_area, ssm_measures
-from cosim.paths import LanePath, PathPair
+from sightline.cosim.conflicts import conflict_area, ssm_measures
+from sightline.cosim.paths import LanePath, PathPair
 
 L_M, W_M = 0.425, 0.192
 
@@ -81,12 +81,12 @@ def test_adjacent_opposite_lanes_never_conflict() -> None:
 def test_planned_arc_positions_are_sumos_odometer() -> None:
     """The runner derives the measures from the planned speeds: the front's arc position after step n
     is the departure position plus ``dt * cumsum(v)[n]``; SUMO's ``getDistance`` says the same."""
-    from cosim.config import SimulateConfig
-    from cosim.driver import distance_travelled
-    from cosim.networks import resolve_network
-    from cosim.runner import SimContext, run_generators, sumo_step_s
-    from cosim.scenario import sample_run
-    from cosim.session import VehicleSpec
+    from sightline.cosim.config import SimulateConfig
+    from sightline.cosim.driver import distance_travelled
+    from sightline.cosim.networks import resolve_network
+    from sightline.cosim.runner import SimContext, run_generators, sumo_step_s
+    from sightline.cosim.scenario import sample_run
+    from sightline.cosim.session import VehicleSpec
 
     cfg = SimulateConfig()
     ctx = SimContext.create(resolve_network("cross4"), cfg, 7, sensing=False)
@@ -121,10 +121,10 @@ def test_measures_match_sumo_ssm_device_in_the_sumo_binary(
     travel from the last stored distance) puts its entry up to 0.3 m early, so its PET differs."""
     import traci
 
-    import cosim.session as session_mod
-    from cosim.config import SimulateConfig
-    from cosim.networks import resolve_network
-    from cosim.runner import SimContext, simulate_run, sumo_step_s
+    import sightline.cosim.session as session_mod
+    from sightline.cosim.config import SimulateConfig
+    from sightline.cosim.networks import resolve_network
+    from sightline.cosim.runner import SimContext, simulate_run, sumo_step_s
 
     monkeypatch.setattr(session_mod, "_libsumo", lambda: traci)
     cfg = SimulateConfig()
@@ -169,7 +169,7 @@ def test_merging_ttc_at_the_merge_point_then_following() -> None:
     """Merging: a collision at the merge point is predicted when the follower arrives before the
     leader's rear has passed it (TTC = its time to the point); once both are past it, the following TTC
     on the common lane applies."""
-    from cosim.conflicts import ConflictArea
+    from sightline.cosim.conflicts import ConflictArea
 
     area = ConflictArea("merging", (10.0, 10.0), (10.0 + L_M, 10.0 + L_M))
     # leader 1.0 m before the merge point, follower 1.2 m, both 1 m/s: the leader's rear passes at
@@ -187,9 +187,9 @@ def test_merging_ttc_at_the_merge_point_then_following() -> None:
 def test_near_miss_thresholds_are_config_keys() -> None:
     """The same runs: with the default thresholds some are near misses; with thresholds no measure can
     cross, none is, and collisions stay collisions."""
-    from cosim.config import SimulateConfig
-    from cosim.networks import resolve_network
-    from cosim.runner import simulate
+    from sightline.cosim.config import SimulateConfig
+    from sightline.cosim.networks import resolve_network
+    from sightline.cosim.runner import simulate
 
     strict = {"conflicts": {"near_miss_ttc_s": 1e-9, "near_miss_pet_s": 1e-9, "near_miss_drac_mps2": 1e9}}
     kinds = []
@@ -205,7 +205,7 @@ def test_constant_speed_ttc_analytic_and_equal_to_ssm_at_constant_speeds() -> No
     """The V2V intent TTC of single state pairs: the crossing case above by hand, and on random
     constant-speed states the same values as :func:`ssm_measures` (which then extrapolates no
     deceleration) for crossing, following and merging areas."""
-    from cosim.conflicts import ConflictArea, constant_speed_ttc
+    from sightline.cosim.conflicts import ConflictArea, constant_speed_ttc
 
     a = _straight("a", (-10.0, 0.0), 0.0, 20.0)
     b = _straight("b", (0.0, -10.0), math.pi / 2, 20.0)
@@ -247,9 +247,9 @@ def test_v2v_intent_ttc_is_the_ground_truth_ttc_on_the_ideal_channel() -> None:
     """On the ideal channel (every message fresh) the TTC the ego computes from the target's message
     along both routes is the pair's SSM TTC of that frame (``gt_ttc_s``), ``inf`` where SSM predicts no
     collision; without V2V (penetration 0) it is NaN on every row."""
-    from cosim.config import SimulateConfig
-    from cosim.networks import resolve_network
-    from cosim.runner import simulate
+    from sightline.cosim.config import SimulateConfig
+    from sightline.cosim.networks import resolve_network
+    from sightline.cosim.runner import simulate
 
     base = {"scenario": {"near_miss_share": 0.0, "collision_share": 0.5}}
     for penetration in (1.0, 0.0):

@@ -10,14 +10,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim import scenario
-from cosim.config import SimulateConfig, load_simulate_config
-from cosim.driver import DriverParams
-from cosim.networks import build_network, load_network, resolve_network
-from cosim.paths import conflicting_pairs, enumerate_paths
-from cosim.runner import sumo_step_s
-from cosim.session import SumoSession, VehicleSpec
-from studies.cli import main
+from sightline.cosim import scenario
+from sightline.cosim.config import SimulateConfig, load_simulate_config
+from sightline.cosim.driver import DriverParams
+from sightline.cosim.networks import build_network, load_network, resolve_network
+from sightline.cosim.paths import conflicting_pairs, enumerate_paths
+from sightline.cosim.runner import sumo_step_s
+from sightline.cosim.session import SumoSession, VehicleSpec
+from sightline.studies.cli import main
 from tests.oracles import speed_profile
 
 pytestmark = pytest.mark.sumo
@@ -270,7 +270,7 @@ def test_pruned_prediction_keeps_every_decision() -> None:
 
 def test_unplannable_collision_falls_back_to_a_safe_plan(monkeypatch: pytest.MonkeyPatch) -> None:
     """With no usable collision start, the first try's safe candidate is planned (built lazily at the end)."""
-    from cosim.runner import run_generators
+    from sightline.cosim.runner import run_generators
 
     cfg = SimulateConfig.model_validate(
         {"scenario": {"collision_share": 1.0, "near_miss_share": 0.0, "approach_min_s": 1000.0}}
@@ -310,7 +310,7 @@ def test_pose_only_steps_read_the_same_pose() -> None:
 
 def test_state_reset_equals_a_network_reload(monkeypatch: pytest.MonkeyPatch) -> None:
     """Runs after ``reset`` (restored start state) equal runs after a full reload, in any order."""
-    from cosim.runner import SimContext, simulate_run
+    from sightline.cosim.runner import SimContext, simulate_run
 
     ctx = SimContext.create(resolve_network("cross4"), SimulateConfig(), 5, sensing=False)
     order = [4, 0, 7, 0, 2]
@@ -326,8 +326,8 @@ def test_state_reset_equals_a_network_reload(monkeypatch: pytest.MonkeyPatch) ->
 
 def test_bench_reports_failed_runs(monkeypatch: pytest.MonkeyPatch) -> None:
     """Regression: a failing run is fast, so the benchmark must count failures instead of timing them."""
-    from cosim import runner
-    from cosim.bench import bench_simulate
+    from sightline.cosim import runner
+    from sightline.cosim.bench import bench_simulate
 
     cfg = load_simulate_config(None, [])
     ok = bench_simulate(resolve_network("cross4"), cfg, 3, 0, sensing=True, repeat=2, block_runs=2)
@@ -347,7 +347,7 @@ def test_bench_reports_failed_runs(monkeypatch: pytest.MonkeyPatch) -> None:
 def test_every_planned_kind_reaches_the_conflict_zone_no_earlier_than_approach_min(planned: str) -> None:
     """Regression: only collisions were held to ``approach_min_s``, so on paper_occlusion safe runs
     came into sight at median frame 12 and collisions at 21: a long-hidden approach told the kind."""
-    from cosim.runner import run_generators
+    from sightline.cosim.runner import run_generators
 
     shares = {"collision": (1.0, 0.0), "safe": (0.0, 0.0)}[planned]
     cfg = SimulateConfig.model_validate(
@@ -381,7 +381,7 @@ def test_recorded_times_are_sumo_output_times(tmp_path: Path) -> None:
     ``time_s``, and ``collision_time_s`` is ``--collision-output``'s time (both were one step late)."""
     import xml.etree.ElementTree as ET
 
-    from cosim.runner import SimContext, simulate_run
+    from sightline.cosim.runner import SimContext, simulate_run
 
     cfg = SimulateConfig.model_validate({"scenario": {"collision_share": 1.0, "near_miss_share": 0.0}})
     ctx = SimContext.create(resolve_network("cross4"), cfg, 7, sensing=False)
@@ -414,8 +414,8 @@ def test_reactive_near_misses_brake_a_reaction_time_after_the_driver_could_notic
     the first step where its driver sees the other car and the SSM TTC is below ``perceive_ttc_s``;
     the braked encounter crosses the near-miss rule without contact. On paper_occlusion the corner
     building delays that moment against open ground (same trajectories)."""
-    from cosim.conflicts import conflict_area, ssm_measures
-    from cosim.runner import run_generators
+    from sightline.cosim.conflicts import conflict_area, ssm_measures
+    from sightline.cosim.runner import run_generators
 
     cfg = SimulateConfig.model_validate(
         {

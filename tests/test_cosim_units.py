@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosim.config import ScenarioConfig, SimConfig, TruncNormal
-from cosim.driver import BrakePlan, DriverParams, ProfileBuilder, brake_profiles, distance_travelled
-from cosim.paths import LanePath, PathPair
-from cosim.runner import _gt_rows, _separation_bound, run_generators, sumo_step_s
-from cosim.scenario import _predict_within
-from cosim.session import StepState, body_centre, heading_rad_to_sumo_angle
-from sensors.geometry import box_corners, range_bearing, world_to_ego
+from sightline.cosim.config import ScenarioConfig, SimConfig, TruncNormal
+from sightline.cosim.driver import BrakePlan, DriverParams, ProfileBuilder, brake_profiles, distance_travelled
+from sightline.cosim.paths import LanePath, PathPair
+from sightline.cosim.runner import _gt_rows, _separation_bound, run_generators, sumo_step_s
+from sightline.cosim.scenario import _predict_within
+from sightline.cosim.session import StepState, body_centre, heading_rad_to_sumo_angle
+from sightline.sensors.geometry import box_corners, range_bearing, world_to_ego
 from tests.oracles import (
     box_separation,
     boxes_distance,
@@ -100,7 +100,7 @@ def test_truncnormal_rejects_bad_bounds() -> None:
 
 
 def test_sumo_step_is_whole_milliseconds() -> None:
-    from cosim.config import SimulateConfig
+    from sightline.cosim.config import SimulateConfig
 
     cfg = SimulateConfig(sim=SimConfig(sensor_rate_hz=7.4, substeps=5))
     assert sumo_step_s(cfg) == pytest.approx(0.027)
@@ -298,7 +298,7 @@ def test_separation_bound_never_exceeds_the_shapely_distance() -> None:
 def test_one_nested_set_value_overrides_one_field() -> None:
     """Regression: ``--set scenario.v_max_mps.mean=3`` failed (std required) instead of changing the
     mean and keeping the default std and bounds; sections without required fields stay unset."""
-    from cosim.config import SimulateConfig, load_simulate_config
+    from sightline.cosim.config import SimulateConfig, load_simulate_config
 
     cfg = load_simulate_config(None, ["scenario.v_max_mps.mean=3.0"])
     default = SimulateConfig().scenario.v_max_mps

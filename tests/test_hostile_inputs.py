@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from core import config as core_config
-from studies.cli import main
+from sightline.core import config as core_config
+from sightline.studies.cli import main
 
 
 def _one_error_line(capsys: pytest.CaptureFixture[str]) -> str:
@@ -119,7 +119,7 @@ def test_bad_building_polygons(
 @pytest.mark.sumo
 def test_three_d_polygon_shapes_keep_their_footprint(net_copy: Path) -> None:
     """Regression: "x,y,z" points were read as a flat list of numbers and re-paired (garbage corners)."""
-    from cosim.networks import load_network, resolve_network
+    from sightline.cosim.networks import load_network, resolve_network
 
     _poly(net_copy, "1.1,-5.1,3 5.1,-5.1,3 5.1,-1.1,3 1.1,-1.1,3")
     (poly,) = load_network(resolve_network(net_copy)).footprints.polygons
@@ -177,9 +177,9 @@ def test_bad_tables_are_one_error_before_training(
 
 @pytest.mark.sumo
 def test_a_twin_from_another_seed_is_refused(small_data: Path, tmp_path: Path) -> None:
-    from models.errors import ModelsError
-    from models.evaluation import check_twins
-    from models.tables import load_data_folder
+    from sightline.models.errors import ModelsError
+    from sightline.models.evaluation import check_twins
+    from sightline.models.tables import load_data_folder
 
     other = tmp_path / "other"
     assert main(["simulate", "-n", "cross4", "--runs", "4", "--seed", "4", "--out", str(other)]) == 0
@@ -191,7 +191,7 @@ def test_a_twin_from_another_seed_is_refused(small_data: Path, tmp_path: Path) -
 
 def test_a_study_folder_has_one_writer(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """While one process holds the folder's lock, a second ``study run --resume`` stops at once."""
-    from studies.storage import StudyDir
+    from sightline.studies.storage import StudyDir
 
     study = tmp_path / "s.yaml"
     study.write_text("name: lockme\nnetworks: [cross4]\nruns: 2\nevaluation: {twins: false}\n")

@@ -12,14 +12,14 @@ from typing import Any
 
 import pytest
 
-from core.config import FrozenModel, apply_overrides, check_key, error_lines, parse_set
-from core.errors import ConfigError, DataError, SightlineError
-from cosim.config import SimulateConfig, load_simulate_config
-from models.config import MODEL_NAMES, TrainConfig, build_config
-from models.errors import DataTableError, TrainConfigError
-from sensors.errors import SensorsError
-from studies.cli import main
-from studies.schema import resolve_study_file, shipped_studies
+from sightline.core.config import FrozenModel, apply_overrides, check_key, error_lines, parse_set
+from sightline.core.errors import ConfigError, DataError, SightlineError
+from sightline.cosim.config import SimulateConfig, load_simulate_config
+from sightline.models.config import MODEL_NAMES, TrainConfig, build_config
+from sightline.models.errors import DataTableError, TrainConfigError
+from sightline.sensors.errors import SensorsError
+from sightline.studies.cli import main
+from sightline.studies.schema import resolve_study_file, shipped_studies
 
 REPO = Path(__file__).resolve().parents[1]
 HEAVY = ("torch", "libsumo", "traci", "ray", "matplotlib")
@@ -29,7 +29,7 @@ def _imported_by(argv: list[str]) -> set[str]:
     """Top-level packages among HEAVY that ``sightline ARGV`` imports, in a fresh interpreter."""
     code = (
         "import sys\n"
-        "from studies.cli import main\n"
+        "from sightline.studies.cli import main\n"
         f"rc = main({argv!r})\n"
         f"print(sorted({{m.split('.')[0] for m in sys.modules}} & set({HEAVY!r})))\n"
         "raise SystemExit(rc)\n"
@@ -76,12 +76,15 @@ def test_wheel_ships_studies_and_networks(tmp_path: Path) -> None:
     )
     (wheel,) = tmp_path.glob("*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
-    assert "studies/quickstart.yaml" in names and "sumo_nets/cross4/network.yaml" in names
+    assert "sightline/studies/quickstart.yaml" in names and "sightline/sumo_nets/cross4/network.yaml" in names
+    assert "sightline/py.typed" in names and "sightline/core/errors.py" in names
     assert not any(n.startswith("tests/") or "/.build/" in n for n in names)
+    tops = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
+    assert tops == {"sightline"}, tops
     site = tmp_path / "site"
     zipfile.ZipFile(wheel).extractall(site)
     proc = subprocess.run(
-        [sys.executable, "-m", "studies.cli", "study", "validate", "quickstart"],
+        [sys.executable, "-m", "sightline.studies.cli", "study", "validate", "quickstart"],
         cwd=tmp_path,
         env={"PYTHONPATH": str(site), "PATH": "/usr/bin:/bin"},
         capture_output=True,
@@ -92,7 +95,7 @@ def test_wheel_ships_studies_and_networks(tmp_path: Path) -> None:
     assert (
         str(site)
         in subprocess.run(
-            [sys.executable, "-c", "import studies; print(studies.__file__)"],
+            [sys.executable, "-c", "import sightline.studies as s; print(s.__file__)"],
             cwd=tmp_path,
             env={"PYTHONPATH": str(site)},
             capture_output=True,
@@ -103,7 +106,7 @@ def test_wheel_ships_studies_and_networks(tmp_path: Path) -> None:
 
 
 def test_model_names_match_the_registry() -> None:
-    from models.nets import REGISTRY
+    from sightline.models.nets import REGISTRY
 
     assert set(REGISTRY) == set(MODEL_NAMES)
 
@@ -160,7 +163,7 @@ def test_train_config_uses_the_same_parser() -> None:
 
 
 def test_free_form_sections_accept_nested_keys() -> None:
-    from studies.schema import CellConfig
+    from sightline.studies.schema import CellConfig
 
     check_key(CellConfig, ["model", "config", "train", "label_flip"])
     with pytest.raises(ConfigError, match="unknown key"):
@@ -179,7 +182,7 @@ def test_error_lines_name_every_field() -> None:
 
 
 def _build_after(folder: str, barrier: Any, results: Any) -> None:
-    from cosim.networks import build_network, resolve_network
+    from sightline.cosim.networks import build_network, resolve_network
 
     src = resolve_network(folder)
     barrier.wait()

@@ -11,13 +11,20 @@ import pandas as pd
 import pytest
 import torch
 
-from models.artifact import CV_FILES, FILES, load_model, save_model, save_model_folder, train_validated
-from models.config import build_config
-from models.errors import ArtifactError
-from models.scoring import score_frames
-from models.synthetic import synthetic_tables, write_synthetic_folder
-from models.training import train_model
-from studies.cli import main
+from sightline.models.artifact import (
+    CV_FILES,
+    FILES,
+    load_model,
+    save_model,
+    save_model_folder,
+    train_validated,
+)
+from sightline.models.config import build_config
+from sightline.models.errors import ArtifactError
+from sightline.models.scoring import score_frames
+from sightline.models.synthetic import synthetic_tables, write_synthetic_folder
+from sightline.models.training import train_model
+from sightline.studies.cli import main
 
 FAST = ["--set", "model.hidden=8", "--set", "train.epochs=2"]
 
@@ -91,7 +98,7 @@ def test_weights_not_matching_config(trained, tmp_path: Path) -> None:  # type: 
 
 
 def test_save_model_folder_replaces_only_model_folders(tmp_path: Path) -> None:
-    from models.tables import validate_tables
+    from sightline.models.tables import validate_tables
 
     runs, frames = synthetic_tables(12, seed=2, n_frames=20)
     cfg = build_config(sets=["model.name=gru", "model.hidden=4", "train.epochs=1"])

@@ -8,8 +8,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from models.evaluation import METRICS, fold_table, metric_bounds
-from models.metrics import (
+from sightline.models.evaluation import METRICS, fold_table, metric_bounds
+from sightline.models.metrics import (
     mean_ci,
     prefix_metrics,
     run_curves,
@@ -125,7 +125,7 @@ def test_mean_ci_stays_in_the_metric_range() -> None:
 
 
 def test_calibration_hand_computed() -> None:
-    from models.metrics import brier_score, expected_calibration_error, reliability_bins
+    from sightline.models.metrics import brier_score, expected_calibration_error, reliability_bins
 
     assert brier_score(np.array([0, 1]), np.array([0.2, 0.6])) == pytest.approx((0.04 + 0.16) / 2)
     p = np.full(10, 0.75)
@@ -155,7 +155,7 @@ def _hand_curves() -> tuple[pd.DataFrame, pd.DataFrame]:
 
 
 def test_anticipation_metrics_hand_computed() -> None:
-    from models.metrics import (
+    from sightline.models.metrics import (
         anticipation_metrics,
         run_scores,
         threshold_for_false_alarm,
@@ -183,7 +183,7 @@ def test_anticipation_metrics_hand_computed() -> None:
 
 
 def test_anticipation_metrics_without_runs_are_nan() -> None:
-    from models.metrics import anticipation_metrics
+    from sightline.models.metrics import anticipation_metrics
 
     curves, runs = _hand_curves()
     m = anticipation_metrics(curves.iloc[:0], runs, 0.1, threshold=0.4)
@@ -196,7 +196,7 @@ def test_run_level_and_the_curve_equal_a_brute_force_scan_at_every_threshold() -
     frame-by-frame scan gives, threshold by threshold, on random curves with NaN scores, collisions
     without a collision frame, collision frames before or after the curve ends, scores equal to a
     threshold, and runs that never cross."""
-    from models.metrics import TTA_FA_THRESHOLDS, run_level, tta_false_alarm_curve
+    from sightline.models.metrics import TTA_FA_THRESHOLDS, run_level, tta_false_alarm_curve
 
     rng = np.random.default_rng(3)
     rows, runs = [], []

@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 import torch
 
-from models.config import build_config
-from models.dataset import Batch, Normalizer, build_tracks, make_batch
-from models.nets import REGISTRY, build_net
-from models.scoring import score_tracks
-from models.streaming import StreamingScorer
-from models.synthetic import synthetic_tables
-from models.tables import validate_tables
-from models.training import TrainedModel, prefix_loss, seeded
+from sightline.models.config import build_config
+from sightline.models.dataset import Batch, Normalizer, build_tracks, make_batch
+from sightline.models.nets import REGISTRY, build_net
+from sightline.models.scoring import score_tracks
+from sightline.models.streaming import StreamingScorer
+from sightline.models.synthetic import synthetic_tables
+from sightline.models.tables import validate_tables
+from sightline.models.training import TrainedModel, prefix_loss, seeded
 
 NETS = ("lstm", "gru", "tcn")
 SMALL = ["data.angles=raw", "model.hidden=8", "model.channels=8", "model.levels=2", "model.layers=2"]
@@ -27,7 +27,7 @@ def _net(name: str, seed: int = 0, extra: list[str] | None = None) -> tuple[torc
 
 @pytest.mark.parametrize("name", [*NETS, "ttc"])
 def test_output_at_t_ignores_the_future(name: str) -> None:
-    from models.dataset import n_channels
+    from sightline.models.dataset import n_channels
 
     net, cfg = _net(name)
     c = n_channels(cfg.data)  # type: ignore[attr-defined]
@@ -44,7 +44,7 @@ def test_output_at_t_ignores_the_future(name: str) -> None:
 
 
 def test_registry_lists_valid_names() -> None:
-    from models.errors import TrainConfigError
+    from sightline.models.errors import TrainConfigError
 
     assert set(NETS) | {"ttc"} <= set(REGISTRY)
     with pytest.raises(TrainConfigError, match="valid: gru, lstm, tcn, ttc"):
@@ -113,7 +113,7 @@ def test_per_step_training_equals_prefix_training(name: str, tau: float | None) 
     grads = torch.autograd.grad(loss, list(net.parameters()))
     total = torch.zeros(())
     weight = torch.zeros(())
-    from models.training import step_weights
+    from sightline.models.training import step_weights
 
     w_all = step_weights(batch, tau)
     for b in range(batch.x.shape[0]):
@@ -198,7 +198,7 @@ def test_streaming_fast_path_matches_gathered_path(name: str, extra: list[str]) 
     """All-live steps (in-place stepper), subsets (gather / scatter), resets and growth, vs a scorer
     whose capacity keeps it on the gathered path (itself checked against the full sequence above)."""
     net, cfg = _net(name, extra=extra)
-    from models.dataset import n_channels
+    from sightline.models.dataset import n_channels
 
     c = n_channels(cfg.data)  # type: ignore[attr-defined]
     rng = np.random.default_rng(4)
@@ -226,7 +226,7 @@ def test_streaming_fast_path_matches_gathered_path(name: str, extra: list[str]) 
 
 @pytest.mark.parametrize("name", NETS)
 def test_bench_scoring_runs_and_agrees(name: str) -> None:
-    from models.bench import bench_scoring
+    from sightline.models.bench import bench_scoring
 
     r = bench_scoring(name, n_tracks=8, n_frames=12, prefix_tracks=4, repeats=1)
     assert r["max_abs_diff"] < 1e-5
@@ -250,7 +250,7 @@ L_M, W_M = 0.425, 0.192
 def test_box_time_to_collision_analytic(
     px: float, py: float, ux: float, uy: float, heading: float, expected: float
 ) -> None:
-    from models.nets import box_time_to_collision
+    from sightline.models.nets import box_time_to_collision
 
     t = box_time_to_collision(
         *(torch.tensor([v], dtype=torch.float64) for v in (px, py, ux, uy, heading)), L_M, W_M
@@ -262,7 +262,7 @@ def test_ttc_baseline_reads_the_perceived_crossing() -> None:
     """From eq. (11) features and the ego's speed: ego at 1 m/s along +x, target 2 m ahead and 2 m to
     the left driving across at 1 m/s; both would reach the crossing point in 2 s, so the boxes touch
     (L + W) / 2 m of relative travel earlier, along the diagonal."""
-    from models.dataset import Normalizer, n_channels, raw_channels
+    from sightline.models.dataset import Normalizer, n_channels, raw_channels
 
     net, cfg = _net("ttc", extra=["data.angles=sincos"])
     data_cfg = cfg.data  # type: ignore[attr-defined]
@@ -286,8 +286,8 @@ def test_ttc_baseline_uses_the_v2v_intent_ttc_where_a_message_gave_it() -> None:
     """With ``data.v2v_ttc`` the baseline's TTC is the message's TTC along both routes (1.5 s), the
     cap where the message predicts no collision, and the perceived box TTC (the crossing of the test
     above) on a frame without a message."""
-    from models.dataset import Normalizer, n_channels, raw_channels
-    from models.nets import TTC_CAP_S
+    from sightline.models.dataset import Normalizer, n_channels, raw_channels
+    from sightline.models.nets import TTC_CAP_S
 
     net, cfg = _net("ttc", extra=["data.angles=sincos", "data.v2v_ttc=true"])
     data_cfg = cfg.data  # type: ignore[attr-defined]
@@ -314,7 +314,7 @@ def test_ttc_baseline_uses_the_v2v_intent_ttc_where_a_message_gave_it() -> None:
 
 
 def test_ttc_needs_the_ego_speed() -> None:
-    from models.errors import TrainConfigError
+    from sightline.models.errors import TrainConfigError
 
     with pytest.raises(TrainConfigError, match=r"data\.ego_speed"):
         build_config(sets=["model.name=ttc", "data.ego_speed=false"])
@@ -327,8 +327,8 @@ def test_v2v_intent_channels_invert_the_ttc_and_mark_the_messages() -> None:
     before the ego's speed, which stays the last channel (the ``ttc`` baseline reads it there)."""
     import pandas as pd
 
-    from models.dataset import INV_TTC_CAP_HZ, channel_names, frame_inputs, raw_channels
-    from models.errors import DataTableError
+    from sightline.models.dataset import INV_TTC_CAP_HZ, channel_names, frame_inputs, raw_channels
+    from sightline.models.errors import DataTableError
 
     cfg = build_config(sets=["data.v2v_ttc=true", "data.ego_speed=true", "data.angles=raw"]).data
     assert channel_names(cfg)[-3:] == ["v2v_inv_ttc_hz", "v2v_ttc_known", "ego_speed_mps"]
@@ -352,7 +352,7 @@ def test_seeded_is_deterministic_without_loading_inductor() -> None:
 
     code = (
         "import sys, torch\n"
-        "from models.training import seeded\n"
+        "from sightline.models.training import seeded\n"
         "with seeded(0):\n"
         "    assert torch.are_deterministic_algorithms_enabled()\n"
         "assert not torch.are_deterministic_algorithms_enabled()\n"

@@ -13,8 +13,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from cosim.networks import NETS_ROOT
-from studies.cli import main
+from sightline.cosim.networks import NETS_ROOT
+from sightline.studies.cli import main
 
 pytestmark = pytest.mark.sumo
 

@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from core.outputs import OutputError, check_name, contained
-from studies.cli import main
-from studies.sweep import network_key
+from sightline.core.outputs import OutputError, check_name, contained
+from sightline.studies.cli import main
+from sightline.studies.sweep import network_key
 
 
 def _one_error_line(capsys: pytest.CaptureFixture[str]) -> str:
@@ -118,9 +118,9 @@ def test_outputs_get_the_users_umask(tmp_path: Path) -> None:
 
     import pandas as pd
 
-    from core import outputs
-    from core.tables import atomic_write_bytes
-    from cosim.storage import write_parquet
+    from sightline.core import outputs
+    from sightline.core.tables import atomic_write_bytes
+    from sightline.cosim.storage import write_parquet
 
     old = os.umask(0o022)
     outputs._umask.cache_clear()

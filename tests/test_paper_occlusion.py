@@ -19,13 +19,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from core.config import with_values
-from cosim.config import SimulateConfig
-from cosim.networks import load_network, resolve_network
-from cosim.runner import simulate, sumo_step_s
-from sensors.geometry import Footprints
-from studies.schema import load_study, shipped_studies
-from studies.sweep import base_config
+from sightline.core.config import with_values
+from sightline.cosim.config import SimulateConfig
+from sightline.cosim.networks import load_network, resolve_network
+from sightline.cosim.runner import simulate, sumo_step_s
+from sightline.sensors.geometry import Footprints
+from sightline.studies.schema import load_study, shipped_studies
+from sightline.studies.sweep import base_config
 
 pytestmark = pytest.mark.sumo
 

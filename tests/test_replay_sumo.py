@@ -16,9 +16,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from cosim import traci_replay
-from cosim.session import body_centre
-from studies.cli import main
+from sightline.cosim import traci_replay
+from sightline.cosim.session import body_centre
+from sightline.studies.cli import main
 
 pytestmark = pytest.mark.sumo
 

@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from sensors.camera import Camera, eq2_distance, eq3_bearing, project_box
-from sensors.config import CameraConfig, LidarConfig, SensorsConfig, V2VConfig
-from sensors.geometry import Footprints, box_corners
-from sensors.pipeline import SensorPipeline
-from sensors.snapshot import Snapshot
+from sightline.sensors.camera import Camera, eq2_distance, eq3_bearing, project_box
+from sightline.sensors.config import CameraConfig, LidarConfig, SensorsConfig, V2VConfig
+from sightline.sensors.geometry import Footprints, box_corners
+from sightline.sensors.pipeline import SensorPipeline
+from sightline.sensors.snapshot import Snapshot
 from tests.oracles import box_points_3d
 
 L, W, H = 0.425, 0.192, 0.182

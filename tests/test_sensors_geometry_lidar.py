@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from sensors.boxfit import fit_box
-from sensors.config import LidarConfig
-from sensors.geometry import box_corners, cast_scan_rays, range_bearing, world_to_ego
-from sensors.lidar import (
+from sightline.sensors.boxfit import fit_box
+from sightline.sensors.config import LidarConfig
+from sightline.sensors.geometry import box_corners, cast_scan_rays, range_bearing, world_to_ego
+from sightline.sensors.lidar import (
     OWNER_NONE,
     cast_scan,
     cast_segmented,
@@ -155,7 +155,7 @@ def test_segmentation_break_test_equals_hypot_including_near_ties() -> None:
     last bit) and for axis-aligned steps."""
     from numba import njit
 
-    from sensors import kernels
+    from sightline.sensors import kernels
 
     hypot = njit(lambda dx, dy: math.hypot(dx, dy))
     rng = np.random.default_rng(8)

@@ -9,12 +9,12 @@ import cv2
 import numpy as np
 import pytest
 
-from sensors.config import CameraConfig, SensorsConfig
-from sensors.errors import RenderError
-from sensors.geometry import Footprints
-from sensors.pipeline import scan_world
-from sensors.render import LinkState, View, draw_frame, write_frames
-from sensors.snapshot import Snapshot
+from sightline.sensors.config import CameraConfig, SensorsConfig
+from sightline.sensors.errors import RenderError
+from sightline.sensors.geometry import Footprints
+from sightline.sensors.pipeline import scan_world
+from sightline.sensors.render import LinkState, View, draw_frame, write_frames
+from sightline.sensors.snapshot import Snapshot
 
 
 def _frame() -> np.ndarray:

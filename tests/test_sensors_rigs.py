@@ -16,12 +16,12 @@ import cv2
 import numpy as np
 import pytest
 
-from core.tables import CAM_STATUSES, LIDAR_STATUSES, PIPELINE_ROW_KEYS
-from sensors.camera import Camera, CameraRig, bbox_features, project_box, project_points
-from sensors.config import RIGS, CameraConfig, SensorsConfig, V2VConfig, camera_preset, rig_cameras
-from sensors.geometry import Footprints, box_corners, mount_pose_world
-from sensors.pipeline import SensorPipeline
-from sensors.snapshot import Snapshot
+from sightline.core.tables import CAM_STATUSES, LIDAR_STATUSES, PIPELINE_ROW_KEYS
+from sightline.sensors.camera import Camera, CameraRig, bbox_features, project_box, project_points
+from sightline.sensors.config import RIGS, CameraConfig, SensorsConfig, V2VConfig, camera_preset, rig_cameras
+from sightline.sensors.geometry import Footprints, box_corners, mount_pose_world
+from sightline.sensors.pipeline import SensorPipeline
+from sightline.sensors.snapshot import Snapshot
 from tests.oracles import box_edges, box_points_3d
 
 L, W, H = 0.425, 0.192, 0.182
@@ -103,7 +103,7 @@ def test_eqs_2_3_on_the_undistorted_box(preset: str, range_m: float, bearing_deg
 @pytest.mark.parametrize("distortion", [(0.0, 0.0, 0.0, 0.0), (0.02, -0.01, 0.003, -0.001)])
 def test_fisheye_box_kernel_is_opencvs_projection(distortion: tuple[float, ...]) -> None:
     """The compiled fisheye bounding box equals the box of ``cv2.fisheye.projectPoints``'s pixels."""
-    from sensors import kernels
+    from sightline.sensors import kernels
 
     cfg = camera_preset("qcar_csi_front", distortion=distortion)
     pts = np.random.default_rng(3).uniform((-2.0, -0.5, 0.05), (2.0, 0.5, 3.0), (40, 3))
@@ -116,7 +116,7 @@ def test_fisheye_box_kernel_is_opencvs_projection(distortion: tuple[float, ...])
 def test_fisheye_undistortion_is_opencvs(distortion: tuple[float, ...]) -> None:
     """The compiled undistortion equals ``cv2.fisheye.undistortPoints(..., P=K)`` and inverts the
     projection (points up to 75 deg off axis)."""
-    from sensors.camera import undistort_pixels
+    from sightline.sensors.camera import undistort_pixels
 
     cfg = camera_preset("qcar_csi_front", distortion=distortion)
     ang = np.random.default_rng(4).uniform(-1.3, 1.3, (30, 2))
@@ -321,8 +321,8 @@ def test_noise_off_features_equal_ground_truth_for_every_rig(rig: str) -> None:
 def test_lidar_status_two_car_shortcut_equals_full_occluders() -> None:
     """In a two-car frame the pipeline hands the LiDAR status the building edges alone; with the full
     occluder list (buildings, then the target's outline, which is skipped) the status is the same."""
-    from sensors.lidar import OWNER_BUILDING, target_status
-    from sensors.pipeline import world_edges
+    from sightline.sensors.lidar import OWNER_BUILDING, target_status
+    from sightline.sensors.pipeline import world_edges
 
     lid = SensorsConfig().lidar
     rng = np.random.default_rng(5)
@@ -357,7 +357,7 @@ def test_camera_view_equals_visible_counts_then_project_box(rig: str, index: int
     """``Camera.view`` (one compiled call for a fisheye) against the two documented functions, bit for
     bit, on random targets around the ego (behind it, beside it, partly behind the camera, beyond
     range) with random walls and a building/vehicle edge split."""
-    from sensors.camera import visible_counts
+    from sightline.sensors.camera import visible_counts
 
     cfg = rig_cameras(rig)[index]
     if distorted:
@@ -385,8 +385,8 @@ def test_camera_view_equals_visible_counts_then_project_box(rig: str, index: int
 def test_fisheye_column_is_undistort_pixels_bit_for_bit(distortion: tuple[float, ...]) -> None:
     """The three pixels ``bbox_features`` undistorts, in one compiled call, against
     ``undistort_pixels`` of the same pixels."""
-    from sensors import kernels
-    from sensors.camera import undistort_pixels
+    from sightline.sensors import kernels
+    from sightline.sensors.camera import undistort_pixels
 
     cfg = camera_preset("qcar_csi_front", distortion=distortion)
     for u, v1, v2 in np.random.default_rng(5).uniform((0, 0, 0), (cfg.width_px, cfg.height_px, 50), (50, 3)):

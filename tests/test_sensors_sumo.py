@@ -25,9 +25,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.config import load_simulate_config
-from cosim.networks import load_network, resolve_network
-from cosim.runner import simulate
+from sightline.cosim.config import load_simulate_config
+from sightline.cosim.networks import load_network, resolve_network
+from sightline.cosim.runner import simulate
 
 pytestmark = pytest.mark.sumo
 

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from sensors.config import ChannelConfig, PathLossConfig, SensorsConfig, V2VConfig
-from sensors.errors import UnknownNameError
-from sensors.geometry import Footprints
-from sensors.pipeline import ROW_KEYS, SensorPipeline
-from sensors.snapshot import Snapshot
-from sensors.v2v import (
+from sightline.sensors.config import ChannelConfig, PathLossConfig, SensorsConfig, V2VConfig
+from sightline.sensors.errors import UnknownNameError
+from sightline.sensors.geometry import Footprints
+from sightline.sensors.pipeline import ROW_KEYS, SensorPipeline
+from sightline.sensors.snapshot import Snapshot
+from sightline.sensors.v2v import (
     DELIVERY_CURVES,
     EXTRAPOLATIONS,
     Channel,

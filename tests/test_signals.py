@@ -41,7 +41,7 @@ def _alive(pid: int) -> bool:
 
 
 def _start(out: Path) -> tuple[subprocess.Popen[bytes], set[int]]:
-    cmd = [sys.executable, "-m", "studies.cli", "simulate", "-n", "cross4", "--runs", "2000"]
+    cmd = [sys.executable, "-m", "sightline.studies.cli", "simulate", "-n", "cross4", "--runs", "2000"]
     cmd += ["--workers", "2", "--no-sensors", "--out", str(out)]
     # the pool's scratch folder (its workers' SUMO state files) goes here, where the tests can see it
     env = {**os.environ, "TMPDIR": str(out.parent)}

@@ -15,7 +15,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from studies.cli import main
+from sightline.studies.cli import main
 
 pytestmark = pytest.mark.sumo
 
@@ -164,7 +164,7 @@ def test_kill9_then_resume(local_run: Path, tmp_path: Path) -> None:
     cmd = [
         sys.executable,
         "-m",
-        "studies.cli",
+        "sightline.studies.cli",
         "study",
         "run",
         str(study),
@@ -230,10 +230,10 @@ def test_a_refused_folder_starts_no_worker(
     local_run: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """Regression: the output folder was checked after the workers had been started."""
-    import studies.runner
+    from sightline.studies import runner
 
     started: list[str] = []
-    monkeypatch.setattr(studies.runner, "make_executor", lambda *a: started.append("pool"))
+    monkeypatch.setattr(runner, "make_executor", lambda *a: started.append("pool"))
     study = local_run.parent / "tiny.yaml"
     assert main(["study", "run", str(study), "--out", str(local_run), "--no-progress"]) == 2
     assert "already holds a study" in capsys.readouterr().err
@@ -353,7 +353,7 @@ def test_table_i_names_the_training_set_of_each_protocol(tmp_path: Path) -> None
 def test_manifest_and_report_say_where_the_time_went(local_run: Path) -> None:
     import json
 
-    from studies.phases import PHASES
+    from sightline.studies.phases import PHASES
 
     # local_run may have been resumed by other tests: its last session has at least these phases
     phases = json.loads((local_run / "manifest.json").read_text())["phases_last_session"]
@@ -365,7 +365,7 @@ def test_manifest_and_report_say_where_the_time_went(local_run: Path) -> None:
 def test_phase_clock_times_nested_phases_exclusively() -> None:
     import time
 
-    from studies.phases import PhaseClock
+    from sightline.studies.phases import PhaseClock
 
     clock = PhaseClock()
     with clock.phase("evaluate"):
@@ -426,7 +426,7 @@ def test_phase_clock_shares_a_batch_among_the_phases_its_tasks_timed() -> None:
     import os
     import time
 
-    from studies.phases import PhaseClock
+    from sightline.studies.phases import PhaseClock
 
     clock = PhaseClock()
     elsewhere = {"evaluate": [1.0, 1.0], "score": [3.0, 2.5]}
@@ -448,9 +448,9 @@ def test_phase_clock_shares_a_batch_among_the_phases_its_tasks_timed() -> None:
 def test_local_workers_start_with_the_pairs_the_parent_derived() -> None:
     """``check_cell_networks`` derives each network's path pairs in the parent; the local workers take
     them as they start (the pool's initializer), so none derives them again."""
-    from cosim.networks import load_network, resolve_network
-    from cosim.runner import derived_pairs, network_pairs
-    from studies.executors import LocalExecutor
+    from sightline.cosim.networks import load_network, resolve_network
+    from sightline.cosim.runner import derived_pairs, network_pairs
+    from sightline.studies.executors import LocalExecutor
 
     network_pairs(load_network(resolve_network("tjunction")), 0.192)
     pairs = derived_pairs()
@@ -471,8 +471,8 @@ def test_local_workers_leave_no_sumo_state_file_behind(
     """A local worker leaves through ``os._exit`` (skipping the interpreter's teardown), and a killed
     one cannot clean up at all: the workers keep their SUMO state files in the pool's scratch folder,
     which is gone once the pool is closed."""
-    from studies.executors import LocalExecutor, SimTask
-    from studies.schema import CellConfig
+    from sightline.studies.executors import LocalExecutor, SimTask
+    from sightline.studies.schema import CellConfig
 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # where the pool makes its scratch folder
     pool = LocalExecutor(2)
@@ -493,7 +493,7 @@ def test_figures_drawn_on_the_pool_equal_those_drawn_here(local_run: Path, tmp_p
     this process, every figure and report.md (up to its phase table) are the same bytes."""
     import shutil
 
-    from studies.report import draw_figure, write_report
+    from sightline.studies.report import draw_figure, write_report
 
     copy = tmp_path / "copy"
     shutil.copytree(local_run, copy)
@@ -518,5 +518,5 @@ def test_the_quick_exit_is_for_pool_workers_only() -> None:
     import subprocess
     import sys
 
-    code = "import pickle, sys, studies.executors as e; e._warm(pickle.dumps({})); sys.exit(3)"
+    code = "import pickle, sys, sightline.studies.executors as e; e._warm(pickle.dumps({})); sys.exit(3)"
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 3

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from studies.cli import main
+from sightline.studies.cli import main
 
 BASE = """\
 name: t
@@ -128,10 +128,10 @@ def test_shipped_studies_validate(path: Path, capsys: pytest.CaptureFixture[str]
 
 
 def test_sweep_expansion_grid_times_zip() -> None:
-    from studies.schema import Study
-    from studies.sweep import expand_cells
+    from sightline.studies.schema import StudySpec
+    from sightline.studies.sweep import expand_cells
 
-    study = Study.model_validate(
+    study = StudySpec.model_validate(
         {
             "name": "s",
             "networks": ["cross4", "tjunction"],
@@ -153,12 +153,12 @@ def test_sweep_expansion_grid_times_zip() -> None:
 
 def test_train_set_changes_the_training_runs_only() -> None:
     """``model.train_set`` keys apply to the training dataset's config; the cells keep theirs."""
-    from studies.runner import plan_datasets
-    from studies.schema import Study
-    from studies.sweep import expand_cells
+    from sightline.studies.runner import plan_datasets
+    from sightline.studies.schema import StudySpec
+    from sightline.studies.sweep import expand_cells
 
     for retrain in ("per_network", "per_cell"):
-        study = Study.model_validate(
+        study = StudySpec.model_validate(
             {
                 "name": "s",
                 "networks": ["cross4"],
@@ -176,8 +176,8 @@ def test_train_set_changes_the_training_runs_only() -> None:
 
 
 def test_unknown_executor_lists_valid() -> None:
-    from cosim.errors import ConfigError
-    from studies.executors import make_executor
+    from sightline.cosim.errors import ConfigError
+    from sightline.studies.executors import make_executor
 
     with pytest.raises(ConfigError, match="valid: local, ray"):
         make_executor("slurm", 1, None, 0)
@@ -186,9 +186,9 @@ def test_unknown_executor_lists_valid() -> None:
 def test_perception_registry_is_what_the_schema_names() -> None:
     from typing import get_args
 
-    from core.errors import ConfigError
-    from studies.perception import PERCEPTIONS, perception
-    from studies.schema import CellConfig
+    from sightline.core.errors import ConfigError
+    from sightline.studies.perception import PERCEPTIONS, perception
+    from sightline.studies.schema import CellConfig
 
     assert set(get_args(CellConfig.model_fields["perception"].annotation)) == {"auto", *PERCEPTIONS}
     assert perception("los") is PERCEPTIONS["los"] and perception("auto") in PERCEPTIONS.values()
@@ -200,8 +200,8 @@ def test_perception_registry_is_what_the_schema_names() -> None:
 def test_generated_buildings_match_shipped_cross4() -> None:
     import numpy as np
 
-    from cosim.buildings import corner_buildings
-    from cosim.networks import load_network, resolve_network
+    from sightline.cosim.buildings import corner_buildings
+    from sightline.cosim.networks import load_network, resolve_network
 
     net = load_network(resolve_network("cross4"))
     gen = corner_buildings(net, setback_m=0.75, size_m=4.0)
@@ -219,11 +219,11 @@ def test_generated_buildings_match_shipped_cross4() -> None:
 def test_sensor_rate_sweep_cells_carry_their_frame_period() -> None:
     """A study sweeping ``sim.sensor_rate_hz`` writes each cell's own frame period into its data
     folders' ``meta.json`` (what every time-based metric of the cell then counts frames in)."""
-    from studies.runner import dataset_meta, plan_datasets
-    from studies.schema import Study
-    from studies.sweep import expand_cells
+    from sightline.studies.runner import dataset_meta, plan_datasets
+    from sightline.studies.schema import StudySpec
+    from sightline.studies.sweep import expand_cells
 
-    study = Study.model_validate(
+    study = StudySpec.model_validate(
         {
             "name": "rates",
             "networks": ["cross4"],

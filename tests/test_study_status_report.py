@@ -11,13 +11,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from core.tables import CAM_STATUSES, LIDAR_STATUSES
-from sensors.geometry import Footprints
-from studies import report
-from studies.evaluate import pre_impact_frames, status_shares
-from studies.perception import perceive_los
-from studies.runner import summary_frame
-from studies.schema import CellConfig
+from sightline.core.tables import CAM_STATUSES, LIDAR_STATUSES
+from sightline.sensors.geometry import Footprints
+from sightline.studies import report
+from sightline.studies.evaluate import pre_impact_frames, status_shares
+from sightline.studies.perception import perceive_los
+from sightline.studies.runner import summary_frame
+from sightline.studies.schema import CellConfig
 
 # ---------------------------------------------------------------- status shares
 

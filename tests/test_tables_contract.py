@@ -10,8 +10,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from core.errors import DataError
-from core.tables import (
+from sightline.core.errors import DataError
+from sightline.core.tables import (
     FRAME_LAYOUTS,
     GT_FRAME_COLUMNS,
     RUN_COLUMNS,
@@ -21,13 +21,13 @@ from core.tables import (
     open_data_folder,
     read_meta,
 )
-from models.config import TrainConfig
-from models.dataset import build_tracks
-from models.errors import DataTableError
-from models.synthetic import synthetic_tables, write_synthetic_folder
-from models.tables import load_data_folder, validate_tables
-from studies.cli import main
-from studies.evaluate import run_table
+from sightline.models.config import TrainConfig
+from sightline.models.dataset import build_tracks
+from sightline.models.errors import DataTableError
+from sightline.models.synthetic import synthetic_tables, write_synthetic_folder
+from sightline.models.tables import load_data_folder, validate_tables
+from sightline.studies.cli import main
+from sightline.studies.evaluate import run_table
 
 LEAD_FRAMES = 3
 """The fake scorer below warns this many frames before the collision frame."""
@@ -136,10 +136,10 @@ def test_simulate_writes_the_contract(tmp_path: Path) -> None:
         assert isinstance(meta, DataMeta) and meta.sensing is sensing and meta.runs == 2
         assert meta.frame_dt_s == pytest.approx(0.135) and infer_frame_dt_s(frames) == pytest.approx(0.135)
         if not sensing:  # the los perception's layout on the same ground-truth rows
-            from cosim.storage import frames_frame
-            from sensors.geometry import Footprints
-            from studies.perception import perceive_los
-            from studies.schema import CellConfig
+            from sightline.cosim.storage import frames_frame
+            from sightline.sensors.geometry import Footprints
+            from sightline.studies.perception import perceive_los
+            from sightline.studies.schema import CellConfig
 
             rows = frames[frames["run_id"] == 0].to_dict("records")
             los = perceive_los(rows, CellConfig(), Footprints(), np.random.default_rng(0))

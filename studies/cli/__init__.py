@@ -15,9 +15,9 @@ import click
 import typer
 from pydantic import ValidationError
 
-from core.config import format_validation_error
-from core.errors import SightlineError
-from studies.cli import nets, render, sim, study, train
+from sightline.core.config import format_validation_error
+from sightline.core.errors import SightlineError
+from sightline.studies.cli import nets, render, sim, study, train
 
 app = typer.Typer(
     name="sightline",

@@ -1,5 +1,5 @@
 """``python -m studies.cli``: the ``sightline`` command."""
 
-from studies.cli import main
+from sightline.studies.cli import main
 
 raise SystemExit(main())

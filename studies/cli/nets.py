@@ -10,7 +10,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from cosim.networks import NETS_ROOT, available_networks, build_network, resolve_network
+from sightline.cosim.networks import NETS_ROOT, available_networks, build_network, resolve_network
 
 nets = typer.Typer(
     help="Road networks (sumo_nets/ folders or any folder with the same files).", no_args_is_help=True
@@ -21,7 +21,7 @@ nets = typer.Typer(
 def list_networks() -> None:
     """List the networks shipped in sumo_nets/ with their descriptions."""
     table = Table("name", "scale", "buildings", "description")
-    from cosim.networks import load_footprints
+    from sightline.cosim.networks import load_footprints
 
     for name in available_networks():
         src = resolve_network(name)
@@ -67,7 +67,7 @@ def import_osm_cmd(
 ) -> None:
     """Build a network folder (plain sources, buildings, network.yaml) from OpenStreetMap data with
     netconvert and polyconvert, scaled to QCar size; it simulates and sweeps like a shipped one."""
-    from cosim.osm_import import import_osm, parse_bbox
+    from sightline.cosim.osm_import import import_osm, parse_bbox
 
     box = parse_bbox(bbox) if bbox is not None else None
     result = import_osm(

@@ -17,8 +17,8 @@ def render_cmd(
     force: Annotated[bool, typer.Option("--force", help="Replace an existing --out file.")] = False,
 ) -> None:
     """Bird's-eye view of a run: roads, buildings, vehicles, camera FOV, LiDAR hits, V2V link and mode."""
-    from core.outputs import check_output_file
-    from cosim.replay import render_run
+    from sightline.core.outputs import check_output_file
+    from sightline.cosim.replay import render_run
 
     check_output_file(out, force)
     path = render_run(data, run_id, out, ego)

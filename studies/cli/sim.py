@@ -31,7 +31,7 @@ def simulate_cmd(
     force: Annotated[bool, typer.Option("--force", help="Replace the files of an existing --out.")] = False,
 ) -> None:
     """Simulate stochastic two-vehicle encounters in SUMO and write runs.parquet and frames.parquet."""
-    from cosim.simulate_job import run_simulate_job
+    from sightline.cosim.simulate_job import run_simulate_job
 
     run_simulate_job(network, out, runs, seed, workers, config, set_ or [], sensors, force)
 
@@ -45,7 +45,7 @@ def export_sumo_cmd(
     """Write the run as a SUMO scenario that `sightline replay` (or the folder's replay.py) drives in
     sumo or sumo-gui exactly as it ran: network, buildings, .sumocfg, routes, gui settings, the
     recorded frames as FCD and the per-step speed commands."""
-    from cosim.export import export_run
+    from sightline.cosim.export import export_run
 
     cfg = export_run(data, run_id, out, force)
     folder = cfg.parent
@@ -66,9 +66,9 @@ def replay_cmd(
     """Replay an exported run in SUMO's own binary through TraCI, with the recorded speed commands,
     vehicle type, speed mode and lane-change mode; prints SUMO's collision and the largest distance to
     the recorded frames."""
-    from core.outputs import check_output_dir
-    from cosim import traci_replay
-    from cosim.errors import DataError
+    from sightline.core.outputs import check_output_dir
+    from sightline.cosim import traci_replay
+    from sightline.cosim.errors import DataError
 
     try:
         traci_replay.load_replay(folder)
@@ -87,9 +87,9 @@ def replay_cmd(
 def _bench(
     network: str, runs: int, seed: int, sensing: bool, json_file: Path | None, sets: list[str], repeat: int
 ) -> None:
-    from cosim.bench import bench_simulate
-    from cosim.config import load_simulate_config
-    from cosim.networks import resolve_network
+    from sightline.cosim.bench import bench_simulate
+    from sightline.cosim.config import load_simulate_config
+    from sightline.cosim.networks import resolve_network
 
     cfg = load_simulate_config(None, sets)
     result = bench_simulate(resolve_network(network), cfg, runs, seed, sensing, repeat)

@@ -22,7 +22,7 @@ StudyArg = Annotated[
 @study_app.command("list")
 def list_cmd() -> None:
     """The studies shipped with Sightline (run one by name: `sightline study run quickstart`)."""
-    from studies.schema import read_study_yaml, shipped_studies
+    from sightline.studies.schema import read_study_yaml, shipped_studies
 
     for name, path in shipped_studies().items():
         data = read_study_yaml(path)
@@ -33,8 +33,8 @@ def list_cmd() -> None:
 @study_app.command("validate")
 def validate_cmd(file: StudyArg) -> None:
     """Check a study file; prints every problem as `path.to.field: expected ..., got X` and exits 2."""
-    from studies.schema import read_study_yaml, study_problems
-    from studies.sweep import expand_cells
+    from sightline.studies.schema import read_study_yaml, study_problems
+    from sightline.studies.sweep import expand_cells
 
     study, problems = study_problems(read_study_yaml(file))
     if study is None:
@@ -70,10 +70,11 @@ def run_cmd(
     """Run a study: simulate every cell, train, stream-score, evaluate, write summary.csv and the report."""
     import time
 
-    from studies.runner import run_study
+    from sightline.studies.api import Study
+    from sightline.studies.runner import run_study
 
     t0 = time.perf_counter()
-    root = run_study(file, out, executor, workers, address, resume, show_progress=progress)
+    root = run_study(Study.load(file), out, executor, workers, address, resume, show_progress=progress)
     typer.echo(f"summary: {root / 'summary.csv'}")
     typer.echo(f"study finished in {time.perf_counter() - t0:.1f} s")
     typer.echo(f"report: {root / 'report.html'}")
@@ -81,7 +82,7 @@ def run_cmd(
 
 def report_cmd(folder: Annotated[Path, typer.Argument(help="Study folder written by `study run`.")]) -> None:
     """Write report.md and a self-contained report.html (figures in figures/) for a study folder."""
-    from studies.report import write_report
+    from sightline.studies.report import write_report
 
     typer.echo(f"report: {write_report(folder)}")
 
@@ -116,8 +117,8 @@ def bench_study_cmd(
     (the last line), then one cell simulated + stream-scored with 1 and 2 workers."""
     import os
 
-    from studies.bench import bench_cell, bench_study_phases
-    from studies.phases import PHASES
+    from sightline.studies.bench import bench_cell, bench_study_phases
+    from sightline.studies.phases import PHASES
 
     if not cell_only:
         n = workers or max(2, os.cpu_count() or 2)

@@ -13,7 +13,7 @@ from typing import Annotated, Any
 
 import typer
 
-from core.outputs import check_output_dir, check_output_file
+from sightline.core.outputs import check_output_dir, check_output_file
 
 
 def _fmt(value: Any) -> str:
@@ -61,9 +61,9 @@ def train(
     """Cross-validate a model (prints the fold table like the paper's Table I), then train it on all
     data and save the model folder (with the k-fold files: cv_table.csv, cv_folds.csv, cv_per_run.csv,
     cv.json, cv_reliability.csv, cv_tta_fa.csv)."""
-    from models.artifact import save_model_folder, train_validated
-    from models.config import build_config
-    from models.tables import load_data_folder, sumo_version
+    from sightline.models.artifact import save_model_folder, train_validated
+    from sightline.models.config import build_config
+    from sightline.models.tables import load_data_folder, sumo_version
 
     check_output_dir(out, force)
     base: dict[str, Any] = {"model": {"name": model}, "eval": {"folds": folds}}
@@ -100,15 +100,15 @@ def evaluate(
 
     if json_out is not None:
         check_output_file(json_out, force, "--json")
-    from models.artifact import load_model
-    from models.evaluation import evaluate_model
-    from models.tables import load_data_folder
+    from sightline.models.artifact import load_model
+    from sightline.models.evaluation import evaluate_model
+    from sightline.models.tables import load_data_folder
 
     tm = load_model(model)
     ref = load_data_folder(reference) if reference is not None else None
     vv = load_data_folder(v2v) if v2v is not None else None
     if vv is not None and ref is None:
-        from models.errors import ModelsError
+        from sightline.models.errors import ModelsError
 
         raise ModelsError("--v2v needs --reference (the twin runs without buildings)")
     result = evaluate_model(tm, load_data_folder(data), ref, vv)
@@ -131,9 +131,9 @@ def score(
 ) -> None:
     """Collision probability at every frame of every (run, ego, target) track: writes
     run_id, frame, ego_id, target_id, probability, mode."""
-    from models.artifact import load_model
-    from models.scoring import score_frames
-    from models.tables import load_data_folder
+    from sightline.models.artifact import load_model
+    from sightline.models.scoring import score_frames
+    from sightline.models.tables import load_data_folder
 
     check_output_file(out, force)
     scores = score_frames(load_model(model), load_data_folder(data))
@@ -159,7 +159,7 @@ def bench_scoring_cmd(
     """Streaming scorer vs re-running every prefix at T frames, and pair-steps per second (printed)."""
     import torch
 
-    from models.bench import bench_scoring
+    from sightline.models.bench import bench_scoring
 
     previous = torch.get_num_threads()
     torch.set_num_threads(threads)

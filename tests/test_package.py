@@ -1,0 +1,50 @@
+"""The one namespace: everything imports as ``sightline.<part>``, and files a user keeps beside a notebook
+(``models.py``, ``core.py``, ...) do not change what ``import sightline`` loads."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import sightline
+
+REPO = Path(__file__).resolve().parents[1]
+PARTS = ("core", "cosim", "sensors", "models", "studies")
+
+
+def test_user_files_named_like_the_parts_do_not_shadow_them(tmp_path: Path) -> None:
+    for name in (*PARTS, "sumo_nets"):
+        (tmp_path / f"{name}.py").write_text(f"raise SystemExit('the user file {name}.py was imported')\n")
+    code = (
+        "import sys, sightline, sightline.core.errors, sightline.studies.schema, sightline.models.config\n"
+        "import sightline.sensors.geometry, sightline.cosim.config\n"
+        "print(sightline.Study.__module__)\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in "
+        f"{(*PARTS, 'sumo_nets')!r}))\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, check=False
+    )
+    assert proc.returncode == 0, proc.stderr
+    module, generic = proc.stdout.strip().splitlines()
+    assert module == "sightline.studies.api"
+    assert generic == "[]"  # no generic top-level module was loaded, the user's or ours
+
+
+def test_every_part_is_a_subpackage_of_sightline() -> None:
+    import importlib
+
+    for part in PARTS:
+        mod = importlib.import_module(f"sightline.{part}")
+        assert Path(mod.__file__ or "").resolve().parent == REPO / part
+    assert set(sightline.__all__) >= {"Study", "simulate", "load_results"}
+    for name in sightline.__all__:
+        assert getattr(sightline, name) is not None
+
+
+def test_unknown_public_name_lists_the_valid_ones() -> None:
+    import pytest
+
+    with pytest.raises(AttributeError, match=r"public names: .*Study"):
+        sightline.NoSuchThing  # noqa: B018
