@@ -1,6 +1,7 @@
 """YAML studies: validated study files, sweeps, batch co-simulation, resumable storage, reports.
 
-Modules: :mod:`~studies.schema` (the study file), :mod:`~studies.sweep` (cells),
+Modules: :mod:`~studies.schema` (the study file, its cells and twins), :mod:`~studies.api`
+(``sightline.Study``, ``load_results``),
 :mod:`~studies.perception`
 (how frames get their sensed features), :mod:`~studies.executors` (local pool / Ray),
 :mod:`~studies.storage` (the study folder), :mod:`~studies.evaluate` (streaming scoring and

@@ -15,7 +15,7 @@ import pandas as pd
 
 from sightline.core.errors import ConfigError
 from sightline.core.tables import FRAMES_FILE, RUNS_FILE
-from sightline.studies.schema import StudySpec, read_study_yaml, study_problems
+from sightline.studies.schema import StudySpec, load_study
 from sightline.studies.storage import StudyDir
 
 
@@ -31,12 +31,7 @@ class Study(StudySpec):
     def load(cls, source: str | Path) -> Study:
         """A study file (path) or a shipped study by name (``"quickstart"``), validated once; the first
         problem is a one-line :class:`ConfigError` naming the file and the field."""
-        study, problems = study_problems(read_study_yaml(Path(source)), cls)
-        if study is None:
-            more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
-            raise ConfigError(f"{source}: {problems[0]}{more}")
-        assert isinstance(study, cls)
-        return study
+        return load_study(source, cls)
 
     def run(
         self,

@@ -38,14 +38,14 @@ def bench_cell(network: str, runs: int, seed: int, chunk: int, perception: str) 
     kind = resolve_perception(perception)
     ids = list(range(runs))
     tasks = [
-        SimTask("bench", k, network, cfg, seed, tuple(ids[lo : lo + chunk]), ("main",), kind)
+        SimTask("bench", k, network, {"main": cfg}, seed, tuple(ids[lo : lo + chunk]), kind)
         for k, lo in enumerate(range(0, runs, chunk))
     ]
     out: dict[str, Any] = {"perception": kind}
     tables = {}
     for workers in (1, 2):
         ex = LocalExecutor(workers)
-        warm = [SimTask("warm", i, network, cfg, seed, (runs + i,), ("main",), kind) for i in range(workers)]
+        warm = [SimTask("warm", i, network, {"main": cfg}, seed, (runs + i,), kind) for i in range(workers)]
         list(ex.map(warm))
         t0 = time.perf_counter()
         results = [r for _, r in sorted(ex.map(tasks), key=lambda tr: tr[0].chunk)]

@@ -19,7 +19,7 @@ import sys
 import tempfile
 import time
 import traceback
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, wait
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,26 +28,19 @@ from typing import Any, Protocol
 from sightline.core.errors import ConfigError
 from sightline.core.pool import Pool, pin_one_thread, process_pool, use_temp_dir
 
-VARIANTS: dict[str, dict[str, Any]] = {
-    "main": {},
-    "reference": {"occlusion.enabled": False, "v2v.penetration": 0.0},
-    "ego_only": {"v2v.penetration": 0.0},
-}
-"""Perception twins of a run: the cell itself, without buildings (and V2V), and without V2V. The
-trajectories are the same (they draw only from the scenario and driver streams)."""
-
 
 @dataclass(frozen=True)
 class SimTask:
-    """Runs ``run_ids`` of dataset ``dataset`` (config ``config``, a CellConfig) for ``variants``."""
+    """Runs ``run_ids`` of dataset ``dataset`` for each perception variant of ``configs`` (variant ->
+    its :class:`studies.schema.CellConfig`, ``main`` first; built once when the study was validated and
+    passed as objects, never re-validated here)."""
 
     dataset: str
     chunk: int
     network: str
-    config: Any
+    configs: Mapping[str, Any]
     seed: int
     run_ids: tuple[int, ...]
-    variants: tuple[str, ...]
     perception: str
     out_root: str | None = None
     """A study folder on a file system this task's process shares: the task writes its chunk there
@@ -59,13 +52,6 @@ TaskResult = dict[str, tuple[list[dict[str, Any]], list[dict[str, Any]]]]
 """variant -> (run rows, frame rows)."""
 
 _STATE: dict[str, Any] = {}
-
-
-def variant_config(config: Any, variant: str) -> Any:
-    """The CellConfig of a perception variant."""
-    from sightline.core.config import with_values
-
-    return type(config).model_validate(with_values(config.model_dump(mode="json"), VARIANTS[variant]))
 
 
 def _session(ctx: Any) -> Any:
@@ -82,7 +68,6 @@ def _session(ctx: Any) -> Any:
 
 def _context(network: str, config: Any, seed: int, sensing: bool) -> tuple[Any, Any]:
     """(SimContext with the cell's buildings, footprints), cached per process."""
-    from sightline.cosim.config import SimulateConfig
     from sightline.cosim.networks import resolve_network
     from sightline.cosim.runner import SimContext
 
@@ -91,7 +76,7 @@ def _context(network: str, config: Any, seed: int, sensing: bool) -> tuple[Any, 
     if key not in cache:
         if len(cache) > 32:
             cache.clear()
-        sim_cfg = SimulateConfig.model_validate(config.simulate_dict())
+        sim_cfg = config.simulate_config()
         ctx = SimContext.create(resolve_network(network), sim_cfg, seed, sensing)
         footprints = ctx.network.footprints
         cache[key] = (ctx, footprints)
@@ -123,9 +108,11 @@ def execute_task(task: SimTask) -> TaskResult:
     from sightline.studies.perception import PerceptionContext, perception
 
     perceive = perception(task.perception)
-    variants = {variant: variant_config(task.config, variant) for variant in task.variants}
+    main = next(iter(task.configs.values()))
     result = perceive(
-        PerceptionContext(task.config, variants, task.seed, task.run_ids, _Simulator(task.network, task.seed))
+        PerceptionContext(
+            main, dict(task.configs), task.seed, task.run_ids, _Simulator(task.network, task.seed)
+        )
     )
     if task.out_root is None:
         return result

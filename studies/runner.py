@@ -16,7 +16,7 @@ import hashlib
 import logging
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,9 +26,8 @@ import pandas as pd
 from sightline.core.tables import DataMeta
 from sightline.studies.executors import Executor, SimTask, executor_factory, make_executor, warm_models
 from sightline.studies.phases import PhaseClock, stderr_echo
-from sightline.studies.schema import TRAIN_RUN_ID_BASE, CellConfig, StudySpec
+from sightline.studies.schema import TRAIN_RUN_ID_BASE, Cell, CellConfig, StudySpec, Twin, network_key
 from sightline.studies.storage import StudyDir
-from sightline.studies.sweep import Cell, base_config, expand_cells, network_key
 
 log = logging.getLogger(__name__)
 
@@ -39,20 +38,18 @@ class Dataset:
 
     id: str
     network: str
-    config: CellConfig
+    configs: Mapping[str, CellConfig]
+    """Each perception variant's config (:class:`studies.schema.Twin`), ``main`` first."""
     run_ids: tuple[int, ...]
-    variants: tuple[str, ...]
     perception: str
 
+    @property
+    def config(self) -> CellConfig:
+        return self.configs[Twin.MAIN]
 
-def cell_variants(study: StudySpec, cfg: CellConfig) -> tuple[str, ...]:
-    """``main`` plus the twins the evaluation needs (reference without buildings; ego only with V2V)."""
-    out = ["main"]
-    if study.evaluation.twins and cfg.occlusion.enabled:
-        out.append("reference")
-        if cfg.v2v.penetration > 0:
-            out.append("ego_only")
-    return tuple(out)
+    @property
+    def variants(self) -> tuple[str, ...]:
+        return tuple(self.configs)
 
 
 def plan_datasets(study: StudySpec, cells: list[Cell]) -> tuple[list[Dataset], dict[str, str]]:
@@ -61,16 +58,15 @@ def plan_datasets(study: StudySpec, cells: list[Cell]) -> tuple[list[Dataset], d
 
     datasets: list[Dataset] = []
     train_of: dict[str, str] = {}
-    train_ids = tuple(TRAIN_RUN_ID_BASE + j for j in range(base_config(study).model.train_runs))
+    train_ids = tuple(TRAIN_RUN_ID_BASE + j for j in range(study.base.model.train_runs))
     for cell in cells:
         cfg = cell.config
         datasets.append(
             Dataset(
                 cell.id,
                 cell.network,
-                cfg,
+                cell.variants,
                 tuple(range(study.runs)),
-                cell_variants(study, cfg),
                 resolve_perception(cfg.perception),
             )
         )
@@ -79,12 +75,12 @@ def plan_datasets(study: StudySpec, cells: list[Cell]) -> tuple[list[Dataset], d
             train_of[cell.id] = ""
             continue
         if retrain == "per_network":
-            base = base_config(study).training_config()
+            base = study.base.training_config()
             tid = f"train_{network_key(cell.network)}"
             if all(d.id != tid for d in datasets):
                 datasets.append(
                     Dataset(
-                        tid, cell.network, base, train_ids, ("main",), resolve_perception(base.perception)
+                        tid, cell.network, {Twin.MAIN: base}, train_ids, resolve_perception(base.perception)
                     )
                 )
         else:
@@ -92,7 +88,7 @@ def plan_datasets(study: StudySpec, cells: list[Cell]) -> tuple[list[Dataset], d
             ids = tuple(TRAIN_RUN_ID_BASE + j for j in range(cfg.model.train_runs))
             tcfg = cfg.training_config()
             datasets.append(
-                Dataset(tid, cell.network, tcfg, ids, ("main",), resolve_perception(tcfg.perception))
+                Dataset(tid, cell.network, {Twin.MAIN.value: tcfg}, ids, resolve_perception(tcfg.perception))
             )
         train_of[cell.id] = tid
     return datasets, train_of
@@ -107,9 +103,7 @@ def chunk_starts(ds: Dataset, chunk_runs: int) -> range:
 def chunk_tasks(study: StudySpec, ds: Dataset, chunk_runs: int) -> list[SimTask]:
     ids = ds.run_ids
     return [
-        SimTask(
-            ds.id, k, ds.network, ds.config, study.seed, ids[lo : lo + chunk_runs], ds.variants, ds.perception
-        )
+        SimTask(ds.id, k, ds.network, ds.configs, study.seed, ids[lo : lo + chunk_runs], ds.perception)
         for k, lo in enumerate(chunk_starts(ds, chunk_runs))
     ]
 
@@ -164,7 +158,7 @@ def simulate_all(
     runs, ETA."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-    todo = [t for t in tasks if not store.chunk_done(t.dataset, t.variants, t.chunk)]
+    todo = [t for t in tasks if not store.chunk_done(t.dataset, tuple(t.configs), t.chunk)]
     if executor.shares_files:  # the workers write their chunks: no frame table crosses processes
         todo = [dataclasses.replace(t, out_root=str(store.root)) for t in todo]
     left: dict[str, int] = {}
@@ -194,12 +188,10 @@ def simulate_all(
 def dataset_meta(study: StudySpec, ds: Dataset, variant: str) -> DataMeta:
     """The ``meta.json`` (:class:`core.tables.DataMeta`) of a consolidated variant folder of ``ds``: its
     network, run count, seed, simulate config and frame period, as ``simulate`` writes them."""
-    from sightline.cosim.config import SimulateConfig
     from sightline.cosim.networks import resolve_network
     from sightline.cosim.simulate_job import data_meta
-    from sightline.studies.executors import variant_config
 
-    config = SimulateConfig.model_validate(variant_config(ds.config, variant).simulate_dict())
+    config = ds.configs[variant].simulate_config()
     return data_meta(
         resolve_network(ds.network), config, len(ds.run_ids), study.seed, ds.perception == "pipeline"
     )
@@ -240,39 +232,38 @@ def _train_data(data_dir: str, mtime_ns: int) -> Any:
     return _TRAIN_DATA[key]
 
 
-def train_step(data_dir: str, mtime_ns: int, config_json: str, fold: int) -> Any:
+def train_step(data_dir: str, mtime_ns: int, config: Any, fold: int) -> Any:
     """One cross-validation task: fold ``fold`` (:func:`models.evaluation.cv_fold`) of the consolidated
     training folder ``data_dir`` (read by path, :func:`_train_data`). Every fit seeds itself, so the
-    result is the same in any process and any order."""
-    from sightline.models.config import TrainConfig
+    result is the same in any process and any order. ``config`` is the validated
+    :class:`models.config.TrainConfig` (passed as the object, never re-validated)."""
     from sightline.models.evaluation import cv_fold
 
-    return cv_fold(_train_data(data_dir, mtime_ns), TrainConfig.model_validate_json(config_json), fold)
+    return cv_fold(_train_data(data_dir, mtime_ns), config, fold)
 
 
 def final_step(
     data_dir: str,
     mtime_ns: int,
-    config_json: str,
-    cv: tuple[str, list[Any]] | None,
+    config: Any,
+    cv: tuple[Any, list[Any]] | None,
     folder: str,
     dataset_id: str,
 ) -> str:
-    """One final fit: train on all of ``data_dir`` with ``config_json``, attach the cross-validation
+    """One final fit: train on all of ``data_dir`` with ``config`` (a TrainConfig), attach the cross-validation
     (``cv``: the config the folds ran with and :func:`train_step`'s fold results, assembled by
     :func:`models.evaluation.assemble_cv`) and write the model folder (:func:`models.artifact.
     save_model_folder`) where the task runs: the study's process never loads the model. Returns
     ``folder``."""
     from sightline.models.artifact import save_model_folder
-    from sightline.models.config import TrainConfig
     from sightline.models.evaluation import assemble_cv
     from sightline.models.training import train_model
 
     data = _train_data(data_dir, mtime_ns)
-    model = train_model(data, config=TrainConfig.model_validate_json(config_json))
+    model = train_model(data, config=config)
     result = None
     if cv is not None:
-        result = assemble_cv(data, TrainConfig.model_validate_json(cv[0]), cv[1])
+        result = assemble_cv(data, cv[0], cv[1])
         model.metrics = result.to_json()
     model.metrics["trained_on"] = dataset_id
     save_model_folder(model, result, folder)
@@ -316,8 +307,7 @@ def train_all_cached(
     mtime = (Path(data_dir) / "runs.parquet").stat().st_mtime_ns
     names = ", ".join(k if v == "perceived" else f"{k} {v}" for k, v, _, _ in todo)
     cv_cfgs = [
-        cfg.model_copy(update={"eval": cfg.eval.model_copy(update={"folds": n_folds})}).model_dump_json()
-        for _, _, cfg, _ in todo
+        cfg.model_copy(update={"eval": cfg.eval.model_copy(update={"folds": n_folds})}) for _, _, cfg, _ in todo
     ]
     folds: list[Any] = []
     if n_folds:
@@ -331,7 +321,7 @@ def train_all_cached(
         (
             data_dir,
             mtime,
-            cfg.model_dump_json(),
+            cfg,
             (cv_cfgs[i], folds[i * n_folds : (i + 1) * n_folds]) if n_folds else None,
             str(folder),
             dataset_id,
@@ -521,7 +511,7 @@ def run_study(
     address = address if address is not None else ex.address
     root = out or Path("studies_out") / study.name
     store = StudyDir(root)
-    cells = expand_cells(study)
+    cells = list(study.cells)
     datasets, train_of = plan_datasets(study, cells)
     executor_factory(executor)  # an unknown name fails here, before anything is simulated
     manifest = build_manifest(study, cells, datasets, ex.chunk_runs)
@@ -537,7 +527,7 @@ def run_study(
             results = _run_phases(
                 store, study, cells, datasets, train_of, pool, executor, clock, show_progress
             )
-            kinds = base_config(study).model.kinds
+            kinds = study.base.model.kinds
             store.write_summary(summary_frame(study, results, kinds))
             manifest = store.read_manifest()
             manifest["finished_utc"] = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")

@@ -13,10 +13,14 @@ import importlib.resources
 import itertools
 import json
 import math
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from enum import StrEnum
 from pathlib import Path
 from typing import Any, Literal, TypeVar
 
-from pydantic import Field, ValidationError, field_validator, model_validator
+from pydantic import Field, PrivateAttr, ValidationError, field_validator, model_validator
 
 from sightline.core.config import FrozenModel, check_key, error_lines, read_yaml, with_values
 from sightline.core.errors import ConfigError
@@ -28,10 +32,19 @@ TRAIN_RUN_ID_BASE = 10_000_000
 random stream (``SeedSequence(seed, spawn_key=(id,))``)."""
 
 
-MODEL_VARIANTS: dict[str, dict[str, Any]] = {
-    "perceived": {},
-    "oracle": {"data.features": "gt"},
-    "intent": {"data.v2v_ttc": True},
+class ModelVariant(StrEnum):
+    """What a study's model reads: the perceived features, the ground truth (the oracle) or the
+    perceived features with the V2V intent channels."""
+
+    PERCEIVED = "perceived"
+    ORACLE = "oracle"
+    INTENT = "intent"
+
+
+MODEL_VARIANTS: dict[ModelVariant, dict[str, Any]] = {
+    ModelVariant.PERCEIVED: {},
+    ModelVariant.ORACLE: {"data.features": "gt"},
+    ModelVariant.INTENT: {"data.v2v_ttc": True},
 }
 """The training variants of a study's model kinds (``model.oracle``, ``model.intent``) and the
 :class:`models.config.TrainConfig` keys each sets; ``perceived`` is the model cells are scored with."""
@@ -61,6 +74,7 @@ class ModelSection(FrozenModel):
     oracle: bool = False
     intent: bool = False
     config: dict[str, Any] = Field(default_factory=dict)
+    _train_configs: dict[tuple[str, str], Any] = PrivateAttr(default_factory=dict)
     train_set: dict[str, Any] = Field(default_factory=dict)
     """Dotted simulate-config keys set on the training runs only (``sim``, ``scenario``, ``conflicts``,
     ``sensors``, ``v2v``, ``occlusion``), e.g. ``occlusion.enabled: false`` trains on the network
@@ -124,26 +138,27 @@ class ModelSection(FrozenModel):
         for flag in ("oracle", "intent"):
             if getattr(self, flag) and self.cv_folds == 0:
                 raise ValueError(f"{flag}: its Table I rows are cross-validated; set model.cv_folds > 0")
-        for kind in self.kinds:
-            for variant in self.variants():
-                try:
-                    self.train_config(kind, variant)
-                except ValidationError as exc:
-                    raise ValueError(f"config for {kind}: {error_lines(exc)[0]}") from None
-        return self
-
-    def variants(self) -> tuple[str, ...]:
-        """The :data:`MODEL_VARIANTS` this section trains for each kind, ``perceived`` first."""
-        return ("perceived", *(v for v in tuple(MODEL_VARIANTS)[1:] if getattr(self, v)))
-
-    def train_config(self, kind: str, variant: str = "perceived") -> Any:
-        """The validated :class:`models.config.TrainConfig` for ``kind`` in ``variant`` (of
-        :data:`MODEL_VARIANTS`: the oracle reads the ground-truth features, intent the V2V intent
-        channels too)."""
         from sightline.models.config import TrainConfig
 
-        values: dict[str, Any] = {"model.name": kind, **MODEL_VARIANTS[variant]}
-        return TrainConfig.model_validate(with_values(self.config, values))
+        for kind in self.kinds:
+            for variant in self.variants():
+                values: dict[str, Any] = {"model.name": kind, **MODEL_VARIANTS[ModelVariant(variant)]}
+                try:
+                    cfg = TrainConfig.model_validate(with_values(self.config, values))
+                except ValidationError as exc:
+                    raise ValueError(f"config for {kind}: {error_lines(exc)[0]}") from None
+                self._train_configs[(kind, variant)] = cfg
+        return self
+
+    def variants(self) -> tuple[ModelVariant, ...]:
+        """The :data:`MODEL_VARIANTS` this section trains for each kind, ``perceived`` first."""
+        return (ModelVariant.PERCEIVED, *(v for v in tuple(MODEL_VARIANTS)[1:] if getattr(self, v)))
+
+    def train_config(self, kind: str, variant: str = "perceived") -> Any:
+        """The :class:`models.config.TrainConfig` for ``kind`` in ``variant`` (of :data:`MODEL_VARIANTS`:
+        the oracle reads the ground-truth features, intent the V2V intent channels too), validated once
+        with this section."""
+        return self._train_configs[(kind, ModelVariant(variant))]
 
 
 class Evaluation(FrozenModel):
@@ -236,16 +251,28 @@ class CellConfig(SimulateConfig):
         "occlusion and Bernoulli V2V; auto: pipeline when installed.",
     )
 
+    _training: CellConfig | None = PrivateAttr(default=None)
+
     def simulate_dict(self) -> dict[str, Any]:
         """The :class:`cosim.config.SimulateConfig` dict of this cell."""
         return self.model_dump(mode="json", include=set(SimulateConfig.model_fields))
 
+    def simulate_config(self) -> SimulateConfig:
+        """This cell's :class:`cosim.config.SimulateConfig` (its sections, already validated: no
+        validation runs again)."""
+        return SimulateConfig.model_construct(**{k: getattr(self, k) for k in SimulateConfig.model_fields})
+
     def training_config(self) -> CellConfig:
-        """The config of this cell's training runs: ``model.train_set`` applied (and then emptied)."""
-        if not self.model.train_set:
+        """The config of this cell's training runs: ``model.train_set`` applied (and then emptied),
+        validated once with this config."""
+        return self if self._training is None else self._training
+
+    def twin(self, twin: Twin) -> CellConfig:
+        """This config as perception twin ``twin`` sees it (:data:`TWIN_VALUES`), validated here: the
+        study builds each cell's twins once (:attr:`Cell.variants`)."""
+        if twin == Twin.MAIN:
             return self
-        values = {**self.model.train_set, "model.train_set": {}}
-        return CellConfig.model_validate(with_values(self.model_dump(mode="json"), values))
+        return CellConfig.model_validate(with_values(self.model_dump(mode="json"), TWIN_VALUES[twin]))
 
     @model_validator(mode="after")
     def _intent_needs_the_pipeline(self) -> CellConfig:
@@ -256,11 +283,74 @@ class CellConfig(SimulateConfig):
     @model_validator(mode="after")
     def _valid_training_config(self) -> CellConfig:
         if self.model.train_set:
+            values = {**self.model.train_set, "model.train_set": {}}
             try:
-                self.training_config()
+                self._training = CellConfig.model_validate(with_values(self.model_dump(mode="json"), values))
             except ValidationError as exc:
                 raise ValueError(f"model.train_set: {error_lines(exc)[0]}") from None
         return self
+
+
+class Twin(StrEnum):
+    """Perception twins of a cell's runs: the cell itself, without buildings (and V2V), and with
+    buildings but without V2V. The trajectories are the same (they draw only from the scenario and
+    driver streams)."""
+
+    MAIN = "main"
+    REFERENCE = "reference"
+    EGO_ONLY = "ego_only"
+
+
+TWIN_VALUES: dict[Twin, dict[str, Any]] = {
+    Twin.MAIN: {},
+    Twin.REFERENCE: {"occlusion.enabled": False, "v2v.penetration": 0.0},
+    Twin.EGO_ONLY: {"v2v.penetration": 0.0},
+}
+"""The dotted keys each twin sets on the cell's config."""
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One point of the sweep on one network, resolved once when the study is validated.
+
+    ``values``: the swept keys' values; ``config``: the cell's config with them applied; ``variants``:
+    the perception twins the evaluation needs (:class:`Twin`, ``main`` first) and their configs."""
+
+    index: int
+    id: str
+    network: str
+    values: dict[str, Any]
+    config: CellConfig
+    variants: Mapping[str, CellConfig]
+
+
+def _slug(value: Any) -> str:
+    text = value if isinstance(value, str) else json.dumps(value)
+    return re.sub(r"[^A-Za-z0-9.]+", "_", text).strip("_")[:24] or "x"
+
+
+def network_key(network: str) -> str:
+    """The network as it may appear in a folder name: a shipped name as it is, a folder path as a slug
+    plus a hash of the path (two folders never share a key, and no key is a path)."""
+    if NAME_PATTERN.match(network):
+        return network
+    slug = _slug(network).lstrip("._-") or "net"
+    return f"{slug}_{hashlib.sha256(network.encode()).hexdigest()[:8]}"
+
+
+def cell_id(index: int, network: str, values: dict[str, Any]) -> str:
+    """``c003_cross4_setback_m-0.3_penetration-0.5``: index, network, last key part and value."""
+    parts = [f"c{index:03d}", _slug(network)]
+    parts += [f"{key.split('.')[-1]}-{_slug(v)}" for key, v in values.items()]
+    return "_".join(parts)
+
+
+class StudyProblemsError(ValueError):
+    """The problems a whole-study check found, one line each (:func:`study_problems` lists them all)."""
+
+    def __init__(self, lines: list[str]) -> None:
+        super().__init__("; ".join(lines))
+        self.lines = lines
 
 
 class StudySpec(FrozenModel):
@@ -311,6 +401,44 @@ class StudySpec(FrozenModel):
             raise ValueError("networks must be distinct")
         return value
 
+    _base: CellConfig | None = PrivateAttr(default=None)
+    _cells: tuple[Cell, ...] = PrivateAttr(default=())
+
+    @model_validator(mode="after")
+    def _resolve(self) -> StudySpec:
+        """Build the base cell and every cell (sweep values and twins applied) once, and check them
+        all: every problem is one line of a :class:`StudyProblemsError`."""
+        try:
+            base = CellConfig.model_validate(self.base_cell_dict())
+        except ValidationError as exc:
+            raise StudyProblemsError(error_lines(exc)) from None
+        cells: list[Cell] = []
+        try:
+            for network in self.networks:
+                for values in self.sweep.points():
+                    config = CellConfig.model_validate(with_values(self.base_cell_dict(), values))
+                    twins: dict[str, CellConfig] = {t: config.twin(t) for t in cell_twins(self, config)}
+                    index = len(cells)
+                    cells.append(Cell(index, cell_id(index, network, values), network, values, config, twins))
+        except ValidationError:
+            raise StudyProblemsError(_sweep_problems(self)) from None
+        self._base, self._cells = base, tuple(cells)
+        problems = _coverage_problems(self)
+        if problems:
+            raise StudyProblemsError(problems)
+        return self
+
+    @property
+    def base(self) -> CellConfig:
+        """The unswept cell config (what per-network training uses)."""
+        assert self._base is not None  # set by the validator of every StudySpec
+        return self._base
+
+    @property
+    def cells(self) -> tuple[Cell, ...]:
+        """Every cell, networks outermost, then the sweep's points (:meth:`Sweep.points`)."""
+        return self._cells
+
     def base_cell_dict(self) -> dict[str, Any]:
         return {
             "sim": self.sim,
@@ -328,8 +456,19 @@ class StudySpec(FrozenModel):
         return hashlib.sha256(text.encode()).hexdigest()
 
 
+def cell_twins(study: StudySpec, cfg: CellConfig) -> tuple[Twin, ...]:
+    """``main`` plus the twins the evaluation needs (reference without buildings; ego only with V2V)."""
+    out = [Twin.MAIN]
+    if study.evaluation.twins and cfg.occlusion.enabled:
+        out.append(Twin.REFERENCE)
+        if cfg.v2v.penetration > 0:
+            out.append(Twin.EGO_ONLY)
+    return tuple(out)
+
+
 def _sweep_problems(study: StudySpec) -> list[str]:
-    """Check every sweep value by applying it to the base cell dict and validating a CellConfig."""
+    """Which sweep values make a cell invalid: each value applied alone to the base cell dict (called
+    only when a cell failed, to name the key and value)."""
     problems: list[str] = []
     base = study.base_cell_dict()
     for part in ("grid", "zip"):
@@ -346,7 +485,7 @@ def _sweep_problems(study: StudySpec) -> list[str]:
                 except ValidationError as exc:
                     for line in error_lines(exc):
                         problems.append(f"sweep.{part}.{key}[{i}]: {line}")
-    return problems
+    return problems or ["sweep: a combination of the swept values gives an invalid cell"]
 
 
 def _coverage_problems(study: StudySpec) -> list[str]:
@@ -356,17 +495,16 @@ def _coverage_problems(study: StudySpec) -> list[str]:
     ``reference`` twins (V2V off), feed the model inputs it never saw: measured on paper_replication
     (penetration-1 LSTM, cross4), both twins alarmed on every safe run from the first frame, so the
     warning time lost read 0.00 s and V2V seemed to cost 1.1 s. One line for the first such cell."""
-    base = study.base_cell_dict()
-    base_cfg = CellConfig.model_validate(base)
+    base_cfg = study.base
     if base_cfg.model.retrain == "none":
         return []
-    for values in study.sweep.points():
-        cell = CellConfig.model_validate(with_values(base, values))
-        trained = (cell if cell.model.retrain == "per_cell" else base_cfg).training_config()
+    for cell in study.cells:
+        trained = (cell.config if cell.config.model.retrain == "per_cell" else base_cfg).training_config()
         if trained.v2v.penetration < 1:
             continue
-        where = [f"cells at v2v.penetration {cell.v2v.penetration:g}"] if cell.v2v.penetration < 1 else []
-        if study.evaluation.twins and cell.occlusion.enabled:
+        pen = cell.config.v2v.penetration
+        where = [f"cells at v2v.penetration {pen:g}"] if pen < 1 else []
+        if study.evaluation.twins and cell.config.occlusion.enabled:
             where.append("the ego_only and reference twins (evaluation.twins)")
         if where:
             return [
@@ -385,22 +523,17 @@ def study_problems(data: Any, cls: type[S] = StudySpec) -> tuple[S | None, list[
     if not isinstance(data, dict):
         return None, [f"(root): expected a mapping of study fields, got {type(data).__name__}"]
     try:
-        study = cls.model_validate(data)
+        return cls.model_validate(data), []
     except ValidationError as exc:
+        whole = [e for e in exc.errors() if isinstance((e.get("ctx") or {}).get("error"), StudyProblemsError)]
+        if whole:
+            return None, [line for e in whole for line in e["ctx"]["error"].lines]
         return None, error_lines(exc)
-    try:
-        CellConfig.model_validate(study.base_cell_dict())
-    except ValidationError as exc:
-        return None, error_lines(exc)
-    problems = _sweep_problems(study)
-    if not problems:
-        problems = _coverage_problems(study)
-    return (study if not problems else None), problems
 
 
 def shipped_studies() -> dict[str, Path]:
     """The studies shipped with the package (``studies/*.yaml``, package data): name -> file."""
-    root = importlib.resources.files("studies")
+    root = importlib.resources.files("sightline.studies")
     found = {}
     for entry in root.iterdir():
         if entry.name.endswith(".yaml") and entry.is_file():
@@ -428,9 +561,10 @@ def read_study_yaml(path: Path) -> Any:
     return read_yaml(resolve_study_file(path), "study file")
 
 
-def load_study(path: Path) -> StudySpec:
-    """Read and validate a study file; raises :class:`ConfigError` with the first problem."""
-    study, problems = study_problems(read_study_yaml(path))
+def load_study(path: Path | str, cls: type[S] = StudySpec) -> S:  # type: ignore[assignment]
+    """Read a study file (or a shipped study by name) and validate it once as ``cls``; raises
+    :class:`ConfigError` with the first problem."""
+    study, problems = study_problems(read_study_yaml(Path(path)), cls)
     if study is None:
         more = (
             f" (and {len(problems) - 1} more: run `sightline study validate {path}`)"

@@ -11,7 +11,7 @@ import yaml
 
 from sightline.core.outputs import OutputError, check_name, contained
 from sightline.studies.cli import main
-from sightline.studies.sweep import network_key
+from sightline.studies.schema import network_key
 
 
 def _one_error_line(capsys: pytest.CaptureFixture[str]) -> str:

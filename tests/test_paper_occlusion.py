@@ -25,7 +25,6 @@ from sightline.cosim.networks import load_network, resolve_network
 from sightline.cosim.runner import simulate, sumo_step_s
 from sightline.sensors.geometry import Footprints
 from sightline.studies.schema import load_study, shipped_studies
-from sightline.studies.sweep import base_config
 
 pytestmark = pytest.mark.sumo
 
@@ -50,7 +49,7 @@ def collisions() -> tuple[Any, pd.DataFrame, pd.DataFrame, SimulateConfig]:
     study = load_study(shipped_studies()["paper_occlusion"])
     assert study.networks == ("paper_occlusion",)
     data = with_values(
-        base_config(study).simulate_dict(),
+        study.base.simulate_dict(),
         {"scenario.collision_share": 1.0, "scenario.near_miss_share": 0.0},
         SimulateConfig,
     )

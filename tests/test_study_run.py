@@ -478,7 +478,7 @@ def test_local_workers_leave_no_sumo_state_file_behind(
     pool = LocalExecutor(2)
     try:
         pool.warm({})
-        tasks = [SimTask("t", k, "tjunction", CellConfig(), 1, (k,), ("main",), "los") for k in range(4)]
+        tasks = [SimTask("t", k, "tjunction", {"main": CellConfig()}, 1, (k,), "los") for k in range(4)]
         results = [result for _, result in pool.map(tasks)]
         seen = sorted(p.name for p in tmp_path.glob("sightline-pool-*/sightline-state-*"))
     finally:

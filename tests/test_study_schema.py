@@ -129,20 +129,20 @@ def test_shipped_studies_validate(path: Path, capsys: pytest.CaptureFixture[str]
 
 def test_sweep_expansion_grid_times_zip() -> None:
     from sightline.studies.schema import StudySpec
-    from sightline.studies.sweep import expand_cells
 
     study = StudySpec.model_validate(
         {
             "name": "s",
             "networks": ["cross4", "tjunction"],
             "runs": 2,
+            "model": {"train_set": {"v2v.penetration": 0.7}},
             "sweep": {
                 "grid": {"occlusion.setback_m": [0.5, 1.0]},
                 "zip": {"v2v.penetration": [0.0, 1.0, 0.5], "v2v.channel.loss": [0.0, 0.1, 0.2]},
             },
         }
     )
-    cells = expand_cells(study)
+    cells = study.cells
     assert len(cells) == 2 * 2 * 3
     assert len({c.id for c in cells}) == len(cells)
     c = cells[-1]
@@ -155,7 +155,6 @@ def test_train_set_changes_the_training_runs_only() -> None:
     """``model.train_set`` keys apply to the training dataset's config; the cells keep theirs."""
     from sightline.studies.runner import plan_datasets
     from sightline.studies.schema import StudySpec
-    from sightline.studies.sweep import expand_cells
 
     for retrain in ("per_network", "per_cell"):
         study = StudySpec.model_validate(
@@ -167,7 +166,7 @@ def test_train_set_changes_the_training_runs_only() -> None:
                 "model": {"retrain": retrain, "train_set": {"occlusion.enabled": False}},
             }
         )
-        cells = expand_cells(study)
+        cells = study.cells
         datasets, train_of = plan_datasets(study, cells)
         by_id = {d.id: d for d in datasets}
         train = by_id[train_of[cells[0].id]]
@@ -221,7 +220,6 @@ def test_sensor_rate_sweep_cells_carry_their_frame_period() -> None:
     folders' ``meta.json`` (what every time-based metric of the cell then counts frames in)."""
     from sightline.studies.runner import dataset_meta, plan_datasets
     from sightline.studies.schema import StudySpec
-    from sightline.studies.sweep import expand_cells
 
     study = StudySpec.model_validate(
         {
@@ -229,10 +227,11 @@ def test_sensor_rate_sweep_cells_carry_their_frame_period() -> None:
             "networks": ["cross4"],
             "runs": 2,
             "evaluation": {"twins": True},
+            "model": {"train_set": {"v2v.penetration": 0.7}},
             "sweep": {"grid": {"sim.sensor_rate_hz": [7.4, 5.0, 10.0]}},
         }
     )
-    datasets, _ = plan_datasets(study, expand_cells(study))
+    datasets, _ = plan_datasets(study, study.cells)
     periods = {}
     for ds in datasets:
         if ds.id.startswith("train"):

@@ -34,14 +34,13 @@ def list_cmd() -> None:
 def validate_cmd(file: StudyArg) -> None:
     """Check a study file; prints every problem as `path.to.field: expected ..., got X` and exits 2."""
     from sightline.studies.schema import read_study_yaml, study_problems
-    from sightline.studies.sweep import expand_cells
 
     study, problems = study_problems(read_study_yaml(file))
     if study is None:
         for line in problems:
             print(f"error: {file}: {line}", file=sys.stderr)
         raise typer.Exit(2)
-    cells = expand_cells(study)
+    cells = study.cells
     typer.echo(
         f"{file}: ok — study {study.name!r}, {len(cells)} cells x {study.runs} runs on "
         f"{', '.join(study.networks)}; models {', '.join(cells[0].config.model.kinds)} "
