@@ -250,8 +250,8 @@ def final_step(
     folder: str,
     dataset_id: str,
 ) -> str:
-    """One final fit: train on all of ``data_dir`` with ``config`` (a TrainConfig), attach the cross-validation
-    (``cv``: the config the folds ran with and :func:`train_step`'s fold results, assembled by
+    """One final fit: train on all of ``data_dir`` with ``config`` (a TrainConfig), attach the
+    cross-validation (``cv``: the config the folds ran with and :func:`train_step`'s fold results, assembled by
     :func:`models.evaluation.assemble_cv`) and write the model folder (:func:`models.artifact.
     save_model_folder`) where the task runs: the study's process never loads the model. Returns
     ``folder``."""
@@ -307,7 +307,8 @@ def train_all_cached(
     mtime = (Path(data_dir) / "runs.parquet").stat().st_mtime_ns
     names = ", ".join(k if v == "perceived" else f"{k} {v}" for k, v, _, _ in todo)
     cv_cfgs = [
-        cfg.model_copy(update={"eval": cfg.eval.model_copy(update={"folds": n_folds})}) for _, _, cfg, _ in todo
+        cfg.model_copy(update={"eval": cfg.eval.model_copy(update={"folds": n_folds})})
+        for _, _, cfg, _ in todo
     ]
     folds: list[Any] = []
     if n_folds:

@@ -18,7 +18,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
-from typing import Any, Literal, TypeVar
+from typing import Any, Literal, Self, TypeVar
 
 from pydantic import Field, PrivateAttr, ValidationError, field_validator, model_validator
 
@@ -438,6 +438,11 @@ class StudySpec(FrozenModel):
     def cells(self) -> tuple[Cell, ...]:
         """Every cell, networks outermost, then the sweep's points (:meth:`Sweep.points`)."""
         return self._cells
+
+    def model_copy(self, *, update: Mapping[str, Any] | None = None, deep: bool = False) -> Self:
+        """A copy with ``update`` applied, validated (and its cells built) again: pydantic's plain copy
+        would keep the cells of the original."""
+        return self.model_validate({**self.model_dump(), **(update or {})})
 
     def base_cell_dict(self) -> dict[str, Any]:
         return {
