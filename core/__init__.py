@@ -6,4 +6,6 @@
 - :mod:`core.pool`: the one process pool (spawned workers, one compute thread each).
 - :mod:`core.tables`: the one data contract (table columns, ``meta.json``) and the one reader of a
   data folder.
+- :mod:`core.writing`: the one writer (atomic writes: temporary file beside the destination, fsync,
+  rename) every file Sightline writes goes through.
 """

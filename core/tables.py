@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,7 +27,7 @@ from pydantic import Field, ValidationError
 
 from sightline.core.config import FrozenModel, format_validation_error
 from sightline.core.errors import DataError
-from sightline.core.outputs import file_mode
+from sightline.core.writing import atomic_write_text
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -286,27 +284,11 @@ class DataMeta(FrozenModel):
     """Versions of the packages that shape results."""
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` so readers see the old file or the new one, never a partial one."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        os.fchmod(fd, file_mode())
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def write_meta(meta: DataMeta, folder: Path) -> Path:
     """Write ``folder/meta.json`` atomically (pretty JSON, sorted keys); returns its path."""
     path = Path(folder) / META_FILE
     text = json.dumps(meta.model_dump(mode="json"), indent=2, sort_keys=True) + "\n"
-    atomic_write_bytes(path, text.encode())
+    atomic_write_text(path, text)
     return path
 
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 import itertools
 import json
 import math
-import shutil
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
@@ -23,6 +22,7 @@ import numpy as np
 
 from sightline.core.outputs import check_output_dir
 from sightline.core.tables import GT_BASE_COLUMNS, RUNS_FILE, VEHICLE_IDS
+from sightline.core.writing import atomic_write_bytes, atomic_write_text
 from sightline.cosim import traci_replay
 from sightline.cosim.errors import DataError
 from sightline.cosim.replay import open_recording
@@ -44,7 +44,7 @@ GUI_DELAY_FACTOR = 1.0
 
 def _indent_write(root: ET.Element, path: Path) -> None:
     ET.indent(root)
-    ET.ElementTree(root).write(path, encoding="UTF-8", xml_declaration=True)
+    atomic_write_bytes(path, ET.tostring(root, encoding="UTF-8", xml_declaration=True))
 
 
 def export_run(data: Path, run_id: int, out: Path, force: bool = False) -> Path:
@@ -75,7 +75,7 @@ def export_run(data: Path, run_id: int, out: Path, force: bool = False) -> Path:
 
     out.mkdir(parents=True, exist_ok=True)
     stem = f"run{run_id}"
-    shutil.copyfile(ctx.network.net_file, out / f"{stem}.net.xml")
+    atomic_write_bytes(out / f"{stem}.net.xml", ctx.network.net_file.read_bytes())
     additional = []
     if len(ctx.network.footprints):
         additional.append(f"{stem}.buildings.poly.xml")
@@ -115,8 +115,8 @@ def export_run(data: Path, run_id: int, out: Path, force: bool = False) -> Path:
             for v in plan.vehicles
         ],
     }
-    (out / traci_replay.REPLAY_FILE).write_text(json.dumps(replay, indent=1) + "\n", encoding="utf-8")
-    shutil.copyfile(Path(traci_replay.__file__), out / "replay.py")
+    atomic_write_text(out / traci_replay.REPLAY_FILE, json.dumps(replay, indent=1) + "\n")
+    atomic_write_bytes(out / "replay.py", Path(traci_replay.__file__).read_bytes())
     return out / f"{stem}.sumocfg"
 
 

@@ -12,7 +12,6 @@ coordinates and the polygon file needs no offset.
 from __future__ import annotations
 
 import hashlib
-import os
 import re
 import subprocess
 import xml.etree.ElementTree as ET
@@ -27,6 +26,7 @@ from pydantic import Field, ValidationError, field_validator
 
 from sightline.core.config import FrozenModel, format_validation_error, read_yaml_mapping
 from sightline.core.outputs import NAME_PATTERN, contained
+from sightline.core.writing import atomic_path, atomic_write_text
 from sightline.cosim.errors import NetworkError
 from sightline.sensors.geometry import Footprints
 
@@ -183,18 +183,20 @@ def _build_key(src: NetworkSource, options: tuple[str, ...], netconvert: str) ->
     return digest.hexdigest()[:16]
 
 
-def _strip_header(net_file: Path) -> None:
+def _strip_header(text: str) -> str:
     """Drop netconvert's generated-on comment (date, paths) so builds are byte-reproducible."""
-    text = net_file.read_text()
     start = text.find("<!-- generated on")
     if start >= 0:
         end = text.find("-->", start)
         text = text[:start] + text[end + 3 :].lstrip("\n")
-    net_file.write_text(text)
+    return text
 
 
 def build_network(src: NetworkSource, force: bool = False) -> Path:
-    """Build ``<folder>/.build/<name>.net.xml`` with netconvert; reused while the sources are unchanged."""
+    """Build ``<folder>/.build/<name>.net.xml`` with netconvert; reused while the sources are unchanged.
+
+    netconvert writes a private temporary file (:func:`core.writing.atomic_path`: workers may build
+    at once) that replaces the network once its header is stripped; then the build key is written."""
     netconvert = sumo_binary("netconvert")
     options = BASE_NETCONVERT_OPTIONS + src.meta.netconvert_options
     key = _build_key(src, options, netconvert)
@@ -204,22 +206,18 @@ def build_network(src: NetworkSource, force: bool = False) -> Path:
     if not force and net_file.exists() and stamp.exists() and stamp.read_text().strip() == key:
         return net_file
     out_dir.mkdir(exist_ok=True)
-    tmp = out_dir / f".{src.name}.{key}.{os.getpid()}.net.xml"  # private: workers may build at once
-    cmd = [netconvert]
-    for flag, files in (("-n", src.nodes), ("-e", src.edges), ("-x", src.connections)):
-        for path in files:
-            cmd += [flag, str(path)]
-    cmd += ["-o", str(tmp), *options]
-    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    if proc.returncode != 0 or not tmp.exists():
-        detail = " ".join((proc.stderr or proc.stdout).split())[:300]
-        tmp.unlink(missing_ok=True)
-        raise NetworkError(f"{src.folder}: netconvert failed: {detail}")
-    _strip_header(tmp)
-    tmp.replace(net_file)
-    stamp_tmp = stamp.with_name(f".build.key.{os.getpid()}")
-    stamp_tmp.write_text(key + "\n")
-    stamp_tmp.replace(stamp)
+    with atomic_path(net_file) as tmp:
+        cmd = [netconvert]
+        for flag, files in (("-n", src.nodes), ("-e", src.edges), ("-x", src.connections)):
+            for path in files:
+                cmd += [flag, str(path)]
+        cmd += ["-o", str(tmp), *options]
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        if proc.returncode != 0 or not tmp.exists() or tmp.stat().st_size == 0:
+            detail = " ".join((proc.stderr or proc.stdout).split())[:300]
+            raise NetworkError(f"{src.folder}: netconvert failed: {detail}")
+        tmp.write_text(_strip_header(tmp.read_text()))
+    atomic_write_text(stamp, key + "\n")
     return net_file
 
 

@@ -28,6 +28,7 @@ from pathlib import Path
 import yaml
 
 from sightline.core.outputs import check_name
+from sightline.core.writing import atomic_write_bytes, atomic_write_text
 from sightline.cosim.errors import NetworkError
 from sightline.cosim.networks import NETS_ROOT, build_network, load_network, resolve_network, sumo_binary
 from sightline.cosim.paths import conflicting_pairs, enumerate_paths
@@ -195,7 +196,7 @@ def _write_buildings(polys: Path, out: Path, scale: float) -> int:
 
 def _write(root: ET.Element, path: Path) -> None:
     ET.indent(root)
-    ET.ElementTree(root).write(path, encoding="UTF-8", xml_declaration=True)
+    atomic_write_bytes(path, ET.tostring(root, encoding="UTF-8", xml_declaration=True))
 
 
 def import_osm(
@@ -277,7 +278,7 @@ def import_osm(
             "source": f"{osm_file.name}{where}",
             "licence": "ODbL 1.0, (c) OpenStreetMap contributors (https://www.openstreetmap.org/copyright)",
         }
-        (staged / "network.yaml").write_text(yaml.safe_dump(meta, sort_keys=False), encoding="utf-8")
+        atomic_write_text(staged / "network.yaml", yaml.safe_dump(meta, sort_keys=False))
         src = resolve_network(staged)
         build_network(src)
         network = load_network(src)

@@ -1,4 +1,4 @@
-"""Parquet tables of a simulate call, written atomically (temporary file, then rename).
+"""Parquet tables of a simulate call, written atomically (:mod:`core.writing`).
 
 ``DIR/runs.parquet`` and ``DIR/frames.parquet`` (columns: :mod:`core.tables`) plus ``DIR/meta.json``
 (:class:`core.tables.DataMeta`, written by :func:`core.tables.write_meta`) so a data folder describes
@@ -8,24 +8,21 @@ itself. :func:`core.tables.open_data_folder` reads them back.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
-from sightline.core.outputs import file_mode
 from sightline.core.tables import (
     GT_FRAME_COLUMNS,
     RUN_COLUMNS,
     RUN_KEY_COLUMNS,
-    atomic_write_bytes,
     frame_layout,
 )
+from sightline.core.writing import atomic_path, atomic_write_text
 
-__all__ = ["atomic_write_bytes", "frames_frame", "runs_frame", "write_json", "write_parquet"]
+__all__ = ["frames_frame", "runs_frame", "write_json", "write_parquet"]
 
 
 def _ordered(df: pd.DataFrame, first: Sequence[str]) -> pd.DataFrame:
@@ -56,18 +53,10 @@ def frames_frame(rows: list[dict[str, Any]]) -> pd.DataFrame:
 
 def write_parquet(df: pd.DataFrame, path: Path) -> None:
     """Atomically write a DataFrame as Parquet (pyarrow)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         df.to_parquet(tmp, engine="pyarrow", index=False)
-        os.chmod(tmp, file_mode())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def write_json(obj: Any, path: Path) -> None:
     """Atomically write pretty JSON."""
-    atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=True, default=str) + "\n").encode())
+    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True, default=str) + "\n")

@@ -17,10 +17,11 @@ import shutil
 from collections.abc import Callable
 from contextlib import AbstractContextManager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 
+from sightline.core.writing import atomic_path, atomic_write_text
 from sightline.models.config import TrainConfig, validate_config
 from sightline.models.dataset import Normalizer, channel_names, n_channels
 from sightline.models.errors import ArtifactError, ModelsError
@@ -28,6 +29,9 @@ from sightline.models.evaluation import CVResult, cross_validate
 from sightline.models.nets import build_net
 from sightline.models.tables import DataFolder
 from sightline.models.training import TrainedModel, train_model
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 FORMAT = 1
 FILES = ("model.pt", "config.json", "normalization.json", "meta.json", "metrics.json")
@@ -53,14 +57,20 @@ def _json_default(value: Any) -> Any:
 
 
 def _dump(path: Path, data: Any) -> None:
-    path.write_text(json.dumps(data, indent=2, default=_json_default, allow_nan=True) + "\n")
+    atomic_write_text(path, json.dumps(data, indent=2, default=_json_default, allow_nan=True) + "\n")
+
+
+def _csv(path: Path, table: pd.DataFrame) -> None:
+    with atomic_path(path) as tmp:
+        table.to_csv(tmp, index=False)
 
 
 def save_model(model: TrainedModel, folder: str | Path) -> Path:
     """Write ``model`` to ``folder`` (created if needed); returns the folder path."""
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
-    torch.save(model.net.state_dict(), out / "model.pt")
+    with atomic_path(out / "model.pt") as tmp:
+        torch.save(model.net.state_dict(), tmp)
     _dump(out / "config.json", model.config.model_dump(mode="json"))
     _dump(
         out / "normalization.json",
@@ -126,14 +136,14 @@ def save_model_folder(model: TrainedModel, cv: CVResult | None, folder: str | Pa
         shutil.rmtree(tmp)
     save_model(model, tmp)
     if cv is not None:
-        cv.table.to_csv(tmp / "cv_table.csv", index=False)
-        cv.folds.to_csv(tmp / "cv_folds.csv", index=False)
-        cv.per_run.to_csv(tmp / "cv_per_run.csv", index=False)
+        _csv(tmp / "cv_table.csv", cv.table)
+        _csv(tmp / "cv_folds.csv", cv.folds)
+        _csv(tmp / "cv_per_run.csv", cv.per_run)
         _dump(tmp / "cv.json", cv.to_json())
         if cv.reliability is not None:
-            cv.reliability.to_csv(tmp / "cv_reliability.csv", index=False)
+            _csv(tmp / "cv_reliability.csv", cv.reliability)
         if cv.tta_fa is not None:
-            cv.tta_fa.to_csv(tmp / "cv_tta_fa.csv", index=False)
+            _csv(tmp / "cv_tta_fa.csv", cv.tta_fa)
     old = out.with_name(out.name + ".replaced")
     if out.exists():
         if old.exists():

@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from sightline.core.tables import FRAMES_FILE, RUNS_FILE, DataMeta, write_meta
+from sightline.core.writing import atomic_path
 
 FRAME_DT_S = 0.135
 """Default frame period (s) of the synthetic tables."""
@@ -172,8 +173,9 @@ def write_synthetic_folder(path: str | Path, **kwargs: Any) -> Path:
     out = Path(path)
     out.mkdir(parents=True, exist_ok=True)
     runs, frames = synthetic_tables(**kwargs)
-    runs.to_parquet(out / RUNS_FILE, index=False)
-    frames.to_parquet(out / FRAMES_FILE, index=False)
+    for table, name in ((runs, RUNS_FILE), (frames, FRAMES_FILE)):
+        with atomic_path(out / name) as tmp:
+            table.to_parquet(tmp, index=False)
     dt = float(kwargs.get("frame_dt_s", FRAME_DT_S))
     meta = DataMeta(
         network="synthetic",

@@ -2,7 +2,8 @@
 
 Pure drawing: :func:`draw_frame` returns a BGR ``uint8`` image (H, W, 3) for one frame; :func:`write_frames`
 writes a sequence to ``.mp4`` (``cv2.VideoWriter``, mp4v), ``.gif`` (Pillow) or ``.png`` (one frame, or a
-contact sheet of several). The view is a fixed world window (:class:`View`) so frames line up in a video.
+contact sheet of several), each through :func:`core.writing.atomic_path` (a temporary file, renamed
+when done). The view is a fixed world window (:class:`View`) so frames line up in a video.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from sightline.core.writing import atomic_path
 from sightline.sensors.camera import fov_polygon
 from sightline.sensors.config import CameraConfig
 from sightline.sensors.errors import RenderError
@@ -160,27 +162,30 @@ def contact_sheet(frames: Sequence[Image], columns: int = 4) -> Image:
 
 def _write_mp4(path: Path, frames: Sequence[Image], fps: float) -> None:
     h, w = frames[0].shape[:2]
-    out = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"mp4v"), fps, (w, h))
-    if not out.isOpened():
-        raise RenderError(f"{path}: OpenCV could not open an mp4v writer")
-    try:
-        for f in frames:
-            out.write(np.ascontiguousarray(f))
-    finally:
-        out.release()
+    with atomic_path(path) as tmp:
+        out = cv2.VideoWriter(str(tmp), cv2.VideoWriter.fourcc(*"mp4v"), fps, (w, h))
+        if not out.isOpened():
+            raise RenderError(f"{path}: OpenCV could not open an mp4v writer")
+        try:
+            for f in frames:
+                out.write(np.ascontiguousarray(f))
+        finally:
+            out.release()
 
 
 def _write_gif(path: Path, frames: Sequence[Image], fps: float) -> None:
     from PIL import Image as PilImage
 
     imgs = [PilImage.fromarray(cv2.cvtColor(f, cv2.COLOR_BGR2RGB)) for f in frames]
-    imgs[0].save(path, save_all=True, append_images=imgs[1:], duration=round(1000.0 / fps), loop=0)
+    with atomic_path(path) as tmp:
+        imgs[0].save(tmp, save_all=True, append_images=imgs[1:], duration=round(1000.0 / fps), loop=0)
 
 
 def _write_png(path: Path, frames: Sequence[Image], fps: float) -> None:
     img = frames[0] if len(frames) == 1 else contact_sheet(frames)
-    if not cv2.imwrite(str(path), img):
-        raise RenderError(f"{path}: OpenCV could not write the PNG")
+    with atomic_path(path) as tmp:
+        if not cv2.imwrite(str(tmp), img):
+            raise RenderError(f"{path}: OpenCV could not write the PNG")
 
 
 WRITERS: Registry[Callable[[Path, Sequence[Image], float], None]] = Registry("output format")

@@ -96,12 +96,14 @@ def bench_study_phases(path: Path | None, runs: int, workers: int) -> dict[Any, 
     import sys
     import tempfile
 
+    from sightline.core.writing import atomic_write_text
+
     out: dict[Any, Any] = {}
     with tempfile.TemporaryDirectory() as tmp:
         study = path
         if study is None:
             study = Path(tmp) / "bench_study.yaml"
-            study.write_text(BENCH_STUDY.format(runs=runs))
+            atomic_write_text(study, BENCH_STUDY.format(runs=runs))
         summaries = {}
         for w in (1, workers):
             root = Path(tmp) / f"w{w}"

@@ -30,6 +30,7 @@ import numpy as np
 import pandas as pd
 
 from sightline.core.tables import read_meta
+from sightline.core.writing import atomic_path, atomic_write_text
 from sightline.studies.storage import StudyDir
 
 CURVE_METRICS = (
@@ -60,6 +61,12 @@ def _plt() -> Any:
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def _save_figure(fig: Any, out: Path, **kwargs: Any) -> None:
+    """``fig`` as ``out`` (the suffix picks the format; 110 dpi), written atomically."""
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, dpi=110, **kwargs)
 
 
 def _run_curve(scores: pd.DataFrame, run_id: int, kind: str) -> pd.DataFrame:
@@ -151,7 +158,7 @@ def fig_trajectories(store: StudyDir, cell: dict[str, Any], kind: str, out: Path
     axes[0][0].legend(fontsize=7)
     fig.suptitle(f"{cell['id']}: {kind}", fontsize=9)
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
+    _save_figure(fig, out)
     plt.close(fig)
     return out
 
@@ -177,7 +184,7 @@ def fig_model_bars(summary: pd.DataFrame, kinds: list[str], out: Path) -> Path |
     ax.legend(fontsize=8)
     ax.set_title(f"model comparison ({row['cell']})", fontsize=9)
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
+    _save_figure(fig, out)
     plt.close(fig)
     return out
 
@@ -304,7 +311,7 @@ def fig_sweep_curves(
     fig.legend(handles, labels, loc="upper right", fontsize=8, ncols=len(networks), frameon=False)
     fig.suptitle(f"{title} (lines: network; bands: 95% CI)", fontsize=10, x=0.01, ha="left")
     fig.tight_layout(rect=(0, 0, 1, 0.97))
-    fig.savefig(out, dpi=110)
+    _save_figure(fig, out)
     plt.close(fig)
     return out
 
@@ -380,7 +387,7 @@ def fig_heatmap(
         ax.set_title(net, fontsize=9)
     fig.colorbar(im, ax=list(axes[0]), label=label or metric, shrink=0.9, pad=0.02)
     fig.suptitle(f"{label or metric} ({short_key(ky, keys)} x {short_key(kx, keys)})", fontsize=10)
-    fig.savefig(out, dpi=110, bbox_inches="tight")
+    _save_figure(fig, out, bbox_inches="tight")
     plt.close(fig)
     return out
 
@@ -489,7 +496,7 @@ def fig_calibration(curves: list[CalibrationCurve], out: Path) -> Path | None:
     for ax, text in headings:  # each row's heading, over both panels (placed after the layout, so long
         pos = ax.get_position()  # training-set names do not narrow the panels)
         fig.text(pos.x0, pos.y1 + 0.3 / height, text, weight="bold", va="bottom")
-    fig.savefig(out, dpi=110, bbox_inches="tight")
+    _save_figure(fig, out, bbox_inches="tight")
     plt.close(fig)
     return out
 
@@ -550,7 +557,7 @@ def fig_status_shares(summary: pd.DataFrame, keys: list[str], out: Path) -> Path
         )
     fig.suptitle("Why the target was (not) sensed before impact (collision runs, main variant)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(out, dpi=110, bbox_inches="tight")
+    _save_figure(fig, out, bbox_inches="tight")
     plt.close(fig)
     return out
 
@@ -1028,10 +1035,10 @@ def write_report(root: Path, executor: Any = None) -> Path:
     has_warning = any(m in warning.columns for m in WARNING_METRICS)
     warning_title = "Risk a warning system can use (k-fold; operating point chosen on the training folds)"
     if len(table_i):
-        table_i.to_csv(store.root / "table_i.csv", index=False)
+        atomic_write_text(store.root / "table_i.csv", table_i.to_csv(index=False))
         md += ["## k-fold validation (Table I)", "", _md_table(table_i), ""]
     if has_warning:
-        warning.to_csv(store.root / "table_warning.csv", index=False)
+        atomic_write_text(store.root / "table_warning.csv", warning.to_csv(index=False))
         md += [f"## {warning_title}", "", _md_table(warning), ""]
     for name, _, table in cv_tables:
         md += _md_details(f"Table I per fold: {labels[name]} ({name})", _md_table(table))
@@ -1041,7 +1048,7 @@ def write_report(root: Path, executor: Any = None) -> Path:
     phase_title = "Where the time went (last session of study run)"
     if len(phases):
         md += [f"## {phase_title}", "", _md_table(phases), ""]
-    (store.root / "report.md").write_text("\n".join(md) + "\n")
+    atomic_write_text(store.root / "report.md", "\n".join(md) + "\n")
     parts = [
         "<!DOCTYPE html><html><head><meta charset='utf-8'>",
         f"<title>{html.escape(title)}</title><style>{CSS}</style></head><body>",
@@ -1075,7 +1082,5 @@ def write_report(root: Path, executor: Any = None) -> Path:
         parts += [f"<h2>{html.escape(phase_title)}</h2>", _html_table(phases)]
     parts.append("</body></html>")
     out = store.root / "report.html"
-    from sightline.cosim.storage import atomic_write_bytes
-
-    atomic_write_bytes(out, "\n".join(parts).encode())
+    atomic_write_text(out, "\n".join(parts))
     return out

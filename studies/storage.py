@@ -31,6 +31,7 @@ import pandas as pd
 
 from sightline.core.outputs import contained
 from sightline.core.tables import FRAMES_FILE, RUNS_FILE, DataMeta, write_meta
+from sightline.core.writing import atomic_write_text
 from sightline.cosim.errors import ConfigError, DataError
 from sightline.cosim.storage import frames_frame, runs_frame, write_json, write_parquet
 
@@ -199,7 +200,5 @@ class StudyDir:
 
     def write_summary(self, df: pd.DataFrame) -> Path:
         path = self.root / "summary.csv"
-        from sightline.cosim.storage import atomic_write_bytes
-
-        atomic_write_bytes(path, df.to_csv(index=False).encode())
+        atomic_write_text(path, df.to_csv(index=False))
         return path

@@ -119,7 +119,7 @@ def test_outputs_get_the_users_umask(tmp_path: Path) -> None:
     import pandas as pd
 
     from sightline.core import outputs
-    from sightline.core.tables import atomic_write_bytes
+    from sightline.core.writing import atomic_write_bytes
     from sightline.cosim.storage import write_parquet
 
     old = os.umask(0o022)

@@ -87,6 +87,7 @@ def replay_cmd(
 def _bench(
     network: str, runs: int, seed: int, sensing: bool, json_file: Path | None, sets: list[str], repeat: int
 ) -> None:
+    from sightline.core.writing import atomic_write_text
     from sightline.cosim.bench import bench_simulate
     from sightline.cosim.config import load_simulate_config
     from sightline.cosim.networks import resolve_network
@@ -112,7 +113,7 @@ def _bench(
         f"({result.simulate_cpu_s:.2f} s against {result.reference_cpu_s:.2f} s)"
     )
     if json_file is not None:
-        json_file.write_text(json.dumps(result.as_dict(), indent=2) + "\n")
+        atomic_write_text(json_file, json.dumps(result.as_dict(), indent=2) + "\n")
     if result.failed_runs:
         typer.echo(
             f"error: {result.failed_runs} of {result.runs} runs failed; the figures are not valid", err=True

@@ -14,6 +14,7 @@ from typing import Annotated, Any
 import typer
 
 from sightline.core.outputs import check_output_dir, check_output_file
+from sightline.core.writing import atomic_path, atomic_write_text
 
 
 def _fmt(value: Any) -> str:
@@ -35,9 +36,8 @@ def _print_table(title: str, frame: Any) -> None:
 
 
 def _write_json(path: Path, data: Any) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(
-        json.dumps(data, indent=2, default=lambda v: v.item() if hasattr(v, "item") else str(v)) + "\n"
+    atomic_write_text(
+        path, json.dumps(data, indent=2, default=lambda v: v.item() if hasattr(v, "item") else str(v)) + "\n"
     )
 
 
@@ -137,8 +137,8 @@ def score(
 
     check_output_file(out, force)
     scores = score_frames(load_model(model), load_data_folder(data))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    scores.to_parquet(out, index=False)
+    with atomic_path(out) as tmp:
+        scores.to_parquet(tmp, index=False)
     typer.echo(f"{len(scores)} scores written to {out}")
 
 
