@@ -84,23 +84,6 @@ def crossing_index(prob: np.ndarray, thresholds: np.ndarray) -> np.ndarray:
     return np.searchsorted(peak, np.asarray(thresholds, dtype=np.float64), side="left")
 
 
-def first_crossing(frames: np.ndarray, prob: np.ndarray, threshold: float = 0.5) -> int | None:
-    """First frame with ``prob >= threshold`` (frames ascending), or ``None``."""
-    i = int(crossing_index(prob, np.array([threshold]))[0])
-    return int(frames[i]) if i < len(frames) else None
-
-
-def time_to_accident(
-    frames: np.ndarray, prob: np.ndarray, collision_frame: int, frame_dt_s: float, threshold: float = 0.5
-) -> float:
-    """Eq. (15): ``(f_collision - f_first) * frame_dt_s`` in seconds (``frame_dt_s``: the data's frame
-    period) over frames <= the collision frame; NaN when the threshold is never reached (missed
-    collision)."""
-    keep = np.asarray(frames) <= collision_frame
-    f_first = first_crossing(np.asarray(frames)[keep], np.asarray(prob)[keep], threshold)
-    return float("nan") if f_first is None else (collision_frame - f_first) * frame_dt_s
-
-
 def stabilization_frame(frames: np.ndarray, prob: np.ndarray, threshold: float = 0.5) -> int:
     """First frame after which the thresholded decision never changes (frames ascending, non-empty)."""
     d = np.asarray(prob) >= threshold

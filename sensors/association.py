@@ -1,10 +1,11 @@
 """Camera detection <-> LiDAR cluster association (section III-C) and cluster -> body-centre features.
 
-Each LiDAR cluster narrow enough to be a vehicle is fitted with the known box (:mod:`sensors.boxfit`)
-and its centre moved from the LiDAR mount to the ego body frame, so its (d, theta) are body centre to
-body centre like the ground truth. Camera detections (eq. 2-3 ranges and bearings) are gated against
-those candidates and assigned optimally (``scipy.optimize.linear_sum_assignment``) on the cost
-``(delta_d / gate_d)^2 + (delta_theta / gate_theta)^2``; pairs outside either gate are never matched.
+Each LiDAR cluster narrow enough to be a vehicle is fitted with the known box
+(:func:`sensors.kernels.fit_box`) and its centre moved from the LiDAR mount to the ego body frame, so
+its (d, theta) are body centre to body centre like the ground truth. Camera detections (eq. 2-3 ranges
+and bearings) are gated against those candidates and assigned optimally
+(``scipy.optimize.linear_sum_assignment``) on the cost ``(delta_d / gate_d)^2 + (delta_theta /
+gate_theta)^2``; pairs outside either gate are never matched.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ class Candidate:
         cluster: the cluster.
         centre_ego: (2,) fitted box centre in the ego body frame, metres.
         d_m, theta_rad: eq. (7) range and bearing of ``centre_ego`` from the ego body centre.
-        ambiguity_m: :attr:`~sensors.boxfit.BoxFit.ambiguity_m` of the fit.
+        ambiguity_m: the fit's centre ambiguity (:func:`sensors.kernels.fit_box`).
     """
 
     cluster: Cluster

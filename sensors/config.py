@@ -283,7 +283,7 @@ class AssociationConfig(FrozenModel):
     max_centre_ambiguity_m: float = Field(0.005, ge=0)
     """A matched cluster whose box fit leaves the centre more uncertain than this (fewer than 3 points,
     a side hidden behind an occluder, length and width both fitting, too few rays on a far target:
-    :attr:`sensors.boxfit.BoxFit.ambiguity_m`) is not accepted as an association, so the frame falls
+    :func:`sensors.kernels.fit_box`) is not accepted as an association, so the frame falls
     back to ``coop`` instead of yielding a wrong ``ego`` feature. The bound is geometric (noise-free
     points); the estimate is the middle of the feasible interval, so its error is typically far below
     it. Relative motion differences two fits, so at 0.3 m/s relative speed (4 cm per 7.4 Hz frame)

@@ -170,7 +170,7 @@ def points_to_segments(pts: np.ndarray, seg: np.ndarray) -> np.ndarray:
     return out
 
 
-# ---- known-size rectangle fit (sensors.boxfit) -------------------------------------------------------
+# ---- known-size rectangle fit (sensors.association) ------------------------------------------------
 
 
 @njit(cache=True, error_model="numpy")
@@ -273,7 +273,7 @@ def _centre_uv(
     ray_ranges: np.ndarray,
     tol: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Centre in the box axes and the half-width of its feasible interval per axis (see boxfit)."""
+    """Centre in the box axes and the half-width of its feasible interval per axis (step 3 of fit_box)."""
     dims = (dim0, dim1)
     seen = (seen0, seen1)
     out = 0.5 * (lo + hi)
@@ -326,9 +326,40 @@ def fit_box(
     ray_angles: np.ndarray,
     ray_ranges: np.ndarray,
 ) -> tuple[float, float, float, float, float]:
-    """(centre_x, centre_y, heading_rad, residual_m, ambiguity_m) of the rectangle fit to K >= 2 points
-    (K, 2); ``ray_angles, ray_ranges``: the free neighbour rays. The algorithm of
-    :func:`sensors.boxfit.fit_box`, step for step."""
+    """(centre_x, centre_y, heading_rad, residual_m, ambiguity_m) of the known-size rectangle fit to
+    K >= 2 cluster points (K, 2) seen from the origin (LiDAR frame, metres): it estimates the target's
+    body centre, not a surface point. ``tol``: distance counted as "on a side" (range noise scale);
+    ``spacing_m``: distance between neighbouring rays at the cluster's range (with twice the largest
+    step between consecutive points along an axis it bounds how much of a side the rays missed);
+    ``ray_angles, ray_ranges``: the free neighbour rays just outside the cluster (range inf when they
+    returned nothing): a hypothesis they would have hit before that range is rejected.
+
+    A scanner sees at most the two sides of a box that face it. With the box's length and width known,
+    the centre follows from where those sides are:
+
+    1. orientation: every pair of consecutive points proposes a side direction (mod 90 deg); the one
+       that puts the most points on the *near* sides of the oriented bounding box wins (robust L1
+       cost), then it is refined by a total-least-squares line through the inliers of the
+       better-populated side;
+    2. which axis is the length: the assignment under which the observed extents fit the box and most
+       of them equal a full side (a convex box's visible side is seen whole unless something occludes
+       it);
+    3. centre along each axis: if the sensor is outside the box's slab on that axis and that side is
+       seen, the centre is half the dimension behind it (exact for noise-free points, even when partly
+       occluded); otherwise only the span of the perpendicular side's points is known: the box must
+       cover it and must not cut either neighbour ray before its return, which leaves an interval of
+       feasible centres; its midpoint is the estimate and its half-width the ambiguity (a neighbour ray
+       stopped by a nearer occluder constrains nothing, so a side hidden behind an occluder stays
+       ambiguous up to the box dimension);
+    4. ambiguity: how far the true centre can be from the estimate for noise-free points consistent
+       with the known box and the free rays, the radius over both axes, widened to cover the other
+       length/width assignment when it fits the points and the free rays too; inf when the orientation
+       is not determined (fewer than 3 points, or no 2 points on one side) or when no assignment fits.
+       The association refuses fits above a threshold (:class:`sensors.config.AssociationConfig`).
+
+    Heading: direction of the length axis, in [0, pi); residual: mean distance of the points to the
+    fitted near sides. Both assignments are ranked by (feasible, -ambiguity, full sides seen, extent
+    tie-break)."""
     k_pts = p.shape[0]
     cap = 3.0 * tol
     best_cost, phi = np.inf, 0.0

@@ -274,3 +274,18 @@ def predict_within_arrays(
     hit_gap, _ = _min_until_stop(sep, (sep < 0) & ~leaving, both_clear | leaving)
     gap, t_idx = _min_until_stop(sep, sep < 0, both_clear | arrived)
     return gap, hit_gap, np.asarray(t_idx * dt_s, dtype=np.float64)
+
+
+def time_to_accident(
+    frames: np.ndarray, prob: np.ndarray, collision_frame: int, frame_dt_s: float, threshold: float = 0.5
+) -> float:
+    """Eq. (15) of one run curve, a plain loop: ``(f_collision - f_first) * frame_dt_s`` seconds, where
+    ``f_first`` is the first frame <= the collision frame with ``prob >= threshold`` (frames ascending);
+    NaN when there is none (missed collision). The reference for :func:`models.metrics.run_level`'s
+    ``tta_s``."""
+    for f, p in zip(np.asarray(frames).tolist(), np.asarray(prob, dtype=np.float64).tolist(), strict=True):
+        if f > collision_frame:
+            break
+        if p >= threshold:
+            return (collision_frame - int(f)) * frame_dt_s
+    return float("nan")

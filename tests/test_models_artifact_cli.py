@@ -22,9 +22,9 @@ from sightline.models.artifact import (
 from sightline.models.config import build_config
 from sightline.models.errors import ArtifactError
 from sightline.models.scoring import score_frames
-from sightline.models.synthetic import synthetic_tables, write_synthetic_folder
 from sightline.models.training import train_model
 from sightline.studies.cli import main
+from tests.synthetic import synthetic_tables, write_synthetic_folder
 
 FAST = ["--set", "model.hidden=8", "--set", "train.epochs=2"]
 

@@ -10,9 +10,9 @@ from sightline.models.config import build_config
 from sightline.models.dataset import build_tracks, make_windows
 from sightline.models.errors import DataTableError, ModelsError, TrainConfigError
 from sightline.models.evaluation import cross_validate, split_folds
-from sightline.models.synthetic import synthetic_tables
 from sightline.models.tables import validate_tables
 from sightline.models.training import train_model
+from tests.synthetic import synthetic_tables
 
 FAST = ["model.hidden=8", "model.channels=8", "model.levels=2", "train.epochs=2"]
 
@@ -132,8 +132,8 @@ def test_oracle_features_read_the_ground_truth_at_every_frame() -> None:
 def test_oracle_reads_a_data_folder(tmp_path) -> None:  # type: ignore[no-untyped-def]
     """Regression: the folder reader loaded only the fused columns, so ``data.features=gt`` failed on
     every real data folder ("missing column 'gt_theta_rad'")."""
-    from sightline.models.synthetic import write_synthetic_folder
     from sightline.models.tables import load_data_folder
+    from tests.synthetic import write_synthetic_folder
 
     folder = load_data_folder(write_synthetic_folder(tmp_path / "d", n_runs=4, seed=3, n_frames=20))
     tracks = build_tracks(folder, build_config(sets=["data.angles=raw", "data.features=gt"]).data)

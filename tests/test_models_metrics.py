@@ -16,9 +16,9 @@ from sightline.models.metrics import (
     run_level,
     run_summary,
     stabilization_frame,
-    time_to_accident,
     warning_time_lost,
 )
+from tests.oracles import time_to_accident
 
 
 def test_prefix_metrics_hand_computed() -> None:
@@ -40,6 +40,13 @@ def test_tta_eq15() -> None:
     assert math.isnan(time_to_accident(frames, np.zeros(20), 27, 0.135))
     late = np.where(frames >= 28, 0.9, 0.1)
     assert math.isnan(time_to_accident(frames, late, 27, 0.135))
+    # run_level's tta_s is the same figure (one collision run per curve)
+    for run_id, p in enumerate((prob, np.zeros(20), late)):
+        curves = pd.DataFrame({"run_id": run_id, "frame": frames, "probability": p})
+        runs = pd.DataFrame({"run_id": [run_id], "collision": [True], "collision_frame": [27]})
+        tta = run_level(curves, runs, frame_dt_s=0.135)["tta_s"].iloc[0]
+        expected = time_to_accident(frames, p, 27, 0.135)
+        assert (math.isnan(tta) and math.isnan(expected)) or tta == expected
 
 
 def test_stabilization_frame() -> None:

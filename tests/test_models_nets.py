@@ -11,9 +11,9 @@ from sightline.models.dataset import Batch, Normalizer, build_tracks, make_batch
 from sightline.models.nets import REGISTRY, build_net
 from sightline.models.scoring import score_tracks
 from sightline.models.streaming import StreamingScorer
-from sightline.models.synthetic import synthetic_tables
 from sightline.models.tables import validate_tables
 from sightline.models.training import TrainedModel, prefix_loss, seeded
+from tests.synthetic import synthetic_tables
 
 NETS = ("lstm", "gru", "tcn")
 SMALL = ["data.angles=raw", "model.hidden=8", "model.channels=8", "model.levels=2", "model.layers=2"]

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from sightline.sensors.association import candidates
-from sightline.sensors.boxfit import fit_box
 from sightline.sensors.config import AssociationConfig, LidarConfig, V2VConfig
 from sightline.sensors.fusion import Fusion
 from sightline.sensors.geometry import box_corners
 from sightline.sensors.lidar import OWNER_BUILDING, Cluster, Scan, cast_scan, neighbour_rays, segment
 from sightline.sensors.v2v import EXTRAPOLATIONS, V2VMessage, rear_axle_position
+from tests.boxfit import fit_box
 from tests.oracles import box_edges
 
 L, W = 0.425, 0.192

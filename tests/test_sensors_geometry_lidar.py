@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from sightline.sensors.boxfit import fit_box
 from sightline.sensors.config import LidarConfig
 from sightline.sensors.geometry import box_corners, cast_scan_rays, range_bearing, world_to_ego
 from sightline.sensors.lidar import (
@@ -19,6 +18,7 @@ from sightline.sensors.lidar import (
     segment,
     segment_arrays,
 )
+from tests.boxfit import fit_box
 from tests.oracles import box_edges, cast_rays, cluster_extent_m, ego_to_world
 
 

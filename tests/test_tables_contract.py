@@ -24,10 +24,10 @@ from sightline.core.tables import (
 from sightline.models.config import TrainConfig
 from sightline.models.dataset import build_tracks
 from sightline.models.errors import DataTableError
-from sightline.models.synthetic import synthetic_tables, write_synthetic_folder
 from sightline.models.tables import load_data_folder, validate_tables
 from sightline.studies.cli import main
 from sightline.studies.evaluate import run_table
+from tests.synthetic import synthetic_tables, write_synthetic_folder
 
 LEAD_FRAMES = 3
 """The fake scorer below warns this many frames before the collision frame."""

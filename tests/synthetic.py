@@ -1,4 +1,4 @@
-"""Synthetic ``runs``/``frames`` tables with the simulate schema, for tests, benchmarks and demos.
+"""Synthetic ``runs``/``frames`` tables with the simulate schema, for the tests (no SUMO).
 
 Two vehicles approach a crossing at right angles (v0 eastbound on y = 0, v1 northbound on x = 0),
 with arrival-time offsets drawn per kind (collision / near miss / safe) and noisy accelerations. Per
