@@ -14,7 +14,7 @@ import shapely
 from numpy.typing import NDArray
 
 from sightline.cosim.driver import BrakePlan, DriverParams, ProfileBuilder, brake_profiles
-from sightline.cosim.scenario import END_MARGIN_M, _centres, _ordered, prune_separation_m, zone_ends
+from sightline.cosim.scenario import END_MARGIN_M, prune_separation_m, zone_ends
 from sightline.sensors.camera import box_points_from_footprint
 from sightline.sensors.geometry import box_corners
 
@@ -139,6 +139,24 @@ def speed_profile(
     return brake_profiles(params, eps_mps2, base, dt_s, substeps, onsets, brake.decel_mps2, brake.pause_s)[0]
 
 
+def body_centres(
+    path: Any, s_front: FloatArray, length_m: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Body centres (x, y, heading) of vehicles whose front bumper is at arc position ``s_front`` on
+    ``path``, as SUMO reports them: heading along the chord from the rear bumper (``length_m`` behind)
+    to the front one, centre half a length back along it (ARCHITECTURE.md's vehicle position)."""
+    s_front = np.asarray(s_front, dtype=np.float64)
+    xf, yf = path.locate_xy(s_front)
+    xr, yr = path.locate_xy(s_front - length_m)
+    h = np.arctan2(yf - yr, xf - xr)
+    return xf - 0.5 * length_m * np.cos(h), yf - 0.5 * length_m * np.sin(h), h
+
+
+def zones_in_path_order(zones: tuple[Any, Any], pair: Any, paths: tuple[Any, Any]) -> tuple[Any, Any]:
+    """A pair's per-path zones (``pair.a`` first) in the order of ``paths`` (its paths, either order)."""
+    return (zones[0], zones[1]) if paths[0] is pair.a else (zones[1], zones[0])
+
+
 def box_separation(
     xa: FloatArray,
     ya: FloatArray,
@@ -209,10 +227,10 @@ def _pruned_separation(
     sides = []
     for path, s2 in ((paths[0], ca), (paths[1], cb)):
         if s2.shape[0] == 1 and shape[0] > 1:  # one row: locate each column once
-            x, y, h = _centres(path, s2[0], length)
+            x, y, h = body_centres(path, s2[0], length)
             sides.append((x[cols], y[cols], h[cols]))
         else:
-            sides.append(_centres(path, s2[rows, cols], length))
+            sides.append(body_centres(path, s2[rows, cols], length))
     (xa, ya, ha), (xb, yb, hb) = sides
     out[rows, cols] = box_separation(xa, ya, ha, xb, yb, hb, length, width)
     return out
@@ -259,7 +277,7 @@ def predict_within_arrays(
     horizon = int(first_end.max()) + 1 if all_end else shape[1]
     sa2, sb2 = sa2[:, :horizon], sb2[:, :horizon]
     shape = (shape[0], horizon)
-    (near_lo, near_hi), _ = _ordered(pair.near_m, pair, paths)
+    (near_lo, near_hi), _ = zones_in_path_order(pair.near_m, pair, paths)
     cols = np.flatnonzero(((sa2 >= near_lo) & (sa2 - length <= near_hi)).any(axis=0))
     sep = np.full(shape, np.inf)
     if len(cols):
@@ -267,8 +285,8 @@ def predict_within_arrays(
         if prune:
             sep[:, cols] = _pruned_separation(pair, paths, ca, cb, cfg)
         else:
-            xa, ya, ha = _centres(paths[0], ca, length)
-            xb, yb, hb = _centres(paths[1], cb, length)
+            xa, ya, ha = body_centres(paths[0], ca, length)
+            xb, yb, hb = body_centres(paths[1], cb, length)
             sep[:, cols] = box_separation(xa, ya, ha, xb, yb, hb, length, width)
     arrived, leaving, both_clear = arrived[:, :horizon], leaving[:, :horizon], both_clear[:, :horizon]
     hit_gap, _ = _min_until_stop(sep, (sep < 0) & ~leaving, both_clear | leaving)
