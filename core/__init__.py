@@ -4,6 +4,7 @@
 - :mod:`core.config`: the one frozen pydantic base, the one ``--set`` parser and the one
   validation-error formatter.
 - :mod:`core.pool`: the one process pool (spawned workers, one compute thread each).
+- :mod:`core.qcar`: the one definition of the vehicle's size (the Quanser QCar's, with its source).
 - :mod:`core.tables`: the one data contract (table columns, ``meta.json``) and the one reader of a
   data folder.
 """

@@ -15,6 +15,7 @@ import numpy as np
 from pydantic import Field, field_validator, model_validator
 
 from sightline.core.config import FrozenModel, apply_overrides, read_yaml_mapping, validate
+from sightline.core.qcar import QCAR_HEIGHT_M, QCAR_LENGTH_M, QCAR_WIDTH_M
 from sightline.sensors.config import SensorsConfig, V2VConfig
 
 
@@ -79,11 +80,11 @@ class SimConfig(FrozenModel):
 
 
 class VehicleConfig(FrozenModel):
-    """Vehicle box (Quanser QCar: 0.425 x 0.192 x 0.182 m)."""
+    """Vehicle box; the defaults are the Quanser QCar's (:mod:`core.qcar`)."""
 
-    length_m: float = Field(default=0.425, gt=0)
-    width_m: float = Field(default=0.192, gt=0)
-    height_m: float = Field(default=0.182, gt=0)
+    length_m: float = Field(default=QCAR_LENGTH_M, gt=0)
+    width_m: float = Field(default=QCAR_WIDTH_M, gt=0)
+    height_m: float = Field(default=QCAR_HEIGHT_M, gt=0)
 
 
 class ScenarioConfig(FrozenModel):

@@ -28,6 +28,7 @@ from pathlib import Path
 import yaml
 
 from sightline.core.outputs import check_name
+from sightline.core.qcar import QCAR_WIDTH_M
 from sightline.cosim.errors import NetworkError
 from sightline.cosim.networks import NETS_ROOT, build_network, load_network, resolve_network, sumo_binary
 from sightline.cosim.paths import conflicting_pairs, enumerate_paths
@@ -35,7 +36,8 @@ from sightline.cosim.paths import conflicting_pairs, enumerate_paths
 LANE_SPEED_MPS = 10.0
 """Speed limit written on every lane, as on the shipped networks (runs command their speeds with every
 SUMO check off, speed mode 32, so the limit never binds)."""
-VEHICLE_WIDTH_M = 0.192
+VEHICLE_WIDTH_M = QCAR_WIDTH_M
+"""Vehicle width of the conflict test that keeps only networks with crossings (the QCar's)."""
 MAX_LANE_PATHS = 400
 """More lane paths than this (a large extract) is refused: ask for a smaller ``--bbox``."""
 

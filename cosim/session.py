@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from sightline.core.qcar import QCAR_HEIGHT_M, QCAR_LENGTH_M, QCAR_WIDTH_M
 from sightline.cosim.errors import SimulationError
 from sightline.cosim.networks import sumo_binary
 from sightline.sensors.snapshot import Snapshot
@@ -171,9 +172,9 @@ class SumoSession:
         self,
         net_file: Path,
         dt_s: float,
-        vehicle_length_m: float = 0.425,
-        vehicle_width_m: float = 0.192,
-        vehicle_height_m: float = 0.182,
+        vehicle_length_m: float = QCAR_LENGTH_M,
+        vehicle_width_m: float = QCAR_WIDTH_M,
+        vehicle_height_m: float = QCAR_HEIGHT_M,
         extra_args: Sequence[str] = (),
     ) -> None:
         self.net_file = Path(net_file)

@@ -14,6 +14,7 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 
 from sightline.core.config import FrozenModel, apply_overrides, format_validation_error
 from sightline.core.errors import ConfigError
+from sightline.core.qcar import QCAR_LENGTH_M, QCAR_WIDTH_M
 from sightline.models.errors import TrainConfigError
 
 
@@ -104,10 +105,10 @@ class ModelConfig(FrozenModel):
     kernel_size: int = Field(3, ge=2)
     channels: int = Field(32, ge=1)
     levels: int = Field(3, ge=1)
-    ttc_length_m: float = Field(0.425, gt=0)
+    ttc_length_m: float = Field(QCAR_LENGTH_M, gt=0)
     """Length of the boxes the ``ttc`` baseline extrapolates (the QCar's, as cosim's
     ``scenario.vehicle.length_m``)."""
-    ttc_width_m: float = Field(0.192, gt=0)
+    ttc_width_m: float = Field(QCAR_WIDTH_M, gt=0)
     """Width of those boxes (the QCar's, as ``scenario.vehicle.width_m``)."""
 
     @field_validator("name")

@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 
+from sightline.core.qcar import QCAR_HEIGHT_M, QCAR_LENGTH_M, QCAR_WIDTH_M
 from sightline.sensors.config import ChannelConfig, SensorsConfig, V2VConfig
 from sightline.sensors.geometry import Footprints
 from sightline.sensors.pipeline import SensorPipeline, warm_up
@@ -54,9 +55,9 @@ def measure(
             [1.0, -s * 0.8],
             [0.0, -math.pi / 2],
             [1.0, 0.8],
-            [0.425] * 2,
-            [0.192] * 2,
-            [0.182] * 2,
+            [QCAR_LENGTH_M] * 2,
+            [QCAR_WIDTH_M] * 2,
+            [QCAR_HEIGHT_M] * 2,
         )
         t0 = time.perf_counter()
         pipe.on_sim_step(snap)

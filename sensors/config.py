@@ -13,7 +13,7 @@ Where the defaults come from:
     * V2V channel: IEEE 802.11p at 5.9 GHz (free-space reference loss at 1 m, 20 dBm transmit power,
       -89 dBm sensitivity as in Veins' defaults), Veins' SimpleObstacleShadowing (9 dB per wall,
       0.4 dB per metre inside a building);
-    * QCar geometry: 0.425 x 0.192 x 0.182 m body, 0.256 m wheelbase (Quanser QCar user manual).
+    * QCar geometry: :mod:`core.qcar` (body size and wheelbase, from the Quanser QCar user manual).
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ from typing import Any, Literal
 from pydantic import Field, field_validator, model_validator
 
 from sightline.core.config import FrozenModel
+from sightline.core.qcar import QCAR_HEIGHT_M, QCAR_WHEELBASE_M
 
 MAX_HALF_FOV_RAD = math.radians(89.0)
 """Largest horizontal half field of view of one camera: the sensor geometry works in front of the
@@ -45,7 +46,7 @@ class CameraConfig(FrozenModel):
     zero: the ideal equidistant lens). Eqs. (2)-(3) apply to the undistorted box either way."""
     forward_m: float = 0.2
     """Mount position ahead of the ego body centre; the QCar's RealSense sits at the front bumper
-    (half the 0.425 m body length, rounded)."""
+    (half the QCar's 0.425 m body length, :data:`core.qcar.QCAR_LENGTH_M`, rounded)."""
     lateral_m: float = 0.0
     """Mount position to the left of the body centre (the QCar camera is on the centreline)."""
     height_m: float = 0.15
@@ -70,8 +71,8 @@ class CameraConfig(FrozenModel):
     max_range_m: float = Field(10.0, gt=0)
     """Detector range: beyond it the 0.182 m tall QCar is under ~11 px tall, where a YOLO detector on
     640x480 images stops finding it."""
-    target_height_m: float = Field(0.182, gt=0)
-    """Eq. (2)'s H_real: the QCar's height from the manufacturer."""
+    target_height_m: float = Field(QCAR_HEIGHT_M, gt=0)
+    """Eq. (2)'s H_real: the QCar's height from the manufacturer (:data:`core.qcar.QCAR_HEIGHT_M`)."""
     samples_per_face: int = Field(5, ge=2)
     """Sample points along each camera-facing side of the target footprint (ends included) whose
     sight lines decide the visible fraction."""
@@ -438,7 +439,7 @@ class V2VConfig(FrozenModel):
     rate_hz: float = Field(10.0, gt=0)
     """Broadcast rate of each equipped vehicle on the realistic channel (ETSI CAM / SAE BSM nominal
     10 Hz); the ideal channel delivers every perception frame's state instead."""
-    rear_axle_offset_m: float = Field(0.128, ge=0)
+    rear_axle_offset_m: float = Field(0.5 * QCAR_WHEELBASE_M, ge=0)
     """Broadcast position is the rear axle, this far behind the body centre: half the QCar's 0.256 m
     wheelbase, with the axles symmetric about the centre."""
     receiver_must_be_equipped: bool = True

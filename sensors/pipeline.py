@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sightline.core.qcar import QCAR_HEIGHT_M, QCAR_LENGTH_M, QCAR_WIDTH_M
 from sightline.core.tables import PIPELINE_ROW_KEYS
 from sightline.sensors import kernels
 from sightline.sensors.association import Candidate, associate, scan_candidates
@@ -507,7 +508,7 @@ def warm_up() -> None:
         )
         for frame in range(2):
             t = 0.1 * frame
-            dims = ((0.425, 0.425), (0.192, 0.192), (0.182, 0.182))
+            dims = ((QCAR_LENGTH_M,) * 2, (QCAR_WIDTH_M,) * 2, (QCAR_HEIGHT_M,) * 2)
             snap = Snapshot.build(
                 t, ("ego", "tgt"), (0.0, 2.0 + t), (0.0, 0.0), (0.0, 0.0), (1.0, 1.0), *dims
             )

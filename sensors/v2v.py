@@ -1,8 +1,9 @@
 """V2V: per-run equipment, periodic kinematic broadcasts, the channel, and cooperative features (eqs. 5-8).
 
-Broadcast content (id, generation time, rear-axle position, heading, speed): the QCar's wheelbase is
-0.256 m with the axles symmetric about the body centre, so the rear axle is 0.128 m behind it along the
-heading. The receiver converts back to the body centre with the broadcast heading.
+Broadcast content (id, generation time, rear-axle position, heading, speed): the QCar's axles are
+symmetric about the body centre, so the rear axle is half the wheelbase
+(:data:`core.qcar.QCAR_WHEELBASE_M`, 0.256 m) behind it along the heading. The receiver converts back
+to the body centre with the broadcast heading.
 
 Schedule. Realistic channel: each equipped vehicle broadcasts every ``1 / rate_hz`` s on its own grid,
 with a phase drawn once per run; a message is generated at the first sim step at or after each grid

@@ -10,10 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sightline.core.qcar import QCAR_LENGTH_M, QCAR_WIDTH_M
 from sightline.cosim.conflicts import conflict_area, ssm_measures
 from sightline.cosim.paths import LanePath, PathPair
 
-L_M, W_M = 0.425, 0.192
+L_M, W_M = QCAR_LENGTH_M, QCAR_WIDTH_M
 
 
 def _straight(name: str, start: tuple[float, float], heading_rad: float, length_m: float) -> LanePath:

@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from sightline.core.qcar import QCAR_WIDTH_M
 from sightline.cosim import scenario
 from sightline.cosim.config import SimulateConfig, load_simulate_config
 from sightline.cosim.driver import DriverParams
@@ -107,12 +108,12 @@ def test_paths_and_conflicts_from_geometry() -> None:
     net = load_network(resolve_network("cross4"))
     paths = enumerate_paths(net)
     assert len(paths) == 12  # 4 approaches x 3 exits, no U-turns
-    pairs = conflicting_pairs(paths, 0.192)
+    pairs = conflicting_pairs(paths, QCAR_WIDTH_M)
     kinds = {p.kind for p in pairs}
     assert kinds == {"crossing", "merging", "following"}
     straight = enumerate_paths(load_network(resolve_network("straight")))
     # parallel lanes 0.35 m apart never conflict: only each lane with itself
-    assert [p.kind for p in conflicting_pairs(straight, 0.192)] == ["following", "following"]
+    assert [p.kind for p in conflicting_pairs(straight, QCAR_WIDTH_M)] == ["following", "following"]
 
 
 def test_determinism_across_workers(tmp_path: Path) -> None:
@@ -236,7 +237,7 @@ def test_default_config_round_trips() -> None:
 def test_front_distance_bound_is_a_lower_bound() -> None:
     rng = np.random.default_rng(8)
     for name in ("cross4", "tjunction", "straight"):
-        pairs = conflicting_pairs(enumerate_paths(load_network(resolve_network(name))), 0.192)
+        pairs = conflicting_pairs(enumerate_paths(load_network(resolve_network(name))), QCAR_WIDTH_M)
         for pair in pairs:
             for paths in ((pair.a, pair.b), (pair.b, pair.a)):
                 s0 = rng.uniform(-0.5, paths[0].length_m + 0.5, 400)
@@ -253,7 +254,7 @@ def test_pruned_prediction_keeps_every_decision() -> None:
     rng = np.random.default_rng(9)
     travel = np.cumsum(np.full(400, 3.0 * 0.027))
     for name in ("cross4", "tjunction"):
-        pairs = conflicting_pairs(enumerate_paths(load_network(resolve_network(name))), 0.192)
+        pairs = conflicting_pairs(enumerate_paths(load_network(resolve_network(name))), QCAR_WIDTH_M)
         for pair in pairs:
             paths = (pair.a, pair.b) if rng.random() < 0.5 else (pair.b, pair.a)
             s_a = rng.uniform(0.5, paths[0].first_lane_length_m) + travel * rng.uniform(0.5, 1.5)
@@ -275,7 +276,7 @@ def test_unplannable_collision_falls_back_to_a_safe_plan(monkeypatch: pytest.Mon
     cfg = SimulateConfig.model_validate(
         {"scenario": {"collision_share": 1.0, "near_miss_share": 0.0, "approach_min_s": 1000.0}}
     )
-    pairs = conflicting_pairs(enumerate_paths(load_network(resolve_network("cross4"))), 0.192)
+    pairs = conflicting_pairs(enumerate_paths(load_network(resolve_network("cross4"))), QCAR_WIDTH_M)
     monkeypatch.setattr(scenario, "MAX_TRIES", 3)
     dt = sumo_step_s(cfg)
     n_steps = int(np.ceil(cfg.sim.max_duration_s / dt)) + 1
@@ -360,7 +361,7 @@ def test_every_planned_kind_reaches_the_conflict_zone_no_earlier_than_approach_m
             }
         }
     )
-    pairs = conflicting_pairs(enumerate_paths(load_network(resolve_network("paper_occlusion"))), 0.192)
+    pairs = conflicting_pairs(enumerate_paths(load_network(resolve_network("paper_occlusion"))), QCAR_WIDTH_M)
     dt = sumo_step_s(cfg)
     for run in range(8):
         rngs = run_generators(11, run)
@@ -428,7 +429,7 @@ def test_reactive_near_misses_brake_a_reaction_time_after_the_driver_could_notic
         }
     )
     net = load_network(resolve_network("paper_occlusion"))
-    pairs = conflicting_pairs(enumerate_paths(net), 0.192)
+    pairs = conflicting_pairs(enumerate_paths(net), QCAR_WIDTH_M)
     dt = sumo_step_s(cfg)
     sc, veh = cfg.scenario, cfg.scenario.vehicle
     later = 0

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from sightline.core.qcar import QCAR_HEIGHT_M, QCAR_LENGTH_M, QCAR_WIDTH_M
 from sightline.cosim.config import ScenarioConfig, SimConfig, TruncNormal
 from sightline.cosim.driver import BrakePlan, DriverParams, ProfileBuilder, brake_profiles, distance_travelled
 from sightline.cosim.paths import LanePath, PathPair
@@ -128,7 +129,7 @@ def test_box_separation_equals_the_per_axis_formula_bit_for_bit() -> None:
     ha, hb = rng.uniform(-np.pi, np.pi, n), rng.uniform(-np.pi, np.pi, n)
     ha[::2] = rng.choice(special, len(ha[::2]))
     hb[::3] = ha[::3]
-    length, width = 0.425, 0.192
+    length, width = QCAR_LENGTH_M, QCAR_WIDTH_M
     dx, dy = xb - xa, yb - ya
     ca, sa, cb, sb = np.cos(ha), np.sin(ha), np.cos(hb), np.sin(hb)
     best = np.full(n, -np.inf)
@@ -240,10 +241,10 @@ def test_body_centre_equals_numpy_conversions() -> None:
     angle = np.concatenate([rng.uniform(0.0, 360.0, 5000), [0.0, 90.0, 180.0, 270.0, 359.999999]])
     fx, fy = rng.uniform(-50.0, 50.0, len(angle)), rng.uniform(-50.0, 50.0, len(angle))
     heading = sumo_angle_to_heading_rad(angle)
-    cx, cy = front_to_centre(fx, fy, heading, 0.425)
+    cx, cy = front_to_centre(fx, fy, heading, QCAR_LENGTH_M)
     got = np.array(
         [
-            body_centre(float(a), float(b), float(c), 0.5 * 0.425)
+            body_centre(float(a), float(b), float(c), 0.5 * QCAR_LENGTH_M)
             for a, b, c in zip(fx, fy, angle, strict=True)
         ]
     )
@@ -256,7 +257,7 @@ def test_gt_frame_rows_equal_per_ego_geometry() -> None:
     rng = np.random.default_rng(7)
     ids = ("v0", "v1", "v2")
     x, y, h, v = (tuple(float(q) for q in rng.uniform(-5.0, 5.0, 3)) for _ in range(4))
-    state = StepState(1.25, ids, x, y, h, v, (0.425, 0.192, 0.182), (), {}, ())
+    state = StepState(1.25, ids, x, y, h, v, (QCAR_LENGTH_M, QCAR_WIDTH_M, QCAR_HEIGHT_M), (), {}, ())
     snap = state.snapshot
     rows = _gt_rows([(4, state)])
     expected = []
@@ -284,11 +285,10 @@ def test_separation_bound_never_exceeds_the_shapely_distance() -> None:
     for _ in range(3000):
         x, y = tuple(rng.uniform(-0.6, 0.6, 2).tolist()), tuple(rng.uniform(-0.6, 0.6, 2).tolist())
         h = tuple(rng.uniform(-np.pi, np.pi, 2).tolist())
-        state = StepState(
-            0.0, ("a", "b"), (0.0, x[1]), (0.0, y[1]), h, (0.0, 0.0), (0.425, 0.192, 0.1), (), {}, ()
-        )
-        corners = box_corners(np.array(state.x_m), np.array(state.y_m), np.array(h), 0.425, 0.192)
-        bound = _separation_bound(state, 0.425, 0.192)
+        size = (QCAR_LENGTH_M, QCAR_WIDTH_M, 0.1)
+        state = StepState(0.0, ("a", "b"), (0.0, x[1]), (0.0, y[1]), h, (0.0, 0.0), size, (), {}, ())
+        corners = box_corners(np.array(state.x_m), np.array(state.y_m), np.array(h), *size[:2])
+        bound = _separation_bound(state, *size[:2])
         if boxes_overlap(corners[0], corners[1]):
             assert bound <= 1e-12
         else:

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from sightline.core.qcar import QCAR_LENGTH_M, QCAR_WIDTH_M
 from sightline.models.config import build_config
 from sightline.models.dataset import Batch, Normalizer, build_tracks, make_batch
 from sightline.models.nets import REGISTRY, build_net
@@ -233,7 +234,7 @@ def test_bench_scoring_runs_and_agrees(name: str) -> None:
     assert r["speedup"] > 0 and r["pair_steps_per_s"] > 0
 
 
-L_M, W_M = 0.425, 0.192
+L_M, W_M = QCAR_LENGTH_M, QCAR_WIDTH_M
 
 
 @pytest.mark.parametrize(

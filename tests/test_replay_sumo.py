@@ -16,6 +16,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from sightline.core.qcar import QCAR_LENGTH_M
 from sightline.cosim import traci_replay
 from sightline.cosim.session import body_centre
 from sightline.studies.cli import main
@@ -50,7 +51,7 @@ def test_exported_run_replays_exactly_in_sumo(data: Path, tmp_path: Path, kind: 
     frames = pd.read_parquet(data / "frames.parquet")
     frames = frames[frames["run_id"] == run_id]
     index = {t: i for i, t in enumerate(result.times_s)}
-    half = 0.5 * 0.425
+    half = 0.5 * QCAR_LENGTH_M
     worst = 0.0
     for rec in frames.to_dict("records"):
         i = index[round(float(rec["time_s"]), 3)]

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from sightline.core.qcar import QCAR_HEIGHT_M, QCAR_LENGTH_M, QCAR_WIDTH_M
 from sightline.sensors.camera import Camera, eq2_distance, eq3_bearing, project_box
 from sightline.sensors.config import CameraConfig, LidarConfig, SensorsConfig, V2VConfig
 from sightline.sensors.geometry import Footprints, box_corners
@@ -14,7 +15,7 @@ from sightline.sensors.pipeline import SensorPipeline
 from sightline.sensors.snapshot import Snapshot
 from tests.oracles import box_points_3d
 
-L, W, H = 0.425, 0.192, 0.182
+L, W, H = QCAR_LENGTH_M, QCAR_WIDTH_M, QCAR_HEIGHT_M
 
 
 def _detect(cfg: CameraConfig, tx: float, ty: float, th: float = 0.0) -> bool:

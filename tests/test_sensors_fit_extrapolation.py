@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from sightline.core.qcar import QCAR_LENGTH_M, QCAR_WHEELBASE_M, QCAR_WIDTH_M
 from sightline.sensors.association import candidates
 from sightline.sensors.config import AssociationConfig, LidarConfig, V2VConfig
 from sightline.sensors.fusion import Fusion
@@ -17,8 +18,8 @@ from sightline.sensors.v2v import EXTRAPOLATIONS, V2VMessage, rear_axle_position
 from tests.boxfit import fit_box
 from tests.oracles import box_edges
 
-L, W = 0.425, 0.192
-OFF = 0.128
+L, W = QCAR_LENGTH_M, QCAR_WIDTH_M
+OFF = 0.5 * QCAR_WHEELBASE_M
 
 
 def _msg(t: float, x: float, y: float, h: float, v: float) -> V2VMessage:

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from sightline.core.qcar import QCAR_LENGTH_M, QCAR_WIDTH_M
 from sightline.sensors.config import LidarConfig
 from sightline.sensors.geometry import box_corners, cast_scan_rays, range_bearing, world_to_ego
 from sightline.sensors.lidar import (
@@ -41,7 +42,7 @@ def test_bearing_positive_to_the_right() -> None:
 
 def test_box_at_known_range_gives_exact_lidar_range() -> None:
     cfg = LidarConfig()
-    edges = box_edges(box_corners(5.0, 0.0, 0.0, 0.425, 0.192))
+    edges = box_edges(box_corners(5.0, 0.0, 0.0, QCAR_LENGTH_M, QCAR_WIDTH_M))
     scan = cast_scan(cfg, (0.0, 0.0, 0.0), edges, np.zeros(len(edges), dtype=np.int64), None, False)
     assert scan.ranges_m[0] == pytest.approx(5.0 - 0.2125, abs=1e-12)
     k = 2
@@ -59,10 +60,10 @@ def test_cast_rays_nearest_of_several_edges() -> None:
 
 def test_range_limits_and_noise() -> None:
     cfg = LidarConfig()
-    far = box_edges(box_corners(13.0, 0.0, 0.0, 0.425, 0.192))
+    far = box_edges(box_corners(13.0, 0.0, 0.0, QCAR_LENGTH_M, QCAR_WIDTH_M))
     scan = cast_scan(cfg, (0.0, 0.0, 0.0), far, np.zeros(4, dtype=np.int64), None, False)
     assert np.isnan(scan.ranges_m).all()
-    near = box_edges(box_corners(5.0, 0.0, 0.0, 0.425, 0.192))
+    near = box_edges(box_corners(5.0, 0.0, 0.0, QCAR_LENGTH_M, QCAR_WIDTH_M))
     noisy = cast_scan(cfg, (0.0, 0.0, 0.0), near, np.zeros(4, dtype=np.int64), np.random.default_rng(0), True)
     hit = np.isfinite(noisy.ranges_m)
     assert 0 < hit.sum() <= 6
@@ -72,7 +73,7 @@ def test_range_limits_and_noise() -> None:
 def test_segmentation_separates_vehicle_from_wall() -> None:
     cfg = LidarConfig()
     wall = np.array([[[4.0, -3.0], [4.0, 3.0]]])
-    car = box_edges(box_corners(2.0, 0.5, 0.3, 0.425, 0.192))
+    car = box_edges(box_corners(2.0, 0.5, 0.3, QCAR_LENGTH_M, QCAR_WIDTH_M))
     edges = np.concatenate([wall, car])
     owner = np.array([-2, 1, 1, 1, 1], dtype=np.int64)
     scan = cast_scan(cfg, (0.0, 0.0, 0.0), edges, owner, None, False)
@@ -87,11 +88,13 @@ def test_segmentation_separates_vehicle_from_wall() -> None:
 @pytest.mark.parametrize("centre", [(3.0, 1.0), (-2.0, 4.0), (6.0, -5.0)])
 def test_box_fit_recovers_centre(centre: tuple[float, float], heading: float) -> None:
     cfg = LidarConfig()
-    edges = box_edges(box_corners(*centre, heading, 0.425, 0.192))
+    edges = box_edges(box_corners(*centre, heading, QCAR_LENGTH_M, QCAR_WIDTH_M))
     scan = cast_scan(cfg, (0.0, 0.0, 0.0), edges, np.zeros(4, dtype=np.int64), None, False)
     (c,) = segment(scan, cfg)
     r = math.hypot(*centre)
-    fit = fit_box(c.points, 0.425, 0.192, 1e-3, r * cfg.angular_resolution_rad, neighbour_rays(scan, c))
+    fit = fit_box(
+        c.points, QCAR_LENGTH_M, QCAR_WIDTH_M, 1e-3, r * cfg.angular_resolution_rad, neighbour_rays(scan, c)
+    )
     assert math.hypot(*(fit.centre - np.array(centre))) < 0.03
 
 
@@ -129,8 +132,8 @@ def test_cast_segmented_equals_cast_scan_then_segment_arrays_bit_for_bit(noise: 
             rng.uniform(-6, 6, n_boxes),
             rng.uniform(-6, 6, n_boxes),
             rng.uniform(-math.pi, math.pi, n_boxes),
-            np.full(n_boxes, 0.425),
-            np.full(n_boxes, 0.192),
+            np.full(n_boxes, QCAR_LENGTH_M),
+            np.full(n_boxes, QCAR_WIDTH_M),
         )
         edges = box_edges(corners) if n_boxes else np.zeros((0, 2, 2))
         walls = rng.uniform(-10, 10, (int(rng.integers(0, 4)), 2, 2))

@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
+from sightline.core.qcar import QCAR_HEIGHT_M, QCAR_LENGTH_M, QCAR_WIDTH_M
 from sightline.sensors.config import CameraConfig, SensorsConfig
 from sightline.sensors.errors import RenderError
 from sightline.sensors.geometry import Footprints
@@ -20,7 +21,15 @@ from sightline.sensors.snapshot import Snapshot
 def _frame() -> np.ndarray:
     fp = Footprints.from_polygons([[(2.0, 1.0), (4.0, 1.0), (4.0, 3.0), (2.0, 3.0)]])
     snap = Snapshot.build(
-        0.0, ["a", "b"], [0.0, 5.0], [0.0, 2.0], [0.0, math.pi], [1, 1], [0.425] * 2, [0.192] * 2, [0.182] * 2
+        0.0,
+        ["a", "b"],
+        [0.0, 5.0],
+        [0.0, 2.0],
+        [0.0, math.pi],
+        [1, 1],
+        [QCAR_LENGTH_M] * 2,
+        [QCAR_WIDTH_M] * 2,
+        [QCAR_HEIGHT_M] * 2,
     )
     hits, _ = scan_world(SensorsConfig(), snap, "a", fp)
     view = View.fit(np.array([[-2.0, -2.0], [7.0, 4.0]]), width_px=320)

@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 import pytest
 
+from sightline.core.qcar import QCAR_HEIGHT_M, QCAR_LENGTH_M, QCAR_WIDTH_M
 from sightline.core.tables import CAM_STATUSES, LIDAR_STATUSES, PIPELINE_ROW_KEYS
 from sightline.sensors.camera import Camera, CameraRig, bbox_features, project_box, project_points
 from sightline.sensors.config import RIGS, CameraConfig, SensorsConfig, V2VConfig, camera_preset, rig_cameras
@@ -24,7 +25,7 @@ from sightline.sensors.pipeline import SensorPipeline
 from sightline.sensors.snapshot import Snapshot
 from tests.oracles import box_edges, box_points_3d
 
-L, W, H = 0.425, 0.192, 0.182
+L, W, H = QCAR_LENGTH_M, QCAR_WIDTH_M, QCAR_HEIGHT_M
 SAMPLE_OFFSETS_M = (-W / 2, -W / 4, 0.0, W / 4, W / 2)
 """Lateral offsets of the 5 sample points on a facing side of width W (``samples_per_face`` 5)."""
 D_TOL_M, THETA_TOL_RAD, PSI_TOL_RAD, V_TOL_FRAC = 0.03, math.radians(1.0), math.radians(5.0), 0.05

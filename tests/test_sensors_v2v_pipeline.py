@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
+from sightline.core.qcar import QCAR_HEIGHT_M, QCAR_LENGTH_M, QCAR_WHEELBASE_M, QCAR_WIDTH_M
 from sightline.sensors.config import ChannelConfig, PathLossConfig, SensorsConfig, V2VConfig
 from sightline.sensors.errors import UnknownNameError
 from sightline.sensors.geometry import Footprints
@@ -22,8 +23,9 @@ from sightline.sensors.v2v import (
     rear_axle_position,
 )
 
-L, W, H = 0.425, 0.192, 0.182
+L, W, H = QCAR_LENGTH_M, QCAR_WIDTH_M, QCAR_HEIGHT_M
 REALISTIC = ChannelConfig(model="realistic")
+REAR_AXLE_M = 0.5 * QCAR_WHEELBASE_M
 
 
 def test_one_wall_costs_9_db() -> None:
@@ -64,9 +66,9 @@ def test_penetration_share(p: float) -> None:
 
 
 def test_rear_axle_round_trip() -> None:
-    xr, yr = rear_axle_position(1.0, 2.0, 0.7, 0.128)
-    assert math.hypot(xr - 1.0, yr - 2.0) == pytest.approx(0.128)
-    assert body_centre_from_rear_axle(xr, yr, 0.7, 0.128) == pytest.approx((1.0, 2.0))
+    xr, yr = rear_axle_position(1.0, 2.0, 0.7, REAR_AXLE_M)
+    assert math.hypot(xr - 1.0, yr - 2.0) == pytest.approx(REAR_AXLE_M)
+    assert body_centre_from_rear_axle(xr, yr, 0.7, REAR_AXLE_M) == pytest.approx((1.0, 2.0))
 
 
 def test_config_rejects_unknown_and_bad_values() -> None:

@@ -15,6 +15,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from sightline.core.qcar import QCAR_WIDTH_M
 from sightline.studies.cli import main
 
 pytestmark = pytest.mark.sumo
@@ -452,7 +453,7 @@ def test_local_workers_start_with_the_pairs_the_parent_derived() -> None:
     from sightline.cosim.runner import derived_pairs, network_pairs
     from sightline.studies.executors import LocalExecutor
 
-    network_pairs(load_network(resolve_network("tjunction")), 0.192)
+    network_pairs(load_network(resolve_network("tjunction")), QCAR_WIDTH_M)
     pairs = derived_pairs()
     pool = LocalExecutor(2)
     try:
