@@ -297,6 +297,8 @@ def _empty_outcome() -> dict[str, Any]:
 def _drive(
     ctx: SimContext, session: SumoSession, plan: RunPlan, pipeline: Any, dt: float, k: int
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Insert the plan's vehicles, drive the run (:func:`_step_run`), then measure it: the run row's
+    outcome columns and the frame rows (ground truth, sensor columns, intent TTC)."""
     cfg = ctx.config
     session.reset()
     session.insert(
@@ -305,16 +307,63 @@ def _drive(
     state = session.step()
     if len(state.ids) != 2:
         raise SimulationError(f"insertion failed, vehicles present: {state.ids}")
+    drive = _step_run(cfg, session, plan, pipeline, state, dt, k)
+    s_m, v_mps = _trajectories(plan, drive.last_step + 1, dt)
+    measures = _conflict_measures(ctx, plan, s_m, v_mps, dt)
+    by_frame = {
+        f: (float(measures.ttc_s[f * k]), float(measures.drac_mps2[f * k])) for f, _ in drive.frame_states
+    }
+    # ground-truth rows of all frames at once; the sensor columns, when any, row by row beside them
+    frames = _gt_rows(drive.frame_states, by_frame)
+    if pipeline is not None:  # each ground-truth row is fresh: extend it in place, keys in the same order
+        for b, e in zip(frames, drive.extras, strict=True):
+            b.update(e)
+        _add_intent_ttc(
+            frames, plan, ctx.conflict_area(plan), (s_m, v_mps), dt, cfg.scenario.vehicle.length_m
+        )
+    return _outcome(drive, measures, cfg, len({f["frame"] for f in frames}), dt, k), frames
+
+
+@dataclass
+class _Drive:
+    """What the step loop of one run saw (:func:`_step_run`)."""
+
+    last_step: int
+    """Index of the last step driven (0 when none was)."""
+    frame_states: list[tuple[int, StepState]]
+    """(frame, state) of each sensor frame with both vehicles present."""
+    extras: list[dict[str, Any]]
+    """The pipeline's sensor columns of those frames' rows, in their order (empty without a pipeline)."""
+    sumo_hit_step: int
+    """First step SUMO reported a collision, -1 if none."""
+    geom_hit_step: int
+    """First step the boxes overlapped (shapely), -1 if none."""
+    min_gap_m: float
+    """Smallest box separation seen (inf if never measured)."""
+    hit_time_s: float
+    """SUMO time of the collision step, NaN if none."""
+
+
+def _step_run(
+    cfg: SimulateConfig,
+    session: SumoSession,
+    plan: RunPlan,
+    pipeline: Any,
+    state: StepState,
+    dt: float,
+    k: int,
+) -> _Drive:
+    """Drive the inserted vehicles with the plan's speed commands from ``state`` on: each step checks
+    the gap (cheap bounds first, shapely only where they cannot decide) and SUMO's collisions, feeds
+    the pipeline its V2V steps and every ``k``-th step's frame; stops at a collision, when both have
+    cleared the conflict zone, when a vehicle has left, or after ``sim.max_duration_s``."""
     length = cfg.scenario.vehicle.length_m
     near_m = cfg.scenario.near_miss_gap_m
     last = {v.id: v.clear_after_m for v in plan.vehicles}
     departs = {v.id: v.depart_pos_m for v in plan.vehicles}
     n_max = min(len(plan.vehicles[0].speeds_mps), round(cfg.sim.max_duration_s / dt))
     commands = [(v.id, v.speeds_mps.tolist()) for v in plan.vehicles]
-    half_diag = [float(np.hypot(session.length_m, session.width_m))] * 2
-    diag = (half_diag[0] + half_diag[1]) / 2  # as _geometry computes it from the snapshot sizes
-    far_m = diag + near_m
-    hypot = math.hypot
+    gaps = _GapCheck.of(session.length_m, session.width_m, near_m)
     steps_for_v2v = pipeline is not None and pipeline.uses_sim_steps
     frame_states: list[tuple[int, StepState]] = []
     extras: list[dict[str, Any]] = []
@@ -330,20 +379,9 @@ def _drive(
         v2v_due = steps_for_v2v and pipeline.needs_step(round(state.time_s + dt, 3), present)
         state = session.step(v2v_due or n % k == 0)
         if len(state.ids) == 2:
-            xs, ys = state.x_m, state.y_m
-            centre = hypot(xs[1] - xs[0], ys[1] - ys[0])
-            if centre > far_m:  # the boxes can neither touch nor be a near miss (see _geometry)
-                gap = centre - diag
-            elif (
-                _separation_bound(state, session.length_m, session.width_m)
-                > max(min_gap, 0.0) + SKIP_MARGIN_M
-            ):
-                # provably apart and no closer than before: shapely could change neither result
-                gap = min_gap
-            else:
-                gap, overlap = _geometry(state.snapshot, near_m)
-                if overlap and geom_hit_step < 0:
-                    geom_hit_step = n
+            gap, overlap = gaps.gap(state, min_gap)
+            if overlap and geom_hit_step < 0:
+                geom_hit_step = n
             if gap < min_gap:
                 min_gap = gap
         if state.sumo_collisions and sumo_hit_step < 0:
@@ -359,35 +397,61 @@ def _drive(
                 frame_states.append((frame, state))
             if sumo_hit_step >= 0 or _cleared(state, departs, last, length) or len(state.ids) < 2:
                 break
-    s_m, v_mps = _trajectories(plan, n + 1, dt)
-    measures = _conflict_measures(ctx, plan, s_m, v_mps, dt)
-    by_frame = {f: (float(measures.ttc_s[f * k]), float(measures.drac_mps2[f * k])) for f, _ in frame_states}
-    # ground-truth rows of all frames at once; the sensor columns, when any, row by row beside them
-    frames = _gt_rows(frame_states, by_frame)
-    if pipeline is not None:  # each ground-truth row is fresh: extend it in place, keys in the same order
-        for b, e in zip(frames, extras, strict=True):
-            b.update(e)
-        _add_intent_ttc(
-            frames, plan, ctx.conflict_area(plan), (s_m, v_mps), dt, cfg.scenario.vehicle.length_m
-        )
-    collided = sumo_hit_step >= 0
+    return _Drive(n, frame_states, extras, sumo_hit_step, geom_hit_step, min_gap, hit_time_s)
+
+
+@dataclass(frozen=True)
+class _GapCheck:
+    """The per-step gap of a run's two boxes, computed only as far as the run's results need it."""
+
+    length_m: float
+    width_m: float
+    near_m: float
+    diag_m: float
+    """The boxes' diagonal, as :func:`_geometry` computes it from the snapshot sizes."""
+    far_m: float
+    """Centre distance beyond which the boxes can neither touch nor be a near miss."""
+
+    @classmethod
+    def of(cls, length_m: float, width_m: float, near_m: float) -> _GapCheck:
+        half_diag = [float(np.hypot(length_m, width_m))] * 2
+        diag = (half_diag[0] + half_diag[1]) / 2
+        return cls(length_m, width_m, near_m, diag, diag + near_m)
+
+    def gap(self, state: StepState, min_gap: float) -> tuple[float, bool]:
+        """(gap, overlap) of this step: the centre distance less the diagonal when the boxes are far
+        apart; ``min_gap`` when a cheap bound proves them no closer than that (shapely could change
+        neither result); else :func:`_geometry`'s exact separation and overlap."""
+        xs, ys = state.x_m, state.y_m
+        centre = math.hypot(xs[1] - xs[0], ys[1] - ys[0])
+        if centre > self.far_m:
+            return centre - self.diag_m, False
+        if _separation_bound(state, self.length_m, self.width_m) > max(min_gap, 0.0) + SKIP_MARGIN_M:
+            return min_gap, False
+        return _geometry(state.snapshot, self.near_m)
+
+
+def _outcome(
+    drive: _Drive, measures: Measures, cfg: SimulateConfig, n_frames: int, dt: float, k: int
+) -> dict[str, Any]:
+    """The run row's outcome columns: the kind (a SUMO collision, else a near miss by the SSM
+    thresholds, else safe), when it collided, how close the boxes came and the SSM measures."""
+    collided = drive.sumo_hit_step >= 0
     kind = "collision" if collided else ("near_miss" if _is_near_miss(measures, cfg) else "safe")
-    n_frames = len({f["frame"] for f in frames})
-    outcome = {
+    return {
         "kind": kind,
         "collision": collided,
-        "collision_time_s": hit_time_s,
-        "collision_frame": (sumo_hit_step + k - 1) // k if collided else -1,
+        "collision_time_s": drive.hit_time_s,
+        "collision_frame": (drive.sumo_hit_step + k - 1) // k if collided else -1,
         "n_frames": n_frames,
         "sumo_collision": collided,
-        "geom_collision": geom_hit_step >= 0,
-        "min_gap_m": 0.0 if geom_hit_step >= 0 else min_gap,
-        "duration_s": (n + 1) * dt,
+        "geom_collision": drive.geom_hit_step >= 0,
+        "min_gap_m": 0.0 if drive.geom_hit_step >= 0 else drive.min_gap_m,
+        "duration_s": (drive.last_step + 1) * dt,
         "min_ttc_s": measures.min_ttc_s,
         "pet_s": measures.pet_s,
         "max_drac_mps2": measures.max_drac_mps2,
     }
-    return outcome, frames
 
 
 def _trajectories(plan: RunPlan, n_steps: int, dt: float) -> tuple[np.ndarray, np.ndarray]:

@@ -299,7 +299,12 @@ def sample_run(
     near-miss rule the braked encounter must meet (both for ``reactive`` near misses; None: open
     ground, the default rule); ``areas``: where the conflict areas of the pairs come from (a cache
     such as :meth:`cosim.runner.SimContext.area`; None: :func:`~cosim.conflicts.conflict_area`
-    computed here)."""
+    computed here).
+
+    Each of up to :data:`MAX_TRIES` tries draws a pair, both drivers and the starts
+    (:func:`_draw_try`), predicts every candidate start of the second vehicle (:func:`_predict_draw`),
+    keeps those that give the planned kind (:func:`_classify`) and plans one of them
+    (:func:`_plan_pick`); if no try gives the planned kind, the first try's safe candidate is planned."""
     usable = [p for p in pairs if p.kind in scenario.encounters]
     if not usable:
         raise ValueError(f"no conflicting path pair of kinds {scenario.encounters}")
@@ -310,149 +315,193 @@ def sample_run(
         else ("near_miss" if u < scenario.collision_share + scenario.near_miss_share else "safe")
     )
     n_steps = int(np.ceil(sim.max_duration_s / dt_s)) + 1
-    n_frames = n_steps // sim.substeps + 2
-    length = scenario.vehicle.length_m
+    setting = _Sampling(scenario, sim, dt_s, n_steps, (footprints, conflicts, areas))
     fallback: Callable[[], RunPlan] | None = None
     for _ in range(MAX_TRIES):
-        pair = usable[int(scenario_rng.integers(len(usable)))]
-        paths = (pair.a, pair.b) if scenario_rng.random() < 0.5 else (pair.b, pair.a)
-        params = (_draw_params(scenario, driver_rng), _draw_params(scenario, driver_rng))
-        eps = tuple(draw_frame_accelerations(p, n_frames, driver_rng) for p in params)
-        builders = [
-            ProfileBuilder(p, e, n_steps, dt_s, sim.substeps) for p, e in zip(params, eps, strict=True)
-        ]
-        lo0, hi0 = _start_range(paths[0], length)
-        lo1, hi1 = _start_range(paths[1], length)
-        if hi0 <= lo0 or hi1 <= lo1:
+        draw = _draw_try(usable, setting, scenario_rng, driver_rng)
+        if draw is None:
             continue
-        s0 = float(scenario_rng.uniform(lo0, hi0))
-        cand = _candidate_starts(lo1, hi1)
-        # the speed profiles are computed only as far as some candidate's prediction still runs
-        for m in (PREFIX_STEPS, n_steps):
-            speeds = [b.prefix(m) for b in builders]
-            travel = [distance_travelled(v, dt_s) for v in speeds]
-            s_a = s0 + travel[0]
-            s_b = cand[:, None] + travel[1][None, :]
-            predicted = _predict_within(pair, s_a, s_b, paths, scenario, dt_s, need_end=m < n_steps)
-            if predicted is not None:
-                break
-        if predicted is None:  # pragma: no cover - the full horizon always predicts
+        cands = _predict_draw(draw, setting)
+        if cands is None:  # pragma: no cover - the full horizon always predicts
             continue
-        pred = predicted
-        late = _late_arrival(pair, paths, s_a, s_b, scenario.approach_min_s, dt_s)
-        collide = (
-            late & (pred.t_closest_s >= scenario.approach_min_s) & (pred.robust_gap_m < -COLLISION_MARGIN_M)
-        )
-        # the fallback (used only if no try gives the planned kind) needs a safe gap, not a late arrival
-        apart = pred.gap_m > scenario.near_miss_gap_m + 0.05
-        safe = late & apart
-        # the start check only matters when some candidate could be used
-        if (collide.any() and planned != "safe") or (apart.any() and (planned == "safe" or fallback is None)):
-            start_ok = _start_gap(pair, s_a[:1], s_b[:, :1], paths, scenario) > 0.1
-            collide &= start_ok
-            safe &= start_ok
-            apart &= start_ok
-        brake: BrakePlan | None = None
-        yielding = -1
+        collide, safe, apart = _classify(draw, cands, setting, planned, fallback is None)
         ok = np.flatnonzero(safe if planned == "safe" else collide)
         if len(ok) == 0:
             if fallback is None and np.any(apart):
                 pick = int(scenario_rng.choice(np.flatnonzero(apart)))
                 # built only if no try succeeds (it draws nothing more, so the draws are unchanged)
-                fallback = partial(
-                    _fallback_plan,
-                    pair,
-                    paths,
-                    (s0, float(cand[pick])),
-                    params,
-                    builders,
-                    n_steps,
-                    (pred, pick, s_a, s_b, scenario, dt_s),
-                )
+                fallback = partial(_fallback_plan, draw, cands, pick, setting)
             continue
-        pick = int(scenario_rng.choice(ok))
-        starts = (s0, float(cand[pick]))
-        gap, t_closest = _exact_gap(pred, pick, pair, s_a, s_b, paths, scenario, dt_s)
-        speeds = [b.prefix(n_steps) for b in builders]
-        travel = [distance_travelled(v, dt_s) for v in speeds]
-        if planned == "near_miss":
-            yielding = int(scenario_rng.integers(2))
-            if scenario.near_miss_mechanism == "reactive":
-                found = _plan_reaction(
-                    pair,
-                    paths,
-                    starts,
-                    (params, eps),
-                    speeds,
-                    travel,
-                    yielding,
-                    scenario,
-                    sim,
-                    dt_s,
-                    scenario_rng,
-                    (footprints, conflicts or ConflictConfig(), areas),
-                )
-            else:
-                found = _plan_brake(
-                    pair,
-                    paths,
-                    starts,
-                    params,
-                    eps,
-                    speeds,
-                    travel,
-                    yielding,
-                    t_closest,
-                    scenario,
-                    sim,
-                    dt_s,
-                    scenario_rng,
-                )
-            if found is None:
-                continue
-            brake, speeds[yielding], gap = found
-        return _plan(pair, planned, paths, starts, params, speeds, brake, yielding, gap)
+        plan = _plan_pick(draw, cands, int(scenario_rng.choice(ok)), planned, setting, scenario_rng)
+        if plan is not None:
+            return plan
     if fallback is not None:
         return fallback()
     raise ValueError("could not plan an encounter on this network: no path pair gives a valid start")
 
 
-def _fallback_plan(
-    pair: PathPair,
-    paths: tuple[LanePath, LanePath],
-    starts: tuple[float, float],
-    params: tuple[DriverParams, DriverParams],
-    builders: list[ProfileBuilder],
-    n_steps: int,
-    gap_args: tuple[_Prediction, int, FloatArray, FloatArray, ScenarioConfig, float],
-) -> RunPlan:
+@dataclass(frozen=True)
+class _Sampling:
+    """What every try of one :func:`sample_run` call shares."""
+
+    scenario: ScenarioConfig
+    sim: SimConfig
+    dt_s: float
+    n_steps: int
+    """SUMO steps of the full horizon (``sim.max_duration_s``, rounded up, and one more)."""
+    world: tuple[Footprints | None, ConflictConfig | None, AreaLookup | None]
+    """For ``reactive`` near misses: the buildings, the near-miss rule (None: the default) and the
+    conflict areas' source (None: computed)."""
+
+
+@dataclass(frozen=True)
+class _Draw:
+    """One try's draws: the pair in path order, both drivers, the first vehicle's start and the
+    second's candidate starts."""
+
+    pair: PathPair
+    paths: tuple[LanePath, LanePath]
+    params: tuple[DriverParams, DriverParams]
+    eps: tuple[FloatArray, ...]
+    """Each driver's per-frame acceleration noise."""
+    builders: list[ProfileBuilder]
+    """Each driver's speed profile, computed as far as asked."""
+    s0: float
+    cand: FloatArray
+    """(C,) candidate start positions of the second vehicle."""
+
+
+@dataclass(frozen=True)
+class _Candidates:
+    """The predicted encounters of a try's candidates: front positions ``s_a`` (N,) and ``s_b`` (C, N)
+    over the steps the prediction needed, and the prediction."""
+
+    s_a: FloatArray
+    s_b: FloatArray
+    pred: _Prediction
+
+
+@dataclass(frozen=True)
+class _Encounter:
+    """The picked candidate of a try over the full horizon: what a near-miss planner brakes one vehicle
+    of."""
+
+    pair: PathPair
+    paths: tuple[LanePath, LanePath]
+    starts: tuple[float, float]
+    params: tuple[DriverParams, DriverParams]
+    eps: tuple[FloatArray, ...]
+    speeds: list[FloatArray]
+    travel: list[FloatArray]
+    """Distance travelled by each front per step (:func:`~cosim.driver.distance_travelled`)."""
+
+
+def _draw_try(
+    usable: list[PathPair],
+    setting: _Sampling,
+    scenario_rng: np.random.Generator,
+    driver_rng: np.random.Generator,
+) -> _Draw | None:
+    """Draw a try's pair, path order, drivers and first start; None when a path's first lane is too
+    short for a start."""
+    scenario, sim, dt_s, n_steps = setting.scenario, setting.sim, setting.dt_s, setting.n_steps
+    n_frames = n_steps // sim.substeps + 2
+    length = scenario.vehicle.length_m
+    pair = usable[int(scenario_rng.integers(len(usable)))]
+    paths = (pair.a, pair.b) if scenario_rng.random() < 0.5 else (pair.b, pair.a)
+    params = (_draw_params(scenario, driver_rng), _draw_params(scenario, driver_rng))
+    eps = tuple(draw_frame_accelerations(p, n_frames, driver_rng) for p in params)
+    builders = [ProfileBuilder(p, e, n_steps, dt_s, sim.substeps) for p, e in zip(params, eps, strict=True)]
+    lo0, hi0 = _start_range(paths[0], length)
+    lo1, hi1 = _start_range(paths[1], length)
+    if hi0 <= lo0 or hi1 <= lo1:
+        return None
+    s0 = float(scenario_rng.uniform(lo0, hi0))
+    return _Draw(pair, paths, params, eps, builders, s0, _candidate_starts(lo1, hi1))
+
+
+def _predict_draw(draw: _Draw, setting: _Sampling) -> _Candidates | None:
+    """Predict every candidate's encounter; the speed profiles are computed only as far as some
+    candidate's prediction still runs (None only if even the full horizon does not end it)."""
+    dt_s, n_steps = setting.dt_s, setting.n_steps
+    for m in (PREFIX_STEPS, n_steps):
+        speeds = [b.prefix(m) for b in draw.builders]
+        travel = [distance_travelled(v, dt_s) for v in speeds]
+        s_a = draw.s0 + travel[0]
+        s_b = draw.cand[:, None] + travel[1][None, :]
+        predicted = _predict_within(
+            draw.pair, s_a, s_b, draw.paths, setting.scenario, dt_s, need_end=m < n_steps
+        )
+        if predicted is not None:
+            return _Candidates(s_a, s_b, predicted)
+    return None
+
+
+def _classify(
+    draw: _Draw, cands: _Candidates, setting: _Sampling, planned: str, need_fallback: bool
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_]]:
+    """(collide, safe, apart) per candidate: a robust collision after a late arrival, a late arrival
+    with a safe gap, a safe gap (what the fallback needs); all with a valid start (checked only when
+    some candidate could be used: the planned kind's, or a fallback while ``need_fallback``)."""
+    scenario, pred = setting.scenario, cands.pred
+    late = _late_arrival(draw.pair, draw.paths, cands.s_a, cands.s_b, scenario.approach_min_s, setting.dt_s)
+    collide = late & (pred.t_closest_s >= scenario.approach_min_s) & (pred.robust_gap_m < -COLLISION_MARGIN_M)
+    # the fallback (used only if no try gives the planned kind) needs a safe gap, not a late arrival
+    apart = pred.gap_m > scenario.near_miss_gap_m + 0.05
+    safe = late & apart
+    # the start check only matters when some candidate could be used
+    if (collide.any() and planned != "safe") or (apart.any() and (planned == "safe" or need_fallback)):
+        start_ok = _start_gap(draw.pair, cands.s_a[:1], cands.s_b[:, :1], draw.paths, scenario) > 0.1
+        collide &= start_ok
+        safe &= start_ok
+        apart &= start_ok
+    return collide, safe, apart
+
+
+def _plan_pick(
+    draw: _Draw, cands: _Candidates, pick: int, planned: str, setting: _Sampling, rng: np.random.Generator
+) -> RunPlan | None:
+    """The plan of candidate ``pick``: its full-horizon speeds and, for a near miss, one vehicle's
+    brake (None when no brake gives one: the try fails)."""
+    scenario, dt_s = setting.scenario, setting.dt_s
+    starts = (draw.s0, float(draw.cand[pick]))
+    gap, t_closest = _exact_gap(cands.pred, pick, draw.pair, cands.s_a, cands.s_b, draw.paths, scenario, dt_s)
+    speeds = [b.prefix(setting.n_steps) for b in draw.builders]
+    travel = [distance_travelled(v, dt_s) for v in speeds]
+    brake: BrakePlan | None = None
+    yielding = -1
+    if planned == "near_miss":
+        yielding = int(rng.integers(2))
+        enc = _Encounter(draw.pair, draw.paths, starts, draw.params, draw.eps, speeds, travel)
+        if scenario.near_miss_mechanism == "reactive":
+            found = _plan_reaction(enc, yielding, setting, rng)
+        else:
+            found = _plan_brake(enc, yielding, t_closest, setting, rng)
+        if found is None:
+            return None
+        brake, speeds[yielding], gap = found
+    return _plan(draw, planned, starts, speeds, brake, yielding, gap)
+
+
+def _fallback_plan(draw: _Draw, cands: _Candidates, pick: int, setting: _Sampling) -> RunPlan:
     """The safe plan a non-safe run falls back to when every try fails (computed only then)."""
-    pred, pick, s_a, s_b, cfg, dt_s = gap_args
-    speeds = [b.prefix(n_steps) for b in builders]
-    gap = _exact_gap(pred, pick, pair, s_a, s_b, paths, cfg, dt_s)[0]
-    return _plan(pair, "safe", paths, starts, params, speeds, None, -1, gap)
+    speeds = [b.prefix(setting.n_steps) for b in draw.builders]
+    gap = _exact_gap(
+        cands.pred, pick, draw.pair, cands.s_a, cands.s_b, draw.paths, setting.scenario, setting.dt_s
+    )[0]
+    return _plan(draw, "safe", (draw.s0, float(draw.cand[pick])), speeds, None, -1, gap)
 
 
 def _plan_brake(
-    pair: PathPair,
-    paths: tuple[LanePath, LanePath],
-    starts: tuple[float, float],
-    params: tuple[DriverParams, DriverParams],
-    eps: tuple[FloatArray, ...],
-    speeds: list[FloatArray],
-    travel: list[FloatArray],
-    yielding: int,
-    horizon_s: float,
-    cfg: ScenarioConfig,
-    sim: SimConfig,
-    dt_s: float,
-    rng: np.random.Generator,
+    enc: _Encounter, yielding: int, horizon_s: float, setting: _Sampling, rng: np.random.Generator
 ) -> tuple[BrakePlan, FloatArray, float] | None:
     """A brake onset for vehicle ``yielding`` leaving a gap in (5 cm, near_miss_gap_m), or None."""
+    pair, paths, starts, params, eps = enc.pair, enc.paths, enc.starts, enc.params, enc.eps
+    cfg, sim, dt_s = setting.scenario, setting.sim, setting.dt_s
     decel = cfg.brake_decel_mps2.sample(rng)
     pause = cfg.brake_pause_s.sample(rng)
     onsets = np.arange(0.0, horizon_s, 3 * dt_s)
-    base = speeds[yielding]
+    base = enc.speeds[yielding]
     other = 1 - yielding
     n_steps = len(base)
     # profiles only as long as some onset's prediction still runs (a prefix of a profile is exact)
@@ -462,7 +511,7 @@ def _plan_brake(
             params[yielding], eps[yielding], base[:m], dt_s, sim.substeps, onsets, decel, pause
         )
         s_y = starts[yielding] + np.cumsum(profiles, axis=1) * dt_s
-        s_o = starts[other] + travel[other][:m]  # one row, broadcast against the J onsets
+        s_o = starts[other] + enc.travel[other][:m]  # one row, broadcast against the J onsets
         s_a, s_b = (s_y, s_o) if yielding == 0 else (s_o, s_y)
         predicted = _predict_within(pair, s_a, s_b, paths, cfg, dt_s, need_end=m < n_steps)
         if predicted is not None:
@@ -507,26 +556,18 @@ def notice_step(
 
 
 def _plan_reaction(
-    pair: PathPair,
-    paths: tuple[LanePath, LanePath],
-    starts: tuple[float, float],
-    drivers: tuple[tuple[DriverParams, DriverParams], tuple[FloatArray, ...]],
-    speeds: list[FloatArray],
-    travel: list[FloatArray],
-    yielding: int,
-    cfg: ScenarioConfig,
-    sim: SimConfig,
-    dt_s: float,
-    rng: np.random.Generator,
-    world: tuple[Footprints | None, ConflictConfig, AreaLookup | None],
+    enc: _Encounter, yielding: int, setting: _Sampling, rng: np.random.Generator
 ) -> tuple[BrakePlan, FloatArray, float] | None:
     """``reactive`` near miss: vehicle ``yielding`` brakes ``reaction_time_s`` after its driver notices
-    the conflict (:func:`notice_step`, behind the ``world``'s buildings); the first of
+    the conflict (:func:`notice_step`, behind the ``setting.world``'s buildings); the first of
     :data:`REACTION_DRAWS` reaction draws whose braked encounter keeps the boxes more than 5 cm apart
-    and crosses the near-miss rule (the ``world``'s :class:`~cosim.config.ConflictConfig`) is used;
+    and crosses the near-miss rule (the world's :class:`~cosim.config.ConflictConfig`) is used;
     None if none does (or the conflict is never noticed)."""
-    params, eps = drivers
-    footprints, rule, areas = world
+    pair, paths, starts, params, eps = enc.pair, enc.paths, enc.starts, enc.params, enc.eps
+    speeds, travel = enc.speeds, enc.travel
+    cfg, sim, dt_s = setting.scenario, setting.sim, setting.dt_s
+    footprints, conflicts, areas = setting.world
+    rule = conflicts or ConflictConfig()
     decel = cfg.brake_decel_mps2.sample(rng)
     pause = cfg.brake_pause_s.sample(rng)
     reactions = np.array([cfg.reaction_time_s.sample(rng) for _ in range(REACTION_DRAWS)])
@@ -561,16 +602,17 @@ def _plan_reaction(
 
 
 def _plan(
-    pair: PathPair,
+    draw: _Draw,
     planned: str,
-    paths: tuple[LanePath, LanePath],
     starts: tuple[float, float],
-    params: tuple[DriverParams, DriverParams],
     speeds: list[FloatArray],
     brake: BrakePlan | None,
     yielding: int,
     gap: float,
 ) -> RunPlan:
+    """The run plan of a try's pair, paths and drivers with these starts and speeds (``brake`` applies
+    to vehicle ``yielding``, -1: none); ``gap``: the predicted closest approach."""
+    pair, paths, params = draw.pair, draw.paths, draw.params
     ends = zone_ends(pair, paths)
     vehicles = tuple(
         VehiclePlan(

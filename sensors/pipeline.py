@@ -94,6 +94,22 @@ class _Fix:
     """Time of the last frame whose fix came from a camera detection associated with LiDAR."""
 
 
+@dataclass(frozen=True)
+class _FrameView:
+    """What every ego of one :meth:`SensorPipeline.on_frame` call shares, computed once per frame."""
+
+    snap: Snapshot
+    frame: int
+    poses: list[tuple[float, float, float]]
+    """(x_m, y_m, heading_rad) of every vehicle, in snapshot order."""
+    half_diag: list[float]
+    """Half the footprint diagonal of every vehicle (the camera precheck's radius)."""
+    corners: FloatArray
+    """Every vehicle's footprint corners (N, 4, 2) (:meth:`~sensors.snapshot.Snapshot.corners`)."""
+    fit_size: tuple[float, float]
+    """(length_m, width_m) the LiDAR box fit assumes: the medians over the vehicles present."""
+
+
 _PendingScan = tuple[tuple[float, float, float], "_Occluders | _LazyEdges", tuple[int, int] | None]
 """What casting a scan later needs: ego pose, occluders (maybe not computed yet) and the spawn key of
 its noise (None without noise)."""
@@ -260,82 +276,121 @@ class SensorPipeline:
         present = set(ids)
         if len(present) != len(ids):
             raise GeometryError(f"frame {frame}: duplicate vehicle ids in snapshot {ids}")
-        cfg = self.sensors
-        noise = cfg.noise
-        rows: list[dict[str, object]] = []
         if ids != self._last_ids:  # a vehicle left: forget its tracks and poses
-            for key in list(self.fusion.tracks):
-                if key[0] not in present or key[1] not in present:
-                    self.fusion.reset(*key)
-            self._pose_now = {k: v for k, v in self._pose_now.items() if k in present}
-            self._fixes = {k: v for k, v in self._fixes.items() if k[0] in present and k[1] in present}
+            self._forget_absent(present)
             self._last_ids = ids
         self._prev_pose = self._pose_now
         poses = list(zip(snap.x_m.tolist(), snap.y_m.tolist(), snap.heading_rad.tolist(), strict=True))
         self._pose_now = {vid: (snap.time_s, poses[k]) for k, vid in enumerate(ids)}
         lengths, widths = snap.length_m.tolist(), snap.width_m.tolist()
-        half_diag = [0.5 * math.hypot(ln, w) for ln, w in zip(lengths, widths, strict=True)]
-        all_corners = snap.corners()  # every status needs the footprints
-        fit_len, fit_wid = _median(lengths), _median(widths)
-        for i, ego_id in enumerate(ids):
-            targets = [j for j in range(len(ids)) if j != i]
-            if not targets:
-                continue
-            pose = poses[i]
-            built: _Occluders | None = None
-            dets = []
-            for j in targets:
-                pre = self.rig.precheck(pose, poses[j][0], poses[j][1], half_diag[j])
-                if all(pre):
-                    dets.append(self.rig.unseen(pose, all_corners[j], pre))
-                    continue
-                if built is None:
-                    built = world_edges(snap, self.footprints, i, self._radius_m, all_corners)
-                edges, owner, corners = built
-                n_b = len(edges) - 4 * len(targets)  # buildings first, then the targets' outlines
-                occ = edges[: len(edges) - 4] if len(targets) == 1 else edges[owner != j]
-                box3d = box_points_from_footprint(corners[j], float(snap.height_m[j]))
-                dets.append(self.rig.observe(pose, box3d, corners[j], occ, self.sensor_rng, noise, pre, n_b))
-            occluders: _Occluders | _LazyEdges = (
-                built
-                if built is not None
-                else _LazyEdges(snap, self.footprints, i, self._radius_m, all_corners)
-            )
-            noise_key = (frame, self._ego_key.get(ego_id, len(self._ego_key) + i))
-            self._scans[ego_id] = (pose, occluders, noise_key if noise else None)
-            self._cast.pop(ego_id, None)
-            # camera detections, then the predicted positions of held tracks the camera missed
-            detected = [n for n, d in enumerate(dets) if d.detected]
-            near = [(dets[n].d_m, dets[n].theta_rad) for n in detected]
-            if self._hold_s > 0.0:
-                for n, j in enumerate(targets):
-                    if not dets[n].detected:
-                        hint = self._predicted(ego_id, ids[j], snap.time_s, pose)
-                        if hint is not None:
-                            near.append(hint)
-                            detected.append(n)
-            cands: list[Candidate] = []
-            if near:
-                scan, seg = self._segmented(ego_id)
-                edges, owner, _ = occluders.get() if isinstance(occluders, _LazyEdges) else occluders
-                background = edges[: len(edges) - 4 * len(targets)]
-                cands = scan_candidates(
-                    scan, seg, cfg.lidar, cfg.association, fit_len, fit_wid, noise, near, background
-                )
-            assoc: dict[int, int] = {}
-            if cands:
-                match = associate(near, cands, cfg.association)
-                assoc = {
-                    n: m
-                    for n, m in zip(detected, match, strict=True)
-                    if m is not None and self._accept(cands[m])
-                }
-            for n, j in enumerate(targets):
-                status = self._lidar_status(snap, j, pose, occluders, all_corners)
-                rows.append(
-                    self._row(snap, poses, i, j, dets[n], cands[assoc[n]] if n in assoc else None, status)
-                )
+        view = _FrameView(
+            snap,
+            frame,
+            poses,
+            [0.5 * math.hypot(ln, w) for ln, w in zip(lengths, widths, strict=True)],
+            snap.corners(),  # every status needs the footprints
+            (_median(lengths), _median(widths)),
+        )
+        rows: list[dict[str, object]] = []
+        for i in range(len(ids)):
+            rows.extend(self._ego_rows(view, i))
         return rows
+
+    def _forget_absent(self, present: set[str]) -> None:
+        """Drop the tracks, poses and fixes of vehicles no longer ``present``."""
+        for key in list(self.fusion.tracks):
+            if key[0] not in present or key[1] not in present:
+                self.fusion.reset(*key)
+        self._pose_now = {k: v for k, v in self._pose_now.items() if k in present}
+        self._fixes = {k: v for k, v in self._fixes.items() if k[0] in present and k[1] in present}
+
+    def _ego_rows(self, view: _FrameView, i: int) -> list[dict[str, object]]:
+        """The rows of ego ``i`` (one per other vehicle): camera detections, the LiDAR scan it schedules
+        (cast only if something needs it), the associations and each target's fused row."""
+        snap = view.snap
+        ego_id = snap.ids[i]
+        targets = [j for j in range(len(snap.ids)) if j != i]
+        if not targets:
+            return []
+        pose = view.poses[i]
+        dets, built = self._camera_detections(view, i, targets)
+        occluders: _Occluders | _LazyEdges = (
+            built if built is not None else _LazyEdges(snap, self.footprints, i, self._radius_m, view.corners)
+        )
+        noise_key = (view.frame, self._ego_key.get(ego_id, len(self._ego_key) + i))
+        self._scans[ego_id] = (pose, occluders, noise_key if self.sensors.noise else None)
+        self._cast.pop(ego_id, None)
+        cands, assoc = self._lidar_matches(view, i, targets, dets, occluders)
+        rows = []
+        for n, j in enumerate(targets):
+            status = self._lidar_status(snap, j, pose, occluders, view.corners)
+            rows.append(
+                self._row(snap, view.poses, i, j, dets[n], cands[assoc[n]] if n in assoc else None, status)
+            )
+        return rows
+
+    def _camera_detections(
+        self, view: _FrameView, i: int, targets: list[int]
+    ) -> tuple[list[CameraDetection], _Occluders | None]:
+        """Ego ``i``'s camera detection of each of ``targets``, and the occluders if any target needed
+        them (None when every target failed the rig's cheap precheck)."""
+        snap, pose = view.snap, view.poses[i]
+        built: _Occluders | None = None
+        dets = []
+        for j in targets:
+            pre = self.rig.precheck(pose, view.poses[j][0], view.poses[j][1], view.half_diag[j])
+            if all(pre):
+                dets.append(self.rig.unseen(pose, view.corners[j], pre))
+                continue
+            if built is None:
+                built = world_edges(snap, self.footprints, i, self._radius_m, view.corners)
+            edges, owner, corners = built
+            n_b = len(edges) - 4 * len(targets)  # buildings first, then the targets' outlines
+            occ = edges[: len(edges) - 4] if len(targets) == 1 else edges[owner != j]
+            box3d = box_points_from_footprint(corners[j], float(snap.height_m[j]))
+            noise = self.sensors.noise
+            dets.append(self.rig.observe(pose, box3d, corners[j], occ, self.sensor_rng, noise, pre, n_b))
+        return dets, built
+
+    def _lidar_matches(
+        self,
+        view: _FrameView,
+        i: int,
+        targets: list[int],
+        dets: list[CameraDetection],
+        occluders: _Occluders | _LazyEdges,
+    ) -> tuple[list[Candidate], dict[int, int]]:
+        """Ego ``i``'s LiDAR candidates near its camera detections (and near the predicted positions of
+        held tracks the camera missed), and the accepted association: target number -> candidate."""
+        snap, pose = view.snap, view.poses[i]
+        ego_id = snap.ids[i]
+        cfg = self.sensors
+        # camera detections, then the predicted positions of held tracks the camera missed
+        detected = [n for n, d in enumerate(dets) if d.detected]
+        near = [(dets[n].d_m, dets[n].theta_rad) for n in detected]
+        if self._hold_s > 0.0:
+            for n, j in enumerate(targets):
+                if not dets[n].detected:
+                    hint = self._predicted(ego_id, snap.ids[j], snap.time_s, pose)
+                    if hint is not None:
+                        near.append(hint)
+                        detected.append(n)
+        cands: list[Candidate] = []
+        if near:
+            scan, seg = self._segmented(ego_id)
+            edges = (occluders.get() if isinstance(occluders, _LazyEdges) else occluders)[0]
+            background = edges[: len(edges) - 4 * len(targets)]
+            fit_len, fit_wid = view.fit_size
+            cands = scan_candidates(
+                scan, seg, cfg.lidar, cfg.association, fit_len, fit_wid, cfg.noise, near, background
+            )
+        assoc: dict[int, int] = {}
+        if cands:
+            match = associate(near, cands, cfg.association)
+            assoc = {
+                n: m for n, m in zip(detected, match, strict=True) if m is not None and self._accept(cands[m])
+            }
+        return cands, assoc
 
     def _lidar_status(
         self,

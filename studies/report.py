@@ -23,6 +23,7 @@ import base64
 import html
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -919,11 +920,46 @@ def write_report(root: Path, executor: Any = None) -> Path:
         raise DataError(f"{summary_path}: not found (the study has not finished; run `study run --resume`)")
     summary = read_summary(summary_path)
     cells = [store.read_cell(c["id"]) for c in manifest["cells"] if store.cell_done(c["id"])]
-    study = manifest["study"]
-    kinds = list((study.get("model") or {}).get("kinds") or ["lstm"])
-    keys = list(manifest.get("sweep_keys", []))
     figdir = store.root / "figures"
     figdir.mkdir(exist_ok=True)
+    cv_tables = read_cv_tables(store.root / "models")
+    jobs, notes = _figure_jobs(store, manifest, summary, cells, cv_tables)
+    calls = [(fn, args) for _, fn, args in jobs]
+    drawn = (
+        executor.run_calls(draw_figure, calls) if executor is not None else [draw_figure(*c) for c in calls]
+    )
+    figures = [(caption, f) for (caption, _, _), f in zip(jobs, drawn, strict=True) if f]
+    content = _report_content(store, manifest, summary, cells, cv_tables, figures, notes)
+    if len(content.table_i):
+        content.table_i.to_csv(store.root / "table_i.csv", index=False)
+    if content.has_warning:
+        content.warning.to_csv(store.root / "table_warning.csv", index=False)
+    (store.root / "report.md").write_text("\n".join(_markdown(content)) + "\n")
+    parts = _html_parts(content)
+    out = store.root / "report.html"
+    from sightline.cosim.storage import atomic_write_bytes
+
+    atomic_write_bytes(out, "\n".join(parts).encode())
+    return out
+
+
+def _kinds_and_keys(manifest: dict[str, Any]) -> tuple[list[str], list[str]]:
+    """The study's model kinds (the first is the one the tables and trajectories show) and sweep keys."""
+    kinds = list((manifest["study"].get("model") or {}).get("kinds") or ["lstm"])
+    return kinds, list(manifest.get("sweep_keys", []))
+
+
+def _figure_jobs(
+    store: StudyDir,
+    manifest: dict[str, Any],
+    summary: pd.DataFrame,
+    cells: list[dict[str, Any]],
+    cv_tables: list[tuple[str, str, pd.DataFrame]],
+) -> tuple[list[tuple[str, str, tuple[Any, ...]]], dict[str, str]]:
+    """The report's figures as (caption, figure function, its arguments), in report order, and the
+    notes printed under some of them (by caption)."""
+    kinds, keys = _kinds_and_keys(manifest)
+    figdir = store.root / "figures"
     jobs: list[tuple[str, str, tuple[Any, ...]]] = []  # (caption, figure function, its arguments)
     notes: dict[str, str] = {}
     if cells:
@@ -966,13 +1002,7 @@ def write_report(root: Path, executor: Any = None) -> Path:
             (summary, keys, figdir / "status_shares.png"),
         )
     )
-    cv_tables = read_cv_tables(store.root / "models")
-    several_sets = len({source for _, source, _ in cv_tables}) > 1
     kind_of = {name: _model_kind(name) for name, _, _ in cv_tables}
-    labels = {
-        name: ", ".join([kind_of[name][0], FEATURE_LABELS[kind_of[name][1]]] + [source] * several_sets)
-        for name, source, _ in cv_tables
-    }
     jobs.append(
         (
             "Calibration and warning time vs false alarms (k-fold, one row per training set)",
@@ -983,16 +1013,61 @@ def write_report(root: Path, executor: Any = None) -> Path:
             ),
         )
     )
-    calls = [(fn, args) for _, fn, args in jobs]
-    drawn = (
-        executor.run_calls(draw_figure, calls) if executor is not None else [draw_figure(*c) for c in calls]
-    )
-    figures = [(caption, f) for (caption, _, _), f in zip(jobs, drawn, strict=True) if f]
-    paired = paired_table(store, cells, kinds[0])
-    main = main_table(summary, keys)
-    details = detail_table(summary, keys)
-    statuses = status_table(summary, keys)
-    title = f"Study {study['name']}"
+    return jobs, notes
+
+
+@dataclass(frozen=True)
+class _ReportContent:
+    """Everything ``report.md`` and ``report.html`` show, in the order they show it."""
+
+    title: str
+    description: str
+    meta_lines: list[str]
+    """Markdown list items (``- ...``) of the study's seed, size, perception, models, versions, times."""
+    legend: str
+    main: pd.DataFrame
+    details: pd.DataFrame
+    statuses: pd.DataFrame
+    figures: list[tuple[str, Path]]
+    """(caption, PNG) of the figures the data gave."""
+    notes: dict[str, str]
+    table_i: pd.DataFrame
+    warning: pd.DataFrame
+    has_warning: bool
+    cv_tables: list[tuple[str, str, pd.DataFrame]]
+    labels: dict[str, str]
+    """Each model folder's label in the per-fold tables' captions."""
+    paired: pd.DataFrame
+    phases: pd.DataFrame
+
+    @property
+    def detail_caption(self) -> str:
+        return f"All other summary columns ({len(self.details.columns) - 2})"
+
+
+_STATUS_CAPTION = "Sensing status shares before impact (collision runs)"
+_WARNING_TITLE = "Risk a warning system can use (k-fold; operating point chosen on the training folds)"
+_PHASE_TITLE = "Where the time went (last session of study run)"
+
+
+def _report_content(
+    store: StudyDir,
+    manifest: dict[str, Any],
+    summary: pd.DataFrame,
+    cells: list[dict[str, Any]],
+    cv_tables: list[tuple[str, str, pd.DataFrame]],
+    figures: list[tuple[str, Path]],
+    notes: dict[str, str],
+) -> _ReportContent:
+    """The report's tables and texts from the study folder's manifest, summary, cells and k-fold tables."""
+    kinds, keys = _kinds_and_keys(manifest)
+    study = manifest["study"]
+    several_sets = len({source for _, source, _ in cv_tables}) > 1
+    kind_of = {name: _model_kind(name) for name, _, _ in cv_tables}
+    labels = {
+        name: ", ".join([kind_of[name][0], FEATURE_LABELS[kind_of[name][1]]] + [source] * several_sets)
+        for name, source, _ in cv_tables
+    }
     versions = manifest.get("versions", {})
     meta_lines = [
         f"- seed {manifest['seed']}, {len(manifest['cells'])} cells, {study['runs']} runs per cell, "
@@ -1012,70 +1087,86 @@ def write_report(root: Path, executor: Any = None) -> Path:
             else "."
         )
     )
-    detail_caption = f"All other summary columns ({len(details.columns) - 2})"
-    status_caption = "Sensing status shares before impact (collision runs)"
-    md = [f"# {title}", "", study.get("description", "").strip(), "", *meta_lines, "", "## Summary", ""]
-    md += [legend, "", _md_table(main), ""]
-    md += _md_details(detail_caption, _md_table(details))
-    if len(statuses):
-        md += _md_details(status_caption, _md_table(statuses))
-    for caption, path in figures:
-        md += [f"## {caption}", "", f"![{caption}](figures/{path.name})", ""]
-        if caption in notes:
-            md += [notes[caption], ""]
-    table_i = table_one(cv_tables)
     warning = table_one(cv_tables, WARNING_METRICS)
-    has_warning = any(m in warning.columns for m in WARNING_METRICS)
-    warning_title = "Risk a warning system can use (k-fold; operating point chosen on the training folds)"
-    if len(table_i):
-        table_i.to_csv(store.root / "table_i.csv", index=False)
-        md += ["## k-fold validation (Table I)", "", _md_table(table_i), ""]
-    if has_warning:
-        warning.to_csv(store.root / "table_warning.csv", index=False)
-        md += [f"## {warning_title}", "", _md_table(warning), ""]
-    for name, _, table in cv_tables:
-        md += _md_details(f"Table I per fold: {labels[name]} ({name})", _md_table(table))
-    if len(paired):
-        md += ["## Paired TTA differences (same seeds and run ids)", "", _md_table(paired), ""]
-    phases = phase_table(manifest)
-    phase_title = "Where the time went (last session of study run)"
-    if len(phases):
-        md += [f"## {phase_title}", "", _md_table(phases), ""]
-    (store.root / "report.md").write_text("\n".join(md) + "\n")
+    return _ReportContent(
+        title=f"Study {study['name']}",
+        description=study.get("description", ""),
+        meta_lines=meta_lines,
+        legend=legend,
+        main=main_table(summary, keys),
+        details=detail_table(summary, keys),
+        statuses=status_table(summary, keys),
+        figures=figures,
+        notes=notes,
+        table_i=table_one(cv_tables),
+        warning=warning,
+        has_warning=any(m in warning.columns for m in WARNING_METRICS),
+        cv_tables=cv_tables,
+        labels=labels,
+        paired=paired_table(store, cells, kinds[0]),
+        phases=phase_table(manifest),
+    )
+
+
+def _markdown(c: _ReportContent) -> list[str]:
+    """The lines of ``report.md``."""
+    md = [f"# {c.title}", "", c.description.strip(), "", *c.meta_lines, "", "## Summary", ""]
+    md += [c.legend, "", _md_table(c.main), ""]
+    md += _md_details(c.detail_caption, _md_table(c.details))
+    if len(c.statuses):
+        md += _md_details(_STATUS_CAPTION, _md_table(c.statuses))
+    for caption, path in c.figures:
+        md += [f"## {caption}", "", f"![{caption}](figures/{path.name})", ""]
+        if caption in c.notes:
+            md += [c.notes[caption], ""]
+    if len(c.table_i):
+        md += ["## k-fold validation (Table I)", "", _md_table(c.table_i), ""]
+    if c.has_warning:
+        md += [f"## {_WARNING_TITLE}", "", _md_table(c.warning), ""]
+    for name, _, table in c.cv_tables:
+        md += _md_details(f"Table I per fold: {c.labels[name]} ({name})", _md_table(table))
+    if len(c.paired):
+        md += ["## Paired TTA differences (same seeds and run ids)", "", _md_table(c.paired), ""]
+    if len(c.phases):
+        md += [f"## {_PHASE_TITLE}", "", _md_table(c.phases), ""]
+    return md
+
+
+def _html_parts(c: _ReportContent) -> list[str]:
+    """The pieces of ``report.html`` (joined by newlines), the figures embedded as PNG data."""
     parts = [
         "<!DOCTYPE html><html><head><meta charset='utf-8'>",
-        f"<title>{html.escape(title)}</title><style>{CSS}</style></head><body>",
-        f"<h1>{html.escape(title)}</h1><p>{html.escape(study.get('description', ''))}</p><ul>",
-        *(f"<li>{html.escape(line[2:])}</li>" for line in meta_lines),
+        f"<title>{html.escape(c.title)}</title><style>{CSS}</style></head><body>",
+        f"<h1>{html.escape(c.title)}</h1><p>{html.escape(c.description)}</p><ul>",
+        *(f"<li>{html.escape(line[2:])}</li>" for line in c.meta_lines),
         "</ul><h2>Summary</h2>",
-        f"<p class='legend'>{html.escape(legend.replace('`', ''))}</p>",
-        f"<div class='scroll'>{_html_table(main)}</div>",
-        _html_details(detail_caption, _html_table(details)),
+        f"<p class='legend'>{html.escape(c.legend.replace('`', ''))}</p>",
+        f"<div class='scroll'>{_html_table(c.main)}</div>",
+        _html_details(c.detail_caption, _html_table(c.details)),
     ]
-    if len(statuses):
-        parts.append(_html_details(status_caption, _html_table(statuses)))
-    for caption, path in figures:
+    if len(c.statuses):
+        parts.append(_html_details(_STATUS_CAPTION, _html_table(c.statuses)))
+    for caption, path in c.figures:
         data = base64.b64encode(path.read_bytes()).decode()
         alt = html.escape(caption)
         parts.append(f"<h2>{alt}</h2><img alt='{alt}' src='data:image/png;base64,{data}'>")
-        if caption in notes:
-            parts.append(f"<p>{html.escape(notes[caption])}</p>")
-    if len(table_i):
-        parts += ["<h2>k-fold validation (Table I)</h2>", f"<div class='scroll'>{_html_table(table_i)}</div>"]
-    if has_warning:
+        if caption in c.notes:
+            parts.append(f"<p>{html.escape(c.notes[caption])}</p>")
+    if len(c.table_i):
         parts += [
-            f"<h2>{html.escape(warning_title)}</h2>",
-            f"<div class='scroll'>{_html_table(warning)}</div>",
+            "<h2>k-fold validation (Table I)</h2>",
+            f"<div class='scroll'>{_html_table(c.table_i)}</div>",
         ]
-    for name, _, table in cv_tables:
-        parts.append(_html_details(f"Table I per fold: {labels[name]} ({name})", _html_table(table)))
-    if len(paired):
-        parts += ["<h2>Paired TTA differences (same seeds and run ids)</h2>", _html_table(paired)]
-    if len(phases):
-        parts += [f"<h2>{html.escape(phase_title)}</h2>", _html_table(phases)]
+    if c.has_warning:
+        parts += [
+            f"<h2>{html.escape(_WARNING_TITLE)}</h2>",
+            f"<div class='scroll'>{_html_table(c.warning)}</div>",
+        ]
+    for name, _, table in c.cv_tables:
+        parts.append(_html_details(f"Table I per fold: {c.labels[name]} ({name})", _html_table(table)))
+    if len(c.paired):
+        parts += ["<h2>Paired TTA differences (same seeds and run ids)</h2>", _html_table(c.paired)]
+    if len(c.phases):
+        parts += [f"<h2>{html.escape(_PHASE_TITLE)}</h2>", _html_table(c.phases)]
     parts.append("</body></html>")
-    out = store.root / "report.html"
-    from sightline.cosim.storage import atomic_write_bytes
-
-    atomic_write_bytes(out, "\n".join(parts).encode())
-    return out
+    return parts
