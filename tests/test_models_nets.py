@@ -6,14 +6,15 @@ import numpy as np
 import pytest
 import torch
 
+from sightline.core.qcar import QCAR_LENGTH_M, QCAR_WIDTH_M
 from sightline.models.config import build_config
 from sightline.models.dataset import Batch, Normalizer, build_tracks, make_batch
 from sightline.models.nets import REGISTRY, build_net
 from sightline.models.scoring import score_tracks
 from sightline.models.streaming import StreamingScorer
-from sightline.models.synthetic import synthetic_tables
 from sightline.models.tables import validate_tables
 from sightline.models.training import TrainedModel, prefix_loss, seeded
+from tests.synthetic import synthetic_tables
 
 NETS = ("lstm", "gru", "tcn")
 SMALL = ["data.angles=raw", "model.hidden=8", "model.channels=8", "model.levels=2", "model.layers=2"]
@@ -233,7 +234,7 @@ def test_bench_scoring_runs_and_agrees(name: str) -> None:
     assert r["speedup"] > 0 and r["pair_steps_per_s"] > 0
 
 
-L_M, W_M = 0.425, 0.192
+L_M, W_M = QCAR_LENGTH_M, QCAR_WIDTH_M
 
 
 @pytest.mark.parametrize(
