@@ -78,8 +78,9 @@ runs: {runs}
 model:
   kinds: [lstm, gru]
   train_runs: {runs}
+  train_set: {{v2v.penetration: 0.7}}
   cv_folds: 3
-  config: {{model: {{hidden: 16}}, train: {{epochs: 8, batch_size: 32}}}}
+  config: {{data: {{mode_onehot: true}}, model: {{hidden: 16}}, train: {{epochs: 8, batch_size: 32}}}}
 evaluation: {{twins: true, bootstrap: 50}}
 execution: {{chunk_runs: 8}}
 sweep: {{grid: {{v2v.penetration: [0.0, 1.0]}}}}
