@@ -362,20 +362,40 @@ def test_manifest_and_report_say_where_the_time_went(local_run: Path) -> None:
     assert "Where the time went" in (local_run / "report.md").read_text()
 
 
-def test_phase_clock_times_nested_phases_exclusively() -> None:
-    import time
+class _FakeClocks:
+    """Wall and CPU clocks that move only when a test says so (``PhaseClock`` reads them through
+    ``studies.phases.time.perf_counter`` and ``studies.phases.cpu_seconds``)."""
 
+    def __init__(self, monkeypatch: pytest.MonkeyPatch) -> None:
+        import types
+
+        from sightline.studies import phases
+
+        self.wall_s = 100.0
+        self.cpu_s = 10.0
+        monkeypatch.setattr(phases, "time", types.SimpleNamespace(perf_counter=lambda: self.wall_s))
+        monkeypatch.setattr(phases, "cpu_seconds", lambda: self.cpu_s)
+
+    def advance(self, wall_s: float, cpu_s: float) -> None:
+        self.wall_s += wall_s
+        self.cpu_s += cpu_s
+
+
+def test_phase_clock_times_nested_phases_exclusively(monkeypatch: pytest.MonkeyPatch) -> None:
     from sightline.studies.phases import PhaseClock
 
+    clocks = _FakeClocks(monkeypatch)
     clock = PhaseClock()
     with clock.phase("evaluate"):
-        time.sleep(0.05)
+        clocks.advance(0.25, 0.125)
         with clock.phase("score"):
-            time.sleep(0.1)
+            clocks.advance(0.5, 0.375)
+        clocks.advance(0.125, 0.25)
     d = clock.as_dict()
     assert list(d) == ["score", "evaluate"]  # PHASES order
-    assert 0.09 < d["score"]["wall_s"] < 0.5
-    assert 0.04 < d["evaluate"]["wall_s"] < 0.09 + 0.2  # the inner 0.1 s is not counted twice
+    assert d["score"] == {"wall_s": 0.5, "cpu_s": 0.375}
+    # the inner phase's seconds are not counted twice: the outer one keeps only its own
+    assert d["evaluate"] == {"wall_s": 0.375, "cpu_s": 0.375}
     with pytest.raises(ValueError, match="unknown phase"), clock.phase("nap"):
         pass
 
@@ -420,29 +440,28 @@ def test_training_tasks_give_the_same_bytes_for_any_worker_count(tmp_path: Path)
     assert phases["cross-validate"]["cpu_s"] > 0
 
 
-def test_phase_clock_shares_a_batch_among_the_phases_its_tasks_timed() -> None:
+def test_phase_clock_shares_a_batch_among_the_phases_its_tasks_timed(monkeypatch: pytest.MonkeyPatch) -> None:
     """A batch of self-timed tasks: the batch's wall is split in proportion to the tasks' own phase
     walls; CPU of a task run elsewhere is added, CPU of a task run here is moved out of the batch."""
     import os
-    import time
 
     from sightline.studies.phases import PhaseClock
 
+    clocks = _FakeClocks(monkeypatch)
     clock = PhaseClock()
     elsewhere = {"evaluate": [1.0, 1.0], "score": [3.0, 2.5]}
     here = {"evaluate": [0.0, 0.0], "consolidate": [0.0, 0.1]}
     with clock.batch("evaluate") as parts:
-        time.sleep(0.1)
+        clocks.advance(0.5, 0.25)  # the batch's wall, and this process's CPU (the local task's 0.1 too)
         parts += [(elsewhere, os.getpid() + 1), (here, os.getpid())]
     d = clock.totals
-    wall = d["evaluate"][0] + d["score"][0] + d.get("consolidate", [0.0])[0]
-    assert 0.09 < wall < 0.5
-    assert d["score"][0] == pytest.approx(0.75 * wall)
-    assert d["evaluate"][0] == pytest.approx(0.25 * wall)
+    assert d["evaluate"][0] + d["score"][0] + d.get("consolidate", [0.0])[0] == pytest.approx(0.5)
+    assert d["score"][0] == pytest.approx(0.75 * 0.5)
+    assert d["evaluate"][0] == pytest.approx(0.25 * 0.5)
     assert d["score"][1] == pytest.approx(2.5)
     assert d["consolidate"] == pytest.approx([0.0, 0.1])
-    # the batch's own CPU (about 0: it slept) plus the remote task's 1.0, less the local 0.1 moved out
-    assert 0.85 < d["evaluate"][1] < 1.0
+    # the batch's own CPU 0.25 plus the remote task's 1.0, less the local 0.1 moved out
+    assert d["evaluate"][1] == pytest.approx(0.25 + 1.0 - 0.1)
 
 
 def test_local_workers_start_with_the_pairs_the_parent_derived() -> None:
