@@ -28,8 +28,8 @@ from pathlib import Path
 import yaml
 
 from sightline.core.outputs import check_name
-from sightline.core.writing import atomic_write_bytes, atomic_write_text
 from sightline.core.qcar import QCAR_WIDTH_M
+from sightline.core.writing import atomic_write_bytes, atomic_write_text
 from sightline.cosim.errors import NetworkError
 from sightline.cosim.networks import NETS_ROOT, build_network, load_network, resolve_network, sumo_binary
 from sightline.cosim.paths import conflicting_pairs, enumerate_paths

@@ -128,6 +128,8 @@ ALLOWED: dict[tuple[str, str], str] = {
     "is written to it; it must stay the same file for the lock to work, so it cannot be renamed over)",
     ("cosim/session.py", "tempfile.mkstemp"): "the name of libsumo's saveState file: private scratch "
     "that SUMO writes and reads back within one session and that is deleted at close; not an output",
+    ("studies/examples/tiny_study.py", "savefig"): "the example notebook is user code, not the library: it "
+    "saves its own figure the way a user's notebook would",
 }
 """(module, call) -> why it may write outside :mod:`core.writing`."""
 

@@ -16,9 +16,9 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
-import sightline  # noqa: E402
+import sightline
 
 # %% [markdown]
 # The study: the same keys as a study YAML file, validated when the object is built.
