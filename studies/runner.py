@@ -253,8 +253,8 @@ def final_step(
     """One final fit: train on all of ``data_dir`` with ``config`` (a TrainConfig), attach the
     cross-validation (``cv``: the config the folds ran with and :func:`train_step`'s fold results,
     assembled by :func:`models.evaluation.assemble_cv`) and write the model folder
-    (:func:`models.artifact.save_model_folder`) where the task runs: the study's process never loads the model. Returns
-    ``folder``."""
+    (:func:`models.artifact.save_model_folder`) where the task runs: the study's process never loads
+    the model. Returns ``folder``."""
     from sightline.models.artifact import save_model_folder
     from sightline.models.evaluation import assemble_cv
     from sightline.models.training import train_model
