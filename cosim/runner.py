@@ -19,16 +19,18 @@ import numpy as np
 import shapely
 
 from sightline.core.pool import process_pool
-from sightline.core.tables import GT_ROW_KEYS, INTENT_COLUMNS
+from sightline.core.tables import GT_ROW_KEYS
 from sightline.cosim.buildings import corner_buildings
 from sightline.cosim.config import SimulateConfig
-from sightline.cosim.conflicts import ConflictArea, Measures, conflict_area, constant_speed_ttc, ssm_measures
+from sightline.cosim.conflicts import ConflictArea, Measures, conflict_area, ssm_measures
 from sightline.cosim.driver import distance_travelled
 from sightline.cosim.errors import NetworkError, SimulationError
-from sightline.cosim.networks import Network, NetworkSource, load_network
+from sightline.cosim.networks import Network, NetworkSource, load_network, resolve_network
 from sightline.cosim.paths import LanePath, PathPair, conflicting_pairs, enumerate_paths
+from sightline.cosim.perception import add_intent_ttc
 from sightline.cosim.scenario import RunPlan, sample_run
 from sightline.cosim.session import StepState, SumoSession, VehicleSpec
+from sightline.cosim.streams import run_generators
 from sightline.sensors.geometry import (
     Footprints,
     box_corners,
@@ -38,16 +40,6 @@ from sightline.sensors.geometry import (
 from sightline.sensors.snapshot import Snapshot
 
 log = logging.getLogger(__name__)
-
-STREAMS = ("scenario", "driver", "sensors", "v2v")
-
-
-def run_generators(seed: int, run_id: int) -> dict[str, np.random.Generator]:
-    """The independent generators of run ``run_id``: ``SeedSequence(seed, spawn_key=(run_id,))`` children."""
-    children = np.random.SeedSequence(seed, spawn_key=(run_id,)).spawn(len(STREAMS))
-    return {
-        name: np.random.Generator(np.random.PCG64(ss)) for name, ss in zip(STREAMS, children, strict=True)
-    }
 
 
 def sumo_step_s(config: SimulateConfig) -> float:
@@ -318,9 +310,7 @@ def _drive(
     if pipeline is not None:  # each ground-truth row is fresh: extend it in place, keys in the same order
         for b, e in zip(frames, drive.extras, strict=True):
             b.update(e)
-        _add_intent_ttc(
-            frames, plan, ctx.conflict_area(plan), (s_m, v_mps), dt, cfg.scenario.vehicle.length_m
-        )
+        add_intent_ttc(frames, plan, ctx.conflict_area(plan), (s_m, v_mps), dt, cfg.scenario.vehicle.length_m)
     return _outcome(drive, measures, cfg, len({f["frame"] for f in frames}), dt, k), frames
 
 
@@ -464,49 +454,6 @@ def _trajectories(plan: RunPlan, n_steps: int, dt: float) -> tuple[np.ndarray, n
     return s, v
 
 
-def _add_intent_ttc(
-    rows: list[dict[str, Any]],
-    plan: RunPlan,
-    area: ConflictArea | None,
-    trajectories: tuple[np.ndarray, np.ndarray],
-    dt: float,
-    length_m: float,
-) -> None:
-    """Add :data:`core.tables.INTENT_COLUMNS` to each sensed row: the SSM TTC the ego computes when V2V
-    broadcasts carry the sender's route and its progress along it (intent sharing; the paper's
-    messages carry kinematics only). The ego knows its own route, arc position and speed; the sender's
-    arc position is the message's moved on at the message's speed for the message's age
-    (:func:`cosim.conflicts.constant_speed_ttc`). ``inf`` where the message predicts no collision, NaN
-    without a usable message (``coop_d_m`` NaN) or without a conflict area."""
-    (column,) = INTENT_COLUMNS
-    if area is None:
-        for row in rows:
-            row[column] = math.nan
-        return
-    s_m, v_mps = trajectories
-    last = s_m.shape[1] - 1
-    index = {veh.id: i for i, veh in enumerate(plan.vehicles)}
-    used = []
-    pos = np.zeros((2, len(rows)))
-    speed = np.zeros((2, len(rows)))
-    for j, row in enumerate(rows):
-        if not math.isfinite(float(row["coop_d_m"])):
-            continue
-        age = float(row["v2v_age_s"])
-        e, t = index[row["ego_id"]], index[row["target_id"]]
-        now = min(max(round(row["time_s"] / dt) - 1, 0), last)
-        sent = min(max(round((row["time_s"] - age) / dt) - 1, 0), last)
-        pos[e, j], speed[e, j] = s_m[e, now], v_mps[e, now]
-        pos[t, j], speed[t, j] = s_m[t, sent] + v_mps[t, sent] * age, v_mps[t, sent]
-        used.append(j)
-    ttc = np.full(len(rows), math.nan)
-    if used:
-        found = constant_speed_ttc(area, pos[:, used], speed[:, used], length_m)
-        ttc[used] = np.where(np.isnan(found), math.inf, found)
-    for row, value in zip(rows, ttc.tolist(), strict=True):
-        row[column] = value
-
-
 def _conflict_measures(ctx: SimContext, plan: RunPlan, s: np.ndarray, v: np.ndarray, dt: float) -> Measures:
     """SSM measures of the states of :func:`_trajectories` (``s``, ``v`` (2, N))."""
     veh = ctx.config.scenario.vehicle
@@ -577,21 +524,92 @@ def _cleared(state: StepState, departs: dict[str, float], last: dict[str, float]
 # ---------------------------------------------------------------- batches of runs
 
 
-_WORKER: dict[str, Any] = {}
+class WorkerRuntime:
+    """What one process keeps between tasks: its one libsumo session (libsumo allows one simulation
+    per process), reopened only when the network, the step or the vehicle size changes, and the run
+    contexts it built (network, buildings, path pairs), by network, simulate config, seed and sensing.
+    Every executor's worker uses the process's :data:`RUNTIME` (``simulate``'s pool and a study's
+    local or Ray workers alike); the results of a run depend only on (seed, run id), never on what the
+    process ran before."""
+
+    MAX_CONTEXTS = 32
+
+    def __init__(self) -> None:
+        self._session: SumoSession | None = None
+        self._session_key: tuple[Any, ...] | None = None
+        self._contexts: dict[tuple[str, str, int, bool], SimContext] = {}
+        self.current: SimContext | None = None
+        """The context a ``simulate`` pool worker was started for (:meth:`start`)."""
+
+    def context(self, src: NetworkSource, config: SimulateConfig, seed: int, sensing: bool) -> SimContext:
+        """The run context of ``config`` on ``src`` (:meth:`SimContext.create`), built once per process."""
+        key = (str(src.folder), config.model_dump_json(), seed, sensing)
+        if key not in self._contexts:
+            if len(self._contexts) >= self.MAX_CONTEXTS:
+                self._contexts.clear()
+            self._contexts[key] = SimContext.create(src, config, seed, sensing)
+        return self._contexts[key]
+
+    def session(self, ctx: SimContext) -> SumoSession:
+        """The process's open session, reopened for ``ctx`` if its network, step or vehicle differ."""
+        key = (str(ctx.network.net_file), sumo_step_s(ctx.config), ctx.config.scenario.vehicle)
+        if self._session is None or self._session_key != key:
+            self.close()
+            session = ctx.session()
+            session.__enter__()
+            self._session, self._session_key = session, key
+        return self._session
+
+    def start(self, src: NetworkSource, config: SimulateConfig, seed: int, sensing: bool) -> None:
+        """Open the context and session a ``simulate`` pool worker serves (its initializer)."""
+        self.current = self.context(src, config, seed, sensing)
+        self.session(self.current)
+
+    def runs(self, run_ids: Sequence[int]) -> list[RunResult]:
+        """Runs ``run_ids`` of the context :meth:`start` opened."""
+        assert self.current is not None, "start() first"
+        ctx = self.current
+        return [simulate_run(ctx, self.session(ctx), i) for i in run_ids]
+
+    def simulator(self, network: str, seed: int) -> BoundSimulator:
+        """This runtime as a :class:`cosim.perception.Simulator` for runs of ``network`` with ``seed``."""
+        return BoundSimulator(self, resolve_network(network), seed)
+
+    def close(self) -> None:
+        """Close the session (which removes its state file); contexts stay cached."""
+        session, self._session, self._session_key = self._session, None, None
+        if session is not None:
+            session.__exit__(None, None, None)
+
+
+@dataclass(frozen=True)
+class BoundSimulator:
+    """:class:`cosim.perception.Simulator` over a :class:`WorkerRuntime`, for one network and seed."""
+
+    runtime: WorkerRuntime
+    src: NetworkSource
+    seed: int
+
+    def runner(self, config: SimulateConfig, sensing: bool) -> Callable[[int], RunResult]:
+        ctx = self.runtime.context(self.src, config, self.seed, sensing)
+        session = self.runtime.session(ctx)
+        return lambda run_id: simulate_run(ctx, session, run_id)
+
+    def footprints(self, config: SimulateConfig) -> Footprints:
+        return self.runtime.context(self.src, config, self.seed, False).network.footprints
+
+
+RUNTIME = WorkerRuntime()
+"""This process's runtime (empty until a worker uses it)."""
 
 
 def _worker_init(src: NetworkSource, config: SimulateConfig, seed: int, sensing: bool) -> None:
-    ctx = SimContext.create(src, config, seed, sensing)
-    session = ctx.session()
-    session.__enter__()
-    _WORKER["ctx"] = ctx
-    _WORKER["session"] = session
+    RUNTIME.start(src, config, seed, sensing)
 
 
 def _worker_runs(run_ids: Sequence[int]) -> list[RunResult]:
-    ctx, session = _WORKER["ctx"], _WORKER["session"]
     try:
-        return [simulate_run(ctx, session, i) for i in run_ids]
+        return RUNTIME.runs(run_ids)
     except Exception:
         raise RuntimeError(traceback.format_exc()) from None
 

@@ -26,12 +26,12 @@ def _frames(results: list[Any]) -> tuple[Any, Any]:
 
 def bench_cell(network: str, runs: int, seed: int, chunk: int, perception: str) -> dict[str, Any]:
     """Timings (s) of simulating ``runs`` runs with 1 and 2 workers, scoring time, and the ratio."""
+    from sightline.cosim.perception import resolve_perception
     from sightline.models.config import build_config
     from sightline.models.tables import validate_tables
     from sightline.models.training import train_model
     from sightline.studies.evaluate import stream_scores
     from sightline.studies.executors import LocalExecutor, SimTask
-    from sightline.studies.perception import resolve_perception
     from sightline.studies.schema import CellConfig
 
     cfg = CellConfig()

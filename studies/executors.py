@@ -51,68 +51,18 @@ class SimTask:
 TaskResult = dict[str, tuple[list[dict[str, Any]], list[dict[str, Any]]]]
 """variant -> (run rows, frame rows)."""
 
-_STATE: dict[str, Any] = {}
-
-
-def _session(ctx: Any) -> Any:
-    key = (str(ctx.network.net_file), ctx.session().dt_s, ctx.config.scenario.vehicle)
-    if _STATE.get("session_key") != key:
-        old = _STATE.pop("session", None)
-        if old is not None:
-            old.__exit__(None, None, None)
-        session = ctx.session()
-        session.__enter__()
-        _STATE["session"], _STATE["session_key"] = session, key
-    return _STATE["session"]
-
-
-def _context(network: str, config: Any, seed: int, sensing: bool) -> tuple[Any, Any]:
-    """(SimContext with the cell's buildings, footprints), cached per process."""
-    from sightline.cosim.networks import resolve_network
-    from sightline.cosim.runner import SimContext
-
-    key = (network, config.model_dump_json(), seed, sensing)
-    cache: dict[Any, Any] = _STATE.setdefault("contexts", {})
-    if key not in cache:
-        if len(cache) > 32:
-            cache.clear()
-        sim_cfg = config.simulate_config()
-        ctx = SimContext.create(resolve_network(network), sim_cfg, seed, sensing)
-        footprints = ctx.network.footprints
-        cache[key] = (ctx, footprints)
-    result: tuple[Any, Any] = cache[key]
-    return result
-
-
-class _Simulator:
-    """:class:`studies.perception.Simulator` over this process's cached contexts and session."""
-
-    def __init__(self, network: str, seed: int) -> None:
-        self.network = network
-        self.seed = seed
-
-    def runner(self, config: Any, sensing: bool) -> Callable[[int], Any]:
-        from sightline.cosim.runner import simulate_run
-
-        ctx, _ = _context(self.network, config, self.seed, sensing)
-        session = _session(ctx)
-        return lambda run_id: simulate_run(ctx, session, run_id)
-
-    def footprints(self, config: Any) -> Any:
-        return _context(self.network, config, self.seed, False)[1]
-
 
 def execute_task(task: SimTask) -> TaskResult:
     """Simulate (and perceive) one chunk with the task's registered perception
-    (:data:`studies.perception.PERCEPTIONS`); a failing run is recorded in its ``status``, never raised."""
-    from sightline.studies.perception import PerceptionContext, perception
+    (:data:`cosim.perception.PERCEPTIONS`) on this process's runtime (:data:`cosim.runner.RUNTIME`); a
+    failing run is recorded in its ``status``, never raised."""
+    from sightline.cosim.perception import PerceptionTask, perception
+    from sightline.cosim.runner import RUNTIME
 
-    perceive = perception(task.perception)
-    main = next(iter(task.configs.values()))
-    result = perceive(
-        PerceptionContext(
-            main, dict(task.configs), task.seed, task.run_ids, _Simulator(task.network, task.seed)
-        )
+    variants = {variant: cfg.simulate_config() for variant, cfg in task.configs.items()}
+    simulator = RUNTIME.simulator(task.network, task.seed)
+    result = perception(task.perception).perceive(
+        PerceptionTask(variants, task.seed, task.run_ids, simulator)
     )
     if task.out_root is None:
         return result
@@ -155,8 +105,8 @@ def _warm(pairs_pickle: bytes) -> None:
     """Import what a simulation task needs (numpy, pandas, shapely, numba, the sensor kernels, the
     co-simulation loop) and take the network pairs the parent derived (:func:`cosim.runner.seed_pairs`):
     every worker does this once, as it starts, while the parent writes the manifest."""
-    import sightline.sensors.pipeline
-    import sightline.studies.perception  # noqa: F401
+    import sightline.cosim.perception
+    import sightline.sensors.pipeline  # noqa: F401
     from sightline.cosim import runner
 
     runner.seed_pairs(pickle.loads(pairs_pickle))
@@ -170,9 +120,9 @@ def _quick_exit() -> None:
     leave with ``os._exit(0)``, skipping the interpreter's teardown of torch, scikit-learn and the
     rest (about 1 s of CPU per worker, while the study writes its report). A worker exits only after
     the pool's shutdown, and every task wrote and closed its files before it returned."""
-    session = _STATE.pop("session", None)
-    if session is not None:
-        session.__exit__(None, None, None)
+    from sightline.cosim.runner import RUNTIME
+
+    RUNTIME.close()
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(0)

@@ -54,7 +54,7 @@ class Dataset:
 
 def plan_datasets(study: StudySpec, cells: list[Cell]) -> tuple[list[Dataset], dict[str, str]]:
     """(datasets to simulate, cell id -> training dataset id or "" for a loaded model)."""
-    from sightline.studies.perception import resolve_perception
+    from sightline.cosim.perception import resolve_perception
 
     datasets: list[Dataset] = []
     train_of: dict[str, str] = {}

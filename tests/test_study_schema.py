@@ -186,7 +186,7 @@ def test_perception_registry_is_what_the_schema_names() -> None:
     from typing import get_args
 
     from sightline.core.errors import ConfigError
-    from sightline.studies.perception import PERCEPTIONS, perception
+    from sightline.cosim.perception import PERCEPTIONS, perception
     from sightline.studies.schema import CellConfig
 
     assert set(get_args(CellConfig.model_fields["perception"].annotation)) == {"auto", *PERCEPTIONS}

@@ -12,10 +12,10 @@ import pandas as pd
 import pytest
 
 from sightline.core.tables import CAM_STATUSES, LIDAR_STATUSES
+from sightline.cosim.perception import perceive_los
 from sightline.sensors.geometry import Footprints
 from sightline.studies import report
 from sightline.studies.evaluate import pre_impact_frames, status_shares
-from sightline.studies.perception import perceive_los
 from sightline.studies.runner import summary_frame
 from sightline.studies.schema import CellConfig
 

@@ -136,9 +136,9 @@ def test_simulate_writes_the_contract(tmp_path: Path) -> None:
         assert isinstance(meta, DataMeta) and meta.sensing is sensing and meta.runs == 2
         assert meta.frame_dt_s == pytest.approx(0.135) and infer_frame_dt_s(frames) == pytest.approx(0.135)
         if not sensing:  # the los perception's layout on the same ground-truth rows
+            from sightline.cosim.perception import perceive_los
             from sightline.cosim.storage import frames_frame
             from sightline.sensors.geometry import Footprints
-            from sightline.studies.perception import perceive_los
             from sightline.studies.schema import CellConfig
 
             rows = frames[frames["run_id"] == 0].to_dict("records")

@@ -73,6 +73,6 @@ if __name__ == "__main__":
     print(f"{len(study.cells)} cells:", ", ".join(c.id for c in study.cells))
     results = study.run(out)
     columns = ["cell", "v2v.penetration", "detection_rate", "false_alarm_rate", "tta_mean_s"]
-    print(results.summary[columns])
+    print(results.summary[columns].to_string(index=False))
     plot_answer(results, out / "answer.png")
     print(f"per-run outcomes: {len(results.outcomes)} rows; figure: {out / 'answer.png'}")
