@@ -597,6 +597,15 @@ def _run_phases(
     return [store.read_cell(cell.id) for cell in cells]  # the stored form: a resumed summary is identical
 
 
+def check_model_step(folder: str) -> str:
+    """One task: load the model folder ``folder`` (:func:`models.artifact.load_model`) and return its
+    kind, so that a broken folder fails with its one-line error in a worker, not in the study's
+    process (which then never loads torch)."""
+    from sightline.models.artifact import load_model
+
+    return str(load_model(folder).config.model.name)
+
+
 def _models_for(
     store: StudyDir,
     study: StudySpec,
@@ -606,14 +615,14 @@ def _models_for(
     executor: Executor,
 ) -> dict[str, Path]:
     """Each model kind's folder for ``cell``: trained on ``ds`` (cached, :func:`train_all_cached`) or,
-    without a training set (``retrain: none``), the given model, loaded here once so that a broken
-    file fails with its one-line error before any cell is scored."""
+    without a training set (``retrain: none``), the given model, loaded once by a task
+    (:func:`check_model_step`) so that a broken folder fails with its one-line error before any cell
+    is scored."""
     section = cell.config.model
     if ds is None:
-        from sightline.models.artifact import load_model
-
         assert section.path is not None  # guaranteed by the schema (retrain: none needs a path)
-        load_model(section.path)
+        executor.run_calls(check_model_step, [(str(section.path),)])
+        clock.add_cpu("evaluate", executor.take_cpu_s())
         return {section.kinds[0]: section.path}
     with clock.phase("consolidate", ds.id):
         fp = executor.run_calls(consolidate_step, [(str(store.root), study, ds)])[0]
