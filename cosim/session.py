@@ -1,7 +1,9 @@
 """``SumoSession``: the one owner of the in-process SUMO simulation (libsumo).
 
-This is the only module that imports libsumo and the only caller of ``simulationStep()``. libsumo
-allows one simulation per process, so parallel runs use separate processes (see ``cosim.runner``).
+This is the only module that imports libsumo and, for every simulated run, the only caller of its
+``simulationStep()`` (``cosim.bench``'s bare reference loop steps :attr:`SumoSession.ts` itself, on
+purpose; ``cosim.traci_replay`` steps the ``sumo`` binary through TraCI). libsumo allows one
+simulation per process, so parallel runs use separate processes (see ``cosim.runner``).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Cost of sensor synthesis per (ego, target) pair-frame on a hand-built two-vehicle crossing.
 
-``python -m sensors.bench`` prints ``measure()`` for noise on/off and both channels, after
+``python -m sightline.sensors.bench`` prints ``measure()`` for noise on/off and both channels, after
 :func:`sensors.pipeline.warm_up` (``sightline bench sensors`` times the whole simulate loop instead).
 The scene: two QCars crossing at a block corner with ``n_buildings`` 4-edge buildings around, 37 Hz
 sim steps with a sensor frame every 5th, so it counts ``on_sim_step`` (V2V) as cosim calls it.

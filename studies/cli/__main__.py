@@ -1,4 +1,4 @@
-"""``python -m studies.cli``: the ``sightline`` command."""
+"""``python -m sightline.studies.cli``: the ``sightline`` command."""
 
 from sightline.studies.cli import main
 
