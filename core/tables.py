@@ -20,6 +20,7 @@ import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from enum import StrEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -37,6 +38,67 @@ FRAMES_FILE = "frames.parquet"
 SCORES_FILE = "scores.parquet"
 META_FILE = "meta.json"
 
+# ---------------------------------------------------------------- vocabularies
+# Each value set a table column holds is defined once, here, as a StrEnum (its members are plain ``str``
+# subclasses: they compare, hash and serialize as their values); the tuples beside them hold the plain
+# values in the enum's order, so what a writer copies out of them is a ``str`` and nothing else.
+
+
+class RunKind(StrEnum):
+    """Values of the runs table's ``kind`` (and ``planned_kind``) column: what a run's outcome was."""
+
+    SAFE = "safe"
+    NEAR_MISS = "near_miss"
+    COLLISION = "collision"
+
+
+RUN_KINDS: tuple[str, ...] = tuple(k.value for k in RunKind)
+"""The run labels, :class:`RunKind`'s values in order."""
+
+
+class EncounterKind(StrEnum):
+    """Values of the runs table's ``encounter`` column: how the two vehicles' lane paths meet
+    (``cosim.paths.conflicting_pairs``; ``following``: they share their first lane)."""
+
+    CROSSING = "crossing"
+    MERGING = "merging"
+    FOLLOWING = "following"
+
+
+ENCOUNTER_KINDS: tuple[str, ...] = tuple(k.value for k in EncounterKind)
+"""The encounter kinds, :class:`EncounterKind`'s values in order (``scenario.encounters`` draws from them)."""
+
+
+class Mode(StrEnum):
+    """Values of the fused ``mode`` column: onboard sensing, a V2V message, nothing."""
+
+    EGO = "ego"
+    COOP = "coop"
+    NONE = "none"
+
+
+class CamStatus(StrEnum):
+    """Values of ``cam_status`` (see :data:`CAM_STATUSES` for what each means)."""
+
+    DETECTED = "detected"
+    OUT_OF_RANGE = "out_of_range"
+    OUT_OF_FOV = "out_of_fov"
+    OCCLUDED_BUILDING = "occluded_building"
+    OCCLUDED_VEHICLE = "occluded_vehicle"
+    TOO_SMALL = "too_small"
+    MISSED = "missed"
+
+
+class LidarStatus(StrEnum):
+    """Values of ``lidar_status`` (see :data:`LIDAR_STATUSES` for what each means)."""
+
+    DETECTED = "detected"
+    OUT_OF_RANGE = "out_of_range"
+    OCCLUDED_BUILDING = "occluded_building"
+    OCCLUDED_VEHICLE = "occluded_vehicle"
+    TOO_FEW_POINTS = "too_few_points"
+
+
 # ---------------------------------------------------------------- runs.parquet
 
 VEHICLE_IDS = ("v0", "v1")
@@ -53,8 +115,8 @@ RUN_KEY_COLUMNS = (
     "n_frames",
     "status",
 )
-"""Columns every run row has, failed runs included (``kind`` in {safe, near_miss, collision};
-``collision_frame`` -1 if none; ``status`` "ok" or the error)."""
+"""Columns every run row has, failed runs included (``kind`` in :data:`RUN_KINDS` {safe, near_miss,
+collision}; ``collision_frame`` -1 if none; ``status`` "ok" or the error)."""
 
 VEHICLE_RUN_FIELDS = (
     "route",
@@ -74,7 +136,8 @@ RUN_PLAN_COLUMNS = (
     "encounter",
     *(f"{vid}_{name}" for vid in VEHICLE_IDS for name in VEHICLE_RUN_FIELDS),
 )
-"""The sampled plan of a run (missing when planning failed)."""
+"""The sampled plan of a run (missing when planning failed; ``planned_kind`` in :data:`RUN_KINDS`,
+``encounter`` in :data:`ENCOUNTER_KINDS`)."""
 
 RUN_SENSING_COLUMNS = ("occlusion_enabled", *(f"{vid}_v2v_equipped" for vid in VEHICLE_IDS))
 """Sensing flags, only in runs with sensed frames: buildings on, each vehicle's own V2V equipment."""
@@ -133,8 +196,8 @@ GT_ROW_KEYS = GT_FRAME_COLUMNS[1:]
 FEATURE_COLUMNS = ("d_m", "theta_rad", "psi_rad", "v_mps")
 """The fused features, eq. (11); NaN when ``mode == "none"``."""
 
-MODES = ("ego", "coop", "none")
-"""Values of the ``mode`` column: onboard sensing, a V2V message, nothing."""
+MODES: tuple[str, ...] = tuple(m.value for m in Mode)
+"""Values of the ``mode`` column (:class:`Mode`): onboard sensing, a V2V message, nothing."""
 
 FUSED_COLUMNS = ("mode", *FEATURE_COLUMNS)
 
@@ -165,28 +228,20 @@ SENSOR_COLUMNS = (
 ``cam_status`` / ``lidar_status``: :data:`CAM_STATUSES` / :data:`LIDAR_STATUSES`; ``cam_index``: the rig
 camera the detection comes from, -1 without one)."""
 
-CAM_STATUSES = (
-    "detected",
-    "out_of_range",
-    "out_of_fov",
-    "occluded_building",
-    "occluded_vehicle",
-    "too_small",
-    "missed",
-)
-"""Values of ``cam_status``: why the camera rig did or did not report the target this frame. The
-reasons follow the detection chain, and a frame gets the first one that stops it (the best camera of
-the rig decides): no facing point of the target within ``max_range_m`` (``out_of_range``), none of
-those in a camera's field of view (``out_of_fov``), too little of it visible past the buildings
-(``occluded_building``) or past the buildings and other vehicles (``occluded_vehicle``), a visible
-target whose box is too short for the detector (``too_small``), and a visible, large enough target
-the noisy detector did not report (``missed``)."""
+CAM_STATUSES: tuple[str, ...] = tuple(s.value for s in CamStatus)
+"""Values of ``cam_status`` (:class:`CamStatus`): why the camera rig did or did not report the target
+this frame. The reasons follow the detection chain, and a frame gets the first one that stops it (the
+best camera of the rig decides): no facing point of the target within ``max_range_m`` (``out_of_range``),
+none of those in a camera's field of view (``out_of_fov``), too little of it visible past the buildings
+(``occluded_building``) or past the buildings and other vehicles (``occluded_vehicle``), a visible target
+whose box is too short for the detector (``too_small``), and a visible, large enough target the noisy
+detector did not report (``missed``)."""
 
-LIDAR_STATUSES = ("detected", "out_of_range", "occluded_building", "occluded_vehicle", "too_few_points")
-"""Values of ``lidar_status``: the LiDAR's counterpart of :data:`CAM_STATUSES` (360 deg, so no field
-of view), from the noise-free scan geometry (:func:`sensors.lidar.target_status`): ``detected`` when at
-least ``association.min_fit_points`` rays reach the target, else the first reason of range, buildings
-in the way, vehicles in the way, or a target in sight that too few rays hit."""
+LIDAR_STATUSES: tuple[str, ...] = tuple(s.value for s in LidarStatus)
+"""Values of ``lidar_status`` (:class:`LidarStatus`): the LiDAR's counterpart of :data:`CAM_STATUSES`
+(360 deg, so no field of view), from the noise-free scan geometry (:func:`sensors.lidar.target_status`):
+``detected`` when at least ``association.min_fit_points`` rays reach the target, else the first reason of
+range, buildings in the way, vehicles in the way, or a target in sight that too few rays hit."""
 
 STATUS_COLUMNS = ("cam_status", "lidar_status")
 """The two sensing-status columns (:data:`CAM_STATUSES`, :data:`LIDAR_STATUSES`)."""

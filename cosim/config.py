@@ -16,6 +16,7 @@ from pydantic import Field, field_validator, model_validator
 
 from sightline.core.config import FrozenModel, apply_overrides, read_yaml_mapping, validate
 from sightline.core.qcar import QCAR_HEIGHT_M, QCAR_LENGTH_M, QCAR_WIDTH_M
+from sightline.core.tables import EncounterKind
 from sightline.sensors.config import SensorsConfig, V2VConfig
 
 
@@ -100,8 +101,8 @@ class ScenarioConfig(FrozenModel):
         description="Planning only: a planned near miss brakes to a box gap below this, a planned safe run "
         "stays above it (the label comes from the conflict measures, ``conflicts``).",
     )
-    encounters: tuple[Literal["crossing", "merging", "following"], ...] = Field(
-        default=("crossing", "merging", "following"), min_length=1, description="Path-pair kinds to sample."
+    encounters: tuple[EncounterKind, ...] = Field(
+        default=tuple(EncounterKind), min_length=1, description="Path-pair kinds to sample."
     )
     v_max_mps: TruncNormal = Field(
         default=TruncNormal(mean=3.75, std=1.318, low=1.0, high=7.0),

@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 from shapely.geometry import LineString, Point
 
+from sightline.core.tables import EncounterKind
 from sightline.cosim.paths import LanePath, PathPair
 
 FloatArray = NDArray[np.float64]
@@ -52,7 +53,7 @@ class ConflictArea:
         shared_m: following: the length of the common first lanes (arc coordinates agree there).
     """
 
-    kind: str
+    kind: EncounterKind
     entry_m: tuple[float, float]
     exit_m: tuple[float, float]
     shared_m: float = 0.0
@@ -74,22 +75,26 @@ def conflict_area(
     """The SSM conflict area of ``pair`` for vehicles on ``paths`` (the pair's paths in either order), or
     None where the centre lines never come within half a vehicle width (e.g. adjacent opposite lanes)."""
     a, b = paths
-    if pair.kind == "following":
+    if pair.kind == EncounterKind.FOLLOWING:
         shared = _shared_prefix_m(a, b)
-        return ConflictArea("following", (0.0, 0.0), (shared + length_m, shared + length_m), shared)
-    if pair.kind == "merging":
+        return ConflictArea(
+            EncounterKind.FOLLOWING, (0.0, 0.0), (shared + length_m, shared + length_m), shared
+        )
+    if pair.kind == EncounterKind.MERGING:
         common = next((lane for lane in a.lanes if lane in b.lanes), None)
         if common is None:
             return None
         ea = float(a.lane_starts_m[a.lanes.index(common)])
         eb = float(b.lane_starts_m[b.lanes.index(common)])
-        return ConflictArea("merging", (ea, eb), (ea + length_m, eb + length_m))
+        return ConflictArea(EncounterKind.MERGING, (ea, eb), (ea + length_m, eb + length_m))
     cross = _crossing_arcs(a, b)
     if cross is None:
         return None
     half = 0.5 * width_m
     (ca, cb) = cross
-    return ConflictArea("crossing", (ca - half, cb - half), (ca + half + length_m, cb + half + length_m))
+    return ConflictArea(
+        EncounterKind.CROSSING, (ca - half, cb - half), (ca + half + length_m, cb + half + length_m)
+    )
 
 
 def _crossing_arcs(a: LanePath, b: LanePath) -> tuple[float, float] | None:
@@ -150,13 +155,13 @@ def ssm_measures(
     """
     s = np.asarray(s_m, dtype=np.float64)
     v = np.asarray(v_mps, dtype=np.float64)
-    if area.kind == "following":
+    if area.kind == EncounterKind.FOLLOWING:
         ttc, drac = _following(s, v, area.shared_m, length_m)
         return Measures(ttc, drac, math.nan)
     entry = np.asarray(area.entry_m)[:, None]
     exit_ = np.asarray(area.exit_m)[:, None]
     d_in, d_out = entry - s, exit_ - s
-    if area.kind == "merging":
+    if area.kind == EncounterKind.MERGING:
         ttc, drac = _merging(d_in, d_out, v, length_m)
         return Measures(ttc, drac, math.nan)  # SSM defines no PET for merging
     ttc, drac = _crossing(d_in, d_out, v, _decelerations(v, time_s))
@@ -181,11 +186,11 @@ def constant_speed_ttc(area: ConflictArea, s_m: FloatArray, v_mps: FloatArray, l
     """
     s = np.asarray(s_m, dtype=np.float64).reshape(2, -1)
     v = np.asarray(v_mps, dtype=np.float64).reshape(2, -1)
-    if area.kind == "following":
+    if area.kind == EncounterKind.FOLLOWING:
         return _following(s, v, area.shared_m, length_m)[0]
     d_in = np.asarray(area.entry_m)[:, None] - s
     d_out = np.asarray(area.exit_m)[:, None] - s
-    if area.kind == "merging":
+    if area.kind == EncounterKind.MERGING:
         return _merging(d_in, d_out, v, length_m)[0]
     return _crossing(d_in, d_out, v, np.zeros_like(v))[0]
 

@@ -29,6 +29,7 @@ import yaml
 
 from sightline.core.outputs import check_name
 from sightline.core.qcar import QCAR_WIDTH_M
+from sightline.core.tables import EncounterKind
 from sightline.core.writing import atomic_write_bytes, atomic_write_text
 from sightline.cosim.errors import NetworkError
 from sightline.cosim.networks import NETS_ROOT, build_network, load_network, resolve_network, sumo_binary
@@ -285,7 +286,7 @@ def import_osm(
         build_network(src)
         network = load_network(src)
         paths = enumerate_paths(network, max_paths=MAX_LANE_PATHS)
-        pairs = [p for p in conflicting_pairs(paths, VEHICLE_WIDTH_M) if p.kind != "following"]
+        pairs = [p for p in conflicting_pairs(paths, VEHICLE_WIDTH_M) if p.kind != EncounterKind.FOLLOWING]
         if not pairs:
             raise NetworkError(
                 f"{osm_file}: the imported roads give {len(paths)} lane paths but no crossing or merging "

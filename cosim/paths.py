@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from sightline.core.tables import EncounterKind
 from sightline.cosim.errors import NetworkError
 from sightline.cosim.networks import Network
 
@@ -171,7 +172,7 @@ class PathPair:
 
     a: LanePath
     b: LanePath
-    kind: str
+    kind: EncounterKind
     conflict_m: tuple[tuple[float, float], tuple[float, float]]
     near_m: tuple[tuple[float, float], tuple[float, float]]
     """Like ``conflict_m`` but within ``contact_m + near_extra_m``: outside it the boxes are far apart."""
@@ -377,7 +378,7 @@ def conflicting_pairs(paths: list[LanePath], contact_m: float, near_extra_m: flo
     for i, j in itertools.combinations_with_replacement(range(len(paths)), 2):
         a, b = paths[i], paths[j]
         if i == j:
-            kind = "following"
+            kind = EncounterKind.FOLLOWING
             whole = ((0.0, a.length_m), (0.0, b.length_m))
             pairs.append(PathPair(a, b, kind, whole, whole))
             continue
@@ -386,11 +387,11 @@ def conflicting_pairs(paths: list[LanePath], contact_m: float, near_extra_m: flo
         if za is None or zb is None:
             continue
         if a.lanes[0] == b.lanes[0]:
-            kind = "following"
+            kind = EncounterKind.FOLLOWING
         elif a.lanes[-1] == b.lanes[-1]:
-            kind = "merging"
+            kind = EncounterKind.MERGING
         else:
-            kind = "crossing"
+            kind = EncounterKind.CROSSING
         na = _extent(a, trees[j], contact_m + near_extra_m, reach[i]) or za
         nb = _extent(b, trees[i], contact_m + near_extra_m, reach[j]) or zb
         pairs.append(PathPair(a, b, kind, (za, zb), (na, nb)))

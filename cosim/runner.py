@@ -19,7 +19,7 @@ import numpy as np
 import shapely
 
 from sightline.core.pool import process_pool
-from sightline.core.tables import GT_ROW_KEYS, INTENT_COLUMNS
+from sightline.core.tables import GT_ROW_KEYS, INTENT_COLUMNS, EncounterKind, RunKind
 from sightline.cosim.buildings import corner_buildings
 from sightline.cosim.config import SimulateConfig
 from sightline.cosim.conflicts import ConflictArea, Measures, conflict_area, constant_speed_ttc, ssm_measures
@@ -139,7 +139,7 @@ def check_encounters(src: NetworkSource, pairs: Sequence[PathPair], encounters: 
     :class:`NetworkError` before any run (every run would fail to plan)."""
     if any(p.kind in encounters for p in pairs):
         return
-    found = sorted({p.kind for p in pairs if p.kind != "following"}) or ["none"]
+    found: list[str] = sorted({p.kind for p in pairs if p.kind != EncounterKind.FOLLOWING}) or ["none"]
     raise NetworkError(
         f"{src.folder}: no conflicting lane paths of the kinds scenario.encounters asks for "
         f"({', '.join(encounters)}); crossing/merging kinds this network has: {', '.join(found)}"
@@ -437,7 +437,11 @@ def _outcome(
     """The run row's outcome columns: the kind (a SUMO collision, else a near miss by the SSM
     thresholds, else safe), when it collided, how close the boxes came and the SSM measures."""
     collided = drive.sumo_hit_step >= 0
-    kind = "collision" if collided else ("near_miss" if _is_near_miss(measures, cfg) else "safe")
+    kind = (
+        RunKind.COLLISION
+        if collided
+        else (RunKind.NEAR_MISS if _is_near_miss(measures, cfg) else RunKind.SAFE)
+    )
     return {
         "kind": kind,
         "collision": collided,

@@ -33,6 +33,7 @@ from functools import lru_cache, partial
 import numpy as np
 from numpy.typing import NDArray
 
+from sightline.core.tables import EncounterKind, RunKind
 from sightline.cosim.config import ConflictConfig, ScenarioConfig, SimConfig
 from sightline.cosim.conflicts import ConflictArea, conflict_area, ssm_measures
 from sightline.cosim.driver import (
@@ -78,7 +79,7 @@ class RunPlan:
     """A planned run: the pair, the planned kind and both vehicles (speeds per SUMO step)."""
 
     pair: PathPair
-    planned_kind: str
+    planned_kind: RunKind
     vehicles: tuple[VehiclePlan, VehiclePlan]
     predicted_gap_m: float
 
@@ -250,7 +251,7 @@ def _late_arrival(
     lasts (and so how long a corner hides a car) says nothing about the kind. ``following`` pairs share
     the zone from the start: there the closest-approach time alone applies (to collisions).
     """
-    if pair.kind == "following":
+    if pair.kind == EncounterKind.FOLLOWING:
         return np.ones(len(s_b), dtype=bool)
     (start_a, _), (start_b, _) = _ordered(pair.conflict_m, pair, paths)
     first = int(np.ceil(approach_min_s / dt_s - 1e-9))
@@ -307,12 +308,12 @@ def sample_run(
     (:func:`_plan_pick`); if no try gives the planned kind, the first try's safe candidate is planned."""
     usable = [p for p in pairs if p.kind in scenario.encounters]
     if not usable:
-        raise ValueError(f"no conflicting path pair of kinds {scenario.encounters}")
+        raise ValueError(f"no conflicting path pair of kinds {', '.join(scenario.encounters)}")
     u = scenario_rng.random()
     planned = (
-        "collision"
+        RunKind.COLLISION
         if u < scenario.collision_share
-        else ("near_miss" if u < scenario.collision_share + scenario.near_miss_share else "safe")
+        else (RunKind.NEAR_MISS if u < scenario.collision_share + scenario.near_miss_share else RunKind.SAFE)
     )
     n_steps = int(np.ceil(sim.max_duration_s / dt_s)) + 1
     setting = _Sampling(scenario, sim, dt_s, n_steps, (footprints, conflicts, areas))
@@ -325,7 +326,7 @@ def sample_run(
         if cands is None:  # pragma: no cover - the full horizon always predicts
             continue
         collide, safe, apart = _classify(draw, cands, setting, planned, fallback is None)
-        ok = np.flatnonzero(safe if planned == "safe" else collide)
+        ok = np.flatnonzero(safe if planned == RunKind.SAFE else collide)
         if len(ok) == 0:
             if fallback is None and np.any(apart):
                 pick = int(scenario_rng.choice(np.flatnonzero(apart)))
@@ -438,7 +439,7 @@ def _predict_draw(draw: _Draw, setting: _Sampling) -> _Candidates | None:
 
 
 def _classify(
-    draw: _Draw, cands: _Candidates, setting: _Sampling, planned: str, need_fallback: bool
+    draw: _Draw, cands: _Candidates, setting: _Sampling, planned: RunKind, need_fallback: bool
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_]]:
     """(collide, safe, apart) per candidate: a robust collision after a late arrival, a late arrival
     with a safe gap, a safe gap (what the fallback needs); all with a valid start (checked only when
@@ -450,7 +451,8 @@ def _classify(
     apart = pred.gap_m > scenario.near_miss_gap_m + 0.05
     safe = late & apart
     # the start check only matters when some candidate could be used
-    if (collide.any() and planned != "safe") or (apart.any() and (planned == "safe" or need_fallback)):
+    safe_run = planned == RunKind.SAFE
+    if (collide.any() and not safe_run) or (apart.any() and (safe_run or need_fallback)):
         start_ok = _start_gap(draw.pair, cands.s_a[:1], cands.s_b[:, :1], draw.paths, scenario) > 0.1
         collide &= start_ok
         safe &= start_ok
@@ -459,7 +461,7 @@ def _classify(
 
 
 def _plan_pick(
-    draw: _Draw, cands: _Candidates, pick: int, planned: str, setting: _Sampling, rng: np.random.Generator
+    draw: _Draw, cands: _Candidates, pick: int, planned: RunKind, setting: _Sampling, rng: np.random.Generator
 ) -> RunPlan | None:
     """The plan of candidate ``pick``: its full-horizon speeds and, for a near miss, one vehicle's
     brake (None when no brake gives one: the try fails)."""
@@ -470,7 +472,7 @@ def _plan_pick(
     travel = [distance_travelled(v, dt_s) for v in speeds]
     brake: BrakePlan | None = None
     yielding = -1
-    if planned == "near_miss":
+    if planned == RunKind.NEAR_MISS:
         yielding = int(rng.integers(2))
         enc = _Encounter(draw.pair, draw.paths, starts, draw.params, draw.eps, speeds, travel)
         if scenario.near_miss_mechanism == "reactive":
@@ -489,7 +491,7 @@ def _fallback_plan(draw: _Draw, cands: _Candidates, pick: int, setting: _Samplin
     gap = _exact_gap(
         cands.pred, pick, draw.pair, cands.s_a, cands.s_b, draw.paths, setting.scenario, setting.dt_s
     )[0]
-    return _plan(draw, "safe", (draw.s0, float(draw.cand[pick])), speeds, None, -1, gap)
+    return _plan(draw, RunKind.SAFE, (draw.s0, float(draw.cand[pick])), speeds, None, -1, gap)
 
 
 def _plan_brake(
@@ -603,7 +605,7 @@ def _plan_reaction(
 
 def _plan(
     draw: _Draw,
-    planned: str,
+    planned: RunKind,
     starts: tuple[float, float],
     speeds: list[FloatArray],
     brake: BrakePlan | None,

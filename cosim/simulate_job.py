@@ -11,7 +11,7 @@ from pathlib import Path
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from sightline.core.outputs import check_output_dir
-from sightline.core.tables import FRAMES_FILE, RUNS_FILE, DataMeta, write_meta
+from sightline.core.tables import FRAMES_FILE, RUNS_FILE, DataMeta, RunKind, write_meta
 from sightline.cosim.config import SimulateConfig, load_simulate_config
 from sightline.cosim.networks import NetworkSource, resolve_network
 from sightline.cosim.runner import SimContext, simulate, sumo_step_s
@@ -95,7 +95,7 @@ def run_simulate_job(
     share = float(ok["collision"].mean()) if len(ok) else float("nan")
     print(
         f"{len(runs_df)} runs on {src.name} -> {out}: "
-        + ", ".join(f"{k} {counts.get(k, 0)}" for k in ("collision", "near_miss", "safe"))
+        + ", ".join(f"{k} {counts.get(k, 0)}" for k in reversed(RunKind))
         + f"; collision share {share:.3f}; {len(runs_df) - len(ok)} failed; "
         + f"SUMO/geometry agree on {len(ok) - len(disagree)}/{len(ok)} runs; {len(frames_df)} frame rows"
     )

@@ -8,6 +8,7 @@ from the command line and mistakes are reported by key.
 
 from __future__ import annotations
 
+from enum import StrEnum
 from typing import Any, Literal
 
 from pydantic import Field, ValidationError, field_validator, model_validator
@@ -83,9 +84,19 @@ class DataConfig(FrozenModel):
     min_prefix: int = Field(2, ge=1)
 
 
-MODEL_NAMES: tuple[str, ...] = ("gru", "lstm", "tcn", "ttc")
-"""The names :data:`models.nets.REGISTRY` builds (a test keeps the two equal). Listed here so configs and
-study files validate without importing torch; add a model by adding its builder there and its name here."""
+class ModelKind(StrEnum):
+    """The model kinds :data:`models.nets.REGISTRY` builds (a test keeps the two equal). Defined here so
+    configs and study files validate without importing torch; add a model by adding its builder there
+    and its member here."""
+
+    GRU = "gru"
+    LSTM = "lstm"
+    TCN = "tcn"
+    TTC = "ttc"
+
+
+MODEL_NAMES: tuple[str, ...] = tuple(k.value for k in ModelKind)
+""":class:`ModelKind`'s values, in order (what an unknown name's error lists)."""
 
 
 def check_model_name(name: str) -> str:
@@ -169,13 +180,15 @@ class TrainConfig(FrozenModel):
         model = data.get("model")
         name = model.get("name") if isinstance(model, dict) else getattr(model, "name", None)
         section = data.get("data")
-        if name == "ttc" and (section is None or (isinstance(section, dict) and "ego_speed" not in section)):
+        if name == ModelKind.TTC and (
+            section is None or (isinstance(section, dict) and "ego_speed" not in section)
+        ):
             data = {**data, "data": {**(section or {}), "ego_speed": True}}
         return data
 
     @model_validator(mode="after")
     def _ttc_needs_ego_speed(self) -> TrainConfig:
-        if self.model.name == "ttc" and not self.data.ego_speed:
+        if self.model.name == ModelKind.TTC and not self.data.ego_speed:
             raise ValueError("data.ego_speed: model ttc needs the ego's own speed (true)")
         return self
 

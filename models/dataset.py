@@ -21,7 +21,13 @@ import numpy as np
 import pandas as pd
 import torch
 
-from sightline.core.tables import FEATURE_COLUMNS, GT_GEOMETRY_COLUMNS, GT_MOTION_COLUMNS, INTENT_COLUMNS
+from sightline.core.tables import (
+    FEATURE_COLUMNS,
+    GT_GEOMETRY_COLUMNS,
+    GT_MOTION_COLUMNS,
+    INTENT_COLUMNS,
+    Mode,
+)
 from sightline.models.config import DataConfig
 from sightline.models.errors import DataTableError, ModelsError
 from sightline.models.tables import MODES, DataFolder
@@ -83,7 +89,7 @@ def raw_channels(
     the ego's speed in m/s (needed when ``cfg.ego_speed``); ``v2v_ttc``: the ``v2v_ttc_s`` column
     (needed when ``cfg.v2v_ttc``).
     """
-    none = mode == MODE_CODES["none"]
+    none = mode == MODE_CODES[Mode.NONE]
     d, theta, psi, v = (np.where(none, np.nan, a.astype(np.float64)) for a in (d, theta, psi, v))
     cols: list[np.ndarray]
     if cfg.angles == "sincos":
@@ -150,7 +156,7 @@ def frame_inputs(frames: pd.DataFrame, cfg: DataConfig) -> FrameInputs:
         raise DataTableError(f"frames.parquet: missing column {missing[0]!r} (needed by {why})")
     n = len(frames)
     mode: np.ndarray = (
-        np.full(n, MODE_CODES["ego"], dtype=np.int8)
+        np.full(n, MODE_CODES[Mode.EGO], dtype=np.int8)
         if cfg.features == "gt"
         else frames["mode"].astype(str).map(MODE_CODES).to_numpy(dtype=np.int8)
     )

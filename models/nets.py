@@ -16,7 +16,7 @@ import torch
 from torch import Tensor, nn
 from torch.nn import functional as fn
 
-from sightline.models.config import DataConfig, ModelConfig, check_model_name
+from sightline.models.config import DataConfig, ModelConfig, ModelKind, check_model_name
 from sightline.models.errors import TrainConfigError
 
 State = list[Tensor]
@@ -86,7 +86,7 @@ class RNNNet(CausalNet):
         self.kind = kind
         self.layers = layers
         self.hidden = hidden
-        cls = nn.LSTM if kind == "lstm" else nn.GRU
+        cls = nn.LSTM if kind == ModelKind.LSTM else nn.GRU
         self.rnn = cls(in_ch, hidden, layers, batch_first=True, dropout=dropout if layers > 1 else 0.0)
         self.head = nn.Linear(hidden, 1)
 
@@ -95,7 +95,7 @@ class RNNNet(CausalNet):
         return self.head(out).squeeze(-1)
 
     def init_state(self, n: int) -> State:
-        per_layer = 2 if self.kind == "lstm" else 1
+        per_layer = 2 if self.kind == ModelKind.LSTM else 1
         return [torch.zeros(n, self.hidden) for _ in range(per_layer * self.layers)]
 
     def step(self, x: Tensor, state: State) -> tuple[Tensor, State]:
@@ -105,7 +105,7 @@ class RNNNet(CausalNet):
         inp = x
         for k in range(self.layers):
             w = [getattr(self.rnn, f"{n}_l{k}") for n in ("weight_ih", "weight_hh", "bias_ih", "bias_hh")]
-            if self.kind == "lstm":
+            if self.kind == ModelKind.LSTM:
                 h, c = torch.lstm_cell(inp, (state[2 * k], state[2 * k + 1]), *w)
                 new += [h, c]
             else:
@@ -149,7 +149,7 @@ class RNNStepper(Stepper):
                 b_ih = getattr(rnn, f"bias_ih_l{k}").detach()
                 b_hh = getattr(rnn, f"bias_hh_l{k}").detach()
                 n_in = w_ih.shape[1]
-                if self.kind == "lstm":
+                if self.kind == ModelKind.LSTM:
                     order = torch.cat(
                         [
                             torch.arange(0, 2 * hid),
@@ -180,7 +180,7 @@ class RNNStepper(Stepper):
         self._x = self.xh[0][: self.xh[0].shape[0] - hid - 1].numpy()
         g = self.gates
         h = hid
-        if self.kind == "lstm":
+        if self.kind == ModelKind.LSTM:
             self._v = [(gk[: 3 * h], gk[3 * h :], gk[:h], gk[h : 2 * h], gk[2 * h : 3 * h]) for gk in g]
         else:
             self._v = [(gk[: 2 * h], gk[:h], gk[h : 2 * h], gk[2 * h : 3 * h], gk[3 * h :]) for gk in g]
@@ -192,7 +192,7 @@ class RNNStepper(Stepper):
         last = len(self.w) - 1
         for k, (w, xh, gates, h) in enumerate(zip(self.w, self.xh, self.gates, self.h, strict=True)):
             torch.mm(w, xh, out=gates)
-            if self.kind == "lstm":
+            if self.kind == ModelKind.LSTM:
                 sig, g, i, f, o = self._v[k]
                 c = self.c[k]
                 sig.sigmoid_()
@@ -216,7 +216,7 @@ class RNNStepper(Stepper):
             c.index_fill_(1, cols, 0.0)
 
     def load(self, state: State) -> None:
-        per = 2 if self.kind == "lstm" else 1
+        per = 2 if self.kind == ModelKind.LSTM else 1
         for k, h in enumerate(self.h):
             h.copy_(state[per * k].T)
             if per == 2:
@@ -226,7 +226,7 @@ class RNNStepper(Stepper):
         out: State = []
         for k, h in enumerate(self.h):
             out.append(h.T.contiguous())
-            if self.kind == "lstm":
+            if self.kind == ModelKind.LSTM:
                 out.append(self.c[k].T.contiguous())
         return out
 
@@ -600,10 +600,12 @@ def _n_in(data: DataConfig) -> int:
 
 
 REGISTRY: dict[str, Builder] = {
-    "lstm": lambda m, d: RNNNet("lstm", _n_in(d), m.hidden, m.layers, m.dropout),
-    "gru": lambda m, d: RNNNet("gru", _n_in(d), m.hidden, m.layers, m.dropout),
-    "tcn": lambda m, d: TCNNet(_n_in(d), m.channels, m.levels, m.kernel_size, m.dropout),
-    "ttc": lambda m, d: TTCNet(_n_in(d), d.angles == "sincos", m.ttc_length_m, m.ttc_width_m, d.v2v_ttc),
+    ModelKind.LSTM: lambda m, d: RNNNet(ModelKind.LSTM, _n_in(d), m.hidden, m.layers, m.dropout),
+    ModelKind.GRU: lambda m, d: RNNNet(ModelKind.GRU, _n_in(d), m.hidden, m.layers, m.dropout),
+    ModelKind.TCN: lambda m, d: TCNNet(_n_in(d), m.channels, m.levels, m.kernel_size, m.dropout),
+    ModelKind.TTC: lambda m, d: TTCNet(
+        _n_in(d), d.angles == "sincos", m.ttc_length_m, m.ttc_width_m, d.v2v_ttc
+    ),
 }
 
 

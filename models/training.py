@@ -14,7 +14,7 @@ import torch
 from torch import Tensor
 from torch.nn import functional as fn
 
-from sightline.models.config import TrainConfig
+from sightline.models.config import ModelKind, TrainConfig
 from sightline.models.dataset import (
     Batch,
     Normalizer,
@@ -208,7 +208,7 @@ def fit_on_tracks(
     """Fit normaliser and net on ``windows`` of ``tracks`` (training data only), with label flipping."""
     if len(windows) == 0:
         raise ModelsError("no training sequences (every track is shorter than data.min_prefix)")
-    ttc = cfg.model.name == "ttc"  # a closed-form fit: nothing to stop early
+    ttc = cfg.model.name == ModelKind.TTC  # a closed-form fit: nothing to stop early
     windows, held_out = validation_split(windows, 0.0 if ttc else cfg.train.val_share, cfg.train.seed)
     normalizer = Normalizer.fit(tracks.held[window_rows(windows)])
     flipped = flip_labels(windows, cfg.train.label_flip, np.random.default_rng([cfg.train.seed, 1]))

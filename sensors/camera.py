@@ -20,7 +20,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from sightline.core.tables import CAM_STATUSES
+from sightline.core.tables import CAM_STATUSES, CamStatus
 from sightline.sensors import kernels
 from sightline.sensors.config import CameraConfig
 from sightline.sensors.geometry import (
@@ -54,7 +54,7 @@ class CameraDetection(NamedTuple):
     bbox_px: tuple[float, float, float, float]
     d_m: float
     theta_rad: float
-    status: str = "out_of_range"
+    status: str = CamStatus.OUT_OF_RANGE
     camera: int = -1
 
 
@@ -298,8 +298,8 @@ def may_see_circle(
     dist = math.hypot(fwd, left)
     max_r = cfg.max_range_m * (1.0 + 1e-9) + 1e-6
     if dist - rad > max_r:
-        return "out_of_range"
-    unseen = "out_of_fov" if dist + rad <= cfg.max_range_m else "fov_or_range"
+        return CamStatus.OUT_OF_RANGE
+    unseen = CamStatus.OUT_OF_FOV if dist + rad <= cfg.max_range_m else "fov_or_range"
     if fwd + rad <= _NEAR_M:
         return unseen
     if dist <= rad:
@@ -352,10 +352,10 @@ def chain_status(cfg: CameraConfig, counts: VisibleCounts) -> str:
     thr = cfg.min_visible_fraction
     total = counts.total
     for status, n in (
-        ("out_of_range", counts.in_range),
-        ("out_of_fov", counts.in_view),
-        ("occluded_building", counts.past_buildings),
-        ("occluded_vehicle", counts.seen),
+        (CamStatus.OUT_OF_RANGE, counts.in_range),
+        (CamStatus.OUT_OF_FOV, counts.in_view),
+        (CamStatus.OCCLUDED_BUILDING, counts.past_buildings),
+        (CamStatus.OCCLUDED_VEHICLE, counts.seen),
     ):
         if n == 0 or n < thr * total:
             return status
@@ -413,7 +413,8 @@ class Camera:
         if status != "fov_or_range" or target_corners is None:
             return status
         counts = visible_counts(self.cfg, ego_pose, np.asarray(target_corners), _NO_EDGES)
-        return "out_of_range" if chain_status(self.cfg, counts) == "out_of_range" else "out_of_fov"
+        out = chain_status(self.cfg, counts) == CamStatus.OUT_OF_RANGE
+        return CamStatus.OUT_OF_RANGE if out else CamStatus.OUT_OF_FOV
 
     def observe(
         self,
@@ -451,7 +452,7 @@ class Camera:
         if frac <= 0.0:
             return _unseen(why, frac)
         if bbox is None:
-            return _unseen("out_of_fov", frac)
+            return _unseen(CamStatus.OUT_OF_FOV, frac)
         height_px = bbox[3] - bbox[1]
         if noise:
             p = detection_probability(cfg, frac, height_px)
@@ -460,7 +461,8 @@ class Camera:
             detected = frac >= cfg.min_visible_fraction
         if not detected:
             if not why:
-                why = "too_small" if noise and height_px <= cfg.min_bbox_height_px else "missed"
+                small = noise and height_px <= cfg.min_bbox_height_px
+                why = CamStatus.TOO_SMALL if small else CamStatus.MISSED
             return _unseen(why, frac, bbox)
         meas = bbox
         if noise and cfg.bbox_noise_px > 0:
@@ -471,7 +473,7 @@ class Camera:
             y1, y2 = max(y1, 0.0), min(y2, float(cfg.height_px))
             meas = (x1, y1, max(x2, x1 + 1.0), max(y2, y1 + 1.0))
         d, th = bbox_features(cfg, meas)
-        return CameraDetection(frac, bbox, True, meas, d, th, "detected", 0)
+        return CameraDetection(frac, bbox, True, meas, d, th, CamStatus.DETECTED, 0)
 
 
 _NO_EDGES = np.zeros((0, 2, 2))

@@ -31,6 +31,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+from sightline.core.tables import Mode
 from sightline.sensors.geometry import range_bearing_xy, relative_motion_xy
 
 
@@ -44,7 +45,7 @@ class PairTrack:
     """Previous-frame state of one (ego, target) pair."""
 
     time_s: float = math.nan
-    mode: str = "none"
+    mode: str = Mode.NONE
     fused_b: tuple[float, float] | None = None
     coop_b: tuple[float, float] | None = None
     gt_b: tuple[float, float] | None = None
@@ -95,12 +96,12 @@ class Fusion:
         if coop_b is None or coop_prev_b is None or not all(map(math.isfinite, coop_prev_b)):
             coop_prev_b = tr.coop_b if coop_b is not None else None
         if ego_b is not None:
-            mode, b = "ego", ego_b
-            prev_b = tr.fused_b if tr.mode == "ego" else coop_prev_b
+            mode, b = Mode.EGO, ego_b
+            prev_b = tr.fused_b if tr.mode == Mode.EGO else coop_prev_b
         elif coop_b is not None:
-            mode, b, prev_b = "coop", coop_b, coop_prev_b
+            mode, b, prev_b = Mode.COOP, coop_b, coop_prev_b
         else:
-            mode, b, prev_b = "none", None, None
+            mode, b, prev_b = Mode.NONE, None, None
         psi, v = relative_motion_xy(prev_b, b, dt)
         cpsi, cv = relative_motion_xy(coop_prev_b, coop_b, dt)
         gpsi, gv = relative_motion_xy(tr.gt_b, gt_b, dt)

@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from sightline.core.tables import Mode
 from sightline.core.writing import atomic_path
 from sightline.sensors.camera import fov_polygon
 from sightline.sensors.config import CameraConfig
@@ -28,9 +29,9 @@ from sightline.sensors.snapshot import Snapshot
 Image = NDArray[np.uint8]
 
 MODE_COLOURS: dict[str, tuple[int, int, int]] = {
-    "ego": (60, 180, 60),
-    "coop": (0, 165, 255),
-    "none": (80, 80, 200),
+    Mode.EGO: (60, 180, 60),
+    Mode.COOP: (0, 165, 255),
+    Mode.NONE: (80, 80, 200),
 }
 """BGR colour of each fusion mode's label and link line."""
 _VEHICLE_COLOURS = [(200, 120, 40), (40, 40, 220), (160, 60, 160), (40, 160, 160)]
@@ -128,7 +129,7 @@ def draw_frame(
         )[0]
         b = view.to_px(np.array([[snap.x_m[snap.index(link.ego_id)], snap.y_m[snap.index(link.ego_id)]]]))[0]
         if link.received:
-            cv2.line(img, tuple(map(int, a)), tuple(map(int, b)), MODE_COLOURS["coop"], 2, cv2.LINE_AA)
+            cv2.line(img, tuple(map(int, a)), tuple(map(int, b)), MODE_COLOURS[Mode.COOP], 2, cv2.LINE_AA)
         elif link.equipped:
             _dashed(img, a, b, (130, 130, 130))
     text = title + (f"  mode: {mode}" if mode else "")

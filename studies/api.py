@@ -14,7 +14,7 @@ from typing import Any
 import pandas as pd
 
 from sightline.core.errors import ConfigError
-from sightline.core.tables import FRAMES_FILE, RUNS_FILE
+from sightline.core.tables import FRAMES_FILE, RUNS_FILE, SCORES_FILE
 from sightline.studies.schema import StudySpec, load_study
 from sightline.studies.storage import StudyDir
 
@@ -115,7 +115,7 @@ class StudyResults:
     @functools.cached_property
     def scores(self) -> pd.DataFrame:
         """Every cell's streamed scores (``model``, keys, ``probability``, ``mode``, ``cell``)."""
-        return self._per_cell("scores.parquet")
+        return self._per_cell(SCORES_FILE)
 
     @functools.cached_property
     def outcomes(self) -> pd.DataFrame:

@@ -15,10 +15,11 @@ from typing import Any
 
 def _frames(results: list[Any]) -> tuple[Any, Any]:
     from sightline.cosim.storage import frames_frame, runs_frame
+    from sightline.studies.schema import Twin
 
     runs, frames = [], []
     for res in results:
-        r, f = res["main"]
+        r, f = res[Twin.MAIN]
         runs.extend(r)
         frames.extend(f)
     return runs_frame(runs), frames_frame(frames)
@@ -32,20 +33,22 @@ def bench_cell(network: str, runs: int, seed: int, chunk: int, perception: str) 
     from sightline.studies.evaluate import stream_scores
     from sightline.studies.executors import LocalExecutor, SimTask
     from sightline.studies.perception import resolve_perception
-    from sightline.studies.schema import CellConfig
+    from sightline.studies.schema import CellConfig, Twin
 
     cfg = CellConfig()
     kind = resolve_perception(perception)
     ids = list(range(runs))
     tasks = [
-        SimTask("bench", k, network, {"main": cfg}, seed, tuple(ids[lo : lo + chunk]), kind)
+        SimTask("bench", k, network, {Twin.MAIN: cfg}, seed, tuple(ids[lo : lo + chunk]), kind)
         for k, lo in enumerate(range(0, runs, chunk))
     ]
     out: dict[str, Any] = {"perception": kind}
     tables = {}
     for workers in (1, 2):
         ex = LocalExecutor(workers)
-        warm = [SimTask("warm", i, network, {"main": cfg}, seed, (runs + i,), kind) for i in range(workers)]
+        warm = [
+            SimTask("warm", i, network, {Twin.MAIN: cfg}, seed, (runs + i,), kind) for i in range(workers)
+        ]
         list(ex.map(warm))
         t0 = time.perf_counter()
         results = [r for _, r in sorted(ex.map(tasks), key=lambda tr: tr[0].chunk)]

@@ -34,6 +34,7 @@ import pandas as pd
 
 from sightline.core import tables
 from sightline.core.errors import ConfigError
+from sightline.core.tables import CamStatus, Mode
 from sightline.sensors.geometry import Footprints, range_bearing, relative_motion, world_to_ego
 from sightline.sensors.v2v import draw_equipment
 
@@ -101,8 +102,8 @@ def perceive_los(
     sender = df["target_id"].map(equipped).to_numpy(dtype=bool)
     receiver = df["ego_id"].map(equipped).to_numpy(dtype=bool) | (not config.v2v.receiver_must_be_equipped)
     received = sender & receiver & (draws >= config.v2v.channel.loss)
-    mode = np.where(visible, "ego", np.where(received, "coop", "none"))
-    seen = mode != "none"
+    mode = np.where(visible, Mode.EGO.value, np.where(received, Mode.COOP.value, Mode.NONE.value))
+    seen = mode != Mode.NONE
     df["gt_psi_rad"] = psi
     df["gt_v_mps"] = v
     df["d_m"] = np.where(seen, d, np.nan)
@@ -111,7 +112,8 @@ def perceive_los(
     df["v_mps"] = np.where(seen, v, np.nan)
     df["mode"] = mode
     df["v2v_age_s"] = 0.0
-    df["cam_status"] = np.where(visible, "detected", np.where(in_range, "occluded_building", "out_of_range"))
+    unseen = np.where(in_range, CamStatus.OCCLUDED_BUILDING.value, CamStatus.OUT_OF_RANGE.value)
+    df["cam_status"] = np.where(visible, CamStatus.DETECTED.value, unseen)
     df["v2v_equipped_ego"] = df["ego_id"].map(equipped).astype(bool)
     return df.to_dict(orient="records")  # type: ignore[return-value]
 

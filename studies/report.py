@@ -30,8 +30,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from sightline.core.tables import read_meta
+from sightline.core.errors import DataError
+from sightline.core.tables import RUNS_FILE, SCORES_FILE, CamStatus, LidarStatus, RunKind, read_meta
 from sightline.core.writing import atomic_path, atomic_write_text
+from sightline.studies.schema import ModelVariant, Twin, model_variant_of
 from sightline.studies.storage import StudyDir
 
 CURVE_METRICS = (
@@ -52,7 +54,11 @@ MIN_Y_SPAN = 0.1
 """Smallest y range of a sweep-curve column, so a constant metric is a flat line, not float noise."""
 SIGNED_METRICS = frozenset({"wtl_s", "wtl_v2v_s", "recovered_s"})
 """Metrics whose sign matters: drawn with a zero line and, in heatmaps, a diverging map around zero."""
-VARIANT_LABELS = {"reference": "no buildings", "ego_only": "occluded, ego only", "main": "this cell"}
+VARIANT_LABELS: dict[str, str] = {
+    Twin.REFERENCE: "no buildings",
+    Twin.EGO_ONLY: "occluded, ego only",
+    Twin.MAIN: "this cell",
+}
 
 
 def _plt() -> Any:
@@ -90,8 +96,8 @@ def _representative_collision(
     runs the reference warns on: the one Fig. 4 shows."""
     lost: dict[int, int] = {}
     for rid, cf in zip(runs["run_id"].tolist(), runs["collision_frame"].tolist(), strict=True):
-        ref = _first_crossing(_run_curve(variants["reference"], int(rid), kind))
-        occ = _first_crossing(_run_curve(variants["ego_only"], int(rid), kind))
+        ref = _first_crossing(_run_curve(variants[Twin.REFERENCE], int(rid), kind))
+        occ = _first_crossing(_run_curve(variants[Twin.EGO_ONLY], int(rid), kind))
         if ref is not None and ref <= cf:
             lost[int(rid)] = (cf if occ is None or occ > cf else occ) - ref
     if not lost:
@@ -107,24 +113,26 @@ def fig_trajectories(store: StudyDir, cell: dict[str, Any], kind: str, out: Path
     (:func:`_representative_collision`); time is frames times the cell's frame period (its
     ``meta.json``)."""
     folder = store.dataset_dir(cell["id"])
-    if not (folder / "scores.parquet").is_file():
+    if not (folder / SCORES_FILE).is_file():
         return None
-    runs = pd.read_parquet(folder / "runs.parquet")
+    runs = pd.read_parquet(folder / RUNS_FILE)
     runs = runs[runs["status"] == "ok"]
-    variants = {"main": pd.read_parquet(folder / "scores.parquet")}
-    for v in ("reference", "ego_only"):
-        p = folder / "twins" / v / "scores.parquet"
+    variants: dict[str, pd.DataFrame] = {Twin.MAIN: pd.read_parquet(folder / SCORES_FILE)}
+    for twin in (Twin.REFERENCE, Twin.EGO_ONLY):
+        p = store.variant_dir(cell["id"], twin) / SCORES_FILE
         if p.is_file():
-            variants[v] = pd.read_parquet(p)
+            variants[twin] = pd.read_parquet(p)
     main_label = (
-        "cooperative (V2V)" if "ego_only" in variants else ("occluded" if "reference" in variants else "")
+        "cooperative (V2V)"
+        if Twin.EGO_ONLY in variants
+        else ("occluded" if Twin.REFERENCE in variants else "")
     )
     picks = []
-    for k in ("safe", "near_miss", "collision"):
+    for k in RunKind:
         sub = runs[runs["kind"] == k]
         if len(sub):
             rid = int(sub.sort_values("n_frames")["run_id"].iloc[len(sub) // 2])
-            if k == "collision" and "reference" in variants and "ego_only" in variants:
+            if k == RunKind.COLLISION and Twin.REFERENCE in variants and Twin.EGO_ONLY in variants:
                 rid = _representative_collision(sub, variants, kind, rid)
             picks.append((k, rid))
     if not picks:
@@ -135,7 +143,7 @@ def fig_trajectories(store: StudyDir, cell: dict[str, Any], kind: str, out: Path
     for ax, (k, rid) in zip(axes[0], picks, strict=True):
         for v, sc in variants.items():
             c = _run_curve(sc, rid, kind)
-            label = main_label or "model" if v == "main" else VARIANT_LABELS[v]
+            label = main_label or "model" if v == Twin.MAIN else VARIANT_LABELS[v]
             line = ax.plot(c["frame"] * frame_dt_s, c["probability"], label=label, lw=1.6)[0]
             f_cross = _first_crossing(c)
             if f_cross is not None:  # the paper's Fig. 4 marks where each curve first reaches 0.5
@@ -405,17 +413,18 @@ def status_keys(summary: pd.DataFrame, sensor: str, prefix: str = "") -> list[st
     return [s for s in known if s in found] + sorted(s for s in found if s not in known)
 
 
-STATUS_COLOURS = {
-    "detected": "#4daf4a",
-    "out_of_range": "#999999",
-    "out_of_fov": "#80b1d3",
-    "occluded_building": "#a6611a",
-    "occluded_vehicle": "#ff7f00",
-    "too_small": "#984ea3",
-    "missed": "#e41a1c",
-    "too_few_points": "#f781bf",
+STATUS_COLOURS: dict[str, str] = {
+    CamStatus.DETECTED: "#4daf4a",
+    CamStatus.OUT_OF_RANGE: "#999999",
+    CamStatus.OUT_OF_FOV: "#80b1d3",
+    CamStatus.OCCLUDED_BUILDING: "#a6611a",
+    CamStatus.OCCLUDED_VEHICLE: "#ff7f00",
+    CamStatus.TOO_SMALL: "#984ea3",
+    CamStatus.MISSED: "#e41a1c",
+    LidarStatus.TOO_FEW_POINTS: "#f781bf",
 }
-"""One colour per sensing status (the same status has the same colour on both sensors' panels)."""
+"""One colour per sensing status (the same status has the same colour on both sensors' panels: the
+statuses both sensors have are equal strings, so one key)."""
 
 
 def cell_label(row: Any, keys: list[str]) -> str:
@@ -432,7 +441,11 @@ def cell_label(row: Any, keys: list[str]) -> str:
 CalibrationCurve = tuple[str, str, str, Path]
 """One cross-validated model folder for :func:`fig_calibration`: (kind, variant, training set, folder)."""
 
-VARIANT_STYLES = {"perceived": "-", "oracle": ":", "intent": "--"}
+VARIANT_STYLES: dict[str, str] = {
+    ModelVariant.PERCEIVED: "-",
+    ModelVariant.ORACLE: ":",
+    ModelVariant.INTENT: "--",
+}
 """Line style per training variant in the calibration figure (one colour per model kind)."""
 
 
@@ -795,9 +808,20 @@ WARNING_METRICS = (
 accident-anticipation figures and the operating point chosen on the training folds."""
 
 
-CVTable = tuple[str, str, pd.DataFrame]
-"""One cross-validated model folder: its name (``<kind>[-<variant>]-<key>``), the training set it was fitted
-on (:func:`trained_on`) and its ``cv_table.csv``."""
+@dataclass(frozen=True)
+class CVTable:
+    """One cross-validated model folder, as its own files describe it (:func:`read_cv_table`)."""
+
+    name: str
+    """The folder's name (shown in the per-fold tables' captions; never parsed)."""
+    source: str
+    """The training set it was fitted on (:func:`trained_on`)."""
+    kind: str
+    """The model kind: ``config.json``'s ``model.name``."""
+    variant: ModelVariant
+    """The training variant (:func:`model_variant`)."""
+    table: pd.DataFrame
+    """Its ``cv_table.csv``."""
 
 
 def trained_on(folder: Path) -> str:
@@ -809,12 +833,49 @@ def trained_on(folder: Path) -> str:
     return str(name).removeprefix("train_")
 
 
+def _model_config(folder: Path) -> dict[str, Any]:
+    """A model folder's ``config.json`` (its :class:`models.config.TrainConfig`, as JSON); a missing or
+    broken file is a one-line :class:`DataError` naming it."""
+    path = folder / "config.json"
+    try:
+        config = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DataError(f"{path}: not a readable model config ({' '.join(str(exc).split())[:200]})") from None
+    model = config.get("model") if isinstance(config, dict) else None
+    if not isinstance(model, dict) or not isinstance(model.get("name"), str):
+        raise DataError(f"{path}: no model.name (not a model folder's config)")
+    return config
+
+
+def model_variant(folder: Path, config: dict[str, Any]) -> ModelVariant:
+    """The training variant of a study's model folder: ``metrics.json``'s ``variant`` as the runner
+    records it (:func:`studies.runner.final_step`), else (folders written before it did) the one its
+    ``config.json`` (``config``) was trained as (:func:`studies.schema.model_variant_of`:
+    ``data.features: gt`` is the oracle, ``data.v2v_ttc`` intent)."""
+    path = folder / "metrics.json"
+    recorded = json.loads(path.read_text()).get("variant") if path.is_file() else None
+    if recorded in tuple(ModelVariant):
+        return ModelVariant(recorded)
+    return model_variant_of(config)
+
+
+def read_cv_table(folder: Path) -> CVTable:
+    """One cross-validated model folder: kind, variant and training set from its own files
+    (``config.json``, ``metrics.json``), not from its name."""
+    config = _model_config(folder)
+    return CVTable(
+        name=folder.name,
+        source=trained_on(folder),
+        kind=str(config["model"]["name"]),
+        variant=model_variant(folder, config),
+        table=pd.read_csv(folder / "cv_table.csv"),
+    )
+
+
 def read_cv_tables(models_dir: Path) -> list[CVTable]:
-    """Every cross-validated model folder under ``models_dir``, sorted by folder name."""
-    return [
-        (path.parent.name, trained_on(path.parent), pd.read_csv(path))
-        for path in sorted(models_dir.glob("*/cv_table.csv"))
-    ]
+    """Every cross-validated model folder under ``models_dir`` (:func:`read_cv_table`), sorted by folder
+    name."""
+    return [read_cv_table(path.parent) for path in sorted(models_dir.glob("*/cv_table.csv"))]
 
 
 def table_one(cv_tables: list[CVTable], metrics: tuple[str, ...] = TABLE_I_METRICS) -> pd.DataFrame:
@@ -824,14 +885,13 @@ def table_one(cv_tables: list[CVTable], metrics: tuple[str, ...] = TABLE_I_METRI
     features, the ground truth (the oracle) or the perceived features with the V2V intent channels, so
     each model stands next to its perception ceiling and to what route sharing adds."""
     rows = []
-    for name, source, table in cv_tables:
-        means = dict(zip(table["metric"], table["mean"].astype(float), strict=True))
-        cis = dict(zip(table["metric"], table["95% CI"].astype(str), strict=True))
-        kind, variant = _model_kind(name)
+    for cv in cv_tables:
+        means = dict(zip(cv.table["metric"], cv.table["mean"].astype(float), strict=True))
+        cis = dict(zip(cv.table["metric"], cv.table["95% CI"].astype(str), strict=True))
         row: dict[str, object] = {
-            "trained on": source,
-            "model": kind,
-            "features": FEATURE_LABELS[variant],
+            "trained on": cv.source,
+            "model": cv.kind,
+            "features": FEATURE_LABELS[cv.variant],
         }
         for metric in metrics:
             if metric in means:
@@ -843,20 +903,12 @@ def table_one(cv_tables: list[CVTable], metrics: tuple[str, ...] = TABLE_I_METRI
     return out
 
 
-FEATURE_LABELS = {
-    "perceived": "perceived",
-    "oracle": "ground truth (oracle)",
-    "intent": "perceived + V2V intent",
+FEATURE_LABELS: dict[str, str] = {
+    ModelVariant.PERCEIVED: "perceived",
+    ModelVariant.ORACLE: "ground truth (oracle)",
+    ModelVariant.INTENT: "perceived + V2V intent",
 }
 """Table I's ``features`` column per training variant (:data:`studies.schema.MODEL_VARIANTS`)."""
-
-
-def _model_kind(folder_name: str) -> tuple[str, str]:
-    """(kind, variant) from a model folder's name (``<kind>[-<variant>]-<key>``, as
-    :func:`studies.runner._model_folder` names it)."""
-    kind, _, rest = folder_name.partition("-")
-    variant = rest.partition("-")[0]
-    return kind, variant if variant in FEATURE_LABELS and variant != "perceived" else "perceived"
 
 
 def phase_table(manifest: dict[str, Any]) -> pd.DataFrame:
@@ -959,7 +1011,7 @@ def _figure_jobs(
     manifest: dict[str, Any],
     summary: pd.DataFrame,
     cells: list[dict[str, Any]],
-    cv_tables: list[tuple[str, str, pd.DataFrame]],
+    cv_tables: list[CVTable],
 ) -> tuple[list[tuple[str, str, tuple[Any, ...]]], dict[str, str]]:
     """The report's figures as (caption, figure function, its arguments), in report order, and the
     notes printed under some of them (by caption)."""
@@ -968,7 +1020,7 @@ def _figure_jobs(
     jobs: list[tuple[str, str, tuple[Any, ...]]] = []  # (caption, figure function, its arguments)
     notes: dict[str, str] = {}
     if cells:
-        coop = [c for c in cells if (store.dataset_dir(c["id"]) / "twins" / "ego_only").is_dir()]
+        coop = [c for c in cells if store.variant_dir(c["id"], Twin.EGO_ONLY).is_dir()]
         jobs.append(
             (
                 "Collision probability of representative runs (Fig. 3-4 style)",
@@ -1007,13 +1059,12 @@ def _figure_jobs(
             (summary, keys, figdir / "status_shares.png"),
         )
     )
-    kind_of = {name: _model_kind(name) for name, _, _ in cv_tables}
     jobs.append(
         (
             "Calibration and warning time vs false alarms (k-fold, one row per training set)",
             "fig_calibration",
             (
-                [(*kind_of[name], source, store.root / "models" / name) for name, source, _ in cv_tables],
+                [(cv.kind, cv.variant, cv.source, store.root / "models" / cv.name) for cv in cv_tables],
                 figdir / "calibration.png",
             ),
         )
@@ -1039,7 +1090,7 @@ class _ReportContent:
     table_i: pd.DataFrame
     warning: pd.DataFrame
     has_warning: bool
-    cv_tables: list[tuple[str, str, pd.DataFrame]]
+    cv_tables: list[CVTable]
     labels: dict[str, str]
     """Each model folder's label in the per-fold tables' captions."""
     paired: pd.DataFrame
@@ -1060,18 +1111,17 @@ def _report_content(
     manifest: dict[str, Any],
     summary: pd.DataFrame,
     cells: list[dict[str, Any]],
-    cv_tables: list[tuple[str, str, pd.DataFrame]],
+    cv_tables: list[CVTable],
     figures: list[tuple[str, Path]],
     notes: dict[str, str],
 ) -> _ReportContent:
     """The report's tables and texts from the study folder's manifest, summary, cells and k-fold tables."""
     kinds, keys = _kinds_and_keys(manifest)
     study = manifest["study"]
-    several_sets = len({source for _, source, _ in cv_tables}) > 1
-    kind_of = {name: _model_kind(name) for name, _, _ in cv_tables}
+    several_sets = len({cv.source for cv in cv_tables}) > 1
     labels = {
-        name: ", ".join([kind_of[name][0], FEATURE_LABELS[kind_of[name][1]]] + [source] * several_sets)
-        for name, source, _ in cv_tables
+        cv.name: ", ".join([cv.kind, FEATURE_LABELS[cv.variant]] + [cv.source] * several_sets)
+        for cv in cv_tables
     }
     versions = manifest.get("versions", {})
     meta_lines = [
@@ -1128,8 +1178,8 @@ def _markdown(c: _ReportContent) -> list[str]:
         md += ["## k-fold validation (Table I)", "", _md_table(c.table_i), ""]
     if c.has_warning:
         md += [f"## {_WARNING_TITLE}", "", _md_table(c.warning), ""]
-    for name, _, table in c.cv_tables:
-        md += _md_details(f"Table I per fold: {c.labels[name]} ({name})", _md_table(table))
+    for cv in c.cv_tables:
+        md += _md_details(f"Table I per fold: {c.labels[cv.name]} ({cv.name})", _md_table(cv.table))
     if len(c.paired):
         md += ["## Paired TTA differences (same seeds and run ids)", "", _md_table(c.paired), ""]
     if len(c.phases):
@@ -1167,8 +1217,10 @@ def _html_parts(c: _ReportContent) -> list[str]:
             f"<h2>{html.escape(_WARNING_TITLE)}</h2>",
             f"<div class='scroll'>{_html_table(c.warning)}</div>",
         ]
-    for name, _, table in c.cv_tables:
-        parts.append(_html_details(f"Table I per fold: {c.labels[name]} ({name})", _html_table(table)))
+    for cv in c.cv_tables:
+        parts.append(
+            _html_details(f"Table I per fold: {c.labels[cv.name]} ({cv.name})", _html_table(cv.table))
+        )
     if len(c.paired):
         parts += ["<h2>Paired TTA differences (same seeds and run ids)</h2>", _html_table(c.paired)]
     if len(c.phases):

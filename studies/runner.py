@@ -23,10 +23,18 @@ from typing import Any
 
 import pandas as pd
 
-from sightline.core.tables import DataMeta
+from sightline.core.tables import RUNS_FILE, SCORES_FILE, DataMeta
 from sightline.studies.executors import Executor, SimTask, executor_factory, make_executor, warm_models
 from sightline.studies.phases import PhaseClock, stderr_echo
-from sightline.studies.schema import TRAIN_RUN_ID_BASE, Cell, CellConfig, StudySpec, Twin, network_key
+from sightline.studies.schema import (
+    TRAIN_RUN_ID_BASE,
+    Cell,
+    CellConfig,
+    ModelVariant,
+    StudySpec,
+    Twin,
+    network_key,
+)
 from sightline.studies.storage import StudyDir
 
 log = logging.getLogger(__name__)
@@ -88,7 +96,7 @@ def plan_datasets(study: StudySpec, cells: list[Cell]) -> tuple[list[Dataset], d
             ids = tuple(TRAIN_RUN_ID_BASE + j for j in range(cfg.model.train_runs))
             tcfg = cfg.training_config()
             datasets.append(
-                Dataset(tid, cell.network, {Twin.MAIN.value: tcfg}, ids, resolve_perception(tcfg.perception))
+                Dataset(tid, cell.network, {Twin.MAIN: tcfg}, ids, resolve_perception(tcfg.perception))
             )
         train_of[cell.id] = tid
     return datasets, train_of
@@ -214,8 +222,8 @@ def consolidate_step(root: str, study: StudySpec, ds: Dataset) -> str:
 
     store = StudyDir(Path(root))
     n_chunks = len(chunk_starts(ds, study.execution.chunk_runs))
-    meta = dataset_meta(study, ds, "main")
-    runs, frames = store.consolidate(ds.id, "main", n_chunks, meta)
+    meta = dataset_meta(study, ds, Twin.MAIN)
+    runs, frames = store.consolidate(ds.id, Twin.MAIN, n_chunks, meta)
     data = _validated(runs, frames, str(store.dataset_dir(ds.id)), meta.frame_dt_s)
     return fingerprint(data.runs, data.frames)
 
@@ -249,12 +257,14 @@ def final_step(
     cv: tuple[Any, list[Any]] | None,
     folder: str,
     dataset_id: str,
+    variant: str = ModelVariant.PERCEIVED,
 ) -> str:
     """One final fit: train on all of ``data_dir`` with ``config`` (a TrainConfig), attach the
     cross-validation (``cv``: the config the folds ran with and :func:`train_step`'s fold results,
     assembled by :func:`models.evaluation.assemble_cv`) and write the model folder
     (:func:`models.artifact.save_model_folder`) where the task runs: the study's process never loads
-    the model. Returns ``folder``."""
+    the model. ``metrics.json`` records the training set (``trained_on``) and the training ``variant``
+    (:class:`studies.schema.ModelVariant`), which the report reads back. Returns ``folder``."""
     from sightline.models.artifact import save_model_folder
     from sightline.models.evaluation import assemble_cv
     from sightline.models.training import train_model
@@ -266,6 +276,7 @@ def final_step(
         result = assemble_cv(data, cv[0], cv[1])
         model.metrics = result.to_json()
     model.metrics["trained_on"] = dataset_id
+    model.metrics["variant"] = ModelVariant(variant).value
     save_model_folder(model, result, folder)
     return folder
 
@@ -297,15 +308,15 @@ def train_all_cached(
     for kind, variant in jobs:
         cfg = section.train_config(kind, variant)
         folder = _model_folder(store, kind, variant, data_fp, cfg)
-        if (folder / "meta.json").is_file():
+        if (folder / "meta.json").is_file():  # the model folder's own (models.artifact.FILES)
             out[(kind, variant)] = folder
         else:
             todo.append((kind, variant, cfg, folder))
     if not todo:
         return out
     n_folds = section.cv_folds if section.cv_folds > 0 else 0
-    mtime = (Path(data_dir) / "runs.parquet").stat().st_mtime_ns
-    names = ", ".join(k if v == "perceived" else f"{k} {v}" for k, v, _, _ in todo)
+    mtime = (Path(data_dir) / RUNS_FILE).stat().st_mtime_ns
+    names = ", ".join(k if v == ModelVariant.PERCEIVED else f"{k} {v}" for k, v, _, _ in todo)
     cv_cfgs = [
         cfg.model_copy(update={"eval": cfg.eval.model_copy(update={"folds": n_folds})})
         for _, _, cfg, _ in todo
@@ -326,8 +337,9 @@ def train_all_cached(
             (cv_cfgs[i], folds[i * n_folds : (i + 1) * n_folds]) if n_folds else None,
             str(folder),
             dataset_id,
+            variant,
         )
-        for i, (_, _, cfg, folder) in enumerate(todo)
+        for i, (_, variant, cfg, folder) in enumerate(todo)
     ]
     with clock.phase("train", f"{names} on {dataset_id}"):
         calls("train", final_step, finals)
@@ -340,7 +352,7 @@ def _model_folder(store: StudyDir, kind: str, variant: str, data_fp: str, cfg: A
     """``DIR/models/<kind>[-<variant>]-<key>`` (no variant part for ``perceived``): key = the data's
     fingerprint + the training config."""
     key = hashlib.sha256((data_fp + cfg.model_dump_json()).encode()).hexdigest()[:16]
-    tag = "" if variant == "perceived" else f"-{variant}"
+    tag = "" if variant == ModelVariant.PERCEIVED else f"-{variant}"
     return store.root / "models" / f"{kind}{tag}-{key}"
 
 
@@ -362,7 +374,7 @@ def evaluate_cell(
     metas = {v: dataset_meta(study, ds, v) for v in ds.variants}
     with clock.phase("consolidate", cell.id):
         tables = {v: store.consolidate(cell.id, v, n_chunks, metas[v]) for v in ds.variants}
-    runs_main = tables["main"][0]
+    runs_main = tables[Twin.MAIN][0]
     ok = runs_main[runs_main["status"] == "ok"]
     result["runs"] = len(runs_main)
     result["runs_ok"] = len(ok)
@@ -373,9 +385,9 @@ def evaluate_cell(
     result["sensing"] = {
         key: value
         for variant in ds.variants
-        if variant in ("main", "ego_only")
+        if variant in (Twin.MAIN, Twin.EGO_ONLY)
         for key, value in status_shares(
-            *tables[variant], prefix="" if variant == "main" else f"{variant}_"
+            *tables[variant], prefix="" if variant == Twin.MAIN else f"{variant}_"
         ).items()
     }
     for kind, (model, folder) in models.items():
@@ -389,13 +401,13 @@ def evaluate_cell(
             with clock.phase("score", f"{kind} on {cell.id}/{variant}"):
                 scores = stream_scores(model, data.frames)
             scores.insert(0, "model", kind)
-            path = store.variant_dir(cell.id, variant) / "scores.parquet"
+            path = store.variant_dir(cell.id, variant) / SCORES_FILE
             _append_scores(path, scores, kind)
-            if variant == "main":
+            if variant == Twin.MAIN:
                 metrics, per_run = cell_metrics(
                     data, scores, cfg, thr, study.evaluation.bootstrap, study.seed
                 )
-                per_variant["main"] = per_run
+                per_variant[Twin.MAIN] = per_run
                 result["models"][kind] = {
                     "metrics": metrics,
                     "model_folder": str(
@@ -410,10 +422,10 @@ def evaluate_cell(
             write_parquet(
                 per_run.assign(model=kind), store.variant_dir(cell.id, variant) / f"per_run_{kind}.parquet"
             )
-        if "reference" in per_variant:
-            occluded = per_variant.get("ego_only", per_variant["main"])
-            v2v = per_variant["main"] if "ego_only" in per_variant else None
-            wtl, _ = warning_time_summary(per_variant["reference"], occluded, v2v)
+        if Twin.REFERENCE in per_variant:
+            occluded = per_variant.get(Twin.EGO_ONLY, per_variant[Twin.MAIN])
+            v2v = per_variant[Twin.MAIN] if Twin.EGO_ONLY in per_variant else None
+            wtl, _ = warning_time_summary(per_variant[Twin.REFERENCE], occluded, v2v)
             result["models"][kind]["wtl"] = wtl
     store.write_cell(cell.id, result)
     return result
@@ -620,6 +632,6 @@ def _models_for(
         clock.add_cpu("consolidate", executor.take_cpu_s())
     # the oracle and intent rows are Table I only (cv_table.csv): cells are scored with the perceiving models
     jobs = [(kind, variant) for variant in section.variants() for kind in section.kinds]
-    folder = str(store.variant_dir(ds.id, "main"))
+    folder = str(store.variant_dir(ds.id, Twin.MAIN))
     done = train_all_cached(store, section, fp, (ds.id, folder), jobs, clock, executor)
-    return {kind: done[(kind, "perceived")] for kind in section.kinds}
+    return {kind: done[(kind, ModelVariant.PERCEIVED)] for kind in section.kinds}

@@ -50,6 +50,25 @@ MODEL_VARIANTS: dict[ModelVariant, dict[str, Any]] = {
 :class:`models.config.TrainConfig` keys each sets; ``perceived`` is the model cells are scored with."""
 
 
+def model_variant_of(train_config: Mapping[str, Any]) -> ModelVariant:
+    """The variant a training config (a model folder's ``config.json``, as a dict) was trained as: the
+    first of :data:`MODEL_VARIANTS` whose keys it holds with the variant's values, else ``perceived``
+    (how the report tells a folder's variant when its ``metrics.json`` does not record it)."""
+    for variant, values in MODEL_VARIANTS.items():
+        if values and all(_dotted(train_config, key) == value for key, value in values.items()):
+            return variant
+    return ModelVariant.PERCEIVED
+
+
+def _dotted(tree: Mapping[str, Any], key: str) -> Any:
+    node: Any = tree
+    for part in key.split("."):
+        if not isinstance(node, Mapping) or part not in node:
+            return None
+        node = node[part]
+    return node
+
+
 class ModelSection(FrozenModel):
     """Which model(s) to train and how.
 
@@ -135,7 +154,7 @@ class ModelSection(FrozenModel):
             raise ValueError("model.path is only used with retrain: none")
         if self.retrain == "none" and len(self.kinds) > 1:
             raise ValueError("retrain: none loads one model; give a single kind")
-        for flag in ("oracle", "intent"):
+        for flag in (ModelVariant.ORACLE, ModelVariant.INTENT):
             if getattr(self, flag) and self.cv_folds == 0:
                 raise ValueError(f"{flag}: its Table I rows are cross-validated; set model.cv_folds > 0")
         from sightline.models.config import TrainConfig
@@ -154,7 +173,7 @@ class ModelSection(FrozenModel):
         """The :data:`MODEL_VARIANTS` this section trains for each kind, ``perceived`` first."""
         return (ModelVariant.PERCEIVED, *(v for v in tuple(MODEL_VARIANTS)[1:] if getattr(self, v)))
 
-    def train_config(self, kind: str, variant: str = "perceived") -> Any:
+    def train_config(self, kind: str, variant: str = ModelVariant.PERCEIVED) -> Any:
         """The :class:`models.config.TrainConfig` for ``kind`` in ``variant`` (of :data:`MODEL_VARIANTS`:
         the oracle reads the ground-truth features, intent the V2V intent channels too), validated once
         with this section."""
