@@ -24,6 +24,7 @@ from enum import StrEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import pyarrow as pa
 from pydantic import Field, ValidationError
 
 from sightline.core.config import FrozenModel, format_validation_error
@@ -445,3 +446,29 @@ def infer_frame_dt_s(frames: pd.DataFrame) -> float | None:
         return None
     value = float(np.median(span_t[ok] / span_f[ok]))
     return round(value, 6) if math.isfinite(value) and value > 0 else None
+
+
+@dataclass(frozen=True)
+class RowBatch:
+    """Run and frame rows as they cross a process boundary (a pool worker's or a Ray task's result):
+    two Arrow tables, not lists of dicts. Columns are the union of the rows' keys in first-seen order
+    (a failed run's row lacks the plan columns); reading back, a null value is an absent key again, as
+    the row had it. NaN and inf stay floats."""
+
+    runs: pa.Table
+    frames: pa.Table
+
+    @staticmethod
+    def _table(rows: Sequence[dict[str, Any]]) -> pa.Table:
+        keys = list(dict.fromkeys(k for row in rows for k in row))
+        return pa.table({k: [row.get(k) for row in rows] for k in keys})
+
+    @classmethod
+    def from_rows(cls, runs: Sequence[dict[str, Any]], frames: Sequence[dict[str, Any]]) -> RowBatch:
+        return cls(cls._table(runs), cls._table(frames))
+
+    def run_rows(self) -> list[dict[str, Any]]:
+        return [{k: v for k, v in row.items() if v is not None} for row in self.runs.to_pylist()]
+
+    def frame_rows(self) -> list[dict[str, Any]]:
+        return [{k: v for k, v in row.items() if v is not None} for row in self.frames.to_pylist()]

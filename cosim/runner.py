@@ -19,7 +19,7 @@ import numpy as np
 import shapely
 
 from sightline.core.pool import process_pool
-from sightline.core.tables import GT_ROW_KEYS, EncounterKind, RunKind
+from sightline.core.tables import GT_ROW_KEYS, EncounterKind, RowBatch, RunKind
 from sightline.cosim.buildings import corner_buildings
 from sightline.cosim.config import SimulateConfig
 from sightline.cosim.conflicts import ConflictArea, Measures, conflict_area, ssm_measures
@@ -611,11 +611,21 @@ def _worker_init(src: NetworkSource, config: SimulateConfig, seed: int, sensing:
     RUNTIME.start(src, config, seed, sensing)
 
 
-def _worker_runs(run_ids: Sequence[int]) -> list[RunResult]:
+def _worker_runs(run_ids: Sequence[int]) -> RowBatch:
+    """A pool worker's chunk of runs, returned as Arrow tables (:class:`core.tables.RowBatch`)."""
     try:
-        return RUNTIME.runs(run_ids)
+        results = RUNTIME.runs(run_ids)
     except Exception:
         raise RuntimeError(traceback.format_exc()) from None
+    return RowBatch.from_rows([r.run for r in results], [f for r in results for f in r.frames])
+
+
+def _results(batch: RowBatch) -> list[RunResult]:
+    """The runs of a pool worker's :class:`~core.tables.RowBatch`, each with its own frame rows."""
+    by_run: dict[int, list[dict[str, Any]]] = {}
+    for frame in batch.frame_rows():
+        by_run.setdefault(int(frame["run_id"]), []).append(frame)
+    return [RunResult(run, by_run.get(int(run["run_id"]), [])) for run in batch.run_rows()]
 
 
 def iter_runs(
@@ -636,8 +646,8 @@ def iter_runs(
         return
     chunks = [list(run_ids[i : i + chunk]) for i in range(0, len(run_ids), chunk)]
     with process_pool(workers, _worker_init, (src, config, seed, sensing)) as pool:
-        for results in pool.map(_worker_runs, chunks):
-            yield from results
+        for batch in pool.map(_worker_runs, chunks):
+            yield from _results(batch)
 
 
 def simulate(

@@ -19,9 +19,9 @@ def _frames(results: list[Any]) -> tuple[Any, Any]:
 
     runs, frames = [], []
     for res in results:
-        r, f = res[Twin.MAIN]
-        runs.extend(r)
-        frames.extend(f)
+        batch = res[Twin.MAIN]
+        runs.extend(batch.run_rows())
+        frames.extend(batch.frame_rows())
     return runs_frame(runs), frames_frame(frames)
 
 

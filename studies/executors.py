@@ -27,6 +27,7 @@ from typing import Any, Protocol
 
 from sightline.core.errors import ConfigError
 from sightline.core.pool import Pool, pin_one_thread, process_pool, use_temp_dir
+from sightline.core.tables import RowBatch
 
 
 @dataclass(frozen=True)
@@ -48,8 +49,8 @@ class SimTask:
     travel between processes. None: the tables come back as the result (Ray on a cluster)."""
 
 
-TaskResult = dict[str, tuple[list[dict[str, Any]], list[dict[str, Any]]]]
-"""variant -> (run rows, frame rows)."""
+TaskResult = dict[str, RowBatch]
+"""variant -> its run and frame rows as Arrow tables (empty when the task wrote its chunk itself)."""
 
 
 def execute_task(task: SimTask) -> TaskResult:
@@ -65,7 +66,7 @@ def execute_task(task: SimTask) -> TaskResult:
         PerceptionTask(variants, task.seed, task.run_ids, simulator)
     )
     if task.out_root is None:
-        return result
+        return {variant: RowBatch.from_rows(runs, frames) for variant, (runs, frames) in result.items()}
     from sightline.studies.storage import StudyDir
 
     store = StudyDir(Path(task.out_root))

@@ -185,8 +185,8 @@ def simulate_all(
         cells_bar = bar.add_task("cells", total=n_cells, completed=len(cell_ids - set(left)))
         runs_bar = bar.add_task("runs ", total=total_runs, completed=done_runs)
         for task, result in executor.map(todo, then=warm_models):
-            for variant, (runs, frames) in result.items():
-                store.write_chunk(task.dataset, variant, task.chunk, runs, frames)
+            for variant, batch in result.items():
+                store.write_chunk(task.dataset, variant, task.chunk, batch.run_rows(), batch.frame_rows())
             bar.advance(runs_bar, len(task.run_ids))
             left[task.dataset] -= 1
             if left[task.dataset] == 0 and task.dataset in cell_ids:

@@ -56,7 +56,14 @@ def test_shipped_study_by_name_and_path(capsys: pytest.CaptureFixture[str]) -> N
 
 
 def test_wheel_ships_studies_and_networks(tmp_path: Path) -> None:
-    """A plain (non-editable) install finds the shipped studies and networks by name."""
+    """A plain (non-editable) install finds the shipped studies and networks by name. The wheel is built
+    from a clean copy of the sources: setuptools never empties ``build/``, so a wheel built in the
+    checkout would also ship modules that were deleted since the last build."""
+    src = tmp_path / "src"
+    skip = shutil.ignore_patterns(
+        ".git", ".venv", "build", "out", "studies_out", "__pycache__", ".build", "*.egg-info", ".*_cache"
+    )
+    shutil.copytree(REPO, src, symlinks=True, ignore=skip)
     subprocess.run(
         [
             sys.executable,
@@ -68,9 +75,9 @@ def test_wheel_ships_studies_and_networks(tmp_path: Path) -> None:
             "--no-build-isolation",
             "-w",
             str(tmp_path),
-            *".",
+            ".",
         ],
-        cwd=REPO,
+        cwd=src,
         check=True,
         capture_output=True,
     )

@@ -503,7 +503,7 @@ def test_local_workers_leave_no_sumo_state_file_behind(
         seen = sorted(p.name for p in tmp_path.glob("sightline-pool-*/sightline-state-*"))
     finally:
         pool.close()
-    assert len(results) == 4 and all(r["main"][0][0]["status"] == "ok" for r in results)
+    assert len(results) == 4 and all(r["main"].run_rows()[0]["status"] == "ok" for r in results)
     assert seen, "the workers held no SUMO session: the test tests nothing"
     assert sorted(tmp_path.glob("sightline-*")) == []
 

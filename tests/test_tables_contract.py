@@ -163,3 +163,36 @@ def test_sensor_rate_sweep_tta_in_frames_of_the_data(
     assert data.frame_dt_s == pytest.approx(frame_dt_s, abs=1e-12)
     assert infer_frame_dt_s(data.frames) == pytest.approx(frame_dt_s, abs=1e-9)
     assert _check_tta(data, data.frame_dt_s) > 0
+
+
+def test_row_batch_round_trip_keeps_every_row_as_it_was() -> None:
+    """Rows cross process boundaries as Arrow tables (:class:`core.tables.RowBatch`): a failed run's
+    row without the plan columns, NaN, inf, bools and strings come back as they went."""
+    import math
+
+    from sightline.core.tables import RowBatch
+
+    runs = [
+        {"run_id": 0, "status": "error: planning failed", "collision": False},
+        {
+            "run_id": 1,
+            "status": "ok",
+            "collision": True,
+            "min_ttc_s": math.inf,
+            "pet_s": math.nan,
+            "route_pair": "a|b",
+        },
+    ]
+    frames = [
+        {"run_id": 1, "frame": 0, "d_m": 1.5, "mode": "ego"},
+        {"run_id": 1, "frame": 1, "d_m": math.nan},
+    ]
+    batch = RowBatch.from_rows(runs, frames)
+    back = batch.run_rows()
+    assert back[0] == runs[0] and set(back[1]) == set(runs[1])
+    assert (
+        back[1]["min_ttc_s"] == math.inf and math.isnan(back[1]["pet_s"]) and back[1]["route_pair"] == "a|b"
+    )
+    fr = batch.frame_rows()
+    assert fr[0] == frames[0] and math.isnan(fr[1]["d_m"]) and "mode" not in fr[1]
+    assert RowBatch.from_rows([], []).run_rows() == []
