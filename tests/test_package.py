@@ -48,3 +48,22 @@ def test_unknown_public_name_lists_the_valid_ones() -> None:
 
     with pytest.raises(AttributeError, match=r"public names: .*Study"):
         sightline.NoSuchThing  # noqa: B018
+
+
+def test_one_sumo_release_simulates_replays_and_builds() -> None:
+    """SUMO's Python packages and binaries are one release (pyproject pins them): the ``sumo`` binary
+    that replays a run and the ``netconvert`` that builds the networks are the simulator behind libsumo."""
+    import importlib.metadata
+    import re
+
+    from sightline.cosim.session import sumo_version
+    from sightline.cosim.traci_replay import find_binary
+
+    versions = {n: importlib.metadata.version(n) for n in ("eclipse-sumo", "libsumo", "sumolib", "traci")}
+    assert len(set(versions.values())) == 1, versions
+    (release,) = set(versions.values())
+    assert sumo_version().endswith(release)
+    for binary in ("sumo", "netconvert"):
+        out = subprocess.run([find_binary(binary), "--version"], capture_output=True, text=True, check=True)
+        found = re.search(rf"Eclipse SUMO {binary} (?:Version )?(\S+)", out.stdout)
+        assert found and found.group(1) == release, (binary, out.stdout[:200])
