@@ -67,3 +67,39 @@ def test_one_sumo_release_simulates_replays_and_builds() -> None:
         out = subprocess.run([find_binary(binary), "--version"], capture_output=True, text=True, check=True)
         found = re.search(rf"Eclipse SUMO {binary} (?:Version )?(\S+)", out.stdout)
         assert found and found.group(1) == release, (binary, out.stdout[:200])
+
+
+def test_every_third_party_import_is_a_declared_dependency() -> None:
+    """Regression: the CLI imported ``click``, which only the dev extras (import-linter, ray) pulled in,
+    so ``sightline`` failed on a plain ``pip install``. Every top-level module the package imports is
+    the standard library, the package itself, or a distribution ``pyproject.toml`` declares."""
+    import ast
+    import importlib.metadata
+    import re
+    import tomllib
+
+    project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
+    specs = [
+        *project["dependencies"],
+        *(d for extra in project["optional-dependencies"].values() for d in extra),
+    ]
+    declared = {re.split(r"[<>=!~\[; ]", s, maxsplit=1)[0].lower().replace("_", "-") for s in specs}
+    providers = importlib.metadata.packages_distributions()
+    missing = {}
+    files = [REPO / "sightline" / "__init__.py", *(f for part in PARTS for f in (REPO / part).rglob("*.py"))]
+    assert len(files) > 50
+    for path in sorted(files):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module]
+            for name in names:
+                top = name.split(".")[0]
+                if top in sys.stdlib_module_names or top in ("sightline", "__future__"):
+                    continue
+                dists = {d.lower().replace("_", "-") for d in providers.get(top, [])}
+                if not dists & declared:
+                    missing[top] = str(path.relative_to(REPO))
+    assert not missing, f"imported but not declared in pyproject.toml: {missing}"
