@@ -202,98 +202,144 @@ def _write(root: ET.Element, path: Path) -> None:
     atomic_write_bytes(path, ET.tostring(root, encoding="UTF-8", xml_declaration=True))
 
 
+@dataclass(frozen=True)
+class OsmImportOptions:
+    """How ``import_osm`` reads and scales an extract (the ``nets import-osm`` options).
+
+    ``bbox``: keep only roads inside west,south,east,north (degrees, WGS84), and the buildings within
+    the roads' extent (None: the whole extract); ``scale``: factor on every coordinate, in (0, 1] (0.1:
+    QCar size); ``lanes``: lanes per direction on every road, 1 to 4 (None: as OSM tags them);
+    ``vclasses``: the SUMO vehicle classes whose roads are kept (SUMO's OSM type map; a race track is
+    ``vip``; the written roads allow every class, so the QCars drive them all); ``force``: replace an
+    existing network folder.
+    """
+
+    bbox: tuple[float, float, float, float] | None = None
+    scale: float = 0.1
+    lanes: int | None = 1
+    vclasses: tuple[str, ...] = ("passenger",)
+    force: bool = False
+
+    def check(self) -> None:
+        """Raise :class:`NetworkError` naming the first option out of range (checked before any file)."""
+        if not (math.isfinite(self.scale) and 0 < self.scale <= 1):
+            raise NetworkError(f"--scale {self.scale}: expected a factor in (0, 1] (0.1: QCar size)")
+        if not self.vclasses or not all(re.fullmatch(r"[a-z_]+", v) for v in self.vclasses):
+            raise NetworkError(
+                f"--vclass {','.join(self.vclasses)}: expected SUMO vehicle class names (passenger, vip, ...)"
+            )
+        if self.lanes is not None and not 1 <= self.lanes <= 4:
+            raise NetworkError(f"--lanes {self.lanes}: expected 1 to 4 lanes per direction")
+
+
 def import_osm(
-    osm_file: Path,
-    name: str,
-    root: Path = NETS_ROOT,
-    bbox: tuple[float, float, float, float] | None = None,
-    scale: float = 0.1,
-    lanes: int | None = 1,
-    force: bool = False,
-    vclasses: tuple[str, ...] = ("passenger",),
+    osm_file: Path, name: str, root: Path = NETS_ROOT, options: OsmImportOptions = OsmImportOptions()
 ) -> ImportResult:
     """Build network folder ``root/name`` from OSM XML ``osm_file`` (see the module docstring).
 
-    ``bbox``: keep only roads inside west,south,east,north (degrees), and the buildings within the
-    roads' extent; ``lanes``: lanes per direction on every road (None: as OSM tags them); ``vclasses``:
-    the SUMO vehicle classes whose roads are kept (SUMO's OSM type map; a race track is ``vip``; the
-    written roads allow every class, so the QCars drive them all). An existing
-    folder is replaced only with ``force``. Raises :class:`NetworkError` naming the file or option.
+    The stages: check the name, the options and the OSM file; netconvert the roads and polyconvert the
+    buildings in a private folder beside ``root/name``; write the scaled network folder there, build it
+    and check that it has a crossing or merging pair of lane paths; only then rename it into place, so
+    a failure leaves no folder (and an existing one, replaced only with ``options.force``, untouched).
+    Raises :class:`NetworkError` naming the file or option.
     """
     check_name(name, "--name")
-    if not (math.isfinite(scale) and 0 < scale <= 1):
-        raise NetworkError(f"--scale {scale}: expected a factor in (0, 1] (0.1: QCar size)")
-    if not vclasses or not all(re.fullmatch(r"[a-z_]+", v) for v in vclasses):
-        raise NetworkError(
-            f"--vclass {','.join(vclasses)}: expected SUMO vehicle class names (passenger, vip, ...)"
-        )
-    if lanes is not None and not 1 <= lanes <= 4:
-        raise NetworkError(f"--lanes {lanes}: expected 1 to 4 lanes per direction")
+    options.check()
     osm_file = Path(osm_file).resolve()
     _check_osm(osm_file)
     root = Path(root).resolve()
     folder = root / name
-    if folder.exists() and not force:
+    if folder.exists() and not options.force:
         raise NetworkError(f"{folder}: exists (use --force to replace it)")
     root.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=f".{name}-", dir=root) as tmp_name:
         tmp = Path(tmp_name)
-        cmd = [sumo_binary("netconvert"), "--osm-files", str(osm_file), *NETCONVERT_OSM_OPTIONS]
-        cmd += ["--keep-edges.by-vclass", ",".join(vclasses)]
-        if bbox is not None:
-            cmd += ["--keep-edges.in-geo-boundary", ",".join(repr(v) for v in bbox)]
-        cmd += ["-o", str(tmp / "full.net.xml"), "--plain-output-prefix", str(tmp / "plain")]
-        _run(cmd, "netconvert", osm_file)
-        if not (tmp / "plain.edg.xml").exists() or not ET.parse(tmp / "plain.edg.xml").getroot().findall(
-            "edge"
-        ):
-            raise NetworkError(f"{osm_file}: no passenger roads" + (" in --bbox" if bbox else ""))
-        typemap = Path(sumo_binary("polyconvert")).parents[1] / "data" / "typemap" / "osmPolyconvert.typ.xml"
-        poly_cmd = [
-            sumo_binary("polyconvert"),
-            "--osm-files",
-            str(osm_file),
-            "--net-file",
-            str(tmp / "full.net.xml"),
-            "--prune.in-net",
-            "true",
-            "-o",
-            str(tmp / "polys.xml"),
-        ]
-        if typemap.exists():
-            poly_cmd += ["--type-file", str(typemap)]
-        _run(poly_cmd, "polyconvert", osm_file)
+        _netconvert_roads(osm_file, tmp, options)
+        _polyconvert_buildings(osm_file, tmp)
         staged = tmp / name
-        staged.mkdir()
-        n_nodes = _write_nodes(tmp / "plain.nod.xml", staged / f"{name}.nod.xml", scale, name)
-        n_edges = _write_edges(
-            tmp / "plain.edg.xml", tmp / "plain.typ.xml", staged / f"{name}.edg.xml", scale, lanes
-        )
-        n_buildings = _write_buildings(tmp / "polys.xml", staged / f"{name}.poly.xml", scale)
-        where = f" inside {','.join(f'{v:.6f}' for v in bbox)}" if bbox else ""
-        meta = {
-            "name": name,
-            "description": (
-                f"Imported from OpenStreetMap ({osm_file.name}{where}) with netconvert and polyconvert, "
-                f"scaled by {scale}: {n_edges} road edges, {n_buildings} buildings."
-            ),
-            "scale": scale,
-            "source": f"{osm_file.name}{where}",
-            "licence": "ODbL 1.0, (c) OpenStreetMap contributors (https://www.openstreetmap.org/copyright)",
-        }
-        atomic_write_text(staged / "network.yaml", yaml.safe_dump(meta, sort_keys=False))
-        src = resolve_network(staged)
-        build_network(src)
-        network = load_network(src)
-        paths = enumerate_paths(network, max_paths=MAX_LANE_PATHS)
-        pairs = [p for p in conflicting_pairs(paths, VEHICLE_WIDTH_M) if p.kind != EncounterKind.FOLLOWING]
-        if not pairs:
-            raise NetworkError(
-                f"{osm_file}: the imported roads give {len(paths)} lane paths but no crossing or merging "
-                "pair of them" + (" (try a larger --bbox)" if bbox else "")
-            )
+        counts = _write_folder(tmp, staged, name, osm_file, options)
+        n_paths, n_pairs = _check_conflicts(staged, osm_file, options.bbox)
         shutil.rmtree(staged / ".build", ignore_errors=True)
         if folder.exists():
             shutil.rmtree(folder)
         staged.replace(folder)
-    return ImportResult(folder, n_nodes, n_edges, n_buildings, len(paths), len(pairs))
+    return ImportResult(folder, *counts, n_paths, n_pairs)
+
+
+def _netconvert_roads(osm_file: Path, tmp: Path, options: OsmImportOptions) -> None:
+    """netconvert the extract's roads into ``tmp``: ``full.net.xml`` (polyconvert's projection) and the
+    plain ``plain.{nod,edg,typ}.xml`` the folder is written from; no road kept is an error."""
+    cmd = [sumo_binary("netconvert"), "--osm-files", str(osm_file), *NETCONVERT_OSM_OPTIONS]
+    cmd += ["--keep-edges.by-vclass", ",".join(options.vclasses)]
+    if options.bbox is not None:
+        cmd += ["--keep-edges.in-geo-boundary", ",".join(repr(v) for v in options.bbox)]
+    cmd += ["-o", str(tmp / "full.net.xml"), "--plain-output-prefix", str(tmp / "plain")]
+    _run(cmd, "netconvert", osm_file)
+    if not (tmp / "plain.edg.xml").exists() or not ET.parse(tmp / "plain.edg.xml").getroot().findall("edge"):
+        raise NetworkError(f"{osm_file}: no passenger roads" + (" in --bbox" if options.bbox else ""))
+
+
+def _polyconvert_buildings(osm_file: Path, tmp: Path) -> None:
+    """polyconvert the extract's polygons into ``tmp/polys.xml``, in the coordinates of
+    ``tmp/full.net.xml`` and pruned to its extent, typed by SUMO's OSM type map when installed."""
+    typemap = Path(sumo_binary("polyconvert")).parents[1] / "data" / "typemap" / "osmPolyconvert.typ.xml"
+    poly_cmd = [
+        sumo_binary("polyconvert"),
+        "--osm-files",
+        str(osm_file),
+        "--net-file",
+        str(tmp / "full.net.xml"),
+        "--prune.in-net",
+        "true",
+        "-o",
+        str(tmp / "polys.xml"),
+    ]
+    if typemap.exists():
+        poly_cmd += ["--type-file", str(typemap)]
+    _run(poly_cmd, "polyconvert", osm_file)
+
+
+def _write_folder(
+    tmp: Path, staged: Path, name: str, osm_file: Path, options: OsmImportOptions
+) -> tuple[int, int, int]:
+    """Write network folder ``staged`` from netconvert's and polyconvert's outputs in ``tmp``, scaled
+    by ``options.scale``: nodes, edges, buildings and ``network.yaml`` (source and licence). Returns
+    the counts of nodes, edges and buildings written."""
+    scale, bbox = options.scale, options.bbox
+    staged.mkdir()
+    n_nodes = _write_nodes(tmp / "plain.nod.xml", staged / f"{name}.nod.xml", scale, name)
+    n_edges = _write_edges(
+        tmp / "plain.edg.xml", tmp / "plain.typ.xml", staged / f"{name}.edg.xml", scale, options.lanes
+    )
+    n_buildings = _write_buildings(tmp / "polys.xml", staged / f"{name}.poly.xml", scale)
+    where = f" inside {','.join(f'{v:.6f}' for v in bbox)}" if bbox else ""
+    meta = {
+        "name": name,
+        "description": (
+            f"Imported from OpenStreetMap ({osm_file.name}{where}) with netconvert and polyconvert, "
+            f"scaled by {scale}: {n_edges} road edges, {n_buildings} buildings."
+        ),
+        "scale": scale,
+        "source": f"{osm_file.name}{where}",
+        "licence": "ODbL 1.0, (c) OpenStreetMap contributors (https://www.openstreetmap.org/copyright)",
+    }
+    atomic_write_text(staged / "network.yaml", yaml.safe_dump(meta, sort_keys=False))
+    return n_nodes, n_edges, n_buildings
+
+
+def _check_conflicts(
+    staged: Path, osm_file: Path, bbox: tuple[float, float, float, float] | None
+) -> tuple[int, int]:
+    """Build folder ``staged`` like a shipped network and count its lane paths and the pairs of them
+    that cross or merge; none is an error (the sampler would have no encounter to plan)."""
+    src = resolve_network(staged)
+    build_network(src)
+    network = load_network(src)
+    paths = enumerate_paths(network, max_paths=MAX_LANE_PATHS)
+    pairs = [p for p in conflicting_pairs(paths, VEHICLE_WIDTH_M) if p.kind != EncounterKind.FOLLOWING]
+    if not pairs:
+        raise NetworkError(
+            f"{osm_file}: the imported roads give {len(paths)} lane paths but no crossing or merging "
+            "pair of them" + (" (try a larger --bbox)" if bbox else "")
+        )
+    return len(paths), len(pairs)

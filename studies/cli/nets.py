@@ -67,12 +67,16 @@ def import_osm_cmd(
 ) -> None:
     """Build a network folder (plain sources, buildings, network.yaml) from OpenStreetMap data with
     netconvert and polyconvert, scaled to QCar size; it simulates and sweeps like a shipped one."""
-    from sightline.cosim.osm_import import import_osm, parse_bbox
+    from sightline.cosim.osm_import import OsmImportOptions, import_osm, parse_bbox
 
-    box = parse_bbox(bbox) if bbox is not None else None
-    result = import_osm(
-        osm_file, name, out, box, scale, lanes if lanes > 0 else None, force, tuple(vclass or ["passenger"])
+    options = OsmImportOptions(
+        bbox=parse_bbox(bbox) if bbox is not None else None,
+        scale=scale,
+        lanes=lanes if lanes > 0 else None,
+        vclasses=tuple(vclass or ["passenger"]),
+        force=force,
     )
+    result = import_osm(osm_file, name, out, options)
     typer.echo(
         f"{name}: {result.folder} ({result.edges} edges, {result.buildings} buildings, "
         f"{result.lane_paths} lane paths, {result.conflicting_pairs} crossing or merging pairs)"
