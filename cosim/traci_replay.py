@@ -156,6 +156,25 @@ def replay(
     folder = Path(folder).resolve()
     spec = load_replay(folder)
     traci = _traci()
+    cmd, collision_file = _sumo_command(folder, spec, gui, out, binary)
+    dt_ms = round(float(spec["step_length_s"]) * 1000.0)
+    try:
+        traci.start(cmd, numRetries=5)
+    except (traci.exceptions.FatalTraCIError, OSError) as exc:
+        raise ReplayError(f"{folder / spec['sumocfg']}: SUMO did not start ({exc})") from None
+    try:
+        trace = _drive(traci, spec, dt_ms, gui, track)
+    finally:
+        traci.close()
+    err = _max_fcd_error_m(_recorded_fcd(folder, spec), trace)
+    return ReplayResult(trace.times_s, trace.front, trace.collisions, err, collision_file)
+
+
+def _sumo_command(
+    folder: Path, spec: dict[str, Any], gui: bool, out: Path | None, binary: str | None
+) -> tuple[list[str], Path | None]:
+    """The ``sumo``/``sumo-gui`` command line for the folder's ``.sumocfg`` and, with ``out``, the
+    collision output file it names (SUMO's own outputs go there; None without ``out``)."""
     stem = Path(str(spec["sumocfg"])).stem
     cmd = [binary or find_binary("sumo-gui" if gui else "sumo"), "-c", str(folder / spec["sumocfg"])]
     cmd += ["--no-step-log", "true", "--duration-log.disable", "true"]
@@ -167,71 +186,84 @@ def replay(
         cmd += ["--fcd-output", str(out / f"{stem}.fcd.xml"), "--precision", "6"]
     if gui:
         cmd += ["--start", "true", "--quit-on-end", "true"]
-    dt_ms = round(float(spec["step_length_s"]) * 1000.0)
-    try:
-        traci.start(cmd, numRetries=5)
-    except (traci.exceptions.FatalTraCIError, OSError) as exc:
-        raise ReplayError(f"{folder / spec['sumocfg']}: SUMO did not start ({exc})") from None
-    try:
-        vehicles = spec["vehicles"]
-        for v in vehicles:
-            traci.vehicle.add(
-                str(v["id"]),
-                str(v["route_id"]),
-                typeID=str(spec["type_id"]),
-                depart="now",
-                departLane=str(int(v["depart_lane"])),
-                departPos=repr(float(v["depart_pos_m"])),
-                departSpeed="0",
-            )
-            traci.vehicle.setSpeedMode(str(v["id"]), int(spec["speed_mode"]))
-            traci.vehicle.setLaneChangeMode(str(v["id"]), int(spec["lane_change_mode"]))
-        ids = [str(v["id"]) for v in vehicles]
-        speeds = {str(v["id"]): [float(s) for s in v["speeds_mps"]] for v in vehicles}
-        times: list[float] = []
-        front: dict[str, list[tuple[float, float, float] | None]] = {vid: [] for vid in ids}
-        collisions: list[tuple[float, str, str]] = []
+    return cmd, collision_file
 
-        def advance() -> set[str]:
-            traci.simulationStep()
-            t = (round(traci.simulation.getTime() * 1000.0) - dt_ms) / 1000.0
-            times.append(t)
-            present = set(traci.vehicle.getIDList())
-            for vid in ids:
-                if vid in present:
-                    x, y = traci.vehicle.getPosition(vid)
-                    front[vid].append((float(x), float(y), float(traci.vehicle.getAngle(vid))))
-                else:
-                    front[vid].append(None)
-            collisions.extend((t, c.collider, c.victim) for c in traci.simulation.getCollisions())
-            return present
 
-        present = advance()
-        if gui:
-            target = track or str(spec.get("ego_id", ids[0]))
-            if target in present:
-                traci.gui.trackVehicle(GUI_VIEW, target)
-                traci.gui.setZoom(GUI_VIEW, float(spec.get("gui_zoom", GUI_ZOOM)))
-        for n in range(len(speeds[ids[0]])):
-            for vid in ids:
-                if vid in present:
-                    traci.vehicle.setSpeed(vid, speeds[vid][n])
-            present = advance()
-    finally:
-        traci.close()
-    recorded = _recorded_fcd(folder, spec)
-    err = math.nan
-    if recorded:
-        index = {t: i for i, t in enumerate(times)}
-        err = 0.0
-        for (t, vid), (x, y) in recorded.items():
-            i = index.get(t)
-            got = front.get(vid, [])[i] if i is not None and vid in front else None
-            if got is None:
-                err = math.inf
-                break
-            err = max(err, math.hypot(got[0] - x, got[1] - y))
-    return ReplayResult(times, front, collisions, err, collision_file)
+@dataclass
+class _Trace:
+    """What the replay records after each ``simulationStep()`` (see :class:`ReplayResult`)."""
+
+    ids: list[str]
+    times_s: list[float]
+    front: dict[str, list[tuple[float, float, float] | None]]
+    collisions: list[tuple[float, str, str]]
+
+    def advance(self, traci: Any, dt_ms: int) -> set[str]:
+        """One SUMO step; records its output time (clock minus one step of ``dt_ms`` milliseconds, in
+        whole milliseconds), each car's front bumper and TraCI's collisions; returns the cars present."""
+        traci.simulationStep()
+        t = (round(traci.simulation.getTime() * 1000.0) - dt_ms) / 1000.0
+        self.times_s.append(t)
+        present = set(traci.vehicle.getIDList())
+        for vid in self.ids:
+            if vid in present:
+                x, y = traci.vehicle.getPosition(vid)
+                self.front[vid].append((float(x), float(y), float(traci.vehicle.getAngle(vid))))
+            else:
+                self.front[vid].append(None)
+        self.collisions.extend((t, c.collider, c.victim) for c in traci.simulation.getCollisions())
+        return present
+
+
+def _drive(traci: Any, spec: dict[str, Any], dt_ms: int, gui: bool, track: str | None) -> _Trace:
+    """The run itself, as ``SumoSession`` drove libsumo: insert every car at speed 0 with the export's
+    type and modes, one step, then per step each present car's commanded speed and a step. With
+    ``gui`` the view follows ``track`` (default the export's ego) from the first step."""
+    vehicles = spec["vehicles"]
+    for v in vehicles:
+        traci.vehicle.add(
+            str(v["id"]),
+            str(v["route_id"]),
+            typeID=str(spec["type_id"]),
+            depart="now",
+            departLane=str(int(v["depart_lane"])),
+            departPos=repr(float(v["depart_pos_m"])),
+            departSpeed="0",
+        )
+        traci.vehicle.setSpeedMode(str(v["id"]), int(spec["speed_mode"]))
+        traci.vehicle.setLaneChangeMode(str(v["id"]), int(spec["lane_change_mode"]))
+    ids = [str(v["id"]) for v in vehicles]
+    speeds = {str(v["id"]): [float(s) for s in v["speeds_mps"]] for v in vehicles}
+    trace = _Trace(ids, [], {vid: [] for vid in ids}, [])
+    present = trace.advance(traci, dt_ms)
+    if gui:
+        target = track or str(spec.get("ego_id", ids[0]))
+        if target in present:
+            traci.gui.trackVehicle(GUI_VIEW, target)
+            traci.gui.setZoom(GUI_VIEW, float(spec.get("gui_zoom", GUI_ZOOM)))
+    for n in range(len(speeds[ids[0]])):
+        for vid in ids:
+            if vid in present:
+                traci.vehicle.setSpeed(vid, speeds[vid][n])
+        present = trace.advance(traci, dt_ms)
+    return trace
+
+
+def _max_fcd_error_m(recorded: dict[tuple[float, str], tuple[float, float]], trace: _Trace) -> float:
+    """Largest distance (m) between a recorded front bumper and the replayed one at the same time;
+    inf if a recorded car is missing from the replay at a recorded time, NaN without a recording."""
+    if not recorded:
+        return math.nan
+    index = {t: i for i, t in enumerate(trace.times_s)}
+    front = trace.front
+    err = 0.0
+    for (t, vid), (x, y) in recorded.items():
+        i = index.get(t)
+        got = front.get(vid, [])[i] if i is not None and vid in front else None
+        if got is None:
+            return math.inf
+        err = max(err, math.hypot(got[0] - x, got[1] - y))
+    return err
 
 
 def summary(result: ReplayResult) -> str:
