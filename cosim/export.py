@@ -24,8 +24,9 @@ from sightline.core.outputs import check_output_dir
 from sightline.core.tables import GT_BASE_COLUMNS, RUNS_FILE, VEHICLE_IDS
 from sightline.core.writing import atomic_write_bytes, atomic_write_text
 from sightline.cosim import traci_replay
+from sightline.cosim.config import VehicleConfig
 from sightline.cosim.errors import DataError
-from sightline.cosim.replay import open_recording
+from sightline.cosim.replay import Recording, open_recording
 from sightline.cosim.runner import SimContext, plan_run, run_generators, sumo_step_s
 from sightline.cosim.scenario import RunPlan
 from sightline.cosim.session import (
@@ -51,17 +52,12 @@ def export_run(data: Path, run_id: int, out: Path, force: bool = False) -> Path:
     """Write the SUMO scenario of run ``run_id`` of folder ``data`` into ``out``; returns the .sumocfg.
 
     ``out`` must be new or empty unless ``force``. Raises :class:`DataError` if the run is missing,
-    failed, or its plan cannot be reproduced from the folder's config and seed.
+    failed, or its plan cannot be reproduced from the folder's config and seed; all of that is checked
+    before the first file is written.
     """
     plan_cols = [f"{vid}_{name}" for vid in VEHICLE_IDS for name in ("route", "depart_pos_m")]
     recording = open_recording(data, ("run_id", "status", "duration_s", *plan_cols), GT_BASE_COLUMNS)
-    runs = recording.files.runs
-    row = runs[runs["run_id"] == run_id]
-    if row.empty:
-        raise DataError(f"{data / RUNS_FILE}: no run with run_id {run_id}")
-    run = row.iloc[0]
-    if str(run["status"]) != "ok":
-        raise DataError(f"{data / RUNS_FILE}: run {run_id} did not complete ({run['status']})")
+    run = _completed_run(recording, run_id, data)
     check_output_dir(out, force)
     config = recording.config
     meta_seed = int(run["seed"]) if "seed" in run.index else int(recording.files.meta.seed)
@@ -81,16 +77,48 @@ def export_run(data: Path, run_id: int, out: Path, force: bool = False) -> Path:
         additional.append(f"{stem}.buildings.poly.xml")
         _write_buildings(ctx.network.footprints, out / additional[0])
     vehicle = config.scenario.vehicle
+    _write_routes(plan, vehicle, out / f"{stem}.rou.xml")
+    _write_fcd(frames, float(vehicle.length_m), out / f"{stem}.fcd.xml")
+    _write_view(out / f"{stem}.view.xml", dt)
+    _write_sumocfg(out / f"{stem}.sumocfg", stem, additional, dt)
+    replay = _replay_spec(run, run_id, stem, dt, plan, n_commands)
+    atomic_write_text(out / traci_replay.REPLAY_FILE, json.dumps(replay, indent=1) + "\n")
+    atomic_write_bytes(out / "replay.py", Path(traci_replay.__file__).read_bytes())
+    return out / f"{stem}.sumocfg"
+
+
+def _completed_run(recording: Recording, run_id: int, data: Path) -> Any:
+    """Run ``run_id``'s row of the recording's ``runs.parquet`` (a pandas Series); a missing or failed
+    run is a :class:`DataError` naming the table."""
+    runs = recording.files.runs
+    row = runs[runs["run_id"] == run_id]
+    if row.empty:
+        raise DataError(f"{data / RUNS_FILE}: no run with run_id {run_id}")
+    run = row.iloc[0]
+    if str(run["status"]) != "ok":
+        raise DataError(f"{data / RUNS_FILE}: run {run_id} did not complete ({run['status']})")
+    return run
+
+
+def _write_routes(plan: RunPlan, vehicle: VehicleConfig, path: Path) -> None:
+    """The ``.rou.xml``: the vehicle type every run uses (``cosim.session.vehicle_type_attributes`` of
+    ``vehicle``'s size) and one route per planned vehicle, ``route_<id>``; the vehicles themselves
+    are inserted by the replay."""
     routes = ET.Element("routes")
     attrs = vehicle_type_attributes(vehicle.length_m, vehicle.width_m, vehicle.height_m)
     ET.SubElement(routes, "vType", {"id": VEHICLE_TYPE_ID, **{k: repr(v) for k, v in attrs.items()}})
     for v in plan.vehicles:
         ET.SubElement(routes, "route", id=f"route_{v.id}", edges=" ".join(v.path.edges))
-    _indent_write(routes, out / f"{stem}.rou.xml")
-    _write_fcd(frames, float(vehicle.length_m), out / f"{stem}.fcd.xml")
-    _write_view(out / f"{stem}.view.xml", dt)
-    _write_sumocfg(out / f"{stem}.sumocfg", stem, additional, dt)
-    replay: dict[str, Any] = {
+    _indent_write(routes, path)
+
+
+def _replay_spec(
+    run: Any, run_id: int, stem: str, dt_s: float, plan: RunPlan, n_commands: int
+) -> dict[str, Any]:
+    """``replay.json``'s content (read by :func:`cosim.traci_replay.load_replay`): the files, the step
+    length ``dt_s``, the type and modes ``SumoSession`` uses, and per vehicle its route, departure and
+    the first ``n_commands`` per-step speed commands of the plan."""
+    return {
         "format": traci_replay.REPLAY_FORMAT,
         "version": traci_replay.REPLAY_VERSION,
         "run_id": int(run_id),
@@ -98,7 +126,7 @@ def export_run(data: Path, run_id: int, out: Path, force: bool = False) -> Path:
         "collision_time_s": _finite_or_none(run.get("collision_time_s")),
         "sumocfg": f"{stem}.sumocfg",
         "fcd_file": f"{stem}.fcd.xml",
-        "step_length_s": dt,
+        "step_length_s": dt_s,
         "type_id": VEHICLE_TYPE_ID,
         "speed_mode": SPEED_MODE_ALL_CHECKS_OFF,
         "lane_change_mode": LANE_CHANGE_MODE_OFF,
@@ -115,9 +143,6 @@ def export_run(data: Path, run_id: int, out: Path, force: bool = False) -> Path:
             for v in plan.vehicles
         ],
     }
-    atomic_write_text(out / traci_replay.REPLAY_FILE, json.dumps(replay, indent=1) + "\n")
-    atomic_write_bytes(out / "replay.py", Path(traci_replay.__file__).read_bytes())
-    return out / f"{stem}.sumocfg"
 
 
 def _finite_or_none(value: object) -> float | None:
