@@ -70,9 +70,8 @@ def candidates(
     rays = np.concatenate([c.rays for c in clusters]).astype(np.int64)
     starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
     order = np.arange(len(rays), dtype=np.int64)
-    found = _fit_groups(
-        scan, pts, rays, order, starts, sizes, 1, lidar, cfg, length_m, width_m, noise, near, background
-    )
+    groups = _PointGroups(pts, rays, order, starts, sizes, 1)
+    found = _fit_groups(scan, groups, lidar, cfg, length_m, width_m, noise, near, background)
     return [Candidate(clusters[g], c, d, th, amb) for g, c, d, th, amb in found]
 
 
@@ -89,33 +88,32 @@ def scan_candidates(
 ) -> list[Candidate]:
     """:func:`candidates` of ``segment(scan, lidar)`` straight from its :class:`Segmentation`: only the
     clusters that become candidates are built."""
-    found = _fit_groups(
-        scan,
-        seg.points,
-        seg.valid,
-        seg.order,
-        seg.starts,
-        seg.lens,
-        lidar.min_cluster_points,
-        lidar,
-        cfg,
-        length_m,
-        width_m,
-        noise,
-        near,
-        background,
-    )
+    groups = _PointGroups(seg.points, seg.valid, seg.order, seg.starts, seg.lens, lidar.min_cluster_points)
+    found = _fit_groups(scan, groups, lidar, cfg, length_m, width_m, noise, near, background)
     return [Candidate(seg.cluster(scan, lidar, g), c, d, th, amb) for g, c, d, th, amb in found]
+
+
+@dataclass(frozen=True, eq=False)
+class _PointGroups:
+    """A scan's points cut into groups, as :func:`sensors.kernels.candidates` takes them.
+
+    ``pts`` (N, 2) points in the LiDAR frame, metres, and ``rays`` (N,) the scan ray of each; group
+    ``g`` is the indices ``order[(starts[g] + k) % N]`` for ``k < lens[g]`` into them; groups of fewer
+    than ``min_points`` points are skipped. A list of clusters (:func:`candidates`) and a
+    :class:`Segmentation` (:func:`scan_candidates`) both give one.
+    """
+
+    pts: FloatArray
+    rays: NDArray[np.int64]
+    order: NDArray[np.int64]
+    starts: NDArray[np.int64]
+    lens: NDArray[np.int64]
+    min_points: int
 
 
 def _fit_groups(
     scan: Scan,
-    pts: FloatArray,
-    rays: NDArray[np.int64],
-    order: NDArray[np.int64],
-    starts: NDArray[np.int64],
-    lens: NDArray[np.int64],
-    min_points: int,
+    groups: _PointGroups,
     lidar: LidarConfig,
     cfg: AssociationConfig,
     length_m: float,
@@ -125,20 +123,20 @@ def _fit_groups(
     background: FloatArray | None,
 ) -> list[tuple[int, FloatArray, float, float, float]]:
     """(group, centre_ego, d, theta, ambiguity) of each candidate among the groups (see kernels)."""
-    if len(starts) == 0:
+    if len(groups.starts) == 0:
         return []
     dets = np.asarray(near if near is not None else [], dtype=np.float64).reshape(-1, 2)
     if near is not None and len(dets) == 0:
         return []
     bg = np.ascontiguousarray(background if background is not None else _NO_SEGMENTS, dtype=np.float64)
     g, centre, dt, amb = kernels.candidates(
-        np.ascontiguousarray(pts[:, 0]),
-        np.ascontiguousarray(pts[:, 1]),
-        rays,
-        order,
-        starts,
-        lens,
-        int(min_points),
+        np.ascontiguousarray(groups.pts[:, 0]),
+        np.ascontiguousarray(groups.pts[:, 1]),
+        groups.rays,
+        groups.order,
+        groups.starts,
+        groups.lens,
+        int(groups.min_points),
         scan.ranges_m,
         scan.angles_rad,
         scan.pose,
