@@ -74,7 +74,7 @@ def render_run(data: Path, run_id: int, out: Path, ego: str = "v0", width_px: in
     from sightline.cosim.networks import load_network
     from sightline.sensors.geometry import Footprints
     from sightline.sensors.pipeline import scan_world
-    from sightline.sensors.render import LinkState, View, draw_frame, write_frames
+    from sightline.sensors.render import LinkState, Overlay, View, draw_frame, write_frames
 
     recording = open_recording(data)
     config = recording.config
@@ -111,12 +111,7 @@ def render_run(data: Path, run_id: int, out: Path, ego: str = "v0", width_px: in
                 lanes,
                 footprints,
                 snap,
-                config.sensors.cameras,
-                str(rec["ego_id"]),
-                hits,
-                links,
-                mode,
-                title,
+                Overlay(config.sensors.cameras, str(rec["ego_id"]), hits, links, mode, title),
             )
         )
     return write_frames(out, images, fps=1.0 / recording.files.frame_dt_s)

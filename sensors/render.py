@@ -75,52 +75,95 @@ class LinkState:
     received: bool
 
 
+@dataclass(frozen=True, eq=False)
+class Overlay:
+    """What :func:`draw_frame` draws over the roads, buildings and vehicles (all optional).
+
+    Attributes:
+        cameras, ego_id: draw this vehicle's cameras' FOV wedges (both needed).
+        lidar_points: (M, 2) world LiDAR hits of the ego, metres.
+        links: V2V links (line from target to ego: solid = fresh message, dashed-grey = equipped only).
+        mode: the ego's fusion mode for the target (label colour per :data:`MODE_COLOURS`).
+        title: the label's text, top left (followed by the mode).
+    """
+
+    cameras: Sequence[CameraConfig] = ()
+    ego_id: str | None = None
+    lidar_points: FloatArray | None = None
+    links: Sequence[LinkState] = ()
+    mode: str | None = None
+    title: str = ""
+
+
 def draw_frame(
     view: View,
     lanes: Sequence[tuple[FloatArray, float]],
     footprints: Footprints,
     snap: Snapshot,
-    cameras: Sequence[CameraConfig] = (),
-    ego_id: str | None = None,
-    lidar_points: FloatArray | None = None,
-    links: Sequence[LinkState] = (),
-    mode: str | None = None,
-    title: str = "",
+    overlay: Overlay = Overlay(),
 ) -> Image:
-    """One bird's-eye frame.
+    """One bird's-eye frame, drawn back to front: roads, buildings, the ego's camera wedges (blended),
+    vehicles, LiDAR hits, V2V links, the label.
 
     Args:
         lanes: (polyline (K, 2) world metres, lane width m) per lane.
-        cameras, ego_id: draw this vehicle's cameras' FOV wedges (both needed).
-        lidar_points: (M, 2) world LiDAR hits of the ego.
-        links: V2V links (line from target to ego: solid = fresh message, dashed-grey = equipped only).
-        mode: the ego's fusion mode for the target (label colour per :data:`MODE_COLOURS`).
+        overlay: what to draw over the scene (:class:`Overlay`).
     """
     img = np.full((view.height_px, view.width_px, 3), 235, dtype=np.uint8)
+    _draw_lanes(img, view, lanes)
+    for poly in footprints.polygons:
+        cv2.fillPoly(img, [view.to_px(poly)], (120, 110, 100), cv2.LINE_AA)
+    if overlay.cameras and overlay.ego_id is not None and overlay.ego_id in snap.ids:
+        img = _blend_fovs(img, view, snap, overlay.cameras, overlay.ego_id)
+    _draw_vehicles(img, view, snap)
+    if overlay.lidar_points is not None and len(overlay.lidar_points):
+        for p in view.to_px(overlay.lidar_points):
+            cv2.circle(img, (int(p[0]), int(p[1])), 1, (30, 30, 230), -1)
+    _draw_links(img, view, snap, overlay.links)
+    mode = overlay.mode
+    text = overlay.title + (f"  mode: {mode}" if mode else "")
+    if text:
+        cv2.putText(
+            img, text, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, MODE_COLOURS.get(mode or "", (0, 0, 0)), 2
+        )
+    return img
+
+
+def _draw_lanes(img: Image, view: View, lanes: Sequence[tuple[FloatArray, float]]) -> None:
+    """Each lane as a grey band of its width (at least 1 px) with a white centre line, in place."""
     for line, width in lanes:
         pts = view.to_px(line)
         if len(pts) >= 2:
             thick = max(round(width * view.px_per_m), 1)
             cv2.polylines(img, [pts], False, (150, 150, 150), thick, cv2.LINE_AA)
             cv2.polylines(img, [pts], False, (255, 255, 255), 1, cv2.LINE_AA)
-    for poly in footprints.polygons:
-        cv2.fillPoly(img, [view.to_px(poly)], (120, 110, 100), cv2.LINE_AA)
-    if cameras and ego_id is not None and ego_id in snap.ids:
-        k = snap.index(ego_id)
-        pose = (float(snap.x_m[k]), float(snap.y_m[k]), float(snap.heading_rad[k]))
-        overlay = img.copy()
-        for camera in cameras:
-            cv2.fillPoly(overlay, [view.to_px(fov_polygon(camera, pose))], (120, 220, 250), cv2.LINE_AA)
-        img = np.asarray(cv2.addWeighted(overlay, 0.35, img, 0.65, 0.0), dtype=np.uint8)
+
+
+def _blend_fovs(
+    img: Image, view: View, snap: Snapshot, cameras: Sequence[CameraConfig], ego_id: str
+) -> Image:
+    """A new image: ``img`` with the FOV wedge of each of ``ego_id``'s cameras blended in at 35 %."""
+    k = snap.index(ego_id)
+    pose = (float(snap.x_m[k]), float(snap.y_m[k]), float(snap.heading_rad[k]))
+    wedges = img.copy()
+    for camera in cameras:
+        cv2.fillPoly(wedges, [view.to_px(fov_polygon(camera, pose))], (120, 220, 250), cv2.LINE_AA)
+    return np.asarray(cv2.addWeighted(wedges, 0.35, img, 0.65, 0.0), dtype=np.uint8)
+
+
+def _draw_vehicles(img: Image, view: View, snap: Snapshot) -> None:
+    """Each vehicle's footprint in its colour, its id beside its centre, in place."""
     corners = snap.corners()
     for n, vid in enumerate(snap.ids):
         colour = _VEHICLE_COLOURS[n % len(_VEHICLE_COLOURS)]
         cv2.fillPoly(img, [view.to_px(corners[n])], colour, cv2.LINE_AA)
         tip = view.to_px(np.array([[snap.x_m[n], snap.y_m[n]]]))[0]
         cv2.putText(img, vid, (int(tip[0]) + 6, int(tip[1]) - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.4, colour, 1)
-    if lidar_points is not None and len(lidar_points):
-        for p in view.to_px(lidar_points):
-            cv2.circle(img, (int(p[0]), int(p[1])), 1, (30, 30, 230), -1)
+
+
+def _draw_links(img: Image, view: View, snap: Snapshot, links: Sequence[LinkState]) -> None:
+    """Each V2V link between two present vehicles, target to ego, in place: solid in the coop colour
+    for a fresh message, dashed grey for an equipped target without one."""
     for link in links:
         if link.ego_id not in snap.ids or link.target_id not in snap.ids:
             continue
@@ -132,12 +175,6 @@ def draw_frame(
             cv2.line(img, tuple(map(int, a)), tuple(map(int, b)), MODE_COLOURS[Mode.COOP], 2, cv2.LINE_AA)
         elif link.equipped:
             _dashed(img, a, b, (130, 130, 130))
-    text = title + (f"  mode: {mode}" if mode else "")
-    if text:
-        cv2.putText(
-            img, text, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, MODE_COLOURS.get(mode or "", (0, 0, 0)), 2
-        )
-    return img
 
 
 def _dashed(img: Image, a: NDArray[np.int32], b: NDArray[np.int32], colour: tuple[int, int, int]) -> None:

@@ -14,7 +14,7 @@ from sightline.sensors.config import CameraConfig, SensorsConfig
 from sightline.sensors.errors import RenderError
 from sightline.sensors.geometry import Footprints
 from sightline.sensors.pipeline import scan_world
-from sightline.sensors.render import LinkState, View, draw_frame, write_frames
+from sightline.sensors.render import LinkState, Overlay, View, draw_frame, write_frames
 from sightline.sensors.snapshot import Snapshot
 
 
@@ -34,9 +34,8 @@ def _frame() -> np.ndarray:
     hits, _ = scan_world(SensorsConfig(), snap, "a", fp)
     view = View.fit(np.array([[-2.0, -2.0], [7.0, 4.0]]), width_px=320)
     lanes = [(np.array([[-2.0, 0.0], [7.0, 0.0]]), 0.4)]
-    return draw_frame(
-        view, lanes, fp, snap, [CameraConfig()], "a", hits, [LinkState("a", "b", True, True)], "coop"
-    )
+    overlay = Overlay([CameraConfig()], "a", hits, [LinkState("a", "b", True, True)], "coop")
+    return draw_frame(view, lanes, fp, snap, overlay)
 
 
 def test_frame_shape_and_content() -> None:
