@@ -19,7 +19,7 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import pandas as pd
 
@@ -281,39 +281,33 @@ def final_step(
     return folder
 
 
+class TrainingSet(NamedTuple):
+    """The consolidated training set a study's models are fitted on."""
+
+    dataset_id: str
+    data_dir: str
+    """Its main variant's folder (``runs.parquet``, ``frames.parquet``)."""
+    fingerprint: str
+    """:func:`models.tables.fingerprint` of its tables: with the training config, the model cache's key."""
+
+
 def train_all_cached(
     store: StudyDir,
     section: Any,
-    data_fp: str,
-    dataset: tuple[str, str],
+    train_set: TrainingSet,
     jobs: Sequence[tuple[str, str]],
     clock: PhaseClock,
     executor: Executor,
 ) -> dict[tuple[str, str], Path]:
-    """Train every ``(kind, variant)`` of ``jobs`` (:data:`studies.schema.MODEL_VARIANTS`) on the
-    training set ``dataset`` (id, folder) not cached in ``DIR/models`` yet (key: ``data_fp``, the
-    :func:`models.tables.fingerprint` of its tables, + the training config): every cross-validation
-    fold of every job as one batch of tasks on ``executor`` (phase cross-validate; with one worker they
-    run here), then every final fit, which writes its model folder, as another (phase train). Returns
-    each job's model folder."""
-
-    def calls(phase: str, fn: Any, items: list[tuple[Any, ...]]) -> list[Any]:
-        done = executor.run_calls(fn, items)
-        clock.add_cpu(phase, executor.take_cpu_s())
-        return done
-
-    dataset_id, data_dir = dataset
-    out: dict[tuple[str, str], Path] = {}
-    todo = []
-    for kind, variant in jobs:
-        cfg = section.train_config(kind, variant)
-        folder = _model_folder(store, kind, variant, data_fp, cfg)
-        if (folder / "meta.json").is_file():  # the model folder's own (models.artifact.FILES)
-            out[(kind, variant)] = folder
-        else:
-            todo.append((kind, variant, cfg, folder))
+    """Train every ``(kind, variant)`` of ``jobs`` (:data:`studies.schema.MODEL_VARIANTS`) on
+    ``train_set`` not cached in ``DIR/models`` yet (key: its fingerprint + the training config,
+    :func:`_model_folder`): every cross-validation fold of every job as one batch of tasks on
+    ``executor`` (phase cross-validate; with one worker they run here), then every final fit, which
+    writes its model folder, as another (phase train). Returns each job's model folder."""
+    out, todo = _cached_models(store, section, train_set.fingerprint, jobs)
     if not todo:
         return out
+    dataset_id, data_dir = train_set.dataset_id, train_set.data_dir
     n_folds = section.cv_folds if section.cv_folds > 0 else 0
     mtime = (Path(data_dir) / RUNS_FILE).stat().st_mtime_ns
     names = ", ".join(k if v == ModelVariant.PERCEIVED else f"{k} {v}" for k, v, _, _ in todo)
@@ -324,11 +318,8 @@ def train_all_cached(
     folds: list[Any] = []
     if n_folds:
         with clock.phase("cross-validate", f"{names} on {dataset_id}: {len(todo) * n_folds} folds"):
-            folds = calls(
-                "cross-validate",
-                train_step,
-                [(data_dir, mtime, c, k) for c in cv_cfgs for k in range(n_folds)],
-            )
+            items = [(data_dir, mtime, c, k) for c in cv_cfgs for k in range(n_folds)]
+            folds = _run_phase(executor, clock, "cross-validate", train_step, items)
     finals = [
         (
             data_dir,
@@ -342,10 +333,37 @@ def train_all_cached(
         for i, (_, variant, cfg, folder) in enumerate(todo)
     ]
     with clock.phase("train", f"{names} on {dataset_id}"):
-        calls("train", final_step, finals)
-    for kind, variant, _, folder in todo:
-        out[(kind, variant)] = folder
+        _run_phase(executor, clock, "train", final_step, finals)
+    out.update({(kind, variant): folder for kind, variant, _, folder in todo})
     return out
+
+
+def _cached_models(
+    store: StudyDir, section: Any, data_fp: str, jobs: Sequence[tuple[str, str]]
+) -> tuple[dict[tuple[str, str], Path], list[tuple[str, str, Any, Path]]]:
+    """Split ``jobs`` into those whose model folder (:func:`_model_folder`) is complete, as
+    ``{(kind, variant): folder}``, and those still to train, as ``(kind, variant, train config,
+    folder)`` in the order of ``jobs``."""
+    cached: dict[tuple[str, str], Path] = {}
+    todo = []
+    for kind, variant in jobs:
+        cfg = section.train_config(kind, variant)
+        folder = _model_folder(store, kind, variant, data_fp, cfg)
+        if (folder / "meta.json").is_file():  # the model folder's own (models.artifact.FILES)
+            cached[(kind, variant)] = folder
+        else:
+            todo.append((kind, variant, cfg, folder))
+    return cached, todo
+
+
+def _run_phase(
+    executor: Executor, clock: PhaseClock, phase: str, fn: Any, items: list[tuple[Any, ...]]
+) -> list[Any]:
+    """``fn(*args)`` for every ``args`` of ``items`` on ``executor``, in order; the tasks' CPU seconds
+    go to ``phase`` of ``clock``."""
+    done = executor.run_calls(fn, items)
+    clock.add_cpu(phase, executor.take_cpu_s())
+    return done
 
 
 def _model_folder(store: StudyDir, kind: str, variant: str, data_fp: str, cfg: Any) -> Path:
@@ -364,71 +382,124 @@ def evaluate_cell(
     models: dict[str, tuple[Any, Path]],
     clock: PhaseClock | None = None,
 ) -> dict[str, Any]:
-    """Score every variant with every model (streaming), compute the cell's metrics, write cell.json."""
-    from sightline.models.metrics import warning_time_summary
-    from sightline.studies.evaluate import cell_metrics, run_table, status_shares, stream_scores
+    """Score every variant with every model (streaming), compute the cell's metrics, write cell.json.
 
+    In order: consolidate each variant's chunks (phase consolidate), count the main variant's runs
+    (:func:`_run_counts`) and sensing shares (:func:`_sensing_shares`), then per model score every
+    variant and write its tables (:func:`_score_model`) and, with twins, the warning time lost
+    (:func:`_warning_time_lost`). ``cell.json`` is written last, so a cell that has one is complete."""
     n_chunks = len(chunk_starts(ds, study.execution.chunk_runs))
     result: dict[str, Any] = {"id": cell.id, "network": cell.network, "values": cell.values, "models": {}}
     clock = clock or PhaseClock()
     metas = {v: dataset_meta(study, ds, v) for v in ds.variants}
     with clock.phase("consolidate", cell.id):
         tables = {v: store.consolidate(cell.id, v, n_chunks, metas[v]) for v in ds.variants}
-    runs_main = tables[Twin.MAIN][0]
+    data = _CellTables(store, cell.id, tables, metas)
+    result.update(_run_counts(tables[Twin.MAIN][0]))
+    result["sensing"] = _sensing_shares(tables)
+    for kind, (model, folder) in models.items():
+        result["models"][kind], per_variant = _score_model(data, study, kind, model, folder, clock)
+        if Twin.REFERENCE in per_variant:
+            result["models"][kind]["wtl"] = _warning_time_lost(per_variant)
+    store.write_cell(cell.id, result)
+    return result
+
+
+@dataclass(frozen=True)
+class _CellTables:
+    """One cell's consolidated tables, ``(runs, frames)`` per variant in the dataset's variant order,
+    with each variant's :class:`core.tables.DataMeta` (its frame period) and the study folder they live
+    in: what :func:`_score_model` reads for every model."""
+
+    store: StudyDir
+    cell_id: str
+    tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]]
+    metas: dict[str, DataMeta]
+
+    def variant_dir(self, variant: str) -> Path:
+        return self.store.variant_dir(self.cell_id, variant)
+
+
+def _run_counts(runs_main: pd.DataFrame) -> dict[str, Any]:
+    """cell.json's run counts from the main variant's runs table: ``runs``, ``runs_ok``,
+    ``runs_failed``, the ``collision_share`` of the ok runs (NaN without any) and their ``kinds``
+    (run kind -> count)."""
     ok = runs_main[runs_main["status"] == "ok"]
-    result["runs"] = len(runs_main)
-    result["runs_ok"] = len(ok)
-    result["runs_failed"] = int(len(runs_main) - len(ok))
-    result["collision_share"] = float(ok["collision"].mean()) if len(ok) else float("nan")
-    result["kinds"] = {k: int(v) for k, v in ok["kind"].value_counts().items()} if len(ok) else {}
-    # sensing status shares (model-independent): main variant, and the ego-only twin prefixed
-    result["sensing"] = {
+    return {
+        "runs": len(runs_main),
+        "runs_ok": len(ok),
+        "runs_failed": int(len(runs_main) - len(ok)),
+        "collision_share": float(ok["collision"].mean()) if len(ok) else float("nan"),
+        "kinds": {k: int(v) for k, v in ok["kind"].value_counts().items()} if len(ok) else {},
+    }
+
+
+def _sensing_shares(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]]) -> dict[str, Any]:
+    """cell.json's ``sensing``: the sensor status shares (:func:`studies.evaluate.status_shares`, model
+    independent) of the main variant, then of the ego-only twin with its keys prefixed ``ego_only_``."""
+    from sightline.studies.evaluate import status_shares
+
+    return {
         key: value
-        for variant in ds.variants
+        for variant in tables
         if variant in (Twin.MAIN, Twin.EGO_ONLY)
         for key, value in status_shares(
             *tables[variant], prefix="" if variant == Twin.MAIN else f"{variant}_"
         ).items()
     }
-    for kind, (model, folder) in models.items():
-        cfg = model.config
-        thr = study.evaluation.threshold or cfg.eval.threshold
-        per_variant: dict[str, pd.DataFrame] = {}
-        for variant in ds.variants:
-            runs, frames = tables[variant]
-            where = str(store.variant_dir(cell.id, variant))
-            data = _validated(runs, frames, where, metas[variant].frame_dt_s)
-            with clock.phase("score", f"{kind} on {cell.id}/{variant}"):
-                scores = stream_scores(model, data.frames)
-            scores.insert(0, "model", kind)
-            path = store.variant_dir(cell.id, variant) / SCORES_FILE
-            _append_scores(path, scores, kind)
-            if variant == Twin.MAIN:
-                metrics, per_run = cell_metrics(
-                    data, scores, cfg, thr, study.evaluation.bootstrap, study.seed
-                )
-                per_variant[Twin.MAIN] = per_run
-                result["models"][kind] = {
-                    "metrics": metrics,
-                    "model_folder": str(
-                        folder.relative_to(store.root) if folder.is_relative_to(store.root) else folder
-                    ),
-                }
-            else:
-                per_variant[variant] = run_table(data, scores, cfg, thr)
-        for variant, per_run in per_variant.items():
-            from sightline.cosim.storage import write_parquet
 
-            write_parquet(
-                per_run.assign(model=kind), store.variant_dir(cell.id, variant) / f"per_run_{kind}.parquet"
+
+def _score_model(
+    data: _CellTables, study: StudySpec, kind: str, model: Any, folder: Path, clock: PhaseClock
+) -> tuple[dict[str, Any], dict[str, pd.DataFrame]]:
+    """Score every variant of a cell with one model (``kind``, loaded from ``folder``): stream the
+    scores (phase score) into the variant's ``scores.parquet``, build each variant's per-run table and
+    write it as ``per_run_<kind>.parquet``. On the main variant also compute the cell's metrics with
+    bootstrap CIs (:func:`studies.evaluate.cell_metrics`).
+
+    Returns cell.json's entry for the model (``metrics``, ``model_folder``) and the per-run tables by
+    variant, which the warning time lost compares."""
+    from sightline.cosim.storage import write_parquet
+    from sightline.studies.evaluate import cell_metrics, run_table, stream_scores
+
+    cfg = model.config
+    thr = study.evaluation.threshold or cfg.eval.threshold
+    entry: dict[str, Any] = {}
+    per_variant: dict[str, pd.DataFrame] = {}
+    for variant, (runs, frames) in data.tables.items():
+        where = str(data.variant_dir(variant))
+        validated = _validated(runs, frames, where, data.metas[variant].frame_dt_s)
+        with clock.phase("score", f"{kind} on {data.cell_id}/{variant}"):
+            scores = stream_scores(model, validated.frames)
+        scores.insert(0, "model", kind)
+        _append_scores(data.variant_dir(variant) / SCORES_FILE, scores, kind)
+        if variant == Twin.MAIN:
+            metrics, per_run = cell_metrics(
+                validated, scores, cfg, thr, study.evaluation.bootstrap, study.seed
             )
-        if Twin.REFERENCE in per_variant:
-            occluded = per_variant.get(Twin.EGO_ONLY, per_variant[Twin.MAIN])
-            v2v = per_variant[Twin.MAIN] if Twin.EGO_ONLY in per_variant else None
-            wtl, _ = warning_time_summary(per_variant[Twin.REFERENCE], occluded, v2v)
-            result["models"][kind]["wtl"] = wtl
-    store.write_cell(cell.id, result)
-    return result
+            per_variant[Twin.MAIN] = per_run
+            root = data.store.root
+            entry = {
+                "metrics": metrics,
+                "model_folder": str(folder.relative_to(root) if folder.is_relative_to(root) else folder),
+            }
+        else:
+            per_variant[variant] = run_table(validated, scores, cfg, thr)
+    for variant, per_run in per_variant.items():
+        write_parquet(per_run.assign(model=kind), data.variant_dir(variant) / f"per_run_{kind}.parquet")
+    return entry, per_variant
+
+
+def _warning_time_lost(per_variant: dict[str, pd.DataFrame]) -> Any:
+    """The model's warning time lost (:func:`models.metrics.warning_time_summary`) from its per-run
+    tables: the no-buildings reference twin against the occluded ego-only twin where there is one
+    (then the main variant is the cooperative one), else against the main variant."""
+    from sightline.models.metrics import warning_time_summary
+
+    occluded = per_variant.get(Twin.EGO_ONLY, per_variant[Twin.MAIN])
+    v2v = per_variant[Twin.MAIN] if Twin.EGO_ONLY in per_variant else None
+    wtl, _ = warning_time_summary(per_variant[Twin.REFERENCE], occluded, v2v)
+    return wtl
 
 
 def evaluate_step(
@@ -642,5 +713,5 @@ def _models_for(
     # the oracle and intent rows are Table I only (cv_table.csv): cells are scored with the perceiving models
     jobs = [(kind, variant) for variant in section.variants() for kind in section.kinds]
     folder = str(store.variant_dir(ds.id, Twin.MAIN))
-    done = train_all_cached(store, section, fp, (ds.id, folder), jobs, clock, executor)
+    done = train_all_cached(store, section, TrainingSet(ds.id, folder, fp), jobs, clock, executor)
     return {kind: done[(kind, ModelVariant.PERCEIVED)] for kind in section.kinds}
