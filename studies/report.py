@@ -247,82 +247,130 @@ def label_noise_onset(summary: pd.DataFrame, key: str, metric: str = "f1") -> st
 def fig_sweep_curves(
     summary: pd.DataFrame, key: str, others: list[str], out: Path, title: str
 ) -> Path | None:
-    """Metrics (:data:`CURVE_METRICS`) against one sweep key as small multiples: one column per metric
-    (shared y axis down the column), one row per value (combination) of the other sweep keys, one line
-    per network with its 95% CI band, so no panel holds more bands than networks. The x axis is
-    logarithmic when the key's values are positive and span a factor of 10 or more."""
-    if key not in summary.columns or summary[key].nunique() < 2 or not _numeric(summary[key]):
-        return None
-    metrics = [(m, lbl) for m, lbl in CURVE_METRICS if m in summary.columns and summary[m].notna().any()]
-    if not metrics:
-        return None
-    others = [o for o in others if o in summary.columns]
-    combos: list[tuple[Any, ...]] = (
-        sorted({tuple(r) for r in summary[others].itertuples(index=False)}, key=lambda t: [str(v) for v in t])
-        if others
-        else [()]
-    )
-    networks = list(dict.fromkeys(summary["network"].astype(str)))
-    colours = _network_colours(networks)
-    xs = np.sort(pd.to_numeric(summary[key]).unique().astype(float))
-    log_x = bool(xs.min() > 0 and xs.max() / xs.min() >= 10)
-    plt = _plt()
-    n_rows, n_cols = len(combos), len(metrics)
-    fig, axes = plt.subplots(
-        n_rows,
-        n_cols,
-        figsize=(2.7 * n_cols + 0.6, 2.0 * n_rows + 0.9),
-        squeeze=False,
-        sharex=True,
-        sharey="col",
-    )
-    for r, combo in enumerate(combos):
-        sub = summary
-        for o, v in zip(others, combo, strict=True):
-            sub = sub[sub[o] == v]
-        for c, (m, label) in enumerate(metrics):
-            ax = axes[r][c]
-            for net in networks:
-                g = sub[sub["network"].astype(str) == net].sort_values(key)
-                if g.empty:
-                    continue
-                x = pd.to_numeric(g[key]).to_numpy(dtype=float)
-                y = g[m].to_numpy(dtype=float)
-                ax.plot(x, y, marker="o", ms=3.5, lw=1.5, color=colours[net], label=net)
-                if f"{m}_lo" in g.columns and f"{m}_hi" in g.columns:
-                    lo, hi = g[f"{m}_lo"].to_numpy(float), g[f"{m}_hi"].to_numpy(float)
-                    ax.fill_between(x, lo, hi, color=colours[net], alpha=0.15, lw=0)
-            if m in SIGNED_METRICS:
-                ax.axhline(0.0, color="grey", lw=0.6)
-            ax.grid(alpha=0.3, lw=0.5)
-            ax.tick_params(labelsize=7)
-            if r == 0:
-                ax.set_title(label, fontsize=9)
-            if r == n_rows - 1:
-                ax.set_xlabel(short_key(key, [key, *others]), fontsize=8)
-            if c == 0 and others:
-                what = ", ".join(
-                    f"{short_key(o, [key, *others])}={v}" for o, v in zip(others, combo, strict=True)
-                )
-                ax.set_ylabel(what, fontsize=8)
-    for c in range(len(metrics)):  # a flat column (one value everywhere) gets a readable span
-        lo, hi = axes[0][c].get_ylim()
-        if hi - lo < MIN_Y_SPAN:
-            mid = 0.0 if abs(lo + hi) < 1e-9 else 0.5 * (lo + hi)
-            axes[0][c].set_ylim(mid - MIN_Y_SPAN / 2, mid + MIN_Y_SPAN / 2)
-    if log_x:
-        axes[0][0].set_xscale("log")
-    if log_x or len(xs) <= 8:
-        for ax in axes[-1]:
-            ax.set_xticks(xs, [f"{v:g}" for v in xs])
-            ax.minorticks_off()
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="upper right", fontsize=8, ncols=len(networks), frameon=False)
-    fig.suptitle(f"{title} (lines: network; bands: 95% CI)", fontsize=10, x=0.01, ha="left")
-    fig.tight_layout(rect=(0, 0, 1, 0.97))
-    _save_figure(fig, out)
-    plt.close(fig)
-    return out
+    """Metrics (:data:`CURVE_METRICS`) against one sweep key as small multiples, written to ``out``
+    (:meth:`SweepCurves.plot`); None where ``summary`` has nothing to draw
+    (:meth:`SweepCurves.from_summary`)."""
+    curves = SweepCurves.from_summary(summary, key, others)
+    return None if curves is None else curves.plot(out, title)
+
+
+@dataclass(frozen=True)
+class SweepCurves:
+    """The data of :func:`fig_sweep_curves`, computed once from ``summary.csv``'s rows, then drawn
+    (:meth:`plot`): one panel row per value (combination) of the ``others`` sweep keys, one panel
+    column per metric, one line per network with its 95% CI band, so no panel holds more bands than
+    networks."""
+
+    key: str
+    others: list[str]
+    """The other sweep keys (those ``summary`` has)."""
+    metrics: list[tuple[str, str]]
+    """``(column, label)`` of the :data:`CURVE_METRICS` with a value somewhere: the panel columns."""
+    combos: list[tuple[Any, ...]]
+    """The values of ``others`` of each panel row (``[()]`` without others)."""
+    networks: list[str]
+    xs: np.ndarray
+    """The key's values, sorted (float)."""
+    log_x: bool
+    """Whether the x axis is logarithmic: the key's values are positive and span a factor of 10 or more."""
+    lines: dict[
+        tuple[int, int], list[tuple[str, np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray] | None]]
+    ]
+    """Per panel ``(row, column)``: ``(network, x, y, (lo, hi) or None)`` of each network that has
+    cells there, in network order."""
+
+    @classmethod
+    def from_summary(cls, summary: pd.DataFrame, key: str, others: list[str]) -> SweepCurves | None:
+        """The curves of ``key`` (numeric, at least two values), or None when it has none or no
+        :data:`CURVE_METRICS` column has a value."""
+        if key not in summary.columns or summary[key].nunique() < 2 or not _numeric(summary[key]):
+            return None
+        metrics = [(m, lbl) for m, lbl in CURVE_METRICS if m in summary.columns and summary[m].notna().any()]
+        if not metrics:
+            return None
+        others = [o for o in others if o in summary.columns]
+        combos: list[tuple[Any, ...]] = (
+            sorted(
+                {tuple(r) for r in summary[others].itertuples(index=False)}, key=lambda t: [str(v) for v in t]
+            )
+            if others
+            else [()]
+        )
+        networks = list(dict.fromkeys(summary["network"].astype(str)))
+        xs = np.sort(pd.to_numeric(summary[key]).unique().astype(float))
+        log_x = bool(xs.min() > 0 and xs.max() / xs.min() >= 10)
+        lines: dict[tuple[int, int], list[Any]] = {}
+        for r, combo in enumerate(combos):
+            sub = summary
+            for o, v in zip(others, combo, strict=True):
+                sub = sub[sub[o] == v]
+            for c, (m, _) in enumerate(metrics):
+                panel = lines[(r, c)] = []
+                for net in networks:
+                    g = sub[sub["network"].astype(str) == net].sort_values(key)
+                    if g.empty:
+                        continue
+                    x = pd.to_numeric(g[key]).to_numpy(dtype=float)
+                    y = g[m].to_numpy(dtype=float)
+                    band = None
+                    if f"{m}_lo" in g.columns and f"{m}_hi" in g.columns:
+                        band = (g[f"{m}_lo"].to_numpy(float), g[f"{m}_hi"].to_numpy(float))
+                    panel.append((net, x, y, band))
+        return cls(key, others, metrics, combos, networks, xs, log_x, lines)
+
+    def plot(self, out: Path, title: str) -> Path:
+        """Draw the panels (shared x axis, y axis shared down each column, at least
+        :data:`MIN_Y_SPAN` tall; a zero line for :data:`SIGNED_METRICS`) and write them to ``out``."""
+        key, others, metrics = self.key, self.others, self.metrics
+        colours = _network_colours(self.networks)
+        plt = _plt()
+        n_rows, n_cols = len(self.combos), len(metrics)
+        fig, axes = plt.subplots(
+            n_rows,
+            n_cols,
+            figsize=(2.7 * n_cols + 0.6, 2.0 * n_rows + 0.9),
+            squeeze=False,
+            sharex=True,
+            sharey="col",
+        )
+        for r, combo in enumerate(self.combos):
+            for c, (m, label) in enumerate(metrics):
+                ax = axes[r][c]
+                for net, x, y, band in self.lines[(r, c)]:
+                    ax.plot(x, y, marker="o", ms=3.5, lw=1.5, color=colours[net], label=net)
+                    if band is not None:
+                        ax.fill_between(x, band[0], band[1], color=colours[net], alpha=0.15, lw=0)
+                if m in SIGNED_METRICS:
+                    ax.axhline(0.0, color="grey", lw=0.6)
+                ax.grid(alpha=0.3, lw=0.5)
+                ax.tick_params(labelsize=7)
+                if r == 0:
+                    ax.set_title(label, fontsize=9)
+                if r == n_rows - 1:
+                    ax.set_xlabel(short_key(key, [key, *others]), fontsize=8)
+                if c == 0 and others:
+                    what = ", ".join(
+                        f"{short_key(o, [key, *others])}={v}" for o, v in zip(others, combo, strict=True)
+                    )
+                    ax.set_ylabel(what, fontsize=8)
+        for c in range(len(metrics)):  # a flat column (one value everywhere) gets a readable span
+            lo, hi = axes[0][c].get_ylim()
+            if hi - lo < MIN_Y_SPAN:
+                mid = 0.0 if abs(lo + hi) < 1e-9 else 0.5 * (lo + hi)
+                axes[0][c].set_ylim(mid - MIN_Y_SPAN / 2, mid + MIN_Y_SPAN / 2)
+        if self.log_x:
+            axes[0][0].set_xscale("log")
+        if self.log_x or len(self.xs) <= 8:
+            for ax in axes[-1]:
+                ax.set_xticks(self.xs, [f"{v:g}" for v in self.xs])
+                ax.minorticks_off()
+        handles, labels = axes[0][0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="upper right", fontsize=8, ncols=len(self.networks), frameon=False)
+        fig.suptitle(f"{title} (lines: network; bands: 95% CI)", fontsize=10, x=0.01, ha="left")
+        fig.tight_layout(rect=(0, 0, 1, 0.97))
+        _save_figure(fig, out)
+        plt.close(fig)
+        return out
 
 
 def _text_colour(rgba: Any) -> str:
@@ -333,72 +381,107 @@ def _text_colour(rgba: Any) -> str:
 def fig_heatmap(
     summary: pd.DataFrame, keys: list[str], metric: str, out: Path, label: str | None = None
 ) -> Path | None:
-    """Two-key sweep heatmap of ``metric``, one panel per network on one colour scale, the value written
-    in each cell. The scale spans the data (its min to max); a signed metric (:data:`SIGNED_METRICS`)
-    gets a diverging map centred on zero (-max|v| .. +max|v|). The key with more values runs along x."""
-    if len(keys) < 2 or metric not in summary.columns or not summary[metric].notna().any():
-        return None
-    ky, kx = keys[0], keys[1]
-    if summary[kx].nunique() < summary[ky].nunique():
-        kx, ky = ky, kx
-    networks = list(dict.fromkeys(summary["network"].astype(str)))
-    tables = {}
-    for net in networks:
-        sub = summary[summary["network"].astype(str) == net]
-        table = sub.pivot_table(index=ky, columns=kx, values=metric, aggfunc="mean", dropna=False)
-        if table.shape[0] >= 2 and table.shape[1] >= 2:
-            tables[net] = table
-    if not tables:
-        return None
-    values = np.concatenate([t.to_numpy(dtype=float).ravel() for t in tables.values()])
-    finite = values[np.isfinite(values)]
-    if finite.size == 0:
-        return None
-    plt = _plt()
-    from matplotlib.colors import Normalize, TwoSlopeNorm
+    """Two-key sweep heatmap of ``metric`` written to ``out`` (:meth:`Heatmap.plot`); None where
+    ``summary`` has no two-by-two grid with a finite value (:meth:`Heatmap.from_summary`)."""
+    heatmap = Heatmap.from_summary(summary, keys, metric)
+    return None if heatmap is None else heatmap.plot(out, label)
 
-    signed = metric in SIGNED_METRICS
-    if signed:
-        span = float(np.abs(finite).max()) or 1.0
-        norm: Any = TwoSlopeNorm(vcenter=0.0, vmin=-span, vmax=span)
-        cmap = plt.get_cmap("RdBu_r").with_extremes(bad="#dddddd")
-    else:
-        lo, hi = float(finite.min()), float(finite.max())
-        if hi - lo < 1e-12:
-            lo, hi = lo - 0.5, hi + 0.5
-        norm = Normalize(vmin=lo, vmax=hi)
-        cmap = plt.get_cmap("viridis").with_extremes(bad="#dddddd")
-    first = next(iter(tables.values()))
-    w = 0.75 * first.shape[1] + 1.2
-    h = 0.55 * first.shape[0] + 1.5
-    fig, axes = plt.subplots(
-        1, len(tables), figsize=(w * len(tables) + 1.2, h), squeeze=False, layout="constrained"
-    )
-    im = None
-    for ax, (net, table) in zip(axes[0], tables.items(), strict=True):
-        data = table.to_numpy(dtype=float)
-        im = ax.imshow(np.ma.masked_invalid(data), cmap=cmap, norm=norm, aspect="auto", origin="lower")
-        ax.set_xticks(
-            range(table.shape[1]), [f"{c:g}" if isinstance(c, float) else str(c) for c in table.columns]
+
+@dataclass(frozen=True)
+class Heatmap:
+    """The data of :func:`fig_heatmap`, computed once from ``summary.csv``'s rows, then drawn
+    (:meth:`plot`): one grid of ``metric`` per network (cells of the same values averaged), all on one
+    colour scale. The scale spans the data (its min to max); a signed metric (:data:`SIGNED_METRICS`)
+    gets a diverging scale centred on zero (-max|v| .. +max|v|). The key with more values runs along x."""
+
+    metric: str
+    keys: list[str]
+    kx: str
+    ky: str
+    tables: dict[str, pd.DataFrame]
+    """Per network with at least two values of each key: the grid (index ``ky``, columns ``kx``)."""
+    signed: bool
+    vmin: float
+    vmax: float
+    """The colour scale's ends (a constant metric: its value -/+ 0.5)."""
+
+    @classmethod
+    def from_summary(cls, summary: pd.DataFrame, keys: list[str], metric: str) -> Heatmap | None:
+        """The grids of ``metric`` over the first two ``keys``, or None when there are fewer keys, no
+        value, no network with a two-by-two grid or no finite value in one."""
+        if len(keys) < 2 or metric not in summary.columns or not summary[metric].notna().any():
+            return None
+        ky, kx = keys[0], keys[1]
+        if summary[kx].nunique() < summary[ky].nunique():
+            kx, ky = ky, kx
+        networks = list(dict.fromkeys(summary["network"].astype(str)))
+        tables = {}
+        for net in networks:
+            sub = summary[summary["network"].astype(str) == net]
+            table = sub.pivot_table(index=ky, columns=kx, values=metric, aggfunc="mean", dropna=False)
+            if table.shape[0] >= 2 and table.shape[1] >= 2:
+                tables[net] = table
+        if not tables:
+            return None
+        values = np.concatenate([t.to_numpy(dtype=float).ravel() for t in tables.values()])
+        finite = values[np.isfinite(values)]
+        if finite.size == 0:
+            return None
+        signed = metric in SIGNED_METRICS
+        if signed:
+            span = float(np.abs(finite).max()) or 1.0
+            lo, hi = -span, span
+        else:
+            lo, hi = float(finite.min()), float(finite.max())
+            if hi - lo < 1e-12:
+                lo, hi = lo - 0.5, hi + 0.5
+        return cls(metric, keys, kx, ky, tables, signed, lo, hi)
+
+    def plot(self, out: Path, label: str | None = None) -> Path:
+        """Draw one panel per network with each value written in its square (``-`` where there is
+        none), one colour bar labelled ``label`` (default: the metric), and write them to ``out``."""
+        plt = _plt()
+        from matplotlib.colors import Normalize, TwoSlopeNorm
+
+        keys, kx, ky, tables = self.keys, self.kx, self.ky, self.tables
+        if self.signed:
+            norm: Any = TwoSlopeNorm(vcenter=0.0, vmin=self.vmin, vmax=self.vmax)
+            cmap = plt.get_cmap("RdBu_r").with_extremes(bad="#dddddd")
+        else:
+            norm = Normalize(vmin=self.vmin, vmax=self.vmax)
+            cmap = plt.get_cmap("viridis").with_extremes(bad="#dddddd")
+        first = next(iter(tables.values()))
+        w = 0.75 * first.shape[1] + 1.2
+        h = 0.55 * first.shape[0] + 1.5
+        fig, axes = plt.subplots(
+            1, len(tables), figsize=(w * len(tables) + 1.2, h), squeeze=False, layout="constrained"
         )
-        ax.set_yticks(
-            range(table.shape[0]), [f"{i:g}" if isinstance(i, float) else str(i) for i in table.index]
-        )
-        ax.set_xlabel(short_key(kx, keys), fontsize=8)
-        ax.set_ylabel(short_key(ky, keys), fontsize=8)
-        ax.tick_params(labelsize=7)
-        for (i, j), v in np.ndenumerate(data):
-            if math.isnan(v):
-                ax.text(j, i, "-", ha="center", va="center", color="black", fontsize=8)
-            else:
-                colour = _text_colour(cmap(norm(v)))
-                ax.text(j, i, f"{v:.2f}", ha="center", va="center", color=colour, fontsize=8)
-        ax.set_title(net, fontsize=9)
-    fig.colorbar(im, ax=list(axes[0]), label=label or metric, shrink=0.9, pad=0.02)
-    fig.suptitle(f"{label or metric} ({short_key(ky, keys)} x {short_key(kx, keys)})", fontsize=10)
-    _save_figure(fig, out, bbox_inches="tight")
-    plt.close(fig)
-    return out
+        im = None
+        for ax, (net, table) in zip(axes[0], tables.items(), strict=True):
+            data = table.to_numpy(dtype=float)
+            im = ax.imshow(np.ma.masked_invalid(data), cmap=cmap, norm=norm, aspect="auto", origin="lower")
+            ax.set_xticks(
+                range(table.shape[1]), [f"{c:g}" if isinstance(c, float) else str(c) for c in table.columns]
+            )
+            ax.set_yticks(
+                range(table.shape[0]), [f"{i:g}" if isinstance(i, float) else str(i) for i in table.index]
+            )
+            ax.set_xlabel(short_key(kx, keys), fontsize=8)
+            ax.set_ylabel(short_key(ky, keys), fontsize=8)
+            ax.tick_params(labelsize=7)
+            for (i, j), v in np.ndenumerate(data):
+                if math.isnan(v):
+                    ax.text(j, i, "-", ha="center", va="center", color="black", fontsize=8)
+                else:
+                    colour = _text_colour(cmap(norm(v)))
+                    ax.text(j, i, f"{v:.2f}", ha="center", va="center", color=colour, fontsize=8)
+            ax.set_title(net, fontsize=9)
+        label = label or self.metric
+        fig.colorbar(im, ax=list(axes[0]), label=label, shrink=0.9, pad=0.02)
+        fig.suptitle(f"{label} ({short_key(ky, keys)} x {short_key(kx, keys)})", fontsize=10)
+        _save_figure(fig, out, bbox_inches="tight")
+        plt.close(fig)
+        return out
 
 
 def status_keys(summary: pd.DataFrame, sensor: str, prefix: str = "") -> list[str]:
