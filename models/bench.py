@@ -91,8 +91,6 @@ def bench_scoring(
     batched over ``n_tracks`` live tracks (all slots live: the in-place stepper path), fastest of
     ``repeats``. ``max_abs_diff``: streaming vs the net-only re-run probabilities.
     """
-    from sightline.models.scoring import _forward
-
     tm = _model(model, seed)
     out: dict[str, Any] = {
         "model": model,
@@ -102,56 +100,75 @@ def bench_scoring(
         "torch_threads": torch.get_num_threads(),
         "repeats": repeats,
     }
-
-    def stream(x: np.ndarray) -> tuple[float, np.ndarray]:
-        scorer = StreamingScorer(tm, capacity=x.shape[0])
-        slots = scorer.open(list(range(x.shape[0])))
-        probs = np.zeros(x.shape[:2])
-        t0 = time.perf_counter()
-        for t in range(x.shape[1]):
-            probs[:, t] = scorer.step_slots(slots, x[:, t])
-        return time.perf_counter() - t0, probs
-
     x_small = _inputs(prefix_tracks, n_frames, seed)
-    held = x_small.copy()
-    for t in range(1, n_frames):
-        held[:, t] = np.where(np.isnan(held[:, t]), held[:, t - 1], held[:, t])
+    held = _fill_forward(x_small)
     tracks = _trackset(tm, held)
-    starts = tracks.offsets[:-1]
-
-    def rerun(stop: int) -> tuple[float, np.ndarray]:
-        p = np.zeros((prefix_tracks, stop))
-        t0 = time.perf_counter()
-        with torch.inference_mode():
-            for t in range(1, stop + 1):
-                xn = np.nan_to_num((held[:, :t] - tm.normalizer.mean) / tm.normalizer.std, nan=0.0)
-                logits = tm.net(torch.from_numpy(xn.astype(np.float32)))[:, -1]
-                p[:, t - 1] = torch.sigmoid(logits).numpy()
-        return time.perf_counter() - t0, p
-
-    def rerun_scorer(stop: int) -> float:
-        t0 = time.perf_counter()
-        for t in range(1, stop + 1):
-            _forward(tm.net, make_batch(tracks, starts, starts + t, tm.normalizer).x)
-        return time.perf_counter() - t0
-
-    stream(x_small[:, :5])
-    rerun(5)
-    rerun_scorer(5)
+    _stream_s(tm, x_small[:, :5])  # warm-up
+    _rerun_net_s(tm, held, 5)
+    _rerun_scorer_s(tm, tracks, 5)
     times: dict[str, list[float]] = {"streaming_s": [], "rerun_s": [], "rerun_scorer_s": []}
     for _ in range(max(1, repeats)):
-        t_s, p_stream = stream(x_small)
-        t_r, p_rerun = rerun(n_frames)
+        t_s, p_stream = _stream_s(tm, x_small)
+        t_r, p_rerun = _rerun_net_s(tm, held, n_frames)
         times["streaming_s"].append(t_s)
         times["rerun_s"].append(t_r)
-        times["rerun_scorer_s"].append(rerun_scorer(n_frames))
+        times["rerun_scorer_s"].append(_rerun_scorer_s(tm, tracks, n_frames))
     out.update({k: min(v) for k, v in times.items()})
     out["speedup"] = out["rerun_s"] / out["streaming_s"]
     out["speedup_scorer"] = out["rerun_scorer_s"] / out["streaming_s"]
     out["max_abs_diff"] = float(np.nanmax(np.abs(p_stream - p_rerun)))
     x_big = _inputs(n_tracks, n_frames, seed + 1)
-    stream(x_big[:, :5])
-    big_s = min(stream(x_big)[0] for _ in range(max(1, repeats)))
+    _stream_s(tm, x_big[:, :5])  # warm-up
+    big_s = min(_stream_s(tm, x_big)[0] for _ in range(max(1, repeats)))
     out["batched_s"] = big_s
     out["pair_steps_per_s"] = n_tracks * n_frames / big_s
     return out
+
+
+def _fill_forward(x: np.ndarray) -> np.ndarray:
+    """``x`` (tracks, frames, channels) with each missing (NaN) frame holding the track's previous
+    frame, as the streaming scorer's hold-last does; frame 0 stays as it is."""
+    held = x.copy()
+    for t in range(1, x.shape[1]):
+        held[:, t] = np.where(np.isnan(held[:, t]), held[:, t - 1], held[:, t])
+    return held
+
+
+def _stream_s(tm: TrainedModel, x: np.ndarray) -> tuple[float, np.ndarray]:
+    """Streaming: one batched :meth:`StreamingScorer.step_slots` per frame of ``x`` (tracks, frames,
+    channels), all tracks open from the start. Returns the seconds the steps took and every frame's
+    probability (tracks, frames)."""
+    scorer = StreamingScorer(tm, capacity=x.shape[0])
+    slots = scorer.open(list(range(x.shape[0])))
+    probs = np.zeros(x.shape[:2])
+    t0 = time.perf_counter()
+    for t in range(x.shape[1]):
+        probs[:, t] = scorer.step_slots(slots, x[:, t])
+    return time.perf_counter() - t0, probs
+
+
+def _rerun_net_s(tm: TrainedModel, held: np.ndarray, stop: int) -> tuple[float, np.ndarray]:
+    """Net-only re-run: for each prefix X_1:t of the filled-forward ``held``, t = 1..``stop``, normalise
+    it and keep ``sigmoid`` of the net's last step. Returns the seconds taken and the probabilities
+    (tracks, ``stop``)."""
+    p = np.zeros((held.shape[0], stop))
+    t0 = time.perf_counter()
+    with torch.inference_mode():
+        for t in range(1, stop + 1):
+            xn = np.nan_to_num((held[:, :t] - tm.normalizer.mean) / tm.normalizer.std, nan=0.0)
+            logits = tm.net(torch.from_numpy(xn.astype(np.float32)))[:, -1]
+            p[:, t - 1] = torch.sigmoid(logits).numpy()
+    return time.perf_counter() - t0, p
+
+
+def _rerun_scorer_s(tm: TrainedModel, tracks: TrackSet, stop: int) -> float:
+    """Full-scorer re-run: for each prefix t = 1..``stop`` of every track, the package's full-sequence
+    path (:func:`models.dataset.make_batch`, then ``sigmoid(net(x))`` to numpy). Returns the seconds
+    taken."""
+    from sightline.models.scoring import _forward
+
+    starts = tracks.offsets[:-1]
+    t0 = time.perf_counter()
+    for t in range(1, stop + 1):
+        _forward(tm.net, make_batch(tracks, starts, starts + t, tm.normalizer).x)
+    return time.perf_counter() - t0
