@@ -249,3 +249,18 @@ def test_bench_study(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixt
     assert "summaries identical: True" in out and "overall:" in out
     assert "network tjunction, 8 runs, perception los, tables identical: True" in out
     assert out.splitlines()[-1].startswith("ratio 1 worker / 2 workers:")
+
+
+def test_version_names_the_package_sumo_torch_and_python(capsys: pytest.CaptureFixture[str]) -> None:
+    """``sightline --version``: the package, libsumo and the SUMO binaries (one release), torch, Python."""
+    import importlib.metadata
+    import platform
+
+    assert main(["--version"]) == 0
+    lines = dict(line.rsplit(" ", 1) for line in capsys.readouterr().out.strip().splitlines())
+    release = importlib.metadata.version("libsumo")
+    assert lines["sightline"] == importlib.metadata.version("sightline")
+    assert lines["libsumo"] == lines["sumo (binary)"] == lines["netconvert (binary)"] == release
+    assert (
+        lines["torch"] == importlib.metadata.version("torch") and lines["python"] == platform.python_version()
+    )

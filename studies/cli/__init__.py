@@ -10,6 +10,7 @@ from __future__ import annotations
 import signal
 import sys
 import threading
+from typing import Annotated
 
 import click
 import typer
@@ -31,6 +32,53 @@ app.add_typer(bench, name="bench")
 
 for _module in (nets, sim, render, train, study):
     _module.register(app, bench)
+
+
+def version_lines() -> list[str]:
+    """``name version`` lines of what shapes results: the package, SUMO (libsumo and the ``sumo`` and
+    ``netconvert`` binaries, which replay and build), torch and Python. Versions come from the
+    installed distributions' metadata and the binaries' ``--version``; nothing heavy is imported."""
+    import re
+    import subprocess
+
+    from sightline.cosim.simulate_job import package_versions
+    from sightline.cosim.traci_replay import ReplayError, find_binary
+
+    versions = package_versions()
+    lines = [
+        f"{name} {versions.get(name, 'not installed')}" for name in ("sightline", "libsumo", "eclipse-sumo")
+    ]
+    for binary in ("sumo", "netconvert"):
+        try:
+            out = subprocess.run(
+                [find_binary(binary), "--version"], capture_output=True, text=True, timeout=30
+            )
+            found = re.search(rf"Eclipse SUMO {binary} (?:Version )?(\S+)", out.stdout)
+            lines.append(f"{binary} (binary) {found.group(1) if found else 'unknown'}")
+        except (OSError, subprocess.SubprocessError, ReplayError):
+            lines.append(f"{binary} (binary) not found")
+    lines += [f"torch {versions.get('torch', 'not installed')}", f"python {versions['python']}"]
+    return lines
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        for line in version_lines():
+            typer.echo(line)
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=_print_version, is_eager=True, help="Print the versions and exit."
+        ),
+    ] = False,
+) -> None:
+    """Collision-risk studies on SUMO: simulate, sense, train, score, report."""
+
 
 USER_ERRORS = (SightlineError,)
 """User-input errors of every package (they all derive from :class:`core.errors.SightlineError`)."""
