@@ -33,6 +33,7 @@ import pandas as pd
 from sightline.core.errors import DataError
 from sightline.core.tables import RUNS_FILE, SCORES_FILE, CamStatus, LidarStatus, RunKind, read_meta
 from sightline.core.writing import atomic_path, atomic_write_text
+from sightline.studies.answer import answer_sentences, answer_table, display_table, study_comparisons
 from sightline.studies.schema import ModelVariant, Twin, model_variant_of
 from sightline.studies.storage import StudyDir
 
@@ -1076,6 +1077,8 @@ def write_report(root: Path, executor: Any = None) -> Path:
         atomic_write_text(store.root / "table_i.csv", content.table_i.to_csv(index=False))
     if content.has_warning:
         atomic_write_text(store.root / "table_warning.csv", content.warning.to_csv(index=False))
+    if len(content.answer):
+        atomic_write_text(store.root / "answer.csv", content.answer.to_csv(index=False))
     atomic_write_text(store.root / "report.md", "\n".join(_markdown(content)) + "\n")
     parts = _html_parts(content)
     out = store.root / "report.html"
@@ -1178,6 +1181,8 @@ class _ReportContent:
     """Each model folder's label in the per-fold tables' captions."""
     paired: pd.DataFrame
     phases: pd.DataFrame
+    answer: pd.DataFrame
+    """:func:`studies.answer.answer_table` (``answer.csv``)."""
 
     @property
     def detail_caption(self) -> str:
@@ -1185,6 +1190,13 @@ class _ReportContent:
 
 
 _STATUS_CAPTION = "Sensing status shares before impact (collision runs)"
+_ANSWER_LEGEND = (
+    "The paired effect of each change the study makes, over the same runs (the cells share seeds and run "
+    "ids; twins are the same runs without buildings or V2V), pooled and per encounter kind, with a paired "
+    "bootstrap 95% CI; (n.s.): the CI contains 0. warning_s: mean warning time over the collision runs, "
+    "a missed collision counted as 0 (s); detection_rate: share of collision runs warned (run level); "
+    "false_alarm_rate: share of runs without a collision that were warned (run level). All rows: answer.csv."
+)
 _WARNING_TITLE = "Risk a warning system can use (k-fold; operating point chosen on the training folds)"
 _PHASE_TITLE = "Where the time went (last session of study run)"
 
@@ -1226,6 +1238,12 @@ def _report_content(
         )
     )
     warning = table_one(cv_tables, WARNING_METRICS)
+    evaluation = study.get("evaluation") or {}
+    answer = answer_table(
+        study_comparisons(store, manifest, kinds[0]),
+        int(evaluation.get("bootstrap", 200)),
+        int(manifest["seed"]),
+    )
     return _ReportContent(
         title=f"Study {study['name']}",
         description=study.get("description", ""),
@@ -1243,12 +1261,18 @@ def _report_content(
         labels=labels,
         paired=paired_table(store, cells, kinds[0]),
         phases=phase_table(manifest),
+        answer=answer,
     )
 
 
 def _markdown(c: _ReportContent) -> list[str]:
     """The lines of ``report.md``."""
-    md = [f"# {c.title}", "", c.description.strip(), "", *c.meta_lines, "", "## Summary", ""]
+    md = [f"# {c.title}", "", c.description.strip(), "", *c.meta_lines, ""]
+    if len(c.answer):
+        md += ["## Answer", "", _ANSWER_LEGEND, ""]
+        md += [f"- {line}" for line in answer_sentences(c.answer)]
+        md += ["", _md_table(display_table(c.answer)), ""]
+    md += ["## Summary", ""]
     md += [c.legend, "", _md_table(c.main), ""]
     md += _md_details(c.detail_caption, _md_table(c.details))
     if len(c.statuses):
@@ -1277,7 +1301,16 @@ def _html_parts(c: _ReportContent) -> list[str]:
         f"<title>{html.escape(c.title)}</title><style>{CSS}</style></head><body>",
         f"<h1>{html.escape(c.title)}</h1><p>{html.escape(c.description)}</p><ul>",
         *(f"<li>{html.escape(line[2:])}</li>" for line in c.meta_lines),
-        "</ul><h2>Summary</h2>",
+        "</ul>",
+    ]
+    if len(c.answer):
+        parts += [
+            f"<h2>Answer</h2><p class='legend'>{html.escape(_ANSWER_LEGEND)}</p><ul>",
+            *(f"<li>{html.escape(line)}</li>" for line in answer_sentences(c.answer)),
+            f"</ul><div class='scroll'>{_html_table(display_table(c.answer))}</div>",
+        ]
+    parts += [
+        "<h2>Summary</h2>",
         f"<p class='legend'>{html.escape(c.legend.replace('`', ''))}</p>",
         f"<div class='scroll'>{_html_table(c.main)}</div>",
         _html_details(c.detail_caption, _html_table(c.details)),

@@ -10,6 +10,8 @@ Layout::
     DIR/train/<dataset>/...                 training runs, same layout
     DIR/models/<kind>-<fingerprint>/        trained model folders (cache key: data + config)
     DIR/summary.csv                         one row per cell
+    DIR/answer.csv                          the paired effect of each change, per encounter (studies.answer)
+    DIR/report.{md,html}, figures/          the report, the Answer first
 
 A chunk counts as done when its ``runs`` file exists; the frames file is written before it, so a kill
 -9 loses at most the chunks in flight and never duplicates a run (chunk ``k`` always holds run ids

@@ -94,6 +94,14 @@ def test_layout_summary_and_report(local_run: Path, capsys: pytest.CaptureFixtur
     html = (local_run / "report.html").read_text()
     assert html.count("data:image/png;base64,") >= 2 and (local_run / "report.md").is_file()
     assert (local_run / "figures" / "trajectories.png").is_file()
+    # the answer comes first: the swept key's paired effect (cells 0 -> 1) and each cell's twins
+    md = (local_run / "report.md").read_text()
+    assert md.index("## Answer") < md.index("## Summary") and "<h2>Answer</h2>" in html
+    answer = pd.read_csv(local_run / "answer.csv")
+    assert set(answer["comparison"]) == {"v2v.penetration", "buildings", "v2v"}
+    pooled = answer[(answer["comparison"] == "v2v.penetration") & (answer["encounter"] == "all")]
+    assert len(pooled) == 3 and set(pooled["n_runs"]) == {12}
+    assert (pooled["lo"] <= pooled["effect"]).all() and (pooled["effect"] <= pooled["hi"]).all()
     assert main(["report", str(local_run)]) == 0
     assert "report.html" in capsys.readouterr().out
 

@@ -1,0 +1,110 @@
+"""The report's Answer: paired effects of each change, per encounter kind and pooled, with paired
+bootstrap CIs (studies.answer), on hand-built per-run outcomes with analytic answers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from sightline.studies.answer import (
+    ALL_ENCOUNTERS,
+    ANSWER_COLUMNS,
+    Comparison,
+    Side,
+    answer_sentences,
+    answer_table,
+    display_table,
+    paired_effects,
+)
+
+
+def _runs(alarm: list[bool], tta_s: list[float], collision: list[bool], encounter: list[str]) -> pd.DataFrame:
+    return pd.DataFrame(
+        {
+            "run_id": np.arange(len(alarm)),
+            "collision": collision,
+            "alarm": alarm,
+            "tta_s": tta_s,
+            "encounter": encounter,
+        }
+    )
+
+
+COLLISION = [True, True, True, True, False, False, False, False]
+ENCOUNTER = ["crossing", "crossing", "following", "following"] * 2
+
+
+def _effects(a: pd.DataFrame, b: pd.DataFrame, n_boot: int = 200) -> pd.DataFrame:
+    comp = Comparison("v2v.penetration", "net", Side("p=0", a), Side("p=1", b))
+    return pd.DataFrame(paired_effects(comp, n_boot, seed=1), columns=list(ANSWER_COLUMNS))
+
+
+def _row(df: pd.DataFrame, encounter: str, metric: str) -> pd.Series:
+    (row,) = [r for _, r in df.iterrows() if r["encounter"] == encounter and r["metric"] == metric]
+    return row
+
+
+def test_warning_given_back_at_crossings_only_is_significant_there_and_nowhere_else() -> None:
+    # p=0: every collision warned 1 s ahead; p=1: crossings warned 3 s ahead, following unchanged
+    a = _runs([True] * 4 + [False] * 4, [1.0] * 4 + [math.nan] * 4, COLLISION, ENCOUNTER)
+    b = _runs([True] * 4 + [False] * 4, [3.0, 3.0, 1.0, 1.0] + [math.nan] * 4, COLLISION, ENCOUNTER)
+    df = _effects(a, b)
+    crossing = _row(df, "crossing", "warning_s")
+    assert (crossing["from_value"], crossing["to_value"], crossing["effect"]) == (1.0, 3.0, 2.0)
+    assert crossing["lo"] == crossing["hi"] == 2.0 and crossing["significant"]  # every resample: +2 s
+    following = _row(df, "following", "warning_s")
+    assert following["effect"] == 0.0 and not following["significant"]
+    pooled = _row(df, ALL_ENCOUNTERS, "warning_s")
+    assert pooled["effect"] == pytest.approx(1.0) and pooled["n_runs"] == 8
+    assert 0.0 <= pooled["lo"] <= 1.0 <= pooled["hi"] <= 2.0
+
+
+def test_a_missed_collision_counts_as_zero_warning_and_false_alarms_count_safe_runs_only() -> None:
+    a = _runs([False, False, False, False, True, False, False, False], [math.nan] * 8, COLLISION, ENCOUNTER)
+    b = _runs(
+        [True, True, True, False, True, True, False, False],
+        [2.0, 2.0, 2.0] + [math.nan] * 5,
+        COLLISION,
+        ENCOUNTER,
+    )
+    df = _effects(a, b, n_boot=0)
+    pooled = {m: _row(df, ALL_ENCOUNTERS, m) for m in ("warning_s", "detection_rate", "false_alarm_rate")}
+    assert pooled["warning_s"]["from_value"] == 0.0 and pooled["warning_s"]["to_value"] == 1.5  # (2+2+2+0)/4
+    assert pooled["detection_rate"]["effect"] == 0.75
+    assert pooled["false_alarm_rate"]["from_value"] == 0.25 and pooled["false_alarm_rate"]["to_value"] == 0.5
+    assert math.isnan(pooled["warning_s"]["lo"]) and not pooled["warning_s"]["significant"]  # no bootstrap
+
+
+def test_the_bootstrap_is_paired_and_seeded() -> None:
+    rng = np.random.default_rng(0)
+    n = 60
+    collision = list(rng.random(n) < 0.5)
+    tta = rng.uniform(0.5, 2.5, n)
+    a = _runs([True] * n, list(tta), collision, ["crossing"] * n)
+    b = _runs([True] * n, list(tta + 0.3), collision, ["crossing"] * n)  # the same runs, +0.3 s each
+    first, again = _effects(a, b), _effects(a, b)
+    pd.testing.assert_frame_equal(first, again)
+    row = _row(first, ALL_ENCOUNTERS, "warning_s")
+    # paired: the per-run difference is exactly 0.3 s, so every resample gives it (an unpaired
+    # bootstrap would spread it by the runs' own 0.5-2.5 s variation)
+    assert row["lo"] == pytest.approx(0.3) and row["hi"] == pytest.approx(0.3) and row["significant"]
+
+
+def test_sentences_and_display_say_not_significant_where_the_ci_spans_zero() -> None:
+    a = _runs([True] * 4 + [False] * 4, [1.0] * 4 + [math.nan] * 4, COLLISION, ENCOUNTER)
+    b = _runs([True] * 4 + [False] * 4, [3.0, 3.0, 1.0, 1.0] + [math.nan] * 4, COLLISION, ENCOUNTER)
+    table = answer_table([Comparison("v2v.penetration", "net", Side("p=0", a), Side("p=1", b))], 200, 1)
+    (sentence,) = answer_sentences(table)
+    assert sentence.startswith("v2v.penetration on net, p=0 -> p=1: mean warning time")
+    assert "+2.00 s [2.00, 2.00] in crossing encounters (1.00 -> 3.00 s, 4 runs)" in sentence
+    assert (
+        "+0.00 s [0.00, 0.00] in following encounters (1.00 -> 1.00 s, 4 runs, not significant)" in sentence
+    )
+    shown = display_table(table)
+    assert list(shown["encounter"]) == [ALL_ENCOUNTERS, "crossing", "following"]
+    assert shown.loc[2, "Δ warning_s"].endswith("(n.s.)") and not shown.loc[1, "Δ warning_s"].endswith(
+        "(n.s.)"
+    )
