@@ -257,3 +257,64 @@ def display_table(table: pd.DataFrame) -> pd.DataFrame:
         ns = "" if r["significant"] else " (n.s.)"
         row[f"Δ {r['metric']}"] = f"{r['effect']:+.3f} [{r['lo']:.3f}, {r['hi']:.3f}]{ns}"
     return pd.DataFrame(list(rows.values()))
+
+
+LONG_COLUMNS = ("cell", "network", "variant", "encounter", "metric", "value", "lo", "hi", "n")
+"""``summary_long.parquet``: one row per (cell, perception variant, encounter, metric)."""
+
+
+def metric_rows(side: pd.DataFrame, n_boot: int, seed: int) -> list[dict[str, Any]]:
+    """Each :data:`ANSWER_METRICS` metric of one set of per-run outcomes, pooled and per encounter
+    kind, with its bootstrap 95% CI (``n_boot`` resamples of runs, ``default_rng(seed)``) and ``n``,
+    the runs it is a share or mean of (collision runs for warning and detection, the others for false
+    alarms)."""
+    groups = [(ALL_ENCOUNTERS, side)] + [(str(k), g) for k, g in side.groupby("encounter", sort=True)]
+    rows = []
+    for encounter, g in groups:
+        arrays = _arrays(g.reset_index(drop=True))
+        n = len(g)
+        point = _metric_matrix(*arrays, np.arange(n)[None, :])
+        idx = np.random.default_rng(seed).integers(0, n, size=(n_boot, n)) if n_boot > 0 else None
+        boot = _metric_matrix(*arrays, idx) if idx is not None else None
+        n_coll = int(arrays[0].sum())
+        for metric in ANSWER_METRICS:
+            lo = hi = float("nan")
+            if boot is not None:
+                values = boot[metric][np.isfinite(boot[metric])]
+                if len(values):
+                    lo, hi = (float(v) for v in np.percentile(values, [2.5, 97.5]))
+            rows.append(
+                {
+                    "encounter": encounter,
+                    "metric": metric,
+                    "value": float(point[metric][0]),
+                    "lo": lo,
+                    "hi": hi,
+                    "n": n - n_coll if metric == "false_alarm_rate" else n_coll,
+                }
+            )
+    return rows
+
+
+def summary_long(store: Any, manifest: dict[str, Any], kind: str, n_boot: int, seed: int) -> pd.DataFrame:
+    """``summary_long.parquet``: :func:`metric_rows` of every cell and each of its perception twins for
+    model ``kind``; tidy (one row per cell, variant, encounter and metric), so pandas users filter it
+    without renaming columns."""
+    from sightline.core.tables import RUNS_FILE
+
+    rows = []
+    for cell in manifest["cells"]:
+        folder = store.dataset_dir(cell["id"])
+        if not (folder / RUNS_FILE).is_file():
+            continue
+        runs = pd.read_parquet(folder / RUNS_FILE)
+        for variant, where in [
+            ("main", folder),
+            *((t, folder / "twins" / t) for t in ("reference", "ego_only")),
+        ]:
+            side = _side(where, kind, runs, variant)
+            if side is None:
+                continue
+            for row in metric_rows(side.runs, n_boot, seed):
+                rows.append({"cell": cell["id"], "network": cell["network"], "variant": variant, **row})
+    return pd.DataFrame(rows, columns=list(LONG_COLUMNS))

@@ -33,7 +33,14 @@ import pandas as pd
 from sightline.core.errors import DataError
 from sightline.core.tables import RUNS_FILE, SCORES_FILE, CamStatus, LidarStatus, RunKind, read_meta
 from sightline.core.writing import atomic_path, atomic_write_text
-from sightline.studies.answer import answer_sentences, answer_table, display_table, study_comparisons
+from sightline.cosim.storage import write_parquet
+from sightline.studies.answer import (
+    answer_sentences,
+    answer_table,
+    display_table,
+    study_comparisons,
+    summary_long,
+)
 from sightline.studies.schema import ModelVariant, Twin, model_variant_of
 from sightline.studies.storage import StudyDir
 
@@ -1079,6 +1086,12 @@ def write_report(root: Path, executor: Any = None) -> Path:
         atomic_write_text(store.root / "table_warning.csv", content.warning.to_csv(index=False))
     if len(content.answer):
         atomic_write_text(store.root / "answer.csv", content.answer.to_csv(index=False))
+    evaluation = manifest["study"].get("evaluation") or {}
+    n_boot, seed = int(evaluation.get("bootstrap", 200)), int(manifest["seed"])
+    write_parquet(
+        summary_long(store, manifest, _kinds_and_keys(manifest)[0][0], n_boot, seed),
+        store.root / "summary_long.parquet",
+    )
     atomic_write_text(store.root / "report.md", "\n".join(_markdown(content)) + "\n")
     parts = _html_parts(content)
     out = store.root / "report.html"

@@ -102,6 +102,13 @@ def test_layout_summary_and_report(local_run: Path, capsys: pytest.CaptureFixtur
     pooled = answer[(answer["comparison"] == "v2v.penetration") & (answer["encounter"] == "all")]
     assert len(pooled) == 3 and set(pooled["n_runs"]) == {12}
     assert (pooled["lo"] <= pooled["effect"]).all() and (pooled["effect"] <= pooled["hi"]).all()
+    # the tidy summary agrees with summary.csv's run-level rates, computed independently
+    long = pd.read_parquet(local_run / "summary_long.parquet")
+    assert {"cell", "variant", "encounter", "metric", "value", "lo", "hi", "n"} <= set(long.columns)
+    main_all = long[(long["variant"] == "main") & (long["encounter"] == "all")].set_index(["cell", "metric"])
+    for _, row in summary.iterrows():
+        for metric in ("detection_rate", "false_alarm_rate"):
+            assert main_all.loc[(row["cell"], metric), "value"] == pytest.approx(row[metric])
     assert main(["report", str(local_run)]) == 0
     assert "report.html" in capsys.readouterr().out
 
