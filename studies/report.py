@@ -41,6 +41,7 @@ from sightline.studies.answer import (
     study_comparisons,
     summary_long,
 )
+from sightline.studies.glossary import GLOSSARY, glossary_lines
 from sightline.studies.schema import ModelVariant, Twin, model_variant_of
 from sightline.studies.storage import StudyDir
 
@@ -1302,6 +1303,7 @@ def _markdown(c: _ReportContent) -> list[str]:
         md += _md_details(f"Table I per fold: {c.labels[cv.name]} ({cv.name})", _md_table(cv.table))
     if len(c.paired):
         md += ["## Paired TTA differences (same seeds and run ids)", "", _md_table(c.paired), ""]
+    md += ["## Glossary", "", *glossary_lines(), ""]
     if len(c.phases):
         md += [f"## {_PHASE_TITLE}", "", _md_table(c.phases), ""]
     return md
@@ -1352,6 +1354,9 @@ def _html_parts(c: _ReportContent) -> list[str]:
         )
     if len(c.paired):
         parts += ["<h2>Paired TTA differences (same seeds and run ids)</h2>", _html_table(c.paired)]
+    parts += ["<h2>Glossary</h2><ul>"]
+    parts += [f"<li><code>{html.escape(t)}</code>: {html.escape(d)}</li>" for t, d in GLOSSARY.items()]
+    parts += ["</ul>"]
     if len(c.phases):
         parts += [f"<h2>{html.escape(_PHASE_TITLE)}</h2>", _html_table(c.phases)]
     parts.append("</body></html>")

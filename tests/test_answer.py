@@ -108,3 +108,15 @@ def test_sentences_and_display_say_not_significant_where_the_ci_spans_zero() -> 
     assert shown.loc[2, "Δ warning_s"].endswith("(n.s.)") and not shown.loc[1, "Δ warning_s"].endswith(
         "(n.s.)"
     )
+
+
+def test_readme_glossary_is_the_code_table() -> None:
+    """One table of definitions: README's glossary is exactly :data:`studies.glossary.GLOSSARY`."""
+    from pathlib import Path
+
+    from sightline.studies.glossary import GLOSSARY, glossary_lines
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = readme.split("### Glossary", 1)[1]
+    listed = [line for line in section.splitlines() if line.startswith("- `")][: len(GLOSSARY)]
+    assert listed == glossary_lines()
