@@ -22,10 +22,16 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from sightline.core.tables import RunKind
+
 ANSWER_METRICS: dict[str, str] = {
     "warning_s": "mean warning time over the collision runs, a missed collision counted as 0 (s)",
     "detection_rate": "share of the collision runs warned before the impact (run level)",
     "false_alarm_rate": "share of the runs without a collision that were warned (run level)",
+    "false_alarm_near_miss_rate": "share of the near-miss runs (no collision, but a conflict measure past "
+    "the conflicts thresholds, as SUMO's SSM device reports them) that were warned (run level)",
+    "false_alarm_safe_rate": "share of the safe runs (neither a collision nor a near miss) that were "
+    "warned (run level)",
 }
 """The run-level metrics of the answer, with what each means."""
 
@@ -72,36 +78,42 @@ class Comparison:
 def run_outcomes(per_run: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
     """A cell's per-run model outcomes (``per_run_<kind>.parquet``: ``run_id, collision, alarm, tta_s``)
     with each run's ``encounter`` (``runs.parquet``); runs that failed are not in ``per_run``."""
-    cols = ["run_id", "encounter"] if "encounter" in runs.columns else ["run_id"]
+    cols = ["run_id", *(c for c in ("encounter", "kind") if c in runs.columns)]
     out = per_run[["run_id", "collision", "alarm", "tta_s"]].merge(runs[cols], on="run_id", how="left")
     if "encounter" not in out.columns:
         out["encounter"] = "unknown"
     out["encounter"] = out["encounter"].fillna("unknown").astype(str)
-    return out
+    out["near_miss"] = out["kind"].eq(RunKind.NEAR_MISS) if "kind" in out.columns else False
+    return out.drop(columns=["kind"], errors="ignore")
 
 
 def _metric_matrix(
-    collision: np.ndarray, alarm: np.ndarray, warning_s: np.ndarray, idx: np.ndarray
+    collision: np.ndarray, alarm: np.ndarray, warning_s: np.ndarray, near_miss: np.ndarray, idx: np.ndarray
 ) -> dict[str, np.ndarray]:
     """Each metric of :data:`ANSWER_METRICS` for every row of ``idx`` (resamples x runs, indices)."""
     c = collision[idx]
     a = alarm[idx]
     w = warning_s[idx]
-    n_coll = c.sum(axis=1)
-    n_safe = (~c).sum(axis=1)
+    nm = near_miss[idx] & ~c
+    safe = ~c & ~nm
     with np.errstate(invalid="ignore", divide="ignore"):
         return {
-            "warning_s": np.where(c, w, 0.0).sum(axis=1) / n_coll,
-            "detection_rate": (a & c).sum(axis=1) / n_coll,
-            "false_alarm_rate": (a & ~c).sum(axis=1) / n_safe,
+            "warning_s": np.where(c, w, 0.0).sum(axis=1) / c.sum(axis=1),
+            "detection_rate": (a & c).sum(axis=1) / c.sum(axis=1),
+            "false_alarm_rate": (a & ~c).sum(axis=1) / (~c).sum(axis=1),
+            "false_alarm_near_miss_rate": (a & nm).sum(axis=1) / nm.sum(axis=1),
+            "false_alarm_safe_rate": (a & safe).sum(axis=1) / safe.sum(axis=1),
         }
 
 
-def _arrays(side: pd.DataFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _arrays(side: pd.DataFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     collision = side["collision"].to_numpy(dtype=bool)
     alarm = side["alarm"].fillna(False).to_numpy(dtype=bool)
     warning = np.where(alarm & collision, side["tta_s"].fillna(0.0).to_numpy(dtype=np.float64), 0.0)
-    return collision, alarm, np.maximum(warning, 0.0)
+    near_miss = (
+        side["near_miss"].to_numpy(dtype=bool) if "near_miss" in side.columns else np.zeros(len(side), bool)
+    )
+    return collision, alarm, np.maximum(warning, 0.0), near_miss
 
 
 def paired_effects(comparison: Comparison, n_boot: int, seed: int) -> list[dict[str, Any]]:
@@ -109,7 +121,10 @@ def paired_effects(comparison: Comparison, n_boot: int, seed: int) -> list[dict[
     on both sides over the runs both sides hold, the effect (b - a) and its paired bootstrap 95% CI
     (``n_boot`` resamples of run ids from ``numpy.random.default_rng(seed)``, one draw for all
     metrics and both sides)."""
-    merged = comparison.a.runs.merge(comparison.b.runs, on="run_id", suffixes=("_a", "_b"))
+    a, b = (
+        side.runs.assign(near_miss=side.runs.get("near_miss", False)) for side in (comparison.a, comparison.b)
+    )
+    merged = a.merge(b, on="run_id", suffixes=("_a", "_b"))
     merged = merged.sort_values("run_id", kind="stable").reset_index(drop=True)
     groups = [(ALL_ENCOUNTERS, merged)] + [
         (str(k), g.reset_index(drop=True)) for k, g in merged.groupby("encounter_a", sort=True)
@@ -121,8 +136,8 @@ def paired_effects(comparison: Comparison, n_boot: int, seed: int) -> list[dict[
             continue
         sides = []
         for s in ("a", "b"):
-            part = g[[f"collision_{s}", f"alarm_{s}", f"tta_s_{s}"]]
-            part.columns = ["collision", "alarm", "tta_s"]
+            part = g[[f"collision_{s}", f"alarm_{s}", f"tta_s_{s}", f"near_miss_{s}"]]
+            part.columns = ["collision", "alarm", "tta_s", "near_miss"]
             sides.append(_arrays(part))
         full = np.arange(n)[None, :]
         point = [_metric_matrix(*arrs, full) for arrs in sides]
@@ -276,7 +291,15 @@ def metric_rows(side: pd.DataFrame, n_boot: int, seed: int) -> list[dict[str, An
         point = _metric_matrix(*arrays, np.arange(n)[None, :])
         idx = np.random.default_rng(seed).integers(0, n, size=(n_boot, n)) if n_boot > 0 else None
         boot = _metric_matrix(*arrays, idx) if idx is not None else None
-        n_coll = int(arrays[0].sum())
+        collision, _, _, near_miss = arrays
+        near = near_miss & ~collision
+        counts = {
+            "warning_s": int(collision.sum()),
+            "detection_rate": int(collision.sum()),
+            "false_alarm_rate": int((~collision).sum()),
+            "false_alarm_near_miss_rate": int(near.sum()),
+            "false_alarm_safe_rate": int((~collision & ~near).sum()),
+        }
         for metric in ANSWER_METRICS:
             lo = hi = float("nan")
             if boot is not None:
@@ -290,7 +313,7 @@ def metric_rows(side: pd.DataFrame, n_boot: int, seed: int) -> list[dict[str, An
                     "value": float(point[metric][0]),
                     "lo": lo,
                     "hi": hi,
-                    "n": n - n_coll if metric == "false_alarm_rate" else n_coll,
+                    "n": counts[metric],
                 }
             )
     return rows

@@ -100,7 +100,7 @@ def test_layout_summary_and_report(local_run: Path, capsys: pytest.CaptureFixtur
     answer = pd.read_csv(local_run / "answer.csv")
     assert set(answer["comparison"]) == {"v2v.penetration", "buildings", "v2v"}
     pooled = answer[(answer["comparison"] == "v2v.penetration") & (answer["encounter"] == "all")]
-    assert len(pooled) == 3 and set(pooled["n_runs"]) == {12}
+    assert len(pooled) == 5 and set(pooled["n_runs"]) == {12}
     assert (pooled["lo"] <= pooled["effect"]).all() and (pooled["effect"] <= pooled["hi"]).all()
     # the tidy summary agrees with summary.csv's run-level rates, computed independently
     long = pd.read_parquet(local_run / "summary_long.parquet")
