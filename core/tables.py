@@ -467,8 +467,12 @@ class RowBatch:
     def from_rows(cls, runs: Sequence[dict[str, Any]], frames: Sequence[dict[str, Any]]) -> RowBatch:
         return cls(cls._table(runs), cls._table(frames))
 
+    @staticmethod
+    def _rows(table: pa.Table) -> list[dict[str, Any]]:
+        return [{k: v for k, v in row.items() if v is not None} for row in table.to_pylist()]
+
     def run_rows(self) -> list[dict[str, Any]]:
-        return [{k: v for k, v in row.items() if v is not None} for row in self.runs.to_pylist()]
+        return self._rows(self.runs)
 
     def frame_rows(self) -> list[dict[str, Any]]:
-        return [{k: v for k, v in row.items() if v is not None} for row in self.frames.to_pylist()]
+        return self._rows(self.frames)

@@ -16,13 +16,13 @@ import pandas as pd
 
 from sightline.core.config import apply_overrides, validate
 from sightline.core.outputs import check_output_dir
-from sightline.core.tables import FRAMES_FILE, RUNS_FILE, DataMeta, write_meta
+from sightline.core.tables import DataMeta
 from sightline.cosim.config import SimulateConfig
 from sightline.cosim.networks import resolve_network
 from sightline.cosim.runner import SimContext
 from sightline.cosim.runner import simulate as simulate_rows
 from sightline.cosim.simulate_job import data_meta
-from sightline.cosim.storage import frames_frame, runs_frame, write_parquet
+from sightline.cosim.storage import frames_frame, runs_frame, write_data_folder
 
 
 @dataclass(frozen=True)
@@ -81,8 +81,5 @@ def simulate(
     meta = data_meta(src, cfg, runs, seed, sensing)
     result = SimulationResult(runs_frame(run_rows), frames_frame(frame_rows), meta, folder)
     if folder is not None:
-        folder.mkdir(parents=True, exist_ok=True)
-        write_parquet(result.runs, folder / RUNS_FILE)
-        write_parquet(result.frames, folder / FRAMES_FILE)
-        write_meta(meta, folder)
+        write_data_folder(folder, result.runs, result.frames, meta)
     return result

@@ -11,11 +11,11 @@ from pathlib import Path
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from sightline.core.outputs import check_output_dir
-from sightline.core.tables import FRAMES_FILE, RUNS_FILE, DataMeta, RunKind, write_meta
+from sightline.core.tables import DataMeta, RunKind
 from sightline.cosim.config import SimulateConfig, load_simulate_config
 from sightline.cosim.networks import NetworkSource, resolve_network
 from sightline.cosim.runner import SimContext, simulate, sumo_step_s
-from sightline.cosim.storage import frames_frame, runs_frame, write_parquet
+from sightline.cosim.storage import frames_frame, runs_frame, write_data_folder
 
 log = logging.getLogger(__name__)
 
@@ -83,10 +83,7 @@ def run_simulate_job(
         )
     runs_df = runs_frame(run_rows)
     frames_df = frames_frame(frame_rows)
-    out.mkdir(parents=True, exist_ok=True)
-    write_parquet(runs_df, out / RUNS_FILE)
-    write_parquet(frames_df, out / FRAMES_FILE)
-    write_meta(data_meta(src, config, runs, seed, sensing), out)
+    write_data_folder(out, runs_df, frames_df, data_meta(src, config, runs, seed, sensing))
     ok = runs_df[runs_df["status"] == "ok"]
     disagree = ok[ok["sumo_collision"] != ok["geom_collision"]] if len(ok) else ok
     for rid in disagree["run_id"].tolist():

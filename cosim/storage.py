@@ -15,10 +15,14 @@ from typing import Any
 import pandas as pd
 
 from sightline.core.tables import (
+    FRAMES_FILE,
     GT_FRAME_COLUMNS,
     RUN_COLUMNS,
     RUN_KEY_COLUMNS,
+    RUNS_FILE,
+    DataMeta,
     frame_layout,
+    write_meta,
 )
 from sightline.core.writing import atomic_path, atomic_write_text
 
@@ -60,3 +64,13 @@ def write_parquet(df: pd.DataFrame, path: Path) -> None:
 def write_json(obj: Any, path: Path) -> None:
     """Atomically write pretty JSON."""
     atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True, default=str) + "\n")
+
+
+def write_data_folder(folder: Path, runs: pd.DataFrame, frames: pd.DataFrame, meta: DataMeta) -> None:
+    """A data folder (:func:`core.tables.open_data_folder` reads it): ``runs.parquet``,
+    ``frames.parquet`` and ``meta.json``, each written atomically; the one writer of ``simulate``'s
+    output, :func:`sightline.simulate`'s and a study's consolidated variant folders."""
+    folder.mkdir(parents=True, exist_ok=True)
+    write_parquet(runs, folder / RUNS_FILE)
+    write_parquet(frames, folder / FRAMES_FILE)
+    write_meta(meta, folder)

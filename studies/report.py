@@ -35,6 +35,7 @@ from sightline.core.tables import RUNS_FILE, SCORES_FILE, CamStatus, LidarStatus
 from sightline.core.writing import atomic_path, atomic_write_text
 from sightline.cosim.storage import write_parquet
 from sightline.studies.answer import (
+    ANSWER_METRICS,
     answer_sentences,
     answer_table,
     display_table,
@@ -1087,8 +1088,7 @@ def write_report(root: Path, executor: Any = None) -> Path:
         atomic_write_text(store.root / "table_warning.csv", content.warning.to_csv(index=False))
     if len(content.answer):
         atomic_write_text(store.root / "answer.csv", content.answer.to_csv(index=False))
-    evaluation = manifest["study"].get("evaluation") or {}
-    n_boot, seed = int(evaluation.get("bootstrap", 200)), int(manifest["seed"])
+    n_boot, seed = _bootstrap_settings(manifest)
     write_parquet(
         summary_long(store, manifest, _kinds_and_keys(manifest)[0][0], n_boot, seed),
         store.root / "summary_long.parquet",
@@ -1207,12 +1207,18 @@ _STATUS_CAPTION = "Sensing status shares before impact (collision runs)"
 _ANSWER_LEGEND = (
     "The paired effect of each change the study makes, over the same runs (the cells share seeds and run "
     "ids; twins are the same runs without buildings or V2V), pooled and per encounter kind, with a paired "
-    "bootstrap 95% CI; (n.s.): the CI contains 0. warning_s: mean warning time over the collision runs, "
-    "a missed collision counted as 0 (s); detection_rate: share of collision runs warned (run level); "
-    "false_alarm_rate: share of runs without a collision that were warned (run level). All rows: answer.csv."
+    "bootstrap 95% CI; (n.s.): the CI contains 0. "
+    + "; ".join(f"{name}: {text}" for name, text in ANSWER_METRICS.items())
+    + ". All rows: answer.csv."
 )
 _WARNING_TITLE = "Risk a warning system can use (k-fold; operating point chosen on the training folds)"
 _PHASE_TITLE = "Where the time went (last session of study run)"
+
+
+def _bootstrap_settings(manifest: dict[str, Any]) -> tuple[int, int]:
+    """(resamples, seed) of the report's bootstrap CIs: the study's ``evaluation.bootstrap`` and seed."""
+    evaluation = manifest["study"].get("evaluation") or {}
+    return int(evaluation.get("bootstrap", 200)), int(manifest["seed"])
 
 
 def _report_content(
@@ -1238,7 +1244,7 @@ def _report_content(
         f"networks {', '.join(study['networks'])}",
         f"- perception: {', '.join(sorted({d['perception'] for d in manifest['datasets']}))}; "
         f"models: {', '.join(kinds)}",
-        f"- SUMO {versions.get('sumo', '?')}, git {manifest.get('git_revision')}",
+        f"- {versions.get('sumo', 'SUMO ?')}, git {manifest.get('git_revision')}",
         f"- started {manifest.get('started_utc')}, finished {manifest.get('finished_utc')}",
     ]
     legend = (

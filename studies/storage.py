@@ -32,10 +32,10 @@ from typing import Any
 import pandas as pd
 
 from sightline.core.outputs import contained
-from sightline.core.tables import FRAMES_FILE, RUNS_FILE, DataMeta, write_meta
+from sightline.core.tables import DataMeta
 from sightline.core.writing import atomic_write_text
 from sightline.cosim.errors import ConfigError, DataError
-from sightline.cosim.storage import frames_frame, runs_frame, write_json, write_parquet
+from sightline.cosim.storage import frames_frame, runs_frame, write_data_folder, write_json, write_parquet
 
 
 def git_revision() -> str | None:
@@ -137,10 +137,7 @@ class StudyDir:
             frames_df = frames_df.reset_index(drop=True)
         if runs_df["run_id"].duplicated().any():
             raise DataError(f"{self.dataset_dir(dataset)}: duplicated run ids across chunks")
-        out = self.variant_dir(dataset, variant)
-        write_parquet(runs_df, out / RUNS_FILE)
-        write_parquet(frames_df, out / FRAMES_FILE)
-        write_meta(meta, out)
+        write_data_folder(self.variant_dir(dataset, variant), runs_df, frames_df, meta)
         return runs_df, frames_df
 
     def cell_done(self, cell_id: str) -> bool:
