@@ -137,7 +137,8 @@ def run_level(
 ) -> pd.DataFrame:
     """Per run: ``run_id, collision, f_first, tta_s`` (NaN if missed or non-collision), ``alarm`` (any
     decision positive), ``stable_frame``, ``stabilization_s`` (from the curve's first frame),
-    ``final_decision``. Seconds are frames times ``frame_dt_s``, the data's frame period
+    ``final_decision`` and ``score``, the run curve's highest probability (the run alarms at a
+    threshold iff its score reaches it: the run-level ranking score of ROC and PR curves). Seconds are frames times ``frame_dt_s``, the data's frame period
     (:attr:`models.tables.DataFolder.frame_dt_s`)."""
     rows = []
     for run_id, frames, prob, collision, f_first, tta in _crossings(
@@ -154,6 +155,7 @@ def run_level(
                 "stable_frame": stable,
                 "stabilization_s": (stable - int(frames[0])) * frame_dt_s,
                 "final_decision": bool(prob[-1] >= threshold),
+                "score": float(prob.max()),
             }
         )
     return pd.DataFrame(rows)

@@ -22,18 +22,22 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from sightline.core.tables import RunKind
+from sightline.studies.glossary import BY_NAME, header
+from sightline.studies.results import StudyResults
+from sightline.studies.schema import Twin
 
 ANSWER_METRICS: dict[str, str] = {
-    "warning_s": "mean warning time over the collision runs, a missed collision counted as 0 (s)",
-    "detection_rate": "share of the collision runs warned before the impact (run level)",
-    "false_alarm_rate": "share of the runs without a collision that were warned (run level)",
-    "false_alarm_near_miss_rate": "share of the near-miss runs (no collision, but a conflict measure past "
-    "the conflicts thresholds, as SUMO's SSM device reports them) that were warned (run level)",
-    "false_alarm_safe_rate": "share of the safe runs (neither a collision nor a near miss) that were "
-    "warned (run level)",
+    name: BY_NAME[name].text
+    for name in (
+        "warning_s",
+        "detection_rate",
+        "false_alarm_rate",
+        "false_alarm_near_miss_rate",
+        "false_alarm_safe_rate",
+        "auc_runs",
+    )
 }
-"""The run-level metrics of the answer, with what each means."""
+"""The run-level metrics of the answer, with what each means (:data:`studies.glossary.TERMS`)."""
 
 ALL_ENCOUNTERS = "all"
 """The encounter label of the pooled rows."""
@@ -75,20 +79,26 @@ class Comparison:
     b: Side
 
 
-def run_outcomes(per_run: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
-    """A cell's per-run model outcomes (``per_run_<kind>.parquet``: ``run_id, collision, alarm, tta_s``)
-    with each run's ``encounter`` (``runs.parquet``); runs that failed are not in ``per_run``."""
-    cols = ["run_id", *(c for c in ("encounter", "kind") if c in runs.columns)]
-    out = per_run[["run_id", "collision", "alarm", "tta_s"]].merge(runs[cols], on="run_id", how="left")
-    if "encounter" not in out.columns:
-        out["encounter"] = "unknown"
-    out["encounter"] = out["encounter"].fillna("unknown").astype(str)
-    out["near_miss"] = out["kind"].eq(RunKind.NEAR_MISS) if "kind" in out.columns else False
-    return out.drop(columns=["kind"], errors="ignore")
+def _auc(score: np.ndarray, positive: np.ndarray) -> np.ndarray:
+    """ROC-AUC of each row of ``score`` against ``positive`` (both resamples x runs), ties counted
+    half (the Mann-Whitney statistic over average ranks); NaN where a row lacks either class."""
+    from scipy.stats import rankdata
+
+    ranks = rankdata(score, axis=1)
+    n1 = positive.sum(axis=1).astype(np.float64)
+    n0 = positive.shape[1] - n1
+    with np.errstate(invalid="ignore", divide="ignore"):
+        auc = ((ranks * positive).sum(axis=1) - n1 * (n1 + 1) / 2) / (n1 * n0)
+    return np.where((n1 > 0) & (n0 > 0), auc, np.nan)
 
 
 def _metric_matrix(
-    collision: np.ndarray, alarm: np.ndarray, warning_s: np.ndarray, near_miss: np.ndarray, idx: np.ndarray
+    collision: np.ndarray,
+    alarm: np.ndarray,
+    warning_s: np.ndarray,
+    near_miss: np.ndarray,
+    score: np.ndarray,
+    idx: np.ndarray,
 ) -> dict[str, np.ndarray]:
     """Each metric of :data:`ANSWER_METRICS` for every row of ``idx`` (resamples x runs, indices)."""
     c = collision[idx]
@@ -96,6 +106,7 @@ def _metric_matrix(
     w = warning_s[idx]
     nm = near_miss[idx] & ~c
     safe = ~c & ~nm
+    sc = score[idx]
     with np.errstate(invalid="ignore", divide="ignore"):
         return {
             "warning_s": np.where(c, w, 0.0).sum(axis=1) / c.sum(axis=1),
@@ -103,17 +114,25 @@ def _metric_matrix(
             "false_alarm_rate": (a & ~c).sum(axis=1) / (~c).sum(axis=1),
             "false_alarm_near_miss_rate": (a & nm).sum(axis=1) / nm.sum(axis=1),
             "false_alarm_safe_rate": (a & safe).sum(axis=1) / safe.sum(axis=1),
+            "auc_runs": _auc(sc, c) if np.isfinite(score).all() else np.full(len(idx), np.nan),
         }
 
 
-def _arrays(side: pd.DataFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+Arrays = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+"""collision, alarm, warning (s, 0 unless a warned collision), near miss, score, one entry per run."""
+
+
+def _arrays(side: pd.DataFrame) -> Arrays:
     collision = side["collision"].to_numpy(dtype=bool)
     alarm = side["alarm"].fillna(False).to_numpy(dtype=bool)
     warning = np.where(alarm & collision, side["tta_s"].fillna(0.0).to_numpy(dtype=np.float64), 0.0)
     near_miss = (
         side["near_miss"].to_numpy(dtype=bool) if "near_miss" in side.columns else np.zeros(len(side), bool)
     )
-    return collision, alarm, np.maximum(warning, 0.0), near_miss
+    score = (
+        side["score"].to_numpy(dtype=np.float64) if "score" in side.columns else np.full(len(side), np.nan)
+    )
+    return collision, alarm, np.maximum(warning, 0.0), near_miss, score
 
 
 def paired_effects(comparison: Comparison, n_boot: int, seed: int) -> list[dict[str, Any]]:
@@ -136,8 +155,9 @@ def paired_effects(comparison: Comparison, n_boot: int, seed: int) -> list[dict[
             continue
         sides = []
         for s in ("a", "b"):
-            part = g[[f"collision_{s}", f"alarm_{s}", f"tta_s_{s}", f"near_miss_{s}"]]
-            part.columns = ["collision", "alarm", "tta_s", "near_miss"]
+            cols = ["collision", "alarm", "tta_s", "near_miss", "score"]
+            part = g[[f"{c}_{s}" for c in cols if f"{c}_{s}" in g.columns]]
+            part.columns = [c for c in cols if f"{c}_{s}" in g.columns]
             sides.append(_arrays(part))
         full = np.arange(n)[None, :]
         point = [_metric_matrix(*arrs, full) for arrs in sides]
@@ -178,100 +198,182 @@ def answer_table(comparisons: Sequence[Comparison], n_boot: int, seed: int) -> p
     return pd.DataFrame(rows, columns=list(ANSWER_COLUMNS))
 
 
+def _ci(effect: float, lo: float, hi: float, sign: float = 1.0) -> str:
+    a, b = sorted((sign * lo + 0.0, sign * hi + 0.0))  # + 0.0: no "-0.00"
+    return f"{sign * effect + 0.0:.2f} s [{a:.2f}, {b:.2f}]"
+
+
+def _where(encounter: str) -> str:
+    return "over all encounters" if encounter == ALL_ENCOUNTERS else f"at {encounter} encounters"
+
+
 def answer_sentences(table: pd.DataFrame) -> list[str]:
-    """One plain sentence per (comparison, network, from, to): the mean warning time's change pooled
-    and per encounter kind, each with its CI, "not significant" where the CI contains 0."""
+    """Plain sentences, "not significant" wherever the CI contains 0. One per swept comparison (the
+    mean warning time's change pooled and per encounter kind, and the pooled change of the false-alarm
+    rate that came with it) and one per cell with twins (per encounter: the warning time the buildings
+    cost and the part of it V2V recovered)."""
     lines = []
     warn = table[table["metric"] == "warning_s"]
-    for (name, network, a, b), g in warn.groupby(["comparison", "network", "from", "to"], sort=False):
+    twin = warn["comparison"].isin(list(TWIN_COMPARISONS))
+    for (name, network, a, b), g in warn[~twin].groupby(["comparison", "network", "from", "to"], sort=False):
         parts = []
         for _, r in g.iterrows():
-            where = (
-                "over all encounters"
-                if r["encounter"] == ALL_ENCOUNTERS
-                else f"in {r['encounter']} encounters"
-            )
             verdict = "" if r["significant"] else ", not significant"
             parts.append(
-                f"{r['effect']:+.2f} s [{r['lo']:.2f}, {r['hi']:.2f}] {where} "
+                f"{r['effect']:+.2f} s [{r['lo']:.2f}, {r['hi']:.2f}] {_where(r['encounter'])} "
                 f"({r['from_value']:.2f} -> {r['to_value']:.2f} s, {int(r['n_runs'])} runs{verdict})"
             )
-        lines.append(f"{name} on {network}, {a} -> {b}: mean warning time " + "; ".join(parts) + ".")
+        fa = table[
+            (table["comparison"] == name)
+            & (table["network"] == network)
+            & (table["from"] == a)
+            & (table["to"] == b)
+            & (table["metric"] == "false_alarm_rate")
+            & (table["encounter"] == ALL_ENCOUNTERS)
+        ]
+        tail = ""
+        if len(fa):
+            f = fa.iloc[0]
+            verdict = "" if f["significant"] else ", not significant"
+            tail = (
+                f"; false alarms (runs) {f['from_value']:.2f} -> {f['to_value']:.2f} "
+                f"({f['effect']:+.2f} [{f['lo']:.2f}, {f['hi']:.2f}]{verdict})"
+            )
+        lines.append(f"{name} {a} -> {b} on {network}: mean warning " + "; ".join(parts) + tail + ".")
+    for where, g in warn[twin].groupby("network", sort=False):
+        parts = []
+        for encounter, e in g.groupby("encounter", sort=False):
+            said = []
+            lost = e[e["comparison"] == "buildings"]
+            rec = e[e["comparison"] == "v2v"]
+            if len(lost):
+                r = lost.iloc[0]  # effect = occluded - no buildings = -(warning time lost)
+                ns = "" if r["significant"] else " (not significant)"
+                said.append(f"the buildings cost {_ci(r['effect'], r['lo'], r['hi'], -1.0)}{ns}")
+            if len(rec):
+                r = rec.iloc[0]
+                ns = "" if r["significant"] else " (not significant)"
+                said.append(f"V2V recovered {_ci(r['effect'], r['lo'], r['hi'])}{ns}")
+            n = int(e["n_runs"].iloc[0])
+            parts.append(f"{_where(str(encounter))} ({n} runs) " + " and ".join(said))
+        lines.append(f"{where}: " + "; ".join(parts) + ".")
     return lines
 
 
-def _side(folder: Any, kind: str, runs: pd.DataFrame, label: str) -> Side | None:
-    path = folder / f"per_run_{kind}.parquet"
-    if not path.is_file():
-        return None
-    return Side(label, run_outcomes(pd.read_parquet(path), runs))
+TWIN_COMPARISONS: dict[str, str] = {
+    "buildings": "no buildings -> the cell's occluded ego-only perception: minus the warning time lost",
+    "v2v": "the cell's ego-only twin -> the cell with V2V: the warning time recovered",
+}
+"""The twin comparisons of every cell with twins."""
 
 
-def study_comparisons(store: Any, manifest: dict[str, Any], kind: str) -> list[Comparison]:
-    """Every comparison of a finished study folder (``store``: a :class:`studies.storage.StudyDir`) for
-    model ``kind``: the swept keys first (in the sweep's order), then each cell's twins."""
-    from sightline.core.tables import RUNS_FILE
-
-    cells = manifest["cells"]
-    keys = list(manifest.get("sweep_keys", []))
+def study_comparisons(results: StudyResults, kind: str) -> list[Comparison]:
+    """Every comparison of a finished study (``results``) for model ``kind``: the swept keys first (in
+    the sweep's order), then each cell's twins (:data:`TWIN_COMPARISONS`). A ``v2v`` twin comparison
+    whose two sides are the same outcomes (a cell without V2V) is left out: it says nothing."""
+    cells = results.done_cells
+    keys = results.sweep_keys
     sides: dict[str, Side] = {}
-    runs_of: dict[str, pd.DataFrame] = {}
     for cell in cells:
-        folder = store.dataset_dir(cell["id"])
-        if not (folder / RUNS_FILE).is_file():
-            continue
-        runs_of[cell["id"]] = pd.read_parquet(folder / RUNS_FILE)
-        side = _side(folder, kind, runs_of[cell["id"]], cell["id"])
-        if side is not None:
-            sides[cell["id"]] = side
+        runs = results.outcomes_of(cell.id, Twin.MAIN, kind)
+        if runs is not None:
+            sides[cell.id] = Side(cell.id, runs)
     out: list[Comparison] = []
     for key in keys:
-        baseline: dict[tuple[Any, ...], dict[str, Any]] = {}
+        baseline: dict[tuple[Any, ...], Any] = {}
         for cell in cells:
-            if cell["id"] not in sides:
+            if cell.id not in sides:
                 continue
-            others = tuple(sorted((k, repr(v)) for k, v in cell["values"].items() if k != key))
-            group = (cell["network"], others)
-            first = baseline.setdefault(group, cell)
+            others = tuple(sorted((k, repr(v)) for k, v in cell.values.items() if k != key))
+            first = baseline.setdefault((cell.network, others), cell)
             if first is cell:
                 continue
-            a = Side(f"{key}={first['values'][key]}", sides[first["id"]].runs)
-            b = Side(f"{key}={cell['values'][key]}", sides[cell["id"]].runs)
-            out.append(Comparison(key, cell["network"], a, b))
+            a = Side(f"{first.values[key]}", sides[first.id].runs)
+            b = Side(f"{cell.values[key]}", sides[cell.id].runs)
+            out.append(Comparison(key, cell.network, a, b))
     for cell in cells:
-        if cell["id"] not in sides:
+        if cell.id not in sides:
             continue
-        twins = store.dataset_dir(cell["id"]) / "twins"
-        ref = _side(twins / "reference", kind, runs_of[cell["id"]], "no buildings")
-        ego = _side(twins / "ego_only", kind, runs_of[cell["id"]], "buildings, ego only")
-        main = sides[cell["id"]]
-        where = f"{cell['network']} ({cell['id']})"
+        ref = results.outcomes_of(cell.id, Twin.REFERENCE, kind)
+        ego = results.outcomes_of(cell.id, Twin.EGO_ONLY, kind)
+        main = sides[cell.id]
+        values = cell.value_text(keys)
+        where = f"{cell.network}{' ' + values if values else ''} ({cell.id.split('_')[0]})"
         if ref is not None:
-            occluded = ego if ego is not None else Side("buildings", main.runs)
-            out.append(Comparison("buildings", where, ref, occluded))
-        if ego is not None:
-            out.append(Comparison("v2v", where, ego, Side("buildings, V2V", main.runs)))
+            occluded = ego if ego is not None else main.runs
+            label = "buildings, ego only" if ego is not None else "buildings"
+            out.append(Comparison("buildings", where, Side("no buildings", ref), Side(label, occluded)))
+        if ego is not None and not _same_outcomes(ego, main.runs):
+            out.append(
+                Comparison("v2v", where, Side("buildings, ego only", ego), Side("buildings, V2V", main.runs))
+            )
     return out
 
 
+def _same_outcomes(a: pd.DataFrame, b: pd.DataFrame) -> bool:
+    cols = [c for c in ("run_id", "alarm", "tta_s", "score") if c in a.columns and c in b.columns]
+    x = a[cols].sort_values("run_id").reset_index(drop=True)
+    y = b[cols].sort_values("run_id").reset_index(drop=True)
+    return x.equals(y)
+
+
+DISPLAY_METRICS = (
+    "warning_s",
+    "detection_rate",
+    "false_alarm_near_miss_rate",
+    "false_alarm_safe_rate",
+    "auc_runs",
+)
+"""The metrics of the Answer's table in the report (every metric is in ``answer.csv``)."""
+
+
+def _signed(v: float) -> str:
+    return f"{v + 0.0:+.3f}"
+
+
 def display_table(table: pd.DataFrame) -> pd.DataFrame:
-    """The answer as the report shows it: one row per (comparison, encounter), each metric as
-    ``effect [lo, hi]`` with ``(n.s.)`` where the CI contains 0."""
+    """The answer as the report shows it: one row per (comparison, encounter), each of
+    :data:`DISPLAY_METRICS` as ``effect [lo, hi]`` with ``(n.s.)`` where the CI contains 0 (``-``
+    where the metric is undefined, e.g. no near miss among the runs). A comparison whose numbers repeat
+    an earlier one's exactly (the same runs on both sides, e.g. a cell's ego-only twin and the
+    penetration-0 cell) is shown once, its later names listed in the ``same as`` column."""
     rows: dict[tuple[Any, ...], dict[str, Any]] = {}
-    for _, r in table.iterrows():
-        key = (r["comparison"], r["network"], r["from"], r["to"], r["encounter"])
-        row = rows.setdefault(
-            key,
-            {
-                "change": f"{r['comparison']}: {r['from']} -> {r['to']}",
-                "network": r["network"],
-                "encounter": r["encounter"],
-                "runs": int(r["n_runs"]),
-            },
+    shown = table[table["metric"].isin(DISPLAY_METRICS)]
+    first_of: dict[tuple[Any, ...], tuple[Any, ...]] = {}
+    for comp, g in shown.groupby(["comparison", "network", "from", "to"], sort=False):
+        sig = tuple(
+            np.round(g[["from_value", "to_value", "effect"]].to_numpy(dtype=float), 9).ravel().tolist()
         )
-        ns = "" if r["significant"] else " (n.s.)"
-        row[f"Δ {r['metric']}"] = f"{r['effect']:+.3f} [{r['lo']:.3f}, {r['hi']:.3f}]{ns}"
-    return pd.DataFrame(list(rows.values()))
+        sig = tuple("nan" if isinstance(v, float) and np.isnan(v) else v for v in sig)
+        if sig in first_of:
+            rows_of = first_of[sig]
+            for key in [k for k in rows if k[:4] == rows_of]:
+                rows[key]["same as"] = ", ".join(
+                    filter(None, [rows[key].get("same as", ""), f"{comp[0]} {comp[1]}"])
+                )
+            continue
+        first_of[sig] = comp
+        for _, r in g.iterrows():
+            key = (*comp, r["encounter"])
+            row = rows.setdefault(
+                key,
+                {
+                    "change": f"{r['comparison']}: {r['from']} -> {r['to']}",
+                    "network": r["network"],
+                    "encounter": r["encounter"],
+                    "runs": int(r["n_runs"]),
+                },
+            )
+            ns = "" if r["significant"] else " (n.s.)"
+            row[f"Δ {header(r['metric'])}"] = (
+                "-"
+                if not np.isfinite(r["effect"])
+                else f"{_signed(r['effect'])} [{_signed(r['lo'])}, {_signed(r['hi'])}]{ns}"
+            )
+    out = pd.DataFrame(list(rows.values()))
+    if "same as" in out.columns:
+        out["same as"] = out["same as"].fillna("")
+    return out
 
 
 LONG_COLUMNS = ("cell", "network", "variant", "encounter", "metric", "value", "lo", "hi", "n")
@@ -291,7 +393,7 @@ def metric_rows(side: pd.DataFrame, n_boot: int, seed: int) -> list[dict[str, An
         point = _metric_matrix(*arrays, np.arange(n)[None, :])
         idx = np.random.default_rng(seed).integers(0, n, size=(n_boot, n)) if n_boot > 0 else None
         boot = _metric_matrix(*arrays, idx) if idx is not None else None
-        collision, _, _, near_miss = arrays
+        collision, _, _, near_miss, _ = arrays
         near = near_miss & ~collision
         counts = {
             "warning_s": int(collision.sum()),
@@ -299,6 +401,7 @@ def metric_rows(side: pd.DataFrame, n_boot: int, seed: int) -> list[dict[str, An
             "false_alarm_rate": int((~collision).sum()),
             "false_alarm_near_miss_rate": int(near.sum()),
             "false_alarm_safe_rate": int((~collision & ~near).sum()),
+            "auc_runs": n,
         }
         for metric in ANSWER_METRICS:
             lo = hi = float("nan")
@@ -319,25 +422,57 @@ def metric_rows(side: pd.DataFrame, n_boot: int, seed: int) -> list[dict[str, An
     return rows
 
 
-def summary_long(store: Any, manifest: dict[str, Any], kind: str, n_boot: int, seed: int) -> pd.DataFrame:
-    """``summary_long.parquet``: :func:`metric_rows` of every cell and each of its perception twins for
-    model ``kind``; tidy (one row per cell, variant, encounter and metric), so pandas users filter it
-    without renaming columns."""
-    from sightline.core.tables import RUNS_FILE
+PAIRED_LONG: dict[str, tuple[str, str, str, float]] = {
+    "wtl_s": (Twin.REFERENCE, Twin.MAIN, "warning_s", -1.0),
+    "recovered_s": (Twin.EGO_ONLY, Twin.MAIN, "warning_s", 1.0),
+    "wtl_ego_only_s": (Twin.REFERENCE, Twin.EGO_ONLY, "warning_s", -1.0),
+}
+"""The paired twin rows of a cell's ``main`` variant in ``summary_long``: metric -> (from variant, to
+variant, compared metric, sign). WTL is the cell's own (no buildings minus the cell itself)."""
 
+
+def summary_long(results: StudyResults, kind: str) -> pd.DataFrame:
+    """``summary_long.parquet``: :func:`metric_rows` of every cell and each of its perception twins for
+    model ``kind``, and on the ``main`` rows the paired twin differences (:data:`PAIRED_LONG`, with
+    their paired bootstrap CIs); tidy (one row per cell, variant, encounter and metric), so pandas users
+    filter it without renaming columns. CIs: ``results.n_boot`` resamples, seeded by the study seed."""
     rows = []
-    for cell in manifest["cells"]:
-        folder = store.dataset_dir(cell["id"])
-        if not (folder / RUNS_FILE).is_file():
-            continue
-        runs = pd.read_parquet(folder / RUNS_FILE)
-        for variant, where in [
-            ("main", folder),
-            *((t, folder / "twins" / t) for t in ("reference", "ego_only")),
-        ]:
-            side = _side(where, kind, runs, variant)
+    n_boot, seed = results.n_boot, results.seed
+    for cell in results.done_cells:
+        sides = {v: results.outcomes_of(cell.id, v, kind) for v in Twin}
+        for variant, side in sides.items():
             if side is None:
                 continue
-            for row in metric_rows(side.runs, n_boot, seed):
-                rows.append({"cell": cell["id"], "network": cell["network"], "variant": variant, **row})
+            for row in metric_rows(side, n_boot, seed):
+                rows.append({"cell": cell.id, "network": cell.network, "variant": str(variant), **row})
+        for metric, (a, b, compared, sign) in PAIRED_LONG.items():
+            side_a, side_b = sides[Twin(a)], sides[Twin(b)]
+            if side_a is None or side_b is None:
+                continue
+            if metric == "recovered_s" and _same_outcomes(side_a, side_b):
+                continue
+            comparison = Comparison(metric, cell.network, Side(a, side_a), Side(b, side_b))
+            collisions = side_b.groupby("encounter")["collision"].sum()
+            for r in paired_effects(comparison, n_boot, seed):
+                if r["metric"] != compared:
+                    continue
+                lo, hi = sorted((sign * r["lo"], sign * r["hi"]))
+                n = int(
+                    side_b["collision"].sum()
+                    if r["encounter"] == ALL_ENCOUNTERS
+                    else collisions.get(r["encounter"], 0)
+                )
+                rows.append(
+                    {
+                        "cell": cell.id,
+                        "network": cell.network,
+                        "variant": str(Twin.MAIN),
+                        "encounter": r["encounter"],
+                        "metric": metric,
+                        "value": sign * r["effect"],
+                        "lo": lo,
+                        "hi": hi,
+                        "n": n,
+                    }
+                )
     return pd.DataFrame(rows, columns=list(LONG_COLUMNS))

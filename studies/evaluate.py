@@ -138,11 +138,17 @@ def run_table(data: Any, scores: pd.DataFrame, cfg: Any, threshold: float) -> pd
     return run_level(curves, data.runs, data.frame_dt_s, threshold)
 
 
+RELIABILITY_FILE = "reliability_{kind}.csv"
+"""A cell's reliability-diagram bins of model ``kind`` over its supervised prefixes
+(:func:`models.metrics.reliability_bins`), beside ``per_run_<kind>.parquet``."""
+
+
 def cell_metrics(
     data: Any, scores: pd.DataFrame, cfg: Any, threshold: float, n_boot: int, seed: int
-) -> tuple[dict[str, float], pd.DataFrame]:
-    """(metrics with ``_lo``/``_hi`` 95% bounds, per-run table) of one model on one cell."""
-    from sightline.models.metrics import mean_ci, prefix_metrics
+) -> tuple[dict[str, float], pd.DataFrame, pd.DataFrame]:
+    """(metrics with ``_lo``/``_hi`` 95% bounds, per-run table, reliability bins of the supervised
+    prefixes) of one model on one cell."""
+    from sightline.models.metrics import mean_ci, prefix_metrics, reliability_bins
 
     rng = np.random.default_rng([seed, 7])
     out: dict[str, float] = {}
@@ -181,7 +187,7 @@ def cell_metrics(
         float(neg["alarm"].sum()) if len(neg) else 0.0, float(len(neg))
     )
     out["n_prefixes"] = float(len(y))
-    return out, per_run
+    return out, per_run, reliability_bins(y, p)
 
 
 def paired_difference(a: pd.DataFrame, b: pd.DataFrame, column: str) -> dict[str, float]:

@@ -24,6 +24,7 @@ from typing import Any, NamedTuple
 import pandas as pd
 
 from sightline.core.tables import RUNS_FILE, SCORES_FILE, DataMeta
+from sightline.core.writing import atomic_write_text
 from sightline.studies.executors import Executor, SimTask, executor_factory, make_executor, warm_models
 from sightline.studies.phases import PhaseClock, stderr_echo
 from sightline.studies.schema import (
@@ -460,7 +461,7 @@ def _score_model(
     Returns cell.json's entry for the model (``metrics``, ``model_folder``) and the per-run tables by
     variant, which the warning time lost compares."""
     from sightline.cosim.storage import write_parquet
-    from sightline.studies.evaluate import cell_metrics, run_table, stream_scores
+    from sightline.studies.evaluate import RELIABILITY_FILE, cell_metrics, run_table, stream_scores
 
     cfg = model.config
     thr = study.evaluation.threshold or cfg.eval.threshold
@@ -474,8 +475,12 @@ def _score_model(
         scores.insert(0, "model", kind)
         _append_scores(data.variant_dir(variant) / SCORES_FILE, scores, kind)
         if variant == Twin.MAIN:
-            metrics, per_run = cell_metrics(
+            metrics, per_run, reliability = cell_metrics(
                 validated, scores, cfg, thr, study.evaluation.bootstrap, study.seed
+            )
+            atomic_write_text(
+                data.variant_dir(variant) / RELIABILITY_FILE.format(kind=kind),
+                reliability.to_csv(index=False),
             )
             per_variant[Twin.MAIN] = per_run
             root = data.store.root
@@ -486,20 +491,30 @@ def _score_model(
         else:
             per_variant[variant] = run_table(validated, scores, cfg, thr)
     for variant, per_run in per_variant.items():
-        write_parquet(per_run.assign(model=kind), data.variant_dir(variant) / f"per_run_{kind}.parquet")
+        write_parquet(
+            per_run.assign(model=kind, threshold=float(thr)),
+            data.variant_dir(variant) / f"per_run_{kind}.parquet",
+        )
     return entry, per_variant
 
 
 def _warning_time_lost(per_variant: dict[str, pd.DataFrame]) -> Any:
     """The model's warning time lost (:func:`models.metrics.warning_time_summary`) from its per-run
-    tables: the no-buildings reference twin against the occluded ego-only twin where there is one
-    (then the main variant is the cooperative one), else against the main variant."""
+    tables: the no-buildings reference twin against the main variant (``wtl_s``, the cell's own loss)
+    and, where the cell has an ego-only twin (the main variant is then the cooperative one), against it
+    (``wtl_ego_only_s``) with the warning V2V recovers (``recovered_s``)."""
     from sightline.models.metrics import warning_time_summary
 
     occluded = per_variant.get(Twin.EGO_ONLY, per_variant[Twin.MAIN])
     v2v = per_variant[Twin.MAIN] if Twin.EGO_ONLY in per_variant else None
     wtl, _ = warning_time_summary(per_variant[Twin.REFERENCE], occluded, v2v)
-    return wtl
+    if v2v is None:
+        return wtl
+    own = (("wtl_v2v_s", "wtl_s"), ("wtl_s", "wtl_ego_only_s"))  # a cell's wtl_s is its own perception's
+    return {
+        next((new + k[len(old) :] for old, new in own if k == old or k.startswith(old + "_")), k): v
+        for k, v in wtl.items()
+    }
 
 
 def evaluate_step(

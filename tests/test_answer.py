@@ -98,16 +98,16 @@ def test_sentences_and_display_say_not_significant_where_the_ci_spans_zero() -> 
     b = _runs([True] * 4 + [False] * 4, [3.0, 3.0, 1.0, 1.0] + [math.nan] * 4, COLLISION, ENCOUNTER)
     table = answer_table([Comparison("v2v.penetration", "net", Side("p=0", a), Side("p=1", b))], 200, 1)
     (sentence,) = answer_sentences(table)
-    assert sentence.startswith("v2v.penetration on net, p=0 -> p=1: mean warning time")
-    assert "+2.00 s [2.00, 2.00] in crossing encounters (1.00 -> 3.00 s, 4 runs)" in sentence
+    assert sentence.startswith("v2v.penetration p=0 -> p=1 on net: mean warning")
+    assert "+2.00 s [2.00, 2.00] at crossing encounters (1.00 -> 3.00 s, 4 runs)" in sentence
     assert (
-        "+0.00 s [0.00, 0.00] in following encounters (1.00 -> 1.00 s, 4 runs, not significant)" in sentence
+        "+0.00 s [0.00, 0.00] at following encounters (1.00 -> 1.00 s, 4 runs, not significant)" in sentence
     )
     shown = display_table(table)
     assert list(shown["encounter"]) == [ALL_ENCOUNTERS, "crossing", "following"]
-    assert shown.loc[2, "Δ warning_s"].endswith("(n.s.)") and not shown.loc[1, "Δ warning_s"].endswith(
-        "(n.s.)"
-    )
+    assert shown.loc[2, "Δ mean warning (s)"].endswith("(n.s.)") and not shown.loc[
+        1, "Δ mean warning (s)"
+    ].endswith("(n.s.)")
 
 
 def test_readme_glossary_is_the_code_table() -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import shutil
@@ -93,14 +94,18 @@ def test_layout_summary_and_report(local_run: Path, capsys: pytest.CaptureFixtur
     assert list((local_run / "models").glob("lstm-*/model.pt"))
     html = (local_run / "report.html").read_text()
     assert html.count("data:image/png;base64,") >= 2 and (local_run / "report.md").is_file()
-    assert (local_run / "figures" / "trajectories.png").is_file()
+    figures = {p.name for p in (local_run / "figures").glob("*.png")}
+    assert {"representative.png", "roc_pr.png", "confusion.png", "reliability.png"} <= figures
+    assert "encounters_v2v_penetration.png" in figures
     # the answer comes first: the swept key's paired effect (cells 0 -> 1) and each cell's twins
     md = (local_run / "report.md").read_text()
-    assert md.index("## Answer") < md.index("## Summary") and "<h2>Answer</h2>" in html
+    assert md.index("## Answer") < md.index("## Run level, by encounter") < md.index("## The model")
+    assert "<h2>Answer</h2>" in html
     answer = pd.read_csv(local_run / "answer.csv")
-    assert set(answer["comparison"]) == {"v2v.penetration", "buildings", "v2v"}
+    assert {"v2v.penetration", "buildings"} <= set(answer["comparison"])
     pooled = answer[(answer["comparison"] == "v2v.penetration") & (answer["encounter"] == "all")]
-    assert len(pooled) == 5 and set(pooled["n_runs"]) == {12}
+    assert len(pooled) == 6 and set(pooled["n_runs"]) == {12}
+    assert "auc_runs" in set(pooled["metric"])
     assert (pooled["lo"] <= pooled["effect"]).all() and (pooled["effect"] <= pooled["hi"]).all()
     # the tidy summary agrees with summary.csv's run-level rates, computed independently
     long = pd.read_parquet(local_run / "summary_long.parquet")
@@ -148,6 +153,70 @@ def test_html_report_renders_in_chromium(local_run: Path, tmp_path: Path) -> Non
     assert (image.min(axis=2) < 235).mean() > 0.03
     coloured = (image.max(axis=2).astype(int) - image.min(axis=2).astype(int)) > 40
     assert coloured.mean() > 0.001
+
+
+def _table_headers(md: str) -> set[str]:
+    """Every header cell of every Markdown table in ``md``."""
+    lines = md.splitlines()
+    out: set[str] = set()
+    for above, line in itertools.pairwise(lines):
+        if line.startswith("|---") and above.startswith("|"):
+            out |= {h.strip() for h in above.strip().strip("|").split("|")}
+    return out
+
+
+def test_every_metric_the_report_shows_is_defined(local_run: Path) -> None:
+    """Walk every table header of the report: each is a term of the one definitions table (or a
+    swept key), and the glossary section lists every term."""
+    from sightline.studies.glossary import TERMS, defines
+
+    md = (local_run / "report.md").read_text()
+    headers = _table_headers(md)
+    assert {"mean warning (s)", "detection (runs)", "F1 (prefix)", "WTL (s)"} <= headers
+    swept = {"penetration"}
+    assert sorted(h for h in headers - swept if not defines(h)) == []
+    glossary = md.split("## Glossary", 1)[1]
+    assert all(f"`{t.header}`" in glossary for t in TERMS)
+    assert not defines("recall") and not defines("detection_rate")  # raw names are not headers
+
+
+def test_html_report_fits_1400_px_in_chromium(local_run: Path, tmp_path: Path) -> None:
+    """Nothing in the page is wider than a 1400 px window: a script added to a copy of the page writes
+    the document's scroll width into the DOM that headless Chromium dumps after loading it."""
+    browser = next((b for b in ("chromium", "chromium-browser", "google-chrome") if shutil.which(b)), None)
+    if browser is None:
+        pytest.skip("no headless Chromium installed")
+    page = (local_run / "report.html").read_text()
+    probe = (
+        "<script>document.body.setAttribute('data-width', "
+        "String(document.documentElement.scrollWidth));</script></body>"
+    )
+    copy = tmp_path / "probe.html"
+    copy.write_text(page.replace("</body>", probe))
+    dom = subprocess.run(
+        [
+            browser,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--no-first-run",
+            f"--user-data-dir={tmp_path / 'profile'}",
+            "--window-size=1400,900",
+            "--dump-dom",
+            copy.as_uri(),
+        ],
+        check=True,
+        timeout=60,
+        capture_output=True,
+        text=True,
+    ).stdout
+    import re
+
+    found = re.search(r'data-width="(\d+)"', dom)
+    assert found is not None, dom[-500:]
+    assert int(found.group(1)) <= 1400
 
 
 def test_ray_equals_local(local_run: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

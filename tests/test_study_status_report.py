@@ -265,16 +265,16 @@ def test_main_table_is_compact_with_ci_text(tmp_path: Path) -> None:
     main = report.main_table(summary, keys)
     assert list(main.columns) == [
         "cell", "network", "setback_m", "size_m", "runs", "collisions",
-        "F1", "AUC", "recall", "median TTA (s)", "WTL (s)",
+        "F1 (prefix)", "AUC (prefix)", "recall (prefix)", "median TTA of detected runs (s)", "WTL (s)",
     ]  # fmt: skip
     assert main.loc[0, "cell"] == "c000" and main.loc[0, "setback_m"] == "0.1"
     assert main.loc[0, "collisions"] == 5
-    assert main.loc[0, "AUC"] == "0.80 [0.70, 0.90]"
+    assert main.loc[0, "AUC (prefix)"] == "0.80 [0.70, 0.90]"
     assert report.ci_text(0.12, 0.05, 0.19) == "0.12 [0.05, 0.19]"
     assert report.ci_text(0.12) == "0.12" and report.ci_text(math.nan, 0, 1) == "-"
     details = report.detail_table(summary, keys)
     assert details.loc[0, "folder"] == summary.loc[0, "cell"]
-    assert details.loc[0, "precision"] == "0.600 [0.500, 0.700]"
+    assert details.loc[0, "precision (prefix)"] == "0.600 [0.500, 0.700]"
     assert details.loc[0, "n_prefixes"] == 1234
     assert not {"f1", "f1_lo", "auc", "wtl_s", "cam_share_detected"} & set(details.columns)
     shares = report.status_table(summary, keys)
@@ -336,7 +336,7 @@ def test_write_report_synthetic_20_cells(tmp_path: Path, with_shares: bool) -> N
     page = out.read_text()
     md = (root / "report.md").read_text()
     assert "<details>" in page and "<details>" in md
-    assert "| cell | network | setback_m | size_m | runs | collisions | F1 | AUC | recall |" in md
+    assert "| cell | network | setback_m | size_m | runs | collisions | F1 (prefix) | AUC (prefix) |" in md
     figures = {p.name for p in (root / "figures").glob("*.png")}
     assert {"sweep_occlusion_setback_m.png", "sweep_occlusion_size_m.png", "heatmap_tta.png"} <= figures
     assert "heatmap_wtl.png" in figures

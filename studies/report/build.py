@@ -1,0 +1,368 @@
+"""Build a study's report from its results (:class:`studies.results.StudyResults`) as a
+:class:`~studies.report.document.Document`, then write it as ``report.md`` and ``report.html`` beside
+the tables it is built from (``answer.csv``, ``summary_long.parquet``, ``table_i.csv``, ...).
+
+The report says what the study found first: the Answer (the paired effect of each change, pooled and
+per encounter kind, "not significant" where its CI contains 0), then the run-level headline per
+encounter with the sweep figures, the representative run, the model's quality (prefix level, ROC/PR,
+confusion at the operating point, reliability), sensing, the k-fold tables, every other column, the
+files of the folder, the glossary and where the time went.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from sightline.core.writing import atomic_write_text
+from sightline.cosim.storage import write_parquet
+from sightline.studies.answer import (
+    ANSWER_METRICS,
+    answer_sentences,
+    answer_table,
+    display_table,
+    study_comparisons,
+    summary_long,
+)
+from sightline.studies.glossary import glossary_lines, header
+from sightline.studies.report.document import Document, Figure, Section, Table, to_html, to_markdown
+from sightline.studies.report.figures import HEATMAP_METRICS, draw_figure, representative_run
+from sightline.studies.report.tables import (
+    FEATURE_LABELS,
+    WARNING_METRICS,
+    detail_table,
+    headline_table,
+    label_noise_onset,
+    main_table,
+    phase_table,
+    status_table,
+    table_one,
+)
+from sightline.studies.results import StudyResults
+
+FigureJob = tuple[str, str, str, tuple[Any, ...]]
+"""One figure to draw: (section key, caption, :data:`~studies.report.figures.FIGURES` name, arguments)."""
+
+
+def write_report(root: Path, executor: Any = None) -> Path:
+    """Write ``report.md``, ``report.html``, ``figures/*.png`` and the report's tables; returns the HTML
+    path. With ``executor`` (a study's :class:`studies.executors.Executor` whose tasks see this folder),
+    the figures are its tasks (:func:`~studies.report.figures.draw_figure`)."""
+    results = StudyResults(Path(root))
+    summary = results.summary
+    kind = results.model_kinds[0]
+    answer = answer_table(study_comparisons(results, kind), results.n_boot, results.seed)
+    long = summary_long(results, kind)
+    (results.folder / "figures").mkdir(exist_ok=True)
+    jobs = _figure_jobs(results, summary, long, kind)
+    calls = [(name, args) for _, _, name, args in jobs]
+    drawn = (
+        executor.run_calls(draw_figure, calls) if executor is not None else [draw_figure(*c) for c in calls]
+    )
+    figures: dict[str, list[Figure]] = {}
+    notes = _figure_notes(results, summary)
+    for (section, caption, _, _), path in zip(jobs, drawn, strict=True):
+        if path is not None:
+            figures.setdefault(section, []).append(Figure(caption, path, notes.get(caption, "")))
+    content = _Content(results, summary, long, answer, kind, figures)
+    doc = build_document(content)
+    if len(content.table_i):
+        atomic_write_text(results.folder / "table_i.csv", content.table_i.to_csv(index=False))
+    if content.has_warning:
+        atomic_write_text(results.folder / "table_warning.csv", content.warning.to_csv(index=False))
+    if len(answer):
+        atomic_write_text(results.folder / "answer.csv", answer.to_csv(index=False))
+    write_parquet(long, results.folder / "summary_long.parquet")
+    atomic_write_text(results.folder / "report.md", to_markdown(doc))
+    out = results.folder / "report.html"
+    atomic_write_text(out, to_html(doc))
+    return out
+
+
+def _figure_jobs(
+    results: StudyResults, summary: pd.DataFrame, long: pd.DataFrame, kind: str
+) -> list[FigureJob]:
+    """The report's figures, in report order, each with the section it belongs to."""
+    figdir = results.folder / "figures"
+    keys = results.sweep_keys
+    jobs: list[FigureJob] = []
+    for key in keys:
+        name = key.replace(".", "_")
+        jobs.append(
+            (
+                "headline",
+                f"Run level by encounter against {key}",
+                "fig_encounter_sweep",
+                (results, long, key, figdir / f"encounters_{name}.png"),
+            )
+        )
+    jobs.append(
+        (
+            "representative",
+            "A representative run in every cell",
+            "fig_representative",
+            (results, kind, figdir / "representative.png"),
+        )
+    )
+    jobs.append(
+        (
+            "model",
+            "ROC and precision-recall curves (runs)",
+            "fig_roc_pr",
+            (results, kind, figdir / "roc_pr.png"),
+        )
+    )
+    jobs.append(
+        (
+            "model",
+            "Confusion at the operating point (runs)",
+            "fig_confusion",
+            (results, kind, figdir / "confusion.png"),
+        )
+    )
+    jobs.append(
+        ("model", "Reliability (prefixes)", "fig_reliability", (results, kind, figdir / "reliability.png"))
+    )
+    jobs.append(
+        (
+            "model",
+            "Model comparison (Fig. 5 style)",
+            "fig_model_bars",
+            (summary, results.model_kinds, figdir / "model_comparison.png"),
+        )
+    )
+    for key in keys:
+        others = [k for k in keys if k != key]
+        is_flip = key.endswith("label_flip")
+        name = "label_noise" if is_flip else key.replace(".", "_")
+        title = f"Label noise: metrics vs {key} (Fig. 7 style)" if is_flip else f"Metrics vs {key}"
+        jobs.append(
+            ("model", title, "fig_sweep_curves", (summary, key, others, figdir / f"sweep_{name}.png", title))
+        )
+    if len(keys) >= 2:
+        for metric, label, stem in HEATMAP_METRICS:
+            jobs.append(
+                (
+                    "model",
+                    f"{keys[0]} x {keys[1]}: {label}",
+                    "fig_heatmap",
+                    (summary, keys[:2], metric, figdir / f"heatmap_{stem}.png", label),
+                )
+            )
+    jobs.append(
+        (
+            "sensing",
+            "Sensing status before impact (what limits sensing)",
+            "fig_status_shares",
+            (summary, keys, figdir / "status_shares.png"),
+        )
+    )
+    curves = [(cv.kind, cv.variant, cv.source, cv.folder) for cv in results.cv_tables]
+    jobs.append(
+        (
+            "kfold",
+            "Calibration and warning time vs false alarms (k-fold, one row per training set)",
+            "fig_calibration",
+            (curves, figdir / "calibration.png"),
+        )
+    )
+    return jobs
+
+
+def _figure_notes(results: StudyResults, summary: pd.DataFrame) -> dict[str, str]:
+    notes = {}
+    for key in results.sweep_keys:
+        if key.endswith("label_flip") and (note := label_noise_onset(summary, key)):
+            notes[f"Label noise: metrics vs {key} (Fig. 7 style)"] = note
+    return notes
+
+
+@dataclass(frozen=True)
+class _Content:
+    """What the sections are built from."""
+
+    results: StudyResults
+    summary: pd.DataFrame
+    long: pd.DataFrame
+    answer: pd.DataFrame
+    kind: str
+    figures: dict[str, list[Figure]]
+
+    @property
+    def table_i(self) -> pd.DataFrame:
+        return table_one(self.results.cv_tables)
+
+    @property
+    def warning(self) -> pd.DataFrame:
+        return table_one(self.results.cv_tables, WARNING_METRICS)
+
+    @property
+    def has_warning(self) -> bool:
+        return any(m in self.warning.columns for m in WARNING_METRICS)
+
+
+ANSWER_LEGEND = (
+    "The paired effect of each change the study makes, over the same runs (the cells share seeds and run "
+    "ids; twins are the same runs without buildings or without V2V), pooled and per encounter kind, with a "
+    "paired bootstrap 95% CI; (n.s.): not significant, the CI contains 0. Run level: "
+    + "; ".join(f"`{header(name)}`: {text}" for name, text in ANSWER_METRICS.items())
+    + ". Every row: `answer.csv`."
+)
+
+
+def build_document(c: _Content) -> Document:
+    """The report's sections, in order (a section without content is left out)."""
+    sections = [
+        _answer(c),
+        _headline(c),
+        _representative(c),
+        _model(c),
+        _sensing(c),
+        _kfold(c),
+        _details(c),
+        Section("Glossary", bullets=tuple(g[2:] for g in glossary_lines())),
+    ]
+    phases = phase_table(c.results.manifest)
+    if len(phases):
+        sections.append(Section("Where the time went (last session of study run)", tables=(Table(phases),)))
+    return Document(
+        title=f"Study {c.results.study['name']}",
+        intro=(str(c.results.study.get("description", "")),),
+        facts=_facts(c),
+        sections=tuple(s for s in sections if s is not None),
+    )
+
+
+def _facts(c: _Content) -> tuple[str, ...]:
+    r = c.results
+    study = r.study
+    versions = r.manifest.get("versions", {})
+    n_cells = len(r.manifest["cells"])
+    runs = int(study["runs"])
+    twins = sum(len(cell.variants) - 1 for cell in r.done_cells)
+    model = study.get("model") or {}
+    train = model.get("train_runs")
+    thresholds = sorted({float(t) for t in _thresholds(c)})
+    return (
+        f"size: {n_cells} cells x {runs} runs = {n_cells * runs} evaluated runs, {twins} perception twins of "
+        f"them, on {', '.join(study['networks'])}"
+        + (f"; models trained on {train} separate runs" if train else ""),
+        f"seed {r.seed}; perception {', '.join(sorted({d['perception'] for d in r.manifest['datasets']}))}; "
+        f"models {', '.join(r.model_kinds)} (tables and figures: {c.kind})",
+        "warnings at threshold "
+        + (", ".join(f"{t:.3g}" for t in thresholds) or "?")
+        + " (a run is warned from "
+        "the first frame its risk reaches it)",
+        f"{versions.get('sumo', 'SUMO ?')}, git {r.manifest.get('git_revision')}",
+        f"started {r.manifest.get('started_utc')}, finished {r.manifest.get('finished_utc')}",
+    )
+
+
+def _thresholds(c: _Content) -> list[float]:
+    out = []
+    for cell in c.results.done_cells:
+        o = c.results.outcomes_of(cell.id, "main", c.kind)
+        if o is not None and "threshold" in o.columns and len(o):
+            out.append(float(o["threshold"].iloc[0]))
+    return out
+
+
+def _answer(c: _Content) -> Section | None:
+    if not len(c.answer):
+        return None
+    return Section(
+        "Answer",
+        paragraphs=(ANSWER_LEGEND,),
+        bullets=tuple(answer_sentences(c.answer)),
+        tables=(Table(display_table(c.answer)),),
+    )
+
+
+def _headline(c: _Content) -> Section | None:
+    table = headline_table(c.long, c.results)
+    if table.empty:
+        return None
+    legend = (
+        "Each cell's own outcomes at the operating point, run level, pooled (`all`) and per encounter kind, "
+        "as `value [lo, hi]` (bootstrap 95% CI over runs); false alarms split by what the run was "
+        "(near miss: a conflict past the SSM thresholds without a collision; safe: neither). Tidy form, "
+        "with n: `summary_long.parquet`."
+    )
+    return Section(
+        "Run level, by encounter",
+        paragraphs=(legend,),
+        tables=(Table(table),),
+        figures=tuple(c.figures.get("headline", [])),
+    )
+
+
+def _representative(c: _Content) -> Section | None:
+    figures = c.figures.get("representative", [])
+    pick = representative_run(c.results, c.kind)
+    if not figures or pick is None:
+        return None
+    cell_id, rid, why = pick
+    text = (
+        f"Run {rid} of cell `{cell_id}`: {why}. Each panel is one cell (the same run, so the same "
+        "trajectories); lines: the cell's own perception and its twins; the dotted line is the threshold, "
+        "triangles the first warning as the metrics count it."
+    )
+    return Section("A representative run", paragraphs=(text,), figures=tuple(figures))
+
+
+def _model(c: _Content) -> Section:
+    keys = c.results.sweep_keys
+    legend = (
+        f"Model {c.kind}, per cell. Prefix-level metrics count every supervised prefix of every track; "
+        "the median TTA counts the detected collision runs only (it can rise while detection falls: read "
+        "them together); WTL is the cell's own loss to the buildings, recovered the part V2V gives back."
+    )
+    return Section(
+        "The model",
+        paragraphs=(legend,),
+        tables=(Table(main_table(c.summary, keys)),),
+        figures=tuple(c.figures.get("model", [])),
+    )
+
+
+def _sensing(c: _Content) -> Section | None:
+    statuses = status_table(c.summary, c.results.sweep_keys)
+    figures = c.figures.get("sensing", [])
+    if not len(statuses) and not figures:
+        return None
+    tables = (
+        (Table(statuses, "Sensing status shares before impact (collision runs)", folded=True),)
+        if len(statuses)
+        else ()
+    )
+    return Section("Sensing", tables=tables, figures=tuple(figures))
+
+
+def _kfold(c: _Content) -> Section | None:
+    cvs = c.results.cv_tables
+    if not cvs:
+        return None
+    several = len({cv.source for cv in cvs}) > 1
+    labels = {cv.name: ", ".join([cv.kind, FEATURE_LABELS[cv.variant]] + [cv.source] * several) for cv in cvs}
+    tables = [Table(c.table_i, "Table I")]
+    if c.has_warning:
+        tables.append(
+            Table(c.warning, "Risk a warning system can use (operating point chosen on the training folds)")
+        )
+    tables += [Table(cv.table, f"Table I per fold: {labels[cv.name]} ({cv.name})", folded=True) for cv in cvs]
+    return Section(
+        "k-fold validation (Table I)",
+        tables=tuple(tables),
+        figures=tuple(c.figures.get("kfold", [])),
+    )
+
+
+def _details(c: _Content) -> Section:
+    details = detail_table(c.summary, c.results.sweep_keys)
+    return Section(
+        "Every summary column",
+        tables=(Table(details, f"All other summary.csv columns ({len(details.columns) - 2})", folded=True),),
+    )
