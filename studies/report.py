@@ -1093,6 +1093,9 @@ def write_report(root: Path, executor: Any = None) -> Path:
         summary_long(store, manifest, _kinds_and_keys(manifest)[0][0], n_boot, seed),
         store.root / "summary_long.parquet",
     )
+    from sightline.studies.runs_table import write_runs_long
+
+    write_runs_long(store, manifest)
     atomic_write_text(store.root / "report.md", "\n".join(_markdown(content)) + "\n")
     parts = _html_parts(content)
     out = store.root / "report.html"

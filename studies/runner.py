@@ -492,13 +492,14 @@ def _score_model(
 
 def _warning_time_lost(per_variant: dict[str, pd.DataFrame]) -> Any:
     """The model's warning time lost (:func:`models.metrics.warning_time_summary`) from its per-run
-    tables: the no-buildings reference twin against the occluded ego-only twin where there is one
-    (then the main variant is the cooperative one), else against the main variant."""
+    tables, the sides :func:`studies.runs_table.wtl_sides` picks."""
     from sightline.models.metrics import warning_time_summary
+    from sightline.studies.runs_table import wtl_sides
 
-    occluded = per_variant.get(Twin.EGO_ONLY, per_variant[Twin.MAIN])
-    v2v = per_variant[Twin.MAIN] if Twin.EGO_ONLY in per_variant else None
-    wtl, _ = warning_time_summary(per_variant[Twin.REFERENCE], occluded, v2v)
+    sides = wtl_sides(per_variant)
+    if sides is None:
+        return {}
+    wtl, _ = warning_time_summary(*sides)
     return wtl
 
 

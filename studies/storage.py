@@ -11,6 +11,8 @@ Layout::
     DIR/models/<kind>-<fingerprint>/        trained model folders (cache key: data + config)
     DIR/summary.csv                         one row per cell
     DIR/answer.csv                          the paired effect of each change, per encounter (studies.answer)
+    DIR/runs_long.parquet                   one row per (cell, twin, model, run) (studies.runs_table)
+    DIR/views/                              what `sightline render` / `export-sumo` of a run write there
     DIR/report.{md,html}, figures/          the report, the Answer first
 
 A chunk counts as done when its ``runs`` file exists; the frames file is written before it, so a kill
