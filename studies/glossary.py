@@ -101,6 +101,12 @@ TERMS: tuple[Term, ...] = (
         "time to accident (eq. 15), mean over the collision runs that were warned only (s)",
     ),
     Term(
+        "first_warning_s",
+        "first warning (s)",
+        "run",
+        "when the run was first warned, on its clock (s; empty if never)",
+    ),
+    Term(
         "threshold",
         "threshold",
         "run",
@@ -220,8 +226,11 @@ TERMS: tuple[Term, ...] = (
         "study",
         "what a row is: cell (its folder's index, cells/<folder>), folder, network, change (a comparison "
         "of the Answer), same as (comparisons with identical numbers), trained on, features (what the "
-        "model read), metric, and each swept key by its last part",
-        pattern=r"cell|folder|network|change|same as|trained on|features|metric",
+        "model read), metric, variant (main: the cell; reference, ego_only: its twins), run (the run id), "
+        "label (collision, near_miss, safe), extreme (why a run is listed), the render / export-sumo / "
+        "replay commands that show a run, and each swept key by its last part",
+        pattern=r"cell|folder|network|change|same as|trained on|features|metric|variant|run|label|extreme|"
+        r"render|export-sumo|replay",
     ),
 )
 """Every reported quantity, in the order the glossary lists them."""

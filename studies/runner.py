@@ -500,21 +500,17 @@ def _score_model(
 
 def _warning_time_lost(per_variant: dict[str, pd.DataFrame]) -> Any:
     """The model's warning time lost (:func:`models.metrics.warning_time_summary`) from its per-run
-    tables: the no-buildings reference twin against the main variant (``wtl_s``, the cell's own loss)
-    and, where the cell has an ego-only twin (the main variant is then the cooperative one), against it
-    (``wtl_ego_only_s``) with the warning V2V recovers (``recovered_s``)."""
+        tables (the sides :func:`studies.runs_table.wtl_sides` picks), named by
+        :func:`studies.runs_table.own_wtl`: ``wtl_s`` the cell's own loss to the buildings,
+    ``wtl_ego_only_s`` the ego-only twin's, ``recovered_s`` the warning V2V recovers."""
     from sightline.models.metrics import warning_time_summary
+    from sightline.studies.runs_table import own_wtl, wtl_sides
 
-    occluded = per_variant.get(Twin.EGO_ONLY, per_variant[Twin.MAIN])
-    v2v = per_variant[Twin.MAIN] if Twin.EGO_ONLY in per_variant else None
-    wtl, _ = warning_time_summary(per_variant[Twin.REFERENCE], occluded, v2v)
-    if v2v is None:
-        return wtl
-    own = (("wtl_v2v_s", "wtl_s"), ("wtl_s", "wtl_ego_only_s"))  # a cell's wtl_s is its own perception's
-    return {
-        next((new + k[len(old) :] for old, new in own if k == old or k.startswith(old + "_")), k): v
-        for k, v in wtl.items()
-    }
+    sides = wtl_sides(per_variant)
+    if sides is None:
+        return {}
+    wtl, _ = warning_time_summary(*sides)
+    return own_wtl(wtl, has_v2v=sides[2] is not None)
 
 
 def evaluate_step(

@@ -42,6 +42,13 @@ from sightline.studies.report.tables import (
     table_one,
 )
 from sightline.studies.results import StudyResults
+from sightline.studies.runs_table import (
+    RUNS_LONG_FILE,
+    extreme_runs,
+    run_commands,
+    runs_long,
+    write_runs_long,
+)
 
 FigureJob = tuple[str, str, str, tuple[Any, ...]]
 """One figure to draw: (section key, caption, :data:`~studies.report.figures.FIGURES` name, arguments)."""
@@ -76,6 +83,7 @@ def write_report(root: Path, executor: Any = None) -> Path:
     if len(answer):
         atomic_write_text(results.folder / "answer.csv", answer.to_csv(index=False))
     write_parquet(long, results.folder / "summary_long.parquet")
+    write_runs_long(results.store, results.manifest)
     atomic_write_text(results.folder / "report.md", to_markdown(doc))
     out = results.folder / "report.html"
     atomic_write_text(out, to_html(doc))
@@ -219,6 +227,7 @@ def build_document(c: _Content) -> Document:
         _answer(c),
         _headline(c),
         _representative(c),
+        _runs_behind(c),
         _model(c),
         _sensing(c),
         _kfold(c),
@@ -311,6 +320,58 @@ def _representative(c: _Content) -> Section | None:
         "triangles the first warning as the metrics count it."
     )
     return Section("A representative run", paragraphs=(text,), figures=tuple(figures))
+
+
+EXTREME_COLUMNS = {
+    "extreme": "extreme",
+    "cell": "cell",
+    "variant": "variant",
+    "encounter": "encounter",
+    "run_id": "run",
+    "label": "label",
+    "first_warning_s": "first warning (s)",
+    "tta_s": "TTA (s)",
+    "wtl_s": "WTL (s)",
+    "recovered_s": "recovered by V2V (s)",
+}
+"""The columns of the runs-behind table: ``runs_long`` column -> header."""
+
+
+def _runs_behind(c: _Content) -> Section | None:
+    """The runs behind the extremes (:func:`studies.runs_table.extreme_runs` of model ``c.kind``), each
+    with the commands that show it, run from the study folder; the representative run's first."""
+    long = runs_long(c.results.store, c.results.manifest)
+    picked = extreme_runs(long[long["model"] == c.kind]) if len(long) else long
+    if picked.empty:
+        return None
+    rows = []
+    for _, r in picked.iterrows():
+        row = {h: r[col] for col, h in EXTREME_COLUMNS.items() if col in picked.columns}
+        row["cell"] = str(r["cell"]).split("_")[0]
+        cmds = run_commands(".", r)
+        row["render"], row["export-sumo"], row["replay"] = cmds.lines()
+        rows.append(row)
+    code: tuple[str, ...] = ()
+    pick = representative_run(c.results, c.kind)
+    if pick is not None:
+        rep = long[(long["cell"] == pick[0]) & (long["run_id"] == pick[1]) & (long["model"] == c.kind)]
+        rep = rep[rep["variant"] == "main"]
+        if len(rep):
+            code = (f"cd {c.results.folder}", *run_commands(".", rep.iloc[0]).lines())
+    text = (
+        f"Every run of every cell and twin is one row of `{RUNS_LONG_FILE}` (encounter, label, first "
+        "warning, TTA, detected / false alarm, camera and LiDAR first sight, the same run in the twins). "
+        "Below, the runs behind the extremes per cell, variant and encounter (latest and typical warning, "
+        "a miss, the worst false alarm, the largest warning time lost and recovered), each with the "
+        "commands that show it, run from the study folder (they write under `views/`); the "
+        "representative run's commands first:"
+    )
+    return Section(
+        "Runs behind the numbers",
+        paragraphs=(text,),
+        code=code,
+        tables=(Table(pd.DataFrame(rows), f"Runs behind the extremes ({len(rows)})", folded=True),),
+    )
 
 
 def _model(c: _Content) -> Section:
