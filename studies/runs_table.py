@@ -240,7 +240,7 @@ def _twin_values(per_variant: dict[str, pd.DataFrame]) -> pd.DataFrame:
     table = pd.DataFrame()
     if sides is not None:
         lost = warning_time_lost(*sides).set_index("run_id")
-        table = pd.DataFrame(own_wtl(dict(lost.items()), has_v2v=sides[2] is not None))
+        table = pd.DataFrame(own_wtl({str(k): v for k, v in lost.items()}, has_v2v=sides[2] is not None))
     for column in OWN_WTL_COLUMNS:
         out[column] = table[column].reindex(out.index) if column in table.columns else math.nan
     return out.astype(np.float64)
