@@ -400,7 +400,7 @@ class RunCommands:
 
 
 def run_commands(
-    root: str | Path, row: Mapping[str, Any], ego: str = "v0", program: str = "sightline"
+    root: str | Path, row: pd.Series | Mapping[str, Any], ego: str = "v0", program: str = "sightline"
 ) -> RunCommands:
     """The commands that show the run of ``row`` (a :func:`runs_long` row: ``cell``, ``variant``,
     ``run_id``) of the study folder ``root``: ``render`` draws ``ego``'s sensors into

@@ -611,8 +611,8 @@ def test_figures_drawn_on_the_pool_equal_those_drawn_here(local_run: Path, tmp_p
     def text(root: Path) -> str:  # the phase table follows: it gains the report's own row later
         return (root / "report.md").read_text().split("## Where the time went")[0]
 
-    assert text(copy) == text(local_run) and "## Summary" in text(copy)
-    with pytest.raises(ValueError, match="not a figure"):
+    assert text(copy) == text(local_run) and "## Run level, by encounter" in text(copy)
+    with pytest.raises(ValueError, match="not a report figure"):
         draw_figure("write_report", (copy,))
 
 

@@ -348,7 +348,7 @@ def _runs_behind(c: _Content) -> Section | None:
     for _, r in picked.iterrows():
         row = {h: r[col] for col, h in EXTREME_COLUMNS.items() if col in picked.columns}
         row["cell"] = str(r["cell"]).split("_")[0]
-        cmds = run_commands(".", r.to_dict())
+        cmds = run_commands(".", r)
         row["render"], row["export-sumo"], row["replay"] = cmds.lines()
         rows.append(row)
     code: tuple[str, ...] = ()
@@ -357,7 +357,7 @@ def _runs_behind(c: _Content) -> Section | None:
         rep = long[(long["cell"] == pick[0]) & (long["run_id"] == pick[1]) & (long["model"] == c.kind)]
         rep = rep[rep["variant"] == "main"]
         if len(rep):
-            code = (f"cd {c.results.folder}", *run_commands(".", rep.iloc[0].to_dict()).lines())
+            code = run_commands(".", rep.iloc[0]).lines()
     text = (
         f"Every run of every cell and twin is one row of `{RUNS_LONG_FILE}` (encounter, label, first "
         "warning, TTA, detected / false alarm, camera and LiDAR first sight, the same run in the twins). "
