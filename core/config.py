@@ -8,11 +8,13 @@ validation-error formatter.
   validates them.
 - :func:`set_path`: the same override from a Python value (no string round trip), for derived configs.
 - :func:`error_lines` / :func:`format_validation_error`: pydantic errors as
-  ``path.to.field: what was expected, got X``, every error or the first one.
+  ``path.to.field: what was expected, got X``, every error or the first one; an unknown key names the
+  closest valid ones (:func:`did_you_mean`).
 """
 
 from __future__ import annotations
 
+import difflib
 import json
 import os
 import types
@@ -59,21 +61,60 @@ def _model_of(annotation: Any) -> type[BaseModel] | None:
     return None
 
 
-def check_key(schema: type[BaseModel], path: Sequence[str]) -> None:
-    """Raise :class:`ConfigError` unless ``path`` names a field of ``schema`` (free-form dict fields
-    accept any key below them)."""
+def did_you_mean(name: str, valid: Sequence[str], parent: Sequence[str] = ()) -> str:
+    """``"did you mean 'x'?"`` with the closest of ``valid`` to ``name`` (:mod:`difflib`, up to three;
+    as dotted keys under ``parent``), else ``"valid here: a, b, ..."``: the hint an unknown key's error
+    ends with."""
+    close = difflib.get_close_matches(name, list(valid), n=3, cutoff=0.6)
+    if close:
+        return "did you mean " + " or ".join(repr(".".join([*parent, c])) for c in close) + "?"
+    return f"valid here: {', '.join(valid)}"
+
+
+def key_problem(schema: type[BaseModel], path: Sequence[str]) -> str | None:
+    """Why ``path`` names no field of ``schema`` (``unknown key 'a.b'; did you mean 'a.c'?``, or that a
+    leaf takes a value, not keys), or None when it does; free-form dict fields accept any key below
+    them."""
     model: type[BaseModel] | None = schema
     for i, part in enumerate(path):
         if model is None:
-            return
+            return None
         field = model.model_fields.get(part)
         if field is None:
             where = ".".join(path[: i + 1])
-            valid = ", ".join(model.model_fields)
-            raise ConfigError(f"--set {'.'.join(path)}: unknown key {where!r}; valid here: {valid}")
+            return f"unknown key {where!r}; {did_you_mean(part, list(model.model_fields), path[:i])}"
         model = _model_of(field.annotation)
         if model is None and i < len(path) - 1 and not _free_form(field.annotation):
-            raise ConfigError(f"--set {'.'.join(path)}: {'.'.join(path[: i + 1])!r} takes a value, not keys")
+            return f"{'.'.join(path[: i + 1])!r} takes a value, not keys"
+    return None
+
+
+def check_key(schema: type[BaseModel], path: Sequence[str]) -> None:
+    """Raise :class:`ConfigError` (``--set a.b: unknown key ...``, :func:`key_problem`) unless ``path``
+    names a field of ``schema``."""
+    problem = key_problem(schema, path)
+    if problem is not None:
+        raise ConfigError(f"--set {'.'.join(path)}: {problem}")
+
+
+def model_at(schema: type[BaseModel], loc: Sequence[str | int]) -> type[BaseModel] | None:
+    """The model class that a validation error's location ``loc`` (field names and list indices) leads
+    to inside ``schema``, or None where it leaves the models (a free-form dict, a scalar)."""
+    model: type[BaseModel] | None = schema
+    annotation: Any = None
+    for part in loc:
+        if isinstance(part, int):
+            args = [a for a in typing.get_args(annotation) if a is not Ellipsis]
+            model = _model_of(args[0]) if len(args) == 1 else None
+            annotation = args[0] if len(args) == 1 else None
+        elif model is not None and part in model.model_fields:
+            annotation = model.model_fields[part].annotation
+            model = _model_of(annotation)
+        else:
+            return None
+        if model is None and not typing.get_args(annotation):
+            return None
+    return model
 
 
 def _free_form(annotation: Any) -> bool:
@@ -139,12 +180,15 @@ def _seed_defaults(data: dict[str, Any], schema: type[BaseModel], path: Sequence
 def with_values(
     data: Mapping[str, Any], values: Mapping[str, Any], schema: type[BaseModel] | None = None
 ) -> dict[str, Any]:
-    """A copy of ``data`` with ``{"dotted.key": value}`` applied in order (values already parsed)."""
+    """A copy of ``data`` with ``{"dotted.key": value}`` applied in order (values already parsed); with
+    ``schema``, keys are checked against it first and sub-models on the way get their defaults as
+    :func:`apply_overrides` gives them (a swept ``scenario.v_max_mps.mean`` keeps the other three)."""
     result = deep_copy(data)
     for key, value in values.items():
         path = key.split(".")
         if schema is not None:
             check_key(schema, path)
+            _seed_defaults(result, schema, path)
         set_path(result, path, value)
     return result
 
@@ -263,8 +307,10 @@ def _got(value: Any) -> str:
     return f", got {value!r}"
 
 
-def error_lines(exc: ValidationError, prefix: str = "") -> list[str]:
-    """Every pydantic error as ``path.to.field: message, got X`` (``prefix`` joined before the path)."""
+def error_lines(exc: ValidationError, prefix: str = "", schema: type[BaseModel] | None = None) -> list[str]:
+    """Every pydantic error as ``path.to.field: message, got X`` (``prefix`` joined before the path),
+    one line per error, in order. With ``schema`` (the model validated), an unknown key says which
+    valid keys are closest (:func:`did_you_mean`)."""
     lines = []
     for err in exc.errors():
         loc = ".".join(str(p) for p in err["loc"])
@@ -273,20 +319,32 @@ def error_lines(exc: ValidationError, prefix: str = "") -> list[str]:
         if not loc and err["type"] == "value_error":  # a whole-model check: its message names the fields
             lines.append(f"{path}: {msg}" if path else msg)
             continue
-        got = "" if err["type"] == "missing" else _got(err.get("input"))
-        lines.append(f"{path or '(root)'}: {msg}{got}")
+        if err["type"] == "extra_forbidden" and schema is not None:
+            parent = model_at(schema, err["loc"][:-1])
+            if parent is not None:
+                lines.append(
+                    f"{path}: unknown key; {did_you_mean(str(err['loc'][-1]), list(parent.model_fields))}"
+                )
+                continue
+        quiet = err["type"] == "missing" or (
+            err["type"] == "value_error" and isinstance(err.get("input"), dict)
+        )
+        lines.append(f"{path or '(root)'}: {msg}{'' if quiet else _got(err.get('input'))}")
     return lines
 
 
-def format_validation_error(exc: ValidationError, source: str = "") -> str:
+def format_validation_error(
+    exc: ValidationError, source: str = "", schema: type[BaseModel] | None = None
+) -> str:
     """The first error of :func:`error_lines`, as ``[source: ]path.to.field: message, got X``."""
-    first = error_lines(exc)[0]
+    first = error_lines(exc, schema=schema)[0]
     return f"{source}: {first}" if source else first
 
 
 def validate(schema: type[M], data: Any, source: str = "") -> M:
-    """``schema.model_validate(data)`` with a failure raised as one-line :class:`ConfigError`."""
+    """``schema.model_validate(data)`` with a failure raised as one-line :class:`ConfigError` (an
+    unknown key with its closest valid ones)."""
     try:
         return schema.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(format_validation_error(exc, source)) from None
+        raise ConfigError(format_validation_error(exc, source, schema)) from None

@@ -14,6 +14,8 @@ import itertools
 import json
 import math
 import re
+import types
+import typing
 from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import StrEnum
@@ -22,7 +24,7 @@ from typing import Any, Literal, Self, TypeVar
 
 from pydantic import Field, PrivateAttr, ValidationError, field_validator, model_validator
 
-from sightline.core.config import FrozenModel, check_key, error_lines, read_yaml, with_values
+from sightline.core.config import FrozenModel, error_lines, key_problem, model_at, read_yaml, with_values
 from sightline.core.errors import ConfigError
 from sightline.core.outputs import NAME_PATTERN
 from sightline.cosim.config import SimulateConfig
@@ -86,19 +88,32 @@ class ModelSection(FrozenModel):
     """
 
     kinds: tuple[str, ...] = Field(default=("lstm",), min_length=1)
+    """Model kinds to train (lstm, gru, tcn, ttc), distinct; the first is the primary model."""
     retrain: Literal["per_network", "per_cell", "none"] = "per_network"
+    """One model per network (trained on the base config), one per cell (on the cell's own config),
+    or none (load ``model.path``)."""
     path: Path | None = None
+    """A trained model folder (with ``model.pt``) to load; only with ``retrain: none``."""
     train_runs: int = Field(default=100, ge=4)
+    """Training runs per training set (their run ids start at 10,000,000, apart from the cells')."""
     cv_folds: int = Field(default=0, ge=0)
+    """More than 0: also k-fold cross-validate each kind on its training set (the paper's Table I)."""
     oracle: bool = False
+    """Also cross-validate each kind on the ground-truth features (a Table I row; needs ``cv_folds``)."""
     intent: bool = False
+    """Also cross-validate each kind with the V2V intent channels (a Table I row; needs ``cv_folds``
+    and the ``pipeline`` perception)."""
     config: dict[str, Any] = Field(default_factory=dict)
+    """The training config (``data``, ``model``, ``train``, ``eval``; ``sightline train``'s keys),
+    without ``model.name``."""
     _train_configs: dict[tuple[str, str], Any] = PrivateAttr(default_factory=dict)
     train_set: dict[str, Any] = Field(default_factory=dict)
     """Dotted simulate-config keys set on the training runs only (``sim``, ``scenario``, ``conflicts``,
     ``sensors``, ``v2v``, ``occlusion``), e.g. ``occlusion.enabled: false`` trains on the network
     without its buildings and evaluates with them: the paper's protocol, whose model learns on
-    unoccluded scenarios and meets the occluded intersection as a test case."""
+    unoccluded scenarios and meets the occluded intersection as a test case. Without
+    ``v2v.penetration`` here, a per-network model that would otherwise train only on cooperative
+    tracks but score ego-only ones trains at :data:`DEFAULT_TRAIN_PENETRATION`."""
 
     @field_validator("kinds")
     @classmethod
@@ -120,10 +135,9 @@ class ModelSection(FrozenModel):
                     f"train_set key {key!r}: expected a dotted key of one of the sections "
                     f"{', '.join(SimulateConfig.model_fields)}"
                 )
-            try:
-                check_key(SimulateConfig, key.split("."))
-            except ConfigError as exc:
-                raise ValueError(f"train_set: {str(exc).removeprefix('--set ')}") from None
+            problem = key_problem(SimulateConfig, key.split("."))
+            if problem is not None:
+                raise ValueError(problem)
         return value
 
     @field_validator("config")
@@ -136,7 +150,7 @@ class ModelSection(FrozenModel):
         try:
             TrainConfig.model_validate(value)
         except ValidationError as exc:
-            raise ValueError(error_lines(exc)[0]) from None
+            raise ValueError(error_lines(exc, schema=TrainConfig)[0]) from None
         return value
 
     @field_validator("path")
@@ -165,7 +179,9 @@ class ModelSection(FrozenModel):
                 try:
                     cfg = TrainConfig.model_validate(with_values(self.config, values))
                 except ValidationError as exc:
-                    raise ValueError(f"config for {kind}: {error_lines(exc)[0]}") from None
+                    raise ValueError(
+                        f"config for {kind}: {error_lines(exc, schema=TrainConfig)[0]}"
+                    ) from None
                 self._train_configs[(kind, variant)] = cfg
         return self
 
@@ -191,7 +207,10 @@ class Evaluation(FrozenModel):
     """
 
     twins: bool = False
+    """Also perceive every run without buildings and, with V2V, without V2V (the WTL and the time V2V
+    recovers)."""
     bootstrap: int = Field(default=200, ge=0, le=10_000)
+    """Resamples of runs for the 95% CIs (0: no intervals)."""
     threshold: float | None = Field(default=None, gt=0, lt=1, description="Default: model eval.threshold.")
 
 
@@ -199,10 +218,13 @@ class Execution(FrozenModel):
     """Defaults for ``study run`` (the command-line options override them)."""
 
     executor: str = "local"
+    """Where tasks run: ``local`` (a process pool) or ``ray``."""
     workers: int = Field(default=2, ge=1)
+    """Worker processes (local) or CPUs (Ray)."""
     chunk_runs: int = Field(default=8, ge=1, le=1000, description="Runs per task and per stored chunk.")
     retries: int = Field(default=2, ge=0, le=20, description="Ray task retries after a worker dies.")
     address: str | None = None
+    """Ray cluster address (``auto`` or ``HOST:PORT``); null starts a local Ray."""
 
     @field_validator("executor")
     @classmethod
@@ -227,7 +249,9 @@ class Sweep(FrozenModel):
     row; the cells are grid points x zip rows (x networks). Keys are dotted keys of the cell config."""
 
     grid: dict[str, list[Any]] = Field(default_factory=dict)
+    """Dotted cell-config key -> list of values; the cells are every combination."""
     zip: dict[str, list[Any]] = Field(default_factory=dict)
+    """Dotted cell-config key -> list of values, all lists of one length, taken row by row."""
 
     @model_validator(mode="after")
     def _shape(self) -> Sweep:
@@ -377,12 +401,16 @@ class StudySpec(FrozenModel):
 
     name: str = Field(min_length=1, pattern=NAME_PATTERN.pattern, description="A name, not a path.")
     description: str = ""
+    """One paragraph: the question the study asks (``sightline study list`` shows it)."""
     seed: int = Field(default=0, ge=0, lt=2**63)
+    """Seed of every run and of the bootstrap; the same seed gives the same study."""
     networks: tuple[str, ...] = Field(min_length=1)
-    runs: int = Field(ge=1, description="Evaluation runs per cell.")
+    """Shipped network names (``sightline nets list``) or network folders; each is a set of cells."""
+    runs: int = Field(default=100, ge=1, description="Evaluation runs per cell.")
     perception: Literal["auto", "pipeline", "los"] = "auto"
     sim: dict[str, Any] = Field(default_factory=dict)
     scenario: dict[str, Any] = Field(default_factory=dict)
+    conflicts: dict[str, Any] = Field(default_factory=dict)
     occlusion: dict[str, Any] = Field(default_factory=dict)
     sensors: dict[str, Any] = Field(default_factory=dict)
     v2v: dict[str, Any] = Field(default_factory=dict)
@@ -422,30 +450,44 @@ class StudySpec(FrozenModel):
 
     _base: CellConfig | None = PrivateAttr(default=None)
     _cells: tuple[Cell, ...] = PrivateAttr(default=())
+    _model: dict[str, Any] | None = PrivateAttr(default=None)
 
     @model_validator(mode="after")
     def _resolve(self) -> StudySpec:
         """Build the base cell and every cell (sweep values and twins applied) once, and check them
-        all: every problem is one line of a :class:`StudyProblemsError`."""
+        all: every problem is one line of a :class:`StudyProblemsError`. Where the models would train
+        only on cooperative tracks and score ego-only ones, and ``model.train_set`` leaves the
+        penetration to the defaults, the per-network training set takes
+        :data:`DEFAULT_TRAIN_PENETRATION` instead of refusing the study."""
+        base, cells = self._build()
+        problems = _coverage_problems(self, base, cells)
+        if problems and _default_mix_applies(base):
+            train_set = {**base.model.train_set, "v2v.penetration": DEFAULT_TRAIN_PENETRATION}
+            self._model = {**self.model, "train_set": train_set}
+            base, cells = self._build()
+            problems = _coverage_problems(self, base, cells)
+        if problems:
+            raise StudyProblemsError(problems)
+        self._base, self._cells = base, cells
+        return self
+
+    def _build(self) -> tuple[CellConfig, tuple[Cell, ...]]:
         try:
             base = CellConfig.model_validate(self.base_cell_dict())
         except ValidationError as exc:
-            raise StudyProblemsError(error_lines(exc)) from None
+            raise StudyProblemsError(_lines_with_hints(exc, CellConfig)) from None
         cells: list[Cell] = []
         try:
             for network in self.networks:
                 for values in self.sweep.points():
-                    config = CellConfig.model_validate(with_values(self.base_cell_dict(), values))
+                    data = with_values(self.base_cell_dict(), values, CellConfig)
+                    config = CellConfig.model_validate(data)
                     twins: dict[str, CellConfig] = {t: config.twin(t) for t in cell_twins(self, config)}
                     index = len(cells)
                     cells.append(Cell(index, cell_id(index, network, values), network, values, config, twins))
-        except ValidationError:
+        except (ValidationError, ConfigError):
             raise StudyProblemsError(_sweep_problems(self)) from None
-        self._base, self._cells = base, tuple(cells)
-        problems = _coverage_problems(self)
-        if problems:
-            raise StudyProblemsError(problems)
-        return self
+        return base, tuple(cells)
 
     @property
     def base(self) -> CellConfig:
@@ -464,13 +506,16 @@ class StudySpec(FrozenModel):
         return self.model_validate({**self.model_dump(), **(update or {})})
 
     def base_cell_dict(self) -> dict[str, Any]:
+        """The cell-config sections as the file gives them (``model`` with the training default of
+        :data:`DEFAULT_TRAIN_PENETRATION` where it applies)."""
         return {
             "sim": self.sim,
             "scenario": self.scenario,
+            "conflicts": self.conflicts,
             "occlusion": self.occlusion,
             "sensors": self.sensors,
             "v2v": self.v2v,
-            "model": self.model,
+            "model": self.model if self._model is None else self._model,
             "perception": self.perception,
         }
 
@@ -478,6 +523,100 @@ class StudySpec(FrozenModel):
         """SHA-256 of the resolved study (what ``--resume`` checks against the manifest)."""
         text = json.dumps(self.model_dump(mode="json"), sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()
+
+
+DEFAULT_TRAIN_PENETRATION = 0.7
+"""The training runs' ``v2v.penetration`` when ``model.train_set`` does not set one, the models are
+trained per network (``retrain: per_network``, the default) and at the cells' own penetration they
+would see only cooperative tracks while some cell or twin scores ego-only ones (a sweep of
+``v2v.penetration`` down to 0, ``evaluation.twins``). At 0.7 about half of the pairs are cooperative
+(both ends equipped: 0.7² = 0.49) and half ego only, the mix the shipped penetration studies train on.
+A study that sets ``model.train_set: {v2v.penetration: 1}``, or trains per cell, is refused instead
+(:func:`_coverage_problems`)."""
+
+
+def _default_mix_applies(base: CellConfig) -> bool:
+    return base.model.retrain == "per_network" and "v2v.penetration" not in base.model.train_set
+
+
+def sweepable(key: str) -> bool:
+    """Whether the dotted ``key`` may be swept (``sweep.grid``, ``sweep.zip``): any key of the cell
+    config (:class:`CellConfig`: the simulate-config sections, ``model`` and ``perception``), a
+    sub-model's key included; what the sweep validation accepts."""
+    return key_problem(CellConfig, key.split(".")) is None
+
+
+def _sweep_hint(loc: tuple[str | int, ...], value: Any, schema: type[FrozenModel]) -> str | None:
+    """The hint for a sweep written in the wrong place: a list given to a sweepable key that takes one
+    value (``v2v: {penetration: [0, 1]}``), a dotted key at the top level or right under ``sweep``,
+    or a nested mapping under ``sweep.grid``/``sweep.zip`` instead of one dotted key."""
+    if not loc or not all(isinstance(p, str) for p in loc):
+        return None
+    parts = [str(p) for p in loc]
+    key = ".".join(parts)
+    if parts[0] == "sweep" and len(parts) == 2 and sweepable(parts[1]):
+        return (
+            "swept keys go under sweep.grid (every combination) or sweep.zip (row by row): "
+            f"sweep: {{grid: {{{parts[1]}: {_got_value(value)}}}}}"
+        )
+    if parts[0] == "sweep" and len(parts) == 3 and parts[1] in ("grid", "zip") and isinstance(value, dict):
+        inner = next(iter(value), "key")
+        shown = _got_value(value.get(inner))
+        return f"give one dotted key per swept field: sweep: {{{parts[1]}: {{{parts[2]}.{inner}: {shown}}}}}"
+    if len(parts) == 1 and "." in key and sweepable(key):
+        if isinstance(value, list):
+            shown = _got_value(value)
+            return f"a dotted key: sweeps go under sweep.grid, e.g. sweep: {{grid: {{{key}: {shown}}}}}"
+        head, *rest = key.split(".")
+        nested = f"{{{rest[-1]}: {json.dumps(value)}}}"
+        for part in reversed(rest[:-1]):
+            nested = f"{{{part}: {nested}}}"
+        return (
+            f"a dotted key: give a fixed value in its section, {head}: {nested}, or sweep it under sweep.grid"
+        )
+    if (
+        isinstance(value, list)
+        and parts[0] != "sweep"
+        and sweepable(key)
+        and not _takes_a_list(schema, parts)
+    ):
+        return (
+            f"to sweep it, give its values under sweep.grid: sweep: {{grid: {{{key}: {_got_value(value)}}}}}"
+        )
+    return None
+
+
+def _got_value(value: Any) -> str:
+    return json.dumps(value) if isinstance(value, list) and len(json.dumps(value)) <= 40 else "[...]"
+
+
+def _takes_a_list(schema: type[FrozenModel], parts: list[str]) -> bool:
+    """Whether the field at ``parts`` holds a sequence (a list there is a value, not a sweep)."""
+    parent = model_at(schema, parts[:-1])
+    field = parent.model_fields.get(parts[-1]) if parent is not None else None
+    if field is None:
+        return False
+    return _is_sequence(field.annotation)
+
+
+def _is_sequence(annotation: Any) -> bool:
+    origin = typing.get_origin(annotation)
+    if origin in (typing.Union, types.UnionType):
+        return any(_is_sequence(a) for a in typing.get_args(annotation))
+    return origin in (tuple, list)
+
+
+def _lines_with_hints(exc: ValidationError, schema: type[FrozenModel]) -> list[str]:
+    """:func:`core.config.error_lines` (unknown keys with their closest valid ones), each line ending
+    with :func:`_sweep_hint` where a sweep was written in the wrong place."""
+    lines = error_lines(exc, schema=schema)
+    out = []
+    for err, line in zip(exc.errors(), lines, strict=True):
+        hint = _sweep_hint(tuple(err["loc"]), err.get("input"), schema)
+        if hint and err["type"] == "extra_forbidden":
+            line = f"{'.'.join(str(p) for p in err['loc'])}: unknown key here"
+        out.append(f"{line}; {hint}" if hint else line)
+    return out
 
 
 def cell_twins(study: StudySpec, cfg: CellConfig) -> tuple[Twin, ...]:
@@ -492,37 +631,35 @@ def cell_twins(study: StudySpec, cfg: CellConfig) -> tuple[Twin, ...]:
 
 def _sweep_problems(study: StudySpec) -> list[str]:
     """Which sweep values make a cell invalid: each value applied alone to the base cell dict (called
-    only when a cell failed, to name the key and value)."""
+    only when a cell failed, to name the key and value); an unknown key names the closest valid ones."""
     problems: list[str] = []
     base = study.base_cell_dict()
     for part in ("grid", "zip"):
         for key, values in getattr(study.sweep, part).items():
-            root = key.split(".")[0]
-            if root not in CellConfig.model_fields:
-                valid = ", ".join(CellConfig.model_fields)
-                problems.append(f"sweep.{part}.{key}: expected a key under one of {valid}, got {root!r}")
+            problem = key_problem(CellConfig, key.split("."))
+            if problem is not None:
+                problems.append(f"sweep.{part}.{key}: {problem}")
                 continue
             for i, value in enumerate(values):
-                data = with_values(base, {key: value})
+                data = with_values(base, {key: value}, CellConfig)
                 try:
                     CellConfig.model_validate(data)
                 except ValidationError as exc:
-                    for line in error_lines(exc):
+                    for line in error_lines(exc, schema=CellConfig):
                         problems.append(f"sweep.{part}.{key}[{i}]: {line}")
     return problems or ["sweep: a combination of the swept values gives an invalid cell"]
 
 
-def _coverage_problems(study: StudySpec) -> list[str]:
+def _coverage_problems(study: StudySpec, base_cfg: CellConfig, cells: tuple[Cell, ...]) -> list[str]:
     """Models trained only on cooperative tracks must not score ego-only ones. At
     ``v2v.penetration`` 1 every training track carries V2V from its first frame (on the ideal channel
     the fused mode is never ``none``), so a cell at a lower penetration, or the ``ego_only`` and
     ``reference`` twins (V2V off), feed the model inputs it never saw: measured on paper_replication
     (penetration-1 LSTM, cross4), both twins alarmed on every safe run from the first frame, so the
     warning time lost read 0.00 s and V2V seemed to cost 1.1 s. One line for the first such cell."""
-    base_cfg = study.base
     if base_cfg.model.retrain == "none":
         return []
-    for cell in study.cells:
+    for cell in cells:
         trained = (cell.config if cell.config.model.retrain == "per_cell" else base_cfg).training_config()
         if trained.v2v.penetration < 1:
             continue
@@ -534,7 +671,8 @@ def _coverage_problems(study: StudySpec) -> list[str]:
             return [
                 "model.train_set: the models train at v2v.penetration 1 (every track cooperative) but "
                 f"would score ego-only tracks ({' and '.join(where)}); train on a mix, e.g. "
-                "model.train_set: {v2v.penetration: 0.7} with model.config.data.mode_onehot: true"
+                "model.train_set: {v2v.penetration: 0.7} with model.config.data.mode_onehot: true "
+                "(the default for per-network models when model.train_set sets no v2v.penetration)"
             ]
     return []
 
@@ -543,7 +681,8 @@ S = TypeVar("S", bound="StudySpec")
 
 
 def study_problems(data: Any, cls: type[S] = StudySpec) -> tuple[S | None, list[str]]:  # type: ignore[assignment]
-    """Validate a parsed study mapping as ``cls``: (the study or None, every problem as one line)."""
+    """Validate a parsed study mapping as ``cls``: (the study or None, every problem as one line; an
+    unknown key names the closest valid ones, a sweep in the wrong place says where sweeps go)."""
     if not isinstance(data, dict):
         return None, [f"(root): expected a mapping of study fields, got {type(data).__name__}"]
     try:
@@ -552,7 +691,7 @@ def study_problems(data: Any, cls: type[S] = StudySpec) -> tuple[S | None, list[
         whole = [e for e in exc.errors() if isinstance((e.get("ctx") or {}).get("error"), StudyProblemsError)]
         if whole:
             return None, [line for e in whole for line in e["ctx"]["error"].lines]
-        return None, error_lines(exc)
+        return None, _lines_with_hints(exc, cls)
 
 
 def shipped_studies() -> dict[str, Path]:

@@ -40,10 +40,14 @@ MALFORMED: list[tuple[str, str, str]] = [
     ("retrain_none_no_path", BASE + "model: {retrain: none}\n", "model.path"),
     ("model_path_missing", BASE + "model: {retrain: none, path: /nonexistent/model}\n", "model.path"),
     ("train_runs_zero", BASE + "model: {train_runs: 0}\n", "model.train_runs"),
-    ("twins_after_cooperative_training", BASE + "evaluation: {twins: true}\n", "model.train_set"),
+    (
+        "twins_after_cooperative_training",
+        BASE + "evaluation: {twins: true}\nmodel: {train_set: {v2v.penetration: 1.0}}\n",
+        "model.train_set",
+    ),
     (
         "ego_only_cell_after_cooperative_training",
-        BASE + "sweep: {grid: {v2v.penetration: [0.0, 1.0]}}\n",
+        BASE + "sweep: {grid: {v2v.penetration: [0.0, 1.0]}}\nmodel: {train_set: {v2v.penetration: 1}}\n",
         "cells at v2v.penetration 0",
     ),
     (
