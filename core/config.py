@@ -62,11 +62,13 @@ def _model_of(annotation: Any) -> type[BaseModel] | None:
 
 
 def did_you_mean(name: str, valid: Sequence[str], parent: Sequence[str] = ()) -> str:
-    """``"did you mean 'x'?"`` with the closest of ``valid`` to ``name`` (:mod:`difflib`, up to three;
-    as dotted keys under ``parent``), else ``"valid here: a, b, ..."``: the hint an unknown key's error
-    ends with."""
+    """``"did you mean 'x'?"`` with the closest of ``valid`` to ``name`` (:mod:`difflib`: up to three,
+    within 0.1 of the best match's similarity; as dotted keys under ``parent``), else ``"valid here:
+    a, b, ..."``: the hint an unknown key's error ends with."""
     close = difflib.get_close_matches(name, list(valid), n=3, cutoff=0.6)
     if close:
+        best = difflib.SequenceMatcher(None, name, close[0]).ratio()
+        close = [c for c in close if difflib.SequenceMatcher(None, name, c).ratio() >= best - 0.1]
         return "did you mean " + " or ".join(repr(".".join([*parent, c])) for c in close) + "?"
     return f"valid here: {', '.join(valid)}"
 
@@ -322,9 +324,9 @@ def error_lines(exc: ValidationError, prefix: str = "", schema: type[BaseModel] 
         if err["type"] == "extra_forbidden" and schema is not None:
             parent = model_at(schema, err["loc"][:-1])
             if parent is not None:
-                lines.append(
-                    f"{path}: unknown key; {did_you_mean(str(err['loc'][-1]), list(parent.model_fields))}"
-                )
+                above = [p for p in (prefix, *map(str, err["loc"][:-1])) if p]
+                hint = did_you_mean(str(err["loc"][-1]), list(parent.model_fields), above)
+                lines.append(f"{path}: unknown key; {hint}")
                 continue
         quiet = err["type"] == "missing" or (
             err["type"] == "value_error" and isinstance(err.get("input"), dict)

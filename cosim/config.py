@@ -84,8 +84,11 @@ class VehicleConfig(FrozenModel):
     """Vehicle box; the defaults are the Quanser QCar's (:mod:`core.qcar`)."""
 
     length_m: float = Field(default=QCAR_LENGTH_M, gt=0)
+    """Body length."""
     width_m: float = Field(default=QCAR_WIDTH_M, gt=0)
+    """Body width."""
     height_m: float = Field(default=QCAR_HEIGHT_M, gt=0)
+    """Body height (what the cameras see)."""
 
 
 class ScenarioConfig(FrozenModel):

@@ -34,8 +34,13 @@ class WindowConfig(FrozenModel):
     """
 
     length: int = Field(15, ge=2)
+    """Frames per sequence (ignored with ``anchor: full``)."""
     anchor: Literal["event", "end", "full"] = "event"
+    """Where a sequence ends: at the collision or closest approach (event), at the track's end, or the
+    whole track (full)."""
     warmup: Literal["track", "none"] = "track"
+    """Read the track from its first frame and supervise the window only (track), or start at the
+    window (none: the paper's isolated scenarios)."""
 
 
 class LabelConfig(FrozenModel):
@@ -43,7 +48,10 @@ class LabelConfig(FrozenModel):
     1 on frames of a collision run at most ``horizon_s`` seconds before the collision frame."""
 
     kind: Literal["run", "horizon"] = "run"
+    """The run's collision flag on every frame (run, the paper), or 1 only within ``horizon_s`` of the
+    collision (horizon)."""
     horizon_s: float = Field(2.0, gt=0)
+    """With ``kind: horizon``: how long before the collision frames are labelled 1."""
 
 
 class DataConfig(FrozenModel):
@@ -67,9 +75,13 @@ class DataConfig(FrozenModel):
     """
 
     features: Literal["fused", "gt"] = "fused"
+    """The perceived features (fused) or the ground truth (gt: the oracle)."""
     angles: Literal["raw", "sincos"] = "sincos"
+    """Angles as their sine and cosine (no jump at +-pi), or as radians (raw, the paper)."""
     mode_onehot: bool = False
+    """Add three channels saying each frame's fused mode (ego, coop, none)."""
     message_age: bool = False
+    """Add the V2V message age ``v2v_age_s`` (0 when absent) as a channel."""
     v2v_ttc: bool = False
     """Add what V2V intent sharing gives the ego (frame column ``v2v_ttc_s``,
     :data:`core.tables.INTENT_COLUMNS`: the SSM TTC along both routes from the target's last message) as
@@ -82,6 +94,7 @@ class DataConfig(FrozenModel):
     window: WindowConfig = WindowConfig()
     label: LabelConfig = LabelConfig()
     min_prefix: int = Field(2, ge=1)
+    """Prefixes shorter than this (frames) are not supervised; shorter tracks are dropped."""
 
 
 class ModelKind(StrEnum):
@@ -110,12 +123,19 @@ class ModelConfig(FrozenModel):
     """Network options. ``name`` is one of :data:`MODEL_NAMES` (built by :data:`models.nets.REGISTRY`)."""
 
     name: str = "lstm"
+    """The model kind (in a study: ``model.kinds``)."""
     hidden: int = Field(64, ge=1)
+    """Hidden units of the recurrent layers (lstm, gru)."""
     layers: int = Field(1, ge=1)
+    """Stacked recurrent layers (lstm, gru)."""
     dropout: float = Field(0.0, ge=0, lt=1)
+    """Dropout between layers."""
     kernel_size: int = Field(3, ge=2)
+    """Causal convolution kernel length (tcn)."""
     channels: int = Field(32, ge=1)
+    """Channels per convolution level (tcn)."""
     levels: int = Field(3, ge=1)
+    """Dilated convolution levels (tcn)."""
     ttc_length_m: float = Field(QCAR_LENGTH_M, gt=0)
     """Length of the boxes the ``ttc`` baseline extrapolates (the QCar's, as cosim's
     ``scenario.vehicle.length_m``)."""
@@ -138,17 +158,29 @@ class OptimConfig(FrozenModel):
     trains all ``epochs`` on all runs."""
 
     epochs: int = Field(40, ge=1)
+    """Passes over the training sequences (the most, with ``val_share``)."""
     batch_size: int = Field(64, ge=1)
+    """Sequences per optimiser step."""
     lr: float = Field(3e-3, gt=0)
+    """Adam learning rate."""
     weight_decay: float = Field(0.0, ge=0)
+    """L2 weight decay."""
     grad_clip: float | None = Field(1.0, gt=0)
+    """Largest gradient norm (null: no clipping)."""
     earliness_tau_s: float | None = Field(None, gt=0)
+    """Weight collision frames by exp(-max(0, t_c - t) / tau) (null: uniform weights)."""
     pos_weight: float | None = Field(None, gt=0)
+    """Weight of the collision class in the loss (null: 1)."""
     label_flip: float = Field(0.0, ge=0, le=1)
+    """Share of collision training sequences relabelled as non-collision (test data stays clean)."""
     val_share: float = Field(0.0, ge=0, le=0.5)
+    """Share of training runs held out for early stopping (0: train all epochs on all runs)."""
     patience: int = Field(5, ge=1)
+    """With ``val_share``: epochs without a new best validation loss before training stops."""
     seed: int = 0
+    """Seed of the initial weights, batch order, dropout and folds."""
     num_threads: int = Field(1, ge=1)
+    """Torch compute threads."""
 
 
 class EvalConfig(FrozenModel):
@@ -159,8 +191,12 @@ class EvalConfig(FrozenModel):
     detection rate, false-alarm rate and TTA at it are reported beside the fixed-threshold ones."""
 
     folds: int = Field(5, ge=2)
+    """Cross-validation folds (grouped by run, stratified by collision)."""
     threshold: float = Field(0.5, gt=0, lt=1)
+    """Risk above which a frame warns."""
     target_false_alarm: float = Field(0.1, ge=0, le=1)
+    """The warning-system operating point: the share of training runs without a collision allowed to
+    alarm."""
 
 
 class TrainConfig(FrozenModel):

@@ -88,7 +88,7 @@ class ModelSection(FrozenModel):
     """
 
     kinds: tuple[str, ...] = Field(default=("lstm",), min_length=1)
-    """Model kinds to train (lstm, gru, tcn, ttc), distinct; the first is the primary model."""
+    """Model kinds to train, distinct; the first is the primary model (its scores fill the figures)."""
     retrain: Literal["per_network", "per_cell", "none"] = "per_network"
     """One model per network (trained on the base config), one per cell (on the cell's own config),
     or none (load ``model.path``)."""
@@ -211,7 +211,8 @@ class Evaluation(FrozenModel):
     recovers)."""
     bootstrap: int = Field(default=200, ge=0, le=10_000)
     """Resamples of runs for the 95% CIs (0: no intervals)."""
-    threshold: float | None = Field(default=None, gt=0, lt=1, description="Default: model eval.threshold.")
+    threshold: float | None = Field(default=None, gt=0, lt=1)
+    """Risk above which a run is warned (null: the model's ``eval.threshold``)."""
 
 
 class Execution(FrozenModel):

@@ -13,7 +13,8 @@ Layout::
     DIR/answer.csv                          the paired effect of each change, per encounter (studies.answer)
     DIR/report.{md,html}, figures/          the report, the Answer first
 
-A chunk counts as done when its ``runs`` file exists; the frames file is written before it, so a kill
+Every file, one line each: :data:`studies.outputs.STUDY_OUTPUTS`. A chunk counts as done when its
+``runs`` file exists; the frames file is written before it, so a kill
 -9 loses at most the chunks in flight and never duplicates a run (chunk ``k`` always holds run ids
 ``k*chunk_runs ..``). A consolidated variant folder is a data folder like a ``simulate`` output
 (:mod:`core.tables`: the same columns and a ``meta.json`` with its frame period).

@@ -33,6 +33,8 @@ ELSEWHERE: dict[str, str] = {
     "score": "test_models_artifact_cli.py::test_cli_train_score_evaluate",
     "report": "test_study_run.py::test_layout_summary_and_report",
     "study run": "test_study_run.py::test_table_i_puts_each_model_beside_its_oracle",
+    "study init": "test_study_reference.py::test_study_init_writes_a_study_that_validates",
+    "study reference": "test_study_reference.py::test_committed_reference_is_the_generated_one",
     "nets import-osm": "test_osm_import.py::test_import_rebuilds_the_shipped_real_map_network",
 }
 """Command -> ``file::test`` of another module that runs it (exit code 0) on real inputs."""

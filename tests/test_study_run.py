@@ -113,6 +113,19 @@ def test_layout_summary_and_report(local_run: Path, capsys: pytest.CaptureFixtur
     assert "report.html" in capsys.readouterr().out
 
 
+def test_every_file_a_study_writes_is_in_the_outputs_table(local_run: Path) -> None:
+    """studies.outputs.STUDY_OUTPUTS (the reference's and the report's file index) names every file and
+    folder a study run writes."""
+    from sightline.studies.outputs import describe_output
+
+    written = [p.relative_to(local_run).as_posix() for p in sorted(local_run.rglob("*"))]
+    assert not [p for p in written if describe_output(p) is None]
+    kinds = {p.split("/")[0] for p in written}
+    assert {"manifest.json", "summary.csv", "report.html", "cells", "train", "models", "figures"} <= kinds
+    assert any(p.endswith(".runs.parquet") and "/chunks/" in p for p in written)
+    assert any("/twins/ego_only/per_run_lstm.parquet" in p for p in written)
+
+
 def test_html_report_renders_in_chromium(local_run: Path, tmp_path: Path) -> None:
     browser = next(
         (b for b in ("chromium", "chromium-browser", "google-chrome", "chrome") if shutil.which(b)), None

@@ -1,5 +1,6 @@
-"""`sightline study validate|run`, `sightline report` and `sightline bench study` (registered by
-:mod:`studies.cli`). Heavy imports (torch, libsumo, ray, matplotlib) happen inside the commands."""
+"""`sightline study init|reference|list|validate|run`, `sightline report` and `sightline bench study`
+(registered by :mod:`studies.cli`). Heavy imports (torch, libsumo, ray, matplotlib) happen inside the
+commands."""
 
 from __future__ import annotations
 
@@ -30,6 +31,30 @@ def list_cmd() -> None:
         typer.echo(f"{name:18s} {text}")
 
 
+@study_app.command("init")
+def init_cmd(
+    path: Annotated[Path, typer.Argument(help="Study file to write.")] = Path("study.yaml"),
+    network: Annotated[
+        str, typer.Option("--network", "-n", help="Network name (`sightline nets list`) or folder.")
+    ] = "cross4",
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing file.")] = False,
+) -> None:
+    """Write a commented starting study (V2V penetration 0, 0.5, 1 on one network) to edit and run."""
+    from sightline.studies.template import write_study_template
+
+    written = write_study_template(path, network, force)
+    typer.echo(f"wrote {written}; check it with `sightline study validate {written}`")
+
+
+@study_app.command("reference")
+def reference_cmd() -> None:
+    """Print the study file reference (every key, its default, unit, allowed values, whether it can be
+    swept; the study folder's outputs) as Markdown: docs/study-reference.md."""
+    from sightline.studies.reference import reference_markdown
+
+    sys.stdout.write(reference_markdown())
+
+
 @study_app.command("validate")
 def validate_cmd(file: StudyArg) -> None:
     """Check a study file; prints every problem as `path.to.field: expected ..., got X` and exits 2."""
@@ -41,10 +66,12 @@ def validate_cmd(file: StudyArg) -> None:
             print(f"error: {file}: {line}", file=sys.stderr)
         raise typer.Exit(2)
     cells = study.cells
+    section = study.base.model
+    trained_on = "".join(f", train_set {k}={v}" for k, v in section.train_set.items())
     typer.echo(
         f"{file}: ok — study {study.name!r}, {len(cells)} cells x {study.runs} runs on "
-        f"{', '.join(study.networks)}; models {', '.join(cells[0].config.model.kinds)} "
-        f"(retrain {cells[0].config.model.retrain})"
+        f"{', '.join(study.networks)}; models {', '.join(section.kinds)} "
+        f"(retrain {section.retrain}{trained_on})"
     )
 
 
