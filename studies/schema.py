@@ -451,7 +451,6 @@ class StudySpec(FrozenModel):
 
     _base: CellConfig | None = PrivateAttr(default=None)
     _cells: tuple[Cell, ...] = PrivateAttr(default=())
-    _model: dict[str, Any] | None = PrivateAttr(default=None)
 
     @model_validator(mode="after")
     def _resolve(self) -> StudySpec:
@@ -459,13 +458,16 @@ class StudySpec(FrozenModel):
         all: every problem is one line of a :class:`StudyProblemsError`. Where the models would train
         only on cooperative tracks and score ego-only ones, and ``model.train_set`` leaves the
         penetration to the defaults, the per-network training set takes
-        :data:`DEFAULT_TRAIN_PENETRATION` instead of refusing the study."""
+        :data:`DEFAULT_TRAIN_PENETRATION` instead of refusing the study: the base config (what
+        per-network training reads) is validated again with it, the cells are not (a cell's own
+        ``model.train_set`` matters only to per-cell training, where no such default applies)."""
         base, cells = self._build()
         problems = _coverage_problems(self, base, cells)
         if problems and _default_mix_applies(base):
             train_set = {**base.model.train_set, "v2v.penetration": DEFAULT_TRAIN_PENETRATION}
-            self._model = {**self.model, "train_set": train_set}
-            base, cells = self._build()
+            base = CellConfig.model_validate(
+                {**self.base_cell_dict(), "model": {**self.model, "train_set": train_set}}
+            )
             problems = _coverage_problems(self, base, cells)
         if problems:
             raise StudyProblemsError(problems)
@@ -492,7 +494,8 @@ class StudySpec(FrozenModel):
 
     @property
     def base(self) -> CellConfig:
-        """The unswept cell config (what per-network training uses)."""
+        """The unswept cell config (what per-network training uses; its ``model.train_set`` holds
+        :data:`DEFAULT_TRAIN_PENETRATION` where that default applies)."""
         assert self._base is not None  # set by the validator of every StudySpec
         return self._base
 
@@ -507,8 +510,7 @@ class StudySpec(FrozenModel):
         return self.model_validate({**self.model_dump(), **(update or {})})
 
     def base_cell_dict(self) -> dict[str, Any]:
-        """The cell-config sections as the file gives them (``model`` with the training default of
-        :data:`DEFAULT_TRAIN_PENETRATION` where it applies)."""
+        """The cell-config sections as the file gives them."""
         return {
             "sim": self.sim,
             "scenario": self.scenario,
@@ -516,7 +518,7 @@ class StudySpec(FrozenModel):
             "occlusion": self.occlusion,
             "sensors": self.sensors,
             "v2v": self.v2v,
-            "model": self.model if self._model is None else self._model,
+            "model": self.model,
             "perception": self.perception,
         }
 

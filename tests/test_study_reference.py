@@ -139,7 +139,6 @@ def test_the_obvious_first_study_validates_without_extra_keys(tmp_path: Path) ->
     assert [c.config.v2v.penetration for c in study.cells] == [0.0, 0.5, 1.0]
     assert study.runs == 100 and study.base.model.retrain == "per_network"
     assert study.base.training_config().v2v.penetration == DEFAULT_TRAIN_PENETRATION
-    assert all(c.config.training_config().v2v.penetration == DEFAULT_TRAIN_PENETRATION for c in study.cells)
     datasets, train_of = plan_datasets(study, list(study.cells))  # what the runner would simulate
     (train,) = [d for d in datasets if d.id == "train_cross4"]
     assert train.configs["main"].v2v.penetration == DEFAULT_TRAIN_PENETRATION
