@@ -1,6 +1,7 @@
 """Replaying a recorded run from its data folder: the folder's simulate config and network, the
 :class:`~sensors.snapshot.Snapshot` of each recorded frame, and the bird's-eye view of a run
-(``sightline render``) with the LiDAR re-cast on those snapshots.
+(:class:`RunScene`, :func:`draw_run_frame`, :func:`render_run`: ``sightline render``) with the LiDAR
+re-cast on those snapshots.
 
 The folder is read by :func:`core.tables.open_data_folder` (the one reader); the drawing itself is
 :mod:`sensors.render`'s.
@@ -8,11 +9,12 @@ The folder is read by :func:`core.tables.open_data_folder` (the one reader); the
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+import pandas as pd
 from pydantic import ValidationError
 
 from sightline.core.config import format_validation_error
@@ -21,6 +23,10 @@ from sightline.cosim.config import SimulateConfig, VehicleConfig
 from sightline.cosim.errors import DataError
 from sightline.cosim.networks import NetworkSource, resolve_network
 from sightline.sensors.snapshot import Snapshot
+
+if TYPE_CHECKING:
+    from sightline.sensors.geometry import FloatArray, Footprints
+    from sightline.sensors.render import Image, View
 
 
 @dataclass(frozen=True)
@@ -62,56 +68,135 @@ def frame_snapshot(rec: Mapping[Any, Any], vehicle: VehicleConfig) -> Snapshot:
     )
 
 
+RENDER_RUNS_REQUIRED = ("run_id", "collision", "collision_frame", "status")
+"""``runs.parquet`` columns a replayed run's scene reads (every simulate run row has them)."""
+
+
+VIEW_MAX_ASPECT = 2.0
+"""A replayed run's window is at most twice as long as it is wide (either way)."""
+
+
+@dataclass(frozen=True, eq=False)
+class RunScene:
+    """What drawing one run of the data folder ``data`` needs: its ``runs.parquet`` row (``run``), the
+    drawn ego's frames (``frames``: its ``frames.parquet`` rows in frame order) and every (ego, target)
+    pair's (``run_frames``), the folder's ``run_ids``, the fixed world window (``view``, a
+    :class:`sensors.render.View` over both vehicles' tracks), the network's ``lanes`` and the
+    ``footprints`` of its buildings (none when the run had no occlusion), the simulate ``config`` and
+    the folder's ``frame_dt_s``."""
+
+    run: Mapping[Any, Any]
+    ego: str
+    frames: pd.DataFrame
+    run_frames: pd.DataFrame
+    run_ids: tuple[int, ...]
+    view: View
+    lanes: Sequence[tuple[FloatArray, float]]
+    footprints: Footprints
+    config: SimulateConfig
+    frame_dt_s: float
+    data: Path
+
+
+def _id_list(ids: Iterable[Any]) -> str:
+    """``0..5`` for consecutive ids, else the first few."""
+    values = sorted(int(v) for v in ids)
+    if not values:
+        return "none"
+    if values == list(range(values[0], values[-1] + 1)) and len(values) > 2:
+        return f"{values[0]}..{values[-1]}"
+    head = ", ".join(str(v) for v in values[:8])
+    return head + (", ..." if len(values) > 8 else "")
+
+
+def open_run_scene(data: Path, run_id: int, ego: str = "v0", width_px: int = 800) -> RunScene:
+    """The :class:`RunScene` of run ``run_id`` seen from vehicle ``ego``. A run id the folder lacks, a
+    failed run and an ego without frames are one-line :class:`DataError` naming the file."""
+    import numpy as np
+
+    from sightline.core.tables import FRAMES_FILE, RUNS_FILE
+    from sightline.cosim.networks import load_network
+    from sightline.sensors.geometry import Footprints
+    from sightline.sensors.render import View
+
+    recording = open_recording(data, RENDER_RUNS_REQUIRED)
+    runs, frames = recording.files.runs, recording.files.frames
+    row = runs[runs["run_id"] == run_id]
+    if row.empty:
+        held = _id_list(runs["run_id"])
+        raise DataError(f"{Path(data) / RUNS_FILE}: no run_id {run_id} (the folder holds run_id {held})")
+    run = row.iloc[0].to_dict()
+    of_run = frames[frames["run_id"] == run_id]
+    if of_run.empty:
+        why = f"it failed ({run['status']})" if str(run["status"]) != "ok" else "it has no frames"
+        raise DataError(f"{Path(data) / FRAMES_FILE}: run_id {run_id} cannot be drawn: {why}")
+    mine = of_run[of_run["ego_id"] == ego].sort_values("frame").reset_index(drop=True)
+    if mine.empty:
+        egos = ", ".join(sorted(str(v) for v in of_run["ego_id"].unique()))
+        raise DataError(
+            f"{Path(data) / FRAMES_FILE}: run_id {run_id} has no frames with --ego {ego} (egos: {egos})"
+        )
+    config = recording.config
+    network = load_network(recording.source)
+    footprints = network.footprints if config.occlusion.enabled else Footprints()
+    track = np.vstack([mine[["ego_x_m", "ego_y_m"]].to_numpy(), mine[["tgt_x_m", "tgt_y_m"]].to_numpy()])
+    view = View.fit(track, width_px=width_px, margin_m=2.0, max_aspect=VIEW_MAX_ASPECT)
+    return RunScene(
+        run,
+        ego,
+        mine,
+        of_run.reset_index(drop=True),
+        tuple(int(v) for v in runs["run_id"]),
+        view,
+        network.lane_polylines(),
+        footprints,
+        config,
+        recording.files.frame_dt_s,
+        Path(data),
+    )
+
+
+def draw_run_frame(scene: RunScene, rec: Mapping[Any, Any], title: str | None = None) -> Image:
+    """The bird's-eye image of one of ``scene.frames``' rows: vehicles from the row, LiDAR hits
+    recomputed noise-free on its snapshot (:func:`sensors.pipeline.scan_world`), the ego's cameras'
+    FOV and LiDAR range, the V2V link and the fusion mode. ``title`` (default: run, frame, time and
+    distance) and the fusion mode are drawn top left; "" draws no label."""
+    from sightline.sensors.pipeline import scan_world
+    from sightline.sensors.render import LinkState, Overlay, draw_frame
+
+    config = scene.config
+    snap = frame_snapshot(rec, config.scenario.vehicle)
+    hits, _ = scan_world(config.sensors, snap, str(rec["ego_id"]), scene.footprints)
+    mode = (str(rec.get("mode", "")) or None) if title != "" else None
+    links = [
+        LinkState(
+            str(rec["ego_id"]),
+            str(rec["target_id"]),
+            bool(rec.get("v2v_equipped", False)),
+            bool(rec.get("v2v_received", False)),
+        )
+    ]
+    if title is None:
+        title = (
+            f"run {scene.run['run_id']} frame {rec['frame']} t={rec['time_s']:.2f}s d={rec['gt_d_m']:.2f}m"
+        )
+    overlay = Overlay(
+        config.sensors.cameras, str(rec["ego_id"]), hits, links, mode, title, lidar=config.sensors.lidar
+    )
+    return draw_frame(scene.view, scene.lanes, scene.footprints, snap, overlay)
+
+
 def render_run(data: Path, run_id: int, out: Path, ego: str = "v0", width_px: int = 800) -> Path:
-    """Redraw run ``run_id`` of data folder ``data`` from its frames; LiDAR hits are recomputed noise-free.
+    """Redraw every frame of run ``run_id`` of data folder ``data`` into a video (``.mp4``, ``.gif``,
+    at the folder's frame rate) or a ``.png`` contact sheet of all frames; LiDAR hits are recomputed
+    noise-free (:func:`draw_run_frame`).
 
     Vehicle states come from ``frames.parquet``; the network, buildings, sensor config and the frame
     period (the video's frame rate) from the folder's ``meta.json``, so the picture shows what the
     sensors could see at each frame.
     """
-    import numpy as np
+    from sightline.sensors.render import write_frames
 
-    from sightline.cosim.networks import load_network
-    from sightline.sensors.geometry import Footprints
-    from sightline.sensors.pipeline import scan_world
-    from sightline.sensors.render import LinkState, Overlay, View, draw_frame, write_frames
-
-    recording = open_recording(data)
-    config = recording.config
-    frames = recording.files.frames
-    frames = frames[(frames["run_id"] == run_id) & (frames["ego_id"] == ego)]
-    if frames.empty:
-        raise DataError(f"{Path(data) / 'frames.parquet'}: no frames for run_id {run_id} with ego {ego}")
-    network = load_network(recording.source)
-    footprints = network.footprints if config.occlusion.enabled else Footprints()
-    lanes = network.lane_polylines()
-    track = (
-        frames[["ego_x_m", "ego_y_m"]].to_numpy().tolist()
-        + frames[["tgt_x_m", "tgt_y_m"]].to_numpy().tolist()
-    )
-    view = View.fit(np.array(track), width_px=width_px, margin_m=2.0)
-    vehicle = config.scenario.vehicle
-    images = []
-    for rec in frames.sort_values("frame").to_dict("records"):
-        snap = frame_snapshot(rec, vehicle)
-        hits, _ = scan_world(config.sensors, snap, str(rec["ego_id"]), footprints)
-        mode = str(rec.get("mode", "")) or None
-        links = [
-            LinkState(
-                str(rec["ego_id"]),
-                str(rec["target_id"]),
-                bool(rec.get("v2v_equipped", False)),
-                bool(rec.get("v2v_received", False)),
-            )
-        ]
-        title = f"run {run_id} frame {rec['frame']} t={rec['time_s']:.2f}s d={rec['gt_d_m']:.2f}m"
-        images.append(
-            draw_frame(
-                view,
-                lanes,
-                footprints,
-                snap,
-                Overlay(config.sensors.cameras, str(rec["ego_id"]), hits, links, mode, title),
-            )
-        )
-    return write_frames(out, images, fps=1.0 / recording.files.frame_dt_s)
+    scene = open_run_scene(data, run_id, ego, width_px)
+    images = [draw_run_frame(scene, rec) for rec in scene.frames.to_dict("records")]
+    return write_frames(out, images, fps=1.0 / scene.frame_dt_s)

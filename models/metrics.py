@@ -19,6 +19,11 @@ import numpy as np
 import pandas as pd
 
 
+def decisions(prob: np.ndarray, threshold: float) -> np.ndarray:
+    """The thresholded decision at each probability: ``prob >= threshold`` (an alarm; NaN never is)."""
+    return np.asarray(prob, dtype=np.float64) >= threshold
+
+
 def prefix_metrics(y_true: np.ndarray, prob: np.ndarray, threshold: float = 0.5) -> dict[str, float]:
     """Precision, recall, F1 (positive class = collision) at ``threshold`` and ROC-AUC over prefix
     samples. ``y_true`` (n,) 0/1, ``prob`` (n,) in [0, 1]. AUC is NaN when only one class is present;
@@ -26,7 +31,7 @@ def prefix_metrics(y_true: np.ndarray, prob: np.ndarray, threshold: float = 0.5)
     from sklearn.metrics import precision_recall_fscore_support, roc_auc_score
 
     y = np.asarray(y_true).astype(int)
-    pred = (np.asarray(prob) >= threshold).astype(int)
+    pred = decisions(prob, threshold).astype(int)
     p, r, f, _ = precision_recall_fscore_support(y, pred, average="binary", zero_division=0)
     auc = float(roc_auc_score(y, prob)) if len(np.unique(y)) == 2 else float("nan")
     return {
@@ -86,7 +91,7 @@ def crossing_index(prob: np.ndarray, thresholds: np.ndarray) -> np.ndarray:
 
 def stabilization_frame(frames: np.ndarray, prob: np.ndarray, threshold: float = 0.5) -> int:
     """First frame after which the thresholded decision never changes (frames ascending, non-empty)."""
-    d = np.asarray(prob) >= threshold
+    d = decisions(prob, threshold)
     changes = np.flatnonzero(d[1:] != d[:-1])
     return int(frames[0] if len(changes) == 0 else frames[changes[-1] + 1])
 
@@ -153,7 +158,7 @@ def run_level(
                 "alarm": bool(f_first[0] >= 0),
                 "stable_frame": stable,
                 "stabilization_s": (stable - int(frames[0])) * frame_dt_s,
-                "final_decision": bool(prob[-1] >= threshold),
+                "final_decision": bool(decisions(prob[-1:], threshold)[0]),
             }
         )
     return pd.DataFrame(rows)

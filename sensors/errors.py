@@ -21,4 +21,5 @@ class GeometryError(SensorsError):
 
 
 class RenderError(SensorsError):
-    """A frame sequence cannot be written (unknown suffix, no frames, writer failed to open)."""
+    """A frame sequence cannot be written (unknown suffix, no frames, writer failed to open) or a picture
+    was asked for with options that do not go together."""
