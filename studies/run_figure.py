@@ -14,6 +14,7 @@ full-frame animation stays :func:`cosim.replay.render_run`'s (``.mp4``, ``.gif``
 from __future__ import annotations
 
 import math
+import textwrap
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,7 +46,10 @@ SCENE_COLUMNS = 3
 LEGEND_COLUMN = 0.62
 """The legend column's width, in scene columns."""
 TITLE_IN = 0.75
-"""Room for a panel's two-line title."""
+"""Room for a panel's title (two lines, or three over a narrow panel)."""
+NBSP = "\u00a0"
+TITLE_CHARS_PER_IN = 11.5
+"""Characters of a 10 pt title per inch of panel (where it wraps)."""
 SCENE_ROW_IN = (2.2, 6.0)
 """A row of key frames is as tall as its panels need, within these bounds (inches)."""
 TRACE_ROW_IN = 3.4
@@ -88,17 +92,11 @@ class RiskTrace:
         return decisions(self.probability, self.threshold)
 
 
-def load_run_scores(path: Path, scene: RunScene, model: str | None = None) -> pd.DataFrame:
-    """Run ``scene``'s rows of the scores file ``path``: ``run_id, frame, ego_id, target_id,
-    probability, step``.
-
-    The file is ``sightline score``'s (:data:`core.tables.SCORE_COLUMNS`) or a study's (with ``model``
-    and ``step``; ``model`` picks one model's rows). Without ``step`` (the 1-based prefix length) a
-    row's is its place in its track, ``sightline score`` scoring every track from its first frame. A
-    file that does not belong to the scene's data folder (run ids it lacks; the run's (frame, ego,
-    target) keys not exactly its frames) or has probabilities outside [0, 1] is a one-line
-    :class:`DataError`.
-    """
+def read_scores(path: Path, model: str | None = None) -> pd.DataFrame:
+    """The scores file ``path``: ``sightline score``'s (:data:`core.tables.SCORE_COLUMNS`) or a
+    study's (with ``model`` and ``step``), ``model``'s rows where it holds several models. A missing or
+    unreadable file, missing columns and an unknown or unpicked model are one-line :class:`DataError`
+    (checked before anything is drawn)."""
     path = Path(path)
     if not path.is_file():
         raise DataError(f"--scores {path}: not found (expected a scores.parquet of `sightline score`)")
@@ -106,7 +104,18 @@ def load_run_scores(path: Path, scene: RunScene, model: str | None = None) -> pd
         scores = read_table(path, (*SCORE_KEY_COLUMNS, "probability"), ("step", "model"))
     except DataError as exc:
         raise DataError(f"--scores {exc}") from None
-    scores = _one_model(scores, path, model)
+    return _one_model(scores, path, model)
+
+
+def run_scores(scores: pd.DataFrame, scene: RunScene, path: Path) -> pd.DataFrame:
+    """Run ``scene``'s rows of ``scores`` (:func:`read_scores` of ``path``): ``run_id, frame, ego_id,
+    target_id, probability, step``.
+
+    Without ``step`` (the 1-based prefix length) a row's is its place in its track, ``sightline score``
+    scoring every track from its first frame. Scores that do not belong to the scene's data folder
+    (run ids it lacks; the run's (frame, ego, target) keys not exactly its frames) or probabilities
+    outside [0, 1] are a one-line :class:`DataError`.
+    """
     foreign = sorted(set(scores["run_id"].astype(int)) - set(scene.run_ids))
     if foreign:
         raise DataError(
@@ -122,13 +131,18 @@ def load_run_scores(path: Path, scene: RunScene, model: str | None = None) -> pd
     bad = ~((p >= 0.0) & (p <= 1.0))
     if bad.any():
         raise DataError(
-            f"--scores {path}: probability {p[bad][0]!r} of run_id {run_id} is not in [0, 1] (expected "
-            "collision probabilities)"
+            f"--scores {path}: probability {float(p[bad][0]):g} of run_id {run_id} is not in [0, 1] "
+            "(expected collision probabilities)"
         )
     mine = mine.sort_values(["ego_id", "target_id", "frame"]).reset_index(drop=True)
     if "step" not in mine.columns:
         mine["step"] = mine.groupby(["ego_id", "target_id"], sort=False).cumcount().to_numpy() + 1
     return mine[[*SCORE_KEY_COLUMNS, "probability", "step"]]
+
+
+def load_run_scores(path: Path, scene: RunScene, model: str | None = None) -> pd.DataFrame:
+    """:func:`run_scores` of :func:`read_scores`: run ``scene``'s rows of the scores file ``path``."""
+    return run_scores(read_scores(path, model), scene, path)
 
 
 def _one_model(scores: pd.DataFrame, path: Path, model: str | None) -> pd.DataFrame:
@@ -270,6 +284,7 @@ def run_figure(scene: RunScene, trace: RiskTrace | None = None) -> Figure:
     view = scene.view
     panel_in = FIGURE_WIDTH_IN / (SCENE_COLUMNS + LEGEND_COLUMN)
     row_in = min(max(panel_in * view.height_px / view.width_px + TITLE_IN, SCENE_ROW_IN[0]), SCENE_ROW_IN[1])
+    image_in = min(panel_in, (row_in - TITLE_IN) * view.width_px / view.height_px)
     fig = Figure(
         figsize=(FIGURE_WIDTH_IN, rows * row_in + TRACE_ROW_IN + 0.4), dpi=PNG_DPI, layout="constrained"
     )
@@ -282,7 +297,7 @@ def run_figure(scene: RunScene, trace: RiskTrace | None = None) -> Figure:
     by_frame = {int(r["frame"]): r for r in scene.frames.to_dict("records")}
     drawn = [by_frame[k.frame] for k in keys]
     for n, (key, rec) in enumerate(zip(keys, drawn, strict=True)):
-        _scene_panel(fig.add_subplot(grid[n // SCENE_COLUMNS, n % SCENE_COLUMNS]), scene, key, rec)
+        _scene_panel(fig.add_subplot(grid[n // SCENE_COLUMNS, n % SCENE_COLUMNS]), scene, key, rec, image_in)
     legend_ax = fig.add_subplot(grid[:rows, SCENE_COLUMNS])
     legend_ax.set_axis_off()
     legend_ax.legend(
@@ -312,7 +327,8 @@ def _time_s(frame: Any, scene: RunScene) -> float:
     return float(frame) * scene.frame_dt_s
 
 
-def _scene_panel(ax: Axes, scene: RunScene, key: KeyFrame, rec: Mapping[Any, Any]) -> None:
+def _scene_panel(ax: Axes, scene: RunScene, key: KeyFrame, rec: Mapping[Any, Any], width_in: float) -> None:
+    """One key frame drawn in ``ax`` (``width_in`` wide: its title is wrapped to it), with a scale bar."""
     from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
     from sightline.cosim.replay import draw_run_frame
@@ -322,11 +338,16 @@ def _scene_panel(ax: Axes, scene: RunScene, key: KeyFrame, rec: Mapping[Any, Any
     ax.set_xticks([])
     ax.set_yticks([])
     mode = str(rec.get("mode", "")) or "-"
+    parts = (
+        f"t = {_time_s(key.frame, scene):.2f} s:",
+        f"frame {key.frame},",
+        f"distance {float(rec['gt_d_m']):.2f} m,",
+        f"mode {mode}",
+    )
+    keep = [part.replace(" ", NBSP) for part in parts]  # wrapped between quantities, not inside one
+    title = f"{key.letter}  {keep[0]} {', '.join(key.events)}; {' '.join(keep[1:])}"
     ax.set_title(
-        f"{key.letter}  t = {_time_s(key.frame, scene):.2f} s: {', '.join(key.events)}\n"
-        f"frame {key.frame}, distance {float(rec['gt_d_m']):.2f} m, mode {mode}",
-        fontsize=10,
-        loc="left",
+        textwrap.fill(title, width=max(int(width_in * TITLE_CHARS_PER_IN), 20)), fontsize=10, loc="left"
     )
     x0, x1, y0, y1 = scene.view.extent_m
     length = scale_bar_length_m(x1 - x0)

@@ -146,7 +146,9 @@ def test_study_validate_every_shipped_study(capsys: pytest.CaptureFixture[str]) 
 
 @runs("render")
 @pytest.mark.sumo
-def test_render_a_contact_sheet(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_render_a_run_figure(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A simulated run's .png is one bounded figure (key frames over the trace), not a sheet of every
+    frame (regression: a 65-frame cross4 run gave a 3200 x 11526 px contact sheet)."""
     import cv2
 
     data = tmp_path / "d"
@@ -156,7 +158,8 @@ def test_render_a_contact_sheet(tmp_path: Path, capsys: pytest.CaptureFixture[st
     assert main(["render", str(data), "--run-id", "0", "--out", str(png)]) == 0
     assert capsys.readouterr().out.strip() == f"wrote {png}"
     image = cv2.imread(str(png))
-    assert image is not None and min(image.shape[:2]) > 100 and image.std() > 0
+    assert image is not None and image.std() > 0
+    assert image.shape[1] == 2400 and 600 < image.shape[0] <= 2400
 
 
 @runs("bench simulate")

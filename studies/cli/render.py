@@ -23,8 +23,8 @@ def render_cmd(
         typer.Option(
             "--out",
             "-o",
-            help=".png: key frames (start, first camera/LiDAR sight, first V2V message, first warning, "
-            "collision or closest approach) with a legend and scale bar, over the risk trace; "
+            help=".png, 2400 px wide: key frames (start, first camera/LiDAR sight, first V2V message, "
+            "first warning, collision or closest approach) with a legend and scale bar, over the risk trace; "
             ".mp4 or .gif: every frame animated.",
         ),
     ],
@@ -73,12 +73,13 @@ def render_cmd(
         typer.echo(f"wrote {render_run(data, run_id, out, ego)}")
         return
     from sightline.cosim.replay import open_run_scene
-    from sightline.studies.run_figure import load_run_scores, risk_trace, run_figure, write_run_png
+    from sightline.studies.run_figure import read_scores, risk_trace, run_figure, run_scores, write_run_png
 
+    table = read_scores(scores, scores_model) if scores is not None else None
     scene = open_run_scene(data, run_id, ego)
     trace = None
-    if scores is not None:
-        trace = risk_trace(load_run_scores(scores, scene, scores_model), scene, threshold, min_prefix)
+    if scores is not None and table is not None:
+        trace = risk_trace(run_scores(table, scene, scores), scene, threshold, min_prefix)
     typer.echo(f"wrote {write_run_png(run_figure(scene, trace), out)}")
 
 
