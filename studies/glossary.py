@@ -228,9 +228,10 @@ TERMS: tuple[Term, ...] = (
         "of the Answer), same as (comparisons with identical numbers), trained on, features (what the "
         "model read), metric, variant (main: the cell; reference, ego_only: its twins), run (the run id), "
         "label (collision, near_miss, safe), extreme (why a run is listed), the render / export-sumo / "
-        "replay commands that show a run, and each swept key by its last part",
+        "replay commands that show a run, path / files / what it holds (the folder's index), and each swept "
+        "key by its last part",
         pattern=r"cell|folder|network|change|same as|trained on|features|metric|variant|run|label|extreme|"
-        r"render|export-sumo|replay",
+        r"render|export-sumo|replay|path|files|what it holds",
     ),
 )
 """Every reported quantity, in the order the glossary lists them."""

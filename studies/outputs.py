@@ -24,7 +24,7 @@ _SCORED = (
     (SCORES_FILE, "every model's streamed risk per frame of the {of} (`model` column first)"),
     (
         "per_run_*.parquet",
-        "per run of the {of}, for model kind `*`: run-level warning, time to accident, label",
+        "per run of the {of}, for model kind `*`: run-level warning, time to accident, score, threshold",
     ),
 )
 
@@ -45,12 +45,22 @@ STUDY_OUTPUTS: tuple[tuple[str, str], ...] = (
         "one row per (cell, perception variant, encounter, metric): value, bootstrap 95% CI and n",
     ),
     ("answer.csv", "the paired effect of each swept change and of each cell's twins, with its 95% CI"),
+    (
+        "runs_long.parquet",
+        "one row per (cell, twin, model, run): encounter, label, first warning, TTA, detected, false alarm, "
+        "first sight, the same run in the twins (`studies.runs_table`)",
+    ),
     ("table_i.csv", "Table I: each cross-validated model (and oracle, intent) per training set"),
     ("table_warning.csv", "the warning-system operating points of the cross-validated models"),
     ("report.md", "the report in Markdown, the Answer first"),
     ("report.html", "the same report, self-contained (figures embedded)"),
     ("figures", "the report's figures"),
-    ("figures/*.png", "one figure of the report (trajectories, sweep curves, heatmaps, calibration, ...)"),
+    (
+        "figures/*.png",
+        "one figure of the report (encounter sweeps, representative run, ROC/PR, confusion, reliability, "
+        "sweep curves, heatmaps, sensing, calibration)",
+    ),
+    ("views", "what the report's `render` / `export-sumo` / `replay` commands write, when you run them"),
     ("cells", "one folder per cell"),
     ("cells/*", "a cell: its main variant's data folder, scores and evaluation"),
     ("cells/*/chunks", "the cell's runs as simulated, chunk by chunk (what `--resume` continues from)"),
@@ -58,6 +68,10 @@ STUDY_OUTPUTS: tuple[tuple[str, str], ...] = (
     ("cells/*/chunks/*.runs.parquet", "run rows of chunk `<variant>-<k>`; its presence marks the chunk done"),
     *_data_rows("cells/*", "cell", _DATA + _SCORED),
     ("cells/*/cell.json", "the cell's evaluation (metrics, sensing shares, model folders); written last"),
+    (
+        "cells/*/reliability_*.csv",
+        "the reliability bins of model kind `*` over the cell's supervised prefixes",
+    ),
     ("cells/*/twins", "the cell's perception twins (with `evaluation.twins`)"),
     ("cells/*/twins/*", "one twin: the same runs without buildings (reference) or without V2V (ego_only)"),
     *_data_rows("cells/*/twins/*", "twin", _DATA + _SCORED),

@@ -39,6 +39,7 @@ from sightline.core.errors import DataError
 from sightline.core.tables import (
     FRAMES_FILE,
     RUNS_FILE,
+    SCORES_FILE,
     CamStatus,
     LidarStatus,
     RunKind,
@@ -400,11 +401,17 @@ class RunCommands:
 
 
 def run_commands(
-    root: str | Path, row: pd.Series | Mapping[str, Any], ego: str = "v0", program: str = "sightline"
+    root: str | Path,
+    row: pd.Series | Mapping[str, Any],
+    ego: str = "v0",
+    program: str = "sightline",
+    min_prefix: int | None = None,
 ) -> RunCommands:
     """The commands that show the run of ``row`` (a :func:`runs_long` row: ``cell``, ``variant``,
-    ``run_id``) of the study folder ``root``: ``render`` draws ``ego``'s sensors into
-    ``DIR/views/<cell>/<variant>/run-<id>.mp4``, ``export-sumo`` writes the scenario to
+    ``run_id``, ``model``, ``threshold``) of the study folder ``root``: ``render`` draws ``ego``'s
+    sensors at the run's key frames over the model's risk trace at the run's threshold (and
+    ``min_prefix``, the model's ``data.min_prefix``, where given) into
+    ``DIR/views/<cell>/<variant>/run-<id>.png``, ``export-sumo`` writes the scenario to
     ``run-<id>-sumo/`` beside it and ``replay`` runs it in SUMO with its outputs in ``run-<id>-replay/``.
     Paths as ``root`` spells them (an absolute ``root`` gives commands that run from anywhere); each
     refuses to replace what an earlier run of it wrote (add ``--force``)."""
@@ -414,20 +421,16 @@ def run_commands(
     views = store.root / VIEWS_DIR / cell / variant
     stem = f"run-{run_id:05d}"
     scenario = views / f"{stem}-sumo"
+    render = [program, "render", str(data), "--run-id", str(run_id), "--ego", ego]
+    if (data / SCORES_FILE).is_file() and "model" in row:
+        render += ["--scores", str(data / SCORES_FILE), "--scores-model", str(row["model"])]
+        threshold = row.get("threshold")
+        if threshold is not None and math.isfinite(float(threshold)):
+            render += ["--threshold", f"{float(threshold):.6g}"]
+        if min_prefix is not None:
+            render += ["--min-prefix", str(int(min_prefix))]
     return RunCommands(
-        render=shlex.join(
-            [
-                program,
-                "render",
-                str(data),
-                "--run-id",
-                str(run_id),
-                "--ego",
-                ego,
-                "--out",
-                str(views / f"{stem}.mp4"),
-            ]
-        ),
+        render=shlex.join([*render, "--out", str(views / f"{stem}.png")]),
         export_sumo=shlex.join(
             [program, "export-sumo", str(data), "--run-id", str(run_id), "--out", str(scenario)]
         ),

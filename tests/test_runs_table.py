@@ -134,9 +134,24 @@ def test_run_commands_name_the_run_s_folder_and_quote_paths(tmp_path: Path) -> N
     cmds = run_commands(root, {"cell": "c001_x", "variant": "ego_only", "run_id": 7}, ego="v1")
     data = root / "cells" / "c001_x" / "twins" / "ego_only"
     views = root / "views" / "c001_x" / "ego_only"
-    video = str(views / "run-00007.mp4")
+    figure = str(views / "run-00007.png")
     assert shlex.split(cmds.render) == [
-        "sightline", "render", str(data), "--run-id", "7", "--ego", "v1", "--out", video,
+        "sightline",
+        "render",
+        str(data),
+        "--run-id",
+        "7",
+        "--ego",
+        "v1",
+        "--out",
+        figure,
+    ]  # fmt: skip  (no scores in the folder: no risk trace)
+    (data).mkdir(parents=True)
+    (data / "scores.parquet").write_bytes(b"")
+    row = {"cell": "c001_x", "variant": "ego_only", "run_id": 7, "model": "lstm", "threshold": 0.25}
+    assert shlex.split(run_commands(root, row, min_prefix=3).render)[7:] == [
+        "--scores", str(data / "scores.parquet"), "--scores-model", "lstm", "--threshold", "0.25",
+        "--min-prefix", "3", "--out", figure,
     ]  # fmt: skip
     assert shlex.split(cmds.export_sumo) == [
         "sightline", "export-sumo", str(data), "--run-id", "7", "--out", str(views / "run-00007-sumo"),
@@ -326,6 +341,6 @@ def test_the_commands_of_a_run_show_it(study: Path) -> None:
         outputs.append(done.stdout)
     views = study / "views" / str(row["cell"]) / "ego_only"
     stem = f"run-{int(row['run_id']):05d}"
-    assert (views / f"{stem}.mp4").stat().st_size > 0
+    assert (views / f"{stem}.png").stat().st_size > 0  # key frames over the model's risk trace
     assert list((views / f"{stem}-sumo").glob("*.sumocfg")) and (views / f"{stem}-replay").is_dir()
     assert "SUMO collision at" in outputs[2]

@@ -232,6 +232,7 @@ def build_document(c: _Content) -> Document:
         _sensing(c),
         _kfold(c),
         _details(c),
+        _files(c),
         Section("Glossary", bullets=tuple(g[2:] for g in glossary_lines())),
     ]
     phases = phase_table(c.results.manifest)
@@ -348,7 +349,7 @@ def _runs_behind(c: _Content) -> Section | None:
     for _, r in picked.iterrows():
         row = {h: r[col] for col, h in EXTREME_COLUMNS.items() if col in picked.columns}
         row["cell"] = str(r["cell"]).split("_")[0]
-        cmds = run_commands(".", r)
+        cmds = run_commands(".", r, min_prefix=c.results.min_prefix(str(r["cell"]), c.kind))
         row["render"], row["export-sumo"], row["replay"] = cmds.lines()
         rows.append(row)
     code: tuple[str, ...] = ()
@@ -357,7 +358,7 @@ def _runs_behind(c: _Content) -> Section | None:
         rep = long[(long["cell"] == pick[0]) & (long["run_id"] == pick[1]) & (long["model"] == c.kind)]
         rep = rep[rep["variant"] == "main"]
         if len(rep):
-            code = run_commands(".", rep.iloc[0]).lines()
+            code = run_commands(".", rep.iloc[0], min_prefix=c.results.min_prefix(pick[0], c.kind)).lines()
     text = (
         f"Every run of every cell and twin is one row of `{RUNS_LONG_FILE}` (encounter, label, first "
         "warning, TTA, detected / false alarm, camera and LiDAR first sight, the same run in the twins). "
@@ -418,6 +419,24 @@ def _kfold(c: _Content) -> Section | None:
         "k-fold validation (Table I)",
         tables=tuple(tables),
         figures=tuple(c.figures.get("kfold", [])),
+    )
+
+
+def _files(c: _Content) -> Section:
+    """An index of the study folder: each row of :data:`studies.outputs.STUDY_OUTPUTS` that matches
+    something in it, with how many paths match and one line on what they hold."""
+    from sightline.studies.outputs import STUDY_OUTPUTS, output_matches
+
+    root = c.results.folder
+    present = [p.relative_to(root).as_posix() for p in sorted(root.rglob("*"))]
+    rows = []
+    for pattern, text in STUDY_OUTPUTS:
+        n = sum(output_matches(pattern, p) for p in present)
+        if n:
+            rows.append({"path": pattern, "files": n, "what it holds": text})
+    return Section(
+        "Files in this folder",
+        tables=(Table(pd.DataFrame(rows), f"The study folder's files ({len(present)} paths)", folded=True),),
     )
 
 
