@@ -25,7 +25,10 @@ import json
 import math
 import os
 import shutil
+import socket
+import subprocess
 import sys
+import time
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -158,16 +161,45 @@ def replay(
     traci = _traci()
     cmd, collision_file = _sumo_command(folder, spec, gui, out, binary)
     dt_ms = round(float(spec["step_length_s"]) * 1000.0)
-    try:
-        traci.start(cmd, numRetries=5)
-    except (traci.exceptions.FatalTraCIError, OSError) as exc:
-        raise ReplayError(f"{folder / spec['sumocfg']}: SUMO did not start ({exc})") from None
+    _start(traci, cmd, folder / str(spec["sumocfg"]))
     try:
         trace = _drive(traci, spec, dt_ms, gui, track)
     finally:
         traci.close()
     err = _max_fcd_error_m(_recorded_fcd(folder, spec), trace)
     return ReplayResult(trace.times_s, trace.front, trace.collisions, err, collision_file)
+
+
+CONNECT_TIMEOUT_S = 60.0
+"""How long the replay waits for the started ``sumo`` to accept its TraCI connection."""
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("localhost", 0))
+        return int(sock.getsockname()[1])
+
+
+def _start(traci: Any, cmd: list[str], sumocfg: Path, attempts: int = 3) -> None:
+    """Start ``cmd`` with a free ``--remote-port`` and connect to it. ``traci.start`` would print
+    " Retrying in 1 seconds" (and wait a second) whenever SUMO is not listening yet; this polls
+    quietly instead (``traci.init`` with no retries of its own), and tries another port if SUMO
+    exits (the port was taken in between)."""
+    for _ in range(attempts):
+        port = _free_port()
+        proc = subprocess.Popen([*cmd, "--remote-port", str(port)])
+        deadline = time.monotonic() + CONNECT_TIMEOUT_S
+        while proc.poll() is None and time.monotonic() < deadline:
+            try:
+                traci.init(port=port, numRetries=0, proc=proc)
+                return
+            except (traci.exceptions.FatalTraCIError, traci.exceptions.TraCIException, OSError):
+                time.sleep(0.02)
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+            raise ReplayError(f"{sumocfg}: SUMO did not accept a TraCI connection in {CONNECT_TIMEOUT_S:g} s")
+    raise ReplayError(f"{sumocfg}: SUMO did not start (exit code {proc.returncode}; see its messages above)")
 
 
 def _sumo_command(

@@ -177,16 +177,21 @@ def fold_table(folds: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
 
 
 def cv_fold(
-    data: DataFolder, cfg: TrainConfig, fold: int, prepared: tuple[TrackSet, pd.DataFrame] | None = None
+    data: DataFolder,
+    cfg: TrainConfig,
+    fold: int,
+    prepared: tuple[TrackSet, pd.DataFrame] | None = None,
+    progress: Callable[[int, float], None] | None = None,
 ) -> dict[str, Any]:
     """Fold ``fold`` (0-based) of :func:`cross_validate`: fit on the other folds, pick the operating
     point on them, evaluate on this one. The result depends on nothing but ``data``, ``cfg`` and
     ``fold`` (every fit seeds itself), so folds may run in any process and in any order.
-    ``prepared``: the (tracks, windows) of ``data`` when the caller has them already."""
+    ``prepared``: the (tracks, windows) of ``data`` when the caller has them already; ``progress``:
+    called after every epoch of the fit (:func:`models.training.fit_net`)."""
     tracks, windows = prepared or _prepare(data, cfg)
     tr, te = split_folds(windows, cfg.eval.folds, cfg.train.seed)[fold]
     train = windows.iloc[tr].reset_index(drop=True)
-    net, normalizer, _, _ = fit_on_tracks(tracks, train, cfg)
+    net, normalizer, _, _ = fit_on_tracks(tracks, train, cfg, progress)
     test = windows.iloc[te].reset_index(drop=True)
     train_curves = _curves(net, normalizer, tracks, data.runs, cfg, train["run_id"].unique())
     op = threshold_for_false_alarm(run_scores(train_curves, data.runs), cfg.eval.target_false_alarm)

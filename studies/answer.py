@@ -35,6 +35,9 @@ ANSWER_METRICS: dict[str, str] = {
 }
 """The run-level metrics of the answer, with what each means."""
 
+ANSWER_FILE = "answer.csv"
+"""The answer's file in a study folder (:data:`ANSWER_COLUMNS`), written with the report."""
+
 ALL_ENCOUNTERS = "all"
 """The encounter label of the pooled rows."""
 

@@ -41,15 +41,23 @@ class Study(StudySpec):
         workers: int | None = None,
         address: str | None = None,
         resume: bool = False,
+        force: bool = False,
         report: bool = True,
         progress: bool = False,
     ) -> StudyResults:
         """Run the study into folder ``out`` (new or empty; ``resume=True`` continues one this study
-        started) and return its :class:`StudyResults`. ``executor``, ``workers`` and ``address``
-        override the study's ``execution`` section."""
+        started, and just reads one it finished; ``force=True`` removes the study there first) and
+        return its :class:`StudyResults`. ``executor``, ``workers`` and ``address`` override the
+        study's ``execution`` section."""
         from sightline.studies.runner import run_study
+        from sightline.studies.storage import StudyFinished
 
-        root = run_study(self, Path(out), executor, workers, address, resume, report, progress)
+        try:
+            root = run_study(
+                self, Path(out), executor, workers, address, resume, report, progress, force=force
+            )
+        except StudyFinished:
+            root = Path(out)
         return load_results(root)
 
 

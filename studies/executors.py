@@ -23,11 +23,13 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, wait
 from dataclasses import dataclass
 from pathlib import Path
+from queue import Empty
 from typing import Any, Protocol
 
 from sightline.core.errors import ConfigError
 from sightline.core.pool import Pool, pin_one_thread, process_pool, use_temp_dir
 from sightline.core.tables import RowBatch
+from sightline.studies import progress
 
 
 @dataclass(frozen=True)
@@ -75,6 +77,9 @@ def execute_task(task: SimTask) -> TaskResult:
     return {}
 
 
+PROGRESS_POLL_S = 0.25
+"""How often a local executor waiting for results passes on its workers' progress reports."""
+
 Timed = tuple[Any, float, int]
 """What a task sends back: its result, the CPU seconds it took and the pid of the process it ran in."""
 
@@ -102,10 +107,13 @@ def _guarded(task: SimTask) -> Timed:
         raise RuntimeError(traceback.format_exc()) from None
 
 
-def _warm(pairs_pickle: bytes) -> None:
+def _warm(pairs_pickle: bytes, events: Any = None) -> None:
     """Import what a simulation task needs (numpy, pandas, shapely, numba, the sensor kernels, the
     co-simulation loop) and take the network pairs the parent derived (:func:`cosim.runner.seed_pairs`):
-    every worker does this once, as it starts, while the parent writes the manifest."""
+    every worker does this once, as it starts, while the parent writes the manifest. ``events``: the
+    pool's progress queue (:func:`studies.progress.install_queue`)."""
+    if events is not None:
+        progress.install_queue(events)
     import sightline.cosim.perception
     import sightline.sensors.pipeline  # noqa: F401
     from sightline.cosim import runner
@@ -160,6 +168,10 @@ class _CpuCount:
         out, self._cpu_s = self._cpu_s, 0.0
         return out
 
+    def peek_cpu_s(self) -> float:
+        """The count since the last :meth:`take_cpu_s`, kept."""
+        return self._cpu_s
+
 
 class Executor(Protocol):
     """Runs tasks and yields ``(task, result)`` in completion order."""
@@ -170,9 +182,16 @@ class Executor(Protocol):
 
     def close(self, abort: bool = False) -> None: ...
 
-    def run_calls(self, fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]]) -> list[Any]: ...
+    def run_calls(
+        self,
+        fn: Callable[..., Any],
+        calls: Sequence[tuple[Any, ...]],
+        on_done: Callable[[int], None] | None = None,
+    ) -> list[Any]: ...
 
     def take_cpu_s(self) -> float: ...
+
+    def peek_cpu_s(self) -> float: ...
 
     def warm(self, pairs: dict[Any, Any]) -> None: ...
 
@@ -193,6 +212,8 @@ class LocalExecutor(_CpuCount):
         super().__init__()
         self.workers = workers
         self.pool: Pool | None = None
+        self.events: Any = multiprocessing.get_context("spawn").Queue()
+        """The workers' progress reports (:mod:`studies.progress`), drained while results are awaited."""
 
     @property
     def shares_files(self) -> bool:
@@ -204,7 +225,9 @@ class LocalExecutor(_CpuCount):
         (:func:`_warm`, the pool's initializer), without waiting for them."""
         if self.pool is None:
             # as bytes: a worker reads them before it imports anything, so the parent never waits
-            self.pool = process_pool(self.workers, initializer=_warm, initargs=(pickle.dumps(pairs),))
+            self.pool = process_pool(
+                self.workers, initializer=_warm, initargs=(pickle.dumps(pairs), self.events)
+            )
             for _ in range(self.workers):  # a spawning pool starts a worker per task it cannot place
                 self.pool.submit(os.getpid)
 
@@ -216,29 +239,64 @@ class LocalExecutor(_CpuCount):
         last task is queued: workers that run out of chunks do it while the others finish theirs, and
         one stays free for the first call after the chunks (consolidating a training set), importing
         what it needs when it needs it."""
-        if self.pool is None:
-            self.pool = process_pool(self.workers)
+        pool = self._pool()
         pending: dict[Future[Timed], SimTask] = {}
         queue = list(tasks)
         while queue or pending:
             while queue and len(pending) < 2 * self.workers:
                 task = queue.pop(0)
-                pending[self.pool.submit(_guarded, task)] = task
+                pending[pool.submit(_guarded, task)] = task
                 if not queue and then is not None and self.workers > 1:  # one worker: calls run here
                     for _ in range(self.workers - 1):
-                        self.pool.submit(then)
+                        pool.submit(then)
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:
                 yield pending.pop(fut), self._unwrap(fut.result())
 
-    def run_calls(self, fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]]) -> list[Any]:
-        """``[fn(*args) for args in calls]`` on the pool (in order of ``calls``); one worker: here."""
+    def _pool(self) -> Pool:
+        if self.pool is None:  # not warmed: no pairs to hand over, the progress queue still
+            self.pool = process_pool(
+                self.workers, initializer=progress.install_queue, initargs=(self.events,)
+            )
+        return self.pool
+
+    def run_calls(
+        self,
+        fn: Callable[..., Any],
+        calls: Sequence[tuple[Any, ...]],
+        on_done: Callable[[int], None] | None = None,
+    ) -> list[Any]:
+        """``[fn(*args) for args in calls]`` on the pool (in order of ``calls``); one worker: here.
+        ``on_done(i)`` as call ``i`` finishes; meanwhile the workers' progress reports are passed on
+        (:func:`studies.progress.post`)."""
         if self.workers <= 1:
-            return [fn(*args) for args in calls]
-        if self.pool is None:
-            self.pool = process_pool(self.workers)
-        futures = [self.pool.submit(_timed, fn, *args) for args in calls]
-        return [self._unwrap(f.result()) for f in futures]
+            out = []
+            for i, args in enumerate(calls):
+                out.append(fn(*args))
+                if on_done is not None:
+                    on_done(i)
+            return out
+        pool = self._pool()
+        futures = {pool.submit(_timed, fn, *args): i for i, args in enumerate(calls)}
+        results: list[Any] = [None] * len(calls)
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, timeout=PROGRESS_POLL_S, return_when=FIRST_COMPLETED)
+            self.drain_events()
+            for fut in done:
+                results[futures[fut]] = self._unwrap(fut.result())
+                if on_done is not None:
+                    on_done(futures[fut])
+        return results
+
+    def drain_events(self) -> None:
+        """Pass on every progress report the workers sent so far (:func:`studies.progress.post`)."""
+        while True:
+            try:
+                event = self.events.get_nowait()
+            except (Empty, OSError, ValueError):
+                return
+            progress.post(event)
 
     def close(self, abort: bool = False) -> None:
         """Shut the pool down; with ``abort`` (an interrupt or an error) kill its workers at once."""
@@ -293,10 +351,25 @@ class RayExecutor(_CpuCount):
             for ref in done:
                 yield refs[ref], self._unwrap(self.ray.get(ref))
 
-    def run_calls(self, fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]]) -> list[Any]:
-        """``[fn(*args) for args in calls]`` as Ray tasks (one CPU each), in order of ``calls``."""
-        futures = [self.remote.remote(fn, args, self.scratch_dir) for args in calls]
-        return [self._unwrap(r) for r in self.ray.get(futures)]
+    def run_calls(
+        self,
+        fn: Callable[..., Any],
+        calls: Sequence[tuple[Any, ...]],
+        on_done: Callable[[int], None] | None = None,
+    ) -> list[Any]:
+        """``[fn(*args) for args in calls]`` as Ray tasks (one CPU each), in order of ``calls``;
+        ``on_done(i)`` as call ``i`` finishes (Ray workers send no progress before that)."""
+        refs = [self.remote.remote(fn, args, self.scratch_dir) for args in calls]
+        index = {ref: i for i, ref in enumerate(refs)}
+        results: list[Any] = [None] * len(refs)
+        remaining = list(refs)
+        while remaining:
+            done, remaining = self.ray.wait(remaining, num_returns=1)
+            for ref in done:
+                results[index[ref]] = self._unwrap(self.ray.get(ref))
+                if on_done is not None:
+                    on_done(index[ref])
+        return results
 
     @property
     def shares_files(self) -> bool:

@@ -6,6 +6,12 @@ inner one only), so the phases add up to the study's wall time. CPU time is this
 (:meth:`PhaseClock.add_cpu`, and :meth:`PhaseClock.batch` for tasks that time their own phases): the
 workers live until the study ends and may exit during a later phase, so their CPU is never read from
 ``RUSAGE_CHILDREN``, which would count a worker's whole life in the phase that waited for it.
+
+The session's wall time runs from :attr:`PhaseClock.started` (the command's start); what no phase
+covers (start-up, checks, the manifest) is the report's "other" row, so the rows add up to the wall
+time the command prints. The report renders its time table while the report phase is still running:
+:func:`live_session` lets it read the running clock (:func:`live_times`), and the numbers it showed
+become the session's record, so report, manifest and command line agree to the digit.
 """
 
 from __future__ import annotations
@@ -13,10 +19,10 @@ from __future__ import annotations
 import contextlib
 import os
 import resource
-import sys
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from typing import Any
 
 PHASES = ("simulate", "consolidate", "cross-validate", "train", "score", "evaluate", "report")
 """The phases of ``study run``, in the order the report lists them. ``simulate`` includes the twins'
@@ -30,13 +36,27 @@ def cpu_seconds() -> float:
 
 
 @dataclass
+class _Open:
+    """A phase that has not ended: its name, wall and CPU clocks at its start, and the wall and CPU
+    seconds of the inner phases that ended inside it."""
+
+    name: str
+    wall0: float
+    cpu0: float
+    inner_wall: float = 0.0
+    inner_cpu: float = 0.0
+
+
+@dataclass
 class PhaseClock:
     """Accumulates exclusive wall and CPU seconds per phase name; ``echo`` (if given) gets one line
-    when a top-level phase starts."""
+    when a top-level phase starts. ``started``: when the session began (``time.perf_counter``), the
+    origin of :meth:`wall_s`."""
 
     echo: Callable[[str], None] | None = None
     totals: dict[str, list[float]] = field(default_factory=dict)
-    _stack: list[list[float]] = field(default_factory=list)
+    started: float = field(default_factory=lambda: time.perf_counter())
+    _stack: list[_Open] = field(default_factory=list)
 
     @contextlib.contextmanager
     def phase(self, name: str, detail: str = "") -> Iterator[None]:
@@ -44,20 +64,20 @@ class PhaseClock:
             raise ValueError(f"unknown phase {name!r}; valid: {', '.join(PHASES)}")
         if self.echo is not None and not self._stack:
             self.echo(f"[{name}] {detail}".rstrip())
-        entry = [time.perf_counter(), cpu_seconds(), 0.0, 0.0]
+        entry = _Open(name, time.perf_counter(), cpu_seconds())
         self._stack.append(entry)
         try:
             yield
         finally:
             self._stack.pop()
-            wall = time.perf_counter() - entry[0]
-            cpu = cpu_seconds() - entry[1]
+            wall = time.perf_counter() - entry.wall0
+            cpu = cpu_seconds() - entry.cpu0
             total = self.totals.setdefault(name, [0.0, 0.0])
-            total[0] += wall - entry[2]
-            total[1] += cpu - entry[3]
+            total[0] += wall - entry.inner_wall
+            total[1] += cpu - entry.inner_cpu
             if self._stack:
-                self._stack[-1][2] += wall
-                self._stack[-1][3] += cpu
+                self._stack[-1].inner_wall += wall
+                self._stack[-1].inner_cpu += cpu
 
     @contextlib.contextmanager
     def batch(self, name: str, detail: str = "") -> Iterator[list[tuple[dict[str, list[float]], int]]]:
@@ -96,14 +116,65 @@ class PhaseClock:
         that outlives the phase, whose CPU ``getrusage`` sees only when the pool shuts down)."""
         self.totals.setdefault(name, [0.0, 0.0])[1] += cpu_s
 
-    def as_dict(self) -> dict[str, dict[str, float]]:
-        """``{phase: {"wall_s", "cpu_s"}}`` in :data:`PHASES` order (phases that did not run left out)."""
+    def as_dict(self, totals: dict[str, list[float]] | None = None) -> dict[str, dict[str, float]]:
+        """``{phase: {"wall_s", "cpu_s"}}`` in :data:`PHASES` order (phases that did not run left out)
+        of :attr:`totals` (or of ``totals``)."""
+        totals = self.totals if totals is None else totals
         return {
-            name: {"wall_s": round(self.totals[name][0], 3), "cpu_s": round(self.totals[name][1], 3)}
+            name: {"wall_s": round(totals[name][0], 3), "cpu_s": round(totals[name][1], 3)}
             for name in PHASES
-            if name in self.totals
+            if name in totals
+        }
+
+    def wall_s(self) -> float:
+        """Wall seconds since :attr:`started`."""
+        return time.perf_counter() - self.started
+
+    def snapshot(self, pending_cpu: dict[str, float] | None = None) -> dict[str, Any]:
+        """The session so far, as the manifest records it: ``phases_last_session`` (:meth:`as_dict`,
+        the phases still open counted up to now, exclusively; ``pending_cpu``: CPU seconds of tasks
+        not yet added with :meth:`add_cpu`, by phase) and ``wall_s_last_session``."""
+        now, cpu_now = time.perf_counter(), cpu_seconds()
+        totals = {name: list(v) for name, v in self.totals.items()}
+        inner_wall = inner_cpu = 0.0
+        for entry in reversed(self._stack):
+            wall, cpu = now - entry.wall0, cpu_now - entry.cpu0
+            total = totals.setdefault(entry.name, [0.0, 0.0])
+            total[0] += wall - entry.inner_wall - inner_wall
+            total[1] += cpu - entry.inner_cpu - inner_cpu
+            inner_wall, inner_cpu = wall, cpu
+        for name, cpu_s in (pending_cpu or {}).items():
+            totals.setdefault(name, [0.0, 0.0])[1] += cpu_s
+        return {
+            "phases_last_session": self.as_dict(totals),
+            "wall_s_last_session": round(now - self.started, 3),
         }
 
 
-def stderr_echo(line: str) -> None:
-    print(line, file=sys.stderr, flush=True)
+_LIVE: dict[str, Callable[[], dict[str, Any]]] = {}
+
+
+@contextlib.contextmanager
+def live_session(session_id: str, snapshot: Callable[[], dict[str, Any]]) -> Iterator[Callable[[], Any]]:
+    """While the body runs, :func:`live_times` of ``session_id`` (a manifest's ``session_id``) gives
+    ``snapshot()``, taken at the first call and the same at every later one. Yields a function that
+    returns that snapshot, or None if nobody asked."""
+    taken: list[dict[str, Any]] = []
+
+    def take() -> dict[str, Any]:
+        if not taken:
+            taken.append(snapshot())
+        return taken[0]
+
+    _LIVE[session_id] = take
+    try:
+        yield lambda: taken[0] if taken else None
+    finally:
+        _LIVE.pop(session_id, None)
+
+
+def live_times(session_id: Any) -> dict[str, Any] | None:
+    """``phases_last_session`` and ``wall_s_last_session`` of the session ``session_id`` if this process
+    is running it (:func:`live_session`), else None (the manifest's own are final)."""
+    take = _LIVE.get(session_id) if isinstance(session_id, str) else None
+    return take() if take is not None else None

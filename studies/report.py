@@ -1006,7 +1006,12 @@ FEATURE_LABELS: dict[str, str] = {
 
 def phase_table(manifest: dict[str, Any]) -> pd.DataFrame:
     """Wall and CPU seconds per phase (``manifest["phases_last_session"]``, :mod:`studies.phases`),
-    with CPU/wall (above 1: several cores worked) and each phase's share of the wall time."""
+    with CPU/wall (above 1: several cores worked) and each phase's share of the wall time; "other"
+    (start-up, checks) makes the rows add up to the session's wall time. Written by a running
+    ``study run``, the times are its clock's now (:func:`studies.phases.live_times`)."""
+    from sightline.studies.phases import PHASES, live_times
+
+    manifest = {**manifest, **(live_times(manifest.get("session_id")) or {})}
     phases = manifest.get("phases_last_session") or {}
     if not isinstance(phases, dict) or not phases:
         return pd.DataFrame()
@@ -1015,16 +1020,15 @@ def phase_table(manifest: dict[str, Any]) -> pd.DataFrame:
         for name, v in phases.items()
         if isinstance(v, dict)
     ]
-    from sightline.studies.phases import PHASES
-
     rows.sort(key=lambda r: PHASES.index(r["phase"]) if r["phase"] in PHASES else len(PHASES))
     table = pd.DataFrame(rows)
     total = table["wall_s"].sum()
     session = manifest.get("wall_s_last_session")
-    if isinstance(session, int | float) and session > total:
-        rows.append({"phase": "other", "wall_s": float(session) - total, "cpu_s": float("nan")})
-        table = pd.DataFrame(rows)
-        total = float(session)
+    if isinstance(session, int | float):
+        if session > total:
+            rows.append({"phase": "other", "wall_s": float(session) - total, "cpu_s": float("nan")})
+            table = pd.DataFrame(rows)
+        total = float(session)  # the wall time `study run` printed
     table.loc[len(table)] = {"phase": "total", "wall_s": total, "cpu_s": table["cpu_s"].sum()}
     table["cpu_per_wall"] = (table["cpu_s"] / table["wall_s"].where(table["wall_s"] > 0)).round(2)
     table["share"] = (table["wall_s"] / total).round(3) if total > 0 else 0.0

@@ -24,8 +24,10 @@ from typing import Any, NamedTuple
 import pandas as pd
 
 from sightline.core.tables import RUNS_FILE, SCORES_FILE, DataMeta
+from sightline.studies import progress
 from sightline.studies.executors import Executor, SimTask, executor_factory, make_executor, warm_models
-from sightline.studies.phases import PhaseClock, stderr_echo
+from sightline.studies.phases import PhaseClock, live_session
+from sightline.studies.progress import Reporter, Tracker
 from sightline.studies.schema import (
     TRAIN_RUN_ID_BASE,
     Cell,
@@ -116,6 +118,11 @@ def chunk_tasks(study: StudySpec, ds: Dataset, chunk_runs: int) -> list[SimTask]
     ]
 
 
+def study_digest(study: StudySpec, chunk_runs: int) -> str:
+    """What a study folder's runs depend on: the study and its chunk size (``--resume`` needs the same)."""
+    return hashlib.sha256((study.digest() + f"/chunk{chunk_runs}").encode()).hexdigest()
+
+
 def build_manifest(
     study: StudySpec, cells: list[Cell], datasets: list[Dataset], chunk_runs: int
 ) -> dict[str, Any]:
@@ -131,7 +138,7 @@ def build_manifest(
         versions["sumo"] = f"unknown ({type(exc).__name__})"
     return {
         "study": study.model_dump(mode="json"),
-        "study_digest": hashlib.sha256((study.digest() + f"/chunk{chunk_runs}").encode()).hexdigest(),
+        "study_digest": study_digest(study, chunk_runs),
         "chunk_runs": chunk_runs,
         "seed": study.seed,
         "cells": [{"id": c.id, "index": c.index, "network": c.network, "values": c.values} for c in cells],
@@ -159,13 +166,11 @@ def simulate_all(
     executor: Executor,
     n_cells: int,
     total_runs: int,
-    show_progress: bool = True,
+    reporter: Reporter | None = None,
 ) -> None:
     """Run the tasks not on disk yet on ``executor``; each chunk is written as it finishes (by the
-    task itself where the executor shares this file system, else here); a rich bar shows cells,
-    runs, ETA."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
+    task itself where the executor shares this file system, else here); ``reporter`` shows runs
+    (stored ones included), the cells whose runs are all simulated and the ETA."""
     todo = [t for t in tasks if not store.chunk_done(t.dataset, tuple(t.configs), t.chunk)]
     if executor.shares_files:  # the workers write their chunks: no frame table crosses processes
         todo = [dataclasses.replace(t, out_root=str(store.root)) for t in todo]
@@ -174,23 +179,19 @@ def simulate_all(
         left[t.dataset] = left.get(t.dataset, 0) + 1
     cell_ids = {t.dataset for t in tasks if not t.dataset.startswith("train_")}
     done_runs = total_runs - sum(len(t.run_ids) for t in todo)
-    with Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-        disable=not show_progress,
-        transient=False,
-    ) as bar:
-        cells_bar = bar.add_task("cells", total=n_cells, completed=len(cell_ids - set(left)))
-        runs_bar = bar.add_task("runs ", total=total_runs, completed=done_runs)
+    cells_done = len(cell_ids - set(left)) + max(0, n_cells - len(cell_ids))  # evaluated cells: none to run
+    index = {(t.dataset, t.chunk): i for i, t in enumerate(todo)}
+    reporter = reporter or Reporter("off")
+    weights = [len(t.run_ids) for t in todo]
+    with reporter.track("simulate", "runs", weights, "units", done_runs, total_runs) as bar:
+        bar.note(f"cells {cells_done}/{n_cells} simulated")
         for task, result in executor.map(todo, then=warm_models):
             for variant, batch in result.items():
                 store.write_chunk(task.dataset, variant, task.chunk, batch.run_rows(), batch.frame_rows())
-            bar.advance(runs_bar, len(task.run_ids))
             left[task.dataset] -= 1
             if left[task.dataset] == 0 and task.dataset in cell_ids:
-                bar.advance(cells_bar, 1)
+                cells_done += 1
+            bar.finish(index[(task.dataset, task.chunk)], f"cells {cells_done}/{n_cells} simulated")
 
 
 def dataset_meta(study: StudySpec, ds: Dataset, variant: str) -> DataMeta:
@@ -240,14 +241,31 @@ def _train_data(data_dir: str, mtime_ns: int) -> Any:
     return _TRAIN_DATA[key]
 
 
-def train_step(data_dir: str, mtime_ns: int, config: Any, fold: int) -> Any:
+def _epochs(config: Any) -> int:
+    """The epochs a fit with ``config`` (a TrainConfig) runs at most: its progress units."""
+    return int(config.train.epochs)
+
+
+def _epoch_reporter(key: progress.Key | None, config: Any, what: str) -> Any:
+    """The epoch callback of a fit (:func:`models.training.fit_net`'s ``progress``) that reports
+    ``what`` and the epoch under ``key`` (:func:`studies.progress.emit`)."""
+
+    def report(epoch: int, loss: float) -> None:
+        progress.emit(key, epoch + 1, f"{what} epoch {epoch + 1}/{_epochs(config)}")
+
+    return report
+
+
+def train_step(data_dir: str, mtime_ns: int, config: Any, fold: int, key: progress.Key | None = None) -> Any:
     """One cross-validation task: fold ``fold`` (:func:`models.evaluation.cv_fold`) of the consolidated
     training folder ``data_dir`` (read by path, :func:`_train_data`). Every fit seeds itself, so the
     result is the same in any process and any order. ``config`` is the validated
-    :class:`models.config.TrainConfig` (passed as the object, never re-validated)."""
+    :class:`models.config.TrainConfig` (passed as the object, never re-validated); each epoch is
+    reported under ``key``."""
     from sightline.models.evaluation import cv_fold
 
-    return cv_fold(_train_data(data_dir, mtime_ns), config, fold)
+    what = f"{config.model.name} fold {fold + 1}/{config.eval.folds}"
+    return cv_fold(_train_data(data_dir, mtime_ns), config, fold, progress=_epoch_reporter(key, config, what))
 
 
 def final_step(
@@ -258,19 +276,22 @@ def final_step(
     folder: str,
     dataset_id: str,
     variant: str = ModelVariant.PERCEIVED,
+    key: progress.Key | None = None,
 ) -> str:
     """One final fit: train on all of ``data_dir`` with ``config`` (a TrainConfig), attach the
     cross-validation (``cv``: the config the folds ran with and :func:`train_step`'s fold results,
     assembled by :func:`models.evaluation.assemble_cv`) and write the model folder
     (:func:`models.artifact.save_model_folder`) where the task runs: the study's process never loads
     the model. ``metrics.json`` records the training set (``trained_on``) and the training ``variant``
-    (:class:`studies.schema.ModelVariant`), which the report reads back. Returns ``folder``."""
+    (:class:`studies.schema.ModelVariant`), which the report reads back; each epoch is reported under
+    ``key``. Returns ``folder``."""
     from sightline.models.artifact import save_model_folder
     from sightline.models.evaluation import assemble_cv
     from sightline.models.training import train_model
 
     data = _train_data(data_dir, mtime_ns)
-    model = train_model(data, config=config)
+    what = config.model.name if variant == ModelVariant.PERCEIVED else f"{config.model.name} {variant}"
+    model = train_model(data, config=config, progress=_epoch_reporter(key, config, what))
     result = None
     if cv is not None:
         result = assemble_cv(data, cv[0], cv[1])
@@ -298,12 +319,15 @@ def train_all_cached(
     jobs: Sequence[tuple[str, str]],
     clock: PhaseClock,
     executor: Executor,
+    reporter: Reporter | None = None,
 ) -> dict[tuple[str, str], Path]:
     """Train every ``(kind, variant)`` of ``jobs`` (:data:`studies.schema.MODEL_VARIANTS`) on
     ``train_set`` not cached in ``DIR/models`` yet (key: its fingerprint + the training config,
     :func:`_model_folder`): every cross-validation fold of every job as one batch of tasks on
     ``executor`` (phase cross-validate; with one worker they run here), then every final fit, which
-    writes its model folder, as another (phase train). Returns each job's model folder."""
+    writes its model folder, as another (phase train); ``reporter`` shows folds and fits with their
+    epochs. Returns each job's model folder."""
+    reporter = reporter or Reporter("off")
     out, todo = _cached_models(store, section, train_set.fingerprint, jobs)
     if not todo:
         return out
@@ -318,22 +342,26 @@ def train_all_cached(
     folds: list[Any] = []
     if n_folds:
         with clock.phase("cross-validate", f"{names} on {dataset_id}: {len(todo) * n_folds} folds"):
-            items = [(data_dir, mtime, c, k) for c in cv_cfgs for k in range(n_folds)]
-            folds = _run_phase(executor, clock, "cross-validate", train_step, items)
-    finals = [
-        (
-            data_dir,
-            mtime,
-            cfg,
-            (cv_cfgs[i], folds[i * n_folds : (i + 1) * n_folds]) if n_folds else None,
-            str(folder),
-            dataset_id,
-            variant,
-        )
-        for i, (_, variant, cfg, folder) in enumerate(todo)
-    ]
-    with clock.phase("train", f"{names} on {dataset_id}"):
-        _run_phase(executor, clock, "train", final_step, finals)
+            pairs = [(c, k) for c in cv_cfgs for k in range(n_folds)]
+            with reporter.track("cross-validate", "folds", [_epochs(c) for c, _ in pairs]) as bar:
+                items = [(data_dir, mtime, c, k, bar.key(i)) for i, (c, k) in enumerate(pairs)]
+                folds = _run_phase(executor, clock, "cross-validate", train_step, items, bar)
+    epochs = [_epochs(cfg) for _, _, cfg, _ in todo]
+    with clock.phase("train", f"{names} on {dataset_id}"), reporter.track("train", "models", epochs) as bar:
+        finals = [
+            (
+                data_dir,
+                mtime,
+                cfg,
+                (cv_cfgs[i], folds[i * n_folds : (i + 1) * n_folds]) if n_folds else None,
+                str(folder),
+                dataset_id,
+                variant,
+                bar.key(i),
+            )
+            for i, (_, variant, cfg, folder) in enumerate(todo)
+        ]
+        _run_phase(executor, clock, "train", final_step, finals, bar)
     out.update({(kind, variant): folder for kind, variant, _, folder in todo})
     return out
 
@@ -357,11 +385,16 @@ def _cached_models(
 
 
 def _run_phase(
-    executor: Executor, clock: PhaseClock, phase: str, fn: Any, items: list[tuple[Any, ...]]
+    executor: Executor,
+    clock: PhaseClock,
+    phase: str,
+    fn: Any,
+    items: list[tuple[Any, ...]],
+    bar: Tracker | None = None,
 ) -> list[Any]:
     """``fn(*args)`` for every ``args`` of ``items`` on ``executor``, in order; the tasks' CPU seconds
-    go to ``phase`` of ``clock``."""
-    done = executor.run_calls(fn, items)
+    go to ``phase`` of ``clock``; each finished task counts on ``bar``."""
+    done = executor.run_calls(fn, items, on_done=bar.finish if bar is not None else None)
     clock.add_cpu(phase, executor.take_cpu_s())
     return done
 
@@ -381,8 +414,10 @@ def evaluate_cell(
     ds: Dataset,
     models: dict[str, tuple[Any, Path]],
     clock: PhaseClock | None = None,
+    scored: Any = None,
 ) -> dict[str, Any]:
     """Score every variant with every model (streaming), compute the cell's metrics, write cell.json.
+    ``scored(note)`` (if given) after each variant scored with a model: the cell's progress.
 
     In order: consolidate each variant's chunks (phase consolidate), count the main variant's runs
     (:func:`_run_counts`) and sensing shares (:func:`_sensing_shares`), then per model score every
@@ -398,7 +433,7 @@ def evaluate_cell(
     result.update(_run_counts(tables[Twin.MAIN][0]))
     result["sensing"] = _sensing_shares(tables)
     for kind, (model, folder) in models.items():
-        result["models"][kind], per_variant = _score_model(data, study, kind, model, folder, clock)
+        result["models"][kind], per_variant = _score_model(data, study, kind, model, folder, clock, scored)
         if Twin.REFERENCE in per_variant:
             result["models"][kind]["wtl"] = _warning_time_lost(per_variant)
     store.write_cell(cell.id, result)
@@ -450,7 +485,13 @@ def _sensing_shares(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]]) -> dic
 
 
 def _score_model(
-    data: _CellTables, study: StudySpec, kind: str, model: Any, folder: Path, clock: PhaseClock
+    data: _CellTables,
+    study: StudySpec,
+    kind: str,
+    model: Any,
+    folder: Path,
+    clock: PhaseClock,
+    scored: Any = None,
 ) -> tuple[dict[str, Any], dict[str, pd.DataFrame]]:
     """Score every variant of a cell with one model (``kind``, loaded from ``folder``): stream the
     scores (phase score) into the variant's ``scores.parquet``, build each variant's per-run table and
@@ -471,6 +512,8 @@ def _score_model(
         validated = _validated(runs, frames, where, data.metas[variant].frame_dt_s)
         with clock.phase("score", f"{kind} on {data.cell_id}/{variant}"):
             scores = stream_scores(model, validated.frames)
+        if scored is not None:
+            scored(f"{kind} scored {data.cell_id}/{variant}")
         scores.insert(0, "model", kind)
         _append_scores(data.variant_dir(variant) / SCORES_FILE, scores, kind)
         if variant == Twin.MAIN:
@@ -503,19 +546,30 @@ def _warning_time_lost(per_variant: dict[str, pd.DataFrame]) -> Any:
 
 
 def evaluate_step(
-    root: str, study: StudySpec, cell: Cell, ds: Dataset, model_folders: dict[str, str]
+    root: str,
+    study: StudySpec,
+    cell: Cell,
+    ds: Dataset,
+    model_folders: dict[str, str],
+    key: progress.Key | None = None,
 ) -> tuple[dict[str, list[float]], int]:
     """One evaluation task: consolidate the cell's chunks, score every variant with every model (read
     from its folder) on one torch thread, compute the metrics and write the cell's files, ``cell.json``
-    last (:func:`evaluate_cell`). Returns this task's phase totals
-    (:attr:`studies.phases.PhaseClock.totals`) and the pid of the process that ran it."""
+    last (:func:`evaluate_cell`); each variant scored is reported under ``key``. Returns this task's
+    phase totals (:attr:`studies.phases.PhaseClock.totals`) and the pid of the process that ran it."""
     from sightline.models.artifact import load_model
     from sightline.models.training import torch_threads
 
     models = {kind: (load_model(Path(folder)), Path(folder)) for kind, folder in model_folders.items()}
     clock = PhaseClock()
+    count = [0]
+
+    def scored(note: str) -> None:
+        count[0] += 1
+        progress.emit(key, count[0], note)
+
     with torch_threads(1), clock.phase("evaluate"):
-        evaluate_cell(StudyDir(Path(root)), study, cell, ds, models, clock)
+        evaluate_cell(StudyDir(Path(root)), study, cell, ds, models, clock, scored)
     return clock.totals, os.getpid()
 
 
@@ -573,6 +627,13 @@ def check_cell_networks(cells: Sequence[Cell]) -> dict[Any, Any]:
     return derived_pairs()
 
 
+def study_source(file: str | Path) -> str:
+    """What the manifest records as a study's ``source``: a study file's absolute path, a shipped
+    study's name (``quickstart``) as given; the folder's refusals suggest commands with it."""
+    path = Path(file)
+    return str(path.resolve()) if path.is_file() else str(file)
+
+
 def run_study(
     study: StudySpec,
     out: Path | None = None,
@@ -582,58 +643,109 @@ def run_study(
     resume: bool = False,
     report: bool = True,
     show_progress: bool = True,
+    *,
+    force: bool = False,
+    source: str | None = None,
+    started: float | None = None,
 ) -> Path:
     """Run a study end to end; returns the study folder. Command-line values override ``execution``.
 
     Every check of the input (study, executor name, output folder, networks) comes before any worker
     starts. One executor then serves every phase (simulation chunks, folds, final fits, cell
     evaluations); its workers start, and import what they need, while this process writes the
-    manifest."""
+    manifest. ``resume`` continues the study in ``out`` (one already finished raises
+    :class:`studies.storage.StudyFinished` and writes nothing); ``force`` first removes the study
+    folder's contents and runs it anew. ``source``: the study file as the user named it (the
+    refusals suggest commands with it; the manifest records :func:`study_source`). ``started``: when
+    the session began (``time.perf_counter``; default now), the origin of the wall time the
+    manifest and the report's time table give. ``show_progress``: a bar on a terminal, lines
+    otherwise (:mod:`studies.progress`)."""
+    from sightline.core.errors import ConfigError
+
+    started = time.perf_counter() if started is None else started
+    if force and resume:
+        raise ConfigError(
+            "--force and --resume: choose one (--resume continues the study in --out, --force starts "
+            "it again)"
+        )
     ex = study.execution
     executor = executor or ex.executor
     workers = workers or ex.workers
     address = address if address is not None else ex.address
     root = out or Path("studies_out") / study.name
     store = StudyDir(root)
+    # the folder's refusals first, before the networks load (checked again once the folder is locked)
+    store.check(
+        {"study": {"name": study.name}, "study_digest": study_digest(study, ex.chunk_runs)},
+        resume,
+        force,
+        source,
+    )
     cells = list(study.cells)
     datasets, train_of = plan_datasets(study, cells)
     executor_factory(executor)  # an unknown name fails here, before anything is simulated
     manifest = build_manifest(study, cells, datasets, ex.chunk_runs)
+    if source is not None:
+        manifest["source"] = study_source(source)
     pairs = check_cell_networks(cells)
     with store.locked():  # one writer per study folder
-        manifest = store.check(manifest, resume)  # the refusals, before any worker starts
+        manifest = store.check(manifest, resume, force, source)  # the refusals, before any worker starts
+        if force:
+            store.clear()
         pool = make_executor(executor, workers, address, ex.retries)
+        reporter = Reporter(progress.choose_mode(show_progress))
         try:
-            pool.warm(pairs)
-            store.write_manifest(manifest)
-            clock = PhaseClock(stderr_echo if show_progress else None)
-            t0 = time.perf_counter()
-            results = _run_phases(
-                store, study, cells, datasets, train_of, pool, executor, clock, show_progress
-            )
-            kinds = study.base.model.kinds
-            store.write_summary(summary_frame(study, results, kinds))
-            manifest = store.read_manifest()
-            manifest["finished_utc"] = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
-            manifest["wall_s_last_session"] = round(time.perf_counter() - t0, 2)
-            from sightline.cosim.storage import write_json
-
-            manifest["phases_last_session"] = clock.as_dict()
-            write_json(manifest, store.manifest_path)
-            if report:
-                from sightline.studies.report import write_report
-
-                with clock.phase("report"):
-                    write_report(root, pool if pool.shares_files else None)  # figures as tasks
-                clock.add_cpu("report", pool.take_cpu_s())
-                manifest["phases_last_session"] = clock.as_dict()
-                manifest["wall_s_last_session"] = round(time.perf_counter() - t0, 2)
-                write_json(manifest, store.manifest_path)
+            with progress.listening(reporter):
+                pool.warm(pairs)
+                manifest["session_id"] = f"{os.getpid()}-{time.time_ns()}"
+                store.write_manifest(manifest)
+                clock = PhaseClock(reporter.message, started=started)
+                _session(store, study, cells, datasets, train_of, pool, executor, clock, reporter, report)
             pool.close()
         except BaseException:
             pool.close(abort=True)  # Ctrl-C, SIGTERM or an error: stop the workers now
             raise
+        finally:
+            reporter.close()
     return root
+
+
+def _session(
+    store: StudyDir,
+    study: StudySpec,
+    cells: list[Cell],
+    datasets: list[Dataset],
+    train_of: dict[str, str],
+    pool: Executor,
+    executor: str,
+    clock: PhaseClock,
+    reporter: Reporter,
+    report: bool,
+) -> None:
+    """The phases, the summary, the report and the manifest's record of the session: its phase times
+    and wall time (:meth:`PhaseClock.snapshot`), as the report's time table shows them
+    (:func:`studies.phases.live_session`), then ``finished_utc``, which marks the study finished."""
+    from sightline.cosim.storage import write_json
+
+    results = _run_phases(store, study, cells, datasets, train_of, pool, executor, clock, reporter)
+    store.write_summary(summary_frame(study, results, study.base.model.kinds))
+    manifest = store.read_manifest()
+    manifest.update(clock.snapshot())
+    write_json(manifest, store.manifest_path)
+    shown = None
+    if report:
+        from sightline.studies.report import write_report
+
+        def now() -> dict[str, Any]:
+            return clock.snapshot({"report": pool.peek_cpu_s()})
+
+        with clock.phase("report"), live_session(manifest["session_id"], now) as rendered:
+            write_report(store.root, pool if pool.shares_files else None)  # figures as tasks
+            shown = rendered()
+        clock.add_cpu("report", pool.take_cpu_s())
+    manifest.update(shown or clock.snapshot())
+    manifest["finished_utc"] = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
+    write_json(manifest, store.manifest_path)
 
 
 def _run_phases(
@@ -645,10 +757,11 @@ def _run_phases(
     pool: Executor,
     executor: str,
     clock: PhaseClock,
-    show_progress: bool,
+    reporter: Reporter,
 ) -> list[dict[str, Any]]:
     """Simulate what is not on disk, train (cached), evaluate the cells not done, all on ``pool``
-    (the executor named ``executor``); returns every cell's stored result, in cell order."""
+    (the executor named ``executor``), each phase shown by ``reporter``; returns every cell's stored
+    result, in cell order."""
     ex = study.execution
     pending = [d for d in datasets if not (d.id in train_of and store.cell_done(d.id))]
     needed_train = {train_of[c.id] for c in cells if not store.cell_done(c.id)}
@@ -656,7 +769,7 @@ def _run_phases(
     tasks = [t for d in pending for t in chunk_tasks(study, d, ex.chunk_runs)]
     total_runs = sum(len(t.run_ids) for t in tasks)
     with clock.phase("simulate", f"{total_runs} runs in {len(tasks)} chunks on {executor}"):
-        simulate_all(store, tasks, pool, len(cells), total_runs, show_progress)
+        simulate_all(store, tasks, pool, len(cells), total_runs, reporter)
     clock.add_cpu("simulate", pool.take_cpu_s())
     by_id = {d.id: d for d in datasets}
     trained: dict[str, dict[str, Path]] = {}
@@ -667,15 +780,20 @@ def _run_phases(
         tid = train_of[cell.id]
         key = f"{tid}/{cell.config.model.model_dump_json()}"
         if key not in trained:
-            trained[key] = _models_for(store, study, cell, by_id.get(tid), clock, pool)
+            trained[key] = _models_for(store, study, cell, by_id.get(tid), clock, pool, reporter)
         todo.append((cell, key))
     calls = [
         (str(store.root), study, cell, by_id[cell.id], {k: str(f) for k, f in trained[key].items()})
         for cell, key in todo
     ]
     if calls:
-        with clock.batch("evaluate", f"{len(calls)} cells") as batch:
-            batch.extend(pool.run_calls(evaluate_step, calls))
+        weights = [len(c[4]) * len(c[3].variants) for c in calls]  # one unit per variant scored
+        with (
+            clock.batch("evaluate", f"{len(calls)} cells") as batch,
+            reporter.track("evaluate", "cells", weights) as bar,
+        ):
+            keyed = [(*c, bar.key(i)) for i, c in enumerate(calls)]
+            batch.extend(pool.run_calls(evaluate_step, keyed, on_done=bar.finish))
         pool.take_cpu_s()  # counted per phase by the batch
     return [store.read_cell(cell.id) for cell in cells]  # the stored form: a resumed summary is identical
 
@@ -696,6 +814,7 @@ def _models_for(
     ds: Dataset | None,
     clock: PhaseClock,
     executor: Executor,
+    reporter: Reporter | None = None,
 ) -> dict[str, Path]:
     """Each model kind's folder for ``cell``: trained on ``ds`` (cached, :func:`train_all_cached`) or,
     without a training set (``retrain: none``), the given model, loaded once by a task
@@ -713,5 +832,5 @@ def _models_for(
     # the oracle and intent rows are Table I only (cv_table.csv): cells are scored with the perceiving models
     jobs = [(kind, variant) for variant in section.variants() for kind in section.kinds]
     folder = str(store.variant_dir(ds.id, Twin.MAIN))
-    done = train_all_cached(store, section, TrainingSet(ds.id, folder, fp), jobs, clock, executor)
+    done = train_all_cached(store, section, TrainingSet(ds.id, folder, fp), jobs, clock, executor, reporter)
     return {kind: done[(kind, ModelVariant.PERCEIVED)] for kind in section.kinds}

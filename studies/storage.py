@@ -24,6 +24,8 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import json
+import shlex
+import shutil
 import subprocess
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -58,6 +60,30 @@ def git_revision() -> str | None:
 
 
 LOCK_FILE = ".lock"
+REPORT_FILE = "report.html"
+
+
+class StudyFinished(Exception):  # noqa: N818 (not an error: there is nothing left to do)
+    """``--resume`` of a study that already finished: nothing to do, nothing written. ``report`` is its
+    report (None if it was run without one)."""
+
+    def __init__(self, message: str, report: Path | None) -> None:
+        super().__init__(message)
+        self.report = report
+
+
+def _command(source: str | None, root: Path, flag: str = "") -> str:
+    """A ``sightline study run`` command line for ``source`` (the study file as the user named it)."""
+    parts = ["sightline", "study", "run", shlex.quote(source) if source else "STUDY.yaml"]
+    parts += ["--out", shlex.quote(str(root))] + ([flag] if flag else [])
+    return "`" + " ".join(parts) + "`"
+
+
+def free_folder(root: Path, name: str) -> Path:
+    """A folder beside ``root`` that does not exist yet, for a suggested ``--out``: ``name`` (the
+    study's), else ``<root>-2``, ``<root>-3``, ..."""
+    candidates = [root.parent / name] + [root.parent / f"{root.name}-{i}" for i in range(2, 1000)]
+    return next((c for c in candidates if c != root and not c.exists()), root.parent / f"{root.name}-new")
 
 
 def read_json_object(path: Path, required: Sequence[str]) -> dict[str, Any]:
@@ -154,25 +180,71 @@ class StudyDir:
         self.root.mkdir(parents=True, exist_ok=True)
         write_json(manifest, self.manifest_path)
 
-    def check(self, manifest: dict[str, Any], resume: bool) -> dict[str, Any]:
-        """Refuse (:class:`ConfigError`) a folder that holds another study, or this one without
-        ``--resume``, or other files; writes nothing. Returns the manifest to write (a resumed study
-        keeps its start time)."""
-        if self.manifest_path.is_file():
-            old = read_json_object(self.manifest_path, ())
-            if not resume:
+    def report_path(self) -> Path | None:
+        path = self.root / REPORT_FILE
+        return path if path.is_file() else None
+
+    def check(
+        self, manifest: dict[str, Any], resume: bool, force: bool = False, source: str | None = None
+    ) -> dict[str, Any]:
+        """Refuse (:class:`ConfigError`, with a command that works) a folder that holds another study
+        (unless ``force``), or this one without ``resume`` or ``force``, or files but no study; raise
+        :class:`StudyFinished` for ``resume`` of this study once it finished. Writes nothing.
+        ``source``: the study file as the user named it, for the suggested commands. Returns the
+        manifest to write (a resumed study keeps its start time)."""
+        if not self.manifest_path.is_file():
+            if self.root.exists() and any(p.name != LOCK_FILE for p in self.root.iterdir()):
                 raise ConfigError(
-                    f"{self.root}: already holds a study; pass --resume or choose another --out"
+                    f"{self.root}: folder is not empty and holds no manifest.json (not a study folder; "
+                    "--force replaces only a study); choose a new folder: "
+                    + _command(source, free_folder(self.root, manifest["study"]["name"]))
                 )
-            if old.get("study_digest") != manifest["study_digest"]:
-                raise ConfigError(
-                    f"{self.root}: holds a different study ({old.get('study', {}).get('name')!r} with other "
-                    "settings); --resume needs the same study file"
+            return manifest
+        old = read_json_object(self.manifest_path, ())
+        if force:
+            return manifest
+        name = str((old.get("study") or {}).get("name"))
+        new_folder = _command(source, free_folder(self.root, manifest["study"]["name"]))
+        if old.get("study_digest") != manifest["study_digest"]:
+            other = old.get("source")
+            resume_other = (
+                f"continue that one: {_command(str(other), self.root, '--resume')}; " if other else ""
+            )
+            raise ConfigError(
+                f"{self.root}: holds a different study ({name!r} with other settings); {resume_other}"
+                f"run this one in a new folder: {new_folder}; or replace that one: "
+                + _command(source, self.root, "--force")
+            )
+        report = self.report_path()
+        where = f"report: {report}" if report else f"no report; write it with `sightline report {self.root}`"
+        if old.get("finished_utc"):
+            if resume:
+                raise StudyFinished(
+                    f"study {name!r} is already finished ({where}); use --force to run it again", report
                 )
-            manifest = {**manifest, "started_utc": old.get("started_utc", manifest.get("started_utc"))}
-        elif self.root.exists() and any(p.name != LOCK_FILE for p in self.root.iterdir()):
-            raise ConfigError(f"{self.root}: folder is not empty and holds no manifest.json")
-        return manifest
+            raise ConfigError(
+                f"{self.root}: already holds this study, finished ({where}); run it again: "
+                f"{_command(source, self.root, '--force')}, or in a new folder: {new_folder}"
+            )
+        if not resume:
+            cells = [str(c.get("id")) for c in old.get("cells", []) if isinstance(c, dict)]
+            done = sum(self.cell_done(c) for c in cells)
+            raise ConfigError(
+                f"{self.root}: already holds this study, unfinished ({done} of {len(cells)} cells "
+                f"evaluated); continue it: {_command(source, self.root, '--resume')} (or start it again "
+                "with --force)"
+            )
+        return {**manifest, "started_utc": old.get("started_utc", manifest.get("started_utc"))}
+
+    def clear(self) -> None:
+        """Remove everything in the study folder but its lock (``--force``: the study starts again)."""
+        for path in self.root.iterdir():
+            if path.name == LOCK_FILE:
+                continue
+            if path.is_dir() and not path.is_symlink():
+                shutil.rmtree(path)
+            else:
+                path.unlink()
 
     def read_manifest(self) -> dict[str, Any]:
         if not self.manifest_path.is_file():

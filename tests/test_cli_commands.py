@@ -114,6 +114,26 @@ def test_nets_list(capsys: pytest.CaptureFixture[str]) -> None:
     assert all(name in out for name in names)
 
 
+def test_nets_list_prints_descriptions_as_text(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Regression: rich read "[crossing]" in paper_occlusion's description as markup and dropped it."""
+    import types
+
+    from sightline.cosim import networks
+    from sightline.studies.cli import nets
+
+    text = "use scenario.encounters [crossing]; [bold]not bold[/bold]"
+    meta = types.SimpleNamespace(scale=0.1, description=text)
+    monkeypatch.setattr(nets, "available_networks", lambda: ["odd[net]"])
+    monkeypatch.setattr(nets, "resolve_network", lambda name: types.SimpleNamespace(meta=meta, polygons=None))
+    monkeypatch.setattr(networks, "load_footprints", lambda path: [])
+    monkeypatch.setenv("COLUMNS", "200")
+    assert main(["nets", "list"]) == 0
+    out = capsys.readouterr().out
+    assert text in out and "odd[net]" in out
+
+
 @runs("nets build")
 @pytest.mark.sumo
 def test_nets_build(net_copy: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -86,6 +86,7 @@ def test_replay_script_runs_without_sightline(data: Path, tmp_path: Path) -> Non
     )
     assert proc.returncode == 0, proc.stderr
     assert "SUMO collision at" in proc.stdout
+    assert "Retrying" not in proc.stdout + proc.stderr  # regression: traci.start's message leaked
     spec = json.loads((folder / "replay.json").read_text())
     assert spec["speed_mode"] == 32 and spec["lane_change_mode"] == 0
     vtype = ET.parse(folder / f"run{run_id}.rou.xml").getroot().find("vType")
@@ -93,6 +94,32 @@ def test_replay_script_runs_without_sightline(data: Path, tmp_path: Path) -> Non
     cfg = ET.parse(folder / f"run{run_id}.sumocfg").getroot()
     assert cfg.find("gui_only/gui-settings-file") is not None
     assert cfg.find("input/additional-files") is not None  # the buildings
+
+
+def test_replay_says_only_what_it_replayed(
+    data: Path, tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """Regression: ``traci.start`` printed " Retrying in 1 seconds" (and waited a second) while SUMO
+    opened its port; the replay now connects quietly, so its output is its three lines of summary."""
+    folder = tmp_path / "x"
+    assert (
+        main(
+            [
+                "export-sumo",
+                str(data),
+                "--run-id",
+                str(_first(pd.read_parquet(data / "runs.parquet"), "safe")),
+                "--out",
+                str(folder),
+            ]
+        )
+        == 0
+    )
+    capfd.readouterr()
+    assert main(["replay", str(folder)]) == 0
+    out, err = capfd.readouterr()
+    assert "Retrying" not in out + err and err == ""
+    assert out.splitlines()[0].startswith("replayed ") and len(out.splitlines()) == 3
 
 
 def test_export_and_replay_refuse_bad_folders(

@@ -56,10 +56,43 @@ def _tables(root: Path) -> dict[str, pd.DataFrame]:
 
 @pytest.fixture(scope="module")
 def local_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The tiny study on 2 local workers, with progress (what it printed is ``run.log`` beside it)."""
+    import contextlib
+    import io
+
     tmp = tmp_path_factory.mktemp("local")
     out = tmp / "out"
-    assert main(["study", "run", str(_write(tmp)), "--out", str(out), "--no-progress"]) == 0
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        assert main(["study", "run", str(_write(tmp)), "--out", str(out)]) == 0
+    (tmp / "run.log").write_text(printed.getvalue())
     return out
+
+
+def test_the_terminal_tells_the_story(local_run: Path) -> None:
+    """Without a terminal, every phase writes timestamped lines with counts (simulation: runs and
+    cells; the final fit; evaluation: cells, with what was scored); then the Answer, one table per
+    comparison of answer.csv, the wall time, and the report's path last."""
+    log = (local_run.parent / "run.log").read_text().splitlines()
+    stamped = [line for line in log if line[:8].replace(":", "").isdigit() and line[2] == line[5] == ":"]
+    text = "\n".join(log)
+    for start in (
+        "[simulate] 36 runs in 18 chunks on local",
+        "[train] lstm",
+        "[evaluate] 2 cells",
+        "[report]",
+    ):
+        assert any(line[9:].startswith(start) for line in stamped), start
+    progress = [line[9:] for line in stamped if " elapsed, ETA " in line]
+    assert any(p.startswith("simulate: ") and "/36 runs (" in p and "cells " in p for p in progress)
+    assert any(p.startswith("evaluate: 0/2 cells (") and "lstm scored " in p for p in progress)
+    for end in ("simulate: 36/36 runs in ", "train: 1/1 models in ", "evaluate: 2/2 cells in "):
+        assert any(line[9:].startswith(end) for line in stamped), end
+    answer = pd.read_csv(local_run / "answer.csv")
+    for (name, network, a, b), _ in answer.groupby(["comparison", "network", "from", "to"], sort=False):
+        assert f"{name} on {network}: {a} -> {b} (12 runs)" in text
+    assert text.index("Answer") < text.index("study finished in") < text.index("report: ")
+    assert log[-1] == f"report: {local_run / 'report.html'}"
 
 
 def test_layout_summary_and_report(local_run: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -218,28 +251,54 @@ def test_kill9_then_resume(local_run: Path, tmp_path: Path) -> None:
 
 
 def test_resume_of_finished_study_is_a_no_op(local_run: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """Nothing is simulated, trained or scored again: every stored run, model and cell file keeps its
-    bytes and its modification time (only the manifest, summary and report are rewritten)."""
+    """``--resume`` of a finished study says so (exit code 0) and writes nothing: every file of the
+    folder, manifest and report included, keeps its bytes and its modification time."""
     study = local_run.parent / "tiny.yaml"
-    before = (local_run / "summary.csv").read_text()
 
     def stamps() -> dict[Path, tuple[int, bytes]]:
-        files = [f for d in ("train", "models", "cells") for f in (local_run / d).rglob("*") if f.is_file()]
+        files = [f for f in local_run.rglob("*") if f.is_file() and f.name != ".lock"]
         return {f: (f.stat().st_mtime_ns, f.read_bytes()) for f in files}
 
     stored = stamps()
-    assert main(["study", "run", str(study), "--out", str(local_run), "--resume", "--no-progress"]) == 0
-    assert (local_run / "summary.csv").read_text() == before
+    assert main(["study", "run", str(study), "--out", str(local_run), "--resume"]) == 0
+    out = capsys.readouterr().out.strip()
+    assert out == (
+        f"study 'tiny' is already finished (report: {local_run / 'report.html'}); use --force to run it again"
+    )
     assert stored and stamps() == stored
 
 
 def test_resume_with_another_study_is_refused(
     local_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    """Pointing another study at the folder suggests commands that work: continuing the folder's own
+    study (which, finished, says so), a new folder that does not exist yet, or --force."""
+    import shlex
+
     other = tmp_path / "other.yaml"
     other.write_text(TINY.format(perception="los").replace("seed: 3", "seed: 4"))
-    assert main(["study", "run", str(other), "--out", str(local_run), "--resume"]) == 2
-    assert "different study" in capsys.readouterr().err
+    for resume in ([], ["--resume"]):
+        assert main(["study", "run", str(other), "--out", str(local_run), *resume]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and "holds a different study ('tiny' with other settings)" in err
+        commands = [shlex.split(c) for c in err.split("`")[1::2]]
+        assert [c[-1] for c in commands] == ["--resume", commands[1][-1], "--force"]
+        theirs, new_folder, replace = commands
+        assert theirs == [
+            "sightline",
+            "study",
+            "run",
+            str(local_run.parent / "tiny.yaml"),
+            "--out",
+            str(local_run),
+            "--resume",
+        ]
+        assert (
+            new_folder[:4] == ["sightline", "study", "run", str(other)] and not Path(new_folder[-1]).exists()
+        )
+        assert replace == ["sightline", "study", "run", str(other), "--out", str(local_run), "--force"]
+    assert main(theirs[1:]) == 0
+    assert "already finished" in capsys.readouterr().out
 
 
 def test_a_refused_folder_starts_no_worker(
@@ -252,14 +311,51 @@ def test_a_refused_folder_starts_no_worker(
     monkeypatch.setattr(runner, "make_executor", lambda *a: started.append("pool"))
     study = local_run.parent / "tiny.yaml"
     assert main(["study", "run", str(study), "--out", str(local_run), "--no-progress"]) == 2
-    assert "already holds a study" in capsys.readouterr().err
+    assert "already holds this study, finished" in capsys.readouterr().err
     stray = tmp_path / "stray"
     stray.mkdir()
     (stray / "notes.txt").write_text("mine")
-    assert main(["study", "run", str(study), "--out", str(stray), "--no-progress"]) == 2
-    assert "not empty" in capsys.readouterr().err
+    for force in ([], ["--force"]):
+        assert main(["study", "run", str(study), "--out", str(stray), "--no-progress", *force]) == 2
+        assert "not empty and holds no manifest.json (not a study folder" in capsys.readouterr().err
     assert started == []
     assert not (stray / "manifest.json").exists() and (stray / "notes.txt").read_text() == "mine"
+
+
+MINI = """\
+name: mini
+seed: 5
+networks: [cross4]
+runs: 4
+perception: los
+model:
+  kinds: [lstm]
+  train_runs: 8
+  config: {model: {hidden: 4}, train: {epochs: 3}}
+evaluation: {twins: false, bootstrap: 0}
+execution: {workers: 1, chunk_runs: 4}
+"""
+
+
+def test_force_runs_a_study_again_from_the_start(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """One worker (folds, fits and cells run in the study's process): the fit reports each epoch.
+    ``--force`` then removes the folder's study and runs it again (same summary); with ``--resume``
+    it is refused."""
+    path = tmp_path / "mini.yaml"
+    path.write_text(MINI)
+    out = tmp_path / "out"
+    assert main(["study", "run", str(path), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "train: 0/1 models (33%)" in printed and " - lstm epoch 1/3" in printed
+    assert "train: 0/1 models (67%)" in printed and " - lstm epoch 2/3" in printed
+    assert "Answer: no comparisons" in printed
+    summary = (out / "summary.csv").read_text()
+    (out / "old.txt").write_text("from before")
+    (out / "summary.csv").write_text("stale")
+    assert main(["study", "run", str(path), "--out", str(out), "--resume", "--force"]) == 2
+    assert "--force and --resume: choose one" in capsys.readouterr().err
+    assert main(["study", "run", str(path), "--out", str(out), "--force", "--no-progress"]) == 0
+    assert not (out / "old.txt").exists() and (out / "summary.csv").read_text() == summary
 
 
 ORACLE = """\
@@ -366,6 +462,40 @@ def test_table_i_names_the_training_set_of_each_protocol(tmp_path: Path) -> None
     assert "near_miss" not in planned[cells[0]] and "near_miss" in planned[cells[1]]
 
 
+def test_the_phase_times_add_up_to_the_wall_time_printed(local_run: Path, tmp_path: Path) -> None:
+    """Regression: the report's time table summed to less than the wall time ``study run`` printed
+    (its own writing and the start-up were left out). Now its rows ("other" included) add up to its
+    total, which is the wall time printed and the manifest's; rendered again from the manifest, the
+    table is the same."""
+    import re
+    import shutil
+
+    from sightline.studies.report import write_report
+
+    log = (local_run.parent / "run.log").read_text()
+    printed = re.search(r"study finished in ([0-9.]+) s", log)
+    assert printed is not None
+
+    def table(root: Path) -> dict[str, float]:
+        md = (root / "report.md").read_text().split("## Where the time went")[1].split("\n## ")[0]
+        rows = [
+            line.split("|")[1:3] for line in md.splitlines() if line.startswith("| ") and "phase" not in line
+        ]
+        return {name.strip(): float(wall) for name, wall in rows}
+
+    times = table(local_run)
+    assert {"simulate", "train", "evaluate", "report", "other", "total"} <= set(times)
+    parts = [v for k, v in times.items() if k != "total"]
+    assert abs(sum(parts) - times["total"]) <= 0.05 * len(parts)  # each row rounded to 0.1 s
+    assert f"{times['total']:.1f}" == printed.group(1)
+    manifest = json.loads((local_run / "manifest.json").read_text())
+    assert f"{manifest['wall_s_last_session']:.1f}" == printed.group(1)
+    copy = tmp_path / "copy"
+    shutil.copytree(local_run, copy)
+    write_report(copy)
+    assert table(copy) == times
+
+
 def test_manifest_and_report_say_where_the_time_went(local_run: Path) -> None:
     import json
 
@@ -414,6 +544,41 @@ def test_phase_clock_times_nested_phases_exclusively(monkeypatch: pytest.MonkeyP
     assert d["evaluate"] == {"wall_s": 0.375, "cpu_s": 0.375}
     with pytest.raises(ValueError, match="unknown phase"), clock.phase("nap"):
         pass
+
+
+def test_a_snapshot_counts_open_phases_and_the_report_sees_it_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    """While the report phase (inside nothing) and a nested score phase are open, a snapshot gives each
+    its exclusive seconds so far, and the wall since the session started; the report's time table
+    (:func:`studies.report.phase_table`) reads the running session's first snapshot, every time."""
+    from sightline.studies.phases import PhaseClock, live_session, live_times
+    from sightline.studies.report import phase_table
+
+    clocks = _FakeClocks(monkeypatch)
+    clock = PhaseClock(started=clocks.wall_s - 2.0)  # 2 s of start-up before the clock was built
+    with clock.phase("simulate"):
+        clocks.advance(3.0, 1.0)
+    with clock.phase("report"):
+        clocks.advance(1.0, 0.5)
+        with clock.phase("score"):
+            clocks.advance(0.5, 0.25)
+            snap = clock.snapshot({"report": 4.0})
+            assert snap == {
+                "phases_last_session": {
+                    "simulate": {"wall_s": 3.0, "cpu_s": 1.0},
+                    "score": {"wall_s": 0.5, "cpu_s": 0.25},
+                    "report": {"wall_s": 1.0, "cpu_s": 4.5},
+                },
+                "wall_s_last_session": 6.5,
+            }
+            manifest = {"session_id": "s1", "phases_last_session": {}, "wall_s_last_session": 0.0}
+            with live_session("s1", clock.snapshot) as shown:
+                assert shown() is None
+                first = phase_table(manifest)
+                clocks.advance(7.0, 0.0)
+                assert phase_table(manifest).equals(first) and shown() == live_times("s1")
+            assert live_times("s1") is None
+    walls = dict(zip(first["phase"], first["wall_s"], strict=True))
+    assert walls == {"simulate": 3.0, "score": 0.5, "report": 1.0, "other": 2.0, "total": 6.5}
 
 
 def test_training_tasks_give_the_same_bytes_for_any_worker_count(tmp_path: Path) -> None:
@@ -539,7 +704,7 @@ def test_figures_drawn_on_the_pool_equal_those_drawn_here(local_run: Path, tmp_p
     for name in pngs:
         assert (copy / "figures" / name).read_bytes() == (local_run / "figures" / name).read_bytes(), name
 
-    def text(root: Path) -> str:  # the phase table follows: it gains the report's own row later
+    def text(root: Path) -> str:  # the phase table: test_the_phase_times_add_up_to_the_wall_time_printed
         return (root / "report.md").read_text().split("## Where the time went")[0]
 
     assert text(copy) == text(local_run) and "## Summary" in text(copy)

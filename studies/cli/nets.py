@@ -8,6 +8,7 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from sightline.cosim.networks import NETS_ROOT, available_networks, build_network, resolve_network
@@ -25,9 +26,8 @@ def list_networks() -> None:
 
     for name in available_networks():
         src = resolve_network(name)
-        table.add_row(
-            name, f"{src.meta.scale:g}", str(len(load_footprints(src.polygons))), src.meta.description
-        )
+        cells = (name, f"{src.meta.scale:g}", str(len(load_footprints(src.polygons))), src.meta.description)
+        table.add_row(*(escape(c) for c in cells))  # text, not markup: "[crossing]" stays
     Console().print(table)
 
 

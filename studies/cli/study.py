@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -63,20 +63,119 @@ def run_cmd(
     address: Annotated[
         str | None, typer.Option("--address", help="Ray cluster: auto or HOST:PORT (default: a local Ray).")
     ] = None,
-    resume: Annotated[bool, typer.Option("--resume", help="Continue a killed study in --out.")] = False,
-    progress: Annotated[bool, typer.Option(help="Show the progress bar.")] = True,
+    resume: Annotated[
+        bool,
+        typer.Option(
+            "--resume",
+            help="Continue the study in --out where it stopped (a finished one: says so, exit code 0).",
+        ),
+    ] = False,
+    force: Annotated[
+        bool, typer.Option("--force", help="Remove the study in --out and run this one there from the start.")
+    ] = False,
+    progress: Annotated[
+        bool, typer.Option(help="Show progress: a bar on a terminal, timestamped lines otherwise.")
+    ] = True,
 ) -> None:
-    """Run a study: simulate every cell, train, stream-score, evaluate, write summary.csv and the report."""
+    """Run a study: simulate every cell, train, stream-score, evaluate, write summary.csv and the report;
+    then print the Answer (answer.csv), the wall time (the report's "Where the time went" adds up to
+    it) and the report's path."""
+    import json
     import time
 
     from sightline.studies.api import Study
     from sightline.studies.runner import run_study
+    from sightline.studies.storage import StudyFinished
 
     t0 = time.perf_counter()
-    root = run_study(Study.load(file), out, executor, workers, address, resume, show_progress=progress)
+    study = Study.load(file)
+    try:
+        root = run_study(
+            study,
+            out,
+            executor,
+            workers,
+            address,
+            resume,
+            show_progress=progress,
+            force=force,
+            source=str(file),
+            started=t0,
+        )
+    except StudyFinished as done:
+        typer.echo(str(done))
+        return
     typer.echo(f"summary: {root / 'summary.csv'}")
-    typer.echo(f"study finished in {time.perf_counter() - t0:.1f} s")
+    print_answer(root)
+    wall_s = json.loads((root / "manifest.json").read_text()).get("wall_s_last_session")
+    if isinstance(wall_s, int | float):
+        typer.echo(f"study finished in {wall_s:.1f} s (the report's 'Where the time went' adds up to it)")
     typer.echo(f"report: {root / 'report.html'}")
+
+
+ANSWER_ROWS_MAX = 60
+"""The most rows of the Answer printed at the end of `study run` (answer.csv holds them all)."""
+ANSWER_LOG_WIDTH = 120
+"""The Answer's width when the output is not a terminal."""
+
+
+def answer_rows(table: Any) -> tuple[Any, int]:
+    """The rows of ``answer.csv`` (``table``) printed at the end of `study run`: every metric pooled
+    over all encounters and the warning time per encounter kind; if that is more than
+    :data:`ANSWER_ROWS_MAX` rows, the pooled rows only, then the pooled warning time only (cut at
+    the limit). Returns them, in file order, and how many of the file's rows are left out."""
+    from sightline.studies.answer import ALL_ENCOUNTERS
+
+    pooled = table["encounter"] == ALL_ENCOUNTERS
+    warning = table["metric"] == "warning_s"
+    for keep in (pooled | warning, pooled, pooled & warning):
+        if keep.sum() <= ANSWER_ROWS_MAX:
+            break
+    rows = table[keep].head(ANSWER_ROWS_MAX)
+    return rows, len(table) - len(rows)
+
+
+def print_answer(root: Path) -> None:
+    """The study's Answer (``answer.csv``, written with the report), one table per comparison (what
+    changes, where, over how many runs): per encounter and metric the two sides, the effect with its
+    95% CI, and whether the CI excludes 0 (:func:`answer_rows` picks the rows)."""
+    import pandas as pd
+    from rich import box
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
+    from sightline.studies.answer import ANSWER_FILE
+
+    path = root / ANSWER_FILE
+    if not path.is_file():
+        typer.echo("Answer: no comparisons (one cell and no twins)")
+        return
+    rows, left_out = answer_rows(pd.read_csv(path))
+    console = Console(highlight=False)
+    if not console.is_terminal:  # a log file has no width: never wrap a row
+        console = Console(width=ANSWER_LOG_WIDTH, highlight=False)
+    console.print("[bold]Answer[/bold]: paired effects, 95% CI; sig.: the CI excludes 0")
+    for (name, network, a, b), group in rows.groupby(["comparison", "network", "from", "to"], sort=False):
+        runs = int(group["n_runs"].max())
+        console.print()
+        console.print(f"[bold]{escape(f'{name} on {network}: {a} -> {b}')}[/bold] ({runs} runs)")
+        table = Table(box=box.SIMPLE_HEAD, show_edge=False)
+        for column in ("encounter", "metric", "from -> to", "effect [95% CI]", "sig."):
+            numbers = column in ("from -> to", "effect [95% CI]")
+            table.add_column(column, justify="right" if numbers else "left", no_wrap=numbers)
+        for r in group.to_dict("records"):
+            significant = str(r["significant"]).lower() == "true"
+            table.add_row(
+                escape(str(r["encounter"])),
+                escape(str(r["metric"])),
+                f"{r['from_value']:.2f} -> {r['to_value']:.2f}",
+                f"{r['effect']:+.2f} [{r['lo']:+.2f}, {r['hi']:+.2f}]",
+                "[bold]yes[/bold]" if significant else "no",
+            )
+        console.print(table)
+    if left_out:
+        console.print(f"({left_out} more rows in {escape(str(path))})")
 
 
 def report_cmd(folder: Annotated[Path, typer.Argument(help="Study folder written by `study run`.")]) -> None:
