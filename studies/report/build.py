@@ -20,6 +20,7 @@ import pandas as pd
 from sightline.core.writing import atomic_write_text
 from sightline.cosim.storage import write_parquet
 from sightline.studies.answer import (
+    ANSWER_FILE,
     ANSWER_METRICS,
     answer_sentences,
     answer_table,
@@ -81,7 +82,7 @@ def write_report(root: Path, executor: Any = None) -> Path:
     if content.has_warning:
         atomic_write_text(results.folder / "table_warning.csv", content.warning.to_csv(index=False))
     if len(answer):
-        atomic_write_text(results.folder / "answer.csv", answer.to_csv(index=False))
+        atomic_write_text(results.folder / ANSWER_FILE, answer.to_csv(index=False))
     write_parquet(long, results.folder / "summary_long.parquet")
     write_runs_long(results.store, results.manifest)
     atomic_write_text(results.folder / "report.md", to_markdown(doc))
