@@ -266,7 +266,8 @@ def _side(long: pd.DataFrame, manifest: dict[str, Any], row: pd.Series, label: s
         (cell,) = cells
         variant = "main"
     else:
-        cell = str(row["network"]).split("(", 1)[1].rstrip(")")
+        short = str(row["network"]).rsplit("(", 1)[1].rstrip(")")  # "cross4 penetration=1.0 (c001)"
+        (cell,) = [c["id"] for c in manifest["cells"] if c["id"].split("_")[0] == short]
         variant = {
             "no buildings": "reference",
             "buildings, ego only": "ego_only",
