@@ -319,11 +319,47 @@ def metric_rows(side: pd.DataFrame, n_boot: int, seed: int) -> list[dict[str, An
     return rows
 
 
+def channel_rows(runs: pd.DataFrame, frames: pd.DataFrame, n_boot: int, seed: int) -> list[dict[str, Any]]:
+    """Each :data:`studies.evaluate.CHANNEL_METRICS` metric of one cell's frames, pooled and per
+    encounter kind, with its run bootstrap 95% CI (:func:`studies.evaluate.channel_ci`) and ``n``, the
+    collision runs with V2V link frames; none where ``frames`` has no channel columns or no link."""
+    from sightline.studies.evaluate import channel_ci, channel_runs
+
+    per_run = channel_runs(runs, frames)
+    if len(per_run) == 0:
+        return []
+    if "encounter" in runs.columns:
+        encounter = per_run["run_id"].map(runs.set_index("run_id")["encounter"]).fillna("unknown").astype(str)
+    else:
+        encounter = pd.Series("unknown", index=per_run.index)
+    groups = [(ALL_ENCOUNTERS, per_run)] + [(str(k), g) for k, g in per_run.groupby(encounter, sort=True)]
+    rows = []
+    for name, g in groups:
+        for metric, (value, lo, hi) in channel_ci(g.reset_index(drop=True), n_boot, seed).items():
+            rows.append(
+                {"encounter": name, "metric": metric, "value": value, "lo": lo, "hi": hi, "n": len(g)}
+            )
+    return rows
+
+
+def _channel_frames(path: Any) -> pd.DataFrame:
+    """The columns of a ``frames.parquet`` that :func:`channel_rows` reads (all of them or none)."""
+    import pyarrow.parquet as pq
+
+    from sightline.studies.evaluate import CHANNEL_FRAME_COLUMNS
+
+    wanted = ["run_id", "frame", "ego_id", *CHANNEL_FRAME_COLUMNS]
+    if not path.is_file() or not set(wanted) <= set(pq.read_schema(path).names):
+        return pd.DataFrame(columns=wanted)
+    return pd.read_parquet(path, columns=wanted)
+
+
 def summary_long(store: Any, manifest: dict[str, Any], kind: str, n_boot: int, seed: int) -> pd.DataFrame:
     """``summary_long.parquet``: :func:`metric_rows` of every cell and each of its perception twins for
-    model ``kind``; tidy (one row per cell, variant, encounter and metric), so pandas users filter it
-    without renaming columns."""
-    from sightline.core.tables import RUNS_FILE
+    model ``kind``, then the cell's V2V channel (:func:`channel_rows`, main variant only: the twins have
+    no V2V); tidy (one row per cell, variant, encounter and metric), so pandas users filter it without
+    renaming columns."""
+    from sightline.core.tables import FRAMES_FILE, RUNS_FILE
 
     rows = []
     for cell in manifest["cells"]:
@@ -340,4 +376,6 @@ def summary_long(store: Any, manifest: dict[str, Any], kind: str, n_boot: int, s
                 continue
             for row in metric_rows(side.runs, n_boot, seed):
                 rows.append({"cell": cell["id"], "network": cell["network"], "variant": variant, **row})
+        for row in channel_rows(runs, _channel_frames(folder / FRAMES_FILE), n_boot, seed):
+            rows.append({"cell": cell["id"], "network": cell["network"], "variant": "main", **row})
     return pd.DataFrame(rows, columns=list(LONG_COLUMNS))

@@ -21,6 +21,15 @@ shares sum to 1; with no pre-impact frame they are NaN. Frames without the colum
 before it records statuses, a ground-truth table) give no keys for that sensor. The cell's main
 variant gives the plain keys; its ``ego_only`` twin (occluded, V2V off), where the cell has one, the
 same keys prefixed ``ego_only_`` (``ego_only_cam_share_occluded_building``).
+
+The V2V channel as the receivers met it (:data:`CHANNEL_METRICS`, :func:`channel_stats`, also model
+independent, in ``sensing`` beside the shares): over the same pre-impact frames, those of the ordered
+pairs whose both ends are equipped (the V2V link frames), the share at which a new message had arrived
+(``v2v_delivery_ratio``), the mean age of the newest message held (``v2v_message_age_s``) and the share
+holding one young enough for the fusion (``v2v_usable_ratio``), each with a run bootstrap 95% CI. Per
+frame, not per broadcast: the 10 Hz broadcasts outnumber the 7.4 Hz frames, so a frame's news survives
+one lost message when the next one arrives before the frame. A cell whose V2V losses change these but
+not the warning time shows that the messages which do arrive carry the information.
 """
 
 from __future__ import annotations
@@ -228,4 +237,111 @@ def status_shares(runs: pd.DataFrame, frames: pd.DataFrame, prefix: str = "") ->
         for status in (*statuses, *extra):
             out[f"{prefix}{sensor}_share_{status}"] = float(counts.get(status, 0)) / n if n else math.nan
         out[f"{prefix}{column}_n"] = float(n)
+    return out
+
+
+CHANNEL_METRICS: dict[str, str] = {
+    "v2v_delivery_ratio": "share of the V2V link frames (frames before the impact of the collision runs, of "
+    "the ordered pairs whose sender and receiver both carry an OBU) at which a new message had arrived "
+    "since the pair's previous frame",
+    "v2v_message_age_s": "mean age of the newest message the receiver holds at a V2V link frame: frame time "
+    "minus the message's generation time, however old (a frame holding none is left out) (s)",
+    "v2v_usable_ratio": "share of the V2V link frames holding a message no older than "
+    "sensors.fusion.max_age_s, so that V2V can stand in where the ego's own sensors miss the target",
+}
+"""The V2V channel as the receivers met it, per cell (``summary.csv``, ``summary_long.parquet``): what
+explains a change of the channel that does or does not cost warning time."""
+
+CHANNEL_RUN_COLUMNS = (
+    "run_id",
+    "link_frames_n",
+    "received_n",
+    "aged_n",
+    "age_sum_s",
+    "usable_n",
+)
+"""Per-run sums behind :data:`CHANNEL_METRICS` (:func:`channel_runs`)."""
+
+CHANNEL_FRAME_COLUMNS = ("v2v_equipped", "v2v_received", "v2v_age_s", "coop_d_m")
+"""The frame columns :func:`channel_runs` reads (the ``pipeline`` layout has them, ``los`` does not)."""
+
+
+def channel_runs(runs: pd.DataFrame, frames: pd.DataFrame) -> pd.DataFrame:
+    """:data:`CHANNEL_RUN_COLUMNS`, one row per ok collision run with V2V link frames: over the
+    pre-impact frames (:func:`pre_impact_frames`) whose target (the sender, ``v2v_equipped``) and ego
+    (the receiver, ``runs``' ``<ego>_v2v_equipped``) are equipped, the number of such frames, of those
+    with a new message (``v2v_received``), of those holding any message (finite ``v2v_age_s``) with the
+    sum of its age, and of those holding one young enough for the fusion (finite ``coop_d_m``: the
+    pipeline gives cooperative features only then). Empty without the columns."""
+    empty = pd.DataFrame(columns=list(CHANNEL_RUN_COLUMNS))
+    if not set(CHANNEL_FRAME_COLUMNS) <= set(frames.columns):
+        return empty
+    pre = pre_impact_frames(runs, frames)
+    if len(pre) == 0:
+        return empty
+    flags = [c for c in runs.columns if c.endswith("_v2v_equipped")]
+    equipped = runs.melt(id_vars="run_id", value_vars=flags, var_name="ego_id", value_name="ego_equipped")
+    equipped["ego_id"] = equipped["ego_id"].str.removesuffix("_v2v_equipped")
+    pre = pre.merge(equipped, on=["run_id", "ego_id"], how="left")
+    link = pre[pre["v2v_equipped"].eq(True) & pre["ego_equipped"].eq(True)]
+    if len(link) == 0:
+        return empty
+    age = pd.to_numeric(link["v2v_age_s"], errors="coerce")
+    parts = pd.DataFrame(
+        {
+            "run_id": link["run_id"].to_numpy(),
+            "link_frames_n": 1,
+            "received_n": link["v2v_received"].eq(True).astype(int).to_numpy(),
+            "aged_n": age.notna().astype(int).to_numpy(),
+            "age_sum_s": age.fillna(0.0).to_numpy(),
+            "usable_n": pd.to_numeric(link["coop_d_m"], errors="coerce").notna().astype(int).to_numpy(),
+        }
+    )
+    return parts.groupby("run_id", as_index=False, sort=True).sum()[list(CHANNEL_RUN_COLUMNS)]
+
+
+def channel_values(per_run: pd.DataFrame, idx: np.ndarray) -> dict[str, np.ndarray]:
+    """Each :data:`CHANNEL_METRICS` metric of the runs ``idx`` picks from :func:`channel_runs`' table
+    (resamples x runs, indices; one row per resample): ratios of sums over the chosen runs' frames."""
+    sums = {c: per_run[c].to_numpy(dtype=np.float64)[idx].sum(axis=1) for c in CHANNEL_RUN_COLUMNS[1:]}
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return {
+            "v2v_delivery_ratio": sums["received_n"] / sums["link_frames_n"],
+            "v2v_message_age_s": sums["age_sum_s"] / sums["aged_n"],
+            "v2v_usable_ratio": sums["usable_n"] / sums["link_frames_n"],
+        }
+
+
+def channel_ci(per_run: pd.DataFrame, n_boot: int, seed: int) -> dict[str, tuple[float, float, float]]:
+    """Metric -> (value, lo, hi): :func:`channel_values` of all runs and its 95% CI from ``n_boot``
+    resamples of runs (``numpy.random.default_rng(seed)``; NaN bounds without resamples)."""
+    n = len(per_run)
+    point = channel_values(per_run, np.arange(n)[None, :])
+    boot = (
+        channel_values(per_run, np.random.default_rng(seed).integers(0, n, size=(n_boot, n)))
+        if n_boot > 0 and n
+        else None
+    )
+    out = {}
+    for metric in CHANNEL_METRICS:
+        lo = hi = math.nan
+        if boot is not None:
+            values = boot[metric][np.isfinite(boot[metric])]
+            if len(values) >= 2:
+                lo, hi = (float(v) for v in np.percentile(values, [2.5, 97.5]))
+        out[metric] = (float(point[metric][0]) if n else math.nan, lo, hi)
+    return out
+
+
+def channel_stats(runs: pd.DataFrame, frames: pd.DataFrame, n_boot: int, seed: int) -> dict[str, float]:
+    """``summary.csv``'s channel columns: each :data:`CHANNEL_METRICS` metric with its ``_lo``/``_hi``
+    95% bounds (:func:`channel_ci`) and ``v2v_link_frames_n``, the link frames counted; empty when
+    ``frames`` lacks :data:`CHANNEL_FRAME_COLUMNS`."""
+    if not set(CHANNEL_FRAME_COLUMNS) <= set(frames.columns):
+        return {}
+    per_run = channel_runs(runs, frames)
+    out: dict[str, float] = {}
+    for metric, (value, lo, hi) in channel_ci(per_run, n_boot, seed).items():
+        out[metric], out[f"{metric}_lo"], out[f"{metric}_hi"] = value, lo, hi
+    out["v2v_link_frames_n"] = float(per_run["link_frames_n"].sum()) if len(per_run) else 0.0
     return out

@@ -4,6 +4,7 @@ from :data:`GLOSSARY` (a test checks README against it), so the words cannot dri
 from __future__ import annotations
 
 from sightline.studies.answer import ANSWER_METRICS
+from sightline.studies.evaluate import CHANNEL_METRICS
 
 GLOSSARY: dict[str, str] = {
     **ANSWER_METRICS,
@@ -22,7 +23,9 @@ GLOSSARY: dict[str, str] = {
     "auc": "prefix level: area under the ROC curve of the prefix scores, threshold-free",
     "collision_share": "share of the ok runs that ended in a collision",
     "n (summary_long)": "the runs a value is a share or mean of: collision runs for warning and "
-    "detection, the runs without a collision for false alarms",
+    "detection, the runs without a collision for false alarms, the collision runs with V2V link frames "
+    "for the v2v_ channel metrics",
+    **CHANNEL_METRICS,
 }
 """Metric or column -> what it means, in plain words with units."""
 

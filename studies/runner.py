@@ -396,7 +396,7 @@ def evaluate_cell(
         tables = {v: store.consolidate(cell.id, v, n_chunks, metas[v]) for v in ds.variants}
     data = _CellTables(store, cell.id, tables, metas)
     result.update(_run_counts(tables[Twin.MAIN][0]))
-    result["sensing"] = _sensing_shares(tables)
+    result["sensing"] = _sensing_shares(tables, study.evaluation.bootstrap, study.seed)
     for kind, (model, folder) in models.items():
         result["models"][kind], per_variant = _score_model(data, study, kind, model, folder, clock)
         if Twin.REFERENCE in per_variant:
@@ -434,12 +434,16 @@ def _run_counts(runs_main: pd.DataFrame) -> dict[str, Any]:
     }
 
 
-def _sensing_shares(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]]) -> dict[str, Any]:
+def _sensing_shares(
+    tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]], n_boot: int, seed: int
+) -> dict[str, Any]:
     """cell.json's ``sensing``: the sensor status shares (:func:`studies.evaluate.status_shares`, model
-    independent) of the main variant, then of the ego-only twin with its keys prefixed ``ego_only_``."""
-    from sightline.studies.evaluate import status_shares
+    independent) of the main variant, then of the ego-only twin with its keys prefixed ``ego_only_``,
+    then the main variant's V2V channel (:func:`studies.evaluate.channel_stats`, ``n_boot`` resamples
+    seeded by ``seed``)."""
+    from sightline.studies.evaluate import channel_stats, status_shares
 
-    return {
+    shares = {
         key: value
         for variant in tables
         if variant in (Twin.MAIN, Twin.EGO_ONLY)
@@ -447,6 +451,7 @@ def _sensing_shares(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]]) -> dic
             *tables[variant], prefix="" if variant == Twin.MAIN else f"{variant}_"
         ).items()
     }
+    return {**shares, **channel_stats(*tables[Twin.MAIN], n_boot, seed)}
 
 
 def _score_model(
@@ -532,7 +537,8 @@ def _append_scores(path: Path, scores: pd.DataFrame, kind: str) -> None:
 def summary_frame(study: StudySpec, results: list[dict[str, Any]], kinds: tuple[str, ...]) -> pd.DataFrame:
     """One row per cell: sweep values, counts, collision share, primary-model metrics with CI bounds,
     WTL; other models' metrics prefixed by their kind; then the sensing status shares (cell.json's
-    ``sensing``: ``cam_share_*``, ``lidar_share_*``, ``ego_only_*``) where the frames have them."""
+    ``sensing``: ``cam_share_*``, ``lidar_share_*``, ``ego_only_*``, the V2V channel's ``v2v_*``) where
+    the frames have them."""
     rows = []
     for res in results:
         row: dict[str, Any] = {"cell": res["id"], "network": res["network"]}
@@ -551,7 +557,7 @@ def summary_frame(study: StudySpec, results: list[dict[str, Any]], kinds: tuple[
             for key, value in {**m.get("metrics", {}), **m.get("wtl", {})}.items():
                 row[prefix + key] = value
         row["model"] = kinds[0]
-        row.update(res.get("sensing", {}))  # cam_share_* / lidar_share_* (absent without status columns)
+        row.update(res.get("sensing", {}))  # cam_share_*, lidar_share_*, v2v_* (absent without the columns)
         rows.append(row)
     return pd.DataFrame(rows)
 
