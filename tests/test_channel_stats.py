@@ -145,3 +145,34 @@ def test_summary_long_has_the_channel_rows_of_the_main_variant(tmp_path: Path) -
 
 def test_the_channel_metrics_are_in_the_glossary() -> None:
     assert set(CHANNEL_METRICS) <= set(GLOSSARY)
+
+
+@pytest.mark.sumo
+def test_a_channel_that_loses_every_message_is_the_ego_only_twin() -> None:
+    """studies/channel_loss.yaml's floor: with ``v2v.channel.loss=1`` nothing is delivered, so every
+    fused frame (mode and features) is the one of the same runs without V2V (penetration 0): the sensors'
+    draws do not depend on the V2V settings. The channel columns say why: no link frame got a message."""
+    from sightline.cosim.config import load_simulate_config
+    from sightline.cosim.networks import resolve_network
+    from sightline.cosim.runner import simulate
+
+    def run(*sets: str) -> tuple[pd.DataFrame, pd.DataFrame]:
+        cfg = load_simulate_config(None, ["v2v.channel.model=realistic", *sets])
+        runs, frames = simulate(resolve_network("cross4"), cfg, 4, seed=31, workers=1, sensing=True)
+        return pd.DataFrame(runs), pd.DataFrame(frames)
+
+    runs, lossy = run("v2v.channel.loss=1.0")
+    _, ego_only = run("v2v.penetration=0.0")
+    fused = ["run_id", "frame", "ego_id", "target_id", "mode", "d_m", "theta_rad", "psi_rad", "v_mps"]
+    assert len(lossy) > 0 and lossy[fused].equals(ego_only[fused])
+    assert (lossy["mode"] != "coop").all()
+    assert lossy["v2v_equipped"].all() and not lossy["v2v_received"].any()
+    assert runs["collision"].sum() == 2  # runs 0 and 3: link frames before their impacts
+    stats = channel_stats(runs, lossy, 0, 0)
+    assert stats["v2v_link_frames_n"] > 0
+    assert stats["v2v_delivery_ratio"] == 0.0 and stats["v2v_usable_ratio"] == 0.0
+    assert math.isnan(stats["v2v_message_age_s"])
+    # the clean channel: 10 Hz broadcasts reach nearly every 7.4 Hz frame, on average ~0.05 s old
+    clean = channel_stats(*run(), 0, 0)
+    assert clean["v2v_link_frames_n"] == stats["v2v_link_frames_n"]
+    assert clean["v2v_delivery_ratio"] > 0.9 and 0.03 < clean["v2v_message_age_s"] < 0.1
