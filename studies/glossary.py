@@ -12,6 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+from sightline.studies.evaluate import CHANNEL_METRICS
+
 
 @dataclass(frozen=True)
 class Term:
@@ -164,13 +166,21 @@ TERMS: tuple[Term, ...] = (
         "how the two vehicles meet: crossing (paths cross at the junction), merging (one turns into the "
         "other's lane) or following (same lane, rear-end)",
     ),
-    Term(
-        "v2v_delivery_ratio",
-        "V2V delivery (share)",
-        "run",
-        "share of the V2V messages sent that arrived (channel loss, range, shadowing)",
+    *(
+        Term(name, header, "run", CHANNEL_METRICS[name])
+        for name, header in (
+            ("v2v_delivery_ratio", "V2V delivery (share of link frames)"),
+            ("v2v_message_age_s", "V2V message age (s)"),
+            ("v2v_usable_ratio", "V2V usable (share of link frames)"),
+        )
     ),
-    Term("v2v_message_age_s", "V2V message age (s)", "run", "mean age of the V2V information used (s)"),
+    Term(
+        "v2v_link_frames_n",
+        "v2v_link_frames_n",
+        "study",
+        "the V2V link frames the channel metrics count (pre-impact frames of the collision runs, both ends "
+        "equipped)",
+    ),
     Term(
         "cam_share_<status>",
         "cam <status>",

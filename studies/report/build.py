@@ -151,14 +151,15 @@ def _figure_jobs(
         jobs.append(
             ("model", title, "fig_sweep_curves", (summary, key, others, figdir / f"sweep_{name}.png", title))
         )
-    if len(keys) >= 2:
+    grid = [k for k in keys if k in ((results.study.get("sweep") or {}).get("grid") or {})]
+    if len(grid) >= 2:  # a zip sweep's keys change together: no grid to colour
         for metric, label, stem in HEATMAP_METRICS:
             jobs.append(
                 (
                     "model",
-                    f"{keys[0]} x {keys[1]}: {label}",
+                    f"{grid[0]} x {grid[1]}: {label}",
                     "fig_heatmap",
-                    (summary, keys[:2], metric, figdir / f"heatmap_{stem}.png", label),
+                    (summary, grid[:2], metric, figdir / f"heatmap_{stem}.png", label),
                 )
             )
     jobs.append(

@@ -777,6 +777,7 @@ ENCOUNTER_SWEEP_METRICS = (
     "false_alarm_safe_rate",
     "wtl_s",
     "recovered_s",
+    "v2v_usable_ratio",
 )
 """The run-level metrics of :func:`fig_encounter_sweep`, one panel column each."""
 
@@ -805,7 +806,10 @@ def fig_encounter_sweep(results: StudyResults, long: pd.DataFrame, key: str, out
         for c in main["cell"]
     ]
     metrics = [m for m in ENCOUNTER_SWEEP_METRICS if (main["metric"] == m).any()]
-    row_names = list(dict.fromkeys(main["row"]))
+    spans = main.groupby("row")["x"].nunique()
+    row_names = [r for r in dict.fromkeys(main["row"]) if spans[r] >= 2]  # a row of one value draws no line
+    if not row_names:
+        return None
     encounters = [e for e in dict.fromkeys(main["encounter"]) if e != "all"]
     plt = _plt()
     cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]

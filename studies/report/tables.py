@@ -106,6 +106,9 @@ HEADLINE_METRICS = (
     "auc_runs",
     "wtl_s",
     "recovered_s",
+    "v2v_delivery_ratio",
+    "v2v_message_age_s",
+    "v2v_usable_ratio",
 )
 """The run-level metrics of the headline table (:func:`headline_table`), one row per cell and encounter."""
 
