@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -18,7 +19,7 @@ from typing import Any
 import pandas as pd
 
 from sightline.core.errors import DataError
-from sightline.core.tables import FRAMES_FILE, RUNS_FILE, SCORES_FILE, RunKind, read_meta
+from sightline.core.tables import FRAMES_FILE, META_FILE, RUNS_FILE, SCORES_FILE, RunKind, read_meta
 from sightline.studies.schema import ModelVariant, Twin, model_variant_of
 from sightline.studies.storage import StudyDir
 
@@ -35,7 +36,7 @@ class CellInfo:
     values: dict[str, Any]
     variants: tuple[Twin, ...]
     frame_dt_s: float
-    """The cell's frame period (its ``meta.json``; the twins share it), seconds."""
+    """The cell's frame period (its ``meta.json``; the twins share it), seconds; NaN without one."""
 
     def value_text(self, keys: list[str]) -> str:
         """``penetration=1`` for the swept ``keys`` (last dotted part), or ``""`` without any."""
@@ -208,7 +209,7 @@ class StudyResults:
                     network=str(c["network"]),
                     values=dict(c.get("values", {})),
                     variants=variants,
-                    frame_dt_s=read_meta(folder).frame_dt_s,
+                    frame_dt_s=read_meta(folder).frame_dt_s if (folder / META_FILE).is_file() else math.nan,
                 )
             )
         return out

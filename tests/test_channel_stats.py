@@ -4,6 +4,7 @@ columns they give ``summary.csv`` and ``summary_long.parquet`` (no SUMO)."""
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -14,7 +15,8 @@ import pytest
 from sightline.core.tables import FRAMES_FILE, RUNS_FILE
 from sightline.studies.answer import ALL_ENCOUNTERS, channel_rows, summary_long
 from sightline.studies.evaluate import CHANNEL_METRICS, channel_ci, channel_runs, channel_stats
-from sightline.studies.glossary import GLOSSARY
+from sightline.studies.glossary import BY_NAME
+from sightline.studies.results import StudyResults
 from sightline.studies.storage import StudyDir
 
 NAN = math.nan
@@ -133,8 +135,14 @@ def test_summary_long_has_the_channel_rows_of_the_main_variant(tmp_path: Path) -
         {"run_id": ok["run_id"], "collision": ok["collision"], "alarm": True, "tta_s": 1.0}
     )
     per_run.to_parquet(folder / "per_run_lstm.parquet")
-    manifest = {"cells": [{"id": "c000_cross4", "network": "cross4"}]}
-    long = summary_long(store, manifest, "lstm", 20, 0)
+    (folder / "cell.json").write_text(json.dumps({"id": "c000_cross4"}))
+    manifest = {
+        "cells": [{"id": "c000_cross4", "network": "cross4"}],
+        "study": {"evaluation": {"bootstrap": 20}},
+        "seed": 0,
+    }
+    store.manifest_path.write_text(json.dumps(manifest))
+    long = summary_long(StudyResults(tmp_path), "lstm")
     chan = long[long["metric"].isin(list(CHANNEL_METRICS))]
     assert set(chan["variant"]) == {"main"} and len(chan) == 3 * 3
     pooled = chan[(chan["encounter"] == ALL_ENCOUNTERS) & (chan["metric"] == "v2v_message_age_s")]
@@ -144,7 +152,8 @@ def test_summary_long_has_the_channel_rows_of_the_main_variant(tmp_path: Path) -
 
 
 def test_the_channel_metrics_are_in_the_glossary() -> None:
-    assert set(CHANNEL_METRICS) <= set(GLOSSARY)
+    assert set(CHANNEL_METRICS) <= set(BY_NAME)
+    assert all(BY_NAME[name].text == text for name, text in CHANNEL_METRICS.items())
 
 
 @pytest.mark.sumo

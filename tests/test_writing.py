@@ -315,5 +315,5 @@ def test_only_the_one_writer_writes_files() -> None:
 
 def test_the_scan_covers_the_package() -> None:
     names = {name for name, _ in _modules()}
-    assert {WRITING_MODULE, "models/artifact.py", "studies/report.py", "sensors/render.py"} <= names
+    assert {WRITING_MODULE, "models/artifact.py", "studies/report/build.py", "sensors/render.py"} <= names
     assert "sightline/__init__.py" in names

@@ -22,6 +22,7 @@ from sightline.studies.report.tables import (
     detail_table,
     label_noise_onset,
     main_table,
+    phase_table,
     status_table,
     table_one,
 )
@@ -37,6 +38,7 @@ __all__ = [
     "fig_sweep_curves",
     "label_noise_onset",
     "main_table",
+    "phase_table",
     "read_cv_tables",
     "status_table",
     "table_one",

@@ -151,7 +151,8 @@ def _figure_jobs(
         jobs.append(
             ("model", title, "fig_sweep_curves", (summary, key, others, figdir / f"sweep_{name}.png", title))
         )
-    grid = [k for k in keys if k in ((results.study.get("sweep") or {}).get("grid") or {})]
+    zipped = (results.study.get("sweep") or {}).get("zip") or {}
+    grid = [k for k in keys if k not in zipped]
     if len(grid) >= 2:  # a zip sweep's keys change together: no grid to colour
         for metric, label, stem in HEATMAP_METRICS:
             jobs.append(

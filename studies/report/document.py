@@ -41,7 +41,7 @@ def _html_table(df: pd.DataFrame) -> str:
 
 
 CSS = (
-    "body{font-family:sans-serif;max-width:1200px;margin:auto;padding:0 12px}"
+    "body{font-family:sans-serif;max-width:1360px;margin:auto;padding:0 12px}"
     "table{border-collapse:collapse;font-size:12px}"
     "td,th{border:1px solid #ccc;padding:2px 6px;white-space:nowrap}th{background:#f2f2f2}"
     "tbody tr:nth-child(even){background:#fafafa}td{text-align:right}"

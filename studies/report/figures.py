@@ -805,7 +805,10 @@ def fig_encounter_sweep(results: StudyResults, long: pd.DataFrame, key: str, out
         )
         for c in main["cell"]
     ]
-    metrics = [m for m in ENCOUNTER_SWEEP_METRICS if (main["metric"] == m).any()]
+    spans_of = main.groupby(["metric", "row"])["x"].nunique()
+    metrics = [m for m in ENCOUNTER_SWEEP_METRICS if m in spans_of.index and spans_of[m].max() >= 2]
+    if not metrics:
+        return None
     spans = main.groupby("row")["x"].nunique()
     row_names = [r for r in dict.fromkeys(main["row"]) if spans[r] >= 2]  # a row of one value draws no line
     if not row_names:
