@@ -805,8 +805,8 @@ def fig_encounter_sweep(results: StudyResults, long: pd.DataFrame, key: str, out
         )
         for c in main["cell"]
     ]
-    spans_of = main.groupby(["metric", "row"])["x"].nunique()
-    metrics = [m for m in ENCOUNTER_SWEEP_METRICS if m in spans_of.index and spans_of[m].max() >= 2]
+    widest = main.groupby(["metric", "row"])["x"].nunique().groupby(level="metric").max()
+    metrics = [m for m in ENCOUNTER_SWEEP_METRICS if int(widest.get(m, 0)) >= 2]
     if not metrics:
         return None
     spans = main.groupby("row")["x"].nunique()
