@@ -25,10 +25,10 @@ from sightline.core.writing import atomic_path, atomic_write_text
 from sightline.models.config import TrainConfig, validate_config
 from sightline.models.dataset import Normalizer, channel_names, n_channels
 from sightline.models.errors import ArtifactError, ModelsError
-from sightline.models.evaluation import CVResult, cross_validate
+from sightline.models.evaluation import CVResult, cross_validate, fit_final
 from sightline.models.nets import build_net
 from sightline.models.tables import DataFolder
-from sightline.models.training import TrainedModel, train_model
+from sightline.models.training import TrainedModel
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -111,7 +111,7 @@ def train_validated(
         with step("cv"):
             cv = cross_validate(data, config=cv_config, progress=progress)
     with step("final"):
-        model = train_model(data, config=config)
+        model = fit_final(data, config)
     if cv is not None:
         model.metrics = cv.to_json()
     return model, cv

@@ -161,6 +161,14 @@ class EvalConfig(FrozenModel):
     folds: int = Field(5, ge=2)
     threshold: float = Field(0.5, gt=0, lt=1)
     target_false_alarm: float = Field(0.1, ge=0, le=1)
+    operating_point: Literal["fixed", "held_out"] = "fixed"
+    """Where the trained model's decision threshold comes from. ``fixed``: ``threshold``. ``held_out``:
+    chosen once the model is trained, on the training runs that ``train.val_share`` keeps out of the fit
+    (never on evaluation data): the lowest threshold at which at most ``target_false_alarm`` of those
+    runs without a collision alarm, which is the highest run-level detection at that false-alarm rate
+    (:func:`models.evaluation.choose_operating_point`). The model folder records it (``meta.json``,
+    ``fit_info.operating_threshold``) and every decision of the model uses it
+    (:attr:`models.training.TrainedModel.threshold`)."""
 
 
 class TrainConfig(FrozenModel):
@@ -190,6 +198,15 @@ class TrainConfig(FrozenModel):
     def _ttc_needs_ego_speed(self) -> TrainConfig:
         if self.model.name == ModelKind.TTC and not self.data.ego_speed:
             raise ValueError("data.ego_speed: model ttc needs the ego's own speed (true)")
+        return self
+
+    @model_validator(mode="after")
+    def _held_out_needs_runs(self) -> TrainConfig:
+        if self.eval.operating_point == "held_out" and self.train.val_share <= 0:
+            raise ValueError(
+                "eval.operating_point: held_out chooses the threshold on the training runs that "
+                "train.val_share holds out; set train.val_share > 0"
+            )
         return self
 
 

@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from sightline.models.config import TrainConfig
-from sightline.models.dataset import TrackSet, build_tracks, make_windows, split_folds
+from sightline.models.dataset import TrackSet, build_tracks, make_windows, split_folds, validation_split
 from sightline.models.errors import ModelsError
 from sightline.models.metrics import (
     WTL_COLUMNS,
@@ -35,7 +35,7 @@ from sightline.models.metrics import (
 from sightline.models.nets import CausalNet
 from sightline.models.scoring import predict_windows, score_tracks
 from sightline.models.tables import DataFolder, validate_tables
-from sightline.models.training import TrainedModel, fit_on_tracks
+from sightline.models.training import TrainedModel, fit_on_tracks, held_out_share, train_model
 
 METRICS = (
     ("precision", "Precision"),
@@ -76,11 +76,15 @@ def evaluate_net(
     runs: pd.DataFrame,
     cfg: TrainConfig,
     operating_threshold: float | None = None,
+    threshold: float | None = None,
 ) -> tuple[dict[str, float], pd.DataFrame]:
-    """Prefix-level metrics on ``windows`` plus run-level summary on the runs of those windows, and the
-    run-level anticipation metrics (:func:`models.metrics.anticipation_metrics`) at
-    ``operating_threshold`` (default ``cfg.eval.threshold``). Returns (metrics, per-run table)."""
-    metrics, per_run, _ = _evaluate(net, normalizer, tracks, windows, runs, cfg, operating_threshold)
+    """Prefix-level metrics on ``windows`` plus run-level summary on the runs of those windows, both at
+    ``threshold`` (default ``cfg.eval.threshold``), and the run-level anticipation metrics
+    (:func:`models.metrics.anticipation_metrics`) at ``operating_threshold`` (default ``threshold``).
+    Returns (metrics, per-run table)."""
+    metrics, per_run, _ = _evaluate(
+        net, normalizer, tracks, windows, runs, cfg, operating_threshold, threshold
+    )
     return metrics, per_run
 
 
@@ -92,14 +96,16 @@ def _evaluate(
     runs: pd.DataFrame,
     cfg: TrainConfig,
     operating_threshold: float | None,
+    threshold: float | None = None,
 ) -> tuple[dict[str, float], pd.DataFrame, tuple[np.ndarray, np.ndarray, pd.DataFrame]]:
     """:func:`evaluate_net` plus what cross-validation pools: (prefix labels, probabilities, curves)."""
+    thr = cfg.eval.threshold if threshold is None else threshold
     y, p = predict_windows(net, tracks, windows, normalizer)
-    metrics = prefix_metrics(y, p, cfg.eval.threshold)
+    metrics = prefix_metrics(y, p, thr)
     curves = _curves(net, normalizer, tracks, runs, cfg, windows["run_id"].unique())
-    per_run = run_level(curves, runs, tracks.frame_dt_s, cfg.eval.threshold)
+    per_run = run_level(curves, runs, tracks.frame_dt_s, thr)
     metrics.update(run_summary(per_run))
-    op = cfg.eval.threshold if operating_threshold is None else operating_threshold
+    op = thr if operating_threshold is None else operating_threshold
     metrics.update(anticipation_metrics(curves, runs, tracks.frame_dt_s, op))
     metrics["n_runs"] = float(len(per_run))
     return metrics, per_run, (y, p, curves)
@@ -126,11 +132,13 @@ def run_table(
     runs: pd.DataFrame,
     cfg: TrainConfig,
     run_ids: np.ndarray,
+    threshold: float | None = None,
 ) -> pd.DataFrame:
-    """Per-run TTA, alarm and stabilization for ``run_ids`` (whole tracks, see ``metrics.run_level``;
-    seconds in the frame period of the tracks' data)."""
+    """Per-run TTA, alarm and stabilization for ``run_ids`` at ``threshold`` (default
+    ``cfg.eval.threshold``; whole tracks, see ``metrics.run_level``; seconds in the frame period of the
+    tracks' data)."""
     curves = _curves(net, normalizer, tracks, runs, cfg, run_ids)
-    return run_level(curves, runs, tracks.frame_dt_s, cfg.eval.threshold)
+    return run_level(curves, runs, tracks.frame_dt_s, cfg.eval.threshold if threshold is None else threshold)
 
 
 @dataclass(frozen=True)
@@ -250,13 +258,49 @@ def cross_validate(
     return assemble_cv(data, cfg, results)
 
 
+def choose_operating_point(model: TrainedModel, data: DataFolder) -> dict[str, float]:
+    """The operating point of ``model`` (trained on ``data`` with ``train.val_share`` > 0) on the runs
+    of ``data`` its fit held out (the :func:`models.dataset.validation_split` that
+    :func:`models.training.fit_on_tracks` made): ``operating_threshold``, the lowest threshold at which
+    at most ``eval.target_false_alarm`` of those runs without a collision alarm
+    (:func:`models.metrics.threshold_for_false_alarm` of their whole tracks' run scores), so the
+    highest run-level detection at that false-alarm rate; and, on those runs at it,
+    ``operating_detection_rate``, ``operating_false_alarm_rate`` and ``operating_runs`` (how many)."""
+    cfg = model.config
+    tracks = build_tracks(data, cfg.data)
+    _, held = validation_split(make_windows(tracks), held_out_share(cfg), cfg.train.seed)
+    if len(held) == 0:
+        raise ModelsError("eval.operating_point: held_out needs training runs held out (train.val_share > 0)")
+    curves = _curves(model.net, model.normalizer, tracks, data.runs, cfg, held["run_id"].unique())
+    threshold = threshold_for_false_alarm(run_scores(curves, data.runs), cfg.eval.target_false_alarm)
+    summary = run_summary(run_level(curves, data.runs, tracks.frame_dt_s, threshold))
+    return {
+        "operating_threshold": threshold,
+        "operating_detection_rate": summary["detection_rate"],
+        "operating_false_alarm_rate": summary["false_alarm_rate"],
+        "operating_runs": float(held["run_id"].nunique()),
+    }
+
+
+def fit_final(data: DataFolder, config: TrainConfig) -> TrainedModel:
+    """:func:`models.training.train_model` on ``data``, then, with ``eval.operating_point: held_out``,
+    its operating point on the held-out training runs (:func:`choose_operating_point`) in
+    ``fit_info``, which :attr:`models.training.TrainedModel.threshold` reads: how a model folder is
+    trained (``sightline train`` and a study's final fits)."""
+    model = train_model(data, config=config)
+    if config.eval.operating_point == "held_out":
+        model.fit_info.update(choose_operating_point(model, data))
+    return model
+
+
 def evaluate_model(
     model: TrainedModel,
     data: DataFolder,
     reference: DataFolder | None = None,
     v2v: DataFolder | None = None,
 ) -> dict[str, Any]:
-    """Metrics of a trained model on ``data`` (prefix-level on windows, run-level on whole tracks).
+    """Metrics of a trained model on ``data`` (prefix-level on windows, run-level on whole tracks), its
+    decisions at its own threshold (:attr:`models.training.TrainedModel.threshold`).
 
     With ``reference`` (the same runs without buildings) adds the warning time lost per collision run
     present in both; with ``v2v`` (the same occluded runs with V2V) also the time recovered. Returns
@@ -264,17 +308,20 @@ def evaluate_model(
     summary of :func:`models.metrics.warning_time_summary` (keys ``n_twins``, ``COL``, ``COL_lo``,
     ``COL_hi`` for :data:`WTL_SUMMARY_COLUMNS`, as in a study's ``summary.csv``).
     """
-    cfg = model.config
+    cfg, thr = model.config, model.threshold
     tracks = build_tracks(data, cfg.data)
     windows = make_windows(tracks)
-    metrics, per_run = evaluate_net(model.net, model.normalizer, tracks, windows, data.runs, cfg)
+    metrics, per_run = evaluate_net(
+        model.net, model.normalizer, tracks, windows, data.runs, cfg, threshold=thr
+    )
     out: dict[str, Any] = {"metrics": metrics, "per_run": per_run, "wtl": None, "wtl_summary": {}}
     if reference is None:
         return out
 
     def per_run_of(folder: DataFolder) -> pd.DataFrame:
         t = build_tracks(folder, cfg.data)
-        return run_table(model.net, model.normalizer, t, folder.runs, cfg, folder.runs["run_id"].to_numpy())
+        ids = folder.runs["run_id"].to_numpy()
+        return run_table(model.net, model.normalizer, t, folder.runs, cfg, ids, thr)
 
     check_twins(data, reference, "--reference")
     if v2v is not None:

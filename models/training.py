@@ -198,6 +198,28 @@ class TrainedModel:
     metrics: dict[str, Any] = field(default_factory=dict)
     versions: dict[str, str | None] = field(default_factory=dict)
 
+    @property
+    def threshold(self) -> float:
+        """The decision threshold of this model (``probability >= threshold`` warns): with
+        ``eval.operating_point: held_out`` the one chosen on its held-out training runs
+        (``fit_info["operating_threshold"]``), else ``eval.threshold``."""
+        if self.config.eval.operating_point == "held_out":
+            if "operating_threshold" not in self.fit_info:
+                raise ModelsError(
+                    "eval.operating_point is held_out but the model records no operating_threshold "
+                    "(train it with models.evaluation.fit_final)"
+                )
+            return float(self.fit_info["operating_threshold"])
+        return self.config.eval.threshold
+
+
+def held_out_share(cfg: TrainConfig) -> float:
+    """The share of the training runs kept out of the fit (:func:`models.dataset.validation_split`):
+    ``train.val_share``, for early stopping and for an ``eval.operating_point`` of ``held_out``; the
+    closed-form ``ttc`` fit has nothing to stop early, so it holds runs out only for the latter."""
+    ttc = cfg.model.name == ModelKind.TTC
+    return 0.0 if ttc and cfg.eval.operating_point != "held_out" else cfg.train.val_share
+
 
 def fit_on_tracks(
     tracks: TrackSet,
@@ -208,8 +230,7 @@ def fit_on_tracks(
     """Fit normaliser and net on ``windows`` of ``tracks`` (training data only), with label flipping."""
     if len(windows) == 0:
         raise ModelsError("no training sequences (every track is shorter than data.min_prefix)")
-    ttc = cfg.model.name == ModelKind.TTC  # a closed-form fit: nothing to stop early
-    windows, held_out = validation_split(windows, 0.0 if ttc else cfg.train.val_share, cfg.train.seed)
+    windows, held_out = validation_split(windows, held_out_share(cfg), cfg.train.seed)
     normalizer = Normalizer.fit(tracks.held[window_rows(windows)])
     flipped = flip_labels(windows, cfg.train.label_flip, np.random.default_rng([cfg.train.seed, 1]))
     batch = window_batch(tracks, windows, normalizer, flipped)

@@ -18,7 +18,8 @@ GLOSSARY: dict[str, str] = {
     "buildings (reference) or without V2V (ego_only)",
     "precision, recall, f1": "prefix level: every supervised prefix of every track is one sample, labelled "
     "as the model's training labels are (label.kind: run outcome, or within label.horizon_s of the "
-    "impact), classified at the threshold (the model's eval.threshold or the study's evaluation.threshold)",
+    "impact), classified at the threshold (the study's evaluation.threshold, else the model's: "
+    "eval.threshold, or with eval.operating_point held_out the one chosen on its held-out training runs)",
     "auc": "prefix level: area under the ROC curve of the prefix scores, threshold-free",
     "collision_share": "share of the ok runs that ended in a collision",
     "n (summary_long)": "the runs a value is a share or mean of: collision runs for warning and "

@@ -1,32 +1,50 @@
-# quickstart: the README's main job, small enough for a laptop (< 3 minutes on 2 cores, training
-# included). One network (cross4 with its four corner buildings), 80 evaluation runs in each of two
-# cells that differ only by V2V penetration (0 = ego sensing only, 1 = every vehicle equipped), an
-# LSTM trained once on 80 separate runs of cross4 (40 epochs, about a second) at penetration 0.7, so it has
-# seen ego-only and cooperative tracks (mode one-hot) before it scores both cells and the ego-only twins,
-# on whole tracks (window anchor full: every frame the streaming scorer reads was supervised);
-# every frame scored with the streaming scorer, twins without buildings for the warning time lost. Ends
-# by printing the report path.
+# quickstart: the README's main job, small enough for a laptop (about 2 minutes on 2 cores once
+# installed, compiling the kernels and training included). One network (cross4 with its four corner
+# buildings), 80 evaluation runs in each of two cells that differ only by V2V penetration (0 = ego
+# sensing only, 1 = every vehicle equipped), an LSTM trained once on 640 separate runs of cross4 at
+# penetration 0.7, so it has seen ego-only and cooperative tracks (mode one-hot) before it scores both
+# cells and the ego-only twins, on whole tracks (window anchor full: every frame the streaming scorer
+# reads was supervised); every frame scored with the streaming scorer, twins without buildings for the
+# warning time lost. Ends by printing the report path.
+#
+# Why these settings (chosen on an independent replicate, seed 1 with 200 runs per cell, never on these
+# runs; README, "What the quickstart shows"):
+# - label.kind horizon: a frame is a positive when the impact is at most 2 s away. With the paper's run
+#   label every frame of a collision run is positive, also the frames where nothing yet tells a
+#   collision from a safe pass; the scores then sit near the collision share (0.47-0.52) and the
+#   run-level decisions are a coin toss at any fixed threshold.
+# - 640 training runs: prefix-level AUC at penetration 1 on the replicate 0.96 with 320, 0.97 with 640.
+# - the decision threshold is chosen on the quarter of the training runs the fit holds out (also used
+#   to stop early): the lowest at which at most 10 % (the default eval.target_false_alarm) of their runs
+#   without a collision warn. Those runs are at penetration 0.7, where the buildings still hide some
+#   near misses from unequipped cars; at penetration 1 every near miss is seen, so the false-alarm rate
+#   there comes out higher than on the held-out runs (0.22 against 0.10 on the replicate). 5 % was tried
+#   too: the held-out runs themselves showed it too strict (their detection fell to 0.71 at it).
 #
 #   sightline study run studies/quickstart.yaml --out studies_out/quickstart
 name: quickstart
 description: >
   V2V on/off at the occluded 4-way crossing cross4: does cooperative perception give back the
-  warning time the corner buildings take away?
+  warning time the corner buildings take away? A quickstart: 80 runs per cell on one network, penetration
+  0 and 1 only, an LSTM trained on 640 runs. The full study of the same question, `v2v_penetration`
+  (400 runs per cell, penetrations 0, 0.25, 0.5, 0.75 and 1), gives intervals about half as wide and the
+  curve between no V2V and full V2V; `paper_occlusion` asks it on the paper's own occluded intersection.
 seed: 0
 networks: [cross4]
 runs: 80
 model:
   kinds: [lstm]
   retrain: per_network
-  train_runs: 80
+  train_runs: 640
   train_set: {v2v.penetration: 0.7}
   config:
-    data: {mode_onehot: true, window: {anchor: full}}
+    data: {mode_onehot: true, window: {anchor: full}, label: {kind: horizon, horizon_s: 2.0}}
     model: {hidden: 32}
-    train: {epochs: 40, batch_size: 32}
+    train: {epochs: 40, batch_size: 32, val_share: 0.25}
+    eval: {operating_point: held_out, target_false_alarm: 0.1}
 evaluation:
   twins: true
-  bootstrap: 100
+  bootstrap: 500
 execution:
   workers: 2
   chunk_runs: 8

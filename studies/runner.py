@@ -259,18 +259,19 @@ def final_step(
     dataset_id: str,
     variant: str = ModelVariant.PERCEIVED,
 ) -> str:
-    """One final fit: train on all of ``data_dir`` with ``config`` (a TrainConfig), attach the
+    """One final fit: train on ``data_dir`` with ``config`` (a TrainConfig;
+    :func:`models.evaluation.fit_final`, which with ``eval.operating_point: held_out`` also chooses the
+    model's threshold on the training runs the fit held out), attach the
     cross-validation (``cv``: the config the folds ran with and :func:`train_step`'s fold results,
     assembled by :func:`models.evaluation.assemble_cv`) and write the model folder
     (:func:`models.artifact.save_model_folder`) where the task runs: the study's process never loads
     the model. ``metrics.json`` records the training set (``trained_on``) and the training ``variant``
     (:class:`studies.schema.ModelVariant`), which the report reads back. Returns ``folder``."""
     from sightline.models.artifact import save_model_folder
-    from sightline.models.evaluation import assemble_cv
-    from sightline.models.training import train_model
+    from sightline.models.evaluation import assemble_cv, fit_final
 
     data = _train_data(data_dir, mtime_ns)
-    model = train_model(data, config=config)
+    model = fit_final(data, config)
     result = None
     if cv is not None:
         result = assemble_cv(data, cv[0], cv[1])
@@ -463,7 +464,7 @@ def _score_model(
     from sightline.studies.evaluate import cell_metrics, run_table, stream_scores
 
     cfg = model.config
-    thr = study.evaluation.threshold or cfg.eval.threshold
+    thr = study.evaluation.threshold or model.threshold
     entry: dict[str, Any] = {}
     per_variant: dict[str, pd.DataFrame] = {}
     for variant, (runs, frames) in data.tables.items():

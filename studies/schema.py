@@ -192,7 +192,13 @@ class Evaluation(FrozenModel):
 
     twins: bool = False
     bootstrap: int = Field(default=200, ge=0, le=10_000)
-    threshold: float | None = Field(default=None, gt=0, lt=1, description="Default: model eval.threshold.")
+    threshold: float | None = Field(
+        default=None,
+        gt=0,
+        lt=1,
+        description="Default: the model's threshold (eval.threshold, or with eval.operating_point "
+        "held_out the one chosen on its held-out training runs).",
+    )
 
 
 class Execution(FrozenModel):

@@ -169,3 +169,50 @@ def test_early_stopping_keeps_the_best_epoch(tables) -> None:  # type: ignore[no
     assert "val_loss" not in plain.fit_info and len(plain.history) == 3
     with pytest.raises(ModelsError, match=r"train\.val_share=0\.5"):
         validation_split(make_windows(tracks).iloc[:6], 0.5, 0)
+
+
+def test_held_out_operating_point_is_the_lowest_threshold_within_the_target(tables, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """``eval.operating_point: held_out``: the threshold is chosen on the runs the fit held out (none of
+    them trained on), as the lowest one at which at most ``target_false_alarm`` of their non-collision
+    runs alarm (their highest scores counted by hand from whole-track scores); the model's decisions,
+    its saved folder and ``evaluate_model`` use it; the fixed default keeps ``eval.threshold``."""
+    from sightline.models.artifact import load_model, save_model
+    from sightline.models.dataset import validation_split
+    from sightline.models.evaluation import evaluate_model, fit_final
+    from sightline.models.scoring import score_tracks
+
+    runs, frames = tables
+    data = validate_tables(runs, frames)
+    sets = [*FAST, "train.val_share=0.25", "eval.operating_point=held_out", "eval.target_false_alarm=0.25"]
+    model = fit_final(data, build_config(sets=sets))
+    tracks = build_tracks(data, model.config.data)
+    fit_w, held_w = validation_split(make_windows(tracks), 0.25, model.config.train.seed)
+    held = set(held_w["run_id"])
+    assert held and not held & set(fit_w["run_id"])
+    scores = score_tracks(model.net, tracks, model.normalizer)
+    scores = scores[scores["run_id"].isin(held) & (scores["step"] >= model.config.data.min_prefix)]
+    peak = scores.groupby("run_id")["probability"].max()
+    negative = np.sort(peak[~peak.index.isin(data.runs.loc[data.runs["collision"], "run_id"])].to_numpy())
+    thr = model.threshold
+    assert thr == model.fit_info["operating_threshold"]
+    allowed = int(np.floor(0.25 * len(negative)))
+    assert (negative >= thr).sum() <= allowed  # within the target ...
+    assert (negative >= np.nextafter(thr, -np.inf)).sum() > allowed  # ... and no lower threshold is
+    assert model.fit_info["operating_false_alarm_rate"] == (negative >= thr).mean()
+    assert model.fit_info["operating_runs"] == len(held)
+    assert load_model(save_model(model, tmp_path / "m")).threshold == thr
+    per_run = evaluate_model(model, data)["per_run"]
+    hit = per_run.set_index("run_id")["alarm"]
+    full = score_tracks(model.net, tracks, model.normalizer)
+    full = full[full["step"] >= model.config.data.min_prefix].merge(data.runs[["run_id", "collision_frame"]])
+    full = full[(full["collision_frame"] < 0) | (full["frame"] <= full["collision_frame"])]
+    assert (hit == (full.groupby("run_id")["probability"].max() >= thr).reindex(hit.index)).all()
+    fixed = fit_final(data, build_config(sets=[*FAST, "eval.threshold=0.3"]))
+    assert fixed.threshold == 0.3 and "operating_threshold" not in fixed.fit_info
+
+
+def test_held_out_operating_point_needs_held_out_runs() -> None:
+    with pytest.raises(TrainConfigError, match=r"eval\.operating_point.*train\.val_share"):
+        build_config(sets=["eval.operating_point=held_out"])
+    with pytest.raises(TrainConfigError, match=r"eval\.operating_point"):
+        build_config(sets=["eval.operating_point=chosen"])
