@@ -318,6 +318,52 @@ def test_table_i_puts_each_model_beside_its_oracle(tmp_path: Path) -> None:
         assert len(pd.read_csv(folder / "cv_tta_fa.csv")) == 49
 
 
+HELD_OUT = """\
+name: held_out
+seed: 5
+networks: [cross4]
+runs: 8
+perception: los
+model:
+  kinds: [lstm]
+  train_runs: 16
+  config:
+    model: {hidden: 8}
+    train: {epochs: 2, val_share: 0.5}
+    eval: {operating_point: held_out, target_false_alarm: 0.5}
+evaluation: {twins: false, bootstrap: 0}
+execution: {workers: 1, chunk_runs: 8}
+"""
+
+
+def test_a_study_decides_at_the_threshold_its_model_chose(tmp_path: Path) -> None:
+    """``eval.operating_point: held_out``: the model folder records the threshold chosen on its held-out
+    training runs, and the cell's run-level decisions (``per_run_lstm.parquet``, what the Answer
+    compares) are its streamed scores against that threshold, not the fixed 0.5."""
+    import json
+
+    path = tmp_path / "held_out.yaml"
+    path.write_text(HELD_OUT)
+    out = tmp_path / "out"
+    assert main(["study", "run", str(path), "--out", str(out), "--no-progress"]) == 0
+    (folder,) = (out / "models").iterdir()
+    fit = json.loads((folder / "meta.json").read_text())["fit_info"]
+    thr = fit["operating_threshold"]
+    assert fit["operating_runs"] == 8 and thr != 0.5
+    (cell,) = (out / "cells").iterdir()
+    per_run = pd.read_parquet(cell / "per_run_lstm.parquet").set_index("run_id")
+    scores = pd.read_parquet(cell / "scores.parquet").merge(
+        pd.read_parquet(cell / "runs.parquet")[["run_id", "collision_frame"]]
+    )
+    scores = scores[
+        (scores["step"] >= 2)
+        & ((scores["collision_frame"] < 0) | (scores["frame"] <= scores["collision_frame"]))
+    ]
+    peak = scores.groupby("run_id")["probability"].max().reindex(per_run.index)
+    assert per_run["alarm"].tolist() == (peak >= thr).tolist()
+    assert (peak >= thr).tolist() != (peak >= 0.5).tolist()  # the fixed threshold decides otherwise
+
+
 PROTOCOLS = """\
 name: protocols
 seed: 4
