@@ -1,5 +1,5 @@
-# quickstart: the README's main job, small enough for a laptop (about 2 minutes on 2 cores once
-# installed, compiling the kernels and training included). One network (cross4 with its four corner
+# quickstart: the README's main job, small enough for a laptop (1 to 2 minutes on 2 cores once
+# installed, the first run's kernel compilation and the training included). One network (cross4 with its four corner
 # buildings), 80 evaluation runs in each of two cells that differ only by V2V penetration (0 = ego
 # sensing only, 1 = every vehicle equipped), an LSTM trained once on 640 separate runs of cross4 at
 # penetration 0.7, so it has seen ego-only and cooperative tracks (mode one-hot) before it scores both
