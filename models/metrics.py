@@ -143,8 +143,8 @@ def run_level(
     """Per run: ``run_id, collision, f_first, tta_s`` (NaN if missed or non-collision), ``alarm`` (any
     decision positive), ``stable_frame``, ``stabilization_s`` (from the curve's first frame),
     ``final_decision`` and ``score``, the run curve's highest probability (the run alarms at a
-    threshold iff its score reaches it: the run-level ranking score of ROC and PR curves). Seconds are frames times ``frame_dt_s``, the data's frame period
-    (:attr:`models.tables.DataFolder.frame_dt_s`)."""
+    threshold iff its score reaches it: the run-level ranking score of ROC and PR curves). Seconds are
+    frames times ``frame_dt_s``, the data's frame period (:attr:`models.tables.DataFolder.frame_dt_s`)."""
     rows = []
     for run_id, frames, prob, collision, f_first, tta in _crossings(
         curves, runs, frame_dt_s, np.array([threshold])

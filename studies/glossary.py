@@ -112,8 +112,9 @@ TERMS: tuple[Term, ...] = (
         "threshold",
         "threshold",
         "run",
-        "the operating point: a run is warned from the first frame its risk score reaches it (the model's "
-        "eval.threshold, or the study's evaluation.threshold)",
+        "the operating point: a run is warned from the first frame its risk score reaches it (the study's "
+        "evaluation.threshold, else the model's: eval.threshold, or with eval.operating_point held_out "
+        "the one chosen on its held-out training runs for at most eval.target_false_alarm false alarms)",
     ),
     Term(
         "f1",

@@ -279,7 +279,9 @@ def final_step(
     variant: str = ModelVariant.PERCEIVED,
     key: progress.Key | None = None,
 ) -> str:
-    """One final fit: train on all of ``data_dir`` with ``config`` (a TrainConfig), attach the
+    """One final fit: train on ``data_dir`` with ``config`` (a TrainConfig;
+    :func:`models.evaluation.fit_final`, which with ``eval.operating_point: held_out`` also chooses the
+    model's threshold on the training runs the fit held out), attach the
     cross-validation (``cv``: the config the folds ran with and :func:`train_step`'s fold results,
     assembled by :func:`models.evaluation.assemble_cv`) and write the model folder
     (:func:`models.artifact.save_model_folder`) where the task runs: the study's process never loads
@@ -287,12 +289,11 @@ def final_step(
     (:class:`studies.schema.ModelVariant`), which the report reads back; each epoch is reported under
     ``key``. Returns ``folder``."""
     from sightline.models.artifact import save_model_folder
-    from sightline.models.evaluation import assemble_cv
-    from sightline.models.training import train_model
+    from sightline.models.evaluation import assemble_cv, fit_final
 
     data = _train_data(data_dir, mtime_ns)
     what = config.model.name if variant == ModelVariant.PERCEIVED else f"{config.model.name} {variant}"
-    model = train_model(data, config=config, progress=_epoch_reporter(key, config, what))
+    model = fit_final(data, config, progress=_epoch_reporter(key, config, what))
     result = None
     if cv is not None:
         result = assemble_cv(data, cv[0], cv[1])
@@ -510,7 +511,7 @@ def _score_model(
     from sightline.studies.evaluate import RELIABILITY_FILE, cell_metrics, run_table, stream_scores
 
     cfg = model.config
-    thr = study.evaluation.threshold or cfg.eval.threshold
+    thr = study.evaluation.threshold or model.threshold
     entry: dict[str, Any] = {}
     per_variant: dict[str, pd.DataFrame] = {}
     for variant, (runs, frames) in data.tables.items():

@@ -212,7 +212,8 @@ class Evaluation(FrozenModel):
     bootstrap: int = Field(default=200, ge=0, le=10_000)
     """Resamples of runs for the 95% CIs (0: no intervals)."""
     threshold: float | None = Field(default=None, gt=0, lt=1)
-    """Risk above which a run is warned (null: the model's ``eval.threshold``)."""
+    """Risk above which a run is warned (null: the model's threshold, ``eval.threshold``, or with
+    ``eval.operating_point: held_out`` the one chosen on its held-out training runs)."""
 
 
 class Execution(FrozenModel):
