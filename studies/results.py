@@ -21,7 +21,7 @@ import pandas as pd
 from sightline.core.errors import DataError
 from sightline.core.tables import FRAMES_FILE, META_FILE, RUNS_FILE, SCORES_FILE, RunKind, read_meta
 from sightline.studies.schema import ModelVariant, Twin, model_variant_of
-from sightline.studies.storage import StudyDir
+from sightline.studies.storage import StudyDir, read_json_object
 
 SUMMARY_FILE = "summary.csv"
 
@@ -254,6 +254,25 @@ class StudyResults:
             return {}
         path = Path(folder) if Path(folder).is_absolute() else self.folder / folder
         return _model_config(path) if (path / "config.json").is_file() else {}
+
+    def model_folder(self, cell_id: str, kind: str) -> Path | None:
+        """The model folder that scored a cell as ``kind`` (its ``cell.json`` names it), or None."""
+        entry = (self.store.read_cell(cell_id).get("models") or {}).get(kind) or {}
+        folder = entry.get("model_folder")
+        if not isinstance(folder, str):
+            return None
+        return Path(folder) if Path(folder).is_absolute() else self.folder / folder
+
+    def fit_info(self, cell_id: str, kind: str) -> dict[str, Any]:
+        """The ``fit_info`` the model folder's ``meta.json`` records (its held-out operating point,
+        where it chose one: ``operating_threshold``, ``operating_detection_rate``, ...); ``{}`` if none."""
+        folder = self.model_folder(cell_id, kind)
+        path = folder / "meta.json" if folder is not None else None
+        if path is None or not path.is_file():
+            return {}
+        meta = read_json_object(path, ())
+        info = meta.get("fit_info")
+        return dict(info) if isinstance(info, dict) else {}
 
     def min_prefix(self, cell_id: str, kind: str) -> int:
         """The shortest track prefix the metrics count for a cell's model (``data.min_prefix``)."""

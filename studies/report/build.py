@@ -267,10 +267,27 @@ def _facts(c: _Content) -> tuple[str, ...]:
         f"models {', '.join(r.model_kinds)} (tables and figures: {c.kind})",
         "warnings at threshold "
         + (", ".join(f"{t:.3g}" for t in thresholds) or "?")
-        + " (a run is warned from "
-        "the first frame its risk reaches it)",
+        + f" ({_threshold_source(c)}; a run is warned from the first frame its risk reaches it)",
         f"{versions.get('sumo', 'SUMO ?')}, git {r.manifest.get('git_revision')}",
         f"started {r.manifest.get('started_utc')}, finished {r.manifest.get('finished_utc')}",
+    )
+
+
+def _threshold_source(c: _Content) -> str:
+    """Where the warnings' threshold comes from, in words: the study's ``evaluation.threshold``, the
+    model's held-out operating point (with its rates there) or its fixed ``eval.threshold``."""
+    if (c.results.study.get("evaluation") or {}).get("threshold") is not None:
+        return "the study's evaluation.threshold"
+    cells = c.results.done_cells
+    info = c.results.fit_info(cells[0].id, c.kind) if cells else {}
+    if "operating_threshold" not in info:
+        return "fixed: the model's eval.threshold"
+    target = (c.results.model_config(cells[0].id, c.kind).get("eval") or {}).get("target_false_alarm")
+    aim = f" for at most {100 * float(target):.0f}% false alarms" if target is not None else ""
+    return (
+        f"chosen on {int(info.get('operating_runs', 0))} held-out training runs{aim}; there detection "
+        f"{float(info.get('operating_detection_rate', float('nan'))):.2f}, false alarms "
+        f"{float(info.get('operating_false_alarm_rate', float('nan'))):.2f}"
     )
 
 
