@@ -334,6 +334,26 @@ def _signed(v: float) -> str:
     return f"{v + 0.0:+.3f}"
 
 
+COMPARISON_KEY = ["comparison", "network", "from", "to"]
+"""The columns of ``answer.csv`` that name one comparison."""
+
+
+def repeated_comparisons(table: pd.DataFrame) -> dict[tuple[Any, ...], tuple[Any, ...]]:
+    """The comparisons of ``table`` (``answer.csv``) whose every number repeats an earlier one's (the
+    same runs on both sides, e.g. a cell's ego-only twin and the penetration-0 cell): each mapped to the
+    first comparison with those numbers. Shown once, in the report and in the terminal."""
+    first_of: dict[tuple[Any, ...], tuple[Any, ...]] = {}
+    out: dict[tuple[Any, ...], tuple[Any, ...]] = {}
+    for comp, g in table.groupby(COMPARISON_KEY, sort=False):
+        values = np.round(g[["from_value", "to_value", "effect"]].to_numpy(dtype=float), 9).ravel().tolist()
+        sig = (tuple(g["encounter"]), tuple(g["metric"]), tuple("nan" if np.isnan(v) else v for v in values))
+        if sig in first_of:
+            out[tuple(comp)] = first_of[sig]
+        else:
+            first_of[sig] = tuple(comp)
+    return out
+
+
 def display_table(table: pd.DataFrame) -> pd.DataFrame:
     """The answer as the report shows it: one row per (comparison, encounter), each of
     :data:`DISPLAY_METRICS` as ``effect [lo, hi]`` with ``(n.s.)`` where the CI contains 0 (``-``
@@ -342,20 +362,15 @@ def display_table(table: pd.DataFrame) -> pd.DataFrame:
     penetration-0 cell) is shown once, its later names listed in the ``same as`` column."""
     rows: dict[tuple[Any, ...], dict[str, Any]] = {}
     shown = table[table["metric"].isin(DISPLAY_METRICS)]
-    first_of: dict[tuple[Any, ...], tuple[Any, ...]] = {}
-    for comp, g in shown.groupby(["comparison", "network", "from", "to"], sort=False):
-        sig = tuple(
-            np.round(g[["from_value", "to_value", "effect"]].to_numpy(dtype=float), 9).ravel().tolist()
-        )
-        sig = tuple("nan" if isinstance(v, float) and np.isnan(v) else v for v in sig)
-        if sig in first_of:
-            rows_of = first_of[sig]
-            for key in [k for k in rows if k[:4] == rows_of]:
+    repeats = repeated_comparisons(table)
+    for comp, g in shown.groupby(COMPARISON_KEY, sort=False):
+        if comp in repeats:
+            first = repeats[comp]
+            for key in [k for k in rows if k[:4] == first]:
                 rows[key]["same as"] = ", ".join(
                     filter(None, [rows[key].get("same as", ""), f"{comp[0]} {comp[1]}"])
                 )
             continue
-        first_of[sig] = comp
         for _, r in g.iterrows():
             key = (*comp, r["encounter"])
             row = rows.setdefault(

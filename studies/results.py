@@ -131,9 +131,10 @@ def read_summary(path: Path) -> pd.DataFrame:
 
 def run_outcomes(per_run: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
     """A cell's per-run model outcomes (``per_run_<kind>.parquet``: ``run_id, collision, alarm, tta_s``
-    and, where recorded, ``score`` and ``f_first``) with each run's ``encounter`` and ``near_miss``
-    (``runs.parquet``); runs that failed are not in ``per_run``."""
-    keep = [c for c in ("run_id", "collision", "alarm", "tta_s", "score", "f_first") if c in per_run.columns]
+    and, where recorded, ``score``, ``f_first`` and ``threshold``) with each run's ``encounter`` and
+    ``near_miss`` (``runs.parquet``); runs that failed are not in ``per_run``."""
+    wanted = ("run_id", "collision", "alarm", "tta_s", "score", "f_first", "threshold")
+    keep = [c for c in wanted if c in per_run.columns]
     cols = ["run_id", *(c for c in ("encounter", "kind") if c in runs.columns)]
     out = per_run[keep].merge(runs[cols], on="run_id", how="left")
     if "encounter" not in out.columns:

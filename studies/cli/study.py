@@ -172,18 +172,28 @@ def print_answer(root: Path) -> None:
     from rich.markup import escape
     from rich.table import Table
 
-    from sightline.studies.answer import ANSWER_FILE
+    from sightline.studies.answer import ANSWER_FILE, COMPARISON_KEY, answer_sentences, repeated_comparisons
+    from sightline.studies.glossary import header
 
     path = root / ANSWER_FILE
     if not path.is_file():
         typer.echo("Answer: no comparisons (one cell and no twins)")
         return
-    rows, left_out = answer_rows(pd.read_csv(path))
+    answer = pd.read_csv(path)
+    repeats = repeated_comparisons(answer)
+    rows, left_out = answer_rows(answer)
     console = Console(highlight=False)
     if not console.is_terminal:  # a log file has no width: never wrap a row
         console = Console(width=ANSWER_LOG_WIDTH, highlight=False)
     console.print("[bold]Answer[/bold]: paired effects, 95% CI; sig.: the CI excludes 0")
-    for (name, network, a, b), group in rows.groupby(["comparison", "network", "from", "to"], sort=False):
+    for line in answer_sentences(answer):
+        console.print(f"- {escape(line)}")
+    for (name, network, a, b), group in rows.groupby(COMPARISON_KEY, sort=False):
+        if (name, network, a, b) in repeats:
+            first = repeats[(name, network, a, b)]
+            same = escape(f"{name} on {network}: the same numbers as {first[0]} on {first[1]}")
+            console.print(f"\n{same}")
+            continue
         runs = int(group["n_runs"].max())
         console.print()
         console.print(f"[bold]{escape(f'{name} on {network}: {a} -> {b}')}[/bold] ({runs} runs)")
@@ -195,7 +205,7 @@ def print_answer(root: Path) -> None:
             significant = str(r["significant"]).lower() == "true"
             table.add_row(
                 escape(str(r["encounter"])),
-                escape(str(r["metric"])),
+                escape(header(str(r["metric"]))),
                 f"{r['from_value']:.2f} -> {r['to_value']:.2f}",
                 f"{r['effect']:+.2f} [{r['lo']:+.2f}, {r['hi']:+.2f}]",
                 "[bold]yes[/bold]" if significant else "no",

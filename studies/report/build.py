@@ -11,6 +11,7 @@ files of the folder, the glossary and where the time went.
 
 from __future__ import annotations
 
+import datetime as dt
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -269,7 +270,12 @@ def _facts(c: _Content) -> tuple[str, ...]:
         + (", ".join(f"{t:.3g}" for t in thresholds) or "?")
         + f" ({_threshold_source(c)}; a run is warned from the first frame its risk reaches it)",
         f"{versions.get('sumo', 'SUMO ?')}, git {r.manifest.get('git_revision')}",
-        f"started {r.manifest.get('started_utc')}, finished {r.manifest.get('finished_utc')}",
+        f"started {r.manifest.get('started_utc')}, "
+        + (
+            f"finished {r.manifest['finished_utc']}"
+            if r.manifest.get("finished_utc")
+            else f"report written {dt.datetime.now(dt.UTC).isoformat(timespec='seconds')}"
+        ),
     )
 
 

@@ -575,6 +575,8 @@ def fig_representative(results: StudyResults, kind: str, out: Path) -> Path | No
             curve = run_curves(scores[scores["run_id"] == rid], runs, min_prefix)
             style = VARIANT_STYLE[variant]
             label = VARIANT_LABELS[variant]
+            if variant == Twin.MAIN and Twin.EGO_ONLY in cell.variants:
+                label = "this cell, with V2V"
             ax.plot(curve["frame"] * cell.frame_dt_s, curve["probability"], label=label, **style)
             o = outcomes[outcomes["run_id"] == rid]
             if "threshold" in outcomes.columns and len(outcomes):
