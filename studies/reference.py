@@ -27,6 +27,7 @@ from pydantic.fields import FieldInfo
 from sightline.models.config import MODEL_NAMES, TrainConfig
 from sightline.sensors.config import CAMERA_PRESETS, RIGS, CameraConfig, rig_cameras
 from sightline.studies.executors import EXECUTORS
+from sightline.studies.glossary import TERMS
 from sightline.studies.outputs import STUDY_OUTPUTS
 from sightline.studies.schema import DEFAULT_TRAIN_PENETRATION, CellConfig, StudySpec, sweepable
 
@@ -422,5 +423,17 @@ def reference_markdown() -> str:
         "| Path | What it is |",
         "|---|---|",
         *(f"| `{pattern}` | {text} |" for pattern, text in STUDY_OUTPUTS),
+        "",
+        "## The columns of the study's tables",
+        "",
+        "What each column of `summary.csv` (with `_lo`/`_hi` 95% bounds), `summary_long.parquet`",
+        "(`metric` column), `answer.csv` and `runs_long.parquet` means, and the header the report shows",
+        "for it (`studies/glossary.py`: the report's glossary and README's are the same table). A",
+        "`summary.csv` column of a model other than the study's first kind carries its kind as a prefix",
+        "(`gru_f1`).",
+        "",
+        "| Column | Report header | Level | Meaning |",
+        "|---|---|---|---|",
+        *(f"| `{t.name}` | {t.header} | {t.level} | {t.text} |" for t in TERMS),
     ]
     return "\n".join(lines) + "\n"

@@ -3,7 +3,10 @@
 # sweeps 0..1; each cell is also perceived with buildings and no V2V (ego only) and without buildings
 # (reference), so WTL and the time recovered by V2V come out per cell. One LSTM for the network, trained
 # at penetration 0.7 with the mode one-hot, so every cell and twin feeds it tracks of a kind it has seen,
-# on whole tracks (window anchor full), so every frame the streaming scorer reads was supervised.
+# on whole tracks (window anchor full), so every frame the streaming scorer reads was supervised; with
+# the quickstart's model settings (chosen there on an independent replicate, studies/quickstart.yaml):
+# 2 s horizon labels, 640 training runs, and the decision threshold chosen on the quarter of the
+# training runs the fit holds out (at most 10 % false alarms there), not a fixed 0.5.
 name: v2v_penetration
 description: >
   V2V penetration 0-100% at the occluded crossing: median TTA, WTL and time recovered by V2V.
@@ -14,9 +17,13 @@ v2v: {channel: {model: ideal}}
 model:
   kinds: [lstm]
   retrain: per_network
-  train_runs: 400
+  train_runs: 640
   train_set: {v2v.penetration: 0.7}
-  config: {data: {mode_onehot: true, window: {anchor: full}}, train: {epochs: 20}}
+  config:
+    data: {mode_onehot: true, window: {anchor: full}, label: {kind: horizon, horizon_s: 2.0}}
+    model: {hidden: 32}
+    train: {epochs: 40, batch_size: 32, val_share: 0.25}
+    eval: {operating_point: held_out, target_false_alarm: 0.1}
 evaluation: {twins: true}
 sweep:
   grid:
