@@ -89,9 +89,18 @@ def test_the_terminal_tells_the_story(local_run: Path) -> None:
     assert any(p.startswith("evaluate: 0/2 cells (") and "lstm scored " in p for p in progress)
     for end in ("simulate: 36/36 runs in ", "train: 1/1 models in ", "evaluate: 2/2 cells in "):
         assert any(line[9:].startswith(end) for line in stamped), end
+    from sightline.studies.answer import answer_sentences, repeated_comparisons
+
     answer = pd.read_csv(local_run / "answer.csv")
+    repeats = repeated_comparisons(answer)
     for (name, network, a, b), _ in answer.groupby(["comparison", "network", "from", "to"], sort=False):
-        assert f"{name} on {network}: {a} -> {b} (12 runs)" in text
+        if (name, network, a, b) in repeats:  # the same runs on both sides: named once, not repeated
+            first = repeats[(name, network, a, b)]
+            assert f"{name} on {network}: the same numbers as {first[0]} on {first[1]}" in text
+        else:
+            assert f"{name} on {network}: {a} -> {b} (12 runs)" in text
+    flat = " ".join(text.split())
+    assert all(" ".join(line.split()) in flat for line in answer_sentences(answer))  # the sentences too
     assert text.index("Answer") < text.index("study finished in") < text.index("report: ")
     assert log[-1] == f"report: {local_run / 'report.html'}"
 
