@@ -7,6 +7,12 @@
 # the quickstart's model settings (chosen there on an independent replicate, studies/quickstart.yaml):
 # 2 s horizon labels, 640 training runs, and the decision threshold chosen on the quarter of the
 # training runs the fit holds out (at most 10 % false alarms there), not a fixed 0.5.
+# Read its following encounters with care (seed 21, measured 2026-12-22): ego only, the model ranks
+# them almost perfectly (run-level AUC 0.99) but their collision runs peak at a median risk of 0.76,
+# below the one threshold (0.835) chosen on the mixed training runs, so only 15 % are warned; with V2V
+# they peak at 0.93 and 97 % are warned. Part of "V2V recovers 0.47 s when one car follows the other"
+# is this single operating point, not new information: comparing cells at equal false-alarm rates
+# (one threshold per cell or per perception mode) is issue 28's work.
 name: v2v_penetration
 description: >
   V2V penetration 0-100% at the occluded crossing: median TTA, WTL and time recovered by V2V.
