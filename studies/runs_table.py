@@ -422,7 +422,7 @@ def run_commands(
     stem = f"run-{run_id:05d}"
     scenario = views / f"{stem}-sumo"
     render = [program, "render", str(data), "--run-id", str(run_id), "--ego", ego]
-    if (data / SCORES_FILE).is_file() and "model" in row:
+    if "model" in row:  # a runs_long row was scored: its variant folder holds the scores
         render += ["--scores", str(data / SCORES_FILE), "--scores-model", str(row["model"])]
         threshold = row.get("threshold")
         if threshold is not None and math.isfinite(float(threshold)):

@@ -145,9 +145,7 @@ def test_run_commands_name_the_run_s_folder_and_quote_paths(tmp_path: Path) -> N
         "v1",
         "--out",
         figure,
-    ]  # fmt: skip  (no scores in the folder: no risk trace)
-    (data).mkdir(parents=True)
-    (data / "scores.parquet").write_bytes(b"")
+    ]  # fmt: skip  (a row without a model: no risk trace)
     row = {"cell": "c001_x", "variant": "ego_only", "run_id": 7, "model": "lstm", "threshold": 0.25}
     assert shlex.split(run_commands(root, row, min_prefix=3).render)[7:] == [
         "--scores", str(data / "scores.parquet"), "--scores-model", "lstm", "--threshold", "0.25",
