@@ -4,15 +4,20 @@
 # the map has (priority, divided roads, skewed crossings). Two cells from the same seeds differ only
 # by V2V penetration (0: ego sensing only, 1: every car equipped, the paper's ideal channel); twins
 # without buildings give the warning time lost to the buildings and the part V2V recovers.
-# One LSTM trained on 300 separate runs of the same network (penetration 0.7, mode one-hot, whole
-# tracks), like paper_occlusion. Crossing and merging encounters only (rear-end runs on one road are
-# never hidden by a building). About 6 minutes on 2 cores.
-# Measured (seed 12): the city blocks cost WTL 1.03 s [0.46, 1.60] with ego sensing only, and V2V
-# gives back 2.56 s [1.57, 3.55] (it warns 1.5 s earlier than even the no-buildings twin). The model
-# is weak here: F1 0.22 / AUC 0.69 ego only, 0.38 / 0.72 with V2V, run-level false alarms 0.50-0.60;
-# 300 training runs over 2242 crossing or merging path pairs (skewed junctions, divided roads) are
-# far fewer examples per geometry than on cross4. Raise model.train_runs before reading more into it.
-#
+# One LSTM trained on 900 separate runs of the same network (penetration 0.7, mode one-hot, whole
+# tracks) with the quickstart's model settings (chosen there on an independent cross4 replicate, not on
+# these runs): 2 s horizon labels and the threshold chosen on the quarter of the training runs the fit
+# holds out (at most 10 % false alarms there). Crossing and merging encounters only (rear-end runs on
+# one road are never hidden by a building). About 2 minutes on 2 cores.
+# Measured (seed 12, 2026-12-22): threshold 0.778 (held-out detection 0.96, false alarms 0.10);
+# detection 0.96 / 0.98 (ego only / V2V) at false alarms 0.11 / 0.11 (safe runs 0.04 / 0.07); run-level
+# AUC 0.98 / 0.98, prefix AUC 0.79 / 0.97; V2V gives back 0.27 s [0.17, 0.39] of warning (crossings
+# 0.26 s [0.10, 0.41]), while the city blocks cost only 0.08 s [0.00, 0.17] ego only. Before (run
+# labels, 300 training runs, threshold 0.5): F1 0.22 / AUC 0.69 ego only, 0.38 / 0.72 with V2V, false
+# alarms 0.50-0.60; the run label (every frame of a collision run positive) was most of that, as on
+# cross4. What keeps the ego-only prefix AUC at 0.79: the camera's 8 m range at street scale (52 % of
+# the pre-impact frames have the other car out of range, 16 % behind a building), so many early
+# prefixes carry nothing to score (issue 28, point 3, is not closed by this).
 #   sightline study run helsinki_v2v --out studies_out/helsinki_v2v
 name: helsinki_v2v
 description: >
@@ -30,11 +35,12 @@ v2v:
 model:
   kinds: [lstm]
   retrain: per_network
-  train_runs: 300
+  train_runs: 900
   config:
-    data: {mode_onehot: true, window: {anchor: full}}
+    data: {mode_onehot: true, window: {anchor: full}, label: {kind: horizon, horizon_s: 2.0}}
     model: {hidden: 32}
-    train: {epochs: 40, batch_size: 32}
+    train: {epochs: 40, batch_size: 32, val_share: 0.25}
+    eval: {operating_point: held_out, target_false_alarm: 0.1}
 evaluation:
   twins: true
   bootstrap: 200
