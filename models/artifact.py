@@ -104,6 +104,11 @@ def train_validated(
     whether or how the cross-validation ran. ``progress`` gets one line per fold; ``phase`` (a
     context-manager factory, e.g. a study's phase clock) wraps the ``"cv"`` and the ``"final"`` step.
     """
+    if config.eval.operating_point == "cv" and folds is None:
+        raise ModelsError(
+            "eval.operating_point: cv chooses the threshold on the cross-validation's test folds; "
+            "give the number of folds (--folds)"
+        )
     step = phase or (lambda _name: contextlib.nullcontext())
     cv = None
     if folds is not None:
@@ -111,7 +116,7 @@ def train_validated(
         with step("cv"):
             cv = cross_validate(data, config=cv_config, progress=progress)
     with step("final"):
-        model = fit_final(data, config)
+        model = fit_final(data, config, cv_per_run=None if cv is None else cv.per_run)
     if cv is not None:
         model.metrics = cv.to_json()
     return model, cv

@@ -197,14 +197,30 @@ class EvalConfig(FrozenModel):
     target_false_alarm: float = Field(0.1, ge=0, le=1)
     """The warning-system operating point: the share of training runs without a collision allowed to
     alarm."""
-    operating_point: Literal["fixed", "held_out"] = "fixed"
+    operating_point: Literal["fixed", "held_out", "cv"] = "fixed"
     """Where the trained model's decision threshold comes from. ``fixed``: ``threshold``. ``held_out``:
     chosen once the model is trained, on the training runs that ``train.val_share`` keeps out of the fit
     (never on evaluation data): the lowest threshold at which at most ``target_false_alarm`` of those
     runs without a collision alarm, which is the highest run-level detection at that false-alarm rate
     (:func:`models.evaluation.choose_operating_point`). The model folder records it (``meta.json``,
     ``fit_info.operating_threshold``) and every decision of the model uses it
-    (:attr:`models.training.TrainedModel.threshold`)."""
+    (:attr:`models.training.TrainedModel.threshold`). ``cv``: chosen the same way on the
+    cross-validation test folds' run scores, pooled (each run scored by the fold model that did not see
+    it); needs the cross-validation (a study's ``model.cv_folds``, ``sightline train --folds``).
+    ``operating_rule`` says which threshold is chosen there."""
+    operating_rule: Literal["false_alarm", "detection", "max_f1", "cost"] = "false_alarm"
+    """The operating point's target (:func:`models.metrics.choose_threshold`): ``false_alarm``, the
+    highest run-level detection at a false-alarm rate <= ``target_false_alarm``; ``detection``, the
+    fewest false alarms at a detection >= ``target_detection``; ``max_f1``, the highest run-level F1;
+    ``cost``, the fewest ``cost_ratio * missed collisions + false alarms``."""
+    target_detection: float = Field(0.8, gt=0, le=1)
+    """``operating_rule: detection``: the share of collision runs that must be warned."""
+    cost_ratio: float = Field(10.0, gt=0)
+    """``operating_rule: cost``: what a missed collision costs, in false alarms."""
+    false_alarm_on: Literal["non_collision", "safe"] = "non_collision"
+    """The runs a false alarm is counted on when the operating point is chosen: every run without a
+    collision, or ``safe`` runs only (a warned near miss is then not a false alarm: neither counted
+    nor in the denominator). The model folder records both rates and the near misses' warned share."""
 
 
 class TrainConfig(FrozenModel):

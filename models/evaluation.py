@@ -21,7 +21,9 @@ from sightline.models.errors import ModelsError
 from sightline.models.metrics import (
     WTL_COLUMNS,
     anticipation_metrics,
+    choose_threshold,
     mean_ci,
+    operating_rates,
     prefix_metrics,
     reliability_bins,
     run_curves,
@@ -31,6 +33,7 @@ from sightline.models.metrics import (
     threshold_for_false_alarm,
     tta_false_alarm_curve,
     warning_time_summary,
+    with_near_miss,
 )
 from sightline.models.nets import CausalNet
 from sightline.models.scoring import predict_windows, score_tracks
@@ -263,40 +266,82 @@ def cross_validate(
     return assemble_cv(data, cfg, results)
 
 
-def choose_operating_point(model: TrainedModel, data: DataFolder) -> dict[str, float]:
+def operating_point_of(scores: pd.DataFrame, cfg: TrainConfig, source: str) -> dict[str, Any]:
+    """The operating point ``cfg.eval`` asks for on run scores (``run_id, collision, score``, optional
+    ``near_miss``; :func:`models.metrics.choose_threshold`), as the model folder records it
+    (``fit_info``): ``operating_source`` (``held_out`` or ``cv``), ``operating_rule``,
+    ``operating_target`` (the rule's target: a false-alarm rate, a detection rate, a cost ratio; NaN
+    for ``max_f1``), ``operating_false_alarm_on``, ``operating_threshold`` and, on those runs at it,
+    ``operating_detection_rate``, ``operating_false_alarm_rate`` (runs without a collision),
+    ``operating_safe_false_alarm_rate``, ``operating_near_miss_warned_rate`` and ``operating_runs``."""
+    ev = cfg.eval
+    threshold = choose_threshold(
+        scores,
+        ev.operating_rule,
+        target_false_alarm=ev.target_false_alarm,
+        target_detection=ev.target_detection,
+        cost_ratio=ev.cost_ratio,
+        false_alarm_on=ev.false_alarm_on,
+    )
+    target = {
+        "false_alarm": ev.target_false_alarm,
+        "detection": ev.target_detection,
+        "cost": ev.cost_ratio,
+    }.get(ev.operating_rule, math.nan)
+    rates = operating_rates(scores, threshold)
+    return {
+        "operating_source": source,
+        "operating_rule": ev.operating_rule,
+        "operating_target": float(target),
+        "operating_false_alarm_on": ev.false_alarm_on,
+        "operating_threshold": threshold,
+        **{f"operating_{k}": v for k, v in rates.items()},
+        "operating_runs": float(len(scores)),
+    }
+
+
+def choose_operating_point(model: TrainedModel, data: DataFolder) -> dict[str, Any]:
     """The operating point of ``model`` (trained on ``data`` with ``train.val_share`` > 0) on the runs
     of ``data`` its fit held out (the :func:`models.dataset.validation_split` that
-    :func:`models.training.fit_on_tracks` made): ``operating_threshold``, the lowest threshold at which
-    at most ``eval.target_false_alarm`` of those runs without a collision alarm
-    (:func:`models.metrics.threshold_for_false_alarm` of their whole tracks' run scores), so the
-    highest run-level detection at that false-alarm rate; and, on those runs at it,
-    ``operating_detection_rate``, ``operating_false_alarm_rate`` and ``operating_runs`` (how many)."""
+    :func:`models.training.fit_on_tracks` made), from their whole tracks' run scores by
+    ``eval.operating_rule`` (:func:`operating_point_of`; the default: the lowest threshold at which at
+    most ``eval.target_false_alarm`` of those runs without a collision alarm, so the highest run-level
+    detection at that false-alarm rate)."""
     cfg = model.config
     tracks = build_tracks(data, cfg.data)
     _, held = validation_split(make_windows(tracks), held_out_share(cfg), cfg.train.seed)
     if len(held) == 0:
         raise ModelsError("eval.operating_point: held_out needs training runs held out (train.val_share > 0)")
     curves = _curves(model.net, model.normalizer, tracks, data.runs, cfg, held["run_id"].unique())
-    threshold = threshold_for_false_alarm(run_scores(curves, data.runs), cfg.eval.target_false_alarm)
-    summary = run_summary(run_level(curves, data.runs, tracks.frame_dt_s, threshold))
-    return {
-        "operating_threshold": threshold,
-        "operating_detection_rate": summary["detection_rate"],
-        "operating_false_alarm_rate": summary["false_alarm_rate"],
-        "operating_runs": float(held["run_id"].nunique()),
-    }
+    scores = with_near_miss(run_scores(curves, data.runs), data.runs)
+    return operating_point_of(scores, cfg, "held_out")
 
 
 def fit_final(
-    data: DataFolder, config: TrainConfig, progress: Callable[[int, float], None] | None = None
+    data: DataFolder,
+    config: TrainConfig,
+    progress: Callable[[int, float], None] | None = None,
+    cv_per_run: pd.DataFrame | None = None,
 ) -> TrainedModel:
     """:func:`models.training.train_model` on ``data``, then, with ``eval.operating_point: held_out``,
-    its operating point on the held-out training runs (:func:`choose_operating_point`) in
-    ``fit_info``, which :attr:`models.training.TrainedModel.threshold` reads: how a model folder is
-    trained (``sightline train`` and a study's final fits). ``progress(epoch, loss)`` after each epoch."""
+    its operating point on the held-out training runs (:func:`choose_operating_point`), with ``cv`` on
+    ``cv_per_run`` (the cross-validation's per-run table, :attr:`CVResult.per_run`: each run's test-fold
+    ``score``), in ``fit_info``, which :attr:`models.training.TrainedModel.threshold` reads: how a model
+    folder is trained (``sightline train`` and a study's final fits). ``progress(epoch, loss)`` after
+    each epoch."""
+    if config.eval.operating_point == "cv" and cv_per_run is None:
+        raise ModelsError(
+            "eval.operating_point: cv chooses the threshold on the cross-validation's test folds; "
+            "run the cross-validation (model.cv_folds in a study, sightline train --folds)"
+        )
     model = train_model(data, config=config, progress=progress)
     if config.eval.operating_point == "held_out":
         model.fit_info.update(choose_operating_point(model, data))
+    elif config.eval.operating_point == "cv" and cv_per_run is not None:
+        scores = with_near_miss(
+            cv_per_run[["run_id", "collision", "score"]].reset_index(drop=True), data.runs
+        )
+        model.fit_info.update(operating_point_of(scores, config, "cv"))
     return model
 
 

@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from sightline.core.tables import RunKind
+
 
 def decisions(prob: np.ndarray, threshold: float) -> np.ndarray:
     """The thresholded decision at each probability: ``prob >= threshold`` (an alarm; NaN never is)."""
@@ -238,6 +240,100 @@ def threshold_for_false_alarm(scores: pd.DataFrame, target: float) -> float:
         return 0.5
     k = math.floor(target * len(neg) + 1e-9)
     return float(np.nextafter(neg[k], np.inf)) if k < len(neg) else float(neg[-1])
+
+
+OPERATING_RULES = ("false_alarm", "detection", "max_f1", "cost")
+"""How an operating threshold is chosen on run scores (:func:`choose_threshold`)."""
+
+FALSE_ALARM_RUNS = ("non_collision", "safe")
+"""Which runs a false alarm is counted on: every run without a collision, or safe runs only (near
+misses neither in the numerator nor the denominator: a warned near miss is not a false alarm)."""
+
+
+def _negatives(scores: pd.DataFrame, false_alarm_on: str) -> np.ndarray:
+    """Mask of the runs a false alarm is counted on (:data:`FALSE_ALARM_RUNS`)."""
+    neg = ~scores["collision"].to_numpy(dtype=bool)
+    if false_alarm_on == "safe" and "near_miss" in scores.columns:
+        neg &= ~scores["near_miss"].to_numpy(dtype=bool)
+    return neg
+
+
+def choose_threshold(
+    scores: pd.DataFrame,
+    rule: str = "false_alarm",
+    *,
+    target_false_alarm: float = 0.1,
+    target_detection: float = 0.8,
+    cost_ratio: float = 10.0,
+    false_alarm_on: str = "non_collision",
+) -> float:
+    """The operating threshold on run scores (``run_id, collision, score`` and optionally ``near_miss``,
+    :func:`run_scores`) by ``rule`` (:data:`OPERATING_RULES`); false alarms are counted on the runs
+    ``false_alarm_on`` names (:data:`FALSE_ALARM_RUNS`), and every other rule's false positives too.
+
+    ``false_alarm``: the lowest threshold whose false-alarm rate is at most ``target_false_alarm`` (the
+    highest detection there, :func:`threshold_for_false_alarm`). ``detection``: the highest threshold
+    that warns at least ``target_detection`` of the collision runs (the fewest false alarms there).
+    ``max_f1``: the threshold of the highest run-level F1 (collision runs positive). ``cost``: the
+    lowest ``cost_ratio * missed collisions + false alarms`` (a miss costs ``cost_ratio`` false alarms).
+    Ties go to the highest threshold (fewer alarms)."""
+    neg_mask = _negatives(scores, false_alarm_on)
+    col_mask = scores["collision"].to_numpy(dtype=bool)
+    score = scores["score"].to_numpy(dtype=np.float64)
+    if rule == "false_alarm":
+        kept = scores[col_mask | neg_mask]
+        return threshold_for_false_alarm(kept, target_false_alarm)
+    pos, neg = np.sort(score[col_mask])[::-1], np.sort(score[neg_mask])[::-1]
+    if rule == "detection":
+        if len(pos) == 0:
+            return 0.5
+        return float(pos[max(0, math.ceil(target_detection * len(pos) - 1e-9) - 1)])
+    if rule not in ("max_f1", "cost"):
+        raise ValueError(f"operating rule: expected one of {', '.join(OPERATING_RULES)}, got {rule!r}")
+    everything = np.concatenate([pos, neg])
+    if len(everything) == 0:
+        return 0.5
+    top = float(np.nextafter(everything.max(), np.inf))
+    candidates = np.unique(np.concatenate([pos if rule == "max_f1" else everything, [top]]))[::-1]
+    tp = (pos[None, :] >= candidates[:, None]).sum(axis=1)
+    fp = (neg[None, :] >= candidates[:, None]).sum(axis=1)
+    fn = len(pos) - tp
+    if rule == "max_f1":
+        denom = 2 * tp + fp + fn
+        value = np.where(denom > 0, 2 * tp / np.maximum(denom, 1), 0.0)
+        return float(candidates[int(np.argmax(value))])
+    cost = cost_ratio * fn + fp
+    return float(candidates[int(np.argmin(cost))])
+
+
+def operating_rates(scores: pd.DataFrame, threshold: float) -> dict[str, float]:
+    """At ``threshold`` on run scores (:func:`choose_threshold`'s table): ``detection_rate`` (collision
+    runs warned), ``false_alarm_rate`` (runs without a collision warned), ``safe_false_alarm_rate``
+    (safe runs warned) and ``near_miss_warned_rate`` (near-miss runs warned: a warned near miss, not a
+    false alarm of a safe run); NaN where a group is empty or (near misses) unknown."""
+    warned = scores["score"].to_numpy(dtype=np.float64) >= threshold
+    col = scores["collision"].to_numpy(dtype=bool)
+    near = scores["near_miss"].to_numpy(dtype=bool) if "near_miss" in scores.columns else None
+
+    def share(mask: np.ndarray | None) -> float:
+        return float(warned[mask].mean()) if mask is not None and mask.any() else math.nan
+
+    return {
+        "detection_rate": share(col),
+        "false_alarm_rate": share(~col),
+        "safe_false_alarm_rate": share(~col & ~near) if near is not None else share(~col),
+        "near_miss_warned_rate": share(~col & near) if near is not None else math.nan,
+    }
+
+
+def with_near_miss(scores: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
+    """``scores`` with ``near_miss`` from ``runs``' ``kind`` column (:class:`core.tables.RunKind`)
+    where ``runs`` has one; unchanged otherwise."""
+    if "kind" not in runs.columns:
+        return scores
+    kind = runs.set_index("run_id")["kind"].astype(str)
+    near = kind.reindex(scores["run_id"]).to_numpy() == RunKind.NEAR_MISS.value
+    return scores.assign(near_miss=near & ~scores["collision"].to_numpy(dtype=bool))
 
 
 def anticipation_metrics(

@@ -201,13 +201,14 @@ class TrainedModel:
     @property
     def threshold(self) -> float:
         """The decision threshold of this model (``probability >= threshold`` warns): with
-        ``eval.operating_point: held_out`` the one chosen on its held-out training runs
-        (``fit_info["operating_threshold"]``), else ``eval.threshold``."""
-        if self.config.eval.operating_point == "held_out":
+        ``eval.operating_point: held_out`` (or ``cv``) the one chosen on its held-out training runs (or
+        its cross-validation test folds) (``fit_info["operating_threshold"]``), else
+        ``eval.threshold``."""
+        if self.config.eval.operating_point in ("held_out", "cv"):
             if "operating_threshold" not in self.fit_info:
                 raise ModelsError(
-                    "eval.operating_point is held_out but the model records no operating_threshold "
-                    "(train it with models.evaluation.fit_final)"
+                    f"eval.operating_point is {self.config.eval.operating_point} but the model records "
+                    "no operating_threshold (train it with models.evaluation.fit_final)"
                 )
             return float(self.fit_info["operating_threshold"])
         return self.config.eval.threshold

@@ -281,7 +281,7 @@ def final_step(
 ) -> str:
     """One final fit: train on ``data_dir`` with ``config`` (a TrainConfig;
     :func:`models.evaluation.fit_final`, which with ``eval.operating_point: held_out`` also chooses the
-    model's threshold on the training runs the fit held out), attach the
+    model's threshold on the training runs the fit held out, with ``cv`` on the folds' test runs), attach the
     cross-validation (``cv``: the config the folds ran with and :func:`train_step`'s fold results,
     assembled by :func:`models.evaluation.assemble_cv`) and write the model folder
     (:func:`models.artifact.save_model_folder`) where the task runs: the study's process never loads
@@ -293,10 +293,10 @@ def final_step(
 
     data = _train_data(data_dir, mtime_ns)
     what = config.model.name if variant == ModelVariant.PERCEIVED else f"{config.model.name} {variant}"
-    model = fit_final(data, config, progress=_epoch_reporter(key, config, what))
-    result = None
-    if cv is not None:
-        result = assemble_cv(data, cv[0], cv[1])
+    result = None if cv is None else assemble_cv(data, cv[0], cv[1])
+    cv_per_run = None if result is None else result.per_run
+    model = fit_final(data, config, progress=_epoch_reporter(key, config, what), cv_per_run=cv_per_run)
+    if result is not None:
         model.metrics = result.to_json()
     model.metrics["trained_on"] = dataset_id
     model.metrics["variant"] = ModelVariant(variant).value

@@ -171,6 +171,14 @@ class ModelSection(FrozenModel):
         for flag in (ModelVariant.ORACLE, ModelVariant.INTENT):
             if getattr(self, flag) and self.cv_folds == 0:
                 raise ValueError(f"{flag}: its Table I rows are cross-validated; set model.cv_folds > 0")
+        op = ((self.config.get("eval") or {}) if isinstance(self.config.get("eval"), dict) else {}).get(
+            "operating_point"
+        )
+        if op == "cv" and self.retrain != "none" and self.cv_folds == 0:
+            raise ValueError(
+                "config.eval.operating_point: cv chooses the threshold on the cross-validation's test "
+                "folds; set model.cv_folds > 0"
+            )
         from sightline.models.config import TrainConfig
 
         for kind in self.kinds:

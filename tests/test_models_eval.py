@@ -200,6 +200,8 @@ def test_held_out_operating_point_is_the_lowest_threshold_within_the_target(tabl
     assert (negative >= np.nextafter(thr, -np.inf)).sum() > allowed  # ... and no lower threshold is
     assert model.fit_info["operating_false_alarm_rate"] == (negative >= thr).mean()
     assert model.fit_info["operating_runs"] == len(held)
+    assert model.fit_info["operating_source"] == "held_out"
+    assert model.fit_info["operating_rule"] == "false_alarm" and model.fit_info["operating_target"] == 0.25
     assert load_model(save_model(model, tmp_path / "m")).threshold == thr
     per_run = evaluate_model(model, data)["per_run"]
     hit = per_run.set_index("run_id")["alarm"]
@@ -209,6 +211,32 @@ def test_held_out_operating_point_is_the_lowest_threshold_within_the_target(tabl
     assert (hit == (full.groupby("run_id")["probability"].max() >= thr).reindex(hit.index)).all()
     fixed = fit_final(data, build_config(sets=[*FAST, "eval.threshold=0.3"]))
     assert fixed.threshold == 0.3 and "operating_threshold" not in fixed.fit_info
+
+
+def test_cv_operating_point_is_chosen_on_the_pooled_test_folds(tables) -> None:  # type: ignore[no-untyped-def]
+    """``eval.operating_point: cv`` with ``operating_rule: detection``: the threshold is the
+    ceil(0.5 * n)-th highest test-fold score of the n collision runs (each run scored by the fold model
+    that did not train on it), recorded with its rule and rates; without folds it is refused before any
+    fit."""
+    from sightline.models.artifact import train_validated
+    from sightline.models.evaluation import fit_final
+
+    runs, frames = tables
+    data = validate_tables(runs, frames)
+    sets = [*FAST, "eval.operating_point=cv", "eval.operating_rule=detection", "eval.target_detection=0.5"]
+    cfg = build_config(sets=sets)
+    model, cv = train_validated(data, cfg, folds=2)
+    assert cv is not None
+    col = np.sort(cv.per_run.loc[cv.per_run["collision"], "score"].to_numpy())[::-1]
+    expected = col[int(np.ceil(0.5 * len(col))) - 1]
+    assert model.threshold == expected == model.fit_info["operating_threshold"]
+    assert model.fit_info["operating_source"] == "cv" and model.fit_info["operating_rule"] == "detection"
+    assert model.fit_info["operating_detection_rate"] == (col >= expected).mean()
+    assert model.fit_info["operating_runs"] == len(cv.per_run)
+    with pytest.raises(ModelsError, match=r"operating_point: cv.*--folds"):
+        train_validated(data, cfg)
+    with pytest.raises(ModelsError, match=r"operating_point: cv"):
+        fit_final(data, cfg)
 
 
 def test_held_out_operating_point_needs_held_out_runs() -> None:

@@ -241,3 +241,63 @@ def test_run_level_and_the_curve_equal_a_brute_force_scan_at_every_threshold() -
         assert got.false_alarm_rate == float(alarm[~col].mean())
         assert got.detection_rate == float(alarm[col].mean())
         assert got.tta_mean_s == pytest.approx(float(tta[col].mean()), abs=1e-12)
+
+
+def _op_table() -> pd.DataFrame:
+    """Four collision runs (0.9, 0.8, 0.6, 0.3), two near misses (0.85, 0.7), four safe runs
+    (0.75, 0.5, 0.4, 0.2)."""
+    return pd.DataFrame(
+        {
+            "run_id": range(10),
+            "collision": [True] * 4 + [False] * 6,
+            "near_miss": [False] * 4 + [True, True] + [False] * 4,
+            "score": [0.9, 0.8, 0.6, 0.3, 0.85, 0.7, 0.75, 0.5, 0.4, 0.2],
+        }
+    )
+
+
+def test_choose_threshold_false_alarm_on_safe_runs_excludes_near_misses() -> None:
+    """Target 0.25 on the 4 safe runs lets floor(0.25 * 4) = 1 alarm: just above the 2nd highest safe
+    score (0.5); on all 6 non-collision runs floor(1.5) = 1 alarms: just above 0.75 (the 2nd highest)."""
+    from sightline.models.metrics import choose_threshold, operating_rates
+
+    t = _op_table()
+    safe = choose_threshold(t, "false_alarm", target_false_alarm=0.25, false_alarm_on="safe")
+    assert safe == np.nextafter(0.5, np.inf)
+    every = choose_threshold(t, "false_alarm", target_false_alarm=0.25)
+    assert every == np.nextafter(0.75, np.inf)
+    rates = operating_rates(t, safe)
+    assert rates["detection_rate"] == 0.75  # 0.9, 0.8, 0.6
+    assert rates["safe_false_alarm_rate"] == 0.25  # 0.75
+    assert rates["near_miss_warned_rate"] == 1.0  # 0.85, 0.7: warned near misses, not false alarms
+    assert rates["false_alarm_rate"] == 0.5  # 3 of the 6 non-collision runs
+    no_kind = operating_rates(t.drop(columns="near_miss"), safe)
+    assert no_kind["safe_false_alarm_rate"] == 0.5 and math.isnan(no_kind["near_miss_warned_rate"])
+
+
+def test_choose_threshold_detection_f1_and_cost_rules() -> None:
+    """Detection >= 0.5 of 4 collisions: the 2nd highest collision score (0.8); >= 0.6: ceil(2.4) = 3rd
+    (0.6). Max F1 on safe runs: at 0.9 F1 2/5, 0.8 4/6, 0.6 (tp 3, fp 1, fn 1) 6/8, 0.3 (tp 4, fp 3)
+    8/11: 0.6. Cost 10 per miss on safe runs: 0.3 costs 3 (no miss), 0.6 costs 10 + 1: 0.3. Cost 0.5
+    per miss: 0.8 costs 1 (two misses, no safe alarm), less than alarming nothing (2), 0.9 (1.5), 0.75
+    (1 + 1) or 0.6 (0.5 + 1)."""
+    from sightline.models.metrics import choose_threshold
+
+    t = _op_table()
+    assert choose_threshold(t, "detection", target_detection=0.5) == 0.8
+    assert choose_threshold(t, "detection", target_detection=0.6) == 0.6
+    assert choose_threshold(t, "detection", target_detection=1.0) == 0.3
+    assert choose_threshold(t, "max_f1", false_alarm_on="safe") == 0.6
+    assert choose_threshold(t, "cost", cost_ratio=10.0, false_alarm_on="safe") == 0.3
+    assert choose_threshold(t, "cost", cost_ratio=0.5, false_alarm_on="safe") == 0.8
+    with pytest.raises(ValueError, match="operating rule"):
+        choose_threshold(t, "best")
+
+
+def test_with_near_miss_reads_the_runs_kind() -> None:
+    from sightline.models.metrics import with_near_miss
+
+    t = _op_table().drop(columns="near_miss")
+    runs = pd.DataFrame({"run_id": range(10), "kind": ["collision"] * 4 + ["near_miss"] * 2 + ["safe"] * 4})
+    assert with_near_miss(t, runs)["near_miss"].tolist() == [False] * 4 + [True, True] + [False] * 4
+    assert "near_miss" not in with_near_miss(t, runs.drop(columns="kind")).columns
