@@ -231,6 +231,45 @@ def tta_false_alarm_curve(
     )
 
 
+def operating_curve(
+    curves: pd.DataFrame, runs: pd.DataFrame, frame_dt_s: float, thresholds: np.ndarray = TTA_FA_THRESHOLDS
+) -> pd.DataFrame:
+    """Per threshold: ``threshold, detection_rate, false_alarm_rate`` (runs without a collision),
+    ``safe_false_alarm_rate`` (safe runs; all runs without a collision where ``runs`` has no ``kind``),
+    ``near_miss_warned_rate`` (near misses warned; NaN without any) and ``tta_mean_s`` (over the
+    collision runs, a miss counting 0 s): :func:`tta_false_alarm_curve` with false alarms on safe runs
+    apart from warned near misses (:class:`core.tables.RunKind`)."""
+    thr = np.asarray(thresholds, dtype=np.float64)
+    near_of = (
+        dict(zip(runs["run_id"], runs["kind"].astype(str) == RunKind.NEAR_MISS.value, strict=True))
+        if "kind" in runs.columns
+        else {}
+    )
+    alarms, is_col, is_near, ttas = [], [], [], []
+    for run_id, _, _, collision, f_first, tta in _crossings(curves, runs, frame_dt_s, thr):
+        alarms.append(f_first >= 0)
+        is_col.append(collision)
+        is_near.append(not collision and bool(near_of.get(run_id, False)))
+        if collision:
+            ttas.append(np.nan_to_num(tta, nan=0.0))
+    alarm = np.array(alarms, dtype=bool).reshape(len(alarms), len(thr))
+    col, near = np.array(is_col, dtype=bool), np.array(is_near, dtype=bool)
+
+    def share(mask: np.ndarray) -> np.ndarray:
+        return alarm[mask].mean(axis=0) if mask.any() else np.full(len(thr), math.nan)
+
+    return pd.DataFrame(
+        {
+            "threshold": thr,
+            "detection_rate": share(col),
+            "false_alarm_rate": share(~col),
+            "safe_false_alarm_rate": share(~col & ~near),
+            "near_miss_warned_rate": share(near),
+            "tta_mean_s": np.array(ttas).mean(axis=0) if ttas else np.full(len(thr), math.nan),
+        }
+    )
+
+
 def threshold_for_false_alarm(scores: pd.DataFrame, target: float) -> float:
     """The lowest threshold whose run-level false-alarm rate over ``scores`` (:func:`run_scores`) is
     at most ``target``: just above the ``k``-th highest non-collision score, ``k = floor(target * n)``

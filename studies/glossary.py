@@ -114,7 +114,8 @@ TERMS: tuple[Term, ...] = (
         "run",
         "the operating point: a run is warned from the first frame its risk score reaches it (the study's "
         "evaluation.threshold, else the model's: eval.threshold, or with eval.operating_point held_out "
-        "the one chosen on its held-out training runs for at most eval.target_false_alarm false alarms)",
+        "(cv) the one chosen on its held-out training runs (cross-validation test folds) by "
+        "eval.operating_rule, by default for at most eval.target_false_alarm false alarms)",
     ),
     Term(
         "f1",

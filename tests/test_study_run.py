@@ -137,7 +137,13 @@ def test_layout_summary_and_report(local_run: Path, capsys: pytest.CaptureFixtur
     html = (local_run / "report.html").read_text()
     assert html.count("data:image/png;base64,") >= 2 and (local_run / "report.md").is_file()
     figures = {p.name for p in (local_run / "figures").glob("*.png")}
-    assert {"representative.png", "roc_pr.png", "confusion.png", "reliability.png"} <= figures
+    assert {
+        "representative.png",
+        "roc_pr.png",
+        "operating_curve.png",
+        "confusion.png",
+        "reliability.png",
+    } <= figures
     assert "encounters_v2v_penetration.png" in figures
     # the answer comes first: the swept key's paired effect (cells 0 -> 1) and each cell's twins
     md = (local_run / "report.md").read_text()
@@ -549,6 +555,24 @@ def test_a_study_decides_at_the_threshold_its_model_chose(tmp_path: Path) -> Non
     peak = scores.groupby("run_id")["probability"].max().reindex(per_run.index)
     assert per_run["alarm"].tolist() == (peak >= thr).tolist()
     assert (peak >= thr).tolist() != (peak >= 0.5).tolist()  # the fixed threshold decides otherwise
+    assert fit["operating_rule"] == "false_alarm" and fit["operating_source"] == "held_out"
+    # the report's operating curve marks the point in use: the per-run table's rates at the threshold,
+    # false alarms on safe runs only, which the curve recomputed from the scores passes through
+    from sightline.studies.report.figures import operating_points
+    from sightline.studies.results import load_results
+
+    assert (out / "figures" / "operating_curve.png").is_file()
+    ((_, curve, point),) = operating_points(load_results(out), "lstm")
+    kind = pd.read_parquet(cell / "runs.parquet").set_index("run_id")["kind"].reindex(per_run.index)
+    warned, col = per_run["alarm"].astype(bool), per_run["collision"].astype(bool)
+    safe = kind.eq("safe") & ~col
+    assert point["threshold"] == thr
+    assert point["detection_rate"] == warned[col].mean()
+    assert point["safe_false_alarm_rate"] == warned[safe].mean()
+    assert point["tta_mean_s"] == pytest.approx(per_run.loc[col, "tta_s"].fillna(0.0).mean())
+    at = curve[curve["threshold"] == thr].iloc[0]
+    for key in ("detection_rate", "safe_false_alarm_rate", "tta_mean_s"):
+        assert at[key] == pytest.approx(point[key], nan_ok=True), key
 
 
 PROTOCOLS = """\

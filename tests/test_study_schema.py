@@ -56,6 +56,8 @@ MALFORMED: list[tuple[str, str, str]] = [
         "ego_only and reference twins",
     ),
     ("intent_without_cv", BASE + "model: {intent: true}\n", "cv_folds"),
+    ("cv_operating_point_without_cv", BASE + "model: {config: {eval: {operating_point: cv}}}\n", "cv_folds"),
+    ("bad_operating_rule", BASE + "model: {config: {eval: {operating_rule: best}}}\n", "operating_rule"),
     ("intent_on_los", BASE + "perception: los\nmodel: {intent: true, cv_folds: 2}\n", "model.intent"),
     ("train_epochs_zero", BASE + "model: {config: {train: {epochs: 0}}}\n", "train.epochs"),
     ("train_unknown_key", BASE + "model: {config: {bogus: 1}}\n", "bogus"),

@@ -12,6 +12,7 @@ files of the folder, the glossary and where the time went.
 from __future__ import annotations
 
 import datetime as dt
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -123,6 +124,14 @@ def _figure_jobs(
             "ROC and precision-recall curves (runs)",
             "fig_roc_pr",
             (results, kind, figdir / "roc_pr.png"),
+        )
+    )
+    jobs.append(
+        (
+            "model",
+            "Operating curve: detection and warning time against false alarms on safe runs",
+            "fig_operating_curve",
+            (results, kind, figdir / "operating_curve.png"),
         )
     )
     jobs.append(
@@ -281,20 +290,45 @@ def _facts(c: _Content) -> tuple[str, ...]:
 
 def _threshold_source(c: _Content) -> str:
     """Where the warnings' threshold comes from, in words: the study's ``evaluation.threshold``, the
-    model's held-out operating point (with its rates there) or its fixed ``eval.threshold``."""
+    model's chosen operating point (where: held-out training runs or cross-validation test folds; for
+    what target; its rates there, false alarms on safe runs apart from warned near misses where the
+    model folder records them) or its fixed ``eval.threshold``."""
     if (c.results.study.get("evaluation") or {}).get("threshold") is not None:
         return "the study's evaluation.threshold"
     cells = c.results.done_cells
     info = c.results.fit_info(cells[0].id, c.kind) if cells else {}
     if "operating_threshold" not in info:
         return "fixed: the model's eval.threshold"
-    target = (c.results.model_config(cells[0].id, c.kind).get("eval") or {}).get("target_false_alarm")
-    aim = f" for at most {100 * float(target):.0f}% false alarms" if target is not None else ""
-    return (
-        f"chosen on {int(info.get('operating_runs', 0))} held-out training runs{aim}; there detection "
-        f"{float(info.get('operating_detection_rate', float('nan'))):.2f}, false alarms "
-        f"{float(info.get('operating_false_alarm_rate', float('nan'))):.2f}"
+    ev = c.results.model_config(cells[0].id, c.kind).get("eval") or {}
+    rule = str(info.get("operating_rule", "false_alarm"))
+    on = "safe runs" if info.get("operating_false_alarm_on") == "safe" else "runs without a collision"
+    aims = {
+        "false_alarm": f" for at most {100 * float(ev.get('target_false_alarm', math.nan)):.0f}% false "
+        f"alarms on {on}",
+        "detection": f" for at least {100 * float(ev.get('target_detection', math.nan)):.0f}% detection, "
+        "the fewest false alarms there",
+        "max_f1": " for the highest run-level F1",
+        "cost": f" for the lowest cost, a missed collision costing {float(ev.get('cost_ratio', math.nan)):g} "
+        "false alarms",
+    }
+    aim = aims.get(rule, "")
+    n = int(info.get("operating_runs", 0))
+    where = (
+        f"{n} cross-validation test runs"
+        if info.get("operating_source") == "cv"
+        else f"{n} held-out training runs"
     )
+    rates = [
+        f"detection {float(info.get('operating_detection_rate', math.nan)):.2f}",
+        f"false alarms {float(info.get('operating_false_alarm_rate', math.nan)):.2f}",
+    ]
+    if "operating_safe_false_alarm_rate" in info:
+        rates = [
+            rates[0],
+            f"false alarms on safe runs {float(info['operating_safe_false_alarm_rate']):.2f}",
+            f"near misses warned {float(info.get('operating_near_miss_warned_rate', math.nan)):.2f}",
+        ]
+    return f"chosen on {where}{aim}; there {', '.join(rates)}"
 
 
 def _thresholds(c: _Content) -> list[float]:

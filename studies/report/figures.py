@@ -678,6 +678,89 @@ def fig_roc_pr(results: StudyResults, kind: str, out: Path) -> Path | None:
     return out
 
 
+def operating_points(
+    results: StudyResults, kind: str
+) -> list[tuple[CellInfo, pd.DataFrame, dict[str, float]]]:
+    """Per cell with scores and per-run outcomes (main variant): its operating curve over
+    :data:`models.metrics.TTA_FA_THRESHOLDS` and the threshold in use
+    (:func:`models.metrics.operating_curve` of the cell's run curves) and the point in use, from the
+    per-run table (``threshold``, ``detection_rate``, ``safe_false_alarm_rate``,
+    ``near_miss_warned_rate``, ``tta_mean_s``: a miss counting 0 s)."""
+    from sightline.models.metrics import TTA_FA_THRESHOLDS, operating_curve, run_curves
+
+    out = []
+    for cell in results.done_cells:
+        o = results.outcomes_of(cell.id, Twin.MAIN, kind)
+        scores = results.scores_of(cell.id, Twin.MAIN, kind)
+        if o is None or scores is None or o.empty or "threshold" not in o.columns:
+            continue
+        runs = results.runs_of(cell.id)
+        runs = runs[runs["run_id"].isin(o["run_id"])]
+        curves = run_curves(scores, runs, results.min_prefix(cell.id, kind))
+        thr = float(o["threshold"].iloc[0])
+        curve = operating_curve(curves, runs, cell.frame_dt_s, np.union1d(TTA_FA_THRESHOLDS, [thr]))
+        col = o["collision"].astype(bool).to_numpy()
+        near = o["near_miss"].astype(bool).to_numpy() & ~col
+        alarm = o["alarm"].fillna(False).astype(bool).to_numpy()
+        nan = math.nan
+        point = {
+            "threshold": thr,
+            "detection_rate": float(alarm[col].mean()) if col.any() else nan,
+            "safe_false_alarm_rate": float(alarm[~col & ~near].mean()) if (~col & ~near).any() else nan,
+            "near_miss_warned_rate": float(alarm[near].mean()) if near.any() else nan,
+            "tta_mean_s": float(o.loc[col, "tta_s"].fillna(0.0).mean()) if col.any() else nan,
+        }
+        out.append((cell, curve, point))
+    return out
+
+
+def fig_operating_curve(results: StudyResults, kind: str, out: Path) -> Path | None:
+    """The operating curve of every cell (main variant): run-level detection and mean warning time (a
+    missed collision 0 s) against the false-alarm rate on safe runs (a warned near miss is not one)
+    over decision thresholds, from the cell's scores, the point in use marked and, where the model
+    chose its threshold for a false-alarm target, that target drawn; None without scored cells."""
+    points = operating_points(results, kind)
+    if not points:
+        return None
+    plt = _plt()
+    fig, (det, tta) = plt.subplots(1, 2, figsize=(10, 4.2))
+    keys = results.sweep_keys
+    for cell, curve, point in points:
+        c = curve.sort_values("threshold", ascending=False)
+        line = det.plot(
+            c["safe_false_alarm_rate"], c["detection_rate"], lw=1.4, label=_cell_title(cell, keys)
+        )
+        color = line[0].get_color()
+        tta.plot(c["safe_false_alarm_rate"], c["tta_mean_s"], lw=1.4, color=color)
+        x = point["safe_false_alarm_rate"]
+        det.plot(x, point["detection_rate"], "o", color=color, ms=6, mec="k")
+        tta.plot(x, point["tta_mean_s"], "o", color=color, ms=6, mec="k")
+    det.plot([], [], "o", color="w", mec="k", label="operating point (threshold in use)")
+    ev = results.model_config(points[0][0].id, kind).get("eval") or {}
+    info = results.fit_info(points[0][0].id, kind)
+    if "operating_threshold" in info and info.get("operating_rule", "false_alarm") == "false_alarm":
+        target = float(ev.get("target_false_alarm", math.nan))
+        on = "safe runs" if info.get("operating_false_alarm_on") == "safe" else "runs without a collision"
+        for ax in (det, tta):
+            ax.axvline(target, color="0.4", lw=0.8, ls=":")
+        det.plot(
+            [], [], color="0.4", lw=0.8, ls=":", label=f"false-alarm target {target:.2f} ({on}, training)"
+        )
+    xlabel = "false-alarm rate (share of safe runs warned)"
+    det.set(xlabel=xlabel, ylabel="detection rate (share of collision runs)", xlim=(0, 1), ylim=(0, 1.01))
+    det.set_title("detection (runs)", fontsize=9, loc="left")
+    tta.set(xlabel=xlabel, ylabel="mean warning time (s, a miss 0 s)", xlim=(0, 1))
+    tta.set_title("time to accident (collision runs)", fontsize=9, loc="left")
+    for ax in (det, tta):
+        ax.grid(alpha=0.3, lw=0.5)
+    det.legend(fontsize=7, loc="lower right")
+    fig.suptitle(f"model {kind}: operating curve over thresholds", fontsize=10)
+    fig.tight_layout()
+    _save_figure(fig, out)
+    plt.close(fig)
+    return out
+
+
 OUTCOME_ROWS = (("collision", "collision"), ("near_miss", "near miss"), ("safe", "safe"))
 
 
@@ -881,6 +964,7 @@ FIGURES: dict[str, Callable[..., Path | None]] = {
         fig_representative,
         fig_encounter_sweep,
         fig_roc_pr,
+        fig_operating_curve,
         fig_confusion,
         fig_reliability,
         fig_model_bars,
