@@ -301,3 +301,34 @@ def test_with_near_miss_reads_the_runs_kind() -> None:
     runs = pd.DataFrame({"run_id": range(10), "kind": ["collision"] * 4 + ["near_miss"] * 2 + ["safe"] * 4})
     assert with_near_miss(t, runs)["near_miss"].tolist() == [False] * 4 + [True, True] + [False] * 4
     assert "near_miss" not in with_near_miss(t, runs.drop(columns="kind")).columns
+
+
+def test_operating_curve_counts_false_alarms_on_safe_runs_and_misses_as_zero() -> None:
+    """One collision run (risk 0.1, 0.3, 0.7, 0.9 at frames 0-3, impact at frame 3), a near miss peaking
+    at 0.8 and a safe run at 0.6, frame period 0.5 s. At 0.5: all warned, TTA (3 - 2) * 0.5; at 0.75:
+    the safe run not, TTA 0 s (first at frame 3, the impact); at 0.95 nothing, the miss counting 0 s."""
+    from sightline.models.metrics import operating_curve
+
+    curves = pd.DataFrame(
+        {
+            "run_id": [0, 0, 0, 0, 1, 2],
+            "frame": [0, 1, 2, 3, 0, 0],
+            "probability": [0.1, 0.3, 0.7, 0.9, 0.8, 0.6],
+        }
+    )
+    runs = pd.DataFrame(
+        {
+            "run_id": [0, 1, 2],
+            "collision": [True, False, False],
+            "collision_frame": [3, -1, -1],
+            "kind": ["collision", "near_miss", "safe"],
+        }
+    )
+    c = operating_curve(curves, runs, 0.5, np.array([0.5, 0.75, 0.95]))
+    assert c["detection_rate"].tolist() == [1.0, 1.0, 0.0]
+    assert c["safe_false_alarm_rate"].tolist() == [1.0, 0.0, 0.0]
+    assert c["near_miss_warned_rate"].tolist() == [1.0, 1.0, 0.0]
+    assert c["false_alarm_rate"].tolist() == [1.0, 0.5, 0.0]
+    assert c["tta_mean_s"].tolist() == [0.5, 0.0, 0.0]
+    plain = operating_curve(curves, runs.drop(columns="kind"), 0.5, np.array([0.75]))
+    assert plain["safe_false_alarm_rate"].tolist() == [0.5] and plain["near_miss_warned_rate"].isna().all()
