@@ -15,7 +15,7 @@ cell with V2V: the warning V2V recovers). A difference whose CI contains 0 is no
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -210,11 +210,20 @@ def _where(encounter: str) -> str:
     return "over all encounters" if encounter == ALL_ENCOUNTERS else f"at {encounter} encounters"
 
 
+FALSE_ALARM_WORDS = (
+    ("false_alarm_safe_rate", "false alarms on safe runs"),
+    ("false_alarm_near_miss_rate", "warned near misses"),
+)
+"""What a swept comparison's sentence says of the warnings on runs without a collision: false alarms
+on safe runs and warned near misses apart (a warned near miss is no false alarm of a safe run)."""
+
+
 def answer_sentences(table: pd.DataFrame) -> list[str]:
     """Plain sentences, "not significant" wherever the CI contains 0. One per swept comparison (the
-    mean warning time's change pooled and per encounter kind, and the pooled change of the false-alarm
-    rate that came with it) and one per cell with twins (per encounter: the warning time the buildings
-    cost and the part of it V2V recovered)."""
+    mean warning time's change pooled and per encounter kind, and the pooled changes of the false alarms
+    on safe runs and of the warned near misses that came with it, :data:`FALSE_ALARM_WORDS`) and one
+    per cell with twins (per encounter: the warning time the buildings cost and the part of it V2V
+    recovered)."""
     lines = []
     warn = table[table["metric"] == "warning_s"]
     twin = warn["comparison"].isin(list(TWIN_COMPARISONS))
@@ -226,20 +235,23 @@ def answer_sentences(table: pd.DataFrame) -> list[str]:
                 f"{r['effect']:+.2f} s [{r['lo']:.2f}, {r['hi']:.2f}] {_where(r['encounter'])} "
                 f"({r['from_value']:.2f} -> {r['to_value']:.2f} s, {int(r['n_runs'])} runs{verdict})"
             )
-        fa = table[
+        pooled = table[
             (table["comparison"] == name)
             & (table["network"] == network)
             & (table["from"] == a)
             & (table["to"] == b)
-            & (table["metric"] == "false_alarm_rate")
             & (table["encounter"] == ALL_ENCOUNTERS)
-        ]
+        ].set_index("metric")
         tail = ""
-        if len(fa):
-            f = fa.iloc[0]
+        for metric, label in FALSE_ALARM_WORDS:
+            if metric not in pooled.index:
+                continue
+            f = pooled.loc[metric]
+            if not (np.isfinite(f["from_value"]) or np.isfinite(f["to_value"])):
+                continue
             verdict = "" if f["significant"] else ", not significant"
-            tail = (
-                f"; false alarms (runs) {f['from_value']:.2f} -> {f['to_value']:.2f} "
+            tail += (
+                f"; {label} {f['from_value']:.2f} -> {f['to_value']:.2f} "
                 f"({f['effect']:+.2f} [{f['lo']:.2f}, {f['hi']:.2f}]{verdict})"
             )
         lines.append(f"{name} {a} -> {b} on {network}: mean warning " + "; ".join(parts) + tail + ".")
@@ -270,15 +282,23 @@ TWIN_COMPARISONS: dict[str, str] = {
 """The twin comparisons of every cell with twins."""
 
 
-def study_comparisons(results: StudyResults, kind: str) -> list[Comparison]:
+def study_comparisons(
+    results: StudyResults,
+    kind: str,
+    outcomes_of: Callable[[str, str], pd.DataFrame | None] | None = None,
+    suffix: str = "",
+) -> list[Comparison]:
     """Every comparison of a finished study (``results``) for model ``kind``: the swept keys first (in
     the sweep's order), then each cell's twins (:data:`TWIN_COMPARISONS`). A ``v2v`` twin comparison
-    whose two sides are the same outcomes (a cell without V2V) is left out: it says nothing."""
+    whose two sides are the same outcomes (a cell without V2V) is left out: it says nothing.
+    ``outcomes_of(cell_id, variant)``: the per-run outcomes of a side (default: the study's,
+    :meth:`StudyResults.outcomes_of`); ``suffix`` is added to every comparison's name."""
+    get = outcomes_of or (lambda cell_id, variant: results.outcomes_of(cell_id, variant, kind))
     cells = results.done_cells
     keys = results.sweep_keys
     sides: dict[str, Side] = {}
     for cell in cells:
-        runs = results.outcomes_of(cell.id, Twin.MAIN, kind)
+        runs = get(cell.id, Twin.MAIN)
         if runs is not None:
             sides[cell.id] = Side(cell.id, runs)
     out: list[Comparison] = []
@@ -293,24 +313,72 @@ def study_comparisons(results: StudyResults, kind: str) -> list[Comparison]:
                 continue
             a = Side(f"{first.values[key]}", sides[first.id].runs)
             b = Side(f"{cell.values[key]}", sides[cell.id].runs)
-            out.append(Comparison(key, cell.network, a, b))
+            out.append(Comparison(key + suffix, cell.network, a, b))
     for cell in cells:
         if cell.id not in sides:
             continue
-        ref = results.outcomes_of(cell.id, Twin.REFERENCE, kind)
-        ego = results.outcomes_of(cell.id, Twin.EGO_ONLY, kind)
+        ref = get(cell.id, Twin.REFERENCE)
+        ego = get(cell.id, Twin.EGO_ONLY)
         main = sides[cell.id]
         values = cell.value_text(keys)
         where = f"{cell.network}{' ' + values if values else ''} ({cell.id.split('_')[0]})"
         if ref is not None:
             occluded = ego if ego is not None else main.runs
             label = "buildings, ego only" if ego is not None else "buildings"
-            out.append(Comparison("buildings", where, Side("no buildings", ref), Side(label, occluded)))
+            out.append(
+                Comparison("buildings" + suffix, where, Side("no buildings", ref), Side(label, occluded))
+            )
         if ego is not None and not _same_outcomes(ego, main.runs):
             out.append(
-                Comparison("v2v", where, Side("buildings, ego only", ego), Side("buildings, V2V", main.runs))
+                Comparison(
+                    "v2v" + suffix, where, Side("buildings, ego only", ego), Side("buildings, V2V", main.runs)
+                )
             )
     return out
+
+
+MATCHED_SUFFIX = ", thresholds matched post hoc to {target:.2f} safe false alarms"
+"""What a matched comparison's name adds to the comparison's (:func:`matched_comparisons`)."""
+
+
+def matched_outcomes(
+    results: StudyResults, cell_id: str, variant: str, kind: str, target: float
+) -> pd.DataFrame | None:
+    """One variant of a cell's per-run outcomes (:meth:`StudyResults.outcomes_of`'s columns) at the
+    threshold chosen post hoc on its own evaluation runs: the lowest at which at most ``target`` of its
+    safe runs warn (near misses neither counted nor in the denominator;
+    :func:`models.metrics.choose_threshold`), from its streamed scores; None without scores."""
+    from sightline.models.metrics import choose_threshold, run_curves, run_level, run_scores, with_near_miss
+    from sightline.studies.results import run_outcomes
+
+    held = results.outcomes_of(cell_id, variant, kind)
+    scores = results.scores_of(cell_id, variant, kind)
+    if held is None or scores is None:
+        return None
+    runs = results.runs_of(cell_id)
+    runs = runs[runs["run_id"].isin(held["run_id"])]
+    curves = run_curves(scores, runs, results.min_prefix(cell_id, kind))
+    if len(curves) == 0:
+        return None
+    table = with_near_miss(run_scores(curves, runs), runs)
+    thr = choose_threshold(table, "false_alarm", target_false_alarm=target, false_alarm_on="safe")
+    per_run = run_level(curves, runs, results.cell(cell_id).frame_dt_s, thr).assign(threshold=thr)
+    return run_outcomes(per_run, runs)
+
+
+def matched_comparisons(results: StudyResults, kind: str, target: float) -> list[Comparison]:
+    """:func:`study_comparisons` with every side (each cell and each twin) at its own threshold for
+    ``target`` safe-run false alarms (:func:`matched_outcomes`), so both sides of every comparison
+    warn on the same share of safe runs (at most ``target``: run counts are whole). Post hoc: the
+    thresholds are chosen on the evaluation runs themselves, so a matched comparison says what the
+    sides give at a common false-alarm rate, not what the deployed model does; its name says so
+    (:data:`MATCHED_SUFFIX`)."""
+    return study_comparisons(
+        results,
+        kind,
+        lambda cell_id, variant: matched_outcomes(results, cell_id, variant, kind, target),
+        MATCHED_SUFFIX.format(target=target),
+    )
 
 
 def _same_outcomes(a: pd.DataFrame, b: pd.DataFrame) -> bool:

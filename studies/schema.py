@@ -222,6 +222,10 @@ class Evaluation(FrozenModel):
     threshold: float | None = Field(default=None, gt=0, lt=1)
     """Risk above which a run is warned (null: the model's threshold, ``eval.threshold``, or with
     ``eval.operating_point: held_out`` the one chosen on its held-out training runs)."""
+    matched_false_alarm: float | None = Field(default=None, gt=0, lt=1)
+    """Also compare every pair at a matched false-alarm rate (``answer.csv`` rows named ``... thresholds
+    matched post hoc``): each side (cell, twin) at its own threshold, the lowest at which at most this
+    share of its safe runs warn, chosen on the evaluation runs themselves (null: no such rows)."""
 
 
 class Execution(FrozenModel):

@@ -139,3 +139,18 @@ def test_false_alarms_are_split_by_what_the_run_was() -> None:
     assert rows["false_alarm_near_miss_rate"]["n"] == 3
     assert rows["false_alarm_safe_rate"]["value"] == 0.0 and rows["false_alarm_safe_rate"]["n"] == 1
     assert rows["detection_rate"]["value"] == 0.75 and rows["warning_s"]["value"] == 0.25
+
+
+def test_a_sentence_gives_safe_false_alarms_and_warned_near_misses_apart() -> None:
+    """Runs 4-5 near misses, 6-7 safe: side a warns run 4 (a near miss) only, side b runs 4, 5 and 6, so
+    the sentence says safe false alarms 0.00 -> 0.50 and warned near misses 0.50 -> 1.00, not one
+    false-alarm rate of the non-collision runs."""
+    a = _runs([True] * 4 + [True, False, False, False], [1.0] * 4 + [math.nan] * 4, COLLISION, ENCOUNTER)
+    b = _runs([True] * 4 + [True, True, True, False], [1.0] * 4 + [math.nan] * 4, COLLISION, ENCOUNTER)
+    for side in (a, b):
+        side["near_miss"] = [False] * 4 + [True, True, False, False]
+    table = answer_table([Comparison("v2v.penetration", "net", Side("p=0", a), Side("p=1", b))], 0, 1)
+    (sentence,) = answer_sentences(table)
+    assert "; false alarms on safe runs 0.00 -> 0.50 (+0.50" in sentence
+    assert "; warned near misses 0.50 -> 1.00 (+0.50" in sentence
+    assert "false alarms (runs)" not in sentence

@@ -881,3 +881,30 @@ def test_the_quick_exit_is_for_pool_workers_only() -> None:
 
     code = "import pickle, sys, sightline.studies.executors as e; e._warm(pickle.dumps({})); sys.exit(3)"
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 3
+
+
+def test_matched_comparisons_hold_every_side_at_the_safe_false_alarm_target(local_run: Path) -> None:
+    """``evaluation.matched_false_alarm``: every side (cell and twin) at its own post-hoc threshold, the
+    lowest at which at most the target share of its safe runs warn (one run fewer than that share would
+    be exceeded just below it); the same pairs as the study's comparisons, named as matched."""
+    import numpy as np
+
+    from sightline.studies.answer import MATCHED_SUFFIX, matched_comparisons, study_comparisons
+    from sightline.studies.results import load_results
+
+    results = load_results(local_run)
+    target = 0.25
+    matched = matched_comparisons(results, "lstm", target)
+    plain = study_comparisons(results, "lstm")
+    suffix = MATCHED_SUFFIX.format(target=target)
+    assert [(c.name, c.network) for c in matched] == [(c.name + suffix, c.network) for c in plain]
+    assert any(c.name.startswith("v2v,") for c in matched)  # the recovered warning time, matched too
+    for c in matched:
+        for side in (c.a, c.b):
+            o = side.runs
+            thr = float(o["threshold"].iloc[0])
+            assert (o["alarm"] == (o["score"] >= thr)).all()
+            safe = o[~o["collision"] & ~o["near_miss"]]
+            assert (safe["score"] >= thr).mean() <= target
+            below = (safe["score"] >= np.nextafter(thr, -np.inf)).sum()
+            assert below > int(np.floor(target * len(safe) + 1e-9))

@@ -27,6 +27,7 @@ from sightline.studies.answer import (
     answer_sentences,
     answer_table,
     display_table,
+    matched_comparisons,
     study_comparisons,
     summary_long,
 )
@@ -64,7 +65,11 @@ def write_report(root: Path, executor: Any = None) -> Path:
     results = StudyResults(Path(root))
     summary = results.summary
     kind = results.model_kinds[0]
-    answer = answer_table(study_comparisons(results, kind), results.n_boot, results.seed)
+    comparisons = study_comparisons(results, kind)
+    matched = (results.study.get("evaluation") or {}).get("matched_false_alarm")
+    if matched is not None:
+        comparisons += matched_comparisons(results, kind, float(matched))
+    answer = answer_table(comparisons, results.n_boot, results.seed)
     long = summary_long(results, kind)
     (results.folder / "figures").mkdir(exist_ok=True)
     jobs = _figure_jobs(results, summary, long, kind)
