@@ -401,10 +401,16 @@ def _run_phase(
     return done
 
 
+OPERATING_KEYS = ("operating_rule", "target_detection", "cost_ratio", "false_alarm_on")
+"""Training-config keys (``eval``) that enter a model folder's key only when set away from their
+default, so the model folders cached before they existed keep their keys."""
+
+
 def _model_folder(store: StudyDir, kind: str, variant: str, data_fp: str, cfg: Any) -> Path:
     """``DIR/models/<kind>[-<variant>]-<key>`` (no variant part for ``perceived``): key = the data's
-    fingerprint + the training config."""
-    key = hashlib.sha256((data_fp + cfg.model_dump_json()).encode()).hexdigest()[:16]
+    fingerprint + the training config (:data:`OPERATING_KEYS` only where set)."""
+    unset = {k for k in OPERATING_KEYS if getattr(cfg.eval, k) == type(cfg.eval).model_fields[k].default}
+    key = hashlib.sha256((data_fp + cfg.model_dump_json(exclude={"eval": unset})).encode()).hexdigest()[:16]
     tag = "" if variant == ModelVariant.PERCEIVED else f"-{variant}"
     return store.root / "models" / f"{kind}{tag}-{key}"
 

@@ -536,8 +536,13 @@ class StudySpec(FrozenModel):
         }
 
     def digest(self) -> str:
-        """SHA-256 of the resolved study (what ``--resume`` checks against the manifest)."""
-        text = json.dumps(self.model_dump(mode="json"), sort_keys=True)
+        """SHA-256 of the resolved study (what ``--resume`` checks against the manifest); an unset
+        ``evaluation.matched_false_alarm`` (a report-only key, newer than many study folders) is left
+        out, so those folders keep their digest."""
+        data = self.model_dump(mode="json")
+        if data["evaluation"].get("matched_false_alarm") is None:
+            del data["evaluation"]["matched_false_alarm"]
+        text = json.dumps(data, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()
 
 
