@@ -908,3 +908,28 @@ def test_matched_comparisons_hold_every_side_at_the_safe_false_alarm_target(loca
             assert (safe["score"] >= thr).mean() <= target
             below = (safe["score"] >= np.nextafter(thr, -np.inf)).sum()
             assert below > int(np.floor(target * len(safe) + 1e-9))
+
+
+def test_model_folder_keys_of_default_configs_stay_as_they_were(tmp_path: Path) -> None:
+    """The eval keys of the operating rule enter a model folder's key only when set: a default config's
+    key is the hash of its JSON without them (the key cached models had before they existed), and
+    choosing another rule gives another folder."""
+    import hashlib
+
+    from sightline.models.config import build_config
+    from sightline.studies.runner import OPERATING_KEYS, _model_folder
+    from sightline.studies.storage import StudyDir
+
+    store = StudyDir(tmp_path)
+    cfg = build_config({"model": {"name": "lstm"}})
+    text = cfg.model_dump_json()
+    for key in OPERATING_KEYS:
+        value = cfg.eval.model_dump_json(include={key})[1:-1]  # '"operating_rule":"false_alarm"'
+        text = text.replace("," + value, "")
+    expected = hashlib.sha256(("fp" + text).encode()).hexdigest()[:16]
+    assert "operating_rule" not in text
+    assert _model_folder(store, "lstm", "perceived", "fp", cfg).name == f"lstm-{expected}"
+    other = build_config({"model": {"name": "lstm"}, "eval": {"operating_rule": "max_f1"}})
+    assert _model_folder(store, "lstm", "perceived", "fp", other) != _model_folder(
+        store, "lstm", "perceived", "fp", cfg
+    )
