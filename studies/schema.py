@@ -171,6 +171,14 @@ class ModelSection(FrozenModel):
         for flag in (ModelVariant.ORACLE, ModelVariant.INTENT):
             if getattr(self, flag) and self.cv_folds == 0:
                 raise ValueError(f"{flag}: its Table I rows are cross-validated; set model.cv_folds > 0")
+        op = ((self.config.get("eval") or {}) if isinstance(self.config.get("eval"), dict) else {}).get(
+            "operating_point"
+        )
+        if op == "cv" and self.retrain != "none" and self.cv_folds == 0:
+            raise ValueError(
+                "config.eval.operating_point: cv chooses the threshold on the cross-validation's test "
+                "folds; set model.cv_folds > 0"
+            )
         from sightline.models.config import TrainConfig
 
         for kind in self.kinds:
@@ -214,6 +222,10 @@ class Evaluation(FrozenModel):
     threshold: float | None = Field(default=None, gt=0, lt=1)
     """Risk above which a run is warned (null: the model's threshold, ``eval.threshold``, or with
     ``eval.operating_point: held_out`` the one chosen on its held-out training runs)."""
+    matched_false_alarm: float | None = Field(default=None, gt=0, lt=1)
+    """Also compare every pair at a matched false-alarm rate (``answer.csv`` rows named ``... thresholds
+    matched post hoc``): each side (cell, twin) at its own threshold, the lowest at which at most this
+    share of its safe runs warn, chosen on the evaluation runs themselves (null: no such rows)."""
 
 
 class Execution(FrozenModel):
@@ -524,8 +536,13 @@ class StudySpec(FrozenModel):
         }
 
     def digest(self) -> str:
-        """SHA-256 of the resolved study (what ``--resume`` checks against the manifest)."""
-        text = json.dumps(self.model_dump(mode="json"), sort_keys=True)
+        """SHA-256 of the resolved study (what ``--resume`` checks against the manifest); an unset
+        ``evaluation.matched_false_alarm`` (a report-only key, newer than many study folders) is left
+        out, so those folders keep their digest."""
+        data = self.model_dump(mode="json")
+        if data["evaluation"].get("matched_false_alarm") is None:
+            del data["evaluation"]["matched_false_alarm"]
+        text = json.dumps(data, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()
 
 

@@ -137,7 +137,13 @@ def test_layout_summary_and_report(local_run: Path, capsys: pytest.CaptureFixtur
     html = (local_run / "report.html").read_text()
     assert html.count("data:image/png;base64,") >= 2 and (local_run / "report.md").is_file()
     figures = {p.name for p in (local_run / "figures").glob("*.png")}
-    assert {"representative.png", "roc_pr.png", "confusion.png", "reliability.png"} <= figures
+    assert {
+        "representative.png",
+        "roc_pr.png",
+        "operating_curve.png",
+        "confusion.png",
+        "reliability.png",
+    } <= figures
     assert "encounters_v2v_penetration.png" in figures
     # the answer comes first: the swept key's paired effect (cells 0 -> 1) and each cell's twins
     md = (local_run / "report.md").read_text()
@@ -549,6 +555,24 @@ def test_a_study_decides_at_the_threshold_its_model_chose(tmp_path: Path) -> Non
     peak = scores.groupby("run_id")["probability"].max().reindex(per_run.index)
     assert per_run["alarm"].tolist() == (peak >= thr).tolist()
     assert (peak >= thr).tolist() != (peak >= 0.5).tolist()  # the fixed threshold decides otherwise
+    assert fit["operating_rule"] == "false_alarm" and fit["operating_source"] == "held_out"
+    # the report's operating curve marks the point in use: the per-run table's rates at the threshold,
+    # false alarms on safe runs only, which the curve recomputed from the scores passes through
+    from sightline.studies.report.figures import operating_points
+    from sightline.studies.results import load_results
+
+    assert (out / "figures" / "operating_curve.png").is_file()
+    ((_, curve, point),) = operating_points(load_results(out), "lstm")
+    kind = pd.read_parquet(cell / "runs.parquet").set_index("run_id")["kind"].reindex(per_run.index)
+    warned, col = per_run["alarm"].astype(bool), per_run["collision"].astype(bool)
+    safe = kind.eq("safe") & ~col
+    assert point["threshold"] == thr
+    assert point["detection_rate"] == warned[col].mean()
+    assert point["safe_false_alarm_rate"] == warned[safe].mean()
+    assert point["tta_mean_s"] == pytest.approx(per_run.loc[col, "tta_s"].fillna(0.0).mean())
+    at = curve[curve["threshold"] == thr].iloc[0]
+    for key in ("detection_rate", "safe_false_alarm_rate", "tta_mean_s"):
+        assert at[key] == pytest.approx(point[key], nan_ok=True), key
 
 
 PROTOCOLS = """\
@@ -857,3 +881,55 @@ def test_the_quick_exit_is_for_pool_workers_only() -> None:
 
     code = "import pickle, sys, sightline.studies.executors as e; e._warm(pickle.dumps({})); sys.exit(3)"
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 3
+
+
+def test_matched_comparisons_hold_every_side_at_the_safe_false_alarm_target(local_run: Path) -> None:
+    """``evaluation.matched_false_alarm``: every side (cell and twin) at its own post-hoc threshold, the
+    lowest at which at most the target share of its safe runs warn (one run fewer than that share would
+    be exceeded just below it); the same pairs as the study's comparisons, named as matched."""
+    import numpy as np
+
+    from sightline.studies.answer import MATCHED_SUFFIX, matched_comparisons, study_comparisons
+    from sightline.studies.results import load_results
+
+    results = load_results(local_run)
+    target = 0.25
+    matched = matched_comparisons(results, "lstm", target)
+    plain = study_comparisons(results, "lstm")
+    suffix = MATCHED_SUFFIX.format(target=target)
+    assert [(c.name, c.network) for c in matched] == [(c.name + suffix, c.network) for c in plain]
+    assert any(c.name.startswith("v2v,") for c in matched)  # the recovered warning time, matched too
+    for c in matched:
+        for side in (c.a, c.b):
+            o = side.runs
+            thr = float(o["threshold"].iloc[0])
+            assert (o["alarm"] == (o["score"] >= thr)).all()
+            safe = o[~o["collision"] & ~o["near_miss"]]
+            assert (safe["score"] >= thr).mean() <= target
+            below = (safe["score"] >= np.nextafter(thr, -np.inf)).sum()
+            assert below > int(np.floor(target * len(safe) + 1e-9))
+
+
+def test_model_folder_keys_of_default_configs_stay_as_they_were(tmp_path: Path) -> None:
+    """The eval keys of the operating rule enter a model folder's key only when set: a default config's
+    key is the hash of its JSON without them (the key cached models had before they existed), and
+    choosing another rule gives another folder."""
+    import hashlib
+
+    from sightline.models.config import build_config
+    from sightline.studies.runner import OPERATING_KEYS, _model_folder
+    from sightline.studies.storage import StudyDir
+
+    store = StudyDir(tmp_path)
+    cfg = build_config({"model": {"name": "lstm"}})
+    text = cfg.model_dump_json()
+    for key in OPERATING_KEYS:
+        value = cfg.eval.model_dump_json(include={key})[1:-1]  # '"operating_rule":"false_alarm"'
+        text = text.replace("," + value, "")
+    expected = hashlib.sha256(("fp" + text).encode()).hexdigest()[:16]
+    assert "operating_rule" not in text
+    assert _model_folder(store, "lstm", "perceived", "fp", cfg).name == f"lstm-{expected}"
+    other = build_config({"model": {"name": "lstm"}, "eval": {"operating_rule": "max_f1"}})
+    assert _model_folder(store, "lstm", "perceived", "fp", other) != _model_folder(
+        store, "lstm", "perceived", "fp", cfg
+    )
