@@ -249,12 +249,8 @@ class StudyResults:
     def model_config(self, cell_id: str, kind: str) -> dict[str, Any]:
         """The training config (``config.json``) of the model that scored a cell as ``kind``, from the
         model folder its ``cell.json`` names; ``{}`` where it names none."""
-        entry = (self.store.read_cell(cell_id).get("models") or {}).get(kind) or {}
-        folder = entry.get("model_folder")
-        if not isinstance(folder, str):
-            return {}
-        path = Path(folder) if Path(folder).is_absolute() else self.folder / folder
-        return _model_config(path) if (path / "config.json").is_file() else {}
+        path = self.model_folder(cell_id, kind)
+        return _model_config(path) if path is not None and (path / "config.json").is_file() else {}
 
     def model_folder(self, cell_id: str, kind: str) -> Path | None:
         """The model folder that scored a cell as ``kind`` (its ``cell.json`` names it), or None."""

@@ -12,6 +12,7 @@ files of the folder, the glossary and where the time went.
 from __future__ import annotations
 
 import datetime as dt
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,7 +52,6 @@ from sightline.studies.runs_table import (
     extreme_runs,
     run_commands,
     runs_long,
-    write_runs_long,
 )
 
 FigureJob = tuple[str, str, str, tuple[Any, ...]]
@@ -82,8 +82,8 @@ def write_report(root: Path, executor: Any = None) -> Path:
     for (section, caption, _, _), path in zip(jobs, drawn, strict=True):
         if path is not None:
             figures.setdefault(section, []).append(Figure(caption, path, notes.get(caption, "")))
-    content = _Content(results, summary, long, answer, kind, figures)
-    doc = build_document(content)
+    runs = runs_long(results.store, results.manifest)
+    content = _Content(results, summary, long, answer, kind, figures, runs)
     if len(content.table_i):
         atomic_write_text(results.folder / "table_i.csv", content.table_i.to_csv(index=False))
     if content.has_warning:
@@ -91,11 +91,27 @@ def write_report(root: Path, executor: Any = None) -> Path:
     if len(answer):
         atomic_write_text(results.folder / ANSWER_FILE, answer.to_csv(index=False))
     write_parquet(long, results.folder / "summary_long.parquet")
-    write_runs_long(results.store, results.manifest)
-    atomic_write_text(results.folder / "report.md", to_markdown(doc))
-    out = results.folder / "report.html"
+    write_parquet(runs, results.folder / RUNS_LONG_FILE)
+    doc = build_document(content)  # after the tables: the folder's index lists them
+    md, out = (results.folder / name for name in REPORT_FILES)
+    atomic_write_text(md, to_markdown(doc))
     atomic_write_text(out, to_html(doc))
     return out
+
+
+PER_CELL_FIGURES = (
+    ("representative", "A representative run in every cell", "fig_representative", "representative"),
+    ("model", "ROC and precision-recall curves (runs)", "fig_roc_pr", "roc_pr"),
+    (
+        "model",
+        "Operating curve: detection and warning time against false alarms on safe runs",
+        "fig_operating_curve",
+        "operating_curve",
+    ),
+    ("model", "Confusion at the operating point (runs)", "fig_confusion", "confusion"),
+    ("model", "Reliability (prefixes)", "fig_reliability", "reliability"),
+)
+"""The figures drawn from the study's results and model kind: (section, caption, figure, file stem)."""
 
 
 def _figure_jobs(
@@ -115,41 +131,8 @@ def _figure_jobs(
                 (results, long, key, figdir / f"encounters_{name}.png"),
             )
         )
-    jobs.append(
-        (
-            "representative",
-            "A representative run in every cell",
-            "fig_representative",
-            (results, kind, figdir / "representative.png"),
-        )
-    )
-    jobs.append(
-        (
-            "model",
-            "ROC and precision-recall curves (runs)",
-            "fig_roc_pr",
-            (results, kind, figdir / "roc_pr.png"),
-        )
-    )
-    jobs.append(
-        (
-            "model",
-            "Operating curve: detection and warning time against false alarms on safe runs",
-            "fig_operating_curve",
-            (results, kind, figdir / "operating_curve.png"),
-        )
-    )
-    jobs.append(
-        (
-            "model",
-            "Confusion at the operating point (runs)",
-            "fig_confusion",
-            (results, kind, figdir / "confusion.png"),
-        )
-    )
-    jobs.append(
-        ("model", "Reliability (prefixes)", "fig_reliability", (results, kind, figdir / "reliability.png"))
-    )
+    for section, caption, name, stem in PER_CELL_FIGURES:
+        jobs.append((section, caption, name, (results, kind, figdir / f"{stem}.png")))
     jobs.append(
         (
             "model",
@@ -216,14 +199,21 @@ class _Content:
     answer: pd.DataFrame
     kind: str
     figures: dict[str, list[Figure]]
+    runs: pd.DataFrame
+    """``runs_long.parquet`` (:func:`studies.runs_table.runs_long`), built once per report."""
 
-    @property
+    @functools.cached_property
     def table_i(self) -> pd.DataFrame:
         return table_one(self.results.cv_tables)
 
-    @property
+    @functools.cached_property
     def warning(self) -> pd.DataFrame:
         return table_one(self.results.cv_tables, WARNING_METRICS)
+
+    @functools.cached_property
+    def representative(self) -> tuple[str, int, str] | None:
+        """:func:`~studies.report.figures.representative_run` of the report's model."""
+        return representative_run(self.results, self.kind)
 
     @property
     def has_warning(self) -> bool:
@@ -376,7 +366,7 @@ def _headline(c: _Content) -> Section | None:
 
 def _representative(c: _Content) -> Section | None:
     figures = c.figures.get("representative", [])
-    pick = representative_run(c.results, c.kind)
+    pick = c.representative
     if not figures or pick is None:
         return None
     cell_id, rid, why = pick
@@ -406,7 +396,7 @@ EXTREME_COLUMNS = {
 def _runs_behind(c: _Content) -> Section | None:
     """The runs behind the extremes (:func:`studies.runs_table.extreme_runs` of model ``c.kind``), each
     with the commands that show it, run from the study folder; the representative run's first."""
-    long = runs_long(c.results.store, c.results.manifest)
+    long = c.runs
     picked = extreme_runs(long[long["model"] == c.kind]) if len(long) else long
     if picked.empty:
         return None
@@ -418,7 +408,7 @@ def _runs_behind(c: _Content) -> Section | None:
         row["render"], row["export-sumo"], row["replay"] = cmds.lines()
         rows.append(row)
     code: tuple[str, ...] = ()
-    pick = representative_run(c.results, c.kind)
+    pick = c.representative
     if pick is not None:
         rep = long[(long["cell"] == pick[0]) & (long["run_id"] == pick[1]) & (long["model"] == c.kind)]
         rep = rep[rep["variant"] == "main"]
@@ -487,13 +477,17 @@ def _kfold(c: _Content) -> Section | None:
     )
 
 
+REPORT_FILES = ("report.md", "report.html")
+"""What :func:`write_report` writes after the document is built (so the index lists them already)."""
+
+
 def _files(c: _Content) -> Section:
     """An index of the study folder: each row of :data:`studies.outputs.STUDY_OUTPUTS` that matches
     something in it, with how many paths match and one line on what they hold."""
     from sightline.studies.outputs import STUDY_OUTPUTS, output_matches
 
     root = c.results.folder
-    present = [p.relative_to(root).as_posix() for p in sorted(root.rglob("*"))]
+    present = sorted({p.relative_to(root).as_posix() for p in root.rglob("*")} | set(REPORT_FILES))
     rows = []
     for pattern, text in STUDY_OUTPUTS:
         n = sum(output_matches(pattern, p) for p in present)
