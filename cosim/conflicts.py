@@ -2,10 +2,14 @@
 
 The definitions follow ``MSDevice_SSM`` (SUMO's SSM device; its documentation lists TTC, DRAC and PET):
 
-- **Conflict area** (:func:`conflict_area`). Crossing: on each path, the foe's width centred on the
-  point where the two centre lines cross (SSM: the internal lanes' crossing point, less half the foe's
-  width, whatever the crossing angle; the area is as long as the foe is wide). A vehicle *enters* when
-  its front reaches the area and *leaves* when its rear has passed it. Merging: from the start of the
+- **Conflict area** (:func:`conflict_area`). Crossing: taken from the junction's lane geometry as
+  SSM takes it (``MSLink::setRequestInformation`` and ``MSDevice_SSM::classifyEncounter``): on each
+  path, the entry is the centre lines' crossing less ``w_lane * (2 / max(sin a, 0.2) - 1) / 2``
+  (``w_lane`` the foe lane's width, ``a`` the angle between the two lanes there: the foe lane's border,
+  with a margin that grows at shallow angles), plus ``(w_lane - w_foe) / 2``; the area is as long as
+  the foe is wide. At a right angle the entry is half the foe's width before the crossing; for a left
+  turn against the opposing straight (a of about 45 degrees on the 1/10-scale nets) 0.24 m. A vehicle
+  *enters* when its front reaches the area and *leaves* when its rear has passed it. Merging: from the start of the
   lane both paths end in (SSM ignores the area before the merge point) until the rear passes that
   start. Following: both start on
   one lane; the follower's gap is the leader's rear minus its front while both are on their common
@@ -87,18 +91,18 @@ def conflict_area(
         ea = float(a.lane_starts_m[a.lanes.index(common)])
         eb = float(b.lane_starts_m[b.lanes.index(common)])
         return ConflictArea(EncounterKind.MERGING, (ea, eb), (ea + length_m, eb + length_m))
-    cross = _crossing_arcs(a, b)
+    cross = _crossing_geometric(a, b)
     if cross is None:
         return None
-    half = 0.5 * width_m
-    (ca, cb) = cross
-    return ConflictArea(
-        EncounterKind.CROSSING, (ca - half, cb - half), (ca + half + length_m, cb + half + length_m)
-    )
+    ga, gb = cross
+    ea = _crossing_entry_m(a, ga, b, gb, width_m)
+    eb = _crossing_entry_m(b, gb, a, ga, width_m)
+    return ConflictArea(EncounterKind.CROSSING, (ea, eb), (ea + width_m + length_m, eb + width_m + length_m))
 
 
-def _crossing_arcs(a: LanePath, b: LanePath) -> tuple[float, float] | None:
-    """Arc positions on ``a`` and ``b`` of the first point (along ``a``) where their centre lines cross."""
+def _crossing_geometric(a: LanePath, b: LanePath) -> tuple[float, float] | None:
+    """Distances along ``a``'s and ``b``'s sampled centre lines of the first point (along ``a``) where
+    they cross."""
     line_b = LineString(b.xy_m)
     line_a = LineString(a.xy_m)
     hit = line_a.intersection(line_b)
@@ -108,14 +112,53 @@ def _crossing_arcs(a: LanePath, b: LanePath) -> tuple[float, float] | None:
     if not points:
         return None
     first = min(points, key=lambda p: line_a.project(p))
-    return _arc_at(a, line_a.project(first)), _arc_at(b, line_b.project(first))
+    return float(line_a.project(first)), float(line_b.project(first))
+
+
+def _lane_width_at(path: LanePath, s_m: float, default_m: float) -> float:
+    """Width of the lane of ``path`` at arc ``s_m`` (``default_m`` where the path does not know it)."""
+    if not path.lane_widths_m or len(path.lane_widths_m) != len(path.lanes):
+        return default_m
+    k = int(np.searchsorted(np.asarray(path.lane_starts_m), s_m, side="right")) - 1
+    return path.lane_widths_m[max(k, 0)]
+
+
+def _crossing_entry_m(
+    ego: LanePath, ego_cross_m: float, foe: LanePath, foe_cross_m: float, foe_width_m: float
+) -> float:
+    """SSM's conflict entry on ``ego`` (a SUMO lane position) for the centre lines crossing at the given
+    distances along them: ``MSLink`` puts the crossing of the foe's lane
+    ``lane_w * (2 / max(sin angle, 0.2) - 1) / 2`` before the centre lines' crossing (the foe lane's
+    border, with a margin that grows at shallow angles), and ``MSDevice_SSM`` moves it on by half the
+    foe lane's width less half the foe's width. At a right angle that is half the foe's width before
+    the crossing."""
+    lane_w = _lane_width_at(foe, _arc_at(foe, foe_cross_m), foe_width_m)
+    sin = max(_sin_at(ego, ego_cross_m, foe, foe_cross_m), 0.2)
+    conflict_size = lane_w * (2.0 / sin - 1.0)
+    border_m = max(ego_cross_m - 0.5 * conflict_size, 0.0)
+    return _arc_at(ego, border_m) + 0.5 * (lane_w - foe_width_m)
+
+
+def _sin_at(a: LanePath, a_m: float, b: LanePath, b_m: float) -> float:
+    """|sin| of the angle between the two centre lines' segments at the given distances along them."""
+    return abs(math.sin(_segment_heading(a, a_m) - _segment_heading(b, b_m)))
+
+
+def _segment_heading(path: LanePath, geometric_m: float) -> float:
+    cum = _cum(path)
+    k = int(np.clip(np.searchsorted(cum, geometric_m, side="right") - 1, 0, len(cum) - 2))
+    d = path.xy_m[k + 1] - path.xy_m[k]
+    return math.atan2(float(d[1]), float(d[0]))
+
+
+def _cum(path: LanePath) -> FloatArray:
+    seg = np.hypot(np.diff(path.xy_m[:, 0]), np.diff(path.xy_m[:, 1]))
+    return np.concatenate([[0.0], np.cumsum(seg)])
 
 
 def _arc_at(path: LanePath, geometric_m: float) -> float:
     """SUMO lane position at a distance measured along the path's sampled centre line."""
-    seg = np.hypot(np.diff(path.xy_m[:, 0]), np.diff(path.xy_m[:, 1]))
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    return float(np.interp(geometric_m, cum, path.s_m))
+    return float(np.interp(geometric_m, _cum(path), path.s_m))
 
 
 @dataclass(frozen=True)

@@ -40,6 +40,8 @@ class LanePath:
         heading_rad: (K,) driving direction at ``s_m`` (counter-clockwise from +x).
         first_lane_length_m: length of the first lane (departure positions must lie on it).
         lane_starts_m: arc position where each of ``lanes`` starts (empty: not known).
+        lane_widths_m: width of each of ``lanes`` (empty: not known; the conflict area then takes the
+            vehicle's width for the lane's).
     """
 
     id: str
@@ -51,6 +53,7 @@ class LanePath:
     heading_rad: FloatArray = field(repr=False)
     first_lane_length_m: float
     lane_starts_m: tuple[float, ...] = ()
+    lane_widths_m: tuple[float, ...] = ()
     _grid: _ArcGrid = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -313,6 +316,7 @@ def enumerate_paths(net: Network, max_paths: int | None = None) -> list[LanePath
                     heading_rad=heading,
                     first_lane_length_m=first.length_m,
                     lane_starts_m=tuple(float(x) for x in starts),
+                    lane_widths_m=tuple(float(net.lanes[lid].width_m) for lid in lanes),
                 )
             )
             return
