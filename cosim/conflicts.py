@@ -135,8 +135,20 @@ def _crossing_entry_m(
     lane_w = _lane_width_at(foe, _arc_at(foe, foe_cross_m), foe_width_m)
     sin = max(_sin_at(ego, ego_cross_m, foe, foe_cross_m), 0.2)
     conflict_size = lane_w * (2.0 / sin - 1.0)
-    border_m = max(ego_cross_m - 0.5 * conflict_size, 0.0)
+    border_m = max(ego_cross_m - 0.5 * conflict_size, _lane_start_geometric(ego, ego_cross_m))
     return _arc_at(ego, border_m) + 0.5 * (lane_w - foe_width_m)
+
+
+def _lane_start_geometric(path: LanePath, geometric_m: float) -> float:
+    """Distance along the sampled centre line to the start of the lane at ``geometric_m`` (``MSLink``
+    keeps a conflict on the lane where the centre lines cross: on an internal lane after an internal
+    junction the entry is no earlier than that lane's start)."""
+    if not path.lane_starts_m:
+        return 0.0
+    cum = _cum(path)
+    s = float(np.interp(geometric_m, cum, path.s_m))
+    k = int(np.searchsorted(np.asarray(path.lane_starts_m), s, side="right")) - 1
+    return float(np.interp(path.lane_starts_m[max(k, 0)], path.s_m, cum))
 
 
 def _sin_at(a: LanePath, a_m: float, b: LanePath, b_m: float) -> float:

@@ -60,8 +60,11 @@ def encounter_class(plan: Any) -> str:
     return "turning" if max(turns) > 30.0 else "crossing"
 
 
-def replay(net: str, seed: int, runs: int, folder: Path, first_run: int = 0) -> list[dict[str, Any]]:
-    """Replay ``runs`` runs of ``net`` (seed ``seed``) in the ``sumo`` binary with SSM; one record each."""
+def replay(
+    net: str, seed: int, runs: int, folder: Path, first_run: int = 0, config: Any = None
+) -> list[dict[str, Any]]:
+    """Replay ``runs`` runs of ``net`` (seed ``seed``, ``config`` or the default SimulateConfig) in the
+    ``sumo`` binary with SSM; one record each."""
     import traci
 
     import sightline.cosim.runner as runner_mod
@@ -70,7 +73,7 @@ def replay(net: str, seed: int, runs: int, folder: Path, first_run: int = 0) -> 
     from sightline.cosim.networks import resolve_network
     from sightline.cosim.runner import SimContext, simulate_run, sumo_step_s
 
-    cfg = SimulateConfig()
+    cfg = config if config is not None else SimulateConfig()
     veh = cfg.scenario.vehicle
     dt = sumo_step_s(cfg)
     ctx = SimContext.create(resolve_network(net), cfg, seed, sensing=False)
@@ -93,7 +96,9 @@ def replay(net: str, seed: int, runs: int, folder: Path, first_run: int = 0) -> 
             extra += ["--device.ssm.measures", "TTC DRAC PET", "--device.ssm.range", "100"]
             extra += ["--device.ssm.trajectories", "true"]
             captured.clear()
-            with session_mod.SumoSession(ctx.network.net_file, dt, veh.length_m, veh.width_m, veh.height_m, extra) as s:
+            with session_mod.SumoSession(
+                ctx.network.net_file, dt, veh.length_m, veh.width_m, veh.height_m, extra
+            ) as s:
                 row = simulate_run(ctx, s, run).run
             if row["status"] != "ok" or "plan" not in captured:
                 records.append({"net": net, "seed": seed, "run": run, "status": row["status"]})
@@ -122,8 +127,13 @@ def _record(
     pairs: list[tuple[float, float, float]] = []
     for c in conflicts:
         for t, x in zip(_span(c, "timeSpan"), _span(c, "TTCSpan"), strict=False):
-            k = int(round(t / dt)) - 1
-            if 0 <= k < len(ours) and abs(times[k] - t) < 1e-6 and math.isfinite(x) and math.isfinite(ours[k]):
+            k = round(t / dt) - 1
+            if (
+                0 <= k < len(ours)
+                and abs(times[k] - t) < 1e-6
+                and math.isfinite(x)
+                and math.isfinite(ours[k])
+            ):
                 pairs.append((t, x, float(ours[k])))
     plan = cap["plan"]
     return {
@@ -166,11 +176,15 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
     table: dict[str, Any] = {}
     ok = [r for r in records if r.get("status") == "ok"]
     dt = max((r["dt_s"] for r in ok), default=0.0)
-    for cls in sorted({r["encounter"] for r in ok}) + ["all"]:
+    for cls in [*sorted({r["encounter"] for r in ok}), "all"]:
         rs = [r for r in ok if cls in ("all", r["encounter"])]
         d = np.array([abs(a - b) for r in rs for (_, a, b) in r["ttc_pairs"]])
         pet = np.array(
-            [abs(r["pet_s"] - r["ssm_pet_s"]) for r in rs if math.isfinite(r["pet_s"]) and math.isfinite(r["ssm_pet_s"])]
+            [
+                abs(r["pet_s"] - r["ssm_pet_s"])
+                for r in rs
+                if math.isfinite(r["pet_s"]) and math.isfinite(r["ssm_pet_s"])
+            ]
         )
         pet_missing = sum(1 for r in rs if math.isfinite(r["pet_s"]) != math.isfinite(r["ssm_pet_s"]))
         table[cls] = {

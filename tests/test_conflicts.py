@@ -3,8 +3,8 @@ against SUMO's odometer, and the measures against SUMO's own SSM device driven t
 
 from __future__ import annotations
 
+import dataclasses
 import math
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
@@ -53,6 +53,43 @@ def test_perpendicular_crossing_area_ttc_and_pet_analytic() -> None:
     m = ssm_measures(area, s, np.ones_like(s), t, L_M)
     assert np.isnan(m.ttc_s).all()
     assert m.pet_s == pytest.approx(3.0 - (2.0 + W_M + L_M), abs=1e-9)
+
+
+def test_oblique_crossing_area_from_the_lanes_geometry() -> None:
+    """Regression (issue 28): the area was half a car width either side of the centre lines' crossing
+    whatever the angle; SUMO (``MSLink`` with ``MSDevice_SSM``) starts it at the foe lane's border with
+    a margin growing at shallow angles: entry = crossing - w_lane (2 / sin a - 1) / 2 + (w_lane - w) / 2,
+    exit = entry + w + L. At 45 degrees in 0.35 m lanes that is 0.241 m before the crossing, not 0.096."""
+    lane_w = 0.35
+    for angle_deg in (90.0, 45.0, 30.0):
+        a = dataclasses.replace(_straight("a", (-10.0, 0.0), 0.0, 20.0), lane_widths_m=(lane_w,))
+        th = math.radians(angle_deg)
+        b = _straight("b", (-10.0 * math.cos(th), -10.0 * math.sin(th)), th, 20.0)
+        b = dataclasses.replace(b, lane_widths_m=(lane_w,))
+        area = conflict_area(_pair(a, b, "crossing"), (a, b), L_M, W_M)
+        assert area is not None
+        want = 10.0 - 0.5 * lane_w * (2.0 / math.sin(th) - 1.0) + 0.5 * (lane_w - W_M)
+        np.testing.assert_allclose(area.entry_m, (want, want), atol=1e-6)
+        np.testing.assert_allclose(area.exit_m, (want + W_M + L_M,) * 2, atol=1e-6)
+    assert want < 10.0 - W_M / 2 - 0.1  # the 30 degree case: well before the half-width area
+
+
+def test_crossing_entry_stays_on_the_lane_where_the_centre_lines_cross() -> None:
+    """Regression: on tjunction a left turn crosses the straight 0.12 m into its second internal lane
+    (after the internal junction); SUMO keeps the conflict on that lane, so the entry is that lane's
+    start plus (w_lane - w) / 2, not the angle's margin before the crossing."""
+    lane_w = 0.35
+    a = _straight("a", (-10.0, 0.0), 0.0, 20.0)
+    a = dataclasses.replace(a, lanes=("a1", "a2"), lane_starts_m=(0.0, 9.88), lane_widths_m=(lane_w,) * 2)
+    th = math.radians(45.0)
+    b = _straight("b", (-10.0 * math.cos(th), -10.0 * math.sin(th)), th, 20.0)
+    b = dataclasses.replace(b, lane_widths_m=(lane_w,))
+    area = conflict_area(_pair(a, b, "crossing"), (a, b), L_M, W_M)
+    assert area is not None
+    assert area.entry_m[0] == pytest.approx(9.88 + 0.5 * (lane_w - W_M), abs=1e-6)
+    assert area.entry_m[1] == pytest.approx(
+        10.0 - 0.5 * lane_w * (2.0 / math.sin(th) - 1.0) + 0.5 * (lane_w - W_M), abs=1e-6
+    )
 
 
 def test_following_ttc_and_drac_analytic() -> None:
@@ -111,59 +148,49 @@ def test_planned_arc_positions_are_sumos_odometer() -> None:
 
 
 @pytest.mark.sumo
-def test_measures_match_sumo_ssm_device_in_the_sumo_binary(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """Runs replayed in the ``sumo`` binary (TraCI, the run's own speed commands) with SSM on both cars:
-    wherever SSM logs a minimum TTC or a PET for a run without a planned brake, ours is within one
-    step of it (collision runs: that, or both under 0.1 s, at contact). Runs with a planned brake are
-    compared on TTC within two steps only: SSM extrapolates the yielding car's deceleration into its estimated
-    arrival, and once that car waits, SSM's traced distance to the area (it subtracts the last step's
-    travel from the last stored distance) puts its entry up to 0.3 m early, so its PET differs."""
-    import traci
-
-    import sightline.cosim.session as session_mod
+def test_measures_match_sumo_ssm_device_in_the_sumo_binary(tmp_path: Path) -> None:
+    """Runs replayed in the ``sumo`` binary (TraCI, the run's own speed commands) with SSM on both cars
+    (tests/ssm_replay.py): default-config runs of cross4 and tjunction (every encounter kind) and
+    crossing-only safe runs, which give turning (oblique, about 45 degrees) crossings with PETs near
+    1 s. On every encounter kind (following, merging, straight and turning crossings) each step's TTC
+    that both log is within one SUMO step of SSM's, except at contact (both under 0.1 s) and, in runs
+    with a planned brake, within two steps (SSM extrapolates the yielding car's deceleration from its
+    traced distance); every PET both log is within one step; every run's label is SSM's."""
     from sightline.cosim.config import SimulateConfig
-    from sightline.cosim.networks import resolve_network
-    from sightline.cosim.runner import SimContext, simulate_run, sumo_step_s
 
-    monkeypatch.setattr(session_mod, "_libsumo", lambda: traci)
-    cfg = SimulateConfig()
-    v = cfg.scenario.vehicle
-    dt = sumo_step_s(cfg)
-    compared = {"ttc": 0, "pet": 0}
-    for net, seed, runs in (("cross4", 7, 24), ("tjunction", 3, 16)):
-        ctx = SimContext.create(resolve_network(net), cfg, seed, sensing=False)
-        for run in range(runs):
-            out = tmp_path / f"{net}-{run}.xml"
-            extra = ["--device.ssm.probability", "1", "--device.ssm.file", str(out)]
-            extra += ["--device.ssm.measures", "TTC DRAC PET", "--device.ssm.range", "100"]
-            with session_mod.SumoSession(
-                ctx.network.net_file, dt, v.length_m, v.width_m, v.height_m, extra
-            ) as s:
-                row = simulate_run(ctx, s, run).run
-            assert row["status"] == "ok"
-            conflicts = list(ET.parse(out).getroot())
-            ttc = [x for c in conflicts if (x := _logged(c, "minTTC")) is not None]
-            pet = [x for c in conflicts if (x := _logged(c, "PET")) is not None]
-            braked = any(not math.isnan(row[f"v{i}_brake_time_s"]) for i in (0, 1))
-            if ttc:
-                compared["ttc"] += 1
-                tol = (2 if braked else 1) * dt + 1e-6
-                close = abs(min(ttc) - row["min_ttc_s"]) <= tol
-                at_contact = row["collision"] and min(ttc) < 0.1 and row["min_ttc_s"] < 0.1
-                assert close or at_contact, (net, run, min(ttc), row["min_ttc_s"])
-            if pet and not braked:
-                compared["pet"] += 1
-                assert abs(min(pet) - row["pet_s"]) <= dt + 1e-6, (net, run, min(pet), row["pet_s"])
-    assert compared["ttc"] >= 15 and compared["pet"] >= 1, compared
+    from .ssm_replay import replay
 
-
-def _logged(conflict: ET.Element, tag: str) -> float | None:
-    """The value SSM logged under ``tag`` for one conflict, None where it logged none ("NA")."""
-    el = conflict.find(tag)
-    value = None if el is None else el.get("value")
-    return None if value in (None, "NA") else float(str(value))
+    crossings = SimulateConfig.model_validate(
+        {"scenario": {"encounters": ["crossing"], "collision_share": 0.0, "near_miss_share": 0.0}}
+    )
+    records = replay("cross4", 7, 16, tmp_path) + replay("tjunction", 3, 12, tmp_path)
+    records += replay("cross4", 11, 8, tmp_path, config=crossings)
+    records += replay("tjunction", 11, 8, tmp_path, config=crossings)
+    assert all(r["status"] == "ok" for r in records)
+    steps: dict[str, int] = {}
+    for r in records:
+        assert r["kind"] == r["ssm_kind"], (r["net"], r["seed"], r["run"], r["kind"], r["ssm_kind"])
+        tol = (2 if r["braked"] else 1) * r["dt_s"] + 1e-6
+        for t, theirs, ours in r["ttc_pairs"]:
+            at_contact = theirs < 0.1 and ours < 0.1
+            assert abs(theirs - ours) <= tol or at_contact, (
+                r["net"],
+                r["run"],
+                r["encounter"],
+                t,
+                theirs,
+                ours,
+            )
+        steps[r["encounter"]] = steps.get(r["encounter"], 0) + len(r["ttc_pairs"])
+        if math.isfinite(r["ssm_pet_s"]) and math.isfinite(r["pet_s"]):
+            assert abs(r["ssm_pet_s"] - r["pet_s"]) <= r["dt_s"] + 1e-6, (r["net"], r["run"], r["pet_s"])
+    assert all(steps.get(k, 0) >= 100 for k in ("following", "merging", "crossing", "turning")), steps
+    near_1s = [
+        r
+        for r in records
+        if r["encounter"] == "turning" and math.isfinite(r["ssm_pet_s"]) and 0.5 <= r["pet_s"] <= 1.5
+    ]
+    assert len(near_1s) >= 3, [r["pet_s"] for r in records if r["encounter"] == "turning"]
 
 
 def test_merging_ttc_at_the_merge_point_then_following() -> None:
