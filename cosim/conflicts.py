@@ -9,11 +9,13 @@ The definitions follow ``MSDevice_SSM`` (SUMO's SSM device; its documentation li
   with a margin that grows at shallow angles), plus ``(w_lane - w_foe) / 2``; the area is as long as
   the foe is wide. At a right angle the entry is half the foe's width before the crossing; for a left
   turn against the opposing straight (a of about 45 degrees on the 1/10-scale nets) 0.24 m. A vehicle
-  *enters* when its front reaches the area and *leaves* when its rear has passed it. Merging: from the start of the
-  lane both paths end in (SSM ignores the area before the merge point) until the rear passes that
-  start. Following: both start on
-  one lane; the follower's gap is the leader's rear minus its front while both are on their common
-  first lanes.
+  *enters* when its front reaches the area and *leaves* when its rear has passed it. On an internal lane
+  that follows an internal junction the entry is no earlier than that lane's start (tjunction's left
+  turn). Merging: from the start of the lane both paths end in (SSM ignores the area before the merge
+  point) until the rear passes that start; so is a pair of paths that cross on the way but run onto
+  a common lane (SSM calls it merging: on helsinki_kamppi, paths joining at a cluster junction).
+  Following: both start on one lane; the follower's gap is the leader's rear minus its front while
+  both are on their common first lanes.
 - **TTC** at a step, with both speeds held constant: following, ``gap / (v_f - v_l)`` when the follower
   is faster; crossing, the vehicle that would enter second (the *follower*; one already inside is the
   leader) collides if it enters before the leader has left, and then TTC is its distance to the entry
@@ -84,7 +86,8 @@ def conflict_area(
         return ConflictArea(
             EncounterKind.FOLLOWING, (0.0, 0.0), (shared + length_m, shared + length_m), shared
         )
-    if pair.kind == EncounterKind.MERGING:
+    shares_lane = any(lane in b.lanes for lane in a.lanes)
+    if pair.kind == EncounterKind.MERGING or shares_lane:
         common = next((lane for lane in a.lanes if lane in b.lanes), None)
         if common is None:
             return None

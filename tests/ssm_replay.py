@@ -51,11 +51,15 @@ def _turn_deg(path: Any) -> float:
 
 
 def encounter_class(plan: Any) -> str:
-    """``following``, ``merging``, ``crossing`` (both straight) or ``turning`` (a crossing where one path
-    turns by more than 30 degrees in the junction)."""
+    """``following``, ``merging``, ``crossing`` (both straight), ``turning`` (a crossing where one path
+    turns by more than 30 degrees in the junction) or ``crossing_shared_lanes`` (a pair the path finder
+    calls crossing although the two paths run on common lanes for a while: helsinki_kamppi)."""
     kind = str(plan.pair.kind)
     if kind != "crossing":
         return kind
+    a, b = (v.path for v in plan.vehicles)
+    if set(a.lanes) & set(b.lanes):
+        return "crossing_shared_lanes"
     turns = [_turn_deg(v.path) for v in plan.vehicles]
     return "turning" if max(turns) > 30.0 else "crossing"
 
