@@ -92,6 +92,19 @@ def test_crossing_entry_stays_on_the_lane_where_the_centre_lines_cross() -> None
     )
 
 
+def test_crossing_pair_onto_a_common_lane_is_a_merge() -> None:
+    """Regression: on helsinki_kamppi the path finder calls two paths that join a common lane at a
+    cluster junction a crossing; their centre lines meet where they join (at a zero angle), and SSM
+    treats the pair as merging. The area is the merge at the common lane's start on both paths."""
+    a = _straight("a", (-10.0, 0.0), 0.0, 20.0)
+    a = dataclasses.replace(a, lanes=("a1", "c"), lane_starts_m=(0.0, 10.0))
+    b = _straight("b", (-10.0, 0.0), 0.0, 20.0)
+    b = dataclasses.replace(b, lanes=("b1", "c"), lane_starts_m=(0.0, 10.0))
+    area = conflict_area(_pair(a, b, "crossing"), (a, b), L_M, W_M)
+    assert area is not None and area.kind == "merging"
+    assert area.entry_m == (10.0, 10.0) and area.exit_m == (10.0 + L_M, 10.0 + L_M)
+
+
 def test_following_ttc_and_drac_analytic() -> None:
     a = _straight("a", (0.0, 0.0), 0.0, 30.0)
     area = conflict_area(_pair(a, a, "following"), (a, a), L_M, W_M)
