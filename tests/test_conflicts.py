@@ -166,7 +166,8 @@ def test_measures_match_sumo_ssm_device_in_the_sumo_binary(tmp_path: Path) -> No
     (tests/ssm_replay.py): default-config runs of cross4 and tjunction (every encounter kind) and
     crossing-only safe runs, which give turning (oblique, about 45 degrees) crossings with PETs near
     1 s. On every encounter kind (following, merging, straight and turning crossings) each step's TTC
-    that both log is within one SUMO step of SSM's, except at contact (both under 0.1 s) and, in runs
+    that both log is within one SUMO step of SSM's, except at contact (both under 0.1 s, or SSM's 0 once
+    SUMO has detected the collision a step or two before the fronts reach the area) and, in runs
     with a planned brake, within two steps (SSM extrapolates the yielding car's deceleration from its
     traced distance); every PET both log is within one step; every run's label is SSM's."""
     from sightline.cosim.config import SimulateConfig
@@ -185,7 +186,7 @@ def test_measures_match_sumo_ssm_device_in_the_sumo_binary(tmp_path: Path) -> No
         assert r["kind"] == r["ssm_kind"], (r["net"], r["seed"], r["run"], r["kind"], r["ssm_kind"])
         tol = (2 if r["braked"] else 1) * r["dt_s"] + 1e-6
         for t, theirs, ours in r["ttc_pairs"]:
-            at_contact = theirs < 0.1 and ours < 0.1
+            at_contact = (theirs < 0.1 and ours < 0.1) or (theirs == 0.0 and r["kind"] == "collision")
             assert abs(theirs - ours) <= tol or at_contact, (
                 r["net"],
                 r["run"],
