@@ -154,8 +154,9 @@ class OptimConfig(FrozenModel):
     training sequences relabelled as non-collision (test data stays clean). ``val_share``:
     validation-based early stopping: about that share of the training runs (grouped by run, stratified
     by collision, seeded) is held out, the loss on them is measured after every epoch, training stops
-    after ``patience`` epochs without a new best, and the net of the best epoch is kept; 0 (default)
-    trains all ``epochs`` on all runs."""
+    after ``patience`` epochs without a new best, and the net of the best epoch is kept; the same runs
+    choose the operating point (``eval.operating_point: held_out``, the default). 0 trains all
+    ``epochs`` on all runs (then the operating point must be ``fixed`` or ``cv``)."""
 
     epochs: int = Field(40, ge=1)
     """Passes over the training sequences (the most, with ``val_share``)."""
@@ -173,8 +174,9 @@ class OptimConfig(FrozenModel):
     """Weight of the collision class in the loss (null: 1)."""
     label_flip: float = Field(0.0, ge=0, le=1)
     """Share of collision training sequences relabelled as non-collision (test data stays clean)."""
-    val_share: float = Field(0.0, ge=0, le=0.5)
-    """Share of training runs held out for early stopping (0: train all epochs on all runs)."""
+    val_share: float = Field(0.25, ge=0, le=0.5)
+    """Share of training runs held out for early stopping and the operating point (0: train all
+    epochs on all runs)."""
     patience: int = Field(5, ge=1)
     """With ``val_share``: epochs without a new best validation loss before training stops."""
     seed: int = 0
@@ -195,19 +197,20 @@ class EvalConfig(FrozenModel):
     threshold: float = Field(0.5, gt=0, lt=1)
     """Risk above which a frame warns."""
     target_false_alarm: float = Field(0.1, ge=0, le=1)
-    """The warning-system operating point: the share of training runs without a collision allowed to
-    alarm."""
-    operating_point: Literal["fixed", "held_out", "cv"] = "fixed"
-    """Where the trained model's decision threshold comes from. ``fixed``: ``threshold``. ``held_out``:
+    """The warning-system operating point: the share of held-out training runs (``false_alarm_on``)
+    allowed to alarm."""
+    operating_point: Literal["fixed", "held_out", "cv"] = "held_out"
+    """Where the trained model's decision threshold comes from. ``held_out`` (default):
     chosen once the model is trained, on the training runs that ``train.val_share`` keeps out of the fit
-    (never on evaluation data): the lowest threshold at which at most ``target_false_alarm`` of those
-    runs without a collision alarm, which is the highest run-level detection at that false-alarm rate
-    (:func:`models.evaluation.choose_operating_point`). The model folder records it (``meta.json``,
-    ``fit_info.operating_threshold``) and every decision of the model uses it
+    (never on evaluation data): by default the lowest threshold at which at most ``target_false_alarm``
+    of those runs that end safely alarm, which is the highest run-level detection at that false-alarm
+    rate (:func:`models.evaluation.choose_operating_point`). The model folder records it
+    (``meta.json``, ``fit_info.operating_threshold``) and every decision of the model uses it
     (:attr:`models.training.TrainedModel.threshold`). ``cv``: chosen the same way on the
     cross-validation test folds' run scores, pooled (each run scored by the fold model that did not see
     it); needs the cross-validation (a study's ``model.cv_folds``, ``sightline train --folds``).
-    ``operating_rule`` says which threshold is chosen there."""
+    ``fixed``: ``threshold``, as given. ``operating_rule`` says which threshold is chosen, and
+    ``false_alarm_on`` on which runs a false alarm counts."""
     operating_rule: Literal["false_alarm", "detection", "max_f1", "cost"] = "false_alarm"
     """The operating point's target (:func:`models.metrics.choose_threshold`): ``false_alarm``, the
     highest run-level detection at a false-alarm rate <= ``target_false_alarm``; ``detection``, the
@@ -217,10 +220,11 @@ class EvalConfig(FrozenModel):
     """``operating_rule: detection``: the share of collision runs that must be warned."""
     cost_ratio: float = Field(10.0, gt=0)
     """``operating_rule: cost``: what a missed collision costs, in false alarms."""
-    false_alarm_on: Literal["non_collision", "safe"] = "non_collision"
-    """The runs a false alarm is counted on when the operating point is chosen: every run without a
-    collision, or ``safe`` runs only (a warned near miss is then not a false alarm: neither counted
-    nor in the denominator). The model folder records both rates and the near misses' warned share."""
+    false_alarm_on: Literal["safe", "non_collision"] = "safe"
+    """The runs a false alarm is counted on when the operating point is chosen: ``safe`` runs only
+    (default: a warned near miss is reported as such, not as a false alarm, and is neither counted
+    nor in the denominator), or every run without a collision (stricter: near misses count too). The
+    model folder records both rates and the near misses' warned share."""
 
 
 class TrainConfig(FrozenModel):

@@ -62,7 +62,7 @@ def bench_cell(network: str, runs: int, seed: int, chunk: int, perception: str) 
         )
     )
     data = validate_tables(runs_df, frames_df)
-    model = train_model(data, config=build_config({"train": {"epochs": 1}}))
+    model = train_model(data, config=build_config({"train": {"epochs": 1, "val_share": 0}, "eval": {"operating_point": "fixed"}}))
     t0 = time.perf_counter()
     stream_scores(model, data.frames)
     out["score_s"] = time.perf_counter() - t0

@@ -113,9 +113,10 @@ TERMS: tuple[Term, ...] = (
         "threshold",
         "run",
         "the operating point: a run is warned from the first frame its risk score reaches it (the study's "
-        "evaluation.threshold, else the model's: eval.threshold, or with eval.operating_point held_out "
-        "(cv) the one chosen on its held-out training runs (cross-validation test folds) by "
-        "eval.operating_rule, by default for at most eval.target_false_alarm false alarms)",
+        "evaluation.threshold, else the model's, by default chosen on its held-out training runs "
+        "(eval.operating_point held_out; cv: the cross-validation test folds) by eval.operating_rule, "
+        "by default the highest detection at most eval.target_false_alarm (0.1) of the safe runs "
+        "warned; with eval.operating_point fixed, eval.threshold)",
     ),
     Term(
         "f1",

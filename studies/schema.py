@@ -220,8 +220,8 @@ class Evaluation(FrozenModel):
     bootstrap: int = Field(default=200, ge=0, le=10_000)
     """Resamples of runs for the 95% CIs (0: no intervals)."""
     threshold: float | None = Field(default=None, gt=0, lt=1)
-    """Risk above which a run is warned (null: the model's threshold, ``eval.threshold``, or with
-    ``eval.operating_point: held_out`` the one chosen on its held-out training runs)."""
+    """Risk above which a run is warned (null: the model's threshold, by default the one chosen on its
+    held-out training runs, ``eval.operating_point``)."""
     matched_false_alarm: float | None = Field(default=None, gt=0, lt=1)
     """Also compare every pair at a matched false-alarm rate (``answer.csv`` rows named ``... thresholds
     matched post hoc``): each side (cell, twin) at its own threshold, the lowest at which at most this

@@ -25,6 +25,9 @@ from sightline.core.writing import atomic_path
 FRAME_DT_S = 0.135
 """Default frame period (s) of the synthetic tables."""
 COLLISION_GAP_M = 2.5
+WHOLE_FIT = ("train.val_share=0", "eval.operating_point=fixed")
+"""``--set`` overrides that train on every run and decide at the fixed ``eval.threshold``: the tests'
+tiny tables have too few runs to hold out a quarter for the default operating point."""
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:

@@ -24,15 +24,15 @@ from sightline.models.errors import ArtifactError
 from sightline.models.scoring import score_frames
 from sightline.models.training import train_model
 from sightline.studies.cli import main
-from tests.synthetic import synthetic_tables, write_synthetic_folder
+from tests.synthetic import WHOLE_FIT, synthetic_tables, write_synthetic_folder
 
-FAST = ["--set", "model.hidden=8", "--set", "train.epochs=2"]
+FAST = ["--set", "model.hidden=8", "--set", "train.epochs=2", *(a for s in WHOLE_FIT for a in ("--set", s))]
 
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, pd.DataFrame, pd.DataFrame]:
     runs, frames = synthetic_tables(20, seed=4, n_frames=25)
-    tm = train_model(frames, runs, build_config(sets=["model.name=gru", "model.hidden=8", "train.epochs=2"]))
+    tm = train_model(frames, runs, build_config(sets=["model.name=gru", "model.hidden=8", "train.epochs=2", *WHOLE_FIT]))
     folder = save_model(tm, tmp_path_factory.mktemp("m") / "gru")
     return folder, runs, frames
 
@@ -101,7 +101,7 @@ def test_save_model_folder_replaces_only_model_folders(tmp_path: Path) -> None:
     from sightline.models.tables import validate_tables
 
     runs, frames = synthetic_tables(12, seed=2, n_frames=20)
-    cfg = build_config(sets=["model.name=gru", "model.hidden=4", "train.epochs=1"])
+    cfg = build_config(sets=["model.name=gru", "model.hidden=4", "train.epochs=1", *WHOLE_FIT])
     model, cv = train_validated(validate_tables(runs, frames), cfg)
     assert cv is None and model.metrics == {}
     folder = tmp_path / "m"

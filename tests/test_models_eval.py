@@ -12,9 +12,9 @@ from sightline.models.errors import DataTableError, ModelsError, TrainConfigErro
 from sightline.models.evaluation import cross_validate, split_folds
 from sightline.models.tables import validate_tables
 from sightline.models.training import train_model
-from tests.synthetic import synthetic_tables
+from tests.synthetic import WHOLE_FIT, synthetic_tables
 
-FAST = ["model.hidden=8", "model.channels=8", "model.levels=2", "train.epochs=2"]
+FAST = ["model.hidden=8", "model.channels=8", "model.levels=2", "train.epochs=2", *WHOLE_FIT]
 
 
 @pytest.fixture(scope="module")
@@ -241,6 +241,6 @@ def test_cv_operating_point_is_chosen_on_the_pooled_test_folds(tables) -> None: 
 
 def test_held_out_operating_point_needs_held_out_runs() -> None:
     with pytest.raises(TrainConfigError, match=r"eval\.operating_point.*train\.val_share"):
-        build_config(sets=["eval.operating_point=held_out"])
+        build_config(sets=["train.val_share=0"])
     with pytest.raises(TrainConfigError, match=r"eval\.operating_point"):
         build_config(sets=["eval.operating_point=chosen"])

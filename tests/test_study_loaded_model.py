@@ -15,7 +15,7 @@ from sightline.models.artifact import save_model
 from sightline.models.config import build_config
 from sightline.models.training import train_model
 from sightline.studies.cli import main
-from tests.synthetic import synthetic_tables
+from tests.synthetic import WHOLE_FIT, synthetic_tables
 
 pytestmark = pytest.mark.sumo
 
@@ -36,7 +36,7 @@ execution: {{workers: 2, chunk_runs: 2}}
 @pytest.fixture(scope="module")
 def model_folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
     runs, frames = synthetic_tables(12, seed=2, n_frames=20)
-    tm = train_model(frames, runs, build_config(sets=["model.hidden=8", "train.epochs=1"]))
+    tm = train_model(frames, runs, build_config(sets=["model.hidden=8", "train.epochs=1", *WHOLE_FIT]))
     return save_model(tm, tmp_path_factory.mktemp("m") / "lstm")
 
 

@@ -467,7 +467,7 @@ model:
   cv_folds: 2
   oracle: true
   intent: true
-  config: {model: {hidden: 8}, train: {epochs: 1}, eval: {folds: 2}}
+  config: {model: {hidden: 8}, train: {epochs: 1, val_share: 0}, eval: {folds: 2, operating_point: fixed}}
 evaluation: {twins: false, bootstrap: 0}
 execution: {workers: 1, chunk_runs: 8}
 """
@@ -591,7 +591,7 @@ model:
   train_runs: 16
   cv_folds: 2
   oracle: true
-  config: {model: {hidden: 8}, train: {epochs: 1}, eval: {folds: 2}}
+  config: {model: {hidden: 8}, train: {epochs: 1, val_share: 0}, eval: {folds: 2, operating_point: fixed}}
 evaluation: {twins: false, bootstrap: 0}
 execution: {workers: 1, chunk_runs: 8}
 """
@@ -747,7 +747,9 @@ def test_training_tasks_give_the_same_bytes_for_any_worker_count(tmp_path: Path)
     (chunks written by the workers): --workers 1 and --workers 2 give the same summary.csv, Table I,
     k-fold files, chunk files and scores, byte for byte."""
     tiny = TINY.format(perception="los")
-    text = tiny.replace("  kinds: [lstm]\n", "  kinds: [lstm, ttc]\n  cv_folds: 2\n  oracle: true\n")
+    text = tiny.replace("  kinds: [lstm]\n", "  kinds: [lstm, ttc]\n  cv_folds: 2\n  oracle: true\n").replace(
+        "train: {epochs: 1}}", "train: {epochs: 1, val_share: 0}, eval: {operating_point: fixed}}"
+    )
     assert text != tiny
     study = tmp_path / "cv.yaml"
     study.write_text(text.replace("name: tiny", "name: tiny_cv"))
