@@ -1,15 +1,17 @@
-# helsinki_v2v: the quickstart question on real streets. helsinki_kamppi is imported from
-# OpenStreetMap (sumo_nets/helsinki_kamppi/network.yaml): city blocks stand at the street edges, so
+# helsinki_v2v: the quickstart question on real streets, in two districts of central Helsinki
+# imported from OpenStreetMap the same way (sumo_nets/helsinki_kamppi/network.yaml; helsinki_kluuvi
+# was added with no setting below changed for it): city blocks stand at the street edges, so
 # cars approaching a junction hide each other behind real corners, and the junctions are the ones
 # the map has (priority, divided roads, skewed crossings). Two cells from the same seeds differ only
 # by V2V penetration (0: ego sensing only, 1: every car equipped, the paper's ideal channel); twins
 # without buildings give the warning time lost to the buildings and the part V2V recovers.
-# One LSTM trained on 900 separate runs of the same network (penetration 0.7, mode one-hot, whole
+# One LSTM per district trained on 900 separate runs of its network (penetration 0.7, mode one-hot, whole
 # tracks) with the quickstart's model settings (chosen there on an independent cross4 replicate, not on
 # these runs): 2 s horizon labels and the threshold chosen on the quarter of the training runs the fit
 # holds out (at most 10 % false alarms there). Crossing and merging encounters only (rear-end runs on
-# one road are never hidden by a building). About 2 minutes on 2 cores.
-# Measured (seed 12, 2026-12-22): threshold 0.778 (held-out detection 0.96, false alarms 0.10);
+# one road are never hidden by a building). About 2 minutes per district on 2 cores.
+# Measured on helsinki_kamppi alone, before helsinki_kluuvi was added (seed 12, 2026-12-22):
+# threshold 0.778 (held-out detection 0.96, false alarms 0.10);
 # detection 0.96 / 0.98 (ego only / V2V) at false alarms 0.11 / 0.11 (safe runs 0.04 / 0.07); run-level
 # AUC 0.98 / 0.98, prefix AUC 0.79 / 0.97; V2V gives back 0.27 s [0.17, 0.39] of warning (crossings
 # 0.26 s [0.10, 0.41]), while the city blocks cost only 0.08 s [0.00, 0.17] ego only. Before (run
@@ -21,10 +23,11 @@
 #   sightline study run helsinki_v2v --out studies_out/helsinki_v2v
 name: helsinki_v2v
 description: >
-  V2V on/off on real streets (central Helsinki from OpenStreetMap, QCar scale): warning time lost
-  to the city blocks with ego sensing only, and recovered with V2V.
+  V2V on/off on real streets (two districts of central Helsinki from OpenStreetMap, Kamppi and
+  Kluuvi, QCar scale): warning time lost to the city blocks with ego sensing only, and recovered
+  with V2V.
 seed: 12
-networks: [helsinki_kamppi]
+networks: [helsinki_kamppi, helsinki_kluuvi]
 runs: 150
 scenario:
   encounters: [crossing, merging]
