@@ -74,6 +74,7 @@ model:
     data: {mode_onehot: true, window: {anchor: full}}
     model: {hidden: 32}
     train: {epochs: 40, batch_size: 32}
+    eval: {false_alarm_on: non_collision}
 evaluation:
   twins: true
   bootstrap: 200

@@ -30,7 +30,7 @@ model:
     model: {hidden: 32}
     train: {epochs: 40, batch_size: 32, val_share: 0.25}
     eval: {operating_point: held_out, target_false_alarm: 0.1}
-evaluation: {twins: true}
+evaluation: {twins: true, matched_false_alarm: 0.1}
 sweep:
   grid:
     v2v.penetration: [0.0, 0.25, 0.5, 0.75, 1.0]
