@@ -355,7 +355,10 @@ def validation_split(windows: pd.DataFrame, share: float, seed: int) -> tuple[pd
     if share <= 0:
         return windows, windows.iloc[:0]
     n_folds = max(2, round(1 / share))
-    setting = f"train.val_share={share:g} (to train on every run: train.val_share=0 with eval.operating_point=fixed)"
+    setting = (
+        f"train.val_share={share:g} (to train on every run: train.val_share=0 with "
+        "eval.operating_point=fixed)"
+    )
     tr, va = split_folds(windows, n_folds, seed, setting)[0]
     return windows.iloc[tr].reset_index(drop=True), windows.iloc[va].reset_index(drop=True)
 

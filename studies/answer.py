@@ -32,7 +32,7 @@ ANSWER_METRICS: dict[str, str] = {
         "warning_s",
         "detection_rate",
         "false_alarm_rate",
-        "false_alarm_near_miss_rate",
+        "near_miss_warned_rate",
         "false_alarm_safe_rate",
         "auc_runs",
     )
@@ -115,7 +115,7 @@ def _metric_matrix(
             "warning_s": np.where(c, w, 0.0).sum(axis=1) / c.sum(axis=1),
             "detection_rate": (a & c).sum(axis=1) / c.sum(axis=1),
             "false_alarm_rate": (a & ~c).sum(axis=1) / (~c).sum(axis=1),
-            "false_alarm_near_miss_rate": (a & nm).sum(axis=1) / nm.sum(axis=1),
+            "near_miss_warned_rate": (a & nm).sum(axis=1) / nm.sum(axis=1),
             "false_alarm_safe_rate": (a & safe).sum(axis=1) / safe.sum(axis=1),
             "auc_runs": _auc(sc, c) if np.isfinite(score).all() else np.full(len(idx), np.nan),
         }
@@ -212,7 +212,7 @@ def _where(encounter: str) -> str:
 
 FALSE_ALARM_WORDS = (
     ("false_alarm_safe_rate", "false alarms on safe runs"),
-    ("false_alarm_near_miss_rate", "warned near misses"),
+    ("near_miss_warned_rate", "warned near misses"),
 )
 """What a swept comparison's sentence says of the warnings on runs without a collision: false alarms
 on safe runs and warned near misses apart (a warned near miss is no false alarm of a safe run)."""
@@ -391,7 +391,7 @@ def _same_outcomes(a: pd.DataFrame, b: pd.DataFrame) -> bool:
 DISPLAY_METRICS = (
     "warning_s",
     "detection_rate",
-    "false_alarm_near_miss_rate",
+    "near_miss_warned_rate",
     "false_alarm_safe_rate",
     "auc_runs",
 )
@@ -485,7 +485,7 @@ def metric_rows(side: pd.DataFrame, n_boot: int, seed: int) -> list[dict[str, An
             "warning_s": int(collision.sum()),
             "detection_rate": int(collision.sum()),
             "false_alarm_rate": int((~collision).sum()),
-            "false_alarm_near_miss_rate": int(near.sum()),
+            "near_miss_warned_rate": int(near.sum()),
             "false_alarm_safe_rate": int((~collision & ~near).sum()),
             "auc_runs": n,
         }

@@ -62,7 +62,8 @@ def bench_cell(network: str, runs: int, seed: int, chunk: int, perception: str) 
         )
     )
     data = validate_tables(runs_df, frames_df)
-    model = train_model(data, config=build_config({"train": {"epochs": 1, "val_share": 0}, "eval": {"operating_point": "fixed"}}))
+    whole_fit = {"train": {"epochs": 1, "val_share": 0}, "eval": {"operating_point": "fixed"}}
+    model = train_model(data, config=build_config(whole_fit))
     t0 = time.perf_counter()
     stream_scores(model, data.frames)
     out["score_s"] = time.perf_counter() - t0

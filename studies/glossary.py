@@ -43,22 +43,23 @@ TERMS: tuple[Term, ...] = (
     Term("detection_rate", "detection (runs)", "run", "share of the collision runs warned before the impact"),
     Term(
         "false_alarm_rate",
-        "false alarms (runs)",
+        "warned, no collision (runs)",
         "run",
-        "share of the runs without a collision that were warned",
+        "share of the runs without a collision (near misses and safe runs together) that were warned",
     ),
     Term(
-        "false_alarm_near_miss_rate",
-        "false alarms, near misses (runs)",
+        "near_miss_warned_rate",
+        "near misses warned (runs)",
         "run",
         "share of the near-miss runs (no collision, but a conflict measure past the conflicts thresholds, "
         "as SUMO's SSM device reports them) that were warned",
     ),
     Term(
         "false_alarm_safe_rate",
-        "false alarms, safe runs (runs)",
+        "false alarms (safe runs)",
         "run",
-        "share of the safe runs (neither a collision nor a near miss) that were warned",
+        "share of the safe runs (neither a collision nor a near miss) that were warned: the false alarms "
+        "a driver would not accept; a warned near miss is counted apart (near_miss_warned_rate)",
     ),
     Term(
         "auc_runs",

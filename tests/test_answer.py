@@ -135,8 +135,8 @@ def test_false_alarms_are_split_by_what_the_run_was() -> None:
     side["near_miss"] = [False, False, False, False, True, True, True, False]  # runs 4-6 near misses
     rows = {r["metric"]: r for r in metric_rows(side, 0, 0) if r["encounter"] == ALL_ENCOUNTERS}
     assert rows["false_alarm_rate"]["value"] == 0.25 and rows["false_alarm_rate"]["n"] == 4
-    assert rows["false_alarm_near_miss_rate"]["value"] == pytest.approx(1 / 3)
-    assert rows["false_alarm_near_miss_rate"]["n"] == 3
+    assert rows["near_miss_warned_rate"]["value"] == pytest.approx(1 / 3)
+    assert rows["near_miss_warned_rate"]["n"] == 3
     assert rows["false_alarm_safe_rate"]["value"] == 0.0 and rows["false_alarm_safe_rate"]["n"] == 1
     assert rows["detection_rate"]["value"] == 0.75 and rows["warning_s"]["value"] == 0.25
 

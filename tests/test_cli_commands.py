@@ -248,7 +248,11 @@ model:
   kinds: [lstm]
   train_runs: 4
   train_set: {{v2v.penetration: 0.5}}
-  config: {{data: {{mode_onehot: true}}, model: {{hidden: 4}}, train: {{epochs: 1, val_share: 0}}, eval: {{operating_point: fixed}}}}
+  config:
+    data: {{mode_onehot: true}}
+    model: {{hidden: 4}}
+    train: {{epochs: 1, val_share: 0}}
+    eval: {{operating_point: fixed}}
 evaluation: {{bootstrap: 5}}
 execution: {{chunk_runs: 2}}
 sweep: {{grid: {{v2v.penetration: [0.0, 1.0]}}}}

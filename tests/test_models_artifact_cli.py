@@ -32,7 +32,8 @@ FAST = ["--set", "model.hidden=8", "--set", "train.epochs=2", *(a for s in WHOLE
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, pd.DataFrame, pd.DataFrame]:
     runs, frames = synthetic_tables(20, seed=4, n_frames=25)
-    tm = train_model(frames, runs, build_config(sets=["model.name=gru", "model.hidden=8", "train.epochs=2", *WHOLE_FIT]))
+    cfg = build_config(sets=["model.name=gru", "model.hidden=8", "train.epochs=2", *WHOLE_FIT])
+    tm = train_model(frames, runs, cfg)
     folder = save_model(tm, tmp_path_factory.mktemp("m") / "gru")
     return folder, runs, frames
 

@@ -288,7 +288,7 @@ def _metric(rows: pd.DataFrame, metric: str) -> float:
         both = col.nunique() == 2 and rows["score"].notna().all()
         return float(roc_auc_score(col, rows["score"])) if both else math.nan
     else:
-        label = {"false_alarm_rate": None, "false_alarm_near_miss_rate": "near_miss"}.get(metric, "safe")
+        label = {"false_alarm_rate": None, "near_miss_warned_rate": "near_miss"}.get(metric, "safe")
         pick = ~col if label is None else rows["label"] == label
         values = rows.loc[pick, "false_alarm"].astype(float).to_numpy()
     return float(values.mean()) if len(values) else math.nan

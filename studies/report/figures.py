@@ -858,7 +858,7 @@ def fig_reliability(results: StudyResults, kind: str, out: Path) -> Path | None:
 ENCOUNTER_SWEEP_METRICS = (
     "warning_s",
     "detection_rate",
-    "false_alarm_near_miss_rate",
+    "near_miss_warned_rate",
     "false_alarm_safe_rate",
     "wtl_s",
     "recovered_s",

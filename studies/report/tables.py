@@ -101,7 +101,7 @@ MAIN_METRICS = ("f1", "auc", "recall", "tta_median_s", "wtl_s", "recovered_s")
 HEADLINE_METRICS = (
     "warning_s",
     "detection_rate",
-    "false_alarm_near_miss_rate",
+    "near_miss_warned_rate",
     "false_alarm_safe_rate",
     "auc_runs",
     "wtl_s",
