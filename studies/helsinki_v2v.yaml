@@ -8,18 +8,24 @@
 # One LSTM per district trained on 900 separate runs of its network (penetration 0.7, mode one-hot, whole
 # tracks) with the quickstart's model settings (chosen there on an independent cross4 replicate, not on
 # these runs): 2 s horizon labels and the threshold chosen on the quarter of the training runs the fit
-# holds out (at most 10 % false alarms there). Crossing and merging encounters only (rear-end runs on
-# one road are never hidden by a building). About 2 minutes per district on 2 cores.
-# Measured on helsinki_kamppi alone, before helsinki_kluuvi was added (seed 12, 2026-12-22):
-# threshold 0.778 (held-out detection 0.96, false alarms 0.10);
-# detection 0.96 / 0.98 (ego only / V2V) at false alarms 0.11 / 0.11 (safe runs 0.04 / 0.07); run-level
-# AUC 0.98 / 0.98, prefix AUC 0.79 / 0.97; V2V gives back 0.27 s [0.17, 0.39] of warning (crossings
-# 0.26 s [0.10, 0.41]), while the city blocks cost only 0.08 s [0.00, 0.17] ego only. Before (run
-# labels, 300 training runs, threshold 0.5): F1 0.22 / AUC 0.69 ego only, 0.38 / 0.72 with V2V, false
-# alarms 0.50-0.60; the run label (every frame of a collision run positive) was most of that, as on
-# cross4. What keeps the ego-only prefix AUC at 0.79: the camera's 8 m range at street scale (52 % of
-# the pre-impact frames have the other car out of range, 16 % behind a building), so many early
-# prefixes carry nothing to score (issue 28, point 3, is not closed by this).
+# holds out (at most 10 % of its safe runs warned, the default). Crossing and merging encounters only
+# (rear-end runs on one road are never hidden by a building). About 4 minutes on 2 cores (223 s).
+# Evaluation runs are drawn apart from the training runs (their own seeds): a held-out set per district.
+# Measured (seed 12, 2026-12-22), Kamppi / Kluuvi, ego only -> V2V:
+#   threshold 0.614 / 0.662 (held-out: detection 1.00 / 0.98, safe runs warned 0.10 / 0.10);
+#   detection 1.00 everywhere; safe runs warned 0.08 -> 0.09 / 0.09 -> 0.11; near misses warned
+#   0.65 -> 0.47 / 0.56 -> 0.50; run-level AUC 0.97 -> 0.98 / 0.97 -> 0.97; prefix AUC 0.79 -> 0.97 /
+#   0.83 -> 0.97;
+#   the city blocks cost 0.10 s [0.01, 0.21] / 0.19 s [0.12, 0.25] ego only (crossings 0.11 / 0.18 s,
+#   merges 0.04 n.s. / 0.25 s); V2V recovered 0.54 s [0.27, 0.96] / 0.58 s [0.26, 0.96] (crossings
+#   0.37 / 0.57 s, merges 1.62 / 0.64 s).
+# Before (run labels, 300 training runs, threshold 0.5, Kamppi only): F1 0.22 / AUC 0.69 ego only,
+# 0.38 / 0.72 with V2V, false alarms 0.50-0.60; the run label (every frame of a collision run
+# positive) was most of that, as on cross4. What keeps the ego-only prefix AUC at 0.79 / 0.83 is
+# perception, not the model or the task: the camera's 8 m range at street scale (52 % / 60 % of the
+# pre-impact frames have the other car out of range, 11 % / 9 % behind a building), so many early
+# prefixes carry nothing to score; with V2V on the ideal channel every frame carries the other car's
+# true state (the oracle's input) and the same model reaches 0.97 on both districts.
 #   sightline study run helsinki_v2v --out studies_out/helsinki_v2v
 name: helsinki_v2v
 description: >

@@ -36,16 +36,20 @@
 # the unsupervised early frames of these long approaches fired at random (WTL -0.06 s in a trial).
 # The warning time lost cannot exceed the first-sight delay: without buildings the 8 m camera range
 # shows the other car 2.07 s before impact (mean), with them 0.98 s, so at most ~1.1 s.
-# Operating-point trials for issue 28 (seed 6, 2026-12-22; this file still scores at the fixed 0.5,
-# where the V2V cell warns 0.81 of the near misses and 0.04 of the safe runs, detection 1.00):
-#   eval.operating_point held_out (val_share 0.25, 10 % of the held-out runs without a collision):
-#     threshold 0.855; V2V cell detection 0.95, mean warning 2.81 s, safe runs warned 0.00, near
-#     misses 0.35; buildings cost 0.65 s [0.56, 0.75], V2V recovered 2.45 s.
-#   the same with false_alarm_on: safe: threshold 0.47, but safe runs warned 0.26 in the V2V cell: the
-#     held-out runs (no building, penetration 0.7) do not stand for the evaluation cell's.
-#   with 2 s horizon labels instead: detection 0.97, safe 0.00, but mean warning 1.60 s (the horizon
-#     caps it).
-# About 2 minutes on 2 cores (under a minute with runs 50 and train_runs 300).
+# The operating point (issue 28): the threshold is chosen on the quarter of the training runs the fit
+# holds out (train.val_share 0.25, the default) for at most 10 % false alarms, counted here on every
+# held-out run without a collision (eval.false_alarm_on: non_collision), not on the safe runs only
+# (the default): those held-out runs have no building and penetration 0.7, so they do not stand for the
+# evaluation cell, and at the safe-runs target (threshold 0.47) the V2V cell warned 0.26 of its safe
+# runs. Counting the near misses too gives the margin. Measured (seed 6, 2026-12-22): threshold 0.855
+# (there detection 0.83, safe runs warned 0.00, near misses 0.16); in the V2V cell detection 0.95,
+# mean warning 2.81 s (the paper: up to 1.75 s ego only, about 2.3 s with V2V), safe runs warned
+# 0.00, near misses warned 0.35; the buildings cost 0.65 s [0.56, 0.75] and V2V recovered 2.45 s
+# [2.24, 2.68]. With 2 s horizon labels instead: detection 0.97, safe 0.00, but mean warning 1.60 s
+# (the horizon caps it). The figures above (WTL 1.04 s and the trials) were measured at the fixed
+# threshold 0.5, where the V2V cell warned 0.81 of the near misses and 0.04 of the safe runs; a
+# stricter threshold warns later, so the loss it measures is smaller.
+# About 75 s on 2 cores (73 s measured).
 #
 #   sightline study run paper_occlusion --out studies_out/paper_occlusion
 name: paper_occlusion
