@@ -15,11 +15,12 @@
 #   run-level decisions are a coin toss at any fixed threshold.
 # - 640 training runs: prefix-level AUC at penetration 1 on the replicate 0.96 with 320, 0.97 with 640.
 # - the decision threshold is chosen on the quarter of the training runs the fit holds out (also used
-#   to stop early): the lowest at which at most 10 % (the default eval.target_false_alarm) of their runs
-#   without a collision warn. Those runs are at penetration 0.7, where the buildings still hide some
-#   near misses from unequipped cars; at penetration 1 every near miss is seen, so the false-alarm rate
-#   there comes out higher than on the held-out runs (0.22 against 0.10 on the replicate). 5 % was tried
-#   too: the held-out runs themselves showed it too strict (their detection fell to 0.71 at it).
+#   to stop early): the lowest at which at most 10 % (the default eval.target_false_alarm) of their
+#   safe runs warn (eval.false_alarm_on safe, the default: a warned near miss is reported apart, as
+#   "near misses warned"). Measured (seed 0, 2026-12-22): threshold 0.624 (held out: detection 1.00,
+#   safe runs warned 0.09, near misses 0.48, 160 runs); in the evaluation cells detection 1.00 /
+#   1.00, safe runs warned 0.11 / 0.15, near misses warned 0.76 / 0.59 (penetration 0 / 1). 5 % was
+#   tried too: the held-out runs themselves showed it too strict (their detection fell to 0.71 at it).
 #
 #   sightline study run studies/quickstart.yaml --out studies_out/quickstart
 name: quickstart
