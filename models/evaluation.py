@@ -30,7 +30,6 @@ from sightline.models.metrics import (
     run_level,
     run_scores,
     run_summary,
-    threshold_for_false_alarm,
     tta_false_alarm_curve,
     warning_time_summary,
     with_near_miss,
@@ -109,7 +108,9 @@ def _evaluate(
     per_run = run_level(curves, runs, tracks.frame_dt_s, thr)
     metrics.update(run_summary(per_run))
     op = thr if operating_threshold is None else operating_threshold
-    metrics.update(anticipation_metrics(curves, runs, tracks.frame_dt_s, op))
+    metrics.update(
+        anticipation_metrics(curves, runs, tracks.frame_dt_s, op, false_alarm_on=cfg.eval.false_alarm_on)
+    )
     metrics["n_runs"] = float(len(per_run))
     return metrics, per_run, (y, p, curves)
 
@@ -195,8 +196,10 @@ def cv_fold(
     progress: Callable[[int, float], None] | None = None,
 ) -> dict[str, Any]:
     """Fold ``fold`` (0-based) of :func:`cross_validate`: fit on the other folds, pick the operating
-    point on them, evaluate on this one. The result depends on nothing but ``data``, ``cfg`` and
-    ``fold`` (every fit seeds itself), so folds may run in any process and in any order.
+    point on their run scores as ``cfg.eval`` asks (:func:`operating_point_of`: rule, target and the
+    runs a false alarm is counted on), evaluate on this one. The result depends on nothing but
+    ``data``, ``cfg`` and ``fold`` (every fit seeds itself), so folds may run in any process and in any
+    order.
     ``prepared``: the (tracks, windows) of ``data`` when the caller has them already; ``progress``:
     called after every epoch of the fit (:func:`models.training.fit_net`)."""
     tracks, windows = prepared or _prepare(data, cfg)
@@ -205,7 +208,8 @@ def cv_fold(
     net, normalizer, _, _ = fit_on_tracks(tracks, train, cfg, progress)
     test = windows.iloc[te].reset_index(drop=True)
     train_curves = _curves(net, normalizer, tracks, data.runs, cfg, train["run_id"].unique())
-    op = threshold_for_false_alarm(run_scores(train_curves, data.runs), cfg.eval.target_false_alarm)
+    train_scores = with_near_miss(run_scores(train_curves, data.runs), data.runs)
+    op = operating_point_of(train_scores, cfg, "cv")["operating_threshold"]
     metrics, per_run, (y, p, curves) = _evaluate(net, normalizer, tracks, test, data.runs, cfg, op)
     row = {
         "fold": fold + 1,

@@ -376,12 +376,18 @@ def with_near_miss(scores: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
 
 
 def anticipation_metrics(
-    curves: pd.DataFrame, runs: pd.DataFrame, frame_dt_s: float, threshold: float, recall: float = 0.8
+    curves: pd.DataFrame,
+    runs: pd.DataFrame,
+    frame_dt_s: float,
+    threshold: float,
+    recall: float = 0.8,
+    false_alarm_on: str = "non_collision",
 ) -> dict[str, float]:
     """Run-level ``ap`` (average precision of :func:`run_scores`), ``tta_at_recall_s`` (mean TTA over
     the collision runs at the highest threshold that detects ``recall`` of them, missed ones 0 s) and,
     at ``threshold`` (an operating point fixed beforehand): ``op_detection_rate``,
-    ``op_false_alarm_rate``, ``op_tta_mean_s`` (missed ones 0 s)."""
+    ``op_false_alarm_rate`` (counted on the runs ``false_alarm_on`` names, :data:`FALSE_ALARM_RUNS`,
+    as the operating point's target is), ``op_tta_mean_s`` (missed ones 0 s)."""
     from sklearn.metrics import average_precision_score
 
     nan = math.nan
@@ -398,7 +404,8 @@ def anticipation_metrics(
         at = run_level(curves, runs, frame_dt_s, t_rec)
         tta_rec = float(at.loc[at["collision"], "tta_s"].fillna(0.0).mean())
     op = run_level(curves, runs, frame_dt_s, threshold)
-    c, n = op[op["collision"]], op[~op["collision"]]
+    c = op[op["collision"]]
+    n = op[_negatives(with_near_miss(op, runs), false_alarm_on)]
     return {
         "ap": ap,
         "tta_at_recall_s": tta_rec,

@@ -221,8 +221,9 @@ TERMS: tuple[Term, ...] = (
         "prefix",
         "calibration of the prefix probabilities (Brier score, ECE: expected calibration error), the "
         "run-level average precision (AP (runs)), the mean warning at the threshold that detects 80% of "
-        "the collision runs, and the operating point chosen on the training folds for the false-alarm "
-        "target (its threshold, detection, false alarms and TTA)",
+        "the collision runs, and the operating point chosen on the training folds as eval asks (rule, "
+        "target, eval.false_alarm_on) with its threshold, detection, false alarms (counted on the same "
+        "runs: by default the safe ones) and TTA on the test fold",
         pattern=r"Brier score|ECE|AP \(runs\)|TTA @ 80% recall \(s\)|Threshold @ FA target|"
         r"Detection @ FA target|False alarms @ FA target|TTA @ FA target \(s\)",
     ),

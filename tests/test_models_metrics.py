@@ -189,6 +189,19 @@ def test_anticipation_metrics_hand_computed() -> None:
     assert curve["tta_mean_s"].tolist() == pytest.approx([1.0, 0.4, 0.0])
 
 
+def test_anticipation_false_alarms_count_the_runs_the_target_counts() -> None:
+    """Regression (issue 28): the cross-validated operating point's false alarms were counted on every
+    run without a collision although the target is on safe runs; a warned near miss is not one."""
+    from sightline.models.metrics import anticipation_metrics
+
+    curves, runs = _hand_curves()
+    runs = runs.assign(kind=["collision", "collision", "near_miss", "safe"])
+    # at 0.65 run 2 (the near miss) alarms, run 3 (safe) does not
+    assert anticipation_metrics(curves, runs, 0.1, threshold=0.65)["op_false_alarm_rate"] == 0.5
+    safe = anticipation_metrics(curves, runs, 0.1, threshold=0.65, false_alarm_on="safe")
+    assert safe["op_false_alarm_rate"] == 0.0
+
+
 def test_anticipation_metrics_without_runs_are_nan() -> None:
     from sightline.models.metrics import anticipation_metrics
 
