@@ -18,6 +18,9 @@
 # trained on the realistic channel without extra loss at penetration 0.7 (mode one-hot: it has seen
 # ego-only and cooperative tracks) on whole tracks (window anchor full), so the sweep shows the cost of
 # losses the model never saw.
+# (Measured at the fixed threshold 0.5, before a model chose its own operating point and before
+# conflict areas came from SUMO's lane geometry (issue 28); the false alarms above are every run
+# without a collision at 0.5. Not rerun since.)
 name: channel_loss
 description: >
   Extra V2V message loss 0-100% and latency 0-0.5 s on a realistic channel at cross4: where the

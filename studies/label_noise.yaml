@@ -9,6 +9,8 @@
 # 0.770 at 2 %, 0.785 at 5 %, 0.732 at 10 %, 0.693 at 20 % (the first CI below the clean one),
 # 0.627 at 30 %, 0.106 at 50 %; AUC 0.90 -> 0.88 at 10 % -> 0.81 at 50 %. This LSTM (all-prefix
 # training, validation early stopping) holds its F1 to 5 % flips, more than the paper's 2 %.
+# (Measured at the fixed threshold 0.5 and before conflict areas came from SUMO's lane geometry
+# (issue 28); not rerun since.)
 name: label_noise
 description: >
   Robustness to label noise: F1 and AUC against the share of flipped collision training labels.

@@ -18,6 +18,8 @@
 # 0.16 s at 0.1 m. Prefix F1 counts every early frame of a collision run as a positive, so it reads
 # low (0.17-0.38);
 # AUC and the run-level figures are the ones to compare.
+# (Measured at the fixed threshold 0.5 and before conflict areas came from SUMO's lane geometry
+# (issue 28); not rerun since.)
 name: occlusion_sweep
 description: >
   Building setback x camera rig on cross4 and tjunction, ego sensing only: recall, median TTA and

@@ -12,6 +12,8 @@
 # About 10 minutes on 2 cores (508 s measured). Measured (5-fold means, F1 / AUC; oracle 0.909 / 0.958
 # in every cell, the trajectories being the same): LSTM ego only 0.727 / 0.826, ego only 360 deg
 # 0.751 / 0.857, V2V realistic 0.917 / 0.961 (README, "What limits Table I").
+# (Measured at the fixed threshold 0.5 and before conflict areas came from SUMO's lane geometry
+# (issue 28); not rerun since.)
 #
 #   sightline study run studies/perception_gap.yaml --out studies_out/perception_gap --workers 16
 name: perception_gap
