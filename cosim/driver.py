@@ -23,6 +23,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from sightline.core.kernel_cache import KERNEL_CACHE
+
 FloatArray = NDArray[np.float64]
 
 
@@ -50,7 +52,7 @@ def draw_frame_accelerations(params: DriverParams, n_frames: int, rng: np.random
     return np.asarray(rng.normal(params.a_mu_mps2, params.sigma_a_mps2, size=n_frames), dtype=np.float64)
 
 
-@njit(cache=True)
+@njit(cache=KERNEL_CACHE)
 def _eq1_steps(
     v: FloatArray,
     cur: float,
@@ -84,7 +86,7 @@ def _eq1_steps(
     return cur
 
 
-@njit(cache=True)
+@njit(cache=KERNEL_CACHE)
 def _first_step_at(t_s: float, n_from: int, n_to: int, dt_s: float) -> int:
     """Smallest step ``n`` in ``[n_from, n_to)`` with ``n * dt_s >= t_s`` (``n_to`` if none)."""
     n = max(n_from, int(t_s / dt_s) - 1)
@@ -95,7 +97,7 @@ def _first_step_at(t_s: float, n_from: int, n_to: int, dt_s: float) -> int:
     return min(n, n_to)
 
 
-@njit(cache=True)
+@njit(cache=KERNEL_CACHE)
 def _brake_tail(
     v: FloatArray,
     cur: float,

@@ -1,4 +1,5 @@
-"""Compiled inner loop of the scenario sampler's encounter prediction (numba, ``cache=True``).
+"""Compiled inner loop of the scenario sampler's encounter prediction (numba; cached where
+:mod:`core.kernel_cache` finds a folder).
 
 :func:`predict_rows` is the loop form of the array computation in ``tests/oracles.py``
 (:func:`tests.oracles.predict_within_arrays`): for every candidate row it walks the steps once, locates
@@ -18,12 +19,13 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from sightline.core.kernel_cache import KERNEL_CACHE
 from sightline.cosim.paths import ArcGridArrays
 
 FloatArray = NDArray[np.float64]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=KERNEL_CACHE, error_model="numpy", inline="always")
 def _centre(
     s_arr: FloatArray,
     table: NDArray[np.intp],
@@ -63,7 +65,7 @@ def _centre(
     return xf - 0.5 * car_m * c, yf - 0.5 * car_m * s, c, s
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=KERNEL_CACHE, error_model="numpy")
 def predict_rows(
     sa: FloatArray,
     sb: FloatArray,

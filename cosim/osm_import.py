@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import gzip
 import math
+import os
 import re
 import shutil
 import subprocess
@@ -27,7 +28,7 @@ from pathlib import Path
 
 import yaml
 
-from sightline.core.outputs import check_name
+from sightline.core.outputs import check_name, check_output_dir
 from sightline.core.qcar import QCAR_WIDTH_M
 from sightline.core.tables import EncounterKind
 from sightline.core.writing import atomic_write_bytes, atomic_write_text
@@ -247,9 +248,10 @@ def import_osm(
     options.check()
     osm_file = Path(osm_file).resolve()
     _check_osm(osm_file)
+    check_output_dir(Path(root) / name, options.force, "network folder", keep_files=True)
     root = Path(root).resolve()
     folder = root / name
-    if folder.exists() and not options.force:
+    if os.path.lexists(folder) and not options.force:
         raise NetworkError(f"{folder}: exists (use --force to replace it)")
     root.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=f".{name}-", dir=root) as tmp_name:

@@ -1,5 +1,5 @@
-"""Compiled inner loops of the sensor layer (numba, ``cache=True``): the per-frame work that numpy would
-otherwise spread over hundreds of tiny array calls.
+"""Compiled inner loops of the sensor layer (numba; cached where :mod:`core.kernel_cache` finds a
+folder): the per-frame work that numpy would otherwise spread over hundreds of tiny array calls.
 
 Each kernel is the loop form of a documented function elsewhere and is only called through it:
 :func:`cast_scan` and :func:`scan_returns` by :func:`sensors.lidar.cast_scan` (via
@@ -29,11 +29,13 @@ import math
 import numpy as np
 from numba import njit
 
+from sightline.core.kernel_cache import KERNEL_CACHE
+
 _HALF_PI = 0.5 * math.pi
 _TWO_PI = 2.0 * math.pi
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=KERNEL_CACHE, error_model="numpy")
 def cast_scan(
     ox: float,
     oy: float,
@@ -94,7 +96,7 @@ def cast_scan(
 _LOCAL_CORNERS = ((-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5))
 
 
-@njit(cache=True)
+@njit(cache=KERNEL_CACHE)
 def box_corners(
     x: np.ndarray, y: np.ndarray, heading: np.ndarray, length: np.ndarray, width: np.ndarray
 ) -> np.ndarray:
@@ -110,7 +112,7 @@ def box_corners(
     return out
 
 
-@njit(cache=True)
+@njit(cache=KERNEL_CACHE)
 def occluder_edges(
     building: np.ndarray, corners: np.ndarray, ego: int, owner_building: int
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -133,7 +135,7 @@ def occluder_edges(
     return out, owner
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=KERNEL_CACHE, error_model="numpy", inline="always")
 def _sight_blocked(x0: float, y0: float, x1: float, y1: float, edges: np.ndarray) -> bool:
     """Whether an edge (E, 2, 2) crosses the sight line (x0, y0) -> (x1, y1) strictly inside it
     (parallel pairs never block)."""
@@ -151,7 +153,7 @@ def _sight_blocked(x0: float, y0: float, x1: float, y1: float, edges: np.ndarray
     return False
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=KERNEL_CACHE, error_model="numpy")
 def points_to_segments(pts: np.ndarray, seg: np.ndarray) -> np.ndarray:
     """Distance (K,) from each point (K, 2) to the nearest segment (E, 2, 2); inf without segments."""
     out = np.full(pts.shape[0], np.inf)
@@ -173,7 +175,7 @@ def points_to_segments(pts: np.ndarray, seg: np.ndarray) -> np.ndarray:
 # ---- known-size rectangle fit (sensors.association) ------------------------------------------------
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=KERNEL_CACHE, error_model="numpy")
 def _near_face_cost(p: np.ndarray, phi: float, cap: float) -> float:
     """Sum over points of the distance to the nearer visible side of the phi-oriented bounding box."""
     c, s = math.cos(phi), math.sin(phi)
@@ -197,7 +199,7 @@ def _near_face_cost(p: np.ndarray, phi: float, cap: float) -> float:
     return total
 
 
-@njit(cache=True)
+@njit(cache=KERNEL_CACHE)
 def _on_face(q: np.ndarray, tol: float) -> np.ndarray:
     lo, hi = q.min(), q.max()
     if lo > 0:
@@ -207,7 +209,7 @@ def _on_face(q: np.ndarray, tol: float) -> np.ndarray:
     return np.zeros(q.shape[0], dtype=np.bool_)
 
 
-@njit(cache=True)
+@njit(cache=KERNEL_CACHE)
 def _tls_direction(p: np.ndarray) -> float:
     """Direction (rad, mod pi) of the principal axis of points (K, 2)."""
     mx, my = p[:, 0].mean(), p[:, 1].mean()
@@ -217,7 +219,7 @@ def _tls_direction(p: np.ndarray) -> float:
     return 0.5 * math.atan2(2.0 * sxy, sxx - syy)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=KERNEL_CACHE, error_model="numpy")
 def _slab_span(angle: float, range_m: float, k: int, cj: float, dim_j: float) -> tuple[bool, float, float]:
     """(hit, lo, hi): axis-k extent of the ray segment's part inside the other axis' slab."""
     if range_m <= 0.0:
@@ -241,7 +243,7 @@ def _slab_span(angle: float, range_m: float, k: int, cj: float, dim_j: float) ->
     return True, min(qa, qb), max(qa, qb)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=KERNEL_CACHE, error_model="numpy")
 def _ray_entry(c0: float, c1: float, dim0: float, dim1: float, angle: float) -> float:
     """Distance along a ray from the origin to where it enters the box (inf if it misses)."""
     d = (math.cos(angle), math.sin(angle))
@@ -261,7 +263,7 @@ def _ray_entry(c0: float, c1: float, dim0: float, dim1: float, angle: float) -> 
     return t0 if t0 <= t1 else np.inf
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=KERNEL_CACHE, error_model="numpy")
 def _centre_uv(
     dim0: float,
     dim1: float,
@@ -316,7 +318,7 @@ def _centre_uv(
     return out, half
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=KERNEL_CACHE, error_model="numpy")
 def fit_box(
     p: np.ndarray,
     length_m: float,
@@ -434,7 +436,7 @@ def fit_box(
 _BOX_EDGES = ((0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4), (0, 4), (1, 5), (2, 6), (3, 7))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=KERNEL_CACHE, error_model="numpy")
 def box_in_camera(
     ex: float,
     ey: float,
@@ -484,7 +486,7 @@ def box_in_camera(
     return out[:m].copy()
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=KERNEL_CACHE, error_model="numpy")
 def visible_counts(
     cam_x: float,
     cam_y: float,
@@ -619,7 +621,7 @@ def warm_up() -> None:
     )
 
 
-@njit(cache=True)
+@njit(cache=KERNEL_CACHE)
 def scan_returns(
     r: np.ndarray,
     idx: np.ndarray,
@@ -656,7 +658,7 @@ def scan_returns(
     return out, owner
 
 
-@njit(cache=True)
+@njit(cache=KERNEL_CACHE)
 def scan_points(
     r: np.ndarray, cos_a: np.ndarray, sin_a: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -680,7 +682,7 @@ def scan_points(
 # ---- LiDAR segmentation (sensors.lidar.segment) ------------------------------------------------------
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=KERNEL_CACHE, error_model="numpy", inline="always")
 def _farther_than(dx: float, dy: float, limit: float) -> bool:
     """``math.hypot(dx, dy) > limit``, deciding most cases without the hypot: it is at least the larger
     and at most the sum of ``|dx|, |dy|``, and the margins (1e-12 relative, far above hypot's rounding
@@ -693,7 +695,7 @@ def _farther_than(dx: float, dy: float, limit: float) -> bool:
     return math.hypot(dx, dy) > limit
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=KERNEL_CACHE, error_model="numpy")
 def segment_scan(
     r: np.ndarray,
     valid: np.ndarray,
@@ -768,7 +770,7 @@ def segment_scan(
     return order, starts, lens
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=KERNEL_CACHE, error_model="numpy")
 def scan_segmented(
     ox: float,
     oy: float,
@@ -819,7 +821,7 @@ def scan_segmented(
 # ---- vehicle candidates among LiDAR clusters (sensors.association.candidates) ------------------------
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=KERNEL_CACHE, error_model="numpy")
 def fit_rectangle(
     p: np.ndarray,
     length_m: float,
@@ -844,7 +846,7 @@ def fit_rectangle(
     return fit_box(p, length_m, width_m, tol, spacing_m, ra, rr)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=KERNEL_CACHE, error_model="numpy")
 def candidates(
     px: np.ndarray,
     py: np.ndarray,
@@ -954,7 +956,7 @@ def candidates(
     return out_g[:m_out].copy(), out_c[:m_out].copy(), out_dt[:m_out].copy(), out_a[:m_out].copy()
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=KERNEL_CACHE, error_model="numpy")
 def _ray_hit(ox: float, oy: float, dx: float, dy: float, e: np.ndarray) -> float:
     """Distance along the ray (origin, unit direction) to segment ``e`` (2, 2); inf when it misses."""
     ax, ay = e[0, 0] - ox, e[0, 1] - oy
@@ -967,7 +969,7 @@ def _ray_hit(ox: float, oy: float, dx: float, dy: float, e: np.ndarray) -> float
     return t if t >= 0.0 and 0.0 <= u <= 1.0 else np.inf
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=KERNEL_CACHE, error_model="numpy")
 def fisheye_bbox(
     pts: np.ndarray, fx: float, fy: float, cx: float, cy: float, k: np.ndarray
 ) -> tuple[float, float, float, float]:
@@ -990,7 +992,7 @@ def fisheye_bbox(
     return u0, v0, u1, v1
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=KERNEL_CACHE, error_model="numpy")
 def fisheye_column(
     u: float,
     v_top: float,
@@ -1013,7 +1015,7 @@ def fisheye_column(
     return out[0, 1], out[1, 1], out[2, 0]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=KERNEL_CACHE, error_model="numpy")
 def fisheye_view(
     cam: tuple[float, float, float],
     ego: tuple[float, float, float],
@@ -1067,7 +1069,7 @@ def fisheye_view(
     return total, in_range, in_view, past_b, seen, x1, y1, x2, y2
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=KERNEL_CACHE, error_model="numpy")
 def fisheye_undistort(
     uv: np.ndarray, fx: float, fy: float, cx: float, cy: float, k: np.ndarray
 ) -> np.ndarray:
@@ -1095,7 +1097,7 @@ def fisheye_undistort(
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=KERNEL_CACHE, error_model="numpy")
 def lidar_status_code(
     ex: float,
     ey: float,

@@ -11,13 +11,16 @@ The public API (see README, "Python API")::
 Importing ``sightline`` is light (no torch, libsumo or matplotlib): the names below load on first use.
 The subpackages are ``sightline.core``, ``sightline.cosim``, ``sightline.sensors``,
 ``sightline.models`` and ``sightline.studies``; the shipped networks are the package resource
-``sightline.sumo_nets``.
+``sightline.sumo_nets``. The one thing importing ``sightline`` sets is ``NUMBA_CACHE_DIR``'s default,
+where the user has not set it (:mod:`sightline.core.kernel_cache`).
 """
 
 from __future__ import annotations
 
 import importlib
 from typing import TYPE_CHECKING, Any
+
+import sightline.core.kernel_cache  # noqa: F401  (NUMBA_CACHE_DIR's default, before numba is imported)
 
 __version__ = "0.1.0"
 

@@ -23,6 +23,7 @@ from typing import Any, NamedTuple
 
 import pandas as pd
 
+from sightline.core.outputs import check_output_dir
 from sightline.core.tables import RUNS_FILE, SCORES_FILE, DataMeta
 from sightline.core.writing import atomic_write_text
 from sightline.studies import progress
@@ -697,7 +698,9 @@ def run_study(
     workers = workers or ex.workers
     address = address if address is not None else ex.address
     root = out or Path("studies_out") / study.name
+    check_output_dir(root, force, keep_files=True)  # a file, a symlink, an unwritable place: refused here
     store = StudyDir(root)
+    store.check_lock(force)
     # the folder's refusals first, before the networks load (checked again once the folder is locked)
     store.check(
         {"study": {"name": study.name}, "study_digest": study_digest(study, ex.chunk_runs)},
@@ -712,7 +715,7 @@ def run_study(
     if source is not None:
         manifest["source"] = study_source(source)
     pairs = check_cell_networks(cells)
-    with store.locked():  # one writer per study folder
+    with store.locked(force):  # one writer per study folder
         manifest = store.check(manifest, resume, force, source)  # the refusals, before any worker starts
         if force:
             store.clear()

@@ -25,10 +25,13 @@ Every file, one line each: :data:`studies.outputs.STUDY_OUTPUTS`. A chunk counts
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import json
+import os
 import shlex
 import shutil
+import stat
 import subprocess
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -36,7 +39,7 @@ from typing import Any
 
 import pandas as pd
 
-from sightline.core.outputs import contained
+from sightline.core.outputs import OutputError, contained, file_mode
 from sightline.core.tables import DataMeta
 from sightline.core.writing import atomic_write_text
 from sightline.cosim.errors import ConfigError, DataError
@@ -64,6 +67,25 @@ def git_revision() -> str | None:
 
 LOCK_FILE = ".lock"
 REPORT_FILE = "report.html"
+
+
+def _open_lock(path: Path) -> int:
+    """A descriptor of the lock file ``path``: created new (``O_EXCL``) or, where it exists, opened
+    without following a link (``O_NOFOLLOW``); anything but a plain file there is a one-line
+    :class:`~core.outputs.OutputError`. Nothing is ever written to it."""
+    flags = os.O_RDWR | os.O_NOFOLLOW | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0)
+    try:
+        try:
+            fd = os.open(path, flags | os.O_CREAT | os.O_EXCL, file_mode())
+        except FileExistsError:
+            fd = os.open(path, flags)
+    except OSError as exc:
+        what = "is a symlink" if exc.errno == errno.ELOOP else f"cannot be opened ({exc.strerror})"
+        raise OutputError(f"{path}: {what}, expected the study folder's lock file") from None
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise OutputError(f"{path}: is not a file, expected the study folder's lock file")
+    return fd
 
 
 class StudyFinished(Exception):  # noqa: N818 (not an error: there is nothing left to do)
@@ -256,21 +278,49 @@ class StudyDir:
             )
         return read_json_object(self.manifest_path, ("study", "cells", "seed"))
 
+    @property
+    def lock_path(self) -> Path:
+        return self.root / LOCK_FILE
+
+    def check_lock(self, force: bool = False) -> None:
+        """Refuse (:class:`~core.outputs.OutputError`) a ``.lock`` that is not a plain file: a planted
+        symlink (unless ``force``: :meth:`locked` then replaces it), a folder, a pipe. Writes nothing."""
+        try:
+            st = os.lstat(self.lock_path)
+        except (FileNotFoundError, NotADirectoryError):
+            return
+        if stat.S_ISLNK(st.st_mode):
+            if not force:
+                raise OutputError(
+                    f"{self.lock_path}: is a symlink to {os.readlink(self.lock_path)}, expected the study "
+                    "folder's lock file (use --force to replace it)"
+                )
+        elif not stat.S_ISREG(st.st_mode):
+            raise OutputError(f"{self.lock_path}: is not a file, expected the study folder's lock file")
+
     @contextlib.contextmanager
-    def locked(self) -> Iterator[None]:
+    def locked(self, force: bool = False) -> Iterator[None]:
         """Hold ``.lock`` in the study folder (an advisory ``flock``) while one process writes it; a
         second ``study run`` on the same folder stops at once with a one-line error. The kernel drops
-        the lock when the holder exits, however it exits."""
+        the lock when the holder exits, however it exits. The lock file is opened ``O_NOFOLLOW`` (and
+        created ``O_EXCL`` when new), so a symlink planted there is refused (:meth:`check_lock`; with
+        ``force`` the link is removed first), never followed."""
+        self.check_lock(force)
         self.root.mkdir(parents=True, exist_ok=True)
-        with open(self.root / LOCK_FILE, "a+") as handle:
+        if force and os.path.islink(self.lock_path):
+            os.unlink(self.lock_path)
+        fd = _open_lock(self.lock_path)
+        try:
             try:
-                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
                 raise ConfigError(f"{self.root}: another `study run` is writing this folder") from None
             try:
                 yield
             finally:
-                fcntl.flock(handle, fcntl.LOCK_UN)
+                fcntl.flock(fd, fcntl.LOCK_UN)
+        finally:
+            os.close(fd)
 
     def write_summary(self, df: pd.DataFrame) -> Path:
         path = self.root / "summary.csv"

@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 
 from sightline.core.errors import ConfigError
-from sightline.core.outputs import NAME_PATTERN
+from sightline.core.outputs import NAME_PATTERN, check_output_file
 from sightline.core.writing import atomic_write_text
 from sightline.studies.schema import DEFAULT_TRAIN_PENETRATION
 
@@ -77,10 +77,9 @@ def write_study_template(path: Path, network: str = "cross4", force: bool = Fals
     from sightline.cosim.errors import NetworkError
     from sightline.cosim.networks import resolve_network
 
-    if path.is_dir():
+    if path.is_dir() and not path.is_symlink():
         raise ConfigError(f"{path}: is a folder; give the study file to write (e.g. {path / 'study.yaml'})")
-    if path.exists() and not force:
-        raise ConfigError(f"{path}: already exists; pass --force to replace it")
+    check_output_file(path, force, "study file")
     try:
         resolve_network(network)
     except NetworkError as exc:

@@ -45,8 +45,10 @@ def export_sumo_cmd(
     """Write the run as a SUMO scenario that `sightline replay` (or the folder's replay.py) drives in
     sumo or sumo-gui exactly as it ran: network, buildings, .sumocfg, routes, gui settings, the
     recorded frames as FCD and the per-step speed commands."""
+    from sightline.core.outputs import check_output_dir
     from sightline.cosim.export import export_run
 
+    check_output_dir(out, force)
     cfg = export_run(data, run_id, out, force)
     folder = cfg.parent
     typer.echo(
@@ -70,12 +72,13 @@ def replay_cmd(
     from sightline.cosim import traci_replay
     from sightline.cosim.errors import DataError
 
+    if out is not None:
+        check_output_dir(out, force)
     try:
         traci_replay.load_replay(folder)
     except traci_replay.ReplayError as exc:
         raise DataError(str(exc)) from None
     if out is not None:
-        check_output_dir(out, force)
         out.mkdir(parents=True, exist_ok=True)
     try:
         result = traci_replay.replay(folder, gui, out, track=track)
@@ -85,13 +88,23 @@ def replay_cmd(
 
 
 def _bench(
-    network: str, runs: int, seed: int, sensing: bool, json_file: Path | None, sets: list[str], repeat: int
+    network: str,
+    runs: int,
+    seed: int,
+    sensing: bool,
+    json_file: Path | None,
+    sets: list[str],
+    repeat: int,
+    force: bool,
 ) -> None:
+    from sightline.core.outputs import check_output_file
     from sightline.core.writing import atomic_write_text
     from sightline.cosim.bench import bench_simulate
     from sightline.cosim.config import load_simulate_config
     from sightline.cosim.networks import resolve_network
 
+    if json_file is not None:
+        check_output_file(json_file, force, "--json")
     cfg = load_simulate_config(None, sets)
     result = bench_simulate(resolve_network(network), cfg, runs, seed, sensing, repeat)
     label = "with sensors" if sensing else "ground truth only"
@@ -128,6 +141,7 @@ BenchRunsOpt = Annotated[
 BenchSeedOpt = Annotated[int, typer.Option("--seed", min=0)]
 BenchJsonOpt = Annotated[Path | None, typer.Option("--json", help="Save the figures as JSON.")]
 BenchRepeatOpt = Annotated[int, typer.Option("--repeat", min=1, help="Timed passes; the fastest counts.")]
+BenchForceOpt = Annotated[bool, typer.Option("--force", help="Replace an existing --json file.")]
 
 
 def bench_simulate_cmd(
@@ -137,9 +151,10 @@ def bench_simulate_cmd(
     json_file: BenchJsonOpt = None,
     repeat: BenchRepeatOpt = 3,
     set_: SetOpt = None,
+    force: BenchForceOpt = False,
 ) -> None:
     """simulate (ground truth only) runs/s beside a bare libsumo loop; the ratio is the last line."""
-    _bench(network, runs, seed, False, json_file, set_ or [], repeat)
+    _bench(network, runs, seed, False, json_file, set_ or [], repeat, force)
 
 
 def bench_sensors_cmd(
@@ -149,9 +164,10 @@ def bench_sensors_cmd(
     json_file: BenchJsonOpt = None,
     repeat: BenchRepeatOpt = 3,
     set_: SetOpt = None,
+    force: BenchForceOpt = False,
 ) -> None:
     """simulate with sensors runs/s beside the bare libsumo loop, and the sensor cost per frame."""
-    _bench(network, runs, seed, True, json_file, set_ or [], repeat)
+    _bench(network, runs, seed, True, json_file, set_ or [], repeat, force)
 
 
 def register(app: typer.Typer, bench: typer.Typer) -> None:

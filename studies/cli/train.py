@@ -155,8 +155,11 @@ def bench_scoring_cmd(
     json_out: Annotated[
         Path | None, typer.Option("--json", help="Save the figures to this JSON file.")
     ] = None,
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing --json file.")] = False,
 ) -> None:
     """Streaming scorer vs re-running every prefix at T frames, and pair-steps per second (printed)."""
+    if json_out is not None:
+        check_output_file(json_out, force, "--json")
     import torch
 
     from sightline.models.bench import bench_scoring
