@@ -124,8 +124,9 @@ def test_torch_archive_stays_byte_identical(tmp_path: Path) -> None:
 WRITING_MODULE = "core/writing.py"
 
 ALLOWED: dict[tuple[str, str], str] = {
-    ("studies/storage.py", "os.open"): "the study folder's .lock, opened O_NOFOLLOW only to hold an flock (nothing "
-    "is written to it; it must stay the same file for the lock to work, so it cannot be renamed over)",
+    ("studies/storage.py", "os.open"): "the study folder's .lock, opened O_NOFOLLOW only to hold an flock "
+    "(nothing is written to it; it must stay the same file for the lock to work, so it cannot be renamed "
+    "over)",
     ("cosim/session.py", "tempfile.mkstemp"): "the name of libsumo's saveState file: private scratch "
     "that SUMO writes and reads back within one session and that is deleted at close; not an output",
     ("studies/examples/tiny_study.py", "savefig"): "the example notebook is user code, not the library: it "

@@ -61,11 +61,11 @@ def train(
     """Cross-validate a model (prints the fold table like the paper's Table I), then train it on all
     data and save the model folder (with the k-fold files: cv_table.csv, cv_folds.csv, cv_per_run.csv,
     cv.json, cv_reliability.csv, cv_tta_fa.csv)."""
+    check_output_dir(out, force)
     from sightline.models.artifact import save_model_folder, train_validated
     from sightline.models.config import build_config
     from sightline.models.tables import load_data_folder, sumo_version
 
-    check_output_dir(out, force)
     base: dict[str, Any] = {"model": {"name": model}, "eval": {"folds": folds}}
     if label_flip is not None:
         base["train"] = {"label_flip": label_flip}
@@ -131,11 +131,11 @@ def score(
 ) -> None:
     """Collision probability at every frame of every (run, ego, target) track: writes
     run_id, frame, ego_id, target_id, probability, mode."""
+    check_output_file(out, force)
     from sightline.models.artifact import load_model
     from sightline.models.scoring import score_frames
     from sightline.models.tables import load_data_folder
 
-    check_output_file(out, force)
     scores = score_frames(load_model(model), load_data_folder(data))
     with atomic_path(out) as tmp:
         scores.to_parquet(tmp, index=False)
