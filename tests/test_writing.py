@@ -94,6 +94,22 @@ def test_failed_rename_leaves_no_temporary(tmp_path: Path, monkeypatch: pytest.M
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("dangling", [False, True])
+def test_a_symlink_at_the_destination_is_replaced_never_written_through(
+    tmp_path: Path, dangling: bool
+) -> None:
+    """The rename replaces the link itself; what it points to stays as it was (or absent). Whether a
+    link may be replaced at all is the output check's to decide (``core.outputs``, ``--force``)."""
+    victim = tmp_path / "victim.txt"
+    if not dangling:
+        victim.write_text("precious")
+    link = tmp_path / "out.txt"
+    link.symlink_to(victim)
+    atomic_write_text(link, "new")
+    assert not link.is_symlink() and link.read_text() == "new"
+    assert (victim.read_text() == "precious") if not dangling else not victim.exists()
+
+
 def test_written_files_get_the_users_umask(tmp_path: Path) -> None:
     old = os.umask(0o027)
     outputs._umask.cache_clear()
