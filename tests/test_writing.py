@@ -94,6 +94,22 @@ def test_failed_rename_leaves_no_temporary(tmp_path: Path, monkeypatch: pytest.M
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("dangling", [False, True])
+def test_a_symlink_at_the_destination_is_replaced_never_written_through(
+    tmp_path: Path, dangling: bool
+) -> None:
+    """The rename replaces the link itself; what it points to stays as it was (or absent). Whether a
+    link may be replaced at all is the output check's to decide (``core.outputs``, ``--force``)."""
+    victim = tmp_path / "victim.txt"
+    if not dangling:
+        victim.write_text("precious")
+    link = tmp_path / "out.txt"
+    link.symlink_to(victim)
+    atomic_write_text(link, "new")
+    assert not link.is_symlink() and link.read_text() == "new"
+    assert (victim.read_text() == "precious") if not dangling else not victim.exists()
+
+
 def test_written_files_get_the_users_umask(tmp_path: Path) -> None:
     old = os.umask(0o027)
     outputs._umask.cache_clear()
@@ -124,8 +140,9 @@ def test_torch_archive_stays_byte_identical(tmp_path: Path) -> None:
 WRITING_MODULE = "core/writing.py"
 
 ALLOWED: dict[tuple[str, str], str] = {
-    ("studies/storage.py", "open"): "the study folder's .lock, opened 'a+' only to hold an flock (nothing "
-    "is written to it; it must stay the same file for the lock to work, so it cannot be renamed over)",
+    ("studies/storage.py", "os.open"): "the study folder's .lock, opened O_NOFOLLOW only to hold an flock "
+    "(nothing is written to it; it must stay the same file for the lock to work, so it cannot be renamed "
+    "over)",
     ("cosim/session.py", "tempfile.mkstemp"): "the name of libsumo's saveState file: private scratch "
     "that SUMO writes and reads back within one session and that is deleted at close; not an output",
     ("studies/examples/tiny_study.py", "savefig"): "the example notebook is user code, not the library: it "
