@@ -12,21 +12,22 @@ against ``runs.parquet``). :mod:`cosim.traci_replay` (copied in as ``replay.py``
 from __future__ import annotations
 
 import itertools
-import json
 import math
+import numbers
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from sightline.core.outputs import check_output_dir
-from sightline.core.tables import GT_BASE_COLUMNS, RUNS_FILE, VEHICLE_IDS
+from sightline.core.outputs import OutputError, check_output_dir
+from sightline.core.tables import GT_BASE_COLUMNS, RUN_KINDS, RUNS_FILE, VEHICLE_IDS
 from sightline.core.writing import atomic_write_bytes, atomic_write_text
 from sightline.cosim import traci_replay
 from sightline.cosim.config import VehicleConfig
 from sightline.cosim.errors import DataError
 from sightline.cosim.replay import Recording, open_recording
+from sightline.cosim.replay_spec import ReplaySpec, ReplayVehicle
 from sightline.cosim.runner import SimContext, plan_run, run_generators, sumo_step_s
 from sightline.cosim.scenario import RunPlan
 from sightline.cosim.session import (
@@ -39,9 +40,6 @@ from sightline.cosim.session import (
 )
 from sightline.sensors.geometry import Footprints
 
-GUI_DELAY_FACTOR = 1.0
-"""sumo-gui's delay per step as a multiple of the step length (1.0: real time)."""
-
 
 def _indent_write(root: ET.Element, path: Path) -> None:
     ET.indent(root)
@@ -51,40 +49,105 @@ def _indent_write(root: ET.Element, path: Path) -> None:
 def export_run(data: Path, run_id: int, out: Path, force: bool = False) -> Path:
     """Write the SUMO scenario of run ``run_id`` of folder ``data`` into ``out``; returns the .sumocfg.
 
-    ``out`` must be new or empty unless ``force``. Raises :class:`DataError` if the run is missing,
-    failed, or its plan cannot be reproduced from the folder's config and seed; all of that is checked
-    before the first file is written.
+    ``out`` must be new or empty unless ``force`` (then none of the names written may be a folder
+    there; a link is replaced, never written through). Raises :class:`DataError` if the run is
+    missing, failed, has a row that cannot be its own (:func:`_checked_row`), or its plan cannot be
+    reproduced from the folder's config and seed; all of that is checked before the first file is
+    written.
     """
     plan_cols = [f"{vid}_{name}" for vid in VEHICLE_IDS for name in ("route", "depart_pos_m")]
     recording = open_recording(data, ("run_id", "status", "duration_s", *plan_cols), GT_BASE_COLUMNS)
     run = _completed_run(recording, run_id, data)
-    check_output_dir(out, force)
     config = recording.config
-    meta_seed = int(run["seed"]) if "seed" in run.index else int(recording.files.meta.seed)
-    ctx = SimContext.create(recording.source, config, meta_seed, sensing=False)
     dt = sumo_step_s(config)
-    plan = plan_run(ctx, run_generators(meta_seed, run_id))
+    seed, duration_s = _checked_row(run, recording, dt, data)
+    stem = f"run{run_id}"
+    check_output_dir(out, force)
+    _check_names_free(out, stem)
+    ctx = SimContext.create(recording.source, config, seed, sensing=False)
+    plan = plan_run(ctx, run_generators(seed, run_id))
     _check_plan(plan, run, data)
-    n_commands = round(float(run["duration_s"]) / dt)
+    n_commands = round(duration_s / dt)
     frames = recording.files.frames
     frames = frames[frames["run_id"] == run_id]
+    additional = [f"{stem}.buildings.poly.xml"] if len(ctx.network.footprints) else []
+    replay = _replay_spec(run, run_id, stem, dt, plan, n_commands, additional)
 
     out.mkdir(parents=True, exist_ok=True)
-    stem = f"run{run_id}"
-    atomic_write_bytes(out / f"{stem}.net.xml", ctx.network.net_file.read_bytes())
-    additional = []
-    if len(ctx.network.footprints):
-        additional.append(f"{stem}.buildings.poly.xml")
+    atomic_write_bytes(out / replay.net_file, ctx.network.net_file.read_bytes())
+    if additional:
         _write_buildings(ctx.network.footprints, out / additional[0])
     vehicle = config.scenario.vehicle
-    _write_routes(plan, vehicle, out / f"{stem}.rou.xml")
+    _write_routes(plan, vehicle, out / replay.route_file)
     _write_fcd(frames, float(vehicle.length_m), out / f"{stem}.fcd.xml")
     _write_view(out / f"{stem}.view.xml", dt)
     _write_sumocfg(out / f"{stem}.sumocfg", stem, additional, dt)
-    replay = _replay_spec(run, run_id, stem, dt, plan, n_commands)
-    atomic_write_text(out / traci_replay.REPLAY_FILE, json.dumps(replay, indent=1) + "\n")
+    atomic_write_text(out / traci_replay.REPLAY_FILE, replay.model_dump_json(indent=1) + "\n")
     atomic_write_bytes(out / "replay.py", Path(traci_replay.__file__).read_bytes())
     return out / f"{stem}.sumocfg"
+
+
+def _export_names(stem: str) -> tuple[str, ...]:
+    """Every file :func:`export_run` may write for run ``stem``."""
+    ends = ("net.xml", "buildings.poly.xml", "rou.xml", "fcd.xml", "view.xml", "sumocfg")
+    return (*(f"{stem}.{end}" for end in ends), traci_replay.REPLAY_FILE, "replay.py")
+
+
+def _check_names_free(out: Path, stem: str) -> None:
+    """With ``--force`` an existing ``out`` may hold the export's names, but not as folders (a file
+    cannot replace one)."""
+    for name in _export_names(stem):
+        path = out / name
+        if path.is_dir() and not path.is_symlink():
+            raise OutputError(f"--out {out}: {name} is a folder there, expected a file or nothing")
+
+
+def _checked_row(run: Any, recording: Recording, dt_s: float, data: Path) -> tuple[int, float]:
+    """The seed and duration of run row ``run``, checked with the other values the export reads (the
+    kind, the collision time, the planned departures): each a one-line :class:`DataError` naming the
+    table, the run and the column."""
+    where = f"{data / RUNS_FILE}: run {int(run['run_id'])}"
+    raw_seed = run["seed"] if "seed" in run.index else recording.files.meta.seed
+    seed = _whole(raw_seed)
+    if seed is None or not 0 <= seed < 2**63:
+        raise DataError(f"{where}: seed {_shown(raw_seed)}: expected a whole number in [0, 2**63)")
+    duration_s = _finite_or_none(run["duration_s"])
+    longest = float(recording.config.sim.max_duration_s) + dt_s
+    if duration_s is None or not 0 < duration_s <= longest:
+        raise DataError(
+            f"{where}: duration_s {_shown(run['duration_s'])}: expected a finite time in (0, {longest:g}] s "
+            "(the config's sim.max_duration_s and one step)"
+        )
+    if "kind" in run.index and str(run["kind"]) not in RUN_KINDS:
+        raise DataError(f"{where}: kind {_shown(run['kind'])}: expected one of {', '.join(RUN_KINDS)}")
+    hit = run.get("collision_time_s")
+    if hit is not None and _finite_or_none(hit) is None and not _is_missing(hit):
+        raise DataError(f"{where}: collision_time_s {_shown(hit)}: expected a finite time or none")
+    for vid in VEHICLE_IDS:
+        pos = run[f"{vid}_depart_pos_m"]
+        if _finite_or_none(pos) is None:
+            raise DataError(f"{where}: {vid}_depart_pos_m {_shown(pos)}: expected a finite position (m)")
+    return seed, duration_s
+
+
+def _shown(value: object) -> str:
+    """``value`` as a person reads it in an error (a NumPy scalar as the Python number it holds)."""
+    return repr(value.item() if isinstance(value, np.generic) else value)
+
+
+def _whole(value: object) -> int | None:
+    """``value`` as an int if it is a whole number (an integer, or a float with no fraction)."""
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, numbers.Integral):
+        return int(value)
+    if isinstance(value, numbers.Real) and math.isfinite(float(value)) and float(value).is_integer():
+        return int(float(value))
+    return None
+
+
+def _is_missing(value: object) -> bool:
+    return isinstance(value, numbers.Real) and math.isnan(float(value))
 
 
 def _completed_run(recording: Recording, run_id: int, data: Path) -> Any:
@@ -113,36 +176,39 @@ def _write_routes(plan: RunPlan, vehicle: VehicleConfig, path: Path) -> None:
 
 
 def _replay_spec(
-    run: Any, run_id: int, stem: str, dt_s: float, plan: RunPlan, n_commands: int
-) -> dict[str, Any]:
-    """``replay.json``'s content (read by :func:`cosim.traci_replay.load_replay`): the files, the step
-    length ``dt_s``, the type and modes ``SumoSession`` uses, and per vehicle its route, departure and
-    the first ``n_commands`` per-step speed commands of the plan."""
-    return {
-        "format": traci_replay.REPLAY_FORMAT,
-        "version": traci_replay.REPLAY_VERSION,
-        "run_id": int(run_id),
-        "kind": str(run["kind"]) if "kind" in run.index else "",
-        "collision_time_s": _finite_or_none(run.get("collision_time_s")),
-        "sumocfg": f"{stem}.sumocfg",
-        "fcd_file": f"{stem}.fcd.xml",
-        "step_length_s": dt_s,
-        "type_id": VEHICLE_TYPE_ID,
-        "speed_mode": SPEED_MODE_ALL_CHECKS_OFF,
-        "lane_change_mode": LANE_CHANGE_MODE_OFF,
-        "ego_id": VEHICLE_IDS[0],
-        "gui_zoom": traci_replay.GUI_ZOOM,
-        "vehicles": [
-            {
-                "id": v.id,
-                "route_id": f"route_{v.id}",
-                "depart_lane": int(v.path.depart_lane),
-                "depart_pos_m": float(v.depart_pos_m),
-                "speeds_mps": [float(x) for x in v.speeds_mps[:n_commands]],
-            }
-            for v in plan.vehicles
-        ],
-    }
+    run: Any, run_id: int, stem: str, dt_s: float, plan: RunPlan, n_commands: int, additional: list[str]
+) -> ReplaySpec:
+    """``replay.json``'s content (:class:`cosim.replay_spec.ReplaySpec`, what ``sightline replay``
+    accepts): the files, the step length ``dt_s``, the type and modes ``SumoSession`` uses, and per
+    vehicle its route, departure and the first ``n_commands`` per-step speed commands of the plan."""
+    vehicles = tuple(
+        ReplayVehicle(
+            id=v.id,
+            route_id=f"route_{v.id}",
+            depart_lane=int(v.path.depart_lane),
+            depart_pos_m=float(v.depart_pos_m),
+            speeds_mps=tuple(float(x) for x in v.speeds_mps[:n_commands]),
+        )
+        for v in plan.vehicles
+    )
+    return ReplaySpec(
+        format=traci_replay.REPLAY_FORMAT,
+        version=traci_replay.REPLAY_VERSION,
+        run_id=int(run_id),
+        kind=str(run["kind"]) if "kind" in run.index else "",
+        collision_time_s=_finite_or_none(run.get("collision_time_s")),
+        net_file=f"{stem}.net.xml",
+        route_file=f"{stem}.rou.xml",
+        additional_files=tuple(additional),
+        fcd_file=f"{stem}.fcd.xml",
+        step_length_s=dt_s,
+        type_id=VEHICLE_TYPE_ID,
+        speed_mode=SPEED_MODE_ALL_CHECKS_OFF,
+        lane_change_mode=LANE_CHANGE_MODE_OFF,
+        ego_id=VEHICLE_IDS[0],
+        gui_zoom=traci_replay.GUI_ZOOM,
+        vehicles=vehicles,
+    )
 
 
 def _finite_or_none(value: object) -> float | None:
@@ -206,7 +272,7 @@ def _write_view(path: Path, dt_s: float) -> None:
     """sumo-gui settings: the real-world scheme (buildings filled), real-time delay."""
     root = ET.Element("viewsettings")
     ET.SubElement(root, "scheme", name="real world")
-    ET.SubElement(root, "delay", value=f"{GUI_DELAY_FACTOR * dt_s * 1000.0:.0f}")
+    ET.SubElement(root, "delay", value=f"{traci_replay.GUI_DELAY_FACTOR * dt_s * 1000.0:.0f}")
     _indent_write(root, path)
 
 

@@ -69,16 +69,20 @@ def replay_cmd(
     from sightline.core.outputs import check_output_dir
     from sightline.cosim import traci_replay
     from sightline.cosim.errors import DataError
+    from sightline.cosim.replay_spec import load_replay_spec
 
-    try:
-        traci_replay.load_replay(folder)
-    except traci_replay.ReplayError as exc:
-        raise DataError(str(exc)) from None
+    spec = load_replay_spec(folder)
+    ids = [v.id for v in spec.vehicles]
+    if track is not None and track not in ids:
+        raise DataError(f"--track {track!r}: not a vehicle of {folder / 'replay.json'} ({', '.join(ids)})")
     if out is not None:
         check_output_dir(out, force)
+        for name in traci_replay.output_names(spec.run_id):
+            if (out / name).is_dir() and not (out / name).is_symlink():
+                raise DataError(f"--out {out}: {name} is a folder there, expected a file or nothing")
         out.mkdir(parents=True, exist_ok=True)
     try:
-        result = traci_replay.replay(folder, gui, out, track=track)
+        result = traci_replay.replay(folder, gui, out, track=track, spec=spec.as_replay_dict())
     except traci_replay.ReplayError as exc:
         raise DataError(str(exc)) from None
     typer.echo(traci_replay.summary(result))

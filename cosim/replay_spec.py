@@ -1,0 +1,234 @@
+"""``replay.json`` as a typed, bounded schema, and the check of a received export folder before SUMO runs.
+
+:class:`ReplaySpec` is what ``sightline export-sumo`` writes (it builds the file through the schema) and
+what ``sightline replay`` accepts: ids are SUMO ids (:data:`SUMO_ID`), files plain names in the folder,
+numbers finite and within SUMO's ranges, at most :data:`MAX_VEHICLES` vehicles with distinct ids, and
+at most one speed command per step of the longest run a config allows (:data:`MAX_RUN_S`).
+:func:`load_replay_spec` then reads the files it names with the replay's guarded XML parser
+(:func:`cosim.traci_replay.parse_xml`: no DOCTYPE, so no entity, no ``<include>``) and checks them
+against it: the routes and the vehicle type exist, every route's edges are in the network, a
+vehicle's lane and departure fit its first edge, the routes and polygon files hold only the elements
+an export writes (a ``<param>`` on a type could switch on a device that writes files), and the recorded
+FCD has finite numbers for known vehicles. All of that happens before ``sumo`` starts, and every
+problem is one :class:`~cosim.errors.DataError` line naming the file and the field.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import ConfigDict, Field, StringConstraints, ValidationError, model_validator
+
+from sightline.core.config import FrozenModel, format_validation_error
+from sightline.cosim import traci_replay
+from sightline.cosim.errors import DataError
+
+SUMO_ID = r"^[A-Za-z0-9_][A-Za-z0-9_.:#-]{0,99}$"
+"""A vehicle, route or type id: letters, digits and ``_ . : # -``, at most 100 characters."""
+MAX_RUN_S = 600.0
+"""The longest run a simulate config allows (``sim.max_duration_s`` is at most 600 s)."""
+MIN_STEP_S = 0.001
+"""SUMO's shortest step (it counts time in whole milliseconds)."""
+MAX_COMMANDS = round(MAX_RUN_S / MIN_STEP_S)
+"""The most speed commands a vehicle can have: one per step of the longest run at the shortest step."""
+MAX_VEHICLES = 8
+"""The most vehicles a replay inserts (a run has two)."""
+MAX_ADDITIONAL_FILES = 8
+"""The most additional (polygon) files a replay loads."""
+MAX_REPLAY_BYTES = 128 * 2**20
+"""The largest ``replay.json`` read (two vehicles at :data:`MAX_COMMANDS` take about 25 MB)."""
+SPEED_MODE_MAX = 127
+"""SUMO's speed mode is a bit set of 7 bits (0..127)."""
+LANE_CHANGE_MODE_MAX = 4095
+"""SUMO's lane-change mode is a bit set of 12 bits (0..4095)."""
+ROUTE_ELEMENTS = frozenset({"vType", "route"})
+"""What an exported routes file holds (no vehicles: the replay inserts them; no children)."""
+ADDITIONAL_ELEMENTS = frozenset({"poly", "poi"})
+"""What an exported additional file holds (building polygons; no detectors or other outputs)."""
+
+SumoId = Annotated[str, StringConstraints(pattern=SUMO_ID)]
+FileName = Annotated[str, StringConstraints(pattern=traci_replay.FILE_NAME.pattern)]
+
+
+class ReplayVehicle(FrozenModel):
+    """One vehicle the replay inserts and drives."""
+
+    model_config = ConfigDict(strict=True)
+
+    id: SumoId
+    """Its SUMO id (distinct within the file)."""
+    route_id: SumoId
+    """A route of the folder's routes file."""
+    depart_lane: int = Field(ge=0, le=255)
+    """Lane index on the route's first edge (below that edge's lane count)."""
+    depart_pos_m: float = Field(ge=0)
+    """Departure position along that lane (at most its length)."""
+    speeds_mps: tuple[Annotated[float, Field(ge=0)], ...] = Field(max_length=MAX_COMMANDS)
+    """The commanded speed for each step after the insertion step."""
+
+
+class ReplaySpec(FrozenModel):
+    """``replay.json``: the files, time base, vehicle type, modes and per-vehicle commands of one run."""
+
+    model_config = ConfigDict(strict=True)
+
+    format: Literal["sightline-replay"]
+    version: Literal[2]
+    run_id: int = Field(ge=0, le=2**63 - 1)
+    kind: Annotated[str, StringConstraints(pattern=r"^[a-z_]{0,32}$")] = ""
+    """The run's label (``collision``, ``near_miss``, ``safe``), for people; the replay ignores it."""
+    collision_time_s: float | None = Field(default=None, ge=0)
+    """When the run's collision happened (None: none), for people."""
+    net_file: FileName
+    route_file: FileName
+    additional_files: tuple[FileName, ...] = Field(default=(), max_length=MAX_ADDITIONAL_FILES)
+    fcd_file: FileName | None = None
+    """The recorded frames as SUMO FCD, compared with the replay (None: no comparison)."""
+    step_length_s: float = Field(ge=MIN_STEP_S, le=MAX_RUN_S)
+    """SUMO's step: whole milliseconds."""
+    type_id: SumoId
+    speed_mode: int = Field(ge=0, le=SPEED_MODE_MAX)
+    lane_change_mode: int = Field(ge=0, le=LANE_CHANGE_MODE_MAX)
+    ego_id: SumoId
+    """The vehicle the GUI follows by default (one of ``vehicles``)."""
+    gui_zoom: float = Field(default=traci_replay.GUI_ZOOM, gt=0, le=1e6)
+    vehicles: tuple[ReplayVehicle, ...] = Field(min_length=1, max_length=MAX_VEHICLES)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> ReplaySpec:
+        ms = self.step_length_s * 1000.0
+        if abs(ms - round(ms)) > 1e-6:
+            raise ValueError(f"step_length_s {self.step_length_s!r}: SUMO steps are whole milliseconds")
+        ids = [v.id for v in self.vehicles]
+        if len(set(ids)) != len(ids):
+            raise ValueError(f"vehicles: duplicate id {next(i for i in ids if ids.count(i) > 1)!r}")
+        if self.ego_id not in ids:
+            raise ValueError(f"ego_id {self.ego_id!r}: not one of the vehicles {ids}")
+        lengths = {len(v.speeds_mps) for v in self.vehicles}
+        most = round(MAX_RUN_S / self.step_length_s) + 1
+        if max(lengths) > most:
+            raise ValueError(
+                f"vehicles: more speed commands than the {most} steps of {MAX_RUN_S:g} s (the longest run) "
+                f"at {self.step_length_s!r} s"
+            )
+        if len(lengths) != 1:
+            raise ValueError("vehicles: the speed lists differ in length")
+        return self
+
+    def as_replay_dict(self) -> dict[str, Any]:
+        """The content as :mod:`cosim.traci_replay` reads it (JSON types)."""
+        return self.model_dump(mode="json")
+
+
+def load_replay_spec(folder: Path) -> ReplaySpec:
+    """Folder ``folder``'s ``replay.json``, validated, with the files it names checked against it (see
+    the module docstring); every problem a one-line :class:`DataError`. Runs no SUMO."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise DataError(f"{folder}: not a folder (a folder written by `sightline export-sumo`)")
+    source = folder / traci_replay.REPLAY_FILE
+    try:
+        path = traci_replay.folder_file(folder, traci_replay.REPLAY_FILE, "replay.json")
+        size = path.stat().st_size
+        if size > MAX_REPLAY_BYTES:
+            raise DataError(f"{source}: {size} bytes, more than the {MAX_REPLAY_BYTES} a replay file has")
+        text = path.read_bytes()
+    except traci_replay.ReplayError as exc:
+        raise DataError(str(exc)) from None
+    except OSError as exc:
+        raise DataError(f"{source}: unreadable ({exc.strerror or exc})") from None
+    try:
+        spec = ReplaySpec.model_validate_json(text)
+    except ValidationError as exc:
+        raise DataError(format_validation_error(exc, str(source), ReplaySpec)) from None
+    try:
+        _check_files(folder, spec)
+    except traci_replay.ReplayError as exc:
+        raise DataError(str(exc)) from None
+    return spec
+
+
+def _check_files(folder: Path, spec: ReplaySpec) -> None:
+    """The files ``spec`` names exist in ``folder`` (real paths inside it) and agree with it."""
+
+    def file(name: str, field: str) -> Path:
+        return traci_replay.folder_file(folder, name, field)
+
+    lanes = _network_lanes(file(spec.net_file, "net_file"))
+    route_path = file(spec.route_file, "route_file")
+    types, routes = _routes(route_path)
+    for name in spec.additional_files:
+        _only_elements(file(name, "additional_files"), "additional", ADDITIONAL_ELEMENTS)
+    if spec.type_id not in types:
+        raise DataError(f"{route_path}: no vType {spec.type_id!r} (replay.json's type_id)")
+    for v in spec.vehicles:
+        edges = routes.get(v.route_id)
+        if edges is None:
+            raise DataError(f"{route_path}: no route {v.route_id!r} (replay.json's vehicle {v.id})")
+        unknown = [e for e in edges if e not in lanes]
+        if not edges or unknown:
+            raise DataError(
+                f"{route_path}: route {v.route_id!r}: edge {unknown[0] if unknown else '(none)'!r} is not in "
+                f"{spec.net_file}"
+            )
+        first = lanes[edges[0]]
+        if v.depart_lane >= len(first):
+            raise DataError(
+                f"{folder / traci_replay.REPLAY_FILE}: vehicle {v.id}: depart_lane {v.depart_lane}, but edge "
+                f"{edges[0]!r} has {len(first)} lane(s)"
+            )
+        if v.depart_pos_m > first[v.depart_lane]:
+            raise DataError(
+                f"{folder / traci_replay.REPLAY_FILE}: vehicle {v.id}: depart_pos_m {v.depart_pos_m!r} is "
+                f"beyond lane {edges[0]}_{v.depart_lane} ({first[v.depart_lane]:g} m)"
+            )
+    if spec.fcd_file is not None:
+        path = file(spec.fcd_file, "fcd_file")
+        ids = {v.id for v in spec.vehicles}
+        stray = sorted({vid for _, vid in traci_replay.read_fcd(path)} - ids)
+        if stray:
+            raise DataError(f"{path}: vehicle {stray[0]!r} is not one of replay.json's vehicles")
+
+
+def _number(el: ET.Element, key: str, path: Path) -> float:
+    try:
+        value = float(el.get(key, ""))
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise DataError(f"{path}: <{el.tag} id={el.get('id')!r}>: '{key}' must be a finite number")
+    return value
+
+
+def _network_lanes(path: Path) -> dict[str, list[float]]:
+    """Each normal edge of the network ``path`` -> its lanes' lengths (m), by lane index."""
+    lanes: dict[str, list[float]] = {}
+    for edge in traci_replay.parse_xml(path, "net").iter("edge"):
+        if edge.get("function", "normal") == "internal" or edge.get("id") is None:
+            continue
+        lengths = [_number(lane, "length", path) for lane in edge.iter("lane")]
+        lanes[str(edge.get("id"))] = lengths
+    return lanes
+
+
+def _only_elements(path: Path, root_tag: str, allowed: frozenset[str]) -> ET.Element:
+    """The file's root, refused unless its children are ``allowed`` elements without children."""
+    root = traci_replay.parse_xml(path, root_tag)
+    for child in root:
+        if child.tag not in allowed or len(child):
+            inner = f" with <{child[0].tag}> inside" if len(child) else ""
+            raise DataError(
+                f"{path}: <{child.tag}>{inner} is refused (an export writes {', '.join(sorted(allowed))})"
+            )
+    return root
+
+
+def _routes(path: Path) -> tuple[set[str], dict[str, list[str]]]:
+    """The vehicle type ids and the routes (id -> edges) of the routes file ``path``."""
+    root = _only_elements(path, "routes", ROUTE_ELEMENTS)
+    types = {str(t.get("id")) for t in root.iter("vType")}
+    routes = {str(r.get("id")): str(r.get("edges", "")).split() for r in root.iter("route")}
+    return types, routes
