@@ -16,11 +16,12 @@ problem is one :class:`~cosim.errors.DataError` line naming the file and the fie
 from __future__ import annotations
 
 import math
+import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import ConfigDict, Field, StringConstraints, ValidationError, model_validator
+from pydantic import AfterValidator, ConfigDict, Field, StringConstraints, ValidationError, model_validator
 
 from sightline.core.config import FrozenModel, format_validation_error
 from sightline.cosim import traci_replay
@@ -49,8 +50,23 @@ ROUTE_ELEMENTS = frozenset({"vType", "route"})
 ADDITIONAL_ELEMENTS = frozenset({"poly", "poi"})
 """What an exported additional file holds (building polygons; no detectors or other outputs)."""
 
-SumoId = Annotated[str, StringConstraints(pattern=SUMO_ID)]
-FileName = Annotated[str, StringConstraints(pattern=traci_replay.FILE_NAME.pattern)]
+
+def _sumo_id(value: str) -> str:
+    if not re.match(SUMO_ID, value):
+        raise ValueError("expected a SUMO id (letters, digits, '_', '.', ':', '#', '-'; at most 100)")
+    return value
+
+
+def _file_name(value: str) -> str:
+    if not traci_replay.FILE_NAME.match(value):
+        raise ValueError(
+            "expected the name of a file in the folder (letters, digits, '_', '.', '-'), not a path"
+        )
+    return value
+
+
+SumoId = Annotated[str, AfterValidator(_sumo_id)]
+FileName = Annotated[str, AfterValidator(_file_name)]
 
 
 class ReplayVehicle(FrozenModel):
@@ -130,6 +146,8 @@ def load_replay_spec(folder: Path) -> ReplaySpec:
     if not folder.is_dir():
         raise DataError(f"{folder}: not a folder (a folder written by `sightline export-sumo`)")
     source = folder / traci_replay.REPLAY_FILE
+    if not source.is_file() and not source.is_symlink():
+        raise DataError(f"{source}: not found (a folder written by `sightline export-sumo`)")
     try:
         path = traci_replay.folder_file(folder, traci_replay.REPLAY_FILE, "replay.json")
         size = path.stat().st_size

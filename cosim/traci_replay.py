@@ -70,7 +70,7 @@ copied ``replay.py`` needs no Sightline; a test keeps the two equal)."""
 
 FILE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,127}$")
 """A file ``replay.json`` names: a plain name in the folder (no ``/``, no ``..``, no ``,``)."""
-MAX_XML_BYTES = 256 * 2**20
+MAX_XML_BYTES = 64 * 2**20
 """The largest XML file the replay reads (a network, routes, polygons, FCD)."""
 FILE_FIELDS = ("net_file", "route_file", "additional_files", "fcd_file")
 """``replay.json``'s fields that name files of the folder (``additional_files`` a list)."""

@@ -168,6 +168,11 @@ def test_unreadable_replay_json_is_one_error(
     refuses(["replay", folder], capsys, victims=(folder, victim), contains=(expected,))
 
 
+def test_missing_replay_json_is_one_error(folder: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (folder / "replay.json").unlink()
+    refuses(["replay", folder], capsys, victims=(folder,), contains=("replay.json: not found",))
+
+
 def test_replay_json_linked_outside_is_refused(
     folder: Path, victim: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -276,11 +281,17 @@ def test_additional_file_with_outputs_is_refused(
     refuses(["replay", folder], capsys, victims=(folder, victim), contains=(path.name, "refused"))
 
 
-def test_sumo_load_error_is_one_line(folder: Path, victim: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """What only SUMO checks (a vehicle type's values) comes back as SUMO's error, on one line."""
+def test_sumo_load_error_is_one_line(
+    folder: Path, victim: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """What only SUMO checks (a vehicle type's values) comes back as SUMO's error, on one line; the
+    --out folder this call made is removed again (empty), and no private folder is left."""
     path = folder / "run0.rou.xml"
     path.write_text(path.read_text().replace('length="', 'length="-', 1))
-    refuses(["replay", folder], capsys, victims=(folder, victim), contains=("SUMO did not start", "length"))
+    out = tmp_path / "o"
+    argv = ["replay", folder, "--out", out]
+    refuses(argv, capsys, victims=(folder, victim), contains=("SUMO did not start", "length"))
+    assert not out.exists()
 
 
 SUMOCFG_OUTPUTS = (

@@ -66,7 +66,7 @@ def replay_cmd(
     """Replay an exported run in SUMO's own binary through TraCI, with the recorded speed commands,
     vehicle type, speed mode and lane-change mode; prints SUMO's collision and the largest distance to
     the recorded frames."""
-    from sightline.core.outputs import check_output_dir
+    from sightline.core.outputs import OutputError, check_output_dir
     from sightline.cosim import traci_replay
     from sightline.cosim.errors import DataError
     from sightline.cosim.replay_spec import load_replay_spec
@@ -75,15 +75,18 @@ def replay_cmd(
     ids = [v.id for v in spec.vehicles]
     if track is not None and track not in ids:
         raise DataError(f"--track {track!r}: not a vehicle of {folder / 'replay.json'} ({', '.join(ids)})")
+    created = out is not None and not out.exists()
     if out is not None:
         check_output_dir(out, force)
         for name in traci_replay.output_names(spec.run_id):
             if (out / name).is_dir() and not (out / name).is_symlink():
-                raise DataError(f"--out {out}: {name} is a folder there, expected a file or nothing")
+                raise OutputError(f"--out {out}: {name} is a folder there, expected a file or nothing")
         out.mkdir(parents=True, exist_ok=True)
     try:
         result = traci_replay.replay(folder, gui, out, track=track, spec=spec.as_replay_dict())
     except traci_replay.ReplayError as exc:
+        if created and out is not None and not any(out.iterdir()):
+            out.rmdir()  # made by this call and still empty
         raise DataError(str(exc)) from None
     typer.echo(traci_replay.summary(result))
 
