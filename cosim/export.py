@@ -19,7 +19,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from pydantic import ValidationError
 
+from sightline.core.config import format_validation_error
 from sightline.core.outputs import OutputError, check_output_dir
 from sightline.core.tables import GT_BASE_COLUMNS, RUN_KINDS, RUNS_FILE, VEHICLE_IDS
 from sightline.core.writing import atomic_write_bytes, atomic_write_text
@@ -71,7 +73,12 @@ def export_run(data: Path, run_id: int, out: Path, force: bool = False) -> Path:
     frames = recording.files.frames
     frames = frames[frames["run_id"] == run_id]
     additional = [f"{stem}.buildings.poly.xml"] if len(ctx.network.footprints) else []
-    replay = _replay_spec(run, run_id, stem, dt, plan, n_commands, additional)
+    try:
+        replay = _replay_spec(run, run_id, stem, dt, plan, n_commands, additional)
+    except ValidationError as exc:
+        raise DataError(
+            format_validation_error(exc, f"{data / RUNS_FILE}: run {run_id}: replay.json")
+        ) from None
 
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(out / replay.net_file, ctx.network.net_file.read_bytes())
@@ -121,8 +128,9 @@ def _checked_row(run: Any, recording: Recording, dt_s: float, data: Path) -> tup
     if "kind" in run.index and str(run["kind"]) not in RUN_KINDS:
         raise DataError(f"{where}: kind {_shown(run['kind'])}: expected one of {', '.join(RUN_KINDS)}")
     hit = run.get("collision_time_s")
-    if hit is not None and _finite_or_none(hit) is None and not _is_missing(hit):
-        raise DataError(f"{where}: collision_time_s {_shown(hit)}: expected a finite time or none")
+    hit_s = _finite_or_none(hit)
+    if hit is not None and not _is_missing(hit) and (hit_s is None or hit_s < 0):
+        raise DataError(f"{where}: collision_time_s {_shown(hit)}: expected a time >= 0 s or none")
     for vid in VEHICLE_IDS:
         pos = run[f"{vid}_depart_pos_m"]
         if _finite_or_none(pos) is None:

@@ -414,6 +414,8 @@ RUNS_CASES: list[tuple[str, str, Any, str]] = [
     ("kind unknown", "kind", "bogus", "kind 'bogus'"),
     ("departure NaN", "v0_depart_pos_m", math.nan, "v0_depart_pos_m nan"),
     ("collision time a string", "collision_time_s", "soon", "collision_time_s 'soon'"),
+    ("collision time negative", "collision_time_s", -1.0, "collision_time_s -1.0"),
+    ("collision time inf", "collision_time_s", math.inf, "collision_time_s inf"),
 ]
 
 

@@ -38,7 +38,7 @@ def simulate_cmd(
 
 def export_sumo_cmd(
     data: Annotated[Path, typer.Argument(help="Folder written by `sightline simulate`.")],
-    run_id: Annotated[int, typer.Option("--run-id", help="Run to export.")],
+    run_id: Annotated[int, typer.Option("--run-id", min=0, help="Run to export.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="New or empty folder for the SUMO scenario.")],
     force: Annotated[bool, typer.Option("--force", help="Write into a folder that holds files.")] = False,
 ) -> None:
