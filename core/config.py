@@ -303,6 +303,62 @@ def read_yaml_mapping(
     return data
 
 
+JSON_MAX_BYTES = int(os.environ.get("SIGHTLINE_JSON_MAX_BYTES", 64 << 20))
+"""Largest JSON file read with :func:`read_json` (64 MiB; the environment variable raises it)."""
+JSON_MAX_DEPTH = YAML_MAX_DEPTH
+"""Deepest nesting of objects and arrays in a JSON file (as :data:`YAML_MAX_DEPTH`)."""
+
+
+def _json_depth(data: Any) -> int:
+    """Nesting depth of parsed JSON (a scalar is 0), walked without recursion."""
+    deepest, stack = 0, [(data, 0)]
+    while stack:
+        node, depth = stack.pop()
+        children = node.values() if isinstance(node, dict) else node if isinstance(node, list) else None
+        if children is not None:
+            deepest = max(deepest, depth + 1)
+            if deepest > JSON_MAX_DEPTH:
+                break
+            stack.extend((child, depth + 1) for child in children)
+    return deepest
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise ValueError(f"duplicate key {key!r}")
+        out[key] = value
+    return out
+
+
+def read_json(path: Path, what: str = "JSON file", error: type[SightlineError] = ConfigError) -> Any:
+    """Parse a JSON file with the limits of :func:`read_yaml`: a missing, oversized
+    (:data:`JSON_MAX_BYTES`) or non-UTF-8 file, bad syntax, a duplicate key or nesting deeper than
+    :data:`JSON_MAX_DEPTH` raises ``error`` naming the file, before anything is built from it."""
+    if not path.is_file():
+        raise error(f"{path}: {what} not found")
+    size = path.stat().st_size
+    if size > JSON_MAX_BYTES:
+        raise error(f"{path}: {size} bytes, more than the {JSON_MAX_BYTES} a {what} may have")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not UTF-8 text (byte {exc.start})") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot read the {what} ({exc.strerror})") from None
+    deep = f"{path}: nested deeper than {JSON_MAX_DEPTH} levels (not a {what})"
+    try:
+        data = json.loads(text, object_pairs_hook=_unique_keys)
+    except RecursionError:
+        raise error(deep) from None
+    except ValueError as exc:  # json.JSONDecodeError is one
+        raise error(f"{path}: not valid JSON ({' '.join(str(exc).split())})") from None
+    if _json_depth(data) > JSON_MAX_DEPTH:
+        raise error(deep)
+    return data
+
+
 def _got(value: Any) -> str:
     if isinstance(value, dict | list) and len(json.dumps(value, default=str)) > 60:
         return f", got a {type(value).__name__}"

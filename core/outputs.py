@@ -101,3 +101,9 @@ def file_mode() -> int:
     """The mode a plain ``open(path, "w")`` would give a new file: 0o666 less the user's umask
     (temporary files start at 0o600; atomic writers chmod them to this before the rename)."""
     return 0o666 & ~_umask()
+
+
+def folder_mode() -> int:
+    """The mode a plain ``mkdir`` would give a new folder: 0o777 less the user's umask (for folders made
+    with :func:`tempfile.mkdtemp`, which starts at 0o700, before they are renamed into place)."""
+    return 0o777 & ~_umask()

@@ -313,6 +313,132 @@ TRACK_SCORE_COLUMNS = (*SCORE_COLUMNS, "step")
 """In-memory scores of whole tracks (``step``: 1-based prefix length); a study's ``scores.parquet``
 holds these after a ``model`` column."""
 
+# ---------------------------------------------------------------- column types
+
+
+@dataclass(frozen=True)
+class ColumnType:
+    """What one column must hold: ``kind`` ``"int"`` (whole numbers; ``nullable``: also a float column
+    of whole numbers and NaN), ``"float"`` (numbers, whole or not; NaN allowed), ``"bool"`` (true/false;
+    ``nullable``: also missing values) or ``"str"`` (text; missing values allowed). ``finite``: no
+    ``inf``; ``min`` / ``max``: the range of the present values."""
+
+    kind: str
+    finite: bool = False
+    min: float | None = None
+    max: float | None = None
+    nullable: bool = False
+
+
+_ID = ColumnType("int", min=0)
+_TEXT = ColumnType("str")
+_NUMBER = ColumnType("float")
+_FINITE = ColumnType("float", finite=True)
+_FLAG = ColumnType("bool", nullable=True)
+
+COLUMN_TYPES: dict[str, ColumnType] = {
+    "run_id": _ID,
+    "seed": ColumnType("int", min=0),
+    "network": _TEXT,
+    "kind": _TEXT,
+    "collision": ColumnType("bool"),
+    "collision_time_s": _NUMBER,
+    "collision_frame": ColumnType("int", min=-1, nullable=True),
+    "n_frames": ColumnType("int", min=0),
+    "status": _TEXT,
+    **{c: _TEXT for c in ("planned_kind", "route_pair", "encounter", *(f"{v}_route" for v in VEHICLE_IDS))},
+    **{f"{v}_{f}": _NUMBER for v in VEHICLE_IDS for f in VEHICLE_RUN_FIELDS if f != "route"},
+    **{c: _FLAG for c in (*RUN_SENSING_COLUMNS, "sumo_collision", "geom_collision")},
+    "min_gap_m": _NUMBER,
+    "duration_s": ColumnType("float", finite=True, min=0),
+    "min_ttc_s": _NUMBER,
+    "pet_s": _NUMBER,
+    "max_drac_mps2": _NUMBER,
+    "sumo_version": _TEXT,
+    "frame": ColumnType("int", min=0),
+    "time_s": ColumnType("float", finite=True, min=0),
+    "ego_id": _TEXT,
+    "target_id": _TEXT,
+    **{c: _FINITE for c in (*POSE_COLUMNS, *GT_GEOMETRY_COLUMNS, *GT_MOTION_COLUMNS, *FEATURE_COLUMNS)},
+    "gt_ttc_s": _NUMBER,
+    "gt_drac_mps2": _NUMBER,
+    "mode": _TEXT,
+    "v2v_age_s": ColumnType("float", finite=True, min=0),
+    "v2v_ttc_s": _NUMBER,
+    "probability": ColumnType("float", min=0, max=1),
+    "step": ColumnType("int", min=1),
+}
+"""The type of every column of the contract that a reader relies on (:func:`check_columns`); the V2V
+intent TTC may be ``inf`` (:data:`INTENT_COLUMNS`), the features and poses may not."""
+
+_KIND_TEXT = {"int": "hold whole numbers", "float": "hold numbers", "bool": "be boolean", "str": "hold text"}
+
+
+def _kind_ok(values: pd.Series, spec: ColumnType) -> bool:
+    import numpy as np
+    import pandas as pd
+
+    types = pd.api.types
+    if spec.kind == "bool":
+        if types.is_bool_dtype(values):
+            return True
+        return spec.nullable and values.dtype == object and types.infer_dtype(values, skipna=True) in (
+            "boolean",
+            "empty",
+        )
+    if types.is_bool_dtype(values):
+        return False
+    if spec.kind == "int":
+        if types.is_integer_dtype(values):
+            return True
+        if not (spec.nullable and types.is_float_dtype(values)):
+            return False
+        v = values.to_numpy(dtype=np.float64)
+        v = v[~np.isnan(v)]
+        return bool(np.all(np.isfinite(v) & (v == np.round(v))))
+    if spec.kind == "float":
+        return types.is_float_dtype(values) or types.is_integer_dtype(values)
+    if isinstance(values.dtype, pd.CategoricalDtype):
+        return types.infer_dtype(values.cat.categories, skipna=True) in ("string", "empty")
+    if types.is_string_dtype(values.dtype) and values.dtype != object:
+        return True
+    if values.dtype == object:
+        return types.infer_dtype(values, skipna=True) in ("string", "empty")
+    return bool(values.isna().all())
+
+
+def check_columns(table: pd.DataFrame, where: str, columns: Sequence[str] | None = None) -> None:
+    """Check the ``columns`` of ``table`` (default: every one) that :data:`COLUMN_TYPES` knows: the kind
+    of values, no ``inf`` where they must be finite, the range. A failure is a one-line
+    :class:`~core.errors.DataError` naming ``where`` (the file), the column and what was expected."""
+    import numpy as np
+    import pandas as pd
+
+    for name in table.columns if columns is None else columns:
+        spec = COLUMN_TYPES.get(str(name))
+        if spec is None or name not in table.columns:
+            continue
+        values = table[name]
+        if isinstance(values, pd.DataFrame):
+            raise DataError(f"{where}: column {name!r} appears more than once")
+        if not _kind_ok(values, spec):
+            raise DataError(
+                f"{where}: column {name!r} must {_KIND_TEXT[spec.kind]}, got {values.dtype}"
+                + (" values" if values.dtype == object else "")
+            )
+        if spec.kind not in ("int", "float") or len(values) == 0:
+            continue
+        v = values.to_numpy(dtype=np.float64, na_value=np.nan)
+        if spec.finite and np.isinf(v).any():
+            raise DataError(f"{where}: column {name!r} has infinite values")
+        with np.errstate(invalid="ignore"):
+            if spec.min is not None and (v < spec.min).any():
+                bound = "negative values" if spec.min == 0 else f"values below {spec.min:g}"
+                raise DataError(f"{where}: column {name!r} has {bound} (expected >= {spec.min:g})")
+            if spec.max is not None and (v > spec.max).any():
+                raise DataError(f"{where}: column {name!r} has values above {spec.max:g}")
+
+
 # ---------------------------------------------------------------- meta.json
 
 
@@ -371,8 +497,8 @@ def read_table(
     path: Path, required: Sequence[str] = (), optional: Sequence[str] | None = None
 ) -> pd.DataFrame:
     """Read one Parquet table: all columns (``optional`` None) or ``required`` plus the ``optional``
-    ones present. A missing or unreadable file or a missing column is a one-line
-    :class:`~core.errors.DataError` naming the file."""
+    ones present. A missing or unreadable file, a missing column or a column whose values are not of its
+    type (:func:`check_columns`) is a one-line :class:`~core.errors.DataError` naming the file."""
     import pandas as pd
     import pyarrow.parquet as pq
 
@@ -389,9 +515,11 @@ def read_table(
         raise DataError(f"{path}: missing column{s} {', '.join(repr(c) for c in missing)}")
     columns = None if optional is None else [*required, *(c for c in optional if c in names)]
     try:
-        return pd.read_parquet(path, columns=columns)
+        table = pd.read_parquet(path, columns=columns)
     except Exception as exc:
         raise DataError(f"{path}: not a readable Parquet file ({type(exc).__name__})") from None
+    check_columns(table, str(path))
+    return table
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,7 @@ from the command line and mistakes are reported by key.
 
 from __future__ import annotations
 
+import os
 from enum import StrEnum
 from typing import Any, Literal
 
@@ -119,23 +120,53 @@ def check_model_name(name: str) -> str:
     return name
 
 
+def _limit(name: str, default: int) -> int:
+    return int(os.environ.get(f"SIGHTLINE_MODEL_MAX_{name}", default))
+
+
+MAX_HIDDEN = _limit("HIDDEN", 4096)
+"""Most ``model.hidden`` units (the environment variable ``SIGHTLINE_MODEL_MAX_HIDDEN`` raises it)."""
+MAX_LAYERS = _limit("LAYERS", 16)
+"""Most ``model.layers`` (``SIGHTLINE_MODEL_MAX_LAYERS`` raises it)."""
+MAX_KERNEL_SIZE = _limit("KERNEL_SIZE", 64)
+"""Longest ``model.kernel_size`` (``SIGHTLINE_MODEL_MAX_KERNEL_SIZE`` raises it)."""
+MAX_CHANNELS = _limit("CHANNELS", 4096)
+"""Most ``model.channels`` (``SIGHTLINE_MODEL_MAX_CHANNELS`` raises it)."""
+MAX_LEVELS = _limit("LEVELS", 16)
+"""Most ``model.levels`` (``SIGHTLINE_MODEL_MAX_LEVELS`` raises it)."""
+MAX_PARAMETERS = _limit("PARAMETERS", 50_000_000)
+"""Most weights a network may have (:meth:`ModelConfig.parameter_count`), checked before anything is
+allocated: 200 MB of float32 (``SIGHTLINE_MODEL_MAX_PARAMETERS`` raises it)."""
+MAX_RECEPTIVE_FIELD = _limit("RECEPTIVE_FIELD", 4096)
+"""Most frames a ``tcn`` looks back (``1 + 2 (kernel_size - 1) (2**levels - 1)``), which sets the
+padding every sequence gets (``SIGHTLINE_MODEL_MAX_RECEPTIVE_FIELD`` raises it)."""
+INPUT_CHANNELS_BOUND = 16
+"""More input channels than any :class:`DataConfig` gives (:func:`models.dataset.n_channels`): the
+input width :meth:`ModelConfig.parameter_count` assumes when it checks :data:`MAX_PARAMETERS`."""
+
+
 class ModelConfig(FrozenModel):
     """Network options. ``name`` is one of :data:`MODEL_NAMES` (built by :data:`models.nets.REGISTRY`)."""
 
     name: str = "lstm"
     """The model kind (in a study: ``model.kinds``)."""
-    hidden: int = Field(64, ge=1)
-    """Hidden units of the recurrent layers (lstm, gru)."""
-    layers: int = Field(1, ge=1)
-    """Stacked recurrent layers (lstm, gru)."""
+    hidden: int = Field(64, ge=1, le=MAX_HIDDEN)
+    """Hidden units of the recurrent layers (lstm, gru); at most :data:`MAX_HIDDEN` (4096, the
+    environment variable ``SIGHTLINE_MODEL_MAX_HIDDEN`` raises it)."""
+    layers: int = Field(1, ge=1, le=MAX_LAYERS)
+    """Stacked recurrent layers (lstm, gru); at most :data:`MAX_LAYERS` (16,
+    ``SIGHTLINE_MODEL_MAX_LAYERS`` raises it)."""
     dropout: float = Field(0.0, ge=0, lt=1)
     """Dropout between layers."""
-    kernel_size: int = Field(3, ge=2)
-    """Causal convolution kernel length (tcn)."""
-    channels: int = Field(32, ge=1)
-    """Channels per convolution level (tcn)."""
-    levels: int = Field(3, ge=1)
-    """Dilated convolution levels (tcn)."""
+    kernel_size: int = Field(3, ge=2, le=MAX_KERNEL_SIZE)
+    """Causal convolution kernel length (tcn); at most :data:`MAX_KERNEL_SIZE` (64,
+    ``SIGHTLINE_MODEL_MAX_KERNEL_SIZE`` raises it)."""
+    channels: int = Field(32, ge=1, le=MAX_CHANNELS)
+    """Channels per convolution level (tcn); at most :data:`MAX_CHANNELS` (4096,
+    ``SIGHTLINE_MODEL_MAX_CHANNELS`` raises it)."""
+    levels: int = Field(3, ge=1, le=MAX_LEVELS)
+    """Dilated convolution levels (tcn); at most :data:`MAX_LEVELS` (16, ``SIGHTLINE_MODEL_MAX_LEVELS``
+    raises it)."""
     ttc_length_m: float = Field(QCAR_LENGTH_M, gt=0)
     """Length of the boxes the ``ttc`` baseline extrapolates (the QCar's, as cosim's
     ``scenario.vehicle.length_m``)."""
@@ -146,6 +177,46 @@ class ModelConfig(FrozenModel):
     @classmethod
     def _known(cls, value: str) -> str:
         return check_model_name(value)
+
+    def parameter_count(self, in_ch: int = INPUT_CHANNELS_BOUND) -> int:
+        """Weights of the network this config builds on ``in_ch`` input channels (biases included;
+        the ``ttc`` baseline has four numbers)."""
+        if self.name in (ModelKind.LSTM, ModelKind.GRU):
+            gates = 4 if self.name == ModelKind.LSTM else 3
+            h = self.hidden
+            rnn = sum(gates * h * ((in_ch if k == 0 else h) + h + 2) for k in range(self.layers))
+            return rnn + h + 1
+        if self.name == ModelKind.TCN:
+            c, k = self.channels, self.kernel_size
+            total = c + 1
+            for i in range(self.levels):
+                n_in = in_ch if i == 0 else c
+                total += c * n_in * k + c + c * c * k + c + (c * n_in + c if n_in != c else 0)
+            return total
+        return 4
+
+    def receptive_field(self) -> int:
+        """Frames the ``tcn`` looks back (1 for the others)."""
+        if self.name != ModelKind.TCN:
+            return 1
+        return 1 + 2 * (self.kernel_size - 1) * (2**self.levels - 1)
+
+    @model_validator(mode="after")
+    def _bounded(self) -> ModelConfig:
+        params = self.parameter_count()
+        if params > MAX_PARAMETERS:
+            raise ValueError(
+                f"{self.name} with these sizes has about {params:,} weights, more than "
+                f"{MAX_PARAMETERS:,} (models.config.MAX_PARAMETERS; SIGHTLINE_MODEL_MAX_PARAMETERS raises it)"
+            )
+        frames = self.receptive_field()
+        if frames > MAX_RECEPTIVE_FIELD:
+            raise ValueError(
+                f"tcn with kernel_size {self.kernel_size} and {self.levels} levels looks back "
+                f"{frames:,} frames, more than {MAX_RECEPTIVE_FIELD:,} (models.config.MAX_RECEPTIVE_FIELD; "
+                "SIGHTLINE_MODEL_MAX_RECEPTIVE_FIELD raises it)"
+            )
+        return self
 
 
 class OptimConfig(FrozenModel):
@@ -282,9 +353,11 @@ def build_config(
     return validate_config(data)
 
 
-def validate_config(data: dict[str, Any]) -> TrainConfig:
-    """``TrainConfig.model_validate`` with errors turned into a one-line :class:`TrainConfigError`."""
+def validate_config(data: dict[str, Any], strict: bool = False) -> TrainConfig:
+    """``TrainConfig.model_validate`` with errors turned into a one-line :class:`TrainConfigError`;
+    ``strict`` (a model folder's ``config.json``) takes no value of another type (no ``"64"`` or
+    ``true`` for a number)."""
     try:
-        return TrainConfig.model_validate(data)
+        return TrainConfig.model_validate(data, strict=strict)
     except ValidationError as exc:
         raise TrainConfigError(f"config {format_validation_error(exc)}") from None

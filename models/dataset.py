@@ -171,6 +171,11 @@ def frame_inputs(frames: pd.DataFrame, cfg: DataConfig) -> FrameInputs:
     return d, theta, psi, v, mode, age, speed, ttc
 
 
+MIN_STD = 1e-6
+"""Smallest std a normaliser divides by: a fitted channel that varies less gets 1, and a
+``normalization.json`` std below it is refused."""
+
+
 @dataclass(frozen=True)
 class Normalizer:
     """Per-channel ``(x - mean) / std``; NaN (never observed) becomes 0. Fitted on training rows only."""
@@ -185,12 +190,14 @@ class Normalizer:
             mean = np.nanmean(x, axis=0) if len(x) else np.zeros(x.shape[1])
             std = np.nanstd(x, axis=0) if len(x) else np.ones(x.shape[1])
         mean = np.nan_to_num(mean, nan=0.0)
-        std = np.where(~np.isfinite(std) | (std < 1e-6), 1.0, std)
+        std = np.where(~np.isfinite(std) | (std < MIN_STD), 1.0, std)
         return cls(mean=mean.astype(np.float64), std=std.astype(np.float64))
 
     def apply(self, x: np.ndarray) -> np.ndarray:
-        """Normalised float32 copy of ``x`` (n, C) with NaN → 0."""
-        return np.nan_to_num((x - self.mean) / self.std, nan=0.0).astype(np.float32)
+        """Normalised float32 copy of ``x`` (n, C) with NaN → 0 (a value beyond float32 becomes inf, and
+        what the net makes of it is checked by :func:`models.scoring.check_finite`)."""
+        with np.errstate(over="ignore"):
+            return np.nan_to_num((x - self.mean) / self.std, nan=0.0).astype(np.float32)
 
     def to_json(self) -> dict[str, Any]:
         """JSON-able dict (``mean``, ``std`` lists)."""
@@ -198,11 +205,13 @@ class Normalizer:
 
     @classmethod
     def from_json(cls, data: dict[str, Any], n: int) -> Normalizer:
-        """Inverse of :meth:`to_json`; raises ``ValueError`` unless both lists have length ``n``."""
+        """Inverse of :meth:`to_json`; raises ``ValueError`` unless both lists have length ``n``, every mean
+        is finite and every std finite and at least :data:`MIN_STD`."""
         mean = np.asarray(data["mean"], dtype=np.float64)
         std = np.asarray(data["std"], dtype=np.float64)
-        if mean.shape != (n,) or std.shape != (n,) or not np.all(np.isfinite(mean)) or np.any(std <= 0):
-            raise ValueError(f"expected {n} finite means and positive stds")
+        shaped = mean.shape == (n,) and std.shape == (n,)
+        if not shaped or not np.all(np.isfinite(mean) & np.isfinite(std) & (std >= MIN_STD)):
+            raise ValueError(f"expected {n} finite means and {n} finite stds of at least {MIN_STD:g}")
         return cls(mean=mean, std=std)
 
     def dumps(self) -> str:

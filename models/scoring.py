@@ -8,6 +8,7 @@ import torch
 
 from sightline.core.tables import SCORE_COLUMNS, TRACK_SCORE_COLUMNS
 from sightline.models.dataset import Normalizer, TrackSet, build_tracks, make_batch, window_batch
+from sightline.models.errors import ModelsError
 from sightline.models.nets import CausalNet
 from sightline.models.tables import MODES, DataFolder, validate_tables
 from sightline.models.training import TrainedModel
@@ -16,6 +17,24 @@ from sightline.models.training import TrainedModel
 def _forward(net: CausalNet, x: torch.Tensor) -> np.ndarray:
     with torch.inference_mode():
         return torch.sigmoid(net(x)).numpy()
+
+
+def check_finite(probability: np.ndarray, keys: pd.DataFrame | None = None) -> None:
+    """Refuse (:class:`ModelsError`) probabilities that are not all finite: the net overflowed on these
+    inputs (weights or ``normalization.json`` far out of range), and no score or metric may come from
+    them. ``keys``: the rows' ``run_id``/``frame`` (same order), to name the first one."""
+    bad = ~np.isfinite(probability)
+    if not bad.any():
+        return
+    first = int(np.flatnonzero(bad)[0])
+    where = ""
+    if keys is not None and {"run_id", "frame"} <= set(keys.columns):
+        row = keys.iloc[first]
+        where = f" (first: run {row['run_id']}, frame {row['frame']})"
+    raise ModelsError(
+        f"the model's collision probability is not a number on {int(bad.sum())} of {len(probability)} "
+        f"frames{where}: its weights or normalization.json overflow on these inputs"
+    )
 
 
 def predict_windows(
@@ -31,6 +50,7 @@ def predict_windows(
         m = b.mask.numpy() > 0
         ys.append(b.y.numpy()[m])
         ps.append(prob[m])
+        check_finite(prob[m])
     if not ys:
         return np.zeros(0), np.zeros(0)
     return np.concatenate(ys), np.concatenate(ps)
@@ -72,7 +92,9 @@ def score_tracks(
         np.asarray(MODES, dtype=object)[tracks.mode[rows]],
         step,
     )
-    return pd.DataFrame(dict(zip(TRACK_SCORE_COLUMNS, values, strict=True)))
+    out = pd.DataFrame(dict(zip(TRACK_SCORE_COLUMNS, values, strict=True)))
+    check_finite(out["probability"].to_numpy(), out)
+    return out
 
 
 def score_frames(

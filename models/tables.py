@@ -25,7 +25,7 @@ import pandas as pd
 
 from sightline.core import tables
 from sightline.core.errors import DataError
-from sightline.core.tables import INTENT_COLUMNS, DataMeta, infer_frame_dt_s, open_data_folder
+from sightline.core.tables import DataMeta, infer_frame_dt_s, open_data_folder
 from sightline.models.errors import DataTableError
 
 RUNS_FILE = tables.RUNS_FILE
@@ -119,33 +119,15 @@ def validate_tables(
 
 
 def _check_dtypes(runs: pd.DataFrame, frames: pd.DataFrame, where: str) -> None:
-    """Types and values the models rely on: boolean ``collision``, whole-number ids and frames, no
-    infinite feature (but the V2V intent TTC), one row per (run, frame, ego, target). Each failure names
-    file and column."""
-    if not pd.api.types.is_bool_dtype(runs["collision"]):
-        raise DataTableError(
-            f"{where}/runs.parquet: column 'collision' must be boolean, got {runs['collision'].dtype}"
-        )
-    for name, table, column in (
-        ("runs", runs, "run_id"),
-        ("frames", frames, "run_id"),
-        ("frames", frames, "frame"),
-    ):
-        if not pd.api.types.is_integer_dtype(table[column]):
-            raise DataTableError(
-                f"{where}/{name}.parquet: column {column!r} must hold whole numbers, "
-                f"got {table[column].dtype}"
-            )
-    if (frames["frame"] < 0).any():
-        raise DataTableError(f"{where}/frames.parquet: column 'frame' has negative values")
-    # the V2V intent TTC is inf where its message predicts no collision (core.tables.INTENT_COLUMNS)
-    checked = [
-        c for c in (*FRAMES_REQUIRED, *FRAMES_OPTIONAL) if c in frames.columns and c not in INTENT_COLUMNS
-    ]
-    for column in checked:
-        values = frames[column]
-        if pd.api.types.is_float_dtype(values) and np.isinf(values.to_numpy()).any():
-            raise DataTableError(f"{where}/frames.parquet: column {column!r} has infinite values")
+    """Types and values the models rely on: every column the models read has its
+    :data:`core.tables.COLUMN_TYPES` type (boolean ``collision``, whole-number ids and frames, text ids
+    and modes, numeric features without ``inf``; the V2V intent TTC may be ``inf``), and one row per
+    (run, frame, ego, target). Each failure names file and column."""
+    try:
+        tables.check_columns(runs, f"{where}/runs.parquet", (*RUNS_REQUIRED, *RUNS_OPTIONAL))
+        tables.check_columns(frames, f"{where}/frames.parquet", (*FRAMES_REQUIRED, *FRAMES_OPTIONAL))
+    except DataError as exc:
+        raise DataTableError(str(exc)) from None
     if frames.duplicated(["run_id", "frame", "ego_id", "target_id"]).any():
         raise DataTableError(
             f"{where}/frames.parquet: duplicate rows for one (run_id, frame, ego_id, target_id)"

@@ -64,6 +64,7 @@ def stream_scores(model: Any, frames: pd.DataFrame) -> pd.DataFrame:
     (:func:`models.dataset.frame_inputs`: the oracle the ground truth, ``ego_speed`` the ego's speed,
     ``v2v_ttc`` the V2V intent TTC)."""
     from sightline.models.dataset import frame_inputs
+    from sightline.models.scoring import check_finite
     from sightline.models.streaming import StreamingScorer
 
     n = len(frames)
@@ -89,6 +90,7 @@ def stream_scores(model: Any, frames: pd.DataFrame) -> pd.DataFrame:
                 None if ttc_s is None else ttc_s[idx],
             )
     out = frames[[*SCORE_KEY_COLUMNS, "mode"]].copy()
+    check_finite(prob, out)
     out["probability"] = prob
     out["step"] = frames.groupby(["run_id", "ego_id", "target_id"], sort=False).cumcount().to_numpy() + 1
     return out[list(TRACK_SCORE_COLUMNS)]
