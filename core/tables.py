@@ -346,9 +346,9 @@ COLUMN_TYPES: dict[str, ColumnType] = {
     "collision_frame": ColumnType("int", min=-1, nullable=True),
     "n_frames": ColumnType("int", min=0),
     "status": _TEXT,
-    **{c: _TEXT for c in ("planned_kind", "route_pair", "encounter", *(f"{v}_route" for v in VEHICLE_IDS))},
+    **dict.fromkeys(("planned_kind", "route_pair", "encounter", *(f"{v}_route" for v in VEHICLE_IDS)), _TEXT),
     **{f"{v}_{f}": _NUMBER for v in VEHICLE_IDS for f in VEHICLE_RUN_FIELDS if f != "route"},
-    **{c: _FLAG for c in (*RUN_SENSING_COLUMNS, "sumo_collision", "geom_collision")},
+    **dict.fromkeys((*RUN_SENSING_COLUMNS, "sumo_collision", "geom_collision"), _FLAG),
     "min_gap_m": _NUMBER,
     "duration_s": ColumnType("float", finite=True, min=0),
     "min_ttc_s": _NUMBER,
@@ -359,7 +359,7 @@ COLUMN_TYPES: dict[str, ColumnType] = {
     "time_s": ColumnType("float", finite=True, min=0),
     "ego_id": _TEXT,
     "target_id": _TEXT,
-    **{c: _FINITE for c in (*POSE_COLUMNS, *GT_GEOMETRY_COLUMNS, *GT_MOTION_COLUMNS, *FEATURE_COLUMNS)},
+    **dict.fromkeys((*POSE_COLUMNS, *GT_GEOMETRY_COLUMNS, *GT_MOTION_COLUMNS, *FEATURE_COLUMNS), _FINITE),
     "gt_ttc_s": _NUMBER,
     "gt_drac_mps2": _NUMBER,
     "mode": _TEXT,
@@ -382,9 +382,14 @@ def _kind_ok(values: pd.Series, spec: ColumnType) -> bool:
     if spec.kind == "bool":
         if types.is_bool_dtype(values):
             return True
-        return spec.nullable and values.dtype == object and types.infer_dtype(values, skipna=True) in (
-            "boolean",
-            "empty",
+        return (
+            spec.nullable
+            and values.dtype == object
+            and types.infer_dtype(values, skipna=True)
+            in (
+                "boolean",
+                "empty",
+            )
         )
     if types.is_bool_dtype(values):
         return False

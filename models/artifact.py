@@ -131,8 +131,9 @@ def _replaceable(out: Path) -> None:
     """Refuse (:class:`ArtifactError`) to replace ``out`` unless it is absent or a model folder: a folder
     holding nothing but plain model-folder files (anything else is not ours to delete)."""
     if out.is_dir():
+        ours = (*FILES, *CV_FILES)
         others = sorted(
-            p.name for p in out.iterdir() if p.name not in (*FILES, *CV_FILES) or (p.is_dir() and not p.is_symlink())
+            p.name for p in out.iterdir() if p.name not in ours or (p.is_dir() and not p.is_symlink())
         )
         if others:
             raise ArtifactError(f"{out}: holds {', '.join(others[:3])}, not only a model folder's files")
@@ -238,7 +239,7 @@ def _load_weights(net: torch.nn.Module, weights: Path) -> None:
         state = torch.load(weights, map_location="cpu", weights_only=True)
     except Exception as exc:
         first = " ".join(str(exc).split())[:200]
-        raise ArtifactError(f"{weights}: cannot read the state_dict ({type(exc).__name__}: {first})") from None
+        raise ArtifactError(f"{weights}: cannot read the state_dict ({type(exc).__name__}: {first})") from exc
     if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
         raise ArtifactError(f"{weights}: expected a state_dict (tensor names to tensors)")
     missing = [k for k in expected if k not in state]

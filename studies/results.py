@@ -12,6 +12,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -115,8 +116,14 @@ def read_cv_tables(models_dir: Path) -> list[CVTable]:
     return [read_cv_table(path.parent) for path in sorted(models_dir.glob("*/cv_table.csv"))]
 
 
-def read_summary(path: Path) -> pd.DataFrame:
-    """``summary.csv``; a missing, unreadable or foreign file is a one-line :class:`DataError`."""
+SUMMARY_TEXT_COLUMNS = ("cell", "network", "model")
+"""The ``summary.csv`` columns that hold text; every other one but the swept keys holds numbers."""
+
+
+def read_summary(path: Path, sweep_keys: Sequence[str] = ()) -> pd.DataFrame:
+    """``summary.csv``; a missing, unreadable or foreign file is a one-line :class:`DataError`, and so is
+    a column other than :data:`SUMMARY_TEXT_COLUMNS` and the ``sweep_keys`` (whose values may be
+    anything a sweep sets) that does not hold numbers (missing values allowed)."""
     if not path.is_file():
         raise DataError(f"{path}: not found (the study has not finished; run `study run --resume`)")
     try:
@@ -126,6 +133,15 @@ def read_summary(path: Path) -> pd.DataFrame:
     missing = [c for c in ("cell", "network") if c not in summary.columns]
     if missing:
         raise DataError(f"{path}: missing column {missing[0]!r} (not a study summary)")
+    for column in summary.columns:
+        values = summary[column]
+        if column in (*SUMMARY_TEXT_COLUMNS, *sweep_keys) or values.isna().all():
+            continue
+        if pd.api.types.is_bool_dtype(values) or not pd.api.types.is_numeric_dtype(values):
+            numbers = pd.to_numeric(values.astype(object), errors="coerce")
+            bad = values[numbers.isna() & values.notna()]
+            first = bad.iloc[0] if len(bad) else values.dropna().iloc[0]
+            raise DataError(f"{path}: column {column!r} must hold numbers, got {first!r}")
     return summary
 
 
@@ -296,7 +312,7 @@ class StudyResults:
     @functools.cached_property
     def summary(self) -> pd.DataFrame:
         """``summary.csv``: one row per cell (metrics with their CIs, warning time, sensing shares)."""
-        return read_summary(self.folder / SUMMARY_FILE)
+        return read_summary(self.folder / SUMMARY_FILE, self.sweep_keys)
 
     def _per_cell(self, name: str) -> pd.DataFrame:
         parts = []

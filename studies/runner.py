@@ -658,6 +658,21 @@ def study_source(file: str | Path) -> str:
     return str(path.resolve()) if path.is_file() else str(file)
 
 
+def check_chunks(store: StudyDir, study: StudySpec, datasets: list[Dataset]) -> None:
+    """What ``--resume`` continues from: every chunk on disk that a dataset still to consolidate counts
+    as done must be what this study wrote (:meth:`StudyDir.read_chunk`: readable, its key columns typed,
+    its own runs); a truncated or foreign chunk is a one-line :class:`DataError` naming it, before any
+    worker starts."""
+    size = study.execution.chunk_runs
+    for ds in datasets:
+        if store.cell_done(ds.id):
+            continue
+        for k, lo in enumerate(chunk_starts(ds, size)):
+            for variant in ds.variants:
+                if store.chunk_paths(ds.id, variant, k)[1].is_file():
+                    store.read_chunk(ds.id, variant, k, ds.run_ids[lo : lo + size])
+
+
 def run_study(
     study: StudySpec,
     out: Path | None = None,
@@ -716,6 +731,8 @@ def run_study(
         manifest = store.check(manifest, resume, force, source)  # the refusals, before any worker starts
         if force:
             store.clear()
+        elif resume:
+            check_chunks(store, study, datasets)
         pool = make_executor(executor, workers, address, ex.retries)
         reporter = Reporter(progress.choose_mode(show_progress))
         try:

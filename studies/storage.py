@@ -37,7 +37,7 @@ from typing import Any
 import pandas as pd
 
 from sightline.core.outputs import contained
-from sightline.core.tables import DataMeta
+from sightline.core.tables import FRAME_KEY_COLUMNS, RUN_KEY_COLUMNS, DataMeta, read_table
 from sightline.core.writing import atomic_write_text
 from sightline.cosim.errors import ConfigError, DataError
 from sightline.cosim.storage import frames_frame, runs_frame, write_data_folder, write_json, write_parquet
@@ -145,6 +145,27 @@ class StudyDir:
         write_parquet(frames_frame(frames), fpath)
         write_parquet(runs_frame(runs), rpath)
 
+    def read_chunk(
+        self, dataset: str, variant: str, chunk: int, run_ids: Sequence[int] | None = None
+    ) -> tuple[pd.DataFrame, pd.DataFrame]:
+        """The ``(runs, frames)`` of one done chunk, as this study wrote it: readable Parquet files with
+        the key columns, each column of its type (:func:`core.tables.read_table`), the frames' runs
+        among the chunk's and, with ``run_ids``, exactly those runs. Anything else (a truncated or
+        foreign file) is a one-line :class:`DataError` naming the file."""
+        fpath, rpath = self.chunk_paths(dataset, variant, chunk)
+        hint = "delete it to simulate the chunk again, or start the study again with --force"
+        try:
+            runs = read_table(rpath, RUN_KEY_COLUMNS)
+            frames = read_table(fpath, FRAME_KEY_COLUMNS)
+        except DataError as exc:
+            raise DataError(f"{exc} (a study chunk; {hint})") from None
+        ids = set(runs["run_id"].tolist())
+        if run_ids is not None and ids != set(run_ids):
+            raise DataError(f"{rpath}: holds other runs than this study's chunk {chunk} ({hint})")
+        if not set(frames["run_id"].unique().tolist()) <= ids:
+            raise DataError(f"{fpath}: holds frames of runs its chunk does not have ({hint})")
+        return runs, frames
+
     def consolidate(
         self, dataset: str, variant: str, n_chunks: int, meta: DataMeta
     ) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -152,11 +173,12 @@ class StudyDir:
         write its ``meta.json`` (``meta``: what the variant's runs are, its frame period included)."""
         runs, frames = [], []
         for k in range(n_chunks):
-            fpath, rpath = self.chunk_paths(dataset, variant, k)
+            rpath = self.chunk_paths(dataset, variant, k)[1]
             if not rpath.is_file():
                 raise DataError(f"{rpath}: chunk missing (the study did not finish; use --resume)")
-            runs.append(pd.read_parquet(rpath))
-            frames.append(pd.read_parquet(fpath))
+            chunk_runs, chunk_frames = self.read_chunk(dataset, variant, k)
+            runs.append(chunk_runs)
+            frames.append(chunk_frames)
         runs_df = (
             pd.concat(runs, ignore_index=True).sort_values("run_id", kind="stable").reset_index(drop=True)
         )
