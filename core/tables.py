@@ -365,7 +365,7 @@ COLUMN_TYPES: dict[str, ColumnType] = {
     "mode": _TEXT,
     "v2v_age_s": ColumnType("float", finite=True, min=0),
     "v2v_ttc_s": _NUMBER,
-    "probability": ColumnType("float", min=0, max=1),
+    "probability": _NUMBER,
     "step": ColumnType("int", min=1),
 }
 """The type of every column of the contract that a reader relies on (:func:`check_columns`); the V2V
