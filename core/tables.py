@@ -321,7 +321,8 @@ class ColumnType:
     """What one column must hold: ``kind`` ``"int"`` (whole numbers; ``nullable``: also a float column
     of whole numbers and NaN), ``"float"`` (numbers, whole or not; NaN allowed), ``"bool"`` (true/false;
     ``nullable``: also missing values) or ``"str"`` (text; missing values allowed). ``finite``: no
-    ``inf``; ``min`` / ``max``: the range of the present values."""
+    ``inf``; ``min`` / ``max``: the range of the present values. A column without any value present
+    (an empty table, a plan column where every run failed) has nothing to check."""
 
     kind: str
     finite: bool = False
@@ -379,18 +380,13 @@ def _kind_ok(values: pd.Series, spec: ColumnType) -> bool:
     import pandas as pd
 
     types = pd.api.types
+    if values.isna().all():  # no value present (an empty table, a plan column of failed runs only)
+        return True
     if spec.kind == "bool":
         if types.is_bool_dtype(values):
             return True
-        return (
-            spec.nullable
-            and values.dtype == object
-            and types.infer_dtype(values, skipna=True)
-            in (
-                "boolean",
-                "empty",
-            )
-        )
+        mixed = values.dtype == object and types.infer_dtype(values, skipna=True) == "boolean"
+        return spec.nullable and mixed
     if types.is_bool_dtype(values):
         return False
     if spec.kind == "int":
@@ -407,9 +403,7 @@ def _kind_ok(values: pd.Series, spec: ColumnType) -> bool:
         return types.infer_dtype(values.cat.categories, skipna=True) in ("string", "empty")
     if types.is_string_dtype(values.dtype) and values.dtype != object:
         return True
-    if values.dtype == object:
-        return types.infer_dtype(values, skipna=True) in ("string", "empty")
-    return bool(values.isna().all())
+    return values.dtype == object and types.infer_dtype(values, skipna=True) in ("string", "empty")
 
 
 def check_columns(table: pd.DataFrame, where: str, columns: Sequence[str] | None = None) -> None:

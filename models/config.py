@@ -146,7 +146,11 @@ input width :meth:`ModelConfig.parameter_count` assumes when it checks :data:`MA
 
 
 class ModelConfig(FrozenModel):
-    """Network options. ``name`` is one of :data:`MODEL_NAMES` (built by :data:`models.nets.REGISTRY`)."""
+    """Network options. ``name`` is one of :data:`MODEL_NAMES` (built by :data:`models.nets.REGISTRY`).
+
+    Sizes are bounded before anything is allocated (a model folder's ``config.json`` is data): each
+    field by its limit, the whole net by :data:`MAX_PARAMETERS` weights and a ``tcn`` by
+    :data:`MAX_RECEPTIVE_FIELD` frames; an environment variable raises each limit."""
 
     name: str = "lstm"
     """The model kind (in a study: ``model.kinds``)."""

@@ -112,8 +112,10 @@ def read_cv_table(folder: Path) -> CVTable:
 
 def read_cv_tables(models_dir: Path) -> list[CVTable]:
     """Every cross-validated model folder under ``models_dir`` (:func:`read_cv_table`), sorted by folder
-    name."""
-    return [read_cv_table(path.parent) for path in sorted(models_dir.glob("*/cv_table.csv"))]
+    name; hidden folders (a save that a killed study left half done,
+    :func:`models.artifact.save_model_folder`) are not model folders."""
+    found = sorted(models_dir.glob("*/cv_table.csv"))
+    return [read_cv_table(path.parent) for path in found if not path.parent.name.startswith(".")]
 
 
 SUMMARY_TEXT_COLUMNS = ("cell", "network", "model")

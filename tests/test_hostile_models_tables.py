@@ -701,3 +701,23 @@ def test_a_model_folder_holding_a_folder_is_not_replaced(base: Path, tmp_path: P
     with pytest.raises(ArtifactError, match=r"model\.pt"):
         save_model_folder(model, None, out)
     assert digest(out) == before
+
+
+def test_columns_without_values_have_nothing_to_check() -> None:
+    """What the writers legitimately produce stays readable: an empty frames chunk (every run of it
+    failed) and plan columns where the runs failed (missing values, of any dtype)."""
+    from sightline.core.errors import DataError
+    from sightline.core.tables import GT_FRAME_COLUMNS, check_columns
+
+    check_columns(pd.DataFrame(columns=list(GT_FRAME_COLUMNS)), "frames.parquet")
+    failed = pd.DataFrame(
+        {
+            "route_pair": [np.nan, "a"],
+            "v0_depart_pos_m": [None, None],
+            "occlusion_enabled": [True, None],
+            "collision_frame": [3.0, np.nan],
+        }
+    )
+    check_columns(failed, "runs.parquet")
+    with pytest.raises(DataError, match="'collision_frame' must hold whole numbers"):
+        check_columns(failed.assign(collision_frame=[3.5, np.nan]), "runs.parquet")
