@@ -402,29 +402,29 @@ def test_export_refuses_a_folder_in_the_place_of_a_file(
     refuses(argv, capsys, victims=(out, data), contains=("run0.net.xml",))
 
 
-RUNS_CASES: list[tuple[str, str, Any, str]] = [
-    ("seed negative", "seed", -5, "seed -5"),
-    ("seed NaN", "seed", math.nan, "seed nan"),
-    ("seed fractional", "seed", 1.5, "seed 1.5"),
-    ("duration NaN", "duration_s", math.nan, "duration_s nan"),
-    ("duration inf", "duration_s", math.inf, "duration_s inf"),
-    ("duration zero", "duration_s", 0.0, "duration_s 0.0"),
-    ("duration past the longest run", "duration_s", 1e6, "duration_s 1000000.0"),
-    ("duration a string", "duration_s", "long", "duration_s 'long'"),
-    ("kind unknown", "kind", "bogus", "kind 'bogus'"),
-    ("departure NaN", "v0_depart_pos_m", math.nan, "v0_depart_pos_m nan"),
-    ("collision time a string", "collision_time_s", "soon", "collision_time_s 'soon'"),
-    ("collision time negative", "collision_time_s", -1.0, "collision_time_s -1.0"),
-    ("collision time inf", "collision_time_s", math.inf, "collision_time_s inf"),
+RUNS_CASES: list[tuple[str, str, Any]] = [
+    ("seed negative", "seed", -5),
+    ("seed NaN", "seed", math.nan),
+    ("seed fractional", "seed", 1.5),
+    ("duration NaN", "duration_s", math.nan),
+    ("duration inf", "duration_s", math.inf),
+    ("duration zero", "duration_s", 0.0),
+    ("duration past the longest run", "duration_s", 1e6),
+    ("duration a string", "duration_s", "long"),
+    ("kind unknown", "kind", "bogus"),
+    ("departure NaN", "v0_depart_pos_m", math.nan),
+    ("collision time a string", "collision_time_s", "soon"),
+    ("collision time negative", "collision_time_s", -1.0),
+    ("collision time inf", "collision_time_s", math.inf),
 ]
 
 
-@pytest.mark.parametrize(
-    ("column", "value", "expected"), [c[1:] for c in RUNS_CASES], ids=[c[0] for c in RUNS_CASES]
-)
+@pytest.mark.parametrize(("column", "value"), [c[1:] for c in RUNS_CASES], ids=[c[0] for c in RUNS_CASES])
 def test_export_refuses_a_bad_runs_row(
-    data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], column: str, value: Any, expected: str
+    data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], column: str, value: Any
 ) -> None:
+    """The table reader (types, ranges) or export's own row check (values export needs) refuses it;
+    either way the one line names the file and the column."""
     copy = tmp_path / "d"
     shutil.copytree(data, copy)
     runs = pd.read_parquet(copy / "runs.parquet")
@@ -437,6 +437,6 @@ def test_export_refuses_a_bad_runs_row(
         ["export-sumo", copy, "--run-id", "0", "--out", out],
         capsys,
         victims=(copy,),
-        contains=("runs.parquet", "run 0", expected),
+        contains=("runs.parquet", column),
     )
     assert not out.exists()
