@@ -17,6 +17,7 @@ import pandas as pd
 from sightline.core.tables import (
     FRAMES_FILE,
     GT_FRAME_COLUMNS,
+    META_FILE,
     RUN_COLUMNS,
     RUN_KEY_COLUMNS,
     RUNS_FILE,
@@ -69,8 +70,11 @@ def write_json(obj: Any, path: Path) -> None:
 def write_data_folder(folder: Path, runs: pd.DataFrame, frames: pd.DataFrame, meta: DataMeta) -> None:
     """A data folder (:func:`core.tables.open_data_folder` reads it): ``runs.parquet``,
     ``frames.parquet`` and ``meta.json``, each written atomically; the one writer of ``simulate``'s
-    output, :func:`sightline.simulate`'s and a study's consolidated variant folders."""
+    output, :func:`sightline.simulate`'s and a study's consolidated variant folders. ``meta.json``
+    goes first and comes back last, so a folder being rewritten (``--force``) and left half done (an
+    interrupt, a full disk) never reads as complete with old and new tables mixed."""
     folder.mkdir(parents=True, exist_ok=True)
+    (folder / META_FILE).unlink(missing_ok=True)
     write_parquet(runs, folder / RUNS_FILE)
     write_parquet(frames, folder / FRAMES_FILE)
     write_meta(meta, folder)
