@@ -24,7 +24,8 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, ValidationError, ValidationInfo, field_validator
+from pydantic_core import ErrorDetails
 
 from sightline.core.errors import ConfigError, SightlineError
 
@@ -32,9 +33,27 @@ M = typing.TypeVar("M", bound=BaseModel)
 
 
 class FrozenModel(BaseModel):
-    """Base of every config section and file schema: immutable, unknown keys rejected."""
+    """Base of every config section and file schema: immutable, unknown keys rejected, no NaN or
+    infinity, and no true/false where a number goes (pydantic would read ``runs: true`` as 1)."""
 
     model_config = ConfigDict(frozen=True, extra="forbid", use_attribute_docstrings=True, allow_inf_nan=False)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _no_bool_for_a_number(cls, value: Any, info: ValidationInfo) -> Any:
+        if isinstance(value, bool) and info.field_name is not None:
+            field = cls.model_fields.get(info.field_name)
+            if field is not None and _is_number(field.annotation):
+                raise ValueError("expected a number, not true/false")
+        return value
+
+
+def _is_number(annotation: Any) -> bool:
+    """Whether ``annotation`` is ``int`` or ``float``, alone or with ``None``."""
+    if typing.get_origin(annotation) in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(annotation) if a is not type(None)]
+        return bool(args) and all(a in (int, float) for a in args)
+    return annotation in (int, float)
 
 
 def parse_set(item: str) -> tuple[list[str], Any]:
@@ -44,10 +63,11 @@ def parse_set(item: str) -> tuple[list[str], Any]:
     if not sep or not key.strip() or any(not part for part in path):
         raise ConfigError(f"--set {item!r}: expected dotted.key=value")
     try:
-        value = yaml.safe_load(raw)
+        value = yaml.load(raw, Loader=GuardedLoader)  # the file limits: depth, size, duplicate keys
     except yaml.YAMLError as exc:
         problem = getattr(exc, "problem", None) or "syntax error"
-        raise ConfigError(f"--set {key.strip()}: value {raw!r} is not valid YAML ({problem})") from None
+        shown = raw if len(raw) <= 60 else raw[:57] + "..."
+        raise ConfigError(f"--set {key.strip()}: value {shown!r} is not valid YAML ({problem})") from None
     return path, value
 
 
@@ -273,8 +293,8 @@ def read_yaml(path: Path, what: str = "config file", error: type[SightlineError]
     """Parse a YAML file (:class:`GuardedLoader`); a missing, oversized or non-UTF-8 file, bad syntax,
     a duplicate key or a document past the limits raises ``error`` naming the file and, where YAML
     knows it, the line and column."""
-    if not path.is_file():
-        raise error(f"{path}: {what} not found")
+    if not path.is_file():  # a folder or a FIFO (which would be read for ever) is not a file either
+        raise error(f"{path}: {what} {'is not a regular file' if path.exists() else 'not found'}")
     size = path.stat().st_size
     if size > YAML_MAX_BYTES:
         raise error(f"{path}: {size} bytes, more than the {YAML_MAX_BYTES} a {what} may have")
@@ -309,12 +329,21 @@ def _got(value: Any) -> str:
     return f", got {value!r}"
 
 
+def reported_errors(exc: ValidationError) -> list[ErrorDetails]:
+    """The errors of ``exc`` worth a line, in order: all but a list's length error where items of the
+    list failed (pydantic counts only the valid items, so ``[{a: 1}]`` for a non-empty list of text
+    is also "at least 1 item"; the items' own errors say what is wrong)."""
+    errors = exc.errors()
+    above = {tuple(e["loc"][:i]) for e in errors for i in range(len(e["loc"]))}
+    return [e for e in errors if not (e["type"] == "too_short" and tuple(e["loc"]) in above)]
+
+
 def error_lines(exc: ValidationError, prefix: str = "", schema: type[BaseModel] | None = None) -> list[str]:
-    """Every pydantic error as ``path.to.field: message, got X`` (``prefix`` joined before the path),
-    one line per error, in order. With ``schema`` (the model validated), an unknown key says which
-    valid keys are closest (:func:`did_you_mean`)."""
+    """Every pydantic error of :func:`reported_errors` as ``path.to.field: message, got X`` (``prefix``
+    joined before the path), one line per error, in order. With ``schema`` (the model validated), an
+    unknown key says which valid keys are closest (:func:`did_you_mean`)."""
     lines = []
-    for err in exc.errors():
+    for err in reported_errors(exc):
         loc = ".".join(str(p) for p in err["loc"])
         path = ".".join(p for p in (prefix, loc) if p)
         msg = " ".join(str(err["msg"]).split()).removeprefix("Value error, ")

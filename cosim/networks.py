@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import re
+import shutil
 import subprocess
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -51,9 +52,13 @@ BASE_NETCONVERT_OPTIONS: tuple[str, ...] = (
 )
 
 
-NETCONVERT_WRITE_OPTIONS = re.compile(r"^(-o|-l|-c|-C|--?.*(output|save|log|prefix|configuration|write).*)$")
-"""netconvert options that name files to read settings from or write to: refused in ``network.yaml``
-(the build writes exactly one file, inside the network's ``.build/`` folder)."""
+NETCONVERT_WRITE_OPTIONS = re.compile(
+    r"^(-[cCsnexitopl]|--?.*(file|output|save|log|prefix|configuration|write|dir|input|heightmap"
+    r"|reserved-ids|kept-ids).*)$"
+)
+"""netconvert options that name files or folders to read or write (every option whose argument
+``netconvert --help`` calls FILE or DIR, and their one-letter forms): refused in ``network.yaml``, so
+the build reads only the folder's own sources and writes exactly one file, inside its ``.build/``."""
 
 
 class NetworkMeta(FrozenModel):
@@ -64,7 +69,7 @@ class NetworkMeta(FrozenModel):
         description="Network name used on the command line (a name, not a path).",
     )
     description: str = Field(default="", description="One paragraph for `sightline nets list`.")
-    scale: float = Field(default=0.1, gt=0, description="Model scale (0.1 = QCar, 1/10).")
+    scale: float = Field(default=0.1, gt=0, le=1, description="Model scale (0.1 = QCar, 1/10; 1: full size).")
     netconvert_options: tuple[str, ...] = Field(
         default=(), description="Extra netconvert arguments appended to the defaults."
     )
@@ -119,10 +124,14 @@ def available_networks(root: Path = NETS_ROOT) -> list[str]:
 
 
 def _check_xml(path: Path, root_tag: str) -> None:
+    if not path.is_file():  # a folder, a dangling link, a FIFO (reading one would wait for ever)
+        raise NetworkError(f"{path}: not a regular file")
     try:
         root = ET.parse(path).getroot()
     except ET.ParseError as exc:
         raise NetworkError(f"{path}: broken XML ({exc})") from None
+    except OSError as exc:
+        raise NetworkError(f"{path}: cannot be read ({exc.strerror})") from None
     if root.tag != root_tag:
         raise NetworkError(f"{path}: expected a <{root_tag}> root element, got <{root.tag}>")
 
@@ -205,18 +214,27 @@ def build_network(src: NetworkSource, force: bool = False) -> Path:
     stamp = out_dir / "build.key"
     if not force and net_file.exists() and stamp.exists() and stamp.read_text().strip() == key:
         return net_file
-    out_dir.mkdir(exist_ok=True)
-    with atomic_path(net_file) as tmp:
-        cmd = [netconvert]
-        for flag, files in (("-n", src.nodes), ("-e", src.edges), ("-x", src.connections)):
-            for path in files:
-                cmd += [flag, str(path)]
-        cmd += ["-o", str(tmp), *options]
-        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        if proc.returncode != 0 or not tmp.exists() or tmp.stat().st_size == 0:
-            detail = " ".join((proc.stderr or proc.stdout).split())[:300]
-            raise NetworkError(f"{src.folder}: netconvert failed: {detail}")
-        tmp.write_text(_strip_header(tmp.read_text()))
+    created = not out_dir.exists()
+    try:
+        out_dir.mkdir(exist_ok=True)
+    except OSError as exc:
+        raise NetworkError(f"{out_dir}: cannot hold the build ({exc.strerror})") from None
+    try:
+        with atomic_path(net_file) as tmp:
+            cmd = [netconvert]
+            for flag, files in (("-n", src.nodes), ("-e", src.edges), ("-x", src.connections)):
+                for path in files:
+                    cmd += [flag, str(path)]
+            cmd += ["-o", str(tmp), *options]
+            proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+            if proc.returncode != 0 or not tmp.exists() or tmp.stat().st_size == 0:
+                detail = " ".join((proc.stderr or proc.stdout).split())[:300]
+                raise NetworkError(f"{src.folder}: netconvert failed: {detail}")
+            tmp.write_text(_strip_header(tmp.read_text()))
+    except NetworkError:
+        if created:  # a failed first build leaves the folder as it was
+            shutil.rmtree(out_dir, ignore_errors=True)
+        raise
     atomic_write_text(stamp, key + "\n")
     return net_file
 
@@ -300,8 +318,23 @@ class Network:
 
 
 def load_network(src: NetworkSource, force_build: bool = False) -> Network:
-    """Build (cached) and read a network with its lanes and building footprints."""
+    """Build (cached) and read a network with its lanes and building footprints. The footprints are
+    checked first: a broken polygon file is refused before netconvert runs."""
+    footprints = load_footprints(src.polygons)
     net_file = build_network(src, force=force_build)
+    try:
+        lanes = _read_lanes(net_file)
+    except (ET.ParseError, ValueError) as exc:
+        raise NetworkError(
+            f"{net_file}: not a network netconvert wrote ({' '.join(str(exc).split())}); "
+            "rebuild it with `sightline nets build --force`"
+        ) from None
+    _check_buildings_off_roads(src, lanes, footprints)
+    return Network(src, net_file, lanes, footprints)
+
+
+def _read_lanes(net_file: Path) -> dict[str, Lane]:
+    """The lanes of a built ``.net.xml``, each with its outgoing connections."""
     lanes: dict[str, Lane] = {}
     root = ET.parse(net_file).getroot()
     for edge in root.iter("edge"):
@@ -340,9 +373,7 @@ def load_network(src: NetworkSource, force_build: bool = False) -> Network:
             lane.internal,
             tuple(outs),
         )
-    footprints = load_footprints(src.polygons)
-    _check_buildings_off_roads(src, lanes, footprints)
-    return Network(src, net_file, lanes, footprints)
+    return lanes
 
 
 def _check_buildings_off_roads(src: NetworkSource, lanes: dict[str, Lane], footprints: Footprints) -> None:

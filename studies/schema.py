@@ -24,7 +24,15 @@ from typing import Any, Literal, Self, TypeVar
 
 from pydantic import Field, PrivateAttr, ValidationError, field_validator, model_validator
 
-from sightline.core.config import FrozenModel, error_lines, key_problem, model_at, read_yaml, with_values
+from sightline.core.config import (
+    FrozenModel,
+    error_lines,
+    key_problem,
+    model_at,
+    read_yaml,
+    reported_errors,
+    with_values,
+)
 from sightline.core.errors import ConfigError
 from sightline.core.outputs import NAME_PATTERN
 from sightline.cosim.config import SimulateConfig
@@ -632,7 +640,7 @@ def _lines_with_hints(exc: ValidationError, schema: type[FrozenModel]) -> list[s
     with :func:`_sweep_hint` where a sweep was written in the wrong place."""
     lines = error_lines(exc, schema=schema)
     out = []
-    for err, line in zip(exc.errors(), lines, strict=True):
+    for err, line in zip(reported_errors(exc), lines, strict=True):
         hint = _sweep_hint(tuple(err["loc"]), err.get("input"), schema)
         if hint and err["type"] == "extra_forbidden":
             line = f"{'.'.join(str(p) for p in err['loc'])}: unknown key here"

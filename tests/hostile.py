@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import stat
 from pathlib import Path
 
 import pytest
@@ -19,7 +20,8 @@ from sightline.studies.cli import main
 
 def digest(root: Path) -> str:
     """SHA-256 over every entry under ``root`` (sorted relative paths; a symlink by its target, never
-    followed; a file by its mode and bytes; a folder by its mode). A missing ``root`` digests as such."""
+    followed; a file by its mode and bytes; a folder, a FIFO or a device by its mode). A missing
+    ``root`` digests as such."""
     h = hashlib.sha256()
     if not os.path.lexists(root):
         return "missing"
@@ -32,6 +34,8 @@ def digest(root: Path) -> str:
             h.update(b"L" + os.readlink(entry).encode())
         elif entry.is_dir():
             h.update(b"D" + oct(st.st_mode).encode())
+        elif not stat.S_ISREG(st.st_mode):  # a FIFO or a device: by its mode (reading could block)
+            h.update(b"S" + oct(st.st_mode).encode())
         else:
             h.update(b"F" + oct(st.st_mode).encode() + entry.read_bytes())
     return h.hexdigest()

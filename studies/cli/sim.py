@@ -8,6 +8,9 @@ from typing import Annotated
 
 import typer
 
+MAX_RUNS = 1_000_000
+"""Most runs one ``simulate`` or benchmark call takes: every row is held in memory until the end."""
+
 NetworkOpt = Annotated[str, typer.Option("--network", "-n", help="Network name (sumo_nets/) or folder path.")]
 ConfigOpt = Annotated[Path | None, typer.Option("--config", help="YAML file with config sections.")]
 SetOpt = Annotated[
@@ -18,7 +21,7 @@ SetOpt = Annotated[
 def simulate_cmd(
     network: NetworkOpt,
     out: Annotated[Path, typer.Option("--out", "-o", help="Output folder (runs.parquet, frames.parquet).")],
-    runs: Annotated[int, typer.Option("--runs", min=1, help="Number of runs.")] = 10,
+    runs: Annotated[int, typer.Option("--runs", min=1, max=MAX_RUNS, help="Number of runs.")] = 10,
     seed: Annotated[
         int, typer.Option("--seed", min=0, max=2**63 - 1, help="Seed; run i uses SeedSequence(seed, (i,)).")
     ] = 0,
@@ -123,7 +126,7 @@ def _bench(
 
 BenchNetworkOpt = Annotated[str, typer.Option("--network", "-n")]
 BenchRunsOpt = Annotated[
-    int, typer.Option("--runs", min=1, help="Runs per pass (200: a stable mix of run lengths).")
+    int, typer.Option("--runs", min=1, max=MAX_RUNS, help="Runs per pass (200: a stable mix of run lengths).")
 ]
 BenchSeedOpt = Annotated[int, typer.Option("--seed", min=0)]
 BenchJsonOpt = Annotated[Path | None, typer.Option("--json", help="Save the figures as JSON.")]

@@ -10,6 +10,8 @@ from typing import Annotated, Any
 
 import typer
 
+from sightline.studies.cli.sim import MAX_RUNS
+
 study_app = typer.Typer(
     help="Validate and run YAML studies (sweeps, batch simulation, training, reports).", no_args_is_help=True
 )
@@ -229,6 +231,7 @@ def bench_study_cmd(
         typer.Option(
             "--runs",
             min=8,
+            max=MAX_RUNS,
             help="Runs per cell of the built-in study (and its training set) and of the one-cell benchmark.",
         ),
     ] = 200,
