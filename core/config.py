@@ -25,7 +25,6 @@ from typing import Any
 
 import yaml
 from pydantic import BaseModel, ConfigDict, ValidationError, ValidationInfo, field_validator
-from pydantic_core import ErrorDetails
 
 from sightline.core.errors import ConfigError, SightlineError
 
@@ -329,7 +328,7 @@ def _got(value: Any) -> str:
     return f", got {value!r}"
 
 
-def reported_errors(exc: ValidationError) -> list[ErrorDetails]:
+def reported_errors(exc: ValidationError) -> list[Any]:
     """The errors of ``exc`` worth a line, in order: all but a list's length error where items of the
     list failed (pydantic counts only the valid items, so ``[{a: 1}]`` for a non-empty list of text
     is also "at least 1 item"; the items' own errors say what is wrong)."""
