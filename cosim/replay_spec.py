@@ -15,6 +15,7 @@ problem is one :class:`~cosim.errors.DataError` line naming the file and the fie
 
 from __future__ import annotations
 
+import json
 import math
 import re
 import xml.etree.ElementTree as ET
@@ -139,6 +140,28 @@ class ReplaySpec(FrozenModel):
         return self.model_dump(mode="json")
 
 
+class _NotJsonError(Exception):
+    """``replay.json``'s text does not parse as JSON."""
+
+
+def _parsed(text: bytes) -> Any:
+    try:
+        return json.loads(text)
+    except (ValueError, RecursionError):
+        raise _NotJsonError from None
+
+
+def _as_tuples(value: Any) -> Any:
+    """``value`` with every JSON array a tuple: the schema is strict, and a strict tuple takes no list
+    in Python mode (validating from the JSON text would, but the config base's field validators make
+    pydantic validate its fields from Python objects)."""
+    if isinstance(value, list):
+        return tuple(_as_tuples(v) for v in value)
+    if isinstance(value, dict):
+        return {k: _as_tuples(v) for k, v in value.items()}
+    return value
+
+
 def load_replay_spec(folder: Path) -> ReplaySpec:
     """Folder ``folder``'s ``replay.json``, validated, with the files it names checked against it (see
     the module docstring); every problem a one-line :class:`DataError`. Runs no SUMO."""
@@ -159,9 +182,16 @@ def load_replay_spec(folder: Path) -> ReplaySpec:
     except OSError as exc:
         raise DataError(f"{source}: unreadable ({exc.strerror or exc})") from None
     try:
-        spec = ReplaySpec.model_validate_json(text)
+        spec = ReplaySpec.model_validate(_as_tuples(_parsed(text)))
+    except _NotJsonError:
+        spec = None
     except ValidationError as exc:
         raise DataError(format_validation_error(exc, str(source), ReplaySpec)) from None
+    if spec is None:
+        try:
+            spec = ReplaySpec.model_validate_json(text)  # not JSON: pydantic's own message says why
+        except ValidationError as exc:
+            raise DataError(format_validation_error(exc, str(source), ReplaySpec)) from None
     try:
         _check_files(folder, spec)
     except traci_replay.ReplayError as exc:
