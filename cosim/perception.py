@@ -9,9 +9,10 @@ the ego's sensors miss it; mode ``coop``), fused per frame; a twin with ``v2v.pe
 ego-only case.
 
 - ``pipeline`` (:class:`PipelinePerception`): the sensor pipeline of :mod:`sensors` (camera, LiDAR,
-  association, fusion, the V2V channel) run inside :func:`cosim.runner.simulate_run` with
-  ``sensing=True``, once per variant; with intent sharing, the V2V intent TTC
-  (:func:`add_intent_ttc`) is added to each sensed row in the same run.
+  association, fusion, the V2V channel) run inside the co-simulation loop with ``sensing=True``; the
+  variants of a run share its plan and SUMO trajectory, so the run is planned and driven once and each
+  variant's pipeline is fed the same states (:func:`cosim.runner.simulate_variants`); with intent
+  sharing, the V2V intent TTC (:func:`add_intent_ttc`) is added to each sensed row in the same run.
 - ``los`` (:class:`LineOfSightPerception`): an ideal line-of-sight sensor on ground truth; each run is
   simulated once (ground truth only) and perceived per variant by :func:`perceive_los`. The ego sees
   the target when the segment between their body centres crosses no building edge and the range is at
@@ -33,7 +34,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -75,6 +76,14 @@ class Simulator(Protocol):
     def runner(self, config: SimulateConfig, sensing: bool) -> Callable[[int], Any]:
         """run id -> :class:`cosim.runner.RunResult` of that run of ``config``, with the sensor pipeline
         when ``sensing``."""
+        ...
+
+    def variants_runner(
+        self, configs: Sequence[SimulateConfig], sensing: bool
+    ) -> Callable[[int], list[Any]] | None:
+        """run id -> the :class:`cosim.runner.RunResult` of each of ``configs``, the run driven once for
+        all (they differ only in what the sensors perceive), or None when their runs do not share one
+        trajectory (then each config is run on its own, :meth:`runner`)."""
         ...
 
     def footprints(self, config: SimulateConfig) -> Footprints:
@@ -219,12 +228,21 @@ def add_intent_ttc(
 
 
 class PipelinePerception:
-    """``pipeline``: every variant simulated with the sensor pipeline on (camera, LiDAR, association,
-    fusion and the V2V channel inside the run loop; the intent TTC where messages carry routes)."""
+    """``pipeline``: every variant perceived with the sensor pipeline on (camera, LiDAR, association,
+    fusion and the V2V channel inside the run loop; the intent TTC where messages carry routes), each
+    run driven once for all variants when they share its trajectory (always for a cell's twins)."""
 
     name = "pipeline"
 
     def perceive(self, task: PerceptionTask) -> VariantTables:
+        together = task.simulator.variants_runner(list(task.variants.values()), True)
+        if together is not None:  # the twins share the run's plan and SUMO trajectory
+            shared: VariantTables = {variant: ([], []) for variant in task.variants}
+            for i in task.run_ids:
+                for (run_rows, frame_rows), res in zip(shared.values(), together(i), strict=True):
+                    run_rows.append(res.run)
+                    frame_rows.extend(res.frames)
+            return shared
         out: VariantTables = {}
         for variant, cfg in task.variants.items():
             simulate = task.simulator.runner(cfg, True)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -45,6 +46,21 @@ log = logging.getLogger(__name__)
 def sumo_step_s(config: SimulateConfig) -> float:
     """SUMO counts time in whole milliseconds: the sensor period / k rounded to 1 ms (7.4 Hz, k=5: 27 ms)."""
     return max(0.001, round(config.sim.dt_s, 3))
+
+
+PART_S: dict[str, float] = {"sumo": 0.0, "sensing": 0.0, "planning": 0.0}
+"""Seconds (``time.perf_counter``: a few hundred ns a reading, where the process CPU clock costs
+microseconds) this process spent in SUMO (reset, insertion, speed commands, steps), in the sensor
+pipelines (construction, V2V steps, frames, intent TTC) and in planning runs, since the last
+:func:`take_part_seconds`; a task scales them to its CPU seconds (:func:`studies.executors.execute_task`)."""
+
+
+def take_part_seconds() -> dict[str, float]:
+    """:data:`PART_S` since the last call, and reset it."""
+    out = dict(PART_S)
+    for name in PART_S:
+        PART_S[name] = 0.0
+    return out
 
 
 @dataclass
@@ -238,36 +254,91 @@ def plan_run(ctx: SimContext, rngs: dict[str, np.random.Generator]) -> RunPlan:
 
 def simulate_run(ctx: SimContext, session: SumoSession, run_id: int) -> RunResult:
     """Plan and drive one run in an open session; errors are recorded in ``status``, not raised."""
+    return simulate_variants([ctx], session, run_id)[0]
+
+
+def trajectory_key(ctx: SimContext) -> tuple[Any, ...]:
+    """What a run's plan and SUMO trajectory depend on: the network and its buildings as placed (the
+    reactive driver's view), the seed and the scenario, sim and conflict sections. Contexts with the
+    same key differ only in what their sensors perceive (``occlusion.enabled``, ``sensors``, ``v2v``):
+    :func:`simulate_variants` drives their runs once."""
+    cfg = ctx.config
+    occ = cfg.occlusion
+    return (
+        str(ctx.network.net_file),
+        ctx.network.footprints.edges.tobytes(),
+        ctx.seed,
+        cfg.sim.model_dump_json(),
+        cfg.scenario.model_dump_json(),
+        cfg.conflicts.model_dump_json(),
+        (occ.buildings, occ.setback_m, occ.size_m),
+    )
+
+
+def simulate_variants(ctxs: Sequence[SimContext], session: SumoSession, run_id: int) -> list[RunResult]:
+    """Run ``run_id`` of each of ``ctxs`` (perception variants of one run: one :func:`trajectory_key`),
+    planned and driven in SUMO once, each variant's sensor pipeline fed the same states; the results
+    are those of :func:`simulate_run` per context. Errors are recorded in ``status``, not raised: a
+    planning or SUMO error in every variant's row, a pipeline's error in its variant's only."""
+    keys = {trajectory_key(c) for c in ctxs}
+    if len(keys) != 1:
+        raise ValueError(f"simulate_variants: {len(ctxs)} contexts of {len(keys)} different trajectories")
+    ctx = ctxs[0]
     cfg = ctx.config
     rngs = run_generators(ctx.seed, run_id)
     dt = sumo_step_s(cfg)
     k = cfg.sim.substeps
     base = {"run_id": run_id, "seed": ctx.seed, "network": ctx.network.name}
+    t0 = time.perf_counter()
     try:
         plan = plan_run(ctx, rngs)
     except ValueError as exc:
-        return RunResult({**base, **_empty_outcome(), "status": f"error: planning failed: {exc}"})
-    row = {**base, **_plan_row(plan)}
-    pipeline = None
-    if ctx.sensing:
-        from sightline.sensors.pipeline import SensorPipeline
+        PART_S["planning"] += time.perf_counter() - t0
+        status = f"error: planning failed: {exc}"
+        return [RunResult({**base, **_empty_outcome(), "status": status}) for _ in ctxs]
+    t1 = time.perf_counter()
+    PART_S["planning"] += t1 - t0
+    plan_row = _plan_row(plan)
+    rows = []
+    pipelines: list[Any] = []
+    for n, c in enumerate(ctxs):
+        row = {**base, **plan_row}
+        pipeline = None
+        if c.sensing:
+            from sightline.sensors.pipeline import SensorPipeline
 
-        footprints = ctx.network.footprints if cfg.occlusion.enabled else Footprints()
-        pipeline = SensorPipeline(
-            cfg.sensors, cfg.v2v, footprints, [v.id for v in plan.vehicles], rngs["sensors"], rngs["v2v"]
-        )
-        row["occlusion_enabled"] = cfg.occlusion.enabled
-        for vid, eq in pipeline.equipped.items():
-            row[f"{vid}_v2v_equipped"] = eq
+            own = rngs if n == 0 else run_generators(c.seed, run_id)
+            footprints = c.network.footprints if c.config.occlusion.enabled else Footprints()
+            ids = [v.id for v in plan.vehicles]
+            sc = c.config
+            pipeline = SensorPipeline(sc.sensors, sc.v2v, footprints, ids, own["sensors"], own["v2v"])
+            row["occlusion_enabled"] = c.config.occlusion.enabled
+            for vid, eq in pipeline.equipped.items():
+                row[f"{vid}_v2v_equipped"] = eq
+        rows.append(row)
+        pipelines.append(pipeline)
+    if any(p is not None for p in pipelines):
+        PART_S["sensing"] += time.perf_counter() - t1
     try:
-        outcome, frames = _drive(ctx, session, plan, pipeline, dt, k)
+        outcome, per_variant = _drive(ctxs, session, plan, pipelines, dt, k)
     except Exception as exc:
         log.warning("run %d failed: %s", run_id, exc)
-        detail = " ".join(f"{type(exc).__name__}: {exc}".split())[:300]
-        return RunResult({**row, **_empty_outcome(), "status": f"error: {detail}"})
-    for fr in frames:
-        fr["run_id"] = run_id
-    return RunResult({**row, **outcome, "status": "ok"}, frames)
+        status = f"error: {_detail(exc)}"
+        return [RunResult({**row, **_empty_outcome(), "status": status}) for row in rows]
+    out = []
+    for row, got in zip(rows, per_variant, strict=True):
+        if isinstance(got, Exception):
+            log.warning("run %d failed: %s", run_id, got)
+            out.append(RunResult({**row, **_empty_outcome(), "status": f"error: {_detail(got)}"}))
+            continue
+        for fr in got:
+            fr["run_id"] = run_id
+        out.append(RunResult({**row, **outcome, "status": "ok"}, got))
+    return out
+
+
+def _detail(exc: Exception) -> str:
+    return " ".join(f"{type(exc).__name__}: {exc}".split())[:300]
 
 
 def _empty_outcome() -> dict[str, Any]:
@@ -287,31 +358,58 @@ def _empty_outcome() -> dict[str, Any]:
 
 
 def _drive(
-    ctx: SimContext, session: SumoSession, plan: RunPlan, pipeline: Any, dt: float, k: int
-) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """Insert the plan's vehicles, drive the run (:func:`_step_run`), then measure it: the run row's
-    outcome columns and the frame rows (ground truth, sensor columns, intent TTC)."""
+    ctxs: Sequence[SimContext],
+    session: SumoSession,
+    plan: RunPlan,
+    pipelines: Sequence[Any],
+    dt: float,
+    k: int,
+) -> tuple[dict[str, Any], list[list[dict[str, Any]] | Exception]]:
+    """Insert the plan's vehicles, drive the run once (:func:`_step_run`), then measure it: the run
+    row's outcome columns (shared) and each variant's frame rows (ground truth, its sensor columns,
+    intent TTC), or the exception its pipeline raised."""
+    ctx = ctxs[0]
     cfg = ctx.config
+    t0 = time.perf_counter()
     session.reset()
     session.insert(
         [VehicleSpec(v.id, v.path.edges, v.path.depart_lane, v.depart_pos_m) for v in plan.vehicles]
     )
     state = session.step()
+    PART_S["sumo"] += time.perf_counter() - t0
     if len(state.ids) != 2:
         raise SimulationError(f"insertion failed, vehicles present: {state.ids}")
-    drive = _step_run(cfg, session, plan, pipeline, state, dt, k)
+    drive = _step_run(cfg, session, plan, pipelines, state, dt, k)
     s_m, v_mps = _trajectories(plan, drive.last_step + 1, dt)
     measures = _conflict_measures(ctx, plan, s_m, v_mps, dt)
     by_frame = {
         f: (float(measures.ttc_s[f * k]), float(measures.drac_mps2[f * k])) for f, _ in drive.frame_states
     }
     # ground-truth rows of all frames at once; the sensor columns, when any, row by row beside them
-    frames = _gt_rows(drive.frame_states, by_frame)
-    if pipeline is not None:  # each ground-truth row is fresh: extend it in place, keys in the same order
-        for b, e in zip(frames, drive.extras, strict=True):
-            b.update(e)
-        add_intent_ttc(frames, plan, ctx.conflict_area(plan), (s_m, v_mps), dt, cfg.scenario.vehicle.length_m)
-    return _outcome(drive, measures, cfg, len({f["frame"] for f in frames}), dt, k), frames
+    gt = _gt_rows(drive.frame_states, by_frame)
+    out: list[list[dict[str, Any]] | Exception] = []
+    for n, (c, pipeline) in enumerate(zip(ctxs, pipelines, strict=True)):
+        failed = drive.failures.get(n)
+        if failed is not None:
+            out.append(failed)
+            continue
+        # the last variant extends the ground-truth rows in place, the others copies (same key order)
+        frames = gt if n == len(ctxs) - 1 else [dict(r) for r in gt]
+        if pipeline is not None:
+            t0 = time.perf_counter()
+            try:
+                for b, e in zip(frames, drive.extras[n], strict=True):
+                    b.update(e)
+                add_intent_ttc(
+                    frames, plan, c.conflict_area(plan), (s_m, v_mps), dt, c.config.scenario.vehicle.length_m
+                )
+            except Exception as exc:
+                out.append(exc)
+                continue
+            finally:
+                PART_S["sensing"] += time.perf_counter() - t0
+        out.append(frames)
+    return _outcome(drive, measures, cfg, len({f["frame"] for f in gt}), dt, k), out
 
 
 @dataclass
@@ -322,8 +420,10 @@ class _Drive:
     """Index of the last step driven (0 when none was)."""
     frame_states: list[tuple[int, StepState]]
     """(frame, state) of each sensor frame with both vehicles present."""
-    extras: list[dict[str, Any]]
-    """The pipeline's sensor columns of those frames' rows, in their order (empty without a pipeline)."""
+    extras: list[list[dict[str, Any]]]
+    """Per pipeline, its sensor columns of those frames' rows, in their order (empty without one)."""
+    failures: dict[int, Exception]
+    """Pipeline index -> the exception it raised (it was fed nothing after that)."""
     sumo_hit_step: int
     """First step SUMO reported a collision, -1 if none."""
     geom_hit_step: int
@@ -338,15 +438,16 @@ def _step_run(
     cfg: SimulateConfig,
     session: SumoSession,
     plan: RunPlan,
-    pipeline: Any,
+    pipelines: Sequence[Any],
     state: StepState,
     dt: float,
     k: int,
 ) -> _Drive:
     """Drive the inserted vehicles with the plan's speed commands from ``state`` on: each step checks
     the gap (cheap bounds first, shapely only where they cannot decide) and SUMO's collisions, feeds
-    the pipeline its V2V steps and every ``k``-th step's frame; stops at a collision, when both have
-    cleared the conflict zone, when a vehicle has left, or after ``sim.max_duration_s``."""
+    each pipeline its V2V steps and every ``k``-th step's frame; stops at a collision, when both have
+    cleared the conflict zone, when a vehicle has left, or after ``sim.max_duration_s``. A pipeline
+    that raises is recorded in :attr:`_Drive.failures` and fed nothing more; the others go on."""
     length = cfg.scenario.vehicle.length_m
     near_m = cfg.scenario.near_miss_gap_m
     last = {v.id: v.clear_after_m for v in plan.vehicles}
@@ -354,20 +455,29 @@ def _step_run(
     n_max = min(len(plan.vehicles[0].speeds_mps), round(cfg.sim.max_duration_s / dt))
     commands = [(v.id, v.speeds_mps.tolist()) for v in plan.vehicles]
     gaps = _GapCheck.of(session.length_m, session.width_m, near_m)
-    steps_for_v2v = pipeline is not None and pipeline.uses_sim_steps
+    live = [(p, i) for i, p in enumerate(pipelines) if p is not None]
+    stepped = [(p, i) for p, i in live if p.uses_sim_steps]
     frame_states: list[tuple[int, StepState]] = []
-    extras: list[dict[str, Any]] = []
+    extras: list[list[dict[str, Any]]] = [[] for _ in pipelines]
+    failures: dict[int, Exception] = {}
     sumo_hit_step = -1
     geom_hit_step = -1
     min_gap = float("inf")
     hit_time_s = float("nan")
     n = 0
+    sumo_s = sensing_s = 0.0
+    clock = time.perf_counter
     for n in range(n_max):
         present = state.ids
+        t0 = clock()
         session.set_speeds({vid: speeds[n] for vid, speeds in commands if vid in present})
         # speeds and arc positions are read only where used: frames (rows, the end check), V2V steps
-        v2v_due = steps_for_v2v and pipeline.needs_step(round(state.time_s + dt, 3), present)
-        state = session.step(v2v_due or n % k == 0)
+        due = []
+        if stepped:
+            t_next = round(state.time_s + dt, 3)
+            due = [(p, i) for p, i in stepped if i not in failures and p.needs_step(t_next, present)]
+        state = session.step(bool(due) or n % k == 0)
+        sumo_s += clock() - t0
         if len(state.ids) == 2:
             gap, overlap = gaps.gap(state, min_gap)
             if overlap and geom_hit_step < 0:
@@ -377,17 +487,32 @@ def _step_run(
         if state.sumo_collisions and sumo_hit_step < 0:
             sumo_hit_step = n
             hit_time_s = state.time_s
-        if v2v_due:
-            pipeline.on_sim_step(state.snapshot)
+        if due:
+            t0 = clock()
+            for p, i in due:
+                try:
+                    p.on_sim_step(state.snapshot)
+                except Exception as exc:
+                    failures[i] = exc
+            sensing_s += clock() - t0
         if n % k == 0:
             frame = n // k
             if len(state.ids) == 2:
-                if pipeline is not None:
-                    extras.extend(pipeline.on_frame(state.snapshot, frame))
+                t0 = clock()
+                for p, i in live:
+                    if i in failures:
+                        continue
+                    try:
+                        extras[i].extend(p.on_frame(state.snapshot, frame))
+                    except Exception as exc:
+                        failures[i] = exc
+                sensing_s += clock() - t0
                 frame_states.append((frame, state))
             if sumo_hit_step >= 0 or _cleared(state, departs, last, length) or len(state.ids) < 2:
                 break
-    return _Drive(n, frame_states, extras, sumo_hit_step, geom_hit_step, min_gap, hit_time_s)
+    PART_S["sumo"] += sumo_s
+    PART_S["sensing"] += sensing_s
+    return _Drive(n, frame_states, extras, failures, sumo_hit_step, geom_hit_step, min_gap, hit_time_s)
 
 
 @dataclass(frozen=True)
@@ -598,6 +723,17 @@ class BoundSimulator:
         ctx = self.runtime.context(self.src, config, self.seed, sensing)
         session = self.runtime.session(ctx)
         return lambda run_id: simulate_run(ctx, session, run_id)
+
+    def variants_runner(
+        self, configs: Sequence[SimulateConfig], sensing: bool
+    ) -> Callable[[int], list[RunResult]] | None:
+        """run id -> the :class:`RunResult` of each of ``configs`` (:func:`simulate_variants`: planned
+        and driven once), or None when their runs do not share one trajectory (:func:`trajectory_key`)."""
+        ctxs = [self.runtime.context(self.src, cfg, self.seed, sensing) for cfg in configs]
+        if len({trajectory_key(c) for c in ctxs}) != 1:
+            return None
+        session = self.runtime.session(ctxs[0])
+        return lambda run_id: simulate_variants(ctxs, session, run_id)
 
     def footprints(self, config: SimulateConfig) -> Footprints:
         return self.runtime.context(self.src, config, self.seed, False).network.footprints

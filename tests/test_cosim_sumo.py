@@ -325,6 +325,45 @@ def test_state_reset_equals_a_network_reload(monkeypatch: pytest.MonkeyPatch) ->
     pd.testing.assert_frame_equal(frames[0], frames[1])
 
 
+def test_twins_driven_once_equal_twins_driven_apart(monkeypatch: pytest.MonkeyPatch) -> None:
+    """:func:`simulate_variants` (one plan and SUMO drive fed to every twin's pipeline, the realistic
+    channel's sim steps included) gives each twin the rows :func:`simulate_run` gives it alone; a
+    pipeline that fails errs its own twin's run only; contexts of other trajectories are refused."""
+    from sightline.cosim.runner import SimContext, simulate_run, simulate_variants
+    from sightline.sensors.pipeline import SensorPipeline
+
+    src = resolve_network("cross4")
+    main = load_simulate_config(None, ["v2v.penetration=1.0", "v2v.channel.model=realistic"])
+    no_buildings = ["v2v.penetration=1.0", "v2v.channel.model=realistic", "occlusion.enabled=false"]
+    ego_only = load_simulate_config(None, ["v2v.penetration=0.0"])
+    twins = [main, load_simulate_config(None, no_buildings), ego_only]
+    ctxs = [SimContext.create(src, cfg, 3, sensing=True) for cfg in twins]
+    with ctxs[0].session() as session:
+        for i in (0, 1, 2):
+            together = simulate_variants(ctxs, session, i)
+            apart = [simulate_run(c, session, i) for c in ctxs]
+            for a, b in zip(together, apart, strict=True):
+                assert a.run["status"] == "ok"
+                pd.testing.assert_frame_equal(pd.DataFrame([a.run]), pd.DataFrame([b.run]))
+                pd.testing.assert_frame_equal(pd.DataFrame(a.frames), pd.DataFrame(b.frames))
+        alone = simulate_run(ctxs[0], session, 0)
+        on_frame = SensorPipeline.on_frame
+
+        def fails_without_buildings(self: SensorPipeline, snap: Any, frame: int) -> Any:
+            if len(self.footprints.edges) == 0 and frame == 3:
+                raise RuntimeError("boom")
+            return on_frame(self, snap, frame)
+
+        monkeypatch.setattr(SensorPipeline, "on_frame", fails_without_buildings)
+        got = simulate_variants(ctxs, session, 0)
+        assert [r.run["status"] for r in got] == ["ok", "error: RuntimeError: boom", "ok"]
+        assert got[1].frames == [] and got[2].frames
+        pd.testing.assert_frame_equal(pd.DataFrame(got[0].frames), pd.DataFrame(alone.frames))
+        other = SimContext.create(src, load_simulate_config(None, ["sim.max_duration_s=5"]), 3, sensing=True)
+        with pytest.raises(ValueError, match="different trajectories"):
+            simulate_variants([ctxs[0], other], session, 0)
+
+
 def test_bench_reports_failed_runs(monkeypatch: pytest.MonkeyPatch) -> None:
     """Regression: a failing run is fast, so the benchmark must count failures instead of timing them."""
     from sightline.cosim import runner
