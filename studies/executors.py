@@ -51,30 +51,50 @@ class SimTask:
     travel between processes. None: the tables come back as the result (Ray on a cluster)."""
 
 
-TaskResult = dict[str, RowBatch]
-"""variant -> its run and frame rows as Arrow tables (empty when the task wrote its chunk itself)."""
+class TaskResult(dict[str, RowBatch]):
+    """variant -> its run and frame rows as Arrow tables (empty when the task wrote its chunk itself);
+    :attr:`cpu_parts`: the task's CPU seconds by part (:data:`CPU_PARTS`)."""
+
+    cpu_parts: dict[str, float]
+
+
+CPU_PARTS = ("sumo", "sensing", "planning", "writing")
+"""The parts of a simulation task whose CPU seconds it reports: SUMO (reset, insertion, speed commands,
+steps), the sensor pipelines, planning the runs, and writing the chunk (or turning it into Arrow
+tables to send back); the rest of the phase's CPU (rows, SSM measures, pickling, the executor) is
+"other"."""
 
 
 def execute_task(task: SimTask) -> TaskResult:
     """Simulate (and perceive) one chunk with the task's registered perception
     (:data:`cosim.perception.PERCEPTIONS`) on this process's runtime (:data:`cosim.runner.RUNTIME`); a
-    failing run is recorded in its ``status``, never raised."""
+    failing run is recorded in its ``status``, never raised. The parts' seconds are read on the wall
+    clock (cheap enough per SUMO step) and scaled to the task's own CPU seconds."""
     from sightline.cosim.perception import PerceptionTask, perception
-    from sightline.cosim.runner import RUNTIME
+    from sightline.cosim.runner import RUNTIME, take_part_seconds
 
+    cpu0, wall0 = time.process_time(), time.perf_counter()
+    take_part_seconds()
     variants = {variant: cfg.simulate_config() for variant, cfg in task.configs.items()}
     simulator = RUNTIME.simulator(task.network, task.seed)
     result = perception(task.perception).perceive(
         PerceptionTask(variants, task.seed, task.run_ids, simulator)
     )
+    written = time.perf_counter()
+    out = TaskResult()
     if task.out_root is None:
-        return {variant: RowBatch.from_rows(runs, frames) for variant, (runs, frames) in result.items()}
-    from sightline.studies.storage import StudyDir
+        out.update({variant: RowBatch.from_rows(runs, frames) for variant, (runs, frames) in result.items()})
+    else:
+        from sightline.studies.storage import StudyDir
 
-    store = StudyDir(Path(task.out_root))
-    for variant, (runs, frames) in result.items():
-        store.write_chunk(task.dataset, variant, task.chunk, runs, frames)
-    return {}
+        store = StudyDir(Path(task.out_root))
+        for variant, (runs, frames) in result.items():
+            store.write_chunk(task.dataset, variant, task.chunk, runs, frames)
+    wall1 = time.perf_counter()
+    parts = {**take_part_seconds(), "writing": wall1 - written}
+    scale = (time.process_time() - cpu0) / (wall1 - wall0) if wall1 > wall0 else 0.0
+    out.cpu_parts = {name: round(parts.get(name, 0.0) * scale, 6) for name in CPU_PARTS}
+    return out
 
 
 PROGRESS_POLL_S = 0.25

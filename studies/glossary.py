@@ -232,8 +232,12 @@ TERMS: tuple[Term, ...] = (
         "phase",
         "study",
         "a phase of `study run` (simulate, train, score, evaluate, report, ...); wall_s and cpu_s its wall "
-        "and CPU seconds, cpu_per_wall above 1 when several cores worked, share its part of the wall time",
-        pattern=r"phase|wall_s|cpu_s|cpu_per_wall|share",
+        "and CPU seconds, cpu_per_wall above 1 when several cores worked, share its part of the wall "
+        "time, per_s the runs (simulate), folds, models or cells it did per wall second and the CPU ms "
+        "each took, cpu_by_part the shares of the simulate phase's CPU spent in SUMO (reset, insertion, "
+        "steps), the sensor pipelines, planning runs, writing chunks and the rest (other: rows, SSM "
+        "measures, pickling, scheduling)",
+        pattern=r"phase|wall_s|cpu_s|cpu_per_wall|share|per_s|cpu_by_part",
     ),
     Term(
         "identifiers",

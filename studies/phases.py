@@ -57,6 +57,19 @@ class PhaseClock:
     totals: dict[str, list[float]] = field(default_factory=dict)
     started: float = field(default_factory=lambda: time.perf_counter())
     _stack: list[_Open] = field(default_factory=list)
+    work: dict[str, tuple[str, int]] = field(default_factory=dict)
+    """Phase -> (unit, how many of it the phase did): runs simulated, folds, models, cells."""
+    parts: dict[str, dict[str, float]] = field(default_factory=dict)
+    """Phase -> CPU seconds by part, as its tasks reported them (:meth:`add_work`)."""
+
+    def add_work(self, name: str, count: int, unit: str, cpu_parts: dict[str, float] | None = None) -> None:
+        """Count ``count`` ``unit`` done by phase ``name`` and, from its tasks, CPU seconds by part
+        (``cpu_parts``; for the simulate phase :data:`studies.executors.CPU_PARTS`)."""
+        done = self.work.get(name, (unit, 0))[1]
+        self.work[name] = (unit, done + count)
+        mine = self.parts.setdefault(name, {})
+        for part, cpu_s in (cpu_parts or {}).items():
+            mine[part] = mine.get(part, 0.0) + cpu_s
 
     @contextlib.contextmanager
     def phase(self, name: str, detail: str = "") -> Iterator[None]:
@@ -116,15 +129,36 @@ class PhaseClock:
         that outlives the phase, whose CPU ``getrusage`` sees only when the pool shuts down)."""
         self.totals.setdefault(name, [0.0, 0.0])[1] += cpu_s
 
-    def as_dict(self, totals: dict[str, list[float]] | None = None) -> dict[str, dict[str, float]]:
+    def as_dict(self, totals: dict[str, list[float]] | None = None) -> dict[str, dict[str, Any]]:
         """``{phase: {"wall_s", "cpu_s"}}`` in :data:`PHASES` order (phases that did not run left out)
-        of :attr:`totals` (or of ``totals``)."""
+        of :attr:`totals` (or of ``totals``); where the phase counted its work (:meth:`add_work`) also
+        ``unit``, ``count``, ``per_s`` (count per wall second) and ``cpu_ms_per`` (CPU ms per unit),
+        and where its tasks reported CPU by part, ``cpu_shares``: each part's share of the phase's CPU
+        seconds, and ``other`` for the rest (the parent's scheduling, rows, pickling)."""
         totals = self.totals if totals is None else totals
-        return {
-            name: {"wall_s": round(totals[name][0], 3), "cpu_s": round(totals[name][1], 3)}
-            for name in PHASES
-            if name in totals
-        }
+        out: dict[str, dict[str, Any]] = {}
+        for name in PHASES:
+            if name not in totals:
+                continue
+            wall, cpu = totals[name]
+            entry: dict[str, Any] = {"wall_s": round(wall, 3), "cpu_s": round(cpu, 3)}
+            if name in self.work:
+                unit, count = self.work[name]
+                entry.update(
+                    {
+                        "unit": unit,
+                        "count": count,
+                        "per_s": round(count / wall, 3) if wall > 0 else None,
+                        "cpu_ms_per": round(1e3 * cpu / count, 3) if count else None,
+                    }
+                )
+            parts = self.parts.get(name)
+            if parts and cpu > 0:
+                shares = {part: round(min(1.0, cpu_s / cpu), 4) for part, cpu_s in parts.items()}
+                shares["other"] = round(max(0.0, 1.0 - sum(parts.values()) / cpu), 4)
+                entry["cpu_shares"] = shares
+            out[name] = entry
+        return out
 
     def wall_s(self) -> float:
         """Wall seconds since :attr:`started`."""

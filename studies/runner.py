@@ -169,10 +169,12 @@ def simulate_all(
     n_cells: int,
     total_runs: int,
     reporter: Reporter | None = None,
-) -> None:
+) -> tuple[int, dict[str, float]]:
     """Run the tasks not on disk yet on ``executor``; each chunk is written as it finishes (by the
     task itself where the executor shares this file system, else here); ``reporter`` shows runs
-    (stored ones included), the cells whose runs are all simulated and the ETA."""
+    (stored ones included), the cells whose runs are all simulated and the ETA. Returns the runs
+    simulated and the tasks' CPU seconds by part (:data:`studies.executors.CPU_PARTS`; chunks written
+    here count as writing)."""
     todo = [t for t in tasks if not store.chunk_done(t.dataset, tuple(t.configs), t.chunk)]
     if executor.shares_files:  # the workers write their chunks: no frame table crosses processes
         todo = [dataclasses.replace(t, out_root=str(store.root)) for t in todo]
@@ -185,15 +187,22 @@ def simulate_all(
     index = {(t.dataset, t.chunk): i for i, t in enumerate(todo)}
     reporter = reporter or Reporter("off")
     weights = [len(t.run_ids) for t in todo]
+    parts: dict[str, float] = {}
     with reporter.track("simulate", "runs", weights, "units", done_runs, total_runs) as bar:
         bar.note(f"cells {cells_done}/{n_cells} simulated")
         for task, result in executor.map(todo, then=warm_models):
+            for name, cpu_s in getattr(result, "cpu_parts", {}).items():
+                parts[name] = parts.get(name, 0.0) + cpu_s
+            cpu0 = time.process_time()
             for variant, batch in result.items():
                 store.write_chunk(task.dataset, variant, task.chunk, batch.run_rows(), batch.frame_rows())
+            if result:
+                parts["writing"] = parts.get("writing", 0.0) + time.process_time() - cpu0
             left[task.dataset] -= 1
             if left[task.dataset] == 0 and task.dataset in cell_ids:
                 cells_done += 1
             bar.finish(index[(task.dataset, task.chunk)], f"cells {cells_done}/{n_cells} simulated")
+    return sum(weights), parts
 
 
 def dataset_meta(study: StudySpec, ds: Dataset, variant: str) -> DataMeta:
@@ -399,6 +408,7 @@ def _run_phase(
     go to ``phase`` of ``clock``; each finished task counts on ``bar``."""
     done = executor.run_calls(fn, items, on_done=bar.finish if bar is not None else None)
     clock.add_cpu(phase, executor.take_cpu_s())
+    clock.add_work(phase, len(items), {"cross-validate": "folds", "train": "models"}.get(phase, "tasks"))
     return done
 
 
@@ -813,8 +823,9 @@ def _run_phases(
     tasks = [t for d in pending for t in chunk_tasks(study, d, ex.chunk_runs)]
     total_runs = sum(len(t.run_ids) for t in tasks)
     with clock.phase("simulate", f"{total_runs} runs in {len(tasks)} chunks on {executor}"):
-        simulate_all(store, tasks, pool, len(cells), total_runs, reporter)
+        simulated, cpu_parts = simulate_all(store, tasks, pool, len(cells), total_runs, reporter)
     clock.add_cpu("simulate", pool.take_cpu_s())
+    clock.add_work("simulate", simulated, "runs", cpu_parts)
     by_id = {d.id: d for d in datasets}
     trained: dict[str, dict[str, Path]] = {}
     todo: list[tuple[Cell, str]] = []
@@ -839,6 +850,7 @@ def _run_phases(
             keyed = [(*c, bar.key(i)) for i, c in enumerate(calls)]
             batch.extend(pool.run_calls(evaluate_step, keyed, on_done=bar.finish))
         pool.take_cpu_s()  # counted per phase by the batch
+        clock.add_work("evaluate", len(calls), "cells")
     return [store.read_cell(cell.id) for cell in cells]  # the stored form: a resumed summary is identical
 
 

@@ -305,7 +305,8 @@ def table_one(cv_tables: list[CVTable], metrics: tuple[str, ...] = TABLE_I_METRI
 
 def phase_table(manifest: dict[str, Any]) -> pd.DataFrame:
     """Wall and CPU seconds per phase (``manifest["phases_last_session"]``, :mod:`studies.phases`),
-    with CPU/wall (above 1: several cores worked) and each phase's share of the wall time; "other"
+    with CPU/wall (above 1: several cores worked), each phase's share of the wall time, its work per
+    second where it counted it and its CPU by part where its tasks reported that; "other"
     (start-up, checks) makes the rows add up to the session's wall time. Written by a running
     ``study run``, the times are its clock's now (:func:`studies.phases.live_times`)."""
     from sightline.studies.phases import PHASES, live_times
@@ -333,4 +334,23 @@ def phase_table(manifest: dict[str, Any]) -> pd.DataFrame:
     table["share"] = (table["wall_s"] / total).round(3) if total > 0 else 0.0
     table["wall_s"] = table["wall_s"].round(1)
     table["cpu_s"] = table["cpu_s"].round(1)
+    table["per_s"] = [_work(phases.get(name)) for name in table["phase"]]
+    table["cpu_by_part"] = [_shares(phases.get(name)) for name in table["phase"]]
     return table
+
+
+def _work(entry: Any) -> str:
+    """ "12.3 runs/s (40.5 ms CPU each)" of a phase entry that counted its work, else ""."""
+    if not isinstance(entry, dict) or not isinstance(entry.get("per_s"), int | float):
+        return ""
+    each = entry.get("cpu_ms_per")
+    tail = f" ({each:.1f} ms CPU each)" if isinstance(each, int | float) else ""
+    return f"{entry['per_s']:.2f} {entry.get('unit', 'tasks')}/s{tail}"
+
+
+def _shares(entry: Any) -> str:
+    """ "sumo 31%, sensing 45%, ..." of a phase entry whose tasks reported CPU by part, else ""."""
+    shares = entry.get("cpu_shares") if isinstance(entry, dict) else None
+    if not isinstance(shares, dict):
+        return ""
+    return ", ".join(f"{k} {100 * v:.0f}%" for k, v in shares.items() if isinstance(v, int | float))
