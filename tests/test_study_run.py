@@ -808,6 +808,41 @@ def test_phase_clock_shares_a_batch_among_the_phases_its_tasks_timed(monkeypatch
     assert d["evaluate"][1] == pytest.approx(0.25 + 1.0 - 0.1)
 
 
+def test_the_manifest_says_what_each_phase_did_per_second_and_where_its_cpu_went(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Counted work becomes runs per wall second and CPU ms per run; the tasks' CPU by part becomes
+    shares of the phase's CPU, the rest ``other``; the report's time table shows both."""
+    from sightline.studies.phases import PhaseClock
+    from sightline.studies.report import phase_table
+
+    clocks = _FakeClocks(monkeypatch)
+    clock = PhaseClock()
+    with clock.phase("simulate"):
+        clocks.advance(4.0, 1.0)
+    clock.add_cpu("simulate", 7.0)  # the workers' CPU
+    clock.add_work("simulate", 40, "runs", {"sumo": 2.0, "sensing": 4.0})
+    clock.add_work("simulate", 10, "runs", {"sensing": 1.0, "writing": 0.5})
+    with clock.phase("train"):
+        clocks.advance(2.0, 2.0)
+    clock.add_work("train", 3, "models")
+    d = clock.as_dict()
+    assert d["simulate"] == {
+        "wall_s": 4.0,
+        "cpu_s": 8.0,
+        "unit": "runs",
+        "count": 50,
+        "per_s": 12.5,
+        "cpu_ms_per": 160.0,
+        "cpu_shares": {"sumo": 0.25, "sensing": 0.625, "writing": 0.0625, "other": 0.0625},
+    }
+    assert d["train"]["per_s"] == 1.5 and "cpu_shares" not in d["train"]
+    table = phase_table({"phases_last_session": d}).set_index("phase")
+    assert table.loc["simulate", "per_s"] == "12.50 runs/s (160.0 ms CPU each)"
+    assert table.loc["simulate", "cpu_by_part"] == "sumo 25%, sensing 62%, writing 6%, other 6%"
+    assert table.loc["total", "per_s"] == ""
+
+
 def test_local_workers_start_with_the_pairs_the_parent_derived() -> None:
     """``check_cell_networks`` derives each network's path pairs in the parent; the local workers take
     them as they start (the pool's initializer), so none derives them again."""
