@@ -237,6 +237,9 @@ class OptimConfig(FrozenModel):
     """Passes over the training sequences (the most, with ``val_share``)."""
     batch_size: int = Field(64, ge=1)
     """Sequences per optimiser step."""
+    batching: Literal["random", "length"] = "random"
+    """Batches of each epoch: ``random`` (a seeded permutation) or ``length`` (similar lengths together,
+    batches in seeded random order: less padding, faster, other weights)."""
     lr: float = Field(3e-3, gt=0)
     """Adam learning rate."""
     weight_decay: float = Field(0.0, ge=0)

@@ -202,7 +202,7 @@ def cv_fold(
     order.
     ``prepared``: the (tracks, windows) of ``data`` when the caller has them already; ``progress``:
     called after every epoch of the fit (:func:`models.training.fit_net`)."""
-    tracks, windows = prepared or _prepare(data, cfg)
+    tracks, windows = prepared or prepare(data, cfg)
     tr, te = split_folds(windows, cfg.eval.folds, cfg.train.seed)[fold]
     train = windows.iloc[tr].reset_index(drop=True)
     net, normalizer, _, _ = fit_on_tracks(tracks, train, cfg, progress)
@@ -220,7 +220,9 @@ def cv_fold(
     return {"row": row, "per_run": per_run.assign(fold=fold + 1), "y": y, "p": p, "curves": curves}
 
 
-def _prepare(data: DataFolder, cfg: TrainConfig) -> tuple[TrackSet, pd.DataFrame]:
+def prepare(data: DataFolder, cfg: TrainConfig) -> tuple[TrackSet, pd.DataFrame]:
+    """The tracks of ``data`` under ``cfg.data`` and their windows: what every fold and the final fit of
+    a model with that data config start from (:func:`cv_fold`, :func:`fit_final` take them ready)."""
     tracks = build_tracks(data, cfg.data)
     return tracks, make_windows(tracks)
 
@@ -259,7 +261,7 @@ def cross_validate(
     """
     cfg = config or TrainConfig()
     data = frames if isinstance(frames, DataFolder) else validate_tables(_need(runs), frames)
-    prepared = _prepare(data, cfg)
+    prepared = prepare(data, cfg)
     results = []
     for k in range(cfg.eval.folds):
         result = cv_fold(data, cfg, k, prepared)
@@ -304,16 +306,18 @@ def operating_point_of(scores: pd.DataFrame, cfg: TrainConfig, source: str) -> d
     }
 
 
-def choose_operating_point(model: TrainedModel, data: DataFolder) -> dict[str, Any]:
+def choose_operating_point(
+    model: TrainedModel, data: DataFolder, prepared: tuple[TrackSet, pd.DataFrame] | None = None
+) -> dict[str, Any]:
     """The operating point of ``model`` (trained on ``data`` with ``train.val_share`` > 0) on the runs
     of ``data`` its fit held out (the :func:`models.dataset.validation_split` that
     :func:`models.training.fit_on_tracks` made), from their whole tracks' run scores by
     ``eval.operating_rule`` (:func:`operating_point_of`; the default: the lowest threshold at which at
     most ``eval.target_false_alarm`` of those runs without a collision alarm, so the highest run-level
-    detection at that false-alarm rate)."""
+    detection at that false-alarm rate). ``prepared``: :func:`prepare` of ``data`` if the caller has it."""
     cfg = model.config
-    tracks = build_tracks(data, cfg.data)
-    _, held = validation_split(make_windows(tracks), held_out_share(cfg), cfg.train.seed)
+    tracks, windows = prepared or prepare(data, cfg)
+    _, held = validation_split(windows, held_out_share(cfg), cfg.train.seed)
     if len(held) == 0:
         raise ModelsError("eval.operating_point: held_out needs training runs held out (train.val_share > 0)")
     curves = _curves(model.net, model.normalizer, tracks, data.runs, cfg, held["run_id"].unique())
@@ -326,21 +330,22 @@ def fit_final(
     config: TrainConfig,
     progress: Callable[[int, float], None] | None = None,
     cv_per_run: pd.DataFrame | None = None,
+    prepared: tuple[TrackSet, pd.DataFrame] | None = None,
 ) -> TrainedModel:
     """:func:`models.training.train_model` on ``data``, then, with ``eval.operating_point: held_out``,
     its operating point on the held-out training runs (:func:`choose_operating_point`), with ``cv`` on
     ``cv_per_run`` (the cross-validation's per-run table, :attr:`CVResult.per_run`: each run's test-fold
     ``score``), in ``fit_info``, which :attr:`models.training.TrainedModel.threshold` reads: how a model
     folder is trained (``sightline train`` and a study's final fits). ``progress(epoch, loss)`` after
-    each epoch."""
+    each epoch; ``prepared``: :func:`prepare` of ``data`` if the caller has it (the same model)."""
     if config.eval.operating_point == "cv" and cv_per_run is None:
         raise ModelsError(
             "eval.operating_point: cv chooses the threshold on the cross-validation's test folds; "
             "run the cross-validation (model.cv_folds in a study, sightline train --folds)"
         )
-    model = train_model(data, config=config, progress=progress)
+    model = train_model(data, config=config, progress=progress, prepared=prepared)
     if config.eval.operating_point == "held_out":
-        model.fit_info.update(choose_operating_point(model, data))
+        model.fit_info.update(choose_operating_point(model, data, prepared))
     elif config.eval.operating_point == "cv" and cv_per_run is not None:
         scores = with_near_miss(
             cv_per_run[["run_id", "collision", "score"]].reset_index(drop=True), data.runs

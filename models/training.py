@@ -103,6 +103,22 @@ def _subset(batch: Batch, idx: np.ndarray) -> Batch:
     )
 
 
+def epoch_batches(
+    lengths: np.ndarray, batch_size: int, batching: str, rng: np.random.Generator
+) -> list[np.ndarray]:
+    """The batches (sequence indices) of one epoch, ``train.batching``: ``random`` cuts a permutation
+    into runs of ``batch_size``; ``length`` sorts the permutation by sequence length (stable, so equal
+    lengths stay in random order), cuts it and permutes the batches, so each batch pads to little."""
+    n = len(lengths)
+    order = rng.permutation(n)
+    if batching == "length":
+        order = order[np.argsort(lengths[order], kind="stable")]
+    batches = [order[lo : lo + batch_size] for lo in range(0, n, batch_size)]
+    if batching == "length":
+        batches = [batches[i] for i in rng.permutation(len(batches))]
+    return batches
+
+
 def fit_net(
     net: CausalNet,
     batch: Batch,
@@ -117,16 +133,14 @@ def fit_net(
     :func:`seeded` for reproducibility."""
     opt = torch.optim.Adam(net.parameters(), lr=cfg.train.lr, weight_decay=cfg.train.weight_decay)
     rng = np.random.default_rng(cfg.train.seed)
-    n = int(batch.x.shape[0])
     history: list[float] = []
     val_loss: list[float] = []
     best, best_state = -1, None
     net.train()
     for epoch in range(cfg.train.epochs):
-        order = rng.permutation(n)
         total, count = 0.0, 0
-        for lo in range(0, n, cfg.train.batch_size):
-            sub = _subset(batch, order[lo : lo + cfg.train.batch_size])
+        for idx in epoch_batches(batch.lengths.numpy(), cfg.train.batch_size, cfg.train.batching, rng):
+            sub = _subset(batch, idx)
             opt.zero_grad()
             loss = prefix_loss(net(sub.x), sub, cfg.train.earliness_tau_s, cfg.train.pos_weight)
             loss.backward()
@@ -153,12 +167,31 @@ def fit_net(
 
 
 def _loss_of(net: CausalNet, batch: Batch, cfg: TrainConfig) -> float:
-    """:func:`prefix_loss` of ``net`` on the whole ``batch`` in eval mode (no dropout, no gradient)."""
+    """:func:`prefix_loss` of ``net`` on the whole ``batch`` in eval mode (no dropout, no gradient),
+    the logits from :func:`forward_by_length` (the loss of one ``net(batch.x)``, a third of the work)."""
     net.eval()
     with torch.no_grad():
-        loss = prefix_loss(net(batch.x), batch, cfg.train.earliness_tau_s, cfg.train.pos_weight).item()
+        logits = forward_by_length(net, batch)
+        loss = prefix_loss(logits, batch, cfg.train.earliness_tau_s, cfg.train.pos_weight).item()
     net.train()
     return float(loss)
+
+
+def forward_by_length(net: CausalNet, batch: Batch, chunk: int = 128) -> Tensor:
+    """Logits (B, T) of ``batch`` computed in chunks of ``chunk`` sequences of similar length, each
+    chunk cut to its longest sequence, so few padded steps are computed (those past it get 0). The nets
+    are causal and each row of a batch is computed on its own, so every real step's logit is the one
+    ``net(batch.x)`` gives, and so is a loss masked to the real steps: to float rounding (a GEMM over
+    other rows may round an ulp apart; the paper_replication fits measured came out bit for bit the
+    same). Call without gradients (in eval)."""
+    lengths = batch.lengths.numpy()
+    out = torch.zeros(batch.x.shape[:2], dtype=batch.x.dtype)
+    order = np.argsort(lengths, kind="stable")
+    for lo in range(0, len(order), chunk):
+        idx = torch.from_numpy(order[lo : lo + chunk])
+        n = int(lengths[order[lo : lo + chunk]].max())
+        out[idx, :n] = net(batch.x[idx, :n])
+    return out
 
 
 def fit_ttc(net: TTCNet, batch: Batch, normalizer: Normalizer) -> dict[str, float]:
@@ -259,16 +292,20 @@ def train_model(
     runs: pd.DataFrame | None = None,
     config: TrainConfig | None = None,
     progress: Callable[[int, float], None] | None = None,
+    prepared: tuple[TrackSet, pd.DataFrame] | None = None,
 ) -> TrainedModel:
     """Train ``config.model.name`` on all ok runs of the tables (or a loaded :class:`DataFolder`).
 
-    ``frames``/``runs``: the ``frames.parquet`` / ``runs.parquet`` tables. Returns a
-    :class:`TrainedModel` (save it with :func:`models.artifact.save_model`).
+    ``frames``/``runs``: the ``frames.parquet`` / ``runs.parquet`` tables; ``prepared``: the tracks of
+    the folder under ``config.data`` and their windows when the caller has them (the same as built
+    here). Returns a :class:`TrainedModel` (save it with :func:`models.artifact.save_model`).
     """
     cfg = config or TrainConfig()
     data = frames if isinstance(frames, DataFolder) else _validate(frames, runs)
-    tracks = build_tracks(data, cfg.data)
-    windows = make_windows(tracks)
+    if prepared is None:
+        tracks = build_tracks(data, cfg.data)
+        prepared = tracks, make_windows(tracks)
+    tracks, windows = prepared
     net, normalizer, history, info = fit_on_tracks(tracks, windows, cfg, progress)
     return TrainedModel(
         config=cfg,

@@ -243,6 +243,24 @@ def _train_data(data_dir: str, mtime_ns: int) -> Any:
     return _TRAIN_DATA[key]
 
 
+_PREPARED: dict[tuple[str, float, str], Any] = {}
+
+
+def _prepared(data_dir: str, mtime_ns: int, config: Any) -> Any:
+    """The (tracks, windows) of the training folder ``data_dir`` under ``config.data``
+    (:func:`models.evaluation.prepare`), built once per process and data config while the folder is
+    :func:`_train_data`'s: every fold and final fit of every kind with the same data config shares
+    them (a study's kinds do; its oracle and intent variants each have their own)."""
+    from sightline.models.evaluation import prepare
+
+    key = (data_dir, float(mtime_ns), config.data.model_dump_json())
+    if key not in _PREPARED:
+        if any(k[:2] != key[:2] for k in _PREPARED):
+            _PREPARED.clear()
+        _PREPARED[key] = prepare(_train_data(data_dir, mtime_ns), config)
+    return _PREPARED[key]
+
+
 def _epochs(config: Any) -> int:
     """The epochs a fit with ``config`` (a TrainConfig) runs at most: its progress units."""
     return int(config.train.epochs)
@@ -267,7 +285,8 @@ def train_step(data_dir: str, mtime_ns: int, config: Any, fold: int, key: progre
     from sightline.models.evaluation import cv_fold
 
     what = f"{config.model.name} fold {fold + 1}/{config.eval.folds}"
-    return cv_fold(_train_data(data_dir, mtime_ns), config, fold, progress=_epoch_reporter(key, config, what))
+    data, prepared = _train_data(data_dir, mtime_ns), _prepared(data_dir, mtime_ns, config)
+    return cv_fold(data, config, fold, prepared, progress=_epoch_reporter(key, config, what))
 
 
 def final_step(
@@ -296,7 +315,13 @@ def final_step(
     what = config.model.name if variant == ModelVariant.PERCEIVED else f"{config.model.name} {variant}"
     result = None if cv is None else assemble_cv(data, cv[0], cv[1])
     cv_per_run = None if result is None else result.per_run
-    model = fit_final(data, config, progress=_epoch_reporter(key, config, what), cv_per_run=cv_per_run)
+    model = fit_final(
+        data,
+        config,
+        progress=_epoch_reporter(key, config, what),
+        cv_per_run=cv_per_run,
+        prepared=_prepared(data_dir, mtime_ns, config),
+    )
     if result is not None:
         model.metrics = result.to_json()
     model.metrics["trained_on"] = dataset_id
@@ -406,12 +431,22 @@ OPERATING_KEYS = ("operating_rule", "target_detection", "cost_ratio", "false_ala
 """Training-config keys (``eval``) that enter a model folder's key only when set away from their
 default, so the model folders cached before they existed keep their keys."""
 
+LATER_TRAIN_KEYS = ("batching",)
+"""The same for ``train`` keys."""
+
 
 def _model_folder(store: StudyDir, kind: str, variant: str, data_fp: str, cfg: Any) -> Path:
     """``DIR/models/<kind>[-<variant>]-<key>`` (no variant part for ``perceived``): key = the data's
-    fingerprint + the training config (:data:`OPERATING_KEYS` only where set)."""
-    unset = {k for k in OPERATING_KEYS if getattr(cfg.eval, k) == type(cfg.eval).model_fields[k].default}
-    key = hashlib.sha256((data_fp + cfg.model_dump_json(exclude={"eval": unset})).encode()).hexdigest()[:16]
+    fingerprint + the training config (:data:`OPERATING_KEYS` and :data:`LATER_TRAIN_KEYS` only where
+    set)."""
+    exclude = {
+        section: {k for k in keys if getattr(part, k) == type(part).model_fields[k].default}
+        for section, part, keys in (
+            ("eval", cfg.eval, OPERATING_KEYS),
+            ("train", cfg.train, LATER_TRAIN_KEYS),
+        )
+    }
+    key = hashlib.sha256((data_fp + cfg.model_dump_json(exclude=exclude)).encode()).hexdigest()[:16]
     tag = "" if variant == ModelVariant.PERCEIVED else f"-{variant}"
     return store.root / "models" / f"{kind}{tag}-{key}"
 

@@ -244,3 +244,23 @@ def test_held_out_operating_point_needs_held_out_runs() -> None:
         build_config(sets=["train.val_share=0"])
     with pytest.raises(TrainConfigError, match=r"eval\.operating_point"):
         build_config(sets=["eval.operating_point=chosen"])
+
+
+def test_prepared_tracks_and_length_batching(tables) -> None:  # type: ignore[no-untyped-def]
+    """A fit on the tracks a study prepared once equals one that builds them itself; ``train.batching:
+    length`` is seeded too, and gives other weights than ``random``."""
+    from sightline.models.evaluation import fit_final, prepare
+
+    runs, frames = tables
+    data = validate_tables(runs, frames)
+    cfg = build_config(sets=[*FAST[: -len(WHOLE_FIT)], "train.epochs=3"])
+    own = fit_final(data, cfg)
+    shared = fit_final(data, cfg, prepared=prepare(data, cfg))
+    for va, vb in zip(own.net.state_dict().values(), shared.net.state_dict().values(), strict=True):
+        assert torch.equal(va, vb)
+    assert own.fit_info == shared.fit_info and "operating_threshold" in own.fit_info
+    by_length = build_config(sets=[*FAST, "train.batching=length"])
+    a, b = train_model(frames, runs, by_length), train_model(frames, runs, by_length)
+    c = train_model(frames, runs, build_config(sets=FAST))
+    assert all(torch.equal(p, q) for p, q in zip(a.net.parameters(), b.net.parameters(), strict=True))
+    assert not torch.equal(next(iter(a.net.parameters())), next(iter(c.net.parameters())))

@@ -361,3 +361,47 @@ def test_seeded_is_deterministic_without_loading_inductor() -> None:
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert proc.returncode == 0, proc.stderr
+
+
+@pytest.mark.parametrize("name", [*NETS, "ttc"])
+def test_forward_by_length_gives_the_padded_batch_logits(name: str) -> None:
+    """The validation loss is computed on length-sorted chunks cut to their longest sequence: every
+    real step's logit, and so the masked loss, is the one of the whole padded batch (to float rounding:
+    a batch of other rows may round a GEMM differently, by an ulp at most)."""
+    from sightline.models.dataset import n_channels
+    from sightline.models.training import forward_by_length
+
+    net, cfg = _net(name)
+    g = torch.Generator().manual_seed(3)
+    n, t = 37, 21
+    lengths = torch.randint(2, t + 1, (n,), generator=g)
+    lengths[5] = t
+    valid = (torch.arange(t)[None] < lengths[:, None]).float()
+    x = torch.randn(n, t, n_channels(cfg.data), generator=g) * valid[..., None]  # type: ignore[attr-defined]
+    y = (torch.rand(n, 1, generator=g) > 0.5).float().expand(n, t) * valid
+    batch = Batch(x=x, y=y, mask=valid, valid=valid, tta_s=torch.full((n, t), float("nan")), lengths=lengths)
+    with torch.no_grad():
+        whole = net(x)
+        chunked = forward_by_length(net, batch, chunk=8)
+    real = valid > 0
+    assert torch.allclose(chunked[real], whole[real], rtol=0, atol=1e-6)
+    assert bool(torch.isfinite(chunked).all())
+    assert prefix_loss(chunked, batch).item() == pytest.approx(prefix_loss(whole, batch).item(), rel=1e-6)
+
+
+@pytest.mark.parametrize("batching", ["random", "length"])
+def test_epoch_batches_cover_every_sequence_once_and_are_seeded(batching: str) -> None:
+    from sightline.models.training import epoch_batches
+
+    lengths = np.random.default_rng(0).integers(2, 40, 203)
+    a = epoch_batches(lengths, 16, batching, np.random.default_rng(5))
+    b = epoch_batches(lengths, 16, batching, np.random.default_rng(5))
+    assert all(np.array_equal(p, q) for p, q in zip(a, b, strict=True))
+    assert sorted(np.concatenate(a).tolist()) == list(range(203)) and len(a) == 13
+    spans = [int(lengths[i].max() - lengths[i].min()) for i in a]
+    padded = sum(int(lengths[i].max()) * len(i) for i in a)
+    if batching == "length":  # batches of similar lengths, in a shuffled order
+        assert max(spans) <= 6 and padded < 1.1 * lengths.sum()
+        assert [int(lengths[i].min()) for i in a] != sorted(int(lengths[i].min()) for i in a)
+    else:
+        assert max(spans) > 30 and padded > 1.5 * lengths.sum()

@@ -919,19 +919,24 @@ def test_model_folder_keys_of_default_configs_stay_as_they_were(tmp_path: Path) 
     import hashlib
 
     from sightline.models.config import build_config
-    from sightline.studies.runner import OPERATING_KEYS, _model_folder
+    from sightline.studies.runner import LATER_TRAIN_KEYS, OPERATING_KEYS, _model_folder
     from sightline.studies.storage import StudyDir
 
     store = StudyDir(tmp_path)
     cfg = build_config({"model": {"name": "lstm"}})
     text = cfg.model_dump_json()
-    for key in OPERATING_KEYS:
-        value = cfg.eval.model_dump_json(include={key})[1:-1]  # '"operating_rule":"false_alarm"'
-        text = text.replace("," + value, "")
+    for part, keys in ((cfg.eval, OPERATING_KEYS), (cfg.train, LATER_TRAIN_KEYS)):
+        for key in keys:
+            value = part.model_dump_json(include={key})[1:-1]  # '"operating_rule":"false_alarm"'
+            text = text.replace("," + value, "")
     expected = hashlib.sha256(("fp" + text).encode()).hexdigest()[:16]
-    assert "operating_rule" not in text
+    assert "operating_rule" not in text and "batching" not in text
     assert _model_folder(store, "lstm", "perceived", "fp", cfg).name == f"lstm-{expected}"
     other = build_config({"model": {"name": "lstm"}, "eval": {"operating_rule": "max_f1"}})
     assert _model_folder(store, "lstm", "perceived", "fp", other) != _model_folder(
+        store, "lstm", "perceived", "fp", cfg
+    )
+    by_length = build_config({"model": {"name": "lstm"}, "train": {"batching": "length"}})
+    assert _model_folder(store, "lstm", "perceived", "fp", by_length) != _model_folder(
         store, "lstm", "perceived", "fp", cfg
     )
