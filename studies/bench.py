@@ -136,3 +136,157 @@ def bench_study_phases(path: Path | None, runs: int, workers: int) -> dict[Any, 
             summaries[w] = (root / "summary.csv").read_bytes()
         out["identical"] = summaries[1] == summaries[workers]
     return out
+
+
+BENCH_SCALE = """\
+name: bench_scale
+description: the study `sightline bench scale` runs at each size (one cell, an LSTM trained on as many runs)
+seed: 11
+networks: [cross4]
+runs: {runs}
+scenario: {{collision_share: 0.40}}
+occlusion: {{enabled: true, buildings: network}}
+v2v: {{penetration: 1.0}}
+model:
+  kinds: [lstm]
+  retrain: per_cell
+  train_runs: {runs}
+  config: {{train: {{epochs: {epochs}}}}}
+evaluation: {{twins: false, bootstrap: 50}}
+execution: {{chunk_runs: 16}}
+"""
+
+
+def parse_sizes(text: str) -> tuple[int, ...]:
+    """``--sizes`` of ``sightline bench scale``: comma-separated run counts, each at least 8 (a cell
+    needs runs of both classes for its training set's held-out split); ``ValueError`` otherwise."""
+    try:
+        sizes = tuple(int(part) for part in text.split(","))
+    except ValueError:
+        sizes = ()
+    if not sizes or min(sizes) < 8:
+        raise ValueError(
+            f"expected comma-separated run counts of at least 8 (e.g. 1000,4000,16000), got {text!r}"
+        )
+    return sizes
+
+
+def _children(pid: int) -> set[int]:
+    """Every live descendant of ``pid`` (from ``/proc/*/stat``)."""
+    parents: dict[int, int] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            parents[int(entry.name)] = int(stat[stat.rindex(")") + 2 :].split()[1])
+    found: set[int] = set()
+    frontier = {pid}
+    while frontier:
+        frontier = {c for c, p in parents.items() if p in frontier} - found
+        found |= frontier
+    return found
+
+
+def _peak_rss_kb(pid: int) -> tuple[int, str] | None:
+    """``VmHWM`` (peak resident set, kB) and the command of ``pid``, or ``None`` once it is gone."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+        cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return None
+    for line in status.splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]), cmd.strip()
+    return None
+
+
+def _disk_bytes(root: Path) -> int:
+    return sum(p.stat().st_size for p in root.rglob("*") if p.is_file() and not p.is_symlink())
+
+
+def bench_scale_one(runs: int, workers: int, epochs: int, root: Path, poll_s: float = 0.2) -> dict[str, Any]:
+    """Run :data:`BENCH_SCALE` with ``runs`` runs (and as many training runs) into ``root`` as its own
+    ``sightline study run`` process with ``workers`` workers. Returns its wall time, the phases of its
+    manifest, runs/s (cell and training runs simulated, per wall second), the peak RSS of the study
+    process and of each of its pool workers (``VmHWM``, read every ``poll_s`` seconds while it lives: a
+    process's last ``poll_s`` before it exits is not seen), the largest of the whole process tree
+    (``ru_maxrss`` from ``wait4``: exact), the bytes the study folder holds and those per simulated
+    run."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from sightline.core.writing import atomic_write_text
+
+    study = root.parent / f"{root.name}.yaml"
+    atomic_write_text(study, BENCH_SCALE.format(runs=runs, epochs=epochs))
+    cmd = [sys.executable, "-m", "sightline.studies.cli", "study", "run", str(study), "--out", str(root)]
+    cmd += ["--workers", str(workers), "--no-progress"]
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    peaks: dict[int, tuple[int, str]] = {}
+    while True:
+        done, status, usage = os.wait4(proc.pid, os.WNOHANG)
+        if done:
+            break
+        for pid in {proc.pid, *_children(proc.pid)}:
+            seen = _peak_rss_kb(pid)
+            if seen is not None and seen[0] >= peaks.get(pid, (0, ""))[0]:
+                peaks[pid] = seen
+        time.sleep(poll_s)
+    wall = time.perf_counter() - t0
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    err = proc.stderr.read().decode(errors="replace") if proc.stderr is not None else ""
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}): {err.strip()[-2000:]}")
+    manifest = json.loads((root / "manifest.json").read_text())
+    simulated = 2 * runs
+    disk = _disk_bytes(root)
+    workers_mb = [
+        {"pid": pid, "peak_rss_mb": kb / 1024}
+        for pid, (kb, cmd_line) in sorted(peaks.items())
+        if "spawn_main" in cmd_line  # the pool's workers (core.pool), not its resource tracker
+    ]
+    return {
+        "runs": runs,
+        "simulated_runs": simulated,
+        "workers": workers,
+        "wall_s": wall,
+        "runs_per_s": simulated / wall,
+        "phases": manifest.get("phases_last_session", {}),
+        "parent_peak_rss_mb": peaks.get(proc.pid, (0, ""))[0] / 1024,
+        "tree_peak_rss_mb": usage.ru_maxrss / 1024,
+        "worker_peak_rss_mb": workers_mb,
+        "disk_bytes": disk,
+        "bytes_per_run": disk / simulated,
+    }
+
+
+def bench_scale(
+    sizes: tuple[int, ...], workers: int, epochs: int, keep: Path | None = None
+) -> dict[str, Any]:
+    """:func:`bench_scale_one` at each of ``sizes`` (in a temporary folder, or under ``keep``), and the
+    ratios of the largest to the smallest: seconds per run (1.0 = linear) and the peak RSS of the study
+    process and of its largest worker."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        base = keep if keep is not None else Path(tmp)
+        rows = [bench_scale_one(n, workers, epochs, base / f"scale_{n}") for n in sizes]
+    first, last = rows[0], rows[-1]
+
+    def biggest(row: dict[str, Any]) -> float:
+        return max((w["peak_rss_mb"] for w in row["worker_peak_rss_mb"]), default=float("nan"))
+
+    return {
+        "sizes": list(sizes),
+        "workers": workers,
+        "epochs": epochs,
+        "results": rows,
+        "time_per_run_ratio": (last["wall_s"] / last["runs"]) / (first["wall_s"] / first["runs"]),
+        "parent_rss_ratio": last["parent_peak_rss_mb"] / first["parent_peak_rss_mb"],
+        "worker_rss_ratio": biggest(last) / biggest(first),
+    }

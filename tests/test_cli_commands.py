@@ -293,3 +293,32 @@ def test_version_names_the_package_sumo_torch_and_python(capsys: pytest.CaptureF
     assert (
         lines["torch"] == importlib.metadata.version("torch") and lines["python"] == platform.python_version()
     )
+
+
+def test_bench_scale_sees_the_study_process_tree_and_its_peak_rss(tmp_path: Path) -> None:
+    """`bench scale` reads per-process peaks from /proc: a child of a child is found, its VmHWM is at
+    least the memory it touched; sizes parse as listed."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    from sightline.studies.bench import _children, _peak_rss_kb, parse_sizes
+
+    code = (
+        "import subprocess, sys; subprocess.run([sys.executable, '-c', 'b = bytearray(64 << 20); input()'])"
+    )
+    outer = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE)
+    try:
+        found: set[int] = set()
+        for _ in range(100):
+            found = _children(outer.pid)
+            peak = max((_peak_rss_kb(p) or (0, ""))[0] for p in found) if found else 0
+            if peak > 64 * 1024:
+                break
+            time.sleep(0.1)
+        assert len(found) == 1 and peak > 64 * 1024
+        assert (_peak_rss_kb(os.getpid()) or (0, ""))[0] > 0
+    finally:
+        outer.communicate(b"\n", timeout=30)
+    assert _peak_rss_kb(outer.pid) is None and parse_sizes("1000,4000") == (1000, 4000)

@@ -451,3 +451,30 @@ def test_a_read_only_install_imports_without_a_writable_home(tmp_path: Path, hom
         assert proc.stdout.splitlines()[0] == str(cache)
         assert list(cache.rglob("*.nbi")), "the kernel was cached in the per-user folder"
     assert not list(pkg.rglob("*.nbi"))
+
+
+@pytest.mark.parametrize(
+    ("extra", "contains"),
+    [
+        (["--sizes", "1000,abc"], ("--sizes", "comma-separated")),
+        (["--sizes", ""], ("--sizes",)),
+        (["--sizes", "4,1000"], ("--sizes", "at least 8")),
+        (["--sizes", "-5"], ("--sizes",)),
+        (["--keep", "{held}"], ("--keep", "holds files")),
+        (["--keep", "{file}"], ("--keep", "not a folder")),
+        (["--json", "{file}"], ("--json",)),
+        (["--json", "{held}"], ("--json", "folder")),
+    ],
+)
+def test_bench_scale_refuses_bad_options_before_any_work(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str], contains: tuple[str, ...]
+) -> None:
+    """`sightline bench scale`: bad sizes, a --keep folder that is not new or empty and a --json that
+    exists (without --force) or is a folder are refused at once, nothing run or written."""
+    held = tmp_path / "held"
+    held.mkdir()
+    (held / "x.txt").write_text("keep me")
+    file = tmp_path / "figures.json"
+    file.write_text("{}")
+    argv = ["bench", "scale", *(a.format(held=held, file=file) for a in extra)]
+    refuses(argv, capsys, victims=(tmp_path,), contains=contains)

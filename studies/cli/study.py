@@ -1,6 +1,6 @@
-"""`sightline study init|reference|list|validate|run`, `sightline report` and `sightline bench study`
-(registered by :mod:`studies.cli`). Heavy imports (torch, libsumo, ray, matplotlib) happen inside the
-commands."""
+"""`sightline study init|reference|list|validate|run`, `sightline report` and `sightline bench
+study|scale` (registered by :mod:`studies.cli`). Heavy imports (torch, libsumo, ray, matplotlib)
+happen inside the commands."""
 
 from __future__ import annotations
 
@@ -289,8 +289,63 @@ def bench_study_cmd(
     typer.echo(f"ratio 1 worker / 2 workers: {r['ratio']:.2f}x (target >= 1.7x)")
 
 
+def bench_scale_cmd(
+    sizes: Annotated[
+        str, typer.Option("--sizes", help="Runs per study (and per training set), comma-separated.")
+    ] = "1000,4000,16000",
+    workers: Annotated[int, typer.Option("--workers", min=1, help="Worker processes.")] = 2,
+    epochs: Annotated[int, typer.Option("--epochs", min=1, help="Training epochs (the most).")] = 5,
+    json_file: Annotated[Path | None, typer.Option("--json", help="Save the figures as JSON.")] = None,
+    keep: Annotated[
+        Path | None, typer.Option("--keep", help="Run the studies under this new folder and keep them.")
+    ] = None,
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing --json file.")] = False,
+) -> None:
+    """One small study (one cell, an LSTM trained on as many runs) at each of --sizes runs: wall time,
+    runs/s, peak RSS of the study process and of each worker, bytes on disk per run; the last lines
+    compare the largest size with the smallest (1.00x time per run: linear)."""
+    import json
+
+    from sightline.core.errors import SightlineError
+    from sightline.core.outputs import check_output_dir, check_output_file
+    from sightline.core.writing import atomic_write_text
+    from sightline.studies.bench import bench_scale, parse_sizes
+
+    try:
+        runs = parse_sizes(sizes)
+    except ValueError as exc:
+        raise SightlineError(f"--sizes: {exc}") from None
+    if json_file is not None:
+        check_output_file(json_file, force, "--json")
+    if keep is not None:
+        check_output_dir(keep, False, "--keep", keep_files=True)
+        if keep.is_dir() and any(keep.iterdir()):
+            raise SightlineError(f"--keep {keep}: holds files, expected a new or empty folder")
+        keep.mkdir(parents=True, exist_ok=True)
+    r = bench_scale(runs, workers, epochs, keep)
+    typer.echo(f"bench_scale study on cross4, {workers} workers, LSTM {epochs} epochs (at most)")
+    typer.echo(
+        f"{'runs':>7}{'wall s':>9}{'runs/s':>8}{'parent MB':>11}  {'worker peak MB':<22}{'bytes/run':>10}"
+    )
+    for row in r["results"]:
+        peaks = " ".join(f"{w['peak_rss_mb']:.0f}" for w in row["worker_peak_rss_mb"])
+        typer.echo(
+            f"{row['runs']:7d}{row['wall_s']:9.1f}{row['runs_per_s']:8.2f}{row['parent_peak_rss_mb']:11.0f}  "
+            f"{peaks:<22}{row['bytes_per_run']:10.0f}"
+        )
+    typer.echo(f"runs/s counts the cell's and the training set's runs ({2} x runs simulated per study)")
+    typer.echo(
+        f"largest / smallest: time per run {r['time_per_run_ratio']:.2f}x (linear within 15%: <= 1.15x), "
+        f"peak RSS parent {r['parent_rss_ratio']:.2f}x, largest worker {r['worker_rss_ratio']:.2f}x "
+        "(flat: <= 1.5x)"
+    )
+    if json_file is not None:
+        atomic_write_text(json_file, json.dumps(r, indent=2) + "\n")
+
+
 def register(app: typer.Typer, bench: typer.Typer) -> None:
-    """Add `study validate|run`, `report` and `bench study`."""
+    """Add `study validate|run`, `report`, `bench study` and `bench scale`."""
     app.add_typer(study_app, name="study")
     app.command("report")(report_cmd)
     bench.command("study")(bench_study_cmd)
+    bench.command("scale")(bench_scale_cmd)
