@@ -19,7 +19,8 @@
 # alarmed on every ego-only twin from its first frame (warning time lost 0.00 s, V2V "costing" 1.1 s),
 # so the schema refuses twins here; the warning time lost to occlusion (Fig. 4) is paper_occlusion's,
 # whose model trains at penetration 0.7.
-# About 30 minutes on 2 cores (28 min measured): use --workers or --executor ray --address auto.
+# About 21 minutes on 2 idle cores (20 min 42 s measured for issue 30, before its training changes):
+# use --workers or --executor ray --address auto.
 #
 #   sightline study run studies/paper_replication.yaml --out studies_out/paper --workers 16
 name: paper_replication
