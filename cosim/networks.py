@@ -11,9 +11,12 @@ coordinates and the polygon file needs no offset.
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import re
+import shutil
 import subprocess
+import tempfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from functools import cached_property
@@ -24,6 +27,7 @@ import shapely
 from numpy.typing import NDArray
 from pydantic import Field, ValidationError, field_validator
 
+from sightline.core.bundles import Files, files_digest, read_files, write_files
 from sightline.core.config import FrozenModel, format_validation_error, read_yaml_mapping
 from sightline.core.outputs import NAME_PATTERN, contained
 from sightline.core.writing import atomic_path, atomic_write_text
@@ -219,6 +223,47 @@ def build_network(src: NetworkSource, force: bool = False) -> Path:
         tmp.write_text(_strip_header(tmp.read_text()))
     atomic_write_text(stamp, key + "\n")
     return net_file
+
+
+@dataclass(frozen=True)
+class NetworkBundle:
+    """A built network as a value, for a process that cannot read its folder (a Ray node that does not
+    share this machine's files): the folder's name and its files (:func:`network_bundle`)."""
+
+    folder_name: str
+    files: Files
+
+    @cached_property
+    def digest(self) -> str:
+        return files_digest(self.files)
+
+
+def network_bundle(src: NetworkSource) -> NetworkBundle:
+    """``src``'s sources, polygons and ``network.yaml`` with its build (``.build/<name>.net.xml`` and
+    the build key, :func:`build_network` first): what :func:`materialize_network` needs to give a
+    network that loads, with the same name and lanes, without building again where netconvert is the
+    same release."""
+    net_file = build_network(src)
+    paths = [*src.nodes, *src.edges, *src.connections, *src.polygons, net_file, net_file.parent / "build.key"]
+    if (src.folder / "network.yaml").is_file():
+        paths.append(src.folder / "network.yaml")
+    return NetworkBundle(src.folder.name, read_files(src.folder, paths))
+
+
+_MATERIALIZED: dict[str, NetworkSource] = {}
+
+
+def materialize_network(bundle: NetworkBundle) -> NetworkSource:
+    """The network of ``bundle`` as a folder of this process: written once per content (its digest)
+    into a private temporary folder (:func:`tempfile.mkdtemp`), removed when the process exits, and
+    validated as any network folder (:func:`resolve_network`)."""
+    if bundle.digest not in _MATERIALIZED:
+        base = Path(tempfile.mkdtemp(prefix="sightline-net-"))
+        atexit.register(shutil.rmtree, base, True)
+        folder = contained(base, bundle.folder_name)
+        write_files(folder, bundle.files)
+        _MATERIALIZED[bundle.digest] = resolve_network(folder)
+    return _MATERIALIZED[bundle.digest]
 
 
 def _xy(pair: str) -> tuple[float, float]:

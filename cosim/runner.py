@@ -575,9 +575,11 @@ class WorkerRuntime:
         ctx = self.current
         return [simulate_run(ctx, self.session(ctx), i) for i in run_ids]
 
-    def simulator(self, network: str, seed: int) -> BoundSimulator:
-        """This runtime as a :class:`cosim.perception.Simulator` for runs of ``network`` with ``seed``."""
-        return BoundSimulator(self, resolve_network(network), seed)
+    def simulator(self, network: str | NetworkSource, seed: int) -> BoundSimulator:
+        """This runtime as a :class:`cosim.perception.Simulator` for runs of ``network`` (a name or
+        folder, :func:`cosim.networks.resolve_network`, or a resolved source) with ``seed``."""
+        src = network if isinstance(network, NetworkSource) else resolve_network(network)
+        return BoundSimulator(self, src, seed)
 
     def close(self) -> None:
         """Close the session (which removes its state file); contexts stay cached."""

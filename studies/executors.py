@@ -48,22 +48,28 @@ class SimTask:
     out_root: str | None = None
     """A study folder on a file system this task's process shares: the task writes its chunk there
     (:meth:`studies.storage.StudyDir.write_chunk`) and sends back nothing, so frame tables never
-    travel between processes. None: the tables come back as the result (Ray on a cluster)."""
+    travel between processes. None: the tables come back as the result (Ray on a cluster, whose
+    nodes get the network as a value too, :func:`execute_task`)."""
 
 
 TaskResult = dict[str, RowBatch]
 """variant -> its run and frame rows as Arrow tables (empty when the task wrote its chunk itself)."""
 
 
-def execute_task(task: SimTask) -> TaskResult:
+def execute_task(task: SimTask, network: Any = None) -> TaskResult:
     """Simulate (and perceive) one chunk with the task's registered perception
     (:data:`cosim.perception.PERCEPTIONS`) on this process's runtime (:data:`cosim.runner.RUNTIME`); a
-    failing run is recorded in its ``status``, never raised."""
+    failing run is recorded in its ``status``, never raised. ``network``: the task's network as a
+    :class:`cosim.networks.NetworkBundle` where this process cannot read its folder (written into a
+    temporary folder once per process, :func:`cosim.networks.materialize_network`); None: the
+    network is found by ``task.network``."""
+    from sightline.cosim.networks import materialize_network
     from sightline.cosim.perception import PerceptionTask, perception
     from sightline.cosim.runner import RUNTIME
 
     variants = {variant: cfg.simulate_config() for variant, cfg in task.configs.items()}
-    simulator = RUNTIME.simulator(task.network, task.seed)
+    src = task.network if network is None else materialize_network(network)
+    simulator = RUNTIME.simulator(src, task.seed)
     result = perception(task.perception).perceive(
         PerceptionTask(variants, task.seed, task.run_ids, simulator)
     )
@@ -90,10 +96,12 @@ def _timed(fn: Callable[..., Any], *args: Any) -> Timed:
     return result, time.process_time() - cpu0, os.getpid()
 
 
-def _ray_call(fn: Callable[..., Any], args: tuple[Any, ...], scratch_dir: str | None = None) -> Timed:
+def _ray_call(fn: Callable[..., Any], scratch_dir: str | None, *args: Any) -> Timed:
     """Ray entry point of every task: one compute thread (Ray already sets OMP_NUM_THREADS=1), the
     local Ray's scratch folder as the temporary folder (Ray kills its workers at shutdown, before they
-    can remove their SUMO state files; the executor removes the folder), then ``fn(*args)``, timed."""
+    can remove their SUMO state files; the executor removes the folder), then ``fn(*args)``, timed.
+    The arguments are the task's own, so Ray hands over the values of those that are object refs
+    (:meth:`RayExecutor.share`)."""
     pin_one_thread()
     if scratch_dir is not None:
         use_temp_dir(scratch_dir)
@@ -187,7 +195,13 @@ class Executor(Protocol):
         fn: Callable[..., Any],
         calls: Sequence[tuple[Any, ...]],
         on_done: Callable[[int], None] | None = None,
+        on_result: Callable[[int, Any], None] | None = None,
     ) -> list[Any]: ...
+
+    def share(self, value: Any) -> Any:
+        """``value`` as the tasks get it: an argument of :meth:`run_calls` that every call may name
+        without sending it again (Ray: an object ref, put once)."""
+        ...
 
     def take_cpu_s(self) -> float: ...
 
@@ -265,14 +279,17 @@ class LocalExecutor(_CpuCount):
         fn: Callable[..., Any],
         calls: Sequence[tuple[Any, ...]],
         on_done: Callable[[int], None] | None = None,
+        on_result: Callable[[int, Any], None] | None = None,
     ) -> list[Any]:
         """``[fn(*args) for args in calls]`` on the pool (in order of ``calls``); one worker: here.
-        ``on_done(i)`` as call ``i`` finishes; meanwhile the workers' progress reports are passed on
-        (:func:`studies.progress.post`)."""
+        ``on_result(i, result)`` then ``on_done(i)`` as call ``i`` finishes; meanwhile the workers'
+        progress reports are passed on (:func:`studies.progress.post`)."""
         if self.workers <= 1:
             out = []
             for i, args in enumerate(calls):
                 out.append(fn(*args))
+                if on_result is not None:
+                    on_result(i, out[-1])
                 if on_done is not None:
                     on_done(i)
             return out
@@ -285,9 +302,15 @@ class LocalExecutor(_CpuCount):
             self.drain_events()
             for fut in done:
                 results[futures[fut]] = self._unwrap(fut.result())
+                if on_result is not None:
+                    on_result(futures[fut], results[futures[fut]])
                 if on_done is not None:
                     on_done(futures[fut])
         return results
+
+    def share(self, value: Any) -> Any:
+        """``value`` itself (each task gets its own copy)."""
+        return value
 
     def drain_events(self) -> None:
         """Pass on every progress report the workers sent so far (:func:`studies.progress.post`)."""
@@ -338,28 +361,46 @@ class RayExecutor(_CpuCount):
                 self.scratch_dir = tempfile.mkdtemp(prefix="sightline-ray-")
         self.retries = retries
         self.remote = ray.remote(num_cpus=1, max_retries=retries, retry_exceptions=False)(_ray_call)
+        self._networks: dict[str, Any] = {}
+
+    def _network(self, name: str) -> Any:
+        """The network ``name`` (:func:`cosim.networks.resolve_network`) as a shared
+        :class:`cosim.networks.NetworkBundle`, put once per study."""
+        if name not in self._networks:
+            from sightline.cosim.networks import network_bundle, resolve_network
+
+            self._networks[name] = self.share(network_bundle(resolve_network(name)))
+        return self._networks[name]
 
     def map(
         self, tasks: Sequence[SimTask], then: Callable[[], None] | None = None
     ) -> Iterator[tuple[SimTask, TaskResult]]:
         """Ray tasks for ``tasks``, yielded as they finish (``then`` is not used: Ray places each
-        task on any worker, so a warm-up cannot be aimed)."""
-        refs = {self.remote.remote(execute_task, (t,), self.scratch_dir): t for t in tasks}
+        task on any worker, so a warm-up cannot be aimed). On a cluster each task gets its network
+        as a value (:meth:`_network`), so no node needs the network's folder."""
+        refs = {
+            self.remote.remote(execute_task, self.scratch_dir, t, *self._task_network(t)): t for t in tasks
+        }
         remaining = list(refs)
         while remaining:
             done, remaining = self.ray.wait(remaining, num_returns=1)
             for ref in done:
                 yield refs[ref], self._unwrap(self.ray.get(ref))
 
+    def _task_network(self, task: SimTask) -> tuple[Any, ...]:
+        return () if self.shares_files else (self._network(task.network),)
+
     def run_calls(
         self,
         fn: Callable[..., Any],
         calls: Sequence[tuple[Any, ...]],
         on_done: Callable[[int], None] | None = None,
+        on_result: Callable[[int, Any], None] | None = None,
     ) -> list[Any]:
         """``[fn(*args) for args in calls]`` as Ray tasks (one CPU each), in order of ``calls``;
-        ``on_done(i)`` as call ``i`` finishes (Ray workers send no progress before that)."""
-        refs = [self.remote.remote(fn, args, self.scratch_dir) for args in calls]
+        ``on_result(i, result)`` then ``on_done(i)`` as call ``i`` finishes (Ray workers send no
+        progress before that)."""
+        refs = [self.remote.remote(fn, self.scratch_dir, *args) for args in calls]
         index = {ref: i for i, ref in enumerate(refs)}
         results: list[Any] = [None] * len(refs)
         remaining = list(refs)
@@ -367,9 +408,15 @@ class RayExecutor(_CpuCount):
             done, remaining = self.ray.wait(remaining, num_returns=1)
             for ref in done:
                 results[index[ref]] = self._unwrap(self.ray.get(ref))
+                if on_result is not None:
+                    on_result(index[ref], results[index[ref]])
                 if on_done is not None:
                     on_done(index[ref])
         return results
+
+    def share(self, value: Any) -> Any:
+        """``value`` in Ray's object store (put once; a task given the ref gets the value)."""
+        return self.ray.put(value)
 
     @property
     def shares_files(self) -> bool:

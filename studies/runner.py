@@ -30,6 +30,7 @@ from sightline.studies import progress
 from sightline.studies.executors import Executor, SimTask, executor_factory, make_executor, warm_models
 from sightline.studies.phases import PhaseClock, live_session
 from sightline.studies.progress import Reporter, Tracker
+from sightline.studies.remote import FolderShare, Mounted
 from sightline.studies.schema import (
     TRAIN_RUN_ID_BASE,
     Cell,
@@ -217,15 +218,16 @@ def _validated(runs: pd.DataFrame, frames: pd.DataFrame, where: str, frame_dt_s:
 _TRAIN_DATA: dict[tuple[str, float], Any] = {}
 
 
-def consolidate_step(root: str, study: StudySpec, ds: Dataset) -> str:
+def consolidate_step(root: str, study: StudySpec, ds: Dataset, meta: DataMeta | None = None) -> str:
     """One task: consolidate the training set ``ds``'s chunks into its folder (main variant), check the
     tables and return their :func:`models.tables.fingerprint` (the model cache's key), so the study's
-    process never holds the training frames."""
+    process never holds the training frames. ``meta``: the folder's ``meta.json`` as the study's
+    process made it (:func:`dataset_meta`; None: made here, where the network's folder is)."""
     from sightline.models.tables import fingerprint
 
     store = StudyDir(Path(root))
     n_chunks = len(chunk_starts(ds, study.execution.chunk_runs))
-    meta = dataset_meta(study, ds, Twin.MAIN)
+    meta = meta or dataset_meta(study, ds, Twin.MAIN)
     runs, frames = store.consolidate(ds.id, Twin.MAIN, n_chunks, meta)
     data = _validated(runs, frames, str(store.dataset_dir(ds.id)), meta.frame_dt_s)
     return fingerprint(data.runs, data.frames)
@@ -323,18 +325,22 @@ def train_all_cached(
     clock: PhaseClock,
     executor: Executor,
     reporter: Reporter | None = None,
+    share: FolderShare | None = None,
 ) -> dict[tuple[str, str], Path]:
     """Train every ``(kind, variant)`` of ``jobs`` (:data:`studies.schema.MODEL_VARIANTS`) on
     ``train_set`` not cached in ``DIR/models`` yet (key: its fingerprint + the training config,
     :func:`_model_folder`): every cross-validation fold of every job as one batch of tasks on
     ``executor`` (phase cross-validate; with one worker they run here), then every final fit, which
     writes its model folder, as another (phase train); ``reporter`` shows folds and fits with their
-    epochs. Returns each job's model folder."""
+    epochs. ``share``: where the executor's nodes do not share the study folder, the calls are staged
+    through it (the training folder is sent once to all). Returns each job's model folder."""
     reporter = reporter or Reporter("off")
     out, todo = _cached_models(store, section, train_set.fingerprint, jobs)
     if not todo:
         return out
     dataset_id, data_dir = train_set.dataset_id, train_set.data_dir
+    at = _path_arg(share)
+    reads = None if share is None else [share.folder(Path(data_dir), recursive=False)]
     n_folds = section.cv_folds if section.cv_folds > 0 else 0
     mtime = (Path(data_dir) / RUNS_FILE).stat().st_mtime_ns
     names = ", ".join(k if v == ModelVariant.PERCEIVED else f"{k} {v}" for k, v, _, _ in todo)
@@ -347,24 +353,24 @@ def train_all_cached(
         with clock.phase("cross-validate", f"{names} on {dataset_id}: {len(todo) * n_folds} folds"):
             pairs = [(c, k) for c in cv_cfgs for k in range(n_folds)]
             with reporter.track("cross-validate", "folds", [_epochs(c) for c, _ in pairs]) as bar:
-                items = [(data_dir, mtime, c, k, bar.key(i)) for i, (c, k) in enumerate(pairs)]
-                folds = _run_phase(executor, clock, "cross-validate", train_step, items, bar)
+                items = [(at(data_dir), mtime, c, k, bar.key(i)) for i, (c, k) in enumerate(pairs)]
+                folds = _run_phase(executor, clock, "cross-validate", train_step, items, bar, share, reads)
     epochs = [_epochs(cfg) for _, _, cfg, _ in todo]
     with clock.phase("train", f"{names} on {dataset_id}"), reporter.track("train", "models", epochs) as bar:
         finals = [
             (
-                data_dir,
+                at(data_dir),
                 mtime,
                 cfg,
                 (cv_cfgs[i], folds[i * n_folds : (i + 1) * n_folds]) if n_folds else None,
-                str(folder),
+                at(folder),
                 dataset_id,
                 variant,
                 bar.key(i),
             )
             for i, (_, variant, cfg, folder) in enumerate(todo)
         ]
-        _run_phase(executor, clock, "train", final_step, finals, bar)
+        _run_phase(executor, clock, "train", final_step, finals, bar, share, reads)
     out.update({(kind, variant): folder for kind, variant, _, folder in todo})
     return out
 
@@ -387,6 +393,28 @@ def _cached_models(
     return cached, todo
 
 
+def _path_arg(share: FolderShare | None) -> Any:
+    """How a call names a path in the study folder: as a string where the executor shares this file
+    system, else as :meth:`studies.remote.FolderShare.staged` marks it."""
+    return str if share is None else share.staged
+
+
+def _calls(
+    executor: Executor,
+    share: FolderShare | None,
+    fn: Any,
+    items: Sequence[tuple[Any, ...]],
+    reads: Sequence[Sequence[Mounted]] | None = None,
+    on_done: Any = None,
+) -> list[Any]:
+    """``fn(*args)`` for every ``args`` of ``items`` on ``executor``, in order: by path, or staged
+    through ``share``, call ``i`` given the folders ``reads[i]``."""
+    if share is None:
+        return executor.run_calls(fn, items, on_done=on_done)
+    assert reads is not None  # the callers stage a call's folders with its arguments
+    return share.run_calls(fn, items, reads, on_done=on_done)
+
+
 def _run_phase(
     executor: Executor,
     clock: PhaseClock,
@@ -394,10 +422,14 @@ def _run_phase(
     fn: Any,
     items: list[tuple[Any, ...]],
     bar: Tracker | None = None,
+    share: FolderShare | None = None,
+    reads: Sequence[Mounted] | None = None,
 ) -> list[Any]:
-    """``fn(*args)`` for every ``args`` of ``items`` on ``executor``, in order; the tasks' CPU seconds
-    go to ``phase`` of ``clock``; each finished task counts on ``bar``."""
-    done = executor.run_calls(fn, items, on_done=bar.finish if bar is not None else None)
+    """``fn(*args)`` for every ``args`` of ``items`` on ``executor`` (:func:`_calls`, each call given
+    the folders ``reads``), in order; the tasks' CPU seconds go to ``phase`` of ``clock``; each
+    finished task counts on ``bar``."""
+    per_call = None if reads is None else [reads] * len(items)
+    done = _calls(executor, share, fn, items, per_call, bar.finish if bar is not None else None)
     clock.add_cpu(phase, executor.take_cpu_s())
     return done
 
@@ -424,9 +456,11 @@ def evaluate_cell(
     models: dict[str, tuple[Any, Path]],
     clock: PhaseClock | None = None,
     scored: Any = None,
+    metas: dict[str, DataMeta] | None = None,
 ) -> dict[str, Any]:
     """Score every variant with every model (streaming), compute the cell's metrics, write cell.json.
     ``scored(note)`` (if given) after each variant scored with a model: the cell's progress.
+    ``metas``: each variant's ``meta.json`` as the study's process made it (None: made here).
 
     In order: consolidate each variant's chunks (phase consolidate), count the main variant's runs
     (:func:`_run_counts`) and sensing shares (:func:`_sensing_shares`), then per model score every
@@ -435,7 +469,7 @@ def evaluate_cell(
     n_chunks = len(chunk_starts(ds, study.execution.chunk_runs))
     result: dict[str, Any] = {"id": cell.id, "network": cell.network, "values": cell.values, "models": {}}
     clock = clock or PhaseClock()
-    metas = {v: dataset_meta(study, ds, v) for v in ds.variants}
+    metas = metas or {v: dataset_meta(study, ds, v) for v in ds.variants}
     with clock.phase("consolidate", cell.id):
         tables = {v: store.consolidate(cell.id, v, n_chunks, metas[v]) for v in ds.variants}
     data = _CellTables(store, cell.id, tables, metas)
@@ -539,11 +573,7 @@ def _score_model(
                 reliability.to_csv(index=False),
             )
             per_variant[Twin.MAIN] = per_run
-            root = data.store.root
-            entry = {
-                "metrics": metrics,
-                "model_folder": str(folder.relative_to(root) if folder.is_relative_to(root) else folder),
-            }
+            entry = {"metrics": metrics, "model_folder": shown_folder(folder, data.store.root)}
         else:
             per_variant[variant] = run_table(validated, scores, cfg, thr)
     for variant, per_run in per_variant.items():
@@ -569,6 +599,11 @@ def _warning_time_lost(per_variant: dict[str, pd.DataFrame]) -> Any:
     return own_wtl(wtl, has_v2v=sides[2] is not None)
 
 
+def shown_folder(folder: Path, root: Path) -> str:
+    """A model folder as ``cell.json`` records it: relative to the study folder ``root`` if inside it."""
+    return str(folder.relative_to(root) if folder.is_relative_to(root) else folder)
+
+
 def evaluate_step(
     root: str,
     study: StudySpec,
@@ -576,15 +611,23 @@ def evaluate_step(
     ds: Dataset,
     model_folders: dict[str, str],
     key: progress.Key | None = None,
+    metas: dict[str, DataMeta] | None = None,
+    shown: dict[str, str] | None = None,
 ) -> tuple[dict[str, list[float]], int]:
     """One evaluation task: consolidate the cell's chunks, score every variant with every model (read
     from its folder) on one torch thread, compute the metrics and write the cell's files, ``cell.json``
-    last (:func:`evaluate_cell`); each variant scored is reported under ``key``. Returns this task's
-    phase totals (:attr:`studies.phases.PhaseClock.totals`) and the pid of the process that ran it."""
+    last (:func:`evaluate_cell`); each variant scored is reported under ``key``. ``metas``: the
+    variants' ``meta.json`` (:func:`evaluate_cell`); ``shown``: each model folder as ``cell.json``
+    records it (:func:`shown_folder`) where the task reads a copy. Returns this task's phase totals
+    (:attr:`studies.phases.PhaseClock.totals`) and the pid of the process that ran it."""
     from sightline.models.artifact import load_model
     from sightline.models.training import torch_threads
 
-    models = {kind: (load_model(Path(folder)), Path(folder)) for kind, folder in model_folders.items()}
+    shown = shown or {}
+    models = {
+        kind: (load_model(Path(folder)), Path(shown.get(kind, folder)))
+        for kind, folder in model_folders.items()
+    }
     clock = PhaseClock()
     count = [0]
 
@@ -593,7 +636,7 @@ def evaluate_step(
         progress.emit(key, count[0], note)
 
     with torch_threads(1), clock.phase("evaluate"):
-        evaluate_cell(StudyDir(Path(root)), study, cell, ds, models, clock, scored)
+        evaluate_cell(StudyDir(Path(root)), study, cell, ds, models, clock, scored, metas)
     return clock.totals, os.getpid()
 
 
@@ -816,6 +859,8 @@ def _run_phases(
         simulate_all(store, tasks, pool, len(cells), total_runs, reporter)
     clock.add_cpu("simulate", pool.take_cpu_s())
     by_id = {d.id: d for d in datasets}
+    given = [c.config.model.path for c in cells if c.config.model.path is not None]
+    share = None if pool.shares_files else FolderShare(store.root, pool, outside=given)
     trained: dict[str, dict[str, Path]] = {}
     todo: list[tuple[Cell, str]] = []
     for cell in cells:
@@ -824,10 +869,11 @@ def _run_phases(
         tid = train_of[cell.id]
         key = f"{tid}/{cell.config.model.model_dump_json()}"
         if key not in trained:
-            trained[key] = _models_for(store, study, cell, by_id.get(tid), clock, pool, reporter)
+            trained[key] = _models_for(store, study, cell, by_id.get(tid), clock, pool, reporter, share)
         todo.append((cell, key))
+    at = _path_arg(share)
     calls = [
-        (str(store.root), study, cell, by_id[cell.id], {k: str(f) for k, f in trained[key].items()})
+        (at(store.root), study, cell, by_id[cell.id], {k: at(f) for k, f in trained[key].items()})
         for cell, key in todo
     ]
     if calls:
@@ -836,10 +882,31 @@ def _run_phases(
             clock.batch("evaluate", f"{len(calls)} cells") as batch,
             reporter.track("evaluate", "cells", weights) as bar,
         ):
-            keyed = [(*c, bar.key(i)) for i, c in enumerate(calls)]
-            batch.extend(pool.run_calls(evaluate_step, keyed, on_done=bar.finish))
+            keyed = [
+                (*c, bar.key(i), *_staged_extras(share, study, c[3], trained[key], store.root))
+                for i, (c, (_, key)) in enumerate(zip(calls, todo, strict=True))
+            ]
+            reads = None
+            if share is not None:
+                reads = [
+                    [share.folder(store.dataset_dir(cell.id), keep=False)]
+                    + [share.folder(f) for f in trained[key].values()]
+                    for cell, key in todo
+                ]
+            batch.extend(_calls(pool, share, evaluate_step, keyed, reads, on_done=bar.finish))
         pool.take_cpu_s()  # counted per phase by the batch
     return [store.read_cell(cell.id) for cell in cells]  # the stored form: a resumed summary is identical
+
+
+def _staged_extras(
+    share: FolderShare | None, study: StudySpec, ds: Dataset, folders: dict[str, Path], root: Path
+) -> tuple[Any, ...]:
+    """An evaluation call's last arguments where it is staged: the variants' ``meta.json`` (made here,
+    where the network's folder is) and the model folders as ``cell.json`` records them."""
+    if share is None:
+        return ()
+    metas = {v: dataset_meta(study, ds, v) for v in ds.variants}
+    return metas, {kind: shown_folder(Path(f), root) for kind, f in folders.items()}
 
 
 def check_model_step(folder: str) -> str:
@@ -859,22 +926,31 @@ def _models_for(
     clock: PhaseClock,
     executor: Executor,
     reporter: Reporter | None = None,
+    share: FolderShare | None = None,
 ) -> dict[str, Path]:
     """Each model kind's folder for ``cell``: trained on ``ds`` (cached, :func:`train_all_cached`) or,
     without a training set (``retrain: none``), the given model, loaded once by a task
     (:func:`check_model_step`) so that a broken folder fails with its one-line error before any cell
-    is scored."""
+    is scored. ``share``: stage the calls through it (:func:`_calls`)."""
     section = cell.config.model
+    at = _path_arg(share)
     if ds is None:
         assert section.path is not None  # guaranteed by the schema (retrain: none needs a path)
-        executor.run_calls(check_model_step, [(str(section.path),)])
+        reads = None if share is None else [[share.folder(section.path)]]
+        _calls(executor, share, check_model_step, [(at(section.path),)], reads)
         clock.add_cpu("evaluate", executor.take_cpu_s())
         return {section.kinds[0]: section.path}
     with clock.phase("consolidate", ds.id):
-        fp = executor.run_calls(consolidate_step, [(str(store.root), study, ds)])[0]
+        args: tuple[Any, ...] = (at(store.root), study, ds)
+        reads = None
+        if share is not None:  # the folder's meta.json is made here, where the network's folder is
+            args += (dataset_meta(study, ds, Twin.MAIN),)
+            reads = [[share.folder(store.dataset_dir(ds.id) / "chunks", keep=False)]]
+        fp = _calls(executor, share, consolidate_step, [args], reads)[0]
         clock.add_cpu("consolidate", executor.take_cpu_s())
     # the oracle and intent rows are Table I only (cv_table.csv): cells are scored with the perceiving models
     jobs = [(kind, variant) for variant in section.variants() for kind in section.kinds]
     folder = str(store.variant_dir(ds.id, Twin.MAIN))
-    done = train_all_cached(store, section, TrainingSet(ds.id, folder, fp), jobs, clock, executor, reporter)
+    train_set = TrainingSet(ds.id, folder, fp)
+    done = train_all_cached(store, section, train_set, jobs, clock, executor, reporter, share)
     return {kind: done[(kind, ModelVariant.PERCEIVED)] for kind in section.kinds}
