@@ -157,16 +157,22 @@ execution: {{chunk_runs: 16}}
 """
 
 
+MIN_SCALE_RUNS = 20
+"""The fewest runs ``bench scale`` takes: the training set's held-out quarter needs at least 4 runs of
+each class, and at the study's collision share of 0.4 fewer than 20 runs may not hold them."""
+
+
 def parse_sizes(text: str) -> tuple[int, ...]:
-    """``--sizes`` of ``sightline bench scale``: comma-separated run counts, each at least 8 (a cell
-    needs runs of both classes for its training set's held-out split); ``ValueError`` otherwise."""
+    """``--sizes`` of ``sightline bench scale``: comma-separated run counts, each at least
+    :data:`MIN_SCALE_RUNS`; ``ValueError`` otherwise."""
     try:
         sizes = tuple(int(part) for part in text.split(","))
     except ValueError:
         sizes = ()
-    if not sizes or min(sizes) < 8:
+    if not sizes or min(sizes) < MIN_SCALE_RUNS:
         raise ValueError(
-            f"expected comma-separated run counts of at least 8 (e.g. 1000,4000,16000), got {text!r}"
+            f"expected comma-separated run counts of at least {MIN_SCALE_RUNS} (e.g. 1000,4000,16000), "
+            f"got {text!r}"
         )
     return sizes
 
@@ -241,7 +247,10 @@ def bench_scale_one(runs: int, workers: int, epochs: int, root: Path, poll_s: fl
     proc.returncode = os.waitstatus_to_exitcode(status)
     err = proc.stderr.read().decode(errors="replace") if proc.stderr is not None else ""
     if proc.returncode != 0:
-        raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}): {err.strip()[-2000:]}")
+        from sightline.core.errors import SightlineError
+
+        last = err.strip().splitlines()[-1] if err.strip() else f"exit code {proc.returncode}"
+        raise SightlineError(f"bench scale: the {runs}-run study failed: {last.removeprefix('error: ')}")
     manifest = json.loads((root / "manifest.json").read_text())
     simulated = 2 * runs
     disk = _disk_bytes(root)

@@ -280,6 +280,25 @@ def test_bench_study(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixt
     assert out.splitlines()[-1].startswith("ratio 1 worker / 2 workers:")
 
 
+@runs("bench scale")
+@pytest.mark.sumo
+@pytest.mark.slow
+def test_bench_scale(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The whole command at two tiny sizes: each size a `study run` process, its figures printed and
+    saved (time per run, peak RSS of the study process and of its workers, bytes per run)."""
+    import json
+
+    out = tmp_path / "scale.json"
+    argv = ["bench", "scale", "--sizes", "20,40", "--epochs", "1", "--workers", "2", "--json", str(out)]
+    assert main(argv) == 0
+    figures = json.loads(out.read_text())
+    assert [r["runs"] for r in figures["results"]] == [20, 40]
+    for row in figures["results"]:
+        assert row["wall_s"] > 0 and row["bytes_per_run"] > 0 and row["parent_peak_rss_mb"] > 0
+        assert len(row["worker_peak_rss_mb"]) >= 1
+    assert figures["time_per_run_ratio"] > 0 and "40" in capsys.readouterr().out
+
+
 def test_version_names_the_package_sumo_torch_and_python(capsys: pytest.CaptureFixture[str]) -> None:
     """``sightline --version``: the package, libsumo and the SUMO binaries (one release), torch, Python."""
     import importlib.metadata

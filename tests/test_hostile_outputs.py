@@ -458,7 +458,7 @@ def test_a_read_only_install_imports_without_a_writable_home(tmp_path: Path, hom
     [
         (["--sizes", "1000,abc"], ("--sizes", "comma-separated")),
         (["--sizes", ""], ("--sizes",)),
-        (["--sizes", "4,1000"], ("--sizes", "at least 8")),
+        (["--sizes", "4,1000"], ("--sizes", "at least 20")),
         (["--sizes", "-5"], ("--sizes",)),
         (["--keep", "{held}"], ("--keep", "holds files")),
         (["--keep", "{file}"], ("--keep", "not a folder")),
