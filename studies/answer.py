@@ -289,7 +289,9 @@ def study_comparisons(
     suffix: str = "",
 ) -> list[Comparison]:
     """Every comparison of a finished study (``results``) for model ``kind``: the swept keys first (in
-    the sweep's order), then each cell's twins (:data:`TWIN_COMPARISONS`). A ``v2v`` twin comparison
+    the sweep's order; where several keys are swept, each comparison's ``network`` names the values
+    the other keys are held at, so no two rows of ``answer.csv`` share a label), then each cell's twins
+    (:data:`TWIN_COMPARISONS`). A ``v2v`` twin comparison
     whose two sides are the same outcomes (a cell without V2V) is left out: it says nothing.
     ``outcomes_of(cell_id, variant)``: the per-run outcomes of a side (default: the study's,
     :meth:`StudyResults.outcomes_of`); ``suffix`` is added to every comparison's name."""
@@ -313,7 +315,9 @@ def study_comparisons(
                 continue
             a = Side(f"{first.values[key]}", sides[first.id].runs)
             b = Side(f"{cell.values[key]}", sides[cell.id].runs)
-            out.append(Comparison(key + suffix, cell.network, a, b))
+            held = cell.value_text([k for k in keys if k != key])
+            where = f"{cell.network} {held}" if held else cell.network
+            out.append(Comparison(key + suffix, where, a, b))
     for cell in cells:
         if cell.id not in sides:
             continue

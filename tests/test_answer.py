@@ -154,3 +154,33 @@ def test_a_sentence_gives_safe_false_alarms_and_warned_near_misses_apart() -> No
     assert "; false alarms on safe runs 0.00 -> 0.50 (+0.50" in sentence
     assert "; warned near misses 0.50 -> 1.00 (+0.50" in sentence
     assert "false alarms (runs)" not in sentence
+
+
+def test_a_two_key_sweep_names_the_held_value_of_each_comparison() -> None:
+    """Regression (occlusion_sweep's report crashed): with two swept keys, the setback comparison at
+    each camera rig had the same label, so its sentence met two rows per metric; each comparison now
+    names what the other key is held at, and the Answer has one sentence per comparison."""
+    from types import SimpleNamespace
+
+    from sightline.studies.answer import study_comparisons
+    from sightline.studies.results import CellInfo
+
+    keys = ["occlusion.setback_m", "sensors.cameras"]
+    cells = [
+        CellInfo(f"c00{i}", "cross4", {keys[0]: s, keys[1]: c}, (), 0.135)
+        for i, (s, c) in enumerate([(0.1, "front"), (0.1, "d435"), (3.0, "front"), (3.0, "d435")])
+    ]
+    runs = _runs([True] * 4 + [False] * 4, [1.0] * 4 + [math.nan] * 4, COLLISION, ENCOUNTER)
+    results = SimpleNamespace(done_cells=cells, sweep_keys=keys)
+    comparisons = study_comparisons(
+        results,  # type: ignore[arg-type]
+        "lstm",
+        outcomes_of=lambda cell_id, variant: runs if variant == "main" else None,
+    )
+    assert [c.network for c in comparisons] == [
+        "cross4 cameras=front",
+        "cross4 cameras=d435",
+        "cross4 setback_m=0.1",
+        "cross4 setback_m=3.0",
+    ]
+    assert len(answer_sentences(answer_table(comparisons, 0, 1))) == 4
