@@ -233,7 +233,8 @@ TERMS: tuple[Term, ...] = (
         "study",
         "a phase of `study run` (simulate, train, score, evaluate, report, ...); wall_s and cpu_s its wall "
         "and CPU seconds, cpu_per_wall above 1 when several cores worked, share its part of the wall "
-        "time, per_s the runs (simulate), folds, models or cells it did per wall second and the CPU ms "
+        "time, per_s the runs (simulate: each twin counts as a run, and the SUMO drives the twins share "
+        "with their main runs are named), folds, models or cells it did per wall second and the CPU ms "
         "each took, cpu_by_part the shares of the simulate phase's CPU spent in SUMO (reset, insertion, "
         "steps), the sensor pipelines, planning runs, writing chunks and the rest (other: rows, SSM "
         "measures, pickling, scheduling)",

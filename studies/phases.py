@@ -59,14 +59,26 @@ class PhaseClock:
     _stack: list[_Open] = field(default_factory=list)
     work: dict[str, tuple[str, int]] = field(default_factory=dict)
     """Phase -> (unit, how many of it the phase did): runs simulated, folds, models, cells."""
+    drives: dict[str, int] = field(default_factory=dict)
+    """Phase -> SUMO drives behind its runs (simulate: a run's twins share its drive)."""
     parts: dict[str, dict[str, float]] = field(default_factory=dict)
     """Phase -> CPU seconds by part, as its tasks reported them (:meth:`add_work`)."""
 
-    def add_work(self, name: str, count: int, unit: str, cpu_parts: dict[str, float] | None = None) -> None:
+    def add_work(
+        self,
+        name: str,
+        count: int,
+        unit: str,
+        cpu_parts: dict[str, float] | None = None,
+        drives: int | None = None,
+    ) -> None:
         """Count ``count`` ``unit`` done by phase ``name`` and, from its tasks, CPU seconds by part
-        (``cpu_parts``; for the simulate phase :data:`studies.executors.CPU_PARTS`)."""
+        (``cpu_parts``; for the simulate phase :data:`studies.executors.CPU_PARTS`). ``drives``: the
+        SUMO drives behind ``count`` runs when they are fewer (twins sensed from their main run's drive)."""
         done = self.work.get(name, (unit, 0))[1]
         self.work[name] = (unit, done + count)
+        if drives is not None:
+            self.drives[name] = self.drives.get(name, 0) + drives
         mine = self.parts.setdefault(name, {})
         for part, cpu_s in (cpu_parts or {}).items():
             mine[part] = mine.get(part, 0.0) + cpu_s
@@ -132,7 +144,8 @@ class PhaseClock:
     def as_dict(self, totals: dict[str, list[float]] | None = None) -> dict[str, dict[str, Any]]:
         """``{phase: {"wall_s", "cpu_s"}}`` in :data:`PHASES` order (phases that did not run left out)
         of :attr:`totals` (or of ``totals``); where the phase counted its work (:meth:`add_work`) also
-        ``unit``, ``count``, ``per_s`` (count per wall second) and ``cpu_ms_per`` (CPU ms per unit),
+        ``unit``, ``count``, ``per_s`` (count per wall second), ``cpu_ms_per`` (CPU ms per unit) and
+        ``drives`` where given (:meth:`add_work`),
         and where its tasks reported CPU by part, ``cpu_shares``: each part's share of the phase's CPU
         seconds, and ``other`` for the rest (the parent's scheduling, rows, pickling)."""
         totals = self.totals if totals is None else totals
@@ -152,6 +165,8 @@ class PhaseClock:
                         "cpu_ms_per": round(1e3 * cpu / count, 3) if count else None,
                     }
                 )
+                if name in self.drives:
+                    entry["drives"] = self.drives[name]
             parts = self.parts.get(name)
             if parts and cpu > 0:
                 shares = {part: round(min(1.0, cpu_s / cpu), 4) for part, cpu_s in parts.items()}

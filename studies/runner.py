@@ -170,12 +170,13 @@ def simulate_all(
     n_cells: int,
     total_runs: int,
     reporter: Reporter | None = None,
-) -> tuple[int, dict[str, float]]:
+) -> tuple[int, int, dict[str, float]]:
     """Run the tasks not on disk yet on ``executor``; each chunk is written as it finishes (by the
     task itself where the executor shares this file system, else here); ``reporter`` shows runs
     (stored ones included), the cells whose runs are all simulated and the ETA. Returns the runs
-    simulated and the tasks' CPU seconds by part (:data:`studies.executors.CPU_PARTS`; chunks written
-    here count as writing)."""
+    simulated (every perception variant of a run counts: a twin is a run of its own cell, sensed and
+    written like one), the SUMO drives behind them (a run and its twins share one) and the tasks' CPU
+    seconds by part (:data:`studies.executors.CPU_PARTS`; chunks written here count as writing)."""
     todo = [t for t in tasks if not store.chunk_done(t.dataset, tuple(t.configs), t.chunk)]
     if executor.shares_files:  # the workers write their chunks: no frame table crosses processes
         todo = [dataclasses.replace(t, out_root=str(store.root)) for t in todo]
@@ -203,7 +204,7 @@ def simulate_all(
             if left[task.dataset] == 0 and task.dataset in cell_ids:
                 cells_done += 1
             bar.finish(index[(task.dataset, task.chunk)], f"cells {cells_done}/{n_cells} simulated")
-    return sum(weights), parts
+    return sum(len(t.run_ids) * len(t.configs) for t in todo), sum(weights), parts
 
 
 def dataset_meta(study: StudySpec, ds: Dataset, variant: str) -> DataMeta:
@@ -901,9 +902,9 @@ def _run_phases(
     tasks = [t for d in pending for t in chunk_tasks(study, d, ex.chunk_runs)]
     total_runs = sum(len(t.run_ids) for t in tasks)
     with clock.phase("simulate", f"{total_runs} runs in {len(tasks)} chunks on {executor}"):
-        simulated, cpu_parts = simulate_all(store, tasks, pool, len(cells), total_runs, reporter)
+        simulated, drives, cpu_parts = simulate_all(store, tasks, pool, len(cells), total_runs, reporter)
     clock.add_cpu("simulate", pool.take_cpu_s())
-    clock.add_work("simulate", simulated, "runs", cpu_parts)
+    clock.add_work("simulate", simulated, "runs", cpu_parts, drives)
     by_id = {d.id: d for d in datasets}
     given = [c.config.model.path for c in cells if c.config.model.path is not None]
     share = None if pool.shares_files else FolderShare(store.root, pool, outside=given)

@@ -67,6 +67,7 @@ def local_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     with contextlib.redirect_stdout(printed):
         assert main(["study", "run", str(_write(tmp)), "--out", str(out)]) == 0
     (tmp / "run.log").write_text(printed.getvalue())
+    (tmp / "first_manifest.json").write_bytes((out / "manifest.json").read_bytes())  # before any resume
     return out
 
 
@@ -667,6 +668,12 @@ def test_manifest_and_report_say_where_the_time_went(local_run: Path) -> None:
     assert {"simulate", "report"} <= set(phases) <= set(PHASES)
     assert all(v["wall_s"] >= 0 and v["cpu_s"] >= 0 for v in phases.values())
     assert "Where the time went" in (local_run / "report.md").read_text()
+    # each twin is a run of its own (sensed, written), its SUMO drive the main run's
+    first = json.loads((local_run.parent / "first_manifest.json").read_text())["phases_last_session"]
+    written = sum(len(pd.read_parquet(p)) for p in local_run.glob("**/runs.parquet"))
+    drives = sum(len(pd.read_parquet(p)) for p in (local_run / "train").glob("*/runs.parquet"))
+    drives += sum(len(pd.read_parquet(p)) for p in (local_run / "cells").glob("*/runs.parquet"))
+    assert (first["simulate"]["count"], first["simulate"]["drives"]) == (written, drives) == (72, 36)
 
 
 class _FakeClocks:
@@ -821,8 +828,8 @@ def test_the_manifest_says_what_each_phase_did_per_second_and_where_its_cpu_went
     with clock.phase("simulate"):
         clocks.advance(4.0, 1.0)
     clock.add_cpu("simulate", 7.0)  # the workers' CPU
-    clock.add_work("simulate", 40, "runs", {"sumo": 2.0, "sensing": 4.0})
-    clock.add_work("simulate", 10, "runs", {"sensing": 1.0, "writing": 0.5})
+    clock.add_work("simulate", 40, "runs", {"sumo": 2.0, "sensing": 4.0}, drives=20)
+    clock.add_work("simulate", 10, "runs", {"sensing": 1.0, "writing": 0.5}, drives=5)
     with clock.phase("train"):
         clocks.advance(2.0, 2.0)
     clock.add_work("train", 3, "models")
@@ -834,11 +841,12 @@ def test_the_manifest_says_what_each_phase_did_per_second_and_where_its_cpu_went
         "count": 50,
         "per_s": 12.5,
         "cpu_ms_per": 160.0,
+        "drives": 25,
         "cpu_shares": {"sumo": 0.25, "sensing": 0.625, "writing": 0.0625, "other": 0.0625},
     }
     assert d["train"]["per_s"] == 1.5 and "cpu_shares" not in d["train"]
     table = phase_table({"phases_last_session": d}).set_index("phase")
-    assert table.loc["simulate", "per_s"] == "12.50 runs/s (160.0 ms CPU each)"
+    assert table.loc["simulate", "per_s"] == "12.50 runs/s (160.0 ms CPU each, 25 SUMO drives)"
     assert table.loc["simulate", "cpu_by_part"] == "sumo 25%, sensing 62%, writing 6%, other 6%"
     assert table.loc["total", "per_s"] == ""
 

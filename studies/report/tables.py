@@ -340,12 +340,16 @@ def phase_table(manifest: dict[str, Any]) -> pd.DataFrame:
 
 
 def _work(entry: Any) -> str:
-    """ "12.3 runs/s (40.5 ms CPU each)" of a phase entry that counted its work, else ""."""
+    """ "12.3 runs/s (40.5 ms CPU each)" of a phase entry that counted its work, with ", 600 SUMO
+    drives" where its runs share drives (twins), else ""."""
     if not isinstance(entry, dict) or not isinstance(entry.get("per_s"), int | float):
         return ""
     each = entry.get("cpu_ms_per")
-    tail = f" ({each:.1f} ms CPU each)" if isinstance(each, int | float) else ""
-    return f"{entry['per_s']:.2f} {entry.get('unit', 'tasks')}/s{tail}"
+    drives = entry.get("drives")
+    tail = f"{each:.1f} ms CPU each" if isinstance(each, int | float) else ""
+    if isinstance(drives, int) and drives != entry.get("count"):
+        tail = f"{tail}, {drives} SUMO drives" if tail else f"{drives} SUMO drives"
+    return f"{entry['per_s']:.2f} {entry.get('unit', 'tasks')}/s" + (f" ({tail})" if tail else "")
 
 
 def _shares(entry: Any) -> str:
