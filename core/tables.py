@@ -376,12 +376,17 @@ _KIND_TEXT = {"int": "hold whole numbers", "float": "hold numbers", "bool": "be 
 
 
 def _kind_ok(values: pd.Series, spec: ColumnType) -> bool:
+    """Whether ``values`` are of ``spec``'s kind, or hold no value at all (an empty table, a plan
+    column of failed runs only). The dtype checks come first: they decide almost every column at no
+    cost, and the scan for missing values runs only where they fail."""
+    return _typed_ok(values, spec) or bool(values.isna().all())
+
+
+def _typed_ok(values: pd.Series, spec: ColumnType) -> bool:
     import numpy as np
     import pandas as pd
 
     types = pd.api.types
-    if values.isna().all():  # no value present (an empty table, a plan column of failed runs only)
-        return True
     if spec.kind == "bool":
         if types.is_bool_dtype(values):
             return True
@@ -413,11 +418,12 @@ def check_columns(table: pd.DataFrame, where: str, columns: Sequence[str] | None
     import numpy as np
     import pandas as pd
 
+    series = {} if table.columns.has_duplicates else dict(table.items())  # one lookup per column
     for name in table.columns if columns is None else columns:
         spec = COLUMN_TYPES.get(str(name))
         if spec is None or name not in table.columns:
             continue
-        values = table[name]
+        values = series[name] if series else table[name]
         if isinstance(values, pd.DataFrame):
             raise DataError(f"{where}: column {name!r} appears more than once")
         if not _kind_ok(values, spec):

@@ -26,20 +26,58 @@ def decisions(prob: np.ndarray, threshold: float) -> np.ndarray:
     return np.asarray(prob, dtype=np.float64) >= threshold
 
 
-def prefix_metrics(y_true: np.ndarray, prob: np.ndarray, threshold: float = 0.5) -> dict[str, float]:
-    """Precision, recall, F1 (positive class = collision) at ``threshold`` and ROC-AUC over prefix
-    samples. ``y_true`` (n,) 0/1, ``prob`` (n,) in [0, 1]. AUC is NaN when only one class is present;
-    precision is 0 when nothing is predicted positive (sklearn's ``zero_division=0``)."""
+def binary_scores(y_true: np.ndarray, prob: np.ndarray, threshold: float = 0.5) -> tuple[float, ...]:
+    """(precision, recall, F1, ROC-AUC) of 0/1 labels ``y_true`` (n,) against probabilities ``prob`` (n,)
+    at ``threshold``: the numbers scikit-learn's ``precision_recall_fscore_support(average="binary",
+    zero_division=0)`` and ``roc_auc_score`` give, bit for bit (the same counts, the same ROC points after
+    its ``drop_intermediate``, the same trapezoid), without their input validation, which cost 40 ms a
+    call in a cell's bootstrap. AUC is NaN with one class; a ratio with a zero denominator is 0.
+    Non-finite probabilities go to scikit-learn (which refuses them)."""
+    y = np.asarray(y_true).astype(int)
+    p = np.asarray(prob)
+    if not np.isfinite(p).all() or not np.isin(y, (0, 1)).all():
+        return _sklearn_scores(y, p, threshold)
+    pred = decisions(p, threshold)
+    positives = int(y.sum())
+    tp = int(np.count_nonzero(pred & (y == 1)))
+    predicted = int(np.count_nonzero(pred))
+    precision = tp / predicted if predicted else 0.0
+    recall = tp / positives if positives else 0.0
+    f1 = 2.0 * tp / (positives + predicted) if positives + predicted else 0.0
+    if positives == 0 or positives == len(y):
+        return precision, recall, f1, math.nan
+    order = np.argsort(-p, kind="stable")
+    ends = np.concatenate([np.flatnonzero(np.diff(p[order])), [len(y) - 1]])
+    tps = np.cumsum(y[order], dtype=np.float64)[ends]
+    fps = 1.0 + ends.astype(np.float64) - tps
+    if len(fps) > 2:
+        keep = np.concatenate([[True], np.logical_or(np.diff(fps, 2), np.diff(tps, 2)), [True]])
+        fps, tps = fps[keep], tps[keep]
+    fps, tps = np.concatenate([[0.0], fps]), np.concatenate([[0.0], tps])
+    return precision, recall, f1, float(np.trapezoid(tps / tps[-1], fps / fps[-1]))
+
+
+def _sklearn_scores(y: np.ndarray, p: np.ndarray, threshold: float) -> tuple[float, ...]:
+    """:func:`binary_scores` by scikit-learn itself (the reference; also what refuses NaN inputs)."""
     from sklearn.metrics import precision_recall_fscore_support, roc_auc_score
 
+    pred = decisions(p, threshold).astype(int)
+    pr, r, f, _ = precision_recall_fscore_support(y, pred, average="binary", zero_division=0)
+    auc = float(roc_auc_score(y, p)) if len(np.unique(y)) == 2 else float("nan")
+    return float(pr), float(r), float(f), auc
+
+
+def prefix_metrics(y_true: np.ndarray, prob: np.ndarray, threshold: float = 0.5) -> dict[str, float]:
+    """Precision, recall, F1 (positive class = collision) at ``threshold`` and ROC-AUC over prefix
+    samples (:func:`binary_scores`), with the Brier score and ECE. ``y_true`` (n,) 0/1, ``prob`` (n,) in
+    [0, 1]. AUC is NaN when only one class is present; precision is 0 when nothing is predicted
+    positive (sklearn's ``zero_division=0``)."""
     y = np.asarray(y_true).astype(int)
-    pred = decisions(prob, threshold).astype(int)
-    p, r, f, _ = precision_recall_fscore_support(y, pred, average="binary", zero_division=0)
-    auc = float(roc_auc_score(y, prob)) if len(np.unique(y)) == 2 else float("nan")
+    p, r, f, auc = binary_scores(y, prob, threshold)
     return {
-        "precision": float(p),
-        "recall": float(r),
-        "f1": float(f),
+        "precision": p,
+        "recall": r,
+        "f1": f,
         "auc": auc,
         "brier": brier_score(y, prob),
         "ece": expected_calibration_error(y, prob),

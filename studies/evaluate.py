@@ -159,7 +159,7 @@ def cell_metrics(
 ) -> tuple[dict[str, float], pd.DataFrame, pd.DataFrame]:
     """(metrics with ``_lo``/``_hi`` 95% bounds, per-run table, reliability bins of the supervised
     prefixes) of one model on one cell."""
-    from sightline.models.metrics import mean_ci, prefix_metrics, reliability_bins
+    from sightline.models.metrics import binary_scores, mean_ci, prefix_metrics, reliability_bins
 
     rng = np.random.default_rng([seed, 7])
     out: dict[str, float] = {}
@@ -172,10 +172,9 @@ def cell_metrics(
     for _ in range(n_boot if groups else 0):
         pick = rng.integers(0, len(groups), len(groups))
         sample = np.concatenate([groups[i] for i in pick])
-        m = prefix_metrics(y[sample], p[sample], threshold)
-        for k in keys:
-            if np.isfinite(m[k]):
-                boot[k].append(m[k])
+        for k, v in zip(keys, binary_scores(y[sample], p[sample], threshold), strict=True):
+            if np.isfinite(v):
+                boot[k].append(v)
     for key in keys:
         out[key] = float(point.get(key, math.nan))
         vals = boot[key]

@@ -345,3 +345,20 @@ def test_operating_curve_counts_false_alarms_on_safe_runs_and_misses_as_zero() -
     assert c["tta_mean_s"].tolist() == [0.5, 0.0, 0.0]
     plain = operating_curve(curves, runs.drop(columns="kind"), 0.5, np.array([0.75]))
     assert plain["safe_false_alarm_rate"].tolist() == [0.5] and plain["near_miss_warned_rate"].isna().all()
+
+
+def test_binary_scores_are_scikit_learns_bit_for_bit() -> None:
+    """The bootstrap's fast precision/recall/F1/AUC equal scikit-learn's exactly: ties (rounded
+    scores), float32 and float64 scores, one class only, nothing predicted positive."""
+    from sightline.models.metrics import _sklearn_scores, binary_scores
+
+    rng = np.random.default_rng(0)
+    cases = [(np.zeros(5, int), np.full(5, 0.2), 0.5), (np.ones(4, int), np.array([0.1, 0.9, 0.9, 0.4]), 0.5)]
+    for _ in range(400):
+        n = int(rng.integers(1, 300))
+        y = (rng.random(n) < rng.random()).astype(int)
+        p = np.round(rng.random(n), int(rng.integers(1, 6))).astype(rng.choice([np.float32, np.float64]))
+        cases.append((y, p, float(rng.choice([0.3, 0.5, 0.9, float(p[0])]))))
+    for y, p, t in cases:
+        fast, ref = binary_scores(y, p, t), _sklearn_scores(y, p, t)
+        assert np.array_equal(fast, ref, equal_nan=True), (fast, ref)
