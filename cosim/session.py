@@ -23,21 +23,12 @@ import numpy as np
 from sightline.core.qcar import QCAR_HEIGHT_M, QCAR_LENGTH_M, QCAR_WIDTH_M
 from sightline.cosim.errors import SimulationError
 from sightline.cosim.networks import sumo_binary
+from sightline.cosim.traci_replay import SUMO_RUN_OPTIONS
 from sightline.sensors.snapshot import Snapshot
 
 SPEED_MODE_ALL_CHECKS_OFF = 32
 LANE_CHANGE_MODE_OFF = 0
 VEHICLE_TYPE_ID = "qcar"
-
-SUMO_RUN_OPTIONS: tuple[tuple[str, str], ...] = (
-    ("collision.check-junctions", "true"),
-    ("collision.mingap-factor", "0"),
-    ("collision.action", "warn"),
-    ("time-to-teleport", "-1"),
-    ("seed", "0"),
-)
-"""SUMO options every run uses (beside the network and step length); the export's ``.sumocfg`` carries
-the same ones, so a replay in the ``sumo`` binary checks collisions the way the run did."""
 
 _TYPE_SETTERS: tuple[tuple[str, str], ...] = (
     ("length", "setLength"),

@@ -65,8 +65,10 @@ SUMO_RUN_OPTIONS: tuple[tuple[str, str], ...] = (
     ("time-to-teleport", "-1"),
     ("seed", "0"),
 )
-"""The SUMO options every simulated run used (``cosim.session.SUMO_RUN_OPTIONS``, repeated here so the
-copied ``replay.py`` needs no Sightline; a test keeps the two equal)."""
+"""SUMO options every run uses (beside the network and step length): :class:`cosim.session.SumoSession`
+starts libsumo with them and the replay passes them to the ``sumo`` binary, so a replay checks
+collisions the way the run did. Defined here, where the copied ``replay.py`` (standard library only)
+has them too."""
 
 FILE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,127}$")
 """A file ``replay.json`` names: a plain name in the folder (no ``/``, no ``..``, no ``,``)."""

@@ -21,7 +21,7 @@ import pandas as pd
 import pytest
 import traci
 
-from sightline.cosim import replay_spec, session, traci_replay
+from sightline.cosim import replay_spec, traci_replay
 from sightline.studies.cli import main
 from tests.hostile import digest, refuses
 
@@ -327,7 +327,6 @@ def test_replay_command_line_takes_nothing_from_the_folder(exported: Path) -> No
         cmd = traci_replay._sumo_command(spec, gui, None, "sumo")
         assert "-c" not in cmd and "--configuration-file" not in cmd and "--gui-settings-file" not in cmd
         assert not any(arg.endswith((".sumocfg", ".view.xml")) for arg in cmd)
-    assert traci_replay.SUMO_RUN_OPTIONS == session.SUMO_RUN_OPTIONS
 
 
 @pytest.mark.parametrize("name", ["run0.collisions.xml", "run0.fcd.xml"])
