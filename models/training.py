@@ -57,14 +57,21 @@ def _set_deterministic(mode: bool) -> None:
 
 @contextlib.contextmanager
 def seeded(seed: int, num_threads: int = 1) -> Iterator[None]:
-    """Seed torch, force deterministic algorithms and ``num_threads`` CPU threads; restore after."""
+    """Seed torch, force deterministic algorithms and ``num_threads`` CPU threads; restore after.
+
+    Deterministic mode would also fill every new uninitialised tensor with NaN (a debugging aid that
+    changes no result of code that writes before it reads): off inside, since it was a fifth of an
+    LSTM epoch (oneDNN's RNN workspaces) and a fourteenth of a TCN one."""
     deterministic = torch.are_deterministic_algorithms_enabled()
+    fill = torch._C._get_deterministic_fill_uninitialized_memory()
     torch.manual_seed(seed)
     _set_deterministic(True)
+    torch._C._set_deterministic_fill_uninitialized_memory(False)
     try:
         with torch_threads(num_threads):
             yield
     finally:
+        torch._C._set_deterministic_fill_uninitialized_memory(fill)
         _set_deterministic(deterministic)
 
 
