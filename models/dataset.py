@@ -13,6 +13,7 @@ Training and prefix-level evaluation use one **window** per track (see
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass
 from typing import Any
@@ -351,10 +352,30 @@ def split_folds(
             f"{setting or f'eval.folds={n_folds}'} needs at least {n_folds} collision and {n_folds} "
             f"non-collision runs (have {int(counts.get(True, 0))} and {int(counts.get(False, 0))})"
         )
-    sgkf = StratifiedGroupKFold(n_splits=n_folds, shuffle=True, random_state=seed)
     y = windows["collision"].to_numpy().astype(int)
     groups = windows["run_id"].to_numpy()
-    return [(tr, te) for tr, te in sgkf.split(np.zeros(len(y)), y, groups)]
+    key = (n_folds, seed, hashlib.blake2b(y.tobytes() + groups.dtype.str.encode() + groups.tobytes()).digest())
+    if groups.dtype.kind in "biu" and key in _SPLITS:
+        return list(_SPLITS[key])
+    sgkf = StratifiedGroupKFold(n_splits=n_folds, shuffle=True, random_state=seed)
+    folds = []
+    for tr, te in sgkf.split(np.zeros(len(y)), y, groups):
+        tr.setflags(write=False)
+        te.setflags(write=False)
+        folds.append((tr, te))
+    if groups.dtype.kind in "biu":  # the bytes of other run ids (objects) would not name them
+        if len(_SPLITS) >= SPLIT_CACHE_SIZE:
+            _SPLITS.pop(next(iter(_SPLITS)))
+        _SPLITS[key] = folds
+    return list(folds)
+
+
+SPLIT_CACHE_SIZE = 16
+"""Splits :func:`split_folds` keeps per process, oldest out first: every fold of every model kind and
+variant of a study's training set splits the same windows (the folds, then each fold's validation
+runs), a third of a second each time; the split depends on nothing but the labels, runs, fold count
+and seed, so a kept one is the one sklearn would give again."""
+_SPLITS: dict[tuple[int, int, bytes], list[tuple[np.ndarray, np.ndarray]]] = {}
 
 
 def validation_split(windows: pd.DataFrame, share: float, seed: int) -> tuple[pd.DataFrame, pd.DataFrame]:

@@ -71,6 +71,34 @@ def test_folds_grouped_and_stratified(tables) -> None:  # type: ignore[no-untype
         split_folds(w, 50, seed=0)
 
 
+def test_split_folds_kept_per_process_equals_a_fresh_split(tables) -> None:  # type: ignore[no-untyped-def]
+    """A split :func:`split_folds` kept is the one sklearn gives for those labels, runs, folds and seed;
+    other labels, another seed or other run ids split anew; and a kept split cannot be written to."""
+    from sightline.models import dataset
+
+    runs, frames = tables
+    w = make_windows(build_tracks(validate_tables(runs, frames), build_config().data))
+    dataset._SPLITS.clear()
+    first = split_folds(w, 3, seed=1)
+    assert len(dataset._SPLITS) == 1
+    again = split_folds(w.copy(), 3, seed=1)
+    assert len(dataset._SPLITS) == 1 and again is not first
+    dataset._SPLITS.clear()
+    fresh = split_folds(w, 3, seed=1)
+    for (a, b), (c, d) in zip(again, fresh, strict=True):
+        assert np.array_equal(a, c) and np.array_equal(b, d)
+    with pytest.raises(ValueError, match="read-only"):
+        again[0][0][0] = 0
+    other_seed = split_folds(w, 3, seed=2)
+    assert any(not np.array_equal(a, c) for (a, _), (c, _) in zip(other_seed, fresh, strict=True))
+    shifted = w.assign(run_id=w["run_id"] + 1)
+    split_folds(shifted, 3, seed=1)
+    assert len(dataset._SPLITS) == 3
+    named = w.assign(run_id=w["run_id"].astype(str))
+    split_folds(named, 3, seed=1)
+    assert len(dataset._SPLITS) == 3  # object run ids are split anew every time, never kept
+
+
 def test_training_is_deterministic(tables) -> None:  # type: ignore[no-untyped-def]
     runs, frames = tables
     cfg = build_config(sets=[*FAST, "train.seed=7"])

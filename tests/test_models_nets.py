@@ -363,6 +363,21 @@ def test_seeded_is_deterministic_without_loading_inductor() -> None:
     assert proc.returncode == 0, proc.stderr
 
 
+def test_seeded_does_not_fill_new_tensors_with_nan() -> None:
+    """Deterministic mode fills every uninitialised tensor with NaN (a fifth of an LSTM epoch in
+    oneDNN's workspaces); ``seeded`` turns that off inside and puts the caller's setting back after."""
+    fill = torch.utils.deterministic.fill_uninitialized_memory
+    try:
+        for before in (True, False):
+            torch.utils.deterministic.fill_uninitialized_memory = before
+            with seeded(0):
+                assert torch.are_deterministic_algorithms_enabled()
+                assert not torch.utils.deterministic.fill_uninitialized_memory
+            assert torch.utils.deterministic.fill_uninitialized_memory is before
+    finally:
+        torch.utils.deterministic.fill_uninitialized_memory = fill
+
+
 @pytest.mark.parametrize("name", [*NETS, "ttc"])
 def test_forward_by_length_gives_the_padded_batch_logits(name: str) -> None:
     """The validation loss is computed on length-sorted chunks cut to their longest sequence: every
