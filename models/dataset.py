@@ -354,7 +354,8 @@ def split_folds(
         )
     y = windows["collision"].to_numpy().astype(int)
     groups = windows["run_id"].to_numpy()
-    key = (n_folds, seed, hashlib.blake2b(y.tobytes() + groups.dtype.str.encode() + groups.tobytes()).digest())
+    digest = hashlib.blake2b(y.tobytes() + groups.dtype.str.encode() + groups.tobytes()).digest()
+    key = (n_folds, seed, digest)
     if groups.dtype.kind in "biu" and key in _SPLITS:
         return list(_SPLITS[key])
     sgkf = StratifiedGroupKFold(n_splits=n_folds, shuffle=True, random_state=seed)
