@@ -237,9 +237,11 @@ class OptimConfig(FrozenModel):
     """Passes over the training sequences (the most, with ``val_share``)."""
     batch_size: int = Field(64, ge=1)
     """Sequences per optimiser step."""
-    batching: Literal["random", "length"] = "random"
-    """Batches of each epoch: ``random`` (a seeded permutation) or ``length`` (similar lengths together,
-    batches in seeded random order: less padding, faster, other weights)."""
+    batching: Literal["random", "length", "recurrent"] = "random"
+    """Batches of each epoch: ``random`` (a seeded permutation), ``length`` (similar lengths together,
+    batches in seeded random order: less padding, faster, other weights) or ``recurrent``: ``length``
+    for the recurrent nets (LSTM, GRU), whose cost is per padded step (a 5-fold CV measured 39 % / 49 %
+    less CPU), ``random`` for the others (the TCN gained 3 % and its recall moved outside its CI)."""
     lr: float = Field(3e-3, gt=0)
     """Adam learning rate."""
     weight_decay: float = Field(0.0, ge=0)

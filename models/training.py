@@ -110,6 +110,18 @@ def _subset(batch: Batch, idx: np.ndarray) -> Batch:
     )
 
 
+RECURRENT_KINDS = frozenset({ModelKind.LSTM.value, ModelKind.GRU.value})
+"""Model kinds whose nets step through time (``train.batching: recurrent`` sorts their batches by length)."""
+
+
+def batching_of(cfg: TrainConfig) -> str:
+    """The batching ``cfg.train.batching`` means for ``cfg.model.name``: ``random`` or ``length``."""
+    mode = cfg.train.batching
+    if mode == "recurrent":
+        return "length" if cfg.model.name in RECURRENT_KINDS else "random"
+    return mode
+
+
 def epoch_batches(
     lengths: np.ndarray, batch_size: int, batching: str, rng: np.random.Generator
 ) -> list[np.ndarray]:
@@ -146,7 +158,7 @@ def fit_net(
     net.train()
     for epoch in range(cfg.train.epochs):
         total, count = 0.0, 0
-        for idx in epoch_batches(batch.lengths.numpy(), cfg.train.batch_size, cfg.train.batching, rng):
+        for idx in epoch_batches(batch.lengths.numpy(), cfg.train.batch_size, batching_of(cfg), rng):
             sub = _subset(batch, idx)
             opt.zero_grad()
             loss = prefix_loss(net(sub.x), sub, cfg.train.earliness_tau_s, cfg.train.pos_weight)

@@ -19,8 +19,9 @@
 # alarmed on every ego-only twin from its first frame (warning time lost 0.00 s, V2V "costing" 1.1 s),
 # so the schema refuses twins here; the warning time lost to occlusion (Fig. 4) is paper_occlusion's,
 # whose model trains at penetration 0.7.
-# About 21 minutes on 2 idle cores (20 min 42 s measured for issue 30, before its training changes):
-# use --workers or --executor ray --address auto.
+# train.batching: recurrent sorts the LSTM's and GRU's batches by length (their cost is per padded
+# step), the TCN's stay random (measured for issue 30: the TCN gained nothing and its recall moved).
+# Use --workers or --executor ray --address auto for more cores.
 #
 #   sightline study run studies/paper_replication.yaml --out studies_out/paper --workers 16
 name: paper_replication
@@ -47,6 +48,6 @@ model:
   oracle: true
   intent: true
   config:
-    train: {epochs: 40}
+    train: {epochs: 40, batching: recurrent}
 evaluation: {twins: false, bootstrap: 500}
 execution: {workers: 2, chunk_runs: 16, retries: 3}

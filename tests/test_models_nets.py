@@ -420,3 +420,14 @@ def test_epoch_batches_cover_every_sequence_once_and_are_seeded(batching: str) -
         assert [int(lengths[i].min()) for i in a] != sorted(int(lengths[i].min()) for i in a)
     else:
         assert max(spans) > 30 and padded > 1.5 * lengths.sum()
+
+
+@pytest.mark.parametrize(("kind", "expected"), [("lstm", "length"), ("gru", "length"), ("tcn", "random")])
+def test_recurrent_batching_sorts_by_length_for_the_recurrent_nets_only(kind: str, expected: str) -> None:
+    from sightline.models.config import build_config
+    from sightline.models.training import batching_of
+
+    cfg = build_config({"model": {"name": kind}, "train": {"batching": "recurrent"}})
+    assert batching_of(cfg) == expected
+    for fixed in ("random", "length"):
+        assert batching_of(build_config({"model": {"name": kind}, "train": {"batching": fixed}})) == fixed
