@@ -315,22 +315,34 @@ def target_status(
     ``out_of_range`` when all of its outline lies beyond range. Dropouts
     and range noise are left out: the status says what the geometry allows.
     """
-    ex, ey, eh = ego_pose
-    code = kernels.lidar_status_code(
-        ex,
-        ey,
-        eh,
-        cfg.forward_m,
-        cfg.lateral_m,
-        cfg.yaw_rad,
-        np.ascontiguousarray(target_corners, dtype=np.float64).reshape(4, 2),
-        edges,
-        edge_owner,
-        target,
-        OWNER_BUILDING,
-        cfg.n_rays,
-        cfg.min_range_m,
-        cfg.max_range_m,
-        min_points,
-    )
-    return LIDAR_STATUSES[code]
+    return LIDAR_STATUSES[StatusKernel(cfg, min_points)(ego_pose, target_corners, target, edges, edge_owner)]
+
+
+class StatusKernel:
+    """:func:`sensors.kernels.lidar_status_code` with one config's constants bound: the per-row call of
+    :func:`target_status` in the pipeline, where reading the config's fields cost more than the kernel."""
+
+    def __init__(self, cfg: LidarConfig, min_points: int) -> None:
+        self._mount = (cfg.forward_m, cfg.lateral_m, cfg.yaw_rad)
+        self._scan = (cfg.n_rays, cfg.min_range_m, cfg.max_range_m, int(min_points))
+
+    def __call__(
+        self,
+        ego_pose: tuple[float, float, float],
+        target_corners: FloatArray,
+        target: int,
+        edges: FloatArray,
+        edge_owner: NDArray[np.int64],
+    ) -> int:
+        """The status index (into :data:`core.tables.LIDAR_STATUSES`) of :func:`target_status`."""
+        corners = target_corners
+        if corners.shape != (4, 2) or corners.dtype != np.float64 or not corners.flags.c_contiguous:
+            corners = np.ascontiguousarray(corners, dtype=np.float64).reshape(4, 2)
+        fwd, lat, yaw = self._mount
+        n_rays, r_min, r_max, min_points = self._scan
+        ex, ey, eh = ego_pose
+        code = kernels.lidar_status_code(
+            ex, ey, eh, fwd, lat, yaw, corners, edges, edge_owner, target, OWNER_BUILDING,
+            n_rays, r_min, r_max, min_points,
+        )  # fmt: skip
+        return int(code)

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sightline.core.qcar import QCAR_HEIGHT_M, QCAR_LENGTH_M, QCAR_WIDTH_M
-from sightline.core.tables import PIPELINE_ROW_KEYS
+from sightline.core.tables import LIDAR_STATUSES, PIPELINE_ROW_KEYS
 from sightline.sensors import kernels
 from sightline.sensors.association import Candidate, associate, scan_candidates
 from sightline.sensors.camera import CameraDetection, CameraRig, box_points_from_footprint, fov_polygon
@@ -53,9 +53,9 @@ from sightline.sensors.lidar import (
     Lidar,
     Scan,
     Segmentation,
+    StatusKernel,
     cast_segmented,
     draw_noise,
-    target_status,
 )
 from sightline.sensors.snapshot import Snapshot
 from sightline.sensors.v2v import V2VNetwork
@@ -221,6 +221,8 @@ class SensorPipeline:
         self._hold_s = sensors.fusion.camera_hold_s
         self._fixes: dict[tuple[str, str], _Fix] = {}
         self._building_owner = np.full(len(footprints.edges), OWNER_BUILDING, dtype=np.int64)
+        self._equipped = self.network.equipped
+        self._status = StatusKernel(sensors.lidar, sensors.association.min_fit_points)
 
     @property
     def last_scans(self) -> dict[str, Scan]:
@@ -412,9 +414,7 @@ class SensorPipeline:
                 owner = np.full(len(edges), OWNER_BUILDING, dtype=np.int64)
         else:
             edges, owner, _ = occluders.get() if isinstance(occluders, _LazyEdges) else occluders
-        return target_status(
-            self.sensors.lidar, pose, corners[j], j, edges, owner, self.sensors.association.min_fit_points
-        )
+        return LIDAR_STATUSES[self._status(pose, corners[j], j, edges, owner)]
 
     def _predicted(
         self, ego_id: str, target_id: str, time_s: float, pose: tuple[float, float, float]
@@ -479,6 +479,7 @@ class SensorPipeline:
         lidar_status: str,
     ) -> dict[str, object]:
         ego_id, tgt_id = snap.ids[i], snap.ids[j]
+        time_s = snap.time_s
         pose = poses[i]
         # the ego's pose at the pair's previous frame, to carry the message back to that frame
         prev = self._prev_pose.get(ego_id)
@@ -486,27 +487,30 @@ class SensorPipeline:
         previous_time_s = track.time_s if track is not None else math.nan
         if prev is None or track is None or abs(prev[0] - track.time_s) > 1e-9:
             prev = None
-        coop = (
-            self.network.observe(snap, ego_id, tgt_id, self._max_age_s, prev, pose)
-            if self._can_receive(ego_id)
-            else None
-        )
-        coop_b = coop.centre_ego if coop is not None and math.isfinite(coop.d_m) else None
-        ego_b = (float(cand.centre_ego[0]), float(cand.centre_ego[1])) if cand is not None else None
-        gbx, gby = world_to_ego_xy(*pose, poses[j][0], poses[j][1])
-        gt_b = (gbx, gby)
-        gd, gth = range_bearing_xy(gbx, gby)
-        coop_prev_b = coop.previous_centre_ego if coop_b is not None and coop is not None else None
-        fused = self.fusion.update(ego_id, tgt_id, snap.time_s, ego_b, coop_b, gt_b, coop_prev_b)
-        if self._hold_s > 0.0:
-            self._keep_fix((ego_id, tgt_id), snap.time_s, pose, ego_b, det.detected, previous_time_s)
-        x1, y1, x2, y2 = det.bbox_px
-        assoc = cand is not None and det.detected
         nan = math.nan
+        coop_b = coop_prev_b = None
+        received, age_s, coop_d, coop_th = False, nan, nan, nan
+        if self._can_receive(ego_id):
+            coop = self.network.observe(snap, ego_id, tgt_id, self._max_age_s, prev, pose)
+            received, age_s, coop_d, coop_th = bool(coop.received_new), coop.age_s, coop.d_m, coop.theta_rad
+            if math.isfinite(coop_d):
+                coop_b, coop_prev_b = coop.centre_ego, coop.previous_centre_ego
+        ego_b = None
+        lidar_points, lidar_d, lidar_th = 0, nan, nan
+        if cand is not None:
+            ego_b = (float(cand.centre_ego[0]), float(cand.centre_ego[1]))
+            lidar_points, lidar_d, lidar_th = len(cand.cluster.rays), cand.d_m, cand.theta_rad
+        tgt = poses[j]
+        gbx, gby = world_to_ego_xy(*pose, tgt[0], tgt[1])
+        fused = self.fusion.update(ego_id, tgt_id, time_s, ego_b, coop_b, (gbx, gby), coop_prev_b)
+        detected = det.detected
+        if self._hold_s > 0.0:
+            self._keep_fix((ego_id, tgt_id), time_s, pose, ego_b, detected, previous_time_s)
+        x1, y1, x2, y2 = det.bbox_px
         return {
             "ego_id": ego_id,
             "target_id": tgt_id,
-            "cam_detected": det.detected,
+            "cam_detected": detected,
             "cam_status": det.status,
             "cam_index": det.camera,
             "cam_x1_px": x1,
@@ -515,16 +519,16 @@ class SensorPipeline:
             "cam_y2_px": y2,
             "cam_d_m": det.d_m,
             "cam_theta_rad": det.theta_rad,
-            "lidar_points": len(cand.cluster.rays) if cand is not None else 0,
+            "lidar_points": lidar_points,
             "lidar_status": lidar_status,
-            "lidar_d_m": cand.d_m if cand is not None else nan,
-            "lidar_theta_rad": cand.theta_rad if cand is not None else nan,
-            "associated": assoc,
-            "v2v_equipped": bool(self.network.equipped.get(tgt_id, False)),
-            "v2v_received": bool(coop.received_new) if coop is not None else False,
-            "v2v_age_s": coop.age_s if coop is not None else nan,
-            "coop_d_m": coop.d_m if coop is not None else nan,
-            "coop_theta_rad": coop.theta_rad if coop is not None else nan,
+            "lidar_d_m": lidar_d,
+            "lidar_theta_rad": lidar_th,
+            "associated": cand is not None and detected,
+            "v2v_equipped": bool(self._equipped.get(tgt_id, False)),
+            "v2v_received": received,
+            "v2v_age_s": age_s,
+            "coop_d_m": coop_d,
+            "coop_theta_rad": coop_th,
             "coop_psi_rad": fused.coop_psi_rad,
             "coop_v_mps": fused.coop_v_mps,
             "mode": fused.mode,
@@ -532,8 +536,8 @@ class SensorPipeline:
             "theta_rad": fused.theta_rad,
             "psi_rad": fused.psi_rad,
             "v_mps": fused.v_mps,
-            "gt_d_m": float(gd),
-            "gt_theta_rad": float(gth),
+            "gt_d_m": math.hypot(gbx, gby),
+            "gt_theta_rad": math.atan2(-gby, gbx),
             "gt_psi_rad": fused.gt_psi_rad,
             "gt_v_mps": fused.gt_v_mps,
         }
