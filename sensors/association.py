@@ -183,16 +183,25 @@ def associate(
                 if c_m < best_cost:
                     best, best_cost = m, c_m
         return [best]
-    det = np.asarray(detections, dtype=np.float64).reshape(-1, 2)
-    cd = np.array([c.d_m for c in cands])
-    ct = np.array([c.theta_rad for c in cands])
+    cd_ct = np.array([(c.d_m, c.theta_rad) for c in cands], dtype=np.float64)
+    return associate_arrays(np.asarray(detections, dtype=np.float64).reshape(-1, 2), cd_ct, cfg)
+
+
+def associate_arrays(
+    detections: FloatArray, cands_d_theta: FloatArray, cfg: AssociationConfig
+) -> list[int | None]:
+    """:func:`associate`'s joint assignment of detections (D, 2) to candidates given by their range and
+    bearing (M, 2) (d_m, theta_rad), both nonempty: one candidate index (or None) per detection."""
+    det = detections
+    cd = cands_d_theta[:, 0]
+    ct = cands_d_theta[:, 1]
     gate_d = cfg.gate_distance_m + cfg.gate_distance_frac * cd[None, :]
     dd = np.abs(det[:, :1] - cd[None, :])
     dt = np.abs(wrap_angle(det[:, 1:2] - ct[None, :]))
     ok = (dd <= gate_d) & (dt <= cfg.gate_bearing_rad)
     cost = np.where(ok, (dd / gate_d) ** 2 + (dt / cfg.gate_bearing_rad) ** 2, 1e6)
     rows, cols = linear_sum_assignment(cost)
-    out: list[int | None] = [None] * len(detections)
+    out: list[int | None] = [None] * len(det)
     for r, c in zip(rows, cols, strict=True):
         if ok[r, c]:
             out[int(r)] = int(c)

@@ -35,9 +35,10 @@ import numpy as np
 from sightline.core.qcar import QCAR_HEIGHT_M, QCAR_LENGTH_M, QCAR_WIDTH_M
 from sightline.core.tables import LIDAR_STATUSES, PIPELINE_ROW_KEYS
 from sightline.sensors import kernels
-from sightline.sensors.association import Candidate, associate, scan_candidates
+from sightline.sensors.association import associate_arrays
 from sightline.sensors.camera import CameraDetection, CameraRig, box_points_from_footprint, fov_polygon
 from sightline.sensors.config import SensorsConfig, V2VConfig
+from sightline.sensors.ego_lidar import LidarChain
 from sightline.sensors.errors import GeometryError
 from sightline.sensors.fusion import Fusion, polar_to_b
 from sightline.sensors.geometry import (
@@ -53,9 +54,7 @@ from sightline.sensors.lidar import (
     Lidar,
     Scan,
     Segmentation,
-    StatusKernel,
     cast_segmented,
-    draw_noise,
 )
 from sightline.sensors.snapshot import Snapshot
 from sightline.sensors.v2v import V2VNetwork
@@ -113,6 +112,11 @@ class _FrameView:
 _PendingScan = tuple[tuple[float, float, float], "_Occluders | _LazyEdges", tuple[int, int] | None]
 """What casting a scan later needs: ego pose, occluders (maybe not computed yet) and the spawn key of
 its noise (None without noise)."""
+
+_NO_DRAWS = np.zeros(0)
+"""The LiDAR noise draws of a scan without noise (none)."""
+_NO_NEAR = np.zeros((0, 2))
+"""No detection to look for in the LiDAR scan (then none is cast)."""
 
 ROW_KEYS: tuple[str, ...] = PIPELINE_ROW_KEYS
 """Keys of every :meth:`SensorPipeline.on_frame` row, in column order
@@ -220,9 +224,8 @@ class SensorPipeline:
         self._max_age_s = sensors.fusion.max_age_s
         self._hold_s = sensors.fusion.camera_hold_s
         self._fixes: dict[tuple[str, str], _Fix] = {}
-        self._building_owner = np.full(len(footprints.edges), OWNER_BUILDING, dtype=np.int64)
         self._equipped = self.network.equipped
-        self._status = StatusKernel(sensors.lidar, sensors.association.min_fit_points)
+        self._lidar = LidarChain(sensors)
 
     @property
     def last_scans(self) -> dict[str, Scan]:
@@ -241,11 +244,7 @@ class SensorPipeline:
         edges, owner, _ = occluders.get() if isinstance(occluders, _LazyEdges) else occluders
         draws = None
         if seed_key is not None:
-            frame, ego = seed_key
-            state = self._lidar_state
-            state["state"]["counter"] = np.array([0, 0, frame, ego], dtype=np.uint64)
-            self._lidar_bits.state = state  # also clears the generator's buffered words
-            draws = draw_noise(self.sensors.lidar, self._lidar_rng, True)
+            draws = self._lidar_draws(*seed_key)
         done = cast_segmented(self.sensors.lidar, pose, edges, owner, draws)
         self._cast[ego_id] = done
         return done
@@ -307,8 +306,9 @@ class SensorPipeline:
         self._fixes = {k: v for k, v in self._fixes.items() if k[0] in present and k[1] in present}
 
     def _ego_rows(self, view: _FrameView, i: int) -> list[dict[str, object]]:
-        """The rows of ego ``i`` (one per other vehicle): camera detections, the LiDAR scan it schedules
-        (cast only if something needs it), the associations and each target's fused row."""
+        """The rows of ego ``i`` (one per other vehicle): camera detections, then its LiDAR side in one
+        compiled call (:mod:`sensors.ego_lidar`: the scan is cast only if a detection or a held track
+        needs it) and each target's fused row."""
         snap = view.snap
         ego_id = snap.ids[i]
         targets = [j for j in range(len(snap.ids)) if j != i]
@@ -322,14 +322,56 @@ class SensorPipeline:
         noise_key = (view.frame, self._ego_key.get(ego_id, len(self._ego_key) + i))
         self._scans[ego_id] = (pose, occluders, noise_key if self.sensors.noise else None)
         self._cast.pop(ego_id, None)
-        cands, assoc = self._lidar_matches(view, i, targets, dets, occluders)
+        # camera detections, then the predicted positions of held tracks the camera missed
+        detected = [n for n, d in enumerate(dets) if d.detected]
+        near = [(dets[n].d_m, dets[n].theta_rad) for n in detected]
+        if self._hold_s > 0.0:
+            for n, j in enumerate(targets):
+                if not dets[n].detected:
+                    hint = self._predicted(ego_id, snap.ids[j], snap.time_s, pose)
+                    if hint is not None:
+                        near.append(hint)
+                        detected.append(n)
+        normals = uniforms = _NO_DRAWS
+        if near and self.sensors.noise:
+            normals, uniforms = self._lidar_draws(*noise_key)
+        building = self.footprints.edges
+        if len(building) >= CULL_MIN_EDGES:
+            building = nearby_building_edges(self.footprints, np.array(pose[:2]), self._radius_m)
+        status, match, cands = self._lidar(
+            i,
+            pose,
+            building,
+            view.corners,
+            np.array(near, dtype=np.float64) if near else _NO_NEAR,
+            normals,
+            uniforms,
+            *view.fit_size,
+        )
+        found = cands.tolist()  # [points, b_x, b_y, d_m, theta_rad, ambiguity_m] per candidate
+        picks = match.tolist()
+        if len(picks) > 1 and found:
+            a = self.sensors.association
+            picks = [
+                -1 if m is None or not self._accept(int(found[m][0]), found[m][5]) else m
+                for m in associate_arrays(np.array(near, dtype=np.float64), cands[:, 3:5], a)
+            ]
+        assoc = {n: m for n, m in zip(detected, picks, strict=True) if m >= 0}
+        codes = status.tolist()
         rows = []
         for n, j in enumerate(targets):
-            status = self._lidar_status(snap, j, pose, occluders, view.corners)
-            rows.append(
-                self._row(snap, view.poses, i, j, dets[n], cands[assoc[n]] if n in assoc else None, status)
-            )
+            m = assoc.get(n)
+            lidar = None if m is None else found[m]
+            rows.append(self._row(snap, view.poses, i, j, dets[n], lidar, LIDAR_STATUSES[codes[j]]))
         return rows
+
+    def _lidar_draws(self, frame: int, ego: int) -> tuple[FloatArray, FloatArray]:
+        """The LiDAR noise of frame ``frame`` and ego key ``ego`` (see the module docstring)."""
+        state = self._lidar_state
+        state["state"]["counter"] = np.array([0, 0, frame, ego], dtype=np.uint64)
+        self._lidar_bits.state = state  # also clears the generator's buffered words
+        n_rays = self.sensors.lidar.n_rays  # as sensors.lidar.draw_noise draws them
+        return self._lidar_rng.standard_normal(n_rays), self._lidar_rng.random(n_rays)
 
     def _camera_detections(
         self, view: _FrameView, i: int, targets: list[int]
@@ -353,68 +395,6 @@ class SensorPipeline:
             noise = self.sensors.noise
             dets.append(self.rig.observe(pose, box3d, corners[j], occ, self.sensor_rng, noise, pre, n_b))
         return dets, built
-
-    def _lidar_matches(
-        self,
-        view: _FrameView,
-        i: int,
-        targets: list[int],
-        dets: list[CameraDetection],
-        occluders: _Occluders | _LazyEdges,
-    ) -> tuple[list[Candidate], dict[int, int]]:
-        """Ego ``i``'s LiDAR candidates near its camera detections (and near the predicted positions of
-        held tracks the camera missed), and the accepted association: target number -> candidate."""
-        snap, pose = view.snap, view.poses[i]
-        ego_id = snap.ids[i]
-        cfg = self.sensors
-        # camera detections, then the predicted positions of held tracks the camera missed
-        detected = [n for n, d in enumerate(dets) if d.detected]
-        near = [(dets[n].d_m, dets[n].theta_rad) for n in detected]
-        if self._hold_s > 0.0:
-            for n, j in enumerate(targets):
-                if not dets[n].detected:
-                    hint = self._predicted(ego_id, snap.ids[j], snap.time_s, pose)
-                    if hint is not None:
-                        near.append(hint)
-                        detected.append(n)
-        cands: list[Candidate] = []
-        if near:
-            scan, seg = self._segmented(ego_id)
-            edges = (occluders.get() if isinstance(occluders, _LazyEdges) else occluders)[0]
-            background = edges[: len(edges) - 4 * len(targets)]
-            fit_len, fit_wid = view.fit_size
-            cands = scan_candidates(
-                scan, seg, cfg.lidar, cfg.association, fit_len, fit_wid, cfg.noise, near, background
-            )
-        assoc: dict[int, int] = {}
-        if cands:
-            match = associate(near, cands, cfg.association)
-            assoc = {
-                n: m for n, m in zip(detected, match, strict=True) if m is not None and self._accept(cands[m])
-            }
-        return cands, assoc
-
-    def _lidar_status(
-        self,
-        snap: Snapshot,
-        j: int,
-        pose: tuple[float, float, float],
-        occluders: _Occluders | _LazyEdges,
-        corners: FloatArray,
-    ) -> str:
-        """``lidar_status`` of target ``j`` (:func:`sensors.lidar.target_status`); in a two-car frame
-        whose occluders were not needed yet, the building edges alone (the target's outline is skipped
-        either way)."""
-        if isinstance(occluders, _LazyEdges) and len(snap.ids) == 2:
-            edges = self.footprints.edges
-            if len(edges) >= CULL_MIN_EDGES:
-                edges = nearby_building_edges(self.footprints, np.array(pose[:2]), self._radius_m)
-            owner = self._building_owner
-            if len(edges) != len(owner):
-                owner = np.full(len(edges), OWNER_BUILDING, dtype=np.int64)
-        else:
-            edges, owner, _ = occluders.get() if isinstance(occluders, _LazyEdges) else occluders
-        return LIDAR_STATUSES[self._status(pose, corners[j], j, edges, owner)]
 
     def _predicted(
         self, ego_id: str, target_id: str, time_s: float, pose: tuple[float, float, float]
@@ -459,14 +439,15 @@ class SensorPipeline:
             rx = self._receivers[vehicle_id] = self.network.can_receive(vehicle_id)
         return rx
 
-    def _accept(self, cand: Candidate) -> bool:
-        """Whether a matched candidate's box fit is good enough to be an association (see
-        :class:`~sensors.config.AssociationConfig`); a refused match leaves the detection unassociated,
-        it does not pass to another cluster."""
+    def _accept(self, points: int, ambiguity_m: float) -> bool:
+        """Whether a matched candidate's box fit (``points`` in its cluster) is good enough to be an
+        association (see :class:`~sensors.config.AssociationConfig`); a refused match leaves the
+        detection unassociated, it does not pass to another cluster (one detection: the same test runs
+        compiled, :func:`sensors.ego_lidar.accepted`)."""
         a = self.sensors.association
-        if len(cand.cluster.rays) < a.min_fit_points:
+        if points < a.min_fit_points:
             return False
-        return self.sensors.noise or cand.ambiguity_m <= a.max_centre_ambiguity_m
+        return self.sensors.noise or ambiguity_m <= a.max_centre_ambiguity_m
 
     def _row(
         self,
@@ -475,9 +456,11 @@ class SensorPipeline:
         i: int,
         j: int,
         det: CameraDetection,
-        cand: Candidate | None,
+        lidar: list[float] | None,
         lidar_status: str,
     ) -> dict[str, object]:
+        """The row of ego ``i`` and target ``j``: ``lidar`` the associated candidate (a row of
+        :data:`sensors.ego_lidar.LidarMatches`' candidates) or None."""
         ego_id, tgt_id = snap.ids[i], snap.ids[j]
         time_s = snap.time_s
         pose = poses[i]
@@ -497,9 +480,9 @@ class SensorPipeline:
                 coop_b, coop_prev_b = coop.centre_ego, coop.previous_centre_ego
         ego_b = None
         lidar_points, lidar_d, lidar_th = 0, nan, nan
-        if cand is not None:
-            ego_b = (float(cand.centre_ego[0]), float(cand.centre_ego[1]))
-            lidar_points, lidar_d, lidar_th = len(cand.cluster.rays), cand.d_m, cand.theta_rad
+        if lidar is not None:
+            points, bx, by, lidar_d, lidar_th, _ = lidar
+            lidar_points, ego_b = int(points), (bx, by)
         tgt = poses[j]
         gbx, gby = world_to_ego_xy(*pose, tgt[0], tgt[1])
         fused = self.fusion.update(ego_id, tgt_id, time_s, ego_b, coop_b, (gbx, gby), coop_prev_b)
@@ -523,7 +506,7 @@ class SensorPipeline:
             "lidar_status": lidar_status,
             "lidar_d_m": lidar_d,
             "lidar_theta_rad": lidar_th,
-            "associated": cand is not None and detected,
+            "associated": lidar is not None and detected,
             "v2v_equipped": bool(self._equipped.get(tgt_id, False)),
             "v2v_received": received,
             "v2v_age_s": age_s,

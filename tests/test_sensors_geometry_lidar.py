@@ -8,8 +8,11 @@ import numpy as np
 import pytest
 
 from sightline.core.qcar import QCAR_LENGTH_M, QCAR_WIDTH_M
-from sightline.sensors.config import LidarConfig
-from sightline.sensors.geometry import box_corners, cast_scan_rays, range_bearing, world_to_ego
+from sightline.core.tables import LIDAR_STATUSES
+from sightline.sensors.association import associate, associate_arrays, scan_candidates
+from sightline.sensors.config import LidarConfig, SensorsConfig
+from sightline.sensors.ego_lidar import CAND_AMBIGUITY, CAND_POINTS, LidarChain
+from sightline.sensors.geometry import Footprints, box_corners, cast_scan_rays, range_bearing, world_to_ego
 from sightline.sensors.lidar import (
     OWNER_NONE,
     cast_scan,
@@ -18,7 +21,10 @@ from sightline.sensors.lidar import (
     neighbour_rays,
     segment,
     segment_arrays,
+    target_status,
 )
+from sightline.sensors.pipeline import world_edges
+from sightline.sensors.snapshot import Snapshot
 from tests.boxfit import fit_box
 from tests.oracles import box_edges, cast_rays, cluster_extent_m, ego_to_world
 
@@ -171,3 +177,64 @@ def test_segmentation_break_test_equals_hypot_including_near_ties() -> None:
         cases += [(dx, dy, max(abs(dx), abs(dy))), (dx, dy, abs(dx) + abs(dy))]
     for dx, dy, lim in cases:
         assert kernels._farther_than(dx, dy, lim) == (hypot(dx, dy) > lim), (dx, dy, lim)
+
+
+@pytest.mark.parametrize("noise", [False, True])
+def test_lidar_chain_equals_the_separate_functions_bit_for_bit(noise: bool) -> None:
+    """The pipeline's one-call LiDAR side (``sensors.ego_lidar``) against the documented functions it
+    fuses: ``world_edges``, ``cast_segmented``, ``scan_candidates``, ``associate`` with the fit
+    acceptance, and ``target_status`` of every other vehicle, on random scenes of vehicles around
+    buildings with detections placed on, near and away from them."""
+    sensors = SensorsConfig(noise=noise)
+    lid, a = sensors.lidar, sensors.association
+    chain = LidarChain(sensors)
+    fp = Footprints.from_polygons(
+        [[(1.5, 1.0), (4.0, 1.0), (4.0, 3.0), (1.5, 3.0)], [(-4, -3), (-2, -3), (-2, -1)]]
+    )
+    rng = np.random.default_rng(5)
+    matched = 0
+    for scene in range(60):
+        n = int(rng.integers(2, 5))
+        dims = (np.full(n, QCAR_LENGTH_M), np.full(n, QCAR_WIDTH_M), np.full(n, 0.2))
+        xy = rng.uniform(-3, 3, (2, n))
+        snap = Snapshot.build(
+            0.0, [f"v{k}" for k in range(n)], xy[0], xy[1], rng.uniform(-4, 4, n), np.ones(n), *dims
+        )
+        ego = int(rng.integers(0, n))
+        pose = (float(snap.x_m[ego]), float(snap.y_m[ego]), float(snap.heading_rad[ego]))
+        edges, owner, corners = world_edges(snap, fp, ego, 10.0)
+        truth = [range_bearing(*world_to_ego(*pose, snap.x_m[j], snap.y_m[j])) for j in range(n) if j != ego]
+        near = [(float(d) + rng.normal(0, 0.05), float(t) + rng.normal(0, 0.02)) for d, t in truth]
+        near = near[: int(rng.integers(0, len(near) + 1))] + [(float(rng.uniform(0, 5)), 0.1)] * (scene % 2)
+        draws = draw_noise(lid, np.random.default_rng(scene), noise)
+        normals, uniforms = draws if draws is not None else (np.zeros(0), np.zeros(0))
+        near_arr = np.array(near, dtype=np.float64).reshape(-1, 2)
+        status, match, cands = chain(ego, pose, fp.edges, corners, near_arr, normals, uniforms, 0.4, 0.2)
+        for j in range(n):
+            if j != ego:
+                code = status[j]
+                assert LIDAR_STATUSES[code] == target_status(
+                    lid, pose, corners[j], j, edges, owner, a.min_fit_points
+                )
+        if not near:
+            assert len(match) == 0 and len(cands) == 0
+            continue
+        scan, seg = cast_segmented(lid, pose, edges, owner, draws)
+        ref = scan_candidates(scan, seg, lid, a, 0.4, 0.2, noise, near, edges[: len(fp.edges)])
+        assert cands[:, CAND_POINTS].tolist() == [len(c.cluster.rays) for c in ref]
+        assert cands[:, 1:3].tolist() == [c.centre_ego.tolist() for c in ref]
+        assert cands[:, 3:5].tolist() == [[c.d_m, c.theta_rad] for c in ref]
+        assert cands[:, CAND_AMBIGUITY].tolist() == [c.ambiguity_m for c in ref]
+        pairs = associate(near, ref, a)
+        if len(near) > 1 and len(ref):
+            assert match.tolist() == [-2] * len(near)
+            assert associate_arrays(near_arr, cands[:, 3:5], a) == pairs
+            continue
+        ok = [
+            m is not None and len(ref[m].cluster.rays) >= a.min_fit_points
+            and (noise or ref[m].ambiguity_m <= a.max_centre_ambiguity_m)
+            for m in pairs
+        ]  # fmt: skip
+        assert match.tolist() == [m if keep else -1 for m, keep in zip(pairs, ok, strict=True)]
+        matched += sum(ok)
+    assert matched >= 3  # the acceptance path ran
