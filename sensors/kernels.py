@@ -93,6 +93,61 @@ def cast_scan(
     return r, idx
 
 
+@njit(cache=KERNEL_CACHE, inline="always")
+def _two_product(x: float, y: float) -> tuple[float, float]:
+    """Dekker's exact product: (hi, lo) with hi + lo = x * y."""
+    t = x * 134217729.0  # Veltkamp's splitter, 2**27 + 1
+    xh = t - (t - x)
+    t = y * 134217729.0
+    yh = t - (t - y)
+    xl, yl = x - xh, y - yh
+    p = xh * yh
+    q = xh * yl + xl * yh
+    z = p + q
+    return z, p - z + q + xl * yl
+
+
+@njit(cache=KERNEL_CACHE, inline="always")
+def _fast_two_sum(a: float, b: float) -> tuple[float, float]:
+    """(a + b, its rounding error) for |a| >= |b|."""
+    x = a + b
+    return x, b - (x - a)
+
+
+@njit(cache=KERNEL_CACHE)
+def py_hypot(x: float, y: float) -> float:
+    """``math.hypot(x, y)`` of CPython 3.11 bit for bit (its ``vector_norm``: scaled, compensated sum of
+    squares, square root and one differential correction), where numba's ``math.hypot`` calls the C
+    library's, which differs in the last bit for about 1 in 500 arguments: for kernels that take over
+    arithmetic the pipeline did in Python (tested against ``math.hypot``)."""
+    a, b = abs(x), abs(y)
+    if math.isinf(a) or math.isinf(b):
+        return math.inf
+    if math.isnan(a) or math.isnan(b):
+        return math.nan
+    top = max(a, b)
+    if top == 0.0:
+        return top
+    _, e = math.frexp(top)
+    if e < -1023:  # subnormal: scale up first, as CPython does
+        tiny = 2.2250738585072014e-308
+        return tiny * py_hypot(a / tiny, b / tiny)
+    scale = math.ldexp(1.0, -e)
+    csum, frac1, frac2 = 1.0, 0.0, 0.0
+    for v in (a * scale, b * scale):
+        hi, lo = _two_product(v, v)
+        csum, err = _fast_two_sum(csum, hi)
+        frac1 += lo
+        frac2 += err
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
+    hi, lo = _two_product(-h, h)
+    csum, err = _fast_two_sum(csum, hi)
+    frac1 += lo
+    frac2 += err
+    h += (csum - 1.0 + (frac1 + frac2)) / (2.0 * h)
+    return h / scale
+
+
 _LOCAL_CORNERS = ((-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5))
 
 
@@ -566,6 +621,7 @@ def warm_up() -> None:
         (0.01, 0.0, 0.0),
         (0.4, 0.2, 0.01, 0.01),
     )
+    py_hypot(3.0, 4.0)
     one, frozen = np.ones(1), np.ones(1)
     frozen.setflags(write=False)
     box_corners(one, one, one, one, one)

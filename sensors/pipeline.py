@@ -38,6 +38,7 @@ from sightline.sensors import kernels
 from sightline.sensors.association import associate_arrays
 from sightline.sensors.camera import CameraDetection, CameraRig, box_points_from_footprint, fov_polygon
 from sightline.sensors.config import SensorsConfig, V2VConfig
+from sightline.sensors.ego_camera import FisheyeRigChain, rig_is_fisheye
 from sightline.sensors.ego_lidar import LidarChain
 from sightline.sensors.errors import GeometryError
 from sightline.sensors.fusion import Fusion, polar_to_b
@@ -211,6 +212,9 @@ class SensorPipeline:
         self._lidar_state = self._lidar_bits.state
         self._ego_key = {vid: k for k, vid in enumerate(self.vehicle_ids)}
         self.rig = CameraRig(sensors.cameras)
+        self._fisheye = (
+            FisheyeRigChain(sensors.cameras, sensors.noise) if rig_is_fisheye(sensors.cameras) else None
+        )
         self.network = V2VNetwork(v2v, footprints, self.vehicle_ids, v2v_rng, ideal=not sensors.noise)
         self.fusion = Fusion()
         self._radius_m = max(sensors.max_camera_range_m, sensors.lidar.max_range_m) + 1.0
@@ -315,7 +319,23 @@ class SensorPipeline:
         if not targets:
             return []
         pose = view.poses[i]
-        dets, built = self._camera_detections(view, i, targets)
+        building = self.footprints.edges
+        if len(building) >= CULL_MIN_EDGES:
+            building = nearby_building_edges(self.footprints, np.array(pose[:2]), self._radius_m)
+        built: _Occluders | None = None
+        if self._fisheye is not None:
+            dets = self._fisheye.detect(
+                i,
+                (snap.x_m, snap.y_m, snap.heading_rad),
+                view.corners,
+                snap.length_m,
+                snap.width_m,
+                snap.height_m,
+                building,
+                self.sensor_rng,
+            )
+        else:
+            dets, built = self._camera_detections(view, i, targets)
         occluders: _Occluders | _LazyEdges = (
             built if built is not None else _LazyEdges(snap, self.footprints, i, self._radius_m, view.corners)
         )
@@ -335,9 +355,6 @@ class SensorPipeline:
         normals = uniforms = _NO_DRAWS
         if near and self.sensors.noise:
             normals, uniforms = self._lidar_draws(*noise_key)
-        building = self.footprints.edges
-        if len(building) >= CULL_MIN_EDGES:
-            building = nearby_building_edges(self.footprints, np.array(pose[:2]), self._radius_m)
         status, match, cands = self._lidar(
             i,
             pose,

@@ -13,6 +13,7 @@ from sightline.sensors.association import associate, associate_arrays, scan_cand
 from sightline.sensors.config import LidarConfig, SensorsConfig
 from sightline.sensors.ego_lidar import CAND_AMBIGUITY, CAND_POINTS, LidarChain
 from sightline.sensors.geometry import Footprints, box_corners, cast_scan_rays, range_bearing, world_to_ego
+from sightline.sensors.kernels import py_hypot
 from sightline.sensors.lidar import (
     OWNER_NONE,
     cast_scan,
@@ -238,3 +239,18 @@ def test_lidar_chain_equals_the_separate_functions_bit_for_bit(noise: bool) -> N
         assert match.tolist() == [m if keep else -1 for m, keep in zip(pairs, ok, strict=True)]
         matched += sum(ok)
     assert matched >= 3  # the acceptance path ran
+
+
+def test_py_hypot_is_cpython_math_hypot_bit_for_bit() -> None:
+    """The compiled hypot the fused kernels use where the pipeline used ``math.hypot``: equal to it on
+    random magnitudes (about 1 in 500 of which the C library's hypot rounds differently), zeros,
+    subnormals, infinities and NaNs."""
+    rng = np.random.default_rng(3)
+    x = rng.normal(0, 1, 20000) * 10.0 ** rng.integers(-310, 308, 20000)
+    y = rng.normal(0, 1, 20000) * 10.0 ** rng.integers(-310, 308, 20000) * rng.choice([0.0, 1.0, 1e-8], 20000)
+    special = [0.0, -0.0, 5e-324, 1e-310, math.inf, -math.inf, math.nan, 3.0]
+    pairs = list(zip(x.tolist(), y.tolist(), strict=True)) + [(a, b) for a in special for b in special]
+    pairs += [(float(a), float(b)) for a, b in rng.normal(0, 3, (20000, 2))]
+    for a, b in pairs:
+        got, want = py_hypot(a, b), math.hypot(a, b)
+        assert got == want or (math.isnan(got) and math.isnan(want)), (a, b, got, want)

@@ -18,10 +18,18 @@ import pytest
 
 from sightline.core.qcar import QCAR_HEIGHT_M, QCAR_LENGTH_M, QCAR_WIDTH_M
 from sightline.core.tables import CAM_STATUSES, LIDAR_STATUSES, PIPELINE_ROW_KEYS
-from sightline.sensors.camera import Camera, CameraRig, bbox_features, project_box, project_points
+from sightline.sensors.camera import (
+    Camera,
+    CameraRig,
+    bbox_features,
+    box_points_from_footprint,
+    project_box,
+    project_points,
+)
 from sightline.sensors.config import RIGS, CameraConfig, SensorsConfig, V2VConfig, camera_preset, rig_cameras
+from sightline.sensors.ego_camera import FisheyeRigChain, rig_is_fisheye
 from sightline.sensors.geometry import Footprints, box_corners, mount_pose_world
-from sightline.sensors.pipeline import SensorPipeline
+from sightline.sensors.pipeline import SensorPipeline, world_edges
 from sightline.sensors.snapshot import Snapshot
 from tests.oracles import box_edges, box_points_3d
 
@@ -398,3 +406,55 @@ def test_fisheye_column_is_undistort_pixels_bit_for_bit(distortion: tuple[float,
             u, v1, v2, vm, cfg.fx_px, cfg.fy_px, cfg.cx_px, cfg.cy_px, np.array(distortion)
         )
         assert got == (ref[0, 1], ref[1, 1], ref[2, 0])
+
+
+@pytest.mark.parametrize("rig", ["qcar_csi_front", "qcar_csi_360"])
+@pytest.mark.parametrize("noise", [False, True])
+def test_fisheye_rig_chain_equals_camera_rig(rig: str, noise: bool) -> None:
+    """The pipeline's compiled rig (``sensors.ego_camera``) against ``CameraRig`` as the pipeline called
+    it (precheck, then ``unseen`` or ``observe`` against buildings and the other vehicles): the same
+    detections, statuses (of the same type) and draws, on random scenes of vehicles among buildings."""
+    cams = rig_cameras(rig)
+    assert rig_is_fisheye(cams) and not rig_is_fisheye(rig_cameras("d435_rgb"))
+    chain, ref_rig = FisheyeRigChain(cams, noise), CameraRig(cams)
+    fp = Footprints.from_polygons(
+        [[(1.5, 1.0), (4.0, 1.0), (4.0, 3.0), (1.5, 3.0)], [(-4, -3), (-2, -3), (-2, -1)]]
+    )
+    rng = np.random.default_rng(8)
+    statuses = set()
+    for scene in range(60):
+        n = int(rng.integers(2, 6))
+        xy = rng.uniform(-4, 4, (2, n))
+        dims = (np.full(n, L), np.full(n, W), np.full(n, H))
+        snap = Snapshot.build(
+            0.0, [f"v{k}" for k in range(n)], xy[0], xy[1], rng.uniform(-4, 4, n), np.ones(n), *dims
+        )
+        ego = int(rng.integers(0, n))
+        pose = (float(snap.x_m[ego]), float(snap.y_m[ego]), float(snap.heading_rad[ego]))
+        edges, owner, corners = world_edges(snap, fp, ego, 10.0)
+        got_rng, ref_rng = np.random.default_rng(scene), np.random.default_rng(scene)
+        got = chain.detect(
+            ego, (snap.x_m, snap.y_m, snap.heading_rad), corners, snap.length_m, snap.width_m, snap.height_m,
+            fp.edges, got_rng,
+        )  # fmt: skip
+        want = []
+        for j in range(n):
+            if j == ego:
+                continue
+            pre = ref_rig.precheck(pose, float(snap.x_m[j]), float(snap.y_m[j]), 0.5 * math.hypot(L, W))
+            if all(pre):
+                want.append(ref_rig.unseen(pose, corners[j], pre))
+                continue
+            box3d = box_points_from_footprint(corners[j], H)
+            want.append(
+                ref_rig.observe(
+                    pose, box3d, corners[j], edges[owner != j], ref_rng, noise, pre, len(fp.edges)
+                )
+            )
+        assert len(got) == len(want)
+        for g, w in zip(got, want, strict=True):
+            assert g == w
+            assert type(g.status) is type(w.status)
+            statuses.add(w.status)
+        assert got_rng.random() == ref_rng.random()
+    assert "detected" in statuses and len(statuses) >= 3
