@@ -89,12 +89,16 @@ class Fusion:
         ``coop_b`` the fresh cooperative centre (None unless ``coop`` is possible), ``gt_b`` the truth,
         ``coop_prev_b`` the same message carried to the previous frame (see the module docstring; when
         None, cooperative motion differences the previous frame's cooperative centre instead)."""
-        tr = self.tracks.get((ego_id, target_id))
+        key = (ego_id, target_id)
+        tr = self.tracks.get(key)
         if tr is None:
-            tr = self.tracks[(ego_id, target_id)] = PairTrack()
-        dt = time_s - tr.time_s if math.isfinite(tr.time_s) else math.nan
-        if coop_b is None or coop_prev_b is None or not all(map(math.isfinite, coop_prev_b)):
-            coop_prev_b = tr.coop_b if coop_b is not None else None
+            tr = self.tracks[key] = PairTrack()
+        last_s = tr.time_s
+        dt = time_s - last_s if math.isfinite(last_s) else math.nan
+        if coop_b is None:
+            coop_prev_b = None
+        elif coop_prev_b is None or not (math.isfinite(coop_prev_b[0]) and math.isfinite(coop_prev_b[1])):
+            coop_prev_b = tr.coop_b
         if ego_b is not None:
             mode, b = Mode.EGO, ego_b
             prev_b = tr.fused_b if tr.mode == Mode.EGO else coop_prev_b

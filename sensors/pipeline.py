@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -79,9 +80,9 @@ class _LazyEdges:
         return self._value
 
 
-@dataclass(frozen=True)
-class _Fix:
-    """The last ``ego``-mode position of one (ego, target) track, for track maintenance."""
+class _Fix(NamedTuple):
+    """The last ``ego``-mode position of one (ego, target) track, for track maintenance (a named tuple:
+    one is made per row)."""
 
     time_s: float
     x_m: float
@@ -103,7 +104,8 @@ class _FrameView:
     poses: list[tuple[float, float, float]]
     """(x_m, y_m, heading_rad) of every vehicle, in snapshot order."""
     half_diag: list[float]
-    """Half the footprint diagonal of every vehicle (the camera precheck's radius)."""
+    """Half the footprint diagonal of every vehicle (the camera precheck's radius; empty when the rig's
+    compiled chain, :mod:`sensors.ego_camera`, computes it itself)."""
     corners: FloatArray
     """Every vehicle's footprint corners (N, 4, 2) (:meth:`~sensors.snapshot.Snapshot.corners`)."""
     fit_size: tuple[float, float]
@@ -288,11 +290,14 @@ class SensorPipeline:
         poses = list(zip(snap.x_m.tolist(), snap.y_m.tolist(), snap.heading_rad.tolist(), strict=True))
         self._pose_now = {vid: (snap.time_s, poses[k]) for k, vid in enumerate(ids)}
         lengths, widths = snap.length_m.tolist(), snap.width_m.tolist()
+        half_diag = []
+        if self._fisheye is None:
+            half_diag = [0.5 * math.hypot(ln, w) for ln, w in zip(lengths, widths, strict=True)]
         view = _FrameView(
             snap,
             frame,
             poses,
-            [0.5 * math.hypot(ln, w) for ln, w in zip(lengths, widths, strict=True)],
+            half_diag,
             snap.corners(),  # every status needs the footprints
             (_median(lengths), _median(widths)),
         )

@@ -226,12 +226,12 @@ def _se2_factors(w: float) -> tuple[float, float]:
 
 
 def _twist(msg: V2VMessage, prev: V2VMessage | None, t: float, off: float) -> tuple[float, float]:
-    # Rigid-body pose of each message: body centre + heading.
-    cx, cy = body_centre_from_rear_axle(msg.x_m, msg.y_m, msg.heading_rad, off)
     if t == msg.gen_time_s:  # the motion below is the identity at the message's own time
-        return cx, cy
+        return body_centre_from_rear_axle(msg.x_m, msg.y_m, msg.heading_rad, off)
     if prev is not None and t == prev.gen_time_s:  # and carries the message back onto the previous one
         return body_centre_from_rear_axle(prev.x_m, prev.y_m, prev.heading_rad, off)
+    # Rigid-body pose of each message: body centre + heading.
+    cx, cy = body_centre_from_rear_axle(msg.x_m, msg.y_m, msg.heading_rad, off)
     if prev is None or msg.gen_time_s - prev.gen_time_s <= _EPS_S:
         return _ca(msg, prev, t, off)
     px, py = body_centre_from_rear_axle(prev.x_m, prev.y_m, prev.heading_rad, off)
