@@ -12,7 +12,9 @@ Each kernel is the loop form of a documented function elsewhere and is only call
 last on a box's three pixels),
 :func:`lidar_status_code` by :func:`sensors.lidar.target_status`,
 :func:`box_corners` by :func:`sensors.geometry.box_corners`, :func:`occluder_edges` by
-:func:`sensors.pipeline.world_edges`.
+:func:`sensors.pipeline.world_edges`; :func:`py_hypot` (``math.hypot`` as CPython rounds it) by the
+pipeline's fused per-ego chains (:mod:`sensors.ego_camera`, :mod:`sensors.ego_lidar`), which call the
+kernels above from compiled code.
 The arithmetic follows the numpy formulation operation by
 operation, so results agree with it to the last bits or so (``math`` and numpy's vectorized
 trigonometry may differ by an ulp). ``error_model="numpy"``: a division by zero gives inf/NaN as in

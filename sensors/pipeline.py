@@ -10,6 +10,11 @@ its box fit is trustworthy (at least ``min_fit_points`` points and, with noise o
 within ``max_centre_ambiguity_m``, see :class:`~sensors.config.AssociationConfig`); otherwise the
 frame falls back to ``coop``.
 
+Each ego's camera geometry (a fisheye rig: :mod:`sensors.ego_camera`; other rigs through
+:class:`~sensors.camera.CameraRig`) and its whole LiDAR side (:mod:`sensors.ego_lidar`) run as one
+compiled call each, with the results of the separate functions they stand for; the detector's draws,
+fusion, V2V and the rows stay in Python.
+
 Track maintenance (``sensors.fusion.camera_hold_s``): a target the camera misses whose track was in
 ``ego`` mode on the previous frame, with a camera association at most that long ago, is looked for
 in the LiDAR scan at its predicted position (the last fix moved on by its world velocity, put in the
