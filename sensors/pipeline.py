@@ -10,6 +10,11 @@ its box fit is trustworthy (at least ``min_fit_points`` points and, with noise o
 within ``max_centre_ambiguity_m``, see :class:`~sensors.config.AssociationConfig`); otherwise the
 frame falls back to ``coop``.
 
+Each ego's camera geometry (a fisheye rig: :mod:`sensors.ego_camera`; other rigs through
+:class:`~sensors.camera.CameraRig`) and its whole LiDAR side (:mod:`sensors.ego_lidar`) run as one
+compiled call each, with the results of the separate functions they stand for; the detector's draws,
+fusion, V2V and the rows stay in Python.
+
 Track maintenance (``sensors.fusion.camera_hold_s``): a target the camera misses whose track was in
 ``ego`` mode on the previous frame, with a camera association at most that long ago, is looked for
 in the LiDAR scan at its predicted position (the last fix moved on by its world velocity, put in the
@@ -29,15 +34,18 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from sightline.core.qcar import QCAR_HEIGHT_M, QCAR_LENGTH_M, QCAR_WIDTH_M
-from sightline.core.tables import PIPELINE_ROW_KEYS
+from sightline.core.tables import LIDAR_STATUSES, PIPELINE_ROW_KEYS
 from sightline.sensors import kernels
-from sightline.sensors.association import Candidate, associate, scan_candidates
+from sightline.sensors.association import associate_arrays
 from sightline.sensors.camera import CameraDetection, CameraRig, box_points_from_footprint, fov_polygon
 from sightline.sensors.config import SensorsConfig, V2VConfig
+from sightline.sensors.ego_camera import FisheyeRigChain, rig_is_fisheye
+from sightline.sensors.ego_lidar import LidarChain
 from sightline.sensors.errors import GeometryError
 from sightline.sensors.fusion import Fusion, polar_to_b
 from sightline.sensors.geometry import (
@@ -54,8 +62,6 @@ from sightline.sensors.lidar import (
     Scan,
     Segmentation,
     cast_segmented,
-    draw_noise,
-    target_status,
 )
 from sightline.sensors.snapshot import Snapshot
 from sightline.sensors.v2v import V2VNetwork
@@ -79,9 +85,9 @@ class _LazyEdges:
         return self._value
 
 
-@dataclass(frozen=True)
-class _Fix:
-    """The last ``ego``-mode position of one (ego, target) track, for track maintenance."""
+class _Fix(NamedTuple):
+    """The last ``ego``-mode position of one (ego, target) track, for track maintenance (a named tuple:
+    one is made per row)."""
 
     time_s: float
     x_m: float
@@ -103,7 +109,8 @@ class _FrameView:
     poses: list[tuple[float, float, float]]
     """(x_m, y_m, heading_rad) of every vehicle, in snapshot order."""
     half_diag: list[float]
-    """Half the footprint diagonal of every vehicle (the camera precheck's radius)."""
+    """Half the footprint diagonal of every vehicle (the camera precheck's radius; empty when the rig's
+    compiled chain, :mod:`sensors.ego_camera`, computes it itself)."""
     corners: FloatArray
     """Every vehicle's footprint corners (N, 4, 2) (:meth:`~sensors.snapshot.Snapshot.corners`)."""
     fit_size: tuple[float, float]
@@ -113,6 +120,11 @@ class _FrameView:
 _PendingScan = tuple[tuple[float, float, float], "_Occluders | _LazyEdges", tuple[int, int] | None]
 """What casting a scan later needs: ego pose, occluders (maybe not computed yet) and the spawn key of
 its noise (None without noise)."""
+
+_NO_DRAWS = np.zeros(0)
+"""The LiDAR noise draws of a scan without noise (none)."""
+_NO_NEAR = np.zeros((0, 2))
+"""No detection to look for in the LiDAR scan (then none is cast)."""
 
 ROW_KEYS: tuple[str, ...] = PIPELINE_ROW_KEYS
 """Keys of every :meth:`SensorPipeline.on_frame` row, in column order
@@ -207,6 +219,9 @@ class SensorPipeline:
         self._lidar_state = self._lidar_bits.state
         self._ego_key = {vid: k for k, vid in enumerate(self.vehicle_ids)}
         self.rig = CameraRig(sensors.cameras)
+        self._fisheye = (
+            FisheyeRigChain(sensors.cameras, sensors.noise) if rig_is_fisheye(sensors.cameras) else None
+        )
         self.network = V2VNetwork(v2v, footprints, self.vehicle_ids, v2v_rng, ideal=not sensors.noise)
         self.fusion = Fusion()
         self._radius_m = max(sensors.max_camera_range_m, sensors.lidar.max_range_m) + 1.0
@@ -220,7 +235,8 @@ class SensorPipeline:
         self._max_age_s = sensors.fusion.max_age_s
         self._hold_s = sensors.fusion.camera_hold_s
         self._fixes: dict[tuple[str, str], _Fix] = {}
-        self._building_owner = np.full(len(footprints.edges), OWNER_BUILDING, dtype=np.int64)
+        self._equipped = self.network.equipped
+        self._lidar = LidarChain(sensors)
 
     @property
     def last_scans(self) -> dict[str, Scan]:
@@ -239,11 +255,7 @@ class SensorPipeline:
         edges, owner, _ = occluders.get() if isinstance(occluders, _LazyEdges) else occluders
         draws = None
         if seed_key is not None:
-            frame, ego = seed_key
-            state = self._lidar_state
-            state["state"]["counter"] = np.array([0, 0, frame, ego], dtype=np.uint64)
-            self._lidar_bits.state = state  # also clears the generator's buffered words
-            draws = draw_noise(self.sensors.lidar, self._lidar_rng, True)
+            draws = self._lidar_draws(*seed_key)
         done = cast_segmented(self.sensors.lidar, pose, edges, owner, draws)
         self._cast[ego_id] = done
         return done
@@ -283,11 +295,14 @@ class SensorPipeline:
         poses = list(zip(snap.x_m.tolist(), snap.y_m.tolist(), snap.heading_rad.tolist(), strict=True))
         self._pose_now = {vid: (snap.time_s, poses[k]) for k, vid in enumerate(ids)}
         lengths, widths = snap.length_m.tolist(), snap.width_m.tolist()
+        half_diag = []
+        if self._fisheye is None:
+            half_diag = [0.5 * math.hypot(ln, w) for ln, w in zip(lengths, widths, strict=True)]
         view = _FrameView(
             snap,
             frame,
             poses,
-            [0.5 * math.hypot(ln, w) for ln, w in zip(lengths, widths, strict=True)],
+            half_diag,
             snap.corners(),  # every status needs the footprints
             (_median(lengths), _median(widths)),
         )
@@ -305,29 +320,85 @@ class SensorPipeline:
         self._fixes = {k: v for k, v in self._fixes.items() if k[0] in present and k[1] in present}
 
     def _ego_rows(self, view: _FrameView, i: int) -> list[dict[str, object]]:
-        """The rows of ego ``i`` (one per other vehicle): camera detections, the LiDAR scan it schedules
-        (cast only if something needs it), the associations and each target's fused row."""
+        """The rows of ego ``i`` (one per other vehicle): camera detections, then its LiDAR side in one
+        compiled call (:mod:`sensors.ego_lidar`: the scan is cast only if a detection or a held track
+        needs it) and each target's fused row."""
         snap = view.snap
         ego_id = snap.ids[i]
         targets = [j for j in range(len(snap.ids)) if j != i]
         if not targets:
             return []
         pose = view.poses[i]
-        dets, built = self._camera_detections(view, i, targets)
+        building = self.footprints.edges
+        if len(building) >= CULL_MIN_EDGES:
+            building = nearby_building_edges(self.footprints, np.array(pose[:2]), self._radius_m)
+        built: _Occluders | None = None
+        if self._fisheye is not None:
+            dets = self._fisheye.detect(
+                i,
+                (snap.x_m, snap.y_m, snap.heading_rad),
+                view.corners,
+                snap.length_m,
+                snap.width_m,
+                snap.height_m,
+                building,
+                self.sensor_rng,
+            )
+        else:
+            dets, built = self._camera_detections(view, i, targets)
         occluders: _Occluders | _LazyEdges = (
             built if built is not None else _LazyEdges(snap, self.footprints, i, self._radius_m, view.corners)
         )
         noise_key = (view.frame, self._ego_key.get(ego_id, len(self._ego_key) + i))
         self._scans[ego_id] = (pose, occluders, noise_key if self.sensors.noise else None)
         self._cast.pop(ego_id, None)
-        cands, assoc = self._lidar_matches(view, i, targets, dets, occluders)
+        # camera detections, then the predicted positions of held tracks the camera missed
+        detected = [n for n, d in enumerate(dets) if d.detected]
+        near = [(dets[n].d_m, dets[n].theta_rad) for n in detected]
+        if self._hold_s > 0.0:
+            for n, j in enumerate(targets):
+                if not dets[n].detected:
+                    hint = self._predicted(ego_id, snap.ids[j], snap.time_s, pose)
+                    if hint is not None:
+                        near.append(hint)
+                        detected.append(n)
+        normals = uniforms = _NO_DRAWS
+        if near and self.sensors.noise:
+            normals, uniforms = self._lidar_draws(*noise_key)
+        status, match, cands = self._lidar(
+            i,
+            pose,
+            building,
+            view.corners,
+            np.array(near, dtype=np.float64) if near else _NO_NEAR,
+            normals,
+            uniforms,
+            *view.fit_size,
+        )
+        found = cands.tolist()  # [points, b_x, b_y, d_m, theta_rad, ambiguity_m] per candidate
+        picks = match.tolist()
+        if len(picks) > 1 and found:
+            a = self.sensors.association
+            picks = [
+                -1 if m is None or not self._accept(int(found[m][0]), found[m][5]) else m
+                for m in associate_arrays(np.array(near, dtype=np.float64), cands[:, 3:5], a)
+            ]
+        assoc = {n: m for n, m in zip(detected, picks, strict=True) if m >= 0}
+        codes = status.tolist()
         rows = []
         for n, j in enumerate(targets):
-            status = self._lidar_status(snap, j, pose, occluders, view.corners)
-            rows.append(
-                self._row(snap, view.poses, i, j, dets[n], cands[assoc[n]] if n in assoc else None, status)
-            )
+            m = assoc.get(n)
+            lidar = None if m is None else found[m]
+            rows.append(self._row(snap, view.poses, i, j, dets[n], lidar, LIDAR_STATUSES[codes[j]]))
         return rows
+
+    def _lidar_draws(self, frame: int, ego: int) -> tuple[FloatArray, FloatArray]:
+        """The LiDAR noise of frame ``frame`` and ego key ``ego`` (see the module docstring)."""
+        state = self._lidar_state
+        state["state"]["counter"] = np.array([0, 0, frame, ego], dtype=np.uint64)
+        self._lidar_bits.state = state  # also clears the generator's buffered words
+        n_rays = self.sensors.lidar.n_rays  # as sensors.lidar.draw_noise draws them
+        return self._lidar_rng.standard_normal(n_rays), self._lidar_rng.random(n_rays)
 
     def _camera_detections(
         self, view: _FrameView, i: int, targets: list[int]
@@ -351,70 +422,6 @@ class SensorPipeline:
             noise = self.sensors.noise
             dets.append(self.rig.observe(pose, box3d, corners[j], occ, self.sensor_rng, noise, pre, n_b))
         return dets, built
-
-    def _lidar_matches(
-        self,
-        view: _FrameView,
-        i: int,
-        targets: list[int],
-        dets: list[CameraDetection],
-        occluders: _Occluders | _LazyEdges,
-    ) -> tuple[list[Candidate], dict[int, int]]:
-        """Ego ``i``'s LiDAR candidates near its camera detections (and near the predicted positions of
-        held tracks the camera missed), and the accepted association: target number -> candidate."""
-        snap, pose = view.snap, view.poses[i]
-        ego_id = snap.ids[i]
-        cfg = self.sensors
-        # camera detections, then the predicted positions of held tracks the camera missed
-        detected = [n for n, d in enumerate(dets) if d.detected]
-        near = [(dets[n].d_m, dets[n].theta_rad) for n in detected]
-        if self._hold_s > 0.0:
-            for n, j in enumerate(targets):
-                if not dets[n].detected:
-                    hint = self._predicted(ego_id, snap.ids[j], snap.time_s, pose)
-                    if hint is not None:
-                        near.append(hint)
-                        detected.append(n)
-        cands: list[Candidate] = []
-        if near:
-            scan, seg = self._segmented(ego_id)
-            edges = (occluders.get() if isinstance(occluders, _LazyEdges) else occluders)[0]
-            background = edges[: len(edges) - 4 * len(targets)]
-            fit_len, fit_wid = view.fit_size
-            cands = scan_candidates(
-                scan, seg, cfg.lidar, cfg.association, fit_len, fit_wid, cfg.noise, near, background
-            )
-        assoc: dict[int, int] = {}
-        if cands:
-            match = associate(near, cands, cfg.association)
-            assoc = {
-                n: m for n, m in zip(detected, match, strict=True) if m is not None and self._accept(cands[m])
-            }
-        return cands, assoc
-
-    def _lidar_status(
-        self,
-        snap: Snapshot,
-        j: int,
-        pose: tuple[float, float, float],
-        occluders: _Occluders | _LazyEdges,
-        corners: FloatArray,
-    ) -> str:
-        """``lidar_status`` of target ``j`` (:func:`sensors.lidar.target_status`); in a two-car frame
-        whose occluders were not needed yet, the building edges alone (the target's outline is skipped
-        either way)."""
-        if isinstance(occluders, _LazyEdges) and len(snap.ids) == 2:
-            edges = self.footprints.edges
-            if len(edges) >= CULL_MIN_EDGES:
-                edges = nearby_building_edges(self.footprints, np.array(pose[:2]), self._radius_m)
-            owner = self._building_owner
-            if len(edges) != len(owner):
-                owner = np.full(len(edges), OWNER_BUILDING, dtype=np.int64)
-        else:
-            edges, owner, _ = occluders.get() if isinstance(occluders, _LazyEdges) else occluders
-        return target_status(
-            self.sensors.lidar, pose, corners[j], j, edges, owner, self.sensors.association.min_fit_points
-        )
 
     def _predicted(
         self, ego_id: str, target_id: str, time_s: float, pose: tuple[float, float, float]
@@ -459,14 +466,15 @@ class SensorPipeline:
             rx = self._receivers[vehicle_id] = self.network.can_receive(vehicle_id)
         return rx
 
-    def _accept(self, cand: Candidate) -> bool:
-        """Whether a matched candidate's box fit is good enough to be an association (see
-        :class:`~sensors.config.AssociationConfig`); a refused match leaves the detection unassociated,
-        it does not pass to another cluster."""
+    def _accept(self, points: int, ambiguity_m: float) -> bool:
+        """Whether a matched candidate's box fit (``points`` in its cluster) is good enough to be an
+        association (see :class:`~sensors.config.AssociationConfig`); a refused match leaves the
+        detection unassociated, it does not pass to another cluster (one detection: the same test runs
+        compiled, :func:`sensors.ego_lidar.accepted`)."""
         a = self.sensors.association
-        if len(cand.cluster.rays) < a.min_fit_points:
+        if points < a.min_fit_points:
             return False
-        return self.sensors.noise or cand.ambiguity_m <= a.max_centre_ambiguity_m
+        return self.sensors.noise or ambiguity_m <= a.max_centre_ambiguity_m
 
     def _row(
         self,
@@ -475,10 +483,13 @@ class SensorPipeline:
         i: int,
         j: int,
         det: CameraDetection,
-        cand: Candidate | None,
+        lidar: list[float] | None,
         lidar_status: str,
     ) -> dict[str, object]:
+        """The row of ego ``i`` and target ``j``: ``lidar`` the associated candidate (a row of
+        :data:`sensors.ego_lidar.LidarMatches`' candidates) or None."""
         ego_id, tgt_id = snap.ids[i], snap.ids[j]
+        time_s = snap.time_s
         pose = poses[i]
         # the ego's pose at the pair's previous frame, to carry the message back to that frame
         prev = self._prev_pose.get(ego_id)
@@ -486,27 +497,30 @@ class SensorPipeline:
         previous_time_s = track.time_s if track is not None else math.nan
         if prev is None or track is None or abs(prev[0] - track.time_s) > 1e-9:
             prev = None
-        coop = (
-            self.network.observe(snap, ego_id, tgt_id, self._max_age_s, prev, pose)
-            if self._can_receive(ego_id)
-            else None
-        )
-        coop_b = coop.centre_ego if coop is not None and math.isfinite(coop.d_m) else None
-        ego_b = (float(cand.centre_ego[0]), float(cand.centre_ego[1])) if cand is not None else None
-        gbx, gby = world_to_ego_xy(*pose, poses[j][0], poses[j][1])
-        gt_b = (gbx, gby)
-        gd, gth = range_bearing_xy(gbx, gby)
-        coop_prev_b = coop.previous_centre_ego if coop_b is not None and coop is not None else None
-        fused = self.fusion.update(ego_id, tgt_id, snap.time_s, ego_b, coop_b, gt_b, coop_prev_b)
-        if self._hold_s > 0.0:
-            self._keep_fix((ego_id, tgt_id), snap.time_s, pose, ego_b, det.detected, previous_time_s)
-        x1, y1, x2, y2 = det.bbox_px
-        assoc = cand is not None and det.detected
         nan = math.nan
+        coop_b = coop_prev_b = None
+        received, age_s, coop_d, coop_th = False, nan, nan, nan
+        if self._can_receive(ego_id):
+            coop = self.network.observe(snap, ego_id, tgt_id, self._max_age_s, prev, pose)
+            received, age_s, coop_d, coop_th = bool(coop.received_new), coop.age_s, coop.d_m, coop.theta_rad
+            if math.isfinite(coop_d):
+                coop_b, coop_prev_b = coop.centre_ego, coop.previous_centre_ego
+        ego_b = None
+        lidar_points, lidar_d, lidar_th = 0, nan, nan
+        if lidar is not None:
+            points, bx, by, lidar_d, lidar_th, _ = lidar
+            lidar_points, ego_b = int(points), (bx, by)
+        tgt = poses[j]
+        gbx, gby = world_to_ego_xy(*pose, tgt[0], tgt[1])
+        fused = self.fusion.update(ego_id, tgt_id, time_s, ego_b, coop_b, (gbx, gby), coop_prev_b)
+        detected = det.detected
+        if self._hold_s > 0.0:
+            self._keep_fix((ego_id, tgt_id), time_s, pose, ego_b, detected, previous_time_s)
+        x1, y1, x2, y2 = det.bbox_px
         return {
             "ego_id": ego_id,
             "target_id": tgt_id,
-            "cam_detected": det.detected,
+            "cam_detected": detected,
             "cam_status": det.status,
             "cam_index": det.camera,
             "cam_x1_px": x1,
@@ -515,16 +529,16 @@ class SensorPipeline:
             "cam_y2_px": y2,
             "cam_d_m": det.d_m,
             "cam_theta_rad": det.theta_rad,
-            "lidar_points": len(cand.cluster.rays) if cand is not None else 0,
+            "lidar_points": lidar_points,
             "lidar_status": lidar_status,
-            "lidar_d_m": cand.d_m if cand is not None else nan,
-            "lidar_theta_rad": cand.theta_rad if cand is not None else nan,
-            "associated": assoc,
-            "v2v_equipped": bool(self.network.equipped.get(tgt_id, False)),
-            "v2v_received": bool(coop.received_new) if coop is not None else False,
-            "v2v_age_s": coop.age_s if coop is not None else nan,
-            "coop_d_m": coop.d_m if coop is not None else nan,
-            "coop_theta_rad": coop.theta_rad if coop is not None else nan,
+            "lidar_d_m": lidar_d,
+            "lidar_theta_rad": lidar_th,
+            "associated": lidar is not None and detected,
+            "v2v_equipped": bool(self._equipped.get(tgt_id, False)),
+            "v2v_received": received,
+            "v2v_age_s": age_s,
+            "coop_d_m": coop_d,
+            "coop_theta_rad": coop_th,
             "coop_psi_rad": fused.coop_psi_rad,
             "coop_v_mps": fused.coop_v_mps,
             "mode": fused.mode,
@@ -532,8 +546,8 @@ class SensorPipeline:
             "theta_rad": fused.theta_rad,
             "psi_rad": fused.psi_rad,
             "v_mps": fused.v_mps,
-            "gt_d_m": float(gd),
-            "gt_theta_rad": float(gth),
+            "gt_d_m": math.hypot(gbx, gby),
+            "gt_theta_rad": math.atan2(-gby, gbx),
             "gt_psi_rad": fused.gt_psi_rad,
             "gt_v_mps": fused.gt_v_mps,
         }
