@@ -6,7 +6,7 @@ import contextlib
 import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import pandas as pd
@@ -119,12 +119,25 @@ def epoch_batches(
     return batches
 
 
+class BatchSource(Protocol):
+    """Training sequences :func:`fit_net` takes in place of one padded :class:`Batch` (the streamed fit,
+    :class:`models.streamed.StreamedBatches`): ``lengths`` per sequence, ``subset(idx)`` the padded
+    minibatch of sequences ``idx`` (what ``_subset`` of the whole batch gives), ``loss(net, cfg)`` the
+    :func:`prefix_loss` over all of them in eval mode."""
+
+    lengths: Tensor
+
+    def subset(self, idx: np.ndarray) -> Batch: ...
+
+    def loss(self, net: CausalNet, cfg: TrainConfig) -> float: ...
+
+
 def fit_net(
     net: CausalNet,
-    batch: Batch,
+    batch: Batch | BatchSource,
     cfg: TrainConfig,
     progress: Callable[[int, float], None] | None = None,
-    val: Batch | None = None,
+    val: Batch | BatchSource | None = None,
 ) -> tuple[list[float], dict[str, Any]]:
     """Adam on :func:`prefix_loss` over shuffled minibatches of ``batch``; returns the mean training
     loss per epoch and, with a validation batch ``val``, ``val_loss`` (per epoch), ``best_epoch``
@@ -140,7 +153,7 @@ def fit_net(
     for epoch in range(cfg.train.epochs):
         total, count = 0.0, 0
         for idx in epoch_batches(batch.lengths.numpy(), cfg.train.batch_size, cfg.train.batching, rng):
-            sub = _subset(batch, idx)
+            sub = _subset(batch, idx) if isinstance(batch, Batch) else batch.subset(idx)
             opt.zero_grad()
             loss = prefix_loss(net(sub.x), sub, cfg.train.earliness_tau_s, cfg.train.pos_weight)
             loss.backward()
@@ -153,7 +166,7 @@ def fit_net(
         if progress is not None:
             progress(epoch, history[-1])
         if val is not None:
-            val_loss.append(_loss_of(net, val, cfg))
+            val_loss.append(_loss_of(net, val, cfg) if isinstance(val, Batch) else val.loss(net, cfg))
             if best < 0 or val_loss[-1] < val_loss[best]:
                 best, best_state = epoch, {k: t.detach().clone() for k, t in net.state_dict().items()}
             elif epoch - best >= cfg.train.patience:

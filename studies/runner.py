@@ -232,11 +232,16 @@ def consolidate_step(root: str, study: StudySpec, ds: Dataset, meta: DataMeta | 
     tables and return their :func:`models.tables.fingerprint` (the model cache's key), so the study's
     process never holds the training frames. ``meta``: the folder's ``meta.json`` as the study's
     process made it (:func:`dataset_meta`; None: made here, where the network's folder is)."""
+    from sightline.models.streamed import data_fingerprint, folder_runs, stream_above_runs
     from sightline.models.tables import fingerprint
 
     store = StudyDir(Path(root))
     n_chunks = len(chunk_starts(ds, study.execution.chunk_runs))
     meta = meta or dataset_meta(study, ds, Twin.MAIN)
+    if len(ds.run_ids) > stream_above_runs():  # chunk by chunk, never the whole set in memory
+        store.consolidate_streamed(ds.id, Twin.MAIN, n_chunks, meta)
+        folder = store.variant_dir(ds.id, Twin.MAIN)
+        return data_fingerprint(folder, folder_runs(folder)[0])
     runs, frames = store.consolidate(ds.id, Twin.MAIN, n_chunks, meta)
     data = _validated(runs, frames, str(store.dataset_dir(ds.id)), meta.frame_dt_s)
     return fingerprint(data.runs, data.frames)
@@ -321,9 +326,16 @@ def final_step(
     ``key``. Returns ``folder``."""
     from sightline.models.artifact import save_model_folder
     from sightline.models.evaluation import assemble_cv, fit_final
+    from sightline.models.streamed import fit_final_streamed, stream_above_runs
 
-    data = _train_data(data_dir, mtime_ns)
     what = config.model.name if variant == ModelVariant.PERCEIVED else f"{config.model.name} {variant}"
+    if cv is None and _run_count(data_dir) > stream_above_runs():  # streamed from the tables
+        model = fit_final_streamed(Path(data_dir), config, progress=_epoch_reporter(key, config, what))
+        model.metrics["trained_on"] = dataset_id
+        model.metrics["variant"] = ModelVariant(variant).value
+        save_model_folder(model, None, folder)
+        return folder
+    data = _train_data(data_dir, mtime_ns)
     result = None if cv is None else assemble_cv(data, cv[0], cv[1])
     cv_per_run = None if result is None else result.per_run
     model = fit_final(
@@ -339,6 +351,13 @@ def final_step(
     model.metrics["variant"] = ModelVariant(variant).value
     save_model_folder(model, result, folder)
     return folder
+
+
+def _run_count(data_dir: str) -> int:
+    """The rows of ``data_dir/runs.parquet`` (its metadata; the table is not read)."""
+    import pyarrow.parquet as pq
+
+    return int(pq.ParquetFile(Path(data_dir) / RUNS_FILE).metadata.num_rows)
 
 
 class TrainingSet(NamedTuple):

@@ -213,6 +213,51 @@ class StudyDir:
         write_data_folder(self.variant_dir(dataset, variant), runs_df, frames_df, meta)
         return runs_df, frames_df
 
+    def consolidate_streamed(
+        self, dataset: str, variant: str, n_chunks: int, meta: DataMeta, each: Any = None
+    ) -> pd.DataFrame:
+        """:meth:`consolidate` one chunk at a time, for sets too large to hold whole: the frames go to
+        ``frames.parquet`` chunk by chunk (one row group each, in chunk order: chunk ``k`` holds run ids
+        ``k*chunk_runs ..``, so the file is in (run, frame, ego, target) order as :meth:`consolidate`
+        sorts it), only the runs table is kept. ``each(runs, frames)`` (if given) sees every chunk as
+        it passes. Returns the runs table."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        from sightline.core.tables import write_meta
+        from sightline.core.writing import atomic_path
+
+        paths = []
+        for k in range(n_chunks):
+            fpath, rpath = self.chunk_paths(dataset, variant, k)
+            if not rpath.is_file():
+                raise DataError(f"{rpath}: chunk missing (the study did not finish; use --resume)")
+            paths.append(fpath)
+        schema = pa.unify_schemas(
+            [pq.read_schema(p).remove_metadata() for p in paths], promote_options="permissive"
+        )
+        folder = self.variant_dir(dataset, variant)
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "meta.json").unlink(missing_ok=True)
+        runs: list[pd.DataFrame] = []
+        last_id = None
+        with atomic_path(folder / "frames.parquet") as tmp, pq.ParquetWriter(tmp, schema) as writer:
+            for k in range(n_chunks):
+                chunk_runs, chunk_frames = self.read_chunk(dataset, variant, k)
+                if len(chunk_runs) and last_id is not None and int(chunk_runs["run_id"].min()) <= last_id:
+                    raise DataError(f"{self.dataset_dir(dataset)}: duplicated run ids across chunks")
+                last_id = int(chunk_runs["run_id"].max()) if len(chunk_runs) else last_id
+                if each is not None:
+                    each(chunk_runs, chunk_frames)
+                table = pa.Table.from_pandas(chunk_frames, preserve_index=False).remove_schema_metadata()
+                writer.write_table(table.select(schema.names).cast(schema))
+                runs.append(chunk_runs)
+        runs_df = pd.concat(runs, ignore_index=True).sort_values("run_id", kind="stable")
+        runs_df = runs_df.reset_index(drop=True)
+        write_parquet(runs_df, folder / "runs.parquet")
+        write_meta(meta, folder)
+        return runs_df
+
     def cell_done(self, cell_id: str) -> bool:
         return (self.dataset_dir(cell_id) / "cell.json").is_file()
 
