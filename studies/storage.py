@@ -249,7 +249,7 @@ class StudyDir:
                 last_id = int(chunk_runs["run_id"].max()) if len(chunk_runs) else last_id
                 if each is not None:
                     each(chunk_runs, chunk_frames)
-                table = pa.Table.from_pandas(chunk_frames, preserve_index=False).remove_schema_metadata()
+                table = pa.Table.from_pandas(chunk_frames, preserve_index=False).replace_schema_metadata(None)
                 writer.write_table(table.select(schema.names).cast(schema))
                 runs.append(chunk_runs)
         runs_df = pd.concat(runs, ignore_index=True).sort_values("run_id", kind="stable")

@@ -1,0 +1,87 @@
+"""The streamed final fit (:mod:`models.streamed`) against the in-memory one, and the streamed
+consolidation of a study's chunks."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import sightline.models.streamed as streamed
+from sightline.models.config import TrainConfig
+from sightline.models.evaluation import fit_final
+from sightline.models.tables import fingerprint, load_data_folder
+from tests.synthetic import write_synthetic_folder
+
+
+@pytest.mark.parametrize("piece_rows", [300, 10_000])
+def test_streamed_fit_matches_in_memory(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, piece_rows: int
+) -> None:
+    """Same windows, split, normaliser, batch order: the same weights and operating point; the
+    validation loss is summed per batch (float rounding only)."""
+    folder = write_synthetic_folder(tmp_path / "data", n_runs=48, seed=5, error_runs=2)
+    cfg = TrainConfig.model_validate({"model": {"name": "lstm"}, "train": {"epochs": 2, "label_flip": 0.2}})
+    whole = fit_final(load_data_folder(folder), cfg)
+    monkeypatch.setattr(streamed, "PIECE_ROWS", piece_rows)
+    part = streamed.fit_final_streamed(folder, cfg)
+    assert part.fingerprint == whole.fingerprint
+    assert part.history == whole.history
+    np.testing.assert_allclose(part.normalizer.mean, whole.normalizer.mean, rtol=1e-12)
+    np.testing.assert_allclose(part.normalizer.std, whole.normalizer.std, rtol=1e-12)
+    for a, b in zip(part.net.state_dict().values(), whole.net.state_dict().values(), strict=True):
+        np.testing.assert_allclose(a.numpy(), b.numpy(), rtol=0, atol=1e-6)
+    np.testing.assert_allclose(part.fit_info.pop("val_loss"), whole.fit_info.pop("val_loss"), rtol=1e-5)
+    np.testing.assert_allclose(
+        part.fit_info.pop("best_val_loss"), whole.fit_info.pop("best_val_loss"), rtol=1e-5
+    )
+    assert part.fit_info == pytest.approx(whole.fit_info)
+
+
+def test_streamed_fit_refuses_cv(tmp_path: Path) -> None:
+    folder = write_synthetic_folder(tmp_path / "data", n_runs=24, seed=1)
+    cfg = TrainConfig.model_validate({"model": {"name": "lstm"}, "eval": {"operating_point": "cv"}})
+    with pytest.raises(streamed.ModelsError, match="cv"):
+        streamed.fit_final_streamed(folder, cfg)
+
+
+def test_stream_bound_from_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("SIGHTLINE_STREAM_ABOVE_RUNS", raising=False)
+    assert streamed.stream_above_runs() == streamed.STREAM_ABOVE_RUNS
+    monkeypatch.setenv("SIGHTLINE_STREAM_ABOVE_RUNS", "40")
+    assert streamed.stream_above_runs() == 40
+    monkeypatch.setenv("SIGHTLINE_STREAM_ABOVE_RUNS", "many")
+    assert streamed.stream_above_runs() == streamed.STREAM_ABOVE_RUNS
+
+
+def test_consolidate_streamed_matches_whole(tmp_path: Path) -> None:
+    """Chunk files consolidated chunk by chunk hold the frames :meth:`StudyDir.consolidate` holds, and
+    the folder's fingerprint hashed piece by piece is the in-memory one."""
+    from sightline.core.tables import read_meta
+    from sightline.studies.storage import StudyDir
+    from tests.synthetic import synthetic_tables
+
+    runs, frames = synthetic_tables(n_runs=30, seed=2)
+    meta = read_meta(write_synthetic_folder(tmp_path / "syn", n_runs=30, seed=2))
+    stores = [StudyDir(tmp_path / name) for name in ("whole", "streamed")]
+    for store in stores:
+        for k, lo in enumerate(range(0, 30, 8)):
+            ids = list(range(lo, min(lo + 8, 30)))
+            store.write_chunk(
+                "c000",
+                "main",
+                k,
+                runs[runs["run_id"].isin(ids)].to_dict("records"),
+                frames[frames["run_id"].isin(ids)].to_dict("records"),
+            )
+    whole_runs, whole_frames = stores[0].consolidate("c000", "main", 4, meta)
+    part_runs = stores[1].consolidate_streamed("c000", "main", 4, meta)
+    pd.testing.assert_frame_equal(part_runs, whole_runs)
+    folder = stores[1].variant_dir("c000", "main")
+    pd.testing.assert_frame_equal(pd.read_parquet(folder / "frames.parquet"), whole_frames, check_dtype=False)
+    data = load_data_folder(stores[0].variant_dir("c000", "main"))
+    assert streamed.data_fingerprint(folder, streamed.folder_runs(folder)[0]) == fingerprint(
+        data.runs, data.frames
+    )
