@@ -159,11 +159,19 @@ def cell_metrics(
 ) -> tuple[dict[str, float], pd.DataFrame, pd.DataFrame]:
     """(metrics with ``_lo``/``_hi`` 95% bounds, per-run table, reliability bins of the supervised
     prefixes) of one model on one cell."""
+    samples = prefix_samples(data, scores, cfg)
+    return cell_metrics_of(samples, run_table(data, scores, cfg, threshold), threshold, n_boot, seed)
+
+
+def cell_metrics_of(
+    samples: pd.DataFrame, per_run: pd.DataFrame, threshold: float, n_boot: int, seed: int
+) -> tuple[dict[str, float], pd.DataFrame, pd.DataFrame]:
+    """:func:`cell_metrics` from the cell's :func:`prefix_samples` and :func:`run_table` (those of
+    pieces of runs, concatenated in run order, are the cell's)."""
     from sightline.models.metrics import mean_ci, prefix_metrics, reliability_bins
 
     rng = np.random.default_rng([seed, 7])
     out: dict[str, float] = {}
-    samples = prefix_samples(data, scores, cfg)
     y, p = samples["y"].to_numpy(), samples["p"].to_numpy()
     groups = [np.asarray(g) for g in samples.groupby("run_id").indices.values()] if len(samples) else []
     point = prefix_metrics(y, p, threshold) if len(y) else {}
@@ -182,7 +190,6 @@ def cell_metrics(
         ok = len(vals) >= 2
         out[f"{key}_lo"] = float(np.percentile(vals, 2.5)) if ok else math.nan
         out[f"{key}_hi"] = float(np.percentile(vals, 97.5)) if ok else math.nan
-    per_run = run_table(data, scores, cfg, threshold)
     col = per_run[per_run["collision"].astype(bool)] if len(per_run) else per_run
     neg = per_run[~per_run["collision"].astype(bool)] if len(per_run) else per_run
     tta = col["tta_s"].dropna().to_numpy(dtype=np.float64) if len(col) else np.zeros(0)
@@ -232,18 +239,40 @@ def status_shares(runs: pd.DataFrame, frames: pd.DataFrame, prefix: str = "") ->
     ``{prefix}cam_status_n`` / ``{prefix}lidar_status_n`` over the pre-impact frames of the collision
     runs (:func:`pre_impact_frames`; see the module docstring). Only the status columns ``frames``
     has give keys; empty when it has none."""
-    out: dict[str, float] = {}
+    return status_shares_of(status_counts(runs, frames), prefix)
+
+
+def status_counts(runs: pd.DataFrame, frames: pd.DataFrame) -> dict[str, dict[str, int]]:
+    """Status column -> status -> pre-impact frame rows (:func:`status_shares`' counts), for the status
+    columns ``frames`` has: counts of several pieces of runs add up to those of their union."""
     pre = pre_impact_frames(runs, frames)
+    return {
+        column: {str(k): int(v) for k, v in pre[column].dropna().astype(str).value_counts().items()}
+        for column in SENSOR_STATUSES
+        if column in frames.columns
+    }
+
+
+def add_counts(total: dict[str, dict[str, int]], part: dict[str, dict[str, int]]) -> None:
+    """Add the :func:`status_counts` ``part`` into ``total``."""
+    for column, counts in part.items():
+        into = total.setdefault(column, {})
+        for status, n in counts.items():
+            into[status] = into.get(status, 0) + n
+
+
+def status_shares_of(counts: dict[str, dict[str, int]], prefix: str = "") -> dict[str, float]:
+    """:func:`status_shares` from its :func:`status_counts`."""
+    out: dict[str, float] = {}
     for column, statuses in SENSOR_STATUSES.items():
-        if column not in frames.columns:
+        if column not in counts:
             continue
         sensor = column.removesuffix("_status")
-        values = pre[column].dropna().astype(str)
-        counts = values.value_counts()
-        n = int(counts.sum())
-        extra = sorted(set(counts.index) - set(statuses))
+        seen = counts[column]
+        n = int(sum(seen.values()))
+        extra = sorted(set(seen) - set(statuses))
         for status in (*statuses, *extra):
-            out[f"{prefix}{sensor}_share_{status}"] = float(counts.get(status, 0)) / n if n else math.nan
+            out[f"{prefix}{sensor}_share_{status}"] = float(seen.get(status, 0)) / n if n else math.nan
         out[f"{prefix}{column}_n"] = float(n)
     return out
 
@@ -347,7 +376,12 @@ def channel_stats(runs: pd.DataFrame, frames: pd.DataFrame, n_boot: int, seed: i
     ``frames`` lacks :data:`CHANNEL_FRAME_COLUMNS`."""
     if not set(CHANNEL_FRAME_COLUMNS) <= set(frames.columns):
         return {}
-    per_run = channel_runs(runs, frames)
+    return channel_stats_of(channel_runs(runs, frames), n_boot, seed)
+
+
+def channel_stats_of(per_run: pd.DataFrame, n_boot: int, seed: int) -> dict[str, float]:
+    """:func:`channel_stats` from its :func:`channel_runs` table (the tables of pieces of runs,
+    concatenated in run order, are the table of their union)."""
     out: dict[str, float] = {}
     for metric, (value, lo, hi) in channel_ci(per_run, n_boot, seed).items():
         out[metric], out[f"{metric}_lo"], out[f"{metric}_hi"] = value, lo, hi

@@ -10,6 +10,7 @@ and evaluated; ``cell.json`` marks it done. ``--resume`` skips whatever is alrea
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime as dt
 import hashlib
@@ -24,7 +25,7 @@ from typing import Any, NamedTuple
 import pandas as pd
 
 from sightline.core.outputs import check_output_dir
-from sightline.core.tables import RUNS_FILE, SCORES_FILE, DataMeta
+from sightline.core.tables import FRAMES_FILE, RUNS_FILE, SCORES_FILE, DataMeta
 from sightline.core.writing import atomic_write_text
 from sightline.studies import progress
 from sightline.studies.executors import Executor, SimTask, executor_factory, make_executor, warm_models
@@ -530,10 +531,16 @@ def evaluate_cell(
     (:func:`_run_counts`) and sensing shares (:func:`_sensing_shares`), then per model score every
     variant and write its tables (:func:`_score_model`) and, with twins, the warning time lost
     (:func:`_warning_time_lost`). ``cell.json`` is written last, so a cell that has one is complete."""
+    from sightline.models.streamed import stream_above_runs
+
     n_chunks = len(chunk_starts(ds, study.execution.chunk_runs))
     result: dict[str, Any] = {"id": cell.id, "network": cell.network, "values": cell.values, "models": {}}
     clock = clock or PhaseClock()
     metas = metas or {v: dataset_meta(study, ds, v) for v in ds.variants}
+    if len(ds.run_ids) > stream_above_runs():
+        result.update(_evaluate_streamed(store, study, cell.id, ds, n_chunks, models, clock, scored, metas))
+        store.write_cell(cell.id, result)
+        return result
     with clock.phase("consolidate", cell.id):
         tables = {v: store.consolidate(cell.id, v, n_chunks, metas[v]) for v in ds.variants}
     data = _CellTables(store, cell.id, tables, metas)
@@ -545,6 +552,130 @@ def evaluate_cell(
             result["models"][kind]["wtl"] = _warning_time_lost(per_variant)
     store.write_cell(cell.id, result)
     return result
+
+
+def _evaluate_streamed(
+    store: StudyDir,
+    study: StudySpec,
+    cell_id: str,
+    ds: Dataset,
+    n_chunks: int,
+    models: dict[str, tuple[Any, Path]],
+    clock: PhaseClock,
+    scored: Any,
+    metas: dict[str, DataMeta],
+) -> dict[str, Any]:
+    """:func:`evaluate_cell`'s result but ``id``/``network``/``values`` for a cell of more runs than
+    :func:`models.streamed.stream_above_runs`, one piece of runs at a time: each variant consolidated
+    chunk by chunk (:meth:`StudyDir.consolidate_streamed`) with its sensing counts and V2V channel rows
+    taken per chunk, then per model the variant's pieces (:func:`models.streamed.run_pieces`) scored,
+    their scores appended to ``scores.parquet`` and their prefix samples and per-run rows kept (the
+    per-run tables, and one row per supervised prefix: run id, label, probability). The metrics come
+    from those as in memory (:func:`studies.evaluate.cell_metrics_of`); only the scores differ, by the
+    float rounding of batching a piece's tracks rather than the cell's. ``scores.parquet`` holds this
+    evaluation's models only."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from sightline.core.writing import atomic_path
+    from sightline.cosim.storage import write_parquet
+    from sightline.models.streamed import run_pieces
+    from sightline.studies.evaluate import (
+        RELIABILITY_FILE,
+        add_counts,
+        cell_metrics_of,
+        channel_runs,
+        channel_stats_of,
+        prefix_samples,
+        run_table,
+        status_counts,
+        status_shares_of,
+        stream_scores,
+    )
+
+    runs_of: dict[str, pd.DataFrame] = {}
+    counts: dict[str, dict[str, dict[str, int]]] = {}
+    channel: list[pd.DataFrame] = []
+    with clock.phase("consolidate", cell_id):
+        for v in ds.variants:
+            counts[v] = {}
+
+            def each(runs: pd.DataFrame, frames: pd.DataFrame, v: str = v) -> None:
+                add_counts(counts[v], status_counts(runs, frames))
+                if v == Twin.MAIN:
+                    channel.append(channel_runs(runs, frames))
+
+            runs_of[v] = store.consolidate_streamed(cell_id, v, n_chunks, metas[v], each)
+    out: dict[str, Any] = {**_run_counts(runs_of[Twin.MAIN]), "models": {}}
+    shares = {
+        key: value
+        for v in ds.variants
+        if v in (Twin.MAIN, Twin.EGO_ONLY)
+        for key, value in status_shares_of(counts[v], "" if v == Twin.MAIN else f"{v}_").items()
+    }
+    per_run_channel = pd.concat([c for c in channel if len(c)] or channel[:1], ignore_index=True)
+    has_channel = _has_channel_columns(store.variant_dir(cell_id, Twin.MAIN))
+    sensing = channel_stats_of(per_run_channel, study.evaluation.bootstrap, study.seed) if has_channel else {}
+    out["sensing"] = {**shares, **sensing}
+    writers: dict[str, Any] = {}
+    with contextlib.ExitStack() as stack:
+        for kind, (model, folder) in models.items():
+            cfg = model.config
+            thr = study.evaluation.threshold or model.threshold
+            per_variant: dict[str, pd.DataFrame] = {}
+            for v in ds.variants:
+                vdir = store.variant_dir(cell_id, v)
+                samples, per_run = [], []
+                with clock.phase("score", f"{kind} on {cell_id}/{v}"):
+                    for piece in run_pieces(vdir, runs_of[v], metas[v].frame_dt_s):
+                        scores = stream_scores(model, piece.frames)
+                        scores.insert(0, "model", kind)
+                        table = pa.Table.from_pandas(scores, preserve_index=False).replace_schema_metadata(
+                            None
+                        )
+                        if v not in writers:
+                            tmp = stack.enter_context(atomic_path(vdir / SCORES_FILE))
+                            writers[v] = stack.enter_context(pq.ParquetWriter(tmp, table.schema))
+                        writers[v].write_table(table.cast(writers[v].schema))
+                        if v == Twin.MAIN:
+                            samples.append(prefix_samples(piece, scores, cfg))
+                        per_run.append(run_table(piece, scores, cfg, thr))
+                if scored is not None:
+                    scored(f"{kind} scored {cell_id}/{v}")
+                per_variant[v] = pd.concat(per_run, ignore_index=True)
+                if v == Twin.MAIN:
+                    metrics, _, reliability = cell_metrics_of(
+                        pd.concat(samples, ignore_index=True),
+                        per_variant[v],
+                        thr,
+                        study.evaluation.bootstrap,
+                        study.seed,
+                    )
+                    atomic_write_text(
+                        vdir / RELIABILITY_FILE.format(kind=kind), reliability.to_csv(index=False)
+                    )
+                    out["models"][kind] = {
+                        "metrics": metrics,
+                        "model_folder": shown_folder(folder, store.root),
+                    }
+            for v, table in per_variant.items():
+                write_parquet(
+                    table.assign(model=kind, threshold=float(thr)),
+                    store.variant_dir(cell_id, v) / f"per_run_{kind}.parquet",
+                )
+            if Twin.REFERENCE in per_variant:
+                out["models"][kind]["wtl"] = _warning_time_lost(per_variant)
+    return out
+
+
+def _has_channel_columns(folder: Path) -> bool:
+    """Whether ``folder/frames.parquet`` has the V2V channel's columns (:func:`studies.evaluate.channel_stats`
+    gives no keys without them)."""
+    import pyarrow.parquet as pq
+
+    from sightline.studies.evaluate import CHANNEL_FRAME_COLUMNS
+
+    return set(CHANNEL_FRAME_COLUMNS) <= set(pq.read_schema(folder / FRAMES_FILE).names)
 
 
 @dataclass(frozen=True)

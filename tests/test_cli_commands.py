@@ -299,6 +299,46 @@ def test_bench_scale(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None
     assert figures["time_per_run_ratio"] > 0 and "40" in capsys.readouterr().out
 
 
+@pytest.mark.sumo
+@pytest.mark.slow
+def test_bench_scale_study_trains_streamed_above_the_bound(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Above ``SIGHTLINE_STREAM_ABOVE_RUNS`` the study consolidates its training set and its cell chunk by
+    chunk, trains streamed (:mod:`models.streamed`) and scores the cell piece by piece: the same data
+    fingerprint, so the same model folder key, the same tables, and scores, per-run rows and summary
+    equal to the in-memory study's to float tolerance."""
+    import pandas as pd
+    import pyarrow.parquet as pq
+
+    from sightline.studies.bench import bench_scale_one
+
+    folders = {}
+    for bound in ("100000", "10"):
+        monkeypatch.setenv("SIGHTLINE_STREAM_ABOVE_RUNS", bound)
+        root = tmp_path / f"bound_{bound}"
+        root.mkdir()
+        bench_scale_one(20, 1, 1, root / "study")
+        (folder,) = (root / "study" / "models").iterdir()
+        folders[bound] = folder
+    assert folders["10"].name == folders["100000"].name
+    meta = [json.loads((f / "meta.json").read_text()) for f in folders.values()]
+    assert meta[0]["fingerprint"] == meta[1]["fingerprint"] and meta[0]["history"] == meta[1]["history"]
+    ops = [m["fit_info"]["operating_threshold"] for m in meta]
+    assert ops[1] == pytest.approx(ops[0], abs=1e-5)
+    summaries = [pd.read_csv(f.parent.parent / "summary.csv") for f in folders.values()]
+    pd.testing.assert_frame_equal(summaries[1], summaries[0], rtol=1e-4)
+    cells = [f.parent.parent / "cells" / "c000_cross4" for f in folders.values()]
+    train = [f.parent.parent / "train" / "train_c000_cross4" for f in folders.values()]
+    groups = [pq.ParquetFile(c / "frames.parquet").num_row_groups for c in (*cells, *train)]
+    assert groups == [1, 2, 1, 2]  # streamed: one row group per chunk of 16 runs
+    for name in ("per_run_lstm.parquet", "frames.parquet", "runs.parquet"):
+        tables = [pd.read_parquet(c / name) for c in cells]
+        pd.testing.assert_frame_equal(tables[1], tables[0], check_dtype=False, rtol=1e-4)
+    scores = [pd.read_parquet(c / "scores.parquet") for c in cells]
+    pd.testing.assert_frame_equal(scores[1], scores[0], check_dtype=False, rtol=1e-4)
+
+
 def test_version_names_the_package_sumo_torch_and_python(capsys: pytest.CaptureFixture[str]) -> None:
     """``sightline --version``: the package, libsumo and the SUMO binaries (one release), torch, Python."""
     import importlib.metadata
