@@ -71,7 +71,7 @@ def stream_above_runs() -> int:
     return int(text) if text.strip().isdigit() else STREAM_ABOVE_RUNS
 
 
-PIECE_ROWS = 65536
+PIECE_ROWS = 8192
 """About how many frame rows one piece of :func:`run_pieces` reads at a time."""
 
 
@@ -123,6 +123,8 @@ class WindowStore:
     n_channels: int
     windows: pd.DataFrame
     cfg: Any
+    runs: pd.DataFrame
+    """The validated runs of the folder (ok runs with frames)."""
 
     @property
     def row_bytes(self) -> int:
@@ -169,9 +171,11 @@ def build_store(
     path = scratch / "windows.f64"
     c = n_channels(cfg.data)
     index: list[pd.DataFrame] = []
+    kept: list[pd.DataFrame] = []
     base = 0
     with open(path, "wb") as out:
         for piece in run_pieces(folder, runs, frame_dt_s):
+            kept.append(piece.runs)
             tracks = build_tracks(piece, cfg.data)
             windows = make_windows(tracks)
             if len(windows) == 0:
@@ -196,7 +200,9 @@ def build_store(
             base += int(lengths.sum())
     cols = ["first", "start", "stop", "run_id", "collision"]
     table = pd.concat(index, ignore_index=True) if index else pd.DataFrame(columns=cols)
-    return WindowStore(path, c, table, cfg.data)
+    if not kept:
+        raise ModelsError(f"{folder}/{RUNS_FILE}: no completed run with frames")
+    return WindowStore(path, c, table, cfg.data, pd.concat(kept, ignore_index=True))
 
 
 def streamed_normalizer(store: WindowStore, windows: pd.DataFrame, block: int = 4096) -> Normalizer:
@@ -290,15 +296,19 @@ def _frame_dt(folder: Path) -> float:
     return float(read_meta(Path(folder)).frame_dt_s)
 
 
-def folder_runs(folder: Path) -> tuple[pd.DataFrame, float]:
-    """The validated runs of a data folder (ok runs with frames, as :func:`models.tables.validate_tables`
-    keeps them) and its frame period, from one streamed pass over its frames."""
+def raw_runs(folder: Path) -> pd.DataFrame:
+    """A data folder's ``runs.parquet`` (the columns the models read), not yet validated."""
     from sightline.core.tables import read_table
     from sightline.models.tables import RUNS_OPTIONAL, RUNS_REQUIRED
 
+    return read_table(Path(folder) / RUNS_FILE, RUNS_REQUIRED, RUNS_OPTIONAL)
+
+
+def folder_runs(folder: Path) -> tuple[pd.DataFrame, float]:
+    """The validated runs of a data folder (ok runs with frames, as :func:`models.tables.validate_tables`
+    keeps them) and its frame period, from one streamed pass over its frames."""
     frame_dt_s = _frame_dt(folder)
-    runs = read_table(Path(folder) / RUNS_FILE, RUNS_REQUIRED, RUNS_OPTIONAL)
-    kept = [piece.runs for piece in run_pieces(folder, runs, frame_dt_s)]
+    kept = [piece.runs for piece in run_pieces(folder, raw_runs(folder), frame_dt_s)]
     if not kept:
         raise ModelsError(f"{folder}/{RUNS_FILE}: no completed run with frames")
     return pd.concat(kept, ignore_index=True), frame_dt_s
@@ -319,9 +329,10 @@ def fit_final_streamed(
     if cfg.eval.operating_point == "cv":
         raise ModelsError("eval.operating_point: cv needs the cross-validation, which is not streamed")
     folder = Path(folder)
-    runs, frame_dt_s = folder_runs(folder)
+    frame_dt_s = _frame_dt(folder)
     with tempfile.TemporaryDirectory(prefix="sightline-windows-") as tmp:
-        store = build_store(folder, runs, frame_dt_s, cfg, Path(tmp))
+        store = build_store(folder, raw_runs(folder), frame_dt_s, cfg, Path(tmp))
+        runs = store.runs
         if len(store.windows) == 0:
             raise ModelsError("no training sequences (every track is shorter than data.min_prefix)")
         train, held = validation_split(store.windows, held_out_share(cfg), cfg.train.seed)
