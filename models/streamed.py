@@ -75,31 +75,46 @@ PIECE_ROWS = 8192
 """About how many frame rows one piece of :func:`run_pieces` reads at a time."""
 
 
-def run_pieces(
-    folder: Path, runs: pd.DataFrame, frame_dt_s: float, piece_rows: int = PIECE_ROWS
-) -> Iterator[DataFolder]:
-    """The validated frames of ``folder/frames.parquet`` (sorted by run id, as a data folder's are) in
-    pieces of whole runs of about ``piece_rows`` rows, each a :class:`DataFolder` of its ok runs
-    (``runs``: the folder's runs table, validated); pieces without ok-run frames are skipped."""
+def parquet_pieces(
+    path: Path,
+    columns: list[str] | None = None,
+    where: Callable[[pd.DataFrame], pd.DataFrame] | None = None,
+    piece_rows: int | None = None,
+) -> Iterator[pd.DataFrame]:
+    """The rows of the Parquet table ``path`` (``columns``; rows ``where`` keeps, applied per batch) in
+    pieces of whole runs of about ``piece_rows`` rows (default :data:`PIECE_ROWS`), in file order: every
+    table a run's rows follow one another in (frames, scores of one model, ...) is read without holding
+    more than a piece. Run ids must not decrease (:class:`ModelsError` otherwise)."""
     import pyarrow.parquet as pq
 
-    file = pq.ParquetFile(Path(folder) / FRAMES_FILE)
-    ok = runs[runs["status"].astype(str) == "ok"]
+    file = pq.ParquetFile(Path(path))
     carry: pd.DataFrame | None = None
-    for batch in file.iter_batches(batch_size=piece_rows):
+    for batch in file.iter_batches(batch_size=piece_rows or PIECE_ROWS, columns=columns):
         part = batch.to_pandas()
+        part = where(part) if where is not None else part
         part = part if carry is None else pd.concat([carry, part], ignore_index=True)
+        if len(part) == 0:
+            continue
         ids = part["run_id"].to_numpy()
-        if len(ids) and np.any(np.diff(ids) < 0):
-            raise ModelsError(f"{folder}/{FRAMES_FILE}: rows are not sorted by run_id")
-        last = ids[-1] if len(ids) else None
-        head = part[ids != last] if last is not None else part
-        carry = part[ids == last] if last is not None else None
-        piece = _piece(head, ok, frame_dt_s, folder)
-        if piece is not None:
-            yield piece
-    if carry is not None:
-        piece = _piece(carry, ok, frame_dt_s, folder)
+        if np.any(np.diff(ids) < 0):
+            raise ModelsError(f"{path}: rows are not sorted by run_id")
+        last = ids[-1]
+        carry = part[ids == last].reset_index(drop=True)
+        if len(carry) < len(part):
+            yield part[ids != last].reset_index(drop=True)
+    if carry is not None and len(carry):
+        yield carry
+
+
+def run_pieces(
+    folder: Path, runs: pd.DataFrame, frame_dt_s: float, piece_rows: int | None = None
+) -> Iterator[DataFolder]:
+    """The validated frames of ``folder/frames.parquet`` (sorted by run id, as a data folder's are) in
+    pieces of whole runs (:func:`parquet_pieces`), each a :class:`DataFolder` of its ok runs (``runs``:
+    the folder's runs table); pieces without ok-run frames are skipped."""
+    ok = runs[runs["status"].astype(str) == "ok"]
+    for frames in parquet_pieces(Path(folder) / FRAMES_FILE, piece_rows=piece_rows):
+        piece = _piece(frames, ok, frame_dt_s, folder)
         if piece is not None:
             yield piece
 

@@ -352,17 +352,16 @@ def matched_outcomes(
     threshold chosen post hoc on its own evaluation runs: the lowest at which at most ``target`` of its
     safe runs warn (near misses neither counted nor in the denominator;
     :func:`models.metrics.choose_threshold`), from its streamed scores; None without scores."""
-    from sightline.models.metrics import choose_threshold, run_curves, run_level, run_scores, with_near_miss
+    from sightline.models.metrics import choose_threshold, run_level, run_scores, with_near_miss
     from sightline.studies.results import run_outcomes
 
     held = results.outcomes_of(cell_id, variant, kind)
-    scores = results.scores_of(cell_id, variant, kind)
-    if held is None or scores is None:
+    if held is None:
         return None
     runs = results.runs_of(cell_id)
     runs = runs[runs["run_id"].isin(held["run_id"])]
-    curves = run_curves(scores, runs, results.min_prefix(cell_id, kind))
-    if len(curves) == 0:
+    curves = results.curves_of(cell_id, variant, kind, runs)
+    if curves is None or len(curves) == 0:
         return None
     table = with_near_miss(run_scores(curves, runs), runs)
     thr = choose_threshold(table, "false_alarm", target_false_alarm=target, false_alarm_on="safe")
@@ -525,9 +524,17 @@ def channel_rows(runs: pd.DataFrame, frames: pd.DataFrame, n_boot: int, seed: in
     """Each :data:`studies.evaluate.CHANNEL_METRICS` metric of one cell's frames, pooled and per
     encounter kind, with its run bootstrap 95% CI (:func:`studies.evaluate.channel_ci`) and ``n``, the
     collision runs with V2V link frames; none where ``frames`` has no channel columns or no link."""
-    from sightline.studies.evaluate import channel_ci, channel_runs
+    from sightline.studies.evaluate import channel_runs
 
-    per_run = channel_runs(runs, frames)
+    return channel_rows_of(runs, channel_runs(runs, frames), n_boot, seed)
+
+
+def channel_rows_of(
+    runs: pd.DataFrame, per_run: pd.DataFrame, n_boot: int, seed: int
+) -> list[dict[str, Any]]:
+    """:func:`channel_rows` from the cell's :func:`studies.evaluate.channel_runs` table."""
+    from sightline.studies.evaluate import channel_ci
+
     if len(per_run) == 0:
         return []
     if "encounter" in runs.columns:
@@ -544,16 +551,21 @@ def channel_rows(runs: pd.DataFrame, frames: pd.DataFrame, n_boot: int, seed: in
     return rows
 
 
-def _channel_frames(path: Any) -> pd.DataFrame:
-    """The columns of a ``frames.parquet`` that :func:`channel_rows` reads (all of them or none)."""
+def _channel_per_run(runs: pd.DataFrame, path: Any) -> pd.DataFrame:
+    """:func:`studies.evaluate.channel_runs` of the cell's ``frames.parquet`` at ``path``, read piece by
+    piece (whole runs, :func:`models.streamed.parquet_pieces`; the per-run rows of the pieces are those
+    of the whole table); empty without the channel columns."""
     import pyarrow.parquet as pq
 
-    from sightline.studies.evaluate import CHANNEL_FRAME_COLUMNS
+    from sightline.models.streamed import parquet_pieces
+    from sightline.studies.evaluate import CHANNEL_FRAME_COLUMNS, channel_runs
 
     wanted = ["run_id", "frame", "ego_id", *CHANNEL_FRAME_COLUMNS]
     if not path.is_file() or not set(wanted) <= set(pq.read_schema(path).names):
-        return pd.DataFrame(columns=wanted)
-    return pd.read_parquet(path, columns=wanted)
+        return channel_runs(runs, pd.DataFrame(columns=wanted))
+    parts = [channel_runs(runs, piece) for piece in parquet_pieces(path, wanted)]
+    parts = [p for p in parts if len(p)]
+    return pd.concat(parts, ignore_index=True) if parts else channel_runs(runs, pd.DataFrame(columns=wanted))
 
 
 def summary_long(results: StudyResults, kind: str) -> pd.DataFrame:
@@ -603,11 +615,8 @@ def summary_long(results: StudyResults, kind: str) -> pd.DataFrame:
                         "n": n,
                     }
                 )
-        for row in channel_rows(
-            results.runs_of(cell.id),
-            _channel_frames(results.store.dataset_dir(cell.id) / FRAMES_FILE),
-            n_boot,
-            seed,
-        ):
+        runs = results.runs_of(cell.id)
+        per_run = _channel_per_run(runs, results.store.dataset_dir(cell.id) / FRAMES_FILE)
+        for row in channel_rows_of(runs, per_run, n_boot, seed):
             rows.append({"cell": cell.id, "network": cell.network, "variant": str(Twin.MAIN), **row})
     return pd.DataFrame(rows, columns=list(LONG_COLUMNS))

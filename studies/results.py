@@ -263,6 +263,33 @@ class StudyResults:
         scores = pd.read_parquet(path)
         return scores[scores["model"] == kind] if kind is not None else scores
 
+    def scores_of_run(self, cell_id: str, variant: str, kind: str, run_id: int) -> pd.DataFrame | None:
+        """:meth:`scores_of` of one run only (read with a filter, not the whole table)."""
+        path = self.store.variant_dir(cell_id, variant) / SCORES_FILE
+        if not path.is_file():
+            return None
+        return pd.read_parquet(path, filters=[("model", "==", kind), ("run_id", "==", int(run_id))])
+
+    def curves_of(self, cell_id: str, variant: str, kind: str, runs: pd.DataFrame) -> pd.DataFrame | None:
+        """:func:`models.metrics.run_curves` of :meth:`scores_of` (model ``kind``, at the cell's
+        :meth:`min_prefix`) over ``runs``, read piece by piece (whole runs at a time,
+        :func:`models.streamed.parquet_pieces`): the same table, without holding every frame's scores;
+        None where there are none."""
+        from sightline.models.metrics import run_curves
+        from sightline.models.streamed import parquet_pieces
+
+        path = self.store.variant_dir(cell_id, variant) / SCORES_FILE
+        if not path.is_file():
+            return None
+        min_prefix = self.min_prefix(cell_id, kind)
+        columns = ["model", "run_id", "frame", "probability", "step"]
+        parts = [
+            run_curves(piece, runs, min_prefix)
+            for piece in parquet_pieces(path, columns, where=lambda t: t[t["model"] == kind])
+        ]
+        empty = run_curves(pd.DataFrame(columns=columns), runs, min_prefix)
+        return pd.concat(parts, ignore_index=True) if parts else empty
+
     @functools.cache  # noqa: B019
     def model_config(self, cell_id: str, kind: str) -> dict[str, Any]:
         """The training config (``config.json``) of the model that scored a cell as ``kind``, from the

@@ -144,20 +144,52 @@ def _first_sight(frames: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
+def _frame_facts(path: Path, per_runs: Any) -> tuple[pd.Series, pd.DataFrame]:
+    """From ``frames.parquet`` at ``path``, read piece by piece (whole runs,
+    :func:`models.streamed.parquet_pieces`): the ``time_s`` of each (run, frame) some per-run table of
+    ``per_runs`` warns first at (``f_first``), and :func:`_first_sight` per run; what reading the whole
+    table gives, holding one piece of it."""
+    import pyarrow.parquet as pq
+
+    from sightline.models.streamed import parquet_pieces
+
+    key = ("run_id", "frame", "time_s")
+    try:
+        present = set(pq.read_schema(path).names) if path.is_file() else set()
+    except Exception:
+        present = set()
+    if not set(key) <= present:
+        read_table(path, key, ())  # its one-line refusal of a missing or unreadable file or column
+    columns = ["run_id", "frame", "time_s", *(c for c in ("cam_status", "lidar_status") if c in present)]
+    wanted = pd.MultiIndex.from_frame(
+        pd.concat(
+            [t[["run_id", "f_first"]] for t in per_runs] or [pd.DataFrame(columns=["run_id", "f_first"])]
+        )
+        .astype(np.int64)
+        .drop_duplicates()
+    )
+    times, sights = [], []
+    for piece in parquet_pieces(path, columns):
+        ft = piece.groupby(["run_id", "frame"])["time_s"].first()
+        times.append(ft[ft.index.isin(wanted)])
+        sights.append(_first_sight(piece))
+    frame_time = pd.concat(times) if times else pd.Series(dtype=np.float64)
+    sight = pd.concat(sights) if sights else _first_sight(pd.DataFrame(columns=columns))
+    return frame_time, sight
+
+
 def _variant_rows(folder: Path, kinds: list[str]) -> dict[str, pd.DataFrame]:
     """Model kind -> the variant's per-run rows (:data:`RUNS_LONG_COLUMNS` up to ``lidar_first_sight_s``
     but ``variant``) for every kind with a ``per_run_<kind>.parquet`` in ``folder``."""
     runs = read_table(folder / RUNS_FILE, _RUN_COLUMNS, ("encounter",)).set_index("run_id")
-    sight_cols = ("cam_status", "lidar_status")
-    frames = read_table(folder / FRAMES_FILE, ("run_id", "frame", "time_s"), sight_cols)
-    frame_time = frames.groupby(["run_id", "frame"])["time_s"].first()
-    sight = _first_sight(frames)
+    tables = {
+        kind: read_table(folder / f"per_run_{kind}.parquet", _PER_RUN_COLUMNS, ("score", "threshold"))
+        for kind in kinds
+        if (folder / f"per_run_{kind}.parquet").is_file()
+    }
+    frame_time, sight = _frame_facts(folder / FRAMES_FILE, tables.values())
     out: dict[str, pd.DataFrame] = {}
-    for kind in kinds:
-        path = folder / f"per_run_{kind}.parquet"
-        if not path.is_file():
-            continue
-        per_run = read_table(path, _PER_RUN_COLUMNS, ("score", "threshold"))
+    for kind, per_run in tables.items():
         ids = per_run["run_id"]
         run = runs.reindex(ids)
         collision = per_run["collision"].astype(bool).to_numpy()

@@ -568,11 +568,11 @@ def fig_representative(results: StudyResults, kind: str, out: Path) -> Path | No
         min_prefix = results.min_prefix(cell.id, kind)
         threshold = 0.5
         for variant in sorted(cell.variants, key=lambda v: VARIANT_STYLE[v]["zorder"]):
-            scores = results.scores_of(cell.id, variant, kind)
+            scores = results.scores_of_run(cell.id, variant, kind, rid)
             outcomes = results.outcomes_of(cell.id, variant, kind)
             if scores is None or outcomes is None:
                 continue
-            curve = run_curves(scores[scores["run_id"] == rid], runs, min_prefix)
+            curve = run_curves(scores, runs, min_prefix)
             style = VARIANT_STYLE[variant]
             label = VARIANT_LABELS[variant]
             if variant == Twin.MAIN and Twin.EGO_ONLY in cell.variants:
@@ -686,17 +686,18 @@ def operating_points(
     (:func:`models.metrics.operating_curve` of the cell's run curves) and the point in use, from the
     per-run table (``threshold``, ``detection_rate``, ``safe_false_alarm_rate``,
     ``near_miss_warned_rate``, ``tta_mean_s``: a miss counting 0 s)."""
-    from sightline.models.metrics import TTA_FA_THRESHOLDS, operating_curve, run_curves
+    from sightline.models.metrics import TTA_FA_THRESHOLDS, operating_curve
 
     out = []
     for cell in results.done_cells:
         o = results.outcomes_of(cell.id, Twin.MAIN, kind)
-        scores = results.scores_of(cell.id, Twin.MAIN, kind)
-        if o is None or scores is None or o.empty or "threshold" not in o.columns:
+        if o is None or o.empty or "threshold" not in o.columns:
             continue
         runs = results.runs_of(cell.id)
         runs = runs[runs["run_id"].isin(o["run_id"])]
-        curves = run_curves(scores, runs, results.min_prefix(cell.id, kind))
+        curves = results.curves_of(cell.id, Twin.MAIN, kind, runs)
+        if curves is None:
+            continue
         thr = float(o["threshold"].iloc[0])
         curve = operating_curve(curves, runs, cell.frame_dt_s, np.union1d(TTA_FA_THRESHOLDS, [thr]))
         col = o["collision"].astype(bool).to_numpy()
