@@ -3,6 +3,7 @@ consolidation of a study's chunks."""
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -85,3 +86,27 @@ def test_consolidate_streamed_matches_whole(tmp_path: Path) -> None:
     assert streamed.data_fingerprint(folder, streamed.folder_runs(folder)[0]) == fingerprint(
         data.runs, data.frames
     )
+
+
+@pytest.mark.parametrize("order", ["sorted", "two models", "unsorted"])
+def test_parquet_pieces_hold_whole_runs(tmp_path: Path, order: str) -> None:
+    """Pieces of whole runs, in file order, whose union is the table (the rows ``where`` keeps); a table
+    whose run ids decrease comes whole."""
+    rng = np.random.default_rng(0)
+    ids = np.sort(rng.integers(0, 40, 500))
+    table = pd.DataFrame({"run_id": ids, "frame": np.arange(500), "model": "a"})
+    if order == "two models":
+        table = pd.concat([table, table.assign(model="b")], ignore_index=True)
+    if order == "unsorted":
+        table = table.iloc[::-1].reset_index(drop=True)
+    table.to_parquet(tmp_path / "t.parquet", row_group_size=64)
+    where = (lambda t: t[t["model"] == "b"]) if order == "two models" else None
+    pieces = list(streamed.parquet_pieces(tmp_path / "t.parquet", where=where, piece_rows=50))
+    expected = table if where is None else where(table).reset_index(drop=True)
+    pd.testing.assert_frame_equal(pd.concat(pieces, ignore_index=True), expected)
+    if order == "unsorted":
+        assert len(pieces) == 1
+    else:
+        assert len(pieces) > 3
+        runs = [set(p["run_id"]) for p in pieces]
+        assert all(not (a & b) for a, b in itertools.pairwise(runs))
