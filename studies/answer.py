@@ -553,11 +553,11 @@ def channel_rows_of(
 
 def _channel_per_run(runs: pd.DataFrame, path: Any) -> pd.DataFrame:
     """:func:`studies.evaluate.channel_runs` of the cell's ``frames.parquet`` at ``path``, read piece by
-    piece (whole runs, :func:`models.streamed.parquet_pieces`; the per-run rows of the pieces are those
+    piece (whole runs, :func:`models.pieces.parquet_pieces`; the per-run rows of the pieces are those
     of the whole table); empty without the channel columns."""
     import pyarrow.parquet as pq
 
-    from sightline.models.streamed import parquet_pieces
+    from sightline.models.pieces import parquet_pieces
     from sightline.studies.evaluate import CHANNEL_FRAME_COLUMNS, channel_runs
 
     wanted = ["run_id", "frame", "ego_id", *CHANNEL_FRAME_COLUMNS]

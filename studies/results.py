@@ -273,10 +273,10 @@ class StudyResults:
     def curves_of(self, cell_id: str, variant: str, kind: str, runs: pd.DataFrame) -> pd.DataFrame | None:
         """:func:`models.metrics.run_curves` of :meth:`scores_of` (model ``kind``, at the cell's
         :meth:`min_prefix`) over ``runs``, read piece by piece (whole runs at a time,
-        :func:`models.streamed.parquet_pieces`): the same table, without holding every frame's scores;
+        :func:`models.pieces.parquet_pieces`): the same table, without holding every frame's scores;
         None where there are none."""
         from sightline.models.metrics import run_curves
-        from sightline.models.streamed import parquet_pieces
+        from sightline.models.pieces import parquet_pieces
 
         path = self.store.variant_dir(cell_id, variant) / SCORES_FILE
         if not path.is_file():

@@ -146,12 +146,12 @@ def _first_sight(frames: pd.DataFrame) -> pd.DataFrame:
 
 def _frame_facts(path: Path, per_runs: Any) -> tuple[pd.Series, pd.DataFrame]:
     """From ``frames.parquet`` at ``path``, read piece by piece (whole runs,
-    :func:`models.streamed.parquet_pieces`): the ``time_s`` of each (run, frame) some per-run table of
+    :func:`models.pieces.parquet_pieces`): the ``time_s`` of each (run, frame) some per-run table of
     ``per_runs`` warns first at (``f_first``), and :func:`_first_sight` per run; what reading the whole
     table gives, holding one piece of it."""
     import pyarrow.parquet as pq
 
-    from sightline.models.streamed import parquet_pieces
+    from sightline.models.pieces import parquet_pieces
 
     key = ("run_id", "frame", "time_s")
     try:

@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+import sightline.models.pieces as pieces
 import sightline.models.streamed as streamed
 from sightline.models.config import TrainConfig
 from sightline.models.evaluation import fit_final
@@ -26,7 +27,7 @@ def test_streamed_fit_matches_in_memory(
     folder = write_synthetic_folder(tmp_path / "data", n_runs=48, seed=5, error_runs=2)
     cfg = TrainConfig.model_validate({"model": {"name": "lstm"}, "train": {"epochs": 2, "label_flip": 0.2}})
     whole = fit_final(load_data_folder(folder), cfg)
-    monkeypatch.setattr(streamed, "PIECE_ROWS", piece_rows)
+    monkeypatch.setattr(pieces, "PIECE_ROWS", piece_rows)
     part = streamed.fit_final_streamed(folder, cfg)
     assert part.fingerprint == whole.fingerprint
     assert part.history == whole.history
@@ -101,12 +102,26 @@ def test_parquet_pieces_hold_whole_runs(tmp_path: Path, order: str) -> None:
         table = table.iloc[::-1].reset_index(drop=True)
     table.to_parquet(tmp_path / "t.parquet", row_group_size=64)
     where = (lambda t: t[t["model"] == "b"]) if order == "two models" else None
-    pieces = list(streamed.parquet_pieces(tmp_path / "t.parquet", where=where, piece_rows=50))
+    parts = list(pieces.parquet_pieces(tmp_path / "t.parquet", where=where, piece_rows=50))
     expected = table if where is None else where(table).reset_index(drop=True)
-    pd.testing.assert_frame_equal(pd.concat(pieces, ignore_index=True), expected)
+    pd.testing.assert_frame_equal(pd.concat(parts, ignore_index=True), expected)
     if order == "unsorted":
-        assert len(pieces) == 1
+        assert len(parts) == 1
     else:
-        assert len(pieces) > 3
-        runs = [set(p["run_id"]) for p in pieces]
+        assert len(parts) > 3
+        runs = [set(p["run_id"]) for p in parts]
         assert all(not (a & b) for a, b in itertools.pairwise(runs))
+
+
+def test_the_report_reads_pieces_without_torch() -> None:
+    """The study's process reads its per-frame tables through :mod:`models.pieces`, never loading torch
+    (the workers do): its memory stays that of pandas, pyarrow and matplotlib."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, sightline.studies.report, sightline.studies.results, sightline.studies.runs_table, "
+        "sightline.studies.answer, sightline.models.pieces; print('torch' in sys.modules)"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "False"
