@@ -113,15 +113,27 @@ def test_parquet_pieces_hold_whole_runs(tmp_path: Path, order: str) -> None:
         assert all(not (a & b) for a, b in itertools.pairwise(runs))
 
 
-def test_the_report_reads_pieces_without_torch() -> None:
-    """The study's process reads its per-frame tables through :mod:`models.pieces`, never loading torch
-    (the workers do): its memory stays that of pandas, pyarrow and matplotlib."""
+def test_the_report_reads_pieces_without_torch(tmp_path: Path) -> None:
+    """The study's process reads its per-frame tables piece by piece (first-warning times and first
+    sights, the V2V channel's per-run rows, through :mod:`models.pieces`) without loading torch (the
+    workers do): its memory stays that of pandas, pyarrow and matplotlib."""
     import subprocess
     import sys
 
-    code = (
-        "import sys, sightline.studies.report, sightline.studies.results, sightline.studies.runs_table, "
-        "sightline.studies.answer, sightline.models.pieces; print('torch' in sys.modules)"
-    )
+    folder = write_synthetic_folder(tmp_path / "data", n_runs=12, seed=4, v2v=True)
+    code = f"""
+import sys
+from pathlib import Path
+import pandas as pd
+from sightline.studies.answer import _channel_per_run
+from sightline.studies.runs_table import _frame_facts
+folder = Path({str(folder)!r})
+runs = pd.read_parquet(folder / "runs.parquet")
+per_run = pd.DataFrame({{"run_id": runs["run_id"], "f_first": 3}})
+times, sight = _frame_facts(folder / "frames.parquet", [per_run])
+_channel_per_run(runs, folder / "frames.parquet")
+assert len(times) and len(sight)
+print("torch" in sys.modules)
+"""
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "False"
