@@ -66,6 +66,15 @@ largest shipped study trains on 1200 runs). The environment variable ``SIGHTLINE
 (a whole number) overrides it: how ``bench scale`` measures the streamed path at small sizes."""
 
 
+def streams(config: TrainConfig) -> bool:
+    """Whether :func:`fit_final_streamed` fits ``config``: a net trained by gradient steps (not the
+    closed-form ``ttc`` baseline) whose operating point does not need the cross-validation; the others
+    train in memory at any size."""
+    from sightline.models.config import ModelKind
+
+    return config.model.name != ModelKind.TTC and config.eval.operating_point != "cv"
+
+
 def stream_above_runs() -> int:
     """:data:`STREAM_ABOVE_RUNS`, or ``SIGHTLINE_STREAM_ABOVE_RUNS`` where set to a whole number."""
     text = os.environ.get("SIGHTLINE_STREAM_ABOVE_RUNS", "")

@@ -328,10 +328,10 @@ def final_step(
     ``key``. Returns ``folder``."""
     from sightline.models.artifact import save_model_folder
     from sightline.models.evaluation import assemble_cv, fit_final
-    from sightline.models.streamed import fit_final_streamed, stream_above_runs
+    from sightline.models.streamed import fit_final_streamed, stream_above_runs, streams
 
     what = config.model.name if variant == ModelVariant.PERCEIVED else f"{config.model.name} {variant}"
-    if cv is None and _run_count(data_dir) > stream_above_runs():  # streamed from the tables
+    if cv is None and streams(config) and _run_count(data_dir) > stream_above_runs():  # from the tables
         model = fit_final_streamed(Path(data_dir), config, progress=_epoch_reporter(key, config, what))
         model.metrics["trained_on"] = dataset_id
         model.metrics["variant"] = ModelVariant(variant).value

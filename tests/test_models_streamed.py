@@ -137,3 +137,11 @@ print("torch" in sys.modules)
 """
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "False"
+
+
+def test_only_gradient_nets_without_cv_stream() -> None:
+    """The ``ttc`` baseline (closed form) and a ``cv`` operating point train in memory at any size."""
+    make = TrainConfig.model_validate
+    assert streamed.streams(make({"model": {"name": "lstm"}}))
+    assert not streamed.streams(make({"model": {"name": "ttc"}}))
+    assert not streamed.streams(make({"model": {"name": "gru"}, "eval": {"operating_point": "cv"}}))
