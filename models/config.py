@@ -241,7 +241,9 @@ class OptimConfig(FrozenModel):
     """Batches of each epoch: ``random`` (a seeded permutation), ``length`` (similar lengths together,
     batches in seeded random order: less padding, faster, other weights) or ``recurrent``: ``length``
     for the recurrent nets (LSTM, GRU), whose cost is per padded step (a 5-fold CV measured 39 % / 49 %
-    less CPU), ``random`` for the others (the TCN gained 3 % and its recall moved outside its CI)."""
+    less CPU), ``random`` for the others (the TCN gained 3 % and its recall moved outside its CI). No
+    shipped study uses it: on paper_replication Table I stayed inside its fold CIs, but the final GRU's
+    cell metrics moved beyond theirs (false alarms 0.10 -> 0.24 on one protocol)."""
     lr: float = Field(3e-3, gt=0)
     """Adam learning rate."""
     weight_decay: float = Field(0.0, ge=0)

@@ -19,8 +19,9 @@
 # alarmed on every ego-only twin from its first frame (warning time lost 0.00 s, V2V "costing" 1.1 s),
 # so the schema refuses twins here; the warning time lost to occlusion (Fig. 4) is paper_occlusion's,
 # whose model trains at penetration 0.7.
-# train.batching: recurrent sorts the LSTM's and GRU's batches by length (their cost is per padded
-# step), the TCN's stay random (measured for issue 30: the TCN gained nothing and its recall moved).
+# Batches stay random: with train.batching: recurrent (length-sorted LSTM/GRU batches) the study took
+# 942 CPU s instead of 1531, Table I stayed inside its fold CIs, but the final GRU's false alarms on
+# protocol (a) went 0.10 -> 0.24 and its recall on (b) 0.26 -> 0.19, beyond their CIs (issue 30).
 # Use --workers or --executor ray --address auto for more cores.
 #
 #   sightline study run studies/paper_replication.yaml --out studies_out/paper --workers 16
@@ -48,6 +49,6 @@ model:
   oracle: true
   intent: true
   config:
-    train: {epochs: 40, batching: recurrent}
+    train: {epochs: 40}
 evaluation: {twins: false, bootstrap: 500}
 execution: {workers: 2, chunk_runs: 16, retries: 3}
