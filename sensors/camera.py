@@ -333,6 +333,28 @@ STATUS_ORDER = {name: k for k, name in enumerate(CAM_STATUSES[1:])}
 """How far along the detection chain each non-detection status got (a rig reports its best camera's)."""
 
 
+def detected_box(
+    cfg: CameraConfig,
+    frac: float,
+    bbox: tuple[float, float, float, float],
+    noise: bool,
+    rng: np.random.Generator,
+) -> CameraDetection:
+    """The detection of a target the detector found: its true box ``bbox`` (px), with noise jittered by
+    four normal draws of ``cfg.bbox_noise_px`` (sorted per axis, clipped to the image, at least 1 px
+    wide and high), and the range and bearing of that measured box (eqs. 2-3)."""
+    meas = bbox
+    if noise and cfg.bbox_noise_px > 0:
+        j = rng.normal(0.0, cfg.bbox_noise_px, 4)
+        x1, x2 = sorted((bbox[0] + j[0], bbox[2] + j[2]))
+        y1, y2 = sorted((bbox[1] + j[1], bbox[3] + j[3]))
+        x1, x2 = max(x1, 0.0), min(x2, float(cfg.width_px))
+        y1, y2 = max(y1, 0.0), min(y2, float(cfg.height_px))
+        meas = (x1, y1, max(x2, x1 + 1.0), max(y2, y1 + 1.0))
+    d, th = bbox_features(cfg, meas)
+    return CameraDetection(frac, bbox, True, meas, d, th, CamStatus.DETECTED, 0)
+
+
 def _unseen(
     status: str, fraction: float = 0.0, bbox: tuple[float, float, float, float] | None = None
 ) -> CameraDetection:
@@ -464,16 +486,7 @@ class Camera:
                 small = noise and height_px <= cfg.min_bbox_height_px
                 why = CamStatus.TOO_SMALL if small else CamStatus.MISSED
             return _unseen(why, frac, bbox)
-        meas = bbox
-        if noise and cfg.bbox_noise_px > 0:
-            j = rng.normal(0.0, cfg.bbox_noise_px, 4)
-            x1, x2 = sorted((bbox[0] + j[0], bbox[2] + j[2]))
-            y1, y2 = sorted((bbox[1] + j[1], bbox[3] + j[3]))
-            x1, x2 = max(x1, 0.0), min(x2, float(cfg.width_px))
-            y1, y2 = max(y1, 0.0), min(y2, float(cfg.height_px))
-            meas = (x1, y1, max(x2, x1 + 1.0), max(y2, y1 + 1.0))
-        d, th = bbox_features(cfg, meas)
-        return CameraDetection(frac, bbox, True, meas, d, th, CamStatus.DETECTED, 0)
+        return detected_box(cfg, frac, bbox, noise, rng)
 
 
 _NO_EDGES = np.zeros((0, 2, 2))

@@ -30,7 +30,7 @@ from sightline.sensors.camera import (
     STATUS_ORDER,
     CameraDetection,
     _unseen,
-    bbox_features,
+    detected_box,
     detection_probability,
 )
 from sightline.sensors.config import CameraConfig
@@ -151,16 +151,7 @@ class FisheyeRigChain:
                 return _unseen(_CAM_STATUS[why], frac, bbox)
             small = noise and height_px <= cfg.min_bbox_height_px
             return _unseen(CamStatus.TOO_SMALL if small else CamStatus.MISSED, frac, bbox)
-        meas = bbox
-        if noise and cfg.bbox_noise_px > 0:
-            j = rng.normal(0.0, cfg.bbox_noise_px, 4)
-            x1, x2 = sorted((bbox[0] + j[0], bbox[2] + j[2]))
-            y1, y2 = sorted((bbox[1] + j[1], bbox[3] + j[3]))
-            x1, x2 = max(x1, 0.0), min(x2, float(cfg.width_px))
-            y1, y2 = max(y1, 0.0), min(y2, float(cfg.height_px))
-            meas = (x1, y1, max(x2, x1 + 1.0), max(y2, y1 + 1.0))
-        d, th = bbox_features(cfg, meas)
-        return CameraDetection(frac, bbox, True, meas, d, th, CamStatus.DETECTED, 0)
+        return detected_box(cfg, frac, bbox, noise, rng)
 
 
 @njit(cache=KERNEL_CACHE, error_model="numpy")
