@@ -22,7 +22,8 @@
 # Batches stay random: with train.batching: recurrent (length-sorted LSTM/GRU batches) the study took
 # 942 CPU s instead of 1531, Table I stayed inside its fold CIs, but the final GRU's false alarms on
 # protocol (a) went 0.10 -> 0.24 and its recall on (b) 0.26 -> 0.19, beyond their CIs (issue 30).
-# Use --workers or --executor ray --address auto for more cores.
+# About 1,550 CPU seconds (measured for issue 30), some 13 minutes on 2 idle cores: use --workers or
+# --executor ray --address auto for more cores.
 #
 #   sightline study run studies/paper_replication.yaml --out studies_out/paper --workers 16
 name: paper_replication
