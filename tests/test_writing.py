@@ -145,6 +145,9 @@ ALLOWED: dict[tuple[str, str], str] = {
     "over)",
     ("cosim/session.py", "tempfile.mkstemp"): "the name of libsumo's saveState file: private scratch "
     "that SUMO writes and reads back within one session and that is deleted at close; not an output",
+    ("models/streamed.py", "open"): "the streamed fit's window file: private scratch in the fit's own "
+    "temporary folder, written once, read back batch by batch within that fit and deleted with the folder; "
+    "not an output",
     ("studies/examples/tiny_study.py", "savefig"): "the example notebook is user code, not the library: it "
     "saves its own figure the way a user's notebook would",
 }
