@@ -223,7 +223,11 @@ class Pool(ProcessPoolExecutor):
         for proc in started:
             proc.join(timeout=JOIN_S)
         if thread is not None and thread is not threading.current_thread():
-            thread.join(timeout=JOIN_S)
+            deadline = time.monotonic() + JOIN_S
+            while thread.ident is None and time.monotonic() < deadline:  # interrupted inside start()
+                time.sleep(0.01)
+            if thread.ident is not None:
+                thread.join(timeout=max(0.0, deadline - time.monotonic()))
         self._remove_scratch()
 
     def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> bool | None:

@@ -314,3 +314,17 @@ def test_an_interrupted_rewrite_leaves_no_folder_that_reads_as_complete(
     assert not (folder / "meta.json").exists()
     with pytest.raises(DataError, match=r"meta\.json"):
         read_meta(folder)
+
+
+def test_terminate_while_the_pool_thread_has_not_started() -> None:
+    """Regression (a SIGINT inside the first ``submit``, while ``Thread.start`` waited for the pool's
+    manager thread): terminate joined a thread that had not started and raised RuntimeError instead of
+    the interrupt."""
+    import threading
+
+    from sightline.core.pool import process_pool
+
+    pool = process_pool(1)
+    pool._executor_manager_thread = threading.Thread(target=lambda: None)  # type: ignore[attr-defined]
+    pool.terminate()
+    assert not pool._context.workers or all(not p.is_alive() for p in pool._context.workers)
