@@ -140,6 +140,10 @@ RUN_PLAN_COLUMNS = (
 """The sampled plan of a run (missing when planning failed; ``planned_kind`` in :data:`RUN_KINDS`,
 ``encounter`` in :data:`ENCOUNTER_KINDS`)."""
 
+RUN_SCENE_COLUMNS = ("parked_vehicles", "waiting_vehicles", "blocked_resamples")
+"""Only with ``scenario.parked`` on: the run's parked and waiting vehicles (``cosim.parked``) and how
+many planned encounters they blocked before this one (each planned again)."""
+
 RUN_SENSING_COLUMNS = ("occlusion_enabled", *(f"{vid}_v2v_equipped" for vid in VEHICLE_IDS))
 """Sensing flags, only in runs with sensed frames: buildings on, each vehicle's own V2V equipment."""
 
@@ -155,7 +159,9 @@ RUN_OUTCOME_COLUMNS = (
 """The two collision checks, the smallest box gap, the simulated time, and the SSM measures
 (``cosim.conflicts``: minimum TTC, PET, maximum DRAC over every SUMO step; NaN where none applies)."""
 
-RUN_COLUMNS = RUN_KEY_COLUMNS + RUN_PLAN_COLUMNS + RUN_SENSING_COLUMNS + RUN_OUTCOME_COLUMNS
+RUN_COLUMNS = (
+    RUN_KEY_COLUMNS + RUN_PLAN_COLUMNS + RUN_SCENE_COLUMNS + RUN_SENSING_COLUMNS + RUN_OUTCOME_COLUMNS
+)
 """``runs.parquet``, in column order (a run row holds the ones that apply to it, in this order)."""
 
 # ---------------------------------------------------------------- frames.parquet
@@ -350,6 +356,7 @@ COLUMN_TYPES: dict[str, ColumnType] = {
     **dict.fromkeys(("planned_kind", "route_pair", "encounter", *(f"{v}_route" for v in VEHICLE_IDS)), _TEXT),
     **{f"{v}_{f}": _NUMBER for v in VEHICLE_IDS for f in VEHICLE_RUN_FIELDS if f != "route"},
     **dict.fromkeys((*RUN_SENSING_COLUMNS, "sumo_collision", "geom_collision"), _FLAG),
+    **dict.fromkeys(RUN_SCENE_COLUMNS, ColumnType("int", min=0, nullable=True)),
     "min_gap_m": _NUMBER,
     "duration_s": ColumnType("float", finite=True, min=0),
     "min_ttc_s": _NUMBER,

@@ -17,6 +17,7 @@ from pydantic import Field, field_validator, model_validator
 from sightline.core.config import FrozenModel, apply_overrides, read_yaml_mapping, validate
 from sightline.core.qcar import QCAR_HEIGHT_M, QCAR_LENGTH_M, QCAR_WIDTH_M
 from sightline.core.tables import EncounterKind
+from sightline.cosim.parked import ParkedConfig
 from sightline.sensors.config import SensorsConfig, V2VConfig
 
 
@@ -164,6 +165,11 @@ class ScenarioConfig(FrozenModel):
         "0.9 s, most drivers 0.4-2 s; Green 2000: about 1.25 s when unexpected).",
     )
     vehicle: VehicleConfig = VehicleConfig()
+    parked: ParkedConfig = Field(
+        default=ParkedConfig(),
+        description="Parked vehicles at the kerbs and vehicles waiting at the junction (cosim.parked): "
+        "they stand still in SUMO and hide the cars from the sensors like buildings do.",
+    )
 
     @model_validator(mode="after")
     def _shares(self) -> ScenarioConfig:
@@ -181,7 +187,10 @@ class OcclusionConfig(FrozenModel):
     ``size_m`` on a side, so occlusion geometry can be swept on any network.
     """
 
-    enabled: bool = Field(default=True, description="False removes every building for sensing (twin runs).")
+    enabled: bool = Field(
+        default=True,
+        description="False removes every building, parked and waiting vehicle for sensing (twin runs).",
+    )
     buildings: Literal["network", "generated"] = Field(
         default="network", description="Building source: the network's polygon file or generated corners."
     )

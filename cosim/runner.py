@@ -27,6 +27,7 @@ from sightline.cosim.conflicts import ConflictArea, Measures, conflict_area, ssm
 from sightline.cosim.driver import distance_travelled
 from sightline.cosim.errors import NetworkError, SimulationError
 from sightline.cosim.networks import Network, NetworkSource, load_network, resolve_network
+from sightline.cosim.parked import KerbMap, StaticVehicle, blocks, sample_static
 from sightline.cosim.paths import LanePath, PathPair, conflicting_pairs, enumerate_paths
 from sightline.cosim.perception import add_intent_ttc
 from sightline.cosim.scenario import RunPlan, sample_run
@@ -81,6 +82,13 @@ class SimContext:
     seed: int
     sensing: bool = True
     _areas: dict[tuple[str, str], ConflictArea | None] = field(default_factory=dict, repr=False)
+    _kerbs: KerbMap | None = field(default=None, repr=False)
+
+    def kerbs(self) -> KerbMap:
+        """The network's lanes and obstacles as the parked-vehicle sampler needs them, built once."""
+        if self._kerbs is None:
+            self._kerbs = KerbMap(self.network)
+        return self._kerbs
 
     def conflict_area(self, plan: RunPlan) -> ConflictArea | None:
         """The SSM conflict area of the plan's pair for its vehicles' order (:meth:`area`)."""
@@ -252,6 +260,66 @@ def plan_run(ctx: SimContext, rngs: dict[str, np.random.Generator]) -> RunPlan:
     )
 
 
+MAX_BLOCKED_RESAMPLES = 20
+"""Encounters planned again, at most, when parked or waiting vehicles block the planned one."""
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A run's plan and its parked and waiting vehicles (:mod:`cosim.parked`); ``resamples``: how many
+    planned encounters the static vehicles blocked before this one."""
+
+    plan: RunPlan
+    static: tuple[StaticVehicle, ...] = ()
+    resamples: int = 0
+
+
+def plan_scene(ctx: SimContext, rngs: dict[str, np.random.Generator]) -> Scene:
+    """The run's :func:`plan_run` and, with ``scenario.parked`` on, its static vehicles drawn from the
+    ``parked`` stream. A static vehicle reaching into either path's corridor (half the car's width plus
+    2 cm either side of the centre line) blocks the encounter: it is planned again from the same
+    generators (their next draws), up to :data:`MAX_BLOCKED_RESAMPLES` times, and counted; past that
+    the run fails to plan (a ValueError, recorded in its ``status``). Simulate, the export and the
+    benchmark share this one call."""
+    plan = plan_run(ctx, rngs)
+    parked = ctx.config.scenario.parked
+    if not parked.active:
+        return Scene(plan)
+    half_m = 0.5 * ctx.config.scenario.vehicle.width_m + 0.02
+    length = ctx.config.scenario.vehicle.length_m
+    for resamples in range(MAX_BLOCKED_RESAMPLES + 1):
+        area = ctx.conflict_area(plan)
+        p0, p1 = (v.path for v in plan.vehicles)
+        s0 = 0.5 * (area.entry_m[0] + area.exit_m[0]) if area is not None else p0.length_m / 2
+        x, y = p0.locate_xy(np.array([s0]))
+        clear: dict[str, list[tuple[float, float]]] = {}
+        for v in plan.vehicles:
+            clear.setdefault(v.path.lanes[0], []).append((v.depart_pos_m - length, v.depart_pos_m))
+        static = sample_static(
+            parked, ctx.kerbs(), (float(x[0]), float(y[0])), (p0.lanes, p1.lanes), rngs["parked"], clear
+        )
+        if not blocks(static, (p0.xy_m, p1.xy_m), half_m):
+            return Scene(plan, static, resamples)
+        plan = plan_run(ctx, rngs)
+    raise ValueError(
+        f"parked or waiting vehicles blocked all {MAX_BLOCKED_RESAMPLES + 1} encounters planned "
+        "(lower scenario.parked.waiting_share or density_per_100m)"
+    )
+
+
+def _scene_row(scene: Scene, cfg: SimulateConfig) -> dict[str, Any]:
+    """The run row's static-vehicle columns (:data:`core.tables.RUN_SCENE_COLUMNS`), only where
+    ``scenario.parked`` is on."""
+    if not cfg.scenario.parked.active:
+        return {}
+    parked = sum(v.parking for v in scene.static)
+    return {
+        "parked_vehicles": parked,
+        "waiting_vehicles": len(scene.static) - parked,
+        "blocked_resamples": scene.resamples,
+    }
+
+
 def simulate_run(ctx: SimContext, session: SumoSession, run_id: int) -> RunResult:
     """Plan and drive one run in an open session; errors are recorded in ``status``, not raised."""
     return simulate_variants([ctx], session, run_id)[0]
@@ -291,14 +359,15 @@ def simulate_variants(ctxs: Sequence[SimContext], session: SumoSession, run_id: 
     base = {"run_id": run_id, "seed": ctx.seed, "network": ctx.network.name}
     t0 = time.perf_counter()
     try:
-        plan = plan_run(ctx, rngs)
+        scene = plan_scene(ctx, rngs)
     except ValueError as exc:
         PART_S["planning"] += time.perf_counter() - t0
         status = f"error: planning failed: {exc}"
         return [RunResult({**base, **_empty_outcome(), "status": status}) for _ in ctxs]
     t1 = time.perf_counter()
     PART_S["planning"] += t1 - t0
-    plan_row = _plan_row(plan)
+    plan = scene.plan
+    plan_row = {**_plan_row(plan), **_scene_row(scene, cfg)}
     rows = []
     pipelines: list[Any] = []
     for n, c in enumerate(ctxs):
@@ -320,7 +389,7 @@ def simulate_variants(ctxs: Sequence[SimContext], session: SumoSession, run_id: 
     if any(p is not None for p in pipelines):
         PART_S["sensing"] += time.perf_counter() - t1
     try:
-        outcome, per_variant = _drive(ctxs, session, plan, pipelines, dt, k)
+        outcome, per_variant = _drive(ctxs, session, scene, pipelines, dt, k)
     except Exception as exc:
         log.warning("run %d failed: %s", run_id, exc)
         status = f"error: {_detail(exc)}"
@@ -360,26 +429,30 @@ def _empty_outcome() -> dict[str, Any]:
 def _drive(
     ctxs: Sequence[SimContext],
     session: SumoSession,
-    plan: RunPlan,
+    scene: Scene,
     pipelines: Sequence[Any],
     dt: float,
     k: int,
 ) -> tuple[dict[str, Any], list[list[dict[str, Any]] | Exception]]:
-    """Insert the plan's vehicles, drive the run once (:func:`_step_run`), then measure it: the run
-    row's outcome columns (shared) and each variant's frame rows (ground truth, its sensor columns,
-    intent TTC), or the exception its pipeline raised."""
+    """Insert the plan's vehicles (then the scene's static ones), drive the run once
+    (:func:`_step_run`), then measure it: the run row's outcome columns (shared) and each variant's
+    frame rows (ground truth, its sensor columns, intent TTC), or the exception its pipeline raised."""
     ctx = ctxs[0]
     cfg = ctx.config
     t0 = time.perf_counter()
     session.reset()
+    plan = scene.plan
     session.insert(
         [VehicleSpec(v.id, v.path.edges, v.path.depart_lane, v.depart_pos_m) for v in plan.vehicles]
     )
+    if scene.static:
+        session.place_static(scene.static)
     state = session.step()
     PART_S["sumo"] += time.perf_counter() - t0
     if len(state.ids) != 2:
         raise SimulationError(f"insertion failed, vehicles present: {state.ids}")
-    drive = _step_run(cfg, session, plan, pipelines, state, dt, k)
+    sees_static = [c.config.occlusion.enabled for c in ctxs]
+    drive = _step_run(cfg, session, plan, pipelines, state, dt, k, sees_static)
     s_m, v_mps = _trajectories(plan, drive.last_step + 1, dt)
     measures = _conflict_measures(ctx, plan, s_m, v_mps, dt)
     by_frame = {
@@ -442,21 +515,26 @@ def _step_run(
     state: StepState,
     dt: float,
     k: int,
+    sees_static: Sequence[bool] = (),
 ) -> _Drive:
     """Drive the inserted vehicles with the plan's speed commands from ``state`` on: each step checks
     the gap (cheap bounds first, shapely only where they cannot decide) and SUMO's collisions, feeds
     each pipeline its V2V steps and every ``k``-th step's frame; stops at a collision, when both have
     cleared the conflict zone, when a vehicle has left, or after ``sim.max_duration_s``. A pipeline
-    that raises is recorded in :attr:`_Drive.failures` and fed nothing more; the others go on."""
+    that raises is recorded in :attr:`_Drive.failures` and fed nothing more; the others go on. A
+    pipeline whose ``sees_static`` entry is False (a twin without occlusion) gets the snapshots without
+    the parked and waiting vehicles."""
     length = cfg.scenario.vehicle.length_m
     near_m = cfg.scenario.near_miss_gap_m
     last = {v.id: v.clear_after_m for v in plan.vehicles}
     departs = {v.id: v.depart_pos_m for v in plan.vehicles}
     n_max = min(len(plan.vehicles[0].speeds_mps), round(cfg.sim.max_duration_s / dt))
     commands = [(v.id, v.speeds_mps.tolist()) for v in plan.vehicles]
+    tracked = {v.id for v in plan.vehicles}
     gaps = _GapCheck.of(session.length_m, session.width_m, near_m)
     live = [(p, i) for i, p in enumerate(pipelines) if p is not None]
     stepped = [(p, i) for p, i in live if p.uses_sim_steps]
+    hides = list(sees_static) or [True] * len(pipelines)
     frame_states: list[tuple[int, StepState]] = []
     extras: list[list[dict[str, Any]]] = [[] for _ in pipelines]
     failures: dict[int, Exception] = {}
@@ -484,6 +562,11 @@ def _step_run(
                 geom_hit_step = n
             if gap < min_gap:
                 min_gap = gap
+        if state.sumo_collisions and any(
+            a not in tracked or b not in tracked for a, b in state.sumo_collisions
+        ):
+            raise SimulationError(f"step {n}: SUMO reports a collision with a parked or waiting vehicle: "
+                                  f"{state.sumo_collisions}")  # fmt: skip
         if state.sumo_collisions and sumo_hit_step < 0:
             sumo_hit_step = n
             hit_time_s = state.time_s
@@ -491,7 +574,7 @@ def _step_run(
             t0 = clock()
             for p, i in due:
                 try:
-                    p.on_sim_step(state.snapshot)
+                    p.on_sim_step(state.snapshot if hides[i] else state.tracked_snapshot)
                 except Exception as exc:
                     failures[i] = exc
             sensing_s += clock() - t0
@@ -503,7 +586,8 @@ def _step_run(
                     if i in failures:
                         continue
                     try:
-                        extras[i].extend(p.on_frame(state.snapshot, frame))
+                        snap = state.snapshot if hides[i] else state.tracked_snapshot
+                        extras[i].extend(p.on_frame(snap, frame))
                     except Exception as exc:
                         failures[i] = exc
                 sensing_s += clock() - t0
@@ -622,7 +706,8 @@ def _separation_bound(state: StepState, length_m: float, width_m: float) -> floa
 
 
 def _geometry(snap: Snapshot, near_m: float) -> tuple[float, bool]:
-    """Shapely check of the two boxes: (distance m, overlap).
+    """Shapely check of the two boxes (the snapshot's first two, its tracked vehicles): (distance m,
+    overlap).
 
     Boxes whose centres are farther apart than a diagonal plus ``near_m`` can neither touch nor be a near
     miss; for them the centre distance minus the diagonal (a lower bound) is returned without shapely.
@@ -633,7 +718,9 @@ def _geometry(snap: Snapshot, near_m: float) -> tuple[float, bool]:
     centre = float(np.hypot(snap.x_m[1] - snap.x_m[0], snap.y_m[1] - snap.y_m[0]))
     if centre > diag + near_m:
         return centre - diag, False
-    corners = box_corners(snap.x_m, snap.y_m, snap.heading_rad, snap.length_m, snap.width_m)
+    corners = box_corners(
+        snap.x_m[:2], snap.y_m[:2], snap.heading_rad[:2], snap.length_m[:2], snap.width_m[:2]
+    )
     # shapely intersection / distance of the two boxes (the tests' boxes_overlap / boxes_distance)
     box_a, box_b = shapely.polygons(corners)  # one call; the same rings as shapely.Polygon per box
     overlap = bool(shapely.intersects(box_a, box_b))

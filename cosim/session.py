@@ -23,6 +23,7 @@ import numpy as np
 from sightline.core.qcar import QCAR_HEIGHT_M, QCAR_LENGTH_M, QCAR_WIDTH_M
 from sightline.cosim.errors import SimulationError
 from sightline.cosim.networks import sumo_binary
+from sightline.cosim.parked import StaticVehicle
 from sightline.cosim.traci_replay import SUMO_RUN_OPTIONS
 from sightline.sensors.snapshot import Snapshot
 
@@ -74,6 +75,36 @@ class VehicleSpec:
     depart_pos_m: float
 
 
+STATIC_STOP_S = 1.0e6
+"""How long a parked or waiting vehicle's stop lasts: longer than any run."""
+
+
+@dataclass(frozen=True)
+class StaticSet:
+    """A run's parked and waiting vehicles as :attr:`StepState.snapshot` appends them (after the
+    tracked ones): ids and, per vehicle, the pose and box :mod:`cosim.parked` gave it."""
+
+    ids: tuple[str, ...]
+    x_m: tuple[float, ...]
+    y_m: tuple[float, ...]
+    heading_rad: tuple[float, ...]
+    length_m: tuple[float, ...]
+    width_m: tuple[float, ...]
+    height_m: tuple[float, ...]
+
+    @staticmethod
+    def of(vehicles: Sequence[StaticVehicle]) -> StaticSet:
+        return StaticSet(
+            tuple(v.id for v in vehicles),
+            tuple(v.x_m for v in vehicles),
+            tuple(v.y_m for v in vehicles),
+            tuple(v.heading_rad for v in vehicles),
+            tuple(v.length_m for v in vehicles),
+            tuple(v.width_m for v in vehicles),
+            tuple(v.height_m for v in vehicles),
+        )
+
+
 class StepState:
     """What one step reports: each present vehicle's state, SUMO's collisions and each vehicle's path arc.
 
@@ -84,6 +115,7 @@ class StepState:
     __slots__ = (
         "_dims",
         "_snapshot",
+        "_static",
         "arrived",
         "distance_m",
         "heading_rad",
@@ -107,6 +139,7 @@ class StepState:
         sumo_collisions: tuple[tuple[str, str], ...],
         distance_m: dict[str, float],
         arrived: tuple[str, ...],
+        static: StaticSet | None = None,
     ) -> None:
         self.time_s = time_s
         self.ids = ids
@@ -118,25 +151,55 @@ class StepState:
         self.sumo_collisions = sumo_collisions
         self.distance_m = distance_m
         self.arrived = arrived
+        self._static = static
         self._snapshot: Snapshot | None = None
 
     @property
+    def tracked_snapshot(self) -> Snapshot:
+        """:attr:`snapshot` without the parked and waiting vehicles (for sensing without occlusion)."""
+        if self._static is None or not self._static.ids:
+            return self.snapshot
+        n = len(self.ids)
+        length, width, height = self._dims
+        return Snapshot.build(
+            self.time_s, self.ids, self.x_m, self.y_m, self.heading_rad, self.speed_mps,
+            (length,) * n, (width,) * n, (height,) * n,
+        )  # fmt: skip
+
+    @property
     def snapshot(self) -> Snapshot:
-        """The step as an immutable :class:`Snapshot` (body centres, heading CCW from +x, sizes)."""
+        """The step as an immutable :class:`Snapshot` (body centres, heading CCW from +x, sizes): the
+        tracked vehicles (``ids``), then the run's parked and waiting ones (speed 0), which only hide
+        (``Snapshot.n_tracked``)."""
         if self._snapshot is None:
             n = len(self.ids)
             length, width, height = self._dims
-            self._snapshot = Snapshot.build(
-                self.time_s,
-                self.ids,
-                self.x_m,
-                self.y_m,
-                self.heading_rad,
-                self.speed_mps,
-                (length,) * n,
-                (width,) * n,
-                (height,) * n,
-            )
+            st = self._static
+            if st is None or not st.ids:
+                self._snapshot = Snapshot.build(
+                    self.time_s,
+                    self.ids,
+                    self.x_m,
+                    self.y_m,
+                    self.heading_rad,
+                    self.speed_mps,
+                    (length,) * n,
+                    (width,) * n,
+                    (height,) * n,
+                )
+            else:
+                self._snapshot = Snapshot.build(
+                    self.time_s,
+                    self.ids + st.ids,
+                    self.x_m + st.x_m,
+                    self.y_m + st.y_m,
+                    self.heading_rad + st.heading_rad,
+                    self.speed_mps + (0.0,) * len(st.ids),
+                    (length,) * n + st.length_m,
+                    (width,) * n + st.width_m,
+                    (height,) * n + st.height_m,
+                    n_tracked=n,
+                )
         return self._snapshot
 
 
@@ -180,6 +243,7 @@ class SumoSession:
         self._ids: tuple[str, ...] = ()
         self._type_id = VEHICLE_TYPE_ID
         self._state_file: str | None = None
+        self._static = StaticSet.of(())
 
     def _args(self) -> list[str]:
         return [
@@ -252,12 +316,14 @@ class SumoSession:
         self.ts.simulation.loadState(self._state_file)
         self._set_type()
         self._ids = ()
+        self._static = StaticSet.of(())
 
     def reload(self) -> None:
         """Reload the network from scratch: time back to 0, no vehicles."""
         self.ts.load(self._args())
         self._define_type()
         self._ids = ()
+        self._static = StaticSet.of(())
 
     def insert(self, vehicles: Sequence[VehicleSpec]) -> None:
         """Add vehicles at speed 0 (avoids insertion failures near junctions), all checks off."""
@@ -277,6 +343,35 @@ class SumoSession:
             ts.vehicle.setSpeedMode(spec.id, SPEED_MODE_ALL_CHECKS_OFF)
             ts.vehicle.setLaneChangeMode(spec.id, LANE_CHANGE_MODE_OFF)
         self._ids = tuple(spec.id for spec in vehicles)
+
+    def place_static(self, vehicles: Sequence[StaticVehicle]) -> None:
+        """Add a run's parked and waiting vehicles (:mod:`cosim.parked`), after :meth:`insert`.
+
+        Each stands still for the whole run: a parked one has a parking stop at its lane position (SUMO
+        takes it off the lane from its second step and draws it at its own fixed roadside offset, so
+        it never meets the driven cars), a waiting one a stop on its lane at the stop line. Their boxes
+        reach the sensors from :attr:`StepState.snapshot` at the places :mod:`cosim.parked` computed;
+        SUMO's copies make them part of the traffic (and of its outputs). One vehicle type per class,
+        defined again after every :meth:`reset` (the saved state predates them)."""
+        ts = self.ts
+        known = set(ts.vehicletype.getIDList())
+        for v in vehicles:
+            type_id = f"static_{v.kind}_{v.length_m:.4f}x{v.width_m:.4f}x{v.height_m:.4f}"
+            if type_id not in known:
+                ts.vehicletype.copy(self._type_id, type_id)
+                ts.vehicletype.setLength(type_id, v.length_m)
+                ts.vehicletype.setWidth(type_id, v.width_m)
+                ts.vehicletype.setHeight(type_id, v.height_m)
+                known.add(type_id)
+            edge, lane_index = v.lane_id.rsplit("_", 1)
+            route_id = f"route_{v.id}"
+            ts.route.add(route_id, [edge])
+            pos = repr(float(v.pos_m))
+            ts.vehicle.add(v.id, route_id, typeID=type_id, depart="now", departLane=lane_index, departPos=pos,
+                           departSpeed="0")  # fmt: skip
+            ts.vehicle.setStop(v.id, edge, float(v.pos_m), laneIndex=int(lane_index), duration=STATIC_STOP_S,
+                               flags=1 if v.parking else 0)  # fmt: skip
+        self._static = StaticSet.of(vehicles)
 
     def set_speeds(self, speeds_mps: dict[str, float]) -> None:
         """Command each vehicle's speed for the next step (the driver model, eq. 1)."""
@@ -339,6 +434,7 @@ class SumoSession:
             collisions,
             distance,
             arrived,
+            self._static,
         )
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-STREAMS = ("scenario", "driver", "sensors", "v2v")
+STREAMS = ("scenario", "driver", "sensors", "v2v", "parked")
 
 
 def run_generators(seed: int, run_id: int) -> dict[str, np.random.Generator]:

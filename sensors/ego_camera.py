@@ -86,6 +86,7 @@ class FisheyeRigChain:
     def detect(
         self,
         ego: int,
+        n_targets: int,
         poses: tuple[FloatArray, FloatArray, FloatArray],
         corners: FloatArray,
         length_m: FloatArray,
@@ -94,14 +95,16 @@ class FisheyeRigChain:
         building: FloatArray,
         rng: np.random.Generator,
     ) -> list[CameraDetection]:
-        """The rig's detection of every vehicle but ``ego`` (in snapshot order, ego skipped):
-        ``poses`` the snapshot's (x_m, y_m, heading_rad) arrays (N,), ``corners`` (N, 4, 2) the
-        footprints, ``length_m, width_m, height_m`` (N,) the boxes, ``building`` (B, 2, 2) the building
-        edges near the ego; ``rng`` the sensor generator (drawn from only with noise)."""
+        """The rig's detection of each of the first ``n_targets`` vehicles but ``ego`` (in snapshot
+        order, ego skipped; the vehicles after them only hide): ``poses`` the snapshot's (x_m, y_m,
+        heading_rad) arrays (N,), ``corners`` (N, 4, 2) the footprints, ``length_m, width_m,
+        height_m`` (N,) the boxes, ``building`` (B, 2, 2) the building edges near the ego; ``rng`` the
+        sensor generator (drawn from only with noise)."""
         xs, ys, hs = poses
         views = camera_views(
-            ego, xs, ys, hs, corners, length_m, width_m, height_m, building, self.settings, self.distortion
-        ).tolist()
+            ego, n_targets, xs, ys, hs, corners, length_m, width_m, height_m, building, self.settings,
+            self.distortion,
+        ).tolist()  # fmt: skip
         out = []
         for j, cams in enumerate(views):
             if j != ego:
@@ -202,6 +205,7 @@ def _chain_status(total: int, counts: tuple[int, int, int, int], thr: float) -> 
 @njit(cache=KERNEL_CACHE, error_model="numpy")
 def camera_views(
     ego: int,
+    n_targets: int,
     xs: np.ndarray,
     ys: np.ndarray,
     hs: np.ndarray,
@@ -213,10 +217,11 @@ def camera_views(
     settings: np.ndarray,
     distortion: np.ndarray,
 ) -> np.ndarray:
-    """Every camera's view of every vehicle from vehicle ``ego``: (N, C, 7) with the columns
-    ``VIEW_*`` (the ego's own rows are meaningless). See :meth:`FisheyeRigChain.detect`; ``settings``
+    """Every camera's view of each of the first ``n_targets`` vehicles from vehicle ``ego``:
+    (n_targets, C, 7) with the columns ``VIEW_*`` (the ego's own row is meaningless; every vehicle
+    occludes). See :meth:`FisheyeRigChain.detect`; ``settings``
     (C, 15) and ``distortion`` (C, 4) are the packed cameras."""
-    n, n_cams = xs.shape[0], settings.shape[0]
+    n, n_cams = n_targets, settings.shape[0]
     out = np.full((n, n_cams, 7), np.nan)
     ex, ey, eh = xs[ego], ys[ego], hs[ego]
     edges = np.zeros((0, 2, 2))

@@ -85,6 +85,7 @@ class LidarChain:
     def __call__(
         self,
         ego: int,
+        n_targets: int,
         ego_pose: tuple[float, float, float],
         building: FloatArray,
         corners: FloatArray,
@@ -94,13 +95,14 @@ class LidarChain:
         fit_length_m: float,
         fit_width_m: float,
     ) -> LidarMatches:
-        """The LiDAR side of vehicle ``ego`` at ``ego_pose`` (x_m, y_m, heading_rad): ``building`` (B, 2,
+        """The LiDAR side of vehicle ``ego`` at ``ego_pose`` (x_m, y_m, heading_rad), with the statuses of
+        the first ``n_targets`` vehicles (every vehicle occludes): ``building`` (B, 2,
         2) the building edges near it, ``corners`` (N, 4, 2) every vehicle's footprint, ``near`` (D, 2)
         the detections (d_m, theta_rad) to look for (D = 0: no scan is cast), ``normals, uniforms`` the
         scan's noise draws (empty without noise), ``fit_length_m, fit_width_m`` the box fit's size."""
         ex, ey, eh = ego_pose
         return lidar_chain(
-            ego, ex, ey, eh, building, corners, near, normals, uniforms,
+            ego, n_targets, ex, ey, eh, building, corners, near, normals, uniforms,
             self._cos_a, self._sin_a, self._angles, self.settings, fit_length_m, fit_width_m,
         )  # fmt: skip
 
@@ -108,6 +110,7 @@ class LidarChain:
 @njit(cache=KERNEL_CACHE, error_model="numpy")
 def lidar_chain(
     ego: int,
+    n_targets: int,
     ex: float,
     ey: float,
     eh: float,
@@ -126,7 +129,7 @@ def lidar_chain(
     """See :meth:`LidarChain.__call__`; ``s``: the packed settings, ``cos_a, sin_a, angles`` (R,) the
     scan's ray table. Returns :data:`LidarMatches`."""
     edges, owner = kernels.occluder_edges(building, corners, ego, OWNER_BUILDING)
-    n = corners.shape[0]
+    n = n_targets
     status = np.zeros(n, dtype=np.int64)
     fwd, lat, yaw = s[_FWD], s[_LAT], s[_YAW]
     n_rays, min_fit = int(s[_N_RAYS]), int(s[_MIN_FIT])

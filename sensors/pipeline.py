@@ -280,7 +280,8 @@ class SensorPipeline:
         self.network.step(snap)
 
     def on_frame(self, snap: Snapshot, frame: int) -> list[dict[str, object]]:
-        """One row per ordered (ego, target) pair of distinct vehicles present in ``snap`` (keys
+        """One row per ordered (ego, target) pair of distinct tracked vehicles in ``snap`` (its first
+        ``n_tracked``; the others, parked and waiting vehicles, only hide) (keys
         :data:`ROW_KEYS`; floats NaN when missing). ``frame``: the frame index (>= 0; keys the LiDAR
         noise, named in errors)."""
         self.network.frame(snap)
@@ -295,6 +296,7 @@ class SensorPipeline:
         poses = list(zip(snap.x_m.tolist(), snap.y_m.tolist(), snap.heading_rad.tolist(), strict=True))
         self._pose_now = {vid: (snap.time_s, poses[k]) for k, vid in enumerate(ids)}
         lengths, widths = snap.length_m.tolist(), snap.width_m.tolist()
+        n_tracked = snap.n_tracked
         half_diag = []
         if self._fisheye is None:
             half_diag = [0.5 * math.hypot(ln, w) for ln, w in zip(lengths, widths, strict=True)]
@@ -304,10 +306,10 @@ class SensorPipeline:
             poses,
             half_diag,
             snap.corners(),  # every status needs the footprints
-            (_median(lengths), _median(widths)),
+            (_median(lengths[:n_tracked]), _median(widths[:n_tracked])),
         )
         rows: list[dict[str, object]] = []
-        for i in range(len(ids)):
+        for i in range(n_tracked):
             rows.extend(self._ego_rows(view, i))
         return rows
 
@@ -325,7 +327,7 @@ class SensorPipeline:
         needs it) and each target's fused row."""
         snap = view.snap
         ego_id = snap.ids[i]
-        targets = [j for j in range(len(snap.ids)) if j != i]
+        targets = [j for j in range(snap.n_tracked) if j != i]
         if not targets:
             return []
         pose = view.poses[i]
@@ -336,6 +338,7 @@ class SensorPipeline:
         if self._fisheye is not None:
             dets = self._fisheye.detect(
                 i,
+                snap.n_tracked,
                 (snap.x_m, snap.y_m, snap.heading_rad),
                 view.corners,
                 snap.length_m,
@@ -367,6 +370,7 @@ class SensorPipeline:
             normals, uniforms = self._lidar_draws(*noise_key)
         status, match, cands = self._lidar(
             i,
+            snap.n_tracked,
             pose,
             building,
             view.corners,
@@ -416,8 +420,8 @@ class SensorPipeline:
             if built is None:
                 built = world_edges(snap, self.footprints, i, self._radius_m, view.corners)
             edges, owner, corners = built
-            n_b = len(edges) - 4 * len(targets)  # buildings first, then the targets' outlines
-            occ = edges[: len(edges) - 4] if len(targets) == 1 else edges[owner != j]
+            n_b = len(edges) - 4 * (len(corners) - 1)  # buildings first, then the other vehicles'
+            occ = edges[: len(edges) - 4] if len(corners) == 2 else edges[owner != j]
             box3d = box_points_from_footprint(corners[j], float(snap.height_m[j]))
             noise = self.sensors.noise
             dets.append(self.rig.observe(pose, box3d, corners[j], occ, self.sensor_rng, noise, pre, n_b))

@@ -30,6 +30,8 @@ class Snapshot:
         heading_rad: (N,) radians counter-clockwise from +x (SUMO reports degrees clockwise from north).
         speed_mps: (N,) longitudinal speed, m/s.
         length_m, width_m, height_m: (N,) vehicle box dimensions, metres.
+        n_tracked: the first ``n_tracked`` vehicles are the tracked ones (egos and targets: the sensors
+            make rows for their pairs); the rest are parked or waiting vehicles, which only hide.
     """
 
     time_s: float
@@ -41,6 +43,14 @@ class Snapshot:
     length_m: FloatArray
     width_m: FloatArray
     height_m: FloatArray
+    n_tracked: int = -1
+
+    def __post_init__(self) -> None:
+        n = len(self.ids)
+        if self.n_tracked < 0:
+            object.__setattr__(self, "n_tracked", n)
+        elif self.n_tracked > n:
+            raise ValueError(f"Snapshot.n_tracked: {self.n_tracked} > {n} vehicles")
 
     @staticmethod
     def build(
@@ -53,8 +63,10 @@ class Snapshot:
         length_m: object,
         width_m: object,
         height_m: object,
+        n_tracked: int = -1,
     ) -> Snapshot:
-        """Create a snapshot from array-likes, copying them into read-only float64 arrays."""
+        """Create a snapshot from array-likes, copying them into read-only float64 arrays
+        (``n_tracked`` -1: every vehicle is tracked)."""
         ids = tuple(ids)
         n = len(ids)
         fields = (x_m, y_m, heading_rad, speed_mps, length_m, width_m, height_m)
@@ -70,7 +82,8 @@ class Snapshot:
         else:
             table.setflags(write=False)
             arrays = list(table)
-        return Snapshot(float(time_s), ids, *arrays)
+        x, y, h, v, length, width, height = arrays
+        return Snapshot(float(time_s), ids, x, y, h, v, length, width, height, n_tracked)
 
     def index(self, vehicle_id: str) -> int:
         """Position of ``vehicle_id`` in the arrays; ``KeyError`` if absent."""

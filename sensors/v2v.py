@@ -362,7 +362,7 @@ class V2VNetwork:
         if t <= self._last_time + _EPS_S:
             return
         self._last_time = t
-        ids = snap.ids
+        ids = snap.ids[: snap.n_tracked]  # parked and waiting vehicles carry no radio
         xs, ys, hs, vs = (
             snap.x_m.tolist(),
             snap.y_m.tolist(),

@@ -210,7 +210,7 @@ def test_lidar_chain_equals_the_separate_functions_bit_for_bit(noise: bool) -> N
         draws = draw_noise(lid, np.random.default_rng(scene), noise)
         normals, uniforms = draws if draws is not None else (np.zeros(0), np.zeros(0))
         near_arr = np.array(near, dtype=np.float64).reshape(-1, 2)
-        status, match, cands = chain(ego, pose, fp.edges, corners, near_arr, normals, uniforms, 0.4, 0.2)
+        status, match, cands = chain(ego, n, pose, fp.edges, corners, near_arr, normals, uniforms, 0.4, 0.2)
         for j in range(n):
             if j != ego:
                 code = status[j]

@@ -434,8 +434,8 @@ def test_fisheye_rig_chain_equals_camera_rig(rig: str, noise: bool) -> None:
         edges, owner, corners = world_edges(snap, fp, ego, 10.0)
         got_rng, ref_rng = np.random.default_rng(scene), np.random.default_rng(scene)
         got = chain.detect(
-            ego, (snap.x_m, snap.y_m, snap.heading_rad), corners, snap.length_m, snap.width_m, snap.height_m,
-            fp.edges, got_rng,
+            ego, n, (snap.x_m, snap.y_m, snap.heading_rad), corners, snap.length_m, snap.width_m,
+            snap.height_m, fp.edges, got_rng,
         )  # fmt: skip
         want = []
         for j in range(n):

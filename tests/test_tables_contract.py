@@ -15,6 +15,7 @@ from sightline.core.tables import (
     FRAME_LAYOUTS,
     GT_FRAME_COLUMNS,
     RUN_COLUMNS,
+    RUN_SCENE_COLUMNS,
     RUN_SENSING_COLUMNS,
     DataMeta,
     infer_frame_dt_s,
@@ -130,7 +131,9 @@ def test_simulate_writes_the_contract(tmp_path: Path) -> None:
         assert len(frames) > 0 and (runs["status"] == "ok").all()
         layout = FRAME_LAYOUTS["pipeline"] if sensing else GT_FRAME_COLUMNS
         assert tuple(frames.columns) == layout
-        expected_runs = [c for c in RUN_COLUMNS if sensing or c not in RUN_SENSING_COLUMNS]
+        expected_runs = [
+            c for c in RUN_COLUMNS if (sensing or c not in RUN_SENSING_COLUMNS) and c not in RUN_SCENE_COLUMNS
+        ]
         assert list(runs.columns) == expected_runs
         meta = read_meta(out)
         assert isinstance(meta, DataMeta) and meta.sensing is sensing and meta.runs == 2
