@@ -18,10 +18,11 @@ import pandas as pd
 from pydantic import ValidationError
 
 from sightline.core.config import format_validation_error
-from sightline.core.tables import GT_BASE_COLUMNS, META_FILE, DataFolderFiles, open_data_folder
+from sightline.core.tables import GT_BASE_COLUMNS, META_FILE, RUNS_FILE, DataFolderFiles, open_data_folder
 from sightline.cosim.config import SimulateConfig, VehicleConfig
 from sightline.cosim.errors import DataError
 from sightline.cosim.networks import NetworkSource, resolve_network
+from sightline.cosim.parked import StaticVehicle
 from sightline.sensors.snapshot import Snapshot
 
 if TYPE_CHECKING:
@@ -53,19 +54,47 @@ def open_recording(
     return Recording(files, config, resolve_network(files.meta.network_folder or files.meta.network))
 
 
-def frame_snapshot(rec: Mapping[Any, Any], vehicle: VehicleConfig) -> Snapshot:
-    """The two-vehicle :class:`Snapshot` (ego, target) of one ``frames.parquet`` row."""
+def frame_snapshot(
+    rec: Mapping[Any, Any], vehicle: VehicleConfig, static: Sequence[StaticVehicle] = ()
+) -> Snapshot:
+    """The :class:`Snapshot` (ego, target, then the run's ``static`` parked and waiting vehicles, which
+    only hide) of one ``frames.parquet`` row."""
     return Snapshot.build(
         float(rec["time_s"]),
-        [str(rec["ego_id"]), str(rec["target_id"])],
-        [rec["ego_x_m"], rec["tgt_x_m"]],
-        [rec["ego_y_m"], rec["tgt_y_m"]],
-        [rec["ego_heading_rad"], rec["tgt_heading_rad"]],
-        [rec["ego_speed_mps"], rec["tgt_speed_mps"]],
-        [vehicle.length_m] * 2,
-        [vehicle.width_m] * 2,
-        [vehicle.height_m] * 2,
+        [str(rec["ego_id"]), str(rec["target_id"]), *(v.id for v in static)],
+        [rec["ego_x_m"], rec["tgt_x_m"], *(v.x_m for v in static)],
+        [rec["ego_y_m"], rec["tgt_y_m"], *(v.y_m for v in static)],
+        [rec["ego_heading_rad"], rec["tgt_heading_rad"], *(v.heading_rad for v in static)],
+        [rec["ego_speed_mps"], rec["tgt_speed_mps"], *(0.0 for _ in static)],
+        [vehicle.length_m] * 2 + [v.length_m for v in static],
+        [vehicle.width_m] * 2 + [v.width_m for v in static],
+        [vehicle.height_m] * 2 + [v.height_m for v in static],
+        n_tracked=2,
     )
+
+
+def run_static(recording: Recording, run: Mapping[Any, Any], data: Path) -> tuple[StaticVehicle, ...]:
+    """The parked and waiting vehicles of a recorded run, drawn again from its seed
+    (:func:`cosim.runner.plan_scene`; none unless the folder's ``scenario.parked`` is on); a count that
+    differs from the run row's is a one-line :class:`DataError` (the folder's config does not make it)."""
+    config = recording.config
+    if not config.scenario.parked.active:
+        return ()
+    from sightline.cosim.runner import SimContext, plan_scene
+    from sightline.cosim.streams import run_generators
+
+    seed, run_id = int(run["seed"]), int(run["run_id"])
+    static = plan_scene(
+        SimContext.create(recording.source, config, seed), run_generators(seed, run_id)
+    ).static
+    want = [run.get(c) for c in ("parked_vehicles", "waiting_vehicles")]
+    got = [sum(v.parking for v in static), sum(not v.parking for v in static)]
+    if any(w is not None and w == w and int(w) != g for w, g in zip(want, got, strict=True)):
+        raise DataError(
+            f"{Path(data) / RUNS_FILE}: run_id {run_id} had {want[0]} parked and {want[1]} waiting vehicles, "
+            f"its config and seed give {got[0]} and {got[1]}"
+        )
+    return static
 
 
 RENDER_RUNS_REQUIRED = ("run_id", "collision", "collision_frame", "status")
@@ -96,6 +125,8 @@ class RunScene:
     config: SimulateConfig
     frame_dt_s: float
     data: Path
+    static: tuple[StaticVehicle, ...] = ()
+    """The run's parked and waiting vehicles (:func:`run_static`; none without occlusion)."""
 
 
 def _id_list(ids: Iterable[Any]) -> str:
@@ -114,7 +145,7 @@ def open_run_scene(data: Path, run_id: int, ego: str = "v0", width_px: int = 800
     failed run and an ego without frames are one-line :class:`DataError` naming the file."""
     import numpy as np
 
-    from sightline.core.tables import FRAMES_FILE, RUNS_FILE
+    from sightline.core.tables import FRAMES_FILE
     from sightline.cosim.networks import load_network
     from sightline.sensors.geometry import Footprints
     from sightline.sensors.render import View
@@ -153,6 +184,7 @@ def open_run_scene(data: Path, run_id: int, ego: str = "v0", width_px: int = 800
         config,
         recording.files.frame_dt_s,
         Path(data),
+        run_static(recording, run, Path(data)) if config.occlusion.enabled else (),
     )
 
 
@@ -165,7 +197,7 @@ def draw_run_frame(scene: RunScene, rec: Mapping[Any, Any], title: str | None = 
     from sightline.sensors.render import LinkState, Overlay, draw_frame
 
     config = scene.config
-    snap = frame_snapshot(rec, config.scenario.vehicle)
+    snap = frame_snapshot(rec, config.scenario.vehicle, scene.static)
     hits, _ = scan_world(config.sensors, snap, str(rec["ego_id"]), scene.footprints)
     mode = (str(rec.get("mode", "")) or None) if title != "" else None
     links = [

@@ -41,6 +41,8 @@ VEHICLE_COLOURS: tuple[tuple[int, int, int], ...] = (
     (40, 160, 160),
 )
 """BGR colour of the snapshot's vehicles, in its order (a replayed run's snapshot puts the ego first)."""
+STATIC_COLOUR = (95, 95, 95)
+"""BGR colour of parked and waiting vehicles (a snapshot's vehicles past its ``n_tracked``), unlabelled."""
 BACKGROUND_COLOUR = (235, 235, 235)
 ROAD_COLOUR = (150, 150, 150)
 BUILDING_COLOUR = (120, 110, 100)
@@ -214,9 +216,12 @@ def _draw_lidar_range(img: Image, view: View, snap: Snapshot, lidar: LidarConfig
 
 
 def _draw_vehicles(img: Image, view: View, snap: Snapshot) -> None:
-    """Each vehicle's footprint in its colour, its id beside its centre, in place."""
+    """Each vehicle's footprint in its colour, its id beside its centre (parked and waiting vehicles in
+    :data:`STATIC_COLOUR`, no id), in place."""
     corners = snap.corners()
-    for n, vid in enumerate(snap.ids):
+    for n in range(snap.n_tracked, len(snap.ids)):
+        cv2.fillPoly(img, [view.to_px(corners[n])], STATIC_COLOUR, cv2.LINE_AA)
+    for n, vid in enumerate(snap.ids[: snap.n_tracked]):
         colour = VEHICLE_COLOURS[n % len(VEHICLE_COLOURS)]
         cv2.fillPoly(img, [view.to_px(corners[n])], colour, cv2.LINE_AA)
         tip = view.to_px(np.array([[snap.x_m[n], snap.y_m[n]]]))[0]

@@ -381,6 +381,7 @@ def _scene_handles(scene: RunScene, drawn: Sequence[Mapping[Any, Any]]) -> list[
         LIDAR_RANGE_COLOUR,
         MODE_COLOURS,
         ROAD_COLOUR,
+        STATIC_COLOUR,
         V2V_EQUIPPED_COLOUR,
         VEHICLE_COLOURS,
         rgb,
@@ -398,6 +399,8 @@ def _scene_handles(scene: RunScene, drawn: Sequence[Mapping[Any, Any]]) -> list[
     ]
     if len(scene.footprints.polygons):
         handles.append(Patch(color=rgb(BUILDING_COLOUR), label="building"))
+    if scene.static:
+        handles.append(Patch(color=rgb(STATIC_COLOUR), label="parked / waiting vehicle"))
     if scene.config.sensors.cameras:
         handles.append(
             Patch(color=rgb((int(fov[0]), int(fov[1]), int(fov[2]))), label="camera field of view")

@@ -18,7 +18,7 @@ from sightline.core.qcar import QCAR_HEIGHT_M, QCAR_LENGTH_M, QCAR_WIDTH_M
 from sightline.cosim import runner
 from sightline.cosim.config import load_simulate_config
 from sightline.cosim.networks import resolve_network
-from sightline.cosim.parked import KerbMap, StaticVehicle, blocks
+from sightline.cosim.parked import KerbMap, ParkedConfig, StaticVehicle, blocks
 from sightline.cosim.runner import SimContext, plan_scene, simulate, simulate_run
 from sightline.cosim.streams import run_generators
 from sightline.sensors.config import SensorsConfig, V2VConfig
@@ -187,3 +187,32 @@ def test_same_seed_same_result_with_one_or_two_workers() -> None:
     for a, b in zip(one, two, strict=True):
         assert pd.DataFrame(a).equals(pd.DataFrame(b))
     assert len(one[1]) > 0 and all(r["status"] == "ok" for r in one[0])
+
+
+def test_the_static_vehicles_come_back_from_a_folders_meta(tmp_path: Any) -> None:
+    """Regression: meta.json writes the mix's keys sorted, and the sampler once drew classes in the
+    mapping's order, so a re-plan from the folder (render, export) gave other vehicles."""
+    from sightline.cosim.replay import open_run_scene
+    from sightline.studies.cli import main
+
+    out = tmp_path / "d"
+    sets = ["scenario.parked.density_per_100m=12", "scenario.parked.waiting_share=1"]
+    args = ["simulate", "-n", "cross4", "--runs", "2", "--seed", "4", "--out", str(out)]
+    assert main(args + [a for s in sets for a in ("--set", s)]) == 0
+    runs = pd.read_parquet(out / "runs.parquet")
+    scene = open_run_scene(out, 1)
+    row = runs[runs["run_id"] == 1].iloc[0]
+    assert sum(v.parking for v in scene.static) == row["parked_vehicles"] > 0
+    assert sum(not v.parking for v in scene.static) == row["waiting_vehicles"]
+    shuffled = dict(reversed(list(ParkedConfig().mix.items())))
+    cfg = load_simulate_config(None, sets)
+    other = cfg.model_copy(
+        update={
+            "scenario": cfg.scenario.model_copy(
+                update={"parked": cfg.scenario.parked.model_copy(update={"mix": shuffled})}
+            )
+        }
+    )
+    a = plan_scene(SimContext.create(resolve_network("cross4"), cfg, 4), run_generators(4, 1)).static
+    b = plan_scene(SimContext.create(resolve_network("cross4"), other, 4), run_generators(4, 1)).static
+    assert a == b == scene.static
