@@ -226,7 +226,7 @@ def sample_static(
     junction = _junction(path_lanes)
     centre_xy = kerbs.junction_centre(junction) if junction is not None else zone_xy
     scale = kerbs.scale
-    names = list(cfg.mix)
+    names = sorted(cfg.mix)  # not the mapping's order: meta.json keeps the config with sorted keys
     shares = np.array([cfg.mix[n].share for n in names], dtype=np.float64)
     shares = shares / shares.sum()
     mean_len = float(sum(shares[k] * cfg.mix[n].length_m for k, n in enumerate(names))) * scale
