@@ -7,6 +7,15 @@ frames as SUMO FCD (front bumper, angle in degrees clockwise from north) and ``r
 per-step speed commands, re-planned from the folder's config and the run's seed (the plan is checked
 against ``runs.parquet``). :mod:`cosim.traci_replay` (copied in as ``replay.py``) drives ``sumo`` or
 ``sumo-gui`` with them through TraCI.
+
+A run with ``scenario.parked`` on also gets its parked and waiting vehicles (:mod:`cosim.parked`,
+re-planned with the run by :func:`cosim.runner.plan_scene` and counted against the run row), as
+vehicles of the ``.rou.xml`` that stand from time 0 to the end. SUMO's plain parking stop would put a
+parked car a fixed 3.2 m beside its lane (right for a full-size street, wrong at QCar scale), so each
+parked car gets its own ``<parkingArea>`` in ``<stem>.parking.add.xml`` with one ``<space>`` at its
+exact place: SUMO puts a car's front bumper at the space's ``x``, ``y`` and gives it the angle
+``180 - angle`` (degrees, clockwise from north). A waiting car stops on its lane at its front bumper's
+lane position.
 """
 
 from __future__ import annotations
@@ -28,16 +37,19 @@ from sightline.core.writing import atomic_write_bytes, atomic_write_text
 from sightline.cosim import traci_replay
 from sightline.cosim.config import VehicleConfig
 from sightline.cosim.errors import DataError
+from sightline.cosim.parked import StaticVehicle
 from sightline.cosim.replay import Recording, open_recording
 from sightline.cosim.replay_spec import ReplaySpec, ReplayVehicle
-from sightline.cosim.runner import SimContext, plan_run, run_generators, sumo_step_s
+from sightline.cosim.runner import Scene, SimContext, plan_scene, run_generators, sumo_step_s
 from sightline.cosim.scenario import RunPlan
 from sightline.cosim.session import (
     LANE_CHANGE_MODE_OFF,
     SPEED_MODE_ALL_CHECKS_OFF,
+    STATIC_STOP_S,
     SUMO_RUN_OPTIONS,
     VEHICLE_TYPE_ID,
     heading_rad_to_sumo_angle,
+    static_type_id,
     vehicle_type_attributes,
 )
 from sightline.sensors.geometry import Footprints
@@ -53,9 +65,9 @@ def export_run(data: Path, run_id: int, out: Path, force: bool = False) -> Path:
 
     ``out`` must be new or empty unless ``force`` (then none of the names written may be a folder
     there; a link is replaced, never written through). Raises :class:`DataError` if the run is
-    missing, failed, has a row that cannot be its own (:func:`_checked_row`), or its plan cannot be
-    reproduced from the folder's config and seed; all of that is checked before the first file is
-    written.
+    missing, failed, has a row that cannot be its own (:func:`_checked_row`), or its plan (and its
+    parked and waiting vehicles, where the row counts them) cannot be reproduced from the folder's
+    config and seed; all of that is checked before the first file is written.
     """
     plan_cols = [f"{vid}_{name}" for vid in VEHICLE_IDS for name in ("route", "depart_pos_m")]
     recording = open_recording(data, ("run_id", "status", "duration_s", *plan_cols), GT_BASE_COLUMNS)
@@ -67,12 +79,22 @@ def export_run(data: Path, run_id: int, out: Path, force: bool = False) -> Path:
     check_output_dir(out, force)
     _check_names_free(out, stem)
     ctx = SimContext.create(recording.source, config, seed, sensing=False)
-    plan = plan_run(ctx, run_generators(seed, run_id))
+    try:
+        scene = plan_scene(ctx, run_generators(seed, run_id))
+    except ValueError as exc:
+        raise DataError(
+            f"{data / RUNS_FILE}: run {run_id}: the folder's config and seed do not re-plan it ({exc})"
+        ) from None
+    plan = scene.plan
     _check_plan(plan, run, data)
+    _check_static(scene, run, data)
     n_commands = round(duration_s / dt)
     frames = recording.files.frames
     frames = frames[frames["run_id"] == run_id]
     additional = [f"{stem}.buildings.poly.xml"] if len(ctx.network.footprints) else []
+    parked = [v for v in scene.static if v.parking]
+    if parked:
+        additional.append(f"{stem}.parking.add.xml")
     try:
         replay = _replay_spec(run, run_id, stem, dt, plan, n_commands, additional)
     except ValidationError as exc:
@@ -82,10 +104,12 @@ def export_run(data: Path, run_id: int, out: Path, force: bool = False) -> Path:
 
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(out / replay.net_file, ctx.network.net_file.read_bytes())
-    if additional:
-        _write_buildings(ctx.network.footprints, out / additional[0])
+    if len(ctx.network.footprints):
+        _write_buildings(ctx.network.footprints, out / f"{stem}.buildings.poly.xml")
+    if parked:
+        _write_parking(parked, out / f"{stem}.parking.add.xml")
     vehicle = config.scenario.vehicle
-    _write_routes(plan, vehicle, out / replay.route_file)
+    _write_routes(plan, scene.static, vehicle, out / replay.route_file)
     _write_fcd(frames, float(vehicle.length_m), out / f"{stem}.fcd.xml")
     _write_view(out / f"{stem}.view.xml", dt)
     _write_sumocfg(out / f"{stem}.sumocfg", stem, additional, dt)
@@ -96,7 +120,7 @@ def export_run(data: Path, run_id: int, out: Path, force: bool = False) -> Path:
 
 def _export_names(stem: str) -> tuple[str, ...]:
     """Every file :func:`export_run` may write for run ``stem``."""
-    ends = ("net.xml", "buildings.poly.xml", "rou.xml", "fcd.xml", "view.xml", "sumocfg")
+    ends = ("net.xml", "buildings.poly.xml", "parking.add.xml", "rou.xml", "fcd.xml", "view.xml", "sumocfg")
     return (*(f"{stem}.{end}" for end in ends), traci_replay.REPLAY_FILE, "replay.py")
 
 
@@ -171,16 +195,86 @@ def _completed_run(recording: Recording, run_id: int, data: Path) -> Any:
     return run
 
 
-def _write_routes(plan: RunPlan, vehicle: VehicleConfig, path: Path) -> None:
+def _write_routes(
+    plan: RunPlan, static: tuple[StaticVehicle, ...], vehicle: VehicleConfig, path: Path
+) -> None:
     """The ``.rou.xml``: the vehicle type every run uses (``cosim.session.vehicle_type_attributes`` of
-    ``vehicle``'s size) and one route per planned vehicle, ``route_<id>``; the vehicles themselves
-    are inserted by the replay."""
+    ``vehicle``'s size) and one route per planned vehicle, ``route_<id>`` (the replay inserts and drives
+    those vehicles); then the static vehicles as ``SumoSession.place_static`` adds them: a type per
+    class and size, a one-edge route each, and the vehicle itself at time 0 with one stop that outlasts
+    the run, in its parking area (:func:`_write_parking`) or on its lane at its front bumper."""
     routes = ET.Element("routes")
     attrs = vehicle_type_attributes(vehicle.length_m, vehicle.width_m, vehicle.height_m)
     ET.SubElement(routes, "vType", {"id": VEHICLE_TYPE_ID, **{k: repr(v) for k, v in attrs.items()}})
     for v in plan.vehicles:
         ET.SubElement(routes, "route", id=f"route_{v.id}", edges=" ".join(v.path.edges))
+    types: set[str] = set()
+    for s in static:
+        type_id = static_type_id(s)
+        if type_id not in types:
+            types.add(type_id)
+            size = vehicle_type_attributes(s.length_m, s.width_m, s.height_m)
+            ET.SubElement(routes, "vType", {"id": type_id, **{k: repr(x) for k, x in size.items()}})
+    for s in static:
+        ET.SubElement(routes, "route", id=f"route_{s.id}", edges=s.lane_id.rsplit("_", 1)[0])
+    for s in static:
+        lane_index = s.lane_id.rsplit("_", 1)[1]
+        car = ET.SubElement(
+            routes,
+            "vehicle",
+            id=s.id,
+            type=static_type_id(s),
+            route=f"route_{s.id}",
+            depart="0",
+            departLane=lane_index,
+            departPos="stop" if s.parking else repr(float(s.pos_m)),
+            departSpeed="0",
+        )
+        if s.parking:
+            ET.SubElement(
+                car, "stop", parkingArea=_parking_id(s), duration=repr(STATIC_STOP_S), parking="true"
+            )
+        else:
+            ET.SubElement(
+                car, "stop", lane=s.lane_id, endPos=repr(float(s.pos_m)), duration=repr(STATIC_STOP_S)
+            )
     _indent_write(routes, path)
+
+
+def _parking_id(vehicle: StaticVehicle) -> str:
+    return f"parking_{vehicle.id}"
+
+
+def _write_parking(parked: list[StaticVehicle], path: Path) -> None:
+    """The parked cars' ``<parkingArea>`` s, one per car: on its lane from its rear to its front bumper's
+    lane position (where SUMO inserts it), no roadside spaces, and one ``<space>`` at its front bumper
+    (body centre plus half its length along the heading) with the angle that gives the car its heading
+    (SUMO parks a car at ``180 - angle``)."""
+    root = ET.Element("additional")
+    for v in parked:
+        half = 0.5 * v.length_m
+        front_x = v.x_m + half * math.cos(v.heading_rad)
+        front_y = v.y_m + half * math.sin(v.heading_rad)
+        angle = (180.0 - float(heading_rad_to_sumo_angle(v.heading_rad))) % 360.0
+        area = ET.SubElement(
+            root,
+            "parkingArea",
+            id=_parking_id(v),
+            lane=v.lane_id,
+            startPos=repr(max(float(v.pos_m - v.length_m), 0.0)),
+            endPos=repr(float(v.pos_m)),
+            roadsideCapacity="0",
+        )
+        ET.SubElement(
+            area,
+            "space",
+            x=repr(front_x),
+            y=repr(front_y),
+            angle=repr(angle),
+            width=repr(float(v.width_m)),
+            length=repr(float(v.length_m)),
+        )
+    _indent_write(root, path)
 
 
 def _replay_spec(
@@ -239,6 +333,29 @@ def _check_plan(plan: RunPlan, run: Any, data: Path) -> None:
             )
 
 
+def _check_static(scene: Scene, run: Any, data: Path) -> None:
+    """The re-planned parked and waiting vehicles must be as many as the run row counts
+    (``parked_vehicles``, ``waiting_vehicles``, where the table has them; a missing value counts
+    none)."""
+    parked = sum(v.parking for v in scene.static)
+    for column, planned in (("parked_vehicles", parked), ("waiting_vehicles", len(scene.static) - parked)):
+        if column not in run.index:
+            continue
+        raw = run[column]
+        table = 0 if _is_missing(raw) or raw is None else _whole(raw)
+        if table is None or table < 0:
+            raise DataError(
+                f"{data / RUNS_FILE}: run {int(run['run_id'])}: {column} {_shown(raw)}: expected a whole "
+                "number >= 0"
+            )
+        if table != planned:
+            raise DataError(
+                f"{data / RUNS_FILE}: run {int(run['run_id'])}: the folder's config and seed re-plan "
+                f"{planned} {column.replace('_', ' ')}, the table's {column} says {table} "
+                "(simulated by another version?)"
+            )
+
+
 def _write_buildings(footprints: Footprints, path: Path) -> None:
     root = ET.Element("additional")
     for pid, poly in zip(footprints.ids, footprints.polygons, strict=True):
@@ -289,7 +406,8 @@ def _write_sumocfg(path: Path, stem: str, additional: list[str], dt_s: float) ->
     cfg.append(
         ET.Comment(
             " The vehicles are inserted and driven by replay.py (python replay.py, add the gui flag) or "
-            "sightline replay FOLDER; opened alone this shows the network and buildings only. "
+            "sightline replay FOLDER; opened alone this shows the network, the buildings and the parked "
+            "and waiting vehicles only. "
         )
     )
     inp = ET.SubElement(cfg, "input")

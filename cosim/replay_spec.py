@@ -7,10 +7,13 @@ at most one speed command per step of the longest run a config allows (:data:`MA
 :func:`load_replay_spec` then reads the files it names with the replay's guarded XML parser
 (:func:`cosim.traci_replay.parse_xml`: no DOCTYPE, so no entity, no ``<include>``) and checks them
 against it: the routes and the vehicle type exist, every route's edges are in the network, a
-vehicle's lane and departure fit its first edge, the routes and polygon files hold only the elements
-an export writes (a ``<param>`` on a type could switch on a device that writes files), and the recorded
-FCD has finite numbers for known vehicles. All of that happens before ``sumo`` starts, and every
-problem is one :class:`~cosim.errors.DataError` line naming the file and the field.
+vehicle's lane and departure fit its first edge, the routes and additional files hold only the
+elements an export writes (a ``<param>`` on a type could switch on a device that writes files), a
+parked or waiting vehicle of the routes file is one the export writes (:func:`_check_static`: on the
+network from time 0 with one stop, in a parking area of the additional files or on its lane, never one
+of the driven ids), and the recorded FCD has finite numbers for known vehicles. All of that happens
+before ``sumo`` starts, and every problem is one :class:`~cosim.errors.DataError` line naming the
+file and the field.
 """
 
 from __future__ import annotations
@@ -46,10 +49,25 @@ SPEED_MODE_MAX = 127
 """SUMO's speed mode is a bit set of 7 bits (0..127)."""
 LANE_CHANGE_MODE_MAX = 4095
 """SUMO's lane-change mode is a bit set of 12 bits (0..4095)."""
-ROUTE_ELEMENTS = frozenset({"vType", "route"})
-"""What an exported routes file holds (no vehicles: the replay inserts them; no children)."""
-ADDITIONAL_ELEMENTS = frozenset({"poly", "poi"})
-"""What an exported additional file holds (building polygons; no detectors or other outputs)."""
+ROUTE_ELEMENTS = frozenset({"vType", "route", "vehicle"})
+"""What an exported routes file holds: types and routes (the replay inserts the driven vehicles itself)
+and the run's parked and waiting vehicles."""
+ADDITIONAL_ELEMENTS = frozenset({"poly", "poi", "parkingArea"})
+"""What an exported additional file holds (building polygons, the parked cars' parking areas; no
+detectors or other outputs)."""
+ONE_CHILD = {"vehicle": "stop", "parkingArea": "space"}
+"""The elements that hold exactly one child, of this kind (a parked or waiting vehicle its stop, a
+parking area its one space); every other element holds none."""
+ATTRIBUTES = {
+    "vehicle": frozenset({"id", "type", "route", "depart", "departLane", "departPos", "departSpeed"}),
+    "stop": frozenset({"parkingArea", "lane", "endPos", "duration", "parking"}),
+    "parkingArea": frozenset({"id", "lane", "startPos", "endPos", "roadsideCapacity"}),
+    "space": frozenset({"x", "y", "angle", "width", "length"}),
+}
+"""The attributes an export writes on the static vehicles' elements (no others are accepted)."""
+MAX_STATIC_VEHICLES = 10_000
+"""The most parked and waiting vehicles a routes file holds (a run's kerbs near its junction hold far
+fewer)."""
 
 
 def _sumo_id(value: str) -> str:
@@ -207,9 +225,13 @@ def _check_files(folder: Path, spec: ReplaySpec) -> None:
 
     lanes = _network_lanes(file(spec.net_file, "net_file"))
     route_path = file(spec.route_file, "route_file")
-    types, routes = _routes(route_path)
+    areas: dict[str, str] = {}
     for name in spec.additional_files:
-        _only_elements(file(name, "additional_files"), "additional", ADDITIONAL_ELEMENTS)
+        path = file(name, "additional_files")
+        _parking_areas(_only_elements(path, "additional", ADDITIONAL_ELEMENTS), path, lanes, areas)
+    root = _only_elements(route_path, "routes", ROUTE_ELEMENTS)
+    types = {str(t.get("id")) for t in root.iter("vType")}
+    routes = {str(r.get("id")): str(r.get("edges", "")).split() for r in root.iter("route")}
     if spec.type_id not in types:
         raise DataError(f"{route_path}: no vType {spec.type_id!r} (replay.json's type_id)")
     for v in spec.vehicles:
@@ -233,6 +255,7 @@ def _check_files(folder: Path, spec: ReplaySpec) -> None:
                 f"{folder / traci_replay.REPLAY_FILE}: vehicle {v.id}: depart_pos_m {v.depart_pos_m!r} is "
                 f"beyond lane {edges[0]}_{v.depart_lane} ({first[v.depart_lane]:g} m)"
             )
+    _check_static(root, route_path, spec, lanes, types, routes, areas)
     if spec.fcd_file is not None:
         path = file(spec.fcd_file, "fcd_file")
         ids = {v.id for v in spec.vehicles}
@@ -241,13 +264,18 @@ def _check_files(folder: Path, spec: ReplaySpec) -> None:
             raise DataError(f"{path}: vehicle {stray[0]!r} is not one of replay.json's vehicles")
 
 
-def _number(el: ET.Element, key: str, path: Path) -> float:
+def _name(el: ET.Element, owner: str = "") -> str:
+    """How an error names element ``el``: by its id, or as the child of ``owner``."""
+    return f"<{el.tag}> of {owner}" if owner else f"<{el.tag} id={el.get('id')!r}>"
+
+
+def _number(el: ET.Element, key: str, path: Path, owner: str = "") -> float:
     try:
         value = float(el.get(key, ""))
     except ValueError:
         value = math.nan
     if not math.isfinite(value):
-        raise DataError(f"{path}: <{el.tag} id={el.get('id')!r}>: '{key}' must be a finite number")
+        raise DataError(f"{path}: {_name(el, owner)}: '{key}' must be a finite number")
     return value
 
 
@@ -263,20 +291,149 @@ def _network_lanes(path: Path) -> dict[str, list[float]]:
 
 
 def _only_elements(path: Path, root_tag: str, allowed: frozenset[str]) -> ET.Element:
-    """The file's root, refused unless its children are ``allowed`` elements without children."""
+    """The file's root, refused unless its children are ``allowed`` elements without children, except
+    that each element of :data:`ONE_CHILD` holds exactly its one child (itself without children)."""
     root = traci_replay.parse_xml(path, root_tag)
     for child in root:
-        if child.tag not in allowed or len(child):
-            inner = f" with <{child[0].tag}> inside" if len(child) else ""
+        one = ONE_CHILD.get(child.tag)
+        if child.tag not in allowed:
             raise DataError(
-                f"{path}: <{child.tag}>{inner} is refused (an export writes {', '.join(sorted(allowed))})"
+                f"{path}: <{child.tag}> is refused (an export writes {', '.join(sorted(allowed))})"
+            )
+        if one is None and len(child):
+            raise DataError(f"{path}: <{child.tag}> with <{child[0].tag}> inside is refused")
+        if one is not None and (len(child) != 1 or child[0].tag != one or len(child[0])):
+            inner = ", ".join(f"<{c.tag}>" for c in child.iter() if c is not child) or "nothing"
+            raise DataError(
+                f"{path}: <{child.tag}> is refused with {inner} inside (id {child.get('id')!r}; an "
+                f"export writes one <{one}> without children)"
             )
     return root
 
 
-def _routes(path: Path) -> tuple[set[str], dict[str, list[str]]]:
-    """The vehicle type ids and the routes (id -> edges) of the routes file ``path``."""
-    root = _only_elements(path, "routes", ROUTE_ELEMENTS)
-    types = {str(t.get("id")) for t in root.iter("vType")}
-    routes = {str(r.get("id")): str(r.get("edges", "")).split() for r in root.iter("route")}
-    return types, routes
+def _attributes(el: ET.Element, path: Path, required: tuple[str, ...], owner: str = "") -> None:
+    """``el`` (a child of ``owner``, if given) holds only the attributes :data:`ATTRIBUTES` allows it,
+    and each of ``required``."""
+    extra = sorted(set(el.attrib) - ATTRIBUTES[el.tag])
+    missing = [key for key in required if key not in el.attrib]
+    if extra or missing:
+        what = f"attribute '{extra[0]}' is refused" if extra else f"lacks '{missing[0]}'"
+        raise DataError(f"{path}: {_name(el, owner)}: {what}")
+
+
+def _lane_length(lanes: dict[str, list[float]], lane_id: str) -> float | None:
+    """The length of lane ``<edge>_<index>`` of the network, None if it has no such lane."""
+    edge, _, index = lane_id.rpartition("_")
+    if not index.isdigit() or edge not in lanes or int(index) >= len(lanes[edge]):
+        return None
+    return lanes[edge][int(index)]
+
+
+def _within(el: ET.Element, key: str, path: Path, low: float, high: float, owner: str = "") -> float:
+    value = _number(el, key, path, owner)
+    if not low <= value <= high:
+        raise DataError(f"{path}: {_name(el, owner)}: '{key}' {value!r}: expected [{low:g}, {high:g}]")
+    return value
+
+
+def _parking_areas(
+    root: ET.Element, path: Path, lanes: dict[str, list[float]], areas: dict[str, str]
+) -> None:
+    """Adds the parking areas of additional file ``path`` (its ``root``) to ``areas`` (id -> lane): each
+    as the export writes it, on a lane of the network, within the lane, without roadside spaces and with
+    one space of finite position and angle and a positive size."""
+    for area in root.iter("parkingArea"):
+        _attributes(area, path, ("id", "lane", "startPos", "endPos", "roadsideCapacity"))
+        area_id = _sumo_id_of(area, path)
+        if area_id in areas:
+            raise DataError(f"{path}: <parkingArea id={area_id!r}>: a second parking area of that id")
+        lane_id = str(area.get("lane"))
+        length = _lane_length(lanes, lane_id)
+        if length is None:
+            raise DataError(f"{path}: <parkingArea id={area_id!r}>: lane {lane_id!r} is not in the network")
+        start = _within(area, "startPos", path, 0.0, length)
+        _within(area, "endPos", path, start, length)
+        if area.get("roadsideCapacity") != "0":
+            raise DataError(f"{path}: <parkingArea id={area_id!r}>: 'roadsideCapacity' must be 0")
+        space = area[0]
+        _attributes(space, path, tuple(sorted(ATTRIBUTES["space"])), f"parkingArea {area_id!r}")
+        owner = f"parkingArea {area_id!r}"
+        for key in ("x", "y", "angle"):
+            _number(space, key, path, owner)
+        for key in ("width", "length"):
+            if _number(space, key, path, owner) <= 0:
+                raise DataError(f"{path}: <space> of {owner}: '{key}' must be > 0")
+        areas[area_id] = lane_id
+
+
+def _sumo_id_of(el: ET.Element, path: Path) -> str:
+    value = str(el.get("id"))
+    if not re.match(SUMO_ID, value):
+        raise DataError(f"{path}: <{el.tag} id={value!r}>: expected a SUMO id")
+    return value
+
+
+def _check_static(
+    root: ET.Element,
+    path: Path,
+    spec: ReplaySpec,
+    lanes: dict[str, list[float]],
+    types: set[str],
+    routes: dict[str, list[str]],
+    areas: dict[str, str],
+) -> None:
+    """The routes file's vehicles (``root``, file ``path``) are parked and waiting vehicles as the export
+    writes them: at most :data:`MAX_STATIC_VEHICLES`, distinct ids none of which the replay drives, a
+    known type and a route on the network, inserted at time 0 at speed 0 on a lane of the route's first
+    edge, with one stop: in a parking area of the additional files on that edge (``departPos`` "stop",
+    ``parking`` "true"), or on that lane within its length (``departPos`` its ``endPos``)."""
+    driven = {v.id for v in spec.vehicles}
+    seen: set[str] = set()
+    for car in root.iter("vehicle"):
+        _attributes(car, path, ("id", "type", "route", "depart", "departLane", "departPos", "departSpeed"))
+        vid = _sumo_id_of(car, path)
+        where = f"{path}: <vehicle id={vid!r}>"
+        if vid in driven or vid in seen:
+            raise DataError(
+                f"{where}: {'a driven vehicle' if vid in driven else 'a second vehicle'} of that id"
+            )
+        seen.add(vid)
+        if len(seen) > MAX_STATIC_VEHICLES:
+            raise DataError(f"{path}: more than {MAX_STATIC_VEHICLES} parked and waiting vehicles")
+        if car.get("type") not in types:
+            raise DataError(f"{where}: no vType {car.get('type')!r}")
+        edges = routes.get(str(car.get("route")))
+        if not edges or any(e not in lanes for e in edges):
+            raise DataError(f"{where}: route {car.get('route')!r} is not a route on {spec.net_file}")
+        if car.get("depart") != "0" or car.get("departSpeed") != "0":
+            raise DataError(f"{where}: 'depart' and 'departSpeed' must be 0 (it stands from the start)")
+        lane_index = str(car.get("departLane"))
+        if not lane_index.isdigit() or int(lane_index) >= len(lanes[edges[0]]):
+            raise DataError(f"{where}: departLane {lane_index!r} is not a lane of {edges[0]!r}")
+        stop = car[0]
+        _attributes(stop, path, ("duration",), f"vehicle {vid!r}")
+        if _number(stop, "duration", path, f"vehicle {vid!r}") <= 0:
+            raise DataError(f"{where}: the <stop>'s 'duration' must be > 0")
+        if "parkingArea" in stop.attrib:
+            area = str(stop.get("parkingArea"))
+            if area not in areas:
+                raise DataError(f"{where}: parkingArea {area!r} is not in the additional files")
+            if "lane" in stop.attrib or "endPos" in stop.attrib:
+                raise DataError(f"{where}: a <stop> in a parkingArea names no lane or endPos")
+            if areas[area] != f"{edges[0]}_{lane_index}":
+                raise DataError(
+                    f"{where}: parkingArea {area!r} is on lane {areas[area]!r}, not its departure lane"
+                )
+            if stop.get("parking") != "true" or car.get("departPos") != "stop":
+                raise DataError(f"{where}: parked in {area!r} needs parking 'true' and departPos 'stop'")
+            continue
+        lane_id = str(stop.get("lane"))
+        if lane_id != f"{edges[0]}_{lane_index}" or "parking" in stop.attrib:
+            raise DataError(
+                f"{where}: a waiting vehicle stops on its departure lane, not {lane_id!r} (no parking)"
+            )
+        end = _within(stop, "endPos", path, 0.0, lanes[edges[0]][int(lane_index)], f"vehicle {vid!r}")
+        if _number(car, "departPos", path) != end:
+            raise DataError(
+                f"{where}: departPos must be the stop's endPos {end!r} (it waits where it stands)"
+            )

@@ -79,6 +79,12 @@ STATIC_STOP_S = 1.0e6
 """How long a parked or waiting vehicle's stop lasts: longer than any run."""
 
 
+def static_type_id(vehicle: StaticVehicle) -> str:
+    """The SUMO vehicle type of a parked or waiting vehicle: one per class and size (the export's
+    ``.rou.xml`` defines the same ones)."""
+    return f"static_{vehicle.kind}_{vehicle.length_m:.4f}x{vehicle.width_m:.4f}x{vehicle.height_m:.4f}"
+
+
 @dataclass(frozen=True)
 class StaticSet:
     """A run's parked and waiting vehicles as :attr:`StepState.snapshot` appends them (after the
@@ -356,7 +362,7 @@ class SumoSession:
         ts = self.ts
         known = set(ts.vehicletype.getIDList())
         for v in vehicles:
-            type_id = f"static_{v.kind}_{v.length_m:.4f}x{v.width_m:.4f}x{v.height_m:.4f}"
+            type_id = static_type_id(v)
             if type_id not in known:
                 ts.vehicletype.copy(self._type_id, type_id)
                 ts.vehicletype.setLength(type_id, v.length_m)

@@ -9,7 +9,9 @@ vehicle type, speed and lane-change modes), and copies this file into it as ``re
 
 drives the standalone binary with the recorded commands exactly as ``cosim.session.SumoSession`` drove
 libsumo: insert both cars at speed 0, one step, then per step each present car's commanded speed and
-``simulationStep()``. With ``--out`` SUMO writes its own ``--collision-output`` and ``--fcd-output``
+``simulationStep()``. A run's parked and waiting vehicles are SUMO's own (vehicles of the routes file,
+standing from time 0 in their parking areas or at their stop lines): the replay neither commands nor
+records nor compares them. With ``--out`` SUMO writes its own ``--collision-output`` and ``--fcd-output``
 into a private folder inside it, and each file then takes its place in ``--out`` by :func:`os.replace`
 (a link planted there is replaced, never written through). The replay compares its positions with the
 folder's recorded FCD (the sensor frames) and reports the largest difference.
