@@ -112,7 +112,7 @@ def export_run(data: Path, run_id: int, out: Path, force: bool = False) -> Path:
     _write_routes(plan, scene.static, vehicle, out / replay.route_file)
     _write_fcd(frames, float(vehicle.length_m), out / f"{stem}.fcd.xml")
     _write_view(out / f"{stem}.view.xml", dt)
-    _write_sumocfg(out / f"{stem}.sumocfg", stem, additional, dt)
+    _write_sumocfg(out / f"{stem}.sumocfg", stem, additional, dt, (n_commands + 1) * dt)
     atomic_write_text(out / traci_replay.REPLAY_FILE, replay.model_dump_json(indent=1) + "\n")
     atomic_write_bytes(out / "replay.py", Path(traci_replay.__file__).read_bytes())
     return out / f"{stem}.sumocfg"
@@ -401,7 +401,9 @@ def _write_view(path: Path, dt_s: float) -> None:
     _indent_write(root, path)
 
 
-def _write_sumocfg(path: Path, stem: str, additional: list[str], dt_s: float) -> None:
+def _write_sumocfg(path: Path, stem: str, additional: list[str], dt_s: float, end_s: float) -> None:
+    """The folder's ``.sumocfg`` for a person opening it: the files, the run's options and step, and
+    the end of the run (``end_s``; the parked and waiting vehicles would stand for ever)."""
     cfg = ET.Element("configuration")
     cfg.append(
         ET.Comment(
@@ -417,6 +419,7 @@ def _write_sumocfg(path: Path, stem: str, additional: list[str], dt_s: float) ->
         ET.SubElement(inp, "additional-files", value=",".join(additional))
     t = ET.SubElement(cfg, "time")
     ET.SubElement(t, "step-length", value=repr(dt_s))
+    ET.SubElement(t, "end", value=f"{end_s:.3f}")
     proc = ET.SubElement(cfg, "processing")
     for key, value in SUMO_RUN_OPTIONS:
         ET.SubElement(proc, key, value=value)

@@ -135,8 +135,14 @@ def test_the_export_holds_every_static_vehicle(
         else:
             assert stop.get("lane") == v.lane_id and float(stop.get("endPos", "nan")) == v.pos_m
             assert float(car.get("departPos", "nan")) == v.pos_m
-    cfg = ET.parse(exported / f"{stem}.sumocfg").getroot().find("input/additional-files")
-    assert cfg is not None and f"{stem}.parking.add.xml" in str(cfg.get("value")).split(",")
+    cfg = ET.parse(exported / f"{stem}.sumocfg").getroot()
+    files = cfg.find("input/additional-files")
+    assert files is not None and f"{stem}.parking.add.xml" in str(files.get("value")).split(",")
+    end = cfg.find("time/end")  # the static vehicles stand for ever: sumo on the .sumocfg ends with the run
+    assert (
+        end is not None
+        and float(run["duration_s"]) < float(end.get("value", "nan")) < float(run["duration_s"]) + 0.1
+    )
 
 
 def test_sumo_shows_every_static_vehicle_at_its_place(
