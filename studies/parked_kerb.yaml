@@ -11,11 +11,11 @@
 # (it has seen ego-only, cooperative and occluded-by-vehicle tracks), at the quickstart's settings.
 name: parked_kerb
 description: >
-  Kerb parking density (none to full) x V2V penetration (0, 1) on cross4 and helsinki_kamppi:
+  Kerb parking density (none to full) x V2V penetration (0, 1) on tjunction and helsinki_kamppi:
   warning time lost to buildings and parked vehicles, and the time V2V recovers.
 seed: 31
-networks: [cross4, helsinki_kamppi]
-runs: 200
+networks: [tjunction, helsinki_kamppi]
+runs: 300
 scenario: {parked: {waiting_share: 0.5}}
 v2v: {channel: {model: ideal}}
 model:
