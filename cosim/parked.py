@@ -32,6 +32,7 @@ from pydantic import Field, model_validator
 
 from sightline.core.config import FrozenModel
 from sightline.cosim.networks import Network
+from sightline.sensors.geometry import box_corners
 
 FloatArray = NDArray[np.float64]
 
@@ -125,8 +126,9 @@ class ParkedConfig(FrozenModel):
 class StaticVehicle:
     """A parked or stopped vehicle of a run: body centre, heading (CCW from +x) and box, network metres.
 
-    ``lane_id``/``pos_m``: the lane it stands on or beside and the lane position of its front bumper
-    (where SUMO places it); ``parking``: True at the kerb (off the lane), False waiting on the lane."""
+    ``lane_id``/``pos_m``: the lane it stands on or beside and the lane position of its front bumper in
+    SUMO's lane coordinates (where SUMO places it; they run to the lane's ``length``, which can differ
+    from its shape's); ``parking``: True at the kerb (off the lane), False waiting on the lane."""
 
     id: str
     kind: str
@@ -141,11 +143,8 @@ class StaticVehicle:
     height_m: float
 
     def corners(self) -> FloatArray:
-        """Footprint rectangle (4, 2), counter-clockwise."""
-        c, s = math.cos(self.heading_rad), math.sin(self.heading_rad)
-        hl, hw = 0.5 * self.length_m, 0.5 * self.width_m
-        local = ((hl, -hw), (hl, hw), (-hl, hw), (-hl, -hw))
-        return np.array([(self.x_m + c * a - s * b, self.y_m + s * a + c * b) for a, b in local])
+        """Footprint rectangle (4, 2), counter-clockwise (:func:`sensors.geometry.box_corners`)."""
+        return box_corners(self.x_m, self.y_m, self.heading_rad, self.length_m, self.width_m)[0]
 
 
 class KerbMap:
@@ -261,6 +260,7 @@ def sample_static(
                 or shapely.distance(shapely.linestrings(lane.shape), centre) > cfg.radius_m
             ):
                 continue
+            to_sumo = lane.length_m / total  # SUMO's lane positions run to the lane's length attribute
             # the lane's whole row of spots first (each draw is made whether or not its spot is used)
             spots: list[StaticVehicle] = []
             s = clearance + gap()
@@ -271,7 +271,7 @@ def sample_static(
                 x, y, h = _along(lane.shape, s + 0.5 * length)
                 off = 0.5 * lane.width_m + side + 0.5 * width
                 spots.append(StaticVehicle(
-                    "", kind, lane.id, s + length, True,
+                    "", kind, lane.id, (s + length) * to_sumo, True,
                     x + off * math.sin(h), y - off * math.cos(h), h, length, width, height,
                 ))  # fmt: skip
                 s += length + gap0 + gap()
@@ -285,11 +285,14 @@ def sample_static(
             starts = (clear or {}).get(lane.id, [])
             margin = START_MARGIN_M * scale
             for v, box, bad in zip(spots, boxes, hit, strict=True):
-                rear = v.pos_m - v.length_m
+                front = v.pos_m / to_sumo
+                rear = front - v.length_m
                 if (
                     bad
                     or math.hypot(v.x_m - cx, v.y_m - cy) > cfg.radius_m
-                    or any(rear - margin < hi and lo < v.pos_m + margin for lo, hi in starts)
+                    or any(
+                        rear - margin < hi / to_sumo and lo / to_sumo < front + margin for lo, hi in starts
+                    )
                 ):
                     continue
                 out.append(dataclasses.replace(v, id=f"parked_{len(out)}"))
@@ -304,13 +307,15 @@ def sample_static(
             if rng.random() >= cfg.waiting_share:
                 continue
             kind, length, width, height = draw_kind()
-            front = _length(lane.shape) - STOP_LINE_GAP_M * scale
+            total = _length(lane.shape)
+            front = total - STOP_LINE_GAP_M * scale
             if front - length < 0:
                 continue
             x, y, h = _along(lane.shape, front - 0.5 * length)
+            pos = front * lane.length_m / total
             out.append(
                 StaticVehicle(
-                    f"waiting_{len(out)}", kind, lane.id, front, False, x, y, h, length, width, height
+                    f"waiting_{len(out)}", kind, lane.id, pos, False, x, y, h, length, width, height
                 )
             )
     return tuple(out)
