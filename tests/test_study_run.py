@@ -146,9 +146,12 @@ def test_layout_summary_and_report(local_run: Path, capsys: pytest.CaptureFixtur
         "reliability.png",
     } <= figures
     assert "encounters_v2v_penetration.png" in figures
+    assert "answer_v2v_penetration.png" in figures  # the Answer's curve: WTL and V2V recovery vs the key
     # the answer comes first: the swept key's paired effect (cells 0 -> 1) and each cell's twins
     md = (local_run / "report.md").read_text()
     assert md.index("## Answer") < md.index("## Run level, by encounter") < md.index("## The model")
+    answer_md = md[md.index("## Answer") : md.index("## Run level, by encounter")]
+    assert "WTL and time recovered by V2V vs" in answer_md
     assert "<h2>Answer</h2>" in html
     answer = pd.read_csv(local_run / "answer.csv")
     assert {"v2v.penetration", "buildings"} <= set(answer["comparison"])

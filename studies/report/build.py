@@ -43,6 +43,7 @@ from sightline.studies.report.tables import (
     label_noise_onset,
     main_table,
     phase_table,
+    short_key,
     status_table,
     table_one,
 )
@@ -72,7 +73,7 @@ def write_report(root: Path, executor: Any = None) -> Path:
     answer = answer_table(comparisons, results.n_boot, results.seed)
     long = summary_long(results, kind)
     (results.folder / "figures").mkdir(exist_ok=True)
-    jobs = _figure_jobs(results, summary, long, kind)
+    jobs = _figure_jobs(results, summary, long, kind, with_answer=bool(len(answer)))
     calls = [(name, args) for _, _, name, args in jobs]
     drawn = (
         executor.run_calls(draw_figure, calls) if executor is not None else [draw_figure(*c) for c in calls]
@@ -115,12 +116,18 @@ PER_CELL_FIGURES = (
 
 
 def _figure_jobs(
-    results: StudyResults, summary: pd.DataFrame, long: pd.DataFrame, kind: str
+    results: StudyResults, summary: pd.DataFrame, long: pd.DataFrame, kind: str, with_answer: bool = True
 ) -> list[FigureJob]:
-    """The report's figures, in report order, each with the section it belongs to."""
+    """The report's figures, in report order, each with the section it belongs to (the Answer's curves
+    only ``with_answer``: the report has an Answer section)."""
     figdir = results.folder / "figures"
     keys = results.sweep_keys
     jobs: list[FigureJob] = []
+    for key in keys if with_answer else []:
+        others = [k for k in keys if k != key]
+        title = f"WTL and time recovered by V2V vs {short_key(key, keys)}"
+        stem = f"answer_{key.replace('.', '_')}.png"
+        jobs.append(("answer", title, "fig_answer_curves", (summary, key, others, figdir / stem, title)))
     for key in keys:
         name = key.replace(".", "_")
         jobs.append(
@@ -343,6 +350,7 @@ def _answer(c: _Content) -> Section | None:
         paragraphs=(ANSWER_LEGEND,),
         bullets=tuple(answer_sentences(c.answer)),
         tables=(Table(display_table(c.answer)),),
+        figures=tuple(c.figures.get("answer", [])),
     )
 
 

@@ -25,6 +25,10 @@ CURVE_METRICS = tuple(
 )
 """Metrics drawn against each sweep key (:func:`fig_sweep_curves`), with their glossary headers."""
 
+ANSWER_CURVE_METRICS = tuple((m, header(m)) for m in ("wtl_s", "recovered_s"))
+"""What the Answer's curves show against each sweep key (:func:`fig_answer_curves`): the warning time
+occlusion costs and the time V2V gives back, per cell with its CI."""
+
 
 HEATMAP_METRICS = tuple(
     (m, header(m), stem)
@@ -111,6 +115,15 @@ def fig_sweep_curves(
     return None if curves is None else curves.plot(out, title)
 
 
+def fig_answer_curves(
+    summary: pd.DataFrame, key: str, others: list[str], out: Path, title: str
+) -> Path | None:
+    """The Answer's curves: :data:`ANSWER_CURVE_METRICS` against one sweep key, drawn as
+    :func:`fig_sweep_curves`; None where the cells have neither (no twins)."""
+    curves = SweepCurves.from_summary(summary, key, others, ANSWER_CURVE_METRICS)
+    return None if curves is None else curves.plot(out, title)
+
+
 @dataclass(frozen=True)
 class SweepCurves:
     """The data of :func:`fig_sweep_curves`, computed once from ``summary.csv``'s rows, then drawn
@@ -137,12 +150,18 @@ class SweepCurves:
     cells there, in network order."""
 
     @classmethod
-    def from_summary(cls, summary: pd.DataFrame, key: str, others: list[str]) -> SweepCurves | None:
-        """The curves of ``key`` (numeric, at least two values), or None when it has none or no
-        :data:`CURVE_METRICS` column has a value."""
+    def from_summary(
+        cls,
+        summary: pd.DataFrame,
+        key: str,
+        others: list[str],
+        wanted: tuple[tuple[str, str], ...] = CURVE_METRICS,
+    ) -> SweepCurves | None:
+        """The curves of ``key`` (numeric, at least two values) for the ``wanted`` (column, label)
+        metrics, or None when it has none or no such column has a value."""
         if key not in summary.columns or summary[key].nunique() < 2 or not _numeric(summary[key]):
             return None
-        metrics = [(m, lbl) for m, lbl in CURVE_METRICS if m in summary.columns and summary[m].notna().any()]
+        metrics = [(m, lbl) for m, lbl in wanted if m in summary.columns and summary[m].notna().any()]
         if not metrics:
             return None
         others = [o for o in others if o in summary.columns]
@@ -970,6 +989,7 @@ FIGURES: dict[str, Callable[..., Path | None]] = {
         fig_reliability,
         fig_model_bars,
         fig_sweep_curves,
+        fig_answer_curves,
         fig_heatmap,
         fig_status_shares,
         fig_calibration,
