@@ -29,7 +29,8 @@ from sightline.sensors.geometry import (
     range_bearing_xy,
 )
 
-_NEAR_M = 0.01
+NEAR_M = 0.01
+"""Points closer than this in front of a camera (m) are behind its image plane: not seen."""
 
 
 class CameraDetection(NamedTuple):
@@ -105,7 +106,7 @@ def box_points_from_footprint(corners: FloatArray, height_m: float) -> FloatArra
     return out
 
 
-_EDGE_SAMPLES = 7
+EDGE_SAMPLES = 7
 """Points per box edge (ends included) projected through a fisheye lens, whose image of a straight
 edge is curved (a pinhole's is straight: its corners suffice)."""
 
@@ -148,14 +149,14 @@ def project_box(
     The corners go to the OpenCV camera frame (x right, y down, z along the optical axis) and the box is
     clipped against a near plane 1 cm in front of the camera (edges crossing it are cut, see
     :func:`sensors.kernels.box_in_camera`), so partly-behind boxes project correctly; through a fisheye
-    the edges are sampled too (:data:`_EDGE_SAMPLES` points each), as their images curve. Returns None
+    the edges are sampled too (:data:`EDGE_SAMPLES` points each), as their images curve. Returns None
     when nothing lies in front of the camera or the projection misses the image.
     """
     ex, ey, eh = ego_pose
     p = np.ascontiguousarray(corners_world_3d, dtype=np.float64).reshape(8, 3)
-    samples = _EDGE_SAMPLES if cfg.lens == "fisheye" else 2
+    samples = EDGE_SAMPLES if cfg.lens == "fisheye" else 2
     pts = kernels.box_in_camera(
-        ex, ey, eh, cfg.forward_m, cfg.lateral_m, cfg.yaw_rad, cfg.height_m, p, _NEAR_M, samples
+        ex, ey, eh, cfg.forward_m, cfg.lateral_m, cfg.yaw_rad, cfg.height_m, p, NEAR_M, samples
     )
     if len(pts) == 0:
         return None
@@ -218,7 +219,7 @@ def visible_counts(
             half_left,
             half_right,
             cfg.max_range_m,
-            _NEAR_M,
+            NEAR_M,
             edges,
             nb,
         )
@@ -300,7 +301,7 @@ def may_see_circle(
     if dist - rad > max_r:
         return CamStatus.OUT_OF_RANGE
     unseen = CamStatus.OUT_OF_FOV if dist + rad <= cfg.max_range_m else "fov_or_range"
-    if fwd + rad <= _NEAR_M:
+    if fwd + rad <= NEAR_M:
         return unseen
     if dist <= rad:
         return ""
@@ -355,15 +356,16 @@ def detected_box(
     return CameraDetection(frac, bbox, True, meas, d, th, CamStatus.DETECTED, 0)
 
 
-def _unseen(
+def unseen_detection(
     status: str, fraction: float = 0.0, bbox: tuple[float, float, float, float] | None = None
 ) -> CameraDetection:
+    """A target no camera reports, with the reason ``status``, the ``fraction`` of it in sight and,
+    where it was projected, its ``bbox``."""
     return CameraDetection(fraction, bbox, False, _NAN_BOX, math.nan, math.nan, status)
 
 
-_UNSEEN_BY_STATUS = {status: _unseen(status) for status in CAM_STATUSES[1:]}
+UNSEEN_BY_STATUS = {status: unseen_detection(status) for status in CAM_STATUSES[1:]}
 """What a camera reports for a target it could not see, per reason (shared, immutable)."""
-"""A target no camera can see (the status of the rig's result says why)."""
 
 
 def chain_status(cfg: CameraConfig, counts: VisibleCounts) -> str:
@@ -391,7 +393,7 @@ class Camera:
         self.cfg = cfg
         half_left, half_right = cfg.fov_half_angles_rad
         self._mount = (cfg.forward_m, cfg.lateral_m, cfg.yaw_rad, cfg.height_m)
-        self._sampling = (cfg.samples_per_face, half_left, half_right, cfg.max_range_m, _NEAR_M)
+        self._sampling = (cfg.samples_per_face, half_left, half_right, cfg.max_range_m, NEAR_M)
         self._lens = (cfg.fx_px, cfg.fy_px, cfg.cx_px, cfg.cy_px, float(cfg.width_px), float(cfg.height_px))
 
     def view(
@@ -422,7 +424,7 @@ class Camera:
             len(edges) if n_building_edges is None else int(n_building_edges),
             self._lens,
             _intrinsics(cfg)[1],
-            _EDGE_SAMPLES,
+            EDGE_SAMPLES,
         )
         box = None if math.isnan(x1) else (x1, y1, x2, y2)
         return VisibleCounts(total, in_range, in_view, past_b, seen), box
@@ -467,14 +469,14 @@ class Camera:
         if not prechecked:
             pre = may_see_circle(cfg, ego_pose, *footprint_circle(target_corners))
             if pre:
-                return _UNSEEN_BY_STATUS[self.resolve_unseen(ego_pose, target_corners, pre)]
+                return UNSEEN_BY_STATUS[self.resolve_unseen(ego_pose, target_corners, pre)]
         counts, bbox = self.view(ego_pose, target_box_3d, target_corners, occluder_edges, n_building_edges)
         frac = counts.fraction
         why = chain_status(cfg, counts)  # nonempty whenever nothing is seen
         if frac <= 0.0:
-            return _unseen(why, frac)
+            return unseen_detection(why, frac)
         if bbox is None:
-            return _unseen(CamStatus.OUT_OF_FOV, frac)
+            return unseen_detection(CamStatus.OUT_OF_FOV, frac)
         height_px = bbox[3] - bbox[1]
         if noise:
             p = detection_probability(cfg, frac, height_px)
@@ -485,7 +487,7 @@ class Camera:
             if not why:
                 small = noise and height_px <= cfg.min_bbox_height_px
                 why = CamStatus.TOO_SMALL if small else CamStatus.MISSED
-            return _unseen(why, frac, bbox)
+            return unseen_detection(why, frac, bbox)
         return detected_box(cfg, frac, bbox, noise, rng)
 
 
@@ -523,7 +525,7 @@ class CameraRig:
                 cam.resolve_unseen(ego_pose, target_corners, p)
                 for cam, p in zip(self.cameras, pre, strict=True)
             ]
-        return _UNSEEN_BY_STATUS[max(pre, key=STATUS_ORDER.__getitem__)]
+        return UNSEEN_BY_STATUS[max(pre, key=STATUS_ORDER.__getitem__)]
 
     def observe(
         self,
@@ -544,7 +546,7 @@ class CameraRig:
         results: list[CameraDetection] = []
         for k, (cam, p) in enumerate(zip(self.cameras, pre, strict=True)):
             if p:
-                results.append(_UNSEEN_BY_STATUS[cam.resolve_unseen(ego_pose, target_corners, p)])
+                results.append(UNSEEN_BY_STATUS[cam.resolve_unseen(ego_pose, target_corners, p)])
                 continue
             det = cam.observe(
                 ego_pose, target_box_3d, target_corners, occluder_edges, rng, noise, True, n_building_edges

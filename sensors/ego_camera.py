@@ -24,14 +24,14 @@ from sightline.core.kernel_cache import KERNEL_CACHE
 from sightline.core.tables import CAM_STATUSES, CamStatus
 from sightline.sensors import kernels
 from sightline.sensors.camera import (
-    _EDGE_SAMPLES,
-    _NEAR_M,
-    _UNSEEN_BY_STATUS,
+    EDGE_SAMPLES,
+    NEAR_M,
     STATUS_ORDER,
+    UNSEEN_BY_STATUS,
     CameraDetection,
-    _unseen,
     detected_box,
     detection_probability,
+    unseen_detection,
 )
 from sightline.sensors.config import CameraConfig
 from sightline.sensors.geometry import FloatArray
@@ -118,10 +118,10 @@ class FisheyeRigChain:
         results = []
         for k, (status, frac, why, x1, y1, x2, y2) in enumerate(cams):
             if status < 0:  # as CameraRig: its shared results of a precheck
-                results.append(_UNSEEN_BY_STATUS[CAM_STATUSES[-int(status)]])
+                results.append(UNSEEN_BY_STATUS[CAM_STATUSES[-int(status)]])
                 continue
             if status > 0:
-                results.append(_unseen(_CAM_STATUS[int(status)], frac))
+                results.append(unseen_detection(_CAM_STATUS[int(status)], frac))
                 continue
             det = self._detector(self.cameras[k], frac, int(why), (x1, y1, x2, y2), rng)
             results.append(det._replace(camera=k) if det.detected else det)
@@ -151,9 +151,9 @@ class FisheyeRigChain:
             detected = frac >= cfg.min_visible_fraction
         if not detected:
             if why >= 0:
-                return _unseen(_CAM_STATUS[why], frac, bbox)
+                return unseen_detection(_CAM_STATUS[why], frac, bbox)
             small = noise and height_px <= cfg.min_bbox_height_px
-            return _unseen(CamStatus.TOO_SMALL if small else CamStatus.MISSED, frac, bbox)
+            return unseen_detection(CamStatus.TOO_SMALL if small else CamStatus.MISSED, frac, bbox)
         return detected_box(cfg, frac, bbox, noise, rng)
 
 
@@ -175,7 +175,7 @@ def _may_see(
     if dist - rad > max_r:
         return _OUT_OF_RANGE
     unseen = _OUT_OF_FOV if dist + rad <= s[_RANGE] else _FOV_OR_RANGE
-    if fwd + rad <= _NEAR_M:
+    if fwd + rad <= NEAR_M:
         return unseen
     if dist <= rad:
         return 0
@@ -243,7 +243,7 @@ def camera_views(
             if pre == _FOV_OR_RANGE:  # decided on the sample points, no occluders needed
                 total, in_range, in_view, past_b, seen = kernels.visible_counts(
                     cam_x, cam_y, cam_h, corners[j], per_face, s[_HALF_LEFT], s[_HALF_RIGHT],
-                    s[_RANGE], _NEAR_M, no_edges, 0,
+                    s[_RANGE], NEAR_M, no_edges, 0,
                 )  # fmt: skip
                 why = _chain_status(total, (in_range, in_view, past_b, seen), s[_MIN_FRACTION])
                 pre = _OUT_OF_RANGE if why == _OUT_OF_RANGE else _OUT_OF_FOV
@@ -264,8 +264,8 @@ def camera_views(
                 box[k + 4, 0], box[k + 4, 1], box[k + 4, 2] = corners[j, k, 0], corners[j, k, 1], height_m[j]
             total, in_range, in_view, past_b, seen, x1, y1, x2, y2 = kernels.fisheye_view(
                 (cam_x, cam_y, cam_h), (ex, ey, eh), (s[_FWD], s[_LAT], s[_YAW], s[_HEIGHT]), corners[j], box,
-                (per_face, s[_HALF_LEFT], s[_HALF_RIGHT], s[_RANGE], _NEAR_M), occ[:m], building.shape[0],
-                (s[_FX], s[_FY], s[_CX], s[_CY], s[_WIDTH], s[_HEIGHT_PX]), distortion[c], _EDGE_SAMPLES,
+                (per_face, s[_HALF_LEFT], s[_HALF_RIGHT], s[_RANGE], NEAR_M), occ[:m], building.shape[0],
+                (s[_FX], s[_FY], s[_CX], s[_CY], s[_WIDTH], s[_HEIGHT_PX]), distortion[c], EDGE_SAMPLES,
             )  # fmt: skip
             frac = seen / total if total else 0.0
             why = _chain_status(total, (in_range, in_view, past_b, seen), s[_MIN_FRACTION])

@@ -23,7 +23,7 @@ from sightline.core.kernel_cache import KERNEL_CACHE
 from sightline.sensors import kernels
 from sightline.sensors.config import SensorsConfig
 from sightline.sensors.geometry import FloatArray
-from sightline.sensors.lidar import OWNER_BUILDING, OWNER_NONE, _ray_trig, ray_angles
+from sightline.sensors.lidar import OWNER_BUILDING, OWNER_NONE, ray_angles, ray_trig
 
 _IntArray = NDArray[np.int64]
 
@@ -80,7 +80,7 @@ class LidarChain:
         s.setflags(write=False)
         self.settings = s
         self._angles = ray_angles(lid)
-        self._cos_a, self._sin_a = _ray_trig(lid.n_rays)
+        self._cos_a, self._sin_a = ray_trig(lid.n_rays)
 
     def __call__(
         self,

@@ -91,7 +91,7 @@ def _ray_angles(n_rays: int) -> FloatArray:
 
 
 @functools.lru_cache(maxsize=8)
-def _ray_trig(n_rays: int) -> tuple[FloatArray, FloatArray]:
+def ray_trig(n_rays: int) -> tuple[FloatArray, FloatArray]:
     """Read-only cosines and sines of the ray angles of an ``n_rays`` scan."""
     ang = _ray_angles(n_rays)
     c, s = np.cos(ang), np.sin(ang)
@@ -141,7 +141,7 @@ def cast_scan(
     pose = lidar_pose(cfg, ego_pose)
     ang = ray_angles(cfg)
     # ray directions by rotating the cached ray-angle table (within an ulp of cos/sin of the sum)
-    cos_a, sin_a = _ray_trig(len(ang))
+    cos_a, sin_a = ray_trig(len(ang))
     ch, sh = math.cos(pose[2]), math.sin(pose[2])
     trig = (cos_a * ch - sin_a * sh, sin_a * ch + cos_a * sh)
     r, idx = cast_scan_rays(np.array(pose[:2]), pose[2], ang, edges, cfg.max_range_m, trig)
@@ -213,7 +213,7 @@ def segment_arrays(scan: Scan, cfg: LidarConfig) -> Segmentation:
     ``orphan_gap_m`` (a box side seen at grazing incidence returns sparse points far apart, the last one
     often alone; without it the rectangle fit would not know the side is there)."""
     r = scan.ranges_m
-    cos_a, sin_a = _ray_trig(len(r))
+    cos_a, sin_a = ray_trig(len(r))
     valid, px, py = kernels.scan_points(r, cos_a, sin_a)
     pts = np.column_stack([px, py])
     if len(valid) == 0:
@@ -238,7 +238,7 @@ def cast_segmented(
     noise (:func:`draw_noise`), None without noise."""
     pose = lidar_pose(cfg, ego_pose)
     ang = ray_angles(cfg)
-    cos_a, sin_a = _ray_trig(len(ang))
+    cos_a, sin_a = ray_trig(len(ang))
     normals, uniforms = draws if draws is not None else (_EMPTY, _EMPTY)
     ranges, owner, valid, pts, order, starts, lens = kernels.scan_segmented(
         pose[0],
@@ -315,34 +315,10 @@ def target_status(
     ``out_of_range`` when all of its outline lies beyond range. Dropouts
     and range noise are left out: the status says what the geometry allows.
     """
-    return LIDAR_STATUSES[StatusKernel(cfg, min_points)(ego_pose, target_corners, target, edges, edge_owner)]
-
-
-class StatusKernel:
-    """:func:`sensors.kernels.lidar_status_code` with one config's constants bound: the per-row call of
-    :func:`target_status` in the pipeline, where reading the config's fields cost more than the kernel."""
-
-    def __init__(self, cfg: LidarConfig, min_points: int) -> None:
-        self._mount = (cfg.forward_m, cfg.lateral_m, cfg.yaw_rad)
-        self._scan = (cfg.n_rays, cfg.min_range_m, cfg.max_range_m, int(min_points))
-
-    def __call__(
-        self,
-        ego_pose: tuple[float, float, float],
-        target_corners: FloatArray,
-        target: int,
-        edges: FloatArray,
-        edge_owner: NDArray[np.int64],
-    ) -> int:
-        """The status index (into :data:`core.tables.LIDAR_STATUSES`) of :func:`target_status`."""
-        corners = target_corners
-        if corners.shape != (4, 2) or corners.dtype != np.float64 or not corners.flags.c_contiguous:
-            corners = np.ascontiguousarray(corners, dtype=np.float64).reshape(4, 2)
-        fwd, lat, yaw = self._mount
-        n_rays, r_min, r_max, min_points = self._scan
-        ex, ey, eh = ego_pose
-        code = kernels.lidar_status_code(
-            ex, ey, eh, fwd, lat, yaw, corners, edges, edge_owner, target, OWNER_BUILDING,
-            n_rays, r_min, r_max, min_points,
-        )  # fmt: skip
-        return int(code)
+    corners = np.ascontiguousarray(target_corners, dtype=np.float64).reshape(4, 2)
+    ex, ey, eh = ego_pose
+    code = kernels.lidar_status_code(
+        ex, ey, eh, cfg.forward_m, cfg.lateral_m, cfg.yaw_rad, corners, edges, edge_owner, target,
+        OWNER_BUILDING, cfg.n_rays, cfg.min_range_m, cfg.max_range_m, int(min_points),
+    )  # fmt: skip
+    return LIDAR_STATUSES[int(code)]
