@@ -216,3 +216,33 @@ def test_the_static_vehicles_come_back_from_a_folders_meta(tmp_path: Any) -> Non
     a = plan_scene(SimContext.create(resolve_network("cross4"), cfg, 4), run_generators(4, 1)).static
     b = plan_scene(SimContext.create(resolve_network("cross4"), other, 4), run_generators(4, 1)).static
     assert a == b == scene.static
+
+
+@pytest.mark.parametrize(
+    ("setting", "expected"),
+    [
+        ("scenario.parked.density_per_100m=30", "density_per_100m: at most 15.4"),
+        ("scenario.parked.density_per_100m=-1", "scenario.parked.density_per_100m"),
+        ("scenario.parked.waiting_share=1.5", "scenario.parked.waiting_share"),
+        ("scenario.parked.mix.car.share=-0.1", "scenario.parked.mix.car.share"),
+        ("scenario.parked.mix={}", "scenario.parked.mix"),
+        (
+            "scenario.parked.mix={car: {share: 0, length_m: 5, width_m: 2, height_m: 1.5}}",
+            "at least one class",
+        ),
+        ("scenario.parked.radius_m=0", "scenario.parked.radius_m"),
+        ("scenario.parked.kerb_gap=0.3", "kerb_gap"),
+    ],
+)
+def test_bad_parked_settings_are_one_error_before_any_run(
+    tmp_path: Any, capsys: pytest.CaptureFixture[str], setting: str, expected: str
+) -> None:
+    from tests.hostile import refuses
+
+    out = tmp_path / "d"
+    refuses(
+        ["simulate", "-n", "cross4", "--runs", "1", "--out", out, "--set", setting],
+        capsys,
+        contains=(expected,),
+    )
+    assert not out.exists()
