@@ -81,7 +81,9 @@ class SimContext:
     config: SimulateConfig
     seed: int
     sensing: bool = True
-    _areas: dict[tuple[str, str], ConflictArea | None] = field(default_factory=dict, repr=False)
+    _areas: dict[tuple[tuple[str, ...], tuple[str, ...]], ConflictArea | None] = field(
+        default_factory=dict, repr=False
+    )
     _kerbs: KerbMap | None = field(default=None, repr=False)
 
     def kerbs(self) -> KerbMap:
@@ -96,8 +98,11 @@ class SimContext:
 
     def area(self, pair: PathPair, paths: tuple[LanePath, LanePath]) -> ConflictArea | None:
         """:func:`~cosim.conflicts.conflict_area` of ``pair`` for vehicles on ``paths`` and the scenario's
-        vehicle size, computed once per pair and order (the sampler and the run's SSM measures share it)."""
-        key = (paths[0].id, paths[1].id)
+        vehicle size, computed once per pair and order (the sampler and the run's SSM measures share it).
+        Keyed by the paths' lanes: a path's ``id`` names only its first and last lane, and on a real
+        street grid two paths between the same lanes differ in between (helsinki_kamppi has 24 such
+        ids), so an id key gave a run the area of whichever such pair this process met first."""
+        key = (paths[0].lanes, paths[1].lanes)
         if key not in self._areas:
             veh = self.config.scenario.vehicle
             self._areas[key] = conflict_area(pair, paths, veh.length_m, veh.width_m)

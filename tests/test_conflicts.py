@@ -306,3 +306,30 @@ def test_v2v_intent_ttc_is_the_ground_truth_ttc_on_the_ideal_channel() -> None:
         assert has.mean() > 0.9 and np.isfinite(gt[has]).sum() > 20
         np.testing.assert_allclose(ttc[has & np.isfinite(gt)], gt[has & np.isfinite(gt)], rtol=0, atol=1e-9)
         assert np.isinf(ttc[has & np.isnan(gt)]).all() and np.isnan(ttc[~has]).all()
+
+
+def test_the_area_cache_tells_apart_paths_that_share_an_id() -> None:
+    """Regression: a path's id names its first and last lane only, and helsinki_kamppi has pairs of
+    paths between the same lanes by different streets; the area cache was keyed by id, so a run got the
+    conflict area of whichever such pair its process had met first (a study's results depended on the
+    worker's earlier chunks)."""
+    from sightline.cosim.config import SimulateConfig
+    from sightline.cosim.networks import resolve_network
+    from sightline.cosim.runner import SimContext
+
+    ctx = SimContext.create(resolve_network("helsinki_kamppi"), SimulateConfig(), 0, False)
+    by_lanes = {(p.a.lanes, p.b.lanes): p for p in ctx.pairs}
+    twins = [
+        (p, q)
+        for p in ctx.pairs
+        for q in ctx.pairs
+        if (p.a.id, p.b.id) == (q.a.id, q.b.id) and (p.a.lanes, p.b.lanes) < (q.a.lanes, q.b.lanes)
+    ]
+    assert twins and all(by_lanes[(p.a.lanes, p.b.lanes)] is p for p, _ in twins)
+    veh = SimulateConfig().scenario.vehicle
+    for p, q in twins[:6]:
+        want = [conflict_area(x, (x.a, x.b), veh.length_m, veh.width_m) for x in (p, q)]
+        for order in ((p, q), (q, p)):
+            fresh = SimContext.create(resolve_network("helsinki_kamppi"), SimulateConfig(), 0, False)
+            got = {id(x): fresh.area(x, (x.a, x.b)) for x in order}
+            assert [got[id(p)], got[id(q)]] == want
