@@ -151,7 +151,7 @@ def test_layout_summary_and_report(local_run: Path, capsys: pytest.CaptureFixtur
     md = (local_run / "report.md").read_text()
     assert md.index("## Answer") < md.index("## Run level, by encounter") < md.index("## The model")
     answer_md = md[md.index("## Answer") : md.index("## Run level, by encounter")]
-    assert "WTL and time recovered by V2V vs" in answer_md
+    assert answer_md.index("WTL and time recovered by V2V vs") < answer_md.index("\n- ")  # curves first
     assert "<h2>Answer</h2>" in html
     answer = pd.read_csv(local_run / "answer.csv")
     assert {"v2v.penetration", "buildings"} <= set(answer["comparison"])

@@ -351,6 +351,7 @@ def _answer(c: _Content) -> Section | None:
         bullets=tuple(answer_sentences(c.answer)),
         tables=(Table(display_table(c.answer)),),
         figures=tuple(c.figures.get("answer", [])),
+        figures_first=True,
     )
 
 

@@ -95,6 +95,9 @@ class Section:
     figures: tuple[Figure, ...] = ()
     code: tuple[str, ...] = field(default=())
     """Shell commands shown as one code block after the bullets."""
+    figures_first: bool = False
+    """Draw the figures right after the paragraphs, before the bullets and tables (the Answer's curves
+    read before its long list of effects)."""
 
 
 @dataclass(frozen=True)
@@ -117,6 +120,8 @@ def to_markdown(doc: Document) -> str:
         md += [f"## {s.title}", ""]
         for p in s.paragraphs:
             md += [p, ""]
+        if s.figures_first:
+            md += _md_figures(s.figures)
         if s.bullets:
             md += [f"- {b}" for b in s.bullets] + [""]
         if s.code:
@@ -130,10 +135,17 @@ def to_markdown(doc: Document) -> str:
             if t.legend:
                 md += [t.legend, ""]
             md += [_md_table(t.frame), ""]
-        for f in s.figures:
-            md += [f"![{f.caption}](figures/{f.path.name})", ""]
-            md += [f"*{f.caption}.*" + (f" {f.note}" if f.note else ""), ""]
+        if not s.figures_first:
+            md += _md_figures(s.figures)
     return "\n".join(md) + "\n"
+
+
+def _md_figures(figures: tuple[Figure, ...]) -> list[str]:
+    md: list[str] = []
+    for f in figures:
+        md += [f"![{f.caption}](figures/{f.path.name})", ""]
+        md += [f"*{f.caption}.*" + (f" {f.note}" if f.note else ""), ""]
+    return md
 
 
 def _html_text(text: str) -> str:
@@ -157,6 +169,8 @@ def to_html(doc: Document) -> str:
     for s in doc.sections:
         parts.append(f"<h2>{html.escape(s.title)}</h2>")
         parts += [f"<p class='legend'>{_html_text(p)}</p>" for p in s.paragraphs]
+        if s.figures_first:
+            parts += _html_figures(s.figures)
         if s.bullets:
             parts += ["<ul>", *(f"<li>{_html_text(b)}</li>" for b in s.bullets), "</ul>"]
         if s.code:
@@ -170,11 +184,18 @@ def to_html(doc: Document) -> str:
             if t.legend:
                 parts.append(f"<p class='legend'>{_html_text(t.legend)}</p>")
             parts.append(f"<div class='scroll'>{_html_table(t.frame)}</div>")
-        for f in s.figures:
-            data = base64.b64encode(f.path.read_bytes()).decode()
-            alt = html.escape(f.caption)
-            parts.append(f"<figure><img alt='{alt}' src='data:image/png;base64,{data}'>")
-            note = f" {_html_text(f.note)}" if f.note else ""
-            parts.append(f"<figcaption>{alt}.{note}</figcaption></figure>")
+        if not s.figures_first:
+            parts += _html_figures(s.figures)
     parts.append("</body></html>")
     return "\n".join(parts) + "\n"
+
+
+def _html_figures(figures: tuple[Figure, ...]) -> list[str]:
+    parts = []
+    for f in figures:
+        data = base64.b64encode(f.path.read_bytes()).decode()
+        alt = html.escape(f.caption)
+        parts.append(f"<figure><img alt='{alt}' src='data:image/png;base64,{data}'>")
+        note = f" {_html_text(f.note)}" if f.note else ""
+        parts.append(f"<figcaption>{alt}.{note}</figcaption></figure>")
+    return parts

@@ -241,9 +241,13 @@ class SweepCurves:
                 ax.set_xticks(self.xs, [f"{v:g}" for v in self.xs])
                 ax.minorticks_off()
         handles, labels = axes[0][0].get_legend_handles_labels()
-        fig.legend(handles, labels, loc="upper right", fontsize=8, ncols=len(self.networks), frameon=False)
-        fig.suptitle(f"{title} (lines: network; bands: 95% CI)", fontsize=10, x=0.01, ha="left")
-        fig.tight_layout(rect=(0, 0, 1, 0.97))
+        top = 1.0 - 0.55 / fig.get_figheight()  # the title's line, then the legend's under it
+        fig.suptitle(f"{title} (lines: network; bands: 95% CI)", fontsize=10, x=0.01, y=0.995, ha="left")
+        fig.legend(
+            handles, labels, loc="upper left", bbox_to_anchor=(0.01, top + 0.25 / fig.get_figheight()),
+            fontsize=8, ncols=len(self.networks), frameon=False,
+        )  # fmt: skip
+        fig.tight_layout(rect=(0, 0, 1, top))
         _save_figure(fig, out)
         plt.close(fig)
         return out
