@@ -11,17 +11,23 @@
 # holds out (at most 10 % of its safe runs warned, the default). Crossing and merging encounters only
 # (rear-end runs on one road are never hidden by a building). About 4 minutes on 2 cores (223 s).
 # Evaluation runs are drawn apart from the training runs (their own seeds): a held-out set per district.
-# Measured (seed 12, 2026-12-22, 737 s on 2 busy cores), Kamppi / Kluuvi, ego only -> V2V:
-#   threshold 0.709 / 0.669 (held-out: detection 0.99 / 1.00, safe runs warned 0.09 / 0.10);
-#   detection 1.00 everywhere; safe runs warned 0.08 -> 0.08 / 0.05 -> 0.12 (Kluuvi's V2V cell just
-#   past the target, CI [0.05, 0.20]); near misses warned 0.59 -> 0.56 / 0.32 -> 0.47; run-level AUC
-#   0.98 -> 1.00 / 1.00 -> 0.98; prefix AUC 0.79 -> 0.97 / 0.84 -> 0.97;
-#   the city blocks cost 0.04 s [-0.02, 0.10] (n.s.) / 0.15 s [0.08, 0.21] ego only (crossings 0.03 n.s.
-#   / 0.11 s, merges 0.06 n.s. / 0.34 s); V2V recovered 0.51 s [0.26, 0.84] / 0.69 s [0.39, 0.99]
-#   (crossings 0.38 / 0.67 s, merges 1.35 n.s. / 0.83 s). An earlier run of the same commit's code on
-#   another machine chose thresholds 0.614 / 0.662 and gave close figures (buildings 0.10 / 0.19 s, V2V
-#   0.54 / 0.58 s): its trained weights differed; the cause was not found (a stale numba kernel cache
-#   on that machine is one candidate).
+# Measured (seed 12, 2026-12-22, 208 s on 2 cores, after the conflict-area cache fix below), Kamppi /
+# Kluuvi, ego only -> V2V: threshold 0.652 / 0.683 (held out: detection 0.98, safe runs warned 0.09);
+#   detection 1.00 -> 1.00 / 0.98 -> 1.00; safe runs warned 0.05 -> 0.16 / 0.03 -> 0.11; near misses
+#   warned 0.47 -> 0.47 / 0.29 -> 0.35; run-level AUC 0.99 -> 0.99 / 0.98 -> 0.96; prefix AUC 0.80 ->
+#   0.97 / 0.84 -> 0.97; V2V recovered 0.28 s [0.06, 0.45] / 0.89 s [0.61, 1.28] (crossings 0.30 /
+#   0.88 s, merges 0.12 n.s. / 1.00 s); the city blocks cost Kluuvi 0.22 s [0.13, 0.33] ego only and
+#   Kamppi nothing: its no-building twin warns 0.16 s [0.03, 0.34] LATER, though it sees the other car
+#   earlier (first ego track 3.52 s before the end of a collision run against 2.81 s; the model, trained on occluded tracks, reacts most to a car that appears close out of a
+#   corner; studies/parked_kerb.yaml measures the same on Kamppi).
+#   Before the fix (same seed; 737 s on busy cores): threshold 0.709 / 0.669, blocks 0.04 s n.s. /
+#   0.15 s, V2V 0.51 / 0.69 s, and another machine's run of that code gave thresholds 0.614 / 0.662.
+#   The cause: the run planner cached conflict areas by path id, and on these grids two paths between
+#   the same lanes by different streets share an id (24 on Kamppi, 56 on Kluuvi), so a few runs per
+#   cell depended on which chunks their worker had run before; the training sets changed with them,
+#   and the trained weights with those. That a few changed training runs move these figures by more
+#   than their intervals says the intervals (bootstrap over evaluation runs) leave out the variance of
+#   training itself.
 # Before (run labels, 300 training runs, threshold 0.5, Kamppi only): F1 0.22 / AUC 0.69 ego only,
 # 0.38 / 0.72 with V2V, false alarms 0.50-0.60; the run label (every frame of a collision run
 # positive) was most of that, as on cross4. What keeps the ego-only prefix AUC at 0.79 / 0.84 is
