@@ -285,7 +285,7 @@ def plan_scene(ctx: SimContext, rngs: dict[str, np.random.Generator]) -> Scene:
     2 cm either side of the centre line) blocks the encounter: it is planned again from the same
     generators (their next draws), up to :data:`MAX_BLOCKED_RESAMPLES` times, and counted; past that
     the run fails to plan (a ValueError, recorded in its ``status``). Simulate, the export and the
-    benchmark share this one call."""
+    renderer share this one call."""
     plan = plan_run(ctx, rngs)
     parked = ctx.config.scenario.parked
     if not parked.active:
