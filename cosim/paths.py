@@ -9,6 +9,7 @@ lines come closer than the sum of the vehicles' half widths: crossing, merging, 
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -31,7 +32,8 @@ class LanePath:
     """One drivable lane sequence.
 
     Attributes:
-        id: stable id ``<first lane>-><last lane>``.
+        id: stable id ``<first lane>-><last lane>``, with ``~2``, ``~3``, ... for further paths between
+            the same two lanes (:func:`enumerate_paths`), so it names one path.
         lanes: lane ids in driving order, internal lanes included.
         edges: the non-internal edge ids (a SUMO route).
         depart_lane: lane index on the first edge.
@@ -330,7 +332,19 @@ def enumerate_paths(net: Network, max_paths: int | None = None) -> list[LanePath
         walk([src])
     if not paths:
         raise NetworkError(f"{net.source.folder}: no drivable lane path from a fringe lane to a sink lane")
-    return paths
+    return _unique_ids(paths)
+
+
+def _unique_ids(paths: list[LanePath]) -> list[LanePath]:
+    """The paths with ids that name one path each: a second (third, ...) path between the same first and
+    last lane, by other lanes in between (a street grid has them), gets ``~2`` (``~3``, ...) in walk
+    order; the first keeps the plain ``<first lane>-><last lane>``."""
+    seen: dict[str, int] = {}
+    out = []
+    for p in paths:
+        n = seen[p.id] = seen.get(p.id, 0) + 1
+        out.append(p if n == 1 else dataclasses.replace(p, id=f"{p.id}~{n}"))
+    return out
 
 
 EXTENT_BLOCK = 16

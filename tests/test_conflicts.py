@@ -309,23 +309,29 @@ def test_v2v_intent_ttc_is_the_ground_truth_ttc_on_the_ideal_channel() -> None:
 
 
 def test_the_area_cache_tells_apart_paths_that_share_an_id() -> None:
-    """Regression: a path's id names its first and last lane only, and helsinki_kamppi has pairs of
+    """Regression: a path's id named its first and last lane only, and helsinki_kamppi has pairs of
     paths between the same lanes by different streets; the area cache was keyed by id, so a run got the
     conflict area of whichever such pair its process had met first (a study's results depended on the
-    worker's earlier chunks)."""
+    worker's earlier chunks). The cache is keyed by lanes, and the ids are unique."""
     from sightline.cosim.config import SimulateConfig
     from sightline.cosim.networks import resolve_network
     from sightline.cosim.runner import SimContext
 
     ctx = SimContext.create(resolve_network("helsinki_kamppi"), SimulateConfig(), 0, False)
     by_lanes = {(p.a.lanes, p.b.lanes): p for p in ctx.pairs}
+
+    def ends(x: PathPair) -> tuple[str, ...]:
+        return (x.a.lanes[0], x.a.lanes[-1], x.b.lanes[0], x.b.lanes[-1])
+
     twins = [
         (p, q)
         for p in ctx.pairs
         for q in ctx.pairs
-        if (p.a.id, p.b.id) == (q.a.id, q.b.id) and (p.a.lanes, p.b.lanes) < (q.a.lanes, q.b.lanes)
+        if ends(p) == ends(q) and (p.a.lanes, p.b.lanes) < (q.a.lanes, q.b.lanes)
     ]
     assert twins and all(by_lanes[(p.a.lanes, p.b.lanes)] is p for p, _ in twins)
+    ids = [p.id for p in ctx.pairs]
+    assert len(set(ids)) == len(ids)  # and the ids now name one pair each (paths get ~2, ~3)
     veh = SimulateConfig().scenario.vehicle
     for p, q in twins[:6]:
         want = [conflict_area(x, (x.a, x.b), veh.length_m, veh.width_m) for x in (p, q)]
