@@ -204,6 +204,13 @@ def _junction(path_lanes: tuple[tuple[str, ...], tuple[str, ...]]) -> str | None
     return common[0] if common else None
 
 
+START_MARGIN_M = 1.0
+"""Full-scale metres kept free of parked cars ahead of and behind a driven car's start on its lane."""
+
+STOP_LINE_GAP_M = 1.0
+"""A waiting vehicle's front stops this far before the stop line, full-scale metres."""
+
+
 def sample_static(
     cfg: ParkedConfig,
     kerbs: KerbMap,
@@ -319,13 +326,6 @@ def sample_static(
                 )
             )
     return tuple(out)
-
-
-START_MARGIN_M = 1.0
-"""Full-scale metres kept free of parked cars ahead of and behind a driven car's start on its lane."""
-
-STOP_LINE_GAP_M = 1.0
-"""A waiting vehicle's front stops this far before the stop line, full-scale metres."""
 
 
 def blocks(

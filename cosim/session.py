@@ -122,6 +122,7 @@ class StepState:
         "_dims",
         "_snapshot",
         "_static",
+        "_tracked",
         "arrived",
         "distance_m",
         "heading_rad",
@@ -159,18 +160,16 @@ class StepState:
         self.arrived = arrived
         self._static = static
         self._snapshot: Snapshot | None = None
+        self._tracked: Snapshot | None = None
 
     @property
     def tracked_snapshot(self) -> Snapshot:
         """:attr:`snapshot` without the parked and waiting vehicles (for sensing without occlusion)."""
         if self._static is None or not self._static.ids:
             return self.snapshot
-        n = len(self.ids)
-        length, width, height = self._dims
-        return Snapshot.build(
-            self.time_s, self.ids, self.x_m, self.y_m, self.heading_rad, self.speed_mps,
-            (length,) * n, (width,) * n, (height,) * n,
-        )  # fmt: skip
+        if self._tracked is None:
+            self._tracked = self._build(StaticSet.of(()))
+        return self._tracked
 
     @property
     def snapshot(self) -> Snapshot:
@@ -178,35 +177,24 @@ class StepState:
         tracked vehicles (``ids``), then the run's parked and waiting ones (speed 0), which only hide
         (``Snapshot.n_tracked``)."""
         if self._snapshot is None:
-            n = len(self.ids)
-            length, width, height = self._dims
-            st = self._static
-            if st is None or not st.ids:
-                self._snapshot = Snapshot.build(
-                    self.time_s,
-                    self.ids,
-                    self.x_m,
-                    self.y_m,
-                    self.heading_rad,
-                    self.speed_mps,
-                    (length,) * n,
-                    (width,) * n,
-                    (height,) * n,
-                )
-            else:
-                self._snapshot = Snapshot.build(
-                    self.time_s,
-                    self.ids + st.ids,
-                    self.x_m + st.x_m,
-                    self.y_m + st.y_m,
-                    self.heading_rad + st.heading_rad,
-                    self.speed_mps + (0.0,) * len(st.ids),
-                    (length,) * n + st.length_m,
-                    (width,) * n + st.width_m,
-                    (height,) * n + st.height_m,
-                    n_tracked=n,
-                )
+            self._snapshot = self._build(self._static or StaticSet.of(()))
         return self._snapshot
+
+    def _build(self, st: StaticSet) -> Snapshot:
+        n = len(self.ids)
+        length, width, height = self._dims
+        return Snapshot.build(
+            self.time_s,
+            self.ids + st.ids,
+            self.x_m + st.x_m,
+            self.y_m + st.y_m,
+            self.heading_rad + st.heading_rad,
+            self.speed_mps + (0.0,) * len(st.ids),
+            (length,) * n + st.length_m,
+            (width,) * n + st.width_m,
+            (height,) * n + st.height_m,
+            n_tracked=n,
+        )
 
 
 def _libsumo() -> Any:
